@@ -1,0 +1,31 @@
+# `make test` and `make demo` set up .venv from requirements.txt on first use (quick afterwards).
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.dpf-installed
+OUT ?= out/demo
+
+.PHONY: venv test lint demo bench clean
+
+$(STAMP): requirements.txt setup.py setup.cfg package.xml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@touch $(STAMP)
+
+venv: $(STAMP)
+
+lint: venv
+	$(VENV)/bin/ruff check .
+
+test: venv lint
+	$(PY) -m pytest
+
+demo: venv
+	$(PY) -m dpf_control.demo --out $(OUT)
+
+bench: venv
+	$(PY) -m bench
+
+clean:
+	rm -rf build install log out .pytest_cache

@@ -1,0 +1,1 @@
+"""Dynamic path following control of a wheeled mobile robot (Yun and Sarkar)."""

@@ -1,0 +1,81 @@
+"""Small rclpy helpers shared by the nodes, the tools and the tests.
+
+Executors in the PyPI Jazzy wheels (see the README, "ROS notes"): ``MultiThreadedExecutor``
+can freeze and is never used; ``EventsExecutor`` is fast but must always be spun with a
+timeout; ``SingleThreadedExecutor`` is the fallback.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import Executor, SingleThreadedExecutor
+
+SPIN_STEP = 0.05
+"""Timeout of one ``spin_once`` (s): keeps the EventsExecutor from busy-waiting."""
+
+
+def make_executor(context: Context | None = None, kind: str | None = None) -> Executor:
+    """An executor on ``context``: ``events`` (default) or ``single``.
+
+    ``DPF_EXECUTOR=single`` in the environment selects the SingleThreadedExecutor.
+    """
+    kind = kind or os.environ.get('DPF_EXECUTOR', 'events')
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:  # pragma: no cover - other rclpy builds
+            return SingleThreadedExecutor(context=context)
+        return EventsExecutor(context=context)
+    if kind == 'single':
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"unknown executor kind {kind!r}: use 'events' or 'single'")
+
+
+def spin_until(
+    executor: Executor,
+    predicate: Callable[[], bool],
+    timeout: float,
+    step: float = SPIN_STEP,
+) -> bool:
+    """Spin until ``predicate()`` holds or ``timeout`` wall seconds pass; returns the predicate."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        remaining = deadline - time.monotonic()
+        if remaining <= 0.0:
+            return predicate()
+        executor.spin_once(timeout_sec=min(step, remaining))
+    return True
+
+
+def spin_for(executor: Executor, duration: float, step: float = SPIN_STEP) -> None:
+    """Spin for ``duration`` wall seconds."""
+    spin_until(executor, lambda: False, duration, step)
+
+
+def run_node(node_factory: Callable[..., object], args: list[str] | None = None) -> int:
+    """Standard ``main``: init, create the node, spin with timeouts, clean shutdown.
+
+    Ctrl-C and an external shutdown end it quietly with exit code 0.
+    """
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_factory()
+        executor = make_executor()
+        executor.add_node(node)  # type: ignore[arg-type]
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_STEP)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()  # type: ignore[attr-defined]
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,15 @@
+"""LABMATE platform dynamics (Yun and Sarkar, sections 2.1-2.2) and the simulator node."""
+
+from dpf_sim.integrate import BatchPlant, Plant
+from dpf_sim.noise import Measurement, MeasurementNoise, NoiseOptions
+from dpf_sim.params import PlantOptions, RobotParams
+
+__all__ = [
+    'BatchPlant',
+    'Measurement',
+    'MeasurementNoise',
+    'NoiseOptions',
+    'Plant',
+    'PlantOptions',
+    'RobotParams',
+]

@@ -1,0 +1,143 @@
+"""The LABMATE model of sections 2.1-2.2: constraints, inertia, and the reduced dynamics.
+
+Generalised coordinates ``q = (x_c, y_c, phi, theta_r, theta_l)``; wheel rates
+``nu = (theta_r', theta_l')`` (right first, PAPER_NOTES slip 1); state
+``x = (x_c, y_c, phi, theta_r, theta_l, theta_r', theta_l')``.
+
+The matrix functions (``A``, ``S``, ``M``, ``V``, ``S_dot``) are the paper's, as numpy arrays, for
+reference and tests. The simulator uses the closed forms below them, in plain floats: with
+``v`` the forward speed of ``P_o`` and ``w`` the yaw rate,
+
+    v = r/2 (nu_1 + nu_2),   w = c (nu_1 - nu_2),   c = r / (2 b)
+
+the reduced dynamics ``S^T M S nu' + S^T M S' nu + S^T V = tau`` (PAPER_NOTES 9) become
+
+    H nu' + C(nu) = tau,   H = P^T diag(m, I_o) P + I_w 1,   P = [[r/2, r/2], [c, -c]]
+    C(nu) = P^T [-m_c d w^2, m_c d v w]
+
+(``H = S^T M S`` is constant; ``C`` does no work: ``nu . C = 0``.)
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dpf_sim.params import RobotParams
+
+STATE_SIZE = 7
+STATE_NAMES = ('x_c', 'y_c', 'phi', 'theta_r', 'theta_l', 'theta_r_dot', 'theta_l_dot')
+
+
+# --- the paper's matrices ----------------------------------------------------------------------
+
+def A(q: np.ndarray, p: RobotParams) -> np.ndarray:
+    """Constraint matrix of eq. (5): ``A(q) q' = 0`` (eqs. 1-3)."""
+    s, co = math.sin(q[2]), math.cos(q[2])
+    return np.array([
+        [-s, co, -p.d, 0.0, 0.0],
+        [-co, -s, -p.b, p.r, 0.0],
+        [-co, -s, p.b, 0.0, p.r],
+    ])
+
+
+def S(q: np.ndarray, p: RobotParams) -> np.ndarray:
+    """Null-space basis ``S(q)`` of section 2.2, ``A S = 0``, ``q' = S nu``."""
+    s, co, c, b, d = math.sin(q[2]), math.cos(q[2]), p.c, p.b, p.d
+    return np.array([
+        [c * (b * co - d * s), c * (b * co + d * s)],
+        [c * (b * s + d * co), c * (b * s - d * co)],
+        [c, -c],
+        [1.0, 0.0],
+        [0.0, 1.0],
+    ])
+
+
+def S_dot(q: np.ndarray, nu: np.ndarray, p: RobotParams) -> np.ndarray:
+    """Time derivative ``S' = dS/dphi * phi'`` with ``phi' = c (nu_1 - nu_2)``."""
+    s, co, c, b, d = math.sin(q[2]), math.cos(q[2]), p.c, p.b, p.d
+    phi_dot = c * (nu[0] - nu[1])
+    dS = np.array([
+        [c * (-b * s - d * co), c * (-b * s + d * co)],
+        [c * (b * co - d * s), c * (b * co + d * s)],
+        [0.0, 0.0],
+        [0.0, 0.0],
+        [0.0, 0.0],
+    ])
+    return dS * phi_dot
+
+
+def M(q: np.ndarray, p: RobotParams) -> np.ndarray:
+    """Inertia matrix ``M(q)`` of eq. (11)."""
+    s, co, k = math.sin(q[2]), math.cos(q[2]), 2.0 * p.m_w * p.d
+    return np.array([
+        [p.m, 0.0, k * s, 0.0, 0.0],
+        [0.0, p.m, -k * co, 0.0, 0.0],
+        [k * s, -k * co, p.I, 0.0, 0.0],
+        [0.0, 0.0, 0.0, p.I_w, 0.0],
+        [0.0, 0.0, 0.0, 0.0, p.I_w],
+    ])
+
+
+def V(q: np.ndarray, q_dot: np.ndarray, p: RobotParams) -> np.ndarray:
+    """Velocity-dependent forces ``V(q, q')`` of eq. (11)."""
+    s, co, k = math.sin(q[2]), math.cos(q[2]), 2.0 * p.m_w * p.d * q_dot[2] ** 2
+    return np.array([k * co, k * s, 0.0, 0.0, 0.0])
+
+
+E = np.vstack([np.zeros((3, 2)), np.eye(2)])
+"""Input matrix ``E`` of eq. (11)."""
+
+
+# --- closed forms used by the simulator and the controller -------------------------------------
+
+def reduced_inertia(p: RobotParams) -> tuple[float, float]:
+    """``H = S^T M S`` (constant, symmetric, equal diagonal): returns ``(H_11, H_12)``."""
+    k = p.m * p.r**2 / 4.0
+    j = p.I_o * p.c**2
+    return k + j + p.I_w, k - j
+
+
+def reduced_bias(nu_r: float, nu_l: float, p: RobotParams) -> tuple[float, float]:
+    """``C(nu) = S^T M S' nu + S^T V`` in closed form (see the module docstring)."""
+    v = 0.5 * p.r * (nu_r + nu_l)
+    w = p.c * (nu_r - nu_l)
+    force = -p.m_c * p.d * w * w
+    moment = p.m_c * p.d * v * w
+    return 0.5 * p.r * force + p.c * moment, 0.5 * p.r * force - p.c * moment
+
+
+def forward_speed(nu_r: float, nu_l: float, p: RobotParams) -> float:
+    """Forward speed of ``P_o``, ``h_2 = r/2 (nu_1 + nu_2)`` (eq. 28)."""
+    return 0.5 * p.r * (nu_r + nu_l)
+
+
+def yaw_rate(nu_r: float, nu_l: float, p: RobotParams) -> float:
+    """``phi' = c (nu_1 - nu_2)``."""
+    return p.c * (nu_r - nu_l)
+
+
+def wheel_rates(v: float, w: float, p: RobotParams) -> tuple[float, float]:
+    """Wheel rates ``(theta_r', theta_l')`` for a forward speed ``v`` of ``P_o`` and yaw rate."""
+    return (v + p.b * w) / p.r, (v - p.b * w) / p.r
+
+
+def state_from_pose(
+    x_o: float, y_o: float, yaw: float, p: RobotParams, speed: float = 0.0, yaw_rate: float = 0.0
+) -> tuple[float, ...]:
+    """State for base_link ``P_o`` at ``(x_o, y_o, yaw)`` moving at ``speed`` and ``yaw_rate``."""
+    nu_r, nu_l = wheel_rates(speed, yaw_rate, p)
+    return (x_o + p.d * math.cos(yaw), y_o + p.d * math.sin(yaw), yaw, 0.0, 0.0, nu_r, nu_l)
+
+
+def base_pose(x: tuple[float, ...] | np.ndarray, p: RobotParams) -> tuple[float, float, float]:
+    """Pose ``(x_o, y_o, yaw)`` of base_link ``P_o = P_c - d (cos phi, sin phi)``."""
+    return x[0] - p.d * math.cos(x[2]), x[1] - p.d * math.sin(x[2]), x[2]
+
+
+def kinetic_energy(x: tuple[float, ...] | np.ndarray, p: RobotParams) -> float:
+    """``T = 1/2 q'^T M q' = 1/2 nu^T H nu``."""
+    h11, h12 = reduced_inertia(p)
+    nu_r, nu_l = x[5], x[6]
+    return 0.5 * (h11 * (nu_r**2 + nu_l**2) + 2.0 * h12 * nu_r * nu_l)
