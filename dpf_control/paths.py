@@ -1,0 +1,508 @@
+"""Paths made of line and arc segments, and their conversion from and to lists of poses.
+
+A :class:`Path` is a position-continuous chain of :mod:`~dpf_control.geometry` segments with a
+global arc length ``s`` in ``[0, length]``. It may have heading breaks (corners), which
+:meth:`Path.heading_breaks` reports. :meth:`Path.locate` implements segment switching for the
+controller and :meth:`Path.closest` picks the initial segment.
+
+Poses
+-----
+:func:`from_poses` reads an ``(N, 3)`` array of ``(x, y, yaw)`` (metres, radians), such as a
+``nav_msgs/Path`` converted by the node, in one of two forms:
+
+* **sparse**: pose ``i`` and pose ``i + 1`` bound segment ``i``. If the yaw of pose ``i`` lies
+  within :data:`LINE_ANGLE_TOLERANCE` (1e-6 rad) of the chord direction the segment is a line,
+  otherwise it is the unique arc tangent to that yaw through pose ``i + 1``
+  (:func:`~dpf_control.geometry.segment_through`: chord angle ``alpha`` relative to the yaw,
+  ``sweep = 2 alpha``, ``R = chord / (2 |sin alpha|)``). A yaw within 1e-6 rad of the *opposite*
+  of the chord is refused (a reversal, which a path cannot express). The last pose's yaw is the
+  path's end heading; it is implied by the geometry and not used. Corners are expressed by the
+  yaw of the pose at the corner. So a path of lines and arcs is sent exactly with one pose per
+  segment end (:func:`to_poses` without ``spacing``).
+* **dense** (a planner's output, poses a few centimetres apart): the *positions* are fitted by
+  few lines and arcs such that every pose lies within ``fit_tolerance`` of the fitted path; the
+  yaws are ignored (planners often leave them unset). Greedy longest runs: from the end of the
+  previous segment, the longest run of following poses that one line, or one circle through
+  both run ends (algebraic least squares for the interior poses), keeps within tolerance
+  becomes the next segment; a line is preferred unless an arc covers clearly more poses
+  (:data:`LINE_PREFERENCE`). A greedy run overshoots a smooth junction, so each joint is then
+  moved back (over at most :data:`REFINE_CANDIDATES` poses) to where the heading change between
+  the refitted neighbours is least. Consecutive segments join exactly (position continuous);
+  their headings may still differ slightly at the joints (a fraction of a degree for a
+  sampled line-and-arc path), and real corners stay corners.
+
+``form='auto'`` recognises the dense form when there are at least :data:`DENSE_MIN_POSES` (5)
+poses and the median distance between consecutive poses is below
+:data:`DENSE_MAX_MEDIAN_SPACING` (0.25 m); otherwise the poses are sparse. ``form='sparse'`` or
+``'dense'`` forces one.
+
+For all forms, an empty array, a single pose, a non-finite number, or two consecutive poses at
+the same position is a :class:`~dpf_control.errors.PathError` naming the pose index.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Iterable, Iterator, Sequence
+
+import numpy as np
+
+from dpf_control.errors import PathError
+from dpf_control.geometry import (
+    MIN_LENGTH,
+    TAU,
+    Arc,
+    Line,
+    Point,
+    Projection,
+    Segment,
+    Vector,
+    segment_through,
+    wrap_angle,
+)
+
+LINE_ANGLE_TOLERANCE = 1e-6
+"""Sparse form: a yaw within this angle (rad) of the chord makes a line, not an arc."""
+DENSE_MIN_POSES = 5
+"""``form='auto'``: fewest poses for the dense form."""
+DENSE_MAX_MEDIAN_SPACING = 0.25
+"""``form='auto'``: dense if the median spacing of consecutive poses is below this (m)."""
+LINE_PREFERENCE = 0.75
+"""Dense fit: take a line if it covers at least this fraction of the poses an arc covers."""
+REFINE_CANDIDATES = 100
+"""Dense fit: at most this many poses are tried when moving a joint back."""
+FORMS = ('auto', 'sparse', 'dense')
+
+
+class Path:
+    """A position-continuous chain of line and arc segments.
+
+    ``position_tolerance`` (m) is the largest gap allowed between the end of one segment and
+    the start of the next. A full circle can only be the last segment: progress on it wraps
+    around, so :meth:`locate` would never leave it (split it into two arcs instead).
+    """
+
+    def __init__(self, segments: Iterable[Segment], *,
+                 position_tolerance: float = 1e-6) -> None:
+        segs = tuple(segments)
+        if not segs:
+            raise PathError('a path needs at least one segment, got none')
+        for i, seg in enumerate(segs):
+            if not isinstance(seg, Line | Arc):
+                raise PathError(f'segment {i} is not a Line or an Arc: {seg!r}')
+        tol = float(position_tolerance)
+        if not (math.isfinite(tol) and tol >= 0.0):
+            raise PathError(f'position_tolerance must be finite and >= 0, got {tol}')
+        for i in range(len(segs) - 1):
+            (x0, y0), (x1, y1) = segs[i].end, segs[i + 1].start
+            gap = math.hypot(x1 - x0, y1 - y0)
+            if gap > tol:
+                raise PathError(f'gap of {gap:.6g} m between the end of segment {i} {segs[i].end}'
+                                f' and the start of segment {i + 1} {segs[i + 1].start} '
+                                f'(tolerance {tol:g} m)')
+            if isinstance(segs[i], Arc) and segs[i].is_full_circle:
+                raise PathError(f'segment {i} is a full circle but not the last segment: '
+                                'split it into two arcs')
+        self._segments = segs
+        self._position_tolerance = tol
+        offsets = [0.0]
+        for seg in segs[:-1]:
+            offsets.append(offsets[-1] + seg.length)
+        self._offsets = tuple(offsets)
+        self._length = offsets[-1] + segs[-1].length
+
+    # --- structure -----------------------------------------------------------------------------
+
+    @property
+    def segments(self) -> tuple[Segment, ...]:
+        return self._segments
+
+    @property
+    def offsets(self) -> tuple[float, ...]:
+        """Global arc length at the start of each segment (``offsets[0] == 0``)."""
+        return self._offsets
+
+    @property
+    def length(self) -> float:
+        return self._length
+
+    @property
+    def position_tolerance(self) -> float:
+        return self._position_tolerance
+
+    @property
+    def start(self) -> Point:
+        return self._segments[0].start
+
+    @property
+    def end(self) -> Point:
+        return self._segments[-1].end
+
+    @property
+    def start_heading(self) -> float:
+        return self._segments[0].start_heading
+
+    @property
+    def end_heading(self) -> float:
+        return self._segments[-1].end_heading
+
+    def __len__(self) -> int:
+        return len(self._segments)
+
+    def __iter__(self) -> Iterator[Segment]:
+        return iter(self._segments)
+
+    def __getitem__(self, index: int) -> Segment:
+        return self._segments[index]
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Path):
+            return NotImplemented
+        return self._segments == other._segments
+
+    def __hash__(self) -> int:
+        return hash(self._segments)
+
+    def __repr__(self) -> str:
+        return f'Path({len(self._segments)} segments, length={self._length:.6g} m)'
+
+    def heading_breaks(self, tolerance: float = 1e-6) -> list[tuple[int, float]]:
+        """Heading discontinuities: ``(i, change)`` for each segment ``i >= 1`` whose start
+        heading differs from the end heading of segment ``i - 1`` by more than ``tolerance``
+        (rad); ``change = wrap(start_heading_i - end_heading_{i-1})`` in ``(-pi, pi]``,
+        positive = a left turn at the corner."""
+        breaks = []
+        for i in range(1, len(self._segments)):
+            change = wrap_angle(self._segments[i].start_heading
+                                - self._segments[i - 1].end_heading)
+            if abs(change) > tolerance:
+                breaks.append((i, change))
+        return breaks
+
+    # --- evaluation by global arc length ------------------------------------------------------
+
+    def segment_index(self, s_global: float) -> int:
+        """Index of the segment holding global arc length ``s_global`` (clamped to the path);
+        at a joint, the later segment."""
+        return max(0, bisect.bisect_right(self._offsets, s_global) - 1)
+
+    def _local(self, s_global: float) -> tuple[Segment, float]:
+        s = min(max(float(s_global), 0.0), self._length)
+        i = self.segment_index(s)
+        seg = self._segments[i]
+        return seg, min(s - self._offsets[i], seg.length)
+
+    def point_at(self, s_global: float) -> Point:
+        """The point at global arc length ``s_global``, clamped to ``[0, length]``."""
+        seg, s = self._local(s_global)
+        return seg.point_at(s)
+
+    def tangent_at(self, s_global: float) -> Vector:
+        seg, s = self._local(s_global)
+        return seg.tangent_at(s)
+
+    def heading_at(self, s_global: float) -> float:
+        seg, s = self._local(s_global)
+        return seg.heading_at(s)
+
+    def curvature_at(self, s_global: float) -> float:
+        seg, _ = self._local(s_global)
+        return seg.curvature
+
+    # --- projection ----------------------------------------------------------------------------
+
+    def locate(self, x: float, y: float, index: int) -> tuple[int, Projection]:
+        """Segment switching: the projection of ``(x, y)`` starting from segment ``index``.
+
+        While the progress ``s`` on the current segment is ``>=`` its length and there is a next
+        segment, advance to it. Never goes back; stays on the last segment. Returns
+        ``(new_index, projection on segment new_index)``.
+        """
+        n = len(self._segments)
+        if not 0 <= index < n:
+            raise IndexError(f'segment index {index} out of range for a path of {n} segments')
+        proj = self._segments[index].project(x, y)
+        while index < n - 1 and proj.s >= self._segments[index].length:
+            index += 1
+            proj = self._segments[index].project(x, y)
+        return index, proj
+
+    def closest(self, x: float, y: float) -> tuple[int, Projection]:
+        """The segment nearest to ``(x, y)`` (by distance to the segment itself, not its
+        carrier; the first on ties) and the projection on it: for picking the initial segment.
+        """
+        best = min(range(len(self._segments)),
+                   key=lambda i: (self._segments[i].distance_to(x, y), i))
+        return best, self._segments[best].project(x, y)
+
+    def global_s(self, index: int, proj: Projection) -> float:
+        """Global arc length of a projection on segment ``index`` (not clamped)."""
+        return self._offsets[index] + proj.s
+
+
+def circle(center: Sequence[float], radius: float, start_angle: float = 0.0,
+           ccw: bool = True) -> Path:
+    """A path of one full-circle :class:`~dpf_control.geometry.Arc` (sweep ``+-2 pi``).
+
+    ``start_angle`` (rad) is the polar angle of the start point about ``center``; ``ccw``
+    travels counter-clockwise (the centre on the left). The paper's circle experiment
+    (section 3.3.1) is ``circle((20, 20), 10)``.
+    """
+    sweep = TAU if ccw else -TAU
+    return Path([Arc(tuple(center), radius, start_angle, sweep)])  # type: ignore[arg-type]
+
+
+# --- poses ------------------------------------------------------------------------------------
+
+def _as_poses(poses: np.ndarray | Sequence[Sequence[float]]) -> np.ndarray:
+    try:
+        arr = np.asarray(poses, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise PathError(f'poses must be an (N, 3) array of (x, y, yaw): {err}') from err
+    if arr.size == 0:
+        raise PathError('no poses: a path needs at least two')
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise PathError(f'poses must be an (N, 3) array of (x, y, yaw), got shape {arr.shape}')
+    if len(arr) < 2:
+        raise PathError('one pose only: a path needs at least two')
+    bad = np.flatnonzero(~np.isfinite(arr).all(axis=1))
+    if bad.size:
+        raise PathError(f'pose {bad[0]} is not finite: {tuple(arr[bad[0]].tolist())}')
+    steps = np.hypot(*np.diff(arr[:, :2], axis=0).T)
+    repeated = np.flatnonzero(steps <= MIN_LENGTH)
+    if repeated.size:
+        i = int(repeated[0])
+        raise PathError(f'poses {i} and {i + 1} are at the same position '
+                        f'{tuple(arr[i, :2].tolist())}: zero-length segment (remove the '
+                        'repeated pose)')
+    return arr
+
+
+def from_poses(poses: np.ndarray | Sequence[Sequence[float]], *, fit_tolerance: float = 0.01,
+               form: str = 'auto') -> Path:
+    """A path from ``(x, y, yaw)`` poses (metres, radians), sparse or dense.
+
+    ``form`` is ``'auto'``, ``'sparse'`` or ``'dense'``; ``fit_tolerance`` (m) is the largest
+    distance of a pose from the fitted path in the dense form. See the module docstring for
+    both forms and the ``'auto'`` rule. Raises :class:`~dpf_control.errors.PathError` for bad
+    poses, naming the pose index.
+    """
+    if form not in FORMS:
+        raise PathError(f'form must be one of {FORMS}, got {form!r}')
+    arr = _as_poses(poses)
+    if form == 'auto':
+        form = pose_form(arr)
+    if form == 'sparse':
+        return Path(_sparse_segments(arr))
+    tol = float(fit_tolerance)
+    if not (math.isfinite(tol) and tol > 0.0):
+        raise PathError(f'fit_tolerance must be positive, got {fit_tolerance}')
+    return Path(_fit_dense(arr[:, :2], tol))
+
+
+def pose_form(poses: np.ndarray | Sequence[Sequence[float]]) -> str:
+    """``'dense'`` or ``'sparse'``: the ``form='auto'`` rule of the module docstring."""
+    arr = _as_poses(poses)
+    if len(arr) < DENSE_MIN_POSES:
+        return 'sparse'
+    spacing = float(np.median(np.hypot(*np.diff(arr[:, :2], axis=0).T)))
+    return 'dense' if spacing < DENSE_MAX_MEDIAN_SPACING else 'sparse'
+
+
+def _sparse_segments(arr: np.ndarray) -> list[Segment]:
+    segments: list[Segment] = []
+    for i in range(len(arr) - 1):
+        x, y, yaw = arr[i]
+        try:
+            segments.append(segment_through((x, y), yaw, tuple(arr[i + 1, :2]),
+                                            angle_tolerance=LINE_ANGLE_TOLERANCE))
+        except PathError as err:
+            raise PathError(f'poses {i} -> {i + 1}: {err}') from err
+    return segments
+
+
+def to_poses(path: Path, spacing: float | None = None) -> np.ndarray:
+    """``(N, 3)`` poses ``(x, y, yaw)`` of ``path``.
+
+    Without ``spacing`` (sparse form): the start of each segment with its start heading, then
+    the end of the path with its end heading; a full circle (only possible as the last
+    segment) also gets its middle, so that :func:`from_poses` reads the poses back exactly.
+    With ``spacing`` > 0 (dense form): poses at global arc lengths ``0, spacing, 2 spacing, ...``
+    and always the end point (a sample closer than ``spacing / 2`` to the end is dropped).
+    """
+    if spacing is None:
+        rows = []
+        for seg in path.segments:
+            rows.append((*seg.start, seg.start_heading))
+            if isinstance(seg, Arc) and seg.is_full_circle:
+                half = 0.5 * seg.length
+                rows.append((*seg.point_at(half), seg.heading_at(half)))
+        rows.append((*path.end, path.end_heading))
+        return np.array(rows, dtype=float)
+    step = float(spacing)
+    if not (math.isfinite(step) and step > 0.0):
+        raise PathError(f'spacing must be positive, got {spacing}')
+    count = math.floor(path.length / step + 1e-9)
+    samples = [k * step for k in range(count + 1)]
+    if path.length - samples[-1] < 0.5 * step and len(samples) > 1:
+        samples.pop()
+    rows = [(*path.point_at(s), path.heading_at(s)) for s in samples]
+    rows.append((*path.end, path.end_heading))
+    return np.array(rows, dtype=float)
+
+
+# --- dense fitting ----------------------------------------------------------------------------
+
+def _line_deviation(a: np.ndarray, e: np.ndarray, pts: np.ndarray) -> float:
+    """Largest distance of ``pts`` to the segment ``a``-``e``."""
+    d = e - a
+    length = float(np.hypot(*d))
+    if length <= MIN_LENGTH:
+        return math.inf  # a run that returns to its start (a closed loop): not one segment
+    t = d / length
+    r = pts - a
+    s = np.clip(r @ t, 0.0, length)
+    return float(np.max(np.hypot(*(r - s[:, None] * t).T)))
+
+
+def _arc_deviation(arc: Arc, pts: np.ndarray) -> float:
+    """Largest distance of ``pts`` to the arc itself."""
+    c = np.asarray(arc.center)
+    d = pts - c
+    rho = np.hypot(*d.T)
+    sigma = 1.0 if arc.ccw else -1.0
+    u = np.mod(sigma * (np.arctan2(d[:, 1], d[:, 0]) - arc.mid_angle) + math.pi, 2 * math.pi)
+    u -= math.pi
+    half = 0.5 * abs(arc.sweep)
+    dist = np.abs(rho - arc.radius)
+    after, before = u > half, u < -half
+    dist[after] = np.hypot(*(pts[after] - np.asarray(arc.end)).T)
+    dist[before] = np.hypot(*(pts[before] - np.asarray(arc.start)).T)
+    return float(np.max(dist))
+
+
+def _fit_arc(a: np.ndarray, e: np.ndarray, pts: np.ndarray) -> Arc | None:
+    """The circle through ``a`` and ``e`` closest to the interior ``pts`` (algebraic fit), as
+    the arc from ``a`` to ``e`` passing by the middle interior point; None if degenerate."""
+    m = 0.5 * (a + e)
+    chord = e - a
+    d = float(np.hypot(*chord))
+    if d <= MIN_LENGTH:
+        return None
+    n = np.array([-chord[1], chord[0]]) / d
+    # |P - C|^2 - R^2 with C = m + t n, R^2 = d^2/4 + t^2 is linear in t.
+    r = pts - m
+    coef = 2.0 * (r @ n)
+    rhs = np.einsum('ij,ij->i', r, r) - 0.25 * d * d
+    denom = float(coef @ coef)
+    if denom <= 1e-24:
+        return None
+    t = float(coef @ rhs) / denom
+    if abs(t) > 1e4 * d:
+        return None  # practically straight: a line fits as well
+    c = m + t * n
+    radius = math.hypot(0.5 * d, t)
+    a0 = math.atan2(a[1] - c[1], a[0] - c[0])
+    a1 = math.atan2(e[1] - c[1], e[0] - c[0])
+    mid = pts[len(pts) // 2]
+    am = math.atan2(mid[1] - c[1], mid[0] - c[0])
+    ccw_sweep = (a1 - a0) % (2 * math.pi)
+    sweep = ccw_sweep if (am - a0) % (2 * math.pi) < ccw_sweep else ccw_sweep - 2 * math.pi
+    try:
+        return Arc((float(c[0]), float(c[1])), radius, a0, sweep)
+    except PathError:
+        return None
+
+
+def _fit_run(a: np.ndarray, xy: np.ndarray, i: int, j: int, tol: float,
+             allow_arc: bool) -> Segment | None:
+    """A segment from ``a`` to ``xy[j]`` keeping ``xy[i..j]`` within ``tol``, or None."""
+    e = xy[j]
+    pts = xy[i:j + 1]
+    if _line_deviation(a, e, pts) <= tol:
+        return Line((float(a[0]), float(a[1])), (float(e[0]), float(e[1])))
+    if not allow_arc or j - i < 2:
+        return None
+    arc = _fit_arc(a, e, xy[i + 1:j])
+    if arc is not None and _arc_deviation(arc, pts) <= tol:
+        return arc
+    return None
+
+
+def _longest_run(a: np.ndarray, xy: np.ndarray, i: int, tol: float,
+                 allow_arc: bool) -> tuple[int, Segment]:
+    """Largest ``j`` (galloping, then bisection) for which :func:`_fit_run` succeeds."""
+    last = len(xy) - 1
+    best_j = i + 1
+    best = _fit_run(a, xy, i, best_j, tol, allow_arc)
+    if best is None:  # a point may stray from a joint that is not exactly on it: bridge it
+        best = Line((float(a[0]), float(a[1])), (float(xy[best_j][0]), float(xy[best_j][1])))
+    fail = None
+    while best_j < last:
+        j = min(i + 2 * (best_j - i), last)
+        seg = _fit_run(a, xy, i, j, tol, allow_arc)
+        if seg is None:
+            fail = j
+            break
+        best_j, best = j, seg
+    while fail is not None and fail - best_j > 1:
+        j = (best_j + fail) // 2
+        seg = _fit_run(a, xy, i, j, tol, allow_arc)
+        if seg is None:
+            fail = j
+        else:
+            best_j, best = j, seg
+    return best_j, best
+
+
+def _fit_dense(xy: np.ndarray, tol: float) -> list[Segment]:
+    """Greedy longest runs, then the joints moved back to where the heading kink is least."""
+    segments: list[Segment] = []
+    joints = [0]
+    a = xy[0]
+    i = 0
+    while i < len(xy) - 1:
+        j, seg = _longest_run(a, xy, i, tol, allow_arc=True)
+        if isinstance(seg, Arc):
+            j_line, line = _longest_run(a, xy, i, tol, allow_arc=False)
+            if isinstance(line, Line) and j_line - i >= LINE_PREFERENCE * (j - i):
+                j, seg = j_line, line
+        segments.append(seg)
+        joints.append(j)
+        a = np.asarray(seg.end)
+        i = j
+    _refine_joints(xy, segments, joints, tol)
+    return segments
+
+
+def _kink(first: Segment, second: Segment) -> float:
+    return abs(wrap_angle(second.start_heading - first.end_heading))
+
+
+def _refine_joints(xy: np.ndarray, segments: list[Segment], joints: list[int],
+                   tol: float) -> None:
+    """Move each joint back into the run before it (left to right, in place).
+
+    A greedy run overshoots a smooth junction (a line runs on into the arc after it while the
+    arc stays within tolerance of it), which leaves a kink of a few degrees. For joint ``k`` the
+    candidates are the poses in the second half of the run before it, at most
+    :data:`REFINE_CANDIDATES`; both neighbouring segments are refitted and the candidate with
+    the smallest heading change is kept. Every refit keeps its poses within ``tol``.
+    """
+    for k in range(1, len(segments)):
+        i, j, end = joints[k - 1], joints[k], joints[k + 1]
+        a = np.asarray(segments[k - 1].start)
+        best = (_kink(segments[k - 1], segments[k]), segments[k - 1], segments[k], j)
+        lowest = max(i + 1, j - min((j - i) // 2, REFINE_CANDIDATES))
+        for jj in range(j - 1, lowest - 1, -1):
+            first = _fit_run(a, xy, i, jj, tol, allow_arc=True)
+            if first is None:
+                continue
+            second = _fit_run(np.asarray(first.end), xy, jj, end, tol, allow_arc=True)
+            if second is None:
+                break  # moving further back only adds poses to the second run
+            kink = _kink(first, second)
+            if kink < best[0]:
+                best = (kink, first, second, jj)
+        _, segments[k - 1], segments[k], joints[k] = best
