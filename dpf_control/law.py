@@ -1,0 +1,169 @@
+"""Input-output linearisation and decoupling (paper sections 2.2-2.4), in plain floats.
+
+Notation (paper, PAPER_NOTES): base_link ``P_o``, centre of mass ``P_c = P_o + d X``, reference
+point ``P_l = P_c + L X = P_o + e X`` with ``e = d + L`` (eqs. 14-15), heading ``phi``,
+``X = (cos phi, sin phi)``, ``Y = (-sin phi, cos phi)``. Wheel rates ``nu = (nu_r, nu_l)``,
+forward speed of ``P_o`` ``v = r/2 (nu_r + nu_l)`` (eq. 28), yaw rate ``w = c (nu_r - nu_l)``.
+
+After the computed-torque feedback ``tau = S^T M S (u - f_2)`` (section 2.2; with the closed
+forms of :mod:`dpf_sim.model`, ``tau = H u + C(nu)``) the wheel accelerations are ``nu' = u``,
+and the reference point accelerates as
+
+    P_l'' = Ju u + a0,   Ju = [r/2 X + e c Y,  r/2 X - e c Y],   a0 = v w Y - e w^2 X
+
+For an output ``y`` with ``y'' = Phi u + b`` (or ``y' = Phi u + b`` for a speed), the decoupling
+feedback of eq. (23), ``u = Phi^-1 (v - Phi' nu)``, is ``u = Phi^-1 (w - b)``: the drift
+``b = Phi' nu`` collects every term that does not contain ``u``.
+
+- Type I ``(x_l, y_l)``: ``Phi = Ju`` (eqs. 18-22), ``b = a0``; ``det Phi = -r^2 (d + L) / (2 b)``.
+- Type II ``(x_l, phi)``: rows ``Ju[0]`` and ``(c, -c)`` (eq. 26); ``det = -2 c^2 b cos phi``.
+- Type III ``(y_l, phi)``: rows ``Ju[1]`` and ``(c, -c)``; ``det = -2 c^2 b sin phi``.
+- Type IV ``(h_1, h_2)``: ``h_1 = h(P_l)`` a signed distance (eqs. 27, 30) or an implicit path
+  function (eq. 31) with gradient ``g`` and Hessian ``G``;
+  ``h_1'' = g.Ju u + g.a0 + P_l'^T G P_l'`` and ``h_2' = r/2 (u_1 + u_2)`` (eqs. 29, 32-33);
+  ``det Phi = r c (d + L) (g.Y)``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from dpf_sim.model import reduced_inertia
+from dpf_sim.params import RobotParams
+
+Matrix2 = tuple[tuple[float, float], tuple[float, float]]
+Vector2 = tuple[float, float]
+
+
+class SingularError(ArithmeticError):
+    """The decoupling matrix is singular (``|det Phi|`` below the tolerance)."""
+
+
+class Kinematics(NamedTuple):
+    """Kinematic quantities of the platform needed by every output type."""
+
+    phi: float
+    cos_phi: float
+    sin_phi: float
+    v: float            # forward speed of P_o (m/s)
+    w: float            # yaw rate (rad/s)
+    e: float            # d + L: distance from P_o to P_l along X
+    x_l: float          # P_l
+    y_l: float
+    vx_l: float         # P_l'
+    vy_l: float
+    ju: Matrix2         # P_l'' = ju u + a0 (ju rows: x, y)
+    a0: Vector2
+
+
+def kinematics(x_o: float, y_o: float, phi: float, v: float, w: float,
+               p: RobotParams, L: float) -> Kinematics:
+    """Reference point ``P_l`` (eqs. 14-15), its velocity, and its acceleration map."""
+    cs, sn = math.cos(phi), math.sin(phi)
+    e = p.d + L
+    hr, ec = 0.5 * p.r, e * p.c
+    vx = v * cs - e * w * sn
+    vy = v * sn + e * w * cs
+    ju = ((hr * cs - ec * sn, hr * cs + ec * sn),
+          (hr * sn + ec * cs, hr * sn - ec * cs))
+    a0 = (-v * w * sn - e * w * w * cs, v * w * cs - e * w * w * sn)
+    return Kinematics(phi, cs, sn, v, w, e, x_o + e * cs, y_o + e * sn, vx, vy, ju, a0)
+
+
+def solve2(phi: Matrix2, rhs: Vector2, det_tol: float = 1e-12) -> Vector2:
+    """``Phi^-1 rhs`` for a 2x2 ``Phi``; raises :class:`SingularError` if ``|det| < det_tol``."""
+    (a, b), (c, d) = phi
+    det = a * d - b * c
+    if not abs(det) >= det_tol:  # also catches NaN
+        raise SingularError(f'decoupling matrix is singular (det = {det:.3g})')
+    return (d * rhs[0] - b * rhs[1]) / det, (a * rhs[1] - c * rhs[0]) / det
+
+
+def det2(phi: Matrix2) -> float:
+    return phi[0][0] * phi[1][1] - phi[0][1] * phi[1][0]
+
+
+class ComputedTorque:
+    """Inner loop ``tau = S^T M S (u - f_2) = H u + C(nu)`` (section 2.2) from a *model*.
+
+    The model parameters may differ from the plant's (modelling-error study, section 3.3.2).
+    """
+
+    def __init__(self, model: RobotParams) -> None:
+        self.model = model
+        self.h11, self.h12 = reduced_inertia(model)
+        self._hr, self._c, self._mcd = 0.5 * model.r, model.c, model.m_c * model.d
+
+    def torque(self, u: Vector2, v: float, w: float) -> Vector2:
+        """Wheel torques ``(tau_r, tau_l)`` that give ``nu' = u`` in the model."""
+        force = -self._mcd * w * w
+        moment = self._mcd * v * w
+        c_r = self._hr * force + self._c * moment
+        c_l = self._hr * force - self._c * moment
+        return (self.h11 * u[0] + self.h12 * u[1] + c_r,
+                self.h12 * u[0] + self.h11 * u[1] + c_l)
+
+
+# --- output types ------------------------------------------------------------------------------
+
+def type_i(k: Kinematics) -> tuple[Matrix2, Vector2]:
+    """Type I ``y = (x_l, y_l)``: ``y'' = Phi u + b`` (eqs. 18-23)."""
+    return k.ju, k.a0
+
+
+def type_ii(k: Kinematics, p: RobotParams) -> tuple[Matrix2, Vector2]:
+    """Type II ``y = (x_l, phi)`` (eq. 26)."""
+    return (k.ju[0], (p.c, -p.c)), (k.a0[0], 0.0)
+
+
+def type_iii(k: Kinematics, p: RobotParams) -> tuple[Matrix2, Vector2]:
+    """Type III ``y = (y_l, phi)``."""
+    return (k.ju[1], (p.c, -p.c)), (k.a0[1], 0.0)
+
+
+def type_iv(k: Kinematics, p: RobotParams, grad: Vector2, hess: Matrix2
+            ) -> tuple[Matrix2, Vector2, float]:
+    """Type IV ``y = (h_1(P_l), h_2 = v)`` (eqs. 27-33) for a distance-like ``h_1``.
+
+    ``grad`` and ``hess`` are the gradient and Hessian of ``h_1`` at ``P_l``. Returns
+    ``(Phi, b, h_1')`` with ``h_1'' = Phi[0] u + b[0]``, ``h_2' = Phi[1] u``.
+    """
+    gx, gy = grad
+    (ju00, ju01), (ju10, ju11) = k.ju
+    row1 = (gx * ju00 + gy * ju10, gx * ju01 + gy * ju11)
+    vx, vy = k.vx_l, k.vy_l
+    curv = vx * (hess[0][0] * vx + hess[0][1] * vy) + vy * (hess[1][0] * vx + hess[1][1] * vy)
+    b1 = gx * k.a0[0] + gy * k.a0[1] + curv
+    hr = 0.5 * p.r
+    return (row1, (hr, hr)), (b1, 0.0), gx * vx + gy * vy
+
+
+def det_type_i(phi: float, p: RobotParams, L: float) -> float:
+    """``det Phi = -r^2 (d + L) / (2 b)`` (PAPER_NOTES 5)."""
+    del phi
+    return -p.r**2 * (p.d + L) / (2.0 * p.b)
+
+
+def det_type_ii(phi: float, p: RobotParams) -> float:
+    """``det Phi_II = -2 c^2 b cos phi`` (section 2.3)."""
+    return -2.0 * p.c**2 * p.b * math.cos(phi)
+
+
+def det_type_iii(phi: float, p: RobotParams) -> float:
+    """``det Phi_III = -2 c^2 b sin phi``: singular iff ``sin phi = 0``."""
+    return -2.0 * p.c**2 * p.b * math.sin(phi)
+
+
+def det_type_iv_line(phi: float, p: RobotParams, L: float, A: float, B: float) -> float:
+    """``det Phi = r c (d + L) (B cos phi - A sin phi) / sqrt(A^2 + B^2)`` (line ``Ax+By+C=0``)."""
+    return p.r * p.c * (p.d + L) * (B * math.cos(phi) - A * math.sin(phi)) / math.hypot(A, B)
+
+
+def det_type_iv_circle(x_c: float, y_c: float, phi: float, p: RobotParams, L: float,
+                       x_f: float, y_f: float) -> float:
+    """``det Phi = r c (d + L) ((y_c - y_f) cos phi - (x_c - x_f) sin phi) / d_c`` (circle)."""
+    x_l, y_l = x_c + L * math.cos(phi), y_c + L * math.sin(phi)
+    d_c = math.hypot(x_l - x_f, y_l - y_f)
+    return (p.r * p.c * (p.d + L) / d_c
+            * ((y_c - y_f) * math.cos(phi) - (x_c - x_f) * math.sin(phi)))

@@ -1,0 +1,192 @@
+"""Decoupling matrices and drifts of the output types against finite differences and the paper."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dpf_control import law
+from dpf_sim import model
+from dpf_sim.integrate import Plant
+from dpf_sim.params import RobotParams
+
+P = RobotParams()
+RNG = np.random.default_rng(7)
+
+
+def random_state(rng: np.random.Generator = RNG) -> tuple[np.ndarray, np.ndarray]:
+    q = np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-math.pi, math.pi),
+                  rng.uniform(-3, 3), rng.uniform(-3, 3)])
+    nu = rng.uniform(-8, 8, size=2)
+    return q, nu
+
+
+def kin(q: np.ndarray, nu: np.ndarray, L: float) -> law.Kinematics:
+    x_o, y_o, phi = model.base_pose(q, P)
+    v, w = model.forward_speed(nu[0], nu[1], P), model.yaw_rate(nu[0], nu[1], P)
+    return law.kinematics(x_o, y_o, phi, v, w, P, L)
+
+
+def p_l(q: np.ndarray, L: float) -> np.ndarray:
+    """Eqs. (14)-(15)."""
+    return np.array([q[0] + L * math.cos(q[2]), q[1] + L * math.sin(q[2])])
+
+
+def jacobian_fd(h, q: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    cols = []
+    for i in range(5):
+        dq = np.zeros(5)
+        dq[i] = eps
+        cols.append((np.atleast_1d(h(q + dq)) - np.atleast_1d(h(q - dq))) / (2 * eps))
+    return np.array(cols).T
+
+
+def second_derivative_along_motion(h, q: np.ndarray, nu: np.ndarray, dt: float = 1e-4) -> float:
+    """d^2/dt^2 h(q(t)) at t = 0 for q' = S(q) nu with nu held (u = 0): the drift ``b``."""
+    def flow(t: float) -> np.ndarray:
+        # integrate q' = S(q) nu exactly enough with small RK4 steps
+        y, n = q.copy(), 20
+        hstep = t / n
+        for _ in range(n):
+            k1 = model.S(y, P) @ nu
+            k2 = model.S(y + 0.5 * hstep * k1, P) @ nu
+            k3 = model.S(y + 0.5 * hstep * k2, P) @ nu
+            k4 = model.S(y + hstep * k3, P) @ nu
+            y = y + hstep / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return y
+    return (np.atleast_1d(h(flow(dt))) - 2 * np.atleast_1d(h(q))
+            + np.atleast_1d(h(flow(-dt)))) / dt**2
+
+
+@pytest.mark.parametrize('L', [0.0, 0.4, -0.9])
+def test_type_i_decoupling_matrix_is_jacobian_times_s(L: float) -> None:
+    for _ in range(10):
+        q, nu = random_state()
+        phi_fd = jacobian_fd(lambda qq: p_l(qq, L), q) @ model.S(q, P)   # eq. (17)
+        k = kin(q, nu, L)
+        np.testing.assert_allclose(np.array(k.ju), phi_fd, atol=1e-8)
+        # eqs. (19)-(22), with eq. (22) read as Phi_22 (PAPER_NOTES 4)
+        c, b, e, ph = P.c, P.b, P.d + L, q[2]
+        cs, sn = math.cos(ph), math.sin(ph)
+        paper = [[c * (b * cs - e * sn), c * (b * cs + e * sn)],
+                 [c * (b * sn + e * cs), c * (b * sn - e * cs)]]
+        np.testing.assert_allclose(np.array(k.ju), paper, atol=1e-12)
+        assert law.det2(k.ju) == pytest.approx(law.det_type_i(ph, P, L), rel=1e-10)
+        assert law.det_type_i(ph, P, L) == pytest.approx(-P.r**2 * (P.d + L) / (2 * P.b))
+
+
+@pytest.mark.parametrize('L', [0.0, 0.4])
+def test_type_i_drift_is_phi_dot_nu(L: float) -> None:
+    for _ in range(5):
+        q, nu = random_state()
+        k = kin(q, nu, L)
+        drift = second_derivative_along_motion(lambda qq: p_l(qq, L), q, nu)
+        np.testing.assert_allclose(k.a0, drift, rtol=1e-4, atol=1e-4)
+        # and the paper's form Phi' nu = dPhi/dphi * phi' * nu
+        eps = 1e-6
+        kp = kin(q + np.array([0, 0, eps, 0, 0]), nu, L)
+        km = kin(q - np.array([0, 0, eps, 0, 0]), nu, L)
+        dphi = (np.array(kp.ju) - np.array(km.ju)) / (2 * eps)
+        phi_dot = P.c * (nu[0] - nu[1])
+        np.testing.assert_allclose(k.a0, dphi @ nu * phi_dot, rtol=1e-6, atol=1e-6)
+
+
+def test_type_ii_and_iii_determinants() -> None:
+    for _ in range(10):
+        q, nu = random_state()
+        k = kin(q, nu, 0.0)
+        phi2, _ = law.type_ii(k, P)
+        phi3, _ = law.type_iii(k, P)
+        assert law.det2(phi2) == pytest.approx(law.det_type_ii(q[2], P), abs=1e-12)
+        assert law.det2(phi3) == pytest.approx(law.det_type_iii(q[2], P), abs=1e-12)
+        assert law.det_type_ii(q[2], P) == pytest.approx(-2 * P.c**2 * P.b * math.cos(q[2]))
+        # rows against finite differences of (x_l, phi) and (y_l, phi)
+        jac = jacobian_fd(lambda qq: np.array([p_l(qq, 0.0)[0], qq[2]]), q) @ model.S(q, P)
+        np.testing.assert_allclose(np.array(phi2), jac, atol=1e-8)
+        jac = jacobian_fd(lambda qq: np.array([p_l(qq, 0.0)[1], qq[2]]), q) @ model.S(q, P)
+        np.testing.assert_allclose(np.array(phi3), jac, atol=1e-8)
+
+
+def line_h(A: float, B: float, C: float, L: float):
+    return lambda qq: (A * p_l(qq, L)[0] + B * p_l(qq, L)[1] + C) / math.hypot(A, B)  # eq. (30)
+
+
+def circle_h(xf: float, yf: float, R: float, L: float):
+    return lambda qq: math.hypot(*(p_l(qq, L) - [xf, yf])) - R  # eq. (27)
+
+
+@pytest.mark.parametrize('L', [0.0, 0.5])
+def test_type_iv_line_against_finite_differences_and_paper(L: float) -> None:
+    A, B, C = -1.0, 1.0, 0.3
+    h = line_h(A, B, C, L)
+    grad = (A / math.hypot(A, B), B / math.hypot(A, B))
+    for _ in range(8):
+        q, nu = random_state()
+        k = kin(q, nu, L)
+        phi_m, b, h_dot = law.type_iv(k, P, grad, ((0.0, 0.0), (0.0, 0.0)))
+        row_fd = (jacobian_fd(h, q) @ model.S(q, P))[0]
+        np.testing.assert_allclose(phi_m[0], row_fd, atol=1e-8)
+        np.testing.assert_allclose(phi_m[1], [P.r / 2, P.r / 2])          # J_h2, eq. (28)
+        assert h_dot == pytest.approx(float(row_fd @ nu), abs=1e-6)
+        assert b[0] == pytest.approx(float(second_derivative_along_motion(h, q, nu)[0]),
+                                     rel=1e-4, abs=1e-4)
+        assert law.det2(phi_m) == pytest.approx(
+            law.det_type_iv_line(q[2], P, L, A, B), rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize('L', [0.0, 0.5])
+def test_type_iv_circle_against_finite_differences_and_paper(L: float) -> None:
+    xf, yf, R = 20.0, 20.0, 10.0
+    h = circle_h(xf, yf, R, L)
+    for _ in range(8):
+        q, nu = random_state()
+        q[0] += 26.0
+        q[1] += 14.0
+        k = kin(q, nu, L)
+        dx, dy = k.x_l - xf, k.y_l - yf
+        dc = math.hypot(dx, dy)
+        n = (dx / dc, dy / dc)
+        hess = ((1 / dc - n[0] * n[0] / dc, -n[0] * n[1] / dc),
+                (-n[0] * n[1] / dc, 1 / dc - n[1] * n[1] / dc))
+        phi_m, b, _ = law.type_iv(k, P, n, hess)
+        jac = jacobian_fd(h, q)
+        # PAPER_NOTES 6: third entry L[(y_l - y_f) cos phi - (x_l - x_f) sin phi] / d_c
+        third = L * (dy * math.cos(q[2]) - dx * math.sin(q[2])) / dc
+        assert jac[0, 2] == pytest.approx(third, abs=1e-7)
+        np.testing.assert_allclose(phi_m[0], (jac @ model.S(q, P))[0], atol=1e-8)
+        assert b[0] == pytest.approx(float(second_derivative_along_motion(h, q, nu)[0]),
+                                     rel=1e-4, abs=1e-4)
+        assert law.det2(phi_m) == pytest.approx(
+            law.det_type_iv_circle(q[0], q[1], q[2], P, L, xf, yf), rel=1e-9, abs=1e-12)
+
+
+def test_type_iv_singular_when_heading_normal_to_line() -> None:
+    # line y = x: heading along the normal (135 deg) makes det Phi vanish
+    det = law.det_type_iv_line(math.radians(135), P, 0.0, -1.0, 1.0)
+    assert det == pytest.approx(0, abs=1e-15)
+    assert abs(law.det_type_iv_line(math.radians(45), P, 0.0, -1.0, 1.0)) > 1e-3
+    with pytest.raises(law.SingularError):
+        law.solve2(((1.0, 2.0), (2.0, 4.0)), (1.0, 1.0))
+
+
+def test_computed_torque_gives_commanded_wheel_accelerations() -> None:
+    plant = Plant(P)
+    inner = law.ComputedTorque(P)
+    for _ in range(10):
+        q, nu = random_state()
+        u = RNG.uniform(-5, 5, size=2)
+        v, w = model.forward_speed(*nu, P), model.yaw_rate(*nu, P)
+        tau = inner.torque((u[0], u[1]), v, w)
+        x = (*q, *nu)
+        dx = plant.derivative(x, *tau)
+        np.testing.assert_allclose(dx[5:], u, atol=1e-9)
+
+
+def test_computed_torque_with_model_error_differs() -> None:
+    plant = Plant(P.with_mass_factors(2.0, 2.0))
+    inner = law.ComputedTorque(P)
+    tau = inner.torque((2.0, 1.0), 1.0, 0.5)
+    dx = plant.derivative((0, 0, 0, 0, 0, *model.wheel_rates(1.0, 0.5, P)), *tau)
+    assert abs(dx[5] - 2.0) > 0.1
