@@ -9,8 +9,11 @@ OUT ?= out/demo
 
 $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check pip==24.3.1
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@# ament_python puts executables in lib/dpf_control (for `ros2 run`); also put them on PATH
+	@for exe in $(VENV)/lib/dpf_control/*; do ln -sf "../lib/dpf_control/$${exe##*/}" "$(VENV)/bin/"; done
 	@touch $(STAMP)
 
 venv: $(STAMP)

@@ -1,18 +1,587 @@
-"""`dpf_simulator`: LABMATE dynamics simulator node."""
+"""`dpf_simulator`: the LABMATE dynamics simulator node (a thin ROS wrapper around dpf_sim).
+
+The physics is ``dpf_sim.integrate.Plant`` (reduced dynamics of section 2.2, eq. 12, RK4 with
+the torque held over a control period); this module only converts messages and keeps time.
+
+Topics and services (names relative to the node's namespace):
+
+- subscribes ``wheel_torques`` (``std_msgs/Float64MultiArray``): ``[tau_right, tau_left]`` N m;
+  a wrong length or a non-finite entry is rejected (throttled error log) and not applied.
+- publishes ``odom`` (``nav_msgs/Odometry``): pose of base_link ``P_o`` in ``odom_frame``;
+  twist in ``base_frame`` (``linear.x`` forward speed of ``P_o``, ``angular.z`` yaw rate);
+  the covariance diagonal holds the noise variances (zeros when noise is off).
+- publishes ``joint_states`` (``sensor_msgs/JointState``): both wheels in ``wheel_joints``
+  order; effort is the torque applied (saturated) over the period that ended at the stamp.
+- publishes ``clock`` (``rosgraph_msgs/Clock``): simulated time, ``step * control_period``,
+  starting at 0; every stamp is simulated time. The clock is monotonic: resets move the robot,
+  not the time.
+- subscribes ``initialpose`` (``geometry_msgs/PoseWithCovarianceStamped``): base_link pose,
+  the robot is put there at rest (yaw from the quaternion). Non-finite poses are rejected.
+- service ``~/reset`` (``std_srvs/Trigger``): back to ``initial_pose`` at ``initial_speed``.
+
+Modes:
+
+- ``lockstep`` (deterministic): after publishing step ``k`` the node waits for a torque; each
+  valid command integrates one period and publishes step ``k+1`` (inside the subscription
+  callback). While waiting, the last state is re-sent every ``resend_period`` wall seconds so
+  that a controller that joins late gets started. A controller should answer each stamp once
+  (a re-sent state has the same stamp as the original).
+- ``realtime``: a steady-clock timer steps at ``real_time_factor / control_period`` steps per
+  wall second, holding the latest torque. A torque older than ``command_timeout`` seconds of
+  *simulated* time (so the timeout scales with the real-time factor) is replaced by zero; this
+  is logged once until fresh commands arrive.
+
+Parameters (defaults equal ``config/sim.yaml``). Read-only, fixed at start: ``robot.*``,
+``plant.torque_limit`` (0 or .inf = no limit), ``plant.wheel_friction``, ``control_period``,
+``substeps``, ``mode``, ``wheel_joints``, ``odom_frame``, ``base_frame``. Changeable at run time
+(validated, refused with a reason otherwise): ``real_time_factor``, ``command_timeout``,
+``resend_period``, ``noise.*`` (a new seed restarts the noise sequence), ``initial_pose`` and
+``initial_speed`` (used by the next ``~/reset``).
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
+from typing import Any
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from dpf_control.rosutil import run_node
+from dpf_sim import model
+from dpf_sim.integrate import Plant
+from dpf_sim.noise import Measurement, MeasurementNoise, NoiseOptions
+from dpf_sim.params import PlantOptions, RobotParams
+
+NODE_NAME = 'dpf_simulator'
+MODES = ('lockstep', 'realtime')
+LOG_THROTTLE = 1.0
+"""Minimum wall seconds between two repeated error logs of one kind."""
+MAX_CATCH_UP = 20
+"""Most steps one realtime tick runs to catch up with the wall clock before re-anchoring."""
+DIVERGED = 1e100
+"""A state component this large (or non-finite) means the integration blew up."""
+
+_ROBOT = RobotParams()
+_ROBOT_DOC = {
+    'b': 'half the track: driving wheel to the axis of symmetry (m)',
+    'd': 'distance from P_o (base_link) forward to the centre of mass P_c (m)',
+    'a': 'length of the platform (m), not used by the dynamics',
+    'm_c': 'platform mass without wheels and rotors (kg)',
+    'm_w': 'mass of one wheel with its motor rotor (kg)',
+    'I_c': 'platform inertia about the vertical through P_c (kg m^2)',
+    'I_w': 'wheel + rotor inertia about the wheel axis (kg m^2)',
+    'I_m': 'wheel + rotor inertia about a wheel diameter (kg m^2)',
+    'r': 'wheel radius (m)',
+}
+
+# name -> (default, description, read_only). The defaults are those of config/sim.yaml.
+PARAMETERS: dict[str, tuple[Any, str, bool]] = {
+    **{f'robot.{f.name}': (getattr(_ROBOT, f.name), _ROBOT_DOC[f.name], True)
+       for f in fields(RobotParams)},
+    'plant.torque_limit': (0.0, 'motor saturation |tau| <= limit (N m); 0 or .inf: none', True),
+    'plant.wheel_friction': (0.0, 'viscous wheel friction (N m s/rad), >= 0', True),
+    'initial_pose': ([0.0, 0.0, 0.0], 'base_link pose [x, y, yaw] (m, m, rad) at start/reset',
+                     False),
+    'initial_speed': (0.0, 'forward speed of P_o at start/reset (m/s)', False),
+    'control_period': (0.01, 'period of one step, torque held over it (s), > 0', True),
+    'substeps': (2, 'RK4 steps per control period, >= 1', True),
+    'mode': ('lockstep', "'lockstep' (wait for a torque each step) or 'realtime'", True),
+    'real_time_factor': (1.0, 'realtime mode: simulated seconds per wall second, > 0', False),
+    'command_timeout': (0.5, 'realtime mode: zero torque once the last command is older '
+                             '(simulated s), > 0', False),
+    'resend_period': (0.1, 'lockstep mode: re-send the waiting state every this (wall s)',
+                      False),
+    'wheel_joints': (['right_wheel_joint', 'left_wheel_joint'],
+                     'JointState names [right, left]', True),
+    'odom_frame': ('odom', 'frame of the odometry pose', True),
+    'base_frame': ('base_link', 'child frame of the odometry (P_o)', True),
+    'noise.position': (0.0, 'std of published x and y (m)', False),
+    'noise.yaw': (0.0, 'std of published yaw (rad)', False),
+    'noise.linear': (0.0, 'std of published forward speed (m/s)', False),
+    'noise.angular': (0.0, 'std of published yaw rate (rad/s)', False),
+    'noise.wheel_position': (0.0, 'std of published wheel angles (rad)', False),
+    'noise.wheel_velocity': (0.0, 'std of published wheel rates (rad/s)', False),
+    'noise.seed': (0, 'seed of the measurement noise, >= 0', False),
+}
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog='dpf_simulator', description='LABMATE dynamics simulator node.'
+@dataclass(frozen=True)
+class SimConfig:
+    """Validated node configuration (see ``build_config``)."""
+
+    robot: RobotParams
+    plant: PlantOptions
+    noise: NoiseOptions
+    initial_pose: tuple[float, float, float]
+    initial_speed: float
+    control_period: float
+    substeps: int
+    mode: str
+    real_time_factor: float
+    command_timeout: float
+    resend_period: float
+    wheel_joints: tuple[str, str]
+    odom_frame: str
+    base_frame: str
+
+    def initial_state(self) -> tuple[float, ...]:
+        """State for ``initial_pose`` moving straight at ``initial_speed``."""
+        x, y, yaw = self.initial_pose
+        return model.state_from_pose(x, y, yaw, self.robot, speed=self.initial_speed)
+
+
+def _finite(name: str, value: Any) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f'parameter {name} must be a number, got {value!r}') from err
+    if not math.isfinite(out):
+        raise ValueError(f'parameter {name} must be finite, got {out}')
+    return out
+
+
+def _positive(name: str, value: Any, allow_inf: bool = False) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f'parameter {name} must be a number, got {value!r}') from err
+    if math.isnan(out) or out <= 0.0 or (math.isinf(out) and not allow_inf):
+        raise ValueError(f'parameter {name} must be > 0{"" if allow_inf else " and finite"}, '
+                         f'got {out}')
+    return out
+
+
+def build_config(values: Mapping[str, Any]) -> SimConfig:
+    """Validate parameter values (keys as in ``PARAMETERS``); ``ValueError`` names the culprit."""
+    missing = sorted(set(PARAMETERS) - set(values))
+    if missing:
+        raise ValueError(f'missing parameter(s) {missing}')
+    try:
+        robot = RobotParams.from_mapping(
+            {f.name: values[f'robot.{f.name}'] for f in fields(RobotParams)})
+    except ValueError as err:
+        raise ValueError(f'parameter robot.*: {err}') from err
+    limit = values['plant.torque_limit']
+    try:
+        limit = float(limit)
+        plant = PlantOptions(torque_limit=math.inf if limit == 0.0 else limit,
+                             wheel_friction=values['plant.wheel_friction'])
+    except (TypeError, ValueError) as err:
+        raise ValueError(f'parameter plant.*: {err} (plant.torque_limit: 0 or .inf for none)'
+                         ) from err
+    noise_values = {key: values[f'noise.{key}'] for key in (
+        'position', 'yaw', 'linear', 'angular', 'wheel_position', 'wheel_velocity')}
+    seed = values['noise.seed']
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f'parameter noise.seed must be an integer >= 0, got {seed!r}')
+    try:
+        noise = NoiseOptions(**noise_values, seed=seed)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f'parameter noise.*: {err}') from err
+    pose = list(values['initial_pose'])
+    if len(pose) != 3:
+        raise ValueError(f'parameter initial_pose must be [x, y, yaw], got {pose!r}')
+    initial_pose = tuple(_finite('initial_pose', v) for v in pose)
+    substeps = values['substeps']
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise ValueError(f'parameter substeps must be an integer >= 1, got {substeps!r}')
+    mode = values['mode']
+    if mode not in MODES:
+        raise ValueError(f'parameter mode must be one of {list(MODES)}, got {mode!r}')
+    joints = list(values['wheel_joints'])
+    if len(joints) != 2 or not all(isinstance(j, str) and j for j in joints) or \
+            joints[0] == joints[1]:
+        raise ValueError('parameter wheel_joints must be two distinct non-empty names '
+                         f'[right, left], got {joints!r}')
+    frames = {}
+    for key in ('odom_frame', 'base_frame'):
+        if not isinstance(values[key], str) or not values[key]:
+            raise ValueError(f'parameter {key} must be a non-empty string, got {values[key]!r}')
+        frames[key] = values[key]
+    period = _positive('control_period', values['control_period'])
+    if round(period * 1e9) < 1:
+        raise ValueError(f'parameter control_period must be at least 1 ns, got {period}')
+    return SimConfig(
+        robot=robot,
+        plant=plant,
+        noise=noise,
+        initial_pose=initial_pose,  # type: ignore[arg-type]
+        initial_speed=_finite('initial_speed', values['initial_speed']),
+        control_period=period,
+        substeps=substeps,
+        mode=mode,
+        real_time_factor=_positive('real_time_factor', values['real_time_factor']),
+        command_timeout=_positive('command_timeout', values['command_timeout'],
+                                  allow_inf=True),
+        resend_period=_positive('resend_period', values['resend_period']),
+        wheel_joints=(joints[0], joints[1]),
+        odom_frame=frames['odom_frame'],
+        base_frame=frames['base_frame'],
     )
-    parser.parse_known_args(argv)
-    print('dpf_simulator: not available yet', file=sys.stderr)
-    return 2
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """Yaw (rotation about z) of a quaternion, normalised or not."""
+    return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
+
+
+def _is_finite(values: Sequence[float]) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+def _is_sane(x: Sequence[float]) -> bool:
+    """Finite and far from overflow (so every published quantity is finite too)."""
+    return all(abs(v) < DIVERGED for v in x)  # False for NaN
+
+
+class _Throttle:
+    """Wall-time throttle for repeated log messages (independent of the node's clock)."""
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+        self._last: dict[str, float] = {}
+
+    def ready(self, key: str) -> bool:
+        now = time.monotonic()
+        if now - self._last.get(key, -math.inf) < self.period:
+            return False
+        self._last[key] = now
+        return True
+
+
+class SimulatorNode(Node):
+    """The simulator node; keyword arguments go to ``rclpy.node.Node`` (context, overrides...).
+
+    Raises ``ValueError`` (after logging it) if the parameters are invalid.
+    """
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        try:
+            for name, (default, description, read_only) in PARAMETERS.items():
+                self.declare_parameter(name, default, ParameterDescriptor(
+                    description=description, read_only=read_only))
+            cfg = build_config(self._parameter_values())
+        except (ValueError, ParameterException) as err:
+            # e.g. an override of the wrong type: 'initial_pose: [0, 0, 0]' (ints)
+            self.get_logger().fatal(f'invalid parameters: {err}')
+            self.destroy_node()
+            if isinstance(err, ValueError):
+                raise
+            raise ValueError(f'invalid parameters: {err}') from err
+        self._cfg = cfg
+        self._plant = Plant(cfg.robot, cfg.plant)
+        self._noise = MeasurementNoise(cfg.noise)
+        self._period_ns = round(cfg.control_period * 1e9)
+        self._x: tuple[float, ...] = cfg.initial_state()
+        self._step = 0
+        self._applied = (0.0, 0.0)
+        self._rejected = 0
+        self._throttle = _Throttle(LOG_THROTTLE)
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        # realtime bookkeeping
+        self._command: tuple[float, float] | None = None
+        self._command_time = 0.0
+        self._timed_out_logged = False
+        self._anchor_wall: float | None = None  # set by the first realtime tick
+        self._anchor_step = 0
+        self._last_publish_wall = -math.inf
+
+        self._odom = Odometry()
+        self._odom.header.frame_id = cfg.odom_frame
+        self._odom.child_frame_id = cfg.base_frame
+        self._joints = JointState()
+        self._joints.name = list(cfg.wheel_joints)
+        self._clock_msg = ClockMsg()
+        self._set_covariance(cfg.noise)
+
+        self._odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self._joint_pub = self.create_publisher(JointState, 'joint_states', 10)
+        self._clock_pub = self.create_publisher(ClockMsg, 'clock', 10)
+        self.create_subscription(Float64MultiArray, 'wheel_torques', self._on_torque, 10)
+        self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
+                                 10)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        if cfg.mode == 'lockstep':
+            self._timer = self.create_timer(cfg.resend_period, self._on_resend, clock=self._wall)
+        else:
+            self._timer = self.create_timer(cfg.control_period / cfg.real_time_factor,
+                                            self._on_tick, clock=self._wall)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._publish(fresh=True)
+        self.get_logger().info(
+            f'{cfg.mode} simulation, period {cfg.control_period} s x {cfg.substeps} RK4 '
+            f'substeps, start {list(cfg.initial_pose)} at {cfg.initial_speed} m/s')
+
+    # --- exposed for tests and tools -------------------------------------------------------
+
+    @property
+    def config(self) -> SimConfig:
+        return self._cfg
+
+    @property
+    def state(self) -> tuple[float, ...]:
+        """True (noise-free) state ``(x_c, y_c, phi, theta_r, theta_l, theta_r', theta_l')``."""
+        return self._x
+
+    @property
+    def step_count(self) -> int:
+        """Number of control periods integrated since start."""
+        return self._step
+
+    @property
+    def sim_time(self) -> float:
+        """Simulated time (s) of the current state: ``step_count * control_period``."""
+        return self._step * self._period_ns * 1e-9
+
+    @property
+    def applied_torque(self) -> tuple[float, float]:
+        """Saturated torque applied over the last period (zero before the first step)."""
+        return self._applied
+
+    @property
+    def rejected_commands(self) -> int:
+        """Number of torque messages rejected as malformed."""
+        return self._rejected
+
+    # --- stepping --------------------------------------------------------------------------
+
+    def _advance(self, tau: tuple[float, float]) -> None:
+        """Integrate one control period with ``tau`` held; guard against a non-finite state."""
+        cfg = self._cfg
+        applied = self._plant.saturate(*tau)
+        try:
+            x: tuple[float, ...] | None = self._plant.step(
+                self._x, applied, cfg.control_period, cfg.substeps)
+        except (ArithmeticError, ValueError):  # math.cos(inf), overflow: same as non-finite
+            x = None
+        if x is None or not _is_sane(x):
+            old = self._x
+            x = (old[0], old[1], old[2], old[3], old[4], 0.0, 0.0)
+            if self._throttle.ready('nonfinite'):
+                self.get_logger().error(
+                    f'state became non-finite at step {self._step + 1} with torque {applied}; '
+                    'robot put at rest at its last finite pose')
+        self._x = x
+        self._applied = applied
+        self._step += 1
+
+    def _publish(self, fresh: bool) -> None:
+        """Publish odom, joint states and clock; ``fresh=False`` re-sends the last messages."""
+        if fresh:
+            self._fill_messages()
+        self._clock_pub.publish(self._clock_msg)
+        self._odom_pub.publish(self._odom)
+        self._joint_pub.publish(self._joints)
+        self._last_publish_wall = time.monotonic()
+
+    def _fill_messages(self) -> None:
+        p, x = self._cfg.robot, self._x
+        xo, yo, yaw = model.base_pose(x, p)
+        m = self._noise.apply(Measurement(
+            x=xo, y=yo, yaw=yaw,
+            linear=model.forward_speed(x[5], x[6], p),
+            angular=model.yaw_rate(x[5], x[6], p),
+            wheel_position=(x[3], x[4]),
+            wheel_velocity=(x[5], x[6]),
+        ))
+        t_ns = self._step * self._period_ns
+        stamp = Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
+        self._clock_msg.clock = stamp
+        odom = self._odom
+        odom.header.stamp = stamp
+        odom.pose.pose.position.x = m.x
+        odom.pose.pose.position.y = m.y
+        odom.pose.pose.orientation.z = math.sin(0.5 * m.yaw)
+        odom.pose.pose.orientation.w = math.cos(0.5 * m.yaw)
+        odom.twist.twist.linear.x = m.linear
+        odom.twist.twist.angular.z = m.angular
+        joints = self._joints
+        joints.header.stamp = stamp
+        joints.position = list(m.wheel_position)
+        joints.velocity = list(m.wheel_velocity)
+        joints.effort = list(self._applied)
+
+    def _set_covariance(self, noise: NoiseOptions) -> None:
+        pose = [0.0] * 36
+        pose[0] = pose[7] = noise.position**2
+        pose[35] = noise.yaw**2
+        twist = [0.0] * 36
+        twist[0] = noise.linear**2
+        twist[35] = noise.angular**2
+        self._odom.pose.covariance = pose
+        self._odom.twist.covariance = twist
+
+    def _set_state(self, x: tuple[float, ...]) -> None:
+        self._x = x
+        self._publish(fresh=True)
+
+    # --- callbacks -------------------------------------------------------------------------
+
+    def _on_torque(self, msg: Float64MultiArray) -> None:
+        data = tuple(msg.data)
+        if len(data) != 2 or not _is_finite(data):
+            self._rejected += 1
+            if self._throttle.ready('torque'):
+                self.get_logger().error(
+                    f'rejected wheel_torques {list(data)}: need 2 finite values '
+                    f'[tau_right, tau_left] ({self._rejected} rejected so far)')
+            return
+        tau = (data[0], data[1])
+        if self._cfg.mode == 'lockstep':
+            self._advance(tau)
+            self._publish(fresh=True)
+            return
+        self._command = tau
+        self._command_time = self.sim_time
+        if self._timed_out_logged:
+            self.get_logger().info('torque commands resumed')
+            self._timed_out_logged = False
+
+    def _on_resend(self) -> None:
+        """Lockstep: re-send the waiting state if nothing was published for a resend period."""
+        if time.monotonic() - self._last_publish_wall >= 0.99 * self._cfg.resend_period:
+            self._publish(fresh=False)
+
+    def _on_tick(self) -> None:
+        """Realtime: run the steps due by the wall clock, holding the latest torque."""
+        cfg = self._cfg
+        now = time.monotonic()
+        if self._anchor_wall is None:  # first tick: one step is due now
+            self._reanchor(now - cfg.control_period / cfg.real_time_factor, self._step)
+        assert self._anchor_wall is not None
+        due = self._anchor_step + int((now - self._anchor_wall) * cfg.real_time_factor
+                                      / cfg.control_period) - self._step
+        if due <= 0:
+            return
+        if due > MAX_CATCH_UP:
+            if self._throttle.ready('behind'):
+                self.get_logger().warning(
+                    f'{due} steps behind real time; dropping them (real_time_factor too high?)')
+            due = 1
+            self._reanchor(now, self._step + 1)
+        for _ in range(due):
+            self._advance(self._held_torque())
+            self._publish(fresh=True)
+
+    def _held_torque(self) -> tuple[float, float]:
+        if self._command is None:
+            return (0.0, 0.0)
+        if self.sim_time - self._command_time > self._cfg.command_timeout:
+            if not self._timed_out_logged:
+                self.get_logger().warning(
+                    f'last torque command is older than command_timeout '
+                    f'{self._cfg.command_timeout} s: applying zero torque until fresh '
+                    'commands arrive')
+                self._timed_out_logged = True
+            return (0.0, 0.0)
+        return self._command
+
+    def _reanchor(self, now: float, step: int) -> None:
+        self._anchor_wall = now
+        self._anchor_step = step
+
+    def _on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
+        pos, q = msg.pose.pose.position, msg.pose.pose.orientation
+        values = (pos.x, pos.y, q.x, q.y, q.z, q.w)
+        if not _is_finite(values) or q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w < 1e-12:
+            if self._throttle.ready('initialpose'):
+                self.get_logger().error(f'rejected initialpose {values}: not finite or zero '
+                                        'quaternion')
+            return
+        yaw = yaw_from_quaternion(q.x, q.y, q.z, q.w)
+        self._set_state(model.state_from_pose(pos.x, pos.y, yaw, self._cfg.robot))
+        self.get_logger().info(f'robot placed at ({pos.x:.3f}, {pos.y:.3f}, {yaw:.3f}) at rest')
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        cfg = self._cfg
+        self._set_state(cfg.initial_state())
+        response.success = True
+        response.message = (f'reset to initial_pose {list(cfg.initial_pose)} at '
+                            f'{cfg.initial_speed} m/s (t = {self.sim_time:.6f} s)')
+        self.get_logger().info(response.message)
+        return response
+
+    # --- parameters ------------------------------------------------------------------------
+
+    def _parameter_values(self, changes: Sequence[Parameter] = ()) -> dict[str, Any]:
+        values = {name: self.get_parameter(name).value for name in PARAMETERS}
+        values.update({p.name: p.value for p in changes if p.name in PARAMETERS})
+        return values
+
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Refuse run-time changes that would make the configuration invalid."""
+        mine = [p for p in params if p.name in PARAMETERS]
+        if not mine:
+            return SetParametersResult(successful=True)
+        for p in mine:
+            if p.type_ == Parameter.Type.NOT_SET:
+                return SetParametersResult(successful=False,
+                                           reason=f'parameter {p.name} cannot be undeclared')
+        try:
+            build_config(self._parameter_values(mine))
+        except ValueError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: list[Parameter]) -> None:
+        """Apply accepted run-time changes (read-only parameters never get here)."""
+        names = {p.name for p in params}
+        if not names & set(PARAMETERS):
+            return
+        old = self._cfg
+        cfg = build_config(self._parameter_values())
+        self._cfg = cfg
+        if cfg.noise != old.noise:
+            self._noise = MeasurementNoise(cfg.noise)
+            self._set_covariance(cfg.noise)
+        if cfg.mode == 'realtime' and cfg.real_time_factor != old.real_time_factor:
+            self._reanchor(time.monotonic(), self._step)
+            self._timer.timer_period_ns = round(
+                cfg.control_period / cfg.real_time_factor * 1e9)
+        if cfg.mode == 'lockstep' and cfg.resend_period != old.resend_period:
+            self._timer.timer_period_ns = round(cfg.resend_period * 1e9)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=NODE_NAME,
+        description='LABMATE dynamics simulator node (Yun and Sarkar, section 2.2): '
+                    'subscribes wheel_torques [tau_right, tau_left] (Float64MultiArray) and '
+                    'initialpose; publishes odom, joint_states and clock; service ~/reset.',
+        epilog='ROS arguments follow --ros-args, e.g. '
+               '--ros-args --params-file config/sim.yaml -p mode:=realtime',
+    )
+    return parser
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point; ``args`` like ``sys.argv`` (program name first), as for ``rclpy.init``.
+
+    ``--help`` prints the usage and exits 0 without initialising ROS.
+    """
+    argv = list(sys.argv if args is None else args)[1:]
+    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
+    build_parser().parse_args(own)
+    return run_node(SimulatorNode, args)
 
 
 if __name__ == '__main__':

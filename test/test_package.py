@@ -1,0 +1,261 @@
+"""Packaging: a colcon build of the package, the console scripts, and the purity of the core.
+
+The colcon build runs on a copy of the package's sources in a temporary workspace (the
+repository itself holds ``.venv``, which colcon would crawl), with the venv's ``bin`` first on
+``PATH``. The installed tree is then used through ``PYTHONPATH`` and ``AMENT_PREFIX_PATH``, as
+``setup.sh`` would set them.
+"""
+
+from __future__ import annotations
+
+import ast
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+PACKAGE = 'dpf_control'
+SOURCES = ('setup.py', 'setup.cfg', 'package.xml', 'resource', 'config', 'dpf_control',
+           'dpf_sim')
+"""What the package build needs from the repository."""
+
+# Modules that must not depend on ROS: all of dpf_sim but the node, and dpf_control's core.
+CORE_SIM_EXCLUDE = {'node.py'}
+CORE_CONTROL_PATTERNS = ('geometry.py', 'paths*.py', 'pathspec*.py', 'law.py', 'metrics*.py',
+                         'controller.py', 'closed_loop.py', 'errors.py')
+FORBIDDEN_EXACT = {'rclpy', 'rosbags', 'mcap', 'mcap_ros2', 'rosbag2_py'}
+FORBIDDEN_SUFFIXES = ('_msgs', '_srvs', '_interfaces')
+FORBIDDEN_PREFIXES = ('rosidl', 'rclpy', 'rosbags', 'mcap')
+
+
+def executables() -> dict[str, str]:
+    """``EXECUTABLES`` of setup.py, read with ``ast`` (importing setup.py would run setup())."""
+    tree = ast.parse((REPO / 'setup.py').read_text())
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(
+                isinstance(t, ast.Name) and t.id == 'EXECUTABLES' for t in node.targets):
+            return ast.literal_eval(node.value)
+    raise AssertionError('setup.py has no EXECUTABLES')
+
+
+def _run_help(paths: list[Path], env: dict[str, str], cwd: Path) -> dict[str, tuple[int, str]]:
+    """Run ``<exe> --help`` for all ``paths`` concurrently; name -> (exit code, output)."""
+    procs = {p.name: subprocess.Popen([str(p), '--help'], env=env, cwd=cwd, text=True,
+                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+             for p in paths}
+    results = {}
+    for name, proc in procs.items():
+        out, _ = proc.communicate(timeout=60)
+        results[name] = (proc.returncode, out)
+    return results
+
+
+# --- colcon build ------------------------------------------------------------------------------
+
+class Workspace:
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.install = root / 'install'
+        self.prefix = self.install / PACKAGE  # isolated layout (colcon's default)
+        py = f'python{sys.version_info.major}.{sys.version_info.minor}'
+        self.site_packages = self.prefix / 'lib' / py / 'site-packages'
+
+    def env(self) -> dict[str, str]:
+        env = dict(os.environ)
+        env['PATH'] = f'{Path(sys.prefix) / "bin"}{os.pathsep}{env.get("PATH", "")}'
+        env['PYTHONPATH'] = str(self.site_packages)
+        env['AMENT_PREFIX_PATH'] = str(self.prefix)
+        return env
+
+
+@pytest.fixture(scope='module')
+def workspace(tmp_path_factory: pytest.TempPathFactory) -> Workspace:
+    colcon = Path(sys.prefix) / 'bin' / 'colcon'
+    if not colcon.exists():
+        colcon = Path(shutil.which('colcon') or 'colcon')
+    root = tmp_path_factory.mktemp('colcon_ws')
+    src = root / 'src' / PACKAGE
+    src.mkdir(parents=True)
+    ignore = shutil.ignore_patterns('__pycache__', '*.pyc', '*.egg-info')
+    for name in SOURCES:
+        path = REPO / name
+        if path.is_dir():
+            shutil.copytree(path, src / name, ignore=ignore)
+        else:
+            shutil.copy2(path, src / name)
+    ws = Workspace(root)
+    env = dict(os.environ)
+    env['PATH'] = f'{Path(sys.prefix) / "bin"}{os.pathsep}{env.get("PATH", "")}'
+    env['COLCON_HOME'] = str(root / 'colcon_home')
+    cmd = [str(colcon), '--log-base', str(root / 'log'), 'build',
+           '--base-paths', str(root / 'src'),
+           '--build-base', str(root / 'build'),
+           '--install-base', str(ws.install),
+           '--event-handlers', 'console_direct-']
+    proc = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, f'colcon build failed:\n{proc.stdout}\n{proc.stderr}'
+    return ws
+
+
+@pytest.mark.slow
+def test_colcon_build_installs_executables_that_run(workspace: Workspace) -> None:
+    lib = workspace.prefix / 'lib' / PACKAGE
+    exes = executables()
+    assert 'dpf_simulator' in exes
+    missing = [exe for exe in exes if not (lib / exe).is_file()]
+    assert not missing, f'not installed in {lib}: {missing}'
+    assert all(os.access(lib / exe, os.X_OK) for exe in exes)
+    results = _run_help([lib / exe for exe in exes], workspace.env(), workspace.root)
+    for name, (code, out) in results.items():
+        assert code == 0, f'{name} --help exited {code}:\n{out}'
+        assert 'usage:' in out, name
+
+
+@pytest.mark.slow
+def test_colcon_install_is_found_through_the_ament_index(workspace: Workspace) -> None:
+    script = (
+        'import dpf_sim, dpf_control\n'
+        'from ament_index_python.packages import get_package_share_directory\n'
+        'from dpf_control.resources import config_file\n'
+        f'print(get_package_share_directory({PACKAGE!r}))\n'
+        'print(dpf_sim.__file__)\n'
+        'print(config_file("sim.yaml"))\n'
+    )
+    proc = subprocess.run([sys.executable, '-c', script], env=workspace.env(),
+                          cwd=workspace.root, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    share, module, sim_yaml = (Path(line) for line in proc.stdout.split())
+    assert share == workspace.prefix / 'share' / PACKAGE
+    assert module.is_relative_to(workspace.site_packages)  # the installed copy, not the repo
+    assert sim_yaml == share / 'config' / 'sim.yaml'
+    assert (share / 'package.xml').is_file()
+    marker = workspace.prefix / 'share' / 'ament_index' / 'resource_index' / 'packages'
+    assert (marker / PACKAGE).is_file()
+    for source in sorted((REPO / 'config').rglob('*.yaml')):
+        installed = share / 'config' / source.relative_to(REPO / 'config')
+        assert installed.is_file(), f'{installed} not installed'
+        assert installed.read_bytes() == source.read_bytes()
+
+
+# --- console scripts of the development venv ---------------------------------------------------
+
+def _venv_script(exe: str) -> Path | None:
+    """The venv's console script: ``bin/`` or, with setup.cfg's ``[develop] script_dir``,
+    ``lib/dpf_control/``."""
+    for directory in (Path(sysconfig.get_path('scripts')), Path(sys.prefix) / 'lib' / PACKAGE):
+        if (directory / exe).is_file():
+            return directory / exe
+    return None
+
+
+def test_venv_console_scripts_help_exits_zero(tmp_path: Path) -> None:
+    exes = executables()
+    scripts = {exe: _venv_script(exe) for exe in exes}
+    missing = [exe for exe, path in scripts.items() if path is None]
+    assert not missing, f'console scripts not installed in the venv {sys.prefix}: {missing}'
+    results = _run_help([p for p in scripts.values() if p is not None], dict(os.environ),
+                        tmp_path)
+    for name, (code, out) in results.items():
+        assert code == 0, f'{name} --help exited {code}:\n{out}'
+        assert 'usage:' in out, name
+
+
+# --- purity of the core ------------------------------------------------------------------------
+
+def core_modules() -> list[Path]:
+    sim = [p for p in sorted((REPO / 'dpf_sim').glob('*.py')) if p.name not in CORE_SIM_EXCLUDE]
+    control = sorted({p for pattern in CORE_CONTROL_PATTERNS
+                      for p in (REPO / 'dpf_control').glob(pattern)})
+    return sim + control
+
+
+def _forbidden(module: str) -> bool:
+    top = module.split('.')[0]
+    return (top in FORBIDDEN_EXACT or top.endswith(FORBIDDEN_SUFFIXES)
+            or top.startswith(FORBIDDEN_PREFIXES))
+
+
+def _is_type_checking(test: ast.expr) -> bool:
+    return (isinstance(test, ast.Name) and test.id == 'TYPE_CHECKING') or (
+        isinstance(test, ast.Attribute) and test.attr == 'TYPE_CHECKING')
+
+
+def imported_modules(path: Path) -> list[tuple[int, str]]:
+    """Every module a file imports (any depth, also inside functions), except under
+    ``if TYPE_CHECKING:``; also ``importlib.import_module('x')`` / ``__import__('x')``."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    found: list[tuple[int, str]] = []
+
+    def visit(node: ast.AST) -> None:
+        if isinstance(node, ast.If) and _is_type_checking(node.test):
+            for child in node.orelse:
+                visit(child)
+            return
+        if isinstance(node, ast.Import):
+            found.extend((node.lineno, alias.name) for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            found.append((node.lineno, node.module))
+        elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant):
+            func = node.func
+            name = func.attr if isinstance(func, ast.Attribute) else getattr(func, 'id', '')
+            if name in ('import_module', '__import__') and isinstance(node.args[0].value, str):
+                found.append((node.lineno, node.args[0].value))
+        for child in ast.iter_child_nodes(node):
+            visit(child)
+
+    visit(tree)
+    return found
+
+
+def test_core_modules_are_found() -> None:
+    names = {p.name for p in core_modules()}
+    assert {'model.py', 'integrate.py', 'params.py', 'noise.py'} <= names
+    assert 'node.py' not in names
+
+
+@pytest.mark.parametrize('path', core_modules(), ids=lambda p: f'{p.parent.name}/{p.name}')
+def test_core_module_does_not_import_ros(path: Path) -> None:
+    bad = [f'{path.relative_to(REPO)}:{line}: {name}' for line, name in imported_modules(path)
+           if _forbidden(name)]
+    assert not bad, 'the core must stay free of ROS and bag libraries:\n' + '\n'.join(bad)
+
+
+def test_purity_check_catches_ros_imports(tmp_path: Path) -> None:
+    """The checker itself: direct, nested, lazy and dynamic imports are all caught."""
+    sample = tmp_path / 'sample.py'
+    sample.write_text(
+        'from typing import TYPE_CHECKING\n'
+        'import math, nav_msgs.msg\n'
+        'if TYPE_CHECKING:\n'
+        '    import rclpy\n'
+        'def f():\n'
+        '    from rosbags.rosbag2 import Writer\n'
+        '    import importlib\n'
+        '    importlib.import_module("std_srvs.srv")\n'
+        'class C:\n'
+        '    def g(self):\n'
+        '        from mcap.writer import Writer\n'
+    )
+    bad = sorted(name for _, name in imported_modules(sample) if _forbidden(name))
+    assert bad == ['mcap.writer', 'nav_msgs.msg', 'rosbags.rosbag2', 'std_srvs.srv']
+
+
+def test_core_modules_import_without_ros_at_run_time() -> None:
+    """Importing every core module (and what they import) loads no ROS module."""
+    modules = [f'{p.parent.name}.{p.stem}' for p in core_modules()]
+    script = (
+        'import importlib, sys\n'
+        f'for name in {modules!r}:\n'
+        '    importlib.import_module(name)\n'
+        'print("\\n".join(sorted(sys.modules)))\n'
+    )
+    proc = subprocess.run([sys.executable, '-c', script], cwd=REPO, capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    loaded = [m for m in proc.stdout.split() if _forbidden(m)]
+    assert not loaded, f'core modules pulled in {loaded}'
