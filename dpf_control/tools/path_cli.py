@@ -1,21 +1,119 @@
-"""`dpf_path`: Publish a path (lines and arcs) on /path."""
+"""``dpf_path``: publish a path of lines and arcs on ``/path`` (transient-local).
+
+Examples::
+
+    dpf_path "start 0 0 0; line 5; arc 3 90; line 4; arc -2 90"
+    dpf_path --file path.yaml --once
+    dpf_path --csv poses.csv --dense 0.05
+
+The path comes from a spec (text form, see :mod:`dpf_control.pathspec`), ``--file`` (YAML or
+text form) or ``--csv`` (rows ``x,y,yaw`` in m, m, rad; a header line is skipped; read as the
+sparse pose form). It is sent sparse (one pose per segment end, exact) or, with ``--dense
+SPACING``, sampled every ``SPACING`` metres.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from dpf_control.errors import PathError
+from dpf_control.paths import Path, from_poses, to_poses
+from dpf_control.pathspec import load_path_file, parse_spec_text
 
 
 def build_parser() -> argparse.ArgumentParser:
-    return argparse.ArgumentParser(
-        prog='dpf_path', description='Publish a path (lines and arcs) on /path.'
-    )
+    parser = argparse.ArgumentParser(
+        prog='dpf_path', description='Publish a path of lines and arcs on /path.',
+        epilog='Text form: start X Y HEADING_DEG; line LENGTH; arc RADIUS ANGLE_DEG; '
+               'turn ANGLE_DEG (lengths m, angles deg).')
+    src = parser.add_mutually_exclusive_group(required=True)
+    src.add_argument('spec', nargs='?', help='path in the text form (quote it)')
+    src.add_argument('--file', help='path file: YAML or text form')
+    src.add_argument('--csv', help='CSV of poses x,y,yaw (m, m, rad), sparse form')
+    parser.add_argument('--dense', type=float, metavar='SPACING',
+                        help='send poses every SPACING m instead of one per segment end')
+    parser.add_argument('--frame', default='odom', help='frame_id (default: odom)')
+    parser.add_argument('--topic', default='/path', help='topic (default: /path)')
+    parser.add_argument('--once', action='store_true',
+                        help='exit once a subscriber got it (default: stay up, latched)')
+    parser.add_argument('--timeout', type=float, default=5.0,
+                        help='seconds to wait for a subscriber (default: 5)')
+    return parser
+
+
+def load(args: argparse.Namespace) -> Path:
+    """The path the arguments name; :class:`PathError` when it is malformed."""
+    if args.file:
+        return load_path_file(args.file)
+    if args.csv:
+        try:
+            poses = np.loadtxt(FsPath(args.csv), delimiter=',', ndmin=2,
+                               skiprows=_header_rows(args.csv))
+        except (OSError, ValueError) as err:
+            raise PathError(f'cannot read {args.csv}: {err}') from err
+        if poses.shape[1] != 3:
+            raise PathError(f'{args.csv}: expected 3 columns x,y,yaw, got {poses.shape[1]}')
+        return from_poses(poses, form='sparse')
+    return parse_spec_text(args.spec)
+
+
+def _header_rows(csv_path: str) -> int:
+    with open(csv_path, encoding='utf-8') as f:
+        first = f.readline()
+    try:
+        [float(v) for v in first.split(',')]
+    except ValueError:
+        return 1
+    return 0
+
+
+def to_message(path: Path, frame: str, spacing: float | None):
+    """``nav_msgs/Path`` of ``path``: sparse, or sampled every ``spacing`` m."""
+    import math
+
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path as PathMsg
+
+    msg = PathMsg()
+    msg.header.frame_id = frame
+    for x, y, yaw in to_poses(path, spacing):
+        ps = PoseStamped()
+        ps.header.frame_id = frame
+        ps.pose.position.x, ps.pose.position.y = float(x), float(y)
+        ps.pose.orientation.z = math.sin(0.5 * yaw)
+        ps.pose.orientation.w = math.cos(0.5 * yaw)
+        msg.poses.append(ps)
+    return msg
 
 
 def main(argv: list[str] | None = None) -> int:
-    build_parser().parse_args(argv)
-    print('dpf_path: not available yet', file=sys.stderr)
-    return 2
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.dense is not None and not args.dense > 0.0:
+        parser.error(f'--dense SPACING must be positive, got {args.dense}')
+    if not args.timeout >= 0.0:
+        parser.error('--timeout must be >= 0')
+    try:
+        path = load(args)
+    except PathError as err:
+        parser.error(str(err))
+    from nav_msgs.msg import Path as PathMsg
+
+    from dpf_control.tools.publish import publish_once
+    from dpf_control.topics import PATH, qos_profile
+
+    msg = to_message(path, args.frame, args.dense)
+    form = f'dense, every {args.dense:g} m' if args.dense else 'sparse'
+    print(f'{args.topic}: {len(path.segments)} segments, {path.length:.3f} m, '
+          f'{len(msg.poses)} poses ({form}), frame {args.frame}')
+    for i, seg in enumerate(path.segments):
+        print(f'  {i}: {seg}')
+    return publish_once('dpf_path', PathMsg, args.topic, msg, qos_profile(PATH),
+                        once=args.once, timeout=args.timeout)
 
 
 if __name__ == '__main__':
