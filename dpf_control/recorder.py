@@ -1,0 +1,395 @@
+"""The recorder node: serialized subscriptions written to a rosbag2 MCAP bag.
+
+:class:`RecorderNode` subscribes with ``raw=True`` (no deserialisation, ~37 µs saved per
+Odometry) and writes each message directly from its callback into a
+:class:`~dpf_control.bag.BagRecorder`. Measured in one process (publisher, recorder, one
+EventsExecutor thread): ~65k Odometry/s published and recorded, against ~100k/s with a no-op
+raw subscriber, so the recorder adds ~5 µs per message; a queue drained in batches on the same
+thread measured no better and costs memory. Nothing is dropped by the recorder itself:
+messages received and written are counted and a failed write is reported. Losses before the
+callback (a full DDS history) are avoided with deep (1000) reliable subscriptions.
+
+Topics: the package's topics (:data:`dpf_control.topics.DEFAULT_TOPICS`) by default, else the
+requested ones, or with ``all_topics`` every topic that appears (hidden ones excepted). The
+package's topics (type known) are subscribed at once; others when the periodic graph check
+sees a publisher, with the publishers' durability and reliability (transient-local if all
+publishers are, best-effort if any is). ``/path`` is subscribed transient-local, so a latched
+path published before the recorder started is recorded. The QoS stored with each connection
+(offered_qos_profiles) is what a player should offer: reliable (best-effort if the publishers
+were), volatile depth 10, or transient-local depth 1 for latched topics.
+
+Timestamps (receive time):
+
+``wall``
+    system time (``time.time_ns()``) at reception.
+``sim``
+    the last ``/clock`` message received (the recorder reads ``/clock`` itself, which is what a
+    node with ``use_sim_time`` sees, but ordered deterministically: a ``/clock`` message is
+    stamped with its own time). Messages arriving before the first ``/clock`` are held and
+    stamped with the first clock time; if no clock ever comes they get their wall times.
+``auto`` (default)
+    ``sim`` if ``/clock`` is among the recorded topics, else ``wall``; in ``auto``, when no
+    ``/clock`` arrives within ``clock_wait`` seconds of the first held message the recording
+    switches to ``wall`` for good (so a bag never mixes the two time bases).
+
+Stamps are clamped to be non-decreasing over the whole bag (so per topic too): a clock that
+jumps back (a restarted simulator, an NTP step) is held at its last value.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import struct
+import time
+from collections.abc import Sequence
+from typing import Literal, NamedTuple
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
+
+from dpf_control import topics as tp
+from dpf_control.bag import (
+    DEFAULT_CHUNK_SIZE,
+    DEFAULT_FLUSH_INTERVAL,
+    BagError,
+    BagRecorder,
+    BagSummary,
+    make_qos,
+)
+
+TimeSource = Literal['auto', 'sim', 'wall']
+
+DEFAULT_DEPTH = 1000
+"""History depth of the recorder's subscriptions: bursts up to this size are not lost."""
+
+DEFAULT_DISCOVERY_PERIOD = 0.5
+"""Seconds between graph checks for newly appearing topics."""
+
+DEFAULT_CLOCK_WAIT = 2.0
+"""Seconds ``auto`` waits for a first ``/clock`` before falling back to wall time."""
+
+_CDR_LE = b'\x00\x01'
+
+
+class RecordSummary(NamedTuple):
+    """The outcome of a recording."""
+
+    bag: BagSummary
+    received: dict[str, int]
+    """Messages received per subscribed topic."""
+    time_source: Literal['sim', 'wall']
+    """The time base the stamps are in."""
+
+    @property
+    def received_count(self) -> int:
+        """Messages received in total."""
+        return sum(self.received.values())
+
+    @property
+    def written_count(self) -> int:
+        """Messages written in total."""
+        return self.bag.message_count
+
+    @property
+    def dropped(self) -> int:
+        """Messages received but not written (0 unless writes failed)."""
+        return self.received_count - self.written_count
+
+
+def clock_ns(data: bytes) -> int:
+    """Time (ns) in a serialized ``rosgraph_msgs/msg/Clock`` (CDR, either byte order)."""
+    fmt = '<iI' if data[:2] == _CDR_LE else '>iI'
+    sec, nanosec = struct.unpack_from(fmt, data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+class RecorderNode(Node):
+    """Records topics into a new bag until :meth:`close`.
+
+    Args:
+        output: The bag directory to create (must not exist).
+        topics: Topic names to record; ``None`` records the package's topics.
+        all_topics: Record every topic that appears (``topics`` is then ignored).
+        time_source: ``auto``, ``sim`` or ``wall`` (see the module docstring).
+        depth: History depth of each subscription.
+        discovery_period: Seconds between graph checks.
+        clock_wait: Seconds ``auto`` waits for a first ``/clock``.
+        chunk_size: Bytes per MCAP chunk.
+        flush_interval: Seconds after which received messages are flushed to the file.
+        node_name: Name of the node.
+        **node_kwargs: Passed to :class:`rclpy.node.Node` (e.g. ``context``).
+
+    Raises:
+        BagError: The bag cannot be created.
+    """
+
+    def __init__(
+        self,
+        output: str | os.PathLike[str],
+        topics: Sequence[str] | None = None,
+        *,
+        all_topics: bool = False,
+        time_source: TimeSource = 'auto',
+        depth: int = DEFAULT_DEPTH,
+        discovery_period: float = DEFAULT_DISCOVERY_PERIOD,
+        clock_wait: float = DEFAULT_CLOCK_WAIT,
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        flush_interval: float = DEFAULT_FLUSH_INTERVAL,
+        node_name: str = 'dpf_recorder',
+        **node_kwargs: object,
+    ) -> None:
+        super().__init__(node_name, **node_kwargs)  # type: ignore[arg-type]
+        if time_source not in ('auto', 'sim', 'wall'):
+            raise ValueError(f"time_source must be 'auto', 'sim' or 'wall', not {time_source!r}")
+        requested = [spec.name for spec in tp.DEFAULT_TOPICS] if topics is None else topics
+        self.requested: frozenset[str] = frozenset(requested)
+        self.all_topics = all_topics
+        self.depth = depth
+        self.clock_wait = clock_wait
+        records_clock = all_topics or tp.CLOCK.name in self.requested
+        self._mode: TimeSource = (
+            ('sim' if records_clock else 'wall') if time_source == 'auto' else time_source
+        )
+        self._auto = time_source == 'auto'
+        self._sim_clock: int | None = None
+        self._last_stamp = 0
+        self._held: list[tuple[str, bytes, int]] = []
+        self._held_since = 0.0
+        self._warned_no_clock = False
+        self._received: dict[str, int] = {}
+        self._write_errors = 0
+        self._ignored: set[str] = set()
+        self._checked_hash: set[str] = set()
+        self._closed = False
+        self._summary: RecordSummary | None = None
+
+        self.bag = BagRecorder(output, chunk_size=chunk_size, flush_interval=flush_interval)
+        self.bag.open()
+        for name in sorted(tp.TOPICS_BY_NAME if all_topics else self.requested):
+            spec = tp.topic_spec(name)
+            if spec is not None:
+                self._subscribe(name, spec.msgtype, latched=spec.latched, reliable=True)
+        if self._mode == 'sim' and tp.CLOCK.name not in self._received:
+            # Sim time without recording /clock: subscribe for the time only.
+            self.create_subscription(
+                tp.message_class(tp.CLOCK.msgtype),
+                tp.CLOCK.name,
+                self._on_clock_only,
+                self._qos(latched=False, reliable=True),
+                raw=True,
+            )
+        self.create_timer(discovery_period, self._discover)
+        if flush_interval > 0.0:
+            self.create_timer(flush_interval, self._periodic_flush)
+        self._discover()
+
+    @property
+    def time_source(self) -> Literal['sim', 'wall']:
+        """The time base in use (``sim`` until a fallback to wall time)."""
+        return 'sim' if self._mode == 'sim' else 'wall'
+
+    @property
+    def subscribed(self) -> dict[str, str]:
+        """Topics being recorded and their message types."""
+        return self.bag.topics
+
+    @property
+    def received(self) -> dict[str, int]:
+        """Messages received so far per subscribed topic."""
+        return dict(self._received)
+
+    def written(self) -> dict[str, int]:
+        """Messages written so far per subscribed topic."""
+        return self.bag.message_counts()
+
+    def _qos(self, *, latched: bool, reliable: bool) -> QoSProfile:
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=self.depth,
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        )
+
+    def _wants(self, name: str) -> bool:
+        if self.all_topics:
+            return not topic_or_service_is_hidden(name)
+        return name in self.requested
+
+    def _subscribe(self, topic: str, msgtype: str, *, latched: bool, reliable: bool) -> bool:
+        try:
+            msg_class = tp.message_class(msgtype)
+        except (ImportError, ValueError) as err:
+            self._ignore(topic, f'no Python message package for {msgtype} ({err})')
+            return False
+        try:
+            self.bag.add_topic(
+                topic,
+                msgtype,
+                qos=[
+                    make_qos(
+                        reliable=reliable, transient_local=latched, depth=1 if latched else 10
+                    )
+                ],
+            )
+        except BagError as err:
+            self._ignore(topic, str(err))
+            return False
+        self._received[topic] = 0
+        if topic == tp.CLOCK.name:
+            callback = self._on_clock
+        else:
+            callback = functools.partial(self._on_message, topic)
+        self.create_subscription(
+            msg_class, topic, callback, self._qos(latched=latched, reliable=reliable), raw=True
+        )
+        self.get_logger().info(f'recording {topic} [{msgtype}]')
+        return True
+
+    def _ignore(self, topic: str, reason: str) -> None:
+        self._ignored.add(topic)
+        self.get_logger().warning(f'not recording {topic}: {reason}')
+
+    def _discover(self) -> None:
+        """Subscribe to wanted topics that appeared; check type hashes of publishers."""
+        if self._closed:
+            return
+        self._check_clock_wait()
+        for name, types in self.get_topic_names_and_types():
+            if name in self._ignored or not self._wants(name):
+                continue
+            if name in self._received:
+                self._check_hash(name)
+                continue
+            known = [t for t in types if t in self.bag.typestore.fielddefs]
+            if not known:
+                self._ignore(name, f'message type {types} not in the typestore')
+                continue
+            spec = tp.topic_spec(name)
+            if spec is not None and spec.msgtype in known:
+                self._subscribe(name, spec.msgtype, latched=spec.latched, reliable=True)
+                continue
+            publishers = self.get_publishers_info_by_topic(name)
+            if not publishers:
+                continue  # wait for a publisher to learn its QoS
+            profiles = [p.qos_profile for p in publishers]
+            self._subscribe(
+                name,
+                known[0],
+                latched=all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in profiles),
+                reliable=all(q.reliability == ReliabilityPolicy.RELIABLE for q in profiles),
+            )
+
+    def _check_hash(self, topic: str) -> None:
+        if topic in self._checked_hash:
+            return
+        msgtype = self.bag.topics[topic]
+        expected = self.bag.typestore.hash_rihs01(msgtype)
+        for info in self.get_publishers_info_by_topic(topic):
+            self._checked_hash.add(topic)
+            got = str(info.topic_type_hash)
+            if info.topic_type == msgtype and got not in ('INVALID', expected):
+                self.get_logger().warning(
+                    f'{topic}: publisher {info.node_name} has type hash {got}, the recorded '
+                    f'definition of {msgtype} has {expected}; readers may misdecode it'
+                )
+
+    def _periodic_flush(self) -> None:
+        if not self._closed:
+            self.bag.flush()
+
+    # --- time ---------------------------------------------------------------------------
+
+    def _stamp(self, t: int) -> int:
+        if t < self._last_stamp:
+            t = self._last_stamp
+        self._last_stamp = t
+        return t
+
+    def _check_clock_wait(self) -> None:
+        if self._mode != 'sim' or not self._held or self._sim_clock is not None:
+            return
+        if time.monotonic() - self._held_since < self.clock_wait:
+            return
+        if self._auto:
+            self.get_logger().warning(
+                f'no /clock within {self.clock_wait:g} s: recording with wall time'
+            )
+            self._mode = 'wall'
+            self._release_held(None)
+        elif not self._warned_no_clock:
+            self._warned_no_clock = True
+            self.get_logger().warning(
+                f'sim time requested but no /clock after {self.clock_wait:g} s: holding '
+                f'{len(self._held)} messages until the first clock'
+            )
+
+    def _release_held(self, clock: int | None) -> None:
+        held, self._held = self._held, []
+        for topic, data, wall in held:
+            self._write(topic, self._stamp(wall if clock is None else clock), data)
+
+    def _set_clock(self, data: bytes) -> None:
+        t = clock_ns(data)
+        first = self._sim_clock is None
+        self._sim_clock = t
+        if first and self._mode == 'sim' and self._held:
+            self._release_held(t)
+
+    # --- callbacks ----------------------------------------------------------------------
+
+    def _write(self, topic: str, stamp: int, data: bytes) -> None:
+        try:
+            self.bag.write(topic, stamp, data)
+        except (BagError, OSError) as err:
+            self._write_errors += 1
+            if self._write_errors == 1:
+                self.get_logger().error(f'write to {self.bag.path} failed: {err}')
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        if self._closed:
+            return
+        self._received[topic] += 1
+        if self._mode == 'wall':
+            self._write(topic, self._stamp(time.time_ns()), data)
+        elif self._sim_clock is not None:
+            self._write(topic, self._stamp(self._sim_clock), data)
+        else:
+            if not self._held:
+                self._held_since = time.monotonic()
+            self._held.append((topic, data, time.time_ns()))
+
+    def _on_clock(self, data: bytes) -> None:
+        if self._closed:
+            return
+        if self._mode == 'sim':
+            self._set_clock(data)
+        self._on_message(tp.CLOCK.name, data)
+
+    def _on_clock_only(self, data: bytes) -> None:
+        if not self._closed and self._mode == 'sim':
+            self._set_clock(data)
+
+    # --- end ----------------------------------------------------------------------------
+
+    def close(self) -> RecordSummary:
+        """Stop recording, write held messages, close the bag; idempotent."""
+        if self._summary is not None:
+            return self._summary
+        self._closed = True
+        if self._held:
+            if self._mode == 'sim':
+                self.get_logger().warning(
+                    f'no /clock received: {len(self._held)} messages stamped with wall time'
+                )
+            self._mode = 'wall'
+            self._release_held(None)
+        bag = self.bag.close()
+        self._summary = RecordSummary(bag, dict(self._received), self.time_source)
+        return self._summary
+
+    def destroy_node(self) -> None:
+        """Close the bag (if still open) and destroy the node."""
+        self.close()
+        super().destroy_node()

@@ -1,0 +1,222 @@
+"""dpf_control.bag: write, read back (rosbags and mcap), chunking, recovery. No ROS graph."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from dpf_control import topics as tp
+from dpf_control.bag import (
+    BagError,
+    BagRecorder,
+    bag_info,
+    bag_topics,
+    jazzy_typestore,
+    make_qos,
+    mcap_path,
+    read_deserialized,
+    read_messages,
+    recover_bag,
+)
+
+STORE = jazzy_typestore()
+
+
+def odom_bytes(i: int) -> bytes:
+    """A serialized Odometry with distinct content per ``i`` (rosbags serialiser)."""
+    types = STORE.types
+    header = types['std_msgs/msg/Header'](
+        stamp=types['builtin_interfaces/msg/Time'](sec=i // 100, nanosec=(i % 100) * 10**7),
+        frame_id='odom',
+    )
+    msg = STORE.types['nav_msgs/msg/Odometry'](
+        header=header,
+        child_frame_id='base_link',
+        pose=types['geometry_msgs/msg/PoseWithCovariance'](
+            pose=types['geometry_msgs/msg/Pose'](
+                position=types['geometry_msgs/msg/Point'](x=float(i), y=-0.5 * i, z=0.0),
+                orientation=types['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0),
+            ),
+            covariance=np.arange(36, dtype=float) * i,
+        ),
+        twist=types['geometry_msgs/msg/TwistWithCovariance'](
+            twist=types['geometry_msgs/msg/Twist'](
+                linear=types['geometry_msgs/msg/Vector3'](x=0.1 * i, y=0.0, z=0.0),
+                angular=types['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.01 * i),
+            ),
+            covariance=np.zeros(36),
+        ),
+    )
+    return bytes(STORE.serialize_cdr(msg, 'nav_msgs/msg/Odometry'))
+
+
+def speed_bytes(value: float) -> bytes:
+    """A serialized std_msgs/Float64."""
+    msg = STORE.types['std_msgs/msg/Float64'](data=value)
+    return bytes(STORE.serialize_cdr(msg, 'std_msgs/msg/Float64'))
+
+
+def write_bag(path: Path, n: int = 200, **kwargs: object) -> list[tuple[str, int, bytes]]:
+    """A bag with ``n`` Odometry at 10 ms and every 10th a Float64; returns what was written."""
+    written = []
+    with BagRecorder(path, **kwargs) as rec:  # type: ignore[arg-type]
+        rec.add_topic(tp.ODOM.name, tp.ODOM.msgtype, qos=[make_qos()])
+        rec.add_topic(tp.DESIRED_SPEED.name, tp.DESIRED_SPEED.msgtype, qos=[make_qos()])
+        rec.add_topic(tp.PATH.name, tp.PATH.msgtype, qos=[make_qos(transient_local=True, depth=1)])
+        for i in range(n):
+            t = 1_000_000_000 + i * 10_000_000
+            data = odom_bytes(i)
+            rec.write(tp.ODOM.name, t, data)
+            written.append((tp.ODOM.name, t, data))
+            if i % 10 == 0:
+                data = speed_bytes(0.1 * i)
+                rec.write(tp.DESIRED_SPEED.name, t, data)
+                written.append((tp.DESIRED_SPEED.name, t, data))
+    return written
+
+
+def test_round_trip_rosbags(tmp_path: Path) -> None:
+    bag = tmp_path / 'bag'
+    written = write_bag(bag)
+    assert sorted(p.name for p in bag.iterdir()) == ['bag.mcap', 'metadata.yaml']
+    read = [(m.topic, m.timestamp, m.data) for m in read_messages(bag)]
+    assert read == written
+    info = bag_info(bag)
+    assert info.message_count == len(written)
+    assert info.start_ns == 1_000_000_000
+    assert info.duration_ns == 199 * 10_000_000
+    assert info.topics[tp.ODOM.name].message_count == 200
+    assert info.topics[tp.PATH.name].message_count == 0
+    assert info.topics[tp.PATH.name].latched
+    assert not info.topics[tp.ODOM.name].latched
+    assert bag_topics(bag) == {
+        tp.ODOM.name: tp.ODOM.msgtype,
+        tp.DESIRED_SPEED.name: tp.DESIRED_SPEED.msgtype,
+        tp.PATH.name: tp.PATH.msgtype,
+    }
+
+
+def test_deserialized_and_filters(tmp_path: Path) -> None:
+    bag = tmp_path / 'bag'
+    write_bag(bag, n=50)
+    speeds = list(read_deserialized(bag, [tp.DESIRED_SPEED.name]))
+    assert [round(m.msg.data, 9) for m in speeds] == [0.0, 1.0, 2.0, 3.0, 4.0]
+    odom = list(read_deserialized(bag, {tp.ODOM.name}, start=1_100_000_000, stop=1_200_000_000))
+    assert [m.msg.pose.pose.position.x for m in odom] == [float(i) for i in range(10, 20)]
+    assert odom[3].msg.header.frame_id == 'odom'
+    assert list(read_messages(bag, ['/absent'])) == []
+
+
+def test_mcap_library_decodes(tmp_path: Path) -> None:
+    bag = tmp_path / 'bag'
+    write_bag(bag, n=30)
+    with mcap_path(bag).open('rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        assert summary.statistics.message_count == 33
+        schemas = {s.name: s for s in summary.schemas.values()}
+        assert schemas[tp.ODOM.msgtype].encoding == 'ros2msg'
+        decoded = list(reader.iter_decoded_messages(topics=[tp.ODOM.name]))
+    assert [d.pose.pose.position.x for _, _, _, d in decoded] == [float(i) for i in range(30)]
+    assert decoded[7][3].child_frame_id == 'base_link'
+    assert decoded[7][2].log_time == 1_070_000_000
+
+
+def test_small_chunks_are_flushed(tmp_path: Path) -> None:
+    bag = tmp_path / 'bag'
+    write_bag(bag, n=300, chunk_size=8 * 1024)
+    with mcap_path(bag).open('rb') as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    assert len(summary.chunk_indexes) >= 300 * 700 // (8 * 1024)
+
+
+def test_add_topic_errors(tmp_path: Path) -> None:
+    with BagRecorder(tmp_path / 'bag') as rec:
+        rec.add_topic('/a', 'std_msgs/msg/Float64')
+        with pytest.raises(BagError, match='already'):
+            rec.add_topic('/a', 'std_msgs/msg/Float64')
+        with pytest.raises(BagError, match='typestore'):
+            rec.add_topic('/b', 'no_pkg/msg/Nothing')
+        with pytest.raises(BagError, match='not added'):
+            rec.write('/c', 0, b'')
+    with pytest.raises(BagError, match='exists'):
+        BagRecorder(tmp_path / 'bag').open()
+
+
+def test_unreadable_bag_points_to_recover(tmp_path: Path) -> None:
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    (bag / 'bag.mcap').write_bytes(b'')
+    with pytest.raises(BagError, match='--recover'):
+        bag_info(bag)
+
+
+def _crash_copy(rec: BagRecorder, dest: Path) -> Path:
+    """What a SIGKILL leaves: the bag directory as it is on disk right now (no metadata)."""
+    dest.mkdir()
+    shutil.copyfile(mcap_path(rec.path), dest / f'{dest.name}.mcap')
+    return dest
+
+
+def test_recover_after_kill_keeps_flushed_messages(tmp_path: Path) -> None:
+    rec = BagRecorder(tmp_path / 'live', chunk_size=4096, flush_interval=0.0)
+    rec.open()
+    rec.add_topic(tp.ODOM.name, tp.ODOM.msgtype, qos=[make_qos()])
+    rec.add_topic(tp.PATH.name, tp.PATH.msgtype, qos=[make_qos(transient_local=True, depth=1)])
+    for i in range(100):
+        rec.write(tp.ODOM.name, i, odom_bytes(i))
+    rec.flush()
+    for i in range(100, 103):  # in the open chunk: lost on a kill
+        rec.write(tp.ODOM.name, i, odom_bytes(i))
+    crashed = _crash_copy(rec, tmp_path / 'crashed')
+    rec.close()
+
+    result = recover_bag(crashed)
+    assert result.rebuilt and result.path == crashed
+    assert result.message_counts[tp.ODOM.name] == 100
+    assert result.backup == crashed / 'crashed.mcap.damaged'
+    data = [m.data for m in read_messages(crashed)]
+    assert data == [odom_bytes(i) for i in range(100)]
+    info = bag_info(crashed)
+    assert info.topics[tp.ODOM.name].qos == (make_qos(),)
+    assert tp.PATH.name in info.topics  # a connection known before the kill survives
+    assert info.topics[tp.PATH.name].latched
+    # The rebuilt bag is complete: a second recover leaves it alone.
+    assert not recover_bag(crashed).rebuilt
+
+
+def test_recover_truncated_anywhere(tmp_path: Path) -> None:
+    bag = tmp_path / 'bag'
+    write_bag(bag, n=200, chunk_size=16 * 1024)
+    raw = mcap_path(bag).read_bytes()
+    expected = [(m.topic, m.timestamp, m.data) for m in read_messages(bag)]
+    previous = -1
+    for k, cut in enumerate(range(100, len(raw), len(raw) // 7)):
+        damaged = tmp_path / f'cut{k}'
+        damaged.mkdir()
+        (damaged / f'cut{k}.mcap').write_bytes(raw[:cut])
+        out = tmp_path / f'out{k}'
+        result = recover_bag(damaged, output=out)
+        assert result.truncated and result.path == out
+        got = [(m.topic, m.timestamp, m.data) for m in read_messages(out)]
+        assert got == expected[: len(got)]  # a prefix, in order, byte-identical
+        assert len(got) >= previous
+        previous = len(got)
+        assert (damaged / f'cut{k}.mcap').stat().st_size == cut  # input untouched
+    assert previous > len(expected) // 2
+
+
+def test_recover_rejects_non_mcap(tmp_path: Path) -> None:
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    (bag / 'bag.mcap').write_bytes(b'not an mcap file at all')
+    with pytest.raises(BagError, match='not an MCAP'):
+        recover_bag(bag)
+    assert not (tmp_path / '.bag.recover').exists()

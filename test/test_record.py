@@ -1,0 +1,427 @@
+"""RecorderNode in-process and dpf_record as a process: content, discovery, time, signals."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+
+from dpf_control import topics as tp
+from dpf_control.bag import bag_info, jazzy_typestore, mcap_path, read_messages
+from dpf_control.recorder import RecorderNode, clock_ns
+from dpf_control.rosutil import spin_for, spin_until
+
+pytestmark = pytest.mark.ros
+
+TIMEOUT = 5.0
+
+
+def sample_messages() -> dict[str, object]:
+    """One message with distinctive content for each of the package's topics."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Odometry, Path
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64, Float64MultiArray
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    odom = Odometry()
+    odom.header.frame_id = 'odom'
+    odom.header.stamp.sec = 12
+    odom.child_frame_id = 'base_link'
+    odom.pose.pose.position.x = 1.25
+    odom.pose.pose.orientation.w = 1.0
+    odom.pose.covariance[0] = 0.01
+    odom.twist.twist.linear.x = 0.4
+    joints = JointState(name=['left_wheel', 'right_wheel'], position=[0.1, 0.2])
+    joints.velocity = [3.0, 3.1]
+    clock = Clock()
+    clock.clock.sec = 3
+    torques = Float64MultiArray(data=[0.5, -0.25])
+    path = Path()
+    path.header.frame_id = 'odom'
+    for i in range(3):
+        pose = PoseStamped()
+        pose.pose.position.x = float(i)
+        path.poses.append(pose)
+    state = DiagnosticArray(
+        status=[
+            DiagnosticStatus(name='dpf', message='ok', values=[KeyValue(key='e', value='0.1')])
+        ]
+    )
+    marker = Marker(ns='path', id=4, type=Marker.LINE_STRIP)
+    return {
+        tp.ODOM.name: odom,
+        tp.JOINT_STATES.name: joints,
+        tp.CLOCK.name: clock,
+        tp.WHEEL_TORQUES.name: torques,
+        tp.PATH.name: path,
+        tp.DESIRED_SPEED.name: Float64(data=0.7),
+        tp.CONTROLLER_STATE.name: state,
+        tp.CONTROLLER_MARKERS.name: MarkerArray(markers=[marker]),
+    }
+
+
+def wait_matched(executor, pubs, recorder: RecorderNode) -> None:
+    """Both sides matched: every publisher has a subscriber, every subscription a publisher."""
+    topics = {p.topic_name for p in pubs}
+    subs = [s for s in recorder.subscriptions if s.topic_name in topics]
+    assert spin_until(
+        executor,
+        lambda: (
+            all(p.get_subscription_count() for p in pubs)
+            and len(subs) == len(topics)
+            and all(s.get_publisher_count() for s in subs)
+        ),
+        TIMEOUT,
+    )
+
+
+def test_records_package_topics_readable_by_rosbags_and_mcap(ros_context, executor, tmp_path):
+    samples = sample_messages()
+    pub_node = Node('publisher', context=ros_context)
+    executor.add_node(pub_node)
+    pubs = {
+        name: pub_node.create_publisher(type(msg), name, tp.qos_profile(name))
+        for name, msg in samples.items()
+    }
+    pubs[tp.PATH.name].publish(samples[tp.PATH.name])  # latched, before the recorder exists
+
+    recorder = RecorderNode(tmp_path / 'bag', context=ros_context, time_source='wall')
+    executor.add_node(recorder)
+    assert set(recorder.subscribed) == set(samples)
+    wait_matched(executor, list(pubs.values()), recorder)
+    assert spin_until(executor, lambda: recorder.received[tp.PATH.name] == 1, TIMEOUT)
+    for name, msg in samples.items():
+        if name != tp.PATH.name:
+            pubs[name].publish(msg)
+    assert spin_until(executor, lambda: all(recorder.received.values()), TIMEOUT)
+    summary = recorder.close()
+    assert summary.dropped == 0
+    assert summary.bag.message_counts == dict.fromkeys(samples, 1)
+
+    for message in read_messages(tmp_path / 'bag'):
+        original = samples[message.topic]
+        assert message.msgtype == tp.TOPICS_BY_NAME[message.topic].msgtype
+        assert deserialize_message(message.data, type(original)) == original
+    with mcap_path(tmp_path / 'bag').open('rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        decoded = {ch.topic: msg for _, ch, _, msg in reader.iter_decoded_messages()}
+    assert decoded[tp.ODOM.name].pose.pose.position.x == 1.25
+    assert decoded[tp.ODOM.name].child_frame_id == 'base_link'
+    assert list(decoded[tp.JOINT_STATES.name].name) == ['left_wheel', 'right_wheel']
+    assert len(decoded[tp.PATH.name].poses) == 3
+    assert decoded[tp.CONTROLLER_STATE.name].status[0].values[0].key == 'e'
+    assert decoded[tp.CONTROLLER_MARKERS.name].markers[0].id == 4
+    assert bag_info(tmp_path / 'bag').topics[tp.PATH.name].latched
+
+
+def test_typestore_hashes_match_jazzy_messages(ros_context, executor):
+    node = Node('hashes', context=ros_context)
+    executor.add_node(node)
+    for spec in tp.DEFAULT_TOPICS:
+        node.create_publisher(tp.message_class(spec.msgtype), spec.name, 1)
+    store = jazzy_typestore()
+    for spec in tp.DEFAULT_TOPICS:
+        (info,) = node.get_publishers_info_by_topic(spec.name)
+        assert str(info.topic_type_hash) == store.hash_rihs01(spec.msgtype), spec.msgtype
+
+
+def test_forwarded_bytes_identical_and_throughput(ros_context, executor, tmp_path, capsys):
+    from nav_msgs.msg import Odometry
+
+    pub_node = Node('odom_source', context=ros_context)
+    executor.add_node(pub_node)
+    pub = pub_node.create_publisher(Odometry, tp.ODOM.name, 1000)
+    recorder = RecorderNode(
+        tmp_path / 'bag', [tp.ODOM.name], context=ros_context, time_source='wall'
+    )
+    executor.add_node(recorder)
+    wait_matched(executor, [pub], recorder)
+    payloads = []
+    for i in range(200):
+        msg = Odometry()
+        msg.pose.pose.position.x = float(i)
+        payloads.append(serialize_message(msg))
+    n, burst = 6000, 200
+    started = time.perf_counter()
+    for k in range(0, n, burst):
+        for i in range(k, k + burst):
+            pub.publish(payloads[i % len(payloads)])
+        assert spin_until(executor, lambda k=k: recorder.received[tp.ODOM.name] >= k + burst, 5)
+    elapsed = time.perf_counter() - started
+    summary = recorder.close()
+    assert summary.bag.message_counts[tp.ODOM.name] == n
+    stamps = [m.timestamp for m in read_messages(tmp_path / 'bag')]
+    assert stamps == sorted(stamps)
+    data = [m.data for m in read_messages(tmp_path / 'bag')]
+    assert data == [payloads[i % len(payloads)] for i in range(n)]
+    with capsys.disabled():
+        print(f'\nrecorder in-process: {n / elapsed:,.0f} Odometry/s published+recorded')
+
+
+@pytest.mark.parametrize('all_topics', [False, True])
+def test_discovers_topic_appearing_later_with_its_qos(ros_context, executor, tmp_path, all_topics):
+    from std_msgs.msg import Float64, String
+
+    recorder = RecorderNode(
+        tmp_path / 'bag',
+        None if all_topics else ['/late', '/lossy'],
+        all_topics=all_topics,
+        discovery_period=0.1,
+        context=ros_context,
+    )
+    executor.add_node(recorder)
+    spin_for(executor, 0.3)
+    assert '/late' not in recorder.subscribed
+    late = Node('late', context=ros_context)
+    executor.add_node(late)
+    pub = late.create_publisher(Float64, '/late', 10)
+    best_effort = late.create_publisher(
+        String, '/lossy', QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
+    )
+    assert spin_until(executor, lambda: {'/late', '/lossy'} <= set(recorder.subscribed), TIMEOUT)
+    wait_matched(executor, [pub, best_effort], recorder)
+    payloads = [serialize_message(Float64(data=x)) for x in (1.0, 2.0, 3.0)]
+    for data in payloads:
+        pub.publish(data)
+    best_effort.publish(String(data='x'))
+    assert spin_until(executor, lambda: recorder.received['/late'] == 3, TIMEOUT)
+    spin_until(executor, lambda: recorder.received['/lossy'] == 1, 1.0)
+    recorder.close()
+    bag = tmp_path / 'bag'
+    assert [m.data for m in read_messages(bag, ['/late'])] == payloads
+    info = bag_info(bag)
+    assert info.topics['/lossy'].msgtype == 'std_msgs/msg/String'
+    assert info.topics['/lossy'].qos[0].reliability.name == 'BEST_EFFORT'
+
+
+def _publish_and_wait(executor, recorder, pub, msg, topic):
+    before = recorder.received.get(topic, 0)
+    pub.publish(msg)
+    assert spin_until(executor, lambda: recorder.received[topic] == before + 1, TIMEOUT)
+
+
+def test_sim_time_stamps_held_until_first_clock_and_monotonic(ros_context, executor, tmp_path):
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
+
+    def clock(sec: float) -> Clock:
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = int(sec), round((sec % 1) * 1e9)
+        return msg
+
+    node = Node('sim', context=ros_context)
+    executor.add_node(node)
+    clock_pub = node.create_publisher(Clock, tp.CLOCK.name, 10)
+    speed_pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, 10)
+    recorder = RecorderNode(
+        tmp_path / 'bag', [tp.CLOCK.name, tp.DESIRED_SPEED.name], context=ros_context
+    )
+    executor.add_node(recorder)
+    assert recorder.time_source == 'sim'
+    wait_matched(executor, [clock_pub, speed_pub], recorder)
+    sequence = [
+        (speed_pub, Float64(data=1.0)),  # before any clock: held, stamped 5.0
+        (clock_pub, clock(5.0)),
+        (speed_pub, Float64(data=2.0)),
+        (clock_pub, clock(5.25)),
+        (speed_pub, Float64(data=3.0)),
+        (clock_pub, clock(4.0)),  # clock jumps back: stamps stay at 5.25
+        (speed_pub, Float64(data=4.0)),
+    ]
+    for pub, msg in sequence:
+        _publish_and_wait(executor, recorder, pub, msg, pub.topic_name)
+    recorder.close()
+    got = [(m.topic, m.timestamp) for m in read_messages(tmp_path / 'bag')]
+    assert got == [
+        (tp.DESIRED_SPEED.name, 5_000_000_000),
+        (tp.CLOCK.name, 5_000_000_000),
+        (tp.DESIRED_SPEED.name, 5_000_000_000),
+        (tp.CLOCK.name, 5_250_000_000),
+        (tp.DESIRED_SPEED.name, 5_250_000_000),
+        (tp.CLOCK.name, 5_250_000_000),
+        (tp.DESIRED_SPEED.name, 5_250_000_000),
+    ]
+
+
+def test_auto_falls_back_to_wall_time_without_clock(ros_context, executor, tmp_path):
+    from std_msgs.msg import Float64
+
+    node = Node('noclock', context=ros_context)
+    executor.add_node(node)
+    pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, 10)
+    recorder = RecorderNode(
+        tmp_path / 'bag', clock_wait=0.3, discovery_period=0.1, context=ros_context
+    )
+    executor.add_node(recorder)
+    wait_matched(executor, [pub], recorder)
+    before = time.time_ns()
+    _publish_and_wait(executor, recorder, pub, Float64(data=1.0), tp.DESIRED_SPEED.name)
+    assert spin_until(executor, lambda: recorder.time_source == 'wall', 2.0)
+    _publish_and_wait(executor, recorder, pub, Float64(data=2.0), tp.DESIRED_SPEED.name)
+    after = time.time_ns()
+    recorder.close()
+    stamps = [m.timestamp for m in read_messages(tmp_path / 'bag')]
+    assert len(stamps) == 2 and before <= stamps[0] <= stamps[1] <= after
+
+
+def test_sim_time_without_recording_clock(ros_context, executor, tmp_path):
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
+
+    node = Node('sim2', context=ros_context)
+    executor.add_node(node)
+    clock_pub = node.create_publisher(Clock, tp.CLOCK.name, 10)
+    pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, 10)
+    recorder = RecorderNode(
+        tmp_path / 'bag', [tp.DESIRED_SPEED.name], time_source='sim', context=ros_context
+    )
+    executor.add_node(recorder)
+    assert spin_until(executor, lambda: clock_pub.get_subscription_count() == 1, TIMEOUT)
+    wait_matched(executor, [pub], recorder)
+    msg = Clock()
+    msg.clock.sec = 7
+    clock_pub.publish(msg)
+    spin_for(executor, 0.2)
+    _publish_and_wait(executor, recorder, pub, Float64(data=1.0), tp.DESIRED_SPEED.name)
+    recorder.close()
+    assert [(m.topic, m.timestamp) for m in read_messages(tmp_path / 'bag')] == [
+        (tp.DESIRED_SPEED.name, 7_000_000_000)
+    ]
+
+
+def test_clock_ns_parses_both_byte_orders():
+    from rosgraph_msgs.msg import Clock
+
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = 12, 345
+    assert clock_ns(serialize_message(msg)) == 12_000_000_345
+    big_endian = b'\x00\x00\x00\x00' + (12).to_bytes(4, 'big') + (345).to_bytes(4, 'big')
+    assert clock_ns(big_endian) == 12_000_000_345
+
+
+# --- dpf_record as a process ----------------------------------------------------------------
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = os.environ['ROS_DOMAIN_ID']  # the conftest's DOMAIN_ID
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def _start_recorder(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, '-m', 'dpf_control.tools.record', *args],
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _speed_publisher(ros_context, executor, proc):
+    from std_msgs.msg import Float64
+
+    node = Node('speed_source', context=ros_context)
+    executor.add_node(node)
+    pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, 100)
+    matched = spin_until(executor, lambda: pub.get_subscription_count() > 0, 8.0)
+    if not matched:
+        proc.kill()
+        pytest.fail(f'recorder never subscribed: {proc.communicate()[1][-2000:]}')
+    spin_for(executor, 0.2)
+    return pub, lambda i: serialize_message(Float64(data=float(i)))
+
+
+def _values(bag: Path) -> list[float]:
+    return [
+        deserialize_message(m.data, tp.message_class(tp.DESIRED_SPEED.msgtype)).data
+        for m in read_messages(bag, [tp.DESIRED_SPEED.name])
+    ]
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_signal_closes_bag_cleanly(ros_context, executor, tmp_path, signum):
+    bag = tmp_path / 'bag'
+    proc = _start_recorder('-o', str(bag), '--wall-time')
+    pub, payload = _speed_publisher(ros_context, executor, proc)
+    n = 100
+    for i in range(n):
+        pub.publish(payload(i))
+        spin_for(executor, 0.003)
+    spin_for(executor, 0.3)
+    proc.send_signal(signum)
+    out, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0, err
+    assert f'bag: {bag}' in out and 'dropped 0' in out
+    assert (bag / 'metadata.yaml').is_file()
+    values = _values(bag)
+    assert values == [float(i) for i in range(n - len(values), n)]  # contiguous to the end
+    assert len(values) >= n - 2  # at most a first message lost to discovery
+    assert re.search(rf'^\s+{tp.DESIRED_SPEED.name}\s+{len(values)}$', out, re.MULTILINE)
+
+
+def test_sigkill_then_recover(ros_context, executor, tmp_path):
+    bag = tmp_path / 'bag'
+    proc = _start_recorder(
+        '-o', str(bag), '--wall-time', '--flush-interval', '0.2', '--chunk-size', '4096'
+    )
+    pub, payload = _speed_publisher(ros_context, executor, proc)
+    flushed, extra = 100, 50
+    for i in range(flushed):
+        pub.publish(payload(i))
+        spin_for(executor, 0.002)
+    spin_for(executor, 0.7)  # the recorder's flush timer writes the chunk
+    for i in range(flushed, flushed + extra):
+        pub.publish(payload(i))
+    proc.kill()
+    proc.communicate(timeout=10)
+    assert not (bag / 'metadata.yaml').exists()
+
+    done = subprocess.run(
+        [sys.executable, '-m', 'dpf_control.tools.record', '--recover', str(bag)],
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=20,
+    )
+    assert done.returncode == 0, done.stderr
+    assert 'recovered' in done.stdout
+    values = _values(bag)
+    first = int(values[0])
+    assert first <= 2
+    assert values == [float(i) for i in range(first, first + len(values))]
+    assert values[-1] >= flushed - 1  # everything before the last flush survived
+    assert (bag / 'bag.mcap.damaged').is_file()
+
+
+def test_help_does_not_start_ros():
+    code = (
+        'import sys\n'
+        'from dpf_control.tools import record\n'
+        'try:\n'
+        '    record.main(["--help"])\n'
+        'except SystemExit as exc:\n'
+        '    assert exc.code == 0, exc.code\n'
+        'assert "rclpy" not in sys.modules\n'
+    )
+    done = subprocess.run(
+        [sys.executable, '-c', code], capture_output=True, text=True, timeout=20, env=_env()
+    )
+    assert done.returncode == 0, done.stderr
+    assert 'usage: dpf_record' in done.stdout and '--recover' in done.stdout

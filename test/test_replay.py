@@ -1,0 +1,325 @@
+"""Player in-process and dpf_replay as a process: bytes, timing, clock, filters, pause."""
+
+from __future__ import annotations
+
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message, serialize_message
+
+from dpf_control import topics as tp
+from dpf_control.bag import BagRecorder, make_qos, read_messages
+from dpf_control.player import Player
+from dpf_control.rosutil import spin_for, spin_until
+
+pytestmark = pytest.mark.ros
+
+T0 = 100_000_000_000
+"""First stamp of the test bag (100 s, like a simulation clock)."""
+N_ODOM = 50
+ODOM_PERIOD = 20_000_000
+
+
+@pytest.fixture
+def bag(tmp_path: Path) -> Path:
+    """One second: /odom at 50 Hz, /desired_speed at 10 Hz, /clock at 100 Hz, one /path."""
+    from nav_msgs.msg import Odometry, Path
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
+
+    path = tmp_path / 'bag'
+    with BagRecorder(path) as rec:
+        for spec in (tp.ODOM, tp.DESIRED_SPEED, tp.CLOCK, tp.PATH):
+            rec.add_topic(
+                spec.name,
+                spec.msgtype,
+                qos=[make_qos(transient_local=spec.latched, depth=1 if spec.latched else 10)],
+            )
+        route = Path()
+        route.header.frame_id = 'odom'
+        rec.write(tp.PATH.name, T0, serialize_message(route))
+        for k in range(100):
+            t = T0 + k * 10_000_000
+            clock = Clock()
+            clock.clock.sec, clock.clock.nanosec = divmod(t, 1_000_000_000)
+            rec.write(tp.CLOCK.name, t, serialize_message(clock))
+            if k % 2 == 0:
+                odom = Odometry()
+                odom.pose.pose.position.x = float(k // 2)
+                rec.write(tp.ODOM.name, t, serialize_message(odom))
+            if k % 10 == 0:
+                rec.write(tp.DESIRED_SPEED.name, t, serialize_message(Float64(data=k / 10)))
+    return path
+
+
+class Sink:
+    """Raw subscriptions recording (monotonic arrival time, bytes) per topic."""
+
+    def __init__(self, node: Node, names: list[str]) -> None:
+        self.node = node
+        self.got: dict[str, list[tuple[float, bytes]]] = {name: [] for name in names}
+        self.subs = []
+        for name in names:
+            spec = tp.TOPICS_BY_NAME[name]
+            self.subs.append(
+                node.create_subscription(
+                    tp.message_class(spec.msgtype),
+                    name,
+                    lambda data, name=name: self.got[name].append((time.monotonic(), data)),
+                    tp.qos_profile(spec, depth=200),
+                    raw=True,
+                )
+            )
+
+    def data(self, name: str) -> list[bytes]:
+        return [d for _, d in self.got[name]]
+
+    def times(self, name: str) -> list[float]:
+        return [t for t, _ in self.got[name]]
+
+
+def make_player(ros_context, executor, bag: Path, sink_topics: list[str], **kwargs):
+    player = Player(bag, context=ros_context, **kwargs)
+    node = Node('sink', context=ros_context)
+    executor.add_node(player)
+    executor.add_node(node)
+    sink = Sink(node, sink_topics)
+    topics = [t for t in sink_topics if t in player.topics]
+    assert player.wait_for_subscribers(executor, 5.0, topics)
+    assert spin_until(
+        executor,
+        lambda: all(s.get_publisher_count() for s in sink.subs if s.topic_name in topics),
+        5,
+    )
+    return player, sink
+
+
+def bag_bytes(bag: Path, topic: str, start: int | None = None) -> list[bytes]:
+    return [m.data for m in read_messages(bag, [topic], start=start)]
+
+
+@pytest.mark.parametrize('rate', [1.0, 2.0])
+def test_bytes_identical_and_timing(ros_context, executor, bag, rate, capsys):
+    names = [tp.ODOM.name, tp.DESIRED_SPEED.name, tp.CLOCK.name, tp.PATH.name]
+    player, sink = make_player(ros_context, executor, bag, names, rate=rate)
+    stats = player.play(executor)
+    assert spin_until(executor, lambda: len(sink.got[tp.ODOM.name]) == N_ODOM, 2.0)
+    spin_for(executor, 0.1)
+    for name in names:
+        assert sink.data(name) == bag_bytes(bag, name), name
+    assert stats.published == {
+        tp.ODOM.name: 50,
+        tp.DESIRED_SPEED.name: 10,
+        tp.CLOCK.name: 100,
+        tp.PATH.name: 1,
+    }
+    assert stats.loops == 1
+    arrivals = sink.times(tp.ODOM.name)
+    scheduled = [i * ODOM_PERIOD / 1e9 / rate for i in range(N_ODOM)]
+    offset = statistics.median(a - s for a, s in zip(arrivals, scheduled, strict=True))
+    errors = [abs(a - s - offset) for a, s in zip(arrivals, scheduled, strict=True)]
+    assert abs((arrivals[-1] - arrivals[0]) - 0.98 / rate) < 0.02
+    assert stats.wall_duration < 0.99 / rate + 0.2
+    assert statistics.median(errors) < 0.003
+    assert max(errors) < 0.03
+    assert stats.lateness_median < 0.002
+    assert stats.lateness_quantile(0.99) < 0.02
+    with capsys.disabled():
+        print(
+            f'\nreplay rate {rate:g}: lateness median {stats.lateness_median * 1e3:.3f} ms, '
+            f'p99 {stats.lateness_quantile(0.99) * 1e3:.3f} ms; /odom arrival error median '
+            f'{statistics.median(errors) * 1e3:.3f} ms, max {max(errors) * 1e3:.3f} ms'
+        )
+
+
+def test_clock_publishes_bag_time_instead_of_recorded_clock(ros_context, executor, bag):
+    from rosgraph_msgs.msg import Clock
+
+    rate = 2.0
+    player, sink = make_player(
+        ros_context, executor, bag, [tp.CLOCK.name, tp.ODOM.name], rate=rate, clock_hz=100.0
+    )
+    assert tp.CLOCK.name not in player.topics
+    player.play(executor)
+    spin_for(executor, 0.05)
+    clocks = [(t, deserialize_message(data, Clock).clock) for t, data in sink.got[tp.CLOCK.name]]
+    values = [c.sec * 10**9 + c.nanosec for _, c in clocks]
+    assert 30 <= len(values) <= 60  # 100 Hz for ~0.5 s wall
+    assert values == sorted(values)
+    assert T0 <= values[0] < T0 + 20_000_000
+    assert values[-1] <= T0 + 1_000_000_000
+    first_arrival = clocks[0][0]
+    for (arrival, _), value in zip(clocks, values, strict=True):  # bag time runs at rate
+        expected = values[0] + (arrival - first_arrival) * rate * 1e9
+        assert abs(value - expected) < 15_000_000
+    assert set(sink.data(tp.CLOCK.name)).isdisjoint(bag_bytes(bag, tp.CLOCK.name))
+
+
+def test_topics_filter(ros_context, executor, bag):
+    player, sink = make_player(
+        ros_context,
+        executor,
+        bag,
+        [tp.ODOM.name, tp.DESIRED_SPEED.name],
+        topics=[tp.ODOM.name],
+        rate=4.0,
+    )
+    assert player.topics == [tp.ODOM.name]
+    stats = player.play(executor)
+    spin_for(executor, 0.1)
+    assert stats.published == {tp.ODOM.name: N_ODOM}
+    assert len(sink.got[tp.ODOM.name]) == N_ODOM
+    assert sink.got[tp.DESIRED_SPEED.name] == []
+
+
+def test_start_offset_skips_and_starts_at_once(ros_context, executor, bag):
+    player, sink = make_player(ros_context, executor, bag, [tp.ODOM.name], start_offset=0.5)
+    started = time.monotonic()
+    stats = player.play(executor)
+    spin_for(executor, 0.05)
+    offset = T0 + 500_000_000
+    assert sink.data(tp.ODOM.name) == bag_bytes(bag, tp.ODOM.name, start=offset)
+    assert len(sink.got[tp.ODOM.name]) == 25
+    arrivals = sink.times(tp.ODOM.name)
+    assert arrivals[0] - started < 0.25  # no wait for the skipped 0.5 s
+    assert abs((arrivals[-1] - arrivals[0]) - 0.48) < 0.02
+    assert stats.wall_duration < 0.7
+
+
+def test_start_paused_until_resume_service(ros_context, executor, bag):
+    from std_srvs.srv import Trigger
+
+    player, sink = make_player(
+        ros_context, executor, bag, [tp.ODOM.name], start_paused=True, rate=4.0
+    )
+    caller = Node('caller', context=ros_context)
+    executor.add_node(caller)
+    client = caller.create_client(Trigger, '/dpf_player/resume')
+    assert spin_until(executor, client.service_is_ready, 5.0)
+    responses = []
+
+    def call_once() -> None:
+        timer.cancel()
+        client.call_async(Trigger.Request()).add_done_callback(
+            lambda f: responses.append(f.result())
+        )
+
+    started = time.monotonic()
+    timer = caller.create_timer(0.3, call_once)
+    stats = player.play(executor)
+    spin_for(executor, 0.05)
+    assert responses and responses[0].success
+    assert not player.paused
+    assert len(sink.got[tp.ODOM.name]) == N_ODOM
+    assert sink.times(tp.ODOM.name)[0] - started >= 0.29
+    assert stats.wall_duration >= 0.29 + 0.24
+
+
+def test_loop_until_stopped(ros_context, executor, bag):
+    player, sink = make_player(
+        ros_context, executor, bag, [tp.ODOM.name], rate=8.0, loop=True, topics=[tp.ODOM.name]
+    )
+    target = 2 * N_ODOM + 10
+    original = sink.subs[0].callback
+
+    def count_and_stop(data: bytes) -> None:
+        original(data)
+        if len(sink.got[tp.ODOM.name]) >= target:
+            player.stop()
+
+    sink.subs[0].callback = count_and_stop
+    stats = player.play(executor)
+    spin_for(executor, 0.05)
+    assert stats.loops >= 2
+    expected = bag_bytes(bag, tp.ODOM.name) * 3
+    got = sink.data(tp.ODOM.name)
+    assert got == expected[: len(got)]
+    assert len(got) >= target
+
+
+def test_path_is_latched_for_late_subscribers(ros_context, executor, bag):
+    player = Player(bag, context=ros_context, topics=[tp.PATH.name])
+    executor.add_node(player)
+    player.play(executor)
+    late = Node('late', context=ros_context)
+    executor.add_node(late)
+    sink = Sink(late, [tp.PATH.name])
+    assert spin_until(executor, lambda: sink.got[tp.PATH.name], 5.0)
+    assert sink.data(tp.PATH.name) == bag_bytes(bag, tp.PATH.name)
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = os.environ['ROS_DOMAIN_ID']  # the conftest's DOMAIN_ID
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    return env
+
+
+def test_cli_start_paused_resume_and_play(ros_context, executor, bag):
+    from std_srvs.srv import Trigger
+
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'dpf_control.tools.replay',
+            str(bag),
+            '--start-paused',
+            '--rate',
+            '4',
+            '--topics',
+            tp.ODOM.name,
+            tp.PATH.name,
+        ],
+        env=_env(),
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        node = Node('cli_sink', context=ros_context)
+        executor.add_node(node)
+        sink = Sink(node, [tp.ODOM.name, tp.PATH.name])
+        client = node.create_client(Trigger, '/dpf_player/resume')
+        assert spin_until(
+            executor,
+            lambda: client.service_is_ready() and all(s.get_publisher_count() for s in sink.subs),
+            8.0,
+        ), proc.stderr
+        future = client.call_async(Trigger.Request())
+        assert spin_until(executor, future.done, 5.0)
+        assert future.result().success
+        assert spin_until(executor, lambda: len(sink.got[tp.ODOM.name]) == N_ODOM, 5.0)
+        out, err = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert sink.data(tp.ODOM.name) == bag_bytes(bag, tp.ODOM.name)
+    assert sink.data(tp.PATH.name) == bag_bytes(bag, tp.PATH.name)
+    assert f'published {N_ODOM + 1} messages' in out
+    assert 'lateness: median' in out
+
+
+def test_help_does_not_start_ros():
+    code = (
+        'import sys\n'
+        'from dpf_control.tools import replay\n'
+        'try:\n'
+        '    replay.main(["--help"])\n'
+        'except SystemExit as exc:\n'
+        '    assert exc.code == 0, exc.code\n'
+        'assert "rclpy" not in sys.modules\n'
+    )
+    done = subprocess.run(
+        [sys.executable, '-c', code], capture_output=True, text=True, timeout=20, env=_env()
+    )
+    assert done.returncode == 0, done.stderr
+    assert 'usage: dpf_replay' in done.stdout and '--start-paused' in done.stdout
