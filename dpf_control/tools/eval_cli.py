@@ -1,21 +1,277 @@
-"""`dpf_eval`: Evaluate recorded runs offline."""
+"""`dpf_eval`: evaluate recorded runs offline (metrics table, JSON, plots, markdown report).
+
+Layers: :func:`build_parser` (argparse) -> :func:`run_eval` (the command: reads, computes,
+writes files, prints, returns the exit code) -> :func:`evaluate` (logic: bags in, evaluations
+out; no printing) on top of :mod:`dpf_control.runlog`, :mod:`dpf_control.metrics` and
+:mod:`dpf_control.plots`.
+
+Examples::
+
+    dpf_eval out/line_v1 out/line_v2                  # table of both runs
+    dpf_eval out/line_v1 --json > metrics.json
+    dpf_eval out/run* --plots figs --report report.md
+
+Exit codes: 0 ok; 2 usage error, unreadable bag, a required topic missing (``/odom``; ``/path``
+unless ``--path-spec``), a bad path spec, or an output that cannot be written (a message on
+stderr).
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import os
 import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+from typing import Any, TextIO
+
+from dpf_control.metrics import RunMetrics, RunSeries, Tolerances, format_table, summarize
+from dpf_control.paths import Path
+from dpf_control.runlog import RunLog, RunLogError, read_run
+from dpf_sim.params import RobotParams
+
+__all__ = ['Evaluation', 'build_parser', 'evaluate', 'main', 'run_eval', 'write_report']
+
+_ROBOT = RobotParams()
+
+
+@dataclass(frozen=True, eq=False)
+class Evaluation:
+    """One evaluated run."""
+
+    name: str
+    log: RunLog
+    series: RunSeries
+    metrics: RunMetrics
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: name, bag, sources and the metrics (non-finite numbers as ``None``)."""
+        return {
+            'name': self.name,
+            'bag': self.log.source,
+            'time_source': self.log.time_source,
+            'torque_source': self.log.torque_source,
+            'path_source': self.log.path_source,
+            'metrics': {k: _json_value(v) for k, v in self.metrics.to_dict().items()},
+        }
+
+
+def _json_value(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _unique_names(bags: Sequence[FsPath]) -> list[str]:
+    names = [b.resolve().name or str(b) for b in bags]
+    if len(set(names)) == len(names):
+        return names
+    return [str(b) for b in bags]
+
+
+def evaluate(
+    bags: Sequence[str | os.PathLike[str]],
+    *,
+    names: Sequence[str] | None = None,
+    L: float = 0.0,
+    d: float = _ROBOT.d,
+    b: float = _ROBOT.b,
+    r: float = _ROBOT.r,
+    speed: float | None = None,
+    path: Path | None = None,
+    fit_tolerance: float = 0.01,
+    tolerances: Tolerances | None = None,
+) -> list[Evaluation]:
+    """Read and evaluate each bag.
+
+    ``names`` default to the bag directory names (the full paths if those repeat). ``path``
+    replaces every bag's /path; ``speed`` is the desired-speed fallback
+    (:func:`~dpf_control.runlog.read_run`).
+
+    Raises:
+        RunLogError: A bag cannot be evaluated (the message names the bag and the problem).
+        ValueError: ``names`` of the wrong length.
+    """
+    paths = [FsPath(bag) for bag in bags]
+    run_names = list(names) if names is not None else _unique_names(paths)
+    if len(run_names) != len(paths):
+        raise ValueError(f'{len(run_names)} names for {len(paths)} bags')
+    out = []
+    for bag, name in zip(paths, run_names, strict=True):
+        log = read_run(bag, path=path, speed=speed, name=name, fit_tolerance=fit_tolerance)
+        try:
+            series = log.series(b=b, r=r, d=d, L=L)
+            det = log.state.det_phi if log.state is not None else None
+            metrics = summarize(series, det_phi=det, tolerances=tolerances)
+        except ValueError as err:
+            raise RunLogError(f'{bag}: {err}') from err
+        out.append(Evaluation(name, log, series, metrics))
+    return out
+
+
+def write_report(
+    evaluations: Sequence[Evaluation],
+    report: str | os.PathLike[str],
+    *,
+    images: dict[str, FsPath] | None = None,
+    title: str = 'dpf_eval report',
+) -> FsPath:
+    """Write a markdown report: runs, the metrics table, and links to ``images`` (relative to
+    the report's directory when possible). Returns the report's path."""
+    file = FsPath(report)
+    lines = [f'# {title}', '', '## Runs', '',
+             '| run | bag | samples | duration [s] | path length [m] | torques | time |',
+             '|---|---|---:|---:|---:|---|---|']
+    for ev in evaluations:
+        m = ev.metrics
+        lines.append(f'| {ev.name} | `{ev.log.source}` | {m.samples} | {m.duration:.2f} | '
+                     f'{m.path_length:.3f} | {ev.log.torque_source} | {ev.log.time_source} |')
+    lines += ['', '## Metrics', '',
+              format_table([(ev.name, ev.metrics) for ev in evaluations], markdown=True), '',
+              'Cross-track error: signed distance of P_l to the current path segment '
+              '(left positive); settling times: the time after which the error stays within '
+              'the band; energy: the integral of sum tau_i nu_i dt (see dpf_control.metrics).',
+              '']
+    if images:
+        lines += ['## Figures', '']
+        for name, image in images.items():
+            try:
+                link = os.path.relpath(image, file.parent)
+            except ValueError:
+                link = str(image)
+            lines += [f'![{name}]({FsPath(link).as_posix()})', '']
+    file.parent.mkdir(parents=True, exist_ok=True)
+    file.write_text('\n'.join(lines))
+    return file
 
 
 def build_parser() -> argparse.ArgumentParser:
-    return argparse.ArgumentParser(
-        prog='dpf_eval', description='Evaluate recorded runs offline.'
-    )
+    parser = argparse.ArgumentParser(
+        prog='dpf_eval',
+        description='Evaluate recorded runs offline: cross-track error of P_l, settling times, '
+                    'progress, speed error, overshoot, torques, energy, singularity, end of '
+                    'path. Several bags are compared side by side and overlaid in the plots.',
+        epilog='Exit codes: 0 ok, 2 usage error or a bag that cannot be evaluated.')
+    parser.add_argument('bags', nargs='+', metavar='BAG', help='rosbag2 directories')
+    parser.add_argument('--json', action='store_true',
+                        help='print the metrics as JSON instead of the table')
+    parser.add_argument('--plots', metavar='DIR', help='write PNG figures into DIR')
+    parser.add_argument('--report', metavar='FILE.md',
+                        help='write a markdown report (figures into --plots DIR, else into '
+                             'FILE_plots/ next to it)')
+    parser.add_argument('--L', type=float, default=0.0, dest='L',
+                        help='reference point P_l = P_c + L X (m, default 0)')
+    parser.add_argument('--d', type=float, default=_ROBOT.d,
+                        help=f'distance P_o -> P_c (m, default {_ROBOT.d})')
+    parser.add_argument('--b', type=float, default=_ROBOT.b,
+                        help=f'half track (m, default {_ROBOT.b})')
+    parser.add_argument('--r', type=float, default=_ROBOT.r,
+                        help=f'wheel radius (m, default {_ROBOT.r})')
+    parser.add_argument('--speed', type=float, default=None,
+                        help='desired speed (m/s) before the first /desired_speed message or '
+                             'if there is none (default: unknown)')
+    parser.add_argument('--path-spec', metavar='SPEC',
+                        help='the desired path, as a path file or spec text (e.g. '
+                             '"start 0 0 0; line 10"), instead of the bags\' /path')
+    parser.add_argument('--name', action='append', dest='names', metavar='NAME',
+                        help='run name, once per bag in order (default: bag directory names)')
+    return parser
+
+
+def _load_path_spec(spec: str) -> Path:
+    from dpf_control.pathspec import load_path_file, parse_spec_text
+
+    if FsPath(spec).is_file():
+        return load_path_file(spec)
+    return parse_spec_text(spec)
+
+
+def run_eval(
+    bags: Sequence[str | os.PathLike[str]],
+    *,
+    as_json: bool = False,
+    plots: str | os.PathLike[str] | None = None,
+    report: str | os.PathLike[str] | None = None,
+    L: float = 0.0,
+    d: float = _ROBOT.d,
+    b: float = _ROBOT.b,
+    r: float = _ROBOT.r,
+    speed: float | None = None,
+    path_spec: str | None = None,
+    names: Sequence[str] | None = None,
+    stdout: TextIO | None = None,
+    stderr: TextIO | None = None,
+) -> int:
+    """The ``dpf_eval`` command: evaluate ``bags``, print the table (or JSON), write plots and
+    the report. Returns the exit code (0 ok, 2 on an error, reported on ``stderr``)."""
+    out = stdout or sys.stdout
+    err = stderr or sys.stderr
+
+    def fail(message: str) -> int:
+        print(f'dpf_eval: error: {message}', file=err)
+        return 2
+
+    if names is not None and len(names) != len(bags):
+        return fail(f'--name given {len(names)} times for {len(bags)} bags')
+    if not (b > 0.0 and r > 0.0):
+        return fail(f'--b and --r must be positive, got {b} and {r}')
+    path = None
+    if path_spec is not None:
+        from dpf_control.errors import PathError
+
+        try:
+            path = _load_path_spec(path_spec)
+        except (PathError, OSError) as exc:
+            return fail(f'--path-spec {path_spec!r}: {exc}')
+    try:
+        evaluations = evaluate(bags, names=names, L=L, d=d, b=b, r=r, speed=speed, path=path)
+    except RunLogError as exc:
+        return fail(str(exc))
+
+    images: dict[str, FsPath] | None = None
+    plot_dir = plots
+    if plot_dir is None and report is not None:
+        rep = FsPath(report)
+        plot_dir = rep.with_name(f'{rep.stem}_plots')
+    try:
+        if plot_dir is not None:
+            from dpf_control.plots import plot_runs
+
+            images = plot_runs([(ev.name, ev.series) for ev in evaluations], plot_dir)
+        if report is not None:
+            write_report(evaluations, report, images=images)
+    except OSError as exc:
+        return fail(f'cannot write output: {exc}')
+
+    if as_json:
+        doc: dict[str, Any] = {'runs': [ev.to_dict() for ev in evaluations]}
+        if images:
+            doc['plots'] = {k: str(v) for k, v in images.items()}
+        if report is not None:
+            doc['report'] = str(report)
+        print(json.dumps(doc, indent=2, allow_nan=False), file=out)
+    else:
+        print(format_table([(ev.name, ev.metrics) for ev in evaluations]), file=out)
+        if images:
+            print(f'plots: {", ".join(str(p) for p in images.values())}', file=out)
+        if report is not None:
+            print(f'report: {report}', file=out)
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    build_parser().parse_args(argv)
-    print('dpf_eval: not available yet', file=sys.stderr)
-    return 2
+    """Console entry point; returns the exit code (``--help``: 0, usage errors: 2)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2, message printed by argparse)
+        return int(exc.code) if isinstance(exc.code, int) else 2
+    return run_eval(args.bags, as_json=args.json, plots=args.plots, report=args.report,
+                    L=args.L, d=args.d, b=args.b, r=args.r, speed=args.speed,
+                    path_spec=args.path_spec, names=args.names)
 
 
 if __name__ == '__main__':
