@@ -107,6 +107,8 @@ PARAMETERS: dict[str, tuple[Any, str, bool]] = {
                              '(simulated s), > 0', False),
     'resend_period': (0.1, 'lockstep mode: re-send the waiting state every this (wall s)',
                       False),
+    'stop_time': (0.0, 'simulated time (s) at which stepping stops and the state is held; '
+                       '0: never', False),
     'wheel_joints': (['right_wheel_joint', 'left_wheel_joint'],
                      'JointState names [right, left]', True),
     'odom_frame': ('odom', 'frame of the odometry pose', True),
@@ -136,6 +138,7 @@ class SimConfig:
     real_time_factor: float
     command_timeout: float
     resend_period: float
+    stop_time: float
     wheel_joints: tuple[str, str]
     odom_frame: str
     base_frame: str
@@ -164,6 +167,13 @@ def _positive(name: str, value: Any, allow_inf: bool = False) -> float:
     if math.isnan(out) or out <= 0.0 or (math.isinf(out) and not allow_inf):
         raise ValueError(f'parameter {name} must be > 0{"" if allow_inf else " and finite"}, '
                          f'got {out}')
+    return out
+
+
+def _non_negative(name: str, value: Any) -> float:
+    out = _finite(name, value)
+    if out < 0.0:
+        raise ValueError(f'parameter {name} must be >= 0, got {out}')
     return out
 
 
@@ -230,6 +240,7 @@ def build_config(values: Mapping[str, Any]) -> SimConfig:
         command_timeout=_positive('command_timeout', values['command_timeout'],
                                   allow_inf=True),
         resend_period=_positive('resend_period', values['resend_period']),
+        stop_time=_non_negative('stop_time', values['stop_time']),
         wheel_joints=(joints[0], joints[1]),
         odom_frame=frames['odom_frame'],
         base_frame=frames['base_frame'],
@@ -445,6 +456,8 @@ class SimulatorNode(Node):
                     f'[tau_right, tau_left] ({self._rejected} rejected so far)')
             return
         tau = (data[0], data[1])
+        if self.stopped:
+            return
         if self._cfg.mode == 'lockstep':
             self._advance(tau)
             self._publish(fresh=True)
@@ -454,6 +467,12 @@ class SimulatorNode(Node):
         if self._timed_out_logged:
             self.get_logger().info('torque commands resumed')
             self._timed_out_logged = False
+
+    @property
+    def stopped(self) -> bool:
+        """``stop_time`` reached: no more steps (the last state is still re-sent)."""
+        stop = self._cfg.stop_time
+        return stop > 0.0 and self.sim_time >= stop - 0.5 * self._cfg.control_period
 
     def _on_resend(self) -> None:
         """Lockstep: re-send the waiting state if nothing was published for a resend period."""
@@ -478,6 +497,8 @@ class SimulatorNode(Node):
             due = 1
             self._reanchor(now, self._step + 1)
         for _ in range(due):
+            if self.stopped:
+                return
             self._advance(self._held_torque())
             self._publish(fresh=True)
 

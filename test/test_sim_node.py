@@ -505,3 +505,31 @@ def test_main_help_exits_zero_without_ros(capsys) -> None:
     with pytest.raises(SystemExit) as exc:
         main(['dpf_simulator', '--no-such-option'])
     assert exc.value.code == 2
+
+
+def test_stop_time_holds_the_state(ros_context, executor) -> None:
+    """Lockstep stepping stops at ``stop_time``; later torques are ignored."""
+    import rclpy.node
+    from nav_msgs.msg import Odometry
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64MultiArray
+
+    from dpf_control.rosutil import spin_until
+    from dpf_sim.node import SimulatorNode
+
+    sim = SimulatorNode(context=ros_context, parameter_overrides=[
+        Parameter('stop_time', value=0.05)])
+    node = rclpy.node.Node('driver', context=ros_context)
+    executor.add_node(sim)
+    executor.add_node(node)
+    pub = node.create_publisher(Float64MultiArray, '/wheel_torques', 10)
+    stamps: list[float] = []
+
+    def on_odom(msg: Odometry) -> None:
+        stamps.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+        pub.publish(Float64MultiArray(data=[1.0, 1.0]))
+
+    node.create_subscription(Odometry, '/odom', on_odom, 10)
+    assert spin_until(executor, lambda: len(stamps) >= 8, 5.0)
+    assert sim.step_count == 5
+    assert max(stamps) == pytest.approx(0.05)
