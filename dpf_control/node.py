@@ -30,74 +30,15 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
-from dpf_control.controller import Controller, ControllerConfig, ControlOutput, Gains
+from dpf_control.controller import Controller, ControlOutput
+from dpf_control.controller_params import PARAMETERS, config_from_values
 from dpf_control.errors import PathError
 from dpf_control.paths import Path, from_poses
 from dpf_control.rosutil import run_node
-from dpf_sim.params import RobotParams
+from dpf_control.topics import STREAM_DEPTH
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
-ROBOT_KEYS = ('b', 'd', 'a', 'm_c', 'm_w', 'I_c', 'I_w', 'I_m', 'r')
-_DEFAULT_ROBOT = RobotParams()
-
-PARAMETERS: dict[str, tuple[object, str]] = {
-    'mode': ('path_following', "'path_following' (Type IV) or 'trajectory_tracking' (Type I)"),
-    'k_p': (1.0, 'distance loop stiffness (1/s^2)'),
-    'k_d': (2.5, 'distance loop damping (1/s)'),
-    'k_v': (1.0, 'speed loop gain (1/s)'),
-    'k_heading_p': (4.0, 'heading loop stiffness of the align regime (1/s^2)'),
-    'k_heading_d': (4.0, 'heading loop damping of the align regime (1/s)'),
-    'k_stop': (1.0, 'end-of-path stop stiffness (1/s^2)'),
-    'L': (0.0, 'P_l ahead of P_c on the X axis (m); L = -d is singular'),
-    **{f'model.{k}': (getattr(_DEFAULT_ROBOT, k), f'model robot parameter {k} (SI)')
-       for k in ROBOT_KEYS},
-    'model.m_c_factor': (1.0, 'factor applied to the model m_c (modelling-error study)'),
-    'model.m_w_factor': (1.0, 'factor applied to the model m_w'),
-    'desired_speed': (1.0, 'forward speed used until /desired_speed arrives (m/s)'),
-    'max_speed': (6.0, '|desired speed| is clamped to this (m/s)'),
-    'torque_limit': (200.0, 'per-wheel torque limit (N m); both are scaled together'),
-    'fit_tolerance': (0.01, 'max deviation when fitting a dense path into lines/arcs (m)'),
-    'stop_at_end': (True, 'decelerate to rest at the last point of the path'),
-    'follow_enter_angle_deg': (70.0, 'enter Type IV when the heading error is below this'),
-    'follow_exit_angle_deg': (80.0, 'leave Type IV (align) when the heading error exceeds this'),
-    'approach_angle_deg': (45.0, 'largest approach angle to the path'),
-    'approach_distance': (1.0, 'distance scale of the approach angle (m)'),
-    'frame_id': ('odom', 'the frame paths must be given in'),
-    'state_decimation': (10, 'publish ~/state every N control steps'),
-}
-
-
-def config_from_values(values: dict[str, object]) -> ControllerConfig:
-    """Build (and so validate) a ``ControllerConfig`` from flat parameter values."""
-    robot = RobotParams(**{k: float(values[f'model.{k}']) for k in ROBOT_KEYS})  # type: ignore
-    model = robot.with_mass_factors(float(values['model.m_c_factor']),  # type: ignore[arg-type]
-                                    float(values['model.m_w_factor']))  # type: ignore[arg-type]
-    gains = Gains(**{k: float(values[k]) for k in  # type: ignore[arg-type]
-                     ('k_p', 'k_d', 'k_v', 'k_heading_p', 'k_heading_d', 'k_stop')})
-    fit = float(values['fit_tolerance'])  # type: ignore[arg-type]
-    if not (math.isfinite(fit) and fit > 0.0):
-        raise ValueError(f'fit_tolerance must be positive, got {fit}')
-    if int(values['state_decimation']) < 1:  # type: ignore[call-overload]
-        raise ValueError('state_decimation must be >= 1')
-    speed = float(values['desired_speed'])  # type: ignore[arg-type]
-    if not math.isfinite(speed):
-        raise ValueError(f'desired_speed must be finite, got {speed}')
-    return ControllerConfig(
-        mode=str(values['mode']),
-        gains=gains,
-        L=float(values['L']),  # type: ignore[arg-type]
-        model=model,
-        torque_limit=float(values['torque_limit']),  # type: ignore[arg-type]
-        max_speed=float(values['max_speed']),  # type: ignore[arg-type]
-        stop_at_end=bool(values['stop_at_end']),
-        follow_enter_angle=math.radians(float(values['follow_enter_angle_deg'])),  # type: ignore
-        follow_exit_angle=math.radians(float(values['follow_exit_angle_deg'])),  # type: ignore
-        approach_angle=math.radians(float(values['approach_angle_deg'])),  # type: ignore
-        approach_distance=float(values['approach_distance']),  # type: ignore[arg-type]
-    )
-
-
 def yaw_of(q: object) -> float:
     """Yaw of a geometry_msgs Quaternion (rotation about z)."""
     x, y, z, w = q.x, q.y, q.z, q.w  # type: ignore[attr-defined]
@@ -119,12 +60,13 @@ class ControllerNode(Node):
         self.steps = 0
         self._pending_path: Path | None = None
 
-        self._torque_pub = self.create_publisher(Float64MultiArray, '/wheel_torques', 10)
+        self._torque_pub = self.create_publisher(Float64MultiArray, '/wheel_torques',
+                                                 STREAM_DEPTH)
         self._state_pub = self.create_publisher(DiagnosticArray, '~/state', 10)
         self._marker_pub = self.create_publisher(MarkerArray, '~/markers', LATCHED)
         self.create_subscription(PathMsg, '/path', self._on_path, LATCHED)
         self.create_subscription(Float64, '/desired_speed', self._on_speed, 10)
-        self.create_subscription(Odometry, '/odom', self._on_odom, 10)
+        self.create_subscription(Odometry, '/odom', self._on_odom, STREAM_DEPTH)
         self._torque_msg = Float64MultiArray()
         self._torque_msg.data = [0.0, 0.0]
         self.get_logger().info(f'dpf_controller ready ({self.controller.config.mode}); '

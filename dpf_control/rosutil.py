@@ -8,6 +8,7 @@ timeout; ``SingleThreadedExecutor`` is the fallback.
 from __future__ import annotations
 
 import os
+import sys
 import time
 from collections.abc import Callable
 
@@ -30,7 +31,14 @@ def make_executor(context: Context | None = None, kind: str | None = None) -> Ex
             from rclpy.experimental import EventsExecutor
         except ImportError:  # pragma: no cover - other rclpy builds
             return SingleThreadedExecutor(context=context)
-        return EventsExecutor(context=context)
+        # EventsExecutor enables faulthandler on sys.stderr, which fails when stderr has been
+        # replaced by an object without a file descriptor (pytest's capture, notebooks)
+        stderr = sys.stderr
+        try:
+            sys.stderr = sys.__stderr__
+            return EventsExecutor(context=context)
+        finally:
+            sys.stderr = stderr
     if kind == 'single':
         return SingleThreadedExecutor(context=context)
     raise ValueError(f"unknown executor kind {kind!r}: use 'events' or 'single'")

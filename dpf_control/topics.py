@@ -60,6 +60,13 @@ TOPICS_BY_NAME: Mapping[str, TopicSpec] = {spec.name: spec for spec in DEFAULT_T
 DEFAULT_DEPTH = 10
 """History depth of the package's publishers and subscriptions."""
 
+STREAM_DEPTH = 100
+"""History depth of the nodes' per-step publishers (odometry, joint states, clock, torques).
+
+A lockstep run publishes as fast as the loop goes; with keep-last history a reliable writer
+drops samples that a slower reader (a recorder in another process) has not acknowledged yet,
+so the writers keep a deeper history than the default."""
+
 
 def topic_spec(name: str) -> TopicSpec | None:
     """The package's spec of topic ``name``, or ``None`` for a foreign topic."""

@@ -63,6 +63,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from dpf_control.rosutil import run_node
+from dpf_control.topics import STREAM_DEPTH
 from dpf_sim import model
 from dpf_sim.integrate import Plant
 from dpf_sim.noise import Measurement, MeasurementNoise, NoiseOptions
@@ -322,10 +323,11 @@ class SimulatorNode(Node):
         self._clock_msg = ClockMsg()
         self._set_covariance(cfg.noise)
 
-        self._odom_pub = self.create_publisher(Odometry, 'odom', 10)
-        self._joint_pub = self.create_publisher(JointState, 'joint_states', 10)
-        self._clock_pub = self.create_publisher(ClockMsg, 'clock', 10)
-        self.create_subscription(Float64MultiArray, 'wheel_torques', self._on_torque, 10)
+        self._odom_pub = self.create_publisher(Odometry, 'odom', STREAM_DEPTH)
+        self._joint_pub = self.create_publisher(JointState, 'joint_states', STREAM_DEPTH)
+        self._clock_pub = self.create_publisher(ClockMsg, 'clock', STREAM_DEPTH)
+        self.create_subscription(Float64MultiArray, 'wheel_torques', self._on_torque,
+                                 STREAM_DEPTH)
         self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
                                  10)
         self.create_service(Trigger, '~/reset', self._on_reset)

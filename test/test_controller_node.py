@@ -108,7 +108,7 @@ def test_follows_lines_and_arcs_and_stops_at_the_end(ros_context, executor, form
     t, v = track[:, 0], track[:, 3]
     dist = distances(MIXED, track)
     entered = int(np.argmax(dist < 0.05))
-    assert 0 < entered and t[entered] < 8.0        # comes within 5 cm ...
+    assert entered > 0 and t[entered] < 8.0        # comes within 5 cm ...
     assert np.max(dist[entered:]) < 0.05           # ... and stays there
     settled = int(np.argmax(dist < 0.01))
     end = MIXED.end

@@ -1,0 +1,213 @@
+"""Run one scenario run on the ROS graph: simulator + controller in lockstep, recorded to a bag.
+
+In one process (default) the simulator, the controller, the recorder and a small driver node
+share one executor; with ``processes=True`` the simulator and the controller run as separate
+processes (``dpf_simulator`` and ``dpf_controller`` with generated parameter files) and this
+process keeps the recorder and the driver. The driver publishes the path (transient-local) once
+the graph is matched and the desired speed at the times of the scenario's schedule (simulated
+time, from ``/clock``), and ends the run when simulated time reaches the scenario's duration.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+from typing import Any
+
+import rclpy
+import yaml
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64
+
+from dpf_control.recorder import RecorderNode, RecordSummary
+from dpf_control.rosutil import make_executor, spin_until
+from dpf_control.scenario import Run
+from dpf_control.tools.path_cli import to_message
+from dpf_control.topics import DESIRED_SPEED, PATH, qos_profile
+
+GRAPH_TIMEOUT = 10.0
+"""Wall seconds to wait for the graph to match before giving up."""
+
+
+class RunError(RuntimeError):
+    """A run could not be completed (graph not matched, stalled, a node process died)."""
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What a run produced."""
+
+    run: Run
+    bag: FsPath
+    sim_time: float
+    wall_time: float
+    steps: int
+    record: RecordSummary
+
+    @property
+    def steps_per_second(self) -> float:
+        return self.steps / self.wall_time if self.wall_time > 0 else math.nan
+
+
+def simulator_parameters(run: Run) -> dict[str, Any]:
+    """``dpf_simulator`` parameters for ``run`` (lockstep)."""
+    params: dict[str, Any] = {f'robot.{k}': float(v) for k, v in run.robot.to_dict().items()}
+    limit = run.plant.torque_limit
+    params.update({
+        'plant.torque_limit': 0.0 if math.isinf(limit) else float(limit),
+        'plant.wheel_friction': float(run.plant.wheel_friction),
+        'initial_pose': [float(v) for v in run.initial_pose],
+        'initial_speed': float(run.initial_speed),
+        'control_period': float(run.control_period),
+        'substeps': int(run.substeps),
+        'mode': 'lockstep',
+        'stop_time': float(run.duration),
+    })
+    n = run.noise
+    for key in ('position', 'yaw', 'linear', 'angular', 'wheel_position', 'wheel_velocity'):
+        params[f'noise.{key}'] = float(getattr(n, key))
+    params['noise.seed'] = int(n.seed)
+    return params
+
+
+def controller_parameters(run: Run) -> dict[str, Any]:
+    """``dpf_controller`` parameters for ``run``: its overrides and the first desired speed."""
+    params = {k: (float(v) if isinstance(v, int) and not isinstance(v, bool)
+                  and k != 'state_decimation' else v) for k, v in run.controller.items()}
+    params['desired_speed'] = float(run.speed_schedule[0][1])
+    return params
+
+
+class Driver(Node):
+    """Publishes the path and the speed schedule; follows simulated time from /clock."""
+
+    def __init__(self, run: Run, **kwargs: Any) -> None:
+        super().__init__('dpf_run_driver', **kwargs)
+        self.run = run
+        self.sim_time = 0.0
+        self.clock_count = 0
+        self._next_speed = 1
+        self._path_pub = self.create_publisher(type(to_message(run.path, 'odom', None)),
+                                               PATH.name, qos_profile(PATH))
+        self._speed_pub = self.create_publisher(Float64, DESIRED_SPEED.name,
+                                                qos_profile(DESIRED_SPEED))
+        self.create_subscription(Clock, '/clock', self._on_clock, 10)
+
+    def graph_ready(self) -> bool:
+        return (self.count_subscribers('/odom') >= 2 and self.count_publishers('/odom') >= 1
+                and self.count_subscribers('/wheel_torques') >= 2
+                and self.count_subscribers(PATH.name) >= 2
+                and self.count_subscribers(DESIRED_SPEED.name) >= 2
+                and self.count_subscribers('/clock') >= 2)
+
+    def start(self) -> None:
+        self._speed_pub.publish(Float64(data=float(self.run.speed_schedule[0][1])))
+        self._path_pub.publish(to_message(self.run.path, 'odom', None))
+
+    def _on_clock(self, msg: Clock) -> None:
+        self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
+        self.clock_count += 1
+        schedule = self.run.speed_schedule
+        while self._next_speed < len(schedule) and self.sim_time >= schedule[self._next_speed][0]:
+            self._speed_pub.publish(Float64(data=float(schedule[self._next_speed][1])))
+            self._next_speed += 1
+
+
+def _params_file(node: str, params: dict[str, Any], folder: str) -> str:
+    path = os.path.join(folder, f'{node}.yaml')
+    with open(path, 'w', encoding='utf-8') as f:
+        yaml.safe_dump({f'/{node}': {'ros__parameters': params}}, f)
+    return path
+
+
+def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = False,
+                 domain_id: int | None = None, stall_timeout: float = 10.0,
+                 log_level: str = 'warn') -> RunResult:
+    """Run ``run`` to its duration in simulated time, recording everything to ``bag``.
+
+    ``log_level`` applies to the nodes of this run (``info`` shows their start-up messages).
+    """
+    from dpf_control.node import ControllerNode
+    from dpf_sim.node import SimulatorNode
+
+    bag = FsPath(bag)
+    context = rclpy.Context()
+    ros_args = ['--ros-args', '--log-level', log_level]
+    rclpy.init(args=ros_args, context=context, domain_id=domain_id)
+    executor = make_executor(context)
+    nodes: list[Node] = []
+    children: list[subprocess.Popen] = []
+    tmp = tempfile.TemporaryDirectory(prefix='dpf_run_')
+    recorder: RecorderNode | None = None
+    try:
+        sim_params = simulator_parameters(run)
+        ctl_params = controller_parameters(run)
+        if processes:
+            env = dict(os.environ)
+            if domain_id is not None:
+                env['ROS_DOMAIN_ID'] = str(domain_id)
+            for module, name, params in (('dpf_sim.node', 'dpf_simulator', sim_params),
+                                         ('dpf_control.node', 'dpf_controller', ctl_params)):
+                pfile = _params_file(name, params, tmp.name)
+                children.append(subprocess.Popen(
+                    [sys.executable, '-m', module, *ros_args, '--params-file', pfile],
+                    env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
+        else:
+            nodes.append(SimulatorNode(context=context, parameter_overrides=[
+                Parameter(k, value=v) for k, v in sim_params.items()]))
+            nodes.append(ControllerNode(context=context, parameter_overrides=[
+                Parameter(k, value=v) for k, v in ctl_params.items()]))
+        recorder = RecorderNode(bag, context=context)
+        driver = Driver(run, context=context)
+        nodes += [recorder, driver]
+        for node in nodes:
+            executor.add_node(node)
+        if not spin_until(executor, driver.graph_ready, GRAPH_TIMEOUT):
+            raise RunError(f'the ROS graph did not match within {GRAPH_TIMEOUT:g} s '
+                           f'(domain {context.get_domain_id()})')
+        driver.start()
+        wall0 = time.monotonic()
+        last_progress, last_time = time.monotonic(), -1.0
+        while driver.sim_time < run.duration - 0.5 * run.control_period:
+            executor.spin_once(timeout_sec=0.05)
+            now = time.monotonic()
+            if driver.sim_time > last_time:
+                last_time, last_progress = driver.sim_time, now
+            elif now - last_progress > stall_timeout:
+                raise RunError(f'simulated time stalled at {driver.sim_time:.3f} s')
+            for child in children:
+                if child.poll() is not None:
+                    err = child.stderr.read().decode(errors='replace') if child.stderr else ''
+                    raise RunError(f'{child.args[2]} exited with {child.returncode}: {err}')
+        wall = time.monotonic() - wall0
+        # let the last messages reach the recorder
+        spin_until(executor, lambda: False, 0.1)
+        summary = recorder.close()
+        return RunResult(run, bag, driver.sim_time, wall, round(driver.sim_time
+                         / run.control_period), summary)
+    finally:
+        for child in children:
+            if child.poll() is None:
+                child.send_signal(signal.SIGINT)
+        for child in children:
+            try:
+                child.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                child.kill()
+        if recorder is not None:
+            recorder.close()
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown(timeout_sec=1.0)
+        context.try_shutdown()
+        tmp.cleanup()

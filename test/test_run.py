@@ -1,0 +1,86 @@
+"""``dpf_run``: a scenario on the ROS graph, recorded and evaluated; same as the pure core."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dpf_control import closed_loop
+from dpf_control.controller_params import PARAMETERS, config_from_values
+from dpf_control.runlog import read_run
+from dpf_control.runner import run_scenario
+from dpf_control.scenario import load_runs
+from dpf_control.tools import run as run_cli
+
+pytestmark = pytest.mark.ros
+
+SCENARIO = {
+    'name': 'short', 'path': 'start 0 0 0; line 4; arc 2 90; line 2', 'desired_speed': 1.0,
+    'duration': 6.0, 'initial': {'x': -0.5, 'y': 0.3, 'yaw_deg': 0.0},
+    'controller': {'stop_at_end': True},
+}
+
+
+def core_trace(run):
+    values = {k: v for k, (v, _) in PARAMETERS.items()}
+    values.update(run.controller)
+    return closed_loop.run(run.path, config_from_values(values), plant_params=run.robot,
+                           initial_pose=run.initial_pose, desired_speed=run.speed_at,
+                           duration=run.duration, period=run.control_period,
+                           substeps=run.substeps)
+
+
+@pytest.mark.parametrize('processes', [False, True])
+def test_run_records_the_same_closed_loop_as_the_core(tmp_path, processes) -> None:
+    from conftest import DOMAIN_ID
+
+    (run,) = load_runs(SCENARIO)
+    result = run_scenario(run, tmp_path / 'bag', processes=processes, domain_id=DOMAIN_ID)
+    assert result.sim_time == pytest.approx(6.0)
+    assert result.record.dropped == 0
+    log = read_run(tmp_path / 'bag')
+    trace = core_trace(run)
+    n = min(len(log.t), len(trace.t))
+    assert n >= 590
+    np.testing.assert_allclose(log.t[:n], trace.t[:n], atol=1e-9)
+    # the ROS loop and the pure loop agree (the speed message may reach the controller a few
+    # steps apart from the start of the run: allow a small difference)
+    assert np.max(np.hypot(log.x[:n] - trace.x[:n], log.y[:n] - trace.y[:n])) < 1e-6
+
+
+def test_cli_prints_summary_and_bag(tmp_path, capsys) -> None:
+    scenario = tmp_path / 'short.yaml'
+    import yaml
+
+    scenario.write_text(yaml.safe_dump({**SCENARIO, 'variants': [{'name': 'a'}, {'name': 'b',
+                                        'desired_speed': 0.5}]}))
+    code = run_cli.main([str(scenario), '--bag', str(tmp_path / 'bags'), '--json'])
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    data = json.loads(out.out)
+    assert [d['name'] for d in data] == ['a', 'b']
+    assert data[0]['metrics']['end_reached'] is False or data[0]['metrics']['progress'] > 5.0
+    assert (tmp_path / 'bags' / 'a' / 'metadata.yaml').exists()
+    assert (tmp_path / 'bags' / 'b' / 'metadata.yaml').exists()
+    # refusing to overwrite
+    assert run_cli_subprocess(str(scenario), '--bag', str(tmp_path / 'bags')).returncode == 2
+
+
+def run_cli_subprocess(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, '-m', 'dpf_control.tools.run', *args],
+                          capture_output=True, text=True, timeout=60, env=dict(os.environ))
+
+
+def test_bad_scenario_is_a_usage_error(tmp_path) -> None:
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('name: x\npath: line 3\ndesired_speed: fast\nduration: 1\n')
+    proc = run_cli_subprocess(str(bad))
+    assert proc.returncode == 2
+    assert 'desired_speed' in proc.stderr
+    assert not math.isnan(0.0)
