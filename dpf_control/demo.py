@@ -67,7 +67,7 @@ def _run_one(task: tuple[str, str, str]) -> tuple[str, str, str, float, float, i
     run = next(r for r in load_runs(scenario_file) if r.name == variant)
     result = run_scenario(run, bag, domain_id=_DOMAIN)
     return (run.scenario, run.name, bag, result.wall_time, result.sim_time,
-            result.record.bag.message_count, result.record.dropped)
+            result.record.bag.message_count, result.record.dropped + result.lost_odometry)
 
 
 def run_all(out: FsPath, workers: int = 2) -> list[tuple[str, str, str, float, float, int, int]]:
@@ -89,7 +89,7 @@ def run_all(out: FsPath, workers: int = 2) -> list[tuple[str, str, str, float, f
         results = []
         for i, res in enumerate(pool.imap_unordered(_run_one, tasks), 1):
             print(f'  [{i:2d}/{len(tasks)}] {res[0]}/{res[1]}: {res[4]:.1f} s simulated in '
-                  f'{res[3]:.2f} s, {res[5]} messages, {res[6]} dropped', flush=True)
+                  f'{res[3]:.2f} s, {res[5]} messages, {res[6]} lost', flush=True)
             results.append(res)
     return results
 

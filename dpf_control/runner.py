@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+import struct
 import subprocess
 import sys
 import tempfile
@@ -52,6 +53,8 @@ class RunResult:
     wall_time: float
     steps: int
     record: RecordSummary
+    lost_odometry: int
+    """Steps whose state the bag lacks (``steps + 1`` states were published, re-sends aside)."""
 
     @property
     def steps_per_second(self) -> float:
@@ -120,6 +123,17 @@ class Driver(Node):
         while self._next_speed < len(schedule) and self.sim_time >= schedule[self._next_speed][0]:
             self._speed_pub.publish(Float64(data=float(schedule[self._next_speed][1])))
             self._next_speed += 1
+
+
+def recorded_stamps(bag: FsPath, topic: str) -> set[int]:
+    """Distinct header stamps (ns) of a stamped topic in ``bag`` (read from the CDR bytes)."""
+    from dpf_control.bag import read_messages
+
+    stamps = set()
+    for m in read_messages(bag, [topic]):
+        sec, nanosec = struct.unpack_from('<iI', m.data, 4)
+        stamps.add(sec * 1_000_000_000 + nanosec)
+    return stamps
 
 
 def _params_file(node: str, params: dict[str, Any], folder: str) -> str:
@@ -192,8 +206,9 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
         # let the last messages reach the recorder
         spin_until(executor, lambda: False, 0.1)
         summary = recorder.close()
-        return RunResult(run, bag, driver.sim_time, wall, round(driver.sim_time
-                         / run.control_period), summary)
+        steps = round(driver.sim_time / run.control_period)
+        return RunResult(run, bag, driver.sim_time, wall, steps, summary,
+                         steps + 1 - len(recorded_stamps(bag, '/odom')))
     finally:
         for child in children:
             if child.poll() is None:

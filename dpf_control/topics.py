@@ -60,7 +60,7 @@ TOPICS_BY_NAME: Mapping[str, TopicSpec] = {spec.name: spec for spec in DEFAULT_T
 DEFAULT_DEPTH = 10
 """History depth of the package's publishers and subscriptions."""
 
-STREAM_DEPTH = 100
+STREAM_DEPTH = 1000
 """History depth of the nodes' per-step publishers (odometry, joint states, clock, torques).
 
 A lockstep run publishes as fast as the loop goes; with keep-last history a reliable writer

@@ -46,12 +46,14 @@ def test_run_records_the_same_closed_loop_as_the_core(tmp_path, processes) -> No
     assert result.record.dropped == 0
     log = read_run(tmp_path / 'bag')
     trace = core_trace(run)
-    n = min(len(log.t), len(trace.t))
-    assert n >= 590
-    np.testing.assert_allclose(log.t[:n], trace.t[:n], atol=1e-9)
-    # the ROS loop and the pure loop agree (the speed message may reach the controller a few
-    # steps apart from the start of the run: allow a small difference)
-    assert np.max(np.hypot(log.x[:n] - trace.x[:n], log.y[:n] - trace.y[:n])) < 1e-6
+    # every step recorded in one process; across processes a loaded machine may make the
+    # recorder miss a few (reported by the runner as lost)
+    assert result.lost_odometry == len(trace.t) - len(log.t)
+    assert len(log.t) >= (len(trace.t) if not processes else 0.9 * len(trace.t))
+    index = np.rint(log.t / run.control_period).astype(int)
+    np.testing.assert_allclose(log.t, trace.t[index], atol=1e-9)
+    # the ROS loop and the pure loop are the same computation
+    assert np.max(np.hypot(log.x - trace.x[index], log.y - trace.y[index])) < 1e-6
 
 
 def test_cli_prints_summary_and_bag(tmp_path, capsys) -> None:

@@ -81,7 +81,8 @@ def main(argv: list[str] | None = None) -> int:
         rec = result.record
         print(f'{run.title}: {result.sim_time:.2f} s simulated in {time.monotonic() - t0:.2f} '
               f's wall ({result.steps_per_second:.0f} steps/s), {rec.bag.message_count} '
-              f'messages recorded, {rec.dropped} dropped -> {bag}', file=sys.stderr)
+              f'messages recorded, {rec.dropped} dropped, {result.lost_odometry} '
+              f'states missing -> {bag}', file=sys.stderr)
     evaluations = evaluate([r.bag for r in results], names=[r.run.name for r in results],
                            L=runs[0].L, d=runs[0].robot.d, b=runs[0].robot.b,
                            r=runs[0].robot.r)
