@@ -27,6 +27,7 @@ feedback of eq. (23), ``u = Phi^-1 (v - Phi' nu)``, is ``u = Phi^-1 (w - b)``: t
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 from dpf_sim.model import reduced_inertia
@@ -137,6 +138,20 @@ def type_iv(k: Kinematics, p: RobotParams, grad: Vector2, hess: Matrix2
     b1 = gx * k.a0[0] + gy * k.a0[1] + curv
     hr = 0.5 * p.r
     return (row1, (hr, hr)), (b1, 0.0), gx * vx + gy * vy
+
+
+def type_iv_implicit(k: Kinematics, p: RobotParams,
+                     f: Callable[[float, float], float],
+                     grad: Callable[[float, float], Vector2],
+                     hess: Callable[[float, float], Matrix2]
+                     ) -> tuple[Matrix2, Vector2, float, float]:
+    """Eq. (31): ``h_1 = f(x_l, y_l)`` for a path given implicitly by ``f(x, y) = 0``.
+
+    ``f`` is a measure of closeness, not the distance; with its gradient and Hessian the
+    decoupling is that of :func:`type_iv`. Returns ``(Phi, b, h_1, h_1')``.
+    """
+    phi_m, b, h_dot = type_iv(k, p, grad(k.x_l, k.y_l), hess(k.x_l, k.y_l))
+    return phi_m, b, f(k.x_l, k.y_l), h_dot
 
 
 def det_type_i(phi: float, p: RobotParams, L: float) -> float:

@@ -198,3 +198,23 @@ def test_new_path_replaces_the_old_one_while_moving(ros_context, executor) -> No
     assert 0.5 * required < jump < 1.1 * required
     track = probe.pl_track()
     assert abs(track[-1, 2] - 0.5) < 0.05
+
+
+def test_shipped_yaml_matches_the_declared_parameters(ros_context) -> None:
+    import yaml
+
+    from dpf_control.controller_params import PARAMETERS
+    from dpf_control.resources import config_file
+
+    path = config_file('controller.yaml')
+    values = yaml.safe_load(path.read_text())['/dpf_controller']['ros__parameters']
+    assert set(values) == set(PARAMETERS)
+    for name, value in values.items():
+        assert value == PARAMETERS[name][0], name
+    node = ControllerNode(context=ros_context,
+                          cli_args=['--ros-args', '--params-file', str(path)])
+    try:
+        for name, value in values.items():
+            assert node.get_parameter(name).value == value
+    finally:
+        node.destroy_node()

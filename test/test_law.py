@@ -190,3 +190,75 @@ def test_computed_torque_with_model_error_differs() -> None:
     tau = inner.torque((2.0, 1.0), 1.0, 0.5)
     dx = plant.derivative((0, 0, 0, 0, 0, *model.wheel_rates(1.0, 0.5, P)), *tau)
     assert abs(dx[5] - 2.0) > 0.1
+
+
+def closed_loop(outputs, x0, duration: float = 6.0, dt: float = 1e-3):
+    """Integrate plant + computed torque + a decoupling law ``outputs(k) -> (Phi, b, w)``."""
+    plant, inner = Plant(P), law.ComputedTorque(P)
+    x, hist = x0, []
+    for _ in range(round(duration / dt)):
+        x_o, y_o, phi = model.base_pose(x, P)
+        v, w = model.forward_speed(x[5], x[6], P), model.yaw_rate(x[5], x[6], P)
+        k = law.kinematics(x_o, y_o, phi, v, w, P, 0.0)
+        phi_m, b, target, record = outputs(k)
+        u = law.solve2(phi_m, (target[0] - b[0], target[1] - b[1]))
+        hist.append(record)
+        x = plant.step(x, inner.torque(u, v, w), dt)
+    return np.array(hist)
+
+
+def second_order(t, y0, yd0, k_p=1.0, k_d=2.5):
+    disc = math.sqrt(k_d**2 - 4 * k_p)
+    s1, s2 = (-k_d + disc) / 2, (-k_d - disc) / 2
+    c2 = (yd0 - s1 * y0) / (s2 - s1)
+    return (y0 - c2) * np.exp(s1 * t) + c2 * np.exp(s2 * t)
+
+
+def test_implicit_path_function_eq_31_follows_the_linear_response() -> None:
+    """``h_1 = f(x_l, y_l)`` for the ellipse ``x^2/16 + y^2/4 - 1 = 0`` (not a distance)."""
+    def f(x, y):
+        return x * x / 16 + y * y / 4 - 1
+
+    def grad(x, y):
+        return (x / 8, y / 2)
+
+    def hess(x, y):
+        return ((1 / 8, 0.0), (0.0, 1 / 2))
+
+    def outputs(k):
+        phi_m, b, h, h_dot = law.type_iv_implicit(k, P, f, grad, hess)
+        w1 = -2.5 * h_dot - 1.0 * h
+        w2 = 1.0 * (1.0 - k.v)
+        return phi_m, b, (w1, w2), (h, h_dot, k.v)
+
+    x0 = model.state_from_pose(4.5, -P.d, math.pi / 2, P)   # P_l = P_c at (4.5, 0)
+    hist = closed_loop(outputs, x0)
+    t = np.arange(len(hist)) * 1e-3
+    expected = second_order(t, hist[0, 0], hist[0, 1])
+    assert hist[0, 0] == pytest.approx(4.5**2 / 16 - 1)
+    assert np.max(np.abs(hist[:, 0] - expected)) < 2e-3
+    np.testing.assert_allclose(hist[:, 2], 1 - np.exp(-t), atol=2e-3)
+
+
+@pytest.mark.parametrize('kind', ['II', 'III'])
+def test_type_ii_and_iii_regulate_position_and_heading(kind: str) -> None:
+    target_pos, target_phi = 1.0, 0.6
+
+    def outputs(k):
+        if kind == 'II':
+            phi_m, b = law.type_ii(k, P)
+            pos, vel = k.x_l, k.vx_l
+        else:
+            phi_m, b = law.type_iii(k, P)
+            pos, vel = k.y_l, k.vy_l
+        w1 = -2.5 * vel - 1.0 * (pos - target_pos)
+        w2 = -2.5 * k.w - 1.0 * (k.phi - target_phi)
+        return phi_m, b, (w1, w2), (pos, k.phi)
+
+    x0 = model.state_from_pose(0.0, 0.0, 0.3, P)
+    hist = closed_loop(outputs, x0)
+    t = np.arange(len(hist)) * 1e-3
+    np.testing.assert_allclose(hist[:, 0] - target_pos,
+                               second_order(t, hist[0, 0] - target_pos, 0.0), atol=2e-3)
+    np.testing.assert_allclose(hist[:, 1] - target_phi,
+                               second_order(t, 0.3 - target_phi, 0.0), atol=2e-3)

@@ -1,0 +1,47 @@
+"""A replayed /odom stream drives the controller node to the torques that were recorded."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray
+
+from dpf_control.bag import read_deserialized
+from dpf_control.node import ControllerNode
+from dpf_control.player import Player
+from dpf_control.rosutil import spin_until
+from dpf_control.runner import controller_parameters, run_scenario
+from dpf_control.scenario import load_runs
+
+pytestmark = pytest.mark.ros
+
+SCENARIO = {
+    'name': 'replayed', 'path': 'start 0 0 0; line 3; arc -2 90', 'desired_speed': 1.2,
+    'duration': 3.0, 'initial': {'x': -0.3, 'y': 0.4, 'yaw_deg': -20.0},
+}
+
+
+def test_replayed_odometry_gives_the_recorded_torques(ros_context, executor, tmp_path) -> None:
+    from conftest import DOMAIN_ID
+
+    (run,) = load_runs(SCENARIO)
+    run_scenario(run, tmp_path / 'bag', domain_id=DOMAIN_ID)
+    recorded = [list(m.msg.data) for m in read_deserialized(tmp_path / 'bag',
+                                                            ['/wheel_torques'])]
+    assert len(recorded) >= 300
+
+    ctl = ControllerNode(context=ros_context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in controller_parameters(run).items()])
+    got: list[list[float]] = []
+    ctl.create_subscription(Float64MultiArray, '/wheel_torques',
+                            lambda m: got.append(list(m.data)), 1000)
+    player = Player(tmp_path / 'bag', rate=5.0, topics=['/path', '/desired_speed', '/odom'],
+                    context=ros_context)
+    executor.add_node(ctl)
+    executor.add_node(player)
+    assert player.wait_for_subscribers(executor, timeout=5.0)
+    player.play(executor)
+    assert spin_until(executor, lambda: len(got) >= len(recorded), 10.0)
+    assert len(got) == len(recorded)
+    np.testing.assert_allclose(np.array(got), np.array(recorded), rtol=0, atol=1e-12)
