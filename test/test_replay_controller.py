@@ -36,12 +36,24 @@ def test_replayed_odometry_gives_the_recorded_torques(ros_context, executor, tmp
     got: list[list[float]] = []
     ctl.create_subscription(Float64MultiArray, '/wheel_torques',
                             lambda m: got.append(list(m.data)), 1000)
-    player = Player(tmp_path / 'bag', rate=5.0, topics=['/path', '/desired_speed', '/odom'],
-                    context=ros_context)
     executor.add_node(ctl)
+    # topics are not ordered with respect to each other: the path first, then the odometry
+    setup = Player(tmp_path / 'bag', rate=5.0, topics=['/path', '/desired_speed'],
+                   context=ros_context, node_name='setup_player')
+    executor.add_node(setup)
+    assert setup.wait_for_subscribers(executor, timeout=5.0)
+    setup.play(executor)
+    assert spin_until(executor, lambda: ctl._pending_path is not None, 5.0)
+    player = Player(tmp_path / 'bag', rate=5.0, topics=['/odom'], context=ros_context)
     executor.add_node(player)
     assert player.wait_for_subscribers(executor, timeout=5.0)
-    player.play(executor)
+    stats = player.play(executor)
+    n_odom = stats.published['/odom']
     assert spin_until(executor, lambda: len(got) >= len(recorded), 10.0)
-    assert len(got) == len(recorded)
-    np.testing.assert_allclose(np.array(got), np.array(recorded), rtol=0, atol=1e-12)
+    assert spin_until(executor, lambda: len(got) == n_odom, 5.0)
+    # the recorded run re-sent its first state while it waited for the path (unanswered
+    # then); here the path is already there, so those re-sends are answered too, identically
+    extra = len(got) - len(recorded)
+    np.testing.assert_allclose(np.array(got[extra:]), np.array(recorded), rtol=0, atol=1e-12)
+    for tau in got[:extra]:
+        np.testing.assert_allclose(tau, recorded[0], rtol=0, atol=1e-12)
