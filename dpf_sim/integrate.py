@@ -5,7 +5,10 @@ over a control period and integrated by classical RK4 in ``substeps`` equal step
 optional viscous wheel friction; ``tau`` is saturated to the motor limit before it is held.
 
 ``Plant`` steps one robot in plain Python floats (fast for one robot); ``BatchPlant`` steps
-``N`` robots at once on ``(N, 7)`` numpy arrays, each robot with its own parameters if wanted.
+``N`` robots at once on ``(N, 7)`` numpy arrays, each robot with its own parameters if wanted,
+with the same results to rounding (``1e-12``). :func:`sincos` and :func:`sincos_small` are the
+vectorised sine and cosine it uses (numpy's call libm once per element, which would cost more
+than the rest of a batch step).
 """
 
 from __future__ import annotations
@@ -69,9 +72,83 @@ class Plant:
 
     def step(self, x: Sequence[float], tau: Sequence[float], period: float, substeps: int = 1
              ) -> State:
-        """Advance ``period`` s with ``tau = (tau_r, tau_l)`` held, in ``substeps`` RK4 steps."""
+        """Advance ``period`` s with ``tau = (tau_r, tau_l)`` held, in ``substeps`` RK4 steps.
+
+        Classical RK4, ``y + h/6 (k1 + 2 k2 + 2 k3 + k4)``, written out: :meth:`derivative`
+        depends on ``(phi, theta_r', theta_l')`` only, so each stage evaluates it at those three
+        stage values (the result is the same, bit for bit, as stepping all seven). A subclass
+        that overrides :meth:`derivative` is stepped through it.
+        """
         tau_r, tau_l = self.saturate(tau[0], tau[1])
         h = period / substeps
+        if type(self).derivative is not Plant.derivative:
+            return self._step_generic(x, tau_r, tau_l, h, substeps)
+        hh = 0.5 * h
+        h6 = h / 6.0
+        hr, c, d, mcd = self._half_r, self._c, self._d, self._mcd
+        i11, i12, fr = self._inv11, self._inv12, self.options.wheel_friction
+        cos, sin = math.cos, math.sin
+        x0, x1, x2, x3, x4, x5, x6 = x
+        for _ in range(substeps):
+            # k1 at (x2, x5, x6)
+            v = hr * (x5 + x6)
+            w = c * (x5 - x6)
+            cs, sn = cos(x2), sin(x2)
+            dw = d * w
+            force = -mcd * w * w
+            moment = mcd * v * w
+            f_r = tau_r - fr * x5 - (hr * force + c * moment)
+            f_l = tau_l - fr * x6 - (hr * force - c * moment)
+            a0, a1, a2 = v * cs - dw * sn, v * sn + dw * cs, w
+            a5, a6 = i11 * f_r + i12 * f_l, i12 * f_r + i11 * f_l
+            # k2 at y + h/2 k1
+            p, nr, nl = x2 + hh * a2, x5 + hh * a5, x6 + hh * a6
+            v = hr * (nr + nl)
+            w = c * (nr - nl)
+            cs, sn = cos(p), sin(p)
+            dw = d * w
+            force = -mcd * w * w
+            moment = mcd * v * w
+            f_r = tau_r - fr * nr - (hr * force + c * moment)
+            f_l = tau_l - fr * nl - (hr * force - c * moment)
+            b0, b1, b2, b3, b4 = v * cs - dw * sn, v * sn + dw * cs, w, nr, nl
+            b5, b6 = i11 * f_r + i12 * f_l, i12 * f_r + i11 * f_l
+            # k3 at y + h/2 k2
+            p, nr, nl = x2 + hh * b2, x5 + hh * b5, x6 + hh * b6
+            v = hr * (nr + nl)
+            w = c * (nr - nl)
+            cs, sn = cos(p), sin(p)
+            dw = d * w
+            force = -mcd * w * w
+            moment = mcd * v * w
+            f_r = tau_r - fr * nr - (hr * force + c * moment)
+            f_l = tau_l - fr * nl - (hr * force - c * moment)
+            c0, c1, c2, c3, c4 = v * cs - dw * sn, v * sn + dw * cs, w, nr, nl
+            c5, c6 = i11 * f_r + i12 * f_l, i12 * f_r + i11 * f_l
+            # k4 at y + h k3
+            p, nr, nl = x2 + h * c2, x5 + h * c5, x6 + h * c6
+            v = hr * (nr + nl)
+            w = c * (nr - nl)
+            cs, sn = cos(p), sin(p)
+            dw = d * w
+            force = -mcd * w * w
+            moment = mcd * v * w
+            f_r = tau_r - fr * nr - (hr * force + c * moment)
+            f_l = tau_l - fr * nl - (hr * force - c * moment)
+            d0, d1, d2, d3, d4 = v * cs - dw * sn, v * sn + dw * cs, w, nr, nl
+            d5, d6 = i11 * f_r + i12 * f_l, i12 * f_r + i11 * f_l
+            x0 = x0 + h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+            x1 = x1 + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+            x2 = x2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+            x3_next = x3 + h6 * (x5 + 2.0 * b3 + 2.0 * c3 + d3)
+            x4 = x4 + h6 * (x6 + 2.0 * b4 + 2.0 * c4 + d4)
+            x3 = x3_next
+            x5 = x5 + h6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
+            x6 = x6 + h6 * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
+        return (x0, x1, x2, x3, x4, x5, x6)
+
+    def _step_generic(self, x: Sequence[float], tau_r: float, tau_l: float, h: float,
+                      substeps: int) -> State:
         f = self.derivative
         y = tuple(x)
         for _ in range(substeps):
@@ -86,11 +163,148 @@ class Plant:
         return y  # type: ignore[return-value]
 
 
+# --- vectorised sine and cosine ----------------------------------------------------------------
+# numpy's float64 sin/cos call libm per element (10-20 ns each): in the batch they would cost more
+# than the rest of an RK4 step. These evaluate the same functions to ~1 ulp with a few ufuncs.
+
+_INV_PIO2 = 6.36619772367581382433e-01      # 2 / pi
+_PIO2_HI = 1.57079632673412561417e+00       # first 33 bits of pi / 2 (k * _PIO2_HI is exact)
+_PIO2_LO = 6.07710050650619224932e-11       # pi / 2 - _PIO2_HI
+_SIN_KERNEL = (1.58969099521155010221e-10, -2.50507602534068634195e-08,
+               2.75573137070700676789e-06, -1.98412698298579493134e-04,
+               8.33333333332248946124e-03)  # fdlibm __kernel_sin S6..S2 (S1 below)
+_SIN_S1 = -1.66666666666666324348e-01
+_COS_KERNEL = (-1.13596475577881948265e-11, 2.08757232129817482790e-09,
+               -2.75573143513906633035e-07, 2.48015872894767294178e-05,
+               -1.38888888888741095749e-03, 4.16666666666666019037e-02)  # C6..C1
+_QUAD_COS = np.array([1.0, 0.0, -1.0, 0.0])  # cos(q pi / 2)
+_QUAD_SIN = np.array([0.0, 1.0, 0.0, -1.0])  # sin(q pi / 2)
+_SINCOS_RANGE = 1e6                          # |angle| beyond this: numpy's sin/cos
+_TAYLOR_LIMIT = 2.0**-57                     # truncation error of the short series
+_SMALL_ANGLE = 0.8                           # sincos_small: numpy's sin/cos beyond this
+_TAYLOR_TERMS = 12
+# sin a = a (1 + z (-1/3! + z (1/5! - ...))), cos a = 1 + z (-1/2! + z (1/4! - ...)), z = a^2,
+# coefficients highest first; with n terms the remainder is below _TAYLOR_LIMIT for
+# |a| <= _SIN_BOUNDS[n - 1] (resp. _COS_BOUNDS[n - 1]).
+_SIN_TAYLOR = tuple((-1.0) ** j / math.factorial(2 * j + 1)
+                    for j in range(_TAYLOR_TERMS, 0, -1))
+_COS_TAYLOR = tuple((-1.0) ** j / math.factorial(2 * j) for j in range(_TAYLOR_TERMS, 0, -1))
+_SIN_BOUNDS = tuple((_TAYLOR_LIMIT * math.factorial(2 * n + 3)) ** (1.0 / (2 * n + 3))
+                    for n in range(1, _TAYLOR_TERMS + 1))
+_COS_BOUNDS = tuple((_TAYLOR_LIMIT * math.factorial(2 * n + 2)) ** (1.0 / (2 * n + 2))
+                    for n in range(1, _TAYLOR_TERMS + 1))
+_WORK_ROWS = 26
+_TRIG_REFRESH = 32   # BatchPlant.step: a full sincos at least every this many chained steps
+
+
+def _horner(z: np.ndarray, coefs: Sequence[float], out: np.ndarray) -> np.ndarray:
+    """``out = (((c0 z + c1) z + c2) ... ) z`` (the last coefficient is multiplied by z too)."""
+    np.multiply(z, coefs[0], out=out)
+    for coef in coefs[1:]:
+        np.add(out, coef, out=out)
+        np.multiply(out, z, out=out)
+    return out
+
+
+def sincos(angle: np.ndarray, sin_out: np.ndarray, cos_out: np.ndarray,
+           work: np.ndarray) -> None:
+    """``sin`` and ``cos`` of ``angle`` (1-D) into the given arrays, to about 1 ulp.
+
+    Cody-Waite reduction ``angle = k pi/2 + r`` (``|r| <= pi/4``), the fdlibm kernels for
+    ``sin r`` and ``cos r``, and the quadrant ``q = k mod 4``:
+    ``sin(angle) = sin r cos(q pi/2) + cos r sin(q pi/2)``, likewise ``cos``. ``work`` is
+    scratch of shape ``(3, n)``.
+    """
+    peak = float(np.max(np.abs(angle))) if angle.size else 0.0
+    if not peak < _SINCOS_RANGE:  # also NaN
+        np.sin(angle, out=sin_out)
+        np.cos(angle, out=cos_out)
+        return
+    k, r, z = work[0], work[1], work[2]
+    np.multiply(angle, _INV_PIO2, out=k)
+    np.rint(k, out=k)
+    np.multiply(k, _PIO2_HI, out=r)
+    np.subtract(angle, r, out=r)
+    np.multiply(k, _PIO2_LO, out=z)
+    np.subtract(r, z, out=r)
+    np.multiply(r, r, out=z)
+    # sin r = r + r z (S1 + z (S2 + ... + z S6))
+    s = _horner(z, _SIN_KERNEL, sin_out)
+    np.add(s, _SIN_S1, out=s)
+    np.multiply(s, z, out=s)
+    np.multiply(s, r, out=s)
+    np.add(s, r, out=s)
+    # cos r = 1 - z/2 + z^2 (C1 + z (C2 + ... + z C6))
+    c = _horner(z, _COS_KERNEL[:-1], cos_out)
+    np.add(c, _COS_KERNEL[-1], out=c)
+    np.multiply(c, z, out=c)
+    np.multiply(c, z, out=c)
+    np.multiply(z, -0.5, out=z)
+    np.add(z, 1.0, out=z)
+    np.add(c, z, out=c)
+    quadrant = k.astype(np.int64)
+    np.bitwise_and(quadrant, 3, out=quadrant)
+    qc = _QUAD_COS.take(quadrant)
+    qs = _QUAD_SIN.take(quadrant)
+    # sin(a) = s qc + c qs, cos(a) = c qc - s qs (products with 0 and +-1 are exact)
+    np.multiply(s, qs, out=r)
+    np.multiply(c, qs, out=z)
+    np.multiply(s, qc, out=s)
+    np.add(s, z, out=s)          # sin(angle)
+    np.multiply(c, qc, out=c)
+    np.subtract(c, r, out=c)     # cos(angle)
+
+
+def sincos_small(angle: np.ndarray, sin_out: np.ndarray, cos_out: np.ndarray,
+                 work: np.ndarray, peak: float | None = None) -> None:
+    """``sin`` and ``cos`` of small angles by a Taylor series cut where its remainder is below
+    ``2^-57`` for the largest ``|angle|`` (numpy's sin/cos beyond 0.8 rad). ``work``: ``(n,)``;
+    ``peak``: a bound on ``|angle|`` if the caller knows one.
+
+    The RK4 stage angles are small (``h |w|``, a few hundredths of a radian), where four or
+    five terms suffice.
+    """
+    if peak is None:
+        peak = float(np.max(np.abs(angle))) if angle.size else 0.0
+    if not peak <= _SMALL_ANGLE:
+        np.sin(angle, out=sin_out)
+        np.cos(angle, out=cos_out)
+        return
+    n_sin = next(n for n, bound in enumerate(_SIN_BOUNDS, start=1) if peak <= bound)
+    n_cos = next(n for n, bound in enumerate(_COS_BOUNDS, start=1) if peak <= bound)
+    z = work
+    np.multiply(angle, angle, out=z)
+    _horner(z, _SIN_TAYLOR[-n_sin:], sin_out)
+    np.multiply(sin_out, angle, out=sin_out)
+    np.add(sin_out, angle, out=sin_out)
+    _horner(z, _COS_TAYLOR[-n_cos:], cos_out)
+    np.add(cos_out, 1.0, out=cos_out)
+
+
 class BatchPlant:
     """``N`` robots at once: states ``(N, 7)``, torques ``(N, 2)``.
 
     ``params`` is one ``RobotParams`` for all robots or a sequence of ``N`` of them (for
     sweeps over parameters or mass errors).
+
+    The same RK4 as :class:`Plant`, evaluated in the coordinates ``(v, w)`` (forward speed and
+    yaw rate) instead of ``(theta_r', theta_l')``. In them eq. (12) reads, with the torque
+    held and ``P = r/2 (H^-1_11 + H^-1_12)``, ``Q = c (H^-1_11 - H^-1_12)``,
+
+        v' = P (tau_r + tau_l) + 2 P (r/2) m_c d w^2 - (2 P f / r) v
+        w' = Q (tau_r - tau_l) - 2 Q c m_c d v w - (Q f / c) w
+        (x_c, y_c)' = R(phi) (v, d w),   phi' = w,   theta_{r,l}' = (v +- b w) / r
+
+    RK4 commutes with this linear change of variables, so the result is the one of
+    :class:`Plant` up to rounding (``1e-15``-ish). Each stage ``k`` evaluates ``R(phi_k)`` as
+    ``R(phi) R(delta_k)`` with the small stage angle ``delta_k`` (``phi_k = phi + delta_k``),
+    so only ``R(phi)`` of the start of a step needs a full sine and cosine; the stage rotations
+    ``R(delta_k)`` are short series (:func:`sincos_small`). States are worked on as ``(7, N)``
+    rows in place with preallocated work rows (:meth:`advance`); :meth:`step` returns a new
+    ``(N, 7)`` array, a transposed view of such rows (Fortran order). When the state passed to
+    :meth:`step` is the array it returned last, with ``phi`` unchanged, ``R(phi)`` is that
+    step's end rotation (the start one turned by the exact change of ``phi``), recomputed in
+    full at least every 32 steps.
     """
 
     def __init__(
@@ -102,6 +316,7 @@ class BatchPlant:
         if not plist:
             raise ValueError('BatchPlant needs at least one RobotParams')
         self.options = options or PlantOptions()
+        fr = self.options.wheel_friction
 
         def col(values: list[float]) -> np.ndarray | float:
             arr = np.asarray(values, dtype=float)
@@ -109,13 +324,30 @@ class BatchPlant:
 
         inertia = [reduced_inertia(p) for p in plist]
         det = [h11 * h11 - h12 * h12 for h11, h12 in inertia]
-        self._inv11 = col([h11 / dt for (h11, _), dt in zip(inertia, det, strict=True)])
-        self._inv12 = col([-h12 / dt for (_, h12), dt in zip(inertia, det, strict=True)])
+        inv11 = [h11 / dt for (h11, _), dt in zip(inertia, det, strict=True)]
+        inv12 = [-h12 / dt for (_, h12), dt in zip(inertia, det, strict=True)]
+        self._inv11 = col(inv11)
+        self._inv12 = col(inv12)
         self._half_r = col([0.5 * p.r for p in plist])
         self._c = col([p.c for p in plist])
         self._d = col([p.d for p in plist])
         self._mcd = col([p.m_c * p.d for p in plist])
+        self._b = col([p.b for p in plist])
+        self._inv_r = col([1.0 / p.r for p in plist])
+        gain_v = [0.5 * p.r * (a + b) for p, a, b in zip(plist, inv11, inv12, strict=True)]
+        gain_w = [p.c * (a - b) for p, a, b in zip(plist, inv11, inv12, strict=True)]
+        self._gain_v = col(gain_v)
+        self._gain_w = col(gain_w)
+        self._coef_ww = col([2.0 * g * 0.5 * p.r * p.m_c * p.d
+                             for p, g in zip(plist, gain_v, strict=True)])
+        self._coef_vw = col([-2.0 * g * p.c * p.m_c * p.d
+                             for p, g in zip(plist, gain_w, strict=True)])
+        self._fric_v = col([-g * fr / (0.5 * p.r) for p, g in zip(plist, gain_v, strict=True)])
+        self._fric_w = col([-g * fr / p.c for p, g in zip(plist, gain_w, strict=True)])
         self.size = None if len(plist) == 1 else len(plist)
+        self._work: np.ndarray | None = None
+        self._carried: tuple[np.ndarray, np.ndarray] | None = None
+        self._carry: tuple[np.ndarray, np.ndarray, int] | None = None
 
     def derivative(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """``x'`` of eq. (12) for every row of ``x`` (torques already saturated)."""
@@ -139,25 +371,185 @@ class BatchPlant:
         out[:, 6] = self._inv12 * f_r + self._inv11 * f_l
         return out
 
+    def saturate(self, tau_r: np.ndarray, tau_l: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Torques actually applied: clipped to ``+-torque_limit`` (new arrays if clipped)."""
+        limit = self.options.torque_limit
+        if math.isfinite(limit):
+            return np.clip(tau_r, -limit, limit), np.clip(tau_l, -limit, limit)
+        return tau_r, tau_l
+
     def step(self, x: np.ndarray, tau: np.ndarray, period: float, substeps: int = 1
              ) -> np.ndarray:
-        """Advance every robot ``period`` seconds with its torque held; returns new states."""
+        """Advance every robot ``period`` seconds with its torque held; returns new states.
+
+        ``x`` is not modified. The result has shape ``(N, 7)`` in Fortran order (the transpose
+        of the ``(7, N)`` rows :meth:`advance` works on).
+        """
         x = np.asarray(x, dtype=float)
         if x.ndim != 2 or x.shape[1] != 7:
             raise ValueError(f'states must have shape (N, 7), got {x.shape}')
-        if self.size is not None and x.shape[0] != self.size:
-            raise ValueError(f'expected {self.size} states, got {x.shape[0]}')
-        tau = np.broadcast_to(np.asarray(tau, dtype=float), (x.shape[0], 2))
-        limit = self.options.torque_limit
-        if math.isfinite(limit):
-            tau = np.clip(tau, -limit, limit)
+        n = x.shape[0]
+        if self.size is not None and n != self.size:
+            raise ValueError(f'expected {self.size} states, got {n}')
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape[-1:] != (2,):
+            raise ValueError(f'torques must have shape (N, 2) or (2,), got {tau.shape}')
+        rows = np.empty((7, n))
+        np.copyto(rows, x.T)
+        tau_r = np.broadcast_to(tau[..., 0], (n,))
+        tau_l = np.broadcast_to(tau[..., 1], (n,))
+        # R(phi) of a state this method returned, if it is passed back unchanged
+        carry, trig = self._carry, None
+        if (carry is not None and x is carry[0] and carry[2] < _TRIG_REFRESH
+                and np.array_equal(rows[2], carry[1][0])):
+            trig = (carry[1][1], carry[1][2])
+        buffer = self._carry_buffers(n)[0 if carry is None or carry[1] is not
+                                        self._carry_buffers(n)[0] else 1]
+        self.advance(rows, tau_r, tau_l, period, substeps, trig=trig,
+                     trig_out=(buffer[1], buffer[2]))
+        np.copyto(buffer[0], rows[2])
+        out = rows.T
+        self._carry = (out, buffer, 0 if trig is None else carry[2] + 1)  # type: ignore[index]
+        return out
+
+    def _carry_buffers(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Two sets of ``(phi, cos phi, sin phi)`` rows, used in turn by :meth:`step`."""
+        if self._carried is None or self._carried[0].shape[1] != n:
+            self._carried = (np.empty((3, n)), np.empty((3, n)))
+            self._carry = None
+        return self._carried
+
+    def _scratch(self, n: int) -> np.ndarray:
+        if self._work is None or self._work.shape[1] != n:
+            self._work = np.empty((_WORK_ROWS, n))
+        return self._work
+
+    def advance(self, rows: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray, period: float,
+                substeps: int = 1, trig: tuple[np.ndarray, np.ndarray] | None = None,
+                trig_out: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """Advance the states ``rows`` (shape ``(7, N)``, one state per column) in place.
+
+        ``tau_r``, ``tau_l``: ``(N,)`` torques, saturated here. ``trig``: ``(cos phi, sin phi)``
+        of ``rows[2]`` if the caller has them already (they are not modified). ``trig_out``:
+        arrays to receive ``(cos phi, sin phi)`` of the new ``phi``, by rotating those of the
+        old one by the exact change of ``phi`` (to a few ulp).
+        """
+        n = rows.shape[1]
+        if self.size is not None and n != self.size:
+            raise ValueError(f'expected {self.size} states, got {n}')
+        if substeps < 1:
+            raise ValueError(f'substeps must be >= 1, got {substeps}')
+        mul, add, sub = np.multiply, np.add, np.subtract
+        tau_r, tau_l = self.saturate(tau_r, tau_l)
+        work = self._scratch(n)
+        # blocks of six rows: (v, w, v', w', body-frame velocity of P_c x, y)
+        first, stage, acc = work[0:6], work[6:12], work[12:18]
+        drive_v, drive_w, cs_own, sn_own, cd, sd, delta, z = work[18:26]
+        v, w = first[0], first[1]
+        hr, c, d, b = self._half_r, self._c, self._d, self._b
+        coef_ww, coef_vw = self._coef_ww, self._coef_vw
+        fric_v, fric_w = self._fric_v, self._fric_w
+        friction = self.options.wheel_friction != 0.0
+        phi, nu_r, nu_l = rows[2], rows[5], rows[6]
+
+        add(tau_r, tau_l, drive_v)
+        mul(drive_v, self._gain_v, drive_v)
+        sub(tau_r, tau_l, drive_w)
+        mul(drive_w, self._gain_w, drive_w)
+        add(nu_r, nu_l, v)
+        mul(v, hr, v)
+        sub(nu_r, nu_l, w)
+        mul(w, c, w)
+        if trig is None:
+            sincos(phi, sn_own, cs_own, stage[0:3])
+            cs, sn = cs_own, sn_own
+        else:
+            cs, sn = trig
+
+        def accel(block: np.ndarray) -> None:
+            """``block[2:4] = (v', w')`` at the speeds ``block[0:2]``: the equations above."""
+            vs, ws, dv, dw = block[0], block[1], block[2], block[3]
+            mul(ws, coef_ww, dv)
+            mul(dv, ws, dv)
+            add(dv, drive_v, dv)
+            mul(vs, coef_vw, dw)
+            mul(dw, ws, dw)
+            add(dw, drive_w, dw)
+            if friction:
+                mul(vs, fric_v, z)
+                add(dv, z, dv)
+                mul(ws, fric_w, z)
+                add(dw, z, dw)
+
         h = period / substeps
-        f = self.derivative
-        y = x.copy()
-        for _ in range(substeps):
-            k1 = f(y, tau)
-            k2 = f(y + 0.5 * h * k1, tau)
-            k3 = f(y + 0.5 * h * k2, tau)
-            k4 = f(y + h * k3, tau)
-            y += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        return y
+        h6 = h / 6.0
+        h6_inv_r = h6 * self._inv_r
+        for sub_index in range(substeps):
+            # stage 1 (delta_1 = 0): the body-frame velocity of P_c is (v, d w)
+            accel(first)
+            np.copyto(first[4], v)
+            mul(w, d, first[5])
+            # stages 2-4 at y + a * (the previous stage's derivative), a = h/2, h/2, h; a stage
+            # block is doubled in place once added to acc (2 k2, 2 k3), and then stepped with
+            # a / 2: multiplying by powers of two is exact
+            prev, scale = first, 0.5 * h
+            for k in range(3):
+                mul(prev[1], scale, delta)                  # delta_k, as phi' = w
+                peak = abs(scale) * max(abs(float(prev[1].max())), abs(float(prev[1].min())))
+                mul(prev[2:4], scale, stage[0:2])
+                add(first[0:2], stage[0:2], stage[0:2])
+                sincos_small(delta, sd, cd, z, peak)
+                accel(stage)
+                mul(stage[1], d, z)                         # R(delta_k) (v_k, d w_k)
+                mul(stage[0], cd, stage[4])
+                mul(z, sd, delta)
+                sub(stage[4], delta, stage[4])
+                mul(stage[0], sd, stage[5])
+                mul(z, cd, delta)
+                add(stage[5], delta, stage[5])
+                if k == 2:                                  # acc = k1 + 2 k2 + 2 k3 + k4
+                    add(acc, stage, acc)
+                else:
+                    mul(stage, 2.0, stage)
+                    add(acc if k else first, stage, acc)
+                prev, scale = stage, (0.25 * h if k == 0 else 0.5 * h)
+            # y += h/6 acc
+            tmp = stage
+            mul(acc[2:4], h6, tmp[0:2])
+            add(first[0:2], tmp[0:2], first[0:2])          # v, w
+            mul(acc[1], h6, delta)                          # the change of phi
+            if trig_out is None and sub_index + 1 == substeps:
+                add(phi, delta, phi)
+            else:                                           # exactly the change made
+                add(phi, delta, z)
+                sub(z, phi, delta)
+                np.copyto(phi, z)
+            mul(acc[1], b, z)                               # theta_{r,l}' = (v +- b w) / r
+            add(acc[0], z, tmp[2])
+            sub(acc[0], z, tmp[3])
+            mul(tmp[2:4], h6_inv_r, tmp[2:4])
+            add(rows[3:5], tmp[2:4], rows[3:5])
+            mul(cs, acc[4], tmp[0])                         # R(phi) times the body-frame sum
+            mul(sn, acc[5], z)
+            sub(tmp[0], z, tmp[0])
+            mul(sn, acc[4], tmp[1])
+            mul(cs, acc[5], z)
+            add(tmp[1], z, tmp[1])
+            mul(tmp[0:2], h6, tmp[0:2])
+            add(rows[0:2], tmp[0:2], rows[0:2])
+            last = sub_index + 1 == substeps
+            if not last or trig_out is not None:            # R(phi) of the next substep
+                sincos_small(delta, sd, cd, z)
+                new_cs, new_sn = trig_out if last and trig_out is not None else (cs_own, sn_own)
+                mul(cs, cd, tmp[0])
+                mul(sn, sd, z)
+                sub(tmp[0], z, tmp[0])
+                mul(sn, cd, tmp[1])
+                mul(cs, sd, z)
+                add(tmp[1], z, new_sn)
+                np.copyto(new_cs, tmp[0])
+                cs, sn = new_cs, new_sn
+        mul(w, b, z)
+        add(v, z, nu_r)
+        sub(v, z, nu_l)
+        mul(rows[5:7], self._inv_r, rows[5:7])
