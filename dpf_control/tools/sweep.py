@@ -1,21 +1,235 @@
-"""`dpf_sweep`: Sweep closed-loop runs on the batch core."""
+"""``dpf_sweep``: sweep closed-loop runs on the batch core (no ROS graph), write a table and maps.
+
+Examples::
+
+    # the paper's circle (section 3.3.1): P_l starts at (30, 15); headings x initial speeds
+    dpf_sweep --place reference --set x=30 y=15 desired_speed=1.414 \\
+        --grid heading_deg=-180:180:10 initial_speed=0:5:0.5
+    # 10,000 random runs on a line, with mass errors
+    dpf_sweep --path "start 0 0 45; line 60" --random 10000 \\
+        --range heading_deg=-180:180 m_c_factor=0.5:2 --set x=0.8 y=0.2
+
+Writes ``OUT/sweep.csv`` (``--parquet``: also ``OUT/sweep.parquet``, needs pyarrow) and heat maps
+``OUT/heatmap_{converge_time,peak_torque,failed}.png`` over two axes (``--plot X Y``; default
+the first two swept parameters). Parameters and result columns: :mod:`dpf_control.sweep`. Bad
+arguments exit with status 2.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
+import time
+from typing import TextIO
+
+from dpf_control.controller import MODES, ControllerConfig
+from dpf_control.errors import PathError
+
+DEFAULT_PATH = 'start 30 20 90; arc 10 360'
+"""The paper's circle: centre (20, 20), radius 10, counter-clockwise (section 3.3.1)."""
+MAX_RUNS = 10_000_000
+
+
+def _number(text: str, what: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{what}: {text!r} is not a number') from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f'{what}: {text!r} is not finite')
+    return value
+
+
+def _split(item: str) -> tuple[str, str]:
+    from dpf_control.sweep import PARAMETERS
+
+    name, sep, value = item.partition('=')
+    if not sep or not name or not value:
+        raise argparse.ArgumentTypeError(f'{item!r}: expected NAME=VALUE')
+    if name not in PARAMETERS:
+        raise argparse.ArgumentTypeError(f'{item!r}: unknown parameter {name!r}; known: '
+                                         + ', '.join(PARAMETERS))
+    return name, value
+
+
+def parse_axis(item: str) -> tuple[str, list[float]]:
+    """``NAME=START:STOP:STEP`` (STOP included), ``NAME=V1,V2,...`` or ``NAME=V``."""
+    name, text = _split(item)
+    if ':' in text:
+        parts = text.split(':')
+        if len(parts) != 3:
+            raise argparse.ArgumentTypeError(f'{item!r}: expected {name}=START:STOP:STEP')
+        start, stop, step = (_number(p, item) for p in parts)
+        if step <= 0.0 or stop < start:
+            raise argparse.ArgumentTypeError(f'{item!r}: need STEP > 0 and STOP >= START')
+        count = math.floor((stop - start) / step + 1e-9) + 1
+        if count > MAX_RUNS:
+            raise argparse.ArgumentTypeError(f'{item!r}: {count} values is too many')
+        return name, [start + k * step for k in range(count)]
+    return name, [_number(v, item) for v in text.split(',')]
+
+
+def parse_range(item: str) -> tuple[str, tuple[float, float]]:
+    """``NAME=LOW:HIGH``."""
+    name, text = _split(item)
+    parts = text.split(':')
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f'{item!r}: expected {name}=LOW:HIGH')
+    low, high = (_number(p, item) for p in parts)
+    if high < low:
+        raise argparse.ArgumentTypeError(f'{item!r}: need LOW <= HIGH')
+    return name, (low, high)
+
+
+def parse_value(item: str) -> tuple[str, float]:
+    """``NAME=VALUE``."""
+    name, text = _split(item)
+    return name, _number(text, item)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    return argparse.ArgumentParser(
-        prog='dpf_sweep', description='Sweep closed-loop runs on the batch core.'
-    )
+    parser = argparse.ArgumentParser(
+        prog='dpf_sweep', description='Sweep closed-loop runs on the batch core (no ROS).',
+        epilog='Parameters: x y heading_deg initial_speed desired_speed k_p k_d k_v L '
+               'm_c_factor m_w_factor model_m_c_factor model_m_w_factor noise_position '
+               'noise_yaw (see dpf_control.sweep).')
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument('--path', metavar='SPEC', help='path spec text, e.g. "start 0 0 0; line '
+                       f'20; arc 5 90" (default: the paper\'s circle "{DEFAULT_PATH}")')
+    where.add_argument('--path-file', metavar='FILE', help='path file (YAML or spec text)')
+    runs = parser.add_mutually_exclusive_group()
+    runs.add_argument('--grid', nargs='+', type=parse_axis, default=[], metavar='AXIS',
+                      help='grid axes NAME=START:STOP:STEP (stop included) or NAME=V1,V2,..')
+    runs.add_argument('--random', type=int, metavar='N', help='N runs sampled uniformly in '
+                      'the --range ranges')
+    parser.add_argument('--range', nargs='+', type=parse_range, default=[], dest='ranges',
+                        metavar='RANGE', help='NAME=LOW:HIGH for --random')
+    parser.add_argument('--set', nargs='+', type=parse_value, default=[], dest='fixed',
+                        metavar='NAME=VALUE', help='fixed parameter values')
+    parser.add_argument('--place', choices=('base', 'reference'), default='base',
+                        help='x, y place base_link (default) or the reference point P_l')
+    parser.add_argument('--mode', choices=MODES, default='path_following')
+    parser.add_argument('--no-stop', action='store_true', help='do not stop at the path end')
+    parser.add_argument('--duration', type=float, default=20.0, help='simulated s (20)')
+    parser.add_argument('--period', type=float, default=0.01, help='control period s (0.01)')
+    parser.add_argument('--substeps', type=int, default=1, help='RK4 steps per period (1)')
+    parser.add_argument('--tolerance', type=float, default=0.05,
+                        help='converged when |h_1| stays below this (m, 0.05)')
+    parser.add_argument('--hold', type=float, default=0.0,
+                        help='and has done so for at least this long at the end (s, 0)')
+    parser.add_argument('--seed', type=int, default=0, help='random sample and noise seed')
+    parser.add_argument('--workers', type=int, default=min(2, os.cpu_count() or 1),
+                        help='processes (default: 2)')
+    parser.add_argument('--chunk', type=int, default=1000, help='runs per batch (1000)')
+    parser.add_argument('--out', default='out/sweep', help='output folder (out/sweep)')
+    parser.add_argument('--parquet', action='store_true', help='also write sweep.parquet')
+    plot = parser.add_mutually_exclusive_group()
+    plot.add_argument('--plot', nargs=2, metavar=('X', 'Y'), help='heat map axes')
+    plot.add_argument('--no-plot', action='store_true', help='write no figures')
+    parser.add_argument('--quiet', action='store_true', help='no progress on stderr')
+    return parser
+
+
+class Progress:
+    """A one-line progress bar on a stream (``\\r`` updates on a terminal, else 10 % lines)."""
+
+    def __init__(self, stream: TextIO, width: int = 30) -> None:
+        self.stream, self.width = stream, width
+        self.start = time.perf_counter()
+        self.tty = stream.isatty()
+        self._shown = -1
+
+    def __call__(self, done: int, total: int) -> None:
+        tenth = 10 * done // max(total, 1)
+        if not self.tty and tenth == self._shown and done < total:
+            return
+        self._shown = tenth
+        filled = self.width * done // max(total, 1)
+        elapsed = time.perf_counter() - self.start
+        line = (f'[{"#" * filled}{"." * (self.width - filled)}] {done}/{total} runs '
+                f'{elapsed:.1f} s')
+        end = '\n' if not self.tty or done >= total else ''
+        self.stream.write(('\r' if self.tty else '') + line + end)
+        self.stream.flush()
 
 
 def main(argv: list[str] | None = None) -> int:
-    build_parser().parse_args(argv)
-    print('dpf_sweep: not available yet', file=sys.stderr)
-    return 2
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from dpf_control import sweep
+    from dpf_control.pathspec import load_path_file, parse_spec_text
+
+    if args.random is not None and args.random < 1:
+        parser.error('--random needs N >= 1')
+    if args.ranges and args.random is None:
+        parser.error('--range needs --random N')
+    if args.random is not None and not args.ranges:
+        parser.error('--random needs at least one --range NAME=LOW:HIGH')
+    if args.workers < 1 or args.chunk < 1:
+        parser.error('--workers and --chunk must be >= 1')
+    swept = [name for name, _ in args.grid] + [name for name, _ in args.ranges]
+    fixed = dict(args.fixed)
+    for names, what in ((swept, 'swept'), (list(fixed) + swept, 'given')):
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            parser.error(f'parameter(s) {repeated} {what} more than once')
+    count = math.prod(len(v) for _, v in args.grid) if args.grid else (args.random or 1)
+    if count > MAX_RUNS:
+        parser.error(f'{count} runs is too many (at most {MAX_RUNS})')
+    if args.plot and (args.plot[0] not in swept or args.plot[1] not in swept
+                      or args.plot[0] == args.plot[1]):
+        parser.error(f'--plot needs two different swept parameters, got {args.plot}')
+    if args.parquet:
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            parser.error('--parquet needs pyarrow, which is not installed')
+    try:
+        path = (load_path_file(args.path_file) if args.path_file
+                else parse_spec_text(args.path or DEFAULT_PATH))
+        config = ControllerConfig(mode=args.mode, stop_at_end=not args.no_stop)
+        spec = sweep.SweepSpec(path=path, config=config, duration=args.duration,
+                               period=args.period, substeps=args.substeps, place=args.place,
+                               tolerance=args.tolerance, hold=args.hold, seed=args.seed)
+        if args.grid:
+            runs = sweep.grid(dict(args.grid))
+        elif args.random is not None:
+            runs = sweep.random_sample(dict(args.ranges), args.random, args.seed)
+        else:
+            runs = {}
+        n = len(next(iter(runs.values()))) if runs else 1
+        for name, value in fixed.items():
+            runs[name] = [value] * n
+        progress = None if args.quiet else Progress(sys.stderr)
+        start = time.perf_counter()
+        table = sweep.run_sweep(spec, runs, workers=args.workers, chunk=args.chunk,
+                                progress=progress)
+        wall = time.perf_counter() - start
+    except (sweep.SweepError, PathError) as err:
+        print(f'dpf_sweep: error: {err}', file=sys.stderr)
+        return 2
+    os.makedirs(args.out, exist_ok=True)
+    written = [os.path.join(args.out, 'sweep.csv')]
+    sweep.write_csv(table, written[0])
+    if args.parquet:
+        written.append(os.path.join(args.out, 'sweep.parquet'))
+        sweep.write_parquet(table, written[-1])
+    axes = args.plot or [name for name in swept if len(set(table[name].tolist())) > 1][:2]
+    if axes and not args.no_plot:
+        from dpf_control.sweep_plots import plot_sweep
+
+        written += plot_sweep(table, axes[0], axes[1] if len(axes) > 1 else None, args.out,
+                              scatter=args.random is not None)
+    failed = int(table['failed'].sum())
+    steps = round(args.duration / args.period) + 1
+    print(f'{n} runs of {args.duration:g} s at {args.period:g} s in {wall:.1f} s '
+          f'({n / wall:.0f} runs/s, {n * steps / wall / 1e6:.2f} M control steps/s, '
+          f'{args.workers} worker(s)); failed: {failed}')
+    for name in written:
+        print(name)
+    return 0
 
 
 if __name__ == '__main__':

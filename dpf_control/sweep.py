@@ -1,0 +1,306 @@
+"""Parameter sweeps of the closed loop on the batch core (no ROS graph): grids, random samples.
+
+A sweep is a table of runs, one column per swept parameter (:data:`PARAMETERS`), all on one
+path; :func:`run_sweep` simulates them with :func:`~dpf_control.batch.run_batch` in chunks
+(optionally in worker processes) and returns the table with the metrics of
+:class:`~dpf_control.batch.BatchResult` appended (:data:`METRICS`). Run ``i`` is the scalar
+``closed_loop.run`` with :func:`run_settings` ``(spec, i)``.
+
+Parameters (defaults in brackets):
+
+==================  ===========================================================================
+``x``, ``y``        start position (m) of base_link, or of ``P_l`` with ``place='reference'``
+                    [the path's start]
+``heading_deg``     start heading (deg) [the path's start heading]
+``initial_speed``   start forward speed (m/s) [0]
+``desired_speed``   ``v_d`` (m/s) [1]
+``k_p``, ``k_d``,   outer-loop gains (eqs. 32-33) [the config's]
+``k_v``
+``L``               reference point ahead of ``P_c`` (m) [the config's]
+``m_c_factor``,     plant masses relative to the controller's model (section 3.3.2: 2 = 100 %
+``m_w_factor``      modelling error) [1]
+``model_m_c_factor``  the controller's model masses relative to the nominal ones [1]
+``model_m_w_factor``
+``noise_position``  std of the measured x and y (m) [0]; run ``i`` uses seed ``seed + i``
+``noise_yaw``       std of the measured yaw (rad) [0]
+==================  ===========================================================================
+
+No printing and no argv here: :mod:`dpf_control.tools.sweep` is the command line.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import math
+import os
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from dpf_control.batch import run_batch
+from dpf_control.controller import ControllerConfig
+from dpf_control.paths import Path
+from dpf_sim.noise import NoiseOptions
+from dpf_sim.params import PlantOptions
+
+__all__ = [
+    'METRICS',
+    'PARAMETERS',
+    'SweepError',
+    'SweepSpec',
+    'grid',
+    'random_sample',
+    'run_settings',
+    'run_sweep',
+    'write_csv',
+    'write_parquet',
+]
+
+PARAMETERS = ('x', 'y', 'heading_deg', 'initial_speed', 'desired_speed', 'k_p', 'k_d', 'k_v',
+              'L', 'm_c_factor', 'm_w_factor', 'model_m_c_factor', 'model_m_w_factor',
+              'noise_position', 'noise_yaw')
+"""Names of the parameters a sweep can vary (see the module docstring)."""
+METRICS = ('converge_time', 'peak_torque', 'rms_cross_track', 'final_h1', 'final_speed',
+           'align_time', 'final_segment', 'finished', 'failure', 'failed')
+"""Result columns appended by :func:`run_sweep` (see :class:`~dpf_control.batch.BatchResult`)."""
+PLACES = ('base', 'reference')
+
+
+class SweepError(ValueError):
+    """A sweep that cannot be built or run: unknown parameter, bad value, bad range."""
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """Everything but the runs: the path, the base controller and the simulation settings."""
+
+    path: Path
+    config: ControllerConfig = field(default_factory=ControllerConfig)
+    duration: float = 20.0
+    period: float = 0.01
+    substeps: int = 1
+    place: str = 'base'
+    tolerance: float = 0.05
+    hold: float = 0.0
+    seed: int = 0
+    plant_options: PlantOptions | None = None
+
+    def __post_init__(self) -> None:
+        if self.place not in PLACES:
+            raise SweepError(f'place must be one of {PLACES}, got {self.place!r}')
+        for name in ('duration', 'period', 'tolerance', 'hold'):
+            value = float(getattr(self, name))
+            if not math.isfinite(value) or value < 0.0 or (name == 'period' and value == 0.0):
+                raise SweepError(f'{name} must be a finite number'
+                                 f' {"> 0" if name == "period" else ">= 0"}, got {value}')
+        if int(self.substeps) != self.substeps or self.substeps < 1:
+            raise SweepError(f'substeps must be a positive integer, got {self.substeps}')
+
+    def defaults(self) -> dict[str, float]:
+        """The value of each parameter a sweep does not vary."""
+        g, start = self.config.gains, self.path.start
+        return {'x': start[0], 'y': start[1],
+                'heading_deg': math.degrees(self.path.start_heading), 'initial_speed': 0.0,
+                'desired_speed': 1.0, 'k_p': g.k_p, 'k_d': g.k_d, 'k_v': g.k_v,
+                'L': self.config.L, 'm_c_factor': 1.0, 'm_w_factor': 1.0,
+                'model_m_c_factor': 1.0, 'model_m_w_factor': 1.0, 'noise_position': 0.0,
+                'noise_yaw': 0.0}
+
+
+def _check_names(names: Iterator[str] | Sequence[str]) -> None:
+    unknown = sorted(set(names) - set(PARAMETERS))
+    if unknown:
+        raise SweepError(f'unknown parameter(s) {unknown}; known: {", ".join(PARAMETERS)}')
+
+
+def grid(axes: Mapping[str, Sequence[float]]) -> dict[str, np.ndarray]:
+    """All combinations of the axis values (the first axis varies slowest)."""
+    _check_names(list(axes))
+    for name, values in axes.items():
+        if len(values) == 0:
+            raise SweepError(f'axis {name} has no values')
+    combos = list(itertools.product(*(list(map(float, v)) for v in axes.values())))
+    return {name: np.array([c[j] for c in combos]) for j, name in enumerate(axes)}
+
+
+def random_sample(ranges: Mapping[str, tuple[float, float]], count: int, seed: int = 0
+                  ) -> dict[str, np.ndarray]:
+    """``count`` runs with each parameter uniform in its ``(low, high)`` range."""
+    _check_names(list(ranges))
+    if count < 1:
+        raise SweepError(f'need at least one run, got {count}')
+    rng = np.random.default_rng(seed)
+    out = {}
+    for name, (low, high) in ranges.items():
+        if not (math.isfinite(low) and math.isfinite(high) and low <= high):
+            raise SweepError(f'range of {name} must be finite with low <= high, got '
+                             f'{low}:{high}')
+        out[name] = rng.uniform(low, high, count)
+    return out
+
+
+def _complete(spec: SweepSpec, runs: Mapping[str, Sequence[float] | np.ndarray]
+              ) -> dict[str, np.ndarray]:
+    _check_names(list(runs))
+    lengths = {len(v) for v in runs.values()}
+    if len(lengths) > 1:
+        raise SweepError(f'all run columns must have one length, got {sorted(lengths)}')
+    n = lengths.pop() if lengths else 1
+    if n == 0:
+        raise SweepError('no runs')
+    table = {}
+    for name, default in spec.defaults().items():
+        values = np.asarray(runs[name], dtype=float) if name in runs else np.full(n, default)
+        if not np.all(np.isfinite(values)):
+            raise SweepError(f'parameter {name} must be finite')
+        table[name] = values
+    return table
+
+
+class _Builder:
+    """Controller configs, plant params and noise of runs, cached by their values."""
+
+    def __init__(self, spec: SweepSpec) -> None:
+        self.spec = spec
+        self._configs: dict[tuple[float, ...], ControllerConfig] = {}
+
+    def config(self, row: Mapping[str, float], index: int) -> ControllerConfig:
+        key = tuple(row[k] for k in ('k_p', 'k_d', 'k_v', 'L', 'model_m_c_factor',
+                                     'model_m_w_factor'))
+        cfg = self._configs.get(key)
+        if cfg is None:
+            base = self.spec.config
+            try:
+                gains = replace(base.gains, k_p=row['k_p'], k_d=row['k_d'], k_v=row['k_v'])
+                model = base.model.with_mass_factors(row['model_m_c_factor'],
+                                                     row['model_m_w_factor'])
+                cfg = replace(base, gains=gains, L=row['L'], model=model)
+            except ValueError as err:
+                raise SweepError(f'run {index}: {err}') from err
+            self._configs[key] = cfg
+        return cfg
+
+
+def run_settings(spec: SweepSpec, runs: Mapping[str, Sequence[float] | np.ndarray],
+                 index: int) -> dict[str, Any]:
+    """Keyword arguments of ``closed_loop.run(spec.path, **settings)`` for run ``index``."""
+    table = _complete(spec, runs)
+    row = {name: float(col[index]) for name, col in table.items()}
+    return _settings(spec, _Builder(spec), row, index)
+
+
+def _settings(spec: SweepSpec, builder: _Builder, row: Mapping[str, float], index: int
+              ) -> dict[str, Any]:
+    cfg = builder.config(row, index)
+    yaw = math.radians(row['heading_deg'])
+    x, y = row['x'], row['y']
+    if spec.place == 'reference':
+        e = cfg.model.d + cfg.L
+        x, y = x - e * math.cos(yaw), y - e * math.sin(yaw)
+    try:
+        plant = cfg.model.with_mass_factors(row['m_c_factor'], row['m_w_factor'])
+        noise = NoiseOptions(position=row['noise_position'], yaw=row['noise_yaw'],
+                             seed=spec.seed + index)
+    except ValueError as err:
+        raise SweepError(f'run {index}: {err}') from err
+    return {'config': cfg, 'plant_params': plant, 'plant_options': spec.plant_options,
+            'initial_pose': (x, y, yaw), 'initial_speed': row['initial_speed'],
+            'desired_speed': row['desired_speed'], 'duration': spec.duration,
+            'period': spec.period, 'substeps': int(spec.substeps),
+            'noise': noise if noise.enabled else None}
+
+
+def _run_chunk(job: tuple[SweepSpec, dict[str, np.ndarray], int]) -> dict[str, np.ndarray]:
+    """Simulate the runs ``start .. start + len`` of a completed table (a worker's task)."""
+    spec, table, start = job
+    builder = _Builder(spec)
+    n = len(next(iter(table.values())))
+    settings = [_settings(spec, builder, {k: float(v[j]) for k, v in table.items()},
+                          start + j) for j in range(n)]
+    noise = [s['noise'] or NoiseOptions() for s in settings]
+    result = run_batch(
+        spec.path, [s['config'] for s in settings],
+        initial_poses=[s['initial_pose'] for s in settings],
+        initial_speeds=table['initial_speed'], desired_speeds=table['desired_speed'],
+        plant_params=[s['plant_params'] for s in settings],
+        plant_options=spec.plant_options, duration=spec.duration, period=spec.period,
+        substeps=int(spec.substeps), noise=noise, converge_tolerance=spec.tolerance,
+        hold=spec.hold)
+    return result.columns()
+
+
+def run_sweep(spec: SweepSpec, runs: Mapping[str, Sequence[float] | np.ndarray], *,
+              workers: int = 1, chunk: int = 1000,
+              progress: Callable[[int, int], None] | None = None) -> dict[str, np.ndarray]:
+    """Simulate every run; returns the table: ``run`` (index), the parameters, the metrics.
+
+    ``workers`` > 1 runs chunks of at most ``chunk`` runs in that many processes (forked).
+    ``progress(done, total)`` is called after each chunk.
+    """
+    if workers < 1 or chunk < 1:
+        raise SweepError(f'workers and chunk must be >= 1, got {workers}, {chunk}')
+    table = _complete(spec, runs)
+    n = len(table['x'])
+    _Builder(spec).config({k: float(v[0]) for k, v in table.items()}, 0)  # fail early
+    if workers > 1:
+        chunk = min(chunk, -(-n // workers))       # keep every worker busy
+    jobs = [(spec, {k: v[i:i + chunk] for k, v in table.items()}, i)
+            for i in range(0, n, chunk)]
+    parts: list[dict[str, np.ndarray]] = []
+    done = 0
+    if workers == 1 or len(jobs) == 1:
+        results: Iterator[dict[str, np.ndarray]] = map(_run_chunk, jobs)
+        pool = None
+    else:
+        import multiprocessing
+
+        pool = multiprocessing.get_context('fork' if os.name == 'posix' else 'spawn').Pool(
+            min(workers, len(jobs)))
+        results = pool.imap(_run_chunk, jobs)
+    try:
+        for job, part in zip(jobs, results, strict=True):
+            parts.append(part)
+            done += len(job[1]['x'])
+            if progress is not None:
+                progress(done, n)
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+    out: dict[str, np.ndarray] = {'run': np.arange(n)}
+    out.update(table)
+    for name in METRICS:
+        out[name] = np.concatenate([p[name] for p in parts])
+    return out
+
+
+# --- writing ------------------------------------------------------------------------------------
+
+def _cell(value: Any) -> str:
+    if isinstance(value, bool | np.bool_):
+        return '1' if value else '0'
+    if isinstance(value, int | np.integer):
+        return str(int(value))
+    return repr(float(value))
+
+
+def write_csv(table: Mapping[str, np.ndarray], path: str | os.PathLike[str]) -> None:
+    """The table as CSV: a header row, floats written to round trip (``nan`` for none)."""
+    names = list(table)
+    with open(path, 'w', newline='', encoding='utf-8') as f:
+        writer = csv.writer(f)
+        writer.writerow(names)
+        columns = [table[name].tolist() for name in names]
+        for row in zip(*columns, strict=True):
+            writer.writerow([_cell(v) for v in row])
+
+
+def write_parquet(table: Mapping[str, np.ndarray], path: str | os.PathLike[str]) -> None:
+    """The table as Parquet (needs ``pyarrow``; :class:`ImportError` without it)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    pq.write_table(pa.table({k: np.asarray(v) for k, v in table.items()}), os.fspath(path))

@@ -1,0 +1,221 @@
+"""Sweeps: the importable core against single scalar runs, and the ``dpf_sweep`` command line."""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+
+import numpy as np
+import pytest
+
+from dpf_control import closed_loop
+from dpf_control.controller import ControllerConfig
+from dpf_control.paths import Path
+from dpf_control.pathspec import parse_spec_text
+from dpf_control.sweep import (
+    METRICS,
+    PARAMETERS,
+    SweepError,
+    SweepSpec,
+    grid,
+    random_sample,
+    run_settings,
+    run_sweep,
+    write_csv,
+)
+from dpf_control.tools.sweep import main
+
+CIRCLE = parse_spec_text('start 30 20 90; arc 10 360')
+MIXED = parse_spec_text('start 0 0 0; line 4; arc 3 90; line 3')
+PNG = b'\x89PNG\r\n\x1a\n'
+
+
+def scalar_metrics(trace: closed_loop.Trace, path: Path, e: float, tol: float = 0.05
+                   ) -> dict[str, float]:
+    """The sweep's metrics computed from a whole scalar trace. The cross-track ``h`` is the
+    true one, of ``P_l = P_o + e X`` to the controller's segment (``trace.h1`` is measured)."""
+    h = np.array([path.segments[seg].project(x + e * math.cos(yaw), y + e * math.sin(yaw))
+                  .distance for x, y, yaw, seg in zip(trace.x, trace.y, trace.yaw,
+                                                      trace.segment, strict=True)])
+    bad = np.flatnonzero(~(np.abs(h) < tol))
+    last = -1 if bad.size == 0 else int(bad[-1])
+    converge = math.nan if last == len(trace.t) - 1 else float(trace.t[last + 1])
+    after = h[last + 1:]
+    return {'converge_time': converge, 'peak_torque': float(np.max(np.abs(trace.tau))),
+            'rms_cross_track': math.sqrt(float(np.mean(after**2))) if after.size else math.nan,
+            'final_h1': float(h[-1]), 'final_speed': float(trace.v[-1]),
+            'final_segment': float(trace.segment[-1])}
+
+
+def check_against_scalar(spec: SweepSpec, runs: dict, table: dict) -> None:
+    for i in range(len(table['run'])):
+        settings = run_settings(spec, runs, i)
+        trace = closed_loop.run(spec.path, **settings)
+        e = settings['config'].model.d + settings['config'].L
+        if settings['noise'] is None:
+            np.testing.assert_allclose(trace.h1, [
+                spec.path.segments[s].project(x + e * math.cos(a), y + e * math.sin(a)).distance
+                for x, y, a, s in zip(trace.x, trace.y, trace.yaw, trace.segment, strict=True)],
+                rtol=0.0, atol=1e-12)
+        for name, value in scalar_metrics(trace, spec.path, e, spec.tolerance).items():
+            got = float(table[name][i])
+            if math.isnan(value):
+                assert math.isnan(got), (name, i)
+            else:
+                assert got == pytest.approx(value, rel=1e-9, abs=1e-9), (name, i)
+
+
+def test_grid_runs_agree_with_single_scalar_runs() -> None:
+    spec = SweepSpec(path=CIRCLE, config=ControllerConfig(stop_at_end=False), duration=12.0,
+                     place='reference')
+    runs = grid({'heading_deg': [-26.6, 0.0, 153.4], 'initial_speed': [0.0, 5.0]})
+    runs.update(x=[30.0] * 6, y=[15.0] * 6, desired_speed=[1.414] * 6)
+    table = run_sweep(spec, runs)
+    assert list(table) == ['run', *PARAMETERS, *METRICS]
+    assert table['heading_deg'].tolist() == [-26.6, -26.6, 0.0, 0.0, 153.4, 153.4]
+    assert table['initial_speed'].tolist() == [0.0, 5.0] * 3
+    assert table['k_p'].tolist() == [1.0] * 6                 # defaults fill the rest
+    check_against_scalar(spec, runs, table)
+    # place='reference' puts P_l (here P_c, L = 0) at (x, y)
+    x, y, yaw = run_settings(spec, runs, 4)['initial_pose']
+    assert (x + 0.3 * math.cos(yaw), y + 0.3 * math.sin(yaw)) == pytest.approx((30.0, 15.0))
+    assert math.degrees(yaw) == pytest.approx(153.4)
+
+
+def test_gains_masses_and_noise_per_run_in_workers() -> None:
+    """Different configs, plant and model masses and noise per run, in two processes."""
+    spec = SweepSpec(path=MIXED, duration=8.0, seed=5)
+    runs = {'k_p': [1.0, 2.0, 1.0, 0.5], 'L': [0.0, 0.2, -0.8, 0.0],
+            'desired_speed': [1.0, 1.0, -1.0, 2.0], 'm_c_factor': [1.0, 2.0, 1.0, 0.5],
+            'model_m_w_factor': [1.0, 1.0, 3.0, 1.0], 'noise_position': [0.0, 0.0, 0.02, 0.0],
+            'y': [0.5, -0.5, 0.3, 0.0]}
+    serial = run_sweep(spec, runs)
+    parallel = run_sweep(spec, runs, workers=2, chunk=1)
+    for name in METRICS:
+        np.testing.assert_array_equal(serial[name], parallel[name])
+    check_against_scalar(spec, runs, serial)
+    assert run_settings(spec, runs, 2)['noise'].seed == 7
+    assert run_settings(spec, runs, 1)['plant_params'].m_c == 60.0
+
+
+def test_random_sample_is_seeded_and_in_range() -> None:
+    a = random_sample({'heading_deg': (-90.0, 90.0), 'k_d': (2.0, 3.0)}, 200, seed=3)
+    b = random_sample({'heading_deg': (-90.0, 90.0), 'k_d': (2.0, 3.0)}, 200, seed=3)
+    np.testing.assert_array_equal(a['heading_deg'], b['heading_deg'])
+    assert a['k_d'].min() >= 2.0 and a['k_d'].max() <= 3.0
+    assert np.ptp(a['heading_deg']) > 150.0
+
+
+def test_core_errors() -> None:
+    spec = SweepSpec(path=CIRCLE)
+    with pytest.raises(SweepError, match='unknown parameter'):
+        grid({'speed': [1.0]})
+    with pytest.raises(SweepError, match='singular'):
+        run_sweep(spec, {'L': [-0.3]})
+    with pytest.raises(SweepError, match='one length'):
+        run_sweep(spec, {'k_p': [1.0, 2.0], 'k_d': [2.0]})
+    with pytest.raises(SweepError, match='gain k_p'):
+        run_sweep(spec, {'k_p': [1.0, -1.0]})
+    with pytest.raises(SweepError, match='place'):
+        SweepSpec(path=CIRCLE, place='centre')
+
+
+def read_csv(path: str) -> tuple[list[str], list[list[str]]]:
+    with open(path, newline='', encoding='utf-8') as f:
+        rows = list(csv.reader(f))
+    return rows[0], rows[1:]
+
+
+def test_main_writes_csv_and_heat_maps(tmp_path: os.PathLike[str],
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    out = os.path.join(tmp_path, 'sweep')
+    code = main(['--place', 'reference', '--set', 'x=30', 'y=15', 'desired_speed=1.414',
+                 '--grid', 'heading_deg=-30:30:30', 'initial_speed=0,2.5', '--duration', '6',
+                 '--no-stop', '--workers', '2', '--chunk', '2', '--out', out])
+    assert code == 0
+    header, rows = read_csv(os.path.join(out, 'sweep.csv'))
+    assert header == ['run', *PARAMETERS, *METRICS]
+    assert len(rows) == 6
+    col = {name: [row[j] for row in rows] for j, name in enumerate(header)}
+    assert [float(v) for v in col['heading_deg']] == [-30.0, -30.0, 0.0, 0.0, 30.0, 30.0]
+    assert set(col['failed']) <= {'0', '1'}
+    spec = SweepSpec(path=CIRCLE, config=ControllerConfig(stop_at_end=False), duration=6.0,
+                     place='reference')
+    runs = grid({'heading_deg': [-30.0, 0.0, 30.0], 'initial_speed': [0.0, 2.5]})
+    runs.update(x=[30.0] * 6, y=[15.0] * 6, desired_speed=[1.414] * 6)
+    table = run_sweep(spec, runs)
+    for name in ('peak_torque', 'final_h1', 'rms_cross_track', 'converge_time'):
+        assert [float(v) for v in col[name]] == pytest.approx(table[name].tolist(), nan_ok=True)
+    for figure in ('converge_time', 'peak_torque', 'failed'):
+        with open(os.path.join(out, f'heatmap_{figure}.png'), 'rb') as f:
+            assert f.read(8) == PNG
+    assert '6 runs' in capsys.readouterr().out
+
+
+def test_main_random_sample_with_scatter(tmp_path: os.PathLike[str]) -> None:
+    out = os.path.join(tmp_path, 'random')
+    code = main(['--path', 'start 0 0 0; line 30', '--random', '5', '--range',
+                 'heading_deg=-90:90', 'm_c_factor=1:2', '--duration', '3', '--quiet',
+                 '--workers', '1', '--out', out])
+    assert code == 0
+    header, rows = read_csv(os.path.join(out, 'sweep.csv'))
+    factors = [float(row[header.index('m_c_factor')]) for row in rows]
+    assert len(rows) == 5 and all(1.0 <= f <= 2.0 for f in factors)
+    assert os.path.exists(os.path.join(out, 'heatmap_failed.png'))
+
+
+def test_csv_round_trip(tmp_path: os.PathLike[str]) -> None:
+    table = {'run': np.arange(3), 'a': np.array([0.1, math.nan, -1e-300]),
+             'ok': np.array([True, False, True])}
+    name = os.path.join(tmp_path, 't.csv')
+    write_csv(table, name)
+    header, rows = read_csv(name)
+    assert header == ['run', 'a', 'ok']
+    assert [float(r[1]) for r in rows][::2] == [0.1, -1e-300]
+    assert rows[1][1] == 'nan' and [r[2] for r in rows] == ['1', '0', '1']
+
+
+def exit_code(argv: list[str]) -> int:
+    try:
+        return main(argv)
+    except SystemExit as stop:
+        return int(stop.code or 0)
+
+
+@pytest.mark.parametrize('argv', [
+    ['--grid', 'speed=0:1:0.5'],                                  # unknown parameter
+    ['--grid', 'heading_deg=0:10'],                               # no step
+    ['--grid', 'heading_deg=10:0:1'],                             # stop < start
+    ['--grid', 'heading_deg=0:10:0'],                             # zero step
+    ['--grid', 'k_p=a,b'],                                        # not numbers
+    ['--range', 'k_p=1:2'],                                       # --range without --random
+    ['--random', '10'],                                           # --random without --range
+    ['--random', '0', '--range', 'k_p=1:2'],
+    ['--random', '3', '--range', 'k_p=2:1'],
+    ['--grid', 'k_p=1,2', '--random', '3'],                       # both
+    ['--grid', 'k_p=1,2', '--set', 'k_p=3'],                      # given twice
+    ['--grid', 'k_p=1,2', 'k_d=2,3', '--plot', 'k_p', 'L'],       # not a swept axis
+    ['--path', 'start 0 0 0; line -1'],                           # bad path
+    ['--path-file', '/nonexistent/path.yaml'],
+    ['--set', 'L=-0.3'],                                          # singular L = -d
+    ['--set', 'k_p=inf'],
+    ['--period', '0'],
+    ['--workers', '0'],
+])
+def test_bad_arguments_exit_2(argv: list[str], tmp_path: os.PathLike[str],
+                              capsys: pytest.CaptureFixture[str]) -> None:
+    assert exit_code([*argv, '--out', os.fspath(tmp_path), '--duration', '0.1']) == 2
+    assert 'error' in capsys.readouterr().err
+    assert not os.path.exists(os.path.join(tmp_path, 'sweep.csv'))
+
+
+def test_parquet_needs_pyarrow(tmp_path: os.PathLike[str]) -> None:
+    argv = ['--parquet', '--duration', '0.1', '--out', os.fspath(tmp_path), '--quiet']
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        assert exit_code(argv) == 2
+    else:
+        assert exit_code(argv) == 0
+        assert os.path.exists(os.path.join(tmp_path, 'sweep.parquet'))
