@@ -1,0 +1,201 @@
+"""Benchmarks of the pure cores: the integrator, the batch plant, the controller, sweeps.
+
+* ``core.plant.step``: :meth:`dpf_sim.integrate.Plant.step` for one robot (RK4, one substep)
+  against :func:`make_reference`, a hand-written plain-float RK4 of the same model measured in
+  the same run (target: at most 2x).
+* ``core.batch_plant.nN``: :meth:`~dpf_sim.integrate.BatchPlant.step` robot-steps/s for
+  ``N = 1, 100, 1000, 10000`` driving robots (target: 1e7 at ``N = 10000``).
+* ``core.controller.step``: :meth:`dpf_control.controller.Controller.step` per control step on a
+  line-and-arc path, replaying the measurements of a closed-loop run (median, p99; target
+  median <= 20 us); ``core.batch_controller.n10000`` per robot.
+* ``core.sweep``: :func:`dpf_control.sweep.run_sweep` runs/s (20 s at 0.01 s, 2 workers) and
+  the time that makes for 10,000 runs (target <= 60 s).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import statistics
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from bench import Row, per_call, percentile
+from dpf_control import closed_loop
+from dpf_control.batch import BatchController
+from dpf_control.controller import Controller, ControllerConfig
+from dpf_control.geometry import Arc, Line
+from dpf_control.paths import Path
+from dpf_sim.integrate import BatchPlant, Plant
+from dpf_sim.model import reduced_inertia, state_from_pose
+from dpf_sim.params import RobotParams
+
+__all__ = ['BENCHMARKS', 'make_reference']
+
+P = RobotParams()
+MIXED = Path([Line((0.0, 0.0), (5.0, 0.0)),
+              Arc((5.0, 3.0), 3.0, -math.pi / 2, math.pi / 2),
+              Line((8.0, 3.0), (8.0, 7.0)),
+              Arc((10.0, 7.0), 2.0, math.pi, -math.pi / 2)])
+PERIOD = 0.01
+
+
+def make_reference(p: RobotParams = P) -> Callable[..., tuple[float, ...]]:
+    """A hand-written plain-float RK4 step of eq. (12), the straightforward way (a derivative
+    function of the state, four stages, constants computed once): the baseline of
+    ``core.plant.step``. Returns ``step(x, tau_r, tau_l, h) -> x_next``."""
+    h11, h12 = reduced_inertia(p)
+    det = h11 * h11 - h12 * h12
+    i11, i12 = h11 / det, -h12 / det
+    hr, c, d, mcd = 0.5 * p.r, p.c, p.d, p.m_c * p.d
+
+    def step(x: tuple[float, ...], tau_r: float, tau_l: float, h: float
+             ) -> tuple[float, ...]:
+        def f(s: tuple[float, ...]) -> tuple[float, ...]:
+            phi, nu_r, nu_l = s[2], s[5], s[6]
+            v = hr * (nu_r + nu_l)
+            w = c * (nu_r - nu_l)
+            cs, sn = math.cos(phi), math.sin(phi)
+            force = -mcd * w * w
+            moment = mcd * v * w
+            f_r = tau_r - (hr * force + c * moment)
+            f_l = tau_l - (hr * force - c * moment)
+            return (v * cs - d * w * sn, v * sn + d * w * cs, w, nu_r, nu_l,
+                    i11 * f_r + i12 * f_l, i12 * f_r + i11 * f_l)
+
+        k1 = f(x)
+        k2 = f(tuple(a + 0.5 * h * b for a, b in zip(x, k1, strict=True)))
+        k3 = f(tuple(a + 0.5 * h * b for a, b in zip(x, k2, strict=True)))
+        k4 = f(tuple(a + h * b for a, b in zip(x, k3, strict=True)))
+        return tuple(a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                     for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4, strict=True))
+
+    return step
+
+
+def _driving_states(n: int, seed: int = 0) -> np.ndarray:
+    """``(n, 7)`` states of robots driving at 0-5 m/s and turning at up to 2 rad/s."""
+    rng = np.random.default_rng(seed)
+    v = rng.uniform(0.0, 5.0, n)
+    w = rng.uniform(-2.0, 2.0, n)
+    return np.column_stack([rng.uniform(-20, 20, n), rng.uniform(-20, 20, n),
+                            rng.uniform(-math.pi, math.pi, n), np.zeros(n), np.zeros(n),
+                            (v + P.b * w) / P.r, (v - P.b * w) / P.r])
+
+
+def plant_rows() -> list[Row]:
+    plant = Plant(P)
+    x = state_from_pose(1.0, 2.0, 0.3, P, speed=1.2, yaw_rate=0.4)
+    reference_step = make_reference(P)
+    ours = plant.step(x, (2.0, -1.0), PERIOD)
+    ref = reference_step(x, 2.0, -1.0, PERIOD)
+    assert max(abs(a - b) for a, b in zip(ours, ref, strict=True)) < 1e-12
+
+    def run_plant() -> None:
+        plant.step(x, (2.0, -1.0), PERIOD)
+
+    def run_reference() -> None:
+        reference_step(x, 2.0, -1.0, PERIOD)
+
+    number = 20_000
+    ours_t, ref_t = [], []
+    for _ in range(5):  # interleaved, so that load on the machine hits both alike
+        ours_t += per_call(run_plant, number, 1)
+        ref_t += per_call(run_reference, number, 1)
+    value, baseline = statistics.median(ours_t) * 1e6, statistics.median(ref_t) * 1e6
+    return [Row('core.plant.step', value, 'us', baseline, 'ratio <= 2',
+                value / baseline <= 2.0, f'one robot, RK4 1 substep; median of 5 x {number}; '
+                'baseline: bench.core.make_reference')]
+
+
+def _batch_plant_rate(n: int, repeats: int = 7) -> tuple[float, int]:
+    """Median robot-steps/s of ``BatchPlant.step`` chained over ``number`` steps."""
+    plant = BatchPlant(P)
+    x0 = _driving_states(n)
+    tau = np.random.default_rng(1).uniform(-2.0, 2.0, (n, 2))
+    number = {1: 300, 100: 300, 1000: 200}.get(n, 40)
+    times = []
+    for _ in range(repeats):
+        x = x0
+        start = time.perf_counter()
+        for _ in range(number):
+            x = plant.step(x, tau, PERIOD)
+        times.append((time.perf_counter() - start) / number)
+    return n / statistics.median(times), number
+
+
+def batch_plant_rows() -> list[Row]:
+    rows = []
+    for n in (1, 100, 1000, 10_000):
+        rate, number = _batch_plant_rate(n)
+        target = n == 10_000
+        rows.append(Row(f'core.batch_plant.n{n}', rate, 'robot-steps/s', None,
+                        '>= 1e7' if target else '', (rate >= 1e7) if target else None,
+                        f'RK4 1 substep, median of 7 x {number} steps'))
+    return rows
+
+
+def controller_rows() -> list[Row]:
+    cfg = ControllerConfig()
+    trace = closed_loop.run(MIXED, cfg, initial_pose=(-1.0, 0.5, 0.0), duration=20.0)
+    samples = list(zip(trace.t.tolist(), trace.x.tolist(), trace.y.tolist(),
+                       trace.yaw.tolist(), trace.v.tolist(), trace.w.tolist(), strict=True))
+    ctl = Controller(cfg)
+    clock = time.perf_counter
+    times = []
+    for _ in range(3):
+        ctl.set_path(MIXED, -1.0, 0.5, 0.0)
+        for sample in samples:
+            start = clock()
+            ctl.step(*sample, 1.0)
+            times.append(clock() - start)
+    median, p99 = statistics.median(times) * 1e6, percentile(times, 99.0) * 1e6
+    rows = [Row('core.controller.step', median, 'us', None, 'median <= 20', median <= 20.0,
+                f'line-and-arc path, {len(times)} steps replayed from a 20 s run'),
+            Row('core.controller.step.p99', p99, 'us', None, '', None, '99th percentile')]
+    n = 10_000
+    rng = np.random.default_rng(2)
+    batch = BatchController(MIXED, cfg, n)
+    poses = np.column_stack([rng.uniform(-1, 9, n), rng.uniform(-1, 8, n),
+                             rng.uniform(-3, 3, n)])
+    batch.reset(*poses.T)
+    v, w = rng.uniform(0, 2, n), rng.uniform(-1, 1, n)
+
+    def step() -> None:
+        batch.step(0.0, poses[:, 0], poses[:, 1], poses[:, 2], v, w, 1.0)
+
+    per_robot = statistics.median(per_call(step, 10, 5)) / n * 1e6
+    rows.append(Row('core.batch_controller.n10000', per_robot, 'us/robot', median, '', None,
+                    'BatchController.step for 10,000 robots on the line-and-arc path, per '
+                    'robot; baseline: the scalar step'))
+    return rows
+
+
+def sweep_rows() -> list[Row]:
+    from dpf_control.pathspec import parse_spec_text
+    from dpf_control.sweep import SweepSpec, grid, run_sweep
+
+    spec = SweepSpec(path=parse_spec_text('start 30 20 90; arc 10 360'),
+                     config=ControllerConfig(stop_at_end=False), duration=20.0,
+                     period=PERIOD, place='reference')
+    runs = grid({'heading_deg': np.linspace(-180.0, 180.0, 40, endpoint=False).tolist(),
+                 'initial_speed': np.linspace(0.0, 5.0, 50).tolist()})
+    count = len(runs['heading_deg'])
+    runs.update(x=[30.0] * count, y=[15.0] * count, desired_speed=[1.414] * count)
+    workers = min(2, os.cpu_count() or 1)
+    start = time.perf_counter()
+    table = run_sweep(spec, runs, workers=workers, chunk=500)
+    wall = time.perf_counter() - start
+    rate = count / wall
+    projected = 10_000 / rate
+    failed = int(table['failed'].sum())
+    note = (f'{count} runs of 20 s at {PERIOD} s on the paper circle, {workers} workers, '
+            f'{wall:.2f} s; {failed} failed')
+    return [Row('core.sweep.runs_per_s', rate, 'runs/s', None, '', None, note),
+            Row('core.sweep.10k_runs', projected, 's', None, '<= 60', projected <= 60.0,
+                'projected from core.sweep.runs_per_s')]
+
+
+BENCHMARKS = (plant_rows, batch_plant_rows, controller_rows, sweep_rows)
