@@ -39,7 +39,16 @@ import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, NamedTuple
 
-from dpf_control.law import ComputedTorque, Kinematics, det2, kinematics, solve2, type_i, type_iv
+from dpf_control.law import (
+    ComputedTorque,
+    Kinematics,
+    SingularError,
+    det2,
+    kinematics,
+    solve2,
+    type_i,
+    type_iv,
+)
 from dpf_control.paths import Path
 from dpf_sim.params import RobotParams
 
@@ -187,9 +196,14 @@ class Controller:
         k = kinematics(x_o, y_o, phi, v, w, cfg.model, cfg.L)
         dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
         self._t_last = t
-        if cfg.mode == 'trajectory_tracking':
-            return self._track(k, v_d, dt)
-        return self._follow(k, v_d)
+        try:
+            if cfg.mode == 'trajectory_tracking':
+                return self._track(k, v_d, dt)
+            return self._follow(k, v_d)
+        except SingularError:
+            # unreachable by design (see the module docstring); zero torque, never NaN
+            return ControlOutput(0.0, 0.0, self.segment, math.nan, math.nan, math.nan, 0.0,
+                                 'singular', False, True)
 
     def _finish(self, u: tuple[float, float], k: Kinematics, segment: int, h1: float,
                 h1_dot: float, speed_error: float, det: float, finished: bool,
@@ -198,7 +212,7 @@ class Controller:
         limit = self.config.torque_limit
         peak = max(abs(tau_r), abs(tau_l))
         saturated = False
-        if not math.isfinite(peak):
+        if not (math.isfinite(tau_r) and math.isfinite(tau_l)):
             tau_r = tau_l = 0.0
             saturated = True
         elif peak > limit:
