@@ -219,3 +219,43 @@ def test_parquet_needs_pyarrow(tmp_path: os.PathLike[str]) -> None:
     else:
         assert exit_code(argv) == 0
         assert os.path.exists(os.path.join(tmp_path, 'sweep.parquet'))
+
+
+@pytest.mark.ros
+def test_sweep_agrees_with_single_runs_of_the_ros_loop(tmp_path) -> None:
+    """The batch sweep and the simulator + controller nodes (recorded) give the same runs."""
+    import math
+
+    from conftest import DOMAIN_ID
+
+    from dpf_control.bag import read_deserialized
+    from dpf_control.pathspec import parse_spec_text
+    from dpf_control.runner import run_scenario
+    from dpf_control.scenario import load_runs
+    from dpf_control.sweep import SweepSpec, run_sweep
+
+    circle = 'start 20 10 0; arc 10 360'
+    headings, speeds = [0.0, 153.4], [5.0, 2.0]
+    spec = SweepSpec(path=parse_spec_text(circle), duration=8.0, period=0.01, substeps=2,
+                     place='reference')
+    table = run_sweep(spec, {'heading_deg': headings, 'initial_speed': speeds,
+                             'x': [30.0, 30.0], 'y': [15.0, 15.0], 'desired_speed': [1.414] * 2})
+    for i, (heading, speed) in enumerate(zip(headings, speeds, strict=True)):
+        (run,) = load_runs({
+            'name': f'h{i}', 'path': circle, 'desired_speed': 1.414, 'duration': 8.0,
+            'substeps': 2, 'controller': {'stop_at_end': spec.config.stop_at_end},
+            'initial': {'point': 'reference', 'x': 30.0, 'y': 15.0, 'yaw_deg': heading,
+                        'speed': speed}})
+        bag = tmp_path / f'h{i}'
+        run_scenario(run, bag, domain_id=DOMAIN_ID)
+        torques = [list(m.msg.data) for m in read_deserialized(bag, ['/wheel_torques'])]
+        peak = max(max(abs(a), abs(b)) for a, b in torques[:800])
+        assert peak == pytest.approx(table['peak_torque'][i], rel=1e-9)
+        last = [m.msg for m in read_deserialized(bag, ['/odom'])][-1]
+        yaw = 2 * math.atan2(last.pose.pose.orientation.z, last.pose.pose.orientation.w)
+        assert last.twist.twist.linear.x == pytest.approx(table['final_speed'][i], abs=1e-9)
+        e = run.robot.d + run.L
+        x_l = last.pose.pose.position.x + e * math.cos(yaw)
+        y_l = last.pose.pose.position.y + e * math.sin(yaw)
+        h = 10.0 - math.hypot(x_l - 20.0, y_l - 20.0)     # left of a CCW circle is positive
+        assert h == pytest.approx(table['final_h1'][i], abs=1e-9)
