@@ -177,7 +177,7 @@ def sweep_rows() -> list[Row]:
     from dpf_control.pathspec import parse_spec_text
     from dpf_control.sweep import SweepSpec, grid, run_sweep
 
-    spec = SweepSpec(path=parse_spec_text('start 30 20 90; arc 10 360'),
+    spec = SweepSpec(path=parse_spec_text('start 20 10 0; arc 10 360'),
                      config=ControllerConfig(stop_at_end=False), duration=20.0,
                      period=PERIOD, place='reference')
     runs = grid({'heading_deg': np.linspace(-180.0, 180.0, 40, endpoint=False).tolist(),

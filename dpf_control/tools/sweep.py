@@ -27,8 +27,9 @@ from typing import TextIO
 from dpf_control.controller import MODES, ControllerConfig
 from dpf_control.errors import PathError
 
-DEFAULT_PATH = 'start 30 20 90; arc 10 360'
-"""The paper's circle: centre (20, 20), radius 10, counter-clockwise (section 3.3.1)."""
+DEFAULT_PATH = 'start 20 10 0; arc 10 360'
+"""The paper's circle: centre (20, 20), radius 10, counter-clockwise (section 3.3.1), starting
+at its bottom so that from the paper's start (P_l at (30, 15)) most of the lap lies ahead."""
 MAX_RUNS = 10_000_000
 
 
