@@ -1,0 +1,256 @@
+"""CDR codecs of the messages on the lockstep hot path, in pure Python (``struct``, no ROS).
+
+A typed rclpy subscription deserialises every field of a message into Python objects (~37 µs
+for an Odometry) and a typed publish converts and serialises them again; the simulator and the
+controller need a handful of numbers. They subscribe raw (``raw=True`` delivers the CDR bytes),
+read those numbers here, and publish bytes built here (``Publisher.publish(bytes)``).
+
+The format is ROS 2's plain CDR (XCDR1): a 4-byte encapsulation header ``00 01 00 00`` (little
+endian; ``00 00 00 00`` is big endian), then the fields in declaration order, each primitive
+aligned to its own size *counted from the end of the header*: a string is a ``uint32`` length
+(including the terminating NUL), the bytes and the NUL; a sequence is a ``uint32`` count and the
+elements; a fixed array only the elements; padding bytes are undefined. Encoders write little
+endian and no trailing padding; decoders take either byte order and ignore trailing bytes
+(rclpy's buffers may carry some).
+
+Layouts (offsets after the header)::
+
+    builtin_interfaces/Time      int32 sec @0, uint32 nanosec @4
+    rosgraph_msgs/Clock          Time clock
+    std_msgs/Header              Time stamp, string frame_id
+    nav_msgs/Odometry            Header, string child_frame_id, then 8-aligned doubles:
+                                 pose (position xyz, orientation xyzw, covariance[36]),
+                                 twist (linear xyz, angular xyz, covariance[36])
+    sensor_msgs/JointState       Header, string[] name, float64[] position, velocity, effort
+    std_msgs/Float64MultiArray   MultiArrayDimension[] dim (string label, uint32 size,
+                                 uint32 stride), uint32 data_offset, float64[] data
+
+``test/test_cdr.py`` checks every codec against rclpy's ``serialize_message`` and
+``deserialize_message``.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+from typing import NamedTuple
+
+HEADER_LE = b'\x00\x01\x00\x00'
+"""Encapsulation header of little-endian plain CDR."""
+
+_ORDER = {b'\x00\x01': '<', b'\x00\x00': '>'}
+_U32 = {e: struct.Struct(e + 'I') for e in '<>'}
+_STAMP = {e: struct.Struct(e + 'iI') for e in '<>'}
+_POSE = {e: struct.Struct(e + '7d') for e in '<>'}
+_TWIST = {e: struct.Struct(e + '6d') for e in '<>'}
+_COVARIANCE = struct.Struct('<36d')
+_CLOCK = struct.Struct('<4siI')
+_ODOM_DOUBLES = 7 + 36 + 6 + 36
+
+
+class CdrError(ValueError):
+    """Bytes that are not a plain-CDR message of the expected type (short, bad header)."""
+
+
+class OdometryFields(NamedTuple):
+    """The numbers of a ``nav_msgs/Odometry`` that a planar controller reads."""
+
+    sec: int
+    nanosec: int
+    x: float
+    y: float
+    z: float
+    qx: float
+    qy: float
+    qz: float
+    qw: float
+    vx: float
+    vy: float
+    vz: float
+    wx: float
+    wy: float
+    wz: float
+
+
+def _align(offset: int, size: int) -> int:
+    """``offset`` (counted from the start of the buffer) rounded up to alignment ``size``."""
+    return 4 + (offset - 4 + size - 1) // size * size
+
+
+def _order(data: bytes) -> str:
+    order = _ORDER.get(bytes(data[:2]))
+    if order is None or len(data) < 4:
+        raise CdrError(f'not plain CDR: encapsulation header {bytes(data[:4]).hex()!r}')
+    return order
+
+
+def _skip_string(data: bytes, offset: int, order: str) -> int:
+    """Offset after the string at (4-aligned) ``offset``."""
+    offset = _align(offset, 4)
+    (length,) = _U32[order].unpack_from(data, offset)
+    end = offset + 4 + length
+    if end > len(data):
+        raise CdrError(f'string of {length} bytes runs past the end of {len(data)} bytes')
+    return end
+
+
+def _string(text: str) -> bytes:
+    raw = text.encode('utf-8') + b'\x00'
+    return struct.pack('<I', len(raw)) + raw
+
+
+def _pad(buf: bytearray, size: int) -> None:
+    buf.extend(bytes(_align(len(buf), size) - len(buf)))
+
+
+# --- Odometry ------------------------------------------------------------------------------
+
+def decode_odometry(data: bytes) -> OdometryFields:
+    """Stamp, pose (position, orientation) and twist of a serialized ``nav_msgs/Odometry``.
+
+    Raises:
+        CdrError: The bytes are too short or not plain CDR.
+    """
+    order = _order(data)
+    try:
+        sec, nanosec = _STAMP[order].unpack_from(data, 4)
+        offset = _skip_string(data, 12, order)          # header.frame_id
+        offset = _align(_skip_string(data, offset, order), 8)  # child_frame_id
+        if offset + 8 * _ODOM_DOUBLES > len(data):
+            raise CdrError(f'truncated Odometry ({len(data)} bytes)')
+        pose = _POSE[order].unpack_from(data, offset)
+        twist = _TWIST[order].unpack_from(data, offset + 8 * (7 + 36))
+    except struct.error as err:
+        raise CdrError(f'truncated Odometry ({len(data)} bytes): {err}') from err
+    return OdometryFields(sec, nanosec, *pose, *twist)
+
+
+class OdometryEncoder:
+    """Serialises ``nav_msgs/Odometry`` with fixed frames; covariances kept between calls."""
+
+    def __init__(self, frame_id: str, child_frame_id: str) -> None:
+        buf = bytearray(HEADER_LE)
+        buf.extend(bytes(8))  # stamp
+        buf.extend(_string(frame_id))
+        _pad(buf, 4)
+        buf.extend(_string(child_frame_id))
+        _pad(buf, 8)
+        self._pose = len(buf)
+        self._pose_covariance = self._pose + 8 * 7
+        self._twist = self._pose_covariance + 8 * 36
+        self._twist_covariance = self._twist + 8 * 6
+        buf.extend(bytes(8 * _ODOM_DOUBLES))
+        self._buf = buf
+
+    def set_covariance(self, pose: Sequence[float], twist: Sequence[float]) -> None:
+        """Row-major 6x6 covariances of pose and twist (36 values each)."""
+        _COVARIANCE.pack_into(self._buf, self._pose_covariance, *pose)
+        _COVARIANCE.pack_into(self._buf, self._twist_covariance, *twist)
+
+    def encode(self, sec: int, nanosec: int, pose: Sequence[float], twist: Sequence[float]
+               ) -> bytes:
+        """The message with ``pose = (x, y, z, qx, qy, qz, qw)``, ``twist = (vx, vy, vz, wx,
+        wy, wz)``."""
+        buf = self._buf
+        _STAMP['<'].pack_into(buf, 4, sec, nanosec)
+        _POSE['<'].pack_into(buf, self._pose, *pose)
+        _TWIST['<'].pack_into(buf, self._twist, *twist)
+        return bytes(buf)
+
+
+# --- JointState ----------------------------------------------------------------------------
+
+class JointStateEncoder:
+    """Serialises ``sensor_msgs/JointState`` for fixed joint names, empty ``frame_id``; each of
+    position, velocity and effort has one value per joint."""
+
+    def __init__(self, names: Sequence[str], frame_id: str = '') -> None:
+        n = len(names)
+        buf = bytearray(HEADER_LE)
+        buf.extend(bytes(8))  # stamp
+        buf.extend(_string(frame_id))
+        _pad(buf, 4)
+        buf.extend(struct.pack('<I', n))
+        for name in names:
+            _pad(buf, 4)
+            buf.extend(_string(name))
+        self._arrays = []
+        for _ in range(3):
+            _pad(buf, 4)
+            buf.extend(struct.pack('<I', n))
+            if n:
+                _pad(buf, 8)
+            self._arrays.append(len(buf))
+            buf.extend(bytes(8 * n))
+        self._doubles = struct.Struct(f'<{n}d')
+        self._buf = buf
+
+    def encode(self, sec: int, nanosec: int, position: Sequence[float],
+               velocity: Sequence[float], effort: Sequence[float]) -> bytes:
+        buf, pack = self._buf, self._doubles.pack_into
+        _STAMP['<'].pack_into(buf, 4, sec, nanosec)
+        for offset, values in zip(self._arrays, (position, velocity, effort), strict=True):
+            pack(buf, offset, *values)
+        return bytes(buf)
+
+
+# --- Clock ---------------------------------------------------------------------------------
+
+def encode_clock(sec: int, nanosec: int) -> bytes:
+    """A serialized ``rosgraph_msgs/Clock``."""
+    return _CLOCK.pack(HEADER_LE, sec, nanosec)
+
+
+def decode_clock(data: bytes) -> tuple[int, int]:
+    """``(sec, nanosec)`` of a serialized ``rosgraph_msgs/Clock`` (or any stamp at its start)."""
+    order = _order(data)
+    try:
+        sec, nanosec = _STAMP[order].unpack_from(data, 4)
+    except struct.error as err:
+        raise CdrError(f'truncated Clock ({len(data)} bytes): {err}') from err
+    return sec, nanosec
+
+
+# --- Float64MultiArray ---------------------------------------------------------------------
+
+_ARRAY_HEAD = struct.Struct('<4sIII')  # header, dim count 0, data_offset 0, data count
+_ARRAY2 = struct.Struct('<4sIII4x2d')
+
+
+def encode_float64_array(values: Sequence[float]) -> bytes:
+    """A serialized ``std_msgs/Float64MultiArray`` with an empty layout and ``data = values``."""
+    n = len(values)
+    if n == 2:  # the wheel torques
+        return _ARRAY2.pack(HEADER_LE, 0, 0, 2, values[0], values[1])
+    head = _ARRAY_HEAD.pack(HEADER_LE, 0, 0, n)
+    if not n:
+        return head
+    return head + bytes(4) + struct.pack(f'<{n}d', *values)
+
+
+def decode_float64_array(data: bytes) -> tuple[float, ...]:
+    """``data`` of a serialized ``std_msgs/Float64MultiArray`` (the layout is skipped).
+
+    Raises:
+        CdrError: The bytes are too short or not plain CDR.
+    """
+    order = _order(data)
+    u32 = _U32[order]
+    try:
+        if data[4:8] == b'\x00\x00\x00\x00' and len(data) >= 16:  # no dimensions
+            offset = 12
+        else:
+            (dims,) = u32.unpack_from(data, 4)
+            offset = 8
+            for _ in range(dims):
+                offset = _align(_skip_string(data, offset, order), 4) + 8  # label, size, stride
+                if offset > len(data):
+                    raise CdrError(f'truncated Float64MultiArray ({len(data)} bytes)')
+            offset = _align(offset, 4) + 4  # data_offset
+        (count,) = u32.unpack_from(data, offset)
+        offset = _align(offset + 4, 8)
+        if offset + 8 * count > len(data):
+            raise CdrError(f'Float64MultiArray of {count} values in {len(data)} bytes')
+        return struct.unpack_from(f'{order}{count}d', data, offset)
+    except struct.error as err:
+        raise CdrError(f'truncated Float64MultiArray ({len(data)} bytes): {err}') from err

@@ -1,0 +1,202 @@
+"""The CDR codecs against rclpy: decode what rclpy serialises, rclpy deserialises what we encode.
+
+Random values, frame and joint names of every length modulo the alignments, both wheel orders.
+Padding bytes are undefined (rclpy leaves them uninitialised), so encoded messages are compared
+after deserialisation, never byte for byte with rclpy's output.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import struct
+
+import pytest
+from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from dpf_control import cdr
+
+NAMES = ['', 'o', 'od', 'odo', 'odom', 'base_link', 'ünïcode_frame', 'x' * 17]
+WHEELS = [['right_wheel_joint', 'left_wheel_joint'], ['left_wheel_joint', 'right_wheel_joint'],
+          ['r', 'left'], ['a', 'bb']]
+
+
+def _floats(rng: random.Random, n: int) -> list[float]:
+    return [rng.uniform(-1e3, 1e3) for _ in range(n)]
+
+
+def _stamp(rng: random.Random) -> tuple[int, int]:
+    return rng.randint(-2**31, 2**31 - 1), rng.randint(0, 999_999_999)
+
+
+def _random_odometry(rng: random.Random, frame: str, child: str) -> Odometry:
+    msg = Odometry()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = _stamp(rng)
+    msg.header.frame_id, msg.child_frame_id = frame, child
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    p.x, p.y, p.z, q.x, q.y, q.z, q.w = _floats(rng, 7)
+    msg.pose.covariance = _floats(rng, 36)
+    t = msg.twist.twist
+    t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = _floats(rng, 6)
+    msg.twist.covariance = _floats(rng, 36)
+    return msg
+
+
+def _big_endian(data: bytes, doubles_at: list[tuple[int, int]], u32_at: list[int]) -> bytes:
+    """``data`` with the encapsulation flag and the given fields byte-swapped."""
+    out = bytearray(data)
+    out[1] = 0
+    for offset in u32_at:
+        out[offset:offset + 4] = out[offset:offset + 4][::-1]
+    for offset, count in doubles_at:
+        for k in range(count):
+            a = offset + 8 * k
+            out[a:a + 8] = out[a:a + 8][::-1]
+    return bytes(out)
+
+
+@pytest.mark.parametrize('frame', NAMES)
+@pytest.mark.parametrize('child', NAMES[::3])
+def test_decode_odometry_of_rclpy_bytes(frame: str, child: str) -> None:
+    rng = random.Random(f'{frame}/{child}')
+    for _ in range(5):
+        msg = _random_odometry(rng, frame, child)
+        got = cdr.decode_odometry(bytes(serialize_message(msg)))
+        p, q, t = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
+        assert got == (msg.header.stamp.sec, msg.header.stamp.nanosec, p.x, p.y, p.z, q.x, q.y,
+                       q.z, q.w, t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y,
+                       t.angular.z)
+
+
+@pytest.mark.parametrize('frame', NAMES)
+@pytest.mark.parametrize('child', NAMES[::2])
+def test_encoded_odometry_deserialises_in_rclpy(frame: str, child: str) -> None:
+    rng = random.Random(f'enc {frame}/{child}')
+    encoder = cdr.OdometryEncoder(frame, child)
+    for _ in range(5):
+        pose_cov, twist_cov = _floats(rng, 36), _floats(rng, 36)
+        encoder.set_covariance(pose_cov, twist_cov)
+        sec, nanosec = _stamp(rng)
+        pose, twist = _floats(rng, 7), _floats(rng, 6)
+        data = encoder.encode(sec, nanosec, pose, twist)
+        assert isinstance(data, bytes)
+        msg = deserialize_message(data, Odometry)
+        assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (sec, nanosec)
+        assert (msg.header.frame_id, msg.child_frame_id) == (frame, child)
+        p, q, t = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
+        assert [p.x, p.y, p.z, q.x, q.y, q.z, q.w] == pose
+        assert [t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y,
+                t.angular.z] == twist
+        assert list(msg.pose.covariance) == pose_cov
+        assert list(msg.twist.covariance) == twist_cov
+        assert cdr.decode_odometry(data) == (sec, nanosec, *pose, *twist)
+        # rclpy serialises it back to the same size (the layout is the same)
+        assert len(serialize_message(msg)) == len(data)
+
+
+def test_decode_big_endian_odometry() -> None:
+    rng = random.Random(3)
+    data = bytes(serialize_message(_random_odometry(rng, 'odom', 'base_link')))
+    little = cdr.decode_odometry(data)
+    pose_at = 4 + 24 + 16  # header; stamp and 'odom'; 'base_link' padded to 8
+    swapped = _big_endian(data, [(pose_at, 7 + 36 + 6)], [4, 8, 12, 24])
+    assert cdr.decode_odometry(swapped) == little
+
+
+@pytest.mark.parametrize('bad', [b'', b'\x00\x01', b'\x01\x00\x00\x00' + bytes(100),
+                                 b'\x00\x01\x00\x00' + bytes(10),
+                                 b'\x00\x01\x00\x00' + bytes(8) + b'\xff\xff\x00\x00'])
+def test_decode_odometry_refuses_bad_bytes(bad: bytes) -> None:
+    with pytest.raises(cdr.CdrError):
+        cdr.decode_odometry(bad)
+    data = cdr.OdometryEncoder('odom', 'base_link').encode(0, 0, [0.0] * 7, [0.0] * 6)
+    cdr.decode_odometry(data)
+    with pytest.raises(cdr.CdrError):
+        cdr.decode_odometry(data[:-1])
+
+
+@pytest.mark.parametrize('names', WHEELS)
+@pytest.mark.parametrize('frame', ['', 'base', 'odom_x'])
+def test_joint_state_encoder(names: list[str], frame: str) -> None:
+    rng = random.Random(f'{names} {frame}')
+    encoder = cdr.JointStateEncoder(names, frame)
+    for _ in range(5):
+        sec, nanosec = _stamp(rng)
+        position, velocity, effort = (_floats(rng, len(names)) for _ in range(3))
+        msg = deserialize_message(encoder.encode(sec, nanosec, position, velocity, effort),
+                                  JointState)
+        assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (sec, nanosec)
+        assert msg.header.frame_id == frame
+        assert list(msg.name) == names
+        assert (list(msg.position), list(msg.velocity), list(msg.effort)) == (
+            position, velocity, effort)
+
+
+@pytest.mark.parametrize('names', [[], ['one'], ['a', 'bb', 'ccc']])
+def test_joint_state_encoder_other_sizes(names: list[str]) -> None:
+    encoder = cdr.JointStateEncoder(names)
+    values = [[float(i + k) for i in range(len(names))] for k in range(3)]
+    msg = deserialize_message(encoder.encode(1, 2, *values), JointState)
+    assert list(msg.name) == names
+    assert [list(msg.position), list(msg.velocity), list(msg.effort)] == values
+
+
+def test_clock_round_trip() -> None:
+    rng = random.Random(5)
+    for _ in range(20):
+        sec, nanosec = _stamp(rng)
+        msg = deserialize_message(cdr.encode_clock(sec, nanosec), Clock)
+        assert (msg.clock.sec, msg.clock.nanosec) == (sec, nanosec)
+        theirs = Clock()
+        theirs.clock.sec, theirs.clock.nanosec = sec, nanosec
+        assert cdr.decode_clock(bytes(serialize_message(theirs))) == (sec, nanosec)
+
+
+@pytest.mark.parametrize('n', [0, 1, 2, 3, 7])
+def test_float64_array_round_trip(n: int) -> None:
+    rng = random.Random(n)
+    for _ in range(10):
+        values = _floats(rng, n)
+        msg = deserialize_message(cdr.encode_float64_array(values), Float64MultiArray)
+        assert list(msg.data) == values and not msg.layout.dim and msg.layout.data_offset == 0
+        assert cdr.decode_float64_array(bytes(serialize_message(msg))) == tuple(values)
+
+
+def test_wheel_torques_in_both_orders() -> None:
+    """``[tau_right, tau_left]`` keeps its order through both codecs."""
+    for tau in ([1.5, -2.25], [-2.25, 1.5], [0.0, -0.0], [math.inf, math.nan]):
+        data = cdr.encode_float64_array(tau)
+        msg = deserialize_message(data, Float64MultiArray)
+        got = cdr.decode_float64_array(data)
+        for a, b, c in zip(got, msg.data, tau, strict=True):
+            assert struct.pack('<d', a) == struct.pack('<d', b) == struct.pack('<d', c)
+
+
+@pytest.mark.parametrize('labels', [[''], ['x'], ['rows', 'cols'], ['abc', '', 'defgh']])
+def test_decode_float64_array_with_layout(labels: list[str]) -> None:
+    rng = random.Random(str(labels))
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=label, size=rng.randint(0, 9),
+                                          stride=rng.randint(0, 99)) for label in labels]
+    msg.layout.data_offset = 3
+    msg.data = _floats(rng, 5)
+    assert cdr.decode_float64_array(bytes(serialize_message(msg))) == tuple(msg.data)
+
+
+def test_decode_big_endian_float64_array() -> None:
+    data = cdr.encode_float64_array([1.25, -3.5])
+    swapped = _big_endian(data, [(20, 2)], [12])
+    assert cdr.decode_float64_array(swapped) == (1.25, -3.5)
+
+
+@pytest.mark.parametrize('bad', [b'', b'\x00\x01\x00\x00', b'\x00\x01\x00\x00' + bytes(8),
+                                 cdr.encode_float64_array([1.0, 2.0])[:-1],
+                                 b'\x00\x01\x00\x00\x05\x00\x00\x00' + bytes(12),
+                                 b'\x02\x01\x00\x00' + bytes(32)])
+def test_decode_float64_array_refuses_bad_bytes(bad: bytes) -> None:
+    with pytest.raises(cdr.CdrError):
+        cdr.decode_float64_array(bad)
