@@ -7,7 +7,9 @@ Topics
   - ``/desired_speed`` (std_msgs/Float64, m/s): NaN/inf refused; beyond ``max_speed`` clamped
     (with a warning).
   - ``/odom`` (nav_msgs/Odometry): each message is answered by exactly one ``/wheel_torques``
-    (std_msgs/Float64MultiArray ``[tau_right, tau_left]``, N m), once a path has arrived.
+    (std_msgs/Float64MultiArray ``[tau_right, tau_left]``, N m), once a path has arrived. Both
+    travel as CDR bytes (raw subscription, :mod:`dpf_control.cdr`): only the stamp, pose and
+    twist are decoded.
   - ``~/state`` (diagnostic_msgs/DiagnosticArray, every ``state_decimation``-th step): key-values
     ``mode, regime, segment, h1, h1_dot, speed_error, det_phi, saturated, finished``.
   - ``~/markers`` (visualization_msgs/MarkerArray, transient-local): the path's segments.
@@ -30,6 +32,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
+from dpf_control import cdr
 from dpf_control.controller import Controller, ControlOutput
 from dpf_control.controller_params import PARAMETERS, config_from_values
 from dpf_control.errors import PathError
@@ -39,10 +42,16 @@ from dpf_control.topics import STREAM_DEPTH
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """Yaw (rotation about z) of a unit quaternion."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
 def yaw_of(q: object) -> float:
     """Yaw of a geometry_msgs Quaternion (rotation about z)."""
-    x, y, z, w = q.x, q.y, q.z, q.w  # type: ignore[attr-defined]
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return yaw_from_quaternion(q.x, q.y, q.z, q.w)  # type: ignore[attr-defined]
 
 
 class ControllerNode(Node):
@@ -66,9 +75,7 @@ class ControllerNode(Node):
         self._marker_pub = self.create_publisher(MarkerArray, '~/markers', LATCHED)
         self.create_subscription(PathMsg, '/path', self._on_path, LATCHED)
         self.create_subscription(Float64, '/desired_speed', self._on_speed, 10)
-        self.create_subscription(Odometry, '/odom', self._on_odom, STREAM_DEPTH)
-        self._torque_msg = Float64MultiArray()
-        self._torque_msg.data = [0.0, 0.0]
+        self.create_subscription(Odometry, '/odom', self._on_odom, STREAM_DEPTH, raw=True)
         self.get_logger().info(f'dpf_controller ready ({self.controller.config.mode}); '
                                'waiting for a path on /path')
 
@@ -123,10 +130,16 @@ class ControllerNode(Node):
         self.get_logger().info(f'new path: {len(path.segments)} segments, '
                                f'{path.length:.3f} m')
 
-    def _on_odom(self, msg: Odometry) -> None:
-        pose, twist = msg.pose.pose, msg.twist.twist
-        x, y, yaw = pose.position.x, pose.position.y, yaw_of(pose.orientation)
-        v, w = twist.linear.x, twist.angular.z
+    def _on_odom(self, msg: bytes) -> None:
+        """A serialized Odometry (raw subscription: only the fields used are decoded)."""
+        try:
+            odom = cdr.decode_odometry(msg)
+        except cdr.CdrError as err:
+            self.get_logger().error(f'undecodable odometry ignored: {err}',
+                                    throttle_duration_sec=1.0)
+            return
+        x, y, v, w = odom.x, odom.y, odom.vx, odom.wz
+        yaw = yaw_from_quaternion(odom.qx, odom.qy, odom.qz, odom.qw)
         if self._pending_path is not None:
             self.controller.set_path(self._pending_path, x, y, yaw)
             self._pending_path = None
@@ -137,21 +150,19 @@ class ControllerNode(Node):
                                     throttle_duration_sec=1.0)
             self._publish_torque(0.0, 0.0)
             return
-        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        t = odom.sec + 1e-9 * odom.nanosec
         out = self.controller.step(t, x, y, yaw, v, w, self.desired_speed)
         self.last_output = out
         self._publish_torque(out.tau_r, out.tau_l)
         self.steps += 1
         if self.steps % int(self._values['state_decimation']) == 0:
-            self._publish_state(out, msg)
+            self._publish_state(out, odom.sec, odom.nanosec)
 
     # --- outputs -------------------------------------------------------------------------------
     def _publish_torque(self, tau_r: float, tau_l: float) -> None:
-        self._torque_msg.data[0] = tau_r
-        self._torque_msg.data[1] = tau_l
-        self._torque_pub.publish(self._torque_msg)
+        self._torque_pub.publish(cdr.encode_float64_array((tau_r, tau_l)))
 
-    def _publish_state(self, out: ControlOutput, odom: Odometry) -> None:
+    def _publish_state(self, out: ControlOutput, sec: int, nanosec: int) -> None:
         status = DiagnosticStatus(name='dpf_controller', hardware_id='dpf_controller')
         status.level = DiagnosticStatus.WARN if out.saturated else DiagnosticStatus.OK
         status.message = out.regime
@@ -163,7 +174,7 @@ class ControllerNode(Node):
         }
         status.values = [KeyValue(key=k, value=v) for k, v in items.items()]
         arr = DiagnosticArray()
-        arr.header.stamp = odom.header.stamp
+        arr.header.stamp.sec, arr.header.stamp.nanosec = sec, nanosec
         arr.status = [status]
         self._state_pub.publish(arr)
 

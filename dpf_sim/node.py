@@ -1,7 +1,9 @@
 """`dpf_simulator`: the LABMATE dynamics simulator node (a thin ROS wrapper around dpf_sim).
 
 The physics is ``dpf_sim.integrate.Plant`` (reduced dynamics of section 2.2, eq. 12, RK4 with
-the torque held over a control period); this module only converts messages and keeps time.
+the torque held over a control period); this module only converts messages and keeps time. The
+messages on the per-step path travel as CDR bytes (:mod:`dpf_control.cdr`): the published ones
+are built in place, the torques are read from a raw subscription; no message object is made.
 
 Topics and services (names relative to the node's namespace):
 
@@ -49,7 +51,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -62,6 +63,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from dpf_control import cdr
 from dpf_control.rosutil import run_node
 from dpf_control.topics import STREAM_DEPTH
 from dpf_sim import model
@@ -315,19 +317,18 @@ class SimulatorNode(Node):
         self._anchor_step = 0
         self._last_publish_wall = -math.inf
 
-        self._odom = Odometry()
-        self._odom.header.frame_id = cfg.odom_frame
-        self._odom.child_frame_id = cfg.base_frame
-        self._joints = JointState()
-        self._joints.name = list(cfg.wheel_joints)
-        self._clock_msg = ClockMsg()
+        # the messages are published as CDR bytes, built in place (dpf_control.cdr)
+        self._odom = cdr.OdometryEncoder(cfg.odom_frame, cfg.base_frame)
+        self._joints = cdr.JointStateEncoder(cfg.wheel_joints)
+        self._odom_fields: tuple[int, int, tuple[float, ...], tuple[float, ...]] | None = None
+        self._messages = (b'', b'', b'')  # clock, odom, joint states of the current step
         self._set_covariance(cfg.noise)
 
         self._odom_pub = self.create_publisher(Odometry, 'odom', STREAM_DEPTH)
         self._joint_pub = self.create_publisher(JointState, 'joint_states', STREAM_DEPTH)
         self._clock_pub = self.create_publisher(ClockMsg, 'clock', STREAM_DEPTH)
         self.create_subscription(Float64MultiArray, 'wheel_torques', self._on_torque,
-                                 STREAM_DEPTH)
+                                 STREAM_DEPTH, raw=True)
         self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
                                  10)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -400,9 +401,10 @@ class SimulatorNode(Node):
         """Publish odom, joint states and clock; ``fresh=False`` re-sends the last messages."""
         if fresh:
             self._fill_messages()
-        self._clock_pub.publish(self._clock_msg)
-        self._odom_pub.publish(self._odom)
-        self._joint_pub.publish(self._joints)
+        clock, odom, joints = self._messages
+        self._clock_pub.publish(clock)
+        self._odom_pub.publish(odom)
+        self._joint_pub.publish(joints)
         self._last_publish_wall = time.monotonic()
 
     def _fill_messages(self) -> None:
@@ -415,22 +417,16 @@ class SimulatorNode(Node):
             wheel_position=(x[3], x[4]),
             wheel_velocity=(x[5], x[6]),
         ))
-        t_ns = self._step * self._period_ns
-        stamp = Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
-        self._clock_msg.clock = stamp
-        odom = self._odom
-        odom.header.stamp = stamp
-        odom.pose.pose.position.x = m.x
-        odom.pose.pose.position.y = m.y
-        odom.pose.pose.orientation.z = math.sin(0.5 * m.yaw)
-        odom.pose.pose.orientation.w = math.cos(0.5 * m.yaw)
-        odom.twist.twist.linear.x = m.linear
-        odom.twist.twist.angular.z = m.angular
-        joints = self._joints
-        joints.header.stamp = stamp
-        joints.position = list(m.wheel_position)
-        joints.velocity = list(m.wheel_velocity)
-        joints.effort = list(self._applied)
+        sec, nanosec = divmod(self._step * self._period_ns, 1_000_000_000)
+        pose = (m.x, m.y, 0.0, 0.0, 0.0, math.sin(0.5 * m.yaw), math.cos(0.5 * m.yaw))
+        twist = (m.linear, 0.0, 0.0, 0.0, 0.0, m.angular)
+        self._odom_fields = (sec, nanosec, pose, twist)
+        self._messages = (
+            cdr.encode_clock(sec, nanosec),
+            self._odom.encode(sec, nanosec, pose, twist),
+            self._joints.encode(sec, nanosec, m.wheel_position, m.wheel_velocity,
+                                self._applied),
+        )
 
     def _set_covariance(self, noise: NoiseOptions) -> None:
         pose = [0.0] * 36
@@ -439,8 +435,10 @@ class SimulatorNode(Node):
         twist = [0.0] * 36
         twist[0] = noise.linear**2
         twist[35] = noise.angular**2
-        self._odom.pose.covariance = pose
-        self._odom.twist.covariance = twist
+        self._odom.set_covariance(pose, twist)
+        if self._odom_fields is not None:  # a re-send carries the new covariance
+            clock, _, joints = self._messages
+            self._messages = (clock, self._odom.encode(*self._odom_fields), joints)
 
     def _set_state(self, x: tuple[float, ...]) -> None:
         self._x = x
@@ -448,13 +446,19 @@ class SimulatorNode(Node):
 
     # --- callbacks -------------------------------------------------------------------------
 
-    def _on_torque(self, msg: Float64MultiArray) -> None:
-        data = tuple(msg.data)
+    def _on_torque(self, msg: bytes) -> None:
+        """A serialized Float64MultiArray (raw subscription: only ``data`` is decoded)."""
+        error = None
+        try:
+            data = cdr.decode_float64_array(msg)
+        except cdr.CdrError as err:
+            data, error = (), err
         if len(data) != 2 or not _is_finite(data):
             self._rejected += 1
             if self._throttle.ready('torque'):
+                what = f'(undecodable: {error})' if error else str(list(data))
                 self.get_logger().error(
-                    f'rejected wheel_torques {list(data)}: need 2 finite values '
+                    f'rejected wheel_torques {what}: need 2 finite values '
                     f'[tau_right, tau_left] ({self._rejected} rejected so far)')
             return
         tau = (data[0], data[1])
@@ -576,12 +580,15 @@ class SimulatorNode(Node):
         if cfg.noise != old.noise:
             self._noise = MeasurementNoise(cfg.noise)
             self._set_covariance(cfg.noise)
+        # a new timer period counts from now (rclpy keeps the next call time otherwise)
         if cfg.mode == 'realtime' and cfg.real_time_factor != old.real_time_factor:
             self._reanchor(time.monotonic(), self._step)
             self._timer.timer_period_ns = round(
                 cfg.control_period / cfg.real_time_factor * 1e9)
+            self._timer.reset()
         if cfg.mode == 'lockstep' and cfg.resend_period != old.resend_period:
             self._timer.timer_period_ns = round(cfg.resend_period * 1e9)
+            self._timer.reset()
 
 
 def build_parser() -> argparse.ArgumentParser:

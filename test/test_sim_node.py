@@ -370,6 +370,17 @@ def test_late_subscriber_gets_the_resent_state(ros_context, executor) -> None:
                       _ns(probe.odom[-1].header.stamp) == PERIOD_NS, WAIT)
 
 
+def test_a_new_resend_period_counts_from_now(ros_context, executor) -> None:
+    """Shortening ``resend_period`` applies at once, not after the old period has run out."""
+    sim = make_sim(ros_context, executor, resend_period=1000.0)
+    probe = Probe(ros_context, executor, name='late_probe')
+    spin_for(executor, 0.3)
+    assert probe.odom == []  # the initial state went to nobody; no re-send for 1000 s
+    assert sim.set_parameters([Parameter('resend_period', value=0.1)])[0].successful
+    assert spin_until(executor, lambda: len(probe.odom) >= 2, WAIT)
+    assert all(_ns(m.header.stamp) == 0 for m in probe.odom)
+
+
 # --- parameters --------------------------------------------------------------------------------
 
 def test_config_file_keys_are_declared_with_the_same_defaults(ros_context) -> None:
