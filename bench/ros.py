@@ -1,0 +1,662 @@
+"""ROS benchmarks (``make bench``): the closed loop on real topics, recording, replay, the demo.
+
+:data:`BENCHMARKS` are functions returning :class:`bench.Row` (the format of ``bench``);
+:func:`rows` runs them all and returns the rows as JSON-ready dicts. Absolute numbers depend
+on the machine and on what else runs on it, so each subject is compared with a baseline
+measured in the same run, in the same configuration, alternately with the subject (``REPS``
+times each; a value is the median of ``WINDOWS`` windows of ``WINDOW`` s).
+
+- ``ros.closed_loop.*``: the simulator and the controller node in lockstep on ``/odom`` and
+  ``/wheel_torques`` (control period 0.01 s, default parameters, a 500 m line at 1 m/s), in
+  one process on one EventsExecutor, and in two (the controller as ``python -m
+  dpf_control.node``): control cycles per wall second and the real-time factor. Baseline: a
+  bare rclpy ping-pong in the same configuration: an Odometry out, a Float64MultiArray back,
+  typed messages built per message and no work, as a naive pair of nodes would do. Each run
+  is checked to be one lockstep chain (its final state is the pure closed loop's).
+- ``ros.recorder.*``: :class:`~dpf_control.recorder.RecorderNode` with ``all_topics`` in the
+  process of the one-process loop (as ``dpf_run`` and ``make demo`` record): messages
+  recorded of published per topic (published: the distinct stamps ``0 .. steps`` of the
+  simulator's topics, the controller's step counter for its own), and the slow-down of the
+  loop, against the slow-down that no-op raw subscriptions to the same topics cause (the
+  floor: rclpy's delivery alone).
+- ``ros.mcap_write``: :class:`~dpf_control.bag.BagRecorder` writing pre-serialised Odometry
+  bytes, against rosbags' ``Writer`` alone.
+- ``ros.replay.*``: :class:`~dpf_control.player.Player` on a 100 Hz Odometry bag to a raw
+  subscriber in the same process: arrival-time error at rate 1 (the median offset removed),
+  and the highest rate of 1, 2, 5, 10, ... at which a play ends within 5 % of its scheduled
+  duration (the scheduled end plus the lateness of the last message).
+- ``ros.demo``: wall time of ``python -m dpf_control.demo --out TMP``, the runs of ``make
+  demo`` after set-up; ``DPF_BENCH_DEMO=0`` (or ``rows(with_demo=False)``) skips it.
+
+``python -m bench.ros [loop|recorder|mcap|replay|demo ...]`` prints the table of these alone.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from bench import Benchmark, Row
+
+__all__ = ['BENCHMARKS', 'closed_loop', 'demo', 'mcap_write', 'recorder', 'replay', 'rows']
+
+ROOT = Path(__file__).resolve().parents[1]
+PERIOD = 0.01
+"""Control period of the closed loop (s)."""
+WINDOW = 0.4
+"""Wall seconds of one measurement window."""
+WINDOWS = 3
+"""Windows per graph; their median is one repetition's value."""
+REPS = 2
+"""Repetitions of each configuration (alternating subject and baseline)."""
+WARMUP = 0.2
+"""Wall seconds of running before the first window."""
+START_TIMEOUT = 15.0
+"""Wall seconds for a graph to start running (discovery, child start-up)."""
+TARGET_RATIO = 0.5
+"""The closed loop must reach this fraction of the bare ping-pong's round trips."""
+TARGET_SLOWDOWN = 20.0
+"""Most slow-down (%) of the loop that recording may cause."""
+DEMO_LIMIT = 60.0
+"""Wall seconds ``make demo`` (after set-up) must stay under."""
+BAG_RATE = 100
+"""Messages per second of the replay bag."""
+REPLAY_RATES = (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000)
+REPLAY_SCHEDULE = 0.5
+"""Scheduled wall duration (s) of each play of the rate search."""
+REPLAY_SLACK = 0.05
+"""A play is sustained when it ends within this fraction of its scheduled duration."""
+_MEASURED = f'median of {REPS} graphs x {WINDOWS} windows of {WINDOW:g} s'
+
+
+# --- a ROS graph for one measurement ----------------------------------------------------------
+
+def domain_id() -> int:
+    """The ROS domain of this benchmark run (``DPF_BENCH_DOMAIN``, else from the pid)."""
+    return int(os.environ.get('DPF_BENCH_DOMAIN', 1 + os.getpid() % 200))
+
+
+def _child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain_id())
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(ROOT), env.get('PYTHONPATH')]))
+    return env
+
+
+class Graph:
+    """A fresh context, one executor, nodes in this process and child processes."""
+
+    def __init__(self) -> None:
+        import rclpy
+
+        from dpf_control.rosutil import make_executor
+
+        os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        self.context = rclpy.Context()
+        rclpy.init(args=['--ros-args', '--log-level', 'warn'], context=self.context,
+                   domain_id=domain_id())
+        self.executor = make_executor(self.context)
+        self.nodes: list[Any] = []
+        self.children: list[subprocess.Popen[bytes]] = []
+
+    def add(self, node: Any) -> Any:
+        self.executor.add_node(node)
+        self.nodes.append(node)
+        return node
+
+    def spawn(self, module: str, *ros_args: str) -> None:
+        """Start ``python -m module --ros-args --log-level warn *ros_args``."""
+        self.children.append(subprocess.Popen(
+            [sys.executable, '-m', module, '--ros-args', '--log-level', 'warn', *ros_args],
+            cwd=ROOT,
+            env=_child_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
+
+    def check_children(self) -> None:
+        for child in self.children:
+            if child.poll() is not None:
+                err = child.stderr.read().decode(errors='replace') if child.stderr else ''
+                raise RuntimeError(f'{child.args} exited with {child.returncode}: {err}')
+
+    def wait(self, predicate: Callable[[], bool], timeout: float = START_TIMEOUT) -> None:
+        """Spin until ``predicate()``; ``RuntimeError`` after ``timeout`` or a dead child."""
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            self.check_children()
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'benchmark graph did not start within {timeout:g} s')
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def spin_for(self, duration: float) -> None:
+        end = time.perf_counter() + duration
+        while time.perf_counter() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        for child in self.children:
+            if child.poll() is None:
+                child.send_signal(signal.SIGINT)
+        for child in self.children:
+            try:
+                child.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                child.kill()
+                child.wait()
+        for node in self.nodes:
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.executor.shutdown(timeout_sec=1.0)
+        self.context.try_shutdown()
+
+
+@contextmanager
+def graph() -> Iterator[Graph]:
+    g = Graph()
+    try:
+        yield g
+    finally:
+        g.close()
+
+
+def measure_rate(g: Graph, counter: Callable[[], int], windows: int = WINDOWS,
+                 window: float = WINDOW) -> float:
+    """Median over ``windows`` of counted events per wall second, after a warm-up."""
+    g.wait(lambda: counter() >= 50)
+    g.spin_for(WARMUP)
+    rates = []
+    for _ in range(windows):
+        c0, t0 = counter(), time.perf_counter()
+        g.spin_for(window)
+        rates.append((counter() - c0) / (time.perf_counter() - t0))
+        g.check_children()
+    return statistics.median(rates)
+
+
+# --- the bare ping-pong -------------------------------------------------------------------------
+
+def _odom_side(**kwargs: Any) -> Any:
+    """Simulator side of the ping-pong: a new Odometry for every Float64MultiArray.
+
+    Like the lockstep simulator it re-sends the waiting message every 0.1 s while idle; unlike
+    it, it steps only for the answer to its latest message (the answer echoes the stamp), so
+    that answers delayed while the graph matches cannot start a second chain.
+    """
+    from nav_msgs.msg import Odometry
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+
+    from dpf_control.topics import STREAM_DEPTH
+
+    class OdomSide(Node):
+        def __init__(self) -> None:
+            super().__init__('bench_odom_side', **kwargs)
+            self.count = 0
+            self._last = -math.inf
+            self._pub = self.create_publisher(Odometry, '/odom', STREAM_DEPTH)
+            self.create_subscription(Float64MultiArray, '/wheel_torques', self._on_torque,
+                                     STREAM_DEPTH)
+            self.create_timer(0.1, self._kick)
+
+        def _on_torque(self, msg: Float64MultiArray) -> None:
+            if msg.data[0] != self.count:
+                return
+            self.count += 1
+            self._send()
+
+        def _send(self) -> None:
+            odom = Odometry()
+            odom.header.stamp.sec = self.count
+            odom.header.frame_id = 'odom'
+            odom.child_frame_id = 'base_link'
+            odom.pose.pose.orientation.w = 1.0
+            self._pub.publish(odom)
+            self._last = time.monotonic()
+
+        def _kick(self) -> None:
+            if time.monotonic() - self._last > 0.09:
+                self._send()
+
+    return OdomSide()
+
+
+def _torque_side(**kwargs: Any) -> Any:
+    """Controller side of the ping-pong: a new Float64MultiArray for every Odometry."""
+    from nav_msgs.msg import Odometry
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+
+    from dpf_control.topics import STREAM_DEPTH
+
+    class TorqueSide(Node):
+        def __init__(self) -> None:
+            super().__init__('bench_torque_side', **kwargs)
+            self.count = 0
+            self._pub = self.create_publisher(Float64MultiArray, '/wheel_torques', STREAM_DEPTH)
+            self.create_subscription(Odometry, '/odom', self._on_odom, STREAM_DEPTH)
+
+        def _on_odom(self, msg: Odometry) -> None:
+            self.count += 1
+            self._pub.publish(Float64MultiArray(data=[float(msg.header.stamp.sec), 0.0]))
+
+    return TorqueSide()
+
+
+def ping_pong_rate(processes: bool) -> float:
+    """Round trips per wall second of the bare ping-pong (the torque side as a process)."""
+    with graph() as g:
+        side = g.add(_odom_side(context=g.context))
+        if processes:
+            g.spawn('bench.ros')
+        else:
+            g.add(_torque_side(context=g.context))
+        return measure_rate(g, lambda: side.count)
+
+
+# --- the closed loop ------------------------------------------------------------------------
+
+PATH_SPEC = 'start 0 0 0; line 500'
+"""The path of the closed loop: long enough for every measurement at 1 m/s."""
+ATTEMPTS = 3
+"""Runs of a closed-loop measurement before a broken lockstep is an error."""
+
+
+def _simulator(g: Graph, **params: Any) -> Any:
+    from rclpy.parameter import Parameter
+
+    from dpf_sim.node import SimulatorNode
+
+    overrides = [Parameter('control_period', value=PERIOD)]
+    overrides += [Parameter(k, value=v) for k, v in params.items()]
+    return g.add(SimulatorNode(context=g.context, parameter_overrides=overrides))
+
+
+def _matched(node: Any, publishes: str, subscribes: str) -> bool:
+    """``node``'s publisher of ``publishes`` and subscription of ``subscribes`` are matched."""
+    pubs = [p for p in node.publishers if p.topic_name == publishes]
+    subs = [s for s in node.subscriptions if s.topic_name == subscribes]
+    return bool(pubs and subs and all(p.get_subscription_count() for p in pubs)
+                and all(s.get_publisher_count() for s in subs))
+
+
+def start_loop(g: Graph, processes: bool,
+               ready: Callable[[Any], bool] = lambda _sim: True) -> Any:
+    """Simulator here, controller here or as a process (``python -m dpf_control.node``), the
+    path sent; returns the simulator once the loop runs, as one chain.
+
+    The controller answers every odometry it gets, re-sent copies too, and the simulator steps
+    for every torque: copies that queue up while the controller is busy (taking a path: ~50 ms
+    for this one, mostly its markers) or answers that arrive late (discovery is one-sided for a
+    while across processes) start further chains, which run in parallel and make the loop
+    faster than lockstep and no longer deterministic. So: the path first (done when its markers
+    arrive), then the simulator without re-sends until both of its ends are matched, then one
+    re-send starts the loop. :func:`check_lockstep` verifies the result. ``ready(sim)``: more
+    to wait for before the start (other subscribers matched).
+    """
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from visualization_msgs.msg import MarkerArray
+
+    from dpf_control.node import LATCHED, ControllerNode
+    from dpf_control.pathspec import parse_spec_text
+    from dpf_control.tools.path_cli import to_message
+
+    if processes:
+        g.spawn('dpf_control.node')
+    else:
+        g.add(ControllerNode(context=g.context))
+    markers: list[bytes] = []
+    probe = g.add(Node('bench_path', context=g.context))
+    probe.create_subscription(MarkerArray, '/dpf_controller/markers', markers.append, LATCHED,
+                              raw=True)
+    msg = to_message(parse_spec_text(PATH_SPEC), 'odom', None)
+    probe.create_publisher(type(msg), '/path', LATCHED).publish(msg)
+    g.wait(lambda: bool(markers))
+    sim = _simulator(g, resend_period=1000.0)
+    g.wait(lambda: _matched(sim, '/odom', '/wheel_torques') and ready(sim))
+    sim.set_parameters([Parameter('resend_period', value=0.1)])
+    g.wait(lambda: sim.step_count > 0)
+    return sim
+
+
+def check_lockstep(g: Graph, sim: Any) -> bool:
+    """Stop the simulator; whether its state is that of the pure closed loop (one chain)."""
+    from rclpy.parameter import Parameter
+
+    from dpf_control import closed_loop
+    from dpf_control.controller_params import PARAMETERS, config_from_values
+    from dpf_control.pathspec import parse_spec_text
+    from dpf_sim import model
+
+    sim.set_parameters([Parameter('stop_time', value=sim.sim_time + 2 * PERIOD)])
+    g.wait(lambda: sim.stopped)
+    config = config_from_values({k: v for k, (v, _) in PARAMETERS.items()})
+    trace = closed_loop.run(parse_spec_text(PATH_SPEC), config, duration=sim.sim_time,
+                            period=PERIOD, substeps=sim.config.substeps)
+    x, y, _ = model.base_pose(sim.state, sim.config.robot)
+    return math.hypot(x - trace.x[-1], y - trace.y[-1]) < 1e-6
+
+
+def closed_loop_rate(processes: bool) -> float:
+    """Control cycles per wall second of simulator + controller in lockstep."""
+    for _ in range(ATTEMPTS):
+        with graph() as g:
+            sim = start_loop(g, processes)
+            rate = measure_rate(g, lambda sim=sim: sim.step_count)
+            if check_lockstep(g, sim):
+                return rate
+    raise RuntimeError(f'the lockstep loop ran several chains in {ATTEMPTS} attempts')
+
+
+def _alternate(subject: Callable[[], float], baseline: Callable[[], float],
+               reps: int = REPS) -> tuple[float, float]:
+    """Medians of ``subject()`` and ``baseline()`` called alternately ``reps`` times each."""
+    a, b = [], []
+    for _ in range(reps):
+        b.append(baseline())
+        a.append(subject())
+    return statistics.median(a), statistics.median(b)
+
+
+def closed_loop() -> list[Row]:
+    """Cycles/s and real-time factor in one and two processes, against the bare ping-pong."""
+    out = []
+    for processes, key, label in ((False, 'one_process', 'one process, one EventsExecutor'),
+                                  (True, 'two_processes', 'simulator and controller in two '
+                                   'processes')):
+        loop, bare = _alternate(lambda p=processes: closed_loop_rate(p),
+                                lambda p=processes: ping_pong_rate(p))
+        out += [
+            Row(f'ros.ping_pong.{key}', bare, 'round trips/s', None, '', None,
+                f'{label}; typed Odometry -> typed Float64MultiArray, no work; {_MEASURED}'),
+            Row(f'ros.closed_loop.{key}', loop, 'cycles/s', bare, f'ratio >= {TARGET_RATIO}',
+                loop / bare >= TARGET_RATIO, f'{label}; baseline: ros.ping_pong.{key}'),
+            Row(f'ros.closed_loop.{key}.rtf', loop * PERIOD, 'sim s/wall s', None, '', None,
+                f'real-time factor at control period {PERIOD:g} s'),
+        ]
+    return out
+
+
+# --- the recorder ---------------------------------------------------------------------------
+
+RECORDED = ('/odom', '/joint_states', '/clock', '/wheel_torques', '/dpf_controller/state')
+
+
+def _no_op_subscriber(g: Graph) -> Any:
+    """Raw subscriptions to the package's topics that do nothing: rclpy's delivery alone."""
+    from rclpy.node import Node
+
+    from dpf_control import topics as tp
+    from dpf_control.recorder import DEFAULT_DEPTH
+
+    node = g.add(Node('bench_no_op', context=g.context))
+    for spec in tp.DEFAULT_TOPICS:
+        node.create_subscription(tp.message_class(spec.msgtype), spec.name, lambda _data: None,
+                                 tp.qos_profile(spec, depth=DEFAULT_DEPTH), raw=True)
+    return node
+
+
+def recorded_loop(kind: str, bag: Path) -> tuple[float, dict[str, tuple[int, int]]]:
+    """Cycles/s of the one-process loop with ``kind`` = ``none``, ``no-op`` (subscriptions)
+    or ``recorder`` (to ``bag``); for the recorder ``{topic: (published, recorded)}``."""
+    from rclpy.parameter import Parameter
+
+    from dpf_control.recorder import RecorderNode
+    from dpf_control.runner import recorded_stamps
+
+    with graph() as g:
+        listener = None
+        if kind == 'recorder':
+            listener = g.add(RecorderNode(bag, all_topics=True, context=g.context))
+        elif kind == 'no-op':
+            listener = _no_op_subscriber(g)
+
+        def ready(sim: Any) -> bool:  # the listener is matched on every recorded topic
+            if listener is None:
+                return True
+            return (all(p.get_subscription_count() >= (2 if p.topic_name == '/odom' else 1)
+                        for p in sim.publishers if p.topic_name in RECORDED)
+                    and all(s.get_publisher_count() for s in listener.subscriptions
+                            if s.topic_name in RECORDED))
+
+        sim = start_loop(g, processes=False, ready=ready)
+        ctl = next(n for n in g.nodes if n.get_name() == 'dpf_controller')
+        # From here on the loop never waits: no re-sends, so every stamp is published once.
+        sim.set_parameters([Parameter('resend_period', value=1000.0)])
+        rate = measure_rate(g, lambda: sim.step_count)
+        if kind != 'recorder':
+            return rate, {}
+        sim.set_parameters([Parameter('stop_time', value=sim.sim_time + 2 * PERIOD)])
+        g.wait(lambda: sim.stopped)
+        g.spin_for(0.3)  # the last messages reach the recorder
+        summary = listener.close()
+        if summary.dropped:
+            raise RuntimeError(f'the recorder dropped {summary.dropped} messages')
+        steps = sim.step_count
+        decimation = int(ctl.get_parameter('state_decimation').value)
+        counts = {topic: (steps + 1, len(recorded_stamps(bag, topic)))
+                  for topic in ('/odom', '/joint_states', '/clock')}
+        counts['/wheel_torques'] = (ctl.steps, summary.received['/wheel_torques'])
+        counts['/dpf_controller/state'] = (ctl.steps // decimation,
+                                           summary.received['/dpf_controller/state'])
+        return rate, counts
+
+
+def recorder() -> list[Row]:
+    """Messages lost per topic and the loop's slow-down with the recorder attached."""
+    rates: dict[str, list[float]] = {'none': [], 'no-op': [], 'recorder': []}
+    counts: dict[str, tuple[int, int]] = {}
+    with tempfile.TemporaryDirectory(prefix='dpf_bench_') as tmp:
+        for i in range(REPS):
+            for kind, values in rates.items():
+                rate, got = recorded_loop(kind, Path(tmp) / f'bag{i}')
+                values.append(rate)
+                counts = got or counts
+    bare, floor, rec = (statistics.median(rates[k]) for k in ('none', 'no-op', 'recorder'))
+    slowdown = 100.0 * (1.0 - rec / bare)
+    out = [Row(f'ros.recorder.recorded.{topic.strip("/").replace("/", ".")}', recorded,
+               'msgs', published, 'ratio == 1 (none lost)', recorded == published,
+               f'{topic}: recorded of published in the last recorded run')
+           for topic, (published, recorded) in counts.items()]
+    out += [
+        Row('ros.recorder.loop', rec, 'cycles/s', bare, '', None,
+            f'one-process loop with RecorderNode(all_topics) in its executor; baseline: '
+            f'without; {_MEASURED}'),
+        Row('ros.recorder.slowdown', slowdown, '%', 100.0 * (1.0 - floor / bare),
+            f'< {TARGET_SLOWDOWN:g}', slowdown < TARGET_SLOWDOWN,
+            f'1 - recorded/unrecorded cycles/s; baseline: the same for no-op raw subscriptions '
+            f'to the same topics ({floor:.0f} cycles/s), the cost of delivery alone'),
+    ]
+    return out
+
+
+def _odom_bytes() -> bytes:
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+
+    odom = Odometry()
+    odom.header.frame_id, odom.child_frame_id = 'odom', 'base_link'
+    odom.pose.pose.orientation.w = 1.0
+    return bytes(serialize_message(odom))
+
+
+def mcap_write(n: int = 50_000) -> list[Row]:
+    """Messages/s written by BagRecorder (pre-serialised Odometry), against rosbags' Writer."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from dpf_control.bag import BagRecorder, jazzy_typestore
+
+    data = _odom_bytes()
+    typestore = jazzy_typestore()
+
+    def ours(path: Path) -> float:
+        t0 = time.perf_counter()
+        with BagRecorder(path, typestore=typestore) as rec:
+            rec.add_topic('/odom', 'nav_msgs/msg/Odometry')
+            write = rec.write
+            for i in range(n):
+                write('/odom', i * 10_000_000, data)
+        return n / (time.perf_counter() - t0)
+
+    def plain(path: Path) -> float:
+        t0 = time.perf_counter()
+        writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+        writer.open()
+        conn = writer.add_connection('/odom', 'nav_msgs/msg/Odometry', typestore=typestore)
+        write = writer.write
+        for i in range(n):
+            write(conn, i * 10_000_000, data)
+        writer.close()
+        return n / (time.perf_counter() - t0)
+
+    with tempfile.TemporaryDirectory(prefix='dpf_bench_') as tmp:
+        a, b = [], []
+        for i in range(3):
+            b.append(plain(Path(tmp) / f'plain{i}'))
+            a.append(ours(Path(tmp) / f'ours{i}'))
+    return [Row('ros.mcap_write', statistics.median(a), 'msgs/s', statistics.median(b), '',
+                None, f'{n} Odometry of {len(data)} B, open to close; median of 3; baseline: '
+                'rosbags Writer alone')]
+
+
+# --- replay ---------------------------------------------------------------------------------
+
+def _write_odom_bag(path: Path, n: int) -> None:
+    from dpf_control.bag import BagRecorder, make_qos
+
+    data = _odom_bytes()
+    step = 1_000_000_000 // BAG_RATE
+    with BagRecorder(path) as rec:
+        rec.add_topic('/odom', 'nav_msgs/msg/Odometry', qos=[make_qos()])
+        for k in range(n):
+            rec.write('/odom', 100_000_000_000 + k * step, data)
+
+
+def play(bag: Path, rate: float) -> tuple[Any, list[int]]:
+    """Play ``bag`` at ``rate`` to a raw subscriber here; the stats and the arrival times."""
+    from nav_msgs.msg import Odometry
+    from rclpy.node import Node
+
+    from dpf_control.player import Player
+    from dpf_control.topics import qos_profile
+
+    arrivals: list[int] = []
+    with graph() as g:
+        player = g.add(Player(bag, rate=rate, context=g.context))
+        sink = g.add(Node('bench_sink', context=g.context))
+        sub = sink.create_subscription(Odometry, '/odom',
+                                       lambda _data: arrivals.append(time.monotonic_ns()),
+                                       qos_profile('/odom', depth=1000), raw=True)
+        if not player.wait_for_subscribers(g.executor, START_TIMEOUT):
+            raise RuntimeError('replay: no subscriber')
+        g.wait(lambda: sub.get_publisher_count() > 0)
+        stats = player.play(g.executor)
+        g.spin_for(0.1)
+        return stats, arrivals
+
+
+def replay() -> list[Row]:
+    """Arrival-time error at rate 1 and the highest sustained rate."""
+    out = []
+    with tempfile.TemporaryDirectory(prefix='dpf_bench_') as tmp:
+        n = 2 * BAG_RATE + 1
+        _write_odom_bag(Path(tmp) / 'timing', n)
+        _, arrivals = play(Path(tmp) / 'timing', 1.0)
+        if len(arrivals) != n:
+            raise RuntimeError(f'replay: {len(arrivals)} of {n} messages arrived')
+        scheduled = [k * 1e9 / BAG_RATE for k in range(n)]
+        offset = statistics.median(a - s for a, s in zip(arrivals, scheduled, strict=True))
+        errors = sorted(abs(a - s - offset) / 1e6
+                        for a, s in zip(arrivals, scheduled, strict=True))
+        note = (f'{n} Odometry at {BAG_RATE} Hz played at rate 1, arrival at a raw subscriber '
+                'in the same process against the schedule, median offset removed')
+        out += [Row('ros.replay.error_median', statistics.median(errors), 'ms', None, '', None,
+                    note),
+                Row('ros.replay.error_p99', errors[int(0.99 * (n - 1))], 'ms', None, '', None,
+                    note)]
+        best, tried = 0, []
+        for rate in REPLAY_RATES:
+            n = round(REPLAY_SCHEDULE * BAG_RATE * rate) + 1
+            bag = Path(tmp) / f'rate{rate}'
+            _write_odom_bag(bag, n)
+            stats, _ = play(bag, rate)
+            scheduled_s = (n - 1) / BAG_RATE / rate
+            late = stats.lateness[-1]
+            tried.append(f'{rate}x: {100 * late / scheduled_s:+.1f} %')
+            if scheduled_s + late > (1.0 + REPLAY_SLACK) * scheduled_s:
+                break
+            best = rate
+            for file in bag.glob('*.mcap'):
+                file.unlink()
+        out.append(Row('ros.replay.max_rate', best, 'x', None, '', None,
+                       f'{BAG_RATE} Hz Odometry, plays of {REPLAY_SCHEDULE:g} s scheduled; '
+                       f'sustained: ends within {100 * REPLAY_SLACK:g} % (end lateness '
+                       f'{", ".join(tried)})'))
+    return out
+
+
+# --- the demo -------------------------------------------------------------------------------
+
+def demo(enabled: bool | None = None) -> list[Row]:
+    """Wall time of ``python -m dpf_control.demo`` into a temporary folder; ``enabled=None``:
+    unless ``DPF_BENCH_DEMO=0``."""
+    if enabled is None:
+        enabled = os.environ.get('DPF_BENCH_DEMO', '1') != '0'
+    if not enabled:
+        return []
+    with tempfile.TemporaryDirectory(prefix='dpf_bench_demo_') as tmp:
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, '-m', 'dpf_control.demo', '--out', tmp],
+                              cwd=ROOT, capture_output=True, text=True, check=False)
+        wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f'demo failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}')
+    return [Row('ros.demo', wall, 's', None, f'< {DEMO_LIMIT:g}', wall < DEMO_LIMIT,
+                'python -m dpf_control.demo --out TMP (make demo after set-up); '
+                'DPF_BENCH_DEMO=0 skips it')]
+
+
+BENCHMARKS: tuple[Benchmark, ...] = (closed_loop, recorder, mcap_write, replay, demo)
+"""The ROS benchmarks, for :data:`bench.__main__.BENCHMARKS`."""
+
+
+def rows(with_demo: bool | None = None) -> list[dict[str, Any]]:
+    """Every ROS benchmark as JSON rows (``Row.to_json``); the demo unless ``with_demo`` is
+    False (None: unless ``DPF_BENCH_DEMO=0``)."""
+    out: list[Row] = []
+    for bench in BENCHMARKS:
+        out += demo(with_demo) if bench is demo else bench()
+    return [r.to_json() for r in out]
+
+
+def _serve_torques() -> None:
+    """The ping-pong's controller side as a process (``python -m bench.ros --ros-args ...``)."""
+    from dpf_control.rosutil import run_node
+
+    run_node(_torque_side, sys.argv)
+
+
+def main(argv: list[str]) -> int:
+    from bench.__main__ import format_table
+
+    names = {'loop': closed_loop, 'recorder': recorder, 'mcap': mcap_write, 'replay': replay,
+             'demo': demo}
+    chosen = [names[a] for a in argv] if argv else list(BENCHMARKS)
+    print(format_table([r for bench in chosen for r in bench()]))
+    return 0
+
+
+if __name__ == '__main__':
+    if '--ros-args' in sys.argv:
+        _serve_torques()
+    else:
+        sys.exit(main(sys.argv[1:]))
