@@ -6,8 +6,10 @@ Topics
     the previous one is kept.
   - ``/desired_speed`` (std_msgs/Float64, m/s): NaN/inf refused; beyond ``max_speed`` clamped
     (with a warning).
-  - ``/odom`` (nav_msgs/Odometry): each message is answered by exactly one ``/wheel_torques``
-    (std_msgs/Float64MultiArray ``[tau_right, tau_left]``, N m), once a path has arrived. Both
+  - ``/odom`` (nav_msgs/Odometry): each state (stamp) is answered by one ``/wheel_torques``
+    (std_msgs/Float64MultiArray ``[tau_right, tau_left]``, N m), once a path has arrived. A
+    repeated stamp is answered again (the same torques) only when it comes ``REANSWER_GAP``
+    after the previous copy, i.e. when it is a lockstep simulator's re-send. Both
     travel as CDR bytes (raw subscription, :mod:`dpf_control.cdr`): only the stamp, pose and
     twist are decoded.
   - ``~/state`` (diagnostic_msgs/DiagnosticArray, every ``state_decimation``-th step): key-values
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -39,6 +42,11 @@ from dpf_control.errors import PathError
 from dpf_control.paths import Path, from_poses
 from dpf_control.rosutil import run_node
 from dpf_control.topics import STREAM_DEPTH
+
+REANSWER_GAP = 0.05
+"""Wall seconds after which a repeated odometry stamp counts as the simulator's re-send."""
+MARKER_POINTS = 2000
+"""Most points per segment in ``~/markers``."""
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
@@ -67,6 +75,9 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.last_output: ControlOutput | None = None
         self.steps = 0
+        self._answered: tuple[int, int] | None = None     # stamp of the state last answered
+        self._answer = (0.0, 0.0)
+        self._answered_wall = 0.0
         self._pending_path: Path | None = None
 
         self._torque_pub = self.create_publisher(Float64MultiArray, '/wheel_torques',
@@ -143,6 +154,17 @@ class ControllerNode(Node):
         if self._pending_path is not None:
             self.controller.set_path(self._pending_path, x, y, yaw)
             self._pending_path = None
+            self._answered = None
+        elif (odom.sec, odom.nanosec) == self._answered and self.controller.path is not None:
+            # The same state again. A lockstep simulator re-sends a state when our answer did
+            # not reach it (published before its subscription matched): answer it again. Copies
+            # that queued up behind a slow callback arrive back to back: answering each would
+            # start a second request/response chain, so they are ignored.
+            now = time.monotonic()
+            if now - self._answered_wall >= REANSWER_GAP:
+                self._publish_torque(*self._answer)
+            self._answered_wall = now
+            return
         if self.controller.path is None:
             return
         if not all(map(math.isfinite, (x, y, yaw, v, w))):
@@ -154,6 +176,8 @@ class ControllerNode(Node):
         out = self.controller.step(t, x, y, yaw, v, w, self.desired_speed)
         self.last_output = out
         self._publish_torque(out.tau_r, out.tau_l)
+        self._answered, self._answer = (odom.sec, odom.nanosec), (out.tau_r, out.tau_l)
+        self._answered_wall = time.monotonic()
         self.steps += 1
         if self.steps % int(self._values['state_decimation']) == 0:
             self._publish_state(out, odom.sec, odom.nanosec)
@@ -189,7 +213,7 @@ class ControllerNode(Node):
             is_line = type(seg).__name__ == 'Line'
             m.color.r, m.color.g, m.color.b, m.color.a = (
                 (0.1, 0.5, 1.0, 1.0) if is_line else (1.0, 0.5, 0.1, 1.0))
-            n = max(2, math.ceil(seg.length / 0.05) + 1)
+            n = min(MARKER_POINTS, max(2, math.ceil(seg.length / 0.05) + 1))
             pts = [seg.point_at(seg.length * j / (n - 1)) for j in range(n)]
             m.points = [Point(x=float(px), y=float(py), z=0.0) for px, py in pts]
             arr.markers.append(m)

@@ -218,3 +218,39 @@ def test_shipped_yaml_matches_the_declared_parameters(ros_context) -> None:
             assert node.get_parameter(name).value == value
     finally:
         node.destroy_node()
+
+
+def test_each_state_is_answered_once_and_re_sends_again(ros_context, executor) -> None:
+    """Back-to-back copies of a state get one answer; a re-send after a pause gets another."""
+    import time
+
+    import rclpy.node
+
+    ctl = ControllerNode(context=ros_context)
+    executor.add_node(ctl)
+    node = rclpy.node.Node('feeder', context=ros_context)
+    executor.add_node(node)
+    path_pub = node.create_publisher(PathMsg, '/path', LATCHED)
+    odom_pub = node.create_publisher(Odometry, '/odom', 10)
+    got: list[list[float]] = []
+    node.create_subscription(Float64MultiArray, '/wheel_torques',
+                             lambda m: got.append(list(m.data)), 100)
+    path_pub.publish(path_msg(to_poses(MIXED)))
+    assert spin_until(executor, lambda: ctl._pending_path is not None, 5.0)
+    assert spin_until(executor, lambda: odom_pub.get_subscription_count() > 0, 5.0)
+    odom = Odometry()
+    odom.header.stamp.sec = 3
+    odom.pose.pose.orientation.w = 1.0
+    odom.twist.twist.linear.x = 0.5
+    for _ in range(3):
+        odom_pub.publish(odom)
+    assert spin_until(executor, lambda: len(got) >= 1, 5.0)
+    spin_until(executor, lambda: False, 0.2)
+    assert len(got) == 1
+    time.sleep(0.1)
+    odom_pub.publish(odom)                      # the simulator's re-send
+    assert spin_until(executor, lambda: len(got) >= 2, 5.0)
+    assert got[1] == got[0]
+    odom.header.stamp.nanosec = 10_000_000      # the next state
+    odom_pub.publish(odom)
+    assert spin_until(executor, lambda: len(got) >= 3, 5.0)

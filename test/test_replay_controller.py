@@ -50,10 +50,8 @@ def test_replayed_odometry_gives_the_recorded_torques(ros_context, executor, tmp
     stats = player.play(executor)
     n_odom = stats.published['/odom']
     assert spin_until(executor, lambda: len(got) >= len(recorded), 10.0)
-    assert spin_until(executor, lambda: len(got) == n_odom, 5.0)
-    # the recorded run re-sent its first state while it waited for the path (unanswered
-    # then); here the path is already there, so those re-sends are answered too, identically
-    extra = len(got) - len(recorded)
-    np.testing.assert_allclose(np.array(got[extra:]), np.array(recorded), rtol=0, atol=1e-12)
-    for tau in got[:extra]:
-        np.testing.assert_allclose(tau, recorded[0], rtol=0, atol=1e-12)
+    spin_until(executor, lambda: False, 0.3)
+    # the recorded run re-sent its first state while it waited for the path: those copies
+    # come back to back here and are answered once
+    assert n_odom >= len(recorded)
+    np.testing.assert_allclose(np.array(got), np.array(recorded), rtol=0, atol=1e-12)
