@@ -14,8 +14,9 @@ import numpy as np
 
 from bench import Benchmark, Row
 from bench.core import BENCHMARKS as CORE
+from bench.ros import BENCHMARKS as ROS
 
-BENCHMARKS: tuple[Benchmark, ...] = (*CORE,)
+BENCHMARKS: tuple[Benchmark, ...] = (*CORE, *ROS)
 """Every benchmark function; add other modules' functions here."""
 
 
