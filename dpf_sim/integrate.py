@@ -48,101 +48,57 @@ class Plant:
         limit = self.options.torque_limit
         return _clip(tau_r, limit), _clip(tau_l, limit)
 
-    def derivative(self, x: Sequence[float], tau_r: float, tau_l: float) -> State:
-        """``x'`` of eq. (12) for an already saturated torque."""
-        phi, nu_r, nu_l = x[2], x[5], x[6]
-        hr, c, fr = self._half_r, self._c, self.options.wheel_friction
+    def _rates(self, phi: float, nu_r: float, nu_l: float, tau_r: float, tau_l: float
+               ) -> tuple[float, float, float, float, float]:
+        """``(x_c', y_c', phi', theta_r'', theta_l'')``: the part of eq. (12) that depends on
+        the state, which is through ``(phi, theta_r', theta_l')`` only."""
+        hr, c = self._half_r, self._c
         v = hr * (nu_r + nu_l)
         w = c * (nu_r - nu_l)
         cs, sn = math.cos(phi), math.sin(phi)
         dw = self._d * w
         force = -self._mcd * w * w
         moment = self._mcd * v * w
+        fr = self.options.wheel_friction
         f_r = tau_r - fr * nu_r - (hr * force + c * moment)
         f_l = tau_l - fr * nu_l - (hr * force - c * moment)
-        return (
-            v * cs - dw * sn,
-            v * sn + dw * cs,
-            w,
-            nu_r,
-            nu_l,
-            self._inv11 * f_r + self._inv12 * f_l,
-            self._inv12 * f_r + self._inv11 * f_l,
-        )
+        return (v * cs - dw * sn, v * sn + dw * cs, w,
+                self._inv11 * f_r + self._inv12 * f_l, self._inv12 * f_r + self._inv11 * f_l)
+
+    def derivative(self, x: Sequence[float], tau_r: float, tau_l: float) -> State:
+        """``x'`` of eq. (12) for an already saturated torque."""
+        dx, dy, dphi, acc_r, acc_l = self._rates(x[2], x[5], x[6], tau_r, tau_l)
+        return (dx, dy, dphi, x[5], x[6], acc_r, acc_l)
 
     def step(self, x: Sequence[float], tau: Sequence[float], period: float, substeps: int = 1
              ) -> State:
         """Advance ``period`` s with ``tau = (tau_r, tau_l)`` held, in ``substeps`` RK4 steps.
 
-        Classical RK4, ``y + h/6 (k1 + 2 k2 + 2 k3 + k4)``, written out: :meth:`derivative`
-        depends on ``(phi, theta_r', theta_l')`` only, so each stage evaluates it at those three
-        stage values (the result is the same, bit for bit, as stepping all seven). A subclass
-        that overrides :meth:`derivative` is stepped through it.
+        Classical RK4, ``y + h/6 (k1 + 2 k2 + 2 k3 + k4)``. The derivative depends on
+        ``(phi, theta_r', theta_l')`` only, so each stage evaluates :meth:`_rates` at those three
+        stage values (the same, bit for bit, as stepping all seven). A subclass that overrides
+        :meth:`derivative` is stepped through it.
         """
         tau_r, tau_l = self.saturate(tau[0], tau[1])
         h = period / substeps
         if type(self).derivative is not Plant.derivative:
             return self._step_generic(x, tau_r, tau_l, h, substeps)
-        hh = 0.5 * h
-        h6 = h / 6.0
-        hr, c, d, mcd = self._half_r, self._c, self._d, self._mcd
-        i11, i12, fr = self._inv11, self._inv12, self.options.wheel_friction
-        cos, sin = math.cos, math.sin
+        hh, h6 = 0.5 * h, h / 6.0
+        rates = self._rates
         x0, x1, x2, x3, x4, x5, x6 = x
         for _ in range(substeps):
-            # k1 at (x2, x5, x6)
-            v = hr * (x5 + x6)
-            w = c * (x5 - x6)
-            cs, sn = cos(x2), sin(x2)
-            dw = d * w
-            force = -mcd * w * w
-            moment = mcd * v * w
-            f_r = tau_r - fr * x5 - (hr * force + c * moment)
-            f_l = tau_l - fr * x6 - (hr * force - c * moment)
-            a0, a1, a2 = v * cs - dw * sn, v * sn + dw * cs, w
-            a5, a6 = i11 * f_r + i12 * f_l, i12 * f_r + i11 * f_l
-            # k2 at y + h/2 k1
-            p, nr, nl = x2 + hh * a2, x5 + hh * a5, x6 + hh * a6
-            v = hr * (nr + nl)
-            w = c * (nr - nl)
-            cs, sn = cos(p), sin(p)
-            dw = d * w
-            force = -mcd * w * w
-            moment = mcd * v * w
-            f_r = tau_r - fr * nr - (hr * force + c * moment)
-            f_l = tau_l - fr * nl - (hr * force - c * moment)
-            b0, b1, b2, b3, b4 = v * cs - dw * sn, v * sn + dw * cs, w, nr, nl
-            b5, b6 = i11 * f_r + i12 * f_l, i12 * f_r + i11 * f_l
-            # k3 at y + h/2 k2
-            p, nr, nl = x2 + hh * b2, x5 + hh * b5, x6 + hh * b6
-            v = hr * (nr + nl)
-            w = c * (nr - nl)
-            cs, sn = cos(p), sin(p)
-            dw = d * w
-            force = -mcd * w * w
-            moment = mcd * v * w
-            f_r = tau_r - fr * nr - (hr * force + c * moment)
-            f_l = tau_l - fr * nl - (hr * force - c * moment)
-            c0, c1, c2, c3, c4 = v * cs - dw * sn, v * sn + dw * cs, w, nr, nl
-            c5, c6 = i11 * f_r + i12 * f_l, i12 * f_r + i11 * f_l
-            # k4 at y + h k3
-            p, nr, nl = x2 + h * c2, x5 + h * c5, x6 + h * c6
-            v = hr * (nr + nl)
-            w = c * (nr - nl)
-            cs, sn = cos(p), sin(p)
-            dw = d * w
-            force = -mcd * w * w
-            moment = mcd * v * w
-            f_r = tau_r - fr * nr - (hr * force + c * moment)
-            f_l = tau_l - fr * nl - (hr * force - c * moment)
-            d0, d1, d2, d3, d4 = v * cs - dw * sn, v * sn + dw * cs, w, nr, nl
-            d5, d6 = i11 * f_r + i12 * f_l, i12 * f_r + i11 * f_l
+            a0, a1, a2, a5, a6 = rates(x2, x5, x6, tau_r, tau_l)
+            r1, l1 = x5 + hh * a5, x6 + hh * a6
+            b0, b1, b2, b5, b6 = rates(x2 + hh * a2, r1, l1, tau_r, tau_l)
+            r2, l2 = x5 + hh * b5, x6 + hh * b6
+            c0, c1, c2, c5, c6 = rates(x2 + hh * b2, r2, l2, tau_r, tau_l)
+            r3, l3 = x5 + h * c5, x6 + h * c6
+            d0, d1, d2, d5, d6 = rates(x2 + h * c2, r3, l3, tau_r, tau_l)
             x0 = x0 + h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
             x1 = x1 + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
             x2 = x2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
-            x3_next = x3 + h6 * (x5 + 2.0 * b3 + 2.0 * c3 + d3)
-            x4 = x4 + h6 * (x6 + 2.0 * b4 + 2.0 * c4 + d4)
-            x3 = x3_next
+            x3 = x3 + h6 * (x5 + 2.0 * r1 + 2.0 * r2 + r3)
+            x4 = x4 + h6 * (x6 + 2.0 * l1 + 2.0 * l2 + l3)
             x5 = x5 + h6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
             x6 = x6 + h6 * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
         return (x0, x1, x2, x3, x4, x5, x6)
