@@ -87,3 +87,22 @@ def run_node(node_factory: Callable[..., object], args: list[str] | None = None)
             node.destroy_node()  # type: ignore[attr-defined]
         rclpy.try_shutdown()
     return 0
+
+
+def call_service(executor: Executor, client: object, request: object, timeout: float = 5.0,
+                 attempt: float = 1.0) -> object | None:
+    """Call a service and wait for the response; ``None`` after ``timeout`` wall seconds.
+
+    A request sent right after discovery can go unanswered (the response's route is not
+    matched yet although ``service_is_ready()`` holds), so the request is re-sent after
+    ``attempt`` seconds without a response. Use it for idempotent services (Trigger resets).
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        future = client.call_async(request)  # type: ignore[attr-defined]
+        wait = min(attempt, max(0.0, deadline - time.monotonic()))
+        if spin_until(executor, future.done, wait):
+            return future.result()
+        client.remove_pending_request(future)  # type: ignore[attr-defined]
+        if time.monotonic() >= deadline:
+            return None

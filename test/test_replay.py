@@ -16,7 +16,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from dpf_control import topics as tp
 from dpf_control.bag import BagRecorder, make_qos, read_messages
 from dpf_control.player import Player
-from dpf_control.rosutil import spin_for, spin_until
+from dpf_control.rosutil import call_service, spin_for, spin_until
 
 pytestmark = pytest.mark.ros
 
@@ -293,9 +293,8 @@ def test_cli_start_paused_resume_and_play(ros_context, executor, bag):
             lambda: client.service_is_ready() and all(s.get_publisher_count() for s in sink.subs),
             8.0,
         ), proc.stderr
-        future = client.call_async(Trigger.Request())
-        assert spin_until(executor, future.done, 5.0)
-        assert future.result().success
+        response = call_service(executor, client, Trigger.Request(), timeout=8.0)
+        assert response is not None and response.success
         assert spin_until(executor, lambda: len(sink.got[tp.ODOM.name]) == N_ODOM, 5.0)
         out, err = proc.communicate(timeout=10)
     finally:

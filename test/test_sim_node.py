@@ -28,7 +28,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from dpf_control.resources import config_file
-from dpf_control.rosutil import spin_for, spin_until
+from dpf_control.rosutil import call_service, spin_for, spin_until
 from dpf_sim import model
 from dpf_sim.integrate import Plant
 from dpf_sim.node import MAX_CATCH_UP, PARAMETERS, SimulatorNode, build_config, main
@@ -287,9 +287,8 @@ def test_initialpose_and_reset_service(ros_context, executor) -> None:
     assert sim.state == placed_state
 
     assert spin_until(executor, probe.reset_client.service_is_ready, WAIT)
-    future = probe.reset_client.call_async(Trigger.Request())
-    assert spin_until(executor, future.done, WAIT)
-    assert future.result().success
+    response = call_service(executor, probe.reset_client, Trigger.Request(), WAIT)
+    assert response is not None and response.success
     assert sim.state == initial
     assert sim.step_count == 3
     # The robot then continues from the reset state.
@@ -479,8 +478,7 @@ def test_run_time_parameter_changes(ros_context, executor) -> None:
                       _ns(probe.odom[-1].header.stamp) == PERIOD_NS, WAIT)
     assert probe.odom[-1].pose.covariance[0] == pytest.approx(0.01)
     assert spin_until(executor, probe.reset_client.service_is_ready, WAIT)
-    future = probe.reset_client.call_async(Trigger.Request())
-    assert spin_until(executor, future.done, WAIT)
+    assert call_service(executor, probe.reset_client, Trigger.Request(), WAIT) is not None
     assert model.base_pose(sim.state, sim.config.robot)[0] == pytest.approx(5.0)
 
 
