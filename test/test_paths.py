@@ -6,9 +6,10 @@ import math
 
 import numpy as np
 import pytest
+from pathcheck import same_segment
 
 from dpf_control.errors import PathError
-from dpf_control.geometry import Arc, Line, Segment, wrap_angle
+from dpf_control.geometry import Arc, Line, Segment
 from dpf_control.paths import Path, circle, from_poses, pose_form, to_poses
 
 PI = math.pi
@@ -32,16 +33,6 @@ def chain(*commands: tuple, start=(0.0, 0.0), heading=0.0) -> Path:
         segments.append(seg)
         point, heading = seg.end, seg.end_heading
     return Path(segments)
-
-
-def same_segment(a: Segment, b: Segment, tol: float = 1e-9) -> bool:
-    if type(a) is not type(b):
-        return False
-    if isinstance(a, Line):
-        return np.allclose(a.start, b.start, atol=tol) and np.allclose(a.end, b.end, atol=tol)
-    return (np.allclose(a.center, b.center, atol=tol) and abs(a.radius - b.radius) <= tol
-            and abs(a.sweep - b.sweep) <= tol
-            and abs(wrap_angle(a.start_angle - b.start_angle)) <= tol)
 
 
 # Two lines, a left arc and a right arc (ends at (10, 9), heading 0).

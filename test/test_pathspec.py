@@ -6,9 +6,10 @@ import math
 
 import numpy as np
 import pytest
+from pathcheck import same_segment
 
 from dpf_control.errors import PathError, PathSpecError
-from dpf_control.geometry import Arc, Line, Segment, wrap_angle
+from dpf_control.geometry import Arc, Line
 from dpf_control.paths import Path, circle, from_poses, to_poses
 from dpf_control.pathspec import load_path_file, parse_spec_text, parse_spec_yaml, path_to_spec
 
@@ -30,16 +31,6 @@ EXPECTED = (
     Line((8.0, 3.0), (8.0, 7.0)),
     Arc((10.0, 7.0), 2.0, PI, -PI / 2),
 )
-
-
-def same_segment(a: Segment, b: Segment, tol: float = 1e-9) -> bool:
-    if type(a) is not type(b):
-        return False
-    if isinstance(a, Line):
-        return np.allclose(a.start, b.start, atol=tol) and np.allclose(a.end, b.end, atol=tol)
-    return (np.allclose(a.center, b.center, atol=tol) and abs(a.radius - b.radius) <= tol
-            and abs(a.sweep - b.sweep) <= tol
-            and abs(wrap_angle(a.start_angle - b.start_angle)) <= tol)
 
 
 def assert_same_path(a: Path, b: Path, tol: float = 1e-9) -> None:
