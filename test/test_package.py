@@ -259,3 +259,24 @@ def test_core_modules_import_without_ros_at_run_time() -> None:
     assert proc.returncode == 0, proc.stderr
     loaded = [m for m in proc.stdout.split() if _forbidden(m)]
     assert not loaded, f'core modules pulled in {loaded}'
+
+
+@pytest.mark.parametrize('tool,needle', [('record', '--recover'), ('replay', '--start-paused')])
+def test_bag_tools_help_does_not_start_ros(tool: str, needle: str) -> None:
+    """``dpf_record --help`` and ``dpf_replay --help`` exit 0 without importing rclpy."""
+    import subprocess
+    import sys
+
+    code = (
+        'import sys\n'
+        f'from dpf_control.tools import {tool}\n'
+        'try:\n'
+        f'    {tool}.main(["--help"])\n'
+        'except SystemExit as exc:\n'
+        '    assert exc.code == 0, exc.code\n'
+        'assert "rclpy" not in sys.modules\n'
+    )
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=20)
+    assert done.returncode == 0, done.stderr
+    assert f'usage: dpf_{tool}' in done.stdout and needle in done.stdout

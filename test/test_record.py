@@ -408,20 +408,3 @@ def test_sigkill_then_recover(ros_context, executor, tmp_path):
     assert values == [float(i) for i in range(first, first + len(values))]
     assert values[-1] >= flushed - 1  # everything before the last flush survived
     assert (bag / 'bag.mcap.damaged').is_file()
-
-
-def test_help_does_not_start_ros():
-    code = (
-        'import sys\n'
-        'from dpf_control.tools import record\n'
-        'try:\n'
-        '    record.main(["--help"])\n'
-        'except SystemExit as exc:\n'
-        '    assert exc.code == 0, exc.code\n'
-        'assert "rclpy" not in sys.modules\n'
-    )
-    done = subprocess.run(
-        [sys.executable, '-c', code], capture_output=True, text=True, timeout=20, env=_env()
-    )
-    assert done.returncode == 0, done.stderr
-    assert 'usage: dpf_record' in done.stdout and '--recover' in done.stdout

@@ -305,20 +305,3 @@ def test_cli_start_paused_resume_and_play(ros_context, executor, bag):
     assert sink.data(tp.PATH.name) == bag_bytes(bag, tp.PATH.name)
     assert f'published {N_ODOM + 1} messages' in out
     assert 'lateness: median' in out
-
-
-def test_help_does_not_start_ros():
-    code = (
-        'import sys\n'
-        'from dpf_control.tools import replay\n'
-        'try:\n'
-        '    replay.main(["--help"])\n'
-        'except SystemExit as exc:\n'
-        '    assert exc.code == 0, exc.code\n'
-        'assert "rclpy" not in sys.modules\n'
-    )
-    done = subprocess.run(
-        [sys.executable, '-c', code], capture_output=True, text=True, timeout=20, env=_env()
-    )
-    assert done.returncode == 0, done.stderr
-    assert 'usage: dpf_replay' in done.stdout and '--start-paused' in done.stdout
