@@ -101,6 +101,27 @@ def test_round_trip_rosbags(tmp_path: Path) -> None:
     }
 
 
+def test_file_equals_rosbags_writer(tmp_path: Path) -> None:
+    """The packed message records are byte for byte those of rosbags' own Writer."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    ours = tmp_path / 'ours' / 'bag'  # the same name: the metadata holds the file name
+    ours.parent.mkdir()
+    written = write_bag(ours, n=300, chunk_size=2**20, flush_interval=0.0)
+    theirs = tmp_path / 'theirs' / 'bag'
+    theirs.parent.mkdir()
+    with Writer(theirs, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {
+            spec.name: writer.add_connection(
+                spec.name, spec.msgtype, typestore=STORE, offered_qos_profiles=[qos])
+            for spec, qos in ((tp.ODOM, make_qos()), (tp.DESIRED_SPEED, make_qos()),
+                              (tp.PATH, make_qos(transient_local=True, depth=1)))
+        }
+        for topic, t, data in written:
+            writer.write(conns[topic], t, data)
+    assert mcap_path(ours).read_bytes() == mcap_path(theirs).read_bytes()
+
+
 def test_deserialized_and_filters(tmp_path: Path) -> None:
     bag = tmp_path / 'bag'
     write_bag(bag, n=50)
