@@ -14,11 +14,13 @@ times each; a value is the median of ``WINDOWS`` windows of ``WINDOW`` s).
   typed messages built per message and no work, as a naive pair of nodes would do. Each run
   is checked to be one lockstep chain (its final state is the pure closed loop's).
 - ``ros.recorder.*``: :class:`~dpf_control.recorder.RecorderNode` with ``all_topics`` in the
-  process of the one-process loop (as ``dpf_run`` and ``make demo`` record): messages
-  recorded of published per topic (published: the distinct stamps ``0 .. steps`` of the
-  simulator's topics, the controller's step counter for its own), and the slow-down of the
-  loop, against the slow-down that no-op raw subscriptions to the same topics cause (the
-  floor: rclpy's delivery alone).
+  process of the one-process loop, as ``dpf_run`` and ``make demo`` record (the nodes'
+  topics handed over by their taps, the others subscribed): messages recorded of published
+  per topic (published: the distinct stamps ``0 .. steps`` of the simulator's topics, the
+  controller's step counter for its own), and the slow-down of the loop, against that of the
+  recorder subscribed to every topic over DDS. ``ros.recorder.subscribed.*``: the latter's
+  losses and slow-down, against the slow-down that no-op raw subscriptions to the same topics
+  cause (the floor: rclpy's delivery alone).
 - ``ros.mcap_write``: :class:`~dpf_control.bag.BagRecorder` writing pre-serialised Odometry
   bytes, against rosbags' ``Writer`` alone.
 - ``ros.replay.*``: :class:`~dpf_control.player.Player` on a 100 Hz Odometry bag to a raw
@@ -270,14 +272,14 @@ ATTEMPTS = 3
 """Runs of a closed-loop measurement before a broken lockstep is an error."""
 
 
-def _simulator(g: Graph, **params: Any) -> Any:
+def _simulator(g: Graph, tap: Any = None, **params: Any) -> Any:
     from rclpy.parameter import Parameter
 
     from dpf_sim.node import SimulatorNode
 
     overrides = [Parameter('control_period', value=PERIOD)]
     overrides += [Parameter(k, value=v) for k, v in params.items()]
-    return g.add(SimulatorNode(context=g.context, parameter_overrides=overrides))
+    return g.add(SimulatorNode(context=g.context, tap=tap, parameter_overrides=overrides))
 
 
 def _matched(node: Any, publishes: str, subscribes: str) -> bool:
@@ -289,7 +291,7 @@ def _matched(node: Any, publishes: str, subscribes: str) -> bool:
 
 
 def start_loop(g: Graph, processes: bool,
-               ready: Callable[[Any], bool] = lambda _sim: True) -> Any:
+               ready: Callable[[Any], bool] = lambda _sim: True, tap: Any = None) -> Any:
     """Simulator here, controller here or as a process (``python -m dpf_control.node``), the
     path sent; returns the simulator once the loop runs, as one chain.
 
@@ -300,7 +302,8 @@ def start_loop(g: Graph, processes: bool,
     faster than lockstep and no longer deterministic. So: the path first (done when its markers
     arrive), then the simulator without re-sends until both of its ends are matched, then one
     re-send starts the loop. :func:`check_lockstep` verifies the result. ``ready(sim)``: more
-    to wait for before the start (other subscribers matched).
+    to wait for before the start (other subscribers matched). ``tap``: given to the nodes in
+    this process.
     """
     from rclpy.node import Node
     from rclpy.parameter import Parameter
@@ -313,7 +316,7 @@ def start_loop(g: Graph, processes: bool,
     if processes:
         g.spawn('dpf_control.node')
     else:
-        g.add(ControllerNode(context=g.context))
+        g.add(ControllerNode(context=g.context, tap=tap))
     markers: list[bytes] = []
     probe = g.add(Node('bench_path', context=g.context))
     probe.create_subscription(MarkerArray, '/dpf_controller/markers', markers.append, LATCHED,
@@ -321,7 +324,7 @@ def start_loop(g: Graph, processes: bool,
     msg = to_message(parse_spec_text(PATH_SPEC), 'odom', None)
     probe.create_publisher(type(msg), '/path', LATCHED).publish(msg)
     g.wait(lambda: bool(markers))
-    sim = _simulator(g, resend_period=1000.0)
+    sim = _simulator(g, tap, resend_period=1000.0)
     g.wait(lambda: _matched(sim, '/odom', '/wheel_torques') and ready(sim))
     sim.set_parameters([Parameter('resend_period', value=0.1)])
     g.wait(lambda: sim.step_count > 0)
@@ -406,34 +409,40 @@ def _no_op_subscriber(g: Graph) -> Any:
 
 
 def recorded_loop(kind: str, bag: Path) -> tuple[float, dict[str, tuple[int, int]]]:
-    """Cycles/s of the one-process loop with ``kind`` = ``none``, ``no-op`` (subscriptions)
-    or ``recorder`` (to ``bag``); for the recorder ``{topic: (published, recorded)}``."""
+    """Cycles/s of the one-process loop with ``kind`` = ``none``, ``no-op`` (subscriptions),
+    ``subscribed`` (a recorder subscribed to all topics) or ``tap`` (the recorder as
+    ``dpf_run`` uses it: the nodes' topics from their taps, the rest subscribed); for the
+    recorders ``{topic: (published, recorded)}``."""
     from rclpy.parameter import Parameter
 
     from dpf_control.recorder import RecorderNode
-    from dpf_control.runner import recorded_stamps
+    from dpf_control.runner import IN_PROCESS, recorded_stamps
 
     with graph() as g:
-        listener = None
-        if kind == 'recorder':
+        listener, tap = None, None
+        if kind == 'subscribed':
             listener = g.add(RecorderNode(bag, all_topics=True, context=g.context))
+        elif kind == 'tap':
+            listener = g.add(RecorderNode(bag, all_topics=True, in_process=IN_PROCESS,
+                                          context=g.context))
+            tap = listener.record
         elif kind == 'no-op':
             listener = _no_op_subscriber(g)
 
         def ready(sim: Any) -> bool:  # the listener is matched on every recorded topic
-            if listener is None:
+            if listener is None or tap is not None:
                 return True
             return (all(p.get_subscription_count() >= (2 if p.topic_name == '/odom' else 1)
                         for p in sim.publishers if p.topic_name in RECORDED)
                     and all(s.get_publisher_count() for s in listener.subscriptions
                             if s.topic_name in RECORDED))
 
-        sim = start_loop(g, processes=False, ready=ready)
+        sim = start_loop(g, processes=False, ready=ready, tap=tap)
         ctl = next(n for n in g.nodes if n.get_name() == 'dpf_controller')
         # From here on the loop never waits: no re-sends, so every stamp is published once.
         sim.set_parameters([Parameter('resend_period', value=1000.0)])
         rate = measure_rate(g, lambda: sim.step_count)
-        if kind != 'recorder':
+        if kind not in ('subscribed', 'tap'):
             return rate, {}
         sim.set_parameters([Parameter('stop_time', value=sim.sim_time + 2 * PERIOD)])
         g.wait(lambda: sim.stopped)
@@ -453,28 +462,38 @@ def recorded_loop(kind: str, bag: Path) -> tuple[float, dict[str, tuple[int, int
 
 def recorder() -> list[Row]:
     """Messages lost per topic and the loop's slow-down with the recorder attached."""
-    rates: dict[str, list[float]] = {'none': [], 'no-op': [], 'recorder': []}
-    counts: dict[str, tuple[int, int]] = {}
+    rates: dict[str, list[float]] = {'none': [], 'tap': [], 'no-op': [], 'subscribed': []}
+    counts: dict[str, dict[str, tuple[int, int]]] = {}
     with tempfile.TemporaryDirectory(prefix='dpf_bench_') as tmp:
         for i in range(REPS):
             for kind, values in rates.items():
-                rate, got = recorded_loop(kind, Path(tmp) / f'bag{i}')
+                rate, got = recorded_loop(kind, Path(tmp) / f'{kind}{i}')
                 values.append(rate)
-                counts = got or counts
-    bare, floor, rec = (statistics.median(rates[k]) for k in ('none', 'no-op', 'recorder'))
-    slowdown = 100.0 * (1.0 - rec / bare)
+                if got:
+                    counts[kind] = got
+    bare, tap, floor, dds = (statistics.median(rates[k])
+                             for k in ('none', 'tap', 'no-op', 'subscribed'))
+    slowdown = 100.0 * (1.0 - tap / bare)
+    dds_slowdown = 100.0 * (1.0 - dds / bare)
     out = [Row(f'ros.recorder.recorded.{topic.strip("/").replace("/", ".")}', recorded,
                'msgs', published, 'ratio == 1 (none lost)', recorded == published,
                f'{topic}: recorded of published in the last recorded run')
-           for topic, (published, recorded) in counts.items()]
+           for topic, (published, recorded) in counts['tap'].items()]
+    lost = sum(p - r for p, r in counts['subscribed'].values())
     out += [
-        Row('ros.recorder.loop', rec, 'cycles/s', bare, '', None,
-            f'one-process loop with RecorderNode(all_topics) in its executor; baseline: '
-            f'without; {_MEASURED}'),
-        Row('ros.recorder.slowdown', slowdown, '%', 100.0 * (1.0 - floor / bare),
+        Row('ros.recorder.loop', tap, 'cycles/s', bare, '', None,
+            f'one-process loop recorded as dpf_run does (RecorderNode(all_topics), the nodes\' '
+            f'topics from their taps); baseline: without; {_MEASURED}'),
+        Row('ros.recorder.slowdown', slowdown, '%', dds_slowdown,
             f'< {TARGET_SLOWDOWN:g}', slowdown < TARGET_SLOWDOWN,
-            f'1 - recorded/unrecorded cycles/s; baseline: the same for no-op raw subscriptions '
-            f'to the same topics ({floor:.0f} cycles/s), the cost of delivery alone'),
+            '1 - recorded/unrecorded cycles/s; baseline: the same for the recorder subscribed '
+            'to all topics over DDS'),
+        Row('ros.recorder.subscribed.lost', lost, 'msgs', None, '', None,
+            'the recorder subscribed to all topics over DDS: messages not recorded, 5 topics'),
+        Row('ros.recorder.subscribed.slowdown', dds_slowdown, '%',
+            100.0 * (1.0 - floor / bare), '', None,
+            f'the same; baseline: the slow-down of no-op raw subscriptions to the same topics '
+            f'({floor:.0f} cycles/s), the cost of delivery alone'),
     ]
     return out
 

@@ -30,8 +30,12 @@ import functools
 import os
 import shutil
 import struct
+import sys
 import time
-from collections.abc import Collection, Iterator, Mapping, Sequence
+from array import array
+from collections import defaultdict
+from collections.abc import Collection, Iterable, Iterator, Mapping, Sequence
+from io import BytesIO
 from pathlib import Path
 from typing import TYPE_CHECKING, ClassVar, NamedTuple, cast
 
@@ -47,7 +51,7 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import Reader, ReaderError, Writer, WriterError
 from rosbags.rosbag2.enums import StoragePlugin
-from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 if TYPE_CHECKING:
@@ -86,6 +90,8 @@ _MAX_CHUNK_SIZE = 2**20
 
 _MESSAGE_HEADER = struct.Struct('<BQHIQQ')
 """MCAP Message record: opcode, length, channel id, sequence, log time, publish time."""
+_CHUNK_HEADER = struct.Struct('<BQQQQIIQ')
+_INDEX_HEADER = struct.Struct('<BQHI')
 
 
 class BagError(Exception):
@@ -206,40 +212,102 @@ def make_qos(*, reliable: bool = True, transient_local: bool = False, depth: int
     )
 
 
+def _new_chunk() -> PendingChunk:
+    """An empty chunk whose message index per channel is a flat ``array('Q')`` of (timestamp,
+    offset) pairs: no tuple per message for the garbage collector to track."""
+    return PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(lambda: array('Q')))
+
+
 class _ChunkedMcapWriter(McapWriter):
-    """rosbags' MCAP storage with a configurable chunk size and a flush after every chunk."""
+    """rosbags' MCAP storage (uncompressed) with a configurable chunk size and a flush after
+    every chunk; messages and chunks are written by its own faster code (byte for byte the
+    same file)."""
 
     chunk_size = DEFAULT_CHUNK_SIZE
 
-    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-        """Append a Message record (opcode 0x05) to the open chunk; close it once it is full.
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        if self.compression:
+            raise ValueError('BagRecorder writes uncompressed MCAP only')
+        self.chunk = _new_chunk()
 
-        The same record and index entries as rosbags' own ``write``, with one packed header
-        instead of five small writes (1.1 µs per message instead of 3.7 µs in all).
+    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        """Append one message to the open chunk (see :meth:`write_many`)."""
+        self.write_many(((connection.id, timestamp, data),))
+
+    def write_many(self, messages: Iterable[tuple[int, int, bytes | memoryview]]) -> None:
+        """Append Message records (opcode 0x05) of ``(channel id, timestamp, data)`` to the
+        open chunk, closing it whenever it is full.
+
+        The same records and index entries as rosbags' own ``write``, with one packed header
+        instead of five small writes (~0.6 µs per message instead of 2.5 µs).
         """
+        pack, size = _MESSAGE_HEADER.pack, self.chunk_size
+        stats = self.channel_stats
         chunk = self.chunk
-        bio = chunk.bio
-        cid = connection.id
-        if timestamp < self.message_start_time:
-            self.message_start_time = timestamp
-        if timestamp > self.message_end_time:
-            self.message_end_time = timestamp
-        if timestamp < chunk.message_start_time:
-            chunk.message_start_time = timestamp
-        if timestamp > chunk.message_end_time:
-            chunk.message_end_time = timestamp
-        self.channel_stats[cid] += 1
-        chunk.msgs[cid].append((timestamp, bio.tell()))
-        # opcode, record length, channel id, sequence, log time, publish time
-        bio.write(_MESSAGE_HEADER.pack(0x05, 22 + len(data), cid, 0, timestamp, timestamp))
-        bio.write(data)
-        if bio.tell() >= self.chunk_size:
-            self.close_chunk()
+        bio, index = chunk.bio, chunk.msgs
+        lo, hi = chunk.message_start_time, chunk.message_end_time
+        for cid, t, data in messages:
+            if t < lo:
+                lo = t
+            if t > hi:
+                hi = t
+            stats[cid] += 1
+            entries = index[cid]
+            entries.append(t)
+            entries.append(bio.tell())
+            # opcode, record length, channel id, sequence, log time, publish time
+            bio.write(pack(0x05, 22 + len(data), cid, 0, t, t))
+            bio.write(data)
+            if bio.tell() >= size:
+                self._set_times(lo, hi)
+                self.close_chunk()
+                chunk = self.chunk
+                bio, index = chunk.bio, chunk.msgs
+                lo, hi = chunk.message_start_time, chunk.message_end_time
+        self._set_times(lo, hi)
+
+    def _set_times(self, lo: int, hi: int) -> None:
+        """The open chunk's message time range is [lo, hi]; widen the bag's."""
+        self.chunk.message_start_time, self.chunk.message_end_time = lo, hi
+        self.message_start_time = min(self.message_start_time, lo)
+        self.message_end_time = max(self.message_end_time, hi)
 
     def close_chunk(self) -> None:
-        """Write the open chunk and its message index, then flush the file."""
-        super().close_chunk()
-        self.bio.flush()
+        """Write the open chunk and its message index, then flush the file.
+
+        rosbags' records (Chunk 0x06, Message Index 0x07, the Chunk Index entry kept for the
+        summary) written with packed headers and without copying the chunk's records.
+        """
+        chunk, bio = self.chunk, self.bio
+        start, end = chunk.message_start_time, chunk.message_end_time
+        records = chunk.bio.getbuffer()
+        size = len(records)
+        chunk_start = bio.tell()
+        # opcode, length, message start and end time, uncompressed size and CRC (none),
+        # compression (empty string), compressed size; then the records
+        bio.write(_CHUNK_HEADER.pack(0x06, 40 + size, start, end, size, 0, 0, size))
+        bio.write(records)
+        records.release()
+        chunk_end = bio.tell()
+        offsets = []
+        for cid, entries in chunk.msgs.items():
+            offsets.append(cid)
+            offsets.append(bio.tell())
+            # opcode, length, channel id, byte length of the (timestamp, offset) pairs
+            n = 8 * len(entries)
+            bio.write(_INDEX_HEADER.pack(0x07, 6 + n, cid, n))
+            if sys.byteorder != 'little':
+                entries.byteswap()
+            bio.write(entries.tobytes())
+        entry = BytesIO()  # Chunk Index content: times, position, message index offsets, sizes
+        entry.write(struct.pack('<QQQQI', start, end, chunk_start, chunk_end - chunk_start,
+                                5 * len(offsets)))
+        entry.write(struct.pack('<' + 'HQ' * (len(offsets) // 2), *offsets))
+        entry.write(struct.pack('<QIQQ', bio.tell() - chunk_end, 0, size, size))
+        self.chunks.append(entry)
+        self.chunk = _new_chunk()
+        bio.flush()
 
     def flush_chunk(self) -> None:
         """Close the open chunk if it holds messages (schemas alone wait for messages)."""
@@ -256,14 +324,28 @@ class _Writer(Writer):
     }
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-        """``Writer.write`` without its checks, which :class:`BagRecorder` makes once per
-        topic (the connection check is a linear search comparing dataclasses)."""
-        self.storage.write(connection, timestamp, data)  # type: ignore[union-attr]
-        self.counts[connection.id] += 1
-        if timestamp < self.min_timestamp:
-            self.min_timestamp = timestamp
-        if timestamp > self.max_timestamp:
-            self.max_timestamp = timestamp
+        """``Writer.write`` without its checks (see :meth:`write_many`)."""
+        self.write_many(((connection.id, timestamp, data),))
+
+    def write_many(self, messages: Iterable[tuple[int, int, bytes | memoryview]]) -> None:
+        """Write ``(connection id, timestamp, data)`` messages without ``Writer.write``'s
+        checks, which :class:`BagRecorder` makes once per topic (the connection check is a
+        linear search comparing dataclasses). The storage keeps the counts and the time
+        range (:meth:`sync`)."""
+        cast('_ChunkedMcapWriter', self.storage).write_many(messages)
+
+    def sync(self) -> None:
+        """Copy the storage's message counts and time range into the writer's."""
+        storage = cast('_ChunkedMcapWriter', self.storage)
+        self.counts.update(storage.channel_stats)
+        self.min_timestamp = storage.message_start_time
+        self.max_timestamp = storage.message_end_time
+
+    def close(self) -> None:
+        """Close the storage and write ``metadata.yaml`` (rosbags), with the counts synced."""
+        if self.storage is not None:
+            self.sync()
+        super().close()
 
 
 class BagRecorder:
@@ -379,14 +461,23 @@ class BagRecorder:
         Raises:
             BagError: Bag not open or topic not added.
         """
+        self.write_many(((topic, timestamp, data),))
+
+    def write_many(self, messages: Iterable[tuple[str, int, bytes | memoryview]]) -> None:
+        """Append serialized messages ``(topic, timestamp, data)`` of added topics, in order.
+
+        Raises:
+            BagError: Bag not open or a topic not added (nothing of ``messages`` written).
+        """
         writer = self._writer
         if writer is None:
             raise BagError(f'{self.path} is not open')
+        connections = self._connections
         try:
-            connection = self._connections[topic]
-        except KeyError:
-            raise BagError(f'topic {topic} was not added') from None
-        writer.write(connection, timestamp, data)
+            batch = [(connections[topic].id, t, data) for topic, t, data in messages]
+        except KeyError as err:
+            raise BagError(f'topic {err.args[0]} was not added') from None
+        writer.write_many(batch)
         if self.flush_interval and time.monotonic() - self._last_flush >= self.flush_interval:
             self.flush()
 
@@ -400,6 +491,7 @@ class BagRecorder:
         """Messages written so far per added topic."""
         if self._writer is None:
             return dict(self._summary.message_counts) if self._summary else {}
+        self._writer.sync()
         counts = self._writer.counts
         return {topic: counts[conn.id] for topic, conn in self._connections.items()}
 

@@ -40,7 +40,7 @@ from dpf_control.controller import Controller, ControlOutput
 from dpf_control.controller_params import PARAMETERS, config_from_values
 from dpf_control.errors import PathError
 from dpf_control.paths import Path, from_poses
-from dpf_control.rosutil import run_node
+from dpf_control.rosutil import Tap, run_node, tapped
 from dpf_control.topics import STREAM_DEPTH
 
 REANSWER_GAP = 0.05
@@ -63,9 +63,12 @@ def yaw_of(q: object) -> float:
 
 
 class ControllerNode(Node):
-    """Subscribes path, speed and odometry; publishes one torque command per odometry."""
+    """Subscribes path, speed and odometry; publishes one torque command per odometry.
 
-    def __init__(self, **kwargs: object) -> None:
+    ``tap`` receives every message it publishes, serialised (see :data:`rosutil.Tap`).
+    """
+
+    def __init__(self, *, tap: Tap | None = None, **kwargs: object) -> None:
         super().__init__('dpf_controller', **kwargs)  # type: ignore[arg-type]
         for name, (default, doc) in PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc))
@@ -80,10 +83,10 @@ class ControllerNode(Node):
         self._answered_wall = 0.0
         self._pending_path: Path | None = None
 
-        self._torque_pub = self.create_publisher(Float64MultiArray, '/wheel_torques',
-                                                 STREAM_DEPTH)
-        self._state_pub = self.create_publisher(DiagnosticArray, '~/state', 10)
-        self._marker_pub = self.create_publisher(MarkerArray, '~/markers', LATCHED)
+        self._torque_pub = tapped(
+            self.create_publisher(Float64MultiArray, '/wheel_torques', STREAM_DEPTH), tap)
+        self._state_pub = tapped(self.create_publisher(DiagnosticArray, '~/state', 10), tap)
+        self._marker_pub = tapped(self.create_publisher(MarkerArray, '~/markers', LATCHED), tap)
         self.create_subscription(PathMsg, '/path', self._on_path, LATCHED)
         self.create_subscription(Float64, '/desired_speed', self._on_speed, 10)
         self.create_subscription(Odometry, '/odom', self._on_odom, STREAM_DEPTH, raw=True)

@@ -1,13 +1,21 @@
 """The recorder node: serialized subscriptions written to a rosbag2 MCAP bag.
 
 :class:`RecorderNode` subscribes with ``raw=True`` (no deserialisation, ~37 µs saved per
-Odometry) and writes each message directly from its callback into a
-:class:`~dpf_control.bag.BagRecorder`. Measured in one process (publisher, recorder, one
-EventsExecutor thread): ~65k Odometry/s published and recorded, against ~100k/s with a no-op
-raw subscriber, so the recorder adds ~5 µs per message; a queue drained in batches on the same
-thread measured no better and costs memory. Nothing is dropped by the recorder itself:
-messages received and written are counted and a failed write is reported. Losses before the
-callback (a full DDS history) are avoided with deep (1000) reliable subscriptions.
+Odometry). A callback only queues the message with its wall time; the queue is written to the
+:class:`~dpf_control.bag.BagRecorder` in batches of ``batch`` messages (and every
+``flush_interval``, and on :meth:`~RecorderNode.close`), stamped in arrival order. Writing a
+batch at once keeps the caches warm: ~1.2 µs per message in all, against ~2.5 µs when each
+message was written from its own callback. Nothing is dropped by the recorder itself: messages
+received and written are counted and a failed write is reported. Losses before the callback
+(a full DDS history) are avoided with deep (1000) reliable subscriptions. What a SIGKILL
+loses is the queue and the open chunk: at most ``flush_interval`` of messages.
+
+In-process recording: topics named in ``in_process`` are not subscribed; nodes in the same
+process hand their messages to :meth:`RecorderNode.record` instead (their ``tap=``, see
+:data:`dpf_control.rosutil.Tap`), which queues them as a subscription callback would, with no
+DDS hop (~8 µs per message saved). ``dpf_run`` records this way. Measured on the one-process
+lockstep loop (``make bench``): recording every topic this way slows the loop by ~15 %, a
+recorder subscribed over DDS by ~35 %.
 
 Topics: the package's topics (:data:`dpf_control.topics.DEFAULT_TOPICS`) by default, else the
 requested ones, or with ``all_topics`` every topic that appears (hidden ones excepted). The
@@ -42,7 +50,7 @@ import functools
 import os
 import struct
 import time
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from typing import Literal, NamedTuple
 
 from rclpy.node import Node
@@ -67,10 +75,15 @@ DEFAULT_DEPTH = 1000
 DEFAULT_DISCOVERY_PERIOD = 0.5
 """Seconds between graph checks for newly appearing topics."""
 
+DEFAULT_BATCH = 256
+"""In-process messages written together (see :meth:`RecorderNode.record`)."""
+
 DEFAULT_CLOCK_WAIT = 2.0
 """Seconds ``auto`` waits for a first ``/clock`` before falling back to wall time."""
 
 _CDR_LE = b'\x00\x01'
+_CLOCK_ONLY = '<clock only>'
+"""Queue entry of a /clock message read for the time only (not recorded)."""
 
 
 class RecordSummary(NamedTuple):
@@ -112,17 +125,22 @@ class RecorderNode(Node):
         output: The bag directory to create (must not exist).
         topics: Topic names to record; ``None`` records the package's topics.
         all_topics: Record every topic that appears (``topics`` is then ignored).
+        in_process: Topics of the package published by nodes in this process that pass them
+            to :meth:`record`: recorded (also when not in ``topics``) but not subscribed.
         time_source: ``auto``, ``sim`` or ``wall`` (see the module docstring).
         depth: History depth of each subscription.
         discovery_period: Seconds between graph checks.
         clock_wait: Seconds ``auto`` waits for a first ``/clock``.
         chunk_size: Bytes per MCAP chunk.
         flush_interval: Seconds after which received messages are flushed to the file.
+        batch: In-process messages queued before they are written (also written on any
+            subscribed message, every ``flush_interval`` and on :meth:`close`).
         node_name: Name of the node.
         **node_kwargs: Passed to :class:`rclpy.node.Node` (e.g. ``context``).
 
     Raises:
         BagError: The bag cannot be created.
+        ValueError: An ``in_process`` topic is not one of the package's.
     """
 
     def __init__(
@@ -131,20 +149,29 @@ class RecorderNode(Node):
         topics: Sequence[str] | None = None,
         *,
         all_topics: bool = False,
+        in_process: Collection[str] = (),
         time_source: TimeSource = 'auto',
         depth: int = DEFAULT_DEPTH,
         discovery_period: float = DEFAULT_DISCOVERY_PERIOD,
         clock_wait: float = DEFAULT_CLOCK_WAIT,
         chunk_size: int = DEFAULT_CHUNK_SIZE,
         flush_interval: float = DEFAULT_FLUSH_INTERVAL,
+        batch: int = DEFAULT_BATCH,
         node_name: str = 'dpf_recorder',
         **node_kwargs: object,
     ) -> None:
         super().__init__(node_name, **node_kwargs)  # type: ignore[arg-type]
+        if batch < 1:
+            raise ValueError(f'batch must be at least 1, not {batch}')
         if time_source not in ('auto', 'sim', 'wall'):
             raise ValueError(f"time_source must be 'auto', 'sim' or 'wall', not {time_source!r}")
+        unknown = sorted(set(in_process) - set(tp.TOPICS_BY_NAME))
+        if unknown:
+            raise ValueError(f'in_process topics must be among {sorted(tp.TOPICS_BY_NAME)}, '
+                             f'not {unknown}')
         requested = [spec.name for spec in tp.DEFAULT_TOPICS] if topics is None else topics
-        self.requested: frozenset[str] = frozenset(requested)
+        self.in_process: frozenset[str] = frozenset(in_process)
+        self.requested: frozenset[str] = frozenset(requested) | self.in_process
         self.all_topics = all_topics
         self.depth = depth
         self.clock_wait = clock_wait
@@ -156,9 +183,16 @@ class RecorderNode(Node):
         self._sim_clock: int | None = None
         self._last_stamp = 0
         self._held: list[tuple[str, bytes, int]] = []
-        self._held_since = 0.0
+        self._held_since = 0  # wall time (ns) of the first held message
         self._warned_no_clock = False
         self._received: dict[str, int] = {}
+        # arrived, not yet written: topic, data and wall time (three lists: no tuple per
+        # message for the garbage collector to track)
+        self._queued_topics: list[str] = []
+        self._queued_data: list[bytes] = []
+        self._queued_wall: list[int] = []
+        self._out: list[tuple[str, int, bytes]] = []  # stamped, to write: topic, stamp, data
+        self.batch = batch
         self._write_errors = 0
         self._ignored: set[str] = set()
         self._checked_hash: set[str] = set()
@@ -170,7 +204,8 @@ class RecorderNode(Node):
         for name in sorted(tp.TOPICS_BY_NAME if all_topics else self.requested):
             spec = tp.topic_spec(name)
             if spec is not None:
-                self._subscribe(name, spec.msgtype, latched=spec.latched, reliable=True)
+                self._subscribe(name, spec.msgtype, latched=spec.latched, reliable=True,
+                                subscribe=name not in self.in_process)
         if self._mode == 'sim' and tp.CLOCK.name not in self._received:
             # Sim time without recording /clock: subscribe for the time only.
             self.create_subscription(
@@ -181,8 +216,7 @@ class RecorderNode(Node):
                 raw=True,
             )
         self.create_timer(discovery_period, self._discover)
-        if flush_interval > 0.0:
-            self.create_timer(flush_interval, self._periodic_flush)
+        self.create_timer(flush_interval or DEFAULT_FLUSH_INTERVAL, self._periodic_flush)
         self._discover()
 
     @property
@@ -202,6 +236,8 @@ class RecorderNode(Node):
 
     def written(self) -> dict[str, int]:
         """Messages written so far per subscribed topic."""
+        if not self._closed:
+            self._drain()
         return self.bag.message_counts()
 
     def _qos(self, *, latched: bool, reliable: bool) -> QoSProfile:
@@ -217,7 +253,8 @@ class RecorderNode(Node):
             return not topic_or_service_is_hidden(name)
         return name in self.requested
 
-    def _subscribe(self, topic: str, msgtype: str, *, latched: bool, reliable: bool) -> bool:
+    def _subscribe(self, topic: str, msgtype: str, *, latched: bool, reliable: bool,
+                   subscribe: bool = True) -> bool:
         try:
             msg_class = tp.message_class(msgtype)
         except (ImportError, ValueError) as err:
@@ -237,6 +274,9 @@ class RecorderNode(Node):
             self._ignore(topic, str(err))
             return False
         self._received[topic] = 0
+        if not subscribe:
+            self.get_logger().info(f'recording {topic} [{msgtype}] in process')
+            return True
         if topic == tp.CLOCK.name:
             callback = self._on_clock
         else:
@@ -297,7 +337,9 @@ class RecorderNode(Node):
 
     def _periodic_flush(self) -> None:
         if not self._closed:
-            self.bag.flush()
+            self._drain()
+            if self.bag.flush_interval:
+                self.bag.flush()
 
     # --- time ---------------------------------------------------------------------------
 
@@ -308,9 +350,10 @@ class RecorderNode(Node):
         return t
 
     def _check_clock_wait(self) -> None:
-        if self._mode != 'sim' or not self._held or self._sim_clock is not None:
+        if self._mode != 'sim' or self._sim_clock is not None:
             return
-        if time.monotonic() - self._held_since < self.clock_wait:
+        self._drain()
+        if not self._held or time.time_ns() - self._held_since < self.clock_wait * 1e9:
             return
         if self._auto:
             self.get_logger().warning(
@@ -318,6 +361,7 @@ class RecorderNode(Node):
             )
             self._mode = 'wall'
             self._release_held(None)
+            self._write_out()
         elif not self._warned_no_clock:
             self._warned_no_clock = True
             self.get_logger().warning(
@@ -328,48 +372,80 @@ class RecorderNode(Node):
     def _release_held(self, clock: int | None) -> None:
         held, self._held = self._held, []
         for topic, data, wall in held:
-            self._write(topic, self._stamp(wall if clock is None else clock), data)
+            self._out.append((topic, self._stamp(wall if clock is None else clock), data))
 
     def _set_clock(self, data: bytes) -> None:
         t = clock_ns(data)
         first = self._sim_clock is None
         self._sim_clock = t
-        if first and self._mode == 'sim' and self._held:
+        if first and self._held:
             self._release_held(t)
 
-    # --- callbacks ----------------------------------------------------------------------
-
-    def _write(self, topic: str, stamp: int, data: bytes) -> None:
-        try:
-            self.bag.write(topic, stamp, data)
-        except (BagError, OSError) as err:
-            self._write_errors += 1
-            if self._write_errors == 1:
-                self.get_logger().error(f'write to {self.bag.path} failed: {err}')
+    # --- messages -----------------------------------------------------------------------
+    # Every message, subscribed or handed over in process, is queued with its wall time on
+    # arrival and written with the next batch: stamped, held or written in arrival order.
 
     def _on_message(self, topic: str, data: bytes) -> None:
         if self._closed:
             return
         self._received[topic] += 1
-        if self._mode == 'wall':
-            self._write(topic, self._stamp(time.time_ns()), data)
-        elif self._sim_clock is not None:
-            self._write(topic, self._stamp(self._sim_clock), data)
-        else:
-            if not self._held:
-                self._held_since = time.monotonic()
-            self._held.append((topic, data, time.time_ns()))
+        topics = self._queued_topics
+        topics.append(topic)
+        self._queued_data.append(data)
+        self._queued_wall.append(time.time_ns())
+        if len(topics) >= self.batch:
+            self._drain()
 
     def _on_clock(self, data: bytes) -> None:
-        if self._closed:
-            return
-        if self._mode == 'sim':
-            self._set_clock(data)
         self._on_message(tp.CLOCK.name, data)
 
     def _on_clock_only(self, data: bytes) -> None:
         if not self._closed and self._mode == 'sim':
-            self._set_clock(data)
+            self._queued_topics.append(_CLOCK_ONLY)
+            self._queued_data.append(data)
+            self._queued_wall.append(0)
+
+    def record(self, topic: str, data: bytes) -> None:
+        """Record a message published in this process (a :data:`~dpf_control.rosutil.Tap`).
+
+        Only ``in_process`` topics are recorded (others are recorded from their subscription,
+        or not at all), exactly as if the message had arrived on a subscription.
+        """
+        if topic in self.in_process:
+            self._on_message(topic, data)
+
+    def _drain(self) -> None:
+        """Stamp the queued messages in order and write them (in one batch: warm caches)."""
+        queue = zip(self._queued_topics, self._queued_data, self._queued_wall, strict=True)
+        self._queued_topics, self._queued_data, self._queued_wall = [], [], []
+        clock = tp.CLOCK.name
+        out, held = self._out, self._held
+        for topic, data, wall in queue:
+            if topic == clock or topic is _CLOCK_ONLY:
+                if self._mode == 'sim':
+                    self._set_clock(data)
+                if topic is _CLOCK_ONLY:
+                    continue
+            if self._mode == 'wall':
+                out.append((topic, self._stamp(wall), data))
+            elif self._sim_clock is not None:
+                out.append((topic, self._stamp(self._sim_clock), data))
+            else:
+                if not held:
+                    self._held_since = wall
+                held.append((topic, data, wall))
+        self._write_out()
+
+    def _write_out(self) -> None:
+        out, self._out = self._out, []
+        if not out:
+            return
+        try:
+            self.bag.write_many(out)
+        except (BagError, OSError) as err:
+            self._write_errors += len(out)
+            if self._write_errors == len(out):
+                self.get_logger().error(f'write to {self.bag.path} failed: {err}')
 
     # --- end ----------------------------------------------------------------------------
 
@@ -377,6 +453,7 @@ class RecorderNode(Node):
         """Stop recording, write held messages, close the bag; idempotent."""
         if self._summary is not None:
             return self._summary
+        self._drain()
         self._closed = True
         if self._held:
             if self._mode == 'sim':
@@ -385,6 +462,7 @@ class RecorderNode(Node):
                 )
             self._mode = 'wall'
             self._release_held(None)
+            self._write_out()
         bag = self.bag.close()
         self._summary = RecordSummary(bag, dict(self._received), self.time_source)
         return self._summary

@@ -3,6 +3,11 @@
 Executors in the PyPI Jazzy wheels (see the README, "ROS notes"): ``MultiThreadedExecutor``
 can freeze and is never used; ``EventsExecutor`` is fast but must always be spun with a
 timeout; ``SingleThreadedExecutor`` is the fallback.
+
+A :data:`Tap` lets a node in the same process as a recorder hand it every message it
+publishes, already serialised, without a trip through DDS (see
+:meth:`dpf_control.recorder.RecorderNode.record`): the nodes take ``tap=`` and wrap their
+publishers with :func:`tapped`.
 """
 
 from __future__ import annotations
@@ -11,13 +16,54 @@ import os
 import sys
 import time
 from collections.abc import Callable
+from typing import Any, Protocol
 
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.publisher import Publisher
+from rclpy.serialization import serialize_message
 
 SPIN_STEP = 0.05
 """Timeout of one ``spin_once`` (s): keeps the EventsExecutor from busy-waiting."""
+
+
+Tap = Callable[[str, bytes], None]
+"""Receives each message a node publishes: the resolved topic name and the CDR bytes."""
+
+
+class Publishes(Protocol):
+    """What a node's code uses of a publisher."""
+
+    topic_name: str
+
+    def publish(self, msg: Any) -> None: ...
+
+
+class TappedPublisher:
+    """A publisher that also hands every message, serialised, to a :data:`Tap`.
+
+    Bytes (pre-serialised messages) go to the tap as they are; typed messages are
+    serialised once for it (rclpy publishes its own copy).
+    """
+
+    __slots__ = ('_publish', '_tap', 'publisher', 'topic_name')
+
+    def __init__(self, publisher: Publisher, tap: Tap) -> None:
+        self.publisher = publisher
+        self.topic_name: str = publisher.topic_name
+        self._publish = publisher.publish
+        self._tap = tap
+
+    def publish(self, msg: Any) -> None:
+        """Publish ``msg`` (bytes or a message), then pass its bytes to the tap."""
+        self._publish(msg)
+        self._tap(self.topic_name, msg if isinstance(msg, bytes) else serialize_message(msg))
+
+
+def tapped(publisher: Publisher, tap: Tap | None) -> Publishes:
+    """``publisher`` itself without a tap (no cost), else a :class:`TappedPublisher`."""
+    return publisher if tap is None else TappedPublisher(publisher, tap)
 
 
 def make_executor(context: Context | None = None, kind: str | None = None) -> Executor:

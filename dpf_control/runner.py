@@ -1,11 +1,13 @@
 """Run one scenario run on the ROS graph: simulator + controller in lockstep, recorded to a bag.
 
 In one process (default) the simulator, the controller, the recorder and a small driver node
-share one executor; with ``processes=True`` the simulator and the controller run as separate
-processes (``dpf_simulator`` and ``dpf_controller`` with generated parameter files) and this
-process keeps the recorder and the driver. The driver publishes the path (transient-local) once
-the graph is matched and the desired speed at the times of the scenario's schedule (simulated
-time, from ``/clock``), and ends the run when simulated time reaches the scenario's duration.
+share one executor, and the simulator and the controller hand what they publish straight to the
+recorder (their ``tap``; :data:`IN_PROCESS`), which subscribes only to the driver's topics;
+with ``processes=True`` the simulator and the controller run as separate processes
+(``dpf_simulator`` and ``dpf_controller`` with generated parameter files) and this process
+keeps the recorder and the driver. The driver publishes the path (transient-local) once the
+graph is matched and the desired speed at the times of the scenario's schedule (simulated time,
+from ``/clock``), and ends the run when simulated time reaches the scenario's duration.
 """
 
 from __future__ import annotations
@@ -33,7 +35,21 @@ from dpf_control.recorder import RecorderNode, RecordSummary
 from dpf_control.rosutil import make_executor, spin_until
 from dpf_control.scenario import Run
 from dpf_control.tools.path_cli import to_message
-from dpf_control.topics import DESIRED_SPEED, PATH, qos_profile
+from dpf_control.topics import (
+    CLOCK,
+    CONTROLLER_MARKERS,
+    CONTROLLER_STATE,
+    DESIRED_SPEED,
+    JOINT_STATES,
+    ODOM,
+    PATH,
+    WHEEL_TORQUES,
+    qos_profile,
+)
+
+IN_PROCESS = tuple(spec.name for spec in (CLOCK, ODOM, JOINT_STATES, WHEEL_TORQUES,
+                                           CONTROLLER_STATE, CONTROLLER_MARKERS))
+"""Topics of the simulator and the controller, recorded in one process from their taps."""
 
 GRAPH_TIMEOUT = 10.0
 """Wall seconds to wait for the graph to match before giving up."""
@@ -105,12 +121,15 @@ class Driver(Node):
                                                 qos_profile(DESIRED_SPEED))
         self.create_subscription(Clock, '/clock', self._on_clock, 10)
 
-    def graph_ready(self) -> bool:
-        return (self.count_subscribers('/odom') >= 2 and self.count_publishers('/odom') >= 1
-                and self.count_subscribers('/wheel_torques') >= 2
+    def graph_ready(self, recorded_in_process: bool) -> bool:
+        """All subscriptions matched: the nodes', the recorder's unless it records in process."""
+        by_dds = 0 if recorded_in_process else 1
+        return (self.count_subscribers('/odom') >= 1 + by_dds
+                and self.count_publishers('/odom') >= 1
+                and self.count_subscribers('/wheel_torques') >= 1 + by_dds
                 and self.count_subscribers(PATH.name) >= 2
                 and self.count_subscribers(DESIRED_SPEED.name) >= 2
-                and self.count_subscribers('/clock') >= 2)
+                and self.count_subscribers('/clock') >= 1 + by_dds)
 
     def start(self) -> None:
         self._speed_pub.publish(Float64(data=float(self.run.speed_schedule[0][1])))
@@ -175,17 +194,18 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
                 children.append(subprocess.Popen(
                     [sys.executable, '-m', module, *ros_args, '--params-file', pfile],
                     env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
+            recorder = RecorderNode(bag, context=context)
         else:
-            nodes.append(SimulatorNode(context=context, parameter_overrides=[
+            recorder = RecorderNode(bag, context=context, in_process=IN_PROCESS)
+            nodes.append(SimulatorNode(context=context, tap=recorder.record, parameter_overrides=[
                 Parameter(k, value=v) for k, v in sim_params.items()]))
-            nodes.append(ControllerNode(context=context, parameter_overrides=[
+            nodes.append(ControllerNode(context=context, tap=recorder.record, parameter_overrides=[
                 Parameter(k, value=v) for k, v in ctl_params.items()]))
-        recorder = RecorderNode(bag, context=context)
         driver = Driver(run, context=context)
         nodes += [recorder, driver]
         for node in nodes:
             executor.add_node(node)
-        if not spin_until(executor, driver.graph_ready, GRAPH_TIMEOUT):
+        if not spin_until(executor, lambda: driver.graph_ready(not processes), GRAPH_TIMEOUT):
             raise RunError(f'the ROS graph did not match within {GRAPH_TIMEOUT:g} s '
                            f'(domain {context.get_domain_id()})')
         driver.start()

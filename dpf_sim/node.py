@@ -64,7 +64,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from dpf_control import cdr
-from dpf_control.rosutil import run_node
+from dpf_control.rosutil import Tap, run_node, tapped
 from dpf_control.topics import STREAM_DEPTH
 from dpf_sim import model
 from dpf_sim.integrate import Plant
@@ -282,10 +282,14 @@ class _Throttle:
 class SimulatorNode(Node):
     """The simulator node; keyword arguments go to ``rclpy.node.Node`` (context, overrides...).
 
+    ``tap`` receives every message it publishes (``/clock``, ``/odom``, ``/joint_states``, as
+    CDR bytes), e.g. :meth:`dpf_control.recorder.RecorderNode.record` in the same process.
+
     Raises ``ValueError`` (after logging it) if the parameters are invalid.
     """
 
-    def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+    def __init__(self, node_name: str = NODE_NAME, *, tap: Tap | None = None,
+                 **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         try:
             for name, (default, description, read_only) in PARAMETERS.items():
@@ -324,9 +328,10 @@ class SimulatorNode(Node):
         self._messages = (b'', b'', b'')  # clock, odom, joint states of the current step
         self._set_covariance(cfg.noise)
 
-        self._odom_pub = self.create_publisher(Odometry, 'odom', STREAM_DEPTH)
-        self._joint_pub = self.create_publisher(JointState, 'joint_states', STREAM_DEPTH)
-        self._clock_pub = self.create_publisher(ClockMsg, 'clock', STREAM_DEPTH)
+        self._odom_pub = tapped(self.create_publisher(Odometry, 'odom', STREAM_DEPTH), tap)
+        self._joint_pub = tapped(
+            self.create_publisher(JointState, 'joint_states', STREAM_DEPTH), tap)
+        self._clock_pub = tapped(self.create_publisher(ClockMsg, 'clock', STREAM_DEPTH), tap)
         self.create_subscription(Float64MultiArray, 'wheel_torques', self._on_torque,
                                  STREAM_DEPTH, raw=True)
         self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,

@@ -172,6 +172,70 @@ def test_forwarded_bytes_identical_and_throughput(ros_context, executor, tmp_pat
         print(f'\nrecorder in-process: {n / elapsed:,.0f} Odometry/s published+recorded')
 
 
+def test_in_process_tap_records_what_a_subscription_records(ros_context, executor, tmp_path):
+    """Simulator and controller tapped into one recorder, a second one subscribed over DDS:
+    both bags hold the same messages, byte for byte, and the tap misses none."""
+    from nav_msgs.msg import Path as PathMsg
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64
+
+    from dpf_control.geometry import Line
+    from dpf_control.node import LATCHED, ControllerNode
+    from dpf_control.paths import Path
+    from dpf_control.runner import IN_PROCESS
+    from dpf_control.tools.path_cli import to_message
+    from dpf_sim.node import SimulatorNode
+
+    tapped = RecorderNode(tmp_path / 'tap', context=ros_context, in_process=IN_PROCESS,
+                          node_name='tapped')
+    subscribed = RecorderNode(tmp_path / 'dds', context=ros_context, node_name='subscribed')
+    sim = SimulatorNode(context=ros_context, tap=tapped.record, parameter_overrides=[
+        Parameter('mode', value='lockstep'), Parameter('stop_time', value=0.5),
+        Parameter('initial_pose', value=[0.0, 0.3, 0.0])])
+    ctl = ControllerNode(context=ros_context, tap=tapped.record,
+                         parameter_overrides=[Parameter('state_decimation', value=5)])
+    driver = Node('driver', context=ros_context)
+    for node in (tapped, subscribed, sim, ctl, driver):
+        executor.add_node(node)
+    assert tapped.subscriptions and not {s.topic_name for s in tapped.subscriptions} & set(
+        IN_PROCESS)
+    path_pub = driver.create_publisher(PathMsg, tp.PATH.name, LATCHED)
+    speed_pub = driver.create_publisher(Float64, tp.DESIRED_SPEED.name, 10)
+    wait_matched(executor, [p for p in (*sim.publishers, *ctl.publishers)
+                            if p.topic_name in IN_PROCESS], subscribed)
+    assert spin_until(executor, lambda: speed_pub.get_subscription_count() == 3, TIMEOUT)
+    speed_pub.publish(Float64(data=0.5))
+    path_pub.publish(to_message(Path([Line((0.0, 0.0), (5.0, 0.0))]), 'odom', None))
+    assert spin_until(executor, lambda: sim.stopped, TIMEOUT)
+    assert spin_until(executor, lambda: subscribed.received == tapped.received, TIMEOUT)
+    spin_for(executor, 0.2)
+    bags = [tmp_path / 'tap', tmp_path / 'dds']
+    got = [r.close() for r in (tapped, subscribed)]
+    assert got[0].bag.message_counts == got[1].bag.message_counts
+    counts = got[0].bag.message_counts
+    assert counts[tp.WHEEL_TORQUES.name] >= ctl.steps >= 50   # and re-answers of re-sends
+    assert counts[tp.CONTROLLER_STATE.name] == ctl.steps // 5
+    assert counts[tp.CONTROLLER_MARKERS.name] == 1
+    assert counts[tp.ODOM.name] >= 51 and counts[tp.DESIRED_SPEED.name] == 1
+    for spec in tp.DEFAULT_TOPICS:
+        tap_data, dds_data = ([m.data for m in read_messages(b, [spec.name])] for b in bags)
+        if spec.name in (tp.CONTROLLER_STATE.name, tp.CONTROLLER_MARKERS.name):
+            # typed messages, serialised twice: the alignment padding is not zeroed
+            cls = tp.message_class(spec.msgtype)
+            tap_data, dds_data = ([deserialize_message(d, cls) for d in data]
+                                  for data in (tap_data, dds_data))
+        assert tap_data == dds_data, spec.name
+    # sim time stamps: each /clock message carries its own time in both
+    for bag in bags:
+        assert [m.timestamp for m in read_messages(bag, [tp.CLOCK.name])] == [
+            clock_ns(m.data) for m in read_messages(bag, [tp.CLOCK.name])]
+
+
+def test_in_process_topics_must_be_known(ros_context, tmp_path):
+    with pytest.raises(ValueError, match='/nope'):
+        RecorderNode(tmp_path / 'bag', context=ros_context, in_process=['/odom', '/nope'])
+
+
 @pytest.mark.parametrize('all_topics', [False, True])
 def test_discovers_topic_appearing_later_with_its_qos(ros_context, executor, tmp_path, all_topics):
     from std_msgs.msg import Float64, String
