@@ -22,7 +22,8 @@ times each; a value is the median of ``WINDOWS`` windows of ``WINDOW`` s).
   losses and slow-down, against the slow-down that no-op raw subscriptions to the same topics
   cause (the floor: rclpy's delivery alone).
 - ``ros.mcap_write``: :class:`~dpf_control.bag.BagRecorder` writing pre-serialised Odometry
-  bytes, against rosbags' ``Writer`` alone.
+  bytes (in batches, as the recorder does, and one by one), against rosbags' ``Writer``
+  alone.
 - ``ros.replay.*``: :class:`~dpf_control.player.Player` on a 100 Hz Odometry bag to a raw
   subscriber in the same process: arrival-time error at rate 1 (the median offset removed),
   and the highest rate of 1, 2, 5, 10, ... at which a play ends within 5 % of its scheduled
@@ -509,21 +510,28 @@ def _odom_bytes() -> bytes:
 
 
 def mcap_write(n: int = 50_000) -> list[Row]:
-    """Messages/s written by BagRecorder (pre-serialised Odometry), against rosbags' Writer."""
+    """Messages/s written by BagRecorder (pre-serialised Odometry), against rosbags' Writer:
+    in batches as :class:`~dpf_control.recorder.RecorderNode` writes, and one by one."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     from dpf_control.bag import BagRecorder, jazzy_typestore
+    from dpf_control.recorder import DEFAULT_BATCH
 
     data = _odom_bytes()
     typestore = jazzy_typestore()
 
-    def ours(path: Path) -> float:
+    def ours(path: Path, batch: int) -> float:
         t0 = time.perf_counter()
         with BagRecorder(path, typestore=typestore) as rec:
             rec.add_topic('/odom', 'nav_msgs/msg/Odometry')
-            write = rec.write
-            for i in range(n):
-                write('/odom', i * 10_000_000, data)
+            if batch == 1:
+                write = rec.write
+                for i in range(n):
+                    write('/odom', i * 10_000_000, data)
+            else:
+                for k in range(0, n, batch):
+                    rec.write_many([('/odom', i * 10_000_000, data)
+                                    for i in range(k, min(n, k + batch))])
         return n / (time.perf_counter() - t0)
 
     def plain(path: Path) -> float:
@@ -538,13 +546,17 @@ def mcap_write(n: int = 50_000) -> list[Row]:
         return n / (time.perf_counter() - t0)
 
     with tempfile.TemporaryDirectory(prefix='dpf_bench_') as tmp:
-        a, b = [], []
+        batched, single, base = [], [], []
         for i in range(3):
-            b.append(plain(Path(tmp) / f'plain{i}'))
-            a.append(ours(Path(tmp) / f'ours{i}'))
-    return [Row('ros.mcap_write', statistics.median(a), 'msgs/s', statistics.median(b), '',
-                None, f'{n} Odometry of {len(data)} B, open to close; median of 3; baseline: '
-                'rosbags Writer alone')]
+            base.append(plain(Path(tmp) / f'plain{i}'))
+            batched.append(ours(Path(tmp) / f'batched{i}', DEFAULT_BATCH))
+            single.append(ours(Path(tmp) / f'single{i}', 1))
+    note = (f'{n} Odometry of {len(data)} B, open to close; median of 3; baseline: '
+            'rosbags Writer alone')
+    return [Row('ros.mcap_write', statistics.median(batched), 'msgs/s', statistics.median(base),
+                '', None, f'write_many, batches of {DEFAULT_BATCH} (as the recorder); {note}'),
+            Row('ros.mcap_write.single', statistics.median(single), 'msgs/s',
+                statistics.median(base), '', None, f'write, one by one; {note}')]
 
 
 # --- replay ---------------------------------------------------------------------------------

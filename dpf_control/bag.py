@@ -240,7 +240,8 @@ class _ChunkedMcapWriter(McapWriter):
         open chunk, closing it whenever it is full.
 
         The same records and index entries as rosbags' own ``write``, with one packed header
-        instead of five small writes (~0.6 µs per message instead of 2.5 µs).
+        instead of five small writes: with the chunks written, ~0.9 µs per message in batches
+        against 3.4 µs with rosbags' Writer (`make bench`, ros.mcap_write).
         """
         pack, size = _MESSAGE_HEADER.pack, self.chunk_size
         stats = self.channel_stats
