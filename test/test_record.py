@@ -321,6 +321,39 @@ def test_sim_time_stamps_held_until_first_clock_and_monotonic(ros_context, execu
     ]
 
 
+@pytest.mark.parametrize('batch', [1, 3, 256])
+def test_tapped_and_subscribed_messages_keep_arrival_order(ros_context, executor, tmp_path,
+                                                           batch):
+    """Clocks handed over in process and speeds from a subscription, interleaved: each speed
+    is stamped with the clock handed over last, whatever the batch size."""
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
+
+    node = Node('speeds', context=ros_context)
+    executor.add_node(node)
+    speed_pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, 10)
+    recorder = RecorderNode(tmp_path / 'bag', [tp.DESIRED_SPEED.name], context=ros_context,
+                            in_process=[tp.CLOCK.name], batch=batch)
+    executor.add_node(recorder)
+    wait_matched(executor, [speed_pub], recorder)
+    expected = []
+    for k in range(1, 6):
+        for j in range(k):  # k clocks, then one speed
+            t = 1_000_000_000 * k + j
+            msg = Clock()
+            msg.clock.sec, msg.clock.nanosec = divmod(t, 1_000_000_000)
+            recorder.record(tp.CLOCK.name, serialize_message(msg))
+            recorder.record(tp.DESIRED_SPEED.name, b'not recorded: not in process')
+            expected.append((tp.CLOCK.name, t))
+        _publish_and_wait(executor, recorder, speed_pub, Float64(data=float(k)),
+                          tp.DESIRED_SPEED.name)
+        expected.append((tp.DESIRED_SPEED.name, t))
+    summary = recorder.close()
+    assert summary.received == {tp.CLOCK.name: 15, tp.DESIRED_SPEED.name: 5}
+    assert [(m.topic, m.timestamp) for m in read_messages(tmp_path / 'bag')] == expected
+
+
 def test_auto_falls_back_to_wall_time_without_clock(ros_context, executor, tmp_path):
     from std_msgs.msg import Float64
 
