@@ -31,24 +31,14 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 
+from dpf_control import topics as tp
 from dpf_control.recorder import RecorderNode, RecordSummary
 from dpf_control.rosutil import make_executor, spin_until
 from dpf_control.scenario import Run
 from dpf_control.tools.path_cli import to_message
-from dpf_control.topics import (
-    CLOCK,
-    CONTROLLER_MARKERS,
-    CONTROLLER_STATE,
-    DESIRED_SPEED,
-    JOINT_STATES,
-    ODOM,
-    PATH,
-    WHEEL_TORQUES,
-    qos_profile,
-)
 
-IN_PROCESS = tuple(spec.name for spec in (CLOCK, ODOM, JOINT_STATES, WHEEL_TORQUES,
-                                           CONTROLLER_STATE, CONTROLLER_MARKERS))
+IN_PROCESS = tuple(spec.name for spec in (tp.CLOCK, tp.ODOM, tp.JOINT_STATES, tp.WHEEL_TORQUES,
+                                           tp.CONTROLLER_STATE, tp.CONTROLLER_MARKERS))
 """Topics of the simulator and the controller, recorded in one process from their taps."""
 
 GRAPH_TIMEOUT = 10.0
@@ -116,9 +106,9 @@ class Driver(Node):
         self.clock_count = 0
         self._next_speed = 1
         self._path_pub = self.create_publisher(type(to_message(run.path, 'odom', None)),
-                                               PATH.name, qos_profile(PATH))
-        self._speed_pub = self.create_publisher(Float64, DESIRED_SPEED.name,
-                                                qos_profile(DESIRED_SPEED))
+                                               tp.PATH.name, tp.qos_profile(tp.PATH))
+        self._speed_pub = self.create_publisher(Float64, tp.DESIRED_SPEED.name,
+                                                tp.qos_profile(tp.DESIRED_SPEED))
         self.create_subscription(Clock, '/clock', self._on_clock, 10)
 
     def graph_ready(self, recorded_in_process: bool) -> bool:
@@ -127,8 +117,8 @@ class Driver(Node):
         return (self.count_subscribers('/odom') >= 1 + by_dds
                 and self.count_publishers('/odom') >= 1
                 and self.count_subscribers('/wheel_torques') >= 1 + by_dds
-                and self.count_subscribers(PATH.name) >= 2
-                and self.count_subscribers(DESIRED_SPEED.name) >= 2
+                and self.count_subscribers(tp.PATH.name) >= 2
+                and self.count_subscribers(tp.DESIRED_SPEED.name) >= 2
                 and self.count_subscribers('/clock') >= 1 + by_dds)
 
     def start(self) -> None:
