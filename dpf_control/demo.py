@@ -1,10 +1,10 @@
 """``make demo``: reproduce the paper's experiments from recorded bags.
 
-Runs every scenario in ``config/scenarios`` on the ROS graph (simulator and controller nodes
-in lockstep, recorded to MCAP bags; two runs at a time, each on its own ROS domain), evaluates
-the bags with :mod:`dpf_control.tools.eval_cli`, regenerates the paper's figures (1, 4, 5, 6,
-7) plus the sensor-noise and mixed-path runs, and writes ``report.md`` to the output folder,
-whose path it prints.
+Runs every scenario in ``config/scenarios`` (or those named with ``--only``) on the ROS graph
+(simulator and controller nodes in lockstep, recorded to MCAP bags; two runs at a time, each on
+its own ROS domain), evaluates each bag with :mod:`dpf_control.tools.eval_cli` in the worker
+that ran it, regenerates the paper's figures (1, 4, 5, 6, 7) plus the sensor-noise and
+mixed-path runs, and writes ``report.md`` to the output folder, whose path it prints.
 """
 
 from __future__ import annotations
@@ -14,9 +14,13 @@ import multiprocessing as mp
 import os
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path as FsPath
+from typing import Any, NamedTuple
 
+from dpf_control.metrics import RunSeries
 from dpf_control.resources import config_dir
+from dpf_control.tools.eval_cli import Evaluation, evaluate
 
 # (figure id, caption, scenario, variants, plot to show)
 FIGURES = [
@@ -52,6 +56,19 @@ FIGURES = [
 _DOMAIN = None
 
 
+class DemoRun(NamedTuple):
+    """One run of the demo, recorded and evaluated."""
+
+    scenario: str
+    name: str
+    bag: str
+    wall_time: float
+    sim_time: float
+    messages: int
+    lost: int
+    evaluation: Evaluation
+
+
 def _init_worker(counter, base: int) -> None:  # type: ignore[no-untyped-def]
     global _DOMAIN
     with counter.get_lock():
@@ -59,73 +76,90 @@ def _init_worker(counter, base: int) -> None:  # type: ignore[no-untyped-def]
         counter.value += 1
 
 
-def _run_one(task: tuple[str, str, str]) -> tuple[str, str, str, float, float, int, int]:
+def _run_one(task: tuple[str, str, str]) -> DemoRun:
+    """Run one variant to its bag and evaluate the bag (in a worker)."""
     from dpf_control.runner import run_scenario
     from dpf_control.scenario import load_runs
 
     scenario_file, variant, bag = task
     run = next(r for r in load_runs(scenario_file) if r.name == variant)
     result = run_scenario(run, bag, domain_id=_DOMAIN)
-    return (run.scenario, run.name, bag, result.wall_time, result.sim_time,
-            result.record.bag.message_count, result.record.dropped + result.lost_odometry)
+    evaluation = evaluate([bag], names=[run.name], L=run.L, d=run.robot.d, b=run.robot.b,
+                          r=run.robot.r)[0]
+    return DemoRun(run.scenario, run.name, bag, result.wall_time, result.sim_time,
+                   result.record.bag.message_count,
+                   result.record.dropped + result.lost_odometry, evaluation)
 
 
-def run_all(out: FsPath, workers: int = 2) -> list[tuple[str, str, str, float, float, int, int]]:
-    """Run every variant of every shipped scenario into ``out/bags``."""
+def _plot_one(task: tuple[str, list[tuple[str, RunSeries]], str]) -> dict[str, FsPath]:
+    from dpf_control.plots import plot_runs
+
+    fig_id, runs, fig_dir = task
+    return plot_runs(runs, FsPath(fig_dir), prefix=f'{fig_id}_')
+
+
+def scenario_files(only: Sequence[str] = ()) -> list[FsPath]:
+    """The shipped scenario files, or those named in ``only`` (``ValueError`` if unknown)."""
+    files = {f.stem: f for f in (config_dir() / 'scenarios').glob('*.yaml')}
+    unknown = sorted(set(only) - set(files))
+    if unknown:
+        raise ValueError(f'unknown scenario(s) {", ".join(unknown)}; the shipped ones are '
+                         f'{", ".join(sorted(files))}')
+    return [files[name] for name in sorted(files) if not only or name in only]
+
+
+def run_all(out: FsPath, pool: Any, files: Sequence[FsPath]) -> list[DemoRun]:
+    """Run and evaluate every variant of the scenario ``files`` into ``out/bags``."""
     from dpf_control.scenario import load_runs
 
     tasks = []
-    for file in sorted((config_dir() / 'scenarios').glob('*.yaml')):
+    for file in files:
         for run in load_runs(file):
             bag = out / 'bags' / run.scenario / run.name
             tasks.append((os.fspath(file), run.name, os.fspath(bag)))
     (out / 'bags').mkdir(parents=True, exist_ok=True)
-    base = int(os.environ.get('DPF_DOMAIN_BASE', 1 + (os.getpid() % 100) * 2))
-    ctx = mp.get_context('spawn')
-    counter = ctx.Value('i', 0)
     # longest first keeps both workers busy to the end
     tasks.sort(key=lambda t: -next(r.duration for r in load_runs(t[0]) if r.name == t[1]))
-    with ctx.Pool(workers, initializer=_init_worker, initargs=(counter, base)) as pool:
-        results = []
-        for i, res in enumerate(pool.imap_unordered(_run_one, tasks), 1):
-            print(f'  [{i:2d}/{len(tasks)}] {res[0]}/{res[1]}: {res[4]:.1f} s simulated in '
-                  f'{res[3]:.2f} s, {res[5]} messages, {res[6]} lost', flush=True)
-            results.append(res)
+    results = []
+    for i, res in enumerate(pool.imap_unordered(_run_one, tasks), 1):
+        print(f'  [{i:2d}/{len(tasks)}] {res.scenario}/{res.name}: {res.sim_time:.1f} s '
+              f'simulated in {res.wall_time:.2f} s, {res.messages} messages, {res.lost} lost',
+              flush=True)
+        results.append(res)
     return results
 
 
-def write_report(out: FsPath, results: list, wall: float) -> FsPath:  # type: ignore[type-arg]
+def write_report(out: FsPath, results: Sequence[DemoRun], wall: float, pool: Any,
+                 files: Sequence[FsPath]) -> FsPath:
+    """``out/report.md``: a metrics table per scenario and the figures (drawn in ``pool``)."""
     from dpf_control.metrics import format_table
-    from dpf_control.plots import plot_runs
     from dpf_control.scenario import load_runs
-    from dpf_control.tools.eval_cli import evaluate
 
-    by_scenario: dict[str, list[tuple[str, str]]] = {}
-    for scenario, name, bag, *_ in results:
-        by_scenario.setdefault(scenario, []).append((name, bag))
-    evaluations = {}
-    files = {os.fspath(f.stem): f for f in (config_dir() / 'scenarios').glob('*.yaml')}
+    by_scenario: dict[str, list[DemoRun]] = {}
+    for res in results:
+        by_scenario.setdefault(res.scenario, []).append(res)
+    evaluations = {(res.scenario, res.name): res.evaluation for res in results}
     lines = ['# dpf_control demo: the paper\'s experiments, reproduced from recorded bags', '',
              f'{len(results)} closed-loop runs (simulator and controller nodes in lockstep, '
-             f'recorded to MCAP) in {wall:.1f} s of wall time. Bags under `bags/`.', '']
-    for scenario in sorted(by_scenario):
-        order = [r.name for r in load_runs(files[scenario])]
-        runs = sorted(by_scenario[scenario], key=lambda nb: order.index(nb[0]))
-        first = next(r for r in load_runs(files[scenario]))
-        evs = evaluate([bag for _, bag in runs], names=[n for n, _ in runs], L=first.L,
-                       d=first.robot.d, b=first.robot.b, r=first.robot.r)
-        for ev in evs:
-            evaluations[(scenario, ev.name)] = ev
-        lines += [f'## {scenario}', '', first.description, '',
+             f'recorded to MCAP), run and evaluated in {wall:.1f} s of wall time. Bags under '
+             f'`bags/`.', '']
+    for file in files:
+        runs = load_runs(file)
+        scenario = runs[0].scenario
+        order = [r.name for r in runs]
+        evs = [res.evaluation for res in sorted(by_scenario.get(scenario, []),
+                                                 key=lambda res: order.index(res.name))]
+        lines += [f'## {scenario}', '', runs[0].description, '',
                   format_table([(e.name, e.metrics) for e in evs], markdown=True), '']
     lines += ['## Figures', '']
     fig_dir = out / 'figures'
-    for fig_id, caption, scenario, variants, kind in FIGURES:
-        runs = [(v, evaluations[(scenario, v)].series) for v in variants
-                if (scenario, v) in evaluations]
-        if not runs:
-            continue
-        pngs = plot_runs(runs, fig_dir, prefix=f'{fig_id}_')
+    figures = [(fig_id, caption, kind, [(v, evaluations[(scenario, v)].series)
+                                         for v in variants if (scenario, v) in evaluations])
+               for fig_id, caption, scenario, variants, kind in FIGURES]
+    figures = [f for f in figures if f[3]]
+    drawn = pool.map(_plot_one, [(fig_id, runs, os.fspath(fig_dir))
+                                 for fig_id, _, _, runs in figures])
+    for (fig_id, caption, kind, _), pngs in zip(figures, drawn, strict=True):
         rel = pngs[kind].relative_to(out)
         lines += [f'### {caption}', '', f'![{fig_id}]({rel.as_posix()})', '']
     report = out / 'report.md'
@@ -137,7 +171,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='dpf_demo', description=__doc__.splitlines()[0])
     parser.add_argument('--out', default='out/demo', help='output folder (default: out/demo)')
     parser.add_argument('--workers', type=int, default=2, help='runs at a time (default: 2)')
+    parser.add_argument('--only', nargs='+', default=[], metavar='SCENARIO',
+                        help='run only these shipped scenarios (file names without .yaml)')
     args = parser.parse_args(argv)
+    try:
+        files = scenario_files(args.only)
+    except ValueError as err:
+        parser.error(str(err))
     out = FsPath(args.out).resolve()
     if out.exists():
         import shutil
@@ -146,10 +186,15 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True)
     t0 = time.monotonic()
     print(f'dpf_control demo: running the shipped scenarios into {out}', flush=True)
-    results = run_all(out, workers=max(1, args.workers))
-    runs_wall = time.monotonic() - t0
-    report = write_report(out, results, runs_wall)
-    print(f'runs: {runs_wall:.1f} s; evaluation and figures: '
+    base = int(os.environ.get('DPF_DOMAIN_BASE', 1 + (os.getpid() % 100) * 2))
+    ctx = mp.get_context('spawn')
+    counter = ctx.Value('i', 0)
+    with ctx.Pool(max(1, args.workers), initializer=_init_worker,
+                  initargs=(counter, base)) as pool:
+        results = run_all(out, pool, files)
+        runs_wall = time.monotonic() - t0
+        report = write_report(out, results, runs_wall, pool, files)
+    print(f'runs and their evaluation: {runs_wall:.1f} s; report and figures: '
           f'{time.monotonic() - t0 - runs_wall:.1f} s')
     print(f'report: {report}')
     return 0

@@ -1,0 +1,35 @@
+"""make demo's driver on one shipped scenario: runs, evaluation, report and figures."""
+
+from __future__ import annotations
+
+import pytest
+from conftest import DOMAIN_ID
+
+from dpf_control import demo
+
+pytestmark = pytest.mark.ros
+
+
+def test_demo_on_one_scenario(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv('DPF_DOMAIN_BASE', str(DOMAIN_ID))
+    out = tmp_path / 'demo'
+    assert demo.main(['--out', str(out), '--only', 'mixed_path', '--workers', '1']) == 0
+    printed = capsys.readouterr().out
+    assert 'mixed_path/mixed_path' in printed and ', 0 lost' in printed
+    report = (out / 'report.md').read_text()
+    assert '## mixed_path' in report and '| mixed_path |' in report
+    assert '## paper_3_2_line' not in report
+    for fig in ('mixed', 'mixed_speed'):
+        assert f'![{fig}](figures/{fig}_' in report
+    pngs = sorted(p.name for p in (out / 'figures').glob('*.png'))
+    assert 'mixed_path.png' in ' '.join(pngs) and 'mixed_speed_speed.png' in pngs
+    assert all(p.stat().st_size > 10_000 for p in (out / 'figures').glob('*.png'))
+    assert (out / 'bags' / 'mixed_path' / 'mixed_path' / 'metadata.yaml').is_file()
+
+
+def test_unknown_scenario_is_a_usage_error(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        demo.main(['--out', str(tmp_path / 'x'), '--only', 'nope'])
+    assert exc.value.code == 2
+    assert 'unknown scenario(s) nope' in capsys.readouterr().err
+    assert not (tmp_path / 'x').exists()
