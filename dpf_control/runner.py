@@ -134,6 +134,20 @@ class Driver(Node):
             self._next_speed += 1
 
 
+def recording(recorder: RecorderNode) -> bool:
+    """Whether the recorder gets the simulator's topics, and sees the torques' publisher.
+
+    In lockstep the simulator re-sends its first state until it is answered: a copy of each
+    of its topics in the bag proves they reach the recorder (a publisher in another process
+    can match the recorder's subscription later than the subscription sees it).
+    """
+    received = recorder.received
+    return (all(received.get(name, 0) > 0 for name in (tp.ODOM.name, tp.JOINT_STATES.name,
+                                                          tp.CLOCK.name))
+            and all(sub.get_publisher_count() > 0 for sub in recorder.subscriptions
+                    if sub.topic_name == tp.WHEEL_TORQUES.name))
+
+
 def recorded_stamps(bag: FsPath, topic: str) -> set[int]:
     """Distinct header stamps (ns) of a stamped topic in ``bag`` (read from the CDR bytes)."""
     from dpf_control.bag import read_messages
@@ -195,7 +209,8 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
         nodes += [recorder, driver]
         for node in nodes:
             executor.add_node(node)
-        if not spin_until(executor, lambda: driver.graph_ready(not processes), GRAPH_TIMEOUT):
+        if not spin_until(executor, lambda: (driver.graph_ready(not processes)
+                                             and recording(recorder)), GRAPH_TIMEOUT):
             raise RunError(f'the ROS graph did not match within {GRAPH_TIMEOUT:g} s '
                            f'(domain {context.get_domain_id()})')
         driver.start()

@@ -47,9 +47,11 @@ def test_run_records_the_same_closed_loop_as_the_core(tmp_path, processes) -> No
     log = read_run(tmp_path / 'bag')
     trace = core_trace(run)
     # every step recorded in one process; across processes a loaded machine may make the
-    # recorder miss a few (reported by the runner as lost)
+    # recorder miss a few (reported by the runner as lost), but not the start: the run
+    # begins once the recorder gets the simulator's messages
     assert result.lost_odometry == len(trace.t) - len(log.t)
     assert len(log.t) >= (len(trace.t) if not processes else 0.9 * len(trace.t))
+    assert log.t[0] <= 2 * run.control_period
     index = np.rint(log.t / run.control_period).astype(int)
     np.testing.assert_allclose(log.t, trace.t[index], atol=1e-9)
     # the ROS loop and the pure loop are the same computation
