@@ -14,7 +14,7 @@ import pytest
 from dpf_control import closed_loop
 from dpf_control.controller_params import PARAMETERS, config_from_values
 from dpf_control.runlog import read_run
-from dpf_control.runner import run_scenario
+from dpf_control.runner import recorded_stamps, run_scenario
 from dpf_control.scenario import load_runs
 from dpf_control.tools import run as run_cli
 
@@ -49,9 +49,13 @@ def test_run_records_the_same_closed_loop_as_the_core(tmp_path, processes) -> No
     # every step recorded in one process; across processes a loaded machine may make the
     # recorder miss a few (reported by the runner as lost), but not the start: the run
     # begins once the recorder gets the simulator's messages
-    assert result.lost_odometry == len(trace.t) - len(log.t)
-    assert len(log.t) >= (len(trace.t) if not processes else 0.9 * len(trace.t))
-    assert log.t[0] <= 2 * run.control_period
+    stamps = recorded_stamps(tmp_path / 'bag', '/odom')
+    assert result.lost_odometry == len(trace.t) - len(stamps)
+    assert len(stamps) >= (len(trace.t) if not processes else 0.9 * len(trace.t))
+    assert 0 in stamps
+    # the first state may be in the bag only before the path (the robot waiting for it),
+    # where the evaluation leaves it out
+    assert len(log.t) >= len(stamps) - 1 and log.t[0] <= run.control_period + 1e-9
     index = np.rint(log.t / run.control_period).astype(int)
     np.testing.assert_allclose(log.t, trace.t[index], atol=1e-9)
     # the ROS loop and the pure loop are the same computation
