@@ -43,8 +43,7 @@ class Publishes(Protocol):
 class TappedPublisher:
     """A publisher that also hands every message, serialised, to a :data:`Tap`.
 
-    Bytes (pre-serialised messages) go to the tap as they are; typed messages are
-    serialised once for it (rclpy publishes its own copy).
+    Typed messages are serialised once, and those bytes are published and tapped.
     """
 
     __slots__ = ('_publish', '_tap', 'publisher', 'topic_name')
@@ -57,8 +56,9 @@ class TappedPublisher:
 
     def publish(self, msg: Any) -> None:
         """Publish ``msg`` (bytes or a message), then pass its bytes to the tap."""
-        self._publish(msg)
-        self._tap(self.topic_name, msg if isinstance(msg, bytes) else serialize_message(msg))
+        data = msg if isinstance(msg, bytes) else serialize_message(msg)
+        self._publish(data)
+        self._tap(self.topic_name, data)
 
 
 def tapped(publisher: Publisher, tap: Tap | None) -> Publishes:

@@ -219,12 +219,7 @@ def test_in_process_tap_records_what_a_subscription_records(ros_context, executo
     assert counts[tp.ODOM.name] >= 51 and counts[tp.DESIRED_SPEED.name] == 1
     for spec in tp.DEFAULT_TOPICS:
         tap_data, dds_data = ([m.data for m in read_messages(b, [spec.name])] for b in bags)
-        if spec.name in (tp.CONTROLLER_STATE.name, tp.CONTROLLER_MARKERS.name):
-            # typed messages, serialised twice: the alignment padding is not zeroed
-            cls = tp.message_class(spec.msgtype)
-            tap_data, dds_data = ([deserialize_message(d, cls) for d in data]
-                                  for data in (tap_data, dds_data))
-        assert tap_data == dds_data, spec.name
+        assert tap_data == dds_data, spec.name  # typed ones too: the bytes published
     # sim time stamps: each /clock message carries its own time in both
     for bag in bags:
         assert [m.timestamp for m in read_messages(bag, [tp.CLOCK.name])] == [
