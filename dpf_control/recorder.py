@@ -419,7 +419,7 @@ class RecorderNode(Node):
         queue = zip(self._queued_topics, self._queued_data, self._queued_wall, strict=True)
         self._queued_topics, self._queued_data, self._queued_wall = [], [], []
         clock = tp.CLOCK.name
-        out, held = self._out, self._held
+        out = self._out
         for topic, data, wall in queue:
             if topic == clock or topic is _CLOCK_ONLY:
                 if self._mode == 'sim':
@@ -431,9 +431,9 @@ class RecorderNode(Node):
             elif self._sim_clock is not None:
                 out.append((topic, self._stamp(self._sim_clock), data))
             else:
-                if not held:
+                if not self._held:
                     self._held_since = wall
-                held.append((topic, data, wall))
+                self._held.append((topic, data, wall))
         self._write_out()
 
     def _write_out(self) -> None:
