@@ -160,7 +160,6 @@ class RecorderNode(Node):
         node_name: str = 'dpf_recorder',
         **node_kwargs: object,
     ) -> None:
-        super().__init__(node_name, **node_kwargs)  # type: ignore[arg-type]
         if batch < 1:
             raise ValueError(f'batch must be at least 1, not {batch}')
         if time_source not in ('auto', 'sim', 'wall'):
@@ -169,6 +168,7 @@ class RecorderNode(Node):
         if unknown:
             raise ValueError(f'in_process topics must be among {sorted(tp.TOPICS_BY_NAME)}, '
                              f'not {unknown}')
+        super().__init__(node_name, **node_kwargs)  # type: ignore[arg-type]
         requested = [spec.name for spec in tp.DEFAULT_TOPICS] if topics is None else topics
         self.in_process: frozenset[str] = frozenset(in_process)
         self.requested: frozenset[str] = frozenset(requested) | self.in_process

@@ -226,9 +226,12 @@ def test_in_process_tap_records_what_a_subscription_records(ros_context, executo
             clock_ns(m.data) for m in read_messages(bag, [tp.CLOCK.name])]
 
 
-def test_in_process_topics_must_be_known(ros_context, tmp_path):
+def test_in_process_topics_must_be_known_and_batch_positive(ros_context, tmp_path):
     with pytest.raises(ValueError, match='/nope'):
         RecorderNode(tmp_path / 'bag', context=ros_context, in_process=['/odom', '/nope'])
+    with pytest.raises(ValueError, match='batch must be at least 1'):
+        RecorderNode(tmp_path / 'bag', context=ros_context, batch=0)
+    assert not (tmp_path / 'bag').exists()
 
 
 @pytest.mark.parametrize('all_topics', [False, True])
