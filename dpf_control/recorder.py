@@ -277,12 +277,9 @@ class RecorderNode(Node):
         if not subscribe:
             self.get_logger().info(f'recording {topic} [{msgtype}] in process')
             return True
-        if topic == tp.CLOCK.name:
-            callback = self._on_clock
-        else:
-            callback = functools.partial(self._on_message, topic)
         self.create_subscription(
-            msg_class, topic, callback, self._qos(latched=latched, reliable=reliable), raw=True
+            msg_class, topic, functools.partial(self._on_message, topic),
+            self._qos(latched=latched, reliable=reliable), raw=True
         )
         self.get_logger().info(f'recording {topic} [{msgtype}]')
         return True
@@ -395,9 +392,6 @@ class RecorderNode(Node):
         self._queued_wall.append(time.time_ns())
         if len(topics) >= self.batch:
             self._drain()
-
-    def _on_clock(self, data: bytes) -> None:
-        self._on_message(tp.CLOCK.name, data)
 
     def _on_clock_only(self, data: bytes) -> None:
         if not self._closed and self._mode == 'sim':

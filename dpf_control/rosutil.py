@@ -16,7 +16,7 @@ import os
 import sys
 import time
 from collections.abc import Callable
-from typing import Any, Protocol
+from typing import Any
 
 import rclpy
 from rclpy.context import Context
@@ -32,24 +32,15 @@ Tap = Callable[[str, bytes], None]
 """Receives each message a node publishes: the resolved topic name and the CDR bytes."""
 
 
-class Publishes(Protocol):
-    """What a node's code uses of a publisher."""
-
-    topic_name: str
-
-    def publish(self, msg: Any) -> None: ...
-
-
 class TappedPublisher:
     """A publisher that also hands every message, serialised, to a :data:`Tap`.
 
     Typed messages are serialised once, and those bytes are published and tapped.
     """
 
-    __slots__ = ('_publish', '_tap', 'publisher', 'topic_name')
+    __slots__ = ('_publish', '_tap', 'topic_name')
 
     def __init__(self, publisher: Publisher, tap: Tap) -> None:
-        self.publisher = publisher
         self.topic_name: str = publisher.topic_name
         self._publish = publisher.publish
         self._tap = tap
@@ -61,7 +52,7 @@ class TappedPublisher:
         self._tap(self.topic_name, data)
 
 
-def tapped(publisher: Publisher, tap: Tap | None) -> Publishes:
+def tapped(publisher: Publisher, tap: Tap | None) -> Publisher | TappedPublisher:
     """``publisher`` itself without a tap (no cost), else a :class:`TappedPublisher`."""
     return publisher if tap is None else TappedPublisher(publisher, tap)
 
