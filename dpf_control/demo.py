@@ -112,14 +112,12 @@ def run_all(out: FsPath, pool: Any, files: Sequence[FsPath]) -> list[DemoRun]:
     """Run and evaluate every variant of the scenario ``files`` into ``out/bags``."""
     from dpf_control.scenario import load_runs
 
-    tasks = []
-    for file in files:
-        for run in load_runs(file):
-            bag = out / 'bags' / run.scenario / run.name
-            tasks.append((os.fspath(file), run.name, os.fspath(bag)))
-    (out / 'bags').mkdir(parents=True, exist_ok=True)
+    runs = [(file, run) for file in files for run in load_runs(file)]
     # longest first keeps both workers busy to the end
-    tasks.sort(key=lambda t: -next(r.duration for r in load_runs(t[0]) if r.name == t[1]))
+    runs.sort(key=lambda fr: -fr[1].duration)
+    tasks = [(os.fspath(file), run.name, os.fspath(out / 'bags' / run.scenario / run.name))
+             for file, run in runs]
+    (out / 'bags').mkdir(parents=True, exist_ok=True)
     results = []
     for i, res in enumerate(pool.imap_unordered(_run_one, tasks), 1):
         print(f'  [{i:2d}/{len(tasks)}] {res.scenario}/{res.name}: {res.sim_time:.1f} s '
