@@ -69,7 +69,7 @@ from dpf_control.topics import STREAM_DEPTH
 from dpf_sim import model
 from dpf_sim.integrate import Plant
 from dpf_sim.noise import Measurement, MeasurementNoise, NoiseOptions
-from dpf_sim.params import PlantOptions, RobotParams
+from dpf_sim.params import PlantOptions, RobotParams, as_number, check_finite
 
 NODE_NAME = 'dpf_simulator'
 MODES = ('lockstep', 'realtime')
@@ -153,20 +153,11 @@ class SimConfig:
 
 
 def _finite(name: str, value: Any) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f'parameter {name} must be a number, got {value!r}') from err
-    if not math.isfinite(out):
-        raise ValueError(f'parameter {name} must be finite, got {out}')
-    return out
+    return check_finite(f'parameter {name}', value)
 
 
 def _positive(name: str, value: Any, allow_inf: bool = False) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f'parameter {name} must be a number, got {value!r}') from err
+    out = as_number(f'parameter {name}', value)
     if math.isnan(out) or out <= 0.0 or (math.isinf(out) and not allow_inf):
         raise ValueError(f'parameter {name} must be > 0{"" if allow_inf else " and finite"}, '
                          f'got {out}')

@@ -15,14 +15,20 @@ from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 
-def _check_finite(name: str, value: float) -> float:
+def as_number(name: str, value: Any) -> float:
+    """``float(value)``; a ``ValueError`` naming ``name`` if it is not a number."""
     try:
-        value = float(value)
+        return float(value)
     except (TypeError, ValueError) as err:
         raise ValueError(f'{name} must be a number, got {value!r}') from err
-    if not math.isfinite(value):
-        raise ValueError(f'{name} must be finite, got {value}')
-    return value
+
+
+def check_finite(name: str, value: Any) -> float:
+    """:func:`as_number`, which must also be finite."""
+    out = as_number(name, value)
+    if not math.isfinite(out):
+        raise ValueError(f'{name} must be finite, got {out}')
+    return out
 
 
 @dataclass(frozen=True)
@@ -41,7 +47,7 @@ class RobotParams:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            value = _check_finite(f.name, getattr(self, f.name))
+            value = check_finite(f.name, getattr(self, f.name))
             if f.name != 'd' and value <= 0.0:
                 raise ValueError(f'{f.name} must be positive, got {value}')
             object.__setattr__(self, f.name, value)
@@ -99,7 +105,7 @@ class PlantOptions:
         limit = float(self.torque_limit)
         if math.isnan(limit) or limit <= 0.0:
             raise ValueError(f'torque_limit must be positive (inf for none), got {limit}')
-        friction = _check_finite('wheel_friction', self.wheel_friction)
+        friction = check_finite('wheel_friction', self.wheel_friction)
         if friction < 0.0:
             raise ValueError(f'wheel_friction must be >= 0, got {friction}')
         object.__setattr__(self, 'torque_limit', limit)
