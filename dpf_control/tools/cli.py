@@ -1,0 +1,74 @@
+"""What every command-line tool shares: ROS arguments, exit codes and error reporting.
+
+Exit codes (all tools):
+
+- 0: done;
+- 1: a runtime failure (a file that cannot be read, a damaged bag, a full disk, a run that
+  failed): one line ``PROG: error: MESSAGE`` on stderr, no traceback unless ``--debug``;
+- 2: a usage error (argparse's message, naming the option);
+- 130: interrupted (Ctrl-C), quietly.
+
+``--ros-args ... [--]`` is accepted by every tool, as ``ros2 run`` users pass it: it is split off
+before argparse sees the command line and handed to ``rclpy.init(args=...)`` by the tools that
+start a node.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+from collections.abc import Callable, Sequence
+
+ROS_ARGS = '--ros-args'
+
+
+class ToolError(Exception):
+    """A runtime failure of a tool: reported as one line and exit code 1."""
+
+
+def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """Split ``argv`` into (the tool's own arguments, the ROS arguments).
+
+    The ROS arguments are every ``--ros-args ... [--]`` group (rcl's rule: a group ends at a
+    lone ``--`` or at the end), returned with their ``--ros-args`` markers so that they can be
+    passed to ``rclpy.init(args=...)`` as they are.
+    """
+    own: list[str] = []
+    ros: list[str] = []
+    inside = False
+    for arg in argv:
+        if inside:
+            if arg == '--':
+                inside = False
+            else:
+                ros.append(arg)
+        elif arg == ROS_ARGS:
+            inside = True
+            ros.append(arg)
+        else:
+            own.append(arg)
+    return own, ros
+
+
+def add_debug_flag(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add ``--debug`` (show tracebacks of runtime failures) to ``parser``."""
+    parser.add_argument('--debug', action='store_true',
+                        help='show the traceback of a runtime failure')
+    return parser
+
+
+def run_tool(prog: str, body: Callable[[], int], *, debug: bool = False) -> int:
+    """Run ``body`` and map what escapes it to the exit codes above (one line, no traceback)."""
+    try:
+        return body()
+    except KeyboardInterrupt:
+        return 130
+    except SystemExit:
+        raise
+    except Exception as err:  # every failure becomes one line and exit 1
+        if debug:
+            traceback.print_exc()
+        message = str(err) or type(err).__name__
+        print(f'{prog}: error: {message}', file=sys.stderr)
+        return 1
