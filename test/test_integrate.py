@@ -52,7 +52,7 @@ def test_constraints_hold_along_a_run(p: RobotParams) -> None:
     for x in states:
         q = np.array(x[:5])
         q_dot = np.array(plant.derivative(x, 0.0, 0.0)[:5])
-        assert np.array_equal(q_dot, q_dot)  # finite, no NaN
+        assert np.isfinite(q_dot).all()
         assert np.abs(model.A(q, p) @ q_dot).max() < 1e-12
         assert np.allclose(q_dot, model.S(q, p) @ np.array(x[5:]), rtol=0.0, atol=1e-13)
         holonomic = (x[2] - x0[2]) - p.c * ((x[3] - x0[3]) - (x[4] - x0[4]))

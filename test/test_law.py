@@ -101,12 +101,14 @@ def test_type_ii_and_iii_determinants() -> None:
         phi3, _ = law.type_iii(k, P)
         assert law.det2(phi2) == pytest.approx(law.det_type_ii(q[2], P), abs=1e-12)
         assert law.det2(phi3) == pytest.approx(law.det_type_iii(q[2], P), abs=1e-12)
-        assert law.det_type_ii(q[2], P) == pytest.approx(-2 * P.c**2 * P.b * math.cos(q[2]))
-        # rows against finite differences of (x_l, phi) and (y_l, phi)
+        # rows against finite differences of (x_l, phi) and (y_l, phi); the closed-form
+        # determinants against the determinants of those independent Jacobians
         jac = jacobian_fd(lambda qq: np.array([p_l(qq, 0.0)[0], qq[2]]), q) @ model.S(q, P)
         np.testing.assert_allclose(np.array(phi2), jac, atol=1e-8)
+        assert np.linalg.det(jac) == pytest.approx(law.det_type_ii(q[2], P), abs=1e-7)
         jac = jacobian_fd(lambda qq: np.array([p_l(qq, 0.0)[1], qq[2]]), q) @ model.S(q, P)
         np.testing.assert_allclose(np.array(phi3), jac, atol=1e-8)
+        assert np.linalg.det(jac) == pytest.approx(law.det_type_iii(q[2], P), abs=1e-7)
 
 
 def line_h(A: float, B: float, C: float, L: float):
