@@ -58,6 +58,12 @@
     approach_angle_deg: 45.0
     # distance scale of the approach angle (m)
     approach_distance: 1.0
+    # limit the speed along the path to what torque_limit can deliver
+    speed_plan: true
+    # fraction of torque_limit the planned motion may use
+    speed_plan_margin: 0.8
+    # grid spacing of the speed plan along the path (m)
+    speed_plan_resolution: 0.05
     # the frame paths must be given in
     frame_id: 'odom'
     # publish ~/state every N control steps

@@ -16,7 +16,9 @@ The control law (sections 2.2-2.5, :mod:`dpf_control.law`): with ``P_l = P_o + (
   gradient ``n`` (the left normal), Hessian ``-k / (1 - k h) t t^T``;
   ``Phi = [n^T Ju ; r/2 (1, 1)]``, ``b_1 = n.a0 + P_l'^T G P_l'``;
   ``u = Phi^-1 (w - b)`` with ``w_1 = -k_d h_1' - k_p sat(h_1, h_max)`` (eq. 32) and the speed
-  loop ``w_2 = k_v (v_d - v)`` (eq. 33), or the end stop ``k_stop s_rem - 2 sqrt(k_stop) v``.
+  loop ``w_2 = k_v (v_d - v)`` (eq. 33), or the end stop ``k_stop s_rem - 2 sqrt(k_stop) v``;
+  with a speed plan (:mod:`dpf_control.speed_plan`) ``v_d`` is capped by ``v_lim(s)`` looked up
+  in each robot's plan table, plus the plan's feedforward where it binds.
 * ``align``: outputs ``(v, phi)``, ``phi'' = -k_hd phi' - k_hp wrap(phi - phi_d)``.
 * ``tracking`` (Type I, eqs. 18-23): ``P_l`` tracks the point at arc length ``s_ref``.
 
@@ -38,7 +40,7 @@ from typing import NamedTuple
 import numpy as np
 
 from dpf_control.closed_loop import Trace
-from dpf_control.controller import ControllerConfig
+from dpf_control.controller import ControllerConfig, speed_plan_for
 from dpf_control.geometry import TAU, Arc, Line
 from dpf_control.paths import Path
 from dpf_sim.integrate import BatchPlant, sincos
@@ -217,6 +219,66 @@ class _Segments:
         return px, py, tx, ty
 
 
+class _PlanTables:
+    """Every robot's :class:`~dpf_control.speed_plan.SpeedPlan` as flat tables.
+
+    Robots whose configuration has no binding plan get one cell per segment with
+    ``v_lim = inf`` (never binding, as in ``Controller``). :meth:`lookup` is
+    :meth:`SpeedPlan.lookup` term by term.
+    """
+
+    def __init__(self, nseg: int, start: np.ndarray, cells: np.ndarray, ds: np.ndarray,
+                 inv_ds: np.ndarray, node_s: np.ndarray, x: np.ndarray, u: np.ndarray,
+                 row: np.ndarray | int) -> None:
+        self.nseg, self.start, self.cells, self.ds, self.inv_ds = nseg, start, cells, ds, inv_ds
+        self.node_s, self.x, self.u, self.row = node_s, x, u, row
+
+    @classmethod
+    def build(cls, path: Path, distinct: Sequence[ControllerConfig],
+              index: np.ndarray | None) -> _PlanTables | None:
+        plans = [speed_plan_for(path, cfg) for cfg in distinct]
+        if not any(p is not None and p.binds for p in plans):
+            return None
+        nseg = len(path.segments)
+        start, cells, ds, inv_ds = [], [], [], []
+        node_s: list[float] = []
+        x: list[float] = []
+        u: list[float] = []
+        for plan in plans:
+            base = len(x)
+            if plan is None or not plan.binds:
+                start += [base + i for i in range(nseg)]
+                cells += [1] * nseg
+                ds += [seg.length for seg in path.segments]
+                inv_ds += [1.0 / seg.length for seg in path.segments]
+                node_s += [0.0] * nseg
+                x += [math.inf] * nseg
+                u += [0.0] * nseg
+                continue
+            start += [base + i for i in plan.start]
+            cells += list(plan.cells)
+            ds += list(plan.ds)
+            inv_ds += list(plan.inv_ds)
+            node_s += list(plan.node_s)
+            x += list(plan.x)
+            u += list(plan.u)
+        row: np.ndarray | int = 0 if index is None else np.asarray(index, dtype=np.intp) * nseg
+        return cls(nseg, np.asarray(start, dtype=np.intp), np.asarray(cells, dtype=np.intp),
+                   np.asarray(ds), np.asarray(inv_ds), np.asarray(node_s), np.asarray(x),
+                   np.asarray(u), row)
+
+    def lookup(self, seg: np.ndarray, s: Column) -> tuple[np.ndarray, np.ndarray]:
+        """``(v_lim, u)`` for each robot at arc length ``s`` on its segment ``seg``."""
+        k = self.row + seg
+        n = self.cells.take(k)
+        s = np.minimum(np.where(s >= 0.0, s, 0.0), n * self.ds.take(k))   # NaN (invalid): 0
+        j = np.minimum((s * self.inv_ds.take(k)).astype(np.intp), n - 1)
+        i = self.start.take(k) + j
+        u = self.u.take(i)
+        x = self.x.take(i) + 2.0 * u * (s - self.node_s.take(i))
+        return np.sqrt(x), u
+
+
 class BatchOutput(NamedTuple):
     """One control step for every robot: :class:`ControlOutput` as arrays."""
 
@@ -303,6 +365,8 @@ class BatchController:
         self.follow = np.ones(size, dtype=bool)
         self.s_ref = np.zeros(size)
         self.t_last = np.full(size, math.nan)
+        self._plan = _PlanTables.build(path, distinct, index) if self.mode == 'path_following' \
+            else None
 
     def reset(self, x_o: Array, y_o: Array, phi: Array) -> None:
         """``Controller.set_path`` for every robot: the segment nearest to ``P_l`` now."""
@@ -370,9 +434,9 @@ class BatchController:
         return self._finish(valid, u0, u1, v, w, extra)
 
     def _speed_command(self, v_ref: Array, v: Array, remaining: Array,
-                       stopping: Array | bool) -> Array:
+                       stopping: Array | bool, feedforward: Array | float = 0.0) -> Array:
         """``Controller._speed_command``; ``stopping``: robots on the last segment."""
-        accel = self.k_v * (v_ref - v)
+        accel = self.k_v * (v_ref - v) + feedforward
         sign = self.direction
         stop = sign * self.k_stop * remaining - 2.0 * self.sqrt_k_stop * v
         limited = sign * np.minimum(sign * accel, sign * stop)
@@ -397,6 +461,13 @@ class BatchController:
         stopping = (self.stop_at_end != 0.0) & (seg == segs.count - 1)
         remaining = segs.length[-1] - proj.s
         h_dot = nx * vx_l + ny * vy_l
+        v_ref: Array = v_d
+        bind: Array | bool = False
+        v_lim = u_plan = None
+        if self._plan is not None:
+            v_lim, u_plan = self._plan.lookup(seg, proj.s)
+            bind = v_lim < sign * v_d
+            v_ref = np.where(bind, sign * v_lim, v_d)
         hr = self.half_r
         ju00, ju01, ju10, ju11 = kin
         any_follow, any_align = bool(follow.any()), not bool(follow.all())
@@ -410,10 +481,14 @@ class BatchController:
             row1 = nx * ju01 + ny * ju11
             curv = vx_l * (g00 * vx_l + g01 * vy_l) + vy_l * (g01 * vx_l + g11 * vy_l)
             b1 = nx * a0x + ny * a0y + curv
-            h_max = self.k_d * np.maximum(np.abs(v_d), 0.2) * self.sin_approach / self.k_p
+            h_max = self.k_d * np.maximum(np.abs(v_ref), 0.2) * self.sin_approach / self.k_p
             h_lim = np.maximum(-h_max, np.minimum(h_max, h))
             w1 = -self.k_d * h_dot - self.k_p * h_lim
-            w2 = self._speed_command(v_d, v, remaining, stopping)
+            feedforward: Array | float = 0.0
+            if v_lim is not None:
+                s_dot = (tx * vx_l + ty * vy_l) / (1.0 - kappa * h)
+                feedforward = np.where(bind, sign * u_plan * s_dot / v_lim, 0.0)
+            w2 = self._speed_command(v_ref, v, remaining, stopping, feedforward)
             r0, r1 = w1 - b1, w2 - 0.0
             det = row0 * hr - row1 * hr
             u0 = (hr * r0 - row1 * r1) / det
@@ -424,7 +499,7 @@ class BatchController:
             phi_d = theta - self.approach_angle * np.tanh(h / self.approach_distance)
             err = _wrap(phi - phi_d)
             w_phi = -self.k_heading_d * w - self.k_heading_p * err
-            w2a = self._speed_command(v_d * np.maximum(align, 0.0), v, remaining, stopping)
+            w2a = self._speed_command(v_ref * np.maximum(align, 0.0), v, remaining, stopping)
             det_a = hr * -c - hr * c
             ua0 = (-c * w2a - hr * w_phi) / det_a
             ua1 = (hr * w_phi - c * w2a) / det_a
@@ -434,7 +509,7 @@ class BatchController:
             else:
                 u0, u1, det = ua0, ua1, np.broadcast_to(det_a, follow.shape)
         finished = stopping & (np.abs(remaining) < 0.01) & (np.abs(v) < 0.01)
-        extra = {'segment': seg, 'h1': h, 'h1_dot': h_dot, 'speed_error': v_d - v, 'det': det,
+        extra = {'segment': seg, 'h1': h, 'h1_dot': h_dot, 'speed_error': v_ref - v, 'det': det,
                  'regime': np.where(follow, FOLLOW, ALIGN), 'finished': finished,
                  'x_ref': math.nan, 'y_ref': math.nan, 'cos_psi': align}
         return u0, u1, extra

@@ -28,6 +28,12 @@ follow the path the wrong way. The follower therefore runs one of two regimes:
 Torques are scaled down together (direction kept) to ``torque_limit``; a non-finite result is
 replaced by zero torque and reported.
 
+Speed plan (``speed_plan``, :mod:`dpf_control.speed_plan`): in ``follow`` the speed reference
+is ``min(|v_d|, v_lim(s))`` at the current progress, ``v_lim`` the torque-limited profile of the
+path (planned once per path and configuration, looked up per step), tracked with the feedforward
+of its rate ``d/dt v_ref`` added to the speed loop; where ``v_lim >= |v_d|`` the law is the
+paper's unchanged. In ``align`` the capped reference is scaled by ``cos psi`` as before.
+
 End of path (``stop_at_end``): on the last segment the speed loop is replaced, when it asks
 for less, by ``v' = k_stop s_rem - 2 sqrt(k_stop) v`` (``s_rem`` the arc length left), a
 critically damped stop at the last point without overshoot.
@@ -50,6 +56,7 @@ from dpf_control.law import (
     type_iv,
 )
 from dpf_control.paths import Path
+from dpf_control.speed_plan import SpeedPlan, TorqueModel, plan_speed
 from dpf_sim.params import RobotParams
 
 MODES = ('path_following', 'trajectory_tracking')
@@ -89,12 +96,16 @@ class ControllerConfig:
     follow_exit_angle: float = math.radians(80.0)
     approach_angle: float = math.radians(45.0)
     approach_distance: float = 1.0
+    speed_plan: bool = True
+    speed_plan_margin: float = 0.8
+    speed_plan_resolution: float = 0.05
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
         for name in ('L', 'torque_limit', 'max_speed', 'follow_enter_angle',
-                     'follow_exit_angle', 'approach_angle', 'approach_distance'):
+                     'follow_exit_angle', 'approach_angle', 'approach_distance',
+                     'speed_plan_margin', 'speed_plan_resolution'):
             value = float(getattr(self, name))
             if math.isnan(value) or (name != 'torque_limit' and not math.isfinite(value)):
                 raise ValueError(f'{name} must be a finite number, got {value}')
@@ -114,6 +125,11 @@ class ControllerConfig:
             raise ValueError('need 0 < approach_angle < follow_enter_angle (rad)')
         if self.approach_distance <= 0.0:
             raise ValueError('approach_distance must be positive')
+        if not 0.0 < self.speed_plan_margin <= 1.0:
+            raise ValueError(f'speed_plan_margin must be in (0, 1], got {self.speed_plan_margin}')
+        if self.speed_plan_resolution <= 0.0:
+            raise ValueError('speed_plan_resolution must be positive')
+        object.__setattr__(self, 'speed_plan', bool(self.speed_plan))
 
     @property
     def direction(self) -> int:
@@ -122,6 +138,18 @@ class ControllerConfig:
 
     def with_values(self, **values: Any) -> ControllerConfig:
         return replace(self, **values)
+
+    def torque_model(self) -> TorqueModel:
+        """What :func:`~dpf_control.speed_plan.plan_speed` needs of this configuration."""
+        return TorqueModel(self.model, self.model.d + self.L, self.torque_limit,
+                           self.speed_plan_margin, self.max_speed)
+
+
+def speed_plan_for(path: Path, config: ControllerConfig) -> SpeedPlan | None:
+    """The speed plan the controller uses on ``path`` (None: no plan, path following only)."""
+    if not config.speed_plan or config.mode != 'path_following':
+        return None
+    return plan_speed(path, config.torque_model(), config.speed_plan_resolution)
 
 
 class ControlOutput(NamedTuple):
@@ -132,7 +160,7 @@ class ControlOutput(NamedTuple):
     segment: int
     h1: float             # signed distance of P_l (left positive) or tracking error norm
     h1_dot: float
-    speed_error: float    # desired - actual forward speed
+    speed_error: float    # speed reference (v_d, or the speed plan where lower) - actual
     det_phi: float        # determinant of the decoupling matrix in use
     regime: str           # follow | align | tracking | idle
     finished: bool        # at rest at the end of the path
@@ -156,12 +184,31 @@ class Controller:
         self.regime = 'follow'
         self._s_ref = 0.0        # Type I reference arc length
         self._t_last: float | None = None
+        self._plan: SpeedPlan | None = None
+        self._plan_key: tuple[Any, ...] | None = None
 
     # --- configuration -------------------------------------------------------------------------
     def configure(self, config: ControllerConfig) -> None:
         """Replace the configuration (validated already by ``ControllerConfig``)."""
         self.config = config
         self._inner = ComputedTorque(config.model)
+        if self.path is not None:
+            self._replan()
+
+    @property
+    def speed_plan(self) -> SpeedPlan | None:
+        """The current speed plan (None when off or without a path)."""
+        return self._plan
+
+    def _replan(self) -> None:
+        """Recompute the speed plan if the path or anything it depends on changed."""
+        cfg, path = self.config, self.path
+        assert path is not None
+        key = (path, cfg.mode, cfg.speed_plan, cfg.model, cfg.L, cfg.torque_limit,
+               cfg.speed_plan_margin, cfg.max_speed, cfg.speed_plan_resolution)
+        if key != self._plan_key:
+            self._plan = speed_plan_for(path, cfg)
+            self._plan_key = key
 
     def set_path(self, path: Path, x_o: float, y_o: float, phi: float) -> None:
         """Take a new path; the current segment is the one nearest to ``P_l`` now.
@@ -175,6 +222,7 @@ class Controller:
         self.regime = 'follow'
         self._s_ref = 0.0
         self._t_last = None
+        self._replan()
 
     # --- the control step ----------------------------------------------------------------------
     def step(self, t: float, x_o: float, y_o: float, phi: float, v: float, w: float,
@@ -222,10 +270,12 @@ class Controller:
         return ControlOutput(tau_r, tau_l, segment, h1, h1_dot, speed_error, det, self.regime,
                              finished, saturated, x_ref, y_ref)
 
-    def _speed_command(self, v_ref: float, v: float, remaining: float | None) -> float:
-        """``v'`` demanded: the first-order speed loop, or the critically damped end stop."""
+    def _speed_command(self, v_ref: float, v: float, remaining: float | None,
+                       feedforward: float = 0.0) -> float:
+        """``v'`` demanded: the first-order speed loop (plus the plan's feedforward), or the
+        critically damped end stop."""
         g = self.config.gains
-        accel = g.k_v * (v_ref - v)
+        accel = g.k_v * (v_ref - v) + feedforward
         if remaining is not None:
             sign = self.config.direction
             stop = sign * g.k_stop * remaining - 2.0 * math.sqrt(g.k_stop) * v
@@ -255,26 +305,37 @@ class Controller:
             remaining = path.segments[-1].length - proj.s
         nx, ny = proj.normal
         h_dot = nx * k.vx_l + ny * k.vy_l
+        v_ref, v_lim, u_plan = v_d, math.inf, 0.0
+        plan = self._plan
+        if plan is not None and plan.binds:
+            v_lim, u_plan = plan.lookup(self.segment, proj.s)
+            if v_lim < sign * v_d:
+                v_ref = sign * v_lim
         if self.regime == 'follow':
             q = -kappa / (1.0 - kappa * h)
             hess = ((q * tx * tx, q * tx * ty), (q * tx * ty, q * ty * ty))
             phi_m, b, h_dot = type_iv(k, p, (nx, ny), hess)
-            h_max = g.k_d * max(abs(v_d), 0.2) * math.sin(cfg.approach_angle) / g.k_p
+            h_max = g.k_d * max(abs(v_ref), 0.2) * math.sin(cfg.approach_angle) / g.k_p
             h_lim = max(-h_max, min(h_max, h))
             w1 = -g.k_d * h_dot - g.k_p * h_lim
-            w2 = self._speed_command(v_d, k.v, remaining)
+            feedforward = 0.0
+            if v_lim < sign * v_d:
+                # d/dt v_ref = sigma (dv_lim/ds) s', dv_lim/ds = u / v_lim
+                s_dot = (tx * k.vx_l + ty * k.vy_l) / (1.0 - kappa * h)
+                feedforward = sign * u_plan * s_dot / v_lim
+            w2 = self._speed_command(v_ref, k.v, remaining, feedforward)
             u = solve2(phi_m, (w1 - b[0], w2 - b[1]))
         else:
             theta = math.atan2(sign * ty, sign * tx)
             phi_d = theta - cfg.approach_angle * math.tanh(h / cfg.approach_distance)
             err = _wrap(k.phi - phi_d)
             w_phi = -g.k_heading_d * k.w - g.k_heading_p * err
-            w2 = self._speed_command(v_d * max(align, 0.0), k.v, remaining)
+            w2 = self._speed_command(v_ref * max(align, 0.0), k.v, remaining)
             hr, c = 0.5 * p.r, p.c
             phi_m = ((hr, hr), (c, -c))
             u = solve2(phi_m, (w2, w_phi))
         finished = remaining is not None and abs(remaining) < 0.01 and abs(k.v) < 0.01
-        return self._finish(u, k, self.segment, h, h_dot, v_d - k.v, det2(phi_m), finished)
+        return self._finish(u, k, self.segment, h, h_dot, v_ref - k.v, det2(phi_m), finished)
 
     def _track(self, k: Kinematics, v_d: float, dt: float) -> ControlOutput:
         """Type I: ``P_l`` tracks the point at arc length ``s_ref`` (``s_ref' = v_d``)."""

@@ -37,6 +37,9 @@ PARAMETERS: dict[str, tuple[object, str]] = {
     'follow_exit_angle_deg': (80.0, 'leave Type IV (align) when the heading error exceeds this'),
     'approach_angle_deg': (45.0, 'largest approach angle to the path'),
     'approach_distance': (1.0, 'distance scale of the approach angle (m)'),
+    'speed_plan': (True, 'limit the speed along the path to what torque_limit can deliver'),
+    'speed_plan_margin': (0.8, 'fraction of torque_limit the planned motion may use'),
+    'speed_plan_resolution': (0.05, 'grid spacing of the speed plan along the path (m)'),
     'frame_id': ('odom', 'the frame paths must be given in'),
     'state_decimation': (10, 'publish ~/state every N control steps'),
 }
@@ -69,4 +72,7 @@ def config_from_values(values: dict[str, object]) -> ControllerConfig:
         follow_exit_angle=math.radians(float(values['follow_exit_angle_deg'])),  # type: ignore
         approach_angle=math.radians(float(values['approach_angle_deg'])),  # type: ignore
         approach_distance=float(values['approach_distance']),  # type: ignore[arg-type]
+        speed_plan=bool(values['speed_plan']),
+        speed_plan_margin=float(values['speed_plan_margin']),  # type: ignore[arg-type]
+        speed_plan_resolution=float(values['speed_plan_resolution']),  # type: ignore[arg-type]
     )
