@@ -61,7 +61,7 @@
     # limit the speed along the path to what torque_limit can deliver
     speed_plan: true
     # fraction of torque_limit the planned motion may use
-    speed_plan_margin: 0.8
+    speed_plan_margin: 0.7
     # grid spacing of the speed plan along the path (m)
     speed_plan_resolution: 0.05
     # the frame paths must be given in

@@ -97,7 +97,7 @@ class ControllerConfig:
     approach_angle: float = math.radians(45.0)
     approach_distance: float = 1.0
     speed_plan: bool = True
-    speed_plan_margin: float = 0.8
+    speed_plan_margin: float = 0.7
     speed_plan_resolution: float = 0.05
 
     def __post_init__(self) -> None:

@@ -38,7 +38,7 @@ PARAMETERS: dict[str, tuple[object, str]] = {
     'approach_angle_deg': (45.0, 'largest approach angle to the path'),
     'approach_distance': (1.0, 'distance scale of the approach angle (m)'),
     'speed_plan': (True, 'limit the speed along the path to what torque_limit can deliver'),
-    'speed_plan_margin': (0.8, 'fraction of torque_limit the planned motion may use'),
+    'speed_plan_margin': (0.7, 'fraction of torque_limit the planned motion may use'),
     'speed_plan_resolution': (0.05, 'grid spacing of the speed plan along the path (m)'),
     'frame_id': ('odom', 'the frame paths must be given in'),
     'state_decimation': (10, 'publish ~/state every N control steps'),

@@ -113,7 +113,7 @@ class TorqueModel:
     model: RobotParams
     e: float                   # d + L (signed)
     torque_limit: float
-    margin: float = 0.8
+    margin: float = 0.7
     max_speed: float = 6.0
     viscous_friction: float = 0.0   # N m s / rad per wheel
     coulomb_friction: float = 0.0   # N m per wheel
