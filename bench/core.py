@@ -8,6 +8,9 @@
 * ``core.controller.step``: :meth:`dpf_control.controller.Controller.step` per control step on a
   line-and-arc path, replaying the measurements of a closed-loop run (median, p99; target
   median <= 20 us); ``core.batch_controller.n10000`` per robot.
+* ``core.controller.step.speed_plan``: the same with a binding speed plan (15 N m motors, arcs
+  of R = 0.5 and 0.6 m at 3 m/s; target median <= 20 us), baseline the same run with the plan
+  off; ``core.speed_plan.plan``: planning that path once (on a path or configuration change).
 * ``core.sweep``: :func:`dpf_control.sweep.run_sweep` runs/s (20 s at 0.01 s, 2 workers) and
   the time that makes for 10,000 runs (target <= 60 s).
 """
@@ -28,9 +31,11 @@ from dpf_control.batch import BatchController
 from dpf_control.controller import Controller, ControllerConfig
 from dpf_control.geometry import Arc, Line
 from dpf_control.paths import Path
+from dpf_control.pathspec import parse_spec_text
+from dpf_control.speed_plan import plan_speed
 from dpf_sim.integrate import BatchPlant, Plant
 from dpf_sim.model import reduced_inertia, state_from_pose
-from dpf_sim.params import RobotParams
+from dpf_sim.params import PlantOptions, RobotParams
 
 __all__ = ['BENCHMARKS', 'make_reference']
 
@@ -198,4 +203,31 @@ def sweep_rows() -> list[Row]:
                 'projected from core.sweep.runs_per_s')]
 
 
-BENCHMARKS = (plant_rows, batch_plant_rows, controller_rows, sweep_rows)
+def speed_plan_rows() -> list[Row]:
+    path = parse_spec_text('start 0 0 0; line 6; arc 0.5 90; line 6; arc -0.6 180; line 6')
+    medians = {}
+    for on in (True, False):
+        cfg = ControllerConfig(torque_limit=15.0, speed_plan=on)
+        trace = closed_loop.run(path, cfg, plant_options=PlantOptions(torque_limit=15.0),
+                                desired_speed=3.0, duration=20.0)
+        samples = list(zip(trace.t.tolist(), trace.x.tolist(), trace.y.tolist(),
+                           trace.yaw.tolist(), trace.v.tolist(), trace.w.tolist(), strict=True))
+        ctl = Controller(cfg)
+        times = []
+        for _ in range(3):
+            ctl.set_path(path, 0.0, 0.0, 0.0)
+            for sample in samples:
+                start = time.perf_counter()
+                ctl.step(*sample, 3.0)
+                times.append(time.perf_counter() - start)
+        medians[on] = statistics.median(times) * 1e6
+    tm = ControllerConfig(torque_limit=15.0).torque_model()
+    plan_s = statistics.median(per_call(lambda: plan_speed(path, tm), 3, 3))
+    return [Row('core.controller.step.speed_plan', medians[True], 'us', medians[False],
+                'median <= 20', medians[True] <= 20.0,
+                '15 N m, R 0.5/0.6 m arcs at 3 m/s, plan binding; baseline: plan off'),
+            Row('core.speed_plan.plan', plan_s * 1e3, 'ms', None, '', None,
+                f'plan_speed for that {path.length:.1f} m path, 0.05 m grid (per path change)')]
+
+
+BENCHMARKS = (plant_rows, batch_plant_rows, controller_rows, speed_plan_rows, sweep_rows)
