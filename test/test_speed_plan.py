@@ -286,3 +286,43 @@ def test_batch_equals_scalar_with_binding_plans() -> None:
         np.testing.assert_allclose(batch.states, trace.states, rtol=0.0, atol=1e-9)
         np.testing.assert_allclose(batch.tau, trace.tau, rtol=0.0, atol=1e-9)
         assert batch.regime == trace.regime
+
+
+def run_with_curvature_heuristic(path: Path, v_d: float, limit: float, r_min: float
+                                 ) -> dict[str, float]:
+    """Nav2 Regulated Pure Pursuit's speed rule on this controller (plan off): below the
+    radius ``r_min`` the speed is ``v_d R / r_min``, ``R`` the radius at the look-ahead point
+    (``1.5 s`` of travel, clamped to 0.3-0.9 m, Nav2's defaults)."""
+    from dpf_sim.integrate import Plant
+    from dpf_sim.model import base_pose, forward_speed, state_from_pose, yaw_rate
+
+    ctl = Controller(ControllerConfig(torque_limit=limit, speed_plan=False))
+    plant = Plant(P, PlantOptions(torque_limit=limit))
+    x = state_from_pose(0.0, 0.0, 0.0, P, speed=v_d)
+    ctl.set_path(path, 0.0, 0.0, 0.0)
+    seg, dist, saturated = 0, [], []
+    for k in range(4000):
+        x_o, y_o, yaw = base_pose(x, P)
+        v, w = forward_speed(x[5], x[6], P), yaw_rate(x[5], x[6], P)
+        x_l, y_l = x_o + E * math.cos(yaw), y_o + E * math.sin(yaw)
+        seg, proj = path.locate(x_l, y_l, seg)
+        ahead = min(max(abs(v) * 1.5, 0.3), 0.9)
+        kappa = abs(path.curvature_at(min(path.global_s(seg, proj) + ahead, path.length)))
+        speed = v_d * min(1.0, 1.0 / (kappa * r_min)) if kappa > 0.0 else v_d
+        out = ctl.step(k * 0.01, x_o, y_o, yaw, v, w, speed)
+        dist.append(abs(path.closest(x_l, y_l)[1].distance))
+        saturated.append(max(abs(out.tau_r), abs(out.tau_l)) >= limit * (1.0 - 1e-9))
+        if out.finished:
+            break
+        x = plant.step(x, (out.tau_r, out.tau_l), 0.01)
+    return {'cross_track': max(dist), 'saturated': float(np.mean(saturated))}
+
+
+@pytest.mark.parametrize('r_min', [0.9, 4.0])
+def test_a_curvature_heuristic_does_not_keep_the_torques_in_the_limit(r_min) -> None:
+    """With Nav2's default r_min = 0.9 m, or a far more cautious 4 m, the heuristic slows
+    down too late and too little for a given torque: the robot leaves the path."""
+    got = run_with_curvature_heuristic(TIGHT, 3.0, 15.0, r_min)
+    print(f'curvature heuristic r_min = {r_min}: {got}')
+    assert got['cross_track'] > 0.3
+    assert got['saturated'] > 0.01
