@@ -180,14 +180,42 @@ def _steady_psi(e: float, k: np.ndarray | float) -> np.ndarray:
                    -MAX_HEADING_ERROR, MAX_HEADING_ERROR)
 
 
-def _psi_step(psi: float, k: float, e: float, ds: float) -> float:
-    """One RK4 step of ``dpsi/ds = -(sin psi + e k) / e``, clamped."""
-    f1 = -(math.sin(psi) + e * k) / e
-    f2 = -(math.sin(psi + 0.5 * ds * f1) + e * k) / e
-    f3 = -(math.sin(psi + 0.5 * ds * f2) + e * k) / e
-    f4 = -(math.sin(psi + ds * f3) + e * k) / e
-    out = psi + ds / 6.0 * (f1 + 2.0 * f2 + 2.0 * f3 + f4)
-    return max(-MAX_HEADING_ERROR, min(MAX_HEADING_ERROR, out))
+def _relax(psi0: float, k: float, e: float, s: np.ndarray) -> np.ndarray:
+    """``psi(s)`` from ``psi(0) = psi0`` under ``dpsi/ds = -(sin psi + c) / e``, ``c = e k``.
+
+    In closed form with ``t = tan(psi / 2)``: ``ds = -2 e dt / (c t^2 + 2 t + c)``, so for a
+    line ``t = t_0 exp(-s / e)``, and for ``|c| < 1``, with the roots ``t_+- = (-1 +- sqrt(1 -
+    c^2)) / c`` (``t_+`` the steady heading ``sin psi = -c``), ``(t - t_+) / (t - t_-)`` decays
+    as ``exp(-sqrt(1 - c^2) s / e)``. An arc tighter than ``e`` (``|c| >= 1``) has no steady
+    heading: it is integrated (RK4) up to the clamp. Results are clamped to
+    :data:`MAX_HEADING_ERROR`.
+    """
+    s = np.asarray(s, dtype=float)
+    c = e * k
+    t0 = math.tan(0.5 * psi0)
+    if abs(c) < 1e-9:
+        out = 2.0 * np.arctan(t0 * np.exp(-s / e))
+    elif abs(c) < 1.0:
+        root = math.sqrt(1.0 - c * c)
+        t_plus, t_minus = (-1.0 + root) / c, (-1.0 - root) / c
+        g = (t0 - t_plus) / (t0 - t_minus) * np.exp(-root * s / e)
+        out = 2.0 * np.arctan((t_plus - g * t_minus) / (1.0 - g))
+    else:
+        out = np.empty(s.shape)
+        psi, last = psi0, 0.0
+        for i, si in enumerate(s.ravel()):
+            steps = max(1, math.ceil((si - last) / (0.05 * e)))
+            h = (si - last) / steps
+            for _ in range(steps):
+                f1 = -(math.sin(psi) + c) / e
+                f2 = -(math.sin(psi + 0.5 * h * f1) + c) / e
+                f3 = -(math.sin(psi + 0.5 * h * f2) + c) / e
+                f4 = -(math.sin(psi + h * f3) + c) / e
+                psi = max(-MAX_HEADING_ERROR, min(MAX_HEADING_ERROR,
+                                                  psi + h / 6.0 * (f1 + 2 * f2 + 2 * f3 + f4)))
+            out.flat[i] = psi
+            last = si
+    return np.clip(out, -MAX_HEADING_ERROR, MAX_HEADING_ERROR)
 
 
 def _bias(alpha: np.ndarray, gamma: np.ndarray, delta: np.ndarray,
@@ -279,31 +307,34 @@ class SpeedPlan:
 
 
 def _grid(path: Path, e: float, resolution: float) -> tuple[list[int], list[int],
-                                                             list[float], list[float],
-                                                             list[float], list[float]]:
-    """Per-segment uniform nodes; the nominal ``psi`` integrated along them."""
+                                                             list[float], np.ndarray,
+                                                             np.ndarray, np.ndarray]:
+    """Per-segment uniform nodes (both ends of each segment); the nominal ``psi`` on them."""
     step = min(resolution, e / 4.0)
-    start, cells, ds, node_s, psi, curv = [], [], [], [], [], []
+    start, cells, ds = [], [], []
+    node_s, psi, curv = [], [], []
     segs = path.segments
     current = float(_steady_psi(e, segs[0].curvature))
+    count = 0
     for i, seg in enumerate(segs):
         k = seg.curvature
         if i > 0:
             turn = wrap_angle(seg.start_heading - segs[i - 1].end_heading)
             current = max(-MAX_HEADING_ERROR, min(MAX_HEADING_ERROR, current - turn))
-        length = seg.length
-        n = max(1, math.ceil(length / step - 1e-9))
-        h = length / n
-        start.append(len(node_s))
+        n = max(1, math.ceil(seg.length / step - 1e-9))
+        h = seg.length / n
+        local = np.arange(n + 1) * h
+        values = _relax(current, k, e, local)
+        start.append(count)
         cells.append(n)
         ds.append(h)
-        for j in range(n + 1):
-            if j > 0:
-                current = _psi_step(current, k, e, h)
-            node_s.append(j * h)
-            psi.append(current)
-            curv.append(k)
-    return start, cells, ds, node_s, psi, curv
+        node_s.append(local)
+        psi.append(values)
+        curv.append(np.full(n + 1, k))
+        current = float(values[-1])
+        count += n + 1
+    return (start, cells, ds, np.concatenate(node_s), np.concatenate(psi),
+            np.concatenate(curv))
 
 
 def plan_speed(path: Path, tm: TorqueModel, resolution: float = 0.05) -> SpeedPlan:
@@ -312,14 +343,15 @@ def plan_speed(path: Path, tm: TorqueModel, resolution: float = 0.05) -> SpeedPl
         raise ValueError(f'resolution must be positive, got {resolution}')
     e, budget = tm.e_t, tm.budget
     start, cells, ds, node_s, psi, curv = _grid(path, e, resolution)
-    alpha, beta, gamma, delta = tm.coefficients(np.asarray(psi), np.asarray(curv))
+    alpha, beta, gamma, delta = tm.coefficients(psi, curv)
     cap = tm.max_speed**2
     n = len(node_s)
     full = np.full(n, cap)
     u = [0.0] * n
     plan_args = dict(start=tuple(start), cells=tuple(cells), ds=tuple(ds),
-                     inv_ds=tuple(1.0 / h for h in ds), node_s=tuple(node_s),
-                     psi=tuple(psi), curvature=tuple(curv), offsets=tuple(path.offsets))
+                     inv_ds=tuple(1.0 / h for h in ds), node_s=tuple(node_s.tolist()),
+                     psi=tuple(psi.tolist()), curvature=tuple(curv.tolist()),
+                     offsets=tuple(path.offsets))
     bias = _bias(alpha, gamma, delta, full)
     if bool(np.all(np.abs(bias) <= budget)):
         # cruising at max_speed needs no more than the budget anywhere: nothing binds
@@ -390,13 +422,8 @@ def jump_speed_limit(k1: float, k2: float, tm: TorqueModel, samples: int = 400) 
     """Largest constant travel speed through a jump of curvature ``k1 -> k2`` (no friction):
     ``sqrt(T / max |alpha_i|)`` over the transient of ``psi`` after the jump."""
     e = tm.e_t
-    psi = float(_steady_psi(e, k1))
-    h = 8.0 * e / samples
-    values = [psi]
-    for _ in range(samples):
-        psi = _psi_step(psi, k2, e, h)
-        values.append(psi)
-    alpha = tm.coefficients(np.asarray(values), np.full(len(values), k2))[0]
+    values = _relax(float(_steady_psi(e, k1)), k2, e, np.linspace(0.0, 8.0 * e, samples + 1))
+    alpha = tm.coefficients(values, np.full(len(values), k2))[0]
     worst = float(np.abs(alpha).max())
     return tm.max_speed if worst <= _EPS else min(tm.max_speed, math.sqrt(tm.budget / worst))
 
