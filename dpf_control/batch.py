@@ -434,10 +434,15 @@ class BatchController:
         return self._finish(valid, u0, u1, v, w, extra)
 
     def _speed_command(self, v_ref: Array, v: Array, remaining: Array,
-                       stopping: Array | bool, feedforward: Array | float = 0.0) -> Array:
-        """``Controller._speed_command``; ``stopping``: robots on the last segment."""
+                       stopping: Array | bool, feedforward: Array | float = 0.0,
+                       ceiling: tuple[Array, Array] | None = None) -> Array:
+        """``Controller._speed_command``; ``stopping``: robots on the last segment;
+        ``ceiling``: ``(robots, value)`` with a ceiling."""
         accel = self.k_v * (v_ref - v) + feedforward
         sign = self.direction
+        if ceiling is not None:
+            capped, value = ceiling
+            accel = np.where(capped, sign * np.minimum(sign * accel, sign * value), accel)
         stop = sign * self.k_stop * remaining - 2.0 * self.sqrt_k_stop * v
         limited = sign * np.minimum(sign * accel, sign * stop)
         return np.where(stopping, limited, accel)
@@ -485,10 +490,14 @@ class BatchController:
             h_lim = np.maximum(-h_max, np.minimum(h_max, h))
             w1 = -self.k_d * h_dot - self.k_p * h_lim
             feedforward: Array | float = 0.0
+            ceiling = None
             if v_lim is not None:
                 s_dot = (tx * vx_l + ty * vy_l) / (1.0 - kappa * h)
-                feedforward = np.where(bind, sign * u_plan * s_dot / v_lim, 0.0)
-            w2 = self._speed_command(v_ref, v, remaining, stopping, feedforward)
+                rate = sign * u_plan * s_dot / v_lim
+                feedforward = np.where(bind, rate, 0.0)
+                above = ~bind & (v_lim < sign * v)
+                ceiling = (above, self.k_v * (sign * v_lim - v) + rate)
+            w2 = self._speed_command(v_ref, v, remaining, stopping, feedforward, ceiling)
             r0, r1 = w1 - b1, w2 - 0.0
             det = row0 * hr - row1 * hr
             u0 = (hr * r0 - row1 * r1) / det

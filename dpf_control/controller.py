@@ -271,13 +271,15 @@ class Controller:
                              finished, saturated, x_ref, y_ref)
 
     def _speed_command(self, v_ref: float, v: float, remaining: float | None,
-                       feedforward: float = 0.0) -> float:
-        """``v'`` demanded: the first-order speed loop (plus the plan's feedforward), or the
-        critically damped end stop."""
+                       feedforward: float = 0.0, ceiling: float | None = None) -> float:
+        """``v'`` demanded: the first-order speed loop (plus the plan's feedforward), at most
+        ``ceiling`` (in the direction of travel), or the critically damped end stop."""
         g = self.config.gains
+        sign = self.config.direction
         accel = g.k_v * (v_ref - v) + feedforward
+        if ceiling is not None:
+            accel = sign * min(sign * accel, sign * ceiling)
         if remaining is not None:
-            sign = self.config.direction
             stop = sign * g.k_stop * remaining - 2.0 * math.sqrt(g.k_stop) * v
             accel = sign * min(sign * accel, sign * stop)
         return accel
@@ -318,12 +320,16 @@ class Controller:
             h_max = g.k_d * max(abs(v_ref), 0.2) * math.sin(cfg.approach_angle) / g.k_p
             h_lim = max(-h_max, min(h_max, h))
             w1 = -g.k_d * h_dot - g.k_p * h_lim
-            feedforward = 0.0
-            if v_lim < sign * v_d:
+            feedforward, ceiling = 0.0, None
+            if v_lim < sign * v_d or v_lim < sign * k.v:
                 # d/dt v_ref = sigma (dv_lim/ds) s', dv_lim/ds = u / v_lim
                 s_dot = (tx * k.vx_l + ty * k.vy_l) / (1.0 - kappa * h)
                 feedforward = sign * u_plan * s_dot / v_lim
-            w2 = self._speed_command(v_ref, k.v, remaining, feedforward)
+                if v_lim >= sign * v_d:
+                    # faster than the plan with v_d below it: brake at least as it does
+                    ceiling = g.k_v * (sign * v_lim - k.v) + feedforward
+                    feedforward = 0.0
+            w2 = self._speed_command(v_ref, k.v, remaining, feedforward, ceiling)
             u = solve2(phi_m, (w1 - b[0], w2 - b[1]))
         else:
             theta = math.atan2(sign * ty, sign * tx)

@@ -326,3 +326,16 @@ def test_a_curvature_heuristic_does_not_keep_the_torques_in_the_limit(r_min) -> 
     print(f'curvature heuristic r_min = {r_min}: {got}')
     assert got['cross_track'] > 0.3
     assert got['saturated'] > 0.01
+
+
+def test_a_speed_change_while_moving_needs_no_new_plan() -> None:
+    """v_d from 1.5 to 3 m/s while braking for the first arc, then down to 2 on the middle
+    line: the same plan is kept and still holds the path and the torque."""
+    cfg = ControllerConfig(torque_limit=15.0)
+    limit = PlantOptions(torque_limit=15.0)
+    trace = closed_loop.run(TIGHT, cfg, plant_options=limit, initial_speed=1.5,
+                            desired_speed=lambda t: 1.5 if t < 2.5 else (3.0 if t < 6.0 else 2.0),
+                            duration=20.0)
+    assert trace.finished[-1]
+    assert np.max(np.abs(trace.h1)) < 0.02
+    assert not np.any(np.max(np.abs(trace.tau), axis=1) >= 15.0 * (1.0 - 1e-9))
