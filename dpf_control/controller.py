@@ -31,8 +31,10 @@ replaced by zero torque and reported.
 Speed plan (``speed_plan``, :mod:`dpf_control.speed_plan`): in ``follow`` the speed reference
 is ``min(|v_d|, v_lim(s))`` at the current progress, ``v_lim`` the torque-limited profile of the
 path (planned once per path and configuration, looked up per step), tracked with the feedforward
-of its rate ``d/dt v_ref`` added to the speed loop; where ``v_lim >= |v_d|`` the law is the
-paper's unchanged. In ``align`` the capped reference is scaled by ``cos psi`` as before.
+of its rate ``d/dt v_ref`` added to the speed loop (and, when faster than ``v_lim`` with ``v_d``
+below it, the speed loop's ``v'`` at most that plan-tracking one); where ``v_lim`` is above both
+``|v_d|`` and the speed the law is the paper's unchanged. In ``align`` the capped reference is
+scaled by ``cos psi`` as before.
 
 End of path (``stop_at_end``): on the last segment the speed loop is replaced, when it asks
 for less, by ``v' = k_stop s_rem - 2 sqrt(k_stop) v`` (``s_rem`` the arc length left), a

@@ -70,8 +70,9 @@ controller looks up ``v_lim`` at its progress (segment index and arc length on i
 a uniform per-segment table) and, where ``v_lim < |v_d|``, tracks it with the speed loop plus
 the feedforward of the plan's own rate, ``h_2' = d/dt v_ref + k_v (v_ref - h_2)`` with
 ``d/dt v_ref = sigma (dv_lim/ds) s'``, so that the speed follows the braking ramp instead of
-lagging it by ``a / k_v``. Where the plan does not bind the speed loop is the paper's,
-bit for bit.
+lagging it by ``a / k_v``. A robot faster than ``v_lim`` while ``v_d`` is below it (``v_d``
+lowered while moving, a fast start) brakes at least as hard as that plan-tracking loop asks.
+Where the plan does not bind the speed loop is the paper's, bit for bit.
 
 No ROS here (the package's pure core).
 """

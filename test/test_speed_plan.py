@@ -272,16 +272,17 @@ def test_batch_equals_scalar_with_binding_plans() -> None:
     closed_loop.run."""
     cfgs = [ControllerConfig(torque_limit=15.0), ControllerConfig(torque_limit=20.0, L=0.2),
             ControllerConfig(torque_limit=15.0, speed_plan=False), ControllerConfig(),
-            ControllerConfig(torque_limit=15.0, L=-0.7)]
+            ControllerConfig(torque_limit=15.0, L=-0.7), ControllerConfig(torque_limit=15.0)]
     poses = [(0.0, 0.0, 0.0), (0.0, 0.3, 0.0), (1.0, -0.2, 0.1), (0.0, 0.0, 0.0),
-             (-0.4, 0.0, math.pi)]
-    speeds = [3.0, 2.0, 2.0, 3.0, -1.5]
+             (-0.4, 0.0, math.pi), (0.0, 0.0, 0.0)]
+    speeds = [3.0, 2.0, 2.0, 3.0, -1.5, 1.5]
+    start = [0.0, 0.0, 0.0, 0.0, 0.0, 4.0]     # the last one above v_d and the plan
     options = PlantOptions(torque_limit=15.0)
     result = run_batch(TIGHT, cfgs, initial_poses=poses, desired_speeds=speeds, duration=15.0,
-                       plant_options=options, record=range(len(cfgs)))
+                       initial_speeds=start, plant_options=options, record=range(len(cfgs)))
     for i, cfg in enumerate(cfgs):
         trace = closed_loop.run(TIGHT, cfg, initial_pose=poses[i], desired_speed=speeds[i],
-                                duration=15.0, plant_options=options)
+                                initial_speed=start[i], duration=15.0, plant_options=options)
         batch = result.histories[i]
         np.testing.assert_allclose(batch.states, trace.states, rtol=0.0, atol=1e-9)
         np.testing.assert_allclose(batch.tau, trace.tau, rtol=0.0, atol=1e-9)
