@@ -27,18 +27,15 @@ Example, a round trip::
 from __future__ import annotations
 
 import functools
+import math
 import os
 import shutil
-import struct
-import sys
 import time
-from array import array
-from collections import defaultdict
 from collections.abc import Collection, Iterable, Iterator, Mapping, Sequence
-from io import BytesIO
 from pathlib import Path
-from typing import TYPE_CHECKING, ClassVar, NamedTuple, cast
+from typing import TYPE_CHECKING, NamedTuple, cast
 
+import yaml
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import (
     ConnectionExtRosbag2,
@@ -49,10 +46,10 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import Reader, ReaderError, Writer, WriterError
-from rosbags.rosbag2.enums import StoragePlugin
-from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
+from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from dpf_control.mcap_writer import COMPRESSIONS, McapError, McapFileWriter
 
 if TYPE_CHECKING:
     from rosbags.interfaces import Connection
@@ -81,17 +78,12 @@ __all__ = [
 ]
 
 DEFAULT_CHUNK_SIZE = 256 * 1024
-"""Bytes of messages per MCAP chunk (at most 1 MiB, rosbags' own limit)."""
+"""Bytes of messages per MCAP chunk."""
 
 DEFAULT_FLUSH_INTERVAL = 1.0
 """Seconds after which a non-empty chunk is closed and flushed even if not full."""
 
-_MAX_CHUNK_SIZE = 2**20
-
-_MESSAGE_HEADER = struct.Struct('<BQHIQQ')
-"""MCAP Message record: opcode, length, channel id, sequence, log time, publish time."""
-_CHUNK_HEADER = struct.Struct('<BQQQQIIQ')
-_INDEX_HEADER = struct.Struct('<BQHI')
+_MAX_CHUNK_SIZE = 64 * 2**20
 
 
 class BagError(Exception):
@@ -212,141 +204,84 @@ def make_qos(*, reliable: bool = True, transient_local: bool = False, depth: int
     )
 
 
-def _new_chunk() -> PendingChunk:
-    """An empty chunk whose message index per channel is a flat ``array('Q')`` of (timestamp,
-    offset) pairs: no tuple per message for the garbage collector to track."""
-    return PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(lambda: array('Q')))
+_QOS_ENUMS = ('history', 'reliability', 'durability', 'liveliness')
 
 
-class _ChunkedMcapWriter(McapWriter):
-    """rosbags' MCAP storage (uncompressed) with a configurable chunk size and a flush after
-    every chunk; messages and chunks are written by its own faster code (byte for byte the
-    same file)."""
+def qos_to_dict(qos: Qos) -> dict[str, object]:
+    """A QoS profile as rosbag2 (format version 9) stores it in YAML."""
+    def dur(t: QosTime) -> dict[str, int]:
+        return {'sec': t.sec, 'nsec': t.nsec}
 
-    chunk_size = DEFAULT_CHUNK_SIZE
-
-    def __init__(self, *args: object, **kwargs: object) -> None:
-        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
-        if self.compression:
-            raise ValueError('BagRecorder writes uncompressed MCAP only')
-        self.chunk = _new_chunk()
-
-    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-        """Append one message to the open chunk (see :meth:`write_many`)."""
-        self.write_many(((connection.id, timestamp, data),))
-
-    def write_many(self, messages: Iterable[tuple[int, int, bytes | memoryview]]) -> None:
-        """Append Message records (opcode 0x05) of ``(channel id, timestamp, data)`` to the
-        open chunk, closing it whenever it is full.
-
-        The same records and index entries as rosbags' own ``write``, with one packed header
-        instead of five small writes: with the chunks written, ~0.9 µs per message in batches
-        against 3.4 µs with rosbags' Writer (`make bench`, ros.mcap_write).
-        """
-        pack, size = _MESSAGE_HEADER.pack, self.chunk_size
-        stats = self.channel_stats
-        chunk = self.chunk
-        bio, index = chunk.bio, chunk.msgs
-        lo, hi = chunk.message_start_time, chunk.message_end_time
-        for cid, t, data in messages:
-            if t < lo:
-                lo = t
-            if t > hi:
-                hi = t
-            stats[cid] += 1
-            entries = index[cid]
-            entries.append(t)
-            entries.append(bio.tell())
-            # opcode, record length, channel id, sequence, log time, publish time
-            bio.write(pack(0x05, 22 + len(data), cid, 0, t, t))
-            bio.write(data)
-            if bio.tell() >= size:
-                self._set_times(lo, hi)
-                self.close_chunk()
-                chunk = self.chunk
-                bio, index = chunk.bio, chunk.msgs
-                lo, hi = chunk.message_start_time, chunk.message_end_time
-        self._set_times(lo, hi)
-
-    def _set_times(self, lo: int, hi: int) -> None:
-        """The open chunk's message time range is [lo, hi]; widen the bag's."""
-        self.chunk.message_start_time, self.chunk.message_end_time = lo, hi
-        self.message_start_time = min(self.message_start_time, lo)
-        self.message_end_time = max(self.message_end_time, hi)
-
-    def close_chunk(self) -> None:
-        """Write the open chunk and its message index, then flush the file.
-
-        rosbags' records (Chunk 0x06, Message Index 0x07, the Chunk Index entry kept for the
-        summary) written with packed headers and without copying the chunk's records.
-        """
-        chunk, bio = self.chunk, self.bio
-        start, end = chunk.message_start_time, chunk.message_end_time
-        records = chunk.bio.getbuffer()
-        size = len(records)
-        chunk_start = bio.tell()
-        # opcode, length, message start and end time, uncompressed size and CRC (none),
-        # compression (empty string), compressed size; then the records
-        bio.write(_CHUNK_HEADER.pack(0x06, 40 + size, start, end, size, 0, 0, size))
-        bio.write(records)
-        records.release()
-        chunk_end = bio.tell()
-        offsets = []
-        for cid, entries in chunk.msgs.items():
-            offsets.append(cid)
-            offsets.append(bio.tell())
-            # opcode, length, channel id, byte length of the (timestamp, offset) pairs
-            n = 8 * len(entries)
-            bio.write(_INDEX_HEADER.pack(0x07, 6 + n, cid, n))
-            if sys.byteorder != 'little':
-                entries.byteswap()
-            bio.write(entries.tobytes())
-        entry = BytesIO()  # Chunk Index content: times, position, message index offsets, sizes
-        entry.write(struct.pack('<QQQQI', start, end, chunk_start, chunk_end - chunk_start,
-                                5 * len(offsets)))
-        entry.write(struct.pack('<' + 'HQ' * (len(offsets) // 2), *offsets))
-        entry.write(struct.pack('<QIQQ', bio.tell() - chunk_end, 0, size, size))
-        self.chunks.append(entry)
-        self.chunk = _new_chunk()
-        bio.flush()
-
-    def flush_chunk(self) -> None:
-        """Close the open chunk if it holds messages (schemas alone wait for messages)."""
-        if self.chunk.msgs:
-            self.close_chunk()
-
-
-class _Writer(Writer):
-    """rosbags' rosbag2 writer using :class:`_ChunkedMcapWriter`."""
-
-    STORAGE_PLUGINS: ClassVar = {
-        **Writer.STORAGE_PLUGINS,
-        StoragePlugin.MCAP: _ChunkedMcapWriter,
+    return {
+        'history': qos.history.name.lower(),
+        'depth': qos.depth,
+        'reliability': qos.reliability.name.lower(),
+        'durability': qos.durability.name.lower(),
+        'deadline': dur(qos.deadline),
+        'lifespan': dur(qos.lifespan),
+        'liveliness': qos.liveliness.name.lower(),
+        'liveliness_lease_duration': dur(qos.liveliness_lease_duration),
+        'avoid_ros_namespace_conventions': qos.avoid_ros_namespace_conventions,
     }
 
-    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-        """``Writer.write`` without its checks (see :meth:`write_many`)."""
-        self.write_many(((connection.id, timestamp, data),))
 
-    def write_many(self, messages: Iterable[tuple[int, int, bytes | memoryview]]) -> None:
-        """Write ``(connection id, timestamp, data)`` messages without ``Writer.write``'s
-        checks, which :class:`BagRecorder` makes once per topic (the connection check is a
-        linear search comparing dataclasses). The storage keeps the counts and the time
-        range (:meth:`sync`)."""
-        cast('_ChunkedMcapWriter', self.storage).write_many(messages)
+def qos_from_dicts(items: object) -> tuple[Qos, ...]:
+    """QoS profiles from rosbag2's YAML (a list of dicts, or its text); unknown values kept
+    as ``UNKNOWN``.
 
-    def sync(self) -> None:
-        """Copy the storage's message counts and time range into the writer's."""
-        storage = cast('_ChunkedMcapWriter', self.storage)
-        self.counts.update(storage.channel_stats)
-        self.min_timestamp = storage.message_start_time
-        self.max_timestamp = storage.message_end_time
+    Raises:
+        BagError: Not a list of QoS mappings.
+    """
+    if isinstance(items, str):
+        try:
+            items = yaml.safe_load(items) if items.strip() else []
+        except yaml.YAMLError as err:
+            raise BagError(f'bad offered_qos_profiles: {err}') from err
+    if not isinstance(items, list):
+        raise BagError(f'bad offered_qos_profiles: {items!r}')
+    out = []
+    enums = {'history': QosHistory, 'reliability': QosReliability,
+             'durability': QosDurability, 'liveliness': QosLiveliness}
+    for item in items:
+        if not isinstance(item, dict):
+            raise BagError(f'bad QoS profile: {item!r}')
+        values: dict[str, object] = {}
+        for key, enum in enums.items():
+            value = item.get(key, 'unknown')
+            try:
+                values[key] = enum(value) if isinstance(value, int) else enum[str(value).upper()]
+            except (KeyError, ValueError):
+                values[key] = enum['UNKNOWN']
 
-    def close(self) -> None:
-        """Close the storage and write ``metadata.yaml`` (rosbags), with the counts synced."""
-        if self.storage is not None:
-            self.sync()
-        super().close()
+        def dur(key: str, item: dict = item) -> QosTime:
+            value = item.get(key) or {}
+            return QosTime(int(value.get('sec', 0)), int(value.get('nsec', 0)))
+
+        out.append(Qos(
+            history=values['history'], depth=int(item.get('depth', 0)),  # type: ignore[arg-type]
+            reliability=values['reliability'],  # type: ignore[arg-type]
+            durability=values['durability'],  # type: ignore[arg-type]
+            deadline=dur('deadline'), lifespan=dur('lifespan'),
+            liveliness=values['liveliness'],  # type: ignore[arg-type]
+            liveliness_lease_duration=dur('liveliness_lease_duration'),
+            avoid_ros_namespace_conventions=bool(item.get('avoid_ros_namespace_conventions')),
+        ))
+    return tuple(out)
+
+
+class _Topic(NamedTuple):
+    name: str
+    msgtype: str
+    msgdef: str
+    rihs01: str
+    qos: tuple[Qos, ...]
+
+
+class _FileStats(NamedTuple):
+    path: str
+    start_ns: int
+    end_ns: int
+    message_count: int
 
 
 class BagRecorder:
@@ -357,13 +292,25 @@ class BagRecorder:
     (not thread-safe). :meth:`close` writes the summary and ``metadata.yaml``; also a context
     manager, which closes on any exit so that everything written stays readable.
 
+    The MCAP files are written by :class:`~dpf_control.mcap_writer.McapFileWriter`. Without
+    splitting the bag holds one file ``NAME.mcap``; with ``max_bag_size`` or
+    ``max_bag_duration`` a new file ``NAME_<i>.mcap`` (i = 0, 1, ...) starts before the
+    message that would exceed the limit, each a complete MCAP with every topic's schema and
+    channel, all listed in the one ``metadata.yaml`` (as rosbag2 splits).
+
     Args:
         path: The bag directory to create; must not exist.
-        chunk_size: Bytes per MCAP chunk, at most 1 MiB.
+        chunk_size: Bytes per MCAP chunk, at most 64 MiB.
         flush_interval: Close and flush a non-empty chunk after this many seconds (checked on
             every :meth:`write`; call :meth:`flush` from a timer when messages may stop).
             ``0`` flushes only full chunks.
         typestore: Source of message definitions, default :func:`jazzy_typestore`.
+        compression: MCAP chunk compression: ``''`` (none), ``'zstd'`` or ``'lz4'``.
+        max_bag_size: Start a new file when the current one holds this many bytes (0: never).
+        max_bag_duration: Start a new file when a message is this many seconds after the
+            current file's first message (0: never).
+        custom_data: Strings stored as ``custom_data`` in ``metadata.yaml`` (updatable until
+            :meth:`close` through :attr:`custom_data`).
     """
 
     def __init__(
@@ -373,50 +320,110 @@ class BagRecorder:
         chunk_size: int = DEFAULT_CHUNK_SIZE,
         flush_interval: float = DEFAULT_FLUSH_INTERVAL,
         typestore: Typestore | None = None,
+        compression: str = '',
+        max_bag_size: int = 0,
+        max_bag_duration: float = 0.0,
+        custom_data: Mapping[str, str] | None = None,
     ) -> None:
         if not 0 < chunk_size <= _MAX_CHUNK_SIZE:
             raise ValueError(f'chunk_size must be in (0, {_MAX_CHUNK_SIZE}], got {chunk_size}')
-        if flush_interval < 0.0:
+        if not flush_interval >= 0.0:
             raise ValueError(f'flush_interval must be >= 0, got {flush_interval}')
+        if compression not in COMPRESSIONS:
+            raise ValueError(f'compression must be one of {COMPRESSIONS[1:]} or empty, '
+                             f'got {compression!r}')
+        if max_bag_size < 0:
+            raise ValueError(f'max_bag_size must be >= 0, got {max_bag_size}')
+        if not (max_bag_duration >= 0.0 and math.isfinite(max_bag_duration)):
+            raise ValueError(f'max_bag_duration must be >= 0, got {max_bag_duration}')
         self.path = Path(path)
         self.chunk_size = chunk_size
         self.flush_interval = flush_interval
         self.typestore = typestore or jazzy_typestore()
-        self._writer: _Writer | None = None
-        self._connections: dict[str, Connection] = {}
+        self.compression = compression
+        self.max_bag_size = max_bag_size
+        self.max_bag_duration_ns = round(max_bag_duration * 1e9)
+        self.custom_data: dict[str, str] = dict(custom_data or {})
+        self._split = bool(max_bag_size or self.max_bag_duration_ns)
+        self._file_start = 0
+        self._file: McapFileWriter | None = None
+        self._files: list[_FileStats] = []
+        self._topics: dict[str, _Topic] = {}
+        self._cids: dict[str, int] = {}
+        self._counts: dict[str, int] = {}
+        self._start = 2**63 - 1
+        self._end = 0
         self._last_flush = 0.0
+        self._opened = False
         self._summary: BagSummary | None = None
 
     @property
     def is_open(self) -> bool:
         """Whether the bag is open for writing."""
-        return self._writer is not None
+        return self._file is not None
 
     @property
     def topics(self) -> dict[str, str]:
         """Added topics and their message types."""
-        return {topic: conn.msgtype for topic, conn in self._connections.items()}
+        return {name: topic.msgtype for name, topic in self._topics.items()}
+
+    @property
+    def files(self) -> list[Path]:
+        """The bag's MCAP files so far (the open one last)."""
+        names = [Path(f.path) for f in self._files]
+        if self._file is not None:
+            names.append(self._file.path)
+        return [self.path / n.name for n in names]
 
     def open(self) -> None:
-        """Create the bag directory and the ``.mcap`` file.
+        """Create the bag directory and the first ``.mcap`` file.
 
         Raises:
             BagError: The path exists or cannot be created.
         """
-        if self._writer is not None or self._summary is not None:
+        if self._opened:
             raise BagError(f'{self.path}: BagRecorder can be opened once')
+        if self.path.exists():
+            raise BagError(f'{self.path} exists already, not overwriting')
         try:
-            writer = _Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
-            writer.open()
-        except (WriterError, OSError) as err:
-            raise BagError(f'cannot create bag {self.path}: {err}') from err
-        cast('_ChunkedMcapWriter', writer.storage).chunk_size = self.chunk_size
-        self._writer = writer
+            self.path.mkdir(parents=True)
+        except OSError as err:
+            raise BagError(f'cannot create bag {self.path}: {err.strerror or err}') from err
+        self._opened = True
+        self._open_file()
         self._last_flush = time.monotonic()
+
+    def _open_file(self) -> None:
+        name = (f'{self.path.name}_{len(self._files)}.mcap' if self._split
+                else f'{self.path.name}.mcap')
+        try:
+            writer = McapFileWriter(self.path / name, compression=self.compression,
+                                    chunk_size=self.chunk_size,
+                                    library=f'dpf_control, rosbags {_rosbags_version()}')
+        except McapError as err:
+            raise BagError(str(err)) from err
+        schemas: dict[str, int] = {}
+        for topic in self._topics.values():
+            self._add_channel(writer, schemas, topic)
+        self._file = writer
+        self._schemas = schemas
+
+    @staticmethod
+    def _add_channel(writer: McapFileWriter, schemas: dict[str, int], topic: _Topic) -> int:
+        sid = schemas.get(topic.msgtype)
+        if sid is None:
+            encoding = 'ros2idl' if topic.msgdef.startswith('=' * 80 + '\nIDL: ') else 'ros2msg'
+            sid = schemas[topic.msgtype] = writer.add_schema(
+                topic.msgtype, encoding, topic.msgdef.encode())
+        qos = yaml.safe_dump([qos_to_dict(q) for q in topic.qos], sort_keys=False).strip()
+        return writer.add_channel(topic.name, sid, metadata={
+            'offered_qos_profiles': qos if topic.qos else '',
+            'topic_type_hash': topic.rihs01,
+        })
 
     def has_topic(self, topic: str) -> bool:
         """Whether ``topic`` was added."""
-        return topic in self._connections
+        return topic in self._topics
 
     def add_topic(
         self,
@@ -440,27 +447,23 @@ class BagRecorder:
             BagError: Bag not open, topic added before, or type unknown to the typestore.
         """
         writer = self._require_open()
-        if topic in self._connections:
+        if topic in self._topics:
             raise BagError(f'topic {topic} was already added')
-        if (msgdef is None or rihs01 is None) and msgtype not in self.typestore.fielddefs:
-            raise BagError(f'message type {msgtype!r} of {topic} is not in the typestore')
-        try:
-            self._connections[topic] = writer.add_connection(
-                topic,
-                msgtype,
-                typestore=self.typestore,
-                msgdef=msgdef,
-                rihs01=rihs01,
-                offered_qos_profiles=list(qos),
-            )
-        except WriterError as err:
-            raise BagError(f'cannot add {topic}: {err}') from err
+        if msgdef is None or rihs01 is None:
+            if msgtype not in self.typestore.fielddefs:
+                raise BagError(f'message type {msgtype!r} of {topic} is not in the typestore')
+            msgdef, _ = self.typestore.generate_msgdef(msgtype, ros_version=2)
+            rihs01 = self.typestore.hash_rihs01(msgtype)
+        spec = _Topic(topic, msgtype, msgdef, rihs01, tuple(qos))
+        self._topics[topic] = spec
+        self._counts[topic] = 0
+        self._cids[topic] = self._add_channel(writer, self._schemas, spec)
 
     def write(self, topic: str, timestamp: int, data: bytes | memoryview) -> None:
         """Append one serialized message of an added topic, stamped ``timestamp`` (ns).
 
         Raises:
-            BagError: Bag not open or topic not added.
+            BagError: Bag not open, topic not added, or the write failed.
         """
         self.write_many(((topic, timestamp, data),))
 
@@ -468,56 +471,149 @@ class BagRecorder:
         """Append serialized messages ``(topic, timestamp, data)`` of added topics, in order.
 
         Raises:
-            BagError: Bag not open or a topic not added (nothing of ``messages`` written).
+            BagError: Bag not open, a topic not added (nothing of ``messages`` written), or
+                the write failed (a full disk: the bag must then be closed).
         """
-        writer = self._writer
+        writer = self._file
         if writer is None:
             raise BagError(f'{self.path} is not open')
-        connections = self._connections
+        cids = self._cids
         try:
-            batch = [(connections[topic].id, t, data) for topic, t, data in messages]
+            batch = [(cids[topic], t, data) for topic, t, data in messages]
         except KeyError as err:
             raise BagError(f'topic {err.args[0]} was not added') from None
-        writer.write_many(batch)
+        if not batch:
+            return
+        try:
+            if self._split:
+                self._write_split(batch)
+            else:
+                writer.write_many(batch)
+        except McapError as err:
+            raise BagError(str(err)) from err
         if self.flush_interval and time.monotonic() - self._last_flush >= self.flush_interval:
             self.flush()
 
+    def _write_split(self, batch: list[tuple[int, int, bytes | memoryview]]) -> None:
+        """Write message by message, starting a new file before one that exceeds a limit."""
+        size, duration = self.max_bag_size, self.max_bag_duration_ns
+        for message in batch:
+            writer = cast('McapFileWriter', self._file)
+            if not writer.message_count:
+                self._file_start = message[1]
+            elif ((size and writer.size + len(message[2]) + 31 > size)
+                  or (duration and message[1] - self._file_start >= duration)):
+                self._rotate()
+                writer = cast('McapFileWriter', self._file)
+                self._file_start = message[1]
+            writer.write_many((message,))
+
+    def _rotate(self) -> None:
+        self._close_file()
+        self._open_file()
+
+    def _close_file(self) -> None:
+        writer = cast('McapFileWriter', self._file)
+        self._file = None
+        writer.close_chunk()
+        for topic, cid in self._cids.items():
+            self._counts[topic] += writer.counts.get(cid, 0)
+        count = writer.message_count
+        start, end = (writer.start_time, writer.end_time) if count else (0, 0)
+        if count:
+            self._start, self._end = min(self._start, start), max(self._end, end)
+        self._files.append(_FileStats(writer.path.name, start, end, count))
+        writer.close({'rosbag2': {'serialized_metadata': yaml.safe_dump(
+            {'relative_file_paths': [writer.path.name], 'message_count': count})}})
+
     def flush(self) -> None:
-        """Close the open chunk (if it holds messages) and flush it to the file."""
+        """Close the open chunk (if it holds messages) and flush it to the file.
+
+        Raises:
+            BagError: The write failed.
+        """
         writer = self._require_open()
-        cast('_ChunkedMcapWriter', writer.storage).flush_chunk()
+        try:
+            writer.close_chunk()
+        except McapError as err:
+            raise BagError(str(err)) from err
         self._last_flush = time.monotonic()
 
     def message_counts(self) -> dict[str, int]:
         """Messages written so far per added topic."""
-        if self._writer is None:
-            return dict(self._summary.message_counts) if self._summary else {}
-        self._writer.sync()
-        counts = self._writer.counts
-        return {topic: counts[conn.id] for topic, conn in self._connections.items()}
+        if self._summary is not None:
+            return dict(self._summary.message_counts)
+        counts = dict(self._counts)
+        if self._file is not None:
+            file_counts = self._file.counts
+            for topic, cid in self._cids.items():
+                counts[topic] += file_counts.get(cid, 0)
+        return counts
 
     def close(self) -> BagSummary:
-        """Write the open chunk, the MCAP summary and ``metadata.yaml``; idempotent."""
+        """Write the open chunk, the MCAP summary and ``metadata.yaml``; idempotent.
+
+        Raises:
+            BagError: The file or ``metadata.yaml`` cannot be written (a full disk); the
+                bag is then left for :func:`recover_bag`.
+        """
         if self._summary is not None:
             return self._summary
         writer = self._require_open()
-        counts = self.message_counts()
-        start, end = writer.min_timestamp, writer.max_timestamp
-        if not any(counts.values()):
-            start = end = 0
         try:
-            writer.close()
-        except (WriterError, OSError) as err:
+            self._close_file()
+        except McapError as err:
+            writer.abort()
             raise BagError(f'cannot close bag {self.path}: {err}') from err
-        finally:
-            self._writer = None
+        counts = dict(self._counts)
+        start, end = (self._start, self._end) if any(counts.values()) else (0, 0)
+        try:
+            self._write_metadata(counts, start, end)
+        except OSError as err:
+            raise BagError(f'cannot write {self.path / "metadata.yaml"}: '
+                           f'{err.strerror or err}') from err
         self._summary = BagSummary(self.path, counts, start, end)
         return self._summary
 
-    def _require_open(self) -> _Writer:
-        if self._writer is None:
+    def abort(self) -> None:
+        """Close the open file without a summary or ``metadata.yaml`` (never raises)."""
+        if self._file is not None:
+            self._file.abort()
+            self._file = None
+
+    def _write_metadata(self, counts: dict[str, int], start: int, end: int) -> None:
+        info = {
+            'version': 9,
+            'storage_identifier': 'mcap',
+            'duration': {'nanoseconds': end - start},
+            'starting_time': {'nanoseconds_since_epoch': start},
+            'message_count': sum(counts.values()),
+            'topics_with_message_count': [
+                {'topic_metadata': {
+                    'name': t.name, 'type': t.msgtype, 'serialization_format': 'cdr',
+                    'offered_qos_profiles': [qos_to_dict(q) for q in t.qos],
+                    'type_description_hash': t.rihs01},
+                 'message_count': counts[t.name]}
+                for t in self._topics.values()],
+            'compression_format': '',
+            'compression_mode': '',
+            'relative_file_paths': [f.path for f in self._files],
+            'files': [{'path': f.path,
+                       'starting_time': {'nanoseconds_since_epoch': f.start_ns},
+                       'duration': {'nanoseconds': f.end_ns - f.start_ns},
+                       'message_count': f.message_count} for f in self._files],
+            'custom_data': dict(self.custom_data) or None,
+            'ros_distro': 'jazzy',
+        }
+        text = yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False)
+        tmp = self.path / 'metadata.yaml.tmp'
+        tmp.write_text(text, encoding='utf-8')
+        tmp.replace(self.path / 'metadata.yaml')
+
+    def _require_open(self) -> McapFileWriter:
+        if self._file is None:
             raise BagError(f'{self.path} is not open')
-        return self._writer
+        return self._file
 
     def __enter__(self) -> BagRecorder:
         """Open the bag."""
@@ -526,41 +622,94 @@ class BagRecorder:
 
     def __exit__(self, *exc: object) -> None:
         """Close the bag, also after an exception: what was written stays readable."""
-        if self._writer is not None:
+        if self._file is not None:
             self.close()
 
 
+@functools.cache
+def _rosbags_version() -> str:
+    from importlib.metadata import version
+
+    return version('rosbags')
+
+
+
+def mcap_files(bag_dir: str | os.PathLike[str]) -> list[Path]:
+    """The ``.mcap`` files of a bag directory in recording order: those ``metadata.yaml``
+    lists, else every ``*.mcap`` (split files ``NAME_<i>.mcap`` by ``i``).
+
+    Raises:
+        BagError: Not a directory, or no ``.mcap`` file in it.
+    """
+    path = Path(bag_dir)
+    if not path.is_dir():
+        raise BagError(f'{path} is not a bag directory')
+    listed = _metadata_files(path)
+    if listed:
+        return listed
+
+    def key(file: Path) -> tuple[int, str]:
+        stem, _, index = file.stem.rpartition('_')
+        return (int(index), stem) if index.isdigit() else (-1, file.stem)
+
+    found = sorted(path.glob('*.mcap'), key=key)
+    if not found:
+        raise BagError(f'{path}: no .mcap file in the directory')
+    return found
+
+
+def _metadata_files(path: Path) -> list[Path]:
+    """The files metadata.yaml lists (that exist), or [] if it is absent or unreadable."""
+    try:
+        info = yaml.safe_load((path / 'metadata.yaml').read_text(encoding='utf-8'))
+        names = info['rosbag2_bagfile_information']['relative_file_paths']
+        files = [path / str(name) for name in names]
+    except (OSError, yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError):
+        return []
+    return files if files and all(f.is_file() for f in files) else []
+
+
 def mcap_path(bag_dir: str | os.PathLike[str]) -> Path:
-    """The ``.mcap`` file of a bag directory (``NAME/NAME.mcap``, else the only ``*.mcap``).
+    """The ``.mcap`` file of an unsplit bag (``NAME/NAME.mcap``, else the only ``*.mcap``).
 
     Raises:
         BagError: No single ``.mcap`` file in the directory.
     """
-    path = Path(bag_dir)
-    expected = path / f'{path.name}.mcap'
-    if expected.is_file():
-        return expected
-    found = sorted(path.glob('*.mcap'))
-    if len(found) != 1:
-        raise BagError(f'{path}: expected one .mcap file, found {len(found)}')
-    return found[0]
+    files = mcap_files(bag_dir)
+    if len(files) != 1:
+        raise BagError(f'{bag_dir}: expected one .mcap file, found {len(files)}')
+    return files[0]
+
+
+def damaged(path: str | os.PathLike[str], err: BaseException) -> BagError:
+    """The error for a bag that a reader failed on (any exception: damage shows as many)."""
+    detail = str(err) or type(err).__name__
+    return BagError(f'{path} is damaged or not a bag ({detail}); '
+                    f'"dpf_bag recover {path} -o OUT" keeps its intact part')
 
 
 def _open_reader(bag_dir: str | os.PathLike[str], *, typed: bool = False) -> AnyReader | Reader:
-    """An open reader: rosbags' AnyReader to deserialise, its plain rosbag2 Reader for bytes."""
+    """An open reader: rosbags' AnyReader to deserialise, its plain rosbag2 Reader for bytes.
+
+    Raises:
+        BagError: Not a bag directory, no metadata.yaml, or a reader failure (damage).
+    """
     path = Path(bag_dir)
     if not path.is_dir():
         raise BagError(f'{path} is not a bag directory')
     if not (path / 'metadata.yaml').is_file():
         raise BagError(
             f'{path} has no metadata.yaml; if the recorder was killed, '
-            f'rebuild it with: dpf_record --recover {path}'
+            f'rebuild it with: dpf_bag recover {path} (or dpf_record --recover {path})'
         )
-    reader = AnyReader([path], default_typestore=jazzy_typestore()) if typed else Reader(path)
     try:
+        reader = (AnyReader([path], default_typestore=jazzy_typestore()) if typed
+                  else Reader(path))
         reader.open()
-    except (AnyReaderError, ReaderError, OSError) as err:
+    except (AnyReaderError, ReaderError) as err:
         raise BagError(f'cannot read bag {path}: {err}') from err
+    except Exception as err:  # a damaged file fails in many ways (TypeError, MemoryError...)
+        raise damaged(path, err) from err
     return reader
 
 
@@ -612,8 +761,10 @@ def _iter_raw(
         connections = [c for c in reader.connections if topics is None or c.topic in topics]
         if not connections:  # the readers read everything when given no connections
             return
+        read: dict[int, int] = dict.fromkeys((id(c) for c in connections), 0)
         try:
             for conn, timestamp, data in reader.messages(connections, start=start, stop=stop):
+                read[id(conn)] += 1
                 if isinstance(reader, AnyReader):
                     yield TypedMessage(
                         conn.topic, conn.msgtype, timestamp, reader.deserialize(data, conn.msgtype)
@@ -622,8 +773,25 @@ def _iter_raw(
                     yield BagMessage(conn.topic, conn.msgtype, timestamp, bytes(data))
         except (AnyReaderError, ReaderError) as err:
             raise BagError(f'cannot read bag {bag_dir}: {err}') from err
+        except GeneratorExit:
+            raise
+        except Exception as err:  # damage fails in many ways (TypeError, IndexError, ...)
+            raise damaged(bag_dir, err) from err
+        if start is None and stop is None:
+            _check_complete(bag_dir, connections, read)
     finally:
         reader.close()
+
+
+def _check_complete(bag_dir: str | os.PathLike[str], connections: Sequence[Connection],
+                    read: Mapping[int, int]) -> None:
+    """Every message the metadata counts was read, else the bag is damaged (never silent)."""
+    short = [(c.topic, read[id(c)], c.msgcount) for c in connections
+             if c.msgcount and read[id(c)] < c.msgcount]
+    if short:
+        lost = ', '.join(f'{topic}: {n} of {total}' for topic, n, total in short)
+        raise BagError(f'{bag_dir} is damaged: messages missing ({lost} could be read); '
+                       f'"dpf_bag recover {bag_dir} -o OUT" keeps its intact part')
 
 
 def read_messages(
@@ -669,17 +837,20 @@ def read_deserialized(
         yield cast('TypedMessage', item)
 
 
-def _bag_is_intact(bag_dir: Path, mcap_file: Path) -> bool:
-    """metadata.yaml present and the MCAP ends with a footer and a summary."""
+def _bag_is_intact(bag_dir: Path, files: Sequence[Path]) -> bool:
+    """metadata.yaml lists the files and each MCAP ends with a footer and a summary."""
     from mcap.reader import make_reader
 
-    if not (bag_dir / 'metadata.yaml').is_file():
+    if _metadata_files(bag_dir) != list(files):
         return False
-    try:
-        with mcap_file.open('rb') as stream:
-            return make_reader(stream).get_summary() is not None
-    except Exception:  # any malformed tail means: not intact
-        return False
+    for file in files:
+        try:
+            with file.open('rb') as stream:
+                if make_reader(stream).get_summary() is None:
+                    return False
+        except Exception:  # any malformed tail means: not intact
+            return False
+    return True
 
 
 def _schema_hash(name: str, encoding: str, data: str) -> str:
@@ -704,7 +875,6 @@ def _copy_records(source: Path, recorder: BagRecorder) -> bool:
     """
     from mcap.records import Channel, Footer, Message, Schema
     from mcap.stream_reader import StreamReader
-    from rosbags.rosbag2.metadata import parse_qos
 
     schemas: dict[int, Schema] = {}
     topics: dict[int, str] = {}
@@ -731,7 +901,7 @@ def _copy_records(source: Path, recorder: BagRecorder) -> bool:
                     recorder.add_topic(
                         record.topic,
                         schema.name,
-                        qos=parse_qos(record.metadata.get('offered_qos_profiles', '')),
+                        qos=qos_from_dicts(record.metadata.get('offered_qos_profiles', '')),
                         msgdef=text,
                         rihs01=_schema_hash(schema.name, schema.encoding, text),
                     )
@@ -749,24 +919,24 @@ def recover_bag(
 ) -> RecoverResult:
     """Make a bag usable after its recorder died: rebuild summary, index and metadata.
 
-    Reads the ``.mcap`` front to back, leniently, and copies every complete chunk into a new
-    bag; a torn last chunk is dropped. An intact bag (``metadata.yaml`` present, MCAP with a
-    summary) is left alone unless ``output`` is given.
+    Reads the ``.mcap`` files (every file of a split bag, in order) front to back,
+    leniently, and copies every complete chunk into one new (unsplit) bag; a torn last chunk
+    is dropped, and so is everything after a damaged record in a file. An intact bag
+    (``metadata.yaml`` listing its files, each MCAP with a summary) is left alone unless
+    ``output`` is given.
 
     Args:
         bag_dir: The damaged bag directory.
         output: Write the rebuilt bag to this new directory and leave ``bag_dir`` untouched.
             Without it the rebuild replaces the bag in place and the damaged file is kept as
-            ``NAME.mcap.damaged``.
+            ``NAME.mcap.damaged`` (each file of a split bag so; ``backup`` names the last).
 
     Raises:
         BagError: No ``.mcap`` in ``bag_dir``, or it does not start like an MCAP file.
     """
     path = Path(bag_dir)
-    if not path.is_dir():
-        raise BagError(f'{path} is not a bag directory')
-    source = mcap_path(path)
-    if output is None and _bag_is_intact(path, source):
+    sources = mcap_files(path)
+    if output is None and _bag_is_intact(path, sources):
         info = bag_info(path)
         counts = {name: t.message_count for name, t in info.topics.items()}
         return RecoverResult(path, False, counts, False, None)
@@ -781,12 +951,14 @@ def recover_bag(
         work_root.mkdir()
         target = work_root / path.name
 
-    recorder = BagRecorder(target, chunk_size=_MAX_CHUNK_SIZE, flush_interval=0.0)
+    recorder = BagRecorder(target, chunk_size=2**20, flush_interval=0.0)
     recorder.open()
     try:
-        truncated = _copy_records(source, recorder)
+        truncated = False
+        for source in sources:
+            truncated = _copy_records(source, recorder) or truncated
     except BaseException:
-        recorder.close()
+        recorder.abort()
         shutil.rmtree(work_root or target, ignore_errors=True)
         raise
     summary = recorder.close()
@@ -794,8 +966,10 @@ def recover_bag(
     if work_root is None:
         return RecoverResult(target, True, summary.message_counts, truncated, None)
 
-    backup = source.with_name(source.name + '.damaged')
-    source.replace(backup)
+    for source in sources:
+        backup = source.with_name(source.name + '.damaged')
+        source.replace(backup)
+    (path / 'metadata.yaml').unlink(missing_ok=True)
     for item in target.iterdir():
         item.replace(path / item.name)
     shutil.rmtree(work_root)

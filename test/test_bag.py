@@ -101,15 +101,26 @@ def test_round_trip_rosbags(tmp_path: Path) -> None:
     }
 
 
-def test_file_equals_rosbags_writer(tmp_path: Path) -> None:
-    """The packed message records are byte for byte those of rosbags' own Writer."""
+def _read_with_rosbags(bag: Path) -> tuple[list[tuple], list[tuple]]:
+    """Connections (topic, type, hash, definition, QoS, count) and messages, read by rosbags."""
+    from rosbags.rosbag2 import Reader
+
+    with Reader(bag) as reader:
+        conns = sorted((c.topic, c.msgtype, c.digest, c.msgdef.data,
+                        tuple(c.ext.offered_qos_profiles),
+                        c.msgcount) for c in reader.connections)
+        messages = [(c.topic, t, bytes(d)) for c, t, d in reader.messages()]
+    return conns, messages
+
+
+def test_bag_reads_as_the_rosbags_writer_bag(tmp_path: Path) -> None:
+    """rosbags reads the same connections (definitions, hashes, QoS) and messages from our bag
+    as from the same messages written by its own Writer."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    ours = tmp_path / 'ours' / 'bag'  # the same name: the metadata holds the file name
-    ours.parent.mkdir()
-    written = write_bag(ours, n=300, chunk_size=2**20, flush_interval=0.0)
-    theirs = tmp_path / 'theirs' / 'bag'
-    theirs.parent.mkdir()
+    ours = tmp_path / 'ours'
+    written = write_bag(ours, n=300, chunk_size=4096, flush_interval=0.0)
+    theirs = tmp_path / 'theirs'
     with Writer(theirs, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         conns = {
             spec.name: writer.add_connection(
@@ -119,7 +130,8 @@ def test_file_equals_rosbags_writer(tmp_path: Path) -> None:
         }
         for topic, t, data in written:
             writer.write(conns[topic], t, data)
-    assert mcap_path(ours).read_bytes() == mcap_path(theirs).read_bytes()
+    assert _read_with_rosbags(ours) == _read_with_rosbags(theirs)
+    assert _read_with_rosbags(ours)[1] == written
 
 
 def test_deserialized_and_filters(tmp_path: Path) -> None:
@@ -241,3 +253,121 @@ def test_recover_rejects_non_mcap(tmp_path: Path) -> None:
     with pytest.raises(BagError, match='not an MCAP'):
         recover_bag(bag)
     assert not (tmp_path / '.bag.recover').exists()
+
+
+# --- compression and splitting -----------------------------------------------------------------
+
+@pytest.mark.parametrize('compression', ['zstd', 'lz4'])
+def test_compressed_chunks_read_by_rosbags_and_mcap(tmp_path: Path, compression: str) -> None:
+    plain = tmp_path / 'plain'
+    write_bag(plain, n=400, chunk_size=8192)
+    bag = tmp_path / compression
+    written = write_bag(bag, n=400, chunk_size=8192, compression=compression)
+    assert _read_with_rosbags(bag)[1] == written
+    assert [(m.topic, m.timestamp, m.data) for m in read_messages(bag)] == written
+    with mcap_path(bag).open('rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()], validate_crcs=True)
+        summary = reader.get_summary()
+        assert summary is not None
+        assert {c.compression for c in summary.chunk_indexes} == {compression}
+        decoded = list(reader.iter_decoded_messages(topics=[tp.ODOM.name]))
+    assert [d.pose.pose.position.x for _, _, _, d in decoded] == [float(i) for i in range(400)]
+    assert mcap_path(bag).stat().st_size < 0.7 * mcap_path(plain).stat().st_size
+
+
+def test_bad_compression_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match='compression'):
+        BagRecorder(tmp_path / 'bag', compression='gzip')
+
+
+@pytest.mark.parametrize('limit', [{'max_bag_size': 20_000}, {'max_bag_duration': 0.5}])
+def test_split_bag_lists_every_file_in_one_metadata(tmp_path: Path, limit: dict) -> None:
+    import yaml
+
+    bag = tmp_path / 'bag'
+    written = write_bag(bag, n=300, chunk_size=4096, **limit)
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    names = meta['relative_file_paths']
+    assert len(names) > 2
+    assert names == [f'bag_{i}.mcap' for i in range(len(names))]
+    assert sorted(p.name for p in bag.glob('*.mcap')) == sorted(names)
+    assert sum(f['message_count'] for f in meta['files']) == len(written) == meta['message_count']
+    assert _read_with_rosbags(bag)[1] == written
+    assert [(m.topic, m.timestamp, m.data) for m in read_messages(bag)] == written
+    for name, entry in zip(names, meta['files'], strict=True):
+        file = bag / name
+        with file.open('rb') as stream:  # each file complete, every topic in it
+            summary = make_reader(stream, validate_crcs=True).get_summary()
+        assert summary is not None
+        assert {c.topic for c in summary.channels.values()} == {
+            tp.ODOM.name, tp.DESIRED_SPEED.name, tp.PATH.name}
+        assert summary.statistics.message_count == entry['message_count']
+        if 'max_bag_size' in limit:
+            assert file.stat().st_size <= 1.3 * limit['max_bag_size']  # + index, summary
+        else:
+            assert entry['duration']['nanoseconds'] < 0.5e9
+
+
+def test_recover_split_bag_after_kill(tmp_path: Path) -> None:
+    rec = BagRecorder(tmp_path / 'live', chunk_size=2048, flush_interval=0.0,
+                      max_bag_size=10_000)
+    rec.open()
+    rec.add_topic(tp.ODOM.name, tp.ODOM.msgtype, qos=[make_qos()])
+    for i in range(150):
+        rec.write(tp.ODOM.name, i, odom_bytes(i))
+    rec.flush()
+    crashed = tmp_path / 'crashed'
+    crashed.mkdir()
+    files = rec.files
+    assert len(files) > 2
+    for file in files:
+        shutil.copyfile(file, crashed / file.name)
+    rec.close()
+    result = recover_bag(crashed)
+    assert result.rebuilt and result.message_counts[tp.ODOM.name] == 150
+    assert [m.data for m in read_messages(crashed)] == [odom_bytes(i) for i in range(150)]
+
+
+# --- damaged bags ------------------------------------------------------------------------------
+
+def _damage(bag: Path, tmp_path: Path, name: str, edit) -> Path:  # noqa: ANN001
+    out = tmp_path / name
+    shutil.copytree(bag, out)
+    file = out / 'bag.mcap'
+    file.rename(out / f'{name}.mcap')
+    raw = (out / f'{name}.mcap').read_bytes()
+    (out / f'{name}.mcap').write_bytes(edit(raw))
+    text = (out / 'metadata.yaml').read_text().replace('bag.mcap', f'{name}.mcap')
+    (out / 'metadata.yaml').write_text(text)
+    return out
+
+
+def test_damaged_bags_give_a_bag_error_never_a_wrong_read(tmp_path: Path) -> None:
+    """Truncation, byte flips, junk inserted or written over: every read either raises
+    BagError or returns exactly what was written (nothing dropped silently)."""
+    import random
+
+    bag = tmp_path / 'bag'
+    written = write_bag(bag, n=300, chunk_size=4096)
+    size = mcap_path(bag).stat().st_size
+    rng = random.Random(1)
+    junk = bytes(rng.randrange(256) for _ in range(4096))
+    edits = {'cut8': lambda raw: raw[:8], 'cut_half': lambda raw: raw[: size // 2],
+             'insert_junk': lambda raw: raw[: size // 2] + junk + raw[size // 2:],
+             'overwrite_junk': lambda raw: raw[: size // 3] + junk + raw[size // 3 + 4096:]}
+    for k in range(40):
+        pos = rng.randrange(size)
+        edits[f'flip{k}'] = lambda raw, pos=pos: raw[:pos] + bytes([raw[pos] ^ 0xA5]) + raw[pos + 1:]
+    errors = 0
+    for name, edit in edits.items():
+        damaged = _damage(bag, tmp_path, name, edit)
+        try:
+            got = [(m.topic, m.timestamp, m.data) for m in read_messages(damaged)]
+            info = bag_info(damaged)
+        except BagError as err:
+            errors += 1
+            assert str(damaged) in str(err), name
+            continue
+        assert got == written, name
+        assert info.message_count == len(written), name
+    assert errors >= len(edits) // 2
