@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -330,7 +331,7 @@ def test_recover_split_bag_after_kill(tmp_path: Path) -> None:
 
 # --- damaged bags ------------------------------------------------------------------------------
 
-def _damage(bag: Path, tmp_path: Path, name: str, edit) -> Path:  # noqa: ANN001
+def _damage(bag: Path, tmp_path: Path, name: str, edit: Callable[[bytes], bytes]) -> Path:
     out = tmp_path / name
     shutil.copytree(bag, out)
     file = out / 'bag.mcap'
@@ -357,7 +358,8 @@ def test_damaged_bags_give_a_bag_error_never_a_wrong_read(tmp_path: Path) -> Non
              'overwrite_junk': lambda raw: raw[: size // 3] + junk + raw[size // 3 + 4096:]}
     for k in range(40):
         pos = rng.randrange(size)
-        edits[f'flip{k}'] = lambda raw, pos=pos: raw[:pos] + bytes([raw[pos] ^ 0xA5]) + raw[pos + 1:]
+        edits[f'flip{k}'] = lambda raw, pos=pos: (raw[:pos] + bytes([raw[pos] ^ 0xA5])
+                                                  + raw[pos + 1:])
     errors = 0
     for name, edit in edits.items():
         damaged = _damage(bag, tmp_path, name, edit)
