@@ -41,18 +41,35 @@ Timestamps (receive time):
     switches to ``wall`` for good (so a bag never mixes the two time bases).
 
 Stamps are clamped to be non-decreasing over the whole bag (so per topic too): a clock that
-jumps back (a restarted simulator, an NTP step) is held at its last value.
+jumps back (a restarted simulator, an NTP step) is held at its last value. The bag's
+``metadata.yaml`` says which (``custom_data``: ``dpf_control.time_source`` ``sim`` or
+``wall``, and the wall times of the first and last message received,
+``dpf_control.wall_start_ns``/``wall_end_ns``), which ``dpf_bag info`` shows.
+
+Selection: ``topics`` (names resolved like any topic name of the node, so relative names
+take its namespace), ``regex`` (every topic whose name matches, ``re.search``), ``all_topics``;
+``exclude`` (a regex) removes matching topics from any of these. ``qos_overrides`` (topic ->
+:class:`QosOverride`, from a rosbag2 ``--qos-profile-overrides-path`` file) replace the
+reliability, durability, history and depth the recorder subscribes with, and the QoS stored
+for the topic.
+
+Failures: a write that fails (a full disk) stops the recording at once: :attr:`failure` holds
+the error, nothing more is written, and :meth:`close` raises :class:`~dpf_control.bag.BagError`
+after closing the file as far as possible (the chunks flushed before stay recoverable).
 """
 
 from __future__ import annotations
 
 import functools
 import os
+import re
 import struct
 import time
-from collections.abc import Collection, Sequence
-from typing import Literal, NamedTuple
+from collections.abc import Collection, Mapping, Sequence
+from pathlib import Path
+from typing import Any, Literal, NamedTuple
 
+import yaml
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
@@ -68,6 +85,10 @@ from dpf_control.bag import (
 )
 
 TimeSource = Literal['auto', 'sim', 'wall']
+
+TIME_SOURCE_KEY = 'dpf_control.time_source'
+WALL_START_KEY = 'dpf_control.wall_start_ns'
+WALL_END_KEY = 'dpf_control.wall_end_ns'
 
 DEFAULT_DEPTH = 1000
 """History depth of the recorder's subscriptions: bursts up to this size are not lost."""
@@ -109,6 +130,83 @@ class RecordSummary(NamedTuple):
     def dropped(self) -> int:
         """Messages received but not written (0 unless writes failed)."""
         return self.received_count - self.written_count
+
+
+class QosOverride(NamedTuple):
+    """The QoS the recorder subscribes a topic with (a ``--qos-profile-overrides-path`` entry)."""
+
+    reliable: bool = True
+    transient_local: bool = False
+    depth: int = DEFAULT_DEPTH
+    keep_all: bool = False
+
+
+_QOS_KEYS = {'history', 'depth', 'reliability', 'durability'}
+_QOS_IGNORED = {'deadline', 'lifespan', 'liveliness', 'liveliness_lease_duration',
+                'avoid_ros_namespace_conventions'}
+
+
+def load_qos_overrides(path: str | os.PathLike[str]) -> dict[str, QosOverride]:
+    """Read a rosbag2 QoS overrides file: ``/topic: {reliability: best_effort, durability:
+    transient_local, history: keep_last, depth: 10}`` per topic (deadline, lifespan and
+    liveliness are accepted and ignored).
+
+    Raises:
+        ValueError: Unreadable, not a mapping of topics to QoS, or a bad value (named).
+    """
+    file = Path(path)
+    try:
+        doc = yaml.safe_load(file.read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise ValueError(f'cannot read {file}: {err}') from err
+    if not isinstance(doc, dict):
+        raise ValueError(f'{file}: expected a mapping of topic names to QoS profiles')
+    out = {}
+    for topic, profile in doc.items():
+        if not isinstance(topic, str) or not isinstance(profile, dict):
+            raise ValueError(f'{file}: {topic!r} must map a topic name to a QoS mapping')
+        unknown = set(profile) - _QOS_KEYS - _QOS_IGNORED
+        if unknown:
+            raise ValueError(f'{file}: {topic}: unknown QoS keys {sorted(unknown)}')
+
+        def choice(key: str, values: tuple[str, ...], default: str,
+                   profile: dict[str, Any] = profile, topic: str = topic) -> str:
+            value = str(profile.get(key, default)).lower()
+            if value not in values:
+                raise ValueError(f'{file}: {topic}: {key} must be one of {values}, not {value!r}')
+            return value
+
+        reliability = choice('reliability', ('reliable', 'best_effort', 'system_default'),
+                             'reliable')
+        durability = choice('durability', ('volatile', 'transient_local', 'system_default'),
+                            'volatile')
+        history = choice('history', ('keep_last', 'keep_all', 'system_default'), 'keep_last')
+        depth = profile.get('depth', DEFAULT_DEPTH)
+        if isinstance(depth, bool) or not isinstance(depth, int) or depth < 0:
+            raise ValueError(f'{file}: {topic}: depth must be an integer >= 0, not {depth!r}')
+        out[topic] = QosOverride(reliability != 'best_effort', durability == 'transient_local',
+                                 depth or DEFAULT_DEPTH, history == 'keep_all')
+    return out
+
+
+def check_topic_name(name: str) -> str:
+    """``name`` if it is a valid ROS topic name (absolute or relative, ``~`` allowed).
+
+    Raises:
+        ValueError: Why it is not (rcl's message).
+    """
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+    from rclpy.validate_topic_name import validate_topic_name
+
+    expanded = name if name.startswith('/') else '/node/' + name.removeprefix('~/')
+    try:
+        validate_topic_name(name)
+        validate_full_topic_name(expanded)
+    except InvalidTopicNameException as err:
+        reason = str(err).split(':', 1)[-1].strip().splitlines()[0].rstrip(':')
+        raise ValueError(f'invalid topic name {name!r}: {reason}') from None
+    return name
 
 
 def clock_ns(data: bytes) -> int:
@@ -157,11 +255,33 @@ class RecorderNode(Node):
         chunk_size: int = DEFAULT_CHUNK_SIZE,
         flush_interval: float = DEFAULT_FLUSH_INTERVAL,
         batch: int = DEFAULT_BATCH,
+        regex: str | None = None,
+        exclude: str | None = None,
+        qos_overrides: Mapping[str, QosOverride] | None = None,
+        compression: str = '',
+        max_bag_size: int = 0,
+        max_bag_duration: float = 0.0,
         node_name: str = 'dpf_recorder',
         **node_kwargs: object,
     ) -> None:
+        for name, value in (('discovery_period', discovery_period),
+                            ('flush_interval', flush_interval), ('clock_wait', clock_wait)):
+            if not (value >= 0.0 and value < float('inf')) or (
+                    name == 'discovery_period' and value == 0.0):
+                raise ValueError(f'{name} must be a finite number '
+                                 f'{"> 0" if name == "discovery_period" else ">= 0"}, '
+                                 f'not {value}')
+        if depth < 1:
+            raise ValueError(f'depth must be at least 1, not {depth}')
+        try:
+            self._regex = re.compile(regex) if regex else None
+            self._exclude = re.compile(exclude) if exclude else None
+        except re.error as err:
+            raise ValueError(f'bad topic regex: {err}') from err
         if batch < 1:
             raise ValueError(f'batch must be at least 1, not {batch}')
+        for name in topics or ():
+            check_topic_name(name)
         if time_source not in ('auto', 'sim', 'wall'):
             raise ValueError(f"time_source must be 'auto', 'sim' or 'wall', not {time_source!r}")
         unknown = sorted(set(in_process) - set(tp.TOPICS_BY_NAME))
@@ -169,13 +289,21 @@ class RecorderNode(Node):
             raise ValueError(f'in_process topics must be among {sorted(tp.TOPICS_BY_NAME)}, '
                              f'not {unknown}')
         super().__init__(node_name, **node_kwargs)  # type: ignore[arg-type]
-        requested = [spec.name for spec in tp.DEFAULT_TOPICS] if topics is None else topics
+        if topics is None:
+            requested = [] if regex else [spec.name for spec in tp.DEFAULT_TOPICS]
+        else:
+            requested = [self.resolve_topic_name(name) for name in topics]
         self.in_process: frozenset[str] = frozenset(in_process)
         self.requested: frozenset[str] = frozenset(requested) | self.in_process
         self.all_topics = all_topics
         self.depth = depth
         self.clock_wait = clock_wait
-        records_clock = all_topics or tp.CLOCK.name in self.requested
+        self.qos_overrides = dict(qos_overrides or {})
+        self.failure: BagError | None = None
+        """The write error that stopped the recording, if any."""
+        self._wall_first = 0
+        self._wall_last = 0
+        records_clock = self._wants(tp.CLOCK.name)
         self._mode: TimeSource = (
             ('sim' if records_clock else 'wall') if time_source == 'auto' else time_source
         )
@@ -199,11 +327,13 @@ class RecorderNode(Node):
         self._closed = False
         self._summary: RecordSummary | None = None
 
-        self.bag = BagRecorder(output, chunk_size=chunk_size, flush_interval=flush_interval)
+        self.bag = BagRecorder(output, chunk_size=chunk_size, flush_interval=flush_interval,
+                               compression=compression, max_bag_size=max_bag_size,
+                               max_bag_duration=max_bag_duration)
         self.bag.open()
-        for name in sorted(tp.TOPICS_BY_NAME if all_topics else self.requested):
+        for name in sorted(set(tp.TOPICS_BY_NAME) | self.requested):
             spec = tp.topic_spec(name)
-            if spec is not None:
+            if spec is not None and (self._wants(name) or name in self.in_process):
                 self._subscribe(name, spec.msgtype, latched=spec.latched, reliable=True,
                                 subscribe=name not in self.in_process)
         if self._mode == 'sim' and tp.CLOCK.name not in self._received:
@@ -249,12 +379,23 @@ class RecorderNode(Node):
         )
 
     def _wants(self, name: str) -> bool:
+        if self._exclude is not None and self._exclude.search(name):
+            return False
         if self.all_topics:
             return not topic_or_service_is_hidden(name)
-        return name in self.requested
+        return name in self.requested or (
+            self._regex is not None and self._regex.search(name) is not None)
+
+    @property
+    def missing(self) -> list[str]:
+        """Requested topics (by name) not recorded: never seen, or of an unknown type."""
+        return sorted(self.requested - set(self.bag.topics))
 
     def _subscribe(self, topic: str, msgtype: str, *, latched: bool, reliable: bool,
                    subscribe: bool = True) -> bool:
+        override = self.qos_overrides.get(topic)
+        if override is not None:
+            latched, reliable = override.transient_local, override.reliable
         try:
             msg_class = tp.message_class(msgtype)
         except (ImportError, ValueError) as err:
@@ -277,9 +418,12 @@ class RecorderNode(Node):
         if not subscribe:
             self.get_logger().info(f'recording {topic} [{msgtype}] in process')
             return True
+        qos = self._qos(latched=latched, reliable=reliable)
+        if override is not None:
+            qos.history = HistoryPolicy.KEEP_ALL if override.keep_all else HistoryPolicy.KEEP_LAST
+            qos.depth = override.depth
         self.create_subscription(
-            msg_class, topic, functools.partial(self._on_message, topic),
-            self._qos(latched=latched, reliable=reliable), raw=True
+            msg_class, topic, functools.partial(self._on_message, topic), qos, raw=True
         )
         self.get_logger().info(f'recording {topic} [{msgtype}]')
         return True
@@ -410,6 +554,11 @@ class RecorderNode(Node):
 
     def _drain(self) -> None:
         """Stamp the queued messages in order and write them (in one batch: warm caches)."""
+        walls = self._queued_wall
+        if walls:
+            if not self._wall_first:
+                self._wall_first = next((w for w in walls if w), 0)
+            self._wall_last = max(self._wall_last, walls[-1])
         queue = zip(self._queued_topics, self._queued_data, self._queued_wall, strict=True)
         self._queued_topics, self._queued_data, self._queued_wall = [], [], []
         clock = tp.CLOCK.name
@@ -432,23 +581,33 @@ class RecorderNode(Node):
 
     def _write_out(self) -> None:
         out, self._out = self._out, []
-        if not out:
+        if not out or self.failure is not None:
+            self._write_errors += len(out)
             return
         try:
             self.bag.write_many(out)
-        except (BagError, OSError) as err:
+        except BagError as err:
             self._write_errors += len(out)
-            if self._write_errors == len(out):
-                self.get_logger().error(f'write to {self.bag.path} failed: {err}')
+            self.failure = err
+            self._closed = True
+            self.get_logger().error(f'recording stopped: {err}')
 
     # --- end ----------------------------------------------------------------------------
 
     def close(self) -> RecordSummary:
-        """Stop recording, write held messages, close the bag; idempotent."""
+        """Stop recording, write held messages, close the bag; idempotent.
+
+        Raises:
+            BagError: A write failed during the recording (:attr:`failure`) or on closing;
+                the file is closed, its flushed chunks recoverable with ``dpf_bag recover``.
+        """
         if self._summary is not None:
             return self._summary
-        self._drain()
+        if not self._closed:
+            self._drain()
         self._closed = True
+        if self.failure is not None:
+            self._fail()
         if self._held:
             if self._mode == 'sim':
                 self.get_logger().warning(
@@ -457,11 +616,36 @@ class RecorderNode(Node):
             self._mode = 'wall'
             self._release_held(None)
             self._write_out()
-        bag = self.bag.close()
+            if self.failure is not None:
+                self._fail()
+        self.bag.custom_data.update({
+            TIME_SOURCE_KEY: self.time_source, WALL_START_KEY: str(self._wall_first),
+            WALL_END_KEY: str(self._wall_last)})
+        try:
+            bag = self.bag.close()
+        except BagError as err:
+            self.failure = err
+            self._fail()
         self._summary = RecordSummary(bag, dict(self._received), self.time_source)
         return self._summary
 
+    def _fail(self) -> None:
+        """Close what can be closed after a failed write, then raise the failure."""
+        assert self.failure is not None
+        try:
+            self.bag.close()
+        except BagError:
+            self.bag.abort()
+        raise BagError(f'{self.failure}; {self._write_errors} messages not written; what was '
+                       f'flushed before is kept (dpf_bag recover {self.bag.path} if the bag '
+                       f'does not open)')
+
     def destroy_node(self) -> None:
-        """Close the bag (if still open) and destroy the node."""
-        self.close()
-        super().destroy_node()
+        """Close the bag (if still open) and destroy the node; a failed close is logged."""
+        try:
+            if self._summary is None and self.bag.is_open:
+                self.close()
+        except BagError as err:
+            self.get_logger().error(str(err))
+        finally:
+            super().destroy_node()

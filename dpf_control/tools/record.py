@@ -1,28 +1,37 @@
-"""`dpf_record`: record topics to a rosbag2 MCAP bag; ``--recover`` repairs a killed one.
+"""`dpf_record` (= ``dpf_bag record``): record topics to a rosbag2 MCAP bag.
 
 Usage::
 
-    dpf_record [-o DIR] [TOPIC ...] [--all] [--sim-time | --wall-time]
-    dpf_record --recover DIR [-o OUT]
+    dpf_record [-o DIR] [TOPIC ...] [--all] [-e REGEX] [-x REGEX] [--sim-time | --wall-time]
+               [--compression zstd|lz4] [--max-bag-size BYTES] [--max-bag-duration S]
+               [--qos-profile-overrides-path FILE] [--overwrite] [--ros-args ...]
+    dpf_record --recover DIR [-o OUT]          (= dpf_bag recover DIR [-o OUT])
 
-Without topics it records the package's topics (``dpf_control.topics.DEFAULT_TOPICS``),
-including ``/clock``. Stamps are receive times in simulated time when ``/clock`` is recorded
-(``--sim-time``), else in wall time (``--wall-time``); see :mod:`dpf_control.recorder`.
-SIGINT or SIGTERM close the bag cleanly and print a summary; after a SIGKILL
-``dpf_record --recover DIR`` rebuilds the bag from its complete chunks.
+Without topics (and without ``--regex``) it records the package's topics
+(``dpf_control.topics.DEFAULT_TOPICS``), including ``/clock``. Stamps are receive times: in
+simulated time when ``/clock`` is recorded (``--sim-time``, alias ``--use-sim-time``), else in
+wall time (``--wall-time``); the bag's ``metadata.yaml`` says which, and ``dpf_bag info``
+shows both time ranges (see :mod:`dpf_control.recorder`). SIGINT or SIGTERM close the bag
+cleanly and print a summary; after a SIGKILL ``dpf_bag recover DIR`` rebuilds the bag from its
+complete chunks. A failed write (a full disk) stops the recording with one error line, exit 1.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import shutil
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
-from dpf_control.bag import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_INTERVAL, BagError, format_counts
+from dpf_control.bag import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_INTERVAL, format_counts
+from dpf_control.tools.cli import ToolError, add_debug_flag, run_tool, split_ros_args
 
 DEFAULT_PREFIX = 'dpf_bag'
+MAX_CHUNK_SIZE = 64 * 2**20
 
 
 def default_output() -> Path:
@@ -30,80 +39,168 @@ def default_output() -> Path:
     return Path(time.strftime(f'{DEFAULT_PREFIX}_%Y_%m_%d-%H_%M_%S'))
 
 
+# --- argument types (argparse names the option in its message) ------------------------------
+
+def number(*, low: float = 0.0, strict: bool = False,
+           high: float = math.inf) -> Callable[[str], float]:
+    """An argparse type: a finite float ``>= low`` (``> low`` if ``strict``), ``<= high``."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f'must be finite, not {text}')
+        if value < low or (strict and value == low) or value > high:
+            bound = f'> {low:g}' if strict else f'>= {low:g}'
+            limit = f' and <= {high:g}' if math.isfinite(high) else ''
+            raise argparse.ArgumentTypeError(f'must be {bound}{limit}, not {text}')
+        return value
+
+    return parse
+
+
+def count(*, low: int = 0, high: int | None = None) -> Callable[[str], int]:
+    """An argparse type: an integer in ``[low, high]`` (suffixes k, M, G of 1024 allowed)."""
+
+    def parse(text: str) -> int:
+        scale = {'k': 2**10, 'K': 2**10, 'M': 2**20, 'G': 2**30}.get(text[-1:], 1)
+        body = text[:-1] if scale != 1 else text
+        try:
+            value = int(body) * scale
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
+        if value < low or (high is not None and value > high):
+            upper = f' and <= {high}' if high is not None else ''
+            raise argparse.ArgumentTypeError(f'must be >= {low}{upper}, not {text}')
+        return value
+
+    return parse
+
+
+def topic_name(text: str) -> str:
+    """An argparse type: a valid ROS topic name."""
+    from dpf_control.recorder import check_topic_name
+
+    try:
+        return check_topic_name(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def regex(text: str) -> str:
+    """An argparse type: a Python regular expression."""
+    import re
+
+    try:
+        re.compile(text)
+    except re.error as err:
+        raise argparse.ArgumentTypeError(f'bad regular expression {text!r}: {err}') from None
+    return text
+
+
+def qos_overrides(text: str) -> dict:
+    """An argparse type: a rosbag2 QoS overrides file, loaded."""
+    from dpf_control.recorder import load_qos_overrides
+
+    try:
+        return load_qos_overrides(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def prepare_output(path: Path, overwrite: bool) -> None:
+    """Refuse an existing ``path`` unless ``overwrite``; then remove it if it is a bag.
+
+    Raises:
+        ToolError: It exists (without ``overwrite``), or is not a bag directory (never removed).
+    """
+    if not path.exists() and not path.is_symlink():
+        return
+    if not overwrite:
+        raise ToolError(f'{path} exists; give --overwrite to replace it')
+    is_bag = path.is_dir() and not path.is_symlink() and (
+        (path / 'metadata.yaml').is_file() or any(path.glob('*.mcap'))) and not any(
+        p.is_dir() for p in path.iterdir())
+    if not is_bag:
+        raise ToolError(f'{path} exists and is not a bag directory; not removing it')
+    shutil.rmtree(path)
+
+
+# --- parser ----------------------------------------------------------------------------------
+
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The options of ``dpf_record`` / ``dpf_bag record``."""
+    parser.add_argument('topics', nargs='*', metavar='TOPIC', type=topic_name,
+                        help="topics to record (default: the package's topics, /clock "
+                             'included, unless --regex is given)')
+    parser.add_argument('-o', '--output', type=Path,
+                        help='bag directory to create (default: dpf_bag_<time>)')
+    parser.add_argument('-a', '--all', action='store_true',
+                        help='record every topic that appears (not hidden)')
+    parser.add_argument('-e', '--regex', type=regex, metavar='REGEX',
+                        help='also record every topic whose name matches (re.search)')
+    parser.add_argument('-x', '--exclude', '--exclude-regex', dest='exclude', type=regex,
+                        metavar='REGEX', help='do not record topics whose name matches')
+    time_group = parser.add_mutually_exclusive_group()
+    time_group.add_argument('--sim-time', '--use-sim-time', dest='time_source',
+                            action='store_const', const='sim',
+                            help='stamp with the last /clock (default when /clock is recorded)')
+    time_group.add_argument('--wall-time', dest='time_source', action='store_const',
+                            const='wall', help='stamp with the system time at reception')
+    parser.set_defaults(time_source='auto')
+    parser.add_argument('--compression', choices=('zstd', 'lz4'), default='',
+                        help='compress the MCAP chunks (default: none)')
+    parser.add_argument('--max-bag-size', type=count(), default=0, metavar='BYTES',
+                        help='split: start a new file when one reaches this size (k, M, G '
+                             'suffixes; default 0: never)')
+    parser.add_argument('--max-bag-duration', type=number(), default=0.0, metavar='S',
+                        help='split: start a new file after this many seconds of stamps '
+                             '(default 0: never)')
+    parser.add_argument('--qos-profile-overrides-path', type=qos_overrides, default=None,
+                        metavar='FILE', dest='qos_overrides',
+                        help='YAML of topic -> QoS (reliability, durability, history, depth) '
+                             'to subscribe with, as rosbag2 reads it')
+    parser.add_argument('--discovery-period', type=number(strict=True), default=0.5,
+                        metavar='S', help='seconds between checks for new topics '
+                                          '(default: %(default)s)')
+    parser.add_argument('--chunk-size', type=count(low=1, high=MAX_CHUNK_SIZE),
+                        default=DEFAULT_CHUNK_SIZE, metavar='BYTES',
+                        help='MCAP chunk size, at most 64M (default: %(default)s)')
+    parser.add_argument('--flush-interval', type=number(), default=DEFAULT_FLUSH_INTERVAL,
+                        metavar='S', help='flush received messages to the file at least this '
+                                          'often (default: %(default)s)')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace an existing bag directory at --output')
+    return add_debug_flag(parser)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``dpf_record``."""
     parser = argparse.ArgumentParser(
         prog='dpf_record',
-        description='Record topics to a rosbag2 bag with MCAP storage (metadata.yaml + .mcap).',
-        epilog='Stop with Ctrl-C or SIGTERM: the bag is closed and a summary printed.',
+        description='Record topics to a rosbag2 bag with MCAP storage (metadata.yaml + .mcap). '
+                    'The same as dpf_bag record.',
+        epilog='Stop with Ctrl-C or SIGTERM: the bag is closed and a summary printed. ROS '
+               'arguments go after --ros-args (e.g. --ros-args -r __ns:=/r1).',
     )
-    parser.add_argument(
-        'topics',
-        nargs='*',
-        metavar='TOPIC',
-        help="topics to record (default: the package's topics, /clock included)",
-    )
-    parser.add_argument(
-        '-o', '--output', type=Path, help='bag directory to create (default: dpf_bag_<time>)'
-    )
-    parser.add_argument(
-        '-a', '--all', action='store_true', help='record every topic that appears (not hidden)'
-    )
-    time_group = parser.add_mutually_exclusive_group()
-    time_group.add_argument(
-        '--sim-time',
-        dest='time_source',
-        action='store_const',
-        const='sim',
-        help='stamp with the last /clock (default when /clock is recorded)',
-    )
-    time_group.add_argument(
-        '--wall-time',
-        dest='time_source',
-        action='store_const',
-        const='wall',
-        help='stamp with the system time at reception',
-    )
-    parser.set_defaults(time_source='auto')
-    parser.add_argument(
-        '--discovery-period',
-        type=float,
-        default=0.5,
-        metavar='S',
-        help='seconds between checks for new topics (default: %(default)s)',
-    )
-    parser.add_argument(
-        '--chunk-size',
-        type=int,
-        default=DEFAULT_CHUNK_SIZE,
-        metavar='BYTES',
-        help='MCAP chunk size, at most 1 MiB (default: %(default)s)',
-    )
-    parser.add_argument(
-        '--flush-interval',
-        type=float,
-        default=DEFAULT_FLUSH_INTERVAL,
-        metavar='S',
-        help='flush received messages to the file at least this often (default: %(default)s)',
-    )
-    parser.add_argument(
-        '--recover',
-        type=Path,
-        metavar='DIR',
-        help='rebuild the bag DIR after a crash (in place, or into -o OUT) and exit',
-    )
+    add_arguments(parser)
+    parser.add_argument('--recover', type=Path, metavar='DIR',
+                        help='rebuild the bag DIR after a crash (in place, or into -o OUT) '
+                             'and exit (= dpf_bag recover)')
     return parser
 
+
+# --- commands --------------------------------------------------------------------------------
 
 def recover_command(bag_dir: Path, output: Path | None) -> int:
     """Rebuild a damaged bag; print what was recovered."""
     from dpf_control.bag import recover_bag
 
-    try:
-        result = recover_bag(bag_dir, output=output)
-    except BagError as err:
-        print(f'dpf_record: {err}', file=sys.stderr)
-        return 1
+    if output is not None and output.exists():
+        raise ToolError(f'{output} exists; recover writes a new bag directory')
+    result = recover_bag(bag_dir, output=output)
     if not result.rebuilt:
         print(f'{result.path}: bag is intact, nothing to do ({result.message_count} messages)')
         return 0
@@ -125,42 +222,55 @@ def record_command(
     discovery_period: float = 0.5,
     chunk_size: int = DEFAULT_CHUNK_SIZE,
     flush_interval: float = DEFAULT_FLUSH_INTERVAL,
+    regex: str | None = None,
+    exclude: str | None = None,
+    compression: str = '',
+    max_bag_size: int = 0,
+    max_bag_duration: float = 0.0,
+    qos_overrides: dict | None = None,
+    overwrite: bool = False,
+    ros_args: list[str] | None = None,
+    prog: str = 'dpf_record',
 ) -> int:
-    """Record until SIGINT/SIGTERM, close the bag, print a summary; the exit code."""
+    """Record until SIGINT/SIGTERM, close the bag, print a summary; the exit code.
+
+    Raises:
+        ToolError, BagError: The bag cannot be created, or a write failed.
+    """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
     from dpf_control.recorder import RecorderNode
     from dpf_control.rosutil import SPIN_STEP, make_executor
 
+    prepare_output(output, overwrite)
     stop: list[int] = []
 
     def on_signal(signum: int, _frame: object) -> None:
         stop.append(signum)
 
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=[prog, *(ros_args or [])], signal_handler_options=SignalHandlerOptions.NO)
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     node: RecorderNode | None = None
     executor = make_executor()
     try:
         try:
             node = RecorderNode(
-                output,
-                topics,
-                all_topics=all_topics,
+                output, topics, all_topics=all_topics,
                 time_source=time_source,  # type: ignore[arg-type]
-                discovery_period=discovery_period,
-                chunk_size=chunk_size,
-                flush_interval=flush_interval,
+                discovery_period=discovery_period, chunk_size=chunk_size,
+                flush_interval=flush_interval, regex=regex, exclude=exclude,
+                compression=compression, max_bag_size=max_bag_size,
+                max_bag_duration=max_bag_duration, qos_overrides=qos_overrides,
             )
-        except (BagError, ValueError) as err:
-            print(f'dpf_record: {err}', file=sys.stderr)
-            return 1
+        except ValueError as err:
+            raise ToolError(str(err)) from err
         executor.add_node(node)
         print(f'recording to {output} (Ctrl-C to stop)', file=sys.stderr, flush=True)
         started = time.monotonic()
-        while not stop and rclpy.ok():
+        while not stop and rclpy.ok() and node.failure is None:
             executor.spin_once(timeout_sec=SPIN_STEP)
+        missing = node.missing
         summary = node.close()
         elapsed = time.monotonic() - started
     finally:
@@ -179,6 +289,9 @@ def record_command(
     )
     for line in format_counts(bag.message_counts):
         print(f'  {line}')
+    for name in missing:
+        print(f'{prog}: warning: {name} was requested but never recorded (no publisher of a '
+              'known type appeared)', file=sys.stderr)
     if summary.dropped:
         print(f'dropped {summary.dropped} of {summary.received_count} received messages')
         return 1
@@ -186,23 +299,29 @@ def record_command(
     return 0
 
 
+def run_parsed(args: argparse.Namespace, ros_args: list[str], prog: str) -> int:
+    """Run ``dpf_record``/``dpf_bag record`` with parsed arguments."""
+    return record_command(
+        args.output or default_output(), args.topics or None, all_topics=args.all,
+        time_source=args.time_source, discovery_period=args.discovery_period,
+        chunk_size=args.chunk_size, flush_interval=args.flush_interval, regex=args.regex,
+        exclude=args.exclude, compression=args.compression, max_bag_size=args.max_bag_size,
+        max_bag_duration=args.max_bag_duration, qos_overrides=args.qos_overrides,
+        overwrite=args.overwrite, ros_args=ros_args, prog=prog)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``dpf_record``."""
+    own, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(own)
     if args.recover is not None:
-        if args.topics or args.all:
+        if args.topics or args.all or args.regex:
             parser.error('--recover takes no topics')
-        return recover_command(args.recover, args.output)
-    return record_command(
-        args.output or default_output(),
-        args.topics or None,
-        all_topics=args.all,
-        time_source=args.time_source,
-        discovery_period=args.discovery_period,
-        chunk_size=args.chunk_size,
-        flush_interval=args.flush_interval,
-    )
+        return run_tool('dpf_record', lambda: recover_command(args.recover, args.output),
+                        debug=args.debug)
+    return run_tool('dpf_record', lambda: run_parsed(args, ros_args, 'dpf_record'),
+                    debug=args.debug)
 
 
 if __name__ == '__main__':
