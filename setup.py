@@ -13,6 +13,7 @@ EXECUTABLES = {
     'dpf_speed': 'dpf_control.tools.speed_cli:main',
     'dpf_record': 'dpf_control.tools.record:main',
     'dpf_replay': 'dpf_control.tools.replay:main',
+    'dpf_bag': 'dpf_control.tools.bag_cli:main',
     'dpf_eval': 'dpf_control.tools.eval_cli:main',
     'dpf_run': 'dpf_control.tools.run:main',
     'dpf_sweep': 'dpf_control.tools.sweep:main',

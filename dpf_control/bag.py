@@ -61,6 +61,7 @@ __all__ = [
     'BagError',
     'BagInfo',
     'BagMessage',
+    'BagReader',
     'BagRecorder',
     'BagSummary',
     'BagTopic',
@@ -698,6 +699,8 @@ def _open_reader(bag_dir: str | os.PathLike[str], *, typed: bool = False) -> Any
     if not path.is_dir():
         raise BagError(f'{path} is not a bag directory')
     if not (path / 'metadata.yaml').is_file():
+        if not any(path.glob('*.mcap')) and not any(path.glob('*.db3')):
+            raise BagError(f'{path} is not a bag (no metadata.yaml, no .mcap file)')
         raise BagError(
             f'{path} has no metadata.yaml; if the recorder was killed, '
             f'rebuild it with: dpf_bag recover {path} (or dpf_record --recover {path})'
@@ -738,6 +741,94 @@ def bag_info(bag_dir: str | os.PathLike[str]) -> BagInfo:
         return BagInfo(Path(bag_dir), start, end, count, topics)
     finally:
         reader.close()
+
+
+class BagReader:
+    """One bag opened once: its topics, raw messages, and deserialisation on demand.
+
+    For readers that decode the common messages themselves and deserialise the rest:
+    :meth:`is_standard` says whether a topic's stored definition is the Jazzy one (then the
+    package's own CDR decoders apply). A context manager; not thread-safe.
+
+    Raises:
+        BagError: Not a readable bag.
+    """
+
+    def __init__(self, bag_dir: str | os.PathLike[str]) -> None:
+        self.path = Path(bag_dir)
+        self._reader = cast('AnyReader', _open_reader(self.path, typed=True))
+        self._standard: dict[str, bool] = {}
+        topics: dict[str, BagTopic] = {}
+        for conn in self._reader.connections:
+            old = topics.get(conn.topic)
+            count = conn.msgcount + (old.message_count if old else 0)
+            qos = (old.qos if old else ()) + _qos_of(conn)
+            topics[conn.topic] = BagTopic(conn.topic, conn.msgtype, count, qos)
+        self.topics: dict[str, BagTopic] = topics
+        """Every topic of the bag."""
+
+    def is_standard(self, topic: str) -> bool:
+        """Whether every connection of ``topic`` stores the Jazzy definition of its type."""
+        known = self._standard.get(topic)
+        if known is None:
+            store = jazzy_typestore()
+            known = True
+            for conn in self._reader.connections:
+                if conn.topic != topic:
+                    continue
+                try:
+                    ok = (conn.msgtype in store.fielddefs
+                          and conn.msgdef.format.name == 'MSG'
+                          and _schema_hash(conn.msgtype, 'ros2msg', conn.msgdef.data)
+                          == store.hash_rihs01(conn.msgtype))
+                except Exception:  # a definition that does not parse is not the standard one
+                    ok = False
+                known = known and ok
+            self._standard[topic] = known
+        return known
+
+    def messages(self, topics: Collection[str]) -> Iterator[BagMessage]:
+        """Messages of ``topics`` in timestamp order, data as recorded (a memoryview or bytes).
+
+        Raises:
+            BagError: The bag is damaged (also when messages the metadata counts are missing).
+        """
+        connections = [c for c in self._reader.connections if c.topic in topics]
+        if not connections:
+            return
+        read: dict[int, int] = dict.fromkeys((id(c) for c in connections), 0)
+        try:
+            for conn, timestamp, data in self._reader.messages(connections):
+                read[id(conn)] += 1
+                yield BagMessage(conn.topic, conn.msgtype, timestamp, data)
+        except (AnyReaderError, ReaderError) as err:
+            raise BagError(f'cannot read bag {self.path}: {err}') from err
+        except GeneratorExit:
+            raise
+        except Exception as err:  # damage fails in many ways
+            raise damaged(self.path, err) from err
+        _check_complete(self.path, connections, read)
+
+    def deserialize(self, data: bytes | memoryview, msgtype: str) -> object:
+        """A rosbags message object from the bag's own definition of ``msgtype``.
+
+        Raises:
+            BagError: The bytes do not deserialise (a damaged message).
+        """
+        try:
+            return self._reader.deserialize(data, msgtype)
+        except Exception as err:  # a damaged message fails in many ways
+            raise damaged(self.path, err) from err
+
+    def close(self) -> None:
+        """Close the bag."""
+        self._reader.close()
+
+    def __enter__(self) -> BagReader:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def bag_topics(bag_dir: str | os.PathLike[str]) -> dict[str, str]:

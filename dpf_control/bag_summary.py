@@ -232,14 +232,14 @@ def _scan(file: Path, channels: _Channels) -> FileDescription:
             except StopIteration:
                 break
             except Exception as err:  # a torn or damaged record ends the scan
-                note = f'stopped at a damaged or torn record ({err or type(err).__name__})'
+                note = f'stopped at a damaged or torn record ({str(err) or type(err).__name__})'
                 break
             if isinstance(record, Chunk):
                 compression.add(record.compression)
                 try:
                     inner = breakup_chunk(record, validate_crc=True)
                 except Exception as err:  # a damaged chunk: skipped, said in the note
-                    note = f'a damaged chunk skipped ({err or type(err).__name__})'
+                    note = f'a damaged chunk skipped ({str(err) or type(err).__name__})'
                     continue
                 for item in inner:
                     take(item)

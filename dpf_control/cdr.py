@@ -22,6 +22,7 @@ Layouts (offsets after the header)::
                                  pose (position xyz, orientation xyzw, covariance[36]),
                                  twist (linear xyz, angular xyz, covariance[36])
     sensor_msgs/JointState       Header, string[] name, float64[] position, velocity, effort
+                                 (encoded and decoded)
     std_msgs/Float64MultiArray   MultiArrayDimension[] dim (string label, uint32 size,
                                  uint32 stride), uint32 data_offset, float64[] data
 
@@ -192,6 +193,50 @@ class JointStateEncoder:
         for offset, values in zip(self._arrays, (position, velocity, effort), strict=True):
             pack(buf, offset, *values)
         return bytes(buf)
+
+
+class JointStateFields(NamedTuple):
+    """The stamp and arrays of a ``sensor_msgs/JointState``."""
+
+    sec: int
+    nanosec: int
+    name: tuple[str, ...]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    effort: tuple[float, ...]
+
+
+def decode_joint_state(data: bytes) -> JointStateFields:
+    """Stamp, joint names, positions, velocities and efforts of a ``sensor_msgs/JointState``.
+
+    Raises:
+        CdrError: The bytes are too short or not plain CDR.
+    """
+    order = _order(data)
+    u32 = _U32[order]
+    try:
+        sec, nanosec = _STAMP[order].unpack_from(data, 4)
+        offset = _skip_string(data, 12, order)  # header.frame_id
+        offset = _align(offset, 4)
+        (count,) = u32.unpack_from(data, offset)
+        offset += 4
+        names = []
+        for _ in range(count):
+            start = _align(offset, 4)
+            offset = _skip_string(data, start, order)
+            names.append(bytes(data[start + 4:offset - 1]).decode('utf-8', 'replace'))
+        arrays = []
+        for _ in range(3):
+            offset = _align(offset, 4)
+            (n,) = u32.unpack_from(data, offset)
+            offset = _align(offset + 4, 8) if n else offset + 4
+            if offset + 8 * n > len(data):
+                raise CdrError(f'JointState array of {n} values in {len(data)} bytes')
+            arrays.append(struct.unpack_from(f'{order}{n}d', data, offset))
+            offset += 8 * n
+    except struct.error as err:
+        raise CdrError(f'truncated JointState ({len(data)} bytes): {err}') from err
+    return JointStateFields(sec, nanosec, tuple(names), *arrays)
 
 
 # --- Clock ---------------------------------------------------------------------------------

@@ -2,7 +2,13 @@
 
 The bag is a rosbag2 directory (``metadata.yaml`` and MCAP or sqlite3 storage), recorded by
 ``dpf_record`` or by other tools (``ros2 bag record``); messages are decoded with the
-definitions stored in the bag, else those of ROS 2 Jazzy (via :mod:`dpf_control.bag`).
+definitions stored in the bag, else those of ROS 2 Jazzy (via :mod:`dpf_control.bag`). The
+bag is opened once. ``/odom``, ``/wheel_torques`` and ``/joint_states``, most of a run's
+messages, are read with the package's own CDR decoders (:mod:`dpf_control.cdr`) when the bag
+stores the standard definition of their type (the same numbers as rosbags' typed decoding,
+which the tests check, at a fraction of the time); other topics, or a non-standard definition, are
+deserialised by rosbags from the definitions in the bag. A damaged bag raises
+:class:`RunLogError` naming it.
 
 What is read, and how the topics are put on one time base (``n`` = /odom samples):
 
@@ -48,7 +54,13 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from dpf_control.bag import BagError, bag_info, read_deserialized
+from dpf_control.bag import BagError, BagReader, BagTopic
+from dpf_control.cdr import (
+    CdrError,
+    decode_float64_array,
+    decode_joint_state,
+    decode_odometry,
+)
 from dpf_control.errors import PathError
 from dpf_control.metrics import RunMetrics, RunSeries, Tolerances, run_series, summarize
 from dpf_control.paths import Path, from_poses
@@ -204,12 +216,8 @@ class _Raw:
     states: list[tuple[int, dict[str, str]]]              # stamp, key-values
 
 
-def _check_topics(bag: FsPath, need_path: bool) -> set[str]:
-    try:
-        info = bag_info(bag)
-    except BagError as err:
-        raise RunLogError(str(err)) from err
-    present = {name: topic for name, topic in info.topics.items() if topic.message_count}
+def _check_topics(bag: FsPath, topics: dict[str, BagTopic], need_path: bool) -> set[str]:
+    present = {name: topic for name, topic in topics.items() if topic.message_count}
     listing = ', '.join(f'{n} ({t.msgtype})' for n, t in sorted(present.items())) or 'none'
     required = [ODOM] + ([PATH] if need_path else [])
     missing = [spec for spec in required if spec.name not in present]
@@ -232,40 +240,83 @@ def _check_topics(bag: FsPath, need_path: bool) -> set[str]:
     return usable
 
 
-def _read_raw(bag: FsPath, topics: set[str]) -> _Raw:
+def _fast_odom(data: bytes) -> tuple[int, tuple[float, ...]]:
+    f = decode_odometry(data)
+    yaw = math.atan2(2.0 * (f.qw * f.qz + f.qx * f.qy), 1.0 - 2.0 * (f.qy * f.qy + f.qz * f.qz))
+    return f.sec * 1_000_000_000 + f.nanosec, (f.x, f.y, yaw, f.vx, f.wz)
+
+
+def _typed_odom(msg: object) -> tuple[int, tuple[float, ...]]:
+    pose, twist = msg.pose.pose, msg.twist.twist  # type: ignore[attr-defined]
+    return _stamp_ns(msg.header), (  # type: ignore[attr-defined]
+        float(pose.position.x), float(pose.position.y), _yaw(pose.orientation),
+        float(twist.linear.x), float(twist.angular.z))
+
+
+def _read_raw(bag: FsPath, need_path: bool, skip_path: bool, *, fast: bool = True
+              ) -> tuple[_Raw, set[str]]:
+    """Open the bag once: check its topics, then read them in bag order.
+
+    ``fast``: decode standard /odom and /wheel_torques with :mod:`dpf_control.cdr` (False:
+    rosbags' typed decoding for every topic, the reference the tests compare with).
+    """
     raw = _Raw([], [], [], [], [], [])
     try:
-        for pos, item in enumerate(read_deserialized(bag, topics)):
-            msg, log = item.msg, item.timestamp
-            if item.topic == ODOM.name:
-                pose, twist = msg.pose.pose, msg.twist.twist  # type: ignore[attr-defined]
-                raw.odom.append((pos, log, _stamp_ns(msg.header), (
-                    float(pose.position.x), float(pose.position.y), _yaw(pose.orientation),
-                    float(twist.linear.x), float(twist.angular.z))))
-            elif item.topic == PATH.name:
-                raw.paths.append((pos, _path_poses(msg)))
-            elif item.topic == WHEEL_TORQUES.name:
-                data = [float(v) for v in msg.data]  # type: ignore[attr-defined]
-                if len(data) == 2:
-                    raw.torques.append((pos, (data[0], data[1])))
-            elif item.topic == JOINT_STATES.name:
-                i, j = _wheel_order(list(msg.name))  # type: ignore[attr-defined]
-                vel, eff = list(msg.velocity), list(msg.effort)  # type: ignore[attr-defined]
-                raw.joints.append((
-                    log, _stamp_ns(msg.header),
-                    (float(vel[i]), float(vel[j])) if len(vel) > max(i, j) else (),
-                    (float(eff[i]), float(eff[j])) if len(eff) > max(i, j) else ()))
-            elif item.topic == DESIRED_SPEED.name:
-                raw.speeds.append((pos, float(msg.data)))  # type: ignore[attr-defined]
-            elif item.topic == CONTROLLER_STATE.name:
-                for status in msg.status:  # type: ignore[attr-defined]
-                    values = {kv.key: kv.value for kv in status.values}
-                    if 'det_phi' in values or 'regime' in values:
-                        raw.states.append((_stamp_ns(msg.header), values))
-                        break
+        with BagReader(bag) as reader:
+            usable = _check_topics(bag, reader.topics, need_path)
+            if skip_path:
+                usable.discard(PATH.name)
+            fast_odom = fast and ODOM.name in usable and reader.is_standard(ODOM.name)
+            fast_torque = (fast and WHEEL_TORQUES.name in usable
+                           and reader.is_standard(WHEEL_TORQUES.name))
+            fast_joints = (fast and JOINT_STATES.name in usable
+                           and reader.is_standard(JOINT_STATES.name))
+            deserialize = reader.deserialize
+            for pos, item in enumerate(reader.messages(usable)):
+                topic, log, data = item.topic, item.timestamp, item.data
+                if topic == ODOM.name:
+                    stamp, values = (_fast_odom(data) if fast_odom
+                                     else _typed_odom(deserialize(data, item.msgtype)))
+                    raw.odom.append((pos, log, stamp, values))
+                    continue
+                if topic == WHEEL_TORQUES.name:
+                    values = (decode_float64_array(data) if fast_torque else
+                              [float(v) for v in deserialize(data, item.msgtype).data])  # type: ignore[attr-defined]
+                    if len(values) == 2:
+                        raw.torques.append((pos, (values[0], values[1])))
+                    continue
+                if topic == JOINT_STATES.name:
+                    if fast_joints:
+                        js = decode_joint_state(data)
+                        names, vel, eff = js.name, js.velocity, js.effort
+                        stamp = js.sec * 1_000_000_000 + js.nanosec
+                    else:
+                        msg = deserialize(data, item.msgtype)
+                        names = list(msg.name)  # type: ignore[attr-defined]
+                        vel, eff = list(msg.velocity), list(msg.effort)  # type: ignore[attr-defined]
+                        stamp = _stamp_ns(msg.header)  # type: ignore[attr-defined]
+                    i, j = _wheel_order(list(names))
+                    raw.joints.append((
+                        log, stamp,
+                        (float(vel[i]), float(vel[j])) if len(vel) > max(i, j) else (),
+                        (float(eff[i]), float(eff[j])) if len(eff) > max(i, j) else ()))
+                    continue
+                msg = deserialize(data, item.msgtype)
+                if topic == PATH.name:
+                    raw.paths.append((pos, _path_poses(msg)))
+                elif topic == DESIRED_SPEED.name:
+                    raw.speeds.append((pos, float(msg.data)))  # type: ignore[attr-defined]
+                elif topic == CONTROLLER_STATE.name:
+                    for status in msg.status:  # type: ignore[attr-defined]
+                        values = {kv.key: kv.value for kv in status.values}
+                        if 'det_phi' in values or 'regime' in values:
+                            raw.states.append((_stamp_ns(msg.header), values))  # type: ignore[attr-defined]
+                            break
     except BagError as err:
         raise RunLogError(str(err)) from err
-    return raw
+    except CdrError as err:
+        raise RunLogError(f'{bag} is damaged: a message does not decode ({err})') from err
+    return raw, usable
 
 
 def _evaluated_path(raw: _Raw, fit_tolerance: float, bag: FsPath) -> tuple[Path, int]:
@@ -303,6 +354,7 @@ def read_run(
     speed: float | None = None,
     name: str | None = None,
     fit_tolerance: float = 0.01,
+    fast: bool = True,
 ) -> RunLog:
     """Read the run recorded in ``bag`` (rules in the module docstring).
 
@@ -313,15 +365,14 @@ def read_run(
             there is none.
         name: The run's name, default the bag directory's name.
         fit_tolerance: For dense /path messages, as the controller's ``fit_tolerance``.
+        fast: Decode standard /odom and /wheel_torques with the package's decoders (False:
+            rosbags' typed decoding throughout; the same result).
 
     Raises:
         RunLogError: Not a readable bag, /odom (or /path) missing, or an unusable path.
     """
     bag_dir = FsPath(bag)
-    usable = _check_topics(bag_dir, need_path=path is None)
-    if path is not None:
-        usable.discard(PATH.name)
-    raw = _read_raw(bag_dir, usable)
+    raw, _ = _read_raw(bag_dir, need_path=path is None, skip_path=path is not None, fast=fast)
     if not raw.odom:
         raise RunLogError(f'{bag_dir}: no {ODOM.name} messages could be read')
 

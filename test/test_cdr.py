@@ -145,6 +145,29 @@ def test_joint_state_encoder_other_sizes(names: list[str]) -> None:
     assert [list(msg.position), list(msg.velocity), list(msg.effort)] == values
 
 
+@pytest.mark.parametrize('names', [*WHEELS, [], ['one'], ['a', 'bb', 'ccc']])
+@pytest.mark.parametrize('frame', ['', 'base', 'odom_x'])
+def test_decode_joint_state_of_rclpy_bytes(names: list[str], frame: str) -> None:
+    rng = random.Random(f'decode {names} {frame}')
+    for sizes in ((len(names),) * 3, (len(names), 0, len(names)), (0, 0, 0), (1, 3, 2)):
+        msg = JointState(name=names)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = _stamp(rng)
+        msg.header.frame_id = frame
+        msg.position, msg.velocity, msg.effort = (_floats(rng, n) for n in sizes)
+        got = cdr.decode_joint_state(serialize_message(msg))
+        assert (got.sec, got.nanosec) == (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        assert list(got.name) == names
+        assert (list(got.position), list(got.velocity), list(got.effort)) == (
+            list(msg.position), list(msg.velocity), list(msg.effort))
+
+
+@pytest.mark.parametrize('bad', [b'', b'\x00\x01\x00\x00', b'\x00\x01\x00\x00' + bytes(11),
+                                 b'\x07\x07\x00\x00' + bytes(40)])
+def test_decode_joint_state_refuses_bad_bytes(bad: bytes) -> None:
+    with pytest.raises(cdr.CdrError):
+        cdr.decode_joint_state(bad)
+
+
 def test_clock_round_trip() -> None:
     rng = random.Random(5)
     for _ in range(20):

@@ -350,22 +350,24 @@ def test_report_without_plots_dir_puts_figures_next_to_it(bag: FsPath, tmp_path:
     assert '![path](r_plots/path.png)' in report.read_text()
 
 
-def test_dpf_eval_errors_exit_2(trace: Trace, tmp_path: FsPath,
-                                capsys: pytest.CaptureFixture) -> None:
+def test_dpf_eval_bag_errors_exit_1_usage_errors_2(trace: Trace, tmp_path: FsPath,
+                                                   capsys: pytest.CaptureFixture) -> None:
     no_odom = write_bag(tmp_path / 'no_odom', trace_messages(trace, with_odom=False))
-    assert main([str(no_odom)]) == 2
+    assert main([str(no_odom)]) == 1
     err = capsys.readouterr().err
     assert '/odom' in err and 'no_odom' in err
     no_path = write_bag(tmp_path / 'no_path', trace_messages(trace, with_path=False))
-    assert main([str(no_path)]) == 2
+    assert main([str(no_path)]) == 1
     assert '--path-spec' in capsys.readouterr().err
     assert main([str(no_path), '--path-spec', 'start 0 0 0; line 3; arc 2 90', '--json']) == 0
     ok = json.loads(capsys.readouterr().out)
     assert ok['runs'][0]['path_source'] == 'given'
     assert main([str(no_path), '--path-spec', 'line -1']) == 2
     assert '--path-spec' in capsys.readouterr().err
-    assert main([str(tmp_path / 'missing')]) == 2
+    assert main([str(tmp_path / 'missing')]) == 1
     assert 'not a bag directory' in capsys.readouterr().err
+    assert main([str(no_path), '--name', 'a', '--name', 'b']) == 2
+    assert '--name' in capsys.readouterr().err
     assert main([]) == 2
     assert main(['--help']) == 0
     assert 'dpf_eval' in capsys.readouterr().out
@@ -377,3 +379,38 @@ def test_evaluate_in_process(bag: FsPath, trace: Trace) -> None:
                               trace.tau, SPEED, PATH, L=0.2)
     assert_same_metrics(ev.metrics.to_dict(), shifted.to_dict())
     assert len(ev.series) == len(trace.t)
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_fast_decoders_give_exactly_the_typed_result(trace: Trace, tmp_path: FsPath,
+                                                     storage: str) -> None:
+    """/odom and /wheel_torques read by dpf_control.cdr equal rosbags' typed decoding, array
+    for array, also with torque messages that carry a layout (a labelled dimension)."""
+    import dataclasses
+
+    from dpf_control.runlog import read_run
+
+    messages = trace_messages(trace)
+    dims, layout = T['std_msgs/msg/MultiArrayDimension'], T['std_msgs/msg/MultiArrayLayout']
+    for k, (topic, _, _, msg) in enumerate(messages):
+        if topic == '/wheel_torques' and k % 3:
+            msg.layout = layout(dim=[dims(label='stamp 12.5', size=2, stride=2)], data_offset=0)
+    for k in range(0, len(trace.t), 7):  # joint states, names in either order
+        t_ns = round(trace.t[k] * 1e9)
+        names = ('left_wheel_joint', 'right_wheel_joint') if k % 2 else (
+            'right_wheel_joint', 'left_wheel_joint')
+        messages.append(('/joint_states', 'sensor_msgs/msg/JointState', WALL + t_ns + 3,
+                         joint_state(t_ns + 3, [0.5 * k, -k / 3], [k / 7, 1.5], names)))
+    messages.sort(key=lambda m: m[2])
+    bag = write_bag(tmp_path / f'run_{storage}', messages, storage)
+    fast, typed = read_run(bag), read_run(bag, fast=False)
+    assert len(fast) == len(trace.t)
+    for f in dataclasses.fields(fast):
+        a, b = getattr(fast, f.name), getattr(typed, f.name)
+        if isinstance(a, np.ndarray):
+            assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True), f.name
+        elif f.name not in ('path', 'state'):
+            assert a == b, f.name
+    assert fast.torque_source == '/wheel_torques'
+    assert np.array_equal(fast.tau, trace.tau)
+    assert fast.wheel_rates is not None and np.isfinite(fast.wheel_rates[-1]).all()

@@ -11,9 +11,11 @@ Examples::
     dpf_eval out/line_v1 --json > metrics.json
     dpf_eval out/run* --plots figs --report report.md
 
-Exit codes: 0 ok; 2 usage error, unreadable bag, a required topic missing (``/odom``; ``/path``
-unless ``--path-spec``), a bad path spec, or an output that cannot be written (a message on
-stderr).
+Exit codes (as every tool, :mod:`dpf_control.tools.cli`): 0 ok; 2 a usage error (argparse's,
+``--name`` not once per bag, ``--b``/``--r`` not positive, a bad ``--path-spec``); 1 a bag that
+cannot be evaluated (missing, damaged, a required topic missing: ``/odom``, ``/path`` unless
+``--path-spec``) or an output that cannot be written: one line ``dpf_eval: error: ...`` on
+stderr, a traceback only with ``--debug``.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from typing import Any, TextIO
 from dpf_control.metrics import RunMetrics, RunSeries, Tolerances, format_table, summarize
 from dpf_control.paths import Path
 from dpf_control.runlog import RunLog, RunLogError, read_run
+from dpf_control.tools.cli import add_debug_flag, run_tool
 from dpf_sim.params import RobotParams
 
 __all__ = ['Evaluation', 'build_parser', 'evaluate', 'main', 'run_eval', 'write_report']
@@ -154,7 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
         description='Evaluate recorded runs offline: cross-track error of P_l, settling times, '
                     'progress, speed error, overshoot, torques, energy, singularity, end of '
                     'path. Several bags are compared side by side and overlaid in the plots.',
-        epilog='Exit codes: 0 ok, 2 usage error or a bag that cannot be evaluated.')
+        epilog='Exit codes: 0 ok, 1 a bag that cannot be evaluated or an output that cannot be '
+               'written, 2 a usage error.')
     parser.add_argument('bags', nargs='+', metavar='BAG', help='rosbag2 directories')
     parser.add_argument('--json', action='store_true',
                         help='print the metrics as JSON instead of the table')
@@ -178,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
                              '"start 0 0 0; line 10"), instead of the bags\' /path')
     parser.add_argument('--name', action='append', dest='names', metavar='NAME',
                         help='run name, once per bag in order (default: bag directory names)')
-    return parser
+    return add_debug_flag(parser)
 
 
 def _load_path_spec(spec: str) -> Path:
@@ -206,13 +210,14 @@ def run_eval(
     stderr: TextIO | None = None,
 ) -> int:
     """The ``dpf_eval`` command: evaluate ``bags``, print the table (or JSON), write plots and
-    the report. Returns the exit code (0 ok, 2 on an error, reported on ``stderr``)."""
+    the report. Returns the exit code (0 ok, 2 a usage error, 1 a bag or output error; the
+    error reported on ``stderr`` in one line)."""
     out = stdout or sys.stdout
     err = stderr or sys.stderr
 
-    def fail(message: str) -> int:
+    def fail(message: str, code: int = 2) -> int:
         print(f'dpf_eval: error: {message}', file=err)
-        return 2
+        return code
 
     if names is not None and len(names) != len(bags):
         return fail(f'--name given {len(names)} times for {len(bags)} bags')
@@ -229,7 +234,7 @@ def run_eval(
     try:
         evaluations = evaluate(bags, names=names, L=L, d=d, b=b, r=r, speed=speed, path=path)
     except RunLogError as exc:
-        return fail(str(exc))
+        return fail(str(exc), 1)
 
     images: dict[str, FsPath] | None = None
     plot_dir = plots
@@ -244,7 +249,7 @@ def run_eval(
         if report is not None:
             write_report(evaluations, report, images=images)
     except OSError as exc:
-        return fail(f'cannot write output: {exc}')
+        return fail(f'cannot write output: {exc}', 1)
 
     if as_json:
         doc: dict[str, Any] = {'runs': [ev.to_dict() for ev in evaluations]}
@@ -269,9 +274,10 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (2, message printed by argparse)
         return int(exc.code) if isinstance(exc.code, int) else 2
-    return run_eval(args.bags, as_json=args.json, plots=args.plots, report=args.report,
-                    L=args.L, d=args.d, b=args.b, r=args.r, speed=args.speed,
-                    path_spec=args.path_spec, names=args.names)
+    return run_tool('dpf_eval', lambda: run_eval(
+        args.bags, as_json=args.json, plots=args.plots, report=args.report, L=args.L, d=args.d,
+        b=args.b, r=args.r, speed=args.speed, path_spec=args.path_spec, names=args.names),
+        debug=args.debug)
 
 
 if __name__ == '__main__':

@@ -1,15 +1,19 @@
-"""`dpf_replay`: republish a rosbag2 MCAP bag with its recorded timing, like ``ros2 bag play``.
+"""`dpf_replay` (= ``dpf_bag play``): republish bags with their recorded timing, like
+``ros2 bag play``.
 
 Usage::
 
-    dpf_replay BAG [--rate R] [--loop] [--topics T ...] [--start-offset S] [--clock [HZ]]
-               [--start-paused]
+    dpf_replay BAG [BAG ...] [--rate R] [--loop] [--topics T ...] [-e REGEX] [-x REGEX]
+               [--remap FROM:=TO ...] [--start-offset S] [--playback-duration S] [--delay S]
+               [--clock [HZ]] [--start-paused] [--ros-args ...]
 
 Messages are republished as recorded bytes; ``/path`` (recorded transient-local) is
-republished transient-local. ``--clock`` publishes ``/clock`` from the bag time (100 Hz
-without a value) instead of the recorded ``/clock``. ``--start-paused`` waits for the
-``/dpf_player/resume`` service (std_srvs/srv/Trigger) or, on a terminal, Enter; while playing,
-``/dpf_player/pause`` and ``/dpf_player/resume`` (or Enter) pause and resume.
+republished transient-local. Several bags, split bags and compressed bags play as one, in
+time order. ``--clock`` publishes ``/clock`` from the bag time (100 Hz without a value)
+instead of the recorded ``/clock``. ``--start-paused`` waits for the ``/dpf_player/resume``
+service or, on a terminal, Enter; while playing, the services ``/dpf_player/pause``,
+``resume``, ``toggle_paused``, ``play_next``, ``is_paused`` (std_srvs/srv/Trigger) and the
+parameter ``rate`` control it (see :mod:`dpf_control.player`); Enter toggles pause.
 """
 
 from __future__ import annotations
@@ -21,51 +25,47 @@ import threading
 from collections.abc import Callable
 from pathlib import Path
 
-from dpf_control.bag import BagError, format_counts
+from dpf_control.bag import format_counts
+from dpf_control.tools.cli import ToolError, add_debug_flag, run_tool, split_ros_args
+from dpf_control.tools.record import number, regex, topic_name
 
 DEFAULT_CLOCK_HZ = 100.0
 LINGER = 0.5
 """Seconds the node stays up after the last message, so that it is delivered."""
 
 
-def _positive(text: str) -> float:
-    value = float(text)
-    if not value > 0.0:
-        raise argparse.ArgumentTypeError(f'must be > 0, got {text}')
-    return value
+def remap_rule(text: str) -> tuple[str, str]:
+    """An argparse type: ``FROM:=TO`` with two valid topic names."""
+    source, sep, target = text.partition(':=')
+    if not sep or not source or not target:
+        raise argparse.ArgumentTypeError(f'expected FROM:=TO, not {text!r}')
+    return topic_name(source), topic_name(target)
 
 
-def _non_negative(text: str) -> float:
-    value = float(text)
-    if value < 0.0:
-        raise argparse.ArgumentTypeError(f'must be >= 0, got {text}')
-    return value
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The command line of ``dpf_replay``."""
-    parser = argparse.ArgumentParser(
-        prog='dpf_replay',
-        description='Republish a rosbag2 MCAP bag with its recorded timing.',
-    )
-    parser.add_argument('bag', type=Path, metavar='BAG', help='bag directory')
-    parser.add_argument(
-        '-r', '--rate', type=_positive, default=1.0, help='speed factor (default: %(default)s)'
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The options of ``dpf_replay`` / ``dpf_bag play``."""
+    parser.add_argument('bags', type=Path, nargs='+', metavar='BAG',
+                        help='bag directories (several: merged in time order)')
+    parser.add_argument('-r', '--rate', type=number(strict=True), default=1.0,
+                        help='speed factor (default: %(default)s)')
     parser.add_argument('-l', '--loop', action='store_true', help='play again and again')
-    parser.add_argument(
-        '--topics', nargs='+', metavar='T', help='only these topics (default: all)'
-    )
-    parser.add_argument(
-        '--start-offset',
-        type=_non_negative,
-        default=0.0,
-        metavar='S',
-        help='skip the first S seconds of the bag',
-    )
+    parser.add_argument('--topics', nargs='+', metavar='T', type=topic_name,
+                        help='only these topics (default: all, or none with --regex)')
+    parser.add_argument('-e', '--regex', type=regex, metavar='REGEX',
+                        help='also play topics whose name matches (re.search)')
+    parser.add_argument('-x', '--exclude', '--exclude-regex', dest='exclude', type=regex,
+                        metavar='REGEX', help='do not play topics whose name matches')
+    parser.add_argument('-m', '--remap', type=remap_rule, action='append', default=[],
+                        metavar='FROM:=TO', help='publish topic FROM as TO (repeatable)')
+    parser.add_argument('--start-offset', type=number(), default=0.0, metavar='S',
+                        help='skip the first S seconds of the bag')
+    parser.add_argument('--playback-duration', type=number(), default=None, metavar='S',
+                        help='play only S seconds of bag time (default: to the end)')
+    parser.add_argument('--delay', type=number(), default=0.0, metavar='S',
+                        help='wait S wall seconds before the first message')
     parser.add_argument(
         '--clock',
-        type=_positive,
+        type=number(strict=True),
         nargs='?',
         const=DEFAULT_CLOCK_HZ,
         default=None,
@@ -78,7 +78,18 @@ def build_parser() -> argparse.ArgumentParser:
         action='store_true',
         help='wait for the ~/resume service (std_srvs/Trigger) or Enter before playing',
     )
-    return parser
+    return add_debug_flag(parser)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``dpf_replay``."""
+    parser = argparse.ArgumentParser(
+        prog='dpf_replay',
+        description='Republish rosbag2 MCAP bags with their recorded timing. The same as '
+                    'dpf_bag play.',
+        epilog='ROS arguments go after --ros-args (e.g. --ros-args -r __ns:=/r1).',
+    )
+    return add_arguments(parser)
 
 
 def _watch_stdin(toggle: Callable[[], None]) -> None:
@@ -92,7 +103,7 @@ def _watch_stdin(toggle: Callable[[], None]) -> None:
 
 
 def replay_command(
-    bag: Path,
+    bags: Path | list[Path],
     *,
     rate: float = 1.0,
     loop: bool = False,
@@ -100,32 +111,39 @@ def replay_command(
     start_offset: float = 0.0,
     clock_hz: float | None = None,
     start_paused: bool = False,
+    regex: str | None = None,
+    exclude: str | None = None,
+    remap: dict[str, str] | None = None,
+    playback_duration: float | None = None,
+    delay: float = 0.0,
+    ros_args: list[str] | None = None,
+    prog: str = 'dpf_replay',
 ) -> int:
-    """Play ``bag`` until its end (or SIGINT/SIGTERM with ``loop``); print a summary."""
+    """Play ``bags`` until their end (or SIGINT/SIGTERM with ``loop``); print a summary.
+
+    Raises:
+        ToolError, BagError: A bag cannot be read (also when damaged while playing).
+    """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
     from dpf_control.player import Player
     from dpf_control.rosutil import make_executor, spin_for
 
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    bag_list = [bags] if isinstance(bags, Path) else list(bags)
+    rclpy.init(args=[prog, *(ros_args or [])], signal_handler_options=SignalHandlerOptions.NO)
     player: Player | None = None
     executor = make_executor()
     previous: dict[int, object] = {}
     try:
         try:
             player = Player(
-                bag,
-                rate=rate,
-                loop=loop,
-                topics=topics,
-                start_offset=start_offset,
-                clock_hz=clock_hz,
-                start_paused=start_paused,
+                bag_list, rate=rate, loop=loop, topics=topics, start_offset=start_offset,
+                clock_hz=clock_hz, start_paused=start_paused, regex=regex, exclude=exclude,
+                remap=remap, playback_duration=playback_duration, delay=delay,
             )
-        except (BagError, ValueError) as err:
-            print(f'dpf_replay: {err}', file=sys.stderr)
-            return 1
+        except ValueError as err:
+            raise ToolError(str(err)) from err
         stop = player.stop
 
         def on_signal(_signum: int, _frame: object) -> None:
@@ -134,7 +152,8 @@ def replay_command(
         previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         executor.add_node(player)
         name = player.get_fully_qualified_name()
-        print(f'playing {bag}: {len(player.topics)} topics at rate {rate:g}', file=sys.stderr)
+        names = ', '.join(map(str, bag_list))
+        print(f'playing {names}: {len(player.topics)} topics at rate {rate:g}', file=sys.stderr)
         if sys.stdin is not None and sys.stdin.isatty():
             _watch_stdin(player.toggle_pause)
             print('Enter pauses/resumes', file=sys.stderr)
@@ -163,18 +182,22 @@ def replay_command(
     return 0
 
 
+def run_parsed(args: argparse.Namespace, ros_args: list[str], prog: str) -> int:
+    """Run ``dpf_replay``/``dpf_bag play`` with parsed arguments."""
+    return replay_command(
+        args.bags, rate=args.rate, loop=args.loop, topics=args.topics,
+        start_offset=args.start_offset, clock_hz=args.clock, start_paused=args.start_paused,
+        regex=args.regex, exclude=args.exclude, remap=dict(args.remap),
+        playback_duration=args.playback_duration, delay=args.delay, ros_args=ros_args,
+        prog=prog)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``dpf_replay``."""
-    args = build_parser().parse_args(argv)
-    return replay_command(
-        args.bag,
-        rate=args.rate,
-        loop=args.loop,
-        topics=args.topics,
-        start_offset=args.start_offset,
-        clock_hz=args.clock,
-        start_paused=args.start_paused,
-    )
+    own, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(own)
+    return run_tool('dpf_replay', lambda: run_parsed(args, ros_args, 'dpf_replay'),
+                    debug=args.debug)
 
 
 if __name__ == '__main__':
