@@ -176,6 +176,8 @@ class RecoverResult(NamedTuple):
     """The input ended inside a record (the usual SIGKILL case)."""
     backup: Path | None
     """Where the damaged ``.mcap`` was kept after an in-place rebuild."""
+    skipped_chunks: int = 0
+    """Damaged chunks (CRC mismatch) left out."""
 
     @property
     def message_count(self) -> int:
@@ -929,17 +931,20 @@ def read_deserialized(
 
 
 def _bag_is_intact(bag_dir: Path, files: Sequence[Path]) -> bool:
-    """metadata.yaml lists the files and each MCAP ends with a footer and a summary."""
-    from mcap.reader import make_reader
+    """metadata.yaml lists the files and each MCAP reads to its footer, every chunk CRC good."""
+    from mcap.records import Footer
+    from mcap.stream_reader import StreamReader
 
     if _metadata_files(bag_dir) != list(files):
         return False
     for file in files:
         try:
             with file.open('rb') as stream:
-                if make_reader(stream).get_summary() is None:
+                records = StreamReader(stream, validate_crcs=True,
+                                       record_size_limit=file.stat().st_size).records
+                if not any(isinstance(record, Footer) for record in records):
                     return False
-        except Exception:  # any malformed tail means: not intact
+        except Exception:  # any damage means: not intact
             return False
     return True
 
@@ -958,51 +963,70 @@ def _schema_hash(name: str, encoding: str, data: str) -> str:
 _MCAP_MAGIC = b'\x89MCAP0\r\n'
 
 
-def _copy_records(source: Path, recorder: BagRecorder) -> bool:
-    """Copy the complete records of a possibly truncated MCAP; True if it was truncated.
+def _copy_records(source: Path, recorder: BagRecorder) -> tuple[bool, int]:
+    """Copy the complete records of a possibly truncated or damaged MCAP.
+
+    Chunks whose CRC does not match (or that do not decompress) are skipped; a record that
+    cannot be read ends the copy. Returns (the file ended early or in a damaged record, the
+    number of chunks skipped).
 
     Raises:
         BagError: The file does not start with the MCAP magic.
     """
-    from mcap.records import Channel, Footer, Message, Schema
-    from mcap.stream_reader import StreamReader
+    from mcap.records import Channel, Chunk, Footer, Message, Schema
+    from mcap.stream_reader import StreamReader, breakup_chunk
 
     schemas: dict[int, Schema] = {}
     topics: dict[int, str] = {}
+    skipped = 0
+
+    def take(record: object) -> None:
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            schema = schemas.get(record.schema_id)
+            if schema is None:
+                return
+            if not recorder.has_topic(record.topic):
+                try:
+                    text = schema.data.decode()
+                    qos = qos_from_dicts(record.metadata.get('offered_qos_profiles', ''))
+                    rihs01 = _schema_hash(schema.name, schema.encoding, text)
+                except Exception:  # a damaged schema or channel: its messages are dropped
+                    return
+                recorder.add_topic(record.topic, schema.name, qos=qos, msgdef=text,
+                                   rihs01=rihs01)
+            topics[record.id] = record.topic
+        elif isinstance(record, Message):
+            topic = topics.get(record.channel_id)
+            if topic is not None:
+                recorder.write(topic, record.log_time, record.data)
+
     with source.open('rb') as stream:
         if stream.read(len(_MCAP_MAGIC)) != _MCAP_MAGIC:
             raise BagError(f'{source} is not an MCAP file')
-        reader = StreamReader(stream, skip_magic=True, record_size_limit=source.stat().st_size)
+        reader = StreamReader(stream, skip_magic=True, emit_chunks=True,
+                              record_size_limit=source.stat().st_size)
         records = reader.records
         while True:
             try:
                 record = next(records)
             except StopIteration:
-                return False
+                return False, skipped
             except Exception:  # a torn record: EndOfFile, struct.error, a bad string, ...
-                return True
-            if isinstance(record, Schema):
-                schemas[record.id] = record
-            elif isinstance(record, Channel):
-                schema = schemas.get(record.schema_id)
-                if schema is None:
+                return True, skipped
+            if isinstance(record, Chunk):
+                try:
+                    inner = breakup_chunk(record, validate_crc=True)
+                except Exception:  # a damaged chunk: CRC mismatch, bad compression, ...
+                    skipped += 1
                     continue
-                if not recorder.has_topic(record.topic):
-                    text = schema.data.decode()
-                    recorder.add_topic(
-                        record.topic,
-                        schema.name,
-                        qos=qos_from_dicts(record.metadata.get('offered_qos_profiles', '')),
-                        msgdef=text,
-                        rihs01=_schema_hash(schema.name, schema.encoding, text),
-                    )
-                topics[record.id] = record.topic
-            elif isinstance(record, Message):
-                topic = topics.get(record.channel_id)
-                if topic is not None:
-                    recorder.write(topic, record.log_time, record.data)
+                for item in inner:
+                    take(item)
             elif isinstance(record, Footer):
-                return False
+                return False, skipped
+            else:
+                take(record)
 
 
 def recover_bag(
@@ -1045,9 +1069,13 @@ def recover_bag(
     recorder = BagRecorder(target, chunk_size=2**20, flush_interval=0.0)
     recorder.open()
     try:
-        truncated = False
+        truncated, skipped = False, 0
         for source in sources:
-            truncated = _copy_records(source, recorder) or truncated
+            cut, lost = _copy_records(source, recorder)
+            truncated, skipped = truncated or cut, skipped + lost
+        if not recorder.topics:
+            raise BagError(f'{path}: nothing to recover (no complete schema, channel or '
+                           f'message in {", ".join(s.name for s in sources)})')
     except BaseException:
         recorder.abort()
         shutil.rmtree(work_root or target, ignore_errors=True)
@@ -1055,7 +1083,7 @@ def recover_bag(
     summary = recorder.close()
 
     if work_root is None:
-        return RecoverResult(target, True, summary.message_counts, truncated, None)
+        return RecoverResult(target, True, summary.message_counts, truncated, None, skipped)
 
     for source in sources:
         backup = source.with_name(source.name + '.damaged')
@@ -1064,7 +1092,7 @@ def recover_bag(
     for item in target.iterdir():
         item.replace(path / item.name)
     shutil.rmtree(work_root)
-    return RecoverResult(path, True, summary.message_counts, truncated, backup)
+    return RecoverResult(path, True, summary.message_counts, truncated, backup, skipped)
 
 
 def format_counts(counts: Mapping[str, int]) -> list[str]:

@@ -237,6 +237,12 @@ def test_recover_truncated_anywhere(tmp_path: Path) -> None:
         damaged.mkdir()
         (damaged / f'cut{k}.mcap').write_bytes(raw[:cut])
         out = tmp_path / f'out{k}'
+        if previous <= 0 and cut < 16 * 1024:  # before the first complete chunk
+            with pytest.raises(BagError, match='nothing to recover'):
+                recover_bag(damaged, output=out)
+            assert not out.exists()
+            previous = 0
+            continue
         result = recover_bag(damaged, output=out)
         assert result.truncated and result.path == out
         got = [(m.topic, m.timestamp, m.data) for m in read_messages(out)]
@@ -373,3 +379,26 @@ def test_damaged_bags_give_a_bag_error_never_a_wrong_read(tmp_path: Path) -> Non
         assert got == written, name
         assert info.message_count == len(written), name
     assert errors >= len(edits) // 2
+
+
+def test_recover_skips_a_damaged_chunk_and_keeps_the_rest(tmp_path: Path) -> None:
+    bag = tmp_path / 'bag'
+    written = write_bag(bag, n=300, chunk_size=4096)
+    with mcap_path(bag).open('rb') as stream:
+        chunks = make_reader(stream).get_summary().chunk_indexes
+    victim = chunks[len(chunks) // 2]
+    raw = bytearray(mcap_path(bag).read_bytes())
+    raw[victim.chunk_start_offset + victim.chunk_length - 10] ^= 0xFF  # inside its records
+    mcap_path(bag).write_bytes(bytes(raw))
+    with pytest.raises(BagError, match='damaged'):
+        list(read_messages(bag))
+    result = recover_bag(bag, output=tmp_path / 'out')
+    assert result.skipped_chunks == 1 and not result.truncated
+    got = [(m.topic, m.timestamp, m.data) for m in read_messages(tmp_path / 'out')]
+    lost = len(written) - len(got)  # one contiguous run: the damaged chunk's messages
+    assert 0 < lost < len(written) // 4
+    gap = next(i for i, (a, b) in enumerate(zip(got, written, strict=False)) if a != b)
+    assert got == written[:gap] + written[gap + lost:]
+    assert victim.message_start_time <= written[gap][1] <= victim.message_end_time
+    in_place = recover_bag(bag)  # a CRC mismatch is not intact: rebuilt in place
+    assert in_place.rebuilt and in_place.message_count == len(got)

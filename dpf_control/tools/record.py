@@ -206,6 +206,8 @@ def recover_command(bag_dir: Path, output: Path | None) -> int:
         return 0
     state = 'truncated' if result.truncated else 'unclosed'
     print(f'recovered {result.message_count} messages from a {state} bag into {result.path}')
+    if result.skipped_chunks:
+        print(f'left out {result.skipped_chunks} damaged chunk(s) (CRC mismatch)')
     if result.backup is not None:
         print(f'damaged file kept as {result.backup}')
     for line in format_counts(result.message_counts):
