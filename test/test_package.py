@@ -261,9 +261,10 @@ def test_core_modules_import_without_ros_at_run_time() -> None:
     assert not loaded, f'core modules pulled in {loaded}'
 
 
-@pytest.mark.parametrize('tool,needle', [('record', '--recover'), ('replay', '--start-paused')])
+@pytest.mark.parametrize('tool,needle', [('record', '--recover'), ('replay', '--start-paused'),
+                                         ('bag_cli', 'recover')])
 def test_bag_tools_help_does_not_start_ros(tool: str, needle: str) -> None:
-    """``dpf_record --help`` and ``dpf_replay --help`` exit 0 without importing rclpy."""
+    """``dpf_record``, ``dpf_replay`` and ``dpf_bag --help`` exit 0 without importing rclpy."""
     import subprocess
     import sys
 
@@ -279,4 +280,5 @@ def test_bag_tools_help_does_not_start_ros(tool: str, needle: str) -> None:
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           timeout=20)
     assert done.returncode == 0, done.stderr
-    assert f'usage: dpf_{tool}' in done.stdout and needle in done.stdout
+    prog = 'dpf_bag' if tool == 'bag_cli' else f'dpf_{tool}'
+    assert f'usage: {prog}' in done.stdout and needle in done.stdout
