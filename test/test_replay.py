@@ -305,3 +305,128 @@ def test_cli_start_paused_resume_and_play(ros_context, executor, bag):
     assert sink.data(tp.PATH.name) == bag_bytes(bag, tp.PATH.name)
     assert f'published {N_ODOM + 1} messages' in out
     assert 'lateness: median' in out
+
+
+# --- several bags, remapping, filters, duration, run-time control ------------------------------
+
+def _odom_bytes(x: float) -> bytes:
+    from nav_msgs.msg import Odometry
+
+    odom = Odometry()
+    odom.pose.pose.position.x = x
+    return bytes(serialize_message(odom))
+
+
+class RawSink:
+    """Raw Odometry subscription on any topic name."""
+
+    def __init__(self, ros_context, executor, topic: str) -> None:
+        from nav_msgs.msg import Odometry
+
+        self.node = Node(f'raw_sink_{topic.strip("/").replace("/", "_")}', context=ros_context)
+        executor.add_node(self.node)
+        self.got: list[bytes] = []
+        self.sub = self.node.create_subscription(Odometry, topic, self.got.append,
+                                                 tp.qos_profile(tp.ODOM, depth=500), raw=True)
+
+
+def test_several_bags_merge_in_time_order_remapped(ros_context, executor, bag, tmp_path):
+    """A split, zstd-compressed second bag interleaves with the first, published remapped."""
+    other = tmp_path / 'other'
+    with BagRecorder(other, compression='zstd', max_bag_size=3000, chunk_size=1024) as rec:
+        rec.add_topic(tp.ODOM.name, tp.ODOM.msgtype, qos=[make_qos()])
+        for k in range(N_ODOM):
+            rec.write(tp.ODOM.name, T0 + 5_000_000 + k * ODOM_PERIOD, _odom_bytes(1000.0 + k))
+    assert len(list(other.glob('*.mcap'))) > 1
+    player = Player([bag, other], context=ros_context, topics=[tp.ODOM.name], rate=4.0,
+                    remap={tp.ODOM.name: '/r1/odom'})
+    executor.add_node(player)
+    remapped = RawSink(ros_context, executor, '/r1/odom')
+    plain = RawSink(ros_context, executor, tp.ODOM.name)
+    assert spin_until(executor, lambda: remapped.sub.get_publisher_count() == 1, 5.0)
+    assert plain.sub.get_publisher_count() == 0
+    stats = player.play(executor)
+    assert spin_until(executor, lambda: len(remapped.got) == 2 * N_ODOM, 5.0)
+    first, second = bag_bytes(bag, tp.ODOM.name), bag_bytes(other, tp.ODOM.name)
+    expected = [m for pair in zip(first, second, strict=True) for m in pair]
+    assert remapped.got == expected
+    assert stats.published == {tp.ODOM.name: 2 * N_ODOM} and plain.got == []
+
+
+def test_regex_exclude_and_playback_duration(ros_context, executor, bag):
+    player, sink = make_player(ros_context, executor, bag, [tp.ODOM.name, tp.CLOCK.name],
+                               regex='^/(odom|clock|path)$', exclude='^/(clock|path)',
+                               playback_duration=0.3, rate=4.0)
+    assert player.topics == [tp.ODOM.name]
+    stats = player.play(executor)
+    assert spin_until(executor, lambda: len(sink.got[tp.ODOM.name]) == 16, 5.0)
+    assert stats.published == {tp.ODOM.name: 16}  # stamps 0, 20, ..., 300 ms
+    assert sink.data(tp.ODOM.name) == bag_bytes(bag, tp.ODOM.name)[:16]
+    assert sink.got[tp.CLOCK.name] == []
+
+
+def test_play_next_is_paused_rate_parameter_and_toggle(ros_context, executor, bag):
+    """Paused: three play_next calls publish exactly three messages; is_paused says so; the
+    rate parameter changes the rate; toggle_paused plays the rest."""
+    from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
+
+    player, sink = make_player(ros_context, executor, bag, [tp.ODOM.name],
+                               topics=[tp.ODOM.name], start_paused=True)
+    caller = Node('caller', context=ros_context)
+    executor.add_node(caller)
+    clients = {name: caller.create_client(Trigger, f'/dpf_player/{name}')
+               for name in ('play_next', 'is_paused', 'toggle_paused')}
+    assert spin_until(executor, lambda: all(c.service_is_ready() for c in clients.values()),
+                      5.0)
+    log: list[tuple[str, bool, int]] = []
+    pending: list[object] = []
+    script = ['play_next', 'play_next', 'play_next', 'is_paused', 'rate', 'toggle_paused']
+
+    def step() -> None:
+        """Next call of the script once the previous one is answered (and delivered)."""
+        if pending or not script:
+            return
+        if log and log[-1][0] == 'play_next' and len(sink.got[tp.ODOM.name]) < sum(
+                1 for entry in log if entry[0] == 'play_next'):
+            return  # wait for the stepped message to arrive
+        name = script.pop(0)
+        if name == 'rate':
+            result = player.set_parameters([Parameter('rate', value=8.0)])[0]
+            log.append((name, result.successful, len(sink.got[tp.ODOM.name])))
+            return
+        future = clients[name].call_async(Trigger.Request())
+        pending.append(future)
+
+        def done(f, name=name) -> None:
+            pending.clear()
+            log.append((name, f.result().success, len(sink.got[tp.ODOM.name])))
+
+        future.add_done_callback(done)
+
+    timer = caller.create_timer(0.02, step)
+    watchdog = caller.create_timer(20.0, player.stop)
+    stats = player.play(executor)
+    timer.cancel()
+    watchdog.cancel()
+    assert spin_until(executor, lambda: len(sink.got[tp.ODOM.name]) == N_ODOM, 5.0)
+    names = [entry[0] for entry in log]
+    assert names == ['play_next', 'play_next', 'play_next', 'is_paused', 'rate',
+                     'toggle_paused']
+    assert all(ok for _, ok, _ in log)
+    assert [n for name, _, n in log if name in ('is_paused', 'rate')] == [3, 3]
+    assert player.rate == 8.0 and not player.paused
+    assert sink.data(tp.ODOM.name) == bag_bytes(bag, tp.ODOM.name)
+    assert stats.published == {tp.ODOM.name: N_ODOM}
+
+
+def test_play_next_fails_when_not_paused(ros_context, executor, bag):
+    from rclpy.parameter import Parameter
+
+    player = Player(bag, context=ros_context)
+    assert not player.play_next()
+    with pytest.raises(ValueError, match='rate'):
+        player.set_rate(0.0)
+    result = player.set_parameters([Parameter('rate', value=-1.0)])
+    assert not result[0].successful
+    player.destroy_node()
