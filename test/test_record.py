@@ -503,3 +503,133 @@ def test_sigkill_then_recover(ros_context, executor, tmp_path):
     assert values == [float(i) for i in range(first, first + len(values))]
     assert values[-1] >= flushed - 1  # everything before the last flush survived
     assert (bag / 'bag.mcap.damaged').is_file()
+
+
+# --- selection, QoS overrides, compression and splitting, failures ----------------------------
+
+def test_regex_exclude_and_relative_names(ros_context, executor, tmp_path):
+    from std_msgs.msg import Float64
+
+    recorder = RecorderNode(tmp_path / 'bag', ['extra'], regex='^/(odom|joint_states|r1/.*)$',
+                            exclude='^/r1/secret', discovery_period=0.1, time_source='wall',
+                            context=ros_context)
+    executor.add_node(recorder)
+    assert set(recorder.subscribed) == {tp.ODOM.name, tp.JOINT_STATES.name}  # package topics
+    node = Node('pubs', context=ros_context)
+    executor.add_node(node)
+    pubs = {name: node.create_publisher(Float64, name, 10)
+            for name in ('/extra', '/r1/speed', '/r1/secret', '/other')}
+    assert spin_until(executor, lambda: {'/extra', '/r1/speed'} <= set(recorder.subscribed),
+                      TIMEOUT)
+    spin_for(executor, 0.3)
+    assert '/r1/secret' not in recorder.subscribed and '/other' not in recorder.subscribed
+    assert recorder.missing == []
+    recorder.close()
+    assert set(bag_info(tmp_path / 'bag').topics) == {
+        tp.ODOM.name, tp.JOINT_STATES.name, '/extra', '/r1/speed'}
+    del pubs
+
+
+def test_qos_overrides_file(ros_context, executor, tmp_path):
+    from dpf_control.recorder import load_qos_overrides
+
+    file = tmp_path / 'qos.yaml'
+    file.write_text('/odom:\n  reliability: best_effort\n  history: keep_last\n  depth: 7\n'
+                    '  deadline: {sec: 0, nsec: 0}\n')
+    overrides = load_qos_overrides(file)
+    assert overrides['/odom'].reliable is False and overrides['/odom'].depth == 7
+    recorder = RecorderNode(tmp_path / 'bag', [tp.ODOM.name], qos_overrides=overrides,
+                            context=ros_context)
+    (sub,) = [s for s in recorder.subscriptions if s.topic_name == tp.ODOM.name]
+    assert sub.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+    assert sub.qos_profile.depth == 7
+    recorder.close()
+    recorder.destroy_node()
+    assert bag_info(tmp_path / 'bag').topics[tp.ODOM.name].qos[0].reliability.name == \
+        'BEST_EFFORT'
+    for text, needle in (('[1, 2]', 'mapping'), ('/odom: {reliability: sometimes}', 'reliability'),
+                         ('/odom: {depth: -1}', 'depth'), ('/odom: {colour: red}', 'unknown')):
+        file.write_text(text)
+        with pytest.raises(ValueError, match=needle):
+            load_qos_overrides(file)
+
+
+def test_compressed_split_recording_with_its_time_base(ros_context, executor, tmp_path):
+    from std_msgs.msg import Float64
+
+    bag = tmp_path / 'bag'
+    recorder = RecorderNode(bag, [tp.DESIRED_SPEED.name], time_source='wall',
+                            compression='lz4', max_bag_size=3000, chunk_size=512,
+                            context=ros_context)
+    executor.add_node(recorder)
+    node = Node('speed', context=ros_context)
+    executor.add_node(node)
+    pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, tp.qos_profile(tp.DESIRED_SPEED))
+    wait_matched(executor, [pub], recorder)
+    for i in range(300):
+        pub.publish(Float64(data=float(i)))
+        spin_for(executor, 0.001)
+    assert spin_until(executor, lambda: recorder.received[tp.DESIRED_SPEED.name] == 300,
+                      TIMEOUT)
+    summary = recorder.close()
+    assert summary.bag.message_counts == {tp.DESIRED_SPEED.name: 300}
+    assert len(list(bag.glob('bag_*.mcap'))) > 1
+    values = [deserialize_message(m.data, Float64).data for m in read_messages(bag)]
+    assert values == [float(i) for i in range(300)]
+    from dpf_control.bag_summary import describe_bag
+
+    desc = describe_bag(bag)
+    assert desc.compression == 'lz4' and desc.time_source == 'wall'
+    wall = desc.wall_range()
+    assert wall is not None and wall[0] <= wall[1] and wall[0] > 1.6e18
+
+
+class _FullDisk:
+    """A file object that takes ``room`` bytes, then fails as a full disk does."""
+
+    def __init__(self, inner, room: int) -> None:
+        self.inner, self.room = inner, room
+
+    def write(self, data) -> int:
+        if len(data) > self.room:
+            import errno
+
+            raise OSError(errno.ENOSPC, 'No space left on device')
+        self.room -= len(data)
+        return self.inner.write(data)
+
+    def flush(self) -> None:
+        self.inner.flush()
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def test_full_disk_stops_the_recording_with_one_error(ros_context, executor, tmp_path):
+    from std_msgs.msg import Float64
+
+    from dpf_control.bag import BagError, recover_bag
+
+    bag = tmp_path / 'bag'
+    recorder = RecorderNode(bag, [tp.DESIRED_SPEED.name], time_source='wall', chunk_size=256,
+                            context=ros_context)
+    executor.add_node(recorder)
+    writer = recorder.bag._file
+    writer._file = _FullDisk(writer._file, room=2000)
+    node = Node('speed', context=ros_context)
+    executor.add_node(node)
+    pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, tp.qos_profile(tp.DESIRED_SPEED))
+    wait_matched(executor, [pub], recorder)
+    for i in range(400):
+        pub.publish(Float64(data=float(i)))
+        spin_for(executor, 0.001)
+        if recorder.failure is not None:
+            break
+    assert spin_until(executor, lambda: recorder.failure is not None, TIMEOUT)
+    assert 'No space left on device' in str(recorder.failure)
+    with pytest.raises(BagError, match=r'No space left on device.*not written.*recover'):
+        recorder.close()
+    assert writer._file.inner.closed  # the file is closed, nothing more written
+    result = recover_bag(bag, output=tmp_path / 'rescued')
+    values = [deserialize_message(m.data, Float64).data for m in read_messages(result.path)]
+    assert values == [float(i) for i in range(len(values))] and values
