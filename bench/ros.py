@@ -22,8 +22,10 @@ times each; a value is the median of ``WINDOWS`` windows of ``WINDOW`` s).
   losses and slow-down, against the slow-down that no-op raw subscriptions to the same topics
   cause (the floor: rclpy's delivery alone).
 - ``ros.mcap_write``: :class:`~dpf_control.bag.BagRecorder` writing pre-serialised Odometry
-  bytes (in batches, as the recorder does, and one by one), against rosbags' ``Writer``
-  alone.
+  bytes (in batches, as the recorder does, and one by one; ``.zstd``, ``.lz4``: in batches
+  with compressed chunks), against rosbags' ``Writer`` alone.
+- ``ros.bag_info``: ``dpf_bag info``'s reading of a 200k-message bag from its summary,
+  against the full scan of the same file without one.
 - ``ros.replay.*``: :class:`~dpf_control.player.Player` on a 100 Hz Odometry bag to a raw
   subscriber in the same process: arrival-time error at rate 1 (the median offset removed),
   and the highest rate of 1, 2, 5, 10, ... at which a play ends within 5 % of its scheduled
@@ -31,7 +33,7 @@ times each; a value is the median of ``WINDOWS`` windows of ``WINDOW`` s).
 - ``ros.demo``: wall time of ``python -m dpf_control.demo --out TMP``, the runs of ``make
   demo`` after set-up; ``DPF_BENCH_DEMO=0`` (or ``rows(with_demo=False)``) skips it.
 
-``python -m bench.ros [loop|recorder|mcap|replay|demo ...]`` prints the table of these alone.
+``python -m bench.ros [loop|recorder|mcap|info|replay|demo ...]`` prints the table of these alone.
 """
 
 from __future__ import annotations
@@ -51,7 +53,8 @@ from typing import Any
 
 from bench import Benchmark, Row
 
-__all__ = ['BENCHMARKS', 'closed_loop', 'demo', 'mcap_write', 'recorder', 'replay', 'rows']
+__all__ = ['BENCHMARKS', 'bag_info', 'closed_loop', 'demo', 'mcap_write', 'recorder', 'replay',
+           'rows']
 
 ROOT = Path(__file__).resolve().parents[1]
 PERIOD = 0.01
@@ -509,30 +512,49 @@ def _odom_bytes() -> bytes:
     return bytes(serialize_message(odom))
 
 
+def _odom_variants(count: int = 1000) -> list[bytes]:
+    """Distinct Odometry messages (random pose and twist, the simulator's fixed covariances):
+    data that compresses as a recorded run does, not as a run of zeros."""
+    import random
+
+    from dpf_control.cdr import OdometryEncoder
+
+    encoder = OdometryEncoder('odom', 'base_link')
+    encoder.set_covariance([1e-4] * 36, [1e-4] * 36)
+    rng = random.Random(7)
+    return [encoder.encode(i // 100, (i % 100) * 10_000_000,
+                           [rng.uniform(-50.0, 50.0) for _ in range(7)],
+                           [rng.uniform(-2.0, 2.0) for _ in range(6)]) for i in range(count)]
+
+
 def mcap_write(n: int = 50_000) -> list[Row]:
     """Messages/s written by BagRecorder (pre-serialised Odometry), against rosbags' Writer:
-    in batches as :class:`~dpf_control.recorder.RecorderNode` writes, and one by one."""
+    in batches as :class:`~dpf_control.recorder.RecorderNode` writes, one by one, and in
+    batches with zstd and lz4 chunk compression."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     from dpf_control.bag import BagRecorder, jazzy_typestore
     from dpf_control.recorder import DEFAULT_BATCH
 
-    data = _odom_bytes()
+    variants = _odom_variants()
+    data = variants[0]
+    m = len(variants)
     typestore = jazzy_typestore()
 
-    def ours(path: Path, batch: int) -> float:
+    def ours(path: Path, batch: int, compression: str = '') -> tuple[float, int]:
         t0 = time.perf_counter()
-        with BagRecorder(path, typestore=typestore) as rec:
+        with BagRecorder(path, typestore=typestore, compression=compression) as rec:
             rec.add_topic('/odom', 'nav_msgs/msg/Odometry')
             if batch == 1:
                 write = rec.write
                 for i in range(n):
-                    write('/odom', i * 10_000_000, data)
+                    write('/odom', i * 10_000_000, variants[i % m])
             else:
                 for k in range(0, n, batch):
-                    rec.write_many([('/odom', i * 10_000_000, data)
+                    rec.write_many([('/odom', i * 10_000_000, variants[i % m])
                                     for i in range(k, min(n, k + batch))])
-        return n / (time.perf_counter() - t0)
+        rate = n / (time.perf_counter() - t0)
+        return rate, sum(f.stat().st_size for f in path.glob('*.mcap'))
 
     def plain(path: Path) -> float:
         t0 = time.perf_counter()
@@ -541,22 +563,71 @@ def mcap_write(n: int = 50_000) -> list[Row]:
         conn = writer.add_connection('/odom', 'nav_msgs/msg/Odometry', typestore=typestore)
         write = writer.write
         for i in range(n):
-            write(conn, i * 10_000_000, data)
+            write(conn, i * 10_000_000, variants[i % m])
         writer.close()
         return n / (time.perf_counter() - t0)
 
+    kinds = ('batched', 'single', 'zstd', 'lz4')
+    rates: dict[str, list[float]] = {k: [] for k in kinds}
+    sizes: dict[str, int] = {}
     with tempfile.TemporaryDirectory(prefix='dpf_bench_') as tmp:
-        batched, single, base = [], [], []
+        base = []
         for i in range(3):
             base.append(plain(Path(tmp) / f'plain{i}'))
-            batched.append(ours(Path(tmp) / f'batched{i}', DEFAULT_BATCH))
-            single.append(ours(Path(tmp) / f'single{i}', 1))
-    note = (f'{n} Odometry of {len(data)} B, open to close; median of 3; baseline: '
-            'rosbags Writer alone')
-    return [Row('ros.mcap_write', statistics.median(batched), 'msgs/s', statistics.median(base),
-                '', None, f'write_many, batches of {DEFAULT_BATCH} (as the recorder); {note}'),
-            Row('ros.mcap_write.single', statistics.median(single), 'msgs/s',
-                statistics.median(base), '', None, f'write, one by one; {note}')]
+            for kind in kinds:
+                rate, size = ours(Path(tmp) / f'{kind}{i}', 1 if kind == 'single' else
+                                  DEFAULT_BATCH, kind if kind in ('zstd', 'lz4') else '')
+                rates[kind].append(rate)
+                sizes[kind] = size
+    baseline = statistics.median(base)
+    note = (f'{n} distinct Odometry of {len(data)} B, open to close, file on disk (the '
+            'write to disk is part of it); median of 3; baseline: rosbags Writer alone')
+
+    def size_note(kind: str) -> str:
+        return f'{sizes[kind] / 2**20:.2f} MiB on disk'
+
+    return [Row('ros.mcap_write', statistics.median(rates['batched']), 'msgs/s', baseline,
+                '', None, f'write_many, batches of {DEFAULT_BATCH} (as the recorder), '
+                f'uncompressed, {size_note("batched")}; {note}'),
+            Row('ros.mcap_write.single', statistics.median(rates['single']), 'msgs/s',
+                baseline, '', None, f'write, one by one; {note}'),
+            Row('ros.mcap_write.zstd', statistics.median(rates['zstd']), 'msgs/s', baseline,
+                '', None, f'as ros.mcap_write with zstd chunks, {size_note("zstd")}; {note}'),
+            Row('ros.mcap_write.lz4', statistics.median(rates['lz4']), 'msgs/s', baseline,
+                '', None, f'as ros.mcap_write with lz4 chunks, {size_note("lz4")}; {note}')]
+
+
+def bag_info(n: int = 200_000) -> list[Row]:
+    """``dpf_bag info``'s reading (:func:`~dpf_control.bag_summary.describe_bag`, summary
+    section only) of a bag of ``n`` Odometry, against the scan it falls back to without a
+    summary (every record read)."""
+    from dpf_control.bag import BagRecorder, mcap_path
+    from dpf_control.bag_summary import describe_bag
+
+    data = _odom_bytes()
+    with tempfile.TemporaryDirectory(prefix='dpf_bench_') as tmp:
+        bag = Path(tmp) / 'big'
+        with BagRecorder(bag) as rec:
+            rec.add_topic('/odom', 'nav_msgs/msg/Odometry')
+            for k in range(0, n, 1000):
+                rec.write_many([('/odom', i * 10_000_000, data) for i in range(k, k + 1000)])
+        unclosed = Path(tmp) / 'unclosed'
+        unclosed.mkdir()
+        raw = mcap_path(bag).read_bytes()
+        (unclosed / 'unclosed.mcap').write_bytes(raw[:-100])  # no footer: no summary
+        size = len(raw)
+        fast, slow = [], []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            describe_bag(bag)
+            fast.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            describe_bag(unclosed)
+            slow.append(time.perf_counter() - t0)
+    return [Row('ros.bag_info', statistics.median(fast) * 1e3, 'ms',
+                statistics.median(slow) * 1e3, '', None,
+                f'describe_bag of {n} Odometry ({size / 2**20:.0f} MiB), summary section only; '
+                'baseline: the full scan of the same file without a summary; median of 3')]
 
 
 # --- replay ---------------------------------------------------------------------------------
@@ -656,7 +727,8 @@ def demo(enabled: bool | None = None) -> list[Row]:
                 'DPF_BENCH_DEMO=0 skips it')]
 
 
-BENCHMARKS: tuple[Benchmark, ...] = (closed_loop, recorder, mcap_write, replay, demo)
+BENCHMARKS: tuple[Benchmark, ...] = (closed_loop, recorder, mcap_write, bag_info, replay,
+                                      demo)
 """The ROS benchmarks, for :data:`bench.__main__.BENCHMARKS`."""
 
 
@@ -679,8 +751,8 @@ def _serve_torques() -> None:
 def main(argv: list[str]) -> int:
     from bench.__main__ import format_table
 
-    names = {'loop': closed_loop, 'recorder': recorder, 'mcap': mcap_write, 'replay': replay,
-             'demo': demo}
+    names = {'loop': closed_loop, 'recorder': recorder, 'mcap': mcap_write, 'info': bag_info,
+             'replay': replay, 'demo': demo}
     chosen = [names[a] for a in argv] if argv else list(BENCHMARKS)
     print(format_table([r for bench in chosen for r in bench()]))
     return 0
