@@ -633,3 +633,29 @@ def test_full_disk_stops_the_recording_with_one_error(ros_context, executor, tmp
     result = recover_bag(bag, output=tmp_path / 'rescued')
     values = [deserialize_message(m.data, Float64).data for m in read_messages(result.path)]
     assert values == [float(i) for i in range(len(values))] and values
+
+
+def test_ros_args_namespace_applies_to_relative_topics(ros_context, executor, tmp_path):
+    """``dpf_record speed --ros-args -r __ns:=/r1`` records /r1/speed, as ros2 run would."""
+    from std_msgs.msg import Float64
+
+    bag = tmp_path / 'bag'
+    proc = _start_recorder('speed', '-o', str(bag), '--wall-time', '--ros-args', '-r',
+                           '__ns:=/r1')
+    node = Node('r1_source', context=ros_context)
+    executor.add_node(node)
+    pub = node.create_publisher(Float64, '/r1/speed', 100)
+    if not spin_until(executor, lambda: pub.get_subscription_count() > 0, 8.0):
+        proc.kill()
+        pytest.fail(f'recorder never subscribed: {proc.communicate()[1][-2000:]}')
+    spin_for(executor, 0.2)
+    for i in range(5):
+        pub.publish(Float64(data=float(i)))
+        spin_for(executor, 0.01)
+    spin_for(executor, 0.3)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0, err
+    assert set(bag_info(bag).topics) == {'/r1/speed'}
+    assert [deserialize_message(m.data, Float64).data for m in read_messages(bag)] == [
+        0.0, 1.0, 2.0, 3.0, 4.0]
