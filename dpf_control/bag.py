@@ -86,6 +86,19 @@ DEFAULT_FLUSH_INTERVAL = 1.0
 
 _MAX_CHUNK_SIZE = 64 * 2**20
 
+_YAML_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+_YAML_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
+
+
+def load_yaml(text: str) -> object:
+    """``yaml.safe_load`` with libyaml when present (metadata and QoS are read often)."""
+    return yaml.load(text, Loader=_YAML_LOADER)
+
+
+def dump_yaml(data: object) -> str:
+    """``yaml.safe_dump`` (key order kept) with libyaml when present."""
+    return yaml.dump(data, Dumper=_YAML_DUMPER, sort_keys=False)
+
 
 class BagError(Exception):
     """A bag cannot be written, read or recovered."""
@@ -237,7 +250,7 @@ def qos_from_dicts(items: object) -> tuple[Qos, ...]:
     """
     if isinstance(items, str):
         try:
-            items = yaml.safe_load(items) if items.strip() else []
+            items = load_yaml(items) if items.strip() else []
         except yaml.YAMLError as err:
             raise BagError(f'bad offered_qos_profiles: {err}') from err
     if not isinstance(items, list):
@@ -418,7 +431,7 @@ class BagRecorder:
             encoding = 'ros2idl' if topic.msgdef.startswith('=' * 80 + '\nIDL: ') else 'ros2msg'
             sid = schemas[topic.msgtype] = writer.add_schema(
                 topic.msgtype, encoding, topic.msgdef.encode())
-        qos = yaml.safe_dump([qos_to_dict(q) for q in topic.qos], sort_keys=False).strip()
+        qos = dump_yaml([qos_to_dict(q) for q in topic.qos]).strip()
         return writer.add_channel(topic.name, sid, metadata={
             'offered_qos_profiles': qos if topic.qos else '',
             'topic_type_hash': topic.rihs01,
@@ -526,7 +539,7 @@ class BagRecorder:
         if count:
             self._start, self._end = min(self._start, start), max(self._end, end)
         self._files.append(_FileStats(writer.path.name, start, end, count))
-        writer.close({'rosbag2': {'serialized_metadata': yaml.safe_dump(
+        writer.close({'rosbag2': {'serialized_metadata': dump_yaml(
             {'relative_file_paths': [writer.path.name], 'message_count': count})}})
 
     def flush(self) -> None:
@@ -608,7 +621,7 @@ class BagRecorder:
             'custom_data': dict(self.custom_data) or None,
             'ros_distro': 'jazzy',
         }
-        text = yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False)
+        text = dump_yaml({'rosbag2_bagfile_information': info})
         tmp = self.path / 'metadata.yaml.tmp'
         tmp.write_text(text, encoding='utf-8')
         tmp.replace(self.path / 'metadata.yaml')
@@ -664,7 +677,7 @@ def mcap_files(bag_dir: str | os.PathLike[str]) -> list[Path]:
 def _metadata_files(path: Path) -> list[Path]:
     """The files metadata.yaml lists (that exist), or [] if it is absent or unreadable."""
     try:
-        info = yaml.safe_load((path / 'metadata.yaml').read_text(encoding='utf-8'))
+        info = load_yaml((path / 'metadata.yaml').read_text(encoding='utf-8'))
         names = info['rosbag2_bagfile_information']['relative_file_paths']
         files = [path / str(name) for name in names]
     except (OSError, yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError):

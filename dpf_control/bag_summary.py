@@ -27,7 +27,14 @@ from typing import Any
 
 import yaml
 
-from dpf_control.bag import BagError, damaged, mcap_files, qos_from_dicts, qos_to_dict
+from dpf_control.bag import (
+    BagError,
+    damaged,
+    load_yaml,
+    mcap_files,
+    qos_from_dicts,
+    qos_to_dict,
+)
 
 __all__ = ['BagDescription', 'FileDescription', 'TopicDescription', 'describe_bag',
            'format_description']
@@ -151,7 +158,7 @@ class BagDescription:
 
 def _metadata(path: Path) -> dict[str, Any]:
     try:
-        doc = yaml.safe_load((path / 'metadata.yaml').read_text(encoding='utf-8'))
+        doc = load_yaml((path / 'metadata.yaml').read_text(encoding='utf-8'))
     except FileNotFoundError:
         return {}
     except (OSError, yaml.YAMLError, UnicodeDecodeError) as err:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -35,10 +36,12 @@ def info_command(bag: Path, *, as_json: bool = False) -> int:
     from dpf_control.bag_summary import describe_bag, format_description
 
     desc = describe_bag(bag)
-    if as_json:
-        print(json.dumps(desc.to_dict(), indent=2, allow_nan=False))
-    else:
-        print(format_description(desc))
+    text = json.dumps(desc.to_dict(), indent=2, allow_nan=False) if as_json else (
+        format_description(desc))
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:  # `dpf_bag info BAG | head`: the reader has gone, not an error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     damage = desc.damaged
     if damage:
         raise ToolError(f'{bag} is damaged or truncated ({"; ".join(damage)}); '
