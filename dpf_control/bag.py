@@ -58,6 +58,9 @@ if TYPE_CHECKING:
 __all__ = [
     'DEFAULT_CHUNK_SIZE',
     'DEFAULT_FLUSH_INTERVAL',
+    'TIME_SOURCE_KEY',
+    'WALL_END_KEY',
+    'WALL_START_KEY',
     'BagError',
     'BagInfo',
     'BagMessage',
@@ -85,6 +88,13 @@ DEFAULT_FLUSH_INTERVAL = 1.0
 """Seconds after which a non-empty chunk is closed and flushed even if not full."""
 
 _MAX_CHUNK_SIZE = 64 * 2**20
+
+TIME_SOURCE_KEY = 'dpf_control.time_source'
+"""``custom_data`` key of ``metadata.yaml``: ``sim`` or ``wall``, the time base of the stamps."""
+WALL_START_KEY = 'dpf_control.wall_start_ns'
+"""``custom_data`` key: wall time (ns) at which the first message was received."""
+WALL_END_KEY = 'dpf_control.wall_end_ns'
+"""``custom_data`` key: wall time (ns) at which the last message was received."""
 
 _YAML_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 _YAML_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)

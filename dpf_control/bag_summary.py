@@ -28,6 +28,9 @@ from typing import Any
 import yaml
 
 from dpf_control.bag import (
+    TIME_SOURCE_KEY,
+    WALL_END_KEY,
+    WALL_START_KEY,
     BagError,
     damaged,
     load_yaml,
@@ -39,9 +42,6 @@ from dpf_control.bag import (
 __all__ = ['BagDescription', 'FileDescription', 'TopicDescription', 'describe_bag',
            'format_description']
 
-TIME_SOURCE_KEY = 'dpf_control.time_source'
-WALL_START_KEY = 'dpf_control.wall_start_ns'
-WALL_END_KEY = 'dpf_control.wall_end_ns'
 SIM_BEFORE_NS = 10**18
 """A bag that does not say its time base and ends before this stamp (2001) is in sim time."""
 

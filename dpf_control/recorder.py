@@ -78,6 +78,9 @@ from dpf_control import topics as tp
 from dpf_control.bag import (
     DEFAULT_CHUNK_SIZE,
     DEFAULT_FLUSH_INTERVAL,
+    TIME_SOURCE_KEY,
+    WALL_END_KEY,
+    WALL_START_KEY,
     BagError,
     BagRecorder,
     BagSummary,
@@ -85,10 +88,6 @@ from dpf_control.bag import (
 )
 
 TimeSource = Literal['auto', 'sim', 'wall']
-
-TIME_SOURCE_KEY = 'dpf_control.time_source'
-WALL_START_KEY = 'dpf_control.wall_start_ns'
-WALL_END_KEY = 'dpf_control.wall_end_ns'
 
 DEFAULT_DEPTH = 1000
 """History depth of the recorder's subscriptions: bursts up to this size are not lost."""
