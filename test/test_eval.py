@@ -414,3 +414,18 @@ def test_fast_decoders_give_exactly_the_typed_result(trace: Trace, tmp_path: FsP
     assert fast.torque_source == '/wheel_torques'
     assert np.array_equal(fast.tau, trace.tau)
     assert fast.wheel_rates is not None and np.isfinite(fast.wheel_rates[-1]).all()
+
+
+def test_read_run_opens_the_bag_once(bag: FsPath, monkeypatch: pytest.MonkeyPatch) -> None:
+    import dpf_control.bag as bag_module
+
+    opened: list[object] = []
+    original = bag_module._open_reader
+
+    def counting(*args: object, **kwargs: object) -> object:
+        opened.append(args[0])
+        return original(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(bag_module, '_open_reader', counting)
+    read_run(bag)
+    assert len(opened) == 1

@@ -510,7 +510,8 @@ def test_sigkill_then_recover(ros_context, executor, tmp_path):
 def test_regex_exclude_and_relative_names(ros_context, executor, tmp_path):
     from std_msgs.msg import Float64
 
-    recorder = RecorderNode(tmp_path / 'bag', ['extra'], regex='^/(odom|joint_states|r1/.*)$',
+    recorder = RecorderNode(tmp_path / 'bag', ['extra', '/never'],
+                            regex='^/(odom|joint_states|r1/.*)$',
                             exclude='^/r1/secret', discovery_period=0.1, time_source='wall',
                             context=ros_context)
     executor.add_node(recorder)
@@ -523,7 +524,7 @@ def test_regex_exclude_and_relative_names(ros_context, executor, tmp_path):
                       TIMEOUT)
     spin_for(executor, 0.3)
     assert '/r1/secret' not in recorder.subscribed and '/other' not in recorder.subscribed
-    assert recorder.missing == []
+    assert recorder.missing == ['/never']  # requested, never published: reported
     recorder.close()
     assert set(bag_info(tmp_path / 'bag').topics) == {
         tp.ODOM.name, tp.JOINT_STATES.name, '/extra', '/r1/speed'}

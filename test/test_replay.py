@@ -430,3 +430,12 @@ def test_play_next_fails_when_not_paused(ros_context, executor, bag):
     result = player.set_parameters([Parameter('rate', value=-1.0)])
     assert not result[0].successful
     player.destroy_node()
+
+
+def test_delay_waits_before_the_first_message(ros_context, executor, bag):
+    player, sink = make_player(ros_context, executor, bag, [tp.ODOM.name],
+                               topics=[tp.ODOM.name], rate=8.0, delay=0.4)
+    started = time.monotonic()
+    player.play(executor)
+    assert spin_until(executor, lambda: len(sink.got[tp.ODOM.name]) == N_ODOM, 5.0)
+    assert sink.times(tp.ODOM.name)[0] - started >= 0.4  # a lower bound: load only adds
