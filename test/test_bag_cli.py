@@ -63,9 +63,14 @@ def small_bag(path: Path, n: int = 300, **kwargs: object) -> Path:
 
 # --- info ------------------------------------------------------------------------------------
 
-def test_info_from_the_summary_and_from_a_scan(tmp_path: Path) -> None:
+def test_info_from_the_summary_and_from_a_scan(tmp_path: Path,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    import dpf_control.bag_summary as summary_module
+
     bag = small_bag(tmp_path / 'bag', compression='zstd', max_bag_size=4000)
-    desc = describe_bag(bag)
+    with monkeypatch.context() as patch:  # a closed bag is described from its summaries alone
+        patch.setattr(summary_module, '_scan', lambda *_: pytest.fail('scanned'))
+        desc = describe_bag(bag)
     assert not desc.scanned and len(desc.files) > 1
     assert desc.compression == 'zstd'
     assert desc.message_count == 303
