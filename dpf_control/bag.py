@@ -1,13 +1,19 @@
 """Rosbag2 bags with MCAP storage: writing, reading and recovery.
 
-Shared by ``dpf_record``, ``dpf_replay``, the offline evaluator and the scenario runner. The
-module needs no ROS installation: it is built on ``rosbags`` (rosbag2 directory, metadata, the
-message definitions of the ``ros2_jazzy`` typestore) and ``mcap`` (lenient streaming read of a
-truncated file).
+Shared by ``dpf_bag`` (``dpf_record``, ``dpf_replay``), the offline evaluator and the scenario
+runner. The module needs no ROS installation: reading is built on ``rosbags`` (its public
+readers and the message definitions of the ``ros2_jazzy`` typestore) and ``mcap`` (lenient
+streaming read of a truncated file); writing on :mod:`dpf_control.mcap_writer` (the public
+MCAP format) and a ``metadata.yaml`` written here (rosbag2 format version 9).
 
-A bag is a directory ``NAME/`` holding ``metadata.yaml`` and ``NAME.mcap`` (rosbag2 format
-version 9), readable by ``ros2 bag``, Foxglove, rosbags and ``mcap``/``mcap_ros2``: every
-connection carries its full message definition (``ros2msg``) and its RIHS01 type hash.
+A bag is a directory ``NAME/`` holding ``metadata.yaml`` and ``NAME.mcap`` (or, split,
+``NAME_0.mcap``, ``NAME_1.mcap``, ...), readable by ``ros2 bag``, Foxglove, rosbags and
+``mcap``/``mcap_ros2``: every channel carries its full message definition (``ros2msg``), its
+RIHS01 type hash and its QoS; chunks may be zstd or lz4 compressed and carry a CRC32.
+
+Damage: any failure of a reader on a bag (a truncated or corrupted file, a CRC mismatch, fewer
+messages than the metadata counts) is raised as one :class:`BagError` naming the bag
+(:func:`damaged`), never as the reader's own exception and never as a silently shorter read.
 
 Crash safety: :class:`BagRecorder` closes an MCAP chunk whenever it holds ``chunk_size``
 bytes or ``flush_interval`` seconds have passed since the last flush, and flushes the file
@@ -893,7 +899,9 @@ def _iter_raw(
             raise
         except Exception as err:  # damage fails in many ways (TypeError, IndexError, ...)
             raise damaged(bag_dir, err) from err
-        if start is None and stop is None:
+        covers_all = ((start is None or start <= reader.start_time)
+                      and (stop is None or stop >= reader.end_time))
+        if covers_all:  # a window over the whole bag must read every message counted
             _check_complete(bag_dir, connections, read)
     finally:
         reader.close()

@@ -402,3 +402,25 @@ def test_recover_skips_a_damaged_chunk_and_keeps_the_rest(tmp_path: Path) -> Non
     assert victim.message_start_time <= written[gap][1] <= victim.message_end_time
     in_place = recover_bag(bag)  # a CRC mismatch is not intact: rebuilt in place
     assert in_place.rebuilt and in_place.message_count == len(got)
+
+
+def test_a_read_shorter_than_the_metadata_counts_is_an_error(tmp_path: Path) -> None:
+    """The safety net under every reader: messages the metadata counts but the storage does
+    not deliver are never dropped silently (also for a time window over the whole bag)."""
+    import yaml
+
+    bag = tmp_path / 'bag'
+    write_bag(bag, n=50)
+    meta_file = bag / 'metadata.yaml'
+    meta = yaml.safe_load(meta_file.read_text())
+    for topic in meta['rosbag2_bagfile_information']['topics_with_message_count']:
+        if topic['topic_metadata']['name'] == tp.ODOM.name:
+            topic['message_count'] += 3
+    meta_file.write_text(yaml.safe_dump(meta))
+    info = bag_info(bag)
+    with pytest.raises(BagError, match=r'/odom: 50 of 53'):
+        list(read_messages(bag))
+    with pytest.raises(BagError, match='damaged'):
+        list(read_messages(bag, start=info.start_ns))
+    window = list(read_messages(bag, start=info.start_ns + 1))  # a part: not checked
+    assert len(window) == 50 + 5 - 2  # the first /odom and /desired_speed left out
