@@ -292,6 +292,7 @@ class RecorderNode(Node):
             requested = [] if regex else [spec.name for spec in tp.DEFAULT_TOPICS]
         else:
             requested = [self.resolve_topic_name(name) for name in topics]
+        self._named: frozenset[str] = frozenset(requested) if topics is not None else frozenset()
         self.in_process: frozenset[str] = frozenset(in_process)
         self.requested: frozenset[str] = frozenset(requested) | self.in_process
         self.all_topics = all_topics
@@ -387,8 +388,9 @@ class RecorderNode(Node):
 
     @property
     def missing(self) -> list[str]:
-        """Requested topics (by name) not recorded: never seen, or of an unknown type."""
-        return sorted(self.requested - set(self.bag.topics))
+        """Topics named in ``topics`` (not excluded) that are not recorded: never seen, or of
+        an unknown type."""
+        return sorted(name for name in self._named - set(self.bag.topics) if self._wants(name))
 
     def _subscribe(self, topic: str, msgtype: str, *, latched: bool, reliable: bool,
                    subscribe: bool = True) -> bool:
