@@ -251,3 +251,38 @@ def test_dpf_bag_help_lists_the_commands(capsys: pytest.CaptureFixture) -> None:
         bag_cli.main(['--help'])
     out = capsys.readouterr().out
     assert all(word in out for word in ('info', 'record', 'play', 'recover'))
+
+
+def test_dpf_bag_passes_every_option_through(monkeypatch: pytest.MonkeyPatch,
+                                             tmp_path: Path) -> None:
+    """``dpf_bag record``/``play`` hand their options to the same commands as ``dpf_record``/
+    ``dpf_replay`` (the commands themselves are tested with real nodes)."""
+    from dpf_control.tools import bag_cli, record, replay
+
+    calls: dict[str, tuple[tuple, dict]] = {}
+    monkeypatch.setattr(record, 'record_command',
+                        lambda *a, **k: calls.setdefault('record', (a, k)) and 0)
+    monkeypatch.setattr(replay, 'replay_command',
+                        lambda *a, **k: calls.setdefault('play', (a, k)) and 0)
+    qos = tmp_path / 'qos.yaml'
+    qos.write_text('/odom: {reliability: best_effort}\n')
+    assert bag_cli.main(['record', '-o', 'out', 'odom', '-e', '^/r1', '-x', 'secret',
+                         '--compression', 'zstd', '--max-bag-size', '2M',
+                         '--max-bag-duration', '30', '--qos-profile-overrides-path', str(qos),
+                         '--use-sim-time', '--overwrite', '--ros-args', '-r',
+                         '__ns:=/r1']) == 0
+    args, kwargs = calls['record']
+    assert args == (Path('out'), ['odom'])
+    assert kwargs['regex'] == '^/r1' and kwargs['exclude'] == 'secret'
+    assert kwargs['compression'] == 'zstd' and kwargs['max_bag_size'] == 2 * 2**20
+    assert kwargs['max_bag_duration'] == 30.0 and kwargs['time_source'] == 'sim'
+    assert kwargs['qos_overrides']['/odom'].reliable is False and kwargs['overwrite']
+    assert kwargs['ros_args'] == ['--ros-args', '-r', '__ns:=/r1']
+    assert bag_cli.main(['play', 'a', 'b', '-r', '2', '--remap', '/odom:=/r1/odom',
+                         '--playback-duration', '5', '--delay', '1', '-x', 'clock',
+                         '--clock', '50']) == 0
+    args, kwargs = calls['play']
+    assert args == ([Path('a'), Path('b')],)
+    assert kwargs['remap'] == {'/odom': '/r1/odom'} and kwargs['rate'] == 2.0
+    assert kwargs['playback_duration'] == 5.0 and kwargs['delay'] == 1.0
+    assert kwargs['exclude'] == 'clock' and kwargs['clock_hz'] == 50.0
