@@ -286,3 +286,21 @@ def test_dpf_bag_passes_every_option_through(monkeypatch: pytest.MonkeyPatch,
     assert kwargs['remap'] == {'/odom': '/r1/odom'} and kwargs['rate'] == 2.0
     assert kwargs['playback_duration'] == 5.0 and kwargs['delay'] == 1.0
     assert kwargs['exclude'] == 'clock' and kwargs['clock_hz'] == 50.0
+
+
+def test_info_of_a_sqlite3_bag(tmp_path: Path) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from dpf_control.bag import jazzy_typestore
+
+    store = jazzy_typestore()
+    bag = tmp_path / 'sql'
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        conn = writer.add_connection(tp.CLOCK.name, tp.CLOCK.msgtype, typestore=store)
+        for k in range(10):
+            writer.write(conn, 10**9 + k * 10**8, clock_bytes(10**9 + k * 10**8))
+    desc = describe_bag(bag)
+    assert desc.storage == 'sqlite3' and desc.message_count == 10
+    assert desc.topics[tp.CLOCK.name].message_count == 10
+    assert (desc.start_ns, desc.end_ns) == (10**9, 10**9 + 9 * 10**8)
+    assert desc.size > 0 and desc.time_source == 'sim'
