@@ -63,6 +63,9 @@ from dpf_control.bag import BagError, BagInfo, BagMessage, BagTopic, bag_info, r
 DEFAULT_DEPTH = 100
 """History depth of the player's volatile publishers."""
 
+MAX_RATE = 1e6
+"""The highest playback rate accepted."""
+
 _SPIN_STEP_NS = 50_000_000
 _SLEEP_BELOW_NS = 2_000_000
 _MAX_BUSY_NS = 20_000_000
@@ -140,8 +143,8 @@ class Player(Node):
         node_name: str = 'dpf_player',
         **node_kwargs: Any,
     ) -> None:
-        if not (rate > 0.0 and math.isfinite(rate)):
-            raise ValueError(f'rate must be > 0, got {rate}')
+        if not 0.0 < rate <= MAX_RATE:
+            raise ValueError(f'rate must be in (0, {MAX_RATE:g}], got {rate}')
         if not (start_offset >= 0.0 and math.isfinite(start_offset)):
             raise ValueError(f'start_offset must be >= 0, got {start_offset}')
         if clock_hz is not None and not (clock_hz > 0.0 and math.isfinite(clock_hz)):
@@ -212,7 +215,7 @@ class Player(Node):
         self.create_service(Trigger, '~/is_paused', self._on_is_paused)
         self.declare_parameter('rate', rate, ParameterDescriptor(
             description='playback rate (> 0), applied at once',
-            floating_point_range=[FloatingPointRange(from_value=1e-6, to_value=1e6)]))
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=MAX_RATE)]))
         self.add_on_set_parameters_callback(self._on_parameters)
 
     # --- control (any thread; applied by the play loop) -----------------------------------
@@ -252,8 +255,8 @@ class Player(Node):
 
     def set_rate(self, rate: float) -> None:
         """Request a new playback rate (> 0), applied from the current bag time on."""
-        if not (rate > 0.0 and math.isfinite(rate)):
-            raise ValueError(f'rate must be > 0, got {rate}')
+        if not 0.0 < rate <= MAX_RATE:
+            raise ValueError(f'rate must be in (0, {MAX_RATE:g}], got {rate}')
         self._requests.append(f'rate {rate!r}')
 
     def _on_parameters(self, params: list[Any]) -> SetParametersResult:

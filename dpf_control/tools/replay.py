@@ -46,7 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The options of ``dpf_replay`` / ``dpf_bag play``."""
     parser.add_argument('bags', type=Path, nargs='+', metavar='BAG',
                         help='bag directories (several: merged in time order)')
-    parser.add_argument('-r', '--rate', type=number(strict=True), default=1.0,
+    parser.add_argument('-r', '--rate', type=number(strict=True, high=1e6), default=1.0,
                         help='speed factor (default: %(default)s)')
     parser.add_argument('-l', '--loop', action='store_true', help='play again and again')
     parser.add_argument('--topics', nargs='+', metavar='T', type=topic_name,
