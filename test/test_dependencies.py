@@ -13,7 +13,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-OWN = {'dpf_control', 'dpf_sim', 'bench', 'test', 'conftest', 'pathcheck'}
+OWN = {'dpf_control', 'dpf_sim', 'bench', 'test', *(f.stem for f in (ROOT / 'test').glob('*.py'))}
 OPTIONAL = {'pyarrow'}
 """Imported only by an optional feature that says what to install (``dpf_sweep --parquet``)."""
 
