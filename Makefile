@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.dpf-installed
 OUT ?= out/demo
 
-.PHONY: venv test lint demo bench clean
+.PHONY: venv test timing lint demo bench clean
 
 $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -23,6 +23,10 @@ lint: venv
 
 test: venv lint
 	$(PY) -m pytest
+
+# tests that assert wall-clock figures (replay timing, real-time pacing): not part of make test
+timing: venv
+	$(PY) -m pytest -m timing
 
 demo: venv
 	$(PY) -m dpf_control.demo --out $(OUT)

@@ -104,13 +104,18 @@ def bag_bytes(bag: Path, topic: str, start: int | None = None) -> list[bytes]:
     return [m.data for m in read_messages(bag, [topic], start=start)]
 
 
-@pytest.mark.parametrize('rate', [1.0, 2.0])
-def test_bytes_identical_and_timing(ros_context, executor, bag, rate, capsys):
+def _play_odom(ros_context, executor, bag, rate):
     names = [tp.ODOM.name, tp.DESIRED_SPEED.name, tp.CLOCK.name, tp.PATH.name]
     player, sink = make_player(ros_context, executor, bag, names, rate=rate)
     stats = player.play(executor)
     assert spin_until(executor, lambda: len(sink.got[tp.ODOM.name]) == N_ODOM, 2.0)
     spin_for(executor, 0.1)
+    return names, stats, sink
+
+
+@pytest.mark.parametrize('rate', [1.0, 2.0])
+def test_bytes_identical(ros_context, executor, bag, rate):
+    names, stats, sink = _play_odom(ros_context, executor, bag, rate)
     for name in names:
         assert sink.data(name) == bag_bytes(bag, name), name
     assert stats.published == {
@@ -120,6 +125,15 @@ def test_bytes_identical_and_timing(ros_context, executor, bag, rate, capsys):
         tp.PATH.name: 1,
     }
     assert stats.loops == 1
+    arrivals = sink.times(tp.ODOM.name)
+    # the bag's 0.98 s last a little less than that at rate 2 (a lower bound: load only adds)
+    assert arrivals[-1] - arrivals[0] >= 0.98 / rate - 0.02
+
+
+@pytest.mark.timing
+@pytest.mark.parametrize('rate', [1.0, 2.0])
+def test_timing(ros_context, executor, bag, rate, capsys):
+    _, stats, sink = _play_odom(ros_context, executor, bag, rate)
     arrivals = sink.times(tp.ODOM.name)
     scheduled = [i * ODOM_PERIOD / 1e9 / rate for i in range(N_ODOM)]
     offset = statistics.median(a - s for a, s in zip(arrivals, scheduled, strict=True))
@@ -138,10 +152,9 @@ def test_bytes_identical_and_timing(ros_context, executor, bag, rate, capsys):
         )
 
 
-def test_clock_publishes_bag_time_instead_of_recorded_clock(ros_context, executor, bag):
+def _play_with_clock(ros_context, executor, bag, rate):
     from rosgraph_msgs.msg import Clock
 
-    rate = 2.0
     player, sink = make_player(
         ros_context, executor, bag, [tp.CLOCK.name, tp.ODOM.name], rate=rate, clock_hz=100.0
     )
@@ -149,16 +162,27 @@ def test_clock_publishes_bag_time_instead_of_recorded_clock(ros_context, executo
     player.play(executor)
     spin_for(executor, 0.05)
     clocks = [(t, deserialize_message(data, Clock).clock) for t, data in sink.got[tp.CLOCK.name]]
-    values = [c.sec * 10**9 + c.nanosec for _, c in clocks]
-    assert 30 <= len(values) <= 60  # 100 Hz for ~0.5 s wall
+    return sink, clocks, [c.sec * 10**9 + c.nanosec for _, c in clocks]
+
+
+def test_clock_publishes_bag_time_instead_of_recorded_clock(ros_context, executor, bag):
+    sink, _, values = _play_with_clock(ros_context, executor, bag, 2.0)
+    assert len(values) >= 2
     assert values == sorted(values)
     assert T0 <= values[0] < T0 + 20_000_000
     assert values[-1] <= T0 + 1_000_000_000
+    assert set(sink.data(tp.CLOCK.name)).isdisjoint(bag_bytes(bag, tp.CLOCK.name))
+
+
+@pytest.mark.timing
+def test_clock_runs_at_the_rate(ros_context, executor, bag):
+    rate = 2.0
+    _, clocks, values = _play_with_clock(ros_context, executor, bag, rate)
+    assert 30 <= len(values) <= 60  # 100 Hz for ~0.5 s wall
     first_arrival = clocks[0][0]
     for (arrival, _), value in zip(clocks, values, strict=True):  # bag time runs at rate
         expected = values[0] + (arrival - first_arrival) * rate * 1e9
         assert abs(value - expected) < 15_000_000
-    assert set(sink.data(tp.CLOCK.name)).isdisjoint(bag_bytes(bag, tp.CLOCK.name))
 
 
 def test_topics_filter(ros_context, executor, bag):
@@ -178,14 +202,26 @@ def test_topics_filter(ros_context, executor, bag):
     assert sink.got[tp.DESIRED_SPEED.name] == []
 
 
-def test_start_offset_skips_and_starts_at_once(ros_context, executor, bag):
+def _play_from_offset(ros_context, executor, bag):
     player, sink = make_player(ros_context, executor, bag, [tp.ODOM.name], start_offset=0.5)
     started = time.monotonic()
     stats = player.play(executor)
     spin_for(executor, 0.05)
+    return started, stats, sink
+
+
+def test_start_offset_skips(ros_context, executor, bag):
+    _, _, sink = _play_from_offset(ros_context, executor, bag)
     offset = T0 + 500_000_000
     assert sink.data(tp.ODOM.name) == bag_bytes(bag, tp.ODOM.name, start=offset)
     assert len(sink.got[tp.ODOM.name]) == 25
+    arrivals = sink.times(tp.ODOM.name)
+    assert arrivals[-1] - arrivals[0] >= 0.48 - 0.02  # the half played at rate 1
+
+
+@pytest.mark.timing
+def test_start_offset_starts_at_once(ros_context, executor, bag):
+    started, stats, sink = _play_from_offset(ros_context, executor, bag)
     arrivals = sink.times(tp.ODOM.name)
     assert arrivals[0] - started < 0.25  # no wait for the skipped 0.5 s
     assert abs((arrivals[-1] - arrivals[0]) - 0.48) < 0.02
