@@ -25,12 +25,18 @@ Layouts (offsets after the header)::
     std_msgs/Float64MultiArray   MultiArrayDimension[] dim (string label, uint32 size,
                                  uint32 stride), uint32 data_offset, float64[] data
 
+Wheel commands (:func:`encode_wheel_command`) are ``Float64MultiArray`` ``[tau_r, tau_l]``
+whose single layout dimension ``{size 2, stride 2}`` is labelled
+``stamp=<sec>.<nanosec> from=<sender>``: the stamp of the odometry state they answer and a
+token of the node that sent them (the lockstep protocol of ``dpf_sim.node``).
+
 ``test/test_cdr.py`` checks every codec against rclpy's ``serialize_message`` and
 ``deserialize_message``.
 """
 
 from __future__ import annotations
 
+import re
 import struct
 from collections.abc import Sequence
 from typing import NamedTuple
@@ -234,16 +240,26 @@ def decode_float64_array(data: bytes) -> tuple[float, ...]:
     Raises:
         CdrError: The bytes are too short or not plain CDR.
     """
+    return _decode_array(data)[0]
+
+
+def _decode_array(data: bytes) -> tuple[tuple[float, ...], str | None]:
+    """``data`` and the label of the first layout dimension (``None`` without dimensions)."""
     order = _order(data)
     u32 = _U32[order]
+    label = None
     try:
         if data[4:8] == b'\x00\x00\x00\x00' and len(data) >= 16:  # no dimensions
             offset = 12
         else:
             (dims,) = u32.unpack_from(data, 4)
             offset = 8
-            for _ in range(dims):
-                offset = _align(_skip_string(data, offset, order), 4) + 8  # label, size, stride
+            for i in range(dims):
+                end = _skip_string(data, offset, order)
+                if i == 0:
+                    start = _align(offset, 4) + 4
+                    label = bytes(data[start:max(start, end - 1)]).decode('utf-8', 'replace')
+                offset = _align(end, 4) + 8  # label, size, stride
                 if offset > len(data):
                     raise CdrError(f'truncated Float64MultiArray ({len(data)} bytes)')
             offset = _align(offset, 4) + 4  # data_offset
@@ -251,6 +267,72 @@ def decode_float64_array(data: bytes) -> tuple[float, ...]:
         offset = _align(offset + 4, 8)
         if offset + 8 * count > len(data):
             raise CdrError(f'Float64MultiArray of {count} values in {len(data)} bytes')
-        return struct.unpack_from(f'{order}{count}d', data, offset)
+        return struct.unpack_from(f'{order}{count}d', data, offset), label
     except struct.error as err:
         raise CdrError(f'truncated Float64MultiArray ({len(data)} bytes): {err}') from err
+
+
+# --- wheel commands: [tau_right, tau_left] stamped with the state they answer ---------------
+
+_STAMP_LABEL = re.compile(r'stamp=(-?\d{1,10})\.(\d{9})(?: from=([!-~]{1,64}))?')
+
+
+class WheelCommand(NamedTuple):
+    """A decoded wheel-torque command (see :func:`encode_wheel_command`)."""
+
+    data: tuple[float, ...]
+    stamp: tuple[int, int] | None   # (sec, nanosec) of the state answered; None: unstamped
+    sender: str | None              # the commanding node's token; None if not given
+
+
+def stamp_label(sec: int, nanosec: int, sender: str | None = None) -> str:
+    """The layout label that stamps a command: ``stamp=<sec>.<nanosec, 9 digits>`` and, if
+    given, `` from=<sender>`` (printable ASCII without spaces, at most 64 characters)."""
+    label = f'stamp={sec}.{nanosec:09d}'
+    return label if sender is None else f'{label} from={sender}'
+
+
+def parse_stamp_label(label: str | None) -> tuple[tuple[int, int] | None, str | None]:
+    """``(stamp, sender)`` of a :func:`stamp_label`; ``(None, None)`` for any other label."""
+    if label is None:
+        return None, None
+    match = _STAMP_LABEL.fullmatch(label)
+    if match is None:
+        return None, None
+    sec, nanosec, sender = int(match[1]), int(match[2]), match[3]
+    if not -2**31 <= sec < 2**31:
+        return None, None
+    return (sec, nanosec), sender
+
+
+def encode_wheel_command(tau_r: float, tau_l: float, sec: int, nanosec: int,
+                         sender: str | None = None) -> bytes:
+    """A ``std_msgs/Float64MultiArray`` ``[tau_r, tau_l]`` answering the state stamped
+    ``(sec, nanosec)``.
+
+    The stamp travels in the layout: one dimension ``{label: stamp_label(...), size: 2,
+    stride: 2}`` (a correct description of the 2-vector, so plain ``[tau_r, tau_l]``
+    readers such as ros2_control's JointGroupEffortController are unaffected);
+    ``data_offset`` stays 0.
+    """
+    raw = stamp_label(sec, nanosec, sender).encode('ascii') + b'\x00'
+    buf = bytearray(HEADER_LE)
+    buf.extend(struct.pack('<II', 1, len(raw)))
+    buf.extend(raw)
+    _pad(buf, 4)
+    buf.extend(struct.pack('<IIII', 2, 2, 0, 2))  # size, stride, data_offset, data count
+    _pad(buf, 8)
+    buf.extend(struct.pack('<2d', tau_r, tau_l))
+    return bytes(buf)
+
+
+def decode_wheel_command(data: bytes) -> WheelCommand:
+    """``data`` of a serialized ``Float64MultiArray`` and the stamp in its first dimension's
+    label (:func:`stamp_label`); ``stamp`` is ``None`` when there is none.
+
+    Raises:
+        CdrError: The bytes are too short or not plain CDR.
+    """
+    values, label = _decode_array(data)
+    stamp, sender = parse_stamp_label(label)
+    return WheelCommand(values, stamp, sender)

@@ -200,3 +200,37 @@ def test_decode_big_endian_float64_array() -> None:
 def test_decode_float64_array_refuses_bad_bytes(bad: bytes) -> None:
     with pytest.raises(cdr.CdrError):
         cdr.decode_float64_array(bad)
+
+
+@pytest.mark.parametrize('sender', [None, 'a1b2c3d4', '/ns/dpf_controller#7f'])
+def test_wheel_command_carries_the_stamp_in_the_layout(sender: str | None) -> None:
+    """A stamped command is a plain ``[tau_r, tau_l]`` array for any other reader."""
+    rng = random.Random(str(sender))
+    for _ in range(20):
+        sec, nanosec = _stamp(rng)
+        tau = _floats(rng, 2)
+        data = cdr.encode_wheel_command(tau[0], tau[1], sec, nanosec, sender)
+        msg = deserialize_message(data, Float64MultiArray)
+        assert list(msg.data) == tau and msg.layout.data_offset == 0
+        assert [(d.size, d.stride) for d in msg.layout.dim] == [(2, 2)]
+        assert msg.layout.dim[0].label == cdr.stamp_label(sec, nanosec, sender)
+        assert cdr.decode_float64_array(data) == tuple(tau)
+        # and rclpy's own serialisation of the same message decodes to the same command
+        got = cdr.decode_wheel_command(bytes(serialize_message(msg)))
+        assert got == cdr.WheelCommand(tuple(tau), (sec, nanosec), sender)
+
+
+@pytest.mark.parametrize('labels', [[], [''], ['wheels'], ['stamp=1.5'], ['stamp=x.000000001'],
+                                    ['stamp=1.000000001 from='], ['stamp=1.000000001 from=a b'],
+                                    ['stamp=99999999999.000000000'], ['wheels', 'stamp=1.0']])
+def test_plain_arrays_are_unstamped_commands(labels: list[str]) -> None:
+    msg = Float64MultiArray(data=[1.0, -2.0])
+    msg.layout.dim = [MultiArrayDimension(label=label, size=2, stride=2) for label in labels]
+    got = cdr.decode_wheel_command(bytes(serialize_message(msg)))
+    assert got == cdr.WheelCommand((1.0, -2.0), None, None)
+
+
+def test_stamp_label_round_trip() -> None:
+    assert cdr.stamp_label(12, 340_000_000) == 'stamp=12.340000000'
+    assert cdr.parse_stamp_label('stamp=12.340000000 from=x') == ((12, 340_000_000), 'x')
+    assert cdr.parse_stamp_label('stamp=-3.000000007') == ((-3, 7), None)
