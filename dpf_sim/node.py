@@ -9,6 +9,10 @@ Topics and services (names relative to the node's namespace):
 
 - subscribes ``wheel_torques`` (``std_msgs/Float64MultiArray``): ``[tau_right, tau_left]`` N m;
   a wrong length or a non-finite entry is rejected (throttled error log) and not applied.
+  A command may carry the stamp of the state it answers in its layout (one dimension
+  ``{label: "stamp=<sec>.<nanosec> from=<sender>", size: 2, stride: 2}``,
+  :func:`dpf_control.cdr.encode_wheel_command`; ``dpf_controller`` always sends it). Without a
+  stamp (any other layout) it is a plain command, applied as in the modes below.
 - publishes ``odom`` (``nav_msgs/Odometry``): pose of base_link ``P_o`` in ``odom_frame``;
   twist in ``base_frame`` (``linear.x`` forward speed of ``P_o``, ``angular.z`` yaw rate);
   the covariance diagonal holds the noise variances (zeros when noise is off).
@@ -20,18 +24,30 @@ Topics and services (names relative to the node's namespace):
 - subscribes ``initialpose`` (``geometry_msgs/PoseWithCovarianceStamped``): base_link pose,
   the robot is put there at rest (yaw from the quaternion). Non-finite poses are rejected.
 - service ``~/reset`` (``std_srvs/Trigger``): back to ``initial_pose`` at ``initial_speed``.
+  Both publish the new state at once, as the next step (one control period later, nothing
+  integrated): a new state always has a new stamp.
 
 Modes:
 
-- ``lockstep`` (deterministic): after publishing step ``k`` the node waits for a torque; each
-  valid command integrates one period and publishes step ``k+1`` (inside the subscription
-  callback). While waiting, the last state is re-sent every ``resend_period`` wall seconds so
-  that a controller that joins late gets started. A controller should answer each stamp once
-  (a re-sent state has the same stamp as the original).
+- ``lockstep`` (deterministic): after publishing step ``k`` the node waits for a torque; the
+  command that answers step ``k`` integrates one period and publishes step ``k+1`` (inside the
+  subscription callback). While waiting, the last state is re-sent every ``resend_period``
+  wall seconds so that a controller that joins late gets started; a re-sent state has the
+  same stamp as the original. *One chain, whatever restarts or joins*: a stamped command is
+  applied only if it answers the current state and is the first to do so; any other (a
+  second answer, a late answer to a state already answered, replaced by a reset, or to a
+  state not published yet) is ignored with a throttled warning (:attr:`ignored_commands`),
+  so a state is advanced exactly once and a restarted or delayed controller cannot start a
+  second request/response chain. An unstamped command is applied to the current state (each
+  one advances a step, as any plain lockstep client expects).
 - ``realtime``: a steady-clock timer steps at ``real_time_factor / control_period`` steps per
   wall second, holding the latest torque. A torque older than ``command_timeout`` seconds of
   *simulated* time (so the timeout scales with the real-time factor) is replaced by zero; this
   is logged once until fresh commands arrive.
+
+In both modes, commands from two senders (``from=``) answering the same state mean two
+controllers: a throttled error log and :attr:`conflicting_commands` report it (lockstep
+applies the first answer only; realtime holds the latest command, as for any command).
 
 Parameters (defaults equal ``config/sim.yaml``). Read-only, fixed at start: ``robot.*``,
 ``plant.torque_limit`` (0 or .inf = no limit), ``plant.wheel_friction``, ``control_period``,
@@ -77,6 +93,8 @@ LOG_THROTTLE = 1.0
 """Minimum wall seconds between two repeated error logs of one kind."""
 MAX_CATCH_UP = 20
 """Most steps one realtime tick runs to catch up with the wall clock before re-anchoring."""
+ANSWERS_KEPT = 64
+"""How many recent states' first answers are remembered to detect a second controller."""
 DIVERGED = 1e100
 """A state component this large (or non-finite) means the integration blew up."""
 
@@ -302,6 +320,10 @@ class SimulatorNode(Node):
         self._step = 0
         self._applied = (0.0, 0.0)
         self._rejected = 0
+        self._ignored = 0
+        self._conflicts = 0
+        self._lockstep = cfg.mode == 'lockstep'
+        self._answered_by: dict[int, str | None] = {}  # stamp (ns) -> sender of its 1st answer
         self._throttle = _Throttle(LOG_THROTTLE)
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         # realtime bookkeeping
@@ -353,7 +375,7 @@ class SimulatorNode(Node):
 
     @property
     def step_count(self) -> int:
-        """Number of control periods integrated since start."""
+        """Number of control periods since start (integrated, or taken by a state reset)."""
         return self._step
 
     @property
@@ -370,6 +392,17 @@ class SimulatorNode(Node):
     def rejected_commands(self) -> int:
         """Number of torque messages rejected as malformed."""
         return self._rejected
+
+    @property
+    def ignored_commands(self) -> int:
+        """Lockstep: well-formed stamped commands not applied (a state answered already, or
+        not published yet)."""
+        return self._ignored
+
+    @property
+    def conflicting_commands(self) -> int:
+        """Commands answering a state that another sender answered first (two controllers)."""
+        return self._conflicts
 
     # --- stepping --------------------------------------------------------------------------
 
@@ -437,18 +470,24 @@ class SimulatorNode(Node):
             self._messages = (clock, self._odom.encode(*self._odom_fields), joints)
 
     def _set_state(self, x: tuple[float, ...]) -> None:
+        """Replace the state (reset, initialpose): a new state, so it takes the next stamp
+        (one control period, nothing integrated, zero torque applied) and an answer to the
+        state it replaces cannot be applied to it."""
         self._x = x
+        self._applied = (0.0, 0.0)
+        self._step += 1
         self._publish(fresh=True)
 
     # --- callbacks -------------------------------------------------------------------------
 
     def _on_torque(self, msg: bytes) -> None:
-        """A serialized Float64MultiArray (raw subscription: only ``data`` is decoded)."""
+        """A serialized Float64MultiArray (raw subscription: only ``data`` and the stamp in
+        the layout label are decoded, :func:`dpf_control.cdr.decode_wheel_command`)."""
         error = None
         try:
-            data = cdr.decode_float64_array(msg)
+            data, stamp, sender = cdr.decode_wheel_command(msg)
         except cdr.CdrError as err:
-            data, error = (), err
+            data, stamp, sender, error = (), None, None, err
         if len(data) != 2 or not _is_finite(data):
             self._rejected += 1
             if self._throttle.ready('torque'):
@@ -460,6 +499,9 @@ class SimulatorNode(Node):
         tau = (data[0], data[1])
         if self.stopped:
             return
+        if stamp is not None and not self._check_answer(stamp[0] * 1_000_000_000 + stamp[1],
+                                                        sender):
+            return
         if self._cfg.mode == 'lockstep':
             self._advance(tau)
             self._publish(fresh=True)
@@ -469,6 +511,39 @@ class SimulatorNode(Node):
         if self._timed_out_logged:
             self.get_logger().info('torque commands resumed')
             self._timed_out_logged = False
+
+    def _check_answer(self, stamp_ns: int, sender: str | None) -> bool:
+        """Whether a command stamped ``stamp_ns`` by ``sender`` is applied (lockstep: only an
+        answer to the current state, the first one; realtime: any). Counts and reports the
+        others, and answers from two senders to one state."""
+        answered = stamp_ns in self._answered_by
+        first = self._answered_by.get(stamp_ns)
+        if not answered:
+            self._answered_by[stamp_ns] = sender
+            if len(self._answered_by) > ANSWERS_KEPT:
+                del self._answered_by[next(iter(self._answered_by))]
+        elif sender is not None and first is not None and sender != first:
+            self._conflicts += 1
+            applied = ('only the first answer to each state is applied' if self._lockstep
+                       else 'the latest command is held')
+            if self._throttle.ready('conflict'):
+                self.get_logger().error(
+                    f'two controllers answer the same states ({first} and {sender}, at t = '
+                    f'{stamp_ns * 1e-9:.6f} s; {self._conflicts} such commands so far): '
+                    f'{applied}; stop one of them')
+        if not self._lockstep:
+            return True
+        current = self._step * self._period_ns
+        if stamp_ns == current and not answered:
+            return True
+        self._ignored += 1
+        if self._throttle.ready('ignored'):
+            why = ('answered already' if stamp_ns == current or stamp_ns < current
+                   else 'not sent yet')
+            self.get_logger().warning(
+                f'ignored a command for the state at t = {stamp_ns * 1e-9:.6f} s ({why}; '
+                f'waiting for t = {current * 1e-9:.6f} s; {self._ignored} ignored so far)')
+        return False
 
     @property
     def stopped(self) -> bool:

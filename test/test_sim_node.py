@@ -27,6 +27,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from dpf_control import cdr
 from dpf_control.resources import config_file
 from dpf_control.rosutil import call_service, spin_for, spin_until
 from dpf_sim import model
@@ -242,6 +243,51 @@ def test_bad_torques_are_rejected_and_not_applied(ros_context, executor) -> None
     assert sim.rejected_commands == len(bad)
 
 
+# --- the lockstep protocol: one command per state ------------------------------------------
+
+def _command(tau: list[float], stamp_ns: int, sender: str | None) -> bytes:
+    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+    return cdr.encode_wheel_command(tau[0], tau[1], sec, nanosec, sender)
+
+
+def test_lockstep_applies_exactly_one_command_per_state(ros_context, executor) -> None:
+    """A stamped command advances only the state it answers, once; others are ignored."""
+    sim = make_sim(ros_context, executor)
+    probe = Probe(ros_context, executor)
+    assert spin_until(executor, lambda: len(probe.odom) > 0, WAIT)   # (re-sent) state 0
+    x0 = sim.state
+    probe.torque_pub.publish(_command([1.0, 1.0], 0, 'ctl_a'))
+    probe.torque_pub.publish(_command([1.0, 1.0], 0, 'ctl_a'))     # a duplicate answer
+    assert spin_until(executor, lambda: sim.ignored_commands == 1, WAIT)
+    assert sim.step_count == 1 and sim.conflicting_commands == 0
+    assert sim.state == Plant(RobotParams()).step(x0, (1.0, 1.0), PERIOD, 2)
+    probe.torque_pub.publish(_command([9.0, -9.0], 0, 'ctl_b'))    # a second controller
+    probe.torque_pub.publish(_command([9.0, -9.0], 7 * PERIOD_NS, 'ctl_a'))  # not sent yet
+    assert spin_until(executor, lambda: sim.ignored_commands == 3, WAIT)
+    assert sim.conflicting_commands == 1 and sim.step_count == 1
+    # an unstamped [tau_r, tau_l] is applied to the current state, as before
+    probe.send([1.0, 1.0])
+    assert spin_until(executor, lambda: sim.step_count == 2, WAIT)
+    probe.torque_pub.publish(_command([0.5, 0.5], 2 * PERIOD_NS, 'ctl_b'))
+    assert spin_until(executor, lambda: sim.step_count == 3, WAIT)
+    assert sim.ignored_commands == 3 and sim.conflicting_commands == 1
+    assert sim.rejected_commands == 0
+
+
+def test_realtime_reports_two_controllers_answering_one_state(ros_context, executor) -> None:
+    sim = make_sim(ros_context, executor, mode='realtime')
+    probe = Probe(ros_context, executor)
+    assert spin_until(executor, lambda: len(probe.odom) > 3, WAIT)
+    stamp = _ns(probe.odom[-1].header.stamp)
+    probe.torque_pub.publish(_command([1.0, 1.0], stamp, 'ctl_a'))
+    probe.torque_pub.publish(_command([1.0, 1.0], stamp, 'ctl_a'))  # a re-answer: no conflict
+    probe.torque_pub.publish(_command([2.0, 2.0], stamp, 'ctl_b'))
+    assert spin_until(executor, lambda: sim.conflicting_commands == 1, WAIT)
+    # realtime holds the latest command whatever it answers
+    assert spin_until(executor, lambda: sim.applied_torque == (2.0, 2.0), WAIT)
+    assert sim.ignored_commands == 0
+
+
 # --- reset -----------------------------------------------------------------------------------
 
 def test_initialpose_and_reset_service(ros_context, executor) -> None:
@@ -271,8 +317,13 @@ def test_initialpose_and_reset_service(ros_context, executor) -> None:
     assert odom.twist.twist.linear.x == 0.0 and odom.twist.twist.angular.z == 0.0
     assert model.base_pose(sim.state, params) == pytest.approx((-3.0, 4.0, 2.0), abs=1e-12)
     assert sim.state[5:] == (0.0, 0.0)
-    assert _ns(odom.header.stamp) == 3 * PERIOD_NS  # the clock is not reset
+    # the clock is not reset: the new state is the next one (one period, nothing integrated)
+    assert _ns(odom.header.stamp) == 4 * PERIOD_NS and sim.step_count == 4
     placed_state = sim.state
+    # so an answer to the state before the move is not applied to the new one
+    probe.torque_pub.publish(_command([2.0, -1.0], 3 * PERIOD_NS, 'ctl'))
+    assert spin_until(executor, lambda: sim.ignored_commands == 1, WAIT)
+    assert sim.state == placed_state
 
     # A non-finite pose (or a zero quaternion) is rejected.
     for bad in (math.nan, math.inf):
@@ -290,10 +341,10 @@ def test_initialpose_and_reset_service(ros_context, executor) -> None:
     response = call_service(executor, probe.reset_client, Trigger.Request(), WAIT)
     assert response is not None and response.success
     assert sim.state == initial
-    assert sim.step_count == 3
+    assert sim.step_count == 5
     # The robot then continues from the reset state.
     probe.send([2.0, -1.0])
-    assert spin_until(executor, lambda: sim.step_count == 4, WAIT)
+    assert spin_until(executor, lambda: sim.step_count == 6, WAIT)
     assert sim.state == Plant(params).step(initial, (2.0, -1.0), PERIOD, 2)
 
 
