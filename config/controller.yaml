@@ -58,6 +58,9 @@
     approach_angle_deg: 45.0
     # distance scale of the approach angle (m)
     approach_distance: 1.0
+    # a jump of base_link by more than this between two odometry messages re-acquires the
+    # path where the robot is (m)
+    relocate_distance: 1.0
     # the frame paths must be given in
     frame_id: 'odom'
     # publish ~/state every N control steps

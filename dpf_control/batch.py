@@ -20,7 +20,9 @@ The control law (sections 2.2-2.5, :mod:`dpf_control.law`): with ``P_l = P_o + (
 * ``align``: outputs ``(v, phi)``, ``phi'' = -k_hd phi' - k_hp wrap(phi - phi_d)``.
 * ``tracking`` (Type I, eqs. 18-23): ``P_l`` tracks the point at arc length ``s_ref``.
 
-Differences from the scalar code, all for states the scalar code does not survive: a singular
+Differences from the scalar code: no re-acquisition of the path (``Controller.relocate``:
+simulated robots are never moved and their time never goes back); and, for states the scalar
+code does not survive, a singular
 decoupling matrix (``|det Phi| < 1e-12``, where :func:`~dpf_control.law.solve2` raises) gives zero
 torque and the robot is flagged ``failed``; non-finite torques are zeroed and flagged as the
 scalar code does, but also when only one of the two is NaN.
@@ -439,6 +441,19 @@ class BatchController:
                  'x_ref': math.nan, 'y_ref': math.nan, 'cos_psi': align}
         return u0, u1, extra
 
+    def _bound_speed(self, u0: Array, u1: Array, v: Array, dt: Array) -> tuple[Array, Array]:
+        """``Controller._bound_speed``: the forward acceleration limited so that ``|v|`` does
+        not pass ``max_speed`` within ``dt`` (yaw acceleration kept)."""
+        hr = self.half_r
+        accel = hr * (u0 + u1)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            bounded = np.minimum((self.max_speed - v) / dt,
+                                 np.maximum((-self.max_speed - v) / dt, accel))
+        keep = (np.asarray(dt) <= 0.0) | (bounded == accel)
+        total, diff = bounded / hr, u0 - u1
+        return (np.where(keep, u0, 0.5 * (total + diff)),
+                np.where(keep, u1, 0.5 * (total - diff)))
+
     def _track(self, valid: Array, kin: tuple[Array, ...], a0x: Array, a0y: Array,
                x_l: Array, y_l: Array, vx_l: Array, vy_l: Array, v: Array, v_d: Array,
                dt: Array) -> tuple[Array, Array, dict]:
@@ -464,6 +479,7 @@ class BatchController:
         det = ju00 * ju11 - ju01 * ju10
         u0 = (ju11 * r0 - ju01 * r1) / det
         u1 = (ju00 * r1 - ju10 * r0) / det
+        u0, u1 = self._bound_speed(u0, u1, v, dt)
         err = np.hypot(ex, ey)
         finished = (s >= segs.total) & (err < 0.01) & (np.abs(v) < 0.01)
         extra = {'segment': seg, 'h1': err, 'h1_dot': np.zeros_like(err),

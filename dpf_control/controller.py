@@ -89,12 +89,14 @@ class ControllerConfig:
     follow_exit_angle: float = math.radians(80.0)
     approach_angle: float = math.radians(45.0)
     approach_distance: float = 1.0
+    relocate_distance: float = 1.0
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
         for name in ('L', 'torque_limit', 'max_speed', 'follow_enter_angle',
-                     'follow_exit_angle', 'approach_angle', 'approach_distance'):
+                     'follow_exit_angle', 'approach_angle', 'approach_distance',
+                     'relocate_distance'):
             value = float(getattr(self, name))
             if math.isnan(value) or (name != 'torque_limit' and not math.isfinite(value)):
                 raise ValueError(f'{name} must be a finite number, got {value}')
@@ -114,6 +116,8 @@ class ControllerConfig:
             raise ValueError('need 0 < approach_angle < follow_enter_angle (rad)')
         if self.approach_distance <= 0.0:
             raise ValueError('approach_distance must be positive')
+        if self.relocate_distance <= 0.0:
+            raise ValueError(f'relocate_distance must be positive, got {self.relocate_distance}')
 
     @property
     def direction(self) -> int:
@@ -156,10 +160,22 @@ class Controller:
         self.regime = 'follow'
         self._s_ref = 0.0        # Type I reference arc length
         self._t_last: float | None = None
+        self._last_position: tuple[float, float] | None = None   # P_o at the last step
+        self._relocate_reason: str | None = None
+        self.relocations = 0
+        """Times the path was re-acquired where the robot is (see :meth:`relocate`)."""
+        self.relocation_reason = ''
+        """Why the last re-acquisition happened (for the node's log)."""
 
     # --- configuration -------------------------------------------------------------------------
     def configure(self, config: ControllerConfig) -> None:
-        """Replace the configuration (validated already by ``ControllerConfig``)."""
+        """Replace the configuration (validated already by ``ControllerConfig``).
+
+        A new ``mode`` takes over where the robot is: the next step re-acquires the path
+        (:meth:`relocate`), so trajectory tracking's reference starts at the robot's progress.
+        """
+        if config.mode != self.config.mode and self.path is not None:
+            self._relocate_reason = f'mode {self.config.mode} -> {config.mode}'
         self.config = config
         self._inner = ComputedTorque(config.model)
 
@@ -175,6 +191,43 @@ class Controller:
         self.regime = 'follow'
         self._s_ref = 0.0
         self._t_last = None
+        self._last_position = (x_o, y_o)
+        self._relocate_reason = None
+
+    def relocate(self, x_o: float, y_o: float, phi: float, reason: str = '') -> None:
+        """Re-acquire the path where the robot is: the segment nearest to ``P_l`` (over the
+        whole path), followed on in the path's direction; trajectory tracking's reference
+        restarts at the arc length of ``P_l``'s projection there (``t_0`` = now).
+
+        :meth:`step` calls it when the robot was moved (``P_o`` jumped by more than
+        ``relocate_distance`` between two steps: a reset, a new initial pose, another
+        simulator), when time went backwards (a restarted simulator), and after a mode switch.
+        """
+        path = self.path
+        if path is None:
+            return
+        e = self.config.model.d + self.config.L
+        index, proj = path.closest(x_o + e * math.cos(phi), y_o + e * math.sin(phi))
+        self.segment = index
+        self.regime = 'follow'
+        self._s_ref = min(path.length, max(0.0, path.global_s(index, proj)))
+        self._t_last = None
+        self._last_position = (x_o, y_o)
+        self._relocate_reason = None
+        self.relocations += 1
+        self.relocation_reason = reason
+
+    def _relocation_due(self, t: float, x_o: float, y_o: float) -> str | None:
+        reason = self._relocate_reason
+        if self._t_last is not None and t < self._t_last:
+            reason = f'time went back from {self._t_last:.6f} s to {t:.6f} s'
+        if self._last_position is not None:
+            jump = math.hypot(x_o - self._last_position[0], y_o - self._last_position[1])
+            if jump > self.config.relocate_distance:
+                reason = (f'the robot moved {jump:.3f} m between two steps (more than '
+                          f'relocate_distance {self.config.relocate_distance} m)')
+        self._last_position = (x_o, y_o)
+        return reason
 
     # --- the control step ----------------------------------------------------------------------
     def step(self, t: float, x_o: float, y_o: float, phi: float, v: float, w: float,
@@ -193,6 +246,9 @@ class Controller:
         v_d = max(-cfg.max_speed, min(cfg.max_speed, v_desired))
         if v_d * cfg.direction < 0.0:
             v_d = 0.0
+        reason = self._relocation_due(t, x_o, y_o)
+        if reason is not None:
+            self.relocate(x_o, y_o, phi, reason)
         k = kinematics(x_o, y_o, phi, v, w, cfg.model, cfg.L)
         dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
         self._t_last = t
@@ -276,6 +332,22 @@ class Controller:
         finished = remaining is not None and abs(remaining) < 0.01 and abs(k.v) < 0.01
         return self._finish(u, k, self.segment, h, h_dot, v_d - k.v, det2(phi_m), finished)
 
+    def _bound_speed(self, u: tuple[float, float], v: float, dt: float) -> tuple[float, float]:
+        """Wheel accelerations ``u`` with the forward acceleration ``v' = r/2 (u_r + u_l)``
+        limited so that ``|v|`` does not pass ``max_speed`` within ``dt``; the yaw acceleration
+        ``w' = c (u_r - u_l)`` is kept. (Type I's error feedback would otherwise drive faster
+        than any reference to catch up with it.)"""
+        if dt <= 0.0:
+            return u
+        p, cap = self.config.model, self.config.max_speed
+        half_r = 0.5 * p.r
+        accel = half_r * (u[0] + u[1])
+        bounded = min((cap - v) / dt, max((-cap - v) / dt, accel))
+        if bounded == accel:
+            return u
+        total, diff = bounded / half_r, u[0] - u[1]
+        return (0.5 * (total + diff), 0.5 * (total - diff))
+
     def _track(self, k: Kinematics, v_d: float, dt: float) -> ControlOutput:
         """Type I: ``P_l`` tracks the point at arc length ``s_ref`` (``s_ref' = v_d``)."""
         g, path = self.config.gains, self.path
@@ -295,7 +367,7 @@ class Controller:
         w1 = ax_d + g.k_d * evx + g.k_p * ex
         w2 = ay_d + g.k_d * evy + g.k_p * ey
         phi_m, b = type_i(k)
-        u = solve2(phi_m, (w1 - b[0], w2 - b[1]))
+        u = self._bound_speed(solve2(phi_m, (w1 - b[0], w2 - b[1])), k.v, dt)
         self.regime = 'tracking'
         err = math.hypot(ex, ey)
         finished = s >= path.length and err < 0.01 and abs(k.v) < 0.01

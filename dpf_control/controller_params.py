@@ -37,6 +37,8 @@ PARAMETERS: dict[str, tuple[object, str]] = {
     'follow_exit_angle_deg': (80.0, 'leave Type IV (align) when the heading error exceeds this'),
     'approach_angle_deg': (45.0, 'largest approach angle to the path'),
     'approach_distance': (1.0, 'distance scale of the approach angle (m)'),
+    'relocate_distance': (1.0, 'a jump of base_link by more than this between two odometry '
+                               'messages re-acquires the path where the robot is (m)'),
     'frame_id': ('odom', 'the frame paths must be given in'),
     'state_decimation': (10, 'publish ~/state every N control steps'),
 }
@@ -69,4 +71,5 @@ def config_from_values(values: dict[str, object]) -> ControllerConfig:
         follow_exit_angle=math.radians(float(values['follow_exit_angle_deg'])),  # type: ignore
         approach_angle=math.radians(float(values['approach_angle_deg'])),  # type: ignore
         approach_distance=float(values['approach_distance']),  # type: ignore[arg-type]
+        relocate_distance=float(values['relocate_distance']),  # type: ignore[arg-type]
     )

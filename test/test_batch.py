@@ -138,6 +138,15 @@ def test_trajectory_tracking_matches() -> None:
                         [1.0, 1.5], duration=25.0)
 
 
+def test_trajectory_tracking_speed_bound_matches() -> None:
+    """Catching up a reference far ahead: both bound the speed to ``max_speed`` alike."""
+    cfg = ControllerConfig(mode='trajectory_tracking', stop_at_end=False)
+    line = Path([Line((0.0, 0.0), (300.0, 0.0))])
+    traces = compare_with_scalar(line, [cfg, cfg], [(-5.0, 0.0, 0.0), (0.0, 5.0, 0.0)],
+                                 [0.0, 0.0], [5.0, 6.0], duration=15.0)
+    assert all(np.max(np.abs(t.v)) == pytest.approx(cfg.max_speed, abs=0.05) for t in traces)
+
+
 def test_noise_and_plant_limits_match() -> None:
     """Per-robot noise streams (seeds) and the plant's saturation and friction."""
     noise = [NoiseOptions(position=0.02, yaw=0.01, linear=0.01, angular=0.01, seed=3),
@@ -237,7 +246,8 @@ def test_controller_step_matches_including_invalid_input() -> None:
     scalar controller's (which returns 'invalid' and leaves its state alone)."""
     rng = np.random.default_rng(4)
     n = 6
-    cfg = ControllerConfig()
+    # measurements jump about at random: no re-acquisition (which the batch leaves out)
+    cfg = ControllerConfig(relocate_distance=100.0)
     poses = np.column_stack([rng.uniform(-1, 9, n), rng.uniform(-1, 8, n),
                              rng.uniform(-3, 3, n)])
     batch = BatchController(MIXED, cfg, n)
