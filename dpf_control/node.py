@@ -5,13 +5,28 @@ Topics
     (see :mod:`dpf_control.paths`); frame ``odom``. A bad path is refused with one error log and
     the previous one is kept.
   - ``/desired_speed`` (std_msgs/Float64, m/s): NaN/inf refused; beyond ``max_speed`` clamped
-    (with a warning).
-  - ``/odom`` (nav_msgs/Odometry): each state (stamp) is answered by one ``/wheel_torques``
-    (std_msgs/Float64MultiArray ``[tau_right, tau_left]``, N m), once a path has arrived. A
-    repeated stamp is answered again (the same torques) only when it comes ``REANSWER_GAP``
-    after the previous copy, i.e. when it is a lockstep simulator's re-send. Both
-    travel as CDR bytes (raw subscription, :mod:`dpf_control.cdr`): only the stamp, pose and
-    twist are decoded.
+    (with a warning, at most one a second). Its sign must match the direction of travel set
+    by ``L``: forwards (``>= 0``) for ``L > -d``, backwards (``<= 0``) for ``L < -d``; a speed
+    of the other sign is refused with an error (at most one a second) and the previous speed
+    kept (the ``desired_speed`` parameter likewise, with the reason).
+  - ``/odom`` (nav_msgs/Odometry): *every message gets exactly one answer* on
+    ``/wheel_torques`` (std_msgs/Float64MultiArray ``[tau_right, tau_left]``, N m), once a
+    path has arrived, stamped with the odometry's stamp (the layout label
+    ``stamp=<sec>.<nanosec> from=<node>#<token>``, :func:`dpf_control.cdr.encode_wheel_command`;
+    readers of plain ``[tau_r, tau_l]`` are unaffected). A copy of the state answered last
+    (same stamp, same pose and twist: a lockstep simulator's re-send) gets the same torques
+    again without a control step; the simulator applies one answer per state, so answering
+    every copy never starts a second request/response chain. A stamp that does not advance
+    while the state changes (a stuck clock) is answered with a control step each time and
+    reported by a warning (at most one every ``REPEAT_THROTTLE`` s; ``repeated_stamps``
+    counts them); time for the law then stands still (trajectory tracking's reference does
+    not advance). The path is re-acquired where the robot is (nearest point, followed on in
+    the path's direction; an info log says why) when base_link jumps by more than
+    ``relocate_distance`` between two messages (``~/reset``, ``/initialpose``, another
+    simulator), when the stamp goes backwards (a restarted simulator), and after a ``mode``
+    change (trajectory tracking's reference then starts at the robot's progress). Both
+    travel as CDR bytes (raw subscription and publisher, :mod:`dpf_control.cdr`): only the
+    stamp, pose and twist are decoded.
   - ``~/state`` (diagnostic_msgs/DiagnosticArray, every ``state_decimation``-th step): key-values
     ``mode, regime, segment, h1, h1_dot, speed_error, det_phi, saturated, finished``.
   - ``~/markers`` (visualization_msgs/MarkerArray, transient-local): the path's segments.
@@ -20,8 +35,8 @@ Topics
 from __future__ import annotations
 
 import math
+import secrets
 import sys
-import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -36,15 +51,17 @@ from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
 from dpf_control import cdr
-from dpf_control.controller import Controller, ControlOutput
+from dpf_control.controller import Controller, ControllerConfig, ControlOutput
 from dpf_control.controller_params import PARAMETERS, config_from_values
 from dpf_control.errors import PathError
 from dpf_control.paths import Path, from_poses
 from dpf_control.rosutil import Tap, run_node, tapped
 from dpf_control.topics import STREAM_DEPTH
 
-REANSWER_GAP = 0.05
-"""Wall seconds after which a repeated odometry stamp counts as the simulator's re-send."""
+LOG_THROTTLE = 1.0
+"""Least wall seconds between two logs of one repeated input problem."""
+REPEAT_THROTTLE = 10.0
+"""Least wall seconds between two warnings about odometry stamps that do not advance."""
 MARKER_POINTS = 2000
 """Most points per segment in ``~/markers``."""
 
@@ -78,9 +95,13 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.last_output: ControlOutput | None = None
         self.steps = 0
-        self._answered: tuple[int, int] | None = None     # stamp of the state last answered
+        self.refused_speeds = 0
+        """``/desired_speed`` messages refused (not finite, or the wrong sign for ``L``)."""
+        self.repeated_stamps = 0
+        """Odometry messages whose stamp did not advance although the state changed."""
+        self._last_odom: cdr.OdometryFields | None = None   # the state last answered
         self._answer = (0.0, 0.0)
-        self._answered_wall = 0.0
+        self._sender = f'{self.get_fully_qualified_name()}#{secrets.token_hex(4)}'
         self._pending_path: Path | None = None
 
         self._torque_pub = tapped(
@@ -103,26 +124,52 @@ class ControllerNode(Node):
             config = config_from_values(values)
         except (TypeError, ValueError) as err:
             return SetParametersResult(successful=False, reason=str(err))
+        names = {p.name for p in params}
+        if 'desired_speed' in names and float(values['desired_speed']) * config.direction < 0:
+            return SetParametersResult(successful=False, reason=self._wrong_sign(
+                float(values['desired_speed']), config))
         self._values = values
         self.controller.configure(config)
-        if any(p.name == 'desired_speed' for p in params):
+        if 'desired_speed' in names:
             self.desired_speed = self._clamp_speed(float(values['desired_speed']))
+        elif self.desired_speed * config.direction < 0:
+            self.get_logger().warning(
+                f'{self._wrong_sign(self.desired_speed, config)}: the robot stops on the path '
+                'until a speed of the right sign arrives')
         return SetParametersResult(successful=True)
 
     # --- inputs --------------------------------------------------------------------------------
     def _clamp_speed(self, speed: float) -> float:
         limit = self.controller.config.max_speed
         if abs(speed) > limit:
-            self.get_logger().warning(f'desired speed {speed} m/s clamped to +-{limit} m/s')
+            self.get_logger().warning(f'desired speed {speed} m/s clamped to +-{limit} m/s',
+                                      throttle_duration_sec=LOG_THROTTLE)
             return math.copysign(limit, speed)
         return speed
 
+    @staticmethod
+    def _wrong_sign(speed: float, config: ControllerConfig) -> str:
+        if config.direction > 0:
+            return (f'desired speed {speed} m/s refused: with L = {config.L} > -d the robot '
+                    'drives forwards (speed >= 0); backwards needs L < -d and a negative speed')
+        return (f'desired speed {speed} m/s refused: with L = {config.L} < -d the robot drives '
+                'backwards (speed <= 0); forwards needs L > -d and a positive speed')
+
     def _on_speed(self, msg: Float64) -> None:
-        if not math.isfinite(msg.data):
-            self.get_logger().error(f'desired speed {msg.data} refused: not finite; '
-                                    f'keeping {self.desired_speed} m/s')
+        speed = msg.data
+        if not math.isfinite(speed):
+            self.refused_speeds += 1
+            self.get_logger().error(f'desired speed {speed} refused: not finite; '
+                                    f'keeping {self.desired_speed} m/s',
+                                    throttle_duration_sec=LOG_THROTTLE)
             return
-        self.desired_speed = self._clamp_speed(msg.data)
+        if speed * self.controller.config.direction < 0.0:
+            self.refused_speeds += 1
+            self.get_logger().error(f'{self._wrong_sign(speed, self.controller.config)}; '
+                                    f'keeping {self.desired_speed} m/s',
+                                    throttle_duration_sec=LOG_THROTTLE)
+            return
+        self.desired_speed = self._clamp_speed(speed)
 
     def _on_path(self, msg: PathMsg) -> None:
         frame = self._values['frame_id']
@@ -145,49 +192,63 @@ class ControllerNode(Node):
                                f'{path.length:.3f} m')
 
     def _on_odom(self, msg: bytes) -> None:
-        """A serialized Odometry (raw subscription: only the fields used are decoded)."""
+        """A serialized Odometry (raw subscription: only the fields used are decoded).
+
+        Every message gets exactly one answer, stamped with its stamp (see the module
+        docstring): a copy of the state answered last gets the same torques again, anything
+        else a control step.
+        """
         try:
             odom = cdr.decode_odometry(msg)
         except cdr.CdrError as err:
             self.get_logger().error(f'undecodable odometry ignored: {err}',
-                                    throttle_duration_sec=1.0)
+                                    throttle_duration_sec=LOG_THROTTLE)
             return
         x, y, v, w = odom.x, odom.y, odom.vx, odom.wz
         yaw = yaw_from_quaternion(odom.qx, odom.qy, odom.qz, odom.qw)
+        last = self._last_odom
         if self._pending_path is not None:
             self.controller.set_path(self._pending_path, x, y, yaw)
             self._pending_path = None
-            self._answered = None
-        elif (odom.sec, odom.nanosec) == self._answered and self.controller.path is not None:
-            # The same state again. A lockstep simulator re-sends a state when our answer did
-            # not reach it (published before its subscription matched): answer it again. Copies
-            # that queued up behind a slow callback arrive back to back: answering each would
-            # start a second request/response chain, so they are ignored.
-            now = time.monotonic()
-            if now - self._answered_wall >= REANSWER_GAP:
-                self._publish_torque(*self._answer)
-            self._answered_wall = now
-            return
+        elif last is not None and (odom.sec, odom.nanosec) == (last.sec, last.nanosec):
+            if odom == last:
+                # the same state again (a lockstep simulator re-sends it when our answer did
+                # not reach it): the same answer; the simulator applies one per state
+                self._publish_torque(*self._answer, odom.sec, odom.nanosec)
+                return
+            self.repeated_stamps += 1
+            self.get_logger().warning(
+                f'odometry stamp {odom.sec}.{odom.nanosec:09d} repeated with a different state '
+                f'({self.repeated_stamps} so far): stamps must increase; each message is '
+                'answered as a new state (trajectory tracking\'s reference does not advance '
+                'while time stands still)', throttle_duration_sec=REPEAT_THROTTLE)
         if self.controller.path is None:
             return
         if not all(map(math.isfinite, (x, y, yaw, v, w))):
             self.get_logger().error('odometry with NaN/inf: zero torque sent',
-                                    throttle_duration_sec=1.0)
-            self._publish_torque(0.0, 0.0)
+                                    throttle_duration_sec=LOG_THROTTLE)
+            self._publish_torque(0.0, 0.0, odom.sec, odom.nanosec)
+            self._last_odom = None
             return
         t = odom.sec + 1e-9 * odom.nanosec
+        relocations = self.controller.relocations
         out = self.controller.step(t, x, y, yaw, v, w, self.desired_speed)
+        if self.controller.relocations != relocations:
+            self.get_logger().info(
+                f'path re-acquired at segment {out.segment} where the robot is: '
+                f'{self.controller.relocation_reason}')
         self.last_output = out
-        self._publish_torque(out.tau_r, out.tau_l)
-        self._answered, self._answer = (odom.sec, odom.nanosec), (out.tau_r, out.tau_l)
-        self._answered_wall = time.monotonic()
+        self._publish_torque(out.tau_r, out.tau_l, odom.sec, odom.nanosec)
+        self._last_odom, self._answer = odom, (out.tau_r, out.tau_l)
         self.steps += 1
         if self.steps % int(self._values['state_decimation']) == 0:
             self._publish_state(out, odom.sec, odom.nanosec)
 
     # --- outputs -------------------------------------------------------------------------------
-    def _publish_torque(self, tau_r: float, tau_l: float) -> None:
-        self._torque_pub.publish(cdr.encode_float64_array((tau_r, tau_l)))
+    def _publish_torque(self, tau_r: float, tau_l: float, sec: int, nanosec: int) -> None:
+        """``[tau_r, tau_l]`` stamped with the state ``(sec, nanosec)`` it answers."""
+        self._torque_pub.publish(
+            cdr.encode_wheel_command(tau_r, tau_l, sec, nanosec, self._sender))
 
     def _publish_state(self, out: ControlOutput, sec: int, nanosec: int) -> None:
         status = DiagnosticStatus(name='dpf_controller', hardware_id='dpf_controller')

@@ -161,6 +161,35 @@ def test_bad_paths_and_speeds_are_refused(ros_context, executor) -> None:
     assert all(math.isfinite(v) for tau in probe.torques for v in tau)
 
 
+def test_speed_beyond_the_limit_warns_once_and_the_wrong_sign_is_refused(
+        ros_context, executor, capfd) -> None:
+    """``/desired_speed`` of 1e9, 50 times: clamped, one warning. A negative speed (``L > -d``
+    drives forwards) is refused with an error, the previous speed kept; with ``L < -d`` it is
+    the speed backwards and a positive one is refused."""
+    _, ctl = start_pair(ros_context, executor, (0.0, 0.0, 0.0))
+    probe = Probe(ros_context, executor)
+    assert spin_until(executor, lambda: probe.speed_pub.get_subscription_count() > 0, 5.0)
+    for _ in range(50):
+        probe.speed_pub.publish(Float64(data=1e9))
+    probe.speed_pub.publish(Float64(data=2.0))
+    assert spin_until(executor, lambda: ctl.desired_speed == 2.0, 5.0)
+    for value in (-1.0, -1e9, -0.5):
+        probe.speed_pub.publish(Float64(data=value))
+    probe.speed_pub.publish(Float64(data=0.0))
+    assert spin_until(executor, lambda: ctl.desired_speed == 0.0, 5.0)
+    assert ctl.refused_speeds == 3
+    err = capfd.readouterr().err
+    assert err.count('clamped to') == 1, err
+    assert err.count('refused') == 1 and 'L < -d' in err, err
+    result = ctl.set_parameters([Parameter('desired_speed', value=-1.0)])[0]
+    assert not result.successful and 'L < -d' in result.reason
+    assert ctl.set_parameters([Parameter('L', value=-0.8)])[0].successful
+    probe.speed_pub.publish(Float64(data=-1.5))
+    probe.speed_pub.publish(Float64(data=1.0))
+    assert spin_until(executor, lambda: ctl.refused_speeds == 4, 5.0)
+    assert ctl.desired_speed == -1.5
+
+
 def test_run_time_parameters_are_validated(ros_context, executor) -> None:
     _, ctl = start_pair(ros_context, executor, (0.0, 0.0, 0.0))
     result = ctl.set_parameters([Parameter('L', value=-P.d)])[0]
@@ -220,11 +249,13 @@ def test_shipped_yaml_matches_the_declared_parameters(ros_context) -> None:
         node.destroy_node()
 
 
-def test_each_state_is_answered_once_and_re_sends_again(ros_context, executor) -> None:
-    """Back-to-back copies of a state get one answer; a re-send after a pause gets another."""
-    import time
-
+def test_every_odometry_message_gets_one_stamped_answer(ros_context, executor, capfd) -> None:
+    """Copies of a state get the same answer (the simulator applies one per state); a stamp
+    that does not advance while the state changes gets a control step each time and one
+    warning; every answer carries the stamp of the state it answers."""
     import rclpy.node
+
+    from dpf_control import cdr
 
     ctl = ControllerNode(context=ros_context)
     executor.add_node(ctl)
@@ -232,25 +263,34 @@ def test_each_state_is_answered_once_and_re_sends_again(ros_context, executor) -
     executor.add_node(node)
     path_pub = node.create_publisher(PathMsg, '/path', LATCHED)
     odom_pub = node.create_publisher(Odometry, '/odom', 10)
-    got: list[list[float]] = []
+    got: list[cdr.WheelCommand] = []
     node.create_subscription(Float64MultiArray, '/wheel_torques',
-                             lambda m: got.append(list(m.data)), 100)
+                             lambda m: got.append(cdr.decode_wheel_command(m)), 100, raw=True)
     path_pub.publish(path_msg(to_poses(MIXED)))
     assert spin_until(executor, lambda: ctl._pending_path is not None, 5.0)
-    assert spin_until(executor, lambda: odom_pub.get_subscription_count() > 0, 5.0)
+    assert spin_until(executor, lambda: odom_pub.get_subscription_count() > 0 and
+                      ctl.count_subscribers('/wheel_torques') > 0, 5.0)
     odom = Odometry()
     odom.header.stamp.sec = 3
     odom.pose.pose.orientation.w = 1.0
     odom.twist.twist.linear.x = 0.5
     for _ in range(3):
+        odom_pub.publish(odom)                  # a state and two re-sends of it
+    assert spin_until(executor, lambda: len(got) >= 3, 5.0)
+    assert got[0].stamp == (3, 0) and got[0].sender and got[0].sender.startswith('/dpf_contr')
+    assert got[1] == got[0] and got[2] == got[0]
+    assert ctl.steps == 1
+    # a source whose stamp never changes (a stuck clock), at 50 Hz, the robot moving sideways
+    for i in range(20):
+        odom.pose.pose.position.y = 0.01 * (i + 1)
         odom_pub.publish(odom)
-    assert spin_until(executor, lambda: len(got) >= 1, 5.0)
-    spin_until(executor, lambda: False, 0.2)
-    assert len(got) == 1
-    time.sleep(0.1)
-    odom_pub.publish(odom)                      # the simulator's re-send
-    assert spin_until(executor, lambda: len(got) >= 2, 5.0)
-    assert got[1] == got[0]
+        spin_until(executor, lambda n=i: len(got) >= 4 + n, 0.02)
+    assert spin_until(executor, lambda: len(got) >= 23, 5.0)
+    assert ctl.steps == 21 and ctl.repeated_stamps == 20
+    assert len({c.data for c in got[3:]}) == 20           # a new step for each
+    assert all(c.stamp == (3, 0) for c in got)
+    assert capfd.readouterr().err.count('repeated with a different state') == 1
     odom.header.stamp.nanosec = 10_000_000      # the next state
     odom_pub.publish(odom)
-    assert spin_until(executor, lambda: len(got) >= 3, 5.0)
+    assert spin_until(executor, lambda: len(got) >= 24, 5.0)
+    assert got[-1].stamp == (3, 10_000_000) and ctl.steps == 22

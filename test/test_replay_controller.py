@@ -7,6 +7,7 @@ import pytest
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
+from dpf_control import cdr
 from dpf_control.bag import read_deserialized
 from dpf_control.node import ControllerNode
 from dpf_control.player import Player
@@ -27,15 +28,17 @@ def test_replayed_odometry_gives_the_recorded_torques(ros_context, executor, tmp
 
     (run,) = load_runs(SCENARIO)
     run_scenario(run, tmp_path / 'bag', domain_id=DOMAIN_ID)
-    recorded = [list(m.msg.data) for m in read_deserialized(tmp_path / 'bag',
-                                                            ['/wheel_torques'])]
-    assert len(recorded) >= 300
+    recorded: dict[tuple[int, int] | None, tuple[float, ...]] = {}
+    for m in read_deserialized(tmp_path / 'bag', ['/wheel_torques']):
+        stamp, _ = cdr.parse_stamp_label(m.msg.layout.dim[0].label)
+        recorded[stamp] = tuple(m.msg.data)
+    assert len(recorded) >= 300 and None not in recorded   # every answer is stamped
 
     ctl = ControllerNode(context=ros_context, parameter_overrides=[
         Parameter(k, value=v) for k, v in controller_parameters(run).items()])
-    got: list[list[float]] = []
+    got: list[cdr.WheelCommand] = []
     ctl.create_subscription(Float64MultiArray, '/wheel_torques',
-                            lambda m: got.append(list(m.data)), 1000)
+                            lambda m: got.append(cdr.decode_wheel_command(m)), 1000, raw=True)
     executor.add_node(ctl)
     # topics are not ordered with respect to each other: the path first, then the odometry
     setup = Player(tmp_path / 'bag', rate=5.0, topics=['/path', '/desired_speed'],
@@ -49,9 +52,12 @@ def test_replayed_odometry_gives_the_recorded_torques(ros_context, executor, tmp
     assert player.wait_for_subscribers(executor, timeout=5.0)
     stats = player.play(executor)
     n_odom = stats.published['/odom']
-    assert spin_until(executor, lambda: len(got) >= len(recorded), 10.0)
-    spin_until(executor, lambda: False, 0.3)
+    assert spin_until(executor, lambda: len(got) >= n_odom, 10.0)
     # the recorded run re-sent its first state while it waited for the path: those copies
-    # come back to back here and are answered once
-    assert n_odom >= len(recorded)
-    np.testing.assert_allclose(np.array(got), np.array(recorded), rtol=0, atol=1e-12)
+    # are answered here too, with the same torques; state by state the answers are the same
+    replayed = {c.stamp: c.data for c in got}
+    assert all(replayed[c.stamp] == c.data for c in got)
+    assert sorted(replayed) == sorted(recorded)
+    np.testing.assert_allclose(np.array([replayed[k] for k in sorted(recorded)]),
+                               np.array([recorded[k] for k in sorted(recorded)]),
+                               rtol=0, atol=1e-12)
