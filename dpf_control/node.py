@@ -92,6 +92,10 @@ class ControllerNode(Node):
         self._values = {name: self.get_parameter(name).value for name in PARAMETERS}
         self.controller = Controller(config_from_values(self._values))
         self.desired_speed = self._clamp_speed(float(self._values['desired_speed']))
+        if self.desired_speed * self.controller.config.direction < 0.0:
+            self.get_logger().warning(
+                f'{self._wrong_sign(self.desired_speed, self.controller.config)}: the robot '
+                'stops on the path until a speed of the right sign arrives')
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.last_output: ControlOutput | None = None
         self.steps = 0

@@ -57,6 +57,7 @@ class Monitor:
         self.speed_bound, self.cross_track_bound = BOUNDS[mode]
         self.count = 0
         self.max_speed = 0.0
+        self.min_speed = math.inf          # since the last watch_min_speed()
         self.max_cross_track = 0.0
         self.progress = 0.0
         self.stamp = (0, 0)
@@ -77,8 +78,12 @@ class Monitor:
         self.copies = self.copies + 1 if (m.sec, m.nanosec) == self.stamp else 0
         self.stamp = (m.sec, m.nanosec)
         self.max_speed = max(self.max_speed, abs(m.vx))
+        self.min_speed = min(self.min_speed, m.vx)
         self.max_cross_track = max(self.max_cross_track, abs(proj.distance))
         self.progress = self.path.global_s(index, proj)
+
+    def watch_min_speed(self) -> None:
+        self.min_speed = math.inf
 
     def check(self) -> None:
         assert self.max_speed < self.speed_bound, f'speed {self.max_speed} m/s'
@@ -183,6 +188,19 @@ def test_reset_and_initialpose_re_acquire_the_path(ros_context, executor) -> Non
     monitor.pose_pub.publish(msg)
     assert spin_until(executor, lambda: ctl.controller.segment == 0, WAIT)
     monitor.advance(executor, 3.0)
+    assert ctl.controller.relocations == 2
+
+
+def test_mode_switched_while_moving(ros_context, executor) -> None:
+    """To trajectory tracking and back at 2 m/s: the reference starts where the robot is."""
+    _, ctl, monitor = start(ros_context, executor, 'lockstep')
+    monitor.advance(executor, 6.0)
+    for mode, regime in (('trajectory_tracking', 'tracking'), ('path_following', 'follow')):
+        monitor.watch_min_speed()
+        assert ctl.set_parameters([Parameter('mode', value=mode)])[0].successful
+        monitor.advance(executor, 4.0)
+        assert ctl.last_output is not None and ctl.last_output.regime == regime
+        assert monitor.min_speed > 0.95 * SPEED     # no braking for a reference behind
     assert ctl.controller.relocations == 2
 
 
