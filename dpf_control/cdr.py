@@ -315,15 +315,24 @@ def encode_wheel_command(tau_r: float, tau_l: float, sec: int, nanosec: int,
     readers such as ros2_control's JointGroupEffortController are unaffected);
     ``data_offset`` stays 0.
     """
-    raw = stamp_label(sec, nanosec, sender).encode('ascii') + b'\x00'
-    buf = bytearray(HEADER_LE)
-    buf.extend(struct.pack('<II', 1, len(raw)))
-    buf.extend(raw)
-    _pad(buf, 4)
-    buf.extend(struct.pack('<IIII', 2, 2, 0, 2))  # size, stride, data_offset, data count
-    _pad(buf, 8)
-    buf.extend(struct.pack('<2d', tau_r, tau_l))
-    return bytes(buf)
+    suffix = b'' if sender is None else b' from=' + sender.encode('ascii')
+    return _pack_command(b'stamp=%d.%09d%s\x00' % (sec, nanosec, suffix), tau_r, tau_l)
+
+
+_COMMAND_STRUCTS: dict[int, struct.Struct] = {}
+
+
+def _pack_command(label: bytes, tau_r: float, tau_l: float) -> bytes:
+    """Header, one dimension labelled ``label`` (NUL included), size/stride 2, no offset, 2
+    doubles; one ``struct`` per label length."""
+    n = len(label)
+    packer = _COMMAND_STRUCTS.get(n)
+    if packer is None:
+        after_label = _align(4 + 8 + n, 4) - 4
+        pad1 = after_label - (8 + n)
+        pad2 = _align(4 + after_label + 16, 8) - 4 - (after_label + 16)
+        packer = _COMMAND_STRUCTS[n] = struct.Struct(f'<4sII{n}s{pad1}xIIII{pad2}x2d')
+    return packer.pack(HEADER_LE, 1, n, label, 2, 2, 0, 2, tau_r, tau_l)
 
 
 def decode_wheel_command(data: bytes) -> WheelCommand:
@@ -333,6 +342,46 @@ def decode_wheel_command(data: bytes) -> WheelCommand:
     Raises:
         CdrError: The bytes are too short or not plain CDR.
     """
+    if data[:4] == HEADER_LE and data[4:8] == b'\x01\x00\x00\x00':  # the usual: 1 dimension
+        fast = _decode_stamped(data)
+        if fast is not None:
+            return fast
     values, label = _decode_array(data)
     stamp, sender = parse_stamp_label(label)
     return WheelCommand(values, stamp, sender)
+
+
+_SIZES_AND_COUNT = struct.Struct('<IIII')
+_TWO = struct.Struct('<2d')
+
+
+def _decode_stamped(data: bytes) -> WheelCommand | None:
+    """Little-endian, one dimension with a stamp label, 2 values (what ``dpf_controller``
+    sends), parsed without the general decoder; ``None`` for anything else."""
+    try:
+        (n,) = _U32['<'].unpack_from(data, 8)
+        label = data[12:11 + n]
+        if label[:6] != b'stamp=' or data[11 + n:12 + n] != b'\x00':
+            return None
+        head, has_sender, sender = label[6:].partition(b' from=')
+        sec_text, _, nanosec_text = head.partition(b'.')
+        digits = sec_text[1:] if sec_text[:1] == b'-' else sec_text
+        if not (len(nanosec_text) == 9 and nanosec_text.isdigit() and 0 < len(digits) <= 10
+                and digits.isdigit()):
+            return None
+        name = None
+        if has_sender:
+            name = sender.decode('ascii', 'replace')
+            if not (0 < len(name) <= 64 and name.isprintable() and ' ' not in name
+                    and name.isascii()):
+                return None
+        offset = _align(12 + n, 4)
+        if _SIZES_AND_COUNT.unpack_from(data, offset)[3] != 2:
+            return None
+        values = _TWO.unpack_from(data, _align(offset + 16, 8))
+    except struct.error:
+        return None
+    sec = int(sec_text)
+    if not -2**31 <= sec < 2**31:
+        return None
+    return WheelCommand(values, (sec, int(nanosec_text)), name)

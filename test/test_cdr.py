@@ -222,7 +222,13 @@ def test_wheel_command_carries_the_stamp_in_the_layout(sender: str | None) -> No
 
 @pytest.mark.parametrize('labels', [[], [''], ['wheels'], ['stamp=1.5'], ['stamp=x.000000001'],
                                     ['stamp=1.000000001 from='], ['stamp=1.000000001 from=a b'],
-                                    ['stamp=99999999999.000000000'], ['wheels', 'stamp=1.0']])
+                                    ['stamp=99999999999.000000000'], ['wheels', 'stamp=1.0'],
+                                    ['stamp=--1.000000000'], ['stamp=.000000000'],
+                                    ['stamp=1.0000000001'], ['stamp=3000000000.000000000'],
+                                    ['stamp=1.000000000 from=\u00e9'],
+                                    ['stamp=1.000000000 from=a\tb'],
+                                    ['stamp=1.000000000 from=' + 'a' * 65],
+                                    ['stamp=1.000000000 from=a from=b c']])
 def test_plain_arrays_are_unstamped_commands(labels: list[str]) -> None:
     msg = Float64MultiArray(data=[1.0, -2.0])
     msg.layout.dim = [MultiArrayDimension(label=label, size=2, stride=2) for label in labels]
@@ -234,3 +240,16 @@ def test_stamp_label_round_trip() -> None:
     assert cdr.stamp_label(12, 340_000_000) == 'stamp=12.340000000'
     assert cdr.parse_stamp_label('stamp=12.340000000 from=x') == ((12, 340_000_000), 'x')
     assert cdr.parse_stamp_label('stamp=-3.000000007') == ((-3, 7), None)
+    assert cdr.parse_stamp_label('stamp=1.000000000 from=' + 'a' * 64)[1] == 'a' * 64
+
+
+def test_stamped_command_in_big_endian() -> None:
+    msg = Float64MultiArray(data=[1.25, -3.5])
+    msg.layout.dim = [MultiArrayDimension(label='stamp=7.000000001 from=x', size=2, stride=2)]
+    data = bytearray(serialize_message(msg))
+    data[:2] = b'\x00\x00'
+    for offset in (4, 8, 40, 44, 48, 52):       # dim count, label length, size ... count
+        data[offset:offset + 4] = data[offset:offset + 4][::-1]
+    for offset in (60, 68):
+        data[offset:offset + 8] = data[offset:offset + 8][::-1]
+    assert cdr.decode_wheel_command(bytes(data)) == cdr.WheelCommand((1.25, -3.5), (7, 1), 'x')
