@@ -28,6 +28,14 @@ follow the path the wrong way. The follower therefore runs one of two regimes:
 Torques are scaled down together (direction kept) to ``torque_limit``; a non-finite result is
 replaced by zero torque and reported.
 
+Re-acquisition: when the robot is moved under the controller (``P_o`` jumps by more than
+``relocate_distance`` between two steps), when time goes backwards (a restarted simulator) and
+after a mode switch, the current segment is chosen afresh as the one nearest to ``P_l`` and
+trajectory tracking's reference restarts at ``P_l``'s arc length there
+(:meth:`Controller.relocate`).
+Trajectory tracking limits its forward acceleration so that ``|v|`` stays within ``max_speed``
+(path following's speed loop never asks for more than ``|v_d| <= max_speed``).
+
 End of path (``stop_at_end``): on the last segment the speed loop is replaced, when it asks
 for less, by ``v' = k_stop s_rem - 2 sqrt(k_stop) v`` (``s_rem`` the arc length left), a
 critically damped stop at the last point without overshoot.
@@ -235,7 +243,9 @@ class Controller:
         """Torques for the base_link pose ``(x_o, y_o, phi)``, speed ``v``, yaw rate ``w``.
 
         ``v_desired`` is clamped to ``+-max_speed``; its sign must match the direction set by
-        ``L`` (a mismatch is treated as 0: the platform stops on the path).
+        ``L`` (a mismatch is treated as 0: the platform stops on the path). A jump of the
+        pose or a time ``t`` before the previous one first re-acquires the path
+        (:meth:`relocate`).
         """
         cfg = self.config
         if self.path is None:
