@@ -516,9 +516,10 @@ class SimulatorNode(Node):
         """Whether a command stamped ``stamp_ns`` by ``sender`` is applied (lockstep: only an
         answer to the current state, the first one; realtime: any). Counts and reports the
         others, and answers from two senders to one state."""
+        current = self._step * self._period_ns
         answered = stamp_ns in self._answered_by
         first = self._answered_by.get(stamp_ns)
-        if not answered:
+        if not answered and stamp_ns <= current:  # (never a state still to come)
             self._answered_by[stamp_ns] = sender
             if len(self._answered_by) > ANSWERS_KEPT:
                 del self._answered_by[next(iter(self._answered_by))]
@@ -533,7 +534,6 @@ class SimulatorNode(Node):
                     f'{applied}; stop one of them')
         if not self._lockstep:
             return True
-        current = self._step * self._period_ns
         if stamp_ns == current and not answered:
             return True
         self._ignored += 1

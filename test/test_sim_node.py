@@ -262,7 +262,7 @@ def test_lockstep_applies_exactly_one_command_per_state(ros_context, executor) -
     assert sim.step_count == 1 and sim.conflicting_commands == 0
     assert sim.state == Plant(RobotParams()).step(x0, (1.0, 1.0), PERIOD, 2)
     probe.torque_pub.publish(_command([9.0, -9.0], 0, 'ctl_b'))    # a second controller
-    probe.torque_pub.publish(_command([9.0, -9.0], 7 * PERIOD_NS, 'ctl_a'))  # not sent yet
+    probe.torque_pub.publish(_command([9.0, -9.0], 3 * PERIOD_NS, 'ctl_a'))  # not sent yet
     assert spin_until(executor, lambda: sim.ignored_commands == 3, WAIT)
     assert sim.conflicting_commands == 1 and sim.step_count == 1
     # an unstamped [tau_r, tau_l] is applied to the current state, as before
@@ -270,6 +270,9 @@ def test_lockstep_applies_exactly_one_command_per_state(ros_context, executor) -
     assert spin_until(executor, lambda: sim.step_count == 2, WAIT)
     probe.torque_pub.publish(_command([0.5, 0.5], 2 * PERIOD_NS, 'ctl_b'))
     assert spin_until(executor, lambda: sim.step_count == 3, WAIT)
+    # the answer that came too early did not take the place of the real one
+    probe.torque_pub.publish(_command([0.5, 0.5], 3 * PERIOD_NS, 'ctl_b'))
+    assert spin_until(executor, lambda: sim.step_count == 4, WAIT)
     assert sim.ignored_commands == 3 and sim.conflicting_commands == 1
     assert sim.rejected_commands == 0
 
