@@ -35,6 +35,7 @@ pytestmark = pytest.mark.ros
 P = RobotParams()
 SPEED = 2.0
 WAIT = 60.0          # generous wall-time limit of one condition (s)
+REAL_TIME_FACTOR = 3.0  # realtime runs: 3 simulated seconds per wall second
 DRAIN = 0.1          # spinning to run what the executor queued for a removed node (s)
 # 40 m east, a left U-turn of radius 10, 40 m back west at y = 20
 U_TURN = Path([Line((0.0, 0.0), (40.0, 0.0)),
@@ -108,7 +109,7 @@ def make_sim(context: rclpy.Context, executor: Any, mode: str, pose: list[float]
              ) -> SimulatorNode:
     sim = SimulatorNode(context=context, parameter_overrides=[
         Parameter('mode', value=mode), Parameter('initial_pose', value=pose),
-        Parameter('real_time_factor', value=1.0)])
+        Parameter('real_time_factor', value=REAL_TIME_FACTOR)])
     executor.add_node(sim)
     return sim
 
