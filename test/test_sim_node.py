@@ -39,6 +39,7 @@ pytestmark = pytest.mark.ros
 
 PERIOD = 0.01
 PERIOD_NS = 10_000_000
+PROBE_DEPTH = 1000
 WAIT = 5.0  # generous wall-time limit of one spin_until (s); normally ~0.1 s
 
 
@@ -73,10 +74,13 @@ class Probe:
         self._answered: set[int] = set()
         self.torque_pub = self.node.create_publisher(Float64MultiArray, 'wheel_torques', 10)
         self.pose_pub = self.node.create_publisher(PoseWithCovarianceStamped, 'initialpose', 10)
-        self.node.create_subscription(Odometry, 'odom', self._on_odom, 10)
-        self.node.create_subscription(JointState, 'joint_states', self.joints.append, 10)
+        # deep queues: a realtime simulator behind the wall clock publishes up to
+        # MAX_CATCH_UP steps at once, which a slow probe must not drop
+        self.node.create_subscription(Odometry, 'odom', self._on_odom, PROBE_DEPTH)
+        self.node.create_subscription(JointState, 'joint_states', self.joints.append,
+                                      PROBE_DEPTH)
         self.node.create_subscription(Clock, 'clock', lambda m: self.clock.append(_ns(m.clock)),
-                                      10)
+                                      PROBE_DEPTH)
         self.reset_client = self.node.create_client(Trigger, '/dpf_simulator/reset')
         executor.add_node(self.node)
 
