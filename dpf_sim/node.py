@@ -19,8 +19,8 @@ Topics and services (names relative to the node's namespace):
 - publishes ``joint_states`` (``sensor_msgs/JointState``): both wheels in ``wheel_joints``
   order; effort is the torque applied (saturated) over the period that ended at the stamp.
 - publishes ``clock`` (``rosgraph_msgs/Clock``): simulated time, ``step * control_period``,
-  starting at 0; every stamp is simulated time. The clock is monotonic: resets move the robot,
-  not the time.
+  starting at 0; every stamp is simulated time. The clock is monotonic: resets move the robot
+  and take one period, they never set the time back.
 - subscribes ``initialpose`` (``geometry_msgs/PoseWithCovarianceStamped``): base_link pose,
   the robot is put there at rest (yaw from the quaternion). Non-finite poses are rejected.
 - service ``~/reset`` (``std_srvs/Trigger``): back to ``initial_pose`` at ``initial_speed``.
