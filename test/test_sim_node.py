@@ -254,7 +254,7 @@ def _command(tau: list[float], stamp_ns: int, sender: str | None) -> bytes:
     return cdr.encode_wheel_command(tau[0], tau[1], sec, nanosec, sender)
 
 
-def test_lockstep_applies_exactly_one_command_per_state(ros_context, executor) -> None:
+def test_lockstep_applies_exactly_one_command_per_state(ros_context, executor, capfd) -> None:
     """A stamped command advances only the state it answers, once; others are ignored."""
     sim = make_sim(ros_context, executor)
     probe = Probe(ros_context, executor)
@@ -279,6 +279,9 @@ def test_lockstep_applies_exactly_one_command_per_state(ros_context, executor) -
     assert spin_until(executor, lambda: sim.step_count == 4, WAIT)
     assert sim.ignored_commands == 3 and sim.conflicting_commands == 1
     assert sim.rejected_commands == 0
+    err = capfd.readouterr().err
+    assert 'two controllers answer the same states (ctl_a and ctl_b' in err, err
+    assert 'ignored a command for the state at t = 0.000000 s (answered already' in err, err
 
 
 def test_realtime_reports_two_controllers_answering_one_state(ros_context, executor) -> None:
