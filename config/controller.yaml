@@ -64,6 +64,9 @@
     speed_plan_margin: 0.7
     # grid spacing of the speed plan along the path (m)
     speed_plan_resolution: 0.05
+    # a jump of base_link by more than this between two odometry messages re-acquires the
+    # path where the robot is (m)
+    relocate_distance: 1.0
     # the frame paths must be given in
     frame_id: 'odom'
     # publish ~/state every N control steps

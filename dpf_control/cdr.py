@@ -26,12 +26,18 @@ Layouts (offsets after the header)::
     std_msgs/Float64MultiArray   MultiArrayDimension[] dim (string label, uint32 size,
                                  uint32 stride), uint32 data_offset, float64[] data
 
+Wheel commands (:func:`encode_wheel_command`) are ``Float64MultiArray`` ``[tau_r, tau_l]``
+whose single layout dimension ``{size 2, stride 2}`` is labelled
+``stamp=<sec>.<nanosec> from=<sender>``: the stamp of the odometry state they answer and a
+token of the node that sent them (the lockstep protocol of ``dpf_sim.node``).
+
 ``test/test_cdr.py`` checks every codec against rclpy's ``serialize_message`` and
 ``deserialize_message``.
 """
 
 from __future__ import annotations
 
+import re
 import struct
 from collections.abc import Sequence
 from typing import NamedTuple
@@ -279,16 +285,26 @@ def decode_float64_array(data: bytes) -> tuple[float, ...]:
     Raises:
         CdrError: The bytes are too short or not plain CDR.
     """
+    return _decode_array(data)[0]
+
+
+def _decode_array(data: bytes) -> tuple[tuple[float, ...], str | None]:
+    """``data`` and the label of the first layout dimension (``None`` without dimensions)."""
     order = _order(data)
     u32 = _U32[order]
+    label = None
     try:
         if data[4:8] == b'\x00\x00\x00\x00' and len(data) >= 16:  # no dimensions
             offset = 12
         else:
             (dims,) = u32.unpack_from(data, 4)
             offset = 8
-            for _ in range(dims):
-                offset = _align(_skip_string(data, offset, order), 4) + 8  # label, size, stride
+            for i in range(dims):
+                end = _skip_string(data, offset, order)
+                if i == 0:
+                    start = _align(offset, 4) + 4
+                    label = bytes(data[start:max(start, end - 1)]).decode('utf-8', 'replace')
+                offset = _align(end, 4) + 8  # label, size, stride
                 if offset > len(data):
                     raise CdrError(f'truncated Float64MultiArray ({len(data)} bytes)')
             offset = _align(offset, 4) + 4  # data_offset
@@ -296,6 +312,121 @@ def decode_float64_array(data: bytes) -> tuple[float, ...]:
         offset = _align(offset + 4, 8)
         if offset + 8 * count > len(data):
             raise CdrError(f'Float64MultiArray of {count} values in {len(data)} bytes')
-        return struct.unpack_from(f'{order}{count}d', data, offset)
+        return struct.unpack_from(f'{order}{count}d', data, offset), label
     except struct.error as err:
         raise CdrError(f'truncated Float64MultiArray ({len(data)} bytes): {err}') from err
+
+
+# --- wheel commands: [tau_right, tau_left] stamped with the state they answer ---------------
+
+_STAMP_LABEL = re.compile(r'stamp=(-?\d{1,10})\.(\d{9})(?: from=([!-~]{1,64}))?')
+
+
+class WheelCommand(NamedTuple):
+    """A decoded wheel-torque command (see :func:`encode_wheel_command`)."""
+
+    data: tuple[float, ...]
+    stamp: tuple[int, int] | None   # (sec, nanosec) of the state answered; None: unstamped
+    sender: str | None              # the commanding node's token; None if not given
+
+
+def stamp_label(sec: int, nanosec: int, sender: str | None = None) -> str:
+    """The layout label that stamps a command: ``stamp=<sec>.<nanosec, 9 digits>`` and, if
+    given, `` from=<sender>`` (printable ASCII without spaces, at most 64 characters)."""
+    label = f'stamp={sec}.{nanosec:09d}'
+    return label if sender is None else f'{label} from={sender}'
+
+
+def parse_stamp_label(label: str | None) -> tuple[tuple[int, int] | None, str | None]:
+    """``(stamp, sender)`` of a :func:`stamp_label`; ``(None, None)`` for any other label."""
+    if label is None:
+        return None, None
+    match = _STAMP_LABEL.fullmatch(label)
+    if match is None:
+        return None, None
+    sec, nanosec, sender = int(match[1]), int(match[2]), match[3]
+    if not -2**31 <= sec < 2**31:
+        return None, None
+    return (sec, nanosec), sender
+
+
+def encode_wheel_command(tau_r: float, tau_l: float, sec: int, nanosec: int,
+                         sender: str | None = None) -> bytes:
+    """A ``std_msgs/Float64MultiArray`` ``[tau_r, tau_l]`` answering the state stamped
+    ``(sec, nanosec)``.
+
+    The stamp travels in the layout: one dimension ``{label: stamp_label(...), size: 2,
+    stride: 2}`` (a correct description of the 2-vector, so plain ``[tau_r, tau_l]``
+    readers such as ros2_control's JointGroupEffortController are unaffected);
+    ``data_offset`` stays 0.
+    """
+    suffix = b'' if sender is None else b' from=' + sender.encode('ascii')
+    return _pack_command(b'stamp=%d.%09d%s\x00' % (sec, nanosec, suffix), tau_r, tau_l)
+
+
+_COMMAND_STRUCTS: dict[int, struct.Struct] = {}
+
+
+def _pack_command(label: bytes, tau_r: float, tau_l: float) -> bytes:
+    """Header, one dimension labelled ``label`` (NUL included), size/stride 2, no offset, 2
+    doubles; one ``struct`` per label length."""
+    n = len(label)
+    packer = _COMMAND_STRUCTS.get(n)
+    if packer is None:
+        after_label = _align(4 + 8 + n, 4) - 4
+        pad1 = after_label - (8 + n)
+        pad2 = _align(4 + after_label + 16, 8) - 4 - (after_label + 16)
+        packer = _COMMAND_STRUCTS[n] = struct.Struct(f'<4sII{n}s{pad1}xIIII{pad2}x2d')
+    return packer.pack(HEADER_LE, 1, n, label, 2, 2, 0, 2, tau_r, tau_l)
+
+
+def decode_wheel_command(data: bytes) -> WheelCommand:
+    """``data`` of a serialized ``Float64MultiArray`` and the stamp in its first dimension's
+    label (:func:`stamp_label`); ``stamp`` is ``None`` when there is none.
+
+    Raises:
+        CdrError: The bytes are too short or not plain CDR.
+    """
+    if data[:4] == HEADER_LE and data[4:8] == b'\x01\x00\x00\x00':  # the usual: 1 dimension
+        fast = _decode_stamped(data)
+        if fast is not None:
+            return fast
+    values, label = _decode_array(data)
+    stamp, sender = parse_stamp_label(label)
+    return WheelCommand(values, stamp, sender)
+
+
+_SIZES_AND_COUNT = struct.Struct('<IIII')
+_TWO = struct.Struct('<2d')
+
+
+def _decode_stamped(data: bytes) -> WheelCommand | None:
+    """Little-endian, one dimension with a stamp label, 2 values (what ``dpf_controller``
+    sends), parsed without the general decoder; ``None`` for anything else."""
+    try:
+        (n,) = _U32['<'].unpack_from(data, 8)
+        label = data[12:11 + n]
+        if label[:6] != b'stamp=' or data[11 + n:12 + n] != b'\x00':
+            return None
+        head, has_sender, sender = label[6:].partition(b' from=')
+        sec_text, _, nanosec_text = head.partition(b'.')
+        digits = sec_text[1:] if sec_text[:1] == b'-' else sec_text
+        if not (len(nanosec_text) == 9 and nanosec_text.isdigit() and 0 < len(digits) <= 10
+                and digits.isdigit()):
+            return None
+        name = None
+        if has_sender:
+            name = sender.decode('ascii', 'replace')
+            if not (0 < len(name) <= 64 and name.isprintable() and ' ' not in name
+                    and name.isascii()):
+                return None
+        offset = _align(12 + n, 4)
+        if _SIZES_AND_COUNT.unpack_from(data, offset)[3] != 2:
+            return None
+        values = _TWO.unpack_from(data, _align(offset + 16, 8))
+    except struct.error:
+        return None
+    sec = int(sec_text)
+    if not -2**31 <= sec < 2**31:
+        return None
+    return WheelCommand(values, (sec, int(nanosec_text)), name)

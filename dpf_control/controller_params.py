@@ -40,6 +40,8 @@ PARAMETERS: dict[str, tuple[object, str]] = {
     'speed_plan': (True, 'limit the speed along the path to what torque_limit can deliver'),
     'speed_plan_margin': (0.7, 'fraction of torque_limit the planned motion may use'),
     'speed_plan_resolution': (0.05, 'grid spacing of the speed plan along the path (m)'),
+    'relocate_distance': (1.0, 'a jump of base_link by more than this between two odometry '
+                               'messages re-acquires the path where the robot is (m)'),
     'frame_id': ('odom', 'the frame paths must be given in'),
     'state_decimation': (10, 'publish ~/state every N control steps'),
 }
@@ -75,4 +77,5 @@ def config_from_values(values: dict[str, object]) -> ControllerConfig:
         speed_plan=bool(values['speed_plan']),
         speed_plan_margin=float(values['speed_plan_margin']),  # type: ignore[arg-type]
         speed_plan_resolution=float(values['speed_plan_resolution']),  # type: ignore[arg-type]
+        relocate_distance=float(values['relocate_distance']),  # type: ignore[arg-type]
     )
