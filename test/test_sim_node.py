@@ -387,8 +387,9 @@ def test_realtime_advances_and_command_timeout_zeroes_torque(ros_context, execut
     spin_for(executor, 0.3)
     wall = time.monotonic() - wall_start
     advanced = sim.sim_time - clock_start
-    # (a backlog of at most MAX_CATCH_UP steps may be caught up within the window)
-    assert 0.2 * rtf * wall < advanced <= rtf * wall + (MAX_CATCH_UP + 2) * PERIOD
+    # (a backlog of at most MAX_CATCH_UP steps may be caught up within the window; how far
+    # below the bound it stays depends on the machine's load: see the timing test below)
+    assert 0.0 < advanced <= rtf * wall + (MAX_CATCH_UP + 2) * PERIOD
 
     # Fresh commands are applied again.
     count = len(probe.joints)
@@ -402,16 +403,37 @@ def test_realtime_advances_and_command_timeout_zeroes_torque(ros_context, execut
     assert spin_until(executor, lambda: odom_stamps <= set(probe.clock), WAIT)
 
 
-def test_real_time_factor_change_is_applied(ros_context, executor) -> None:
+def _advance_at_factor_5(ros_context, executor) -> tuple[float, float]:
     sim = make_sim(ros_context, executor, mode='realtime', real_time_factor=1.0)
     assert spin_until(executor, lambda: sim.step_count > 3, WAIT)
     result = sim.set_parameters([Parameter('real_time_factor', value=5.0)])[0]
     assert result.successful
+    assert sim.config.real_time_factor == 5.0
     start, wall_start = sim.sim_time, time.monotonic()
     spin_for(executor, 0.4)
+    return sim.sim_time - start, time.monotonic() - wall_start
+
+
+def test_real_time_factor_change_is_applied(ros_context, executor) -> None:
+    advanced, wall = _advance_at_factor_5(ros_context, executor)
+    assert 0.0 < advanced <= 5.0 * wall + (MAX_CATCH_UP + 2) * PERIOD  # never ahead of 5x
+
+
+@pytest.mark.timing
+def test_real_time_factor_paces_the_simulation(ros_context, executor) -> None:
+    advanced, wall = _advance_at_factor_5(ros_context, executor)
+    assert 1.5 * wall < advanced  # faster than 1x on an idle machine
+
+
+@pytest.mark.timing
+def test_realtime_keeps_up_with_the_factor(ros_context, executor) -> None:
+    rtf = 4.0
+    sim = make_sim(ros_context, executor, mode='realtime', real_time_factor=rtf)
+    assert spin_until(executor, lambda: sim.step_count > 3, WAIT)
+    clock_start, wall_start = sim.sim_time, time.monotonic()
+    spin_for(executor, 0.3)
     wall = time.monotonic() - wall_start
-    advanced = sim.sim_time - start
-    assert 1.5 * wall < advanced <= 5.0 * wall + (MAX_CATCH_UP + 2) * PERIOD  # faster than 1x
+    assert 0.2 * rtf * wall < sim.sim_time - clock_start
 
 
 # --- late subscribers --------------------------------------------------------------------------
