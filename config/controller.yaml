@@ -2,7 +2,8 @@
 # Load with: dpf_controller --ros-args --params-file config/controller.yaml
 /dpf_controller:
   ros__parameters:
-    # 'path_following' (Type IV) or 'trajectory_tracking' (Type I)
+    # 'path_following' (Type IV), 'trajectory_tracking' (Type I), 'regulated_pure_pursuit' or
+    # 'stanley' (velocity laws behind a wheel PI loop)
     mode: 'path_following'
     # distance loop stiffness (1/s^2)
     k_p: 1.0
@@ -62,3 +63,50 @@
     frame_id: 'odom'
     # publish ~/state every N control steps
     state_decimation: 10
+    # --- velocity-level peers (modes regulated_pure_pursuit, stanley); see README "Baselines"
+    # fixed lookahead distance when not velocity scaled (m)
+    rpp.lookahead_dist: 1.2
+    # smallest velocity-scaled lookahead distance (m)
+    rpp.min_lookahead_dist: 0.6
+    # largest velocity-scaled lookahead distance (m)
+    rpp.max_lookahead_dist: 1.8
+    # lookahead distance = |v| * lookahead_time (s)
+    rpp.lookahead_time: 1.5
+    # scale the lookahead with the speed
+    rpp.use_velocity_scaled_lookahead_dist: true
+    # slow down on curvature below the min radius
+    rpp.use_regulated_linear_velocity_scaling: true
+    # curvature regulation starts below this (m)
+    rpp.regulated_linear_scaling_min_radius: 1.8
+    # regulated speed is not reduced below this (m/s)
+    rpp.regulated_linear_scaling_min_speed: 0.5
+    # slow down over this distance to the end (m)
+    rpp.approach_velocity_scaling_dist: 1.2
+    # smallest speed on the approach to the end (m/s)
+    rpp.min_approach_linear_velocity: 0.1
+    # rotate in place when the carrot is far off the heading
+    rpp.use_rotate_to_heading: true
+    # rotate in place above this angle to the carrot (rad)
+    rpp.rotate_to_heading_min_angle: 0.785
+    # yaw rate of the rotation in place (rad/s)
+    rpp.rotate_to_heading_angular_vel: 1.8
+    # yaw acceleration of the rotation in place (rad/s^2)
+    rpp.max_angular_accel: 3.2
+    # drive backwards to a carrot behind (needs no rotate to heading)
+    rpp.allow_reversing: false
+    # within this of the end: rotate to the end heading and stop (m)
+    rpp.goal_dist_tolerance: 0.03
+    # end heading tolerance of the final rotation (rad)
+    rpp.goal_yaw_tolerance: 0.25
+    # cross-track gain of the Stanley law (1/s)
+    stanley.k: 2.5
+    # softening speed of the Stanley law (m/s)
+    stanley.k_soft: 1.0
+    # largest steering angle of the front point (rad)
+    stanley.max_steer: 1.2
+    # deceleration of the stop at the end of the path (m/s^2)
+    stanley.stop_decel: 1.0
+    # natural frequency of the wheel-velocity PI loop (rad/s)
+    wheel_pi.bandwidth: 10.0
+    # damping ratio of the wheel-velocity PI loop
+    wheel_pi.damping: 1.0

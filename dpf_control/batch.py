@@ -38,7 +38,7 @@ from typing import NamedTuple
 import numpy as np
 
 from dpf_control.closed_loop import Trace
-from dpf_control.controller import ControllerConfig
+from dpf_control.controller import VELOCITY_MODES, ControllerConfig
 from dpf_control.geometry import TAU, Arc, Line
 from dpf_control.paths import Path
 from dpf_sim.integrate import BatchPlant, sincos
@@ -265,6 +265,8 @@ class BatchController:
         if len(modes) != 1:
             raise ValueError(f'all robots must use one mode, got {sorted(modes)}')
         self.mode = modes.pop()
+        if self.mode in VELOCITY_MODES:
+            raise ValueError(f'mode {self.mode!r} has no batch core; use closed_loop.run')
         self.size = size
         self.path = path
         self._segs = _Segments(path)

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dpf_control.controller import Controller, ControllerConfig
+from dpf_control.controller import ControllerConfig
+from dpf_control.controllers import make_controller
 from dpf_control.paths import Path
 from dpf_sim.integrate import Plant
 from dpf_sim.model import base_pose, forward_speed, state_from_pose, yaw_rate
@@ -62,7 +63,7 @@ def run(
     config = config or ControllerConfig()
     params = plant_params or config.model
     plant = Plant(params, plant_options)
-    ctl = Controller(config)
+    ctl = make_controller(config)
     meas_noise = MeasurementNoise(noise or NoiseOptions())
     x = state_from_pose(*initial_pose, params, speed=initial_speed)
     ctl.set_path(path, *initial_pose)

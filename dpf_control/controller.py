@@ -50,9 +50,12 @@ from dpf_control.law import (
     type_iv,
 )
 from dpf_control.paths import Path
+from dpf_control.velocity_params import VelocityParams
 from dpf_sim.params import RobotParams
 
 MODES = ('path_following', 'trajectory_tracking')
+VELOCITY_MODES = ('regulated_pure_pursuit', 'stanley')
+"""Velocity-level peers (:mod:`dpf_control.velocity`): same interface, not run by this class."""
 
 
 @dataclass(frozen=True)
@@ -89,10 +92,11 @@ class ControllerConfig:
     follow_exit_angle: float = math.radians(80.0)
     approach_angle: float = math.radians(45.0)
     approach_distance: float = 1.0
+    velocity: VelocityParams = field(default_factory=VelocityParams)
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
+        if self.mode not in MODES + VELOCITY_MODES:
+            raise ValueError(f'mode must be one of {MODES + VELOCITY_MODES}, got {self.mode!r}')
         for name in ('L', 'torque_limit', 'max_speed', 'follow_enter_angle',
                      'follow_exit_angle', 'approach_angle', 'approach_distance'):
             value = float(getattr(self, name))

@@ -10,13 +10,16 @@ from __future__ import annotations
 import math
 
 from dpf_control.controller import ControllerConfig, Gains
+from dpf_control.velocity_params import PARAMETERS as VELOCITY_PARAMETERS
+from dpf_control.velocity_params import velocity_params_from_values
 from dpf_sim.params import RobotParams
 
 _DEFAULT_ROBOT = RobotParams()
 ROBOT_KEYS = ('b', 'd', 'a', 'm_c', 'm_w', 'I_c', 'I_w', 'I_m', 'r')
 
 PARAMETERS: dict[str, tuple[object, str]] = {
-    'mode': ('path_following', "'path_following' (Type IV) or 'trajectory_tracking' (Type I)"),
+    'mode': ('path_following', "'path_following' (Type IV), 'trajectory_tracking' (Type I), "
+             "'regulated_pure_pursuit' or 'stanley' (velocity laws behind a wheel PI loop)"),
     'k_p': (1.0, 'distance loop stiffness (1/s^2)'),
     'k_d': (2.5, 'distance loop damping (1/s)'),
     'k_v': (1.0, 'speed loop gain (1/s)'),
@@ -39,6 +42,7 @@ PARAMETERS: dict[str, tuple[object, str]] = {
     'approach_distance': (1.0, 'distance scale of the approach angle (m)'),
     'frame_id': ('odom', 'the frame paths must be given in'),
     'state_decimation': (10, 'publish ~/state every N control steps'),
+    **VELOCITY_PARAMETERS,
 }
 
 
@@ -69,4 +73,5 @@ def config_from_values(values: dict[str, object]) -> ControllerConfig:
         follow_exit_angle=math.radians(float(values['follow_exit_angle_deg'])),  # type: ignore
         approach_angle=math.radians(float(values['approach_angle_deg'])),  # type: ignore
         approach_distance=float(values['approach_distance']),  # type: ignore[arg-type]
+        velocity=velocity_params_from_values(values),
     )

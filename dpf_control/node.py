@@ -36,8 +36,9 @@ from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
 from dpf_control import cdr
-from dpf_control.controller import Controller, ControlOutput
+from dpf_control.controller import ControlOutput
 from dpf_control.controller_params import PARAMETERS, config_from_values
+from dpf_control.controllers import make_controller, reconfigure
 from dpf_control.errors import PathError
 from dpf_control.paths import Path, from_poses
 from dpf_control.rosutil import Tap, run_node, tapped
@@ -73,7 +74,7 @@ class ControllerNode(Node):
         for name, (default, doc) in PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc))
         self._values = {name: self.get_parameter(name).value for name in PARAMETERS}
-        self.controller = Controller(config_from_values(self._values))
+        self.controller = make_controller(config_from_values(self._values))
         self.desired_speed = self._clamp_speed(float(self._values['desired_speed']))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.last_output: ControlOutput | None = None
@@ -104,7 +105,10 @@ class ControllerNode(Node):
         except (TypeError, ValueError) as err:
             return SetParametersResult(successful=False, reason=str(err))
         self._values = values
-        self.controller.configure(config)
+        controller = reconfigure(self.controller, config)
+        if controller is not self.controller:   # another mode: the new law takes the path
+            self._pending_path = self._pending_path or self.controller.path
+            self.controller = controller
         if any(p.name == 'desired_speed' for p in params):
             self.desired_speed = self._clamp_speed(float(values['desired_speed']))
         return SetParametersResult(successful=True)
