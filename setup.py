@@ -16,6 +16,7 @@ EXECUTABLES = {
     'dpf_eval': 'dpf_control.tools.eval_cli:main',
     'dpf_run': 'dpf_control.tools.run:main',
     'dpf_sweep': 'dpf_control.tools.sweep:main',
+    'dpf_compare': 'dpf_control.tools.compare_cli:main',
 }
 
 setup(
@@ -27,6 +28,7 @@ setup(
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', glob('config/*.yaml')),
         (f'share/{PACKAGE}/config/scenarios', glob('config/scenarios/*.yaml')),
+        (f'share/{PACKAGE}/config/benchmark', glob('config/benchmark/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

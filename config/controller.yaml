@@ -106,6 +106,8 @@
     stanley.max_steer: 1.2
     # deceleration of the stop at the end of the path (m/s^2)
     stanley.stop_decel: 1.0
+    # speed / distance left in the last part of the stop (1/s)
+    stanley.stop_gain: 2.0
     # natural frequency of the wheel-velocity PI loop (rad/s)
     wheel_pi.bandwidth: 10.0
     # damping ratio of the wheel-velocity PI loop

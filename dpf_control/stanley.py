@@ -11,9 +11,9 @@ controller's reference point ``P_l``), and the direction of its velocity relativ
 heading is ``atan(l w / v)``: a steered wheel at ``P_f``. The law's ``delta`` is realised by the
 yaw rate ``w = v tan(delta) / l``; for small errors ``e' = -k e`` (time constant ``1 / k``)
 and, the kinematics being exact, there is no steady offset on arcs. Speed: ``v = v_d``, or
-``min(v_d, sqrt(2 a s_rem))`` on the last segment when the robot is to stop at the end
-(``s_rem`` the arc length left). Forward motion only: a negative desired speed (or
-``L < -d``) stops the robot.
+``min(v_d, sqrt(2 a s_rem), lambda s_rem)`` on the last segment when the robot is to stop at
+the end (``s_rem`` the arc length left; constant deceleration, then exponential). Forward
+motion only: a negative desired speed (or ``L < -d``) stops the robot.
 """
 
 from __future__ import annotations
@@ -42,7 +42,8 @@ class Stanley(VelocityController):
         finished = False
         if cfg.stop_at_end and self.segment == len(path.segments) - 1:
             remaining = path.segments[-1].length - proj.s
-            speed = min(speed, math.sqrt(2.0 * p.stop_decel * max(remaining, 0.0)))
+            left = max(remaining, 0.0)
+            speed = min(speed, math.sqrt(2.0 * p.stop_decel * left), p.stop_gain * left)
             finished = abs(remaining) < 0.01 and abs(v) < 0.01
         rate = speed * math.tan(delta) / lead if lead > 0.0 else 0.0
         fx_ref, fy_ref = proj.foot

@@ -93,14 +93,17 @@ class StanleyParams:
 
     ``k`` (1/s) sets the small-error decay ``e' = -k e`` of the front point's cross-track
     error; ``k_soft`` (m/s) keeps the gain finite at low speed; ``max_steer`` (rad) bounds the
-    direction of the front point's velocity; ``stop_decel`` (m/s^2) is the deceleration of the
-    stop at the end of the path (``v <= sqrt(2 a s_rem)``).
+    direction of the front point's velocity; the stop at the end of the path limits the speed
+    to ``min(sqrt(2 a s_rem), lambda s_rem)`` with ``a`` = ``stop_decel`` (m/s^2) and
+    ``lambda`` = ``stop_gain`` (1/s): constant deceleration, then an exponential approach that
+    the wheel loop's lag cannot carry past the end.
     """
 
     k: float = 2.5
     k_soft: float = 1.0
     max_steer: float = 1.2
     stop_decel: float = 1.0
+    stop_gain: float = 2.0
 
     def __post_init__(self) -> None:
         _check(self)
@@ -154,6 +157,7 @@ _DOCS = {
     'stanley.k_soft': 'softening speed of the Stanley law (m/s)',
     'stanley.max_steer': 'largest steering angle of the front point (rad)',
     'stanley.stop_decel': 'deceleration of the stop at the end of the path (m/s^2)',
+    'stanley.stop_gain': 'speed / distance left in the last part of the stop (1/s)',
     'wheel_pi.bandwidth': 'natural frequency of the wheel-velocity PI loop (rad/s)',
     'wheel_pi.damping': 'damping ratio of the wheel-velocity PI loop',
 }

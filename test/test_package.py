@@ -27,7 +27,9 @@ SOURCES = ('setup.py', 'setup.cfg', 'package.xml', 'resource', 'config', 'dpf_co
 # Modules that must not depend on ROS: all of dpf_sim but the node, and dpf_control's core.
 CORE_SIM_EXCLUDE = {'node.py'}
 CORE_CONTROL_PATTERNS = ('geometry.py', 'paths*.py', 'pathspec*.py', 'law.py', 'metrics*.py',
-                         'controller.py', 'closed_loop.py', 'errors.py', 'cdr.py')
+                         'controller.py', 'closed_loop.py', 'errors.py', 'cdr.py',
+                         'velocity*.py', 'wheel_pi.py', 'pure_pursuit.py', 'stanley.py',
+                         'controllers.py', 'benchmark.py', 'compare.py')
 FORBIDDEN_EXACT = {'rclpy', 'rosbags', 'mcap', 'mcap_ros2', 'rosbag2_py'}
 FORBIDDEN_SUFFIXES = ('_msgs', '_srvs', '_interfaces')
 FORBIDDEN_PREFIXES = ('rosidl', 'rclpy', 'rosbags', 'mcap')
