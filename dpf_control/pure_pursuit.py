@@ -69,22 +69,31 @@ class RegulatedPurePursuit(VelocityController):
         return ex + (s - path.length) * math.cos(h), ey + (s - path.length) * math.sin(h)
 
     def carrot(self, x: float, y: float, s0: float, ld: float) -> tuple[float, float, bool]:
-        """The carrot ``(x, y, is_end)``: the first point from arc length ``s0`` at ``>= ld``."""
+        """The carrot ``(x, y, is_end)``: the first point from arc length ``s0`` at ``>= ld``.
+
+        The march starts at ``s0 + ld - |P_o - p(s0)|``: before it every path point is closer
+        than ``ld`` (a chord is never longer than its arc), so the first crossing is not missed.
+        """
         path = self.path
         assert path is not None
         prolong = not self.config.stop_at_end
         px, py = self._point(s0)
+        dist0 = math.hypot(px - x, py - y)
+        if dist0 >= ld:
+            return px, py, False
+        s_stop = math.inf if prolong else path.length
+        s = min(s0 + (ld - dist0), s_stop)
+        px, py = self._point(s)
         if math.hypot(px - x, py - y) >= ld:
             return px, py, False
-        s_prev, s = s0, s0
-        s_stop = math.inf if prolong else path.length
-        limit = s0 + 4.0 * ld + (path.length - s0 if path.length > s0 else 0.0)
+        limit = s + 4.0 * ld + max(path.length - s, 0.0)
+        s_prev = s
         while s < min(s_stop, limit):
             s = min(s + _SEARCH_STEP, s_stop)
             px, py = self._point(s)
             if math.hypot(px - x, py - y) >= ld:
                 lo, hi = s_prev, s
-                for _ in range(20):
+                for _ in range(12):
                     mid = 0.5 * (lo + hi)
                     mx, my = self._point(mid)
                     if math.hypot(mx - x, my - y) >= ld:
