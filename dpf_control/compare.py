@@ -207,10 +207,11 @@ def run_one(task: tuple[Case, ControllerSpec]) -> dict[str, Any]:
 
 
 def run_all(cases: Sequence[Case], controllers: Sequence[ControllerSpec], *,
-            workers: int = 2, progress: Any = None) -> list[dict[str, Any]]:
+            workers: int = 2, progress: Any = None, pool: Any = None) -> list[dict[str, Any]]:
     """Rows of every controller on every case, in (case, controller) order.
 
-    ``workers > 1`` uses that many processes; ``progress(done, total)`` is called per row.
+    ``workers > 1`` uses that many processes (or the given ``pool``); ``progress(done,
+    total)`` is called per row.
     """
     for case in cases:   # configuration errors before any simulation
         for controller in controllers:
@@ -219,19 +220,20 @@ def run_all(cases: Sequence[Case], controllers: Sequence[ControllerSpec], *,
     # longest first keeps the workers busy to the end
     order = sorted(range(len(tasks)), key=lambda i: -tasks[i][0].run.duration)
     rows: list[dict[str, Any] | None] = [None] * len(tasks)
-    if workers <= 1:
-        results = ((i, run_one(tasks[i])) for i in order)
-        for done, (i, row) in enumerate(results, 1):
+    def collect(results: Any) -> None:
+        for done, (i, row) in enumerate(zip(order, results, strict=True), 1):
             rows[i] = row
             if progress:
                 progress(done, len(tasks))
+
+    ordered = [tasks[i] for i in order]
+    if pool is not None:
+        collect(pool.imap(run_one, ordered, chunksize=2))
+    elif workers <= 1:
+        collect(map(run_one, ordered))
     else:
-        with mp.get_context('spawn').Pool(workers) as pool:
-            it = pool.imap(run_one, [tasks[i] for i in order], chunksize=2)
-            for done, (i, row) in enumerate(zip(order, it, strict=True), 1):
-                rows[i] = row
-                if progress:
-                    progress(done, len(tasks))
+        with mp.get_context('spawn').Pool(workers) as own:
+            collect(own.imap(run_one, ordered, chunksize=2))
     return [r for r in rows if r is not None]
 
 

@@ -4,7 +4,9 @@ Runs every scenario in ``config/scenarios`` (or those named with ``--only``) on 
 (simulator and controller nodes in lockstep, recorded to MCAP bags; two runs at a time, each on
 its own ROS domain), evaluates each bag with :mod:`dpf_control.tools.eval_cli` in the worker
 that ran it, regenerates the paper's figures (1, 4, 5, 6, 7) plus the sensor-noise and
-mixed-path runs, and writes ``report.md`` to the output folder, whose path it prints.
+mixed-path runs, and writes ``report.md`` to the output folder, whose path it prints. The
+report ends with a short benchmark (:func:`benchmark_section`: ``dpf_compare`` on the paper's
+cases and a few families, pure core; ``--benchmark none`` leaves it out, as ``--only`` does).
 """
 
 from __future__ import annotations
@@ -128,7 +130,8 @@ def run_all(out: FsPath, pool: Any, files: Sequence[FsPath]) -> list[DemoRun]:
 
 
 def write_report(out: FsPath, results: Sequence[DemoRun], wall: float, pool: Any,
-                 files: Sequence[FsPath]) -> FsPath:
+                 files: Sequence[FsPath],
+                 benchmark: dict[str, int | None] | None = None) -> FsPath:
     """``out/report.md``: a metrics table per scenario and the figures (drawn in ``pool``)."""
     from dpf_control.metrics import format_table
     from dpf_control.scenario import load_runs
@@ -160,9 +163,56 @@ def write_report(out: FsPath, results: Sequence[DemoRun], wall: float, pool: Any
     for (fig_id, caption, kind, _), pngs in zip(figures, drawn, strict=True):
         rel = pngs[kind].relative_to(out)
         lines += [f'### {caption}', '', f'![{fig_id}]({rel.as_posix()})', '']
+    lines += benchmark_section(out, pool, benchmark)
     report = out / 'report.md'
     report.write_text('\n'.join(lines) + '\n', encoding='utf-8')
     return report
+
+
+BENCHMARK_FAMILIES = {'paper': None, 'mixed_turns': 3, 'off_path': 4, 'tight_arcs': 3}
+"""The short benchmark of the demo: family -> cases (``None``: all)."""
+
+
+def benchmark_section(out: FsPath, pool: Any, families: dict[str, int | None] | None,
+                      ) -> list[str]:
+    """Report lines of ``dpf_compare`` on a few ``families`` (the velocity-level peers and the
+    dynamic laws on the pure core), with its CSV and figures under ``out/benchmark``."""
+    if not families:
+        return []
+    from dpf_control.benchmark import family_files
+    from dpf_control.compare import (
+        load_cases,
+        load_controllers,
+        report_markdown,
+        run_all,
+        summarize_rows,
+        write_csv,
+    )
+    from dpf_control.compare_plots import plot_families, plot_traces
+
+    files = family_files()
+    cases = [case for family, limit in families.items()
+             for case in load_cases(files, [family], limit)]
+    controllers = load_controllers()
+    folder = out / 'benchmark'
+    folder.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    rows = run_all(cases, controllers, pool=pool, workers=1)
+    wall = time.monotonic() - t0
+    write_csv(rows, folder / 'results.csv')
+    names = [c.name for c in controllers]
+    plot_families(summarize_rows(rows), names, list(families), folder / 'families.png')
+    figures = {'Success and cross-track RMS per family': 'benchmark/families.png'}
+    from dpf_control.compare import simulate
+
+    trace_case = next((c for c in cases if c.family == 'off_path'), cases[0])
+    runs = [(ctl.name, simulate(trace_case, ctl)) for ctl in controllers]
+    plot_traces(runs, f'{trace_case.family}/{trace_case.name}', folder / 'traces.png')
+    figures[f'Traces on {trace_case.family}/{trace_case.name}'] = 'benchmark/traces.png'
+    text = report_markdown(rows, controllers, wall=wall, workers=getattr(pool, '_processes', 1),
+                           title='Benchmark (short): the dynamic laws and their velocity-level '
+                           'peers', figures=figures, level=2)
+    return [text, '', 'The full suite: `dpf_compare` (README, "Baselines and benchmark").', '']
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -171,7 +221,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--workers', type=int, default=2, help='runs at a time (default: 2)')
     parser.add_argument('--only', nargs='+', default=[], metavar='SCENARIO',
                         help='run only these shipped scenarios (file names without .yaml)')
+    parser.add_argument('--benchmark', choices=('short', 'none'), default=None,
+                        help='add the short benchmark of the peers (default: short, none '
+                             'with --only)')
     args = parser.parse_args(argv)
+    benchmark = args.benchmark or ('none' if args.only else 'short')
     try:
         files = scenario_files(args.only)
     except ValueError as err:
@@ -191,7 +245,8 @@ def main(argv: list[str] | None = None) -> int:
                   initargs=(counter, base)) as pool:
         results = run_all(out, pool, files)
         runs_wall = time.monotonic() - t0
-        report = write_report(out, results, runs_wall, pool, files)
+        report = write_report(out, results, runs_wall, pool, files,
+                              BENCHMARK_FAMILIES if benchmark == 'short' else None)
     print(f'runs and their evaluation: {runs_wall:.1f} s; report and figures: '
           f'{time.monotonic() - t0 - runs_wall:.1f} s')
     print(f'report: {report}')

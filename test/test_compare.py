@@ -201,3 +201,15 @@ def test_cli_errors(argv, code, message, tmp_path: FsPath, capsys) -> None:
     err = capsys.readouterr().err
     assert message in err
     assert 'Traceback' not in err
+
+
+def test_demo_benchmark_section(tmp_path: FsPath) -> None:
+    from dpf_control import demo
+
+    text = '\n'.join(demo.benchmark_section(tmp_path, None, {'tight_arcs': 1}))
+    assert text.startswith('## Benchmark (short)')
+    assert '### tight_arcs (1 cases)' in text and '| rpp |' in text
+    assert '![Traces on tight_arcs/hairpins_r1.5](benchmark/traces.png)' in text
+    for name in ('results.csv', 'families.png', 'traces.png'):
+        assert (tmp_path / 'benchmark' / name).stat().st_size > 500
+    assert demo.benchmark_section(tmp_path, None, None) == []
