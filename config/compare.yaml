@@ -6,3 +6,4 @@ controllers:
   tracking: {mode: trajectory_tracking}     # Type I trajectory tracking
   rpp: {mode: regulated_pure_pursuit}       # Nav2 Regulated Pure Pursuit + wheel PI
   stanley: {mode: stanley}                  # Stanley steering law + wheel PI
+  # another law is one more line, e.g.  robust: {mode: path_following, law: robust}

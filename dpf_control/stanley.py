@@ -12,8 +12,9 @@ heading is ``atan(l w / v)``: a steered wheel at ``P_f``. The law's ``delta`` is
 yaw rate ``w = v tan(delta) / l``; for small errors ``e' = -k e`` (time constant ``1 / k``)
 and, the kinematics being exact, there is no steady offset on arcs. Speed: ``v = v_d``, or
 ``min(v_d, sqrt(2 a s_rem), lambda s_rem)`` on the last segment when the robot is to stop at
-the end (``s_rem`` the arc length left; constant deceleration, then exponential). Forward
-motion only: a negative desired speed (or ``L < -d``) stops the robot.
+the end (``s_rem`` the arc length left; constant deceleration, then exponential); once within
+1 cm and at rest the command is zero (a goal checker's end of the motion, as for pure
+pursuit). Forward motion only: a negative desired speed (or ``L < -d``) stops the robot.
 """
 
 from __future__ import annotations
@@ -26,6 +27,9 @@ from dpf_control.velocity import VelocityCommand, VelocityController, wrap
 class Stanley(VelocityController):
     """The Stanley law on the front point ``P_l`` (module docstring), then the wheel PI."""
 
+    def reset(self) -> None:
+        self._done = False
+
     def command(self, x_o: float, y_o: float, phi: float, v: float, w: float, v_d: float,
                 dt: float) -> VelocityCommand:
         cfg, p, path = self.config, self.config.velocity.stanley, self.path
@@ -34,6 +38,8 @@ class Stanley(VelocityController):
         fx, fy = x_o + lead * math.cos(phi), y_o + lead * math.sin(phi)
         self.segment, proj = path.locate(fx, fy, self.segment)
         h = proj.distance
+        if self._done:
+            return VelocityCommand(0.0, 0.0, h, 'finished', True)
         tx, ty = proj.tangent
         psi = wrap(math.atan2(ty, tx) - phi)
         delta = psi - math.atan(p.k * h / (p.k_soft + abs(v)))
@@ -44,7 +50,7 @@ class Stanley(VelocityController):
             remaining = path.segments[-1].length - proj.s
             left = max(remaining, 0.0)
             speed = min(speed, math.sqrt(2.0 * p.stop_decel * left), p.stop_gain * left)
-            finished = abs(remaining) < 0.01 and abs(v) < 0.01
+            finished = self._done = abs(remaining) < 0.01 and abs(v) < 0.01
         rate = speed * math.tan(delta) / lead if lead > 0.0 else 0.0
         fx_ref, fy_ref = proj.foot
         return VelocityCommand(speed, rate, h, 'stanley', finished, fx_ref, fy_ref)

@@ -12,9 +12,11 @@ variants:
   - {name: mixed_schedule, desired_speed: [[0.0, 1.0], [12.0, 1.5]], duration: 35.0}
   - name: s_curve
     path: "start 0 0 0; line 3; arc 4 90; arc -4 180; arc 4 90; line 3"
+    duration: 45.0
     initial: {x: 0.0, y: -0.4, yaw_deg: 0.0}
   - name: zigzag
     path: "start 0 0 0; arc 5 60; arc -5 120; arc 5 120; arc -5 60; line 4"
+    duration: 50.0
     initial: {x: 0.0, y: 0.3, yaw_deg: 0.0}
   - name: square_loop
     path: "start 0 0 0; line 6; arc 2 90; line 6; arc 2 90; line 6; arc 2 90; line 6"
