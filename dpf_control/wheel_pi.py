@@ -16,10 +16,11 @@ the closed loop ``J s^2 + K_p s + K_i``. Pole placement with natural frequency `
 damping ``zeta`` gives ``K_p = 2 zeta w_n J``, ``K_i = w_n^2 J``. The defaults
 ``w_n = 10 rad/s``, ``zeta = 1`` (``K_p = 7.6 N m s``, ``K_i = 38 N m``) put the wheel loop
 a decade faster than the path laws above it (their time constants are 0.4 s and more) and a
-decade below the 100 Hz control rate (``w_n T = 0.1``); the benchmark's wheel-loop sweep
-(README, "Baselines") shows that a faster loop buys no tracking and costs torque peaks. The
-gains are computed from the controller's model (so a model mass error detunes them, as it
-would a hand-tuned PID).
+decade below the 100 Hz control rate (``w_n T = 0.1``). They were checked on the benchmark
+(``config/compare_tuning.yaml``, README "Baselines and benchmark"): at 20 rad/s the
+cross-track RMS changes by less than 5 % while pure pursuit's peak torque doubles; at 5 rad/s
+Stanley overshoots more and loses a case under wheel friction. The gains are computed from
+the controller's model (so a model mass error detunes them, as it would a hand-tuned PID).
 
 Saturation: both torques are scaled together to ``torque_limit`` (as the dynamic controller
 does), and the integrators hold while the output is saturated (conditional integration, the
