@@ -3,7 +3,7 @@
 * :func:`plot_traces`: cross-track error and forward speed of every controller on one case,
   two panels sharing the time axis (the desired speed dashed).
 * :func:`plot_families`: per family, grouped bars of each controller's success rate and median
-  cross-track RMS after convergence, two panels.
+  cross-track RMS after convergence (log scale), two panels.
 """
 
 from __future__ import annotations
@@ -70,6 +70,7 @@ def plot_families(summary: Mapping[tuple[str, str], Mapping[str, float]],
     ax_s.set_ylabel('success (%)')
     ax_s.set_ylim(0.0, 105.0)
     ax_c.set_ylabel('cross-track RMS after\nconvergence, median (cm)')
+    ax_c.set_yscale('log')
     for ax in (ax_s, ax_c):
         ax.set_xticks(x, families, rotation=30, ha='right', fontsize=8)
         ax.grid(True, axis='y', lw=0.3)
