@@ -213,3 +213,13 @@ def test_demo_benchmark_section(tmp_path: FsPath) -> None:
     for name in ('results.csv', 'families.png', 'traces.png'):
         assert (tmp_path / 'benchmark' / name).stat().st_size > 500
     assert demo.benchmark_section(tmp_path, None, None) == []
+
+
+def test_cli_debug_shows_the_traceback_and_ros_args_are_accepted(tmp_path: FsPath,
+                                                                  capsys) -> None:
+    assert main(['--families', 'nope', '--out', str(tmp_path), '--quiet', '--debug',
+                 '--ros-args', '-p', 'x:=1']) == 1
+    err = capsys.readouterr().err
+    assert 'Traceback' in err and err.rstrip().endswith(
+        "dpf_compare: error: unknown famil(y/ies) ['nope']; known: " + str(
+            sorted(f.stem for f in family_files())))

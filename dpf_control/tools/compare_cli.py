@@ -17,12 +17,16 @@ them). Exit codes: 0 done, 1 runtime error (one line), 2 usage error, 130 interr
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path as FsPath
+from typing import TYPE_CHECKING
 
 from dpf_control.tools.cli import ToolError, add_debug_flag, run_tool, split_ros_args
+
+if TYPE_CHECKING:
+    from dpf_control.compare import Case, ControllerSpec
 
 PROG = 'dpf_compare'
 DEFAULT_TRACE_CASES = ('off_path/offset_1', 'tight_arcs/hairpins_r1.5')
@@ -53,7 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     return add_debug_flag(parser)
 
 
-def trace_figures(cases, controllers, wanted, out: FsPath) -> dict[str, str]:  # type: ignore
+def trace_figures(cases: Sequence[Case], controllers: Sequence[ControllerSpec],
+                  wanted: Sequence[str], out: FsPath) -> dict[str, str]:
     """Traces of every controller on each wanted case: ``{caption: relative png path}``."""
     from dpf_control.compare import simulate
     from dpf_control.compare_plots import plot_traces
@@ -140,5 +145,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == '__main__':
-    os.environ.setdefault('MPLBACKEND', 'Agg')
     sys.exit(main())
