@@ -66,9 +66,12 @@ from dpf_control.law import (
 )
 from dpf_control.paths import Path
 from dpf_control.speed_plan import SpeedPlan, TorqueModel, plan_speed
+from dpf_control.velocity_params import VelocityParams
 from dpf_sim.params import RobotParams
 
 MODES = ('path_following', 'trajectory_tracking')
+VELOCITY_MODES = ('regulated_pure_pursuit', 'stanley')
+"""Velocity-level peers (:mod:`dpf_control.velocity`): same interface, not run by this class."""
 
 
 @dataclass(frozen=True)
@@ -109,10 +112,11 @@ class ControllerConfig:
     speed_plan_margin: float = 0.7
     speed_plan_resolution: float = 0.05
     relocate_distance: float = 1.0
+    velocity: VelocityParams = field(default_factory=VelocityParams)
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ValueError(f'mode must be one of {MODES}, got {self.mode!r}')
+        if self.mode not in MODES + VELOCITY_MODES:
+            raise ValueError(f'mode must be one of {MODES + VELOCITY_MODES}, got {self.mode!r}')
         for name in ('L', 'torque_limit', 'max_speed', 'follow_enter_angle',
                      'follow_exit_angle', 'approach_angle', 'approach_distance',
                      'speed_plan_margin', 'speed_plan_resolution', 'relocate_distance'):

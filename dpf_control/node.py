@@ -51,8 +51,9 @@ from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
 from dpf_control import cdr
-from dpf_control.controller import Controller, ControllerConfig, ControlOutput
+from dpf_control.controller import ControllerConfig, ControlOutput
 from dpf_control.controller_params import PARAMETERS, config_from_values
+from dpf_control.controllers import make_controller, reconfigure
 from dpf_control.errors import PathError
 from dpf_control.paths import Path, from_poses
 from dpf_control.rosutil import Tap, run_node, tapped
@@ -90,7 +91,7 @@ class ControllerNode(Node):
         for name, (default, doc) in PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc))
         self._values = {name: self.get_parameter(name).value for name in PARAMETERS}
-        self.controller = Controller(config_from_values(self._values))
+        self.controller = make_controller(config_from_values(self._values))
         self.desired_speed = self._clamp_speed(float(self._values['desired_speed']))
         if self.desired_speed * self.controller.config.direction < 0.0:
             self.get_logger().warning(
@@ -133,7 +134,10 @@ class ControllerNode(Node):
             return SetParametersResult(successful=False, reason=self._wrong_sign(
                 float(values['desired_speed']), config))
         self._values = values
-        self.controller.configure(config)
+        controller = reconfigure(self.controller, config)
+        if controller is not self.controller:   # another mode: the new law takes the path
+            self._pending_path = self._pending_path or self.controller.path
+            self.controller = controller
         if 'desired_speed' in names:
             self.desired_speed = self._clamp_speed(float(values['desired_speed']))
         elif self.desired_speed * config.direction < 0:

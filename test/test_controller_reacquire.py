@@ -152,3 +152,22 @@ def test_relocate_distance_is_validated() -> None:
     for bad in (0.0, -1.0, math.nan, math.inf):
         with pytest.raises(ValueError, match='relocate_distance'):
             ControllerConfig(relocate_distance=bad)
+
+
+@pytest.mark.parametrize('mode', ['regulated_pure_pursuit', 'stanley'])
+def test_velocity_peers_re_acquire_after_a_move(mode: str) -> None:
+    """The peers too: moved back to the start after the U-turn, they follow the first line
+    again instead of heading for the segment they were on."""
+    from dpf_control.controllers import make_controller
+
+    loop = Loop(U_TURN, ControllerConfig(mode=mode, stop_at_end=False))
+    loop.ctl = make_controller(loop.config)
+    loop.ctl.set_path(U_TURN, *loop.pose)
+    loop.run(45.0, speed=1.5)
+    assert loop.ctl.segment == 2
+    loop.move_to(2.0, 0.0, 0.0)
+    rows = loop.run(10.0, speed=1.5)
+    assert loop.ctl.relocations == 1 and 'moved' in loop.ctl.relocation_reason
+    assert loop.ctl.segment == 0
+    assert np.abs(rows[:, 2]).max() < 0.5       # stays on the first line (y = 0)
+    assert rows[-1, 1] > 8.0                    # and goes on along it
