@@ -8,6 +8,13 @@ with ``processes=True`` the simulator and the controller run as separate process
 keeps the recorder and the driver. The driver publishes the path (transient-local) once the
 graph is matched and the desired speed at the times of the scenario's schedule (simulated time,
 from ``/clock``), and ends the run when simulated time reaches the scenario's duration.
+
+The node processes never outlive the run: they are ended when the run ends, fails or is
+interrupted (``KeyboardInterrupt``; the bag is closed first), and, on Linux, the kernel sends
+them SIGTERM when the process that started them dies, even by SIGKILL
+(``prctl(PR_SET_PDEATHSIG)``, set by :data:`CHILD_BOOT` before the node starts). They run in
+a process group of their own, so a Ctrl-C at the terminal reaches only ``dpf_run``, which
+then stops them in order.
 """
 
 from __future__ import annotations
@@ -43,6 +50,29 @@ IN_PROCESS = tuple(spec.name for spec in (tp.CLOCK, tp.ODOM, tp.JOINT_STATES, tp
 
 GRAPH_TIMEOUT = 10.0
 """Wall seconds to wait for the graph to match before giving up."""
+
+
+CHILD_BOOT = """\
+import ctypes, os, runpy, signal, sys
+parent = int(sys.argv[1])
+if sys.platform.startswith('linux'):
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+if os.getppid() != parent:
+    sys.exit(0)
+sys.argv = sys.argv[2:]
+runpy.run_module(sys.argv[0], run_name='__main__', alter_sys=True)
+"""
+"""``python -c`` program that starts a node module in a child process that dies with its parent.
+
+Arguments: the parent's pid, the module, the module's arguments. Ends at once if the parent is
+already gone (it died before ``prctl`` took effect).
+"""
+
+
+def child_command(module: str, args: list[str]) -> list[str]:
+    """The command line that runs ``python -m module args`` as a child bound to this process."""
+    return [sys.executable, '-c', CHILD_BOOT, str(os.getpid()), module, *args]
 
 
 class RunError(RuntimeError):
@@ -166,23 +196,33 @@ def _params_file(node: str, params: dict[str, Any], folder: str) -> str:
     return path
 
 
+def _tail(log: str, lines: int = 5) -> str:
+    try:
+        with open(log, encoding='utf-8', errors='replace') as f:
+            return ' | '.join(f.read().strip().splitlines()[-lines:])
+    except OSError:
+        return ''
+
+
 def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = False,
                  domain_id: int | None = None, stall_timeout: float = 10.0,
-                 log_level: str = 'warn') -> RunResult:
+                 log_level: str = 'warn', ros_args: list[str] | None = None) -> RunResult:
     """Run ``run`` to its duration in simulated time, recording everything to ``bag``.
 
-    ``log_level`` applies to the nodes of this run (``info`` shows their start-up messages).
+    ``log_level`` applies to the nodes of this run (``info`` shows their start-up messages);
+    ``ros_args`` (``--ros-args ...`` groups) are passed to every node of the run.
     """
     from dpf_control.node import ControllerNode
     from dpf_sim.node import SimulatorNode
 
     bag = FsPath(bag)
     context = rclpy.Context()
-    ros_args = ['--ros-args', '--log-level', log_level]
+    ros_args = ['--ros-args', '--log-level', log_level, *(ros_args or [])]
     rclpy.init(args=ros_args, context=context, domain_id=domain_id)
     executor = make_executor(context)
     nodes: list[Node] = []
     children: list[subprocess.Popen] = []
+    names: dict[int, str] = {}
     tmp = tempfile.TemporaryDirectory(prefix='dpf_run_')
     recorder: RecorderNode | None = None
     try:
@@ -195,9 +235,14 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
             for module, name, params in (('dpf_sim.node', 'dpf_simulator', sim_params),
                                          ('dpf_control.node', 'dpf_controller', ctl_params)):
                 pfile = _params_file(name, params, tmp.name)
-                children.append(subprocess.Popen(
-                    [sys.executable, '-m', module, *ros_args, '--params-file', pfile],
-                    env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
+                group = children[0].pid if children else 0
+                # stderr to a file: a pipe nobody reads would block a chatty node
+                with open(os.path.join(tmp.name, f'{name}.log'), 'wb') as log:
+                    children.append(subprocess.Popen(
+                        child_command(module, [*ros_args, '--params-file', pfile]),
+                        env=env, stdout=subprocess.DEVNULL, stderr=log,
+                        process_group=group))
+                names[children[-1].pid] = name
             recorder = RecorderNode(bag, context=context)
         else:
             recorder = RecorderNode(bag, context=context, in_process=IN_PROCESS)
@@ -225,8 +270,9 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
                 raise RunError(f'simulated time stalled at {driver.sim_time:.3f} s')
             for child in children:
                 if child.poll() is not None:
-                    err = child.stderr.read().decode(errors='replace') if child.stderr else ''
-                    raise RunError(f'{child.args[2]} exited with {child.returncode}: {err}')
+                    err = _tail(os.path.join(tmp.name, f'{names[child.pid]}.log'))
+                    raise RunError(f'{names[child.pid]} exited with {child.returncode}: '
+                                   f'{err.strip()}')
         wall = time.monotonic() - wall0
         # let the last messages reach the recorder
         spin_until(executor, lambda: False, 0.1)

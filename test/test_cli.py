@@ -85,3 +85,17 @@ def test_bad_arguments_give_a_usage_error(module, args, needle) -> None:
     _, err = proc.communicate(timeout=20)
     assert proc.returncode == 2
     assert 'usage:' in err and needle in err
+
+
+def test_sigterm_interrupts_like_ctrl_c_and_is_restored():
+    import os
+    import signal
+
+    from dpf_control.tools.cli import sigterm_interrupts
+
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(KeyboardInterrupt), sigterm_interrupts():
+        os.kill(os.getpid(), signal.SIGTERM)
+        for _ in range(1000):       # the handler runs between bytecodes, at once
+            pass
+    assert signal.getsignal(signal.SIGTERM) is before

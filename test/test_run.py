@@ -68,7 +68,8 @@ def test_cli_prints_summary_and_bag(tmp_path, capsys) -> None:
 
     scenario.write_text(yaml.safe_dump({**SCENARIO, 'variants': [{'name': 'a'}, {'name': 'b',
                                         'desired_speed': 0.5}]}))
-    code = run_cli.main([str(scenario), '--bag', str(tmp_path / 'bags'), '--json'])
+    code = run_cli.main([str(scenario), '--bag', str(tmp_path / 'bags'), '--json',
+                         '--ros-args', '--log-level', 'error', '--'])
     out = capsys.readouterr()
     assert code == 0, out.err
     data = json.loads(out.out)
@@ -80,9 +81,108 @@ def test_cli_prints_summary_and_bag(tmp_path, capsys) -> None:
     assert run_cli_subprocess(str(scenario), '--bag', str(tmp_path / 'bags')).returncode == 2
 
 
-def run_cli_subprocess(*args: str) -> subprocess.CompletedProcess:
+def run_cli_subprocess(*args: str, cwd: os.PathLike[str] | None = None
+                       ) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, '-m', 'dpf_control.tools.run', *args],
-                          capture_output=True, text=True, timeout=60, env=dict(os.environ))
+                          capture_output=True, text=True, timeout=60, env=dict(os.environ),
+                          cwd=cwd)
+
+
+def write_scenario(path, **changes) -> str:
+    import yaml
+
+    path.write_text(yaml.safe_dump({**SCENARIO, **changes}))
+    return str(path)
+
+
+def test_a_scenario_named_dotdot_with_overwrite_deletes_nothing(tmp_path) -> None:
+    """The name makes the bag folder out/runs/<name>: '../..' was the working directory."""
+    work = tmp_path / 'work'
+    (work / 'out' / 'runs').mkdir(parents=True)
+    (work / 'keep.txt').write_text('precious')
+    scenario = write_scenario(work / 'evil.yaml', name='../..')
+    proc = run_cli_subprocess(scenario, '--overwrite', cwd=work)
+    assert proc.returncode == 2, proc.stderr
+    assert "name: '../..' is not a plain name" in proc.stderr
+    assert (work / 'keep.txt').read_text() == 'precious'
+    variant = write_scenario(work / 'evil2.yaml', variants=[{'name': '../../..'}])
+    proc = run_cli_subprocess(variant, '--overwrite', '--bag', 'out', cwd=work)
+    assert proc.returncode == 2 and 'variants[0].name' in proc.stderr
+    assert (work / 'keep.txt').exists()
+
+
+def usage_error(argv: list[str], capsys) -> str:
+    with pytest.raises(SystemExit) as stop:
+        run_cli.main(argv)
+    assert stop.value.code == 2
+    return capsys.readouterr().err
+
+
+def test_overwrite_never_removes_a_folder_that_is_not_a_bag(tmp_path, capsys) -> None:
+    precious = tmp_path / 'precious'
+    precious.mkdir()
+    (precious / 'notes.txt').write_text('precious')
+    (precious / 'x.mcap').write_bytes(b'')
+    scenario = write_scenario(tmp_path / 's.yaml')
+    err = usage_error([scenario, '--bag', str(precious), '--overwrite'], capsys)
+    assert '--overwrite' in err and 'holds more than a bag' in err
+    assert (precious / 'notes.txt').exists()
+    # the same as one variant's folder of several
+    several = write_scenario(tmp_path / 'v.yaml', variants=[{'name': 'a'}, {'name': 'b'}])
+    (tmp_path / 'out' / 'a').mkdir(parents=True)
+    (tmp_path / 'out' / 'a' / 'thesis.tex').write_text('precious')
+    err = usage_error([several, '--bag', str(tmp_path / 'out'), '--overwrite'], capsys)
+    assert 'holds more than a bag' in err
+    assert (tmp_path / 'out' / 'a' / 'thesis.tex').exists()
+
+
+def test_remove_old_bag_removes_only_a_bag_inside_the_output_folder(tmp_path, monkeypatch
+                                                                      ) -> None:
+    root = tmp_path / 'runs'
+    bag = root / 'run1'
+    bag.mkdir(parents=True)
+    (bag / 'metadata.yaml').write_text('rosbag2_bagfile_information: {}')
+    (bag / 'run1.mcap').write_bytes(b'\x89MCAP0\r\n')
+    outside = tmp_path / 'elsewhere'
+    outside.mkdir()
+    for name in ('metadata.yaml', 'elsewhere.mcap'):
+        (outside / name).write_text('')
+    with pytest.raises(run_cli.UnsafeRemoval, match='outside the output folder'):
+        run_cli.remove_old_bag(root / '..' / 'elsewhere', root)
+    (root / 'link').symlink_to(outside)
+    with pytest.raises(run_cli.UnsafeRemoval, match='symbolic link'):
+        run_cli.remove_old_bag(root / 'link', root)
+    monkeypatch.chdir(bag)
+    with pytest.raises(run_cli.UnsafeRemoval, match='working directory'):
+        run_cli.remove_old_bag(bag, root)
+    monkeypatch.chdir(tmp_path)
+    empty = root / 'empty'
+    empty.mkdir()
+    with pytest.raises(run_cli.UnsafeRemoval, match='holds more than a bag'):
+        run_cli.remove_old_bag(empty, root)
+    run_cli.remove_old_bag(bag, root)
+    assert not bag.exists() and outside.exists() and (outside / 'metadata.yaml').exists()
+
+
+@pytest.mark.parametrize('content,code,needle', [
+    (b'\x89MCAP0\r\n\xff\xfe\x00\x01', 2, 'not a text file'),
+    (None, 1, 'cannot read'),
+    ('control_period: 10', 2, 'control_period: must be <= 0.1 s'),
+    ('control_period: 1.0e-9', 2, 'control_period: must be >= 0.0001 s'),
+])
+def test_bad_scenario_files_are_one_line(tmp_path, content, code, needle) -> None:
+    path = tmp_path / 'scenario.yaml'
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    elif content is not None:
+        path.write_text('name: s\npath: line 3\ndesired_speed: 1\nduration: 10\n'
+                        + content + '\n')
+    proc = run_cli_subprocess(str(path))
+    assert proc.returncode == code, proc.stderr
+    assert needle in proc.stderr
+    assert 'Traceback' not in proc.stderr
+    if code == 1:
+        assert proc.stderr.count('\n') == 1 and proc.stderr.startswith('dpf_run: error: ')
 
 
 def test_bad_scenario_is_a_usage_error(tmp_path) -> None:

@@ -60,7 +60,7 @@ def test_mass_factors_scale_the_plant() -> None:
     ({'robot': {'r': -0.1}}, 'robot: r must be positive'),
     ({'controller': {'gain': 1}}, "controller: unknown key(s) ['gain']"),
     ({'controller': {'L': -0.3}}, 'singular'),
-    ({'noise': {'position': -1}}, 'noise position'),
+    ({'noise': {'position': -1}}, 'noise.position: must be >= 0'),
     ({'substeps': 0}, 'substeps'),
     ({'variants': [{'name': 'a'}, {'name': 'a'}]}, 'duplicate name'),
     ({'variants': [{'name': 'a', 'duration': 0}]}, 'variants[0] (a): duration'),
@@ -80,3 +80,72 @@ def test_missing_required_key_and_bad_file(tmp_path) -> None:
         load_runs(bad)
     with pytest.raises(ScenarioError, match='cannot read'):
         load_runs(tmp_path / 'missing.yaml')
+
+
+@pytest.mark.parametrize('name', ['../..', '..', '.', 'a/b', '/tmp', 'x y', '', '-rf',
+                                  'a\\b', 'x' * 65, 'é'])
+def test_scenario_and_variant_names_must_be_plain_names(name) -> None:
+    """Names become folder names of the bags: a path in a name must be refused."""
+    with pytest.raises(ScenarioError, match=r"name: .* is not a plain name"):
+        load_runs({**BASE, 'name': name})
+    with pytest.raises(ScenarioError, match=r"variants\[1\]\.name: .* is not a plain name"):
+        load_runs({**BASE, 'variants': [{'name': 'ok'}, {'name': name}]})
+
+
+@pytest.mark.parametrize('change,needle', [
+    ({'control_period': 10}, 'control_period: must be <= 0.1 s'),
+    ({'control_period': 1e-9}, 'control_period: must be >= 0.0001 s'),
+    ({'control_period': 0.1, 'controller': {'k_p': 25.0, 'k_d': 10.0}},
+     'control_period: 0.1 s is too long for the gains'),
+    ({'duration': 1e9}, 'duration: 1e+09 s at a control period of 0.01 s is 100000000000 steps'),
+    ({'duration': 1000.0, 'control_period': 1e-4}, '10000000 steps; at most 1000000'),
+    ({'substeps': 1000}, 'substeps: must be <= 100'),
+    ({'desired_speed': 1e9}, "desired_speed: must be in [-6, 6] m/s (the controller's max_"),
+    ({'desired_speed': [[0, 1], [1, -7]]}, 'desired_speed[1] v: must be in [-6, 6] m/s'),
+    ({'desired_speed': [[0, 1], [1, 'x']]}, 'desired_speed[1] v: expected a number'),
+    ({'desired_speed': 7, 'controller': {'max_speed': 8.0}}, None),
+    ({'initial': {'speed': 50}}, 'initial.speed: must be in [-6, 6] m/s'),
+    ({'initial': {'x': 1e300}}, 'initial.x: must be in [-1e+06, 1e+06] m'),
+    ({'initial': {'yaw_deg': 1e9}}, 'initial.yaw_deg: must be in [-360, 360]'),
+    ({'noise': {'position': 1e9}}, 'noise.position: must be <= 10'),
+    ({'noise': {'seed': 1.5}}, 'noise.seed: expected an integer'),
+    ({'noise': {'seed': -1}}, 'noise.seed: must be in [0, 4294967295]'),
+    ({'plant': {'m_c_factor': 1e9}}, 'plant.m_c_factor: must be <= 100'),
+    ({'plant': {'wheel_friction': 1e9}}, 'plant.wheel_friction: must be <= 100'),
+    ({'plant': {'torque_limit': 1e-9}}, 'plant.torque_limit: must be >= 0.001'),
+    ({'description': ['a']}, 'description: expected a string'),
+])
+def test_values_out_of_range_are_refused_with_the_reason(change, needle) -> None:
+    if needle is None:      # within the limits
+        assert load_runs({**BASE, **change})
+        return
+    with pytest.raises(ScenarioError) as err:
+        load_runs({**BASE, **change})
+    assert needle in str(err.value)
+
+
+def test_limits_allow_the_paper_settings() -> None:
+    (run,) = load_runs({**BASE, 'control_period': 0.1, 'duration': 1000.0,
+                        'desired_speed': [[0, 6.0], [1.0, -6.0]], 'substeps': 100,
+                        'initial': {'speed': -6.0, 'yaw_deg': -360.0, 'x': 1e6},
+                        'noise': {'seed': 2**32 - 1}})
+    assert run.control_period == 0.1 and run.noise.seed == 2**32 - 1
+
+
+def test_binary_and_huge_files_are_one_clear_error(tmp_path) -> None:
+    binary = tmp_path / 'bag.mcap'
+    binary.write_bytes(b'\x89MCAP0\r\n' + bytes(range(256)) * 4)
+    with pytest.raises(ScenarioError, match='not a text file') as err:
+        load_runs(binary)
+    assert '\n' not in str(err.value)
+    huge = tmp_path / 'huge.yaml'
+    huge.write_text('name: x\n' + '#' * (2 << 20) + '\n')
+    with pytest.raises(ScenarioError, match='larger than 1 MiB'):
+        load_runs(huge)
+    broken = tmp_path / 'broken.yaml'
+    broken.write_text('name: x\npath: [unclosed\n')
+    with pytest.raises(ScenarioError, match=r'not valid YAML: .*line \d+') as err:
+        load_runs(broken)
+    assert '\n' not in str(err.value)
+    with pytest.raises(ScenarioError, match='cannot read'):
+        load_runs(tmp_path)

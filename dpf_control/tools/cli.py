@@ -16,9 +16,12 @@ start a node.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+import threading
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 ROS_ARGS = '--ros-args'
 
@@ -56,6 +59,28 @@ def add_debug_flag(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument('--debug', action='store_true',
                         help='show the traceback of a runtime failure')
     return parser
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def sigterm_interrupts() -> Iterator[None]:
+    """Within the block SIGTERM raises :class:`KeyboardInterrupt`, as Ctrl-C does.
+
+    So ``kill PID`` runs the same clean-up as Ctrl-C (``finally`` blocks close bags and end
+    child processes) and the tool exits 130 quietly through :func:`run_tool`. Outside the main
+    thread (where Python cannot set handlers) it does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def run_tool(prog: str, body: Callable[[], int], *, debug: bool = False) -> int:

@@ -5,25 +5,49 @@ process each), publishes the scenario's path and speed, records a bag per run (M
 lockstep for the scenario's duration in simulated time and prints the evaluation and the bags'
 paths. A scenario with ``variants`` makes one run (and bag) per variant; ``--variant`` picks.
 
-Exit codes: 0 done; 2 bad arguments or scenario (the message names the key); 1 a run failed.
+``--overwrite`` replaces a bag only where this tool writes bags (inside ``--bag``, or under
+``out/runs``) and only a folder that holds nothing but a bag (``metadata.yaml`` and ``.mcap``
+files); anything else is refused, never deleted. ``--ros-args ... [--]`` is passed to the nodes.
+
+Exit codes: 0 done; 2 bad arguments or scenario (the message names the option or the key);
+1 a run failed, or the scenario file cannot be read; 130 stopped by Ctrl-C or SIGTERM (the bag
+is closed and the node processes are ended).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 import time
 from pathlib import Path as FsPath
 
-from dpf_control.scenario import Run, ScenarioError, load_runs
+from dpf_control.scenario import Run, ScenarioError, ScenarioFileError, load_runs
+from dpf_control.tools.cli import (
+    ToolError,
+    add_debug_flag,
+    run_tool,
+    sigterm_interrupts,
+    split_ros_args,
+)
+
+PROG = 'dpf_run'
+DEFAULT_ROOT = FsPath('out') / 'runs'
+BAG_FILES = ('metadata.yaml',)
+BAG_SUFFIXES = ('.mcap', '.mcap.damaged')
+
+
+class UnsafeRemoval(ValueError):
+    """``--overwrite`` was asked to remove something that is not a bag of this tool."""
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog='dpf_run', description='Run a scenario: simulator + controller in lockstep, '
-        'recorded to MCAP bags, then evaluated.')
+        prog=PROG, description='Run a scenario: simulator + controller in lockstep, '
+        'recorded to MCAP bags, then evaluated.',
+        epilog='ROS arguments: --ros-args ... [--] (passed to the nodes).')
     parser.add_argument('scenario', help='scenario YAML file (see config/scenarios/)')
     parser.add_argument('--bag', help='bag directory (a folder of bags for several variants; '
                         'default: out/runs/<scenario>[/<variant>])')
@@ -31,55 +55,109 @@ def build_parser() -> argparse.ArgumentParser:
                         help='run only this variant (repeatable)')
     parser.add_argument('--processes', action='store_true',
                         help='simulator and controller as separate processes')
-    parser.add_argument('--overwrite', action='store_true', help='replace existing bags')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace existing bags (only folders holding just a bag)')
     parser.add_argument('--json', action='store_true', help='print the metrics as JSON')
     parser.add_argument('--log-level', default='warn', choices=['debug', 'info', 'warn', 'error'],
                         help='log level of the nodes (default: warn)')
-    return parser
+    return add_debug_flag(parser)
 
 
-def bag_locations(runs: list[Run], bag: str | None, single: bool) -> list[FsPath]:
-    root = FsPath(bag) if bag else FsPath('out') / 'runs' / runs[0].scenario
-    if single and bag:
-        return [root]
-    return [root / run.name for run in runs] if not single else [root]
+def bag_locations(runs: list[Run], bag: str | None, single: bool) -> tuple[FsPath, list[FsPath]]:
+    """The output root (what ``--overwrite`` may remove inside) and the bag of each run."""
+    if bag:
+        root = FsPath(bag)
+        return root, [root] if single else [root / run.name for run in runs]
+    folder = DEFAULT_ROOT / runs[0].scenario
+    return DEFAULT_ROOT, [folder] if single else [folder / run.name for run in runs]
+
+
+def looks_like_bag(folder: FsPath) -> bool:
+    """A real folder holding only a bag: ``metadata.yaml`` and ``.mcap`` files, one at least."""
+    if folder.is_symlink() or not folder.is_dir():
+        return False
+    entries = list(folder.iterdir())
+    return (any(e.name.endswith('.mcap') for e in entries)
+            and all(e.is_file() and not e.is_symlink()
+                    and (e.name in BAG_FILES or e.name.endswith(BAG_SUFFIXES))
+                    for e in entries))
+
+
+def remove_old_bag(bag: FsPath, root: FsPath) -> None:
+    """Remove the bag ``bag`` inside the output folder ``root``; :class:`UnsafeRemoval` else.
+
+    Refused: a symbolic link; a path that resolves outside ``root`` (or to the working
+    directory, one of its parents, or the home folder); a folder that holds anything but a bag.
+    """
+    if bag.is_symlink():
+        raise UnsafeRemoval(f'{bag} is a symbolic link; not removing it')
+    target, top = bag.resolve(), root.resolve()
+    if target != top and top not in target.parents:
+        raise UnsafeRemoval(f'{bag} is outside the output folder {root}; not removing it')
+    cwd = FsPath.cwd().resolve()
+    protected = {cwd, *cwd.parents, FsPath.home().resolve(), FsPath(target.anchor)}
+    if target in protected:
+        raise UnsafeRemoval(f'{bag} is the working directory, one of its parents or the home '
+                            'folder; not removing it')
+    if not looks_like_bag(target):
+        raise UnsafeRemoval(f'{bag} holds more than a bag (only metadata.yaml and .mcap files '
+                            'are replaced); remove it yourself or choose another --bag')
+    shutil.rmtree(target)
 
 
 def main(argv: list[str] | None = None) -> int:
+    own, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(own)
+
+    def body() -> int:
+        with sigterm_interrupts():
+            return run(parser, args, ros_args)
+
+    return run_tool(PROG, body, debug=args.debug)
+
+
+def run(parser: argparse.ArgumentParser, args: argparse.Namespace, ros_args: list[str]) -> int:
     try:
         runs = load_runs(args.scenario)
+    except ScenarioFileError as err:
+        raise ToolError(str(err)) from err
     except ScenarioError as err:
         parser.error(str(err))
     if args.variant:
         unknown = sorted(set(args.variant) - {r.name for r in runs})
         if unknown:
-            parser.error(f'unknown variant(s) {unknown}; the scenario has '
+            parser.error(f'--variant: unknown variant(s) {unknown}; the scenario has '
                          f'{[r.name for r in runs]}')
         runs = [r for r in runs if r.name in args.variant]
-    bags = bag_locations(runs, args.bag, single=len(runs) == 1)
+    root, bags = bag_locations(runs, args.bag, single=len(runs) == 1)
     for bag in bags:
-        if bag.exists():
+        if bag.exists() or bag.is_symlink():
             if not args.overwrite:
                 parser.error(f'{bag} exists: choose another --bag or pass --overwrite')
-            shutil.rmtree(bag)
+            try:
+                remove_old_bag(bag, root)
+            except UnsafeRemoval as err:
+                parser.error(f'--overwrite: {err}')
+    for bag in bags:
         bag.parent.mkdir(parents=True, exist_ok=True)
+        if not os.access(bag.parent, os.W_OK):
+            raise ToolError(f'cannot write the bag: {bag.parent} is not writable')
 
     from dpf_control.runner import RunError, run_scenario
     from dpf_control.tools.eval_cli import evaluate
 
     results = []
-    for run, bag in zip(runs, bags, strict=True):
+    for run_, bag in zip(runs, bags, strict=True):
         t0 = time.monotonic()
         try:
-            result = run_scenario(run, bag, processes=args.processes, log_level=args.log_level)
+            result = run_scenario(run_, bag, processes=args.processes,
+                                  log_level=args.log_level, ros_args=ros_args)
         except RunError as err:
-            print(f'dpf_run: {run.title}: {err}', file=sys.stderr)
-            return 1
+            raise ToolError(f'{run_.title}: {err}') from err
         results.append(result)
         rec = result.record
-        print(f'{run.title}: {result.sim_time:.2f} s simulated in {time.monotonic() - t0:.2f} '
+        print(f'{run_.title}: {result.sim_time:.2f} s simulated in {time.monotonic() - t0:.2f} '
               f's wall ({result.steps_per_second:.0f} steps/s), {rec.bag.message_count} '
               f'messages recorded, {rec.dropped} dropped, {result.lost_odometry} '
               f'states missing -> {bag}', file=sys.stderr)
