@@ -25,6 +25,17 @@ Parameters (defaults in brackets):
 ``noise_yaw``       std of the measured yaw (rad) [0]
 ==================  ===========================================================================
 
+Limits (:class:`SweepError` beyond): ``period`` in ``[1e-4, 0.1]`` s, ``duration`` in
+``(0, 3600]`` s and at most :data:`MAX_STEPS` control periods per run, at most :data:`MAX_RUNS`
+runs (the table of a million runs is already about 200 MB in memory and on disk) and at most
+:data:`MAX_TOTAL_STEPS` control steps in all (about three hours on one worker at the
+:data:`STEPS_PER_SECOND` a worker manages). :func:`estimate_seconds` says how long a sweep
+will take.
+
+Interrupting :func:`run_sweep` (``KeyboardInterrupt``, also what ``dpf_sweep`` makes of SIGTERM)
+terminates its worker processes at once; the workers ignore Ctrl-C themselves (the parent stops
+them), and a worker that dies (killed, out of memory) is a :class:`WorkerDied`, not a hang.
+
 No printing and no argv here: :mod:`dpf_control.tools.sweep` is the command line.
 """
 
@@ -34,6 +45,7 @@ import csv
 import itertools
 import math
 import os
+import signal
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -51,6 +63,9 @@ __all__ = [
     'PARAMETERS',
     'SweepError',
     'SweepSpec',
+    'WorkerDied',
+    'check_size',
+    'estimate_seconds',
     'grid',
     'random_sample',
     'run_settings',
@@ -67,10 +82,25 @@ METRICS = ('converge_time', 'peak_torque', 'rms_cross_track', 'final_h1', 'final
            'align_time', 'final_segment', 'finished', 'failure', 'failed')
 """Result columns appended by :func:`run_sweep` (see :class:`~dpf_control.batch.BatchResult`)."""
 PLACES = ('base', 'reference')
+PERIOD_RANGE = (1e-4, 0.1)
+"""Shortest and longest control period (s), as for scenarios."""
+MAX_DURATION = 3600.0
+MAX_STEPS = 1_000_000
+"""Most control periods in one run."""
+MAX_RUNS = 1_000_000
+MAX_TOTAL_STEPS = 10_000_000_000
+"""Most control steps (runs x steps per run) in one sweep."""
+STEPS_PER_SECOND = 1_000_000
+"""Control steps a worker simulates per second, roughly (robots x steps, batches of 1000 runs;
+about 0.8 M to 1.5 M measured on the development machine)."""
 
 
 class SweepError(ValueError):
     """A sweep that cannot be built or run: unknown parameter, bad value, bad range."""
+
+
+class WorkerDied(RuntimeError):
+    """A worker process of :func:`run_sweep` died; the sweep is incomplete."""
 
 
 @dataclass(frozen=True)
@@ -96,8 +126,22 @@ class SweepSpec:
             if not math.isfinite(value) or value < 0.0 or (name == 'period' and value == 0.0):
                 raise SweepError(f'{name} must be a finite number'
                                  f' {"> 0" if name == "period" else ">= 0"}, got {value}')
-        if int(self.substeps) != self.substeps or self.substeps < 1:
-            raise SweepError(f'substeps must be a positive integer, got {self.substeps}')
+        low, high = PERIOD_RANGE
+        if not low <= self.period <= high:
+            raise SweepError(f'period must be in [{low:g}, {high:g}] s, got {self.period:g}')
+        if not 0.0 < self.duration <= MAX_DURATION:
+            raise SweepError(f'duration must be in (0, {MAX_DURATION:g}] s, '
+                             f'got {self.duration:g}')
+        if self.steps > MAX_STEPS:
+            raise SweepError(f'duration {self.duration:g} s at period {self.period:g} s is '
+                             f'{self.steps} steps per run; at most {MAX_STEPS}')
+        if int(self.substeps) != self.substeps or not 1 <= self.substeps <= 100:
+            raise SweepError(f'substeps must be an integer in [1, 100], got {self.substeps}')
+
+    @property
+    def steps(self) -> int:
+        """Control steps of one run (states ``0 .. steps``)."""
+        return round(self.duration / self.period)
 
     def defaults(self) -> dict[str, float]:
         """The value of each parameter a sweep does not vary."""
@@ -108,6 +152,24 @@ class SweepSpec:
                 'L': self.config.L, 'm_c_factor': 1.0, 'm_w_factor': 1.0,
                 'model_m_c_factor': 1.0, 'model_m_w_factor': 1.0, 'noise_position': 0.0,
                 'noise_yaw': 0.0}
+
+
+def estimate_seconds(runs: int, steps: int, workers: int = 1,
+                     rate: float = STEPS_PER_SECOND) -> float:
+    """Rough wall time of ``runs`` runs of ``steps`` control steps on ``workers`` processes."""
+    return runs * (steps + 1) / (rate * max(1, min(workers, os.cpu_count() or 1)))
+
+
+def check_size(runs: int, steps: int) -> None:
+    """:class:`SweepError` when a sweep is too large (:data:`MAX_RUNS`, total steps)."""
+    if runs > MAX_RUNS:
+        raise SweepError(f'{runs} runs is too many (at most {MAX_RUNS})')
+    total = runs * (steps + 1)
+    if total > MAX_TOTAL_STEPS:
+        hours = estimate_seconds(runs, steps) / 3600.0
+        raise SweepError(f'{runs} runs of {steps} steps is {total:.3g} control steps, about '
+                         f'{hours:.0f} h on one worker; at most {MAX_TOTAL_STEPS:.0e} in one '
+                         'sweep (split it, or shorten the runs)')
 
 
 def _check_names(names: Iterator[str] | Sequence[str]) -> None:
@@ -213,6 +275,86 @@ def _settings(spec: SweepSpec, builder: _Builder, row: Mapping[str, float], inde
             'noise': noise if noise.enabled else None}
 
 
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+_WORK: tuple[SweepSpec, dict[str, np.ndarray]] | None = None
+"""A worker's sweep: the spec and the whole completed table (given once, at its start)."""
+
+
+def _init_worker(spec: SweepSpec, table: dict[str, np.ndarray]) -> None:
+    """Workers leave Ctrl-C to the parent (which terminates them) and die on SIGTERM.
+
+    They start with both signals blocked (see :func:`_start_pool`), so none arrives before
+    this. The table comes with the process (inherited when forked), so tasks are index pairs.
+    """
+    global _WORK
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if hasattr(signal, 'pthread_sigmask'):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
+    _WORK = (spec, table)
+
+
+def _run_slice(bounds: tuple[int, int]) -> dict[str, np.ndarray]:
+    """A worker's task: the runs ``start .. stop`` of its table."""
+    assert _WORK is not None
+    spec, table = _WORK
+    start, stop = bounds
+    return _run_chunk((spec, {k: v[start:stop] for k, v in table.items()}, start))
+
+
+def _start_pool(workers: int, spec: SweepSpec, table: dict[str, np.ndarray]) -> Any:
+    """A pool of ``workers`` processes, started with SIGINT and SIGTERM held back.
+
+    A Ctrl-C while the pool starts would otherwise interrupt its constructor (leaving workers
+    nobody terminates) or a worker before it ignores Ctrl-C. Held back, the signal is raised in
+    the caller once the pool exists (``KeyboardInterrupt``), and the workers never see it.
+    """
+    import multiprocessing
+
+    context = multiprocessing.get_context('fork' if os.name == 'posix' else 'spawn')
+    if not hasattr(signal, 'pthread_sigmask'):   # pragma: no cover - not POSIX
+        return context.Pool(workers, initializer=_init_worker, initargs=(spec, table))
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+    try:
+        return context.Pool(workers, initializer=_init_worker, initargs=(spec, table))
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+
+
+def _pool_results(pool: Any, bounds: Sequence[tuple[int, int]], in_flight: int,
+                  poll: float = 0.5) -> Iterator[dict[str, np.ndarray]]:
+    """The results of the tasks ``bounds`` in order, at most ``in_flight`` queued at a time.
+
+    Few small tasks in the pool's queue keep ``Pool.terminate`` from hanging (its task thread
+    can block for ever writing a full pipe nobody reads any more). ``multiprocessing.Pool``
+    replaces a dead worker and waits for its lost task for ever: a worker that is no longer
+    among the pool's processes (they are replaced only when one dies) raises
+    :class:`WorkerDied` instead.
+    """
+    import multiprocessing
+    from collections import deque
+
+    workers = {p.pid for p in getattr(pool, '_pool', [])}
+    todo = iter(bounds)
+    pending: deque[Any] = deque()
+    for task in itertools.islice(todo, in_flight):
+        pending.append(pool.apply_async(_run_slice, (task,)))
+    while pending:
+        result = pending.popleft()
+        while True:
+            try:
+                part = result.get(timeout=poll)
+                break
+            except multiprocessing.TimeoutError:
+                now = {p.pid for p in getattr(pool, '_pool', [])}
+                if workers and now != workers:
+                    raise WorkerDied('a worker process died (killed, or out of memory?); '
+                                     'the sweep is incomplete') from None
+        for task in itertools.islice(todo, 1):
+            pending.append(pool.apply_async(_run_slice, (task,)))
+        yield part
+
+
 def _run_chunk(job: tuple[SweepSpec, dict[str, np.ndarray], int]) -> dict[str, np.ndarray]:
     """Simulate the runs ``start .. start + len`` of a completed table (a worker's task)."""
     spec, table, start = job
@@ -244,32 +386,33 @@ def run_sweep(spec: SweepSpec, runs: Mapping[str, Sequence[float] | np.ndarray],
         raise SweepError(f'workers and chunk must be >= 1, got {workers}, {chunk}')
     table = _complete(spec, runs)
     n = len(table['x'])
+    check_size(n, spec.steps)
     _Builder(spec).config({k: float(v[0]) for k, v in table.items()}, 0)  # fail early
     if workers > 1:
         chunk = min(chunk, -(-n // workers))       # keep every worker busy
-    jobs = [(spec, {k: v[i:i + chunk] for k, v in table.items()}, i)
-            for i in range(0, n, chunk)]
+    bounds = [(i, min(i + chunk, n)) for i in range(0, n, chunk)]
     parts: list[dict[str, np.ndarray]] = []
-    done = 0
-    if workers == 1 or len(jobs) == 1:
-        results: Iterator[dict[str, np.ndarray]] = map(_run_chunk, jobs)
-        pool = None
-    else:
-        import multiprocessing
-
-        pool = multiprocessing.get_context('fork' if os.name == 'posix' else 'spawn').Pool(
-            min(workers, len(jobs)))
-        results = pool.imap(_run_chunk, jobs)
+    pool = None
     try:
-        for job, part in zip(jobs, results, strict=True):
+        if workers == 1 or len(bounds) == 1:
+            results: Iterator[dict[str, np.ndarray]] = (
+                _run_chunk((spec, {k: v[a:b] for k, v in table.items()}, a)) for a, b in bounds)
+        else:
+            count = min(workers, len(bounds))
+            pool = _start_pool(count, spec, table)
+            results = _pool_results(pool, bounds, in_flight=2 * count)
+        for (_, stop), part in zip(bounds, results, strict=True):
             parts.append(part)
-            done += len(job[1]['x'])
             if progress is not None:
-                progress(done, n)
-    finally:
+                progress(stop, n)
+    except BaseException:
         if pool is not None:
-            pool.close()
+            pool.terminate()
             pool.join()
+        raise
+    if pool is not None:
+        pool.close()
+        pool.join()
     out: dict[str, np.ndarray] = {'run': np.arange(n)}
     out.update(table)
     for name in METRICS:

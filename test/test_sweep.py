@@ -150,7 +150,9 @@ def test_main_writes_csv_and_heat_maps(tmp_path: os.PathLike[str],
     for figure in ('converge_time', 'peak_torque', 'failed'):
         with open(os.path.join(out, f'heatmap_{figure}.png'), 'rb') as f:
             assert f.read(8) == PNG
-    assert '6 runs' in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert '6 runs' in captured.out
+    assert 'dpf_sweep: 6 runs x 600 steps, about ' in captured.err
 
 
 def test_main_random_sample_with_scatter(tmp_path: os.PathLike[str]) -> None:
@@ -197,7 +199,6 @@ def exit_code(argv: list[str]) -> int:
     ['--grid', 'k_p=1,2', '--set', 'k_p=3'],                      # given twice
     ['--grid', 'k_p=1,2', 'k_d=2,3', '--plot', 'k_p', 'L'],       # not a swept axis
     ['--path', 'start 0 0 0; line -1'],                           # bad path
-    ['--path-file', '/nonexistent/path.yaml'],
     ['--set', 'L=-0.3'],                                          # singular L = -d
     ['--set', 'k_p=inf'],
     ['--period', '0'],
@@ -259,3 +260,62 @@ def test_sweep_agrees_with_single_runs_of_the_ros_loop(tmp_path) -> None:
         y_l = last.pose.pose.position.y + e * math.sin(yaw)
         h = 10.0 - math.hypot(x_l - 20.0, y_l - 20.0)     # left of a CCW circle is positive
         assert h == pytest.approx(table['final_h1'][i], abs=1e-9)
+
+
+@pytest.mark.parametrize('argv,needle', [
+    (['--period', '1e-9'], 'argument --period: must be in [0.0001, 0.1] s, got 1e-9'),
+    (['--period', '10'], 'argument --period: must be in [0.0001, 0.1] s'),
+    (['--duration', '1e9'], 'argument --duration: must be in (0, 3600] s'),
+    (['--duration', '0'], 'argument --duration: must be in (0, 3600] s'),
+    (['--duration', '3600', '--period', '0.001'], '3600000 steps per run; at most 1000000'),
+    (['--grid', 'heading_deg=0:1:1e-7'], 'values is too many'),
+    (['--grid', 'heading_deg=0:360:1', 'k_p=1:5:0.0001'], '--grid: 14440361 runs is too many'),
+    (['--random', '10000000', '--range', 'k_p=1:2'], 'argument --random: must be in [1, 1000000]'),
+    (['--random', '1000000', '--range', 'k_p=1:2', '--duration', '600'],
+     '--random: 1000000 runs of 60000 steps is 6e+10 control steps, about 17 h on one worker'),
+    (['--substeps', '1000'], 'argument --substeps: must be in [1, 100]'),
+    (['--workers', '1000'], 'argument --workers: must be in [1, 64]'),
+    (['--chunk', '0'], 'argument --chunk: must be in [1, 100000]'),
+    (['--seed', '-1'], 'argument --seed'),
+    (['--tolerance', 'nan'], "argument --tolerance: 'nan' is not finite"),
+    (['--hold', '5', '--duration', '1'], '--hold 5 is longer than --duration 1'),
+])
+def test_out_of_range_options_name_the_option(argv, needle, tmp_path, capsys) -> None:
+    assert exit_code([*argv, '--out', os.fspath(tmp_path / 'x'), '--quiet']) == 2
+    err = capsys.readouterr().err
+    assert 'usage:' in err and needle in err
+    assert not os.path.exists(tmp_path / 'x')
+
+
+@pytest.mark.parametrize('argv', [
+    ['--path-file', '/nonexistent/path.yaml'],
+    ['--out', '/dev/null/sweep'],
+])
+def test_runtime_errors_are_one_line_exit_1(argv, tmp_path) -> None:
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, '-m', 'dpf_control.tools.sweep', '--duration', '0.1',
+                           '--quiet', *(['--out', os.fspath(tmp_path)] if '--out' not in argv
+                                        else []), *argv],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1, proc.stderr
+    assert proc.stderr.startswith('dpf_sweep: error: ') and proc.stderr.count('\n') == 1
+    assert 'Traceback' not in proc.stderr
+
+
+def test_core_refuses_absurd_sweeps() -> None:
+    with pytest.raises(SweepError, match=r'period must be in \[0.0001, 0.1\] s'):
+        SweepSpec(path=CIRCLE, period=1e-9)
+    with pytest.raises(SweepError, match='steps per run'):
+        SweepSpec(path=CIRCLE, duration=3600.0, period=1e-3)
+    from dpf_control.sweep import MAX_RUNS, check_size, estimate_seconds
+
+    with pytest.raises(SweepError, match='too many'):
+        check_size(MAX_RUNS + 1, 10)
+    with pytest.raises(SweepError, match='control steps'):
+        check_size(MAX_RUNS, 2000 * 10)
+    check_size(MAX_RUNS, 2000)
+    # the estimate is linear in the work and shared by the workers
+    assert estimate_seconds(1000, 1999, workers=1, rate=1e6) == pytest.approx(2.0)
+    assert estimate_seconds(1000, 1999, workers=1, rate=1e6) >= estimate_seconds(1000, 1999, 2)

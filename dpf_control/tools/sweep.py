@@ -11,8 +11,15 @@ Examples::
 
 Writes ``OUT/sweep.csv`` (``--parquet``: also ``OUT/sweep.parquet``, needs pyarrow) and heat maps
 ``OUT/heatmap_{converge_time,peak_torque,failed}.png`` over two axes (``--plot X Y``; default
-the first two swept parameters). Parameters and result columns: :mod:`dpf_control.sweep`. Bad
-arguments exit with status 2.
+the first two swept parameters). Parameters and result columns: :mod:`dpf_control.sweep`.
+
+Before it starts it prints how long the sweep should take; it refuses sweeps beyond the limits
+of :mod:`dpf_control.sweep` (a million runs, 1e10 control steps, periods 1e-4 .. 0.1 s) and
+options out of range, with the reason.
+
+Exit codes: 0 done; 2 bad arguments (the message names the option); 1 a failure while running
+or writing (one line, ``--debug`` for the traceback); 130 stopped by Ctrl-C or SIGTERM (the
+worker processes are terminated, nothing is written).
 """
 
 from __future__ import annotations
@@ -26,11 +33,15 @@ from typing import TextIO
 
 from dpf_control.controller import MODES, ControllerConfig
 from dpf_control.errors import PathError
+from dpf_control.tools.cli import add_debug_flag, run_tool, sigterm_interrupts, split_ros_args
 
 DEFAULT_PATH = 'start 20 10 0; arc 10 360'
 """The paper's circle: centre (20, 20), radius 10, counter-clockwise (section 3.3.1), starting
 at its bottom so that from the paper's start (P_l at (30, 15)) most of the lap lies ahead."""
-MAX_RUNS = 10_000_000
+MAX_RUNS = 1_000_000
+"""As :data:`dpf_control.sweep.MAX_RUNS` (kept here so that parsing needs no numpy import)."""
+MAX_WORKERS = 64
+MAX_CHUNK = 100_000
 
 
 def _number(text: str, what: str) -> float:
@@ -41,6 +52,31 @@ def _number(text: str, what: str) -> float:
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f'{what}: {text!r} is not finite')
     return value
+
+
+def bounded(kind: type, low: float | None, high: float | None, unit: str = '',
+            low_open: bool = False):  # type: ignore[no-untyped-def]
+    """An argparse ``type``: a finite ``kind`` in ``[low, high]`` (``(low, high]``)."""
+    def convert(text: str) -> float | int:
+        try:
+            value = kind(text)
+        except ValueError:
+            what = 'an integer' if kind is int else 'a number'
+            raise argparse.ArgumentTypeError(f'{text!r} is not {what}') from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f'{text!r} is not finite')
+        too_low = low is not None and (value <= low if low_open else value < low)
+        if too_low or (high is not None and value > high):
+            lo = '(' if low_open else '['
+
+            def fmt(bound: float | None) -> str:
+                return f'{bound:g}' if kind is float else str(bound)
+            span = (f'in {lo}{fmt(low)}, {fmt(high)}]' if low is not None and high is not None
+                    else f'>= {fmt(low)}' if low is not None else f'<= {fmt(high)}')
+            raise argparse.ArgumentTypeError(f'must be {span}{unit}, got {text}')
+        return value
+    convert.__name__ = kind.__name__
+    return convert
 
 
 def _split(item: str) -> tuple[str, str]:
@@ -103,8 +139,8 @@ def build_parser() -> argparse.ArgumentParser:
     runs = parser.add_mutually_exclusive_group()
     runs.add_argument('--grid', nargs='+', type=parse_axis, default=[], metavar='AXIS',
                       help='grid axes NAME=START:STOP:STEP (stop included) or NAME=V1,V2,..')
-    runs.add_argument('--random', type=int, metavar='N', help='N runs sampled uniformly in '
-                      'the --range ranges')
+    runs.add_argument('--random', type=bounded(int, 1, MAX_RUNS), metavar='N',
+                      help='N runs sampled uniformly in the --range ranges')
     parser.add_argument('--range', nargs='+', type=parse_range, default=[], dest='ranges',
                         metavar='RANGE', help='NAME=LOW:HIGH for --random')
     parser.add_argument('--set', nargs='+', type=parse_value, default=[], dest='fixed',
@@ -113,24 +149,30 @@ def build_parser() -> argparse.ArgumentParser:
                         help='x, y place base_link (default) or the reference point P_l')
     parser.add_argument('--mode', choices=MODES, default='path_following')
     parser.add_argument('--no-stop', action='store_true', help='do not stop at the path end')
-    parser.add_argument('--duration', type=float, default=20.0, help='simulated s (20)')
-    parser.add_argument('--period', type=float, default=0.01, help='control period s (0.01)')
-    parser.add_argument('--substeps', type=int, default=1, help='RK4 steps per period (1)')
-    parser.add_argument('--tolerance', type=float, default=0.05,
-                        help='converged when |h_1| stays below this (m, 0.05)')
-    parser.add_argument('--hold', type=float, default=0.0,
+    parser.add_argument('--duration', type=bounded(float, 0.0, 3600.0, ' s', low_open=True),
+                        default=20.0, help='simulated s (20; at most 3600)')
+    parser.add_argument('--period', type=bounded(float, 1e-4, 0.1, ' s'), default=0.01,
+                        help='control period s (0.01; 1e-4 .. 0.1)')
+    parser.add_argument('--substeps', type=bounded(int, 1, 100), default=1,
+                        help='RK4 steps per period (1; at most 100)')
+    parser.add_argument('--tolerance', type=bounded(float, 0.0, 1e3, ' m', low_open=True),
+                        default=0.05, help='converged when |h_1| stays below this (m, 0.05)')
+    parser.add_argument('--hold', type=bounded(float, 0.0, 3600.0, ' s'), default=0.0,
                         help='and has done so for at least this long at the end (s, 0)')
-    parser.add_argument('--seed', type=int, default=0, help='random sample and noise seed')
-    parser.add_argument('--workers', type=int, default=min(2, os.cpu_count() or 1),
-                        help='processes (default: 2)')
-    parser.add_argument('--chunk', type=int, default=1000, help='runs per batch (1000)')
+    parser.add_argument('--seed', type=bounded(int, 0, 2**32 - 1), default=0,
+                        help='random sample and noise seed')
+    parser.add_argument('--workers', type=bounded(int, 1, MAX_WORKERS),
+                        default=min(2, os.cpu_count() or 1), help='processes (default: 2)')
+    parser.add_argument('--chunk', type=bounded(int, 1, MAX_CHUNK), default=1000,
+                        help='runs per batch (1000)')
     parser.add_argument('--out', default='out/sweep', help='output folder (out/sweep)')
     parser.add_argument('--parquet', action='store_true', help='also write sweep.parquet')
     plot = parser.add_mutually_exclusive_group()
     plot.add_argument('--plot', nargs=2, metavar=('X', 'Y'), help='heat map axes')
     plot.add_argument('--no-plot', action='store_true', help='write no figures')
-    parser.add_argument('--quiet', action='store_true', help='no progress on stderr')
-    return parser
+    parser.add_argument('--quiet', action='store_true',
+                        help='no estimate and no progress on stderr')
+    return add_debug_flag(parser)
 
 
 class Progress:
@@ -149,27 +191,44 @@ class Progress:
         self._shown = tenth
         filled = self.width * done // max(total, 1)
         elapsed = time.perf_counter() - self.start
+        left = elapsed * (total - done) / done if 0 < done < total else 0.0
+        eta = f', {format_seconds(left)} left' if left > 0.0 else ''
         line = (f'[{"#" * filled}{"." * (self.width - filled)}] {done}/{total} runs '
-                f'{elapsed:.1f} s')
+                f'{elapsed:.1f} s{eta}')
         end = '\n' if not self.tty or done >= total else ''
         self.stream.write(('\r' if self.tty else '') + line + end)
         self.stream.flush()
 
 
+def format_seconds(seconds: float) -> str:
+    """``12 s``, ``3.5 min``, ``2.1 h``."""
+    if seconds < 90.0:
+        return f'{seconds:.2g} s' if seconds < 10.0 else f'{seconds:.0f} s'
+    if seconds < 5400.0:
+        return f'{seconds / 60.0:.1f} min'
+    return f'{seconds / 3600.0:.1f} h'
+
+
 def main(argv: list[str] | None = None) -> int:
+    own, _ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)  # no node here
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(own)
+
+    def body() -> int:
+        with sigterm_interrupts():
+            return sweep_main(parser, args)
+
+    return run_tool('dpf_sweep', body, debug=args.debug)
+
+
+def sweep_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from dpf_control import sweep
     from dpf_control.pathspec import load_path_file, parse_spec_text
 
-    if args.random is not None and args.random < 1:
-        parser.error('--random needs N >= 1')
     if args.ranges and args.random is None:
         parser.error('--range needs --random N')
     if args.random is not None and not args.ranges:
         parser.error('--random needs at least one --range NAME=LOW:HIGH')
-    if args.workers < 1 or args.chunk < 1:
-        parser.error('--workers and --chunk must be >= 1')
     swept = [name for name, _ in args.grid] + [name for name, _ in args.ranges]
     fixed = dict(args.fixed)
     for names, what in ((swept, 'swept'), (list(fixed) + swept, 'given')):
@@ -177,8 +236,16 @@ def main(argv: list[str] | None = None) -> int:
         if repeated:
             parser.error(f'parameter(s) {repeated} {what} more than once')
     count = math.prod(len(v) for _, v in args.grid) if args.grid else (args.random or 1)
-    if count > MAX_RUNS:
-        parser.error(f'{count} runs is too many (at most {MAX_RUNS})')
+    steps = round(args.duration / args.period)
+    if steps > sweep.MAX_STEPS:
+        parser.error(f'--duration {args.duration:g} at --period {args.period:g} is {steps} '
+                     f'steps per run; at most {sweep.MAX_STEPS}')
+    if args.hold > args.duration:
+        parser.error(f'--hold {args.hold:g} is longer than --duration {args.duration:g}')
+    try:
+        sweep.check_size(count, steps)
+    except sweep.SweepError as err:
+        parser.error(f'{"--grid" if args.grid else "--random"}: {err}')
     if args.plot and (args.plot[0] not in swept or args.plot[1] not in swept
                       or args.plot[0] == args.plot[1]):
         parser.error(f'--plot needs two different swept parameters, got {args.plot}')
@@ -203,15 +270,20 @@ def main(argv: list[str] | None = None) -> int:
         n = len(next(iter(runs.values()))) if runs else 1
         for name, value in fixed.items():
             runs[name] = [value] * n
+        os.makedirs(args.out, exist_ok=True)        # fail before the work, not after it
+        if not args.quiet:
+            estimate = sweep.estimate_seconds(n, steps, args.workers)
+            print(f'dpf_sweep: {n} runs x {steps} steps, about {format_seconds(estimate)} with '
+                  f'{args.workers} worker(s) (Ctrl-C stops)', file=sys.stderr)
         progress = None if args.quiet else Progress(sys.stderr)
         start = time.perf_counter()
         table = sweep.run_sweep(spec, runs, workers=args.workers, chunk=args.chunk,
                                 progress=progress)
         wall = time.perf_counter() - start
     except (sweep.SweepError, PathError) as err:
-        print(f'dpf_sweep: error: {err}', file=sys.stderr)
-        return 2
-    os.makedirs(args.out, exist_ok=True)
+        if isinstance(err, PathError) and isinstance(err.__cause__, OSError):
+            raise                                   # an unreadable file: exit 1
+        parser.error(str(err))
     written = [os.path.join(args.out, 'sweep.csv')]
     sweep.write_csv(table, written[0])
     if args.parquet:
@@ -224,9 +296,8 @@ def main(argv: list[str] | None = None) -> int:
         written += plot_sweep(table, axes[0], axes[1] if len(axes) > 1 else None, args.out,
                               scatter=args.random is not None)
     failed = int(table['failed'].sum())
-    steps = round(args.duration / args.period) + 1
     print(f'{n} runs of {args.duration:g} s at {args.period:g} s in {wall:.1f} s '
-          f'({n / wall:.0f} runs/s, {n * steps / wall / 1e6:.2f} M control steps/s, '
+          f'({n / wall:.0f} runs/s, {n * (steps + 1) / wall / 1e6:.2f} M control steps/s, '
           f'{args.workers} worker(s)); failed: {failed}')
     for name in written:
         print(name)
