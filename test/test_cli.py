@@ -26,6 +26,16 @@ def run_tool(module: str, *args: str, timeout: float = 30.0) -> subprocess.Popen
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def finish(proc: subprocess.Popen, timeout: float = 60.0) -> str:
+    """The stderr of ``proc`` once it exited; killed (and the test failed) past ``timeout``."""
+    try:
+        return proc.communicate(timeout=timeout)[1]
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        raise
+
+
 def poses_of(msg: PathMsg) -> np.ndarray:
     return np.array([(p.pose.position.x, p.pose.position.y,
                       2 * math.atan2(p.pose.orientation.z, p.pose.orientation.w))
@@ -77,25 +87,71 @@ def test_dpf_speed_publishes(ros_context, executor) -> None:
     ('dpf_control.tools.path_cli', ['line -1'], 'line'),
     ('dpf_control.tools.path_cli', [], 'required'),
     ('dpf_control.tools.path_cli', ['line 1', '--dense', '-1'], 'positive'),
+    ('dpf_control.tools.path_cli', ['line 1', '--dense', '1e-9'],
+     '--dense 1e-09 makes 1000000001 poses for 1 m; at most 100000'),
+    ('dpf_control.tools.path_cli', ['line 100', '--dense', '1e-4', '--once', '--timeout', '0'],
+     '--dense 0.0001 makes 1000002 poses'),
+    ('dpf_control.tools.path_cli', ['line 1', '--dense', '0.5'], '--dense SPACING must be in'),
+    ('dpf_control.tools.path_cli', ['line 1', '--topic', 'bad topic'],
+     "argument --topic: 'bad topic' is not a valid topic name"),
+    ('dpf_control.tools.path_cli', ['line 1', '--topic', '/a//b'], 'argument --topic'),
+    ('dpf_control.tools.path_cli', ['line 1', '--frame', 'my frame'], 'argument --frame'),
+    ('dpf_control.tools.path_cli', ['line 1', '--timeout', 'nan'], 'argument --timeout'),
+    ('dpf_control.tools.path_cli', ['line 1', '--ros-args', '--bogus'],
+     '--ros-args: not valid ROS arguments'),
     ('dpf_control.tools.speed_cli', ['nan'], 'finite'),
     ('dpf_control.tools.speed_cli', ['fast'], 'invalid float'),
+    ('dpf_control.tools.speed_cli', ['1', '--topic', 'bad topic'], 'argument --topic'),
+    ('dpf_control.tools.speed_cli', ['1', '--timeout', '-1'],
+     'argument --timeout: must be in [0, 3600] s'),
+    ('dpf_control.tools.speed_cli', ['1', '--ros-args', '--bogus'], '--ros-args'),
 ])
 def test_bad_arguments_give_a_usage_error(module, args, needle) -> None:
     proc = run_tool(module, *args)
-    _, err = proc.communicate(timeout=20)
-    assert proc.returncode == 2
+    err = finish(proc)
+    assert proc.returncode == 2, err
     assert 'usage:' in err and needle in err
+    assert 'Traceback' not in err
 
 
-def test_sigterm_interrupts_like_ctrl_c_and_is_restored():
-    import os
-    import signal
+@pytest.mark.parametrize('module,args,needle', [
+    ('dpf_control.tools.path_cli', ['--file', '/nonexistent/path.yaml'],
+     'cannot read /nonexistent/path.yaml: No such file or directory'),
+    ('dpf_control.tools.path_cli', ['--csv', '/'], 'cannot read /: Is a directory'),
+    ('dpf_control.tools.path_cli', ['line 1', '--once', '--timeout', '0', '--topic',
+                                    f'/nobody_listens_{os.getpid()}'],
+     f'no subscriber on /nobody_listens_{os.getpid()} within 0 s; the path was sent but'),
+    ('dpf_control.tools.speed_cli', ['1', '--once', '--timeout', '0', '--topic',
+                                     f'/nobody_listens_{os.getpid()}', '--ros-args', '-r',
+                                     '__ns:=/r1', '--'], 'the speed was sent but nobody'),
+])
+def test_runtime_errors_are_one_line_exit_1(module, args, needle) -> None:
+    proc = run_tool(module, *args)
+    err = finish(proc)
+    assert proc.returncode == 1, err
+    prog = 'dpf_path' if 'path_cli' in module else 'dpf_speed'
+    assert err.startswith(f'{prog}: error: ') and err.count('\n') == 1, err
+    assert needle in err
 
-    from dpf_control.tools.cli import sigterm_interrupts
 
-    before = signal.getsignal(signal.SIGTERM)
-    with pytest.raises(KeyboardInterrupt), sigterm_interrupts():
-        os.kill(os.getpid(), signal.SIGTERM)
-        for _ in range(1000):       # the handler runs between bytecodes, at once
-            pass
-    assert signal.getsignal(signal.SIGTERM) is before
+@pytest.mark.ros
+def test_ros_args_reach_the_node(ros_context, executor) -> None:
+    """``dpf_speed 1 --ros-args -r __ns:=/r1`` is not a usage error: the node is in /r1."""
+    import rclpy.node
+
+    node = rclpy.node.Node('listener', context=ros_context)
+    executor.add_node(node)
+    got: list[float] = []
+    node.create_subscription(Float64, '/r1/desired_speed', lambda m: got.append(m.data),
+                             qos_profile(DESIRED_SPEED))
+    proc = run_tool('dpf_control.tools.speed_cli', '0.75', '--topic', 'desired_speed',
+                    '--ros-args', '-r', '__ns:=/r1', '-r', '__node:=speed_r1', '--')
+    try:
+        assert spin_until(executor, lambda: bool(got) and ('speed_r1', '/r1')
+                          in node.get_node_names_and_namespaces(), 20.0)
+    finally:
+        proc.terminate()
+        _, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err
+    assert got == [0.75]      # the relative topic is /r1/desired_speed for the node in /r1
+

@@ -49,3 +49,17 @@ def test_run_tool_passes_exit_codes_and_usage_errors_through():
     assert run_tool('dpf_x', lambda: 0) == 0
     with pytest.raises(SystemExit):
         run_tool('dpf_x', lambda: (_ for _ in ()).throw(SystemExit(2)))
+
+
+def test_sigterm_interrupts_like_ctrl_c_and_is_restored():
+    import os
+    import signal
+
+    from dpf_control.tools.cli import sigterm_interrupts
+
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(KeyboardInterrupt), sigterm_interrupts():
+        os.kill(os.getpid(), signal.SIGTERM)
+        for _ in range(1000):       # the handler runs between bytecodes, at once
+            pass
+    assert signal.getsignal(signal.SIGTERM) is before

@@ -54,6 +54,21 @@ def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
     return own, ros
 
 
+def check_ros_args(parser: argparse.ArgumentParser, ros_args: Sequence[str]) -> None:
+    """A usage error (exit 2, naming ``--ros-args``) when rcl refuses the ROS arguments."""
+    if not ros_args:
+        return
+    import rclpy
+
+    context = rclpy.Context()
+    try:
+        rclpy.init(args=list(ros_args), context=context)
+    except Exception as err:  # rclpy's UnknownROSArgsError / RCLError
+        parser.error(f'--ros-args: not valid ROS arguments: {str(err).splitlines()[0]}')
+    finally:
+        context.try_shutdown()
+
+
 def add_debug_flag(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add ``--debug`` (show tracebacks of runtime failures) to ``parser``."""
     parser.add_argument('--debug', action='store_true',

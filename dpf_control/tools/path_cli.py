@@ -9,20 +9,41 @@ Examples::
 The path comes from a spec (text form, see :mod:`dpf_control.pathspec`), ``--file`` (YAML or
 text form) or ``--csv`` (rows ``x,y,yaw`` in m, m, rad; a header line is skipped; read as the
 sparse pose form). It is sent sparse (one pose per segment end, exact) or, with ``--dense
-SPACING``, sampled every ``SPACING`` metres.
+SPACING``, sampled every ``SPACING`` metres: below 0.25 m (the controller reads poses further
+apart as the sparse form) and at most :data:`MAX_DENSE_POSES` poses.
+
+Exit codes: 0 sent (with ``--once``: and received); 2 bad arguments or a malformed path (naming
+the option); 1 a file that cannot be read, no subscriber within ``--timeout`` with ``--once``,
+or a ROS failure (one line, ``--debug`` for the traceback). ``--ros-args ... [--]`` is passed
+to the node (e.g. ``-r __ns:=/r1``).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 from pathlib import Path as FsPath
 
 import numpy as np
 
 from dpf_control.errors import PathError
-from dpf_control.paths import Path, from_poses, to_poses
+from dpf_control.paths import DENSE_MAX_MEDIAN_SPACING, Path, from_poses, to_poses
 from dpf_control.pathspec import load_path_file, parse_spec_text
+from dpf_control.tools.cli import (
+    ToolError,
+    add_debug_flag,
+    check_ros_args,
+    run_tool,
+    sigterm_interrupts,
+    split_ros_args,
+)
+from dpf_control.tools.publish import frame_id, timeout_seconds, topic_name
+
+PROG = 'dpf_path'
+MAX_DENSE_POSES = 100_000
+"""Most poses ``--dense`` sends (a 10 km path every 0.1 m; the message is 6 MB)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,20 +57,53 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument('--csv', help='CSV of poses x,y,yaw (m, m, rad), sparse form')
     parser.add_argument('--dense', type=float, metavar='SPACING',
                         help='send poses every SPACING m instead of one per segment end')
-    parser.add_argument('--frame', default='odom', help='frame_id (default: odom)')
-    parser.add_argument('--topic', default='/path', help='topic (default: /path)')
+    parser.add_argument('--frame', type=frame_id, default='odom',
+                        help='frame_id (default: odom)')
+    parser.add_argument('--topic', type=topic_name, default='/path',
+                        help='topic (default: /path)')
     parser.add_argument('--once', action='store_true',
                         help='exit once a subscriber got it (default: stay up, latched)')
-    parser.add_argument('--timeout', type=float, default=5.0,
+    parser.add_argument('--timeout', type=timeout_seconds, default=5.0,
                         help='seconds to wait for a subscriber (default: 5)')
-    return parser
+    return add_debug_flag(parser)
+
+
+def dense_pose_count(path: Path, spacing: float) -> int:
+    """How many poses :func:`~dpf_control.paths.to_poses` makes at ``spacing`` (at most)."""
+    return math.floor(path.length / spacing + 1e-9) + 2
+
+
+def check_dense(path: Path, spacing: float) -> None:
+    """``ValueError`` naming ``--dense`` when ``spacing`` is out of range for ``path``."""
+    if not (math.isfinite(spacing) and 0.0 < spacing < DENSE_MAX_MEDIAN_SPACING):
+        raise ValueError(f'--dense SPACING must be in (0, {DENSE_MAX_MEDIAN_SPACING:g}) m (the '
+                         'controller reads poses further apart as the sparse form), got '
+                         f'{spacing:g}')
+    count = dense_pose_count(path, spacing)
+    if count > MAX_DENSE_POSES:
+        raise ValueError(f'--dense {spacing:g} makes {count} poses for {path.length:g} m; at '
+                         f'most {MAX_DENSE_POSES} (choose SPACING >= '
+                         f'{path.length / (MAX_DENSE_POSES - 2):.3g} m or send it sparse)')
+
+
+def _readable(name: str) -> None:
+    """:class:`ToolError` (exit 1) when the file ``name`` cannot be opened."""
+    try:
+        with open(name, 'rb'):
+            pass
+    except OSError as err:
+        raise ToolError(f'cannot read {name}: {err.strerror or err}') from None
+    if os.path.isdir(name):
+        raise ToolError(f'cannot read {name}: it is a directory')
 
 
 def load(args: argparse.Namespace) -> Path:
     """The path the arguments name; :class:`PathError` when it is malformed."""
     if args.file:
+        _readable(args.file)
         return load_path_file(args.file)
     if args.csv:
+        _readable(args.csv)
         try:
             poses = np.loadtxt(FsPath(args.csv), delimiter=',', ndmin=2,
                                skiprows=_header_rows(args.csv))
@@ -91,15 +145,22 @@ def to_message(path: Path, frame: str, spacing: float | None):
 
 
 def main(argv: list[str] | None = None) -> int:
+    own, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(own)
+    check_ros_args(parser, ros_args)
+    return run_tool(PROG, lambda: publish(parser, args, ros_args), debug=args.debug)
+
+
+def publish(parser: argparse.ArgumentParser, args: argparse.Namespace,
+            ros_args: list[str]) -> int:
     if args.dense is not None and not args.dense > 0.0:
         parser.error(f'--dense SPACING must be positive, got {args.dense}')
-    if not args.timeout >= 0.0:
-        parser.error('--timeout must be >= 0')
     try:
         path = load(args)
-    except PathError as err:
+        if args.dense is not None:
+            check_dense(path, args.dense)
+    except (PathError, ValueError) as err:
         parser.error(str(err))
     from nav_msgs.msg import Path as PathMsg
 
@@ -112,8 +173,10 @@ def main(argv: list[str] | None = None) -> int:
           f'{len(msg.poses)} poses ({form}), frame {args.frame}')
     for i, seg in enumerate(path.segments):
         print(f'  {i}: {seg}')
-    return publish_once('dpf_path', PathMsg, args.topic, msg, qos_profile(PATH),
-                        once=args.once, timeout=args.timeout)
+    with sigterm_interrupts():
+        return publish_once('dpf_path', PathMsg, args.topic, msg, qos_profile(PATH),
+                            once=args.once, timeout=args.timeout, args=ros_args,
+                            what='the path')
 
 
 if __name__ == '__main__':

@@ -28,6 +28,7 @@ from dpf_control.scenario import Run, ScenarioError, ScenarioFileError, load_run
 from dpf_control.tools.cli import (
     ToolError,
     add_debug_flag,
+    check_ros_args,
     run_tool,
     sigterm_interrupts,
     split_ros_args,
@@ -109,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     own, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(own)
+    check_ros_args(parser, ros_args)
 
     def body() -> int:
         with sigterm_interrupts():
