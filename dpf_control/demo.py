@@ -5,6 +5,14 @@ Runs every scenario in ``config/scenarios`` (or those named with ``--only``) on 
 its own ROS domain), evaluates each bag with :mod:`dpf_control.tools.eval_cli` in the worker
 that ran it, regenerates the paper's figures (1, 4, 5, 6, 7) plus the sensor-noise and
 mixed-path runs, and writes ``report.md`` to the output folder, whose path it prints.
+
+The output folder is replaced on each run, but only when it holds nothing but what the demo
+writes (``report.md``, ``bags/``, ``figures/``) and is not the working directory, one of its
+parents or the home folder; anything else is refused (exit 2), never deleted.
+
+Exit codes: 0 done; 2 bad arguments (naming the option); 1 a run or the report failed (one
+line, ``--debug`` for the traceback); 130 stopped by Ctrl-C or SIGTERM.
+``--ros-args ... [--]`` is passed to the nodes of every run.
 """
 
 from __future__ import annotations
@@ -20,7 +28,19 @@ from typing import Any, NamedTuple
 
 from dpf_control.metrics import RunSeries
 from dpf_control.resources import config_dir
+from dpf_control.tools.cli import (
+    add_debug_flag,
+    check_ros_args,
+    run_tool,
+    sigterm_interrupts,
+    split_ros_args,
+)
 from dpf_control.tools.eval_cli import Evaluation, evaluate
+
+PROG = 'dpf_demo'
+OUTPUTS = frozenset({'report.md', 'bags', 'figures'})
+"""What the demo writes into its output folder (and so may replace)."""
+MAX_WORKERS = 16
 
 # (figure id, caption, scenario, variants, plot to show)
 FIGURES = [
@@ -76,14 +96,14 @@ def _init_worker(counter, base: int) -> None:  # type: ignore[no-untyped-def]
         counter.value += 1
 
 
-def _run_one(task: tuple[str, str, str]) -> DemoRun:
+def _run_one(task: tuple[str, str, str, list[str]]) -> DemoRun:
     """Run one variant to its bag and evaluate the bag (in a worker)."""
     from dpf_control.runner import run_scenario
     from dpf_control.scenario import load_runs
 
-    scenario_file, variant, bag = task
+    scenario_file, variant, bag, ros_args = task
     run = next(r for r in load_runs(scenario_file) if r.name == variant)
-    result = run_scenario(run, bag, domain_id=_DOMAIN)
+    result = run_scenario(run, bag, domain_id=_DOMAIN, ros_args=ros_args)
     evaluation = evaluate([bag], names=[run.name], L=run.L, d=run.robot.d, b=run.robot.b,
                           r=run.robot.r)[0]
     return DemoRun(run.scenario, run.name, bag, result.wall_time, result.sim_time,
@@ -108,15 +128,16 @@ def scenario_files(only: Sequence[str] = ()) -> list[FsPath]:
     return [files[name] for name in sorted(files) if not only or name in only]
 
 
-def run_all(out: FsPath, pool: Any, files: Sequence[FsPath]) -> list[DemoRun]:
+def run_all(out: FsPath, pool: Any, files: Sequence[FsPath],
+            ros_args: Sequence[str] = ()) -> list[DemoRun]:
     """Run and evaluate every variant of the scenario ``files`` into ``out/bags``."""
     from dpf_control.scenario import load_runs
 
     runs = [(file, run) for file in files for run in load_runs(file)]
     # longest first keeps both workers busy to the end
     runs.sort(key=lambda fr: -fr[1].duration)
-    tasks = [(os.fspath(file), run.name, os.fspath(out / 'bags' / run.scenario / run.name))
-             for file, run in runs]
+    tasks = [(os.fspath(file), run.name, os.fspath(out / 'bags' / run.scenario / run.name),
+              list(ros_args)) for file, run in runs]
     (out / 'bags').mkdir(parents=True, exist_ok=True)
     results = []
     for i, res in enumerate(pool.imap_unordered(_run_one, tasks), 1):
@@ -165,18 +186,69 @@ def write_report(out: FsPath, results: Sequence[DemoRun], wall: float, pool: Any
     return report
 
 
+def replaceable(out: FsPath) -> str | None:
+    """Why the existing folder ``out`` must not be replaced, or ``None`` when it may be."""
+    target = out.resolve()
+    cwd = FsPath.cwd().resolve()
+    if out.is_symlink():
+        return f'{out} is a symbolic link'
+    if target in {cwd, *cwd.parents, FsPath.home().resolve()}:
+        return f'{out} is the working directory, one of its parents or the home folder'
+    if not target.is_dir():
+        return f'{out} exists and is not a folder'
+    extra = sorted(e.name for e in target.iterdir() if e.name not in OUTPUTS)
+    if extra:
+        shown = ', '.join(extra[:3]) + (', ...' if len(extra) > 3 else '')
+        return (f'{out} holds more than a demo output ({shown}); choose another --out or '
+                'remove it yourself')
+    return None
+
+
+def workers_count(text: str) -> int:
+    """An argparse ``type``: an integer in ``[1, MAX_WORKERS]``."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
+    if not 1 <= value <= MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f'must be in [1, {MAX_WORKERS}], got {value}')
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog='dpf_demo', description=__doc__.splitlines()[0])
-    parser.add_argument('--out', default='out/demo', help='output folder (default: out/demo)')
-    parser.add_argument('--workers', type=int, default=2, help='runs at a time (default: 2)')
+    own, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0],
+                                     epilog='ROS arguments: --ros-args ... [--] (passed to '
+                                     'the nodes of every run).')
+    parser.add_argument('--out', default='out/demo', help='output folder (default: out/demo; '
+                        'replaced only if it holds just a previous demo output)')
+    parser.add_argument('--workers', type=workers_count, default=2,
+                        help='runs at a time (default: 2)')
     parser.add_argument('--only', nargs='+', default=[], metavar='SCENARIO',
                         help='run only these shipped scenarios (file names without .yaml)')
-    args = parser.parse_args(argv)
+    add_debug_flag(parser)
+    args = parser.parse_args(own)
+    check_ros_args(parser, ros_args)
     try:
         files = scenario_files(args.only)
     except ValueError as err:
-        parser.error(str(err))
-    out = FsPath(args.out).resolve()
+        parser.error(f'argument --only: {err}')
+    out = FsPath(args.out)
+    if out.exists() or out.is_symlink():
+        reason = replaceable(out)
+        if reason is not None:
+            parser.error(f'argument --out: {reason}')
+
+    def body() -> int:
+        with sigterm_interrupts():
+            return run_demo(out.resolve(), args.workers, files, ros_args)
+
+    return run_tool(PROG, body, debug=args.debug)
+
+
+def run_demo(out: FsPath, workers: int, files: Sequence[FsPath], ros_args: Sequence[str]
+             ) -> int:
+    """Replace ``out`` by the runs of ``files``, their report and figures."""
     if out.exists():
         import shutil
 
@@ -187,9 +259,8 @@ def main(argv: list[str] | None = None) -> int:
     base = int(os.environ.get('DPF_DOMAIN_BASE', 1 + (os.getpid() % 100) * 2))
     ctx = mp.get_context('spawn')
     counter = ctx.Value('i', 0)
-    with ctx.Pool(max(1, args.workers), initializer=_init_worker,
-                  initargs=(counter, base)) as pool:
-        results = run_all(out, pool, files)
+    with ctx.Pool(workers, initializer=_init_worker, initargs=(counter, base)) as pool:
+        results = run_all(out, pool, files, ros_args)
         runs_wall = time.monotonic() - t0
         report = write_report(out, results, runs_wall, pool, files)
     print(f'runs and their evaluation: {runs_wall:.1f} s; report and figures: '

@@ -33,3 +33,43 @@ def test_unknown_scenario_is_a_usage_error(tmp_path, capsys):
     assert exc.value.code == 2
     assert 'unknown scenario(s) nope' in capsys.readouterr().err
     assert not (tmp_path / 'x').exists()
+
+
+def test_out_that_is_not_a_demo_folder_is_never_removed(tmp_path, capsys):
+    precious = tmp_path / 'thesis'
+    precious.mkdir()
+    (precious / 'chapter1.tex').write_text('precious')
+    with pytest.raises(SystemExit) as exc:
+        demo.main(['--out', str(precious), '--only', 'mixed_path'])
+    assert exc.value.code == 2
+    assert 'argument --out' in capsys.readouterr().err
+    assert (precious / 'chapter1.tex').read_text() == 'precious'
+
+
+def test_out_that_is_the_working_directory_is_never_removed(tmp_path, monkeypatch, capsys):
+    (tmp_path / 'bags').mkdir()
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exc:
+        demo.main(['--out', '.', '--only', 'mixed_path'])
+    assert exc.value.code == 2
+    assert 'working directory' in capsys.readouterr().err
+    assert (tmp_path / 'bags').is_dir()
+
+
+@pytest.mark.parametrize('argv,needle', [
+    (['--workers', '0'], 'argument --workers'),
+    (['--workers', '1000'], 'argument --workers'),
+    (['--ros-args', '--bogus'], '--ros-args'),
+])
+def test_bad_options_are_usage_errors(tmp_path, capsys, argv, needle):
+    with pytest.raises(SystemExit) as exc:
+        demo.main(['--out', str(tmp_path / 'x'), *argv])
+    assert exc.value.code == 2
+    assert needle in capsys.readouterr().err
+    assert not (tmp_path / 'x').exists()
+
+
+def test_an_output_folder_that_cannot_be_made_is_one_line(capsys):
+    assert demo.main(['--out', '/dev/null/demo', '--only', 'mixed_path']) == 1
+    err = capsys.readouterr().err
+    assert err.startswith('dpf_demo: error: ') and err.count('\n') == 1, err
