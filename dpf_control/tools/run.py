@@ -106,6 +106,19 @@ def remove_old_bag(bag: FsPath, root: FsPath) -> None:
     shutil.rmtree(target)
 
 
+def make_folder(folder: FsPath) -> None:
+    """Create ``folder`` (and its parents); :class:`ToolError` saying why it cannot be."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        blocker = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()),
+                       None)
+        why = f'{blocker} is not a folder' if blocker else (err.strerror or str(err))
+        raise ToolError(f'cannot create the bag folder {folder}: {why}') from err
+    if not os.access(folder, os.W_OK):
+        raise ToolError(f'cannot write the bag: {folder} is not writable')
+
+
 def main(argv: list[str] | None = None) -> int:
     own, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -142,9 +155,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace, ros_args: lis
             except UnsafeRemoval as err:
                 parser.error(f'--overwrite: {err}')
     for bag in bags:
-        bag.parent.mkdir(parents=True, exist_ok=True)
-        if not os.access(bag.parent, os.W_OK):
-            raise ToolError(f'cannot write the bag: {bag.parent} is not writable')
+        make_folder(bag.parent)
 
     from dpf_control.runner import RunError, run_scenario
     from dpf_control.tools.eval_cli import evaluate
