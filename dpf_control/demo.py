@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import multiprocessing as mp
 import os
+import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -89,8 +90,18 @@ class DemoRun(NamedTuple):
     evaluation: Evaluation
 
 
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
 def _init_worker(counter, base: int) -> None:  # type: ignore[no-untyped-def]
+    """A worker's ROS domain; Ctrl-C is left to the parent, which terminates the workers.
+
+    Workers start with SIGINT and SIGTERM blocked (:func:`_pool`), so none arrives before this.
+    """
     global _DOMAIN
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
     with counter.get_lock():
         _DOMAIN = base + counter.value
         counter.value += 1
@@ -259,7 +270,12 @@ def run_demo(out: FsPath, workers: int, files: Sequence[FsPath], ros_args: Seque
     base = int(os.environ.get('DPF_DOMAIN_BASE', 1 + (os.getpid() % 100) * 2))
     ctx = mp.get_context('spawn')
     counter = ctx.Value('i', 0)
-    with ctx.Pool(workers, initializer=_init_worker, initargs=(counter, base)) as pool:
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)   # until the pool exists
+    try:
+        pool = ctx.Pool(workers, initializer=_init_worker, initargs=(counter, base))
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+    with pool:
         results = run_all(out, pool, files, ros_args)
         runs_wall = time.monotonic() - t0
         report = write_report(out, results, runs_wall, pool, files)

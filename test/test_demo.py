@@ -73,3 +73,33 @@ def test_an_output_folder_that_cannot_be_made_is_one_line(capsys):
     assert demo.main(['--out', '/dev/null/demo', '--only', 'mixed_path']) == 1
     err = capsys.readouterr().err
     assert err.startswith('dpf_demo: error: ') and err.count('\n') == 1, err
+
+
+def test_ctrl_c_stops_the_demo_quietly(tmp_path):
+    """Ctrl-C at the terminal signals the demo and its workers: exit 130, no traceback."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from processes import alive, children_of, wait_for
+
+    proc = subprocess.Popen([sys.executable, '-m', 'dpf_control.demo', '--out',
+                             str(tmp_path / 'demo'), '--only', 'paper_3_3_1_circle',
+                             '--workers', '1'], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, process_group=0,
+                            env={**os.environ, 'DPF_DOMAIN_BASE': str(DOMAIN_ID)})
+    workers: list[int] = []
+    try:
+        # the worker runs once its bag folder appears
+        assert wait_for(lambda: bool(workers.extend(children_of(proc.pid)) or True)
+                        and any((tmp_path / 'demo' / 'bags').rglob('*.mcap')), 60.0)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert 'Traceback' not in err and 'KeyboardInterrupt' not in err, err
+    assert wait_for(lambda: not any(alive(pid) for pid in set(workers)), 60.0)
