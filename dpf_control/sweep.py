@@ -25,7 +25,9 @@ Parameters (defaults in brackets):
 ``noise_yaw``       std of the measured yaw (rad) [0]
 ==================  ===========================================================================
 
-Limits (:class:`SweepError` beyond): ``period`` in ``[1e-4, 0.1]`` s, ``duration`` in
+Limits (:class:`SweepError` beyond): each parameter in its range (:data:`LIMITS`: positions
+within 1e6 m, speeds within 100 m/s, gains in ``(0, 1e4]``, mass factors in ``(0, 100]``, ...),
+``period`` in ``[1e-4, 0.1]`` s, ``duration`` in
 ``(0, 3600]`` s and at most :data:`MAX_STEPS` control periods per run, at most :data:`MAX_RUNS`
 runs (the table of a million runs is already about 200 MB in memory and on disk) and at most
 :data:`MAX_TOTAL_STEPS` control steps in all (about three hours on one worker at the
@@ -82,6 +84,18 @@ METRICS = ('converge_time', 'peak_torque', 'rms_cross_track', 'final_h1', 'final
            'align_time', 'final_segment', 'finished', 'failure', 'failed')
 """Result columns appended by :func:`run_sweep` (see :class:`~dpf_control.batch.BatchResult`)."""
 PLACES = ('base', 'reference')
+LIMITS: dict[str, tuple[float, float, bool, str]] = {
+    'x': (-1e6, 1e6, False, ' m'), 'y': (-1e6, 1e6, False, ' m'),
+    'heading_deg': (-720.0, 720.0, False, ' deg'),
+    'initial_speed': (-100.0, 100.0, False, ' m/s'),
+    'desired_speed': (-100.0, 100.0, False, ' m/s'),
+    'k_p': (0.0, 1e4, True, ''), 'k_d': (0.0, 1e4, True, ''), 'k_v': (0.0, 1e4, True, ''),
+    'L': (-1e3, 1e3, False, ' m'),
+    'm_c_factor': (0.0, 100.0, True, ''), 'm_w_factor': (0.0, 100.0, True, ''),
+    'model_m_c_factor': (0.0, 100.0, True, ''), 'model_m_w_factor': (0.0, 100.0, True, ''),
+    'noise_position': (0.0, 10.0, False, ' m'), 'noise_yaw': (0.0, math.pi, False, ' rad'),
+}
+"""Range of each parameter: ``(low, high, low excluded, unit)``."""
 PERIOD_RANGE = (1e-4, 0.1)
 """Shortest and longest control period (s), as for scenarios."""
 MAX_DURATION = 3600.0
@@ -218,6 +232,11 @@ def _complete(spec: SweepSpec, runs: Mapping[str, Sequence[float] | np.ndarray]
         values = np.asarray(runs[name], dtype=float) if name in runs else np.full(n, default)
         if not np.all(np.isfinite(values)):
             raise SweepError(f'parameter {name} must be finite')
+        low, high, open_low, unit = LIMITS[name]
+        bad = (values <= low if open_low else values < low) | (values > high)
+        if bad.any():
+            raise SweepError(f'parameter {name} must be in {"(" if open_low else "["}{low:g}, '
+                             f'{high:g}]{unit}, got {values[bad][0]:g}')
         table[name] = values
     return table
 

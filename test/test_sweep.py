@@ -115,7 +115,7 @@ def test_core_errors() -> None:
         run_sweep(spec, {'L': [-0.3]})
     with pytest.raises(SweepError, match='one length'):
         run_sweep(spec, {'k_p': [1.0, 2.0], 'k_d': [2.0]})
-    with pytest.raises(SweepError, match='gain k_p'):
+    with pytest.raises(SweepError, match=r'parameter k_p must be in \(0, 10000\]'):
         run_sweep(spec, {'k_p': [1.0, -1.0]})
     with pytest.raises(SweepError, match='place'):
         SweepSpec(path=CIRCLE, place='centre')
@@ -319,3 +319,17 @@ def test_core_refuses_absurd_sweeps() -> None:
     # the estimate is linear in the work and shared by the workers
     assert estimate_seconds(1000, 1999, workers=1, rate=1e6) == pytest.approx(2.0)
     assert estimate_seconds(1000, 1999, workers=1, rate=1e6) >= estimate_seconds(1000, 1999, 2)
+
+
+@pytest.mark.parametrize('argv,needle', [
+    (['--set', 'x=1e300'], 'x must be in [-1e+06, 1e+06] m'),
+    (['--set', 'k_p=1e300'], 'k_p must be in (0, 10000]'),
+    (['--grid', 'desired_speed=1,1e9'], 'desired_speed must be in [-100, 100] m/s'),
+    (['--random', '3', '--range', 'noise_yaw=0:10'], 'noise_yaw must be in [0, 3.14159] rad'),
+    (['--set', 'm_c_factor=1000'], 'm_c_factor must be in (0, 100]'),
+])
+def test_parameter_values_out_of_range_are_usage_errors(argv, needle, tmp_path, capsys) -> None:
+    assert exit_code([*argv, '--out', os.fspath(tmp_path / 'x'), '--quiet', '--duration',
+                      '0.1']) == 2
+    err = capsys.readouterr().err
+    assert 'usage:' in err and needle in err, err
