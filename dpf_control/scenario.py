@@ -47,6 +47,7 @@ characters (no ``/``, no ``..``). Every value has a range, refused beyond with t
 ``initial``                 ``|x|, |y| <= 1e6`` m, ``|yaw_deg| <= 360``, ``|speed| <= max_speed``
 ``plant``                   mass factors in ``(0, 100]``, ``torque_limit >= 1e-3`` N m (or
                             ``.inf``), ``wheel_friction`` in ``[0, 100]`` N m s/rad
+``robot``                   each value within a factor 1000 of the LABMATE's
 ``noise``                   std ``position <= 10`` m, ``yaw <= pi`` rad, the others ``<= 100``;
                             ``seed`` an integer in ``[0, 2^32 - 1]``
 ==========================  ====================================================================
@@ -101,6 +102,9 @@ MAX_WHEEL_FRICTION = 100.0
 MAX_NOISE = {'position': 10.0, 'yaw': math.pi, 'linear': 100.0, 'angular': 100.0,
              'wheel_position': 100.0, 'wheel_velocity': 100.0}
 MAX_SEED = 2**32 - 1
+LABMATE = RobotParams()
+ROBOT_FACTOR = 1000.0
+"""Each ``robot`` value within this factor of the LABMATE's (the paper's robot)."""
 
 
 class ScenarioError(ValueError):
@@ -303,6 +307,12 @@ def resolve(data: Mapping[str, Any], name: str, scenario: str) -> Run:
         robot = RobotParams.from_mapping(_mapping(data.get('robot'), 'robot', None))
     except ValueError as err:
         raise ScenarioError(f'robot: {err}') from err
+    for key, value in robot.to_dict().items():
+        nominal = float(getattr(LABMATE, key))
+        low, high = nominal / ROBOT_FACTOR, nominal * ROBOT_FACTOR
+        if not low <= value <= high:
+            raise ScenarioError(f'robot.{key}: must be within a factor {ROBOT_FACTOR:g} of the '
+                                f"LABMATE's {nominal:g} ([{low:g}, {high:g}]), got {value:g}")
     plant = _mapping(data.get('plant'), 'plant', PLANT_KEYS)
     robot = robot.with_mass_factors(
         *(_number(plant.get(key, 1.0), f'plant.{key}', positive=True, maximum=MAX_MASS_FACTOR)

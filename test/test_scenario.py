@@ -114,6 +114,8 @@ def test_scenario_and_variant_names_must_be_plain_names(name) -> None:
     ({'plant': {'wheel_friction': 1e9}}, 'plant.wheel_friction: must be <= 100'),
     ({'plant': {'torque_limit': 1e-9}}, 'plant.torque_limit: must be >= 0.001'),
     ({'description': ['a']}, 'description: expected a string'),
+    ({'robot': {'m_c': 1e300}}, "robot.m_c: must be within a factor 1000 of the LABMATE's 30"),
+    ({'robot': {'r': 1e-9}}, 'robot.r: must be within a factor 1000'),
 ])
 def test_values_out_of_range_are_refused_with_the_reason(change, needle) -> None:
     if needle is None:      # within the limits
