@@ -12,9 +12,10 @@ from ``/clock``), and ends the run when simulated time reaches the scenario's du
 The node processes never outlive the run: they are ended when the run ends, fails or is
 interrupted (``KeyboardInterrupt``; the bag is closed first), and, on Linux, the kernel sends
 them SIGTERM when the process that started them dies, even by SIGKILL
-(``prctl(PR_SET_PDEATHSIG)``, set by :data:`CHILD_BOOT` before the node starts). They run in
-a process group of their own, so a Ctrl-C at the terminal reaches only ``dpf_run``, which
-then stops them in order.
+(``prctl(PR_SET_PDEATHSIG)``, set by :data:`CHILD_BOOT` before the node starts; strictly, when
+the thread that started them ends, so call :func:`run_scenario` from a thread that outlives the
+run). Each runs in a process group of its own, so a Ctrl-C at the terminal reaches only
+``dpf_run``, which then stops them in order.
 """
 
 from __future__ import annotations
@@ -235,13 +236,12 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
             for module, name, params in (('dpf_sim.node', 'dpf_simulator', sim_params),
                                          ('dpf_control.node', 'dpf_controller', ctl_params)):
                 pfile = _params_file(name, params, tmp.name)
-                group = children[0].pid if children else 0
                 # stderr to a file: a pipe nobody reads would block a chatty node
                 with open(os.path.join(tmp.name, f'{name}.log'), 'wb') as log:
                     children.append(subprocess.Popen(
                         child_command(module, [*ros_args, '--params-file', pfile]),
                         env=env, stdout=subprocess.DEVNULL, stderr=log,
-                        process_group=group))
+                        process_group=0))
                 names[children[-1].pid] = name
             recorder = RecorderNode(bag, context=context)
         else:
