@@ -274,7 +274,7 @@ def sweep_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int
         if not args.quiet:
             estimate = sweep.estimate_seconds(n, steps, args.workers)
             print(f'dpf_sweep: {n} runs x {steps} steps, about {format_seconds(estimate)} with '
-                  f'{args.workers} worker(s) (Ctrl-C stops)', file=sys.stderr)
+                  f'{args.workers} worker(s) on free cores (Ctrl-C stops)', file=sys.stderr)
         progress = None if args.quiet else Progress(sys.stderr)
         start = time.perf_counter()
         table = sweep.run_sweep(spec, runs, workers=args.workers, chunk=args.chunk,
