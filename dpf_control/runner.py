@@ -27,6 +27,7 @@ import struct
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path as FsPath
@@ -197,6 +198,44 @@ def _params_file(node: str, params: dict[str, Any], folder: str) -> str:
     return path
 
 
+class _Interruption:
+    """SIGINT and SIGTERM during a run: noted by the handler, acted on between two spins.
+
+    A ``KeyboardInterrupt`` raised by the signal handler itself could surface inside a
+    subscription callback run by the executor's C++ code, which turns it into another error;
+    so the handler only notes the signal, and :meth:`check` raises ``KeyboardInterrupt`` from
+    the run's own loop. Installed only in the main thread (where Python runs handlers), and
+    not for a signal the process ignores (as the demo's workers ignore Ctrl-C).
+    """
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> _Interruption:
+        if threading.current_thread() is threading.main_thread():
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                if signal.getsignal(signum) is not signal.SIG_IGN:   # ignored stays ignored
+                    self._previous[signum] = signal.signal(signum, self._note)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+
+    def _note(self, signum: int, frame: object) -> None:
+        self.signum = signum
+
+    @property
+    def pending(self) -> bool:
+        return self.signum is not None
+
+    def check(self) -> None:
+        """``KeyboardInterrupt`` if a signal came."""
+        if self.signum is not None:
+            raise KeyboardInterrupt
+
+
 def _tail(log: str, lines: int = 5) -> str:
     try:
         with open(log, encoding='utf-8', errors='replace') as f:
@@ -207,11 +246,14 @@ def _tail(log: str, lines: int = 5) -> str:
 
 def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = False,
                  domain_id: int | None = None, stall_timeout: float = 10.0,
-                 log_level: str = 'warn', ros_args: list[str] | None = None) -> RunResult:
+                 log_level: str = 'warn', ros_args: list[str] | None = None,
+                 catch_signals: bool = False) -> RunResult:
     """Run ``run`` to its duration in simulated time, recording everything to ``bag``.
 
     ``log_level`` applies to the nodes of this run (``info`` shows their start-up messages);
-    ``ros_args`` (``--ros-args ...`` groups) are passed to every node of the run.
+    ``ros_args`` (``--ros-args ...`` groups) are passed to every node of the run. With
+    ``catch_signals`` (``dpf_run``) SIGINT and SIGTERM end the run cleanly (bag closed, node
+    processes ended) and then raise ``KeyboardInterrupt``.
     """
     from dpf_control.node import ControllerNode
     from dpf_sim.node import SimulatorNode
@@ -226,6 +268,9 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
     names: dict[int, str] = {}
     tmp = tempfile.TemporaryDirectory(prefix='dpf_run_')
     recorder: RecorderNode | None = None
+    interruption = _Interruption()
+    if catch_signals:
+        interruption.__enter__()
     try:
         sim_params = simulator_parameters(run)
         ctl_params = controller_parameters(run)
@@ -254,15 +299,17 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
         nodes += [recorder, driver]
         for node in nodes:
             executor.add_node(node)
-        if not spin_until(executor, lambda: (driver.graph_ready(not processes)
-                                             and recording(recorder)), GRAPH_TIMEOUT):
+        if not spin_until(executor, lambda: interruption.pending or (
+                driver.graph_ready(not processes) and recording(recorder)), GRAPH_TIMEOUT):
             raise RunError(f'the ROS graph did not match within {GRAPH_TIMEOUT:g} s '
                            f'(domain {context.get_domain_id()})')
+        interruption.check()
         driver.start()
         wall0 = time.monotonic()
         last_progress, last_time = time.monotonic(), -1.0
         while driver.sim_time < run.duration - 0.5 * run.control_period:
             executor.spin_once(timeout_sec=0.05)
+            interruption.check()
             now = time.monotonic()
             if driver.sim_time > last_time:
                 last_time, last_progress = driver.sim_time, now
@@ -275,25 +322,29 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
                                    f'{err.strip()}')
         wall = time.monotonic() - wall0
         # let the last messages reach the recorder
-        spin_until(executor, lambda: False, 0.1)
+        spin_until(executor, lambda: interruption.pending, 0.1)
+        interruption.check()
         summary = recorder.close()
         steps = round(driver.sim_time / run.control_period)
         return RunResult(run, bag, driver.sim_time, wall, steps, summary,
                          steps + 1 - len(recorded_stamps(bag, '/odom')))
     finally:
-        for child in children:
-            if child.poll() is None:
-                child.send_signal(signal.SIGINT)
-        for child in children:
-            try:
-                child.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                child.kill()
-        if recorder is not None:
-            recorder.close()
-        for node in nodes:
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown(timeout_sec=1.0)
-        context.try_shutdown()
-        tmp.cleanup()
+        try:
+            for child in children:
+                if child.poll() is None:
+                    child.send_signal(signal.SIGINT)
+            for child in children:
+                try:
+                    child.wait(timeout=5.0)
+                except subprocess.TimeoutExpired:
+                    child.kill()
+            if recorder is not None:
+                recorder.close()
+            for node in nodes:
+                executor.remove_node(node)
+                node.destroy_node()
+            executor.shutdown(timeout_sec=1.0)
+            context.try_shutdown()
+            tmp.cleanup()
+        finally:
+            interruption.__exit__()

@@ -165,7 +165,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace, ros_args: lis
         t0 = time.monotonic()
         try:
             result = run_scenario(run_, bag, processes=args.processes,
-                                  log_level=args.log_level, ros_args=ros_args)
+                                  log_level=args.log_level, ros_args=ros_args,
+                                  catch_signals=True)
         except RunError as err:
             raise ToolError(f'{run_.title}: {err}') from err
         results.append(result)
