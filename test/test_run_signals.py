@@ -7,6 +7,7 @@ the node processes are gone and checks the bag.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -26,14 +27,14 @@ LONG = {'name': 'long', 'path': 'start 0 0 0; line 1000', 'desired_speed': 1.0,
         'duration': 900.0, 'controller': {'stop_at_end': True}}
 
 
-@pytest.fixture
-def running_run(tmp_path):
-    """``dpf_run --processes`` on a long scenario, once its nodes run and its bag grows."""
+@contextlib.contextmanager
+def start_run(tmp_path, processes: bool = True):
+    """``dpf_run [--processes]`` on a long scenario, once its nodes run and its bag grows."""
     scenario = tmp_path / 'long.yaml'
     scenario.write_text(yaml.safe_dump(LONG))
     bag = tmp_path / 'bag'
     proc = subprocess.Popen([sys.executable, '-m', 'dpf_control.tools.run', str(scenario),
-                             '--processes', '--bag', str(bag)],
+                             *(['--processes'] if processes else []), '--bag', str(bag)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=dict(os.environ))
     children: list[int] = []
@@ -41,7 +42,8 @@ def running_run(tmp_path):
     def started() -> bool:
         children[:] = [pid for pid in children_of(proc.pid) if alive(pid)]
         mcap = next(bag.glob('*.mcap'), None) if bag.is_dir() else None
-        return len(children) == 2 and mcap is not None and mcap.stat().st_size > 4096
+        return (len(children) == (2 if processes else 0) and mcap is not None
+                and mcap.stat().st_size > 4096)
     try:
         assert wait_for(started), (proc.poll(), children, proc.stderr.read()
                                    if proc.poll() is not None else '')
@@ -53,6 +55,12 @@ def running_run(tmp_path):
         for pid in children:
             if alive(pid):
                 os.kill(pid, signal.SIGKILL)
+
+
+@pytest.fixture
+def running_run(tmp_path):
+    with start_run(tmp_path) as running:
+        yield running
 
 
 @pytest.mark.parametrize('signum', [signal.SIGTERM, signal.SIGINT])
@@ -77,3 +85,12 @@ def test_sigkill_ends_the_nodes_and_the_bag_can_be_recovered(running_run) -> Non
     result = recover_bag(bag)
     assert result.rebuilt and result.message_counts['/odom'] > 0
     assert bag_info(bag).topics['/odom'].message_count > 0
+
+
+def test_sigterm_closes_the_bag_of_a_run_in_one_process(tmp_path) -> None:
+    with start_run(tmp_path, processes=False) as (proc, _, bag):
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=DEADLINE)
+        assert proc.returncode == 130, err
+        assert 'Traceback' not in err, err
+        assert bag_info(bag).topics['/odom'].message_count > 0
