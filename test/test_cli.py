@@ -114,6 +114,16 @@ def test_bad_arguments_give_a_usage_error(module, args, needle) -> None:
     assert 'Traceback' not in err
 
 
+def test_a_huge_path_file_is_refused_before_it_is_read(tmp_path) -> None:
+    huge = tmp_path / 'huge.csv'
+    with open(huge, 'wb') as f:
+        f.truncate(60 << 20)            # sparse: no disk space used
+    proc = run_tool('dpf_control.tools.path_cli', '--csv', str(huge))
+    err = finish(proc)
+    assert proc.returncode == 2, err
+    assert 'is 60 MiB; a path file is at most 50 MiB' in err
+
+
 @pytest.mark.parametrize('module,args,needle', [
     ('dpf_control.tools.path_cli', ['--file', '/nonexistent/path.yaml'],
      'cannot read /nonexistent/path.yaml: No such file or directory'),

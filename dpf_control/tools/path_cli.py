@@ -44,6 +44,8 @@ from dpf_control.tools.publish import frame_id, timeout_seconds, topic_name
 PROG = 'dpf_path'
 MAX_DENSE_POSES = 100_000
 """Most poses ``--dense`` sends (a 10 km path every 0.1 m; the message is 6 MB)."""
+MAX_FILE_BYTES = 50 << 20
+"""Largest ``--file`` or ``--csv`` read (a million CSV poses is about 30 MB)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -87,14 +89,19 @@ def check_dense(path: Path, spacing: float) -> None:
 
 
 def _readable(name: str) -> None:
-    """:class:`ToolError` (exit 1) when the file ``name`` cannot be opened."""
+    """:class:`ToolError` (exit 1) when the file ``name`` cannot be opened.
+
+    A file larger than :data:`MAX_FILE_BYTES` is a ``PathError`` (a usage error): no path
+    within the limits needs that much text.
+    """
     try:
-        with open(name, 'rb'):
-            pass
+        with open(name, 'rb') as f:
+            size = os.fstat(f.fileno()).st_size
     except OSError as err:
         raise ToolError(f'cannot read {name}: {err.strerror or err}') from None
-    if os.path.isdir(name):
-        raise ToolError(f'cannot read {name}: it is a directory')
+    if size > MAX_FILE_BYTES:
+        raise PathError(f'{name} is {size / 2**20:.0f} MiB; a path file is at most '
+                        f'{MAX_FILE_BYTES >> 20} MiB')
 
 
 def load(args: argparse.Namespace) -> Path:
