@@ -101,6 +101,7 @@ def test_dpf_speed_publishes(ros_context, executor) -> None:
      '--ros-args: not valid ROS arguments'),
     ('dpf_control.tools.speed_cli', ['nan'], 'finite'),
     ('dpf_control.tools.speed_cli', ['fast'], 'invalid float'),
+    ('dpf_control.tools.speed_cli', ['1e9'], 'speed must be in [-100, 100] m/s, got 1e+09'),
     ('dpf_control.tools.speed_cli', ['1', '--topic', 'bad topic'], 'argument --topic'),
     ('dpf_control.tools.speed_cli', ['1', '--timeout', '-1'],
      'argument --timeout: must be in [0, 3600] s'),

@@ -156,6 +156,9 @@ def test_remove_old_bag_removes_only_a_bag_inside_the_output_folder(tmp_path, mo
     with pytest.raises(run_cli.UnsafeRemoval, match='working directory'):
         run_cli.remove_old_bag(bag, root)
     monkeypatch.chdir(tmp_path)
+    (root / 'file').write_text('')
+    with pytest.raises(run_cli.UnsafeRemoval, match='not a folder'):
+        run_cli.remove_old_bag(root / 'file', root)
     empty = root / 'empty'
     empty.mkdir()
     with pytest.raises(run_cli.UnsafeRemoval, match='holds more than a bag'):

@@ -100,6 +100,8 @@ def remove_old_bag(bag: FsPath, root: FsPath) -> None:
     if target in protected:
         raise UnsafeRemoval(f'{bag} is the working directory, one of its parents or the home '
                             'folder; not removing it')
+    if not target.is_dir():
+        raise UnsafeRemoval(f'{bag} is not a folder; not removing it')
     if not looks_like_bag(target):
         raise UnsafeRemoval(f'{bag} holds more than a bag (only metadata.yaml and .mcap files '
                             'are replaced); remove it yourself or choose another --bag')

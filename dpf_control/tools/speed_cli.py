@@ -15,6 +15,8 @@ from dpf_control.tools.cli import add_debug_flag, check_ros_args, run_tool, spli
 from dpf_control.tools.publish import timeout_seconds, topic_name
 
 PROG = 'dpf_speed'
+MAX_SPEED = 100.0
+"""Largest ``|speed|`` sent (m/s); the controller clamps to its own ``max_speed``."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -37,6 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(own)
     if not math.isfinite(args.speed):
         parser.error(f'speed must be a finite number, got {args.speed}')
+    if abs(args.speed) > MAX_SPEED:
+        parser.error(f'speed must be in [-{MAX_SPEED:g}, {MAX_SPEED:g}] m/s, got {args.speed:g}')
     check_ros_args(parser, ros_args)
 
     def body() -> int:
