@@ -8,6 +8,14 @@ with ``processes=True`` the simulator and the controller run as separate process
 keeps the recorder and the driver. The driver publishes the path (transient-local) once the
 graph is matched and the desired speed at the times of the scenario's schedule (simulated time,
 from ``/clock``), and ends the run when simulated time reaches the scenario's duration.
+
+The node processes never outlive the run: they are ended when the run ends, fails or is
+interrupted (``KeyboardInterrupt``; the bag is closed first), and, on Linux, the kernel sends
+them SIGTERM when the process that started them dies, even by SIGKILL
+(``prctl(PR_SET_PDEATHSIG)``, set by :data:`CHILD_BOOT` before the node starts; strictly, when
+the thread that started them ends, so call :func:`run_scenario` from a thread that outlives the
+run). Each runs in a process group of its own, so a Ctrl-C at the terminal reaches only
+``dpf_run``, which then stops them in order.
 """
 
 from __future__ import annotations
@@ -19,6 +27,7 @@ import struct
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path as FsPath
@@ -43,6 +52,29 @@ IN_PROCESS = tuple(spec.name for spec in (tp.CLOCK, tp.ODOM, tp.JOINT_STATES, tp
 
 GRAPH_TIMEOUT = 10.0
 """Wall seconds to wait for the graph to match before giving up."""
+
+
+CHILD_BOOT = """\
+import ctypes, os, runpy, signal, sys
+parent = int(sys.argv[1])
+if sys.platform.startswith('linux'):
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+if os.getppid() != parent:
+    sys.exit(0)
+sys.argv = sys.argv[2:]
+runpy.run_module(sys.argv[0], run_name='__main__', alter_sys=True)
+"""
+"""``python -c`` program that starts a node module in a child process that dies with its parent.
+
+Arguments: the parent's pid, the module, the module's arguments. Ends at once if the parent is
+already gone (it died before ``prctl`` took effect).
+"""
+
+
+def child_command(module: str, args: list[str]) -> list[str]:
+    """The command line that runs ``python -m module args`` as a child bound to this process."""
+    return [sys.executable, '-c', CHILD_BOOT, str(os.getpid()), module, *args]
 
 
 class RunError(RuntimeError):
@@ -166,25 +198,79 @@ def _params_file(node: str, params: dict[str, Any], folder: str) -> str:
     return path
 
 
+class _Interruption:
+    """SIGINT and SIGTERM during a run: noted by the handler, acted on between two spins.
+
+    A ``KeyboardInterrupt`` raised by the signal handler itself could surface inside a
+    subscription callback run by the executor's C++ code, which turns it into another error;
+    so the handler only notes the signal, and :meth:`check` raises ``KeyboardInterrupt`` from
+    the run's own loop. Installed only in the main thread (where Python runs handlers), and
+    not for a signal the process ignores (as the demo's workers ignore Ctrl-C).
+    """
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> _Interruption:
+        if threading.current_thread() is threading.main_thread():
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                if signal.getsignal(signum) is not signal.SIG_IGN:   # ignored stays ignored
+                    self._previous[signum] = signal.signal(signum, self._note)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+
+    def _note(self, signum: int, frame: object) -> None:
+        self.signum = signum
+
+    @property
+    def pending(self) -> bool:
+        return self.signum is not None
+
+    def check(self) -> None:
+        """``KeyboardInterrupt`` if a signal came."""
+        if self.signum is not None:
+            raise KeyboardInterrupt
+
+
+def _tail(log: str, lines: int = 5) -> str:
+    try:
+        with open(log, encoding='utf-8', errors='replace') as f:
+            return ' | '.join(f.read().strip().splitlines()[-lines:])
+    except OSError:
+        return ''
+
+
 def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = False,
                  domain_id: int | None = None, stall_timeout: float = 10.0,
-                 log_level: str = 'warn') -> RunResult:
+                 log_level: str = 'warn', ros_args: list[str] | None = None,
+                 catch_signals: bool = False) -> RunResult:
     """Run ``run`` to its duration in simulated time, recording everything to ``bag``.
 
-    ``log_level`` applies to the nodes of this run (``info`` shows their start-up messages).
+    ``log_level`` applies to the nodes of this run (``info`` shows their start-up messages);
+    ``ros_args`` (``--ros-args ...`` groups) are passed to every node of the run. With
+    ``catch_signals`` (``dpf_run``) SIGINT and SIGTERM end the run cleanly (bag closed, node
+    processes ended) and then raise ``KeyboardInterrupt``.
     """
     from dpf_control.node import ControllerNode
     from dpf_sim.node import SimulatorNode
 
     bag = FsPath(bag)
     context = rclpy.Context()
-    ros_args = ['--ros-args', '--log-level', log_level]
+    ros_args = ['--ros-args', '--log-level', log_level, *(ros_args or [])]
     rclpy.init(args=ros_args, context=context, domain_id=domain_id)
     executor = make_executor(context)
     nodes: list[Node] = []
     children: list[subprocess.Popen] = []
+    names: dict[int, str] = {}
     tmp = tempfile.TemporaryDirectory(prefix='dpf_run_')
     recorder: RecorderNode | None = None
+    interruption = _Interruption()
+    if catch_signals:
+        interruption.__enter__()
     try:
         sim_params = simulator_parameters(run)
         ctl_params = controller_parameters(run)
@@ -195,9 +281,13 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
             for module, name, params in (('dpf_sim.node', 'dpf_simulator', sim_params),
                                          ('dpf_control.node', 'dpf_controller', ctl_params)):
                 pfile = _params_file(name, params, tmp.name)
-                children.append(subprocess.Popen(
-                    [sys.executable, '-m', module, *ros_args, '--params-file', pfile],
-                    env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
+                # stderr to a file: a pipe nobody reads would block a chatty node
+                with open(os.path.join(tmp.name, f'{name}.log'), 'wb') as log:
+                    children.append(subprocess.Popen(
+                        child_command(module, [*ros_args, '--params-file', pfile]),
+                        env=env, stdout=subprocess.DEVNULL, stderr=log,
+                        process_group=0))
+                names[children[-1].pid] = name
             recorder = RecorderNode(bag, context=context)
         else:
             recorder = RecorderNode(bag, context=context, in_process=IN_PROCESS)
@@ -209,15 +299,17 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
         nodes += [recorder, driver]
         for node in nodes:
             executor.add_node(node)
-        if not spin_until(executor, lambda: (driver.graph_ready(not processes)
-                                             and recording(recorder)), GRAPH_TIMEOUT):
+        if not spin_until(executor, lambda: interruption.pending or (
+                driver.graph_ready(not processes) and recording(recorder)), GRAPH_TIMEOUT):
             raise RunError(f'the ROS graph did not match within {GRAPH_TIMEOUT:g} s '
                            f'(domain {context.get_domain_id()})')
+        interruption.check()
         driver.start()
         wall0 = time.monotonic()
         last_progress, last_time = time.monotonic(), -1.0
         while driver.sim_time < run.duration - 0.5 * run.control_period:
             executor.spin_once(timeout_sec=0.05)
+            interruption.check()
             now = time.monotonic()
             if driver.sim_time > last_time:
                 last_time, last_progress = driver.sim_time, now
@@ -225,29 +317,34 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
                 raise RunError(f'simulated time stalled at {driver.sim_time:.3f} s')
             for child in children:
                 if child.poll() is not None:
-                    err = child.stderr.read().decode(errors='replace') if child.stderr else ''
-                    raise RunError(f'{child.args[2]} exited with {child.returncode}: {err}')
+                    err = _tail(os.path.join(tmp.name, f'{names[child.pid]}.log'))
+                    raise RunError(f'{names[child.pid]} exited with {child.returncode}: '
+                                   f'{err.strip()}')
         wall = time.monotonic() - wall0
         # let the last messages reach the recorder
-        spin_until(executor, lambda: False, 0.1)
+        spin_until(executor, lambda: interruption.pending, 0.1)
+        interruption.check()
         summary = recorder.close()
         steps = round(driver.sim_time / run.control_period)
         return RunResult(run, bag, driver.sim_time, wall, steps, summary,
                          steps + 1 - len(recorded_stamps(bag, '/odom')))
     finally:
-        for child in children:
-            if child.poll() is None:
-                child.send_signal(signal.SIGINT)
-        for child in children:
-            try:
-                child.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                child.kill()
-        if recorder is not None:
-            recorder.close()
-        for node in nodes:
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown(timeout_sec=1.0)
-        context.try_shutdown()
-        tmp.cleanup()
+        try:
+            for child in children:
+                if child.poll() is None:
+                    child.send_signal(signal.SIGINT)
+            for child in children:
+                try:
+                    child.wait(timeout=5.0)
+                except subprocess.TimeoutExpired:
+                    child.kill()
+            if recorder is not None:
+                recorder.close()
+            for node in nodes:
+                executor.remove_node(node)
+                node.destroy_node()
+            executor.shutdown(timeout_sec=1.0)
+            context.try_shutdown()
+            tmp.cleanup()
+        finally:
+            interruption.__exit__()
