@@ -103,3 +103,14 @@ def test_ctrl_c_stops_the_demo_quietly(tmp_path):
     assert proc.returncode == 130, err
     assert 'Traceback' not in err and 'KeyboardInterrupt' not in err, err
     assert wait_for(lambda: not any(alive(pid) for pid in set(workers)), 60.0)
+
+
+def test_a_previous_full_demo_output_may_be_replaced(tmp_path):
+    """Everything a full demo writes (the short benchmark included) is its own to replace."""
+    out = tmp_path / 'demo'
+    for folder in ('bags', 'figures', 'benchmark'):
+        (out / folder).mkdir(parents=True)
+    (out / 'report.md').write_text('# report\n')
+    assert demo.replaceable(out) is None
+    (out / 'notes.txt').write_text('mine\n')
+    assert 'notes.txt' in demo.replaceable(out)
