@@ -161,12 +161,21 @@ def test_bad_paths_and_speeds_are_refused(ros_context, executor) -> None:
     assert all(math.isfinite(v) for tau in probe.torques for v in tau)
 
 
+def show_warnings(node) -> None:
+    """Log levels are per process: an earlier run with ``--log-level error`` must not hide the
+    warnings a test counts."""
+    from rclpy.logging import LoggingSeverity
+
+    node.get_logger().set_level(LoggingSeverity.INFO)
+
+
 def test_speed_beyond_the_limit_warns_once_and_the_wrong_sign_is_refused(
         ros_context, executor, capfd) -> None:
     """``/desired_speed`` of 1e9, 50 times: clamped, one warning. A negative speed (``L > -d``
     drives forwards) is refused with an error, the previous speed kept; with ``L < -d`` it is
     the speed backwards and a positive one is refused."""
     _, ctl = start_pair(ros_context, executor, (0.0, 0.0, 0.0))
+    show_warnings(ctl)
     probe = Probe(ros_context, executor)
     assert spin_until(executor, lambda: probe.speed_pub.get_subscription_count() > 0, 5.0)
     for _ in range(50):
@@ -258,6 +267,7 @@ def test_every_odometry_message_gets_one_stamped_answer(ros_context, executor, c
     from dpf_control import cdr
 
     ctl = ControllerNode(context=ros_context)
+    show_warnings(ctl)
     executor.add_node(ctl)
     node = rclpy.node.Node('feeder', context=ros_context)
     executor.add_node(node)

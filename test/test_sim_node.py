@@ -256,7 +256,10 @@ def _command(tau: list[float], stamp_ns: int, sender: str | None) -> bytes:
 
 def test_lockstep_applies_exactly_one_command_per_state(ros_context, executor, capfd) -> None:
     """A stamped command advances only the state it answers, once; others are ignored."""
+    from rclpy.logging import LoggingSeverity
+
     sim = make_sim(ros_context, executor)
+    sim.get_logger().set_level(LoggingSeverity.INFO)  # whatever an earlier run in this process set
     probe = Probe(ros_context, executor)
     assert spin_until(executor, lambda: len(probe.odom) > 0, WAIT)   # (re-sent) state 0
     x0 = sim.state
