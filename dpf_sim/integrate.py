@@ -1,8 +1,12 @@
 """Fixed-step integration of the reduced dynamics (section 2.2, eq. 12).
 
-``x' = [S(q) nu ; H^-1 (tau - C(nu) - f nu)]`` with the torque ``tau`` held (zero-order hold)
-over a control period and integrated by classical RK4 in ``substeps`` equal steps. ``f`` is the
-optional viscous wheel friction; ``tau`` is saturated to the motor limit before it is held.
+``x' = [S(q) nu ; H^-1 (tau - C(nu) - f nu - F_c tanh(nu / eps))]`` with the torque ``tau``
+held (zero-order hold) over a control period and integrated by classical RK4 in ``substeps``
+equal steps. ``f`` is the optional viscous wheel friction, ``F_c`` the dry (Coulomb) friction
+smoothed over ``|nu| < eps`` (:class:`~dpf_sim.params.PlantOptions`); ``tau`` is saturated to
+the motor limit before it is held. With a payload, ``H`` and ``C`` are those of
+:func:`dpf_sim.model.mass_properties` (``H`` no longer has equal diagonal entries when the
+payload is off the axis of symmetry).
 
 ``Plant`` steps one robot in plain Python floats (fast for one robot); ``BatchPlant`` steps
 ``N`` robots at once on ``(N, 7)`` numpy arrays, each robot with its own parameters if wanted,
@@ -18,7 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from dpf_sim.model import reduced_inertia
+from dpf_sim.model import mass_properties, reduced_inertia_matrix
 from dpf_sim.params import PlantOptions, RobotParams
 
 State = tuple[float, float, float, float, float, float, float]
@@ -33,20 +37,34 @@ class Plant:
 
     def __init__(self, params: RobotParams, options: PlantOptions | None = None) -> None:
         self.params = params
-        self.options = options or PlantOptions()
-        h11, h12 = reduced_inertia(params)
-        det = h11 * h11 - h12 * h12
-        self._inv11 = h11 / det
+        self.set_options(options or PlantOptions())
+
+    def set_options(self, options: PlantOptions) -> None:
+        """Change the plant effects (friction, limit, payload) from the next step on."""
+        params = self.params
+        self.options = options
+        mp = mass_properties(params, options)
+        h11, h12, h22 = reduced_inertia_matrix(mp, params)
+        det = h11 * h22 - h12 * h12
+        self._inv11 = h22 / det
         self._inv12 = -h12 / det
+        self._inv22 = h11 / det
         self._half_r = 0.5 * params.r
         self._c = params.c
         self._d = params.d
-        self._mcd = params.m_c * params.d
+        self._mcd = mp.s_x
+        self._fc = options.coulomb_friction
+        self._inv_eps = 1.0 / options.coulomb_speed
 
     def saturate(self, tau_r: float, tau_l: float) -> tuple[float, float]:
         """Torque actually applied: clipped to ``+-torque_limit``."""
         limit = self.options.torque_limit
         return _clip(tau_r, limit), _clip(tau_l, limit)
+
+    def friction_torque(self, nu_r: float, nu_l: float) -> tuple[float, float]:
+        """Friction torques on the wheels, ``-f nu - F_c tanh(nu / eps)`` (N m)."""
+        fr, fc, k = self.options.wheel_friction, self._fc, self._inv_eps
+        return (-fr * nu_r - fc * math.tanh(k * nu_r), -fr * nu_l - fc * math.tanh(k * nu_l))
 
     def _rates(self, phi: float, nu_r: float, nu_l: float, tau_r: float, tau_l: float
                ) -> tuple[float, float, float, float, float]:
@@ -62,8 +80,11 @@ class Plant:
         fr = self.options.wheel_friction
         f_r = tau_r - fr * nu_r - (hr * force + c * moment)
         f_l = tau_l - fr * nu_l - (hr * force - c * moment)
+        if self._fc:
+            f_r -= self._fc * math.tanh(self._inv_eps * nu_r)
+            f_l -= self._fc * math.tanh(self._inv_eps * nu_l)
         return (v * cs - dw * sn, v * sn + dw * cs, w,
-                self._inv11 * f_r + self._inv12 * f_l, self._inv12 * f_r + self._inv11 * f_l)
+                self._inv11 * f_r + self._inv12 * f_l, self._inv12 * f_r + self._inv22 * f_l)
 
     def derivative(self, x: Sequence[float], tau_r: float, tau_l: float) -> State:
         """``x'`` of eq. (12) for an already saturated torque."""
@@ -266,71 +287,119 @@ class BatchPlant:
     def __init__(
         self,
         params: RobotParams | Sequence[RobotParams],
-        options: PlantOptions | None = None,
+        options: PlantOptions | Sequence[PlantOptions] | None = None,
     ) -> None:
         plist = [params] if isinstance(params, RobotParams) else list(params)
         if not plist:
             raise ValueError('BatchPlant needs at least one RobotParams')
-        self.options = options or PlantOptions()
-        fr = self.options.wheel_friction
-
-        def col(values: list[float]) -> np.ndarray | float:
-            arr = np.asarray(values, dtype=float)
-            return float(arr[0]) if len(plist) == 1 else arr
-
-        inertia = [reduced_inertia(p) for p in plist]
-        det = [h11 * h11 - h12 * h12 for h11, h12 in inertia]
-        inv11 = [h11 / dt for (h11, _), dt in zip(inertia, det, strict=True)]
-        inv12 = [-h12 / dt for (_, h12), dt in zip(inertia, det, strict=True)]
-        self._inv11 = col(inv11)
-        self._inv12 = col(inv12)
-        self._half_r = col([0.5 * p.r for p in plist])
-        self._c = col([p.c for p in plist])
-        self._d = col([p.d for p in plist])
-        self._mcd = col([p.m_c * p.d for p in plist])
-        self._b = col([p.b for p in plist])
-        self._inv_r = col([1.0 / p.r for p in plist])
-        gain_v = [0.5 * p.r * (a + b) for p, a, b in zip(plist, inv11, inv12, strict=True)]
-        gain_w = [p.c * (a - b) for p, a, b in zip(plist, inv11, inv12, strict=True)]
-        self._gain_v = col(gain_v)
-        self._gain_w = col(gain_w)
-        self._coef_ww = col([2.0 * g * 0.5 * p.r * p.m_c * p.d
-                             for p, g in zip(plist, gain_v, strict=True)])
-        self._coef_vw = col([-2.0 * g * p.c * p.m_c * p.d
-                             for p, g in zip(plist, gain_w, strict=True)])
-        self._fric_v = col([-g * fr / (0.5 * p.r) for p, g in zip(plist, gain_v, strict=True)])
-        self._fric_w = col([-g * fr / p.c for p, g in zip(plist, gain_w, strict=True)])
+        self._plist = plist
         self.size = None if len(plist) == 1 else len(plist)
         self._work: np.ndarray | None = None
         self._carried: tuple[np.ndarray, np.ndarray] | None = None
         self._carry: tuple[np.ndarray, np.ndarray, int] | None = None
+        self.set_options(options or PlantOptions())
+
+    def set_options(self, options: PlantOptions | Sequence[PlantOptions]) -> None:
+        """Plant effects for all robots (one ``PlantOptions``) or for each (a sequence of the
+        batch's size); they apply from the next step on (e.g. a payload put on while moving).
+
+        With ``f_r = tau_r + phi_r - C_r`` (``phi`` the friction torques), ``nu' = H^-1 f`` and
+        ``(v', w') = P nu'``: ``v' = a_r f_r + a_l f_l``, ``w' = b_r f_r + b_l f_l`` with
+        ``a = r/2 (H^-1_11 + H^-1_12, H^-1_12 + H^-1_22)``, ``b = c (H^-1_11 - H^-1_12,
+        H^-1_12 - H^-1_22)`` (``a_r = a_l``, ``b_r = -b_l`` unless a payload is off the axis).
+        """
+        plist = self._plist
+        if isinstance(options, PlantOptions):
+            olist = [options] * len(plist)
+            self.options = options
+        else:
+            olist = list(options)
+            if len(olist) != len(plist) or len(plist) == 1:
+                raise ValueError(f'expected one PlantOptions or {len(plist)} of them, '
+                                 f'got {len(olist)}')
+            self.options = olist[0] if all(o == olist[0] for o in olist) else None
+        self.option_list = olist
+        n_col = len(plist)
+
+        def col(values: list[float]) -> np.ndarray | float:
+            arr = np.asarray(values, dtype=float)
+            return float(arr[0]) if n_col == 1 else arr
+
+        pairs = list(zip(plist, olist, strict=True))
+        ar, al, br, bl, sx = [], [], [], [], []
+        for p, o in pairs:
+            mp = mass_properties(p, o)
+            h11, h12, h22 = reduced_inertia_matrix(mp, p)
+            det = h11 * h22 - h12 * h12
+            i11, i12, i22 = h22 / det, -h12 / det, h11 / det
+            ar.append(0.5 * p.r * (i11 + i12))
+            al.append(0.5 * p.r * (i12 + i22))
+            br.append(p.c * (i11 - i12))
+            bl.append(p.c * (i12 - i22))
+            sx.append(mp.s_x)
+        fv = [o.wheel_friction for o in olist]
+        fc = [o.coulomb_friction for o in olist]
+        self._limit = col([o.torque_limit for o in olist])
+        self._any_limit = any(math.isfinite(o.torque_limit) for o in olist)
+        self._half_r = col([0.5 * p.r for p in plist])
+        self._c = col([p.c for p in plist])
+        self._d = col([p.d for p in plist])
+        self._b = col([p.b for p in plist])
+        self._inv_r = col([1.0 / p.r for p in plist])
+        self._gain_vr, self._gain_vl = col(ar), col(al)
+        self._gain_wr, self._gain_wl = col(br), col(bl)
+        hr = [0.5 * p.r for p in plist]
+        self._coef_ww = col([(a + b) * h * s for a, b, h, s in zip(ar, al, hr, sx, strict=True)])
+        self._coef_vw = col([-(a - b) * p.c * s
+                             for a, b, p, s in zip(br, bl, plist, sx, strict=True)])
+        self._cross_v = col([-(a - b) * p.c * s
+                             for a, b, p, s in zip(ar, al, plist, sx, strict=True)])
+        self._cross_w = col([(a + b) * h * s for a, b, h, s in zip(br, bl, hr, sx, strict=True)])
+        self._fric_v = col([-f * (a + b) / p.r for f, a, b, p in zip(fv, ar, al, plist,
+                                                                       strict=True)])
+        self._fric_w = col([-f * (a - b) * p.b / p.r for f, a, b, p in zip(fv, br, bl, plist,
+                                                                             strict=True)])
+        self._fric_vw = col([-f * (a - b) * p.b / p.r for f, a, b, p in zip(fv, ar, al, plist,
+                                                                              strict=True)])
+        self._fric_wv = col([-f * (a + b) / p.r for f, a, b, p in zip(fv, br, bl, plist,
+                                                                        strict=True)])
+        self._coul = col(fc)
+        self._coul_k = col([1.0 / o.coulomb_speed for o in olist])
+        self._any_viscous = any(f != 0.0 for f in fv)
+        self._any_coulomb = any(f != 0.0 for f in fc)
+        self._coupled = any(o.payload_mass * o.payload_y != 0.0 for o in olist)
 
     def derivative(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """``x'`` of eq. (12) for every row of ``x`` (torques already saturated)."""
         phi, nu_r, nu_l = x[:, 2], x[:, 5], x[:, 6]
-        hr, c, fr = self._half_r, self._c, self.options.wheel_friction
+        hr, c = self._half_r, self._c
         v = hr * (nu_r + nu_l)
         w = c * (nu_r - nu_l)
         cs, sn = np.cos(phi), np.sin(phi)
         dw = self._d * w
-        force = -self._mcd * w * w
-        moment = self._mcd * v * w
-        f_r = tau[:, 0] - fr * nu_r - (hr * force + c * moment)
-        f_l = tau[:, 1] - fr * nu_l - (hr * force - c * moment)
+        coul, k = self._coul, self._coul_k
+        visc = np.asarray([o.wheel_friction for o in self.option_list])
+        visc = float(visc[0]) if self.size is None else visc
+        f_r = tau[:, 0] - visc * nu_r - coul * np.tanh(k * nu_r)
+        f_l = tau[:, 1] - visc * nu_l - coul * np.tanh(k * nu_l)
         out = np.empty_like(x)
         out[:, 0] = v * cs - dw * sn
         out[:, 1] = v * sn + dw * cs
         out[:, 2] = w
         out[:, 3] = nu_r
         out[:, 4] = nu_l
-        out[:, 5] = self._inv11 * f_r + self._inv12 * f_l
-        out[:, 6] = self._inv12 * f_r + self._inv11 * f_l
+        dv = (self._gain_vr * f_r + self._gain_vl * f_l + self._coef_ww * w * w
+              + self._cross_v * v * w)
+        dwd = (self._gain_wr * f_r + self._gain_wl * f_l + self._coef_vw * v * w
+               + self._cross_w * w * w)
+        out[:, 5] = (dv + self._b * dwd) * self._inv_r
+        out[:, 6] = (dv - self._b * dwd) * self._inv_r
         return out
 
     def saturate(self, tau_r: np.ndarray, tau_l: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Torques actually applied: clipped to ``+-torque_limit`` (new arrays if clipped)."""
-        limit = self.options.torque_limit
-        if math.isfinite(limit):
+        if self._any_limit:
+            limit = self._limit
             return np.clip(tau_r, -limit, limit), np.clip(tau_l, -limit, limit)
         return tau_r, tau_l
 
@@ -405,13 +474,24 @@ class BatchPlant:
         hr, c, d, b = self._half_r, self._c, self._d, self._b
         coef_ww, coef_vw = self._coef_ww, self._coef_vw
         fric_v, fric_w = self._fric_v, self._fric_w
-        friction = self.options.wheel_friction != 0.0
+        friction, coulomb, coupled = self._any_viscous, self._any_coulomb, self._coupled
+        coul, coul_k, b_w = self._coul, self._coul_k, self._b
+        gvr, gvl, gwr, gwl = self._gain_vr, self._gain_vl, self._gain_wr, self._gain_wl
+        coul_rows = np.empty((2, n)) if coulomb else None
         phi, nu_r, nu_l = rows[2], rows[5], rows[6]
 
-        add(tau_r, tau_l, drive_v)
-        mul(drive_v, self._gain_v, drive_v)
-        sub(tau_r, tau_l, drive_w)
-        mul(drive_w, self._gain_w, drive_w)
+        if coupled:
+            mul(tau_r, self._gain_vr, drive_v)
+            mul(tau_l, self._gain_vl, z)
+            add(drive_v, z, drive_v)
+            mul(tau_r, self._gain_wr, drive_w)
+            mul(tau_l, self._gain_wl, z)
+            add(drive_w, z, drive_w)
+        else:
+            add(tau_r, tau_l, drive_v)
+            mul(drive_v, self._gain_vr, drive_v)
+            sub(tau_r, tau_l, drive_w)
+            mul(drive_w, self._gain_wr, drive_w)
         add(nu_r, nu_l, v)
         mul(v, hr, v)
         sub(nu_r, nu_l, w)
@@ -436,6 +516,36 @@ class BatchPlant:
                 add(dv, z, dv)
                 mul(ws, fric_w, z)
                 add(dw, z, dw)
+                if coupled:
+                    mul(ws, self._fric_vw, z)
+                    add(dv, z, dv)
+                    mul(vs, self._fric_wv, z)
+                    add(dw, z, dw)
+            if coupled:
+                mul(vs, self._cross_v, z)
+                mul(z, ws, z)
+                add(dv, z, dv)
+                mul(ws, self._cross_w, z)
+                mul(z, ws, z)
+                add(dw, z, dw)
+            if coulomb:
+                # friction torques -F_c tanh(nu / eps) at nu = (v +- b w) / r
+                t_r, t_l = coul_rows[0], coul_rows[1]  # type: ignore[index]
+                mul(ws, b_w, z)
+                add(vs, z, t_r)
+                sub(vs, z, t_l)
+                mul(coul_rows, self._inv_r, coul_rows)
+                mul(coul_rows, coul_k, coul_rows)
+                np.tanh(coul_rows, out=coul_rows)
+                mul(coul_rows, coul, coul_rows)
+                mul(t_r, gvr, z)
+                sub(dv, z, dv)
+                mul(t_l, gvl, z)
+                sub(dv, z, dv)
+                mul(t_r, gwr, z)
+                sub(dw, z, dw)
+                mul(t_l, gwl, z)
+                sub(dw, z, dw)
 
         h = period / substeps
         h6 = h / 6.0

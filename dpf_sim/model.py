@@ -16,15 +16,19 @@ the reduced dynamics ``S^T M S nu' + S^T M S' nu + S^T V = tau`` (PAPER_NOTES 9)
     C(nu) = P^T [-m_c d w^2, m_c d v w]
 
 (``H = S^T M S`` is constant; ``C`` does no work: ``nu . C = 0``.)
+
+A payload (:class:`~dpf_sim.params.PlantOptions`) is one more rigid body on the platform; see
+:func:`mass_properties` for the general form the plant integrates.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
-from dpf_sim.params import RobotParams
+from dpf_sim.params import PlantOptions, RobotParams
 
 STATE_SIZE = 7
 STATE_NAMES = ('x_c', 'y_c', 'phi', 'theta_r', 'theta_l', 'theta_r_dot', 'theta_l_dot')
@@ -136,8 +140,71 @@ def base_pose(x: tuple[float, ...] | np.ndarray, p: RobotParams) -> tuple[float,
     return x[0] - p.d * math.cos(x[2]), x[1] - p.d * math.sin(x[2]), x[2]
 
 
-def kinetic_energy(x: tuple[float, ...] | np.ndarray, p: RobotParams) -> float:
-    """``T = 1/2 q'^T M q' = 1/2 nu^T H nu``."""
-    h11, h12 = reduced_inertia(p)
+def kinetic_energy(x: tuple[float, ...] | np.ndarray, p: RobotParams,
+                   options: PlantOptions | None = None) -> float:
+    """``T = 1/2 q'^T M q' = 1/2 nu^T H nu`` (with the payload of ``options`` if any)."""
+    h11, h12, h22 = reduced_inertia_matrix(mass_properties(p, options), p)
     nu_r, nu_l = x[5], x[6]
-    return 0.5 * (h11 * (nu_r**2 + nu_l**2) + 2.0 * h12 * nu_r * nu_l)
+    return 0.5 * (h11 * nu_r**2 + h22 * nu_l**2 + 2.0 * h12 * nu_r * nu_l)
+
+
+# --- a payload on the platform ------------------------------------------------------------------
+
+class MassProperties(NamedTuple):
+    """Mass properties of everything that moves with the platform, in the frame of ``P_o``.
+
+    ``m`` the total mass, ``s_x``/``s_y`` its first moments ``sum m_i x_i``/``sum m_i y_i``
+    (``x`` forward, ``y`` left), ``i_o`` the inertia about the vertical through ``P_o``,
+    ``i_w`` a wheel's spin inertia.
+    """
+
+    m: float
+    s_x: float
+    s_y: float
+    i_o: float
+    i_w: float
+
+
+def mass_properties(p: RobotParams, options: PlantOptions | None = None) -> MassProperties:
+    """The platform (``m_c`` at ``(d, 0)``), the two wheels (``m_w`` at ``(0, +-b)``) and the
+    payload ``m_p`` at ``(x_p, y_p)`` with its own inertia ``I_p``:
+
+        m = m_c + 2 m_w + m_p,   s_x = m_c d + m_p x_p,   s_y = m_p y_p
+        i_o = I_c + m_c d^2 + 2 (I_m + m_w b^2) + I_p + m_p (x_p^2 + y_p^2)
+
+    Without a payload ``(m, s_x, 0, I_o)`` are the paper's ``m``, ``m_c d`` and ``I_o``.
+    """
+    m_p = x_p = y_p = i_p = 0.0
+    if options is not None and options.has_payload:
+        m_p, x_p, y_p = options.payload_mass, options.payload_x, options.payload_y
+        i_p = options.payload_inertia
+    return MassProperties(
+        m=p.m + m_p, s_x=p.m_c * p.d + m_p * x_p, s_y=m_p * y_p,
+        i_o=p.I_o + i_p + m_p * (x_p * x_p + y_p * y_p), i_w=p.I_w)
+
+
+def reduced_inertia_matrix(mp: MassProperties, p: RobotParams) -> tuple[float, float, float]:
+    """``H = P^T [[m, -s_y], [-s_y, i_o]] P + i_w 1`` as ``(H_11, H_12, H_22)``.
+
+    Newton-Euler for each body ``i`` at ``(x_i, y_i)`` with ``P_o`` moving at ``v X`` and
+    turning at ``w``: its acceleration is ``(v' - y_i w' - x_i w^2) X + (v w + x_i w' - y_i
+    w^2) Y``; summing the forces along ``X`` and the moments about ``P_o`` gives
+
+        m v' - s_y w' - s_x w^2 = F,    i_o w' - s_y v' + s_x v w = M
+
+    with ``tau = P^T (F, M) + i_w nu'``. A lateral offset ``s_y`` makes ``H_11 != H_22``.
+    """
+    k = mp.m * p.r**2 / 4.0
+    j = mp.i_o * p.c**2
+    cross = p.r * p.c * mp.s_y
+    return k + j + mp.i_w - cross, k - j, k + j + mp.i_w + cross
+
+
+def reduced_bias_general(nu_r: float, nu_l: float, mp: MassProperties, p: RobotParams
+                         ) -> tuple[float, float]:
+    """``C(nu) = P^T (-s_x w^2, s_x v w)`` (does no work, ``nu . C = 0``)."""
+    v = 0.5 * p.r * (nu_r + nu_l)
+    w = p.c * (nu_r - nu_l)
+    force = -mp.s_x * w * w
+    moment = mp.s_x * v * w
+    return 0.5 * p.r * force + p.c * moment, 0.5 * p.r * force - p.c * moment

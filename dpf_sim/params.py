@@ -10,6 +10,7 @@ diameter. All SI.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
@@ -96,17 +97,78 @@ class PlantOptions:
     ``torque_limit``: motor saturation ``|tau_i| <= torque_limit`` (N m, ``inf`` = none).
     ``wheel_friction``: viscous friction coefficient on each wheel (N m s / rad), the torque
     ``-wheel_friction * theta_i'`` adds to the motor torque.
+    ``coulomb_friction``: dry friction on each wheel (N m), the torque
+    ``-coulomb_friction * tanh(theta_i' / coulomb_speed)`` adds to the motor torque (the sign
+    function smoothed over ``|theta_i'| < coulomb_speed`` rad/s so that RK4 stays accurate).
+    ``command_delay``: the torque applied over a period is the one commanded that many control
+    periods earlier (zero torque before the first ones); applied by the loop that steps the
+    plant (:class:`CommandDelay`), not by the integrator.
+    ``payload_mass`` at ``(payload_x, payload_y)`` in the platform frame of ``P_o`` (base_link;
+    ``x`` forward, ``y`` left), with inertia ``payload_inertia`` about its own centre: a rigid
+    load on the platform (see :func:`dpf_sim.model.mass_properties`).
     """
 
     torque_limit: float = math.inf
     wheel_friction: float = 0.0
+    coulomb_friction: float = 0.0
+    coulomb_speed: float = 0.05
+    command_delay: int = 0
+    payload_mass: float = 0.0
+    payload_x: float = 0.0
+    payload_y: float = 0.0
+    payload_inertia: float = 0.0
 
     def __post_init__(self) -> None:
-        limit = float(self.torque_limit)
+        limit = as_number('torque_limit', self.torque_limit)
         if math.isnan(limit) or limit <= 0.0:
             raise ValueError(f'torque_limit must be positive (inf for none), got {limit}')
-        friction = check_finite('wheel_friction', self.wheel_friction)
-        if friction < 0.0:
-            raise ValueError(f'wheel_friction must be >= 0, got {friction}')
         object.__setattr__(self, 'torque_limit', limit)
-        object.__setattr__(self, 'wheel_friction', friction)
+        for name in ('wheel_friction', 'coulomb_friction', 'payload_mass', 'payload_inertia'):
+            value = check_finite(name, getattr(self, name))
+            if value < 0.0:
+                raise ValueError(f'{name} must be >= 0, got {value}')
+            object.__setattr__(self, name, value)
+        for name in ('payload_x', 'payload_y'):
+            object.__setattr__(self, name, check_finite(name, getattr(self, name)))
+        speed = check_finite('coulomb_speed', self.coulomb_speed)
+        if speed <= 0.0:
+            raise ValueError(f'coulomb_speed must be positive, got {speed}')
+        object.__setattr__(self, 'coulomb_speed', speed)
+        delay = self.command_delay
+        if isinstance(delay, float) and delay.is_integer():
+            delay = int(delay)
+        if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
+            raise ValueError(f'command_delay must be an integer >= 0, got {self.command_delay!r}')
+        object.__setattr__(self, 'command_delay', delay)
+
+    @property
+    def has_payload(self) -> bool:
+        return self.payload_mass != 0.0 or self.payload_inertia != 0.0
+
+
+class CommandDelay:
+    """First-in first-out line of ``steps`` torque commands: :meth:`push` returns the command
+    pushed ``steps`` calls earlier (``(0, 0)`` until then); ``steps = 0`` returns its input."""
+
+    def __init__(self, steps: int) -> None:
+        self.steps = int(steps)
+        self._queue: deque[tuple[float, float]] = deque(
+            [(0.0, 0.0)] * self.steps, maxlen=self.steps + 1)
+
+    def push(self, tau: tuple[float, float]) -> tuple[float, float]:
+        if self.steps == 0:
+            return tau
+        self._queue.append(tau)
+        return self._queue.popleft()
+
+    def clear(self) -> None:
+        """Forget the commands in flight (zero torque for the next ``steps`` periods)."""
+        self._queue = deque([(0.0, 0.0)] * self.steps, maxlen=self.steps + 1)
+
+    def resize(self, steps: int) -> None:
+        """Change the delay; the commands in flight are kept (newest last) where they fit."""
+        old = list(self._queue)
+        self.steps = int(steps)
+        pad = [(0.0, 0.0)] * max(0, self.steps - len(old))
+        self._queue = deque(pad + old[len(old) - self.steps:] if self.steps else [],
+                            maxlen=self.steps + 1)

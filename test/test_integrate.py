@@ -326,3 +326,98 @@ def test_noise_off_is_identity_and_options_validate() -> None:
         with pytest.raises(ValueError, match='position'):
             NoiseOptions(position=bad)
 
+
+
+# --- Coulomb friction, payload, command delay -----------------------------------------------
+
+def test_energy_balance_with_coulomb_friction_and_payload() -> None:
+    """``T1 - T0 = W - D`` with ``D = int -(friction torque) . nu dt`` (viscous and dry), the
+    kinetic energy of the plant with its payload."""
+    p = PAPER
+    options = PlantOptions(wheel_friction=0.3, coulomb_friction=0.9, coulomb_speed=0.05,
+                           payload_mass=12.0, payload_x=0.3, payload_y=-0.2,
+                           payload_inertia=0.5)
+    plant = Plant(p, options)
+    x = model.state_from_pose(0.0, 0.0, 0.0, p, speed=0.8, yaw_rate=0.6)
+    t0 = model.kinetic_energy(x, p, options)
+    fine = 8
+    h = PERIOD / fine
+    work = dissipation = 0.0
+    weights = [1.0] + [4.0 if i % 2 else 2.0 for i in range(1, fine)] + [1.0]
+    for tau in _torques(300, seed=3, scale=6.0):
+        nus = [(x[5], x[6])]
+        for _ in range(fine):
+            x = plant.step(x, tau, h, 1)
+            nus.append((x[5], x[6]))
+        power = [tau[0] * a + tau[1] * b for a, b in nus]
+        loss = [-(fa * a + fb * b) for (a, b), (fa, fb) in
+                zip(nus, (plant.friction_torque(a, b) for a, b in nus), strict=True)]
+        work += h / 3.0 * sum(w * pw for w, pw in zip(weights, power, strict=True))
+        dissipation += h / 3.0 * sum(w * ls for w, ls in zip(weights, loss, strict=True))
+    change = model.kinetic_energy(x, p, options) - t0
+    assert dissipation > 1.0 and abs(work) > 1.0
+    assert abs(change - (work - dissipation)) < 1e-6 * max(1.0, abs(work))
+    # the wrong energy (without the payload) does not balance
+    wrong = model.kinetic_energy(x, p) - model.kinetic_energy(
+        model.state_from_pose(0.0, 0.0, 0.0, p, speed=0.8, yaw_rate=0.6), p)
+    assert abs(wrong - (work - dissipation)) > 1e-2
+
+
+def test_constraints_hold_with_payload_and_coulomb() -> None:
+    p = PAPER
+    plant = Plant(p, PlantOptions(coulomb_friction=1.0, payload_mass=15.0, payload_y=0.3))
+    states = _run(plant, model.state_from_pose(0.0, 0.0, 0.2, p, speed=0.5), _torques(300))
+    for x in states:
+        q, q_dot = np.array(x[:5]), model.S(np.array(x[:5]), p) @ np.array(x[5:])
+        assert np.abs(model.A(q, p) @ q_dot).max() < 1e-12
+
+
+def test_payload_can_be_set_while_moving() -> None:
+    plant = Plant(PAPER)
+    x = model.state_from_pose(0.0, 0.0, 0.0, PAPER, speed=1.0)
+    a_free = plant.derivative(x, 2.0, 2.0)[5]
+    plant.set_options(PlantOptions(payload_mass=16.0))
+    a_loaded = plant.derivative(x, 2.0, 2.0)[5]
+    assert 0.0 < a_loaded < 0.7 * a_free
+
+
+@pytest.mark.parametrize('options', [
+    PlantOptions(coulomb_friction=0.7, wheel_friction=0.1, torque_limit=3.0),
+    PlantOptions(payload_mass=9.0, payload_x=0.2, payload_y=0.15, payload_inertia=0.4,
+                 wheel_friction=0.25, coulomb_friction=0.5),
+])
+def test_batch_equals_plant_with_new_effects(options: PlantOptions) -> None:
+    params = _batch_params()
+    rng = np.random.default_rng(4)
+    x = np.array([model.state_from_pose(*rng.uniform(-2, 2, 3), p, speed=rng.uniform(-1, 1),
+                                        yaw_rate=rng.uniform(-1, 1)) for p in params])
+    # one robot of each batch gets no effects at all: per-robot options
+    olist = [options] * (len(params) - 1) + [PlantOptions()]
+    batch = BatchPlant(params, olist)
+    plants = [Plant(p, o) for p, o in zip(params, olist, strict=True)]
+    singles = [tuple(row) for row in x]
+    for k in range(80):
+        if k == 40:  # a step change of the plant while moving
+            olist = [PlantOptions(payload_mass=20.0, payload_y=-0.1), *olist[1:]]
+            batch.set_options(olist)
+            plants[0].set_options(olist[0])
+        tau = rng.uniform(-4.0, 4.0, (len(params), 2))
+        x = batch.step(x, tau, PERIOD, 2)
+        singles = [pl.step(s, tuple(t), PERIOD, 2)
+                   for pl, s, t in zip(plants, singles, tau, strict=True)]
+        assert np.allclose(x, np.array(singles), rtol=1e-11, atol=1e-11), k
+    d_batch = batch.derivative(x, np.ones((len(params), 2)))
+    d_single = [pl.derivative(tuple(s), 1.0, 1.0) for pl, s in zip(plants, x, strict=True)]
+    assert np.allclose(d_batch, np.array(d_single), rtol=1e-12, atol=1e-12)
+
+
+def test_command_delay_line() -> None:
+    from dpf_sim.params import CommandDelay
+    line = CommandDelay(2)
+    assert [line.push((float(i), -float(i))) for i in range(1, 5)] == [
+        (0.0, 0.0), (0.0, 0.0), (1.0, -1.0), (2.0, -2.0)]
+    line.resize(1)
+    assert line.push((9.0, 9.0)) == (4.0, -4.0)
+    line.clear()
+    assert line.push((1.0, 1.0)) == (0.0, 0.0)
+    assert CommandDelay(0).push((3.0, 1.0)) == (3.0, 1.0)

@@ -321,3 +321,102 @@ def test_plant_options_validation() -> None:
     for bad in (-0.1, math.nan, math.inf):
         with pytest.raises(ValueError, match='wheel_friction'):
             PlantOptions(wheel_friction=bad)
+
+
+# --- a payload: the mass matrix from the bodies' positions, independently ------------------
+
+PAYLOADS = [
+    PlantOptions(payload_mass=15.0, payload_x=0.4, payload_y=0.0, payload_inertia=0.8),
+    PlantOptions(payload_mass=10.0, payload_x=-0.2, payload_y=0.25, payload_inertia=0.3),
+]
+
+
+def _bodies_mass_matrix(phi: float, p: RobotParams, o: PlantOptions) -> np.ndarray:
+    """``M(q)`` of ``q = (x_c, y_c, phi, theta_r, theta_l)`` from ``T = sum 1/2 m_i |p_i'|^2 +
+    1/2 J phi'^2 + 1/2 I_w (theta_r'^2 + theta_l'^2)``, each body at ``P_c + R(phi) rho_i``."""
+    bodies = [(p.m_c, (0.0, 0.0)), (p.m_w, (-p.d, p.b)), (p.m_w, (-p.d, -p.b)),
+              (o.payload_mass, (o.payload_x - p.d, o.payload_y))]
+    s, c = math.sin(phi), math.cos(phi)
+    out = np.zeros((5, 5))
+    for mass, (rx, ry) in bodies:
+        jac = np.zeros((2, 5))
+        jac[:, :2] = np.eye(2)
+        jac[:, 2] = (-s * rx - c * ry, c * rx - s * ry)   # dR/dphi rho
+        out += mass * jac.T @ jac
+    out[2, 2] += p.I_c + 2.0 * p.I_m + o.payload_inertia
+    out[3, 3] += p.I_w
+    out[4, 4] += p.I_w
+    return out
+
+
+def _bodies_accelerations(q: np.ndarray, q_dot: np.ndarray, tau: np.ndarray, p: RobotParams,
+                          o: PlantOptions) -> np.ndarray:
+    """Lagrange's equations with multipliers for that ``M``: ``M q'' + M' q' - 1/2 d/dq
+    (q'^T M q') + A^T lambda = E tau``, ``A q'' = -A' q'``; ``dM/dphi`` by central
+    differences."""
+    eps = 1e-6
+    dM = (_bodies_mass_matrix(q[2] + eps, p, o) - _bodies_mass_matrix(q[2] - eps, p, o)) / (
+        2.0 * eps)
+    bias = dM @ q_dot * q_dot[2]
+    bias[2] -= 0.5 * q_dot @ dM @ q_dot
+    Aq = model.A(q, p)
+    kkt = np.zeros((8, 8))
+    kkt[:5, :5] = _bodies_mass_matrix(q[2], p, o)
+    kkt[:5, 5:] = Aq.T
+    kkt[5:, :5] = Aq
+    rhs = np.concatenate([model.E @ tau - bias, -_A_dot(q, q_dot) @ q_dot])
+    return np.linalg.solve(kkt, rhs)[:5]
+
+
+def test_bodies_mass_matrix_without_payload_is_the_papers() -> None:
+    for phi in (0.0, 0.7, -2.0):
+        assert np.allclose(_bodies_mass_matrix(phi, PAPER, PlantOptions()),
+                           model.M(np.array([0, 0, phi, 0, 0.0]), PAPER), atol=1e-12)
+
+
+@pytest.mark.parametrize('options', PAYLOADS)
+@pytest.mark.parametrize('p', PARAM_SETS[:3])
+def test_payload_dynamics_match_lagrange_of_the_bodies(p: RobotParams, options: PlantOptions
+                                                       ) -> None:
+    """The plant with a payload (on and off the axis) equals the multiplier solve of the four
+    bodies, and its ``H`` equals ``S^T M S`` of their mass matrix."""
+    rng = np.random.default_rng(17)
+    plant = Plant(p, options)
+    mp = model.mass_properties(p, options)
+    h11, h12, h22 = model.reduced_inertia_matrix(mp, p)
+    for x in _random_states(rng, 15):
+        q, nu = x[:5], x[5:]
+        Sq = model.S(q, p)
+        H = Sq.T @ _bodies_mass_matrix(q[2], p, options) @ Sq
+        assert np.allclose(H, [[h11, h12], [h12, h22]], rtol=1e-12, atol=1e-12)
+        tau = rng.uniform(-10.0, 10.0, 2)
+        dx = np.array(plant.derivative(tuple(x), float(tau[0]), float(tau[1])))
+        q_dd = model.S_dot(q, nu, p) @ nu + Sq @ dx[5:]
+        q_dd_ref = _bodies_accelerations(q, Sq @ nu, tau, p, options)
+        assert np.abs(q_dd - q_dd_ref).max() < 1e-6 * (1.0 + np.abs(q_dd_ref).max())
+    # the check can fail: the plant without the payload is far from it
+    x = np.array([0.0, 0.0, 0.4, 0.0, 0.0, 3.0, 1.0])
+    q, nu = x[:5], x[5:]
+    dx = np.array(Plant(p).derivative(tuple(x), 1.0, -0.5))
+    q_dd = model.S_dot(q, nu, p) @ nu + model.S(q, p) @ dx[5:]
+    ref = _bodies_accelerations(q, model.S(q, p) @ nu, np.array([1.0, -0.5]), p, options)
+    assert np.abs(q_dd - ref).max() > 1e-3
+
+
+def test_coulomb_friction_enters_as_a_smoothed_wheel_torque() -> None:
+    options = PlantOptions(coulomb_friction=0.8, coulomb_speed=0.1, wheel_friction=0.2)
+    plant = Plant(PAPER, options)
+    x = (0.0, 0.0, 0.3, 0.0, 0.0, 2.0, -0.03)
+    fr = (-0.2 * 2.0 - 0.8 * math.tanh(20.0), -0.2 * -0.03 - 0.8 * math.tanh(-0.3))
+    assert plant.friction_torque(2.0, -0.03) == pytest.approx(fr, rel=1e-14)
+    ref = Plant(PAPER).derivative(x, 1.0 + fr[0], -2.0 + fr[1])
+    assert plant.derivative(x, 1.0, -2.0) == pytest.approx(ref, rel=1e-13, abs=1e-13)
+
+
+def test_new_plant_options_validate() -> None:
+    assert PlantOptions(command_delay=2.0).command_delay == 2
+    for name, bad in (('coulomb_friction', -1.0), ('coulomb_speed', 0.0), ('payload_mass', -2.0),
+                      ('payload_inertia', math.nan), ('payload_x', math.inf),
+                      ('command_delay', -1), ('command_delay', 1.5), ('command_delay', True)):
+        with pytest.raises(ValueError, match=name):
+            PlantOptions(**{name: bad})
