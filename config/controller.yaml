@@ -40,6 +40,33 @@
     model.m_c_factor: 1.0
     # factor applied to the model m_w
     model.m_w_factor: 1.0
+    # --- control law (README "Robust and adaptive laws"); 'paper' reproduces the paper
+    # 'paper' (the paper's exact law), 'integral', 'dob', 'adaptive' or 'adaptive_dob'
+    law: 'adaptive_dob'
+    # disturbance observer poles beta (1/s)
+    law.dob_bandwidth: 12.0
+    # distance integral gain (1/s^3), law 'integral'
+    law.k_i: 0.2
+    # speed integral gain (1/s^2), law 'integral'
+    law.k_vi: 1.0
+    # clamp of each integral term (m/s^2)
+    law.integral_limit: 3.0
+    # integrate h_1 only while |h_1| is below this (m)
+    law.integral_band: 0.05
+    # adaptation gain gamma (1/s) of the normalised gradient
+    law.adapt_gain: 40.0
+    # regressor filter lambda (1/s)
+    law.adapt_filter: 5.0
+    # inertial estimates >= this x the model value
+    law.bound_low: 0.25
+    # inertial estimates <= this x the model value
+    law.bound_high: 4.0
+    # upper bound of the viscous friction estimate (N m s/rad)
+    law.max_viscous: 2.0
+    # upper bound of the Coulomb friction estimate (N m)
+    law.max_coulomb: 4.0
+    # wheel rate (rad/s) of the tanh smoothing of the Coulomb regressor
+    law.coulomb_speed: 0.05
     # forward speed used until /desired_speed arrives (m/s)
     desired_speed: 1.0
     # |desired speed| is clamped to this (m/s)

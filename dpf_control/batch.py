@@ -32,15 +32,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
 
+from dpf_control import robust
 from dpf_control.closed_loop import Trace
 from dpf_control.controller import ControllerConfig
 from dpf_control.geometry import TAU, Arc, Line
 from dpf_control.paths import Path
+from dpf_control.robust import ARRAY_OPS, LawState
 from dpf_sim.integrate import BatchPlant, sincos
 from dpf_sim.model import reduced_inertia
 from dpf_sim.noise import NoiseOptions
@@ -303,6 +306,44 @@ class BatchController:
         self.follow = np.ones(size, dtype=bool)
         self.s_ref = np.zeros(size)
         self.t_last = np.full(size, math.nan)
+        self._law_columns(distinct, col)
+        self._reset_law()
+
+    def _law_columns(self, distinct: list[ControllerConfig],
+                     col: Callable[[Callable[[ControllerConfig, int], float]], Column]) -> None:
+        """The laws of :mod:`dpf_control.robust` as columns: gains, model, bounds, masks."""
+        def mask(pred: Callable[[ControllerConfig], bool]) -> bool | np.ndarray:
+            values = np.asarray(col(lambda c, j: 1.0 if pred(c) else 0.0)) != 0.0
+            return bool(values) if values.ndim == 0 else (bool(values.all()) if values.all()
+                                                           or not values.any() else values)
+        self.law_integral = mask(lambda c: c.law.uses_integral)
+        self.law_dob = mask(lambda c: c.law.uses_dob)
+        self.law_adaptive = mask(lambda c: c.law.adaptive)
+        self.law_any = mask(lambda c: c.law.law != 'paper') is not False
+        names = [f.name for f in fields(robust.LawConfig) if f.name != 'law']
+        self.law_gains = SimpleNamespace(**{
+            k: col(lambda c, j, k=k: getattr(c.law, k)) for k in names})
+        self.law_model = SimpleNamespace(
+            r=col(lambda c, j: c.model.r), c=col(lambda c, j: c.model.c),
+            d=col(lambda c, j: c.model.d), b=col(lambda c, j: c.model.b),
+            I_m=col(lambda c, j: c.model.I_m))
+        lows = [robust.theta_bounds(c.law, c.model)[0] for c in distinct]
+        highs = [robust.theta_bounds(c.law, c.model)[1] for c in distinct]
+        scales = [robust.scales_of(c.law, c.model) for c in distinct]
+        noms = [robust.nominal_theta(c.model) for c in distinct]
+        self._law_bounds = (tuple(col(lambda c, j, i=i: lows[j][i]) for i in range(6)),
+                            tuple(col(lambda c, j, i=i: highs[j][i]) for i in range(6)))
+        self._law_scales = tuple(col(lambda c, j, i=i: scales[j][i]) for i in range(6))
+        self._law_nominal = tuple(col(lambda c, j, i=i: noms[j][i]) for i in range(6))
+
+    def _reset_law(self) -> None:
+        zero = np.zeros(self.size)
+        self.law_state = LawState(RobotParams(), zero)
+        self.law_state.theta = tuple(zero + t for t in self._law_nominal)
+        self._held = np.zeros(self.size, dtype=bool)
+        self._law_t = np.full(self.size, math.nan)
+        self._prev_segment = self.segment.copy()
+        self._prev_follow = self.follow.copy()
 
     def reset(self, x_o: Array, y_o: Array, phi: Array) -> None:
         """``Controller.set_path`` for every robot: the segment nearest to ``P_l`` now."""
@@ -320,6 +361,9 @@ class BatchController:
         self.follow = np.ones(n, dtype=bool)
         self.s_ref = np.zeros(n)
         self.t_last = np.full(n, math.nan)
+        theta = self.law_state.theta
+        self._reset_law()
+        self.law_state.theta = theta
 
     # --- the control step ---------------------------------------------------------------------
     def step(self, t: float, x_o: Array, y_o: Array, phi: Array, v: Array, w: Array,
@@ -340,6 +384,18 @@ class BatchController:
                  & np.isfinite(w) & np.isfinite(vdes))
         if not math.isfinite(t):
             valid[:] = False
+        if self.law_any:
+            # time since each robot's last valid measurement (as Controller._t_last)
+            self._law_dt = np.where(np.isnan(self._law_t), 0.0,
+                                    np.maximum(0.0, t - self._law_t))
+            self._law_t = np.where(valid, t, self._law_t)
+            self._law_snapshot = dict(vars(self.law_state))
+        if self.law_adaptive is not False:
+            hold = self._held | ~valid
+            if self.law_adaptive is not True:
+                hold = hold | ~self.law_adaptive
+            robust.adapt(self.law_state, self.law_gains, self.law_model, ARRAY_OPS,
+                         self._law_dt, v, w, self._law_bounds, self._law_scales, hold)
         v_d = np.maximum(-self.max_speed, np.minimum(self.max_speed, vdes))
         v_d = np.where(v_d * self.direction < 0.0, 0.0, v_d)
         if trig is None:
@@ -401,6 +457,20 @@ class BatchController:
         ju00, ju01, ju10, ju11 = kin
         any_follow, any_align = bool(follow.any()), not bool(follow.all())
         u0 = u1 = det = None
+        c1: Column = 0.0
+        c2: Column = 0.0
+        if self.law_any:
+            st, g = self.law_state, self.law_gains
+            hold = self._held | ~valid
+            restart = (seg != self._prev_segment) | ~self._prev_follow
+            self._prev_segment = np.where(valid, seg, self._prev_segment)
+            self._prev_follow = follow
+            if self.law_dob is not False:
+                dob_hold = hold if self.law_dob is True else hold | ~self.law_dob
+                robust.observe(st, g, ARRAY_OPS, self._law_dt, h_dot, v, follow, restart,
+                               dob_hold)
+            c1, c2 = robust.outer(st, g, ARRAY_OPS, self._law_dt, h, v_d - v, follow, hold,
+                                  self.law_integral, self.law_dob)
         if any_follow:
             # Type IV (law.type_iv) with the Hessian of the signed distance
             q = -kappa / (1.0 - kappa * h)
@@ -414,6 +484,8 @@ class BatchController:
             h_lim = np.maximum(-h_max, np.minimum(h_max, h))
             w1 = -self.k_d * h_dot - self.k_p * h_lim
             w2 = self._speed_command(v_d, v, remaining, stopping)
+            if self.law_any:
+                w1, w2 = w1 + c1, w2 + c2
             r0, r1 = w1 - b1, w2 - 0.0
             det = row0 * hr - row1 * hr
             u0 = (hr * r0 - row1 * r1) / det
@@ -425,6 +497,8 @@ class BatchController:
             err = _wrap(phi - phi_d)
             w_phi = -self.k_heading_d * w - self.k_heading_p * err
             w2a = self._speed_command(v_d * np.maximum(align, 0.0), v, remaining, stopping)
+            if self.law_any:
+                w2a = w2a + c2
             det_a = hr * -c - hr * c
             ua0 = (-c * w2a - hr * w_phi) / det_a
             ua1 = (hr * w_phi - c * w2a) / det_a
@@ -433,6 +507,11 @@ class BatchController:
                 det = np.where(follow, det, det_a)
             else:
                 u0, u1, det = ua0, ua1, np.broadcast_to(det_a, follow.shape)
+        if self.law_any:
+            w1_all = c1 if not any_follow else np.where(follow, w1, 0.0 + c1)
+            w2_all = w2a if not any_follow else (w2 if not any_align
+                                                 else np.where(follow, w2, w2a))
+            robust.remember(self.law_state, w1_all, w2_all)
         finished = stopping & (np.abs(remaining) < 0.01) & (np.abs(v) < 0.01)
         extra = {'segment': seg, 'h1': h, 'h1_dot': h_dot, 'speed_error': v_d - v, 'det': det,
                  'regime': np.where(follow, FOLLOW, ALIGN), 'finished': finished,
@@ -481,6 +560,14 @@ class BatchController:
         hr_force, c_moment = self.half_r * force, self.c * moment
         tau_r = self.h11 * u0 + self.h12 * u1 + (hr_force + c_moment)
         tau_l = self.h12 * u0 + self.h11 * u1 + (hr_force - c_moment)
+        if self.law_adaptive is not False:
+            ta_r, ta_l = robust.adaptive_torque(self.law_state, self.law_gains, self.law_model,
+                                                ARRAY_OPS, u0, u1, v, w)
+            if self.law_adaptive is True:
+                tau_r, tau_l = ta_r, ta_l
+            else:
+                tau_r = np.where(self.law_adaptive, ta_r, tau_r)
+                tau_l = np.where(self.law_adaptive, ta_l, tau_l)
         det = np.broadcast_to(extra['det'], (n,))
         singular = ~(np.abs(det) >= _SOLVE_TOL)
         peak = np.maximum(np.abs(tau_r), np.abs(tau_l))
@@ -498,6 +585,18 @@ class BatchController:
 
         tau_r = np.where(invalid, 0.0, tau_r)
         tau_l = np.where(invalid, 0.0, tau_l)
+        if self.law_any:
+            st = self.law_state
+            st.tau = (tau_r, tau_l)
+            self._held = np.where(valid, saturated, self._held)
+            if not valid.all():  # invalid input leaves a robot's law state as it was
+                for name, old in self._law_snapshot.items():
+                    new = getattr(st, name)
+                    if isinstance(new, tuple):
+                        setattr(st, name, tuple(np.where(valid, a, b)
+                                                for a, b in zip(new, old, strict=True)))
+                    elif isinstance(new, np.ndarray):
+                        setattr(st, name, np.where(valid, new, old))
         return BatchOutput(
             tau_r=tau_r, tau_l=tau_l, segment=self.segment.copy(),
             h1=out('h1', math.nan), h1_dot=out('h1_dot', math.nan),

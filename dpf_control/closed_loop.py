@@ -7,7 +7,7 @@ torques that the plant holds over the period.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,7 +17,7 @@ from dpf_control.paths import Path
 from dpf_sim.integrate import Plant
 from dpf_sim.model import base_pose, forward_speed, state_from_pose, yaw_rate
 from dpf_sim.noise import Measurement, MeasurementNoise, NoiseOptions
-from dpf_sim.params import PlantOptions, RobotParams
+from dpf_sim.params import CommandDelay, PlantOptions, RobotParams
 
 SpeedProfile = float | Callable[[float], float]
 
@@ -57,11 +57,19 @@ def run(
     period: float = 0.01,
     substeps: int = 1,
     noise: NoiseOptions | None = None,
+    plant_changes: Sequence[tuple[float, PlantOptions]] = (),
 ) -> Trace:
-    """Simulate ``duration`` seconds of the closed loop; returns the :class:`Trace`."""
+    """Simulate ``duration`` seconds of the closed loop; returns the :class:`Trace`.
+
+    The plant applies each command ``plant_options.command_delay`` periods late;
+    ``plant_changes``: ``(t, options)`` pairs, the plant's options from the first step at or
+    after ``t`` on (a payload put on while moving); their delays are ignored.
+    """
     config = config or ControllerConfig()
     params = plant_params or config.model
     plant = Plant(params, plant_options)
+    delay = CommandDelay(plant.options.command_delay)
+    changes = sorted(plant_changes, key=lambda item: item[0])
     ctl = Controller(config)
     meas_noise = MeasurementNoise(noise or NoiseOptions())
     x = state_from_pose(*initial_pose, params, speed=initial_speed)
@@ -72,6 +80,8 @@ def run(
     states = np.empty((n, 7))
     for k in range(n):
         t = k * period
+        while changes and changes[0][0] <= t + 1e-9:
+            plant.set_options(changes.pop(0)[1])
         xo, yo, yaw = base_pose(x, params)
         v, w = forward_speed(x[5], x[6], params), yaw_rate(x[5], x[6], params)
         m = meas_noise.apply(Measurement(xo, yo, yaw, v, w, (x[3], x[4]), (x[5], x[6])))
@@ -79,7 +89,7 @@ def run(
         rows.append((t, xo, yo, yaw, v, w, out.tau_r, out.tau_l, out.h1, out.h1_dot,
                      out.segment, out.det_phi, out.finished, out.x_ref, out.y_ref, out.regime))
         states[k] = x
-        x = plant.step(x, (out.tau_r, out.tau_l), period, substeps)
+        x = plant.step(x, delay.push((out.tau_r, out.tau_l)), period, substeps)
     cols = list(zip(*rows, strict=True))
     arr = [np.asarray(c, dtype=float) for c in cols[:15]]
     return Trace(t=arr[0], x=arr[1], y=arr[2], yaw=arr[3], v=arr[4], w=arr[5],

@@ -39,6 +39,7 @@ import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, NamedTuple
 
+from dpf_control import robust
 from dpf_control.law import (
     ComputedTorque,
     Kinematics,
@@ -50,6 +51,7 @@ from dpf_control.law import (
     type_iv,
 )
 from dpf_control.paths import Path
+from dpf_control.robust import FLOAT_OPS, LawConfig, LawState
 from dpf_sim.params import RobotParams
 
 MODES = ('path_following', 'trajectory_tracking')
@@ -89,6 +91,7 @@ class ControllerConfig:
     follow_exit_angle: float = math.radians(80.0)
     approach_angle: float = math.radians(45.0)
     approach_distance: float = 1.0
+    law: LawConfig = field(default_factory=LawConfig)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -156,12 +159,43 @@ class Controller:
         self.regime = 'follow'
         self._s_ref = 0.0        # Type I reference arc length
         self._t_last: float | None = None
+        self.law_state = LawState(self.config.model)
+        self._law_setup()
+
+    def _law_setup(self) -> None:
+        law, model = self.config.law, self.config.model
+        self._law = law
+        self._bounds = robust.theta_bounds(law, model)
+        self._scales = robust.scales_of(law, model)
+        self._held = False          # last torques scaled to the limit
+
+    def law_estimates(self) -> dict[str, float]:
+        """The law's estimates and their bounds (for ``~/state``): ``theta.<name>`` with
+        ``.min``/``.max``, and the observers' disturbances ``dob.h1``/``dob.v`` (m/s^2)."""
+        out: dict[str, float] = {}
+        st = self.law_state
+        low, high = self._bounds
+        for name, value, lo, hi in zip(robust.PARAM_NAMES, st.theta, low, high, strict=True):
+            out[f'theta.{name}'] = float(value)
+            out[f'theta.{name}.min'] = lo
+            out[f'theta.{name}.max'] = hi
+        out['dob.h1'], out['dob.v'] = float(st.d1), float(st.d2)
+        out['integral.h1'], out['integral.v'] = float(st.i1), float(st.i2)
+        return out
 
     # --- configuration -------------------------------------------------------------------------
     def configure(self, config: ControllerConfig) -> None:
-        """Replace the configuration (validated already by ``ControllerConfig``)."""
+        """Replace the configuration (validated already by ``ControllerConfig``).
+
+        The law's state is kept (a law switch starts from the estimates so far, so the torque
+        does not jump); a new model restarts the adaptive estimates at it.
+        """
+        old = self.config
         self.config = config
         self._inner = ComputedTorque(config.model)
+        if config.model != old.model:
+            self.law_state.theta = robust.nominal_theta(config.model)
+        self._law_setup()
 
     def set_path(self, path: Path, x_o: float, y_o: float, phi: float) -> None:
         """Take a new path; the current segment is the one nearest to ``P_l`` now.
@@ -175,6 +209,10 @@ class Controller:
         self.regime = 'follow'
         self._s_ref = 0.0
         self._t_last = None
+        theta = self.law_state.theta
+        self.law_state.reset()
+        self.law_state.theta = theta
+        self._held = False
 
     # --- the control step ----------------------------------------------------------------------
     def step(self, t: float, x_o: float, y_o: float, phi: float, v: float, w: float,
@@ -196,10 +234,13 @@ class Controller:
         k = kinematics(x_o, y_o, phi, v, w, cfg.model, cfg.L)
         dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
         self._t_last = t
+        if self._law.adaptive:
+            robust.adapt(self.law_state, self._law, cfg.model, FLOAT_OPS, dt, v, w,
+                         self._bounds, self._scales, self._held)
         try:
             if cfg.mode == 'trajectory_tracking':
                 return self._track(k, v_d, dt)
-            return self._follow(k, v_d)
+            return self._follow(k, v_d, dt)
         except SingularError:
             # unreachable by design (see the module docstring); zero torque, never NaN
             return ControlOutput(0.0, 0.0, self.segment, math.nan, math.nan, math.nan, 0.0,
@@ -208,7 +249,12 @@ class Controller:
     def _finish(self, u: tuple[float, float], k: Kinematics, segment: int, h1: float,
                 h1_dot: float, speed_error: float, det: float, finished: bool,
                 x_ref: float = math.nan, y_ref: float = math.nan) -> ControlOutput:
-        tau_r, tau_l = self._inner.torque(u, k.v, k.w)
+        law = self._law
+        if law.adaptive:
+            tau_r, tau_l = robust.adaptive_torque(self.law_state, law, self.config.model,
+                                                  FLOAT_OPS, u[0], u[1], k.v, k.w)
+        else:
+            tau_r, tau_l = self._inner.torque(u, k.v, k.w)
         limit = self.config.torque_limit
         peak = max(abs(tau_r), abs(tau_l))
         saturated = False
@@ -219,6 +265,9 @@ class Controller:
             scale = limit / peak
             tau_r, tau_l = tau_r * scale, tau_l * scale
             saturated = True
+        if law.law != 'paper':
+            self.law_state.tau = (tau_r, tau_l)
+            self._held = saturated
         return ControlOutput(tau_r, tau_l, segment, h1, h1_dot, speed_error, det, self.regime,
                              finished, saturated, x_ref, y_ref)
 
@@ -232,10 +281,11 @@ class Controller:
             accel = sign * min(sign * accel, sign * stop)
         return accel
 
-    def _follow(self, k: Kinematics, v_d: float) -> ControlOutput:
+    def _follow(self, k: Kinematics, v_d: float, dt: float = 0.0) -> ControlOutput:
         cfg, g, p = self.config, self.config.gains, self.config.model
         path = self.path
         assert path is not None
+        before = (self.segment, self.regime)
         self.segment, proj = path.locate(k.x_l, k.y_l, self.segment)
         sign = cfg.direction
         tx, ty = proj.tangent
@@ -263,6 +313,9 @@ class Controller:
             h_lim = max(-h_max, min(h_max, h))
             w1 = -g.k_d * h_dot - g.k_p * h_lim
             w2 = self._speed_command(v_d, k.v, remaining)
+            if self._law.law != 'paper':
+                w1, w2 = self._robust_outer(w1, w2, dt, h, h_dot, v_d - k.v, k.v, True,
+                                            before != (self.segment, 'follow'))
             u = solve2(phi_m, (w1 - b[0], w2 - b[1]))
         else:
             theta = math.atan2(sign * ty, sign * tx)
@@ -270,11 +323,26 @@ class Controller:
             err = _wrap(k.phi - phi_d)
             w_phi = -g.k_heading_d * k.w - g.k_heading_p * err
             w2 = self._speed_command(v_d * max(align, 0.0), k.v, remaining)
+            if self._law.law != 'paper':
+                _, w2 = self._robust_outer(0.0, w2, dt, h, h_dot, v_d - k.v, k.v, False, True)
             hr, c = 0.5 * p.r, p.c
             phi_m = ((hr, hr), (c, -c))
             u = solve2(phi_m, (w2, w_phi))
         finished = remaining is not None and abs(remaining) < 0.01 and abs(k.v) < 0.01
         return self._finish(u, k, self.segment, h, h_dot, v_d - k.v, det2(phi_m), finished)
+
+    def _robust_outer(self, w1: float, w2: float, dt: float, h: float, h_dot: float,
+                      speed_error: float, v: float, follow: bool, restart: bool
+                      ) -> tuple[float, float]:
+        """The law's corrections (:mod:`dpf_control.robust`) added to ``(w_1, w_2)``."""
+        st, law = self.law_state, self._law
+        if law.uses_dob:
+            robust.observe(st, law, FLOAT_OPS, dt, h_dot, v, follow, restart, self._held)
+        c1, c2 = robust.outer(st, law, FLOAT_OPS, dt, h, speed_error, follow, self._held,
+                              law.uses_integral, law.uses_dob)
+        w1, w2 = w1 + c1, w2 + c2
+        robust.remember(st, w1, w2)
+        return w1, w2
 
     def _track(self, k: Kinematics, v_d: float, dt: float) -> ControlOutput:
         """Type I: ``P_l`` tracks the point at arc length ``s_ref`` (``s_ref' = v_d``)."""

@@ -8,11 +8,29 @@ validated :class:`~dpf_control.controller.ControllerConfig`.
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 
 from dpf_control.controller import ControllerConfig, Gains
+from dpf_control.robust import LAWS, LawConfig
 from dpf_sim.params import RobotParams
 
 _DEFAULT_ROBOT = RobotParams()
+_DEFAULT_LAW = LawConfig()
+LAW_KEYS = tuple(f.name for f in fields(LawConfig) if f.name != 'law')
+_LAW_DOC = {
+    'dob_bandwidth': 'disturbance observer poles beta (1/s)',
+    'k_i': "distance integral gain (1/s^3), law 'integral'",
+    'k_vi': "speed integral gain (1/s^2), law 'integral'",
+    'integral_limit': 'clamp of each integral term (m/s^2)',
+    'integral_band': 'integrate h_1 only while |h_1| is below this (m)',
+    'adapt_gain': 'adaptation gain gamma (1/s) of the normalised gradient',
+    'adapt_filter': 'regressor filter lambda (1/s)',
+    'bound_low': 'inertial estimates >= this x the model value',
+    'bound_high': 'inertial estimates <= this x the model value',
+    'max_viscous': 'upper bound of the viscous friction estimate (N m s/rad)',
+    'max_coulomb': 'upper bound of the Coulomb friction estimate (N m)',
+    'coulomb_speed': 'wheel rate (rad/s) of the tanh smoothing of the Coulomb regressor',
+}
 ROBOT_KEYS = ('b', 'd', 'a', 'm_c', 'm_w', 'I_c', 'I_w', 'I_m', 'r')
 
 PARAMETERS: dict[str, tuple[object, str]] = {
@@ -28,6 +46,9 @@ PARAMETERS: dict[str, tuple[object, str]] = {
        for k in ROBOT_KEYS},
     'model.m_c_factor': (1.0, 'factor applied to the model m_c (modelling-error study)'),
     'model.m_w_factor': (1.0, 'factor applied to the model m_w'),
+    'law': (_DEFAULT_LAW.law, f'control law, one of {", ".join(LAWS)}; paper = the exact law '
+                              'of the paper (README "Robust and adaptive laws")'),
+    **{f'law.{k}': (getattr(_DEFAULT_LAW, k), _LAW_DOC[k]) for k in LAW_KEYS},
     'desired_speed': (1.0, 'forward speed used until /desired_speed arrives (m/s)'),
     'max_speed': (6.0, '|desired speed| is clamped to this (m/s)'),
     'torque_limit': (200.0, 'per-wheel torque limit (N m); both are scaled together'),
@@ -57,7 +78,10 @@ def config_from_values(values: dict[str, object]) -> ControllerConfig:
     speed = float(values['desired_speed'])  # type: ignore[arg-type]
     if not math.isfinite(speed):
         raise ValueError(f'desired_speed must be finite, got {speed}')
+    law = LawConfig(law=str(values['law']),
+                    **{k: float(values[f'law.{k}']) for k in LAW_KEYS})  # type: ignore[arg-type]
     return ControllerConfig(
+        law=law,
         mode=str(values['mode']),
         gains=gains,
         L=float(values['L']),  # type: ignore[arg-type]
