@@ -722,7 +722,7 @@ def run_batch(
     initial_speeds: float | Sequence[float] | np.ndarray = 0.0,
     desired_speeds: SpeedInput = 1.0,
     plant_params: RobotParams | Sequence[RobotParams] | None = None,
-    plant_options: PlantOptions | None = None,
+    plant_options: PlantOptions | Sequence[PlantOptions] | None = None,
     duration: float = 10.0,
     period: float = 0.01,
     substeps: int = 1,
@@ -730,6 +730,7 @@ def run_batch(
     record: Sequence[int] = (),
     converge_tolerance: float = 0.05,
     hold: float = 0.0,
+    plant_changes: Sequence[tuple[float, PlantOptions | Sequence[PlantOptions]]] = (),
 ) -> BatchResult:
     """Simulate ``N`` closed loops for ``duration`` s; robot ``i`` is
     ``closed_loop.run(path, configs[i], plant_params=plant_params[i],
@@ -743,6 +744,9 @@ def run_batch(
     :class:`NoiseOptions` (robot ``i`` gets ``seed + i``) or one per robot. ``record``: indices
     of robots whose full :class:`~dpf_control.closed_loop.Trace` is kept. ``hold``: a robot
     counts as converged only if it is within ``converge_tolerance`` from ``t_end - hold`` on.
+    ``plant_options``: one for all or one per robot; robot ``i`` applies its commands
+    ``command_delay`` periods late. ``plant_changes``: ``(t, options)`` as in
+    ``closed_loop.run`` (the delays stay those of ``plant_options``).
     """
     poses = np.asarray(initial_poses, dtype=float)
     if poses.ndim == 1:
@@ -770,7 +774,22 @@ def run_batch(
         if len(plist) != n:
             raise ValueError(f'expected {n} plant params, got {len(plist)}')
     uniform = all(p == plist[0] for p in plist)
-    plant = BatchPlant(plist[0] if uniform else plist, plant_options)
+    if plant_options is None or isinstance(plant_options, PlantOptions):
+        olist = [plant_options or PlantOptions()] * n
+    else:
+        olist = list(plant_options)
+        if len(olist) != n:
+            raise ValueError(f'expected {n} plant options, got {len(olist)}')
+    same_options = all(o == olist[0] for o in olist)
+    if uniform and not same_options:
+        uniform = False
+        plist = [plist[0]] * n
+    plant = BatchPlant(plist[0] if uniform else plist, olist[0] if same_options else olist)
+    delays = np.array([o.command_delay for o in olist])
+    max_delay = int(delays.max())
+    # torques in flight: slot k % (max_delay + 1) holds the command of step k
+    queue = np.zeros((max_delay + 1, 2, n)) if max_delay else None
+    changes = sorted(plant_changes, key=lambda item: item[0])
     used = [plist[0]] if uniform else plist
     d_p = _robot_column([p.d for p in used])
     hr_p = _robot_column([0.5 * p.r for p in used])
@@ -823,6 +842,9 @@ def run_batch(
     with np.errstate(all='ignore'):
         for k in range(steps):
             t = k * period
+            while changes and changes[0][0] <= t + 1e-9:
+                new = changes.pop(0)[1]
+                plant.set_options(new if isinstance(new, PlantOptions) else list(new))
             phi = rows[2]
             sincos(phi, sn, cs, work)
             x_o = rows[0] - d_p * cs
@@ -871,7 +893,16 @@ def run_batch(
                     hist[name][k] = np.broadcast_to(value, (n,))[rec]
                 hist_states[k] = rows[:, rec].T
             if k + 1 < steps:
-                plant.advance(rows, out.tau_r, out.tau_l, period, substeps, trig=(cs, sn))
+                tau_r, tau_l = out.tau_r, out.tau_l
+                if queue is not None:
+                    queue[k % (max_delay + 1), 0] = tau_r
+                    queue[k % (max_delay + 1), 1] = tau_l
+                    src = k - delays
+                    slot = src % (max_delay + 1)
+                    cols = np.arange(n)
+                    tau_r = np.where(src >= 0, queue[slot, 0, cols], 0.0)
+                    tau_l = np.where(src >= 0, queue[slot, 1, cols], 0.0)
+                plant.advance(rows, tau_r, tau_l, period, substeps, trig=(cs, sn))
     assert out is not None
     t_end = (steps - 1) * period
     final = rows.T.copy()

@@ -3,13 +3,14 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from dpf_control import closed_loop
+from dpf_control import closed_loop, robust
 from dpf_control.batch import (
     ALIGN,
     FAIL_NONFINITE,
@@ -24,6 +25,7 @@ from dpf_control.batch import (
 from dpf_control.controller import Controller, ControllerConfig, Gains
 from dpf_control.geometry import Arc, Line
 from dpf_control.paths import Path, circle
+from dpf_control.robust import LawConfig
 from dpf_sim.integrate import BatchPlant, Plant, sincos, sincos_small
 from dpf_sim.model import state_from_pose
 from dpf_sim.noise import NoiseOptions
@@ -148,6 +150,43 @@ def test_noise_and_plant_limits_match() -> None:
                         options=PlantOptions(torque_limit=2.5, wheel_friction=0.1))
 
 
+def test_every_law_and_plant_effect_per_robot_matches_the_scalar_loop() -> None:
+    """One batch: each law (paper, integral, dob, adaptive, adaptive_dob) per robot, each with
+    its own plant effects (Coulomb and viscous friction, command delay, payload off the axis,
+    mass error, noise) and a payload put on every robot while moving; robot by robot as
+    ``closed_loop.run``."""
+    laws = list(robust.LAWS)
+    n = len(laws) + 1
+    cfgs = [ControllerConfig(stop_at_end=False, law=LawConfig(law=law)) for law in laws]
+    cfgs.append(ControllerConfig(stop_at_end=False, mode='path_following',
+                                 law=LawConfig(law='adaptive_dob', dob_bandwidth=8.0,
+                                               adapt_gain=10.0)))
+    options = [PlantOptions(coulomb_friction=1.0, wheel_friction=0.3),
+               PlantOptions(command_delay=1, coulomb_friction=0.5),
+               PlantOptions(command_delay=2, payload_mass=10.0, payload_y=0.2),
+               PlantOptions(wheel_friction=0.5, torque_limit=6.0),
+               PlantOptions(coulomb_friction=1.0, command_delay=1),
+               PlantOptions()]
+    plants = [P.with_mass_factors(2.0, 2.0), P, P.with_mass_factors(0.5, 0.5), P,
+              P.with_mass_factors(3.0, 3.0), P]
+    noise = [NoiseOptions(position=0.005, yaw=0.002, linear=0.01, angular=0.005, seed=i)
+             for i in range(n)]
+    change = (6.0, PlantOptions(payload_mass=16.0, payload_x=0.2))
+    poses = [(-1.0, 0.5, 0.2)] * n
+    res = run_batch(MIXED, cfgs, initial_poses=poses, desired_speeds=1.2, duration=12.0,
+                    plant_params=plants, plant_options=options, noise=noise,
+                    record=range(n), plant_changes=[change])
+    for i in range(n):
+        trace = closed_loop.run(MIXED, cfgs[i], initial_pose=poses[i], desired_speed=1.2,
+                                duration=12.0, plant_params=plants[i],
+                                plant_options=options[i], noise=noise[i],
+                                plant_changes=[change])
+        assert_same_trace(trace, res.histories[i])
+    # the laws really differ
+    taus = [res.histories[i].tau[-1] for i in range(len(laws))]
+    assert min(abs(a[0] - b[0]) for a, b in itertools.combinations(taus, 2)) > 1e-3
+
+
 def test_one_noise_option_gives_seed_plus_index() -> None:
     noise = NoiseOptions(position=0.03, seed=40)
     res = run_batch(LINE, ControllerConfig(stop_at_end=False),
@@ -232,12 +271,13 @@ def test_failure_flags() -> None:
 
 # --- the controller step by step --------------------------------------------------------------
 
-def test_controller_step_matches_including_invalid_input() -> None:
+@pytest.mark.parametrize('law', robust.LAWS)
+def test_controller_step_matches_including_invalid_input(law: str) -> None:
     """Random measurements, one robot with a NaN in between: outputs and kept state as the
-    scalar controller's (which returns 'invalid' and leaves its state alone)."""
+    scalar controller's (which returns 'invalid' and leaves its state alone), for each law."""
     rng = np.random.default_rng(4)
     n = 6
-    cfg = ControllerConfig()
+    cfg = ControllerConfig(law=LawConfig(law=law))
     poses = np.column_stack([rng.uniform(-1, 9, n), rng.uniform(-1, 8, n),
                              rng.uniform(-3, 3, n)])
     batch = BatchController(MIXED, cfg, n)
