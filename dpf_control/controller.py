@@ -195,7 +195,14 @@ class Controller:
         self._inner = ComputedTorque(config.model)
         if config.model != old.model:
             self.law_state.theta = robust.nominal_theta(config.model)
+        held = self._held
         self._law_setup()
+        self._held = held
+        if config.law.law != old.law.law:
+            # the observers and filters restart at the next measurement (no update from state
+            # that the previous law did not keep up to date)
+            self._held = True
+            self.law_state.primed = False
 
     def set_path(self, path: Path, x_o: float, y_o: float, phi: float) -> None:
         """Take a new path; the current segment is the one nearest to ``P_l`` now.

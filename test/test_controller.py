@@ -11,9 +11,11 @@ from dpf_control import closed_loop
 from dpf_control.controller import Controller, ControllerConfig, Gains
 from dpf_control.geometry import Arc, Line
 from dpf_control.paths import Path
+from dpf_control.robust import LawConfig
 from dpf_sim.params import RobotParams
 
 P = RobotParams()
+PAPER_LAW = LawConfig(law='paper')
 LINE_YX = Path([Line((0.0, 0.0), (200.0, 200.0))])            # y = x, section 3.2
 CIRCLE = Path([Arc((20.0, 20.0), 10.0, 0.0, 2 * math.pi)])     # section 3.3.1, CCW
 
@@ -82,9 +84,10 @@ def test_trajectory_tracking_stops_and_goes_path_following_does_not(heading_deg:
     its forward speed never falls.
     """
     start = pose_for_pl(0.8, 0.2, math.radians(heading_deg))
-    pf = closed_loop.run(LINE_YX, no_stop(), initial_pose=start, desired_speed=1.414,
-                         duration=15.0, period=0.01)
-    tt = closed_loop.run(LINE_YX, no_stop(mode='trajectory_tracking'), initial_pose=start,
+    pf = closed_loop.run(LINE_YX, no_stop(law=PAPER_LAW), initial_pose=start,
+                         desired_speed=1.414, duration=15.0, period=0.01)
+    tt = closed_loop.run(LINE_YX, no_stop(mode='trajectory_tracking', law=PAPER_LAW),
+                         initial_pose=start,
                          desired_speed=1.414, duration=15.0, period=0.01)
     assert np.min(tt.v) < -0.1                    # goes the wrong way ...
     assert largest_drop(tt.v) > 0.1
@@ -199,13 +202,13 @@ def test_torque_limit_and_max_speed_are_respected() -> None:
 
 
 def test_modelling_error_line_converges_circle_keeps_small_offset() -> None:
-    """Section 3.3.2: plant masses twice the model's."""
+    """Section 3.3.2 with the paper's law: plant masses twice the model's."""
     plant = P.with_mass_factors(2.0, 2.0)
-    line = closed_loop.run(LINE_YX, no_stop(), plant_params=plant,
+    line = closed_loop.run(LINE_YX, no_stop(law=PAPER_LAW), plant_params=plant,
                            initial_pose=pose_for_pl(0.8, 0.2, 0.0), desired_speed=1.414,
                            duration=20.0, period=0.01)
     assert abs(line.h1[-1]) < 0.01
-    circle = closed_loop.run(CIRCLE, no_stop(), plant_params=plant,
+    circle = closed_loop.run(CIRCLE, no_stop(law=PAPER_LAW), plant_params=plant,
                              initial_pose=pose_for_pl(30.0, 15.0, 0.0), initial_speed=5.0,
                              desired_speed=1.414, duration=60.0, period=0.01)
     tail = circle.h1[circle.t > 40.0]
@@ -223,7 +226,7 @@ def test_idle_without_path_and_no_nan_on_bad_measurement() -> None:
 
 
 def test_nan_in_one_torque_gives_zero_torques(monkeypatch) -> None:
-    ctl = Controller()
+    ctl = Controller(ControllerConfig(law=PAPER_LAW))
     ctl.set_path(LINE_YX, 0.0, 0.0, 0.0)
     monkeypatch.setattr(ctl._inner, 'torque', lambda u, v, w: (1.0, math.nan))
     out = ctl.step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)

@@ -1,0 +1,214 @@
+"""The robust and adaptive laws (dpf_control.robust) on the pure closed loop: the targets on
+"real" plants (mass error, friction, delay, noise, a payload put on while moving), the nominal
+response of the paper, the building blocks, and a law switch at run time."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from dpf_control import closed_loop, plant_study, robust
+from dpf_control.controller import Controller, ControllerConfig
+from dpf_control.geometry import Arc, Line
+from dpf_control.paths import Path, circle
+from dpf_control.robust import FLOAT_OPS, LawConfig, LawState
+from dpf_sim.params import PlantOptions, RobotParams
+
+P = RobotParams()
+DEFAULT = LawConfig().law
+TARGET_PLANTS = [name for name in plant_study.PLANTS if name != 'nominal']
+
+
+def test_the_default_law_is_a_robust_one() -> None:
+    assert DEFAULT == 'adaptive_dob'
+    assert ControllerConfig().law.law == DEFAULT
+
+
+@pytest.mark.parametrize('plant', TARGET_PLANTS)
+def test_default_law_meets_the_targets_on_each_plant(plant: str) -> None:
+    """Mixed path (R = 3 m and 2 m arcs, 1 then 1.5 m/s): speed error < 1 % of v_d, |h| of the
+    true P_l < 5 cm at every arc transition and < 5 mm on the steady parts, once converged."""
+    path, trace = plant_study.run_case(DEFAULT, plant_study.PLANTS[plant])
+    m = plant_study.path_metrics(path, trace, 1.5)
+    assert m['converge_time'] < 12.0
+    assert m['transition_peak'] < 0.05
+    assert m['steady_peak'] < 0.005
+    assert m['speed_error'] < 0.01
+
+
+@pytest.mark.parametrize('plant', ['mass x3', 'viscous 0.5', 'coulomb 1'])
+def test_the_paper_law_misses_them(plant: str) -> None:
+    """The same measurement fails for the paper's law (so the targets test something)."""
+    path, trace = plant_study.run_case('paper', plant_study.PLANTS[plant])
+    m = plant_study.path_metrics(path, trace, 1.5)
+    assert not (m['transition_peak'] < 0.05 and m['steady_peak'] < 0.005
+                and m['speed_error'] < 0.01)
+
+
+def analytic_second_order(t: np.ndarray, y0: float, yd0: float, k_p: float, k_d: float
+                          ) -> np.ndarray:
+    disc = math.sqrt(k_d**2 - 4 * k_p)
+    s1, s2 = (-k_d + disc) / 2, (-k_d - disc) / 2
+    c2 = (yd0 - s1 * y0) / (s2 - s1)
+    return (y0 - c2) * np.exp(s1 * t) + c2 * np.exp(s2 * t)
+
+
+@pytest.mark.parametrize('law', ['paper', 'dob', DEFAULT])
+def test_nominal_plant_keeps_the_papers_response(law: str) -> None:
+    """Section 3.2 (y = x, P_l from (0.8, 0.2) at rest, 1.414 m/s) on the model's own plant:
+    ``h`` within 5 mm of ``h'' + k_d h' + k_p h = 0`` and the speed of ``v' = k_v (v_d - v)``."""
+    cfg = ControllerConfig(stop_at_end=False, law=LawConfig(law=law))
+    line = Path([Line((0.0, 0.0), (200.0, 200.0))])
+    start = (0.8 - P.d, 0.2, 0.0)
+    trace = closed_loop.run(line, cfg, initial_pose=start, desired_speed=1.414, duration=12.0)
+    g = cfg.gains
+    h0 = (0.2 - 0.8) / math.sqrt(2)
+    expected = analytic_second_order(trace.t, h0, 0.0, g.k_p, g.k_d)
+    assert np.max(np.abs(trace.h1 - expected)) < 0.005
+    assert np.max(np.abs(trace.v - 1.414 * (1 - np.exp(-g.k_v * trace.t)))) < 0.01
+
+
+def _payload_step(law: str, offset: tuple[float, float]) -> tuple[closed_loop.Trace, float]:
+    """An arc of R = 3 m at 1.5 m/s; at t = 15 s a payload of +50 % of the platform mass."""
+    path = circle((0.0, 3.0), 3.0, -math.pi / 2)
+    t_step = 15.0
+    load = PlantOptions(payload_mass=0.5 * P.m_c, payload_x=offset[0], payload_y=offset[1],
+                        payload_inertia=0.5)
+    cfg = ControllerConfig(stop_at_end=False, law=LawConfig(law=law))
+    trace = closed_loop.run(path, cfg, initial_pose=(0.0, 0.0, 0.0), initial_speed=1.5,
+                            desired_speed=1.5, duration=30.0, plant_changes=[(t_step, load)])
+    return trace, t_step
+
+
+def _recovery_time(trace: closed_loop.Trace, t_step: float, tol: float = 0.005) -> float:
+    after = trace.t >= t_step
+    out = np.flatnonzero(after & (np.abs(trace.h1) >= tol))
+    return 0.0 if out.size == 0 else float(trace.t[out[-1]] - t_step)
+
+
+@pytest.mark.parametrize('offset', [(P.d, 0.0), (0.6, 0.25)])
+def test_payload_step_while_moving_is_recovered_within_5_mm_in_5_s(
+        offset: tuple[float, float]) -> None:
+    trace, t_step = _payload_step(DEFAULT, offset)
+    before = (trace.t > 10.0) & (trace.t < t_step)
+    assert np.max(np.abs(trace.h1[before])) < 0.005          # converged before the step
+    assert np.max(np.abs(trace.tau[trace.t >= t_step])) > 0   # it did run
+    assert _recovery_time(trace, t_step) < 5.0
+    assert abs(np.mean(trace.v[trace.t > t_step + 5.0]) - 1.5) < 0.015
+
+
+def test_payload_step_offsets_the_papers_law() -> None:
+    trace, t_step = _payload_step('paper', (0.6, 0.25))
+    assert _recovery_time(trace, t_step) > 5.0
+
+
+# --- building blocks ----------------------------------------------------------------------------
+
+def test_observer_estimates_a_constant_disturbance() -> None:
+    """``y' = w + d`` with a constant ``d``: ``d^ -> d`` and the compensated loop holds ``y``."""
+    cfg = LawConfig(law='dob', dob_bandwidth=10.0)
+    st = LawState(P)
+    y, d, dt = 0.0, 0.7, 0.01
+    for _ in range(300):
+        robust.observe(st, cfg, FLOAT_OPS, dt, 0.0, y, False, True, False)
+        _, c2 = robust.outer(st, cfg, FLOAT_OPS, dt, 0.0, -y, False, False, False, True)
+        w = -2.0 * y + c2
+        robust.remember(st, 0.0, w)
+        y += dt * (w + d)
+    assert st.d2 == pytest.approx(d, abs=1e-3)
+    assert abs(y) < 1e-3
+    # held (saturated): no update of the estimate
+    robust.observe(st, cfg, FLOAT_OPS, dt, 0.0, y + 1.0, False, True, True)
+    assert st.d2 == pytest.approx(d, abs=1e-3) and st.y2 == y + 1.0
+
+
+def test_adaptive_torque_at_the_model_is_the_papers_computed_torque() -> None:
+    from dpf_control.law import ComputedTorque
+    cfg = LawConfig()
+    st = LawState(P)
+    for u, v, w in (((0.5, -0.3), 1.2, 0.4), ((2.0, 1.0), -0.5, -0.8)):
+        ref = ComputedTorque(P).torque(u, v, w)
+        got = robust.adaptive_torque(st, cfg, P, FLOAT_OPS, u[0], u[1], v, w)
+        assert got == pytest.approx(ref, rel=1e-12, abs=1e-12)
+
+
+def test_adaptive_estimates_stay_within_their_bounds() -> None:
+    """Absurd torques (1000 N m) drive the estimates to the bounds, never past them."""
+    cfg = LawConfig(adapt_gain=200.0)
+    st = LawState(P)
+    bounds = robust.theta_bounds(cfg, P)
+    scales = robust.scales_of(cfg, P)
+    rng = np.random.default_rng(3)
+    for k in range(500):
+        v, w = float(rng.uniform(-2, 2)), float(rng.uniform(-1, 1))
+        st.tau = (1000.0 * (-1) ** k, -1000.0)
+        robust.adapt(st, cfg, P, FLOAT_OPS, 0.01, v, w, bounds, scales, False)
+        for t, lo, hi in zip(st.theta, *bounds, strict=True):
+            assert lo <= t <= hi
+    assert any(t in (lo, hi) for t, lo, hi in zip(st.theta, *bounds, strict=True))
+
+
+def test_adaptive_estimates_approach_the_plant() -> None:
+    """On a heavy plant (x3 masses) the mass estimate moves from the model towards the plant."""
+    path = Path([Line((0.0, 0.0), (5.0, 0.0)), Arc((5.0, 3.0), 3.0, -math.pi / 2, math.pi / 2),
+                 Line((8.0, 3.0), (8.0, 30.0))])
+    cfg = ControllerConfig(stop_at_end=False, law=LawConfig(law='adaptive'))
+    ctl = Controller(cfg)
+    plant = P.with_mass_factors(3.0, 3.0)
+    from dpf_sim.integrate import Plant
+    from dpf_sim.model import base_pose, forward_speed, state_from_pose, yaw_rate
+    sim = Plant(plant)
+    x = state_from_pose(-1.0, 0.3, 0.0, plant)
+    ctl.set_path(path, -1.0, 0.3, 0.0)
+    for k in range(2000):
+        xo, yo, yaw = base_pose(x, plant)
+        out = ctl.step(k * 0.01, xo, yo, yaw, forward_speed(x[5], x[6], plant),
+                       yaw_rate(x[5], x[6], plant), 1.0 + 0.5 * (k > 1000))
+        x = sim.step(x, (out.tau_r, out.tau_l), 0.01, 1)
+    est = ctl.law_estimates()
+    assert est['theta.m_c'] > 2.0 * P.m_c
+    assert est['theta.m_c.min'] == 0.25 * P.m_c and est['theta.m_c.max'] == 4.0 * P.m_c
+
+
+def test_law_config_validates() -> None:
+    with pytest.raises(ValueError, match='law must be one of'):
+        LawConfig(law='pid')
+    with pytest.raises(ValueError, match='dob_bandwidth'):
+        LawConfig(dob_bandwidth=0.0)
+    with pytest.raises(ValueError, match='bound_low'):
+        LawConfig(bound_low=1.5)
+
+
+# --- law switch at run time ---------------------------------------------------------------------
+
+@pytest.mark.parametrize(('first', 'second'), [('paper', 'adaptive_dob'), ('paper', 'dob'),
+                                               ('dob', 'adaptive_dob'), ('paper', 'integral')])
+def test_law_switch_while_moving_gives_no_torque_jump(first: str, second: str) -> None:
+    """Switching law on a wrong plant (masses x2, friction): the torque at the switch changes
+    no more than between ordinary steps around it."""
+    path = circle((0.0, 3.0), 3.0, -math.pi / 2)
+    plant = P.with_mass_factors(2.0, 2.0)
+    options = PlantOptions(wheel_friction=0.2, coulomb_friction=0.5)
+    from dpf_sim.integrate import Plant
+    from dpf_sim.model import base_pose, forward_speed, state_from_pose, yaw_rate
+    sim = Plant(plant, options)
+    cfg = ControllerConfig(stop_at_end=False, law=LawConfig(law=first))
+    ctl = Controller(cfg)
+    x = state_from_pose(0.0, 0.0, 0.0, plant, speed=1.0)
+    ctl.set_path(path, 0.0, 0.0, 0.0)
+    taus = []
+    for k in range(1500):
+        if k == 1000:
+            ctl.configure(replace(cfg, law=LawConfig(law=second)))
+        xo, yo, yaw = base_pose(x, plant)
+        out = ctl.step(k * 0.01, xo, yo, yaw, forward_speed(x[5], x[6], plant),
+                       yaw_rate(x[5], x[6], plant), 1.0)
+        taus.append((out.tau_r, out.tau_l))
+        x = sim.step(x, taus[-1], 0.01, 1)
+    tau = np.array(taus)
+    jumps = np.abs(np.diff(tau, axis=0)).max(axis=1)
+    ordinary = jumps[980:999].max()
+    assert jumps[999] <= max(3.0 * ordinary, 0.05)
