@@ -20,6 +20,20 @@
     plant:
       torque_limit: 0.0    # motor saturation |tau| <= limit (N m); 0.0 (or .inf) = no limit
       wheel_friction: 0.0  # viscous wheel friction (N m s/rad), >= 0
+      # dry (Coulomb) wheel friction (N m per wheel), >= 0: the torque
+      # -coulomb_friction * tanh(theta' / coulomb_speed) on each wheel. Read-only.
+      coulomb_friction: 0.0
+      coulomb_speed: 0.05  # rad/s over which the sign of the wheel rate is smoothed, > 0
+      # each step integrates the torque commanded this many control periods earlier (zero
+      # torque before; cleared by ~/reset and initialpose). Integer >= 0. Read-only.
+      command_delay: 0
+      # a payload on the platform: mass (kg) at (payload_x, payload_y) in the frame of
+      # base_link (x forward, y left, m) with its own inertia (kg m^2). Settable while moving
+      # (set_parameters), from the next step on: a load put on the robot.
+      payload_mass: 0.0
+      payload_x: 0.0
+      payload_y: 0.0
+      payload_inertia: 0.0
     initial_pose: [0.0, 0.0, 0.0]  # base_link [x, y, yaw] (m, m, rad) at start and ~/reset
     initial_speed: 0.0             # forward speed of P_o (m/s) at start and ~/reset
     control_period: 0.01   # s; the torque is held over one period (read-only)

@@ -13,7 +13,9 @@ Topics
     travel as CDR bytes (raw subscription, :mod:`dpf_control.cdr`): only the stamp, pose and
     twist are decoded.
   - ``~/state`` (diagnostic_msgs/DiagnosticArray, every ``state_decimation``-th step): key-values
-    ``mode, regime, segment, h1, h1_dot, speed_error, det_phi, saturated, finished``.
+    ``mode, regime, segment, h1, h1_dot, speed_error, det_phi, saturated, finished``, the
+    ``law`` and its estimates with their bounds (``theta.<m_c|m_w|I_c|I_w|f_v|f_c>[.min|.max]``,
+    ``dob.h1``, ``dob.v``, ``integral.h1``, ``integral.v``; :meth:`Controller.law_estimates`).
   - ``~/markers`` (visualization_msgs/MarkerArray, transient-local): the path's segments.
 """
 
@@ -198,6 +200,8 @@ class ControllerNode(Node):
             'segment': str(out.segment), 'h1': f'{out.h1:.6g}', 'h1_dot': f'{out.h1_dot:.6g}',
             'speed_error': f'{out.speed_error:.6g}', 'det_phi': f'{out.det_phi:.6g}',
             'saturated': str(out.saturated).lower(), 'finished': str(out.finished).lower(),
+            'law': self.controller.config.law.law,
+            **{k: f'{v:.6g}' for k, v in self.controller.law_estimates().items()},
         }
         status.values = [KeyValue(key=k, value=v) for k, v in items.items()]
         arr = DiagnosticArray()

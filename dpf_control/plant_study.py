@@ -96,8 +96,9 @@ def true_cross_track(path: Path, trace: Trace, e: float) -> tuple[np.ndarray, np
 
 
 def path_metrics(path: Path, trace: Trace, v_d: float, e: float = 0.3,
-                 end_margin: float = 0.5) -> dict[str, float]:
-    """The metrics of the module docstring; ``v_d`` the final desired speed.
+                 end_margin: float = 0.5, speed_change: float = 12.0) -> dict[str, float]:
+    """The metrics of the module docstring; ``v_d`` the final desired speed, set at
+    ``speed_change`` s. ``trace`` needs ``t, x, y, yaw, v, tau`` (true pose of base_link).
 
     The last ``end_margin`` m of the path (where a run may reach its end) is left out.
     """
@@ -116,7 +117,7 @@ def path_metrics(path: Path, trace: Trace, v_d: float, e: float = 0.3,
     usable = (t >= start) & (s_left > end_margin)
     trans = usable & (since <= SETTLE)
     steady = usable & (since > SETTLE) & (t >= t_conv + SETTLE)
-    last_speed = steady & (t >= 12.0 + SETTLE)
+    last_speed = steady & (t >= speed_change + SETTLE)
     speed_err = (abs(float(np.mean(trace.v[last_speed])) - v_d) / v_d
                  if last_speed.any() else math.nan)
     return {

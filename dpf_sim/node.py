@@ -34,11 +34,17 @@ Modes:
   is logged once until fresh commands arrive.
 
 Parameters (defaults equal ``config/sim.yaml``). Read-only, fixed at start: ``robot.*``,
-``plant.torque_limit`` (0 or .inf = no limit), ``plant.wheel_friction``, ``control_period``,
-``substeps``, ``mode``, ``wheel_joints``, ``odom_frame``, ``base_frame``. Changeable at run time
-(validated, refused with a reason otherwise): ``real_time_factor``, ``command_timeout``,
-``resend_period``, ``noise.*`` (a new seed restarts the noise sequence), ``initial_pose`` and
-``initial_speed`` (used by the next ``~/reset``).
+``plant.torque_limit`` (0 or .inf = no limit), ``plant.wheel_friction``,
+``plant.coulomb_friction``, ``plant.coulomb_speed``, ``plant.command_delay``,
+``control_period``, ``substeps``, ``mode``, ``wheel_joints``, ``odom_frame``, ``base_frame``.
+Changeable at run time (validated, refused with a reason otherwise): ``plant.payload_*`` (a
+load put on the robot while it moves: applies from the next step), ``real_time_factor``,
+``command_timeout``, ``resend_period``, ``noise.*`` (a new seed restarts the noise sequence),
+``initial_pose`` and ``initial_speed`` (used by the next ``~/reset``).
+
+``plant.command_delay`` (an integer number of control periods): each step integrates the
+command received that many steps earlier (zero torque before; a reset or a new pose clears the
+commands in flight), so lockstep runs stay deterministic.
 """
 
 from __future__ import annotations
@@ -69,7 +75,7 @@ from dpf_control.topics import STREAM_DEPTH
 from dpf_sim import model
 from dpf_sim.integrate import Plant
 from dpf_sim.noise import Measurement, MeasurementNoise, NoiseOptions
-from dpf_sim.params import PlantOptions, RobotParams, as_number, check_finite
+from dpf_sim.params import CommandDelay, PlantOptions, RobotParams, as_number, check_finite
 
 NODE_NAME = 'dpf_simulator'
 MODES = ('lockstep', 'realtime')
@@ -93,12 +99,27 @@ _ROBOT_DOC = {
     'r': 'wheel radius (m)',
 }
 
+PLANT_EFFECTS = ('wheel_friction', 'coulomb_friction', 'coulomb_speed', 'command_delay',
+                 'payload_mass', 'payload_x', 'payload_y', 'payload_inertia')
+"""The ``plant.*`` parameters that are :class:`PlantOptions` fields of the same name."""
+
 # name -> (default, description, read_only). The defaults are those of config/sim.yaml.
 PARAMETERS: dict[str, tuple[Any, str, bool]] = {
     **{f'robot.{f.name}': (getattr(_ROBOT, f.name), _ROBOT_DOC[f.name], True)
        for f in fields(RobotParams)},
     'plant.torque_limit': (0.0, 'motor saturation |tau| <= limit (N m); 0 or .inf: none', True),
     'plant.wheel_friction': (0.0, 'viscous wheel friction (N m s/rad), >= 0', True),
+    'plant.coulomb_friction': (0.0, 'dry (Coulomb) wheel friction (N m per wheel), >= 0', True),
+    'plant.coulomb_speed': (0.05, 'wheel rate (rad/s) over which the dry friction is smoothed '
+                                  '(tanh), > 0', True),
+    'plant.command_delay': (0, 'torque applied this many control periods after it is '
+                               'commanded, integer >= 0', True),
+    'plant.payload_mass': (0.0, 'payload on the platform (kg), >= 0; settable while moving',
+                           False),
+    'plant.payload_x': (0.0, 'payload position forward of base_link (m)', False),
+    'plant.payload_y': (0.0, 'payload position left of base_link (m)', False),
+    'plant.payload_inertia': (0.0, 'payload inertia about its own vertical axis (kg m^2)',
+                              False),
     'initial_pose': ([0.0, 0.0, 0.0], 'base_link pose [x, y, yaw] (m, m, rad) at start/reset',
                      False),
     'initial_speed': (0.0, 'forward speed of P_o at start/reset (m/s)', False),
@@ -185,7 +206,7 @@ def build_config(values: Mapping[str, Any]) -> SimConfig:
     try:
         limit = float(limit)
         plant = PlantOptions(torque_limit=math.inf if limit == 0.0 else limit,
-                             wheel_friction=values['plant.wheel_friction'])
+                             **{key: values[f'plant.{key}'] for key in PLANT_EFFECTS})
     except (TypeError, ValueError) as err:
         raise ValueError(f'parameter plant.*: {err} (plant.torque_limit: 0 or .inf for none)'
                          ) from err
@@ -296,6 +317,7 @@ class SimulatorNode(Node):
             raise ValueError(f'invalid parameters: {err}') from err
         self._cfg = cfg
         self._plant = Plant(cfg.robot, cfg.plant)
+        self._delay = CommandDelay(cfg.plant.command_delay)
         self._noise = MeasurementNoise(cfg.noise)
         self._period_ns = round(cfg.control_period * 1e9)
         self._x: tuple[float, ...] = cfg.initial_state()
@@ -376,7 +398,7 @@ class SimulatorNode(Node):
     def _advance(self, tau: tuple[float, float]) -> None:
         """Integrate one control period with ``tau`` held; guard against a non-finite state."""
         cfg = self._cfg
-        applied = self._plant.saturate(*tau)
+        applied = self._plant.saturate(*self._delay.push(tau))
         try:
             x: tuple[float, ...] | None = self._plant.step(
                 self._x, applied, cfg.control_period, cfg.substeps)
@@ -438,6 +460,7 @@ class SimulatorNode(Node):
 
     def _set_state(self, x: tuple[float, ...]) -> None:
         self._x = x
+        self._delay.clear()
         self._publish(fresh=True)
 
     # --- callbacks -------------------------------------------------------------------------
@@ -573,6 +596,8 @@ class SimulatorNode(Node):
         old = self._cfg
         cfg = build_config(self._parameter_values())
         self._cfg = cfg
+        if cfg.plant != old.plant:
+            self._plant.set_options(cfg.plant)
         if cfg.noise != old.noise:
             self._noise = MeasurementNoise(cfg.noise)
             self._set_covariance(cfg.noise)
