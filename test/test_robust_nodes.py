@@ -179,7 +179,7 @@ def test_law_switch_at_run_time_gives_no_torque_jump(ros_context, executor) -> N
     # estimates ramp the compensation in over a few tenths of a second: each step changes the
     # torque by a small part of the total change the new law makes (a jump would be all of it)
     assert jumps[k - 2:k + 1].max() <= max(3.0 * jumps[k - 30:k - 5].max(), 0.01)
-    total = np.abs(tau[k + 300] - tau[k - 1]).max()
+    total = np.abs(tau[k:k + 300] - tau[k - 1]).max()
     assert total > 1.0
     assert jumps[k + 1:k + 300].max() < 0.15 * total
     bad = ctl.set_parameters([Parameter('law', value='pid')])
