@@ -14,6 +14,7 @@ from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import Trigger
 
 from dpf_control import pathspec, plant_study
 from dpf_control.node import LATCHED, ControllerNode
@@ -184,3 +185,32 @@ def test_law_switch_at_run_time_gives_no_torque_jump(ros_context, executor) -> N
     assert jumps[k + 1:k + 300].max() < 0.15 * total
     bad = ctl.set_parameters([Parameter('law', value='pid')])
     assert not bad[0].successful and 'law' in bad[0].reason
+
+
+def test_simulator_delays_commands_and_refuses_bad_plant_values(ros_context, executor) -> None:
+    """``plant.command_delay = 2``: step ``k`` applies the command of step ``k - 2`` (zero
+    before); a negative payload is refused with a reason naming it; a reset clears the
+    commands in flight."""
+    import rclpy.node
+
+    sim = SimulatorNode(context=ros_context, parameter_overrides=[
+        Parameter('mode', value='lockstep'), Parameter('plant.command_delay', value=2)])
+    executor.add_node(sim)
+    node = rclpy.node.Node('commander', context=ros_context)
+    executor.add_node(node)
+    pub = node.create_publisher(Float64MultiArray, '/wheel_torques', 10)
+    assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 5.0)
+    applied = []
+    for k in range(4):
+        pub.publish(Float64MultiArray(data=[float(k + 1), -float(k + 1)]))
+        assert spin_until(executor, lambda k=k: sim.step_count == k + 1, 5.0)
+        applied.append(sim.applied_torque)
+    assert applied == [(0.0, 0.0), (0.0, 0.0), (1.0, -1.0), (2.0, -2.0)]
+    bad = sim.set_parameters([Parameter('plant.payload_mass', value=-1.0)])
+    assert not bad[0].successful and 'payload_mass' in bad[0].reason
+    ro = sim.set_parameters([Parameter('plant.command_delay', value=1)])
+    assert not ro[0].successful                       # read-only
+    sim._on_reset(Trigger.Request(), Trigger.Response())
+    pub.publish(Float64MultiArray(data=[9.0, 9.0]))
+    assert spin_until(executor, lambda: sim.step_count == 5, 5.0)
+    assert sim.applied_torque == (0.0, 0.0)
