@@ -23,6 +23,14 @@ Parameters (defaults in brackets):
 ``model_m_w_factor``
 ``noise_position``  std of the measured x and y (m) [0]; run ``i`` uses seed ``seed + i``
 ``noise_yaw``       std of the measured yaw (rad) [0]
+``wheel_friction``  plant's viscous wheel friction (N m s/rad) [the spec's ``plant_options``]
+``coulomb_friction`` plant's dry wheel friction (N m) [the spec's]
+``command_delay``   plant's command delay (control periods, an integer) [the spec's]
+``payload_mass``,   a payload (kg) at ``(payload_x, payload_y)`` in the frame of base_link (m)
+``payload_x``,      [the spec's]
+``payload_y``
+``law``             the control law, by its index in :data:`dpf_control.robust.LAWS`
+                    (0 = ``paper`` ... 4 = ``adaptive_dob``) [the config's]
 ==================  ===========================================================================
 
 No printing and no argv here: :mod:`dpf_control.tools.sweep` is the command line.
@@ -43,6 +51,7 @@ import numpy as np
 from dpf_control.batch import run_batch
 from dpf_control.controller import ControllerConfig
 from dpf_control.paths import Path
+from dpf_control.robust import LAWS
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions
 
@@ -59,9 +68,12 @@ __all__ = [
     'write_parquet',
 ]
 
+PLANT_AXES = ('wheel_friction', 'coulomb_friction', 'command_delay', 'payload_mass',
+              'payload_x', 'payload_y')
+"""Sweep parameters that are :class:`~dpf_sim.params.PlantOptions` fields."""
 PARAMETERS = ('x', 'y', 'heading_deg', 'initial_speed', 'desired_speed', 'k_p', 'k_d', 'k_v',
               'L', 'm_c_factor', 'm_w_factor', 'model_m_c_factor', 'model_m_w_factor',
-              'noise_position', 'noise_yaw')
+              'noise_position', 'noise_yaw', *PLANT_AXES, 'law')
 """Names of the parameters a sweep can vary (see the module docstring)."""
 METRICS = ('converge_time', 'peak_torque', 'rms_cross_track', 'final_h1', 'final_speed',
            'align_time', 'final_segment', 'finished', 'failure', 'failed')
@@ -107,7 +119,10 @@ class SweepSpec:
                 'desired_speed': 1.0, 'k_p': g.k_p, 'k_d': g.k_d, 'k_v': g.k_v,
                 'L': self.config.L, 'm_c_factor': 1.0, 'm_w_factor': 1.0,
                 'model_m_c_factor': 1.0, 'model_m_w_factor': 1.0, 'noise_position': 0.0,
-                'noise_yaw': 0.0}
+                'noise_yaw': 0.0,
+                **{k: float(getattr(self.plant_options or PlantOptions(), k))
+                   for k in PLANT_AXES},
+                'law': float(LAWS.index(self.config.law.law))}
 
 
 def _check_names(names: Iterator[str] | Sequence[str]) -> None:
@@ -169,7 +184,7 @@ class _Builder:
 
     def config(self, row: Mapping[str, float], index: int) -> ControllerConfig:
         key = tuple(row[k] for k in ('k_p', 'k_d', 'k_v', 'L', 'model_m_c_factor',
-                                     'model_m_w_factor'))
+                                     'model_m_w_factor', 'law'))
         cfg = self._configs.get(key)
         if cfg is None:
             base = self.spec.config
@@ -177,7 +192,12 @@ class _Builder:
                 gains = replace(base.gains, k_p=row['k_p'], k_d=row['k_d'], k_v=row['k_v'])
                 model = base.model.with_mass_factors(row['model_m_c_factor'],
                                                      row['model_m_w_factor'])
-                cfg = replace(base, gains=gains, L=row['L'], model=model)
+                code = row['law']
+                if code != int(code) or not 0 <= code < len(LAWS):
+                    raise ValueError(f'law must be an index 0..{len(LAWS) - 1} into {LAWS}, '
+                                     f'got {code}')
+                law = replace(base.law, law=LAWS[int(code)])
+                cfg = replace(base, gains=gains, L=row['L'], model=model, law=law)
             except ValueError as err:
                 raise SweepError(f'run {index}: {err}') from err
             self._configs[key] = cfg
@@ -204,9 +224,15 @@ def _settings(spec: SweepSpec, builder: _Builder, row: Mapping[str, float], inde
         plant = cfg.model.with_mass_factors(row['m_c_factor'], row['m_w_factor'])
         noise = NoiseOptions(position=row['noise_position'], yaw=row['noise_yaw'],
                              seed=spec.seed + index)
+        delay = row['command_delay']
+        if delay != int(delay):
+            raise ValueError(f'command_delay must be an integer, got {delay}')
+        options = replace(spec.plant_options or PlantOptions(),
+                          **{k: row[k] for k in PLANT_AXES if k != 'command_delay'},
+                          command_delay=int(delay))
     except ValueError as err:
         raise SweepError(f'run {index}: {err}') from err
-    return {'config': cfg, 'plant_params': plant, 'plant_options': spec.plant_options,
+    return {'config': cfg, 'plant_params': plant, 'plant_options': options,
             'initial_pose': (x, y, yaw), 'initial_speed': row['initial_speed'],
             'desired_speed': row['desired_speed'], 'duration': spec.duration,
             'period': spec.period, 'substeps': int(spec.substeps),
@@ -226,7 +252,8 @@ def _run_chunk(job: tuple[SweepSpec, dict[str, np.ndarray], int]) -> dict[str, n
         initial_poses=[s['initial_pose'] for s in settings],
         initial_speeds=table['initial_speed'], desired_speeds=table['desired_speed'],
         plant_params=[s['plant_params'] for s in settings],
-        plant_options=spec.plant_options, duration=spec.duration, period=spec.period,
+        plant_options=[s['plant_options'] for s in settings], duration=spec.duration,
+        period=spec.period,
         substeps=int(spec.substeps), noise=noise, converge_tolerance=spec.tolerance,
         hold=spec.hold)
     return result.columns()

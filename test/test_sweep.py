@@ -25,6 +25,7 @@ from dpf_control.sweep import (
     write_csv,
 )
 from dpf_control.tools.sweep import main
+from dpf_sim.params import PlantOptions
 
 CIRCLE = parse_spec_text('start 30 20 90; arc 10 360')
 MIXED = parse_spec_text('start 0 0 0; line 4; arc 3 90; line 3')
@@ -97,6 +98,28 @@ def test_gains_masses_and_noise_per_run_in_workers() -> None:
     check_against_scalar(spec, runs, serial)
     assert run_settings(spec, runs, 2)['noise'].seed == 7
     assert run_settings(spec, runs, 1)['plant_params'].m_c == 60.0
+
+
+def test_plant_effect_and_law_axes_agree_with_single_scalar_runs() -> None:
+    """The new axes: friction (viscous, dry), command delay, payload, law (by index)."""
+    spec = SweepSpec(path=MIXED, config=ControllerConfig(stop_at_end=False), duration=8.0)
+    runs = grid({'law': [0.0, 2.0, 4.0], 'coulomb_friction': [0.0, 1.0]})
+    runs.update(wheel_friction=[0.3] * 6, command_delay=[1.0, 0.0] * 3,
+                payload_mass=[0.0, 0.0, 10.0, 0.0, 0.0, 15.0], payload_y=[0.1] * 6,
+                m_c_factor=[2.0] * 6, y=[0.5] * 6)
+    table = run_sweep(spec, runs)
+    check_against_scalar(spec, runs, table)
+    settings = run_settings(spec, runs, 5)
+    assert settings['config'].law.law == 'adaptive_dob'
+    assert settings['plant_options'] == PlantOptions(
+        wheel_friction=0.3, coulomb_friction=1.0, payload_mass=15.0, payload_y=0.1)
+    assert run_settings(spec, runs, 0)['plant_options'].command_delay == 1
+    # the laws differ on this plant: the robust ones end nearer the path than the paper's
+    assert abs(table['final_h1'][4]) < abs(table['final_h1'][0])
+    for bad in ({'law': [1.5]}, {'law': [7.0]}, {'command_delay': [0.5]},
+                {'payload_mass': [-1.0]}):
+        with pytest.raises(SweepError, match='run 0'):
+            run_sweep(spec, bad)
 
 
 def test_random_sample_is_seeded_and_in_range() -> None:

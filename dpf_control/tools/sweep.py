@@ -43,6 +43,15 @@ def _number(text: str, what: str) -> float:
     return value
 
 
+def _value(name: str, text: str, what: str) -> float:
+    """A number; for ``law`` also a law's name (its index in ``robust.LAWS``)."""
+    if name == 'law':
+        from dpf_control.robust import LAWS
+        if text in LAWS:
+            return float(LAWS.index(text))
+    return _number(text, what)
+
+
 def _split(item: str) -> tuple[str, str]:
     from dpf_control.sweep import PARAMETERS
 
@@ -69,7 +78,7 @@ def parse_axis(item: str) -> tuple[str, list[float]]:
         if count > MAX_RUNS:
             raise argparse.ArgumentTypeError(f'{item!r}: {count} values is too many')
         return name, [start + k * step for k in range(count)]
-    return name, [_number(v, item) for v in text.split(',')]
+    return name, [_value(name, v, item) for v in text.split(',')]
 
 
 def parse_range(item: str) -> tuple[str, tuple[float, float]]:
@@ -87,7 +96,7 @@ def parse_range(item: str) -> tuple[str, tuple[float, float]]:
 def parse_value(item: str) -> tuple[str, float]:
     """``NAME=VALUE``."""
     name, text = _split(item)
-    return name, _number(text, item)
+    return name, _value(name, text, item)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -95,7 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog='dpf_sweep', description='Sweep closed-loop runs on the batch core (no ROS).',
         epilog='Parameters: x y heading_deg initial_speed desired_speed k_p k_d k_v L '
                'm_c_factor m_w_factor model_m_c_factor model_m_w_factor noise_position '
-               'noise_yaw (see dpf_control.sweep).')
+               'noise_yaw wheel_friction coulomb_friction command_delay payload_mass payload_x '
+               'payload_y law (a name: paper, integral, dob, adaptive, adaptive_dob; or its '
+               'index) (see dpf_control.sweep).')
     where = parser.add_mutually_exclusive_group()
     where.add_argument('--path', metavar='SPEC', help='path spec text, e.g. "start 0 0 0; line '
                        f'20; arc 5 90" (default: the paper\'s circle "{DEFAULT_PATH}")')
