@@ -3,8 +3,10 @@
 Runs every scenario in ``config/scenarios`` (or those named with ``--only``) on the ROS graph
 (simulator and controller nodes in lockstep, recorded to MCAP bags; two runs at a time, each on
 its own ROS domain), evaluates each bag with :mod:`dpf_control.tools.eval_cli` in the worker
-that ran it, regenerates the paper's figures (1, 4, 5, 6, 7) plus the sensor-noise and
-mixed-path runs, and writes ``report.md`` to the output folder, whose path it prints.
+that ran it, regenerates the paper's figures (1, 4, 5, 6, 7; the paper's scenarios run the
+paper's law) plus the sensor-noise and mixed-path runs and a "real plant" section (the paper's
+law against the robust law on plants with friction, delay, mass error and torque limits), and
+writes ``report.md`` to the output folder, whose path it prints.
 """
 
 from __future__ import annotations
@@ -51,7 +53,18 @@ FIGURES = [
      'path'),
     ('mixed_speed', 'Mixed path: forward speed (schedule 1.0 then 1.5 m/s, stop at the end)',
      'mixed_path', ['mixed_path'], 'speed'),
+    ('real_friction', 'Real plant: mixed path with unmodelled friction (0.3 N m s/rad + 1 N m), '
+     'one period of delay and odometry noise, paper vs robust law: cross-track error',
+     'real_plant_friction', ['paper', 'robust'], 'cross_track'),
+    ('real_friction_speed', 'Real plant: the same, forward speed', 'real_plant_friction',
+     ['paper', 'robust'], 'speed'),
+    ('real_mass_circle', 'Real plant: the circle of Fig. 7(b), masses x2, paper vs robust law '
+     '(the offset goes)', 'real_plant_mass_circle', ['paper', 'robust'], 'cross_track'),
+    ('real_tight_arcs', 'Real plant: arcs of R = 0.6 m at 2 m/s with 20 N m motors, paper vs '
+     'robust law', 'real_plant_tight_arcs', ['paper', 'robust'], 'path'),
 ]
+REAL_PLANT = ('real_plant_friction', 'real_plant_mass_circle', 'real_plant_tight_arcs')
+"""The scenarios of the report's "real plant" section (paper law vs robust law)."""
 
 _DOMAIN = None
 
@@ -127,6 +140,24 @@ def run_all(out: FsPath, pool: Any, files: Sequence[FsPath]) -> list[DemoRun]:
     return results
 
 
+def real_plant_table(results: Sequence[DemoRun]) -> list[str]:
+    """The "real plant" section: per scenario and law, the cross-track error after the first
+    5 cm (RMS, max), the final one, the RMS speed error and the peak torque."""
+    lines = ['## Real plant: the paper\'s law against the robust law', '',
+             'Same plants, same paths; `paper` is the exact law of the paper, `robust` the '
+             'default (`adaptive_dob`). Cross-track error of `P_l` from its first entry within '
+             '5 cm on.', '',
+             '| scenario | law | RMS h (mm) | max h (mm) | final h (mm) | RMS v_d - v (m/s) | '
+             'peak torque (N m) |', '|---|---|---|---|---|---|---|']
+    order = {name: i for i, name in enumerate(REAL_PLANT)}
+    for res in sorted(results, key=lambda r: (order[r.scenario], r.name)):
+        m = res.evaluation.metrics
+        lines.append(f'| {res.scenario} | {res.name} | {1000 * m.cte_rms_converged:.1f} | '
+                     f'{1000 * m.cte_max_converged:.1f} | {1000 * m.cte_final:.1f} | '
+                     f'{m.speed_error_rms:.3f} | {m.torque_peak:.1f} |')
+    return [*lines, '']
+
+
 def write_report(out: FsPath, results: Sequence[DemoRun], wall: float, pool: Any,
                  files: Sequence[FsPath]) -> FsPath:
     """``out/report.md``: a metrics table per scenario and the figures (drawn in ``pool``)."""
@@ -149,6 +180,9 @@ def write_report(out: FsPath, results: Sequence[DemoRun], wall: float, pool: Any
                                                  key=lambda res: order.index(res.name))]
         lines += [f'## {scenario}', '', runs[0].description, '',
                   format_table([(e.name, e.metrics) for e in evs], markdown=True), '']
+    real = [res for res in results if res.scenario in REAL_PLANT]
+    if real:
+        lines += real_plant_table(real)
     lines += ['## Figures', '']
     fig_dir = out / 'figures'
     figures = [(fig_id, caption, kind, [(v, evaluations[(scenario, v)].series)

@@ -74,6 +74,10 @@ def simulator_parameters(run: Run) -> dict[str, Any]:
     params.update({
         'plant.torque_limit': 0.0 if math.isinf(limit) else float(limit),
         'plant.wheel_friction': float(run.plant.wheel_friction),
+        **{f'plant.{k}': float(getattr(run.plant, k)) for k in (
+            'coulomb_friction', 'coulomb_speed', 'payload_mass', 'payload_x', 'payload_y',
+            'payload_inertia')},
+        'plant.command_delay': int(run.plant.command_delay),
         'initial_pose': [float(v) for v in run.initial_pose],
         'initial_speed': float(run.initial_speed),
         'control_period': float(run.control_period),

@@ -16,7 +16,8 @@ A scenario names everything a closed-loop run needs::
       yaw_deg: 0.0
       speed: 0.0                       # forward speed, m/s
     robot: {m_c: 30.0}                 # plant robot parameters (dpf_sim.params.RobotParams)
-    plant: {m_c_factor: 2.0, m_w_factor: 2.0, torque_limit: .inf, wheel_friction: 0.0}
+    plant: {m_c_factor: 2.0, m_w_factor: 2.0, torque_limit: .inf, wheel_friction: 0.0,
+            coulomb_friction: 0.0, command_delay: 0, payload_mass: 0.0}  # dpf_sim PlantOptions
     noise: {position: 0.01, yaw: 0.005, linear: 0.01, angular: 0.01, seed: 1}
     controller:                        # dpf_controller parameters (config/controller.yaml)
       mode: path_following
@@ -55,7 +56,9 @@ TOP_KEYS = {'name', 'description', 'figure', 'path', 'desired_speed', 'duration'
             'control_period', 'substeps', 'initial', 'robot', 'plant', 'noise', 'controller',
             'variants'}
 INITIAL_KEYS = {'point', 'x', 'y', 'yaw_deg', 'speed'}
-PLANT_KEYS = {'m_c_factor', 'm_w_factor', 'torque_limit', 'wheel_friction'}
+PLANT_KEYS = {'m_c_factor', 'm_w_factor', 'torque_limit', 'wheel_friction', 'coulomb_friction',
+              'coulomb_speed', 'command_delay', 'payload_mass', 'payload_x', 'payload_y',
+              'payload_inertia'}
 NOISE_KEYS = {'position', 'yaw', 'linear', 'angular', 'wheel_position', 'wheel_velocity',
               'seed'}
 
@@ -190,7 +193,11 @@ def resolve(data: Mapping[str, Any], name: str, scenario: str) -> Run:
             torque_limit=_number(plant.get('torque_limit', math.inf), 'plant.torque_limit',
                                  positive=True, allow_inf=True),
             wheel_friction=_number(plant.get('wheel_friction', 0.0), 'plant.wheel_friction',
-                                   minimum=0.0))
+                                   minimum=0.0),
+            **{k: _number(plant[k], f'plant.{k}') for k in
+               ('coulomb_friction', 'coulomb_speed', 'payload_mass', 'payload_x', 'payload_y',
+                'payload_inertia') if k in plant},
+            command_delay=plant.get('command_delay', 0))
         noise_map = _mapping(data.get('noise'), 'noise', NOISE_KEYS)
         noise = NoiseOptions(**{k: (int(v) if k == 'seed' else _number(v, f'noise.{k}'))
                                 for k, v in noise_map.items()})

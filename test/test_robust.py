@@ -105,7 +105,7 @@ def test_payload_step_offsets_the_papers_law() -> None:
     assert _recovery_time(trace, t_step) > 5.0
 
 
-# --- building blocks ----------------------------------------------------------------------------
+# --- building blocks ------------------------------------------------------------------------
 
 def test_observer_estimates_a_constant_disturbance() -> None:
     """``y' = w + d`` with a constant ``d``: ``d^ -> d`` and the compensated loop holds ``y``."""
@@ -182,7 +182,7 @@ def test_law_config_validates() -> None:
         LawConfig(bound_low=1.5)
 
 
-# --- law switch at run time ---------------------------------------------------------------------
+# --- law switch at run time -----------------------------------------------------------------
 
 @pytest.mark.parametrize(('first', 'second'), [('paper', 'adaptive_dob'), ('paper', 'dob'),
                                                ('dob', 'adaptive_dob'), ('paper', 'integral')])
@@ -212,3 +212,42 @@ def test_law_switch_while_moving_gives_no_torque_jump(first: str, second: str) -
     jumps = np.abs(np.diff(tau, axis=0)).max(axis=1)
     ordinary = jumps[980:999].max()
     assert jumps[999] <= max(3.0 * ordinary, 0.05)
+
+
+# --- scenario files ---------------------------------------------------------------------------
+
+def test_paper_scenarios_run_the_papers_law_and_real_plant_ones_compare_both() -> None:
+    from dpf_control.demo import REAL_PLANT
+    from dpf_control.resources import config_dir
+    from dpf_control.scenario import load_runs
+
+    for file in sorted((config_dir() / 'scenarios').glob('paper_*.yaml')):
+        for run in load_runs(file):
+            assert run.controller.get('law') == 'paper', (file.name, run.name)
+    for name in REAL_PLANT:
+        runs = {r.name: r for r in load_runs(config_dir() / 'scenarios' / f'{name}.yaml')}
+        assert runs['paper'].controller['law'] == 'paper'
+        assert runs['robust'].controller['law'] == DEFAULT
+        assert runs['paper'].plant == runs['robust'].plant
+        assert runs['paper'].robot == runs['robust'].robot
+
+
+def test_fig7_circle_offset_with_the_papers_law_goes_with_the_robust_law() -> None:
+    """The circle of Fig. 7(b) (plant masses x2): the paper's law keeps its ~2.8 cm offset,
+    the default law ends within 5 mm."""
+    from dpf_control.resources import config_dir
+    from dpf_control.scenario import load_runs
+
+    for run in load_runs(config_dir() / 'scenarios' / 'real_plant_mass_circle.yaml'):
+        from dpf_control.controller_params import PARAMETERS, config_from_values
+        values = {k: d for k, (d, _) in PARAMETERS.items()}
+        values.update(run.controller)
+        trace = closed_loop.run(run.path, config_from_values(values), plant_params=run.robot,
+                                plant_options=run.plant, initial_pose=run.initial_pose,
+                                initial_speed=run.initial_speed, desired_speed=1.414,
+                                duration=40.0, substeps=2)
+        tail = np.abs(trace.h1[trace.t > 30.0])
+        if run.name == 'paper':
+            assert 0.02 < tail.mean() < 0.035
+        else:
+            assert tail.max() < 0.005
