@@ -323,17 +323,9 @@ class BatchController:
         names = [f.name for f in fields(robust.LawConfig) if f.name != 'law']
         self.law_gains = SimpleNamespace(**{
             k: col(lambda c, j, k=k: getattr(c.law, k)) for k in names})
-        self.law_model = SimpleNamespace(
-            r=col(lambda c, j: c.model.r), c=col(lambda c, j: c.model.c),
-            d=col(lambda c, j: c.model.d), b=col(lambda c, j: c.model.b),
-            I_m=col(lambda c, j: c.model.I_m))
-        lows = [robust.theta_bounds(c.law, c.model)[0] for c in distinct]
-        highs = [robust.theta_bounds(c.law, c.model)[1] for c in distinct]
-        scales = [robust.scales_of(c.law, c.model) for c in distinct]
+        self.law_constants = robust.adapt_constants(
+            lambda fn: col(lambda c, j: fn(c.law, c.model)))
         noms = [robust.nominal_theta(c.model) for c in distinct]
-        self._law_bounds = (tuple(col(lambda c, j, i=i: lows[j][i]) for i in range(6)),
-                            tuple(col(lambda c, j, i=i: highs[j][i]) for i in range(6)))
-        self._law_scales = tuple(col(lambda c, j, i=i: scales[j][i]) for i in range(6))
         self._law_nominal = tuple(col(lambda c, j, i=i: noms[j][i]) for i in range(6))
 
     def _reset_law(self) -> None:
@@ -394,8 +386,8 @@ class BatchController:
             hold = self._held | ~valid
             if self.law_adaptive is not True:
                 hold = hold | ~self.law_adaptive
-            robust.adapt(self.law_state, self.law_gains, self.law_model, ARRAY_OPS,
-                         self._law_dt, v, w, self._law_bounds, self._law_scales, hold)
+            robust.adapt(self.law_state, self.law_constants, ARRAY_OPS, self._law_dt, v, w,
+                         hold)
         v_d = np.maximum(-self.max_speed, np.minimum(self.max_speed, vdes))
         v_d = np.where(v_d * self.direction < 0.0, 0.0, v_d)
         if trig is None:
@@ -561,8 +553,8 @@ class BatchController:
         tau_r = self.h11 * u0 + self.h12 * u1 + (hr_force + c_moment)
         tau_l = self.h12 * u0 + self.h11 * u1 + (hr_force - c_moment)
         if self.law_adaptive is not False:
-            ta_r, ta_l = robust.adaptive_torque(self.law_state, self.law_gains, self.law_model,
-                                                ARRAY_OPS, u0, u1, v, w)
+            ta_r, ta_l = robust.adaptive_torque(self.law_state, self.law_constants, ARRAY_OPS,
+                                                u0, u1, v, w)
             if self.law_adaptive is True:
                 tau_r, tau_l = ta_r, ta_l
             else:

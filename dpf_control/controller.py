@@ -166,7 +166,7 @@ class Controller:
         law, model = self.config.law, self.config.model
         self._law = law
         self._bounds = robust.theta_bounds(law, model)
-        self._scales = robust.scales_of(law, model)
+        self._k = robust.adapt_constants(lambda fn: fn(law, model))
         self._held = False          # last torques scaled to the limit
 
     def law_estimates(self) -> dict[str, float]:
@@ -242,8 +242,7 @@ class Controller:
         dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
         self._t_last = t
         if self._law.adaptive:
-            robust.adapt(self.law_state, self._law, cfg.model, FLOAT_OPS, dt, v, w,
-                         self._bounds, self._scales, self._held)
+            robust.adapt(self.law_state, self._k, FLOAT_OPS, dt, v, w, self._held)
         try:
             if cfg.mode == 'trajectory_tracking':
                 return self._track(k, v_d, dt)
@@ -258,8 +257,8 @@ class Controller:
                 x_ref: float = math.nan, y_ref: float = math.nan) -> ControlOutput:
         law = self._law
         if law.adaptive:
-            tau_r, tau_l = robust.adaptive_torque(self.law_state, law, self.config.model,
-                                                  FLOAT_OPS, u[0], u[1], k.v, k.w)
+            tau_r, tau_l = robust.adaptive_torque(self.law_state, self._k, FLOAT_OPS, u[0],
+                                                  u[1], k.v, k.w)
         else:
             tau_r, tau_l = self._inner.torque(u, k.v, k.w)
         limit = self.config.torque_limit

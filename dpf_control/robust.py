@@ -53,6 +53,7 @@ arithmetic, so :class:`~dpf_control.controller.Controller` and
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from types import SimpleNamespace
 from typing import Any
@@ -144,7 +145,7 @@ class LawState:
 
     Attributes: ``y1``, ``d1`` (distance observer), ``y2``, ``d2`` (speed observer), ``i1``,
     ``i2`` (integrals), ``w1``, ``w2`` (the commands of the last step), ``theta`` (6 estimates),
-    ``filt`` (10 filtered signals: v, w, w^2, v w, nu_r, nu_l, sigma_r, sigma_l, tau_r, tau_l),
+    ``filt`` (8 filtered signals: v, w, w^2, v w, sigma_r, sigma_l, tau_r, tau_l),
     ``tau`` (torques of the last step), ``primed`` (filters initialised, one flag for all).
     """
 
@@ -157,7 +158,7 @@ class LawState:
         self.tau = (zero, zero)
         if model is not None:
             self.theta = tuple(zero + x for x in nominal_theta(model))
-        self.filt = (zero,) * 10
+        self.filt = (zero,) * 8
         self.primed = False
 
 
@@ -223,73 +224,99 @@ def remember(st: LawState, w1: Any, w2: Any) -> None:
 
 # --- inner loop: adaptive computed torque ------------------------------------------------------
 
-def regressor(p: Any, a_v: Any, a_w: Any, v: Any, w: Any, ww: Any, vw: Any,
-              acc_r: Any, acc_l: Any, nu_r: Any, nu_l: Any, sig_r: Any, sig_l: Any
-              ) -> tuple[tuple[Any, ...], tuple[Any, ...], Any, Any]:
-    """``Y`` (rows right, left; columns :data:`PARAM_NAMES`) and the known term ``2 c I_m a_w``
-    (+ right, - left) of ``tau = Y theta + known``; ``ww``, ``vw`` stand for ``w^2``, ``v w``
-    (filtered ones in the estimator)."""
-    del v, w
-    hr, c, d, b = 0.5 * p.r, p.c, p.d, p.b
-    f_mc = hr * (a_v - d * ww)
-    m_mc = c * (d * d * a_w + d * vw)
-    f_mw = p.r * a_v
-    m_mw = 2.0 * c * b * b * a_w
-    m_ic = c * a_w
-    known = 2.0 * c * p.I_m * a_w
-    right = (f_mc + m_mc, f_mw + m_mw, m_ic, acc_r, nu_r, sig_r)
-    left = (f_mc - m_mc, f_mw - m_mw, -m_ic, acc_l, nu_l, sig_l)
-    return right, left, known, -known
+def adapt_constants(get: Callable[[Callable[[LawConfig, RobotParams], float]], Any]
+                    ) -> SimpleNamespace:
+    """The constants of :func:`adaptive_torque` and :func:`adapt`, computed once: ``get(fn)``
+    evaluates ``fn(law_config, model)`` (a float for one robot, a column for a batch)."""
+    k = SimpleNamespace(
+        hr=get(lambda c, p: 0.5 * p.r), c=get(lambda c, p: p.c), d=get(lambda c, p: p.d),
+        dd=get(lambda c, p: p.d * p.d), b=get(lambda c, p: p.b),
+        bb2=get(lambda c, p: 2.0 * p.b * p.b), im2=get(lambda c, p: 2.0 * p.I_m),
+        inv_r=get(lambda c, p: 1.0 / p.r), inv_eps=get(lambda c, p: 1.0 / c.coulomb_speed),
+        lam=get(lambda c, p: c.adapt_filter), gamma=get(lambda c, p: c.adapt_gain))
+    k.s2 = tuple(get(lambda c, p, i=i: scales_of(c, p)[i] ** 2) for i in range(6))
+    k.low = tuple(get(lambda c, p, i=i: theta_bounds(c, p)[0][i]) for i in range(6))
+    k.high = tuple(get(lambda c, p, i=i: theta_bounds(c, p)[1][i]) for i in range(6))
+    return k
 
 
-def adaptive_torque(st: LawState, cfg: Any, p: Any, ops: Any, u0: Any, u1: Any,
-                    v: Any, w: Any) -> tuple[Any, Any]:
-    """``tau = Y(u, nu) theta^ + known``, ``nu`` from ``(v, w)``: ``nu = (v +- b w) / r``."""
-    a_v = 0.5 * p.r * (u0 + u1)
-    a_w = p.c * (u0 - u1)
-    nu_r, nu_l = (v + p.b * w) / p.r, (v - p.b * w) / p.r
-    k = 1.0 / cfg.coulomb_speed
-    right, left, kr, kl = regressor(p, a_v, a_w, v, w, w * w, v * w, u0, u1, nu_r, nu_l,
-                                    ops.tanh(k * nu_r), ops.tanh(k * nu_l))
-    th = st.theta
-    tau_r = kr + sum(y * t for y, t in zip(right, th, strict=True))
-    tau_l = kl + sum(y * t for y, t in zip(left, th, strict=True))
-    return tau_r, tau_l
+def adaptive_torque(st: LawState, k: Any, ops: Any, u0: Any, u1: Any, v: Any, w: Any
+                    ) -> tuple[Any, Any]:
+    """``tau = Y(u, nu) theta^`` (``k``: :func:`adapt_constants`), evaluated as
+    ``tau_r,l = r/2 F +- c M + I_w u_r,l + f_v nu_r,l + f_c tanh(nu_r,l / eps)`` with
+    ``a = (r/2 (u_r + u_l), c (u_r - u_l))`` and ``nu = (v +- b w) / r``."""
+    m_c, m_w, i_c, i_w, f_v, f_c = st.theta
+    a_v = k.hr * (u0 + u1)
+    a_w = k.c * (u0 - u1)
+    bw = k.b * w
+    nu_r, nu_l = (v + bw) * k.inv_r, (v - bw) * k.inv_r
+    force = m_c * (a_v - k.d * w * w) + 2.0 * m_w * a_v
+    moment = (i_c + m_c * k.dd + m_w * k.bb2 + k.im2) * a_w + m_c * k.d * v * w
+    hf, cm = k.hr * force, k.c * moment
+    return (hf + cm + i_w * u0 + f_v * nu_r + f_c * ops.tanh(k.inv_eps * nu_r),
+            hf - cm + i_w * u1 + f_v * nu_l + f_c * ops.tanh(k.inv_eps * nu_l))
 
 
-def adapt(st: LawState, cfg: Any, p: Any, ops: Any, dt: Any, v: Any, w: Any,
-          bounds: tuple[tuple[Any, ...], tuple[Any, ...]], scales: tuple[Any, ...],
-          hold: Any) -> None:
+def adapt(st: LawState, k: Any, ops: Any, dt: Any, v: Any, w: Any, hold: Any) -> None:
     """One estimator step at the measurement ``(v, w)``, with the torque sent last step
-    (``st.tau``) held over the period in between; skipped where ``hold`` (saturated)."""
-    lam = cfg.adapt_filter
-    nu_r, nu_l = (v + p.b * w) / p.r, (v - p.b * w) / p.r
-    k = 1.0 / cfg.coulomb_speed
-    raw = (v, w, w * w, v * w, nu_r, nu_l, ops.tanh(k * nu_r), ops.tanh(k * nu_l),
-           st.tau[0], st.tau[1])
+    (``st.tau``) held over the period in between; no update where ``hold`` (saturated).
+
+    The filtered signals ``(v, w, w^2, v w, tanh(nu_r/eps), tanh(nu_l/eps), tau_r, tau_l)``
+    give the filtered regressor (wheel rates and accelerations are linear in ``v``, ``w``, so
+    their filtered values follow from those of ``v`` and ``w``); the prediction error
+    ``e = tau_f - Y_f theta^`` enters as ``Y_f^T e`` column by column, with
+    ``e_s = e_r + e_l``, ``e_d = e_r - e_l``.
+    """
+    s_r = ops.tanh(k.inv_eps * (v + k.b * w) * k.inv_r)
+    s_l = ops.tanh(k.inv_eps * (v - k.b * w) * k.inv_r)
+    tau_r, tau_l = st.tau
     if not st.primed:
-        st.filt = raw
+        st.filt = (v, w, w * w, v * w, s_r, s_l, tau_r, tau_l)
         st.primed = True
         return
-    g = lam * dt
-    filt = tuple(f + g * (r - f) for f, r in zip(st.filt, raw, strict=True))
-    fv, fw, fww, fvw, fnr, fnl, fsr, fsl, ftr, ftl = filt
-    a_v, a_w = lam * (v - fv), lam * (w - fw)
-    acc_r, acc_l = lam * (nu_r - fnr), lam * (nu_l - fnl)
-    right, left, kr, kl = regressor(p, a_v, a_w, fv, fw, fww, fvw, acc_r, acc_l, fnr, fnl,
-                                    fsr, fsl)
-    th = st.theta
-    e_r = ftr - kr - sum(y * t for y, t in zip(right, th, strict=True))
-    e_l = ftl - kl - sum(y * t for y, t in zip(left, th, strict=True))
-    norm = 1.0 + sum(s * s * (yr * yr + yl * yl) for s, yr, yl in zip(scales, right, left,
-                                                                       strict=True))
-    step = cfg.adapt_gain * dt / norm
-    run = _not(hold)
-    low, high = bounds
-    st.theta = tuple(
-        ops.where(run, ops.clip(t + step * s * s * (yr * e_r + yl * e_l), lo, hi), t)
-        for t, s, yr, yl, lo, hi in zip(th, scales, right, left, low, high, strict=True))
-    st.filt = filt
+    g = k.lam * dt
+    fv, fw, fww, fvw, fsr, fsl, ftr, ftl = st.filt
+    fv = fv + g * (v - fv)
+    fw = fw + g * (w - fw)
+    fww = fww + g * (w * w - fww)
+    fvw = fvw + g * (v * w - fvw)
+    fsr = fsr + g * (s_r - fsr)
+    fsl = fsl + g * (s_l - fsl)
+    ftr = ftr + g * (tau_r - ftr)
+    ftl = ftl + g * (tau_l - ftl)
+    st.filt = (fv, fw, fww, fvw, fsr, fsl, ftr, ftl)
+    a_v, a_w = k.lam * (v - fv), k.lam * (w - fw)          # filtered accelerations
+    acc_r, acc_l = (a_v + k.b * a_w) * k.inv_r, (a_v - k.b * a_w) * k.inv_r
+    nfr, nfl = (fv + k.b * fw) * k.inv_r, (fv - k.b * fw) * k.inv_r
+    m_c, m_w, i_c, i_w, f_v, f_c = st.theta
+    # regressor pieces: tau_r,l = hr F +- c M + ...
+    p_mc = k.hr * (a_v - k.d * fww)               # m_c: hr (a_v - d w^2) +- c (d^2 a_w + d vw)
+    q_mc = k.c * (k.dd * a_w + k.d * fvw)
+    p_mw = 2.0 * k.hr * a_v                       # m_w: hr 2 a_v +- c 2 b^2 a_w
+    q_mw = k.c * k.bb2 * a_w
+    q_ic = k.c * a_w                              # I_c: +- c a_w
+    q_im = k.c * k.im2 * a_w                      # known: +- 2 c I_m a_w
+    hf = m_c * p_mc + m_w * p_mw
+    cm = m_c * q_mc + m_w * q_mw + i_c * q_ic + q_im
+    e_r = ftr - (hf + cm + i_w * acc_r + f_v * nfr + f_c * fsr)
+    e_l = ftl - (hf - cm + i_w * acc_l + f_v * nfl + f_c * fsl)
+    e_s, e_d = e_r + e_l, e_r - e_l
+    s2 = k.s2
+    norm = 1.0 + 2.0 * (s2[0] * (p_mc * p_mc + q_mc * q_mc) + s2[1] * (p_mw * p_mw + q_mw * q_mw)
+                        + s2[2] * q_ic * q_ic) + s2[3] * (acc_r * acc_r + acc_l * acc_l) \
+        + s2[4] * (nfr * nfr + nfl * nfl) + s2[5] * (fsr * fsr + fsl * fsl)
+    step = k.gamma * dt / norm
+    low, high = k.low, k.high
+    new = (ops.clip(m_c + step * s2[0] * (p_mc * e_s + q_mc * e_d), low[0], high[0]),
+           ops.clip(m_w + step * s2[1] * (p_mw * e_s + q_mw * e_d), low[1], high[1]),
+           ops.clip(i_c + step * s2[2] * (q_ic * e_d), low[2], high[2]),
+           ops.clip(i_w + step * s2[3] * (acc_r * e_r + acc_l * e_l), low[3], high[3]),
+           ops.clip(f_v + step * s2[4] * (nfr * e_r + nfl * e_l), low[4], high[4]),
+           ops.clip(f_c + step * s2[5] * (fsr * e_r + fsl * e_l), low[5], high[5]))
+    if hold is False:
+        st.theta = new
+    elif hold is not True:
+        st.theta = tuple(ops.where(hold, old, n) for old, n in zip(st.theta, new, strict=True))
 
 
 def scales_of(cfg: LawConfig, model: RobotParams) -> tuple[float, ...]:

@@ -129,9 +129,10 @@ def test_adaptive_torque_at_the_model_is_the_papers_computed_torque() -> None:
     from dpf_control.law import ComputedTorque
     cfg = LawConfig()
     st = LawState(P)
+    k = robust.adapt_constants(lambda fn: fn(cfg, P))
     for u, v, w in (((0.5, -0.3), 1.2, 0.4), ((2.0, 1.0), -0.5, -0.8)):
         ref = ComputedTorque(P).torque(u, v, w)
-        got = robust.adaptive_torque(st, cfg, P, FLOAT_OPS, u[0], u[1], v, w)
+        got = robust.adaptive_torque(st, k, FLOAT_OPS, u[0], u[1], v, w)
         assert got == pytest.approx(ref, rel=1e-12, abs=1e-12)
 
 
@@ -140,12 +141,12 @@ def test_adaptive_estimates_stay_within_their_bounds() -> None:
     cfg = LawConfig(adapt_gain=200.0)
     st = LawState(P)
     bounds = robust.theta_bounds(cfg, P)
-    scales = robust.scales_of(cfg, P)
+    consts = robust.adapt_constants(lambda fn: fn(cfg, P))
     rng = np.random.default_rng(3)
     for k in range(500):
         v, w = float(rng.uniform(-2, 2)), float(rng.uniform(-1, 1))
         st.tau = (1000.0 * (-1) ** k, -1000.0)
-        robust.adapt(st, cfg, P, FLOAT_OPS, 0.01, v, w, bounds, scales, False)
+        robust.adapt(st, consts, FLOAT_OPS, 0.01, v, w, False)
         for t, lo, hi in zip(st.theta, *bounds, strict=True):
             assert lo <= t <= hi
     assert any(t in (lo, hi) for t, lo, hi in zip(st.theta, *bounds, strict=True))
