@@ -6,8 +6,9 @@
 * ``core.batch_plant.nN``: :meth:`~dpf_sim.integrate.BatchPlant.step` robot-steps/s for
   ``N = 1, 100, 1000, 10000`` driving robots (target: 1e7 at ``N = 10000``).
 * ``core.controller.step``: :meth:`dpf_control.controller.Controller.step` per control step on a
-  line-and-arc path, replaying the measurements of a closed-loop run (median, p99; target
-  median <= 20 us); ``core.batch_controller.n10000`` per robot.
+  line-and-arc path with the default (robust) law, replaying the measurements of a closed-loop
+  run (median, p99; target median <= 20 us), against the paper's law
+  (``core.controller.step.paper``); ``core.batch_controller.n10000`` per robot.
 * ``core.sweep``: :func:`dpf_control.sweep.run_sweep` runs/s (20 s at 0.01 s, 2 workers) and
   the time that makes for 10,000 runs (target <= 60 s).
 """
@@ -28,6 +29,7 @@ from dpf_control.batch import BatchController
 from dpf_control.controller import Controller, ControllerConfig
 from dpf_control.geometry import Arc, Line
 from dpf_control.paths import Path
+from dpf_control.robust import LawConfig
 from dpf_sim.integrate import BatchPlant, Plant
 from dpf_sim.model import reduced_inertia, state_from_pose
 from dpf_sim.params import RobotParams
@@ -137,8 +139,8 @@ def batch_plant_rows() -> list[Row]:
     return rows
 
 
-def controller_rows() -> list[Row]:
-    cfg = ControllerConfig()
+def _controller_step_times(cfg: ControllerConfig) -> list[float]:
+    """Wall times of ``Controller.step`` replaying a closed-loop run of ``cfg`` 3 times."""
     trace = closed_loop.run(MIXED, cfg, initial_pose=(-1.0, 0.5, 0.0), duration=20.0)
     samples = list(zip(trace.t.tolist(), trace.x.tolist(), trace.y.tolist(),
                        trace.yaw.tolist(), trace.v.tolist(), trace.w.tolist(), strict=True))
@@ -151,10 +153,24 @@ def controller_rows() -> list[Row]:
             start = clock()
             ctl.step(*sample, 1.0)
             times.append(clock() - start)
+    return times
+
+
+def controller_rows() -> list[Row]:
+    cfg = ControllerConfig()
+    paper = ControllerConfig(law=LawConfig(law='paper'))
+    paper_times, times = [], []
+    for _ in range(2):  # alternately, so that load affects both alike
+        paper_times += _controller_step_times(paper)
+        times += _controller_step_times(cfg)
     median, p99 = statistics.median(times) * 1e6, percentile(times, 99.0) * 1e6
-    rows = [Row('core.controller.step', median, 'us', None, 'median <= 20', median <= 20.0,
-                f'line-and-arc path, {len(times)} steps replayed from a 20 s run'),
-            Row('core.controller.step.p99', p99, 'us', None, '', None, '99th percentile')]
+    paper_median = statistics.median(paper_times) * 1e6
+    rows = [Row('core.controller.step', median, 'us', paper_median, 'median <= 20',
+                median <= 20.0, f'default law ({cfg.law.law}), line-and-arc path, {len(times)} '
+                'steps replayed from 20 s runs; baseline: the paper\'s law'),
+            Row('core.controller.step.p99', p99, 'us', None, '', None, '99th percentile'),
+            Row('core.controller.step.paper', paper_median, 'us', None, '', None,
+                "law 'paper' (the exact law of the paper), same replay")]
     n = 10_000
     rng = np.random.default_rng(2)
     batch = BatchController(MIXED, cfg, n)

@@ -13,6 +13,9 @@ times each; a value is the median of ``WINDOWS`` windows of ``WINDOW`` s).
   bare rclpy ping-pong in the same configuration: an Odometry out, a Float64MultiArray back,
   typed messages built per message and no work, as a naive pair of nodes would do. Each run
   is checked to be one lockstep chain (its final state is the pure closed loop's).
+  ``ros.ping_pong_raw.*``: the true floor of such a loop, pre-serialised bytes on raw
+  subscriptions (only the 4-byte stamp patched in and read back), one process and two; and
+  ``ros.closed_loop.*.vs_raw``: the closed loop's cycles/s as a fraction of it.
 - ``ros.recorder.*``: :class:`~dpf_control.recorder.RecorderNode` with ``all_topics`` in the
   process of the one-process loop, as ``dpf_run`` and ``make demo`` record (the nodes'
   topics handed over by their taps, the others subscribed): messages recorded of published
@@ -40,6 +43,7 @@ import math
 import os
 import signal
 import statistics
+import struct
 import subprocess
 import sys
 import tempfile
@@ -118,10 +122,11 @@ class Graph:
         self.nodes.append(node)
         return node
 
-    def spawn(self, module: str, *ros_args: str) -> None:
-        """Start ``python -m module --ros-args --log-level warn *ros_args``."""
+    def spawn(self, module: str, *ros_args: str, args: tuple[str, ...] = ()) -> None:
+        """Start ``python -m module *args --ros-args --log-level warn *ros_args``."""
         self.children.append(subprocess.Popen(
-            [sys.executable, '-m', module, '--ros-args', '--log-level', 'warn', *ros_args],
+            [sys.executable, '-m', module, *args, '--ros-args', '--log-level', 'warn',
+             *ros_args],
             cwd=ROOT,
             env=_child_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
 
@@ -254,6 +259,95 @@ def _torque_side(**kwargs: Any) -> Any:
     return TorqueSide()
 
 
+def _raw_templates() -> tuple[bytes, bytes, int]:
+    """Serialised Odometry (stamp.sec at byte 4) and Float64MultiArray ``[0, 0]`` messages,
+    and the offset of the array's first double."""
+    from dpf_control import cdr
+
+    odom = cdr.OdometryEncoder('odom', 'base_link').encode(
+        0, 0, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0), (0.0,) * 6)
+    marker = 12345.678
+    torque = cdr.encode_float64_array((marker, 0.0))
+    return bytes(odom), torque, torque.find(struct.pack('<d', marker))
+
+
+def _raw_odom_side(**kwargs: Any) -> Any:
+    """:func:`_odom_side` on bytes: the answer's first double is read, the count patched into
+    the pre-serialised Odometry's stamp."""
+    from nav_msgs.msg import Odometry
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+
+    from dpf_control.topics import STREAM_DEPTH
+
+    odom, _, offset = _raw_templates()
+
+    class RawOdomSide(Node):
+        def __init__(self) -> None:
+            super().__init__('bench_raw_odom_side', **kwargs)
+            self.count = 0
+            self._last = -math.inf
+            self._buf = bytearray(odom)
+            self._pub = self.create_publisher(Odometry, '/odom', STREAM_DEPTH)
+            self.create_subscription(Float64MultiArray, '/wheel_torques', self._on_torque,
+                                     STREAM_DEPTH, raw=True)
+            self.create_timer(0.1, self._kick)
+
+        def _on_torque(self, msg: bytes) -> None:
+            if struct.unpack_from('<d', msg, offset)[0] != self.count:
+                return
+            self.count += 1
+            self._send()
+
+        def _send(self) -> None:
+            struct.pack_into('<i', self._buf, 4, self.count)
+            self._pub.publish(bytes(self._buf))
+            self._last = time.monotonic()
+
+        def _kick(self) -> None:
+            if time.monotonic() - self._last > 0.09:
+                self._send()
+
+    return RawOdomSide()
+
+
+def _raw_torque_side(**kwargs: Any) -> Any:
+    """:func:`_torque_side` on bytes: the stamp read, patched into a pre-serialised answer."""
+    from nav_msgs.msg import Odometry
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+
+    from dpf_control.topics import STREAM_DEPTH
+
+    _, torque, offset = _raw_templates()
+
+    class RawTorqueSide(Node):
+        def __init__(self) -> None:
+            super().__init__('bench_raw_torque_side', **kwargs)
+            self.count = 0
+            self._buf = bytearray(torque)
+            self._pub = self.create_publisher(Float64MultiArray, '/wheel_torques', STREAM_DEPTH)
+            self.create_subscription(Odometry, '/odom', self._on_odom, STREAM_DEPTH, raw=True)
+
+        def _on_odom(self, msg: bytes) -> None:
+            self.count += 1
+            struct.pack_into('<d', self._buf, offset, float(struct.unpack_from('<i', msg, 4)[0]))
+            self._pub.publish(bytes(self._buf))
+
+    return RawTorqueSide()
+
+
+def raw_ping_pong_rate(processes: bool) -> float:
+    """Round trips per wall second of the raw-bytes ping-pong (the floor of the loop)."""
+    with graph() as g:
+        side = g.add(_raw_odom_side(context=g.context))
+        if processes:
+            g.spawn('bench.ros', args=('--raw',))
+        else:
+            g.add(_raw_torque_side(context=g.context))
+        return measure_rate(g, lambda: side.count)
+
+
 def ping_pong_rate(processes: bool) -> float:
     """Round trips per wall second of the bare ping-pong (the torque side as a process)."""
     with graph() as g:
@@ -377,13 +471,21 @@ def closed_loop() -> list[Row]:
     for processes, key, label in ((False, 'one_process', 'one process, one EventsExecutor'),
                                   (True, 'two_processes', 'simulator and controller in two '
                                    'processes')):
-        loop, bare = _alternate(lambda p=processes: closed_loop_rate(p),
-                                lambda p=processes: ping_pong_rate(p))
+        loops, bares, raws = [], [], []
+        for _ in range(REPS):
+            raws.append(raw_ping_pong_rate(processes))
+            bares.append(ping_pong_rate(processes))
+            loops.append(closed_loop_rate(processes))
+        loop, bare, raw = (statistics.median(x) for x in (loops, bares, raws))
         out += [
-            Row(f'ros.ping_pong.{key}', bare, 'round trips/s', None, '', None,
+            Row(f'ros.ping_pong_raw.{key}', raw, 'round trips/s', None, '', None,
+                f'{label}; pre-serialised bytes on raw subscriptions: the floor; {_MEASURED}'),
+            Row(f'ros.ping_pong.{key}', bare, 'round trips/s', raw, '', None,
                 f'{label}; typed Odometry -> typed Float64MultiArray, no work; {_MEASURED}'),
             Row(f'ros.closed_loop.{key}', loop, 'cycles/s', bare, f'ratio >= {TARGET_RATIO}',
                 loop / bare >= TARGET_RATIO, f'{label}; baseline: ros.ping_pong.{key}'),
+            Row(f'ros.closed_loop.{key}.vs_raw', loop / raw, 'ratio', None, '', None,
+                f'{label}; closed loop cycles/s over ros.ping_pong_raw.{key}'),
             Row(f'ros.closed_loop.{key}.rtf', loop * PERIOD, 'sim s/wall s', None, '', None,
                 f'real-time factor at control period {PERIOD:g} s'),
         ]
@@ -670,10 +772,13 @@ def rows(with_demo: bool | None = None) -> list[dict[str, Any]]:
 
 
 def _serve_torques() -> None:
-    """The ping-pong's controller side as a process (``python -m bench.ros --ros-args ...``)."""
+    """The ping-pong's controller side as a process (``python -m bench.ros [--raw]
+    --ros-args ...``)."""
     from dpf_control.rosutil import run_node
 
-    run_node(_torque_side, sys.argv)
+    raw = '--raw' in sys.argv[:sys.argv.index('--ros-args')]
+    run_node(_raw_torque_side if raw else _torque_side,
+             [a for a in sys.argv if a != '--raw'])
 
 
 def main(argv: list[str]) -> int:

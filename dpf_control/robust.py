@@ -160,6 +160,7 @@ class LawState:
             self.theta = tuple(zero + x for x in nominal_theta(model))
         self.filt = (zero,) * 8
         self.primed = False
+        self.sigma: tuple[Any, ...] | None = None   # (v, w, tanh features) of adapt()
 
 
 # --- outer loop: integral and disturbance observer -------------------------------------------
@@ -181,15 +182,19 @@ def observe(st: LawState, g: Any, ops: Any, dt: Any, h_dot: Any, v: Any, follow:
     beta = g.dob_bandwidth
     l1, l2 = 2.0 * beta * dt, beta * beta * dt
     run = _not(hold) & (dt > 0.0)
+    upd = run & follow & _not(restart)
     # speed channel: v' = w2 + d2
     y2p = st.y2 + dt * (st.w2 + st.d2)
     e2 = v - y2p
-    st.y2 = ops.where(run, y2p + l1 * e2, v)
-    st.d2 = ops.where(run, st.d2 + l2 * e2, st.d2)
     # distance channel: h1'' = w1 + d1
     y1p = st.y1 + dt * (st.w1 + st.d1)
     e1 = h_dot - y1p
-    upd = run & follow & _not(restart)
+    if run is True and upd is True:      # one robot, both channels updated
+        st.y2, st.d2 = y2p + l1 * e2, st.d2 + l2 * e2
+        st.y1, st.d1 = y1p + l1 * e1, st.d1 + l2 * e1
+        return
+    st.y2 = ops.where(run, y2p + l1 * e2, v)
+    st.d2 = ops.where(run, st.d2 + l2 * e2, st.d2)
     st.y1 = ops.where(upd, y1p + l1 * e1, h_dot)
     st.d1 = ops.where(upd, st.d1 + l2 * e1, st.d1)
 
@@ -250,11 +255,15 @@ def adaptive_torque(st: LawState, k: Any, ops: Any, u0: Any, u1: Any, v: Any, w:
     a_w = k.c * (u0 - u1)
     bw = k.b * w
     nu_r, nu_l = (v + bw) * k.inv_r, (v - bw) * k.inv_r
+    if st.sigma is None or st.sigma[0] is not v or st.sigma[1] is not w:
+        s_r, s_l = ops.tanh(k.inv_eps * nu_r), ops.tanh(k.inv_eps * nu_l)
+    else:  # computed by adapt() for this measurement
+        s_r, s_l = st.sigma[2], st.sigma[3]
     force = m_c * (a_v - k.d * w * w) + 2.0 * m_w * a_v
     moment = (i_c + m_c * k.dd + m_w * k.bb2 + k.im2) * a_w + m_c * k.d * v * w
     hf, cm = k.hr * force, k.c * moment
-    return (hf + cm + i_w * u0 + f_v * nu_r + f_c * ops.tanh(k.inv_eps * nu_r),
-            hf - cm + i_w * u1 + f_v * nu_l + f_c * ops.tanh(k.inv_eps * nu_l))
+    return (hf + cm + i_w * u0 + f_v * nu_r + f_c * s_r,
+            hf - cm + i_w * u1 + f_v * nu_l + f_c * s_l)
 
 
 def adapt(st: LawState, k: Any, ops: Any, dt: Any, v: Any, w: Any, hold: Any) -> None:
@@ -267,8 +276,10 @@ def adapt(st: LawState, k: Any, ops: Any, dt: Any, v: Any, w: Any, hold: Any) ->
     ``e = tau_f - Y_f theta^`` enters as ``Y_f^T e`` column by column, with
     ``e_s = e_r + e_l``, ``e_d = e_r - e_l``.
     """
-    s_r = ops.tanh(k.inv_eps * (v + k.b * w) * k.inv_r)
-    s_l = ops.tanh(k.inv_eps * (v - k.b * w) * k.inv_r)
+    bw = k.b * w
+    s_r = ops.tanh(k.inv_eps * ((v + bw) * k.inv_r))
+    s_l = ops.tanh(k.inv_eps * ((v - bw) * k.inv_r))
+    st.sigma = (v, w, s_r, s_l)
     tau_r, tau_l = st.tau
     if not st.primed:
         st.filt = (v, w, w * w, v * w, s_r, s_l, tau_r, tau_l)
