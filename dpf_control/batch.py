@@ -582,7 +582,10 @@ class BatchController:
             st.tau = (tau_r, tau_l)
             self._held = np.where(valid, saturated, self._held)
             if not valid.all():  # invalid input leaves a robot's law state as it was
+                st.sigma = None  # a cache of this step's features
                 for name, old in self._law_snapshot.items():
+                    if name == 'sigma':
+                        continue
                     new = getattr(st, name)
                     if isinstance(new, tuple):
                         setattr(st, name, tuple(np.where(valid, a, b)
