@@ -353,9 +353,10 @@ class BatchController:
         self.follow = np.ones(n, dtype=bool)
         self.s_ref = np.zeros(n)
         self.t_last = np.full(n, math.nan)
-        theta = self.law_state.theta
-        self._reset_law()
-        self.law_state.theta = theta
+        # as Controller.set_path: the law's estimates are kept, the observers restart
+        self._law_t = np.full(n, math.nan)
+        self._prev_segment = self.segment.copy()
+        self._prev_follow = self.follow.copy()
 
     # --- the control step ---------------------------------------------------------------------
     def step(self, t: float, x_o: Array, y_o: Array, phi: Array, v: Array, w: Array,

@@ -189,6 +189,7 @@ class Controller:
 
         The law's state is kept (a law switch starts from the estimates so far, so the torque
         does not jump); a new model restarts the adaptive estimates at it.
+        :meth:`set_path` keeps it too.
         """
         old = self.config
         self.config = config
@@ -216,10 +217,8 @@ class Controller:
         self.regime = 'follow'
         self._s_ref = 0.0
         self._t_last = None
-        theta = self.law_state.theta
-        self.law_state.reset()
-        self.law_state.theta = theta
-        self._held = False
+        # the law's estimates describe the plant, not the path: kept (no torque jump); the
+        # observers restart at the next measurement (dt = 0)
 
     # --- the control step ----------------------------------------------------------------------
     def step(self, t: float, x_o: float, y_o: float, phi: float, v: float, w: float,

@@ -252,3 +252,31 @@ def test_fig7_circle_offset_with_the_papers_law_goes_with_the_robust_law() -> No
             assert 0.02 < tail.mean() < 0.035
         else:
             assert tail.max() < 0.005
+
+
+def test_path_resent_while_moving_keeps_the_estimates_and_the_torque() -> None:
+    """The same path sent again on a plant with friction: the observers' and the adaptive
+    estimates are kept, so the torque goes on as before (no jump back to the paper's)."""
+    path = circle((0.0, 3.0), 3.0, -math.pi / 2)
+    options = PlantOptions(wheel_friction=0.4, coulomb_friction=0.8)
+    from dpf_sim.integrate import Plant
+    from dpf_sim.model import base_pose, forward_speed, state_from_pose, yaw_rate
+    sim = Plant(P.with_mass_factors(2.0, 2.0), options)
+    ctl = Controller(ControllerConfig(stop_at_end=False))
+    x = state_from_pose(0.0, 0.0, 0.0, sim.params, speed=1.0)
+    ctl.set_path(path, 0.0, 0.0, 0.0)
+    taus = []
+    for k in range(1200):
+        xo, yo, yaw = base_pose(x, sim.params)
+        if k == 1000:
+            before = ctl.law_estimates()
+            ctl.set_path(path, xo, yo, yaw)
+            assert ctl.law_estimates() == before
+        out = ctl.step(k * 0.01, xo, yo, yaw, forward_speed(x[5], x[6], sim.params),
+                       yaw_rate(x[5], x[6], sim.params), 1.0)
+        taus.append((out.tau_r, out.tau_l))
+        x = sim.step(x, taus[-1], 0.01, 1)
+    assert before['theta.m_c'] > 1.5 * P.m_c               # there is something to keep
+    assert before['theta.f_v'] + before['theta.f_c'] > 0.1
+    jumps = np.abs(np.diff(np.array(taus), axis=0)).max(axis=1)
+    assert jumps[999] <= max(3.0 * jumps[980:999].max(), 0.01)
