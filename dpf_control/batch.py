@@ -19,6 +19,10 @@ The control law (sections 2.2-2.5, :mod:`dpf_control.law`): with ``P_l = P_o + (
   loop ``w_2 = k_v (v_d - v)`` (eq. 33), or the end stop ``k_stop s_rem - 2 sqrt(k_stop) v``.
 * ``align``: outputs ``(v, phi)``, ``phi'' = -k_hd phi' - k_hp wrap(phi - phi_d)``.
 * ``tracking`` (Type I, eqs. 18-23): ``P_l`` tracks the point at arc length ``s_ref``.
+* the robust and adaptive laws of :mod:`dpf_control.robust` (``config.law``, per robot): the
+  same functions as the scalar controller's, on arrays (:data:`~dpf_control.robust.ARRAY_OPS`);
+  robots without a part of a law keep its state at rest (zero disturbance and integrals, the
+  model's parameters) and use the paper's computed torque.
 
 Differences from the scalar code, all for states the scalar code does not survive: a singular
 decoupling matrix (``|det Phi| < 1e-12``, where :func:`~dpf_control.law.solve2` raises) gives zero

@@ -28,6 +28,14 @@ follow the path the wrong way. The follower therefore runs one of two regimes:
 Torques are scaled down together (direction kept) to ``torque_limit``; a non-finite result is
 replaced by zero torque and reported.
 
+Robust and adaptive laws (``config.law``, :mod:`dpf_control.robust`): with ``law = 'paper'``
+the follower is exactly the above. Otherwise the follow regime adds the law's corrections to
+``(w_1, w_2)`` (integral action, or the disturbance observers' ``-d^``) before the decoupling,
+the align regime to ``w_2``, and the adaptive laws replace the computed torque by
+``Y(u, nu) theta^`` in every regime, with ``theta^`` estimated each step from the torques sent
+(:func:`~dpf_control.robust.adapt`). Observers and estimates are frozen while the torques are
+scaled to the limit, kept across a new path or law, and restarted at the next measurement.
+
 End of path (``stop_at_end``): on the last segment the speed loop is replaced, when it asks
 for less, by ``v' = k_stop s_rem - 2 sqrt(k_stop) v`` (``s_rem`` the arc length left), a
 critically damped stop at the last point without overshoot.
