@@ -225,6 +225,9 @@ def exit_code(argv: list[str]) -> int:
     ['--set', 'k_p=inf'],
     ['--period', '0'],
     ['--workers', '0'],
+    ['--grid', 'law=pid'],                                        # not a law
+    ['--set', 'law=9'],                                           # no such law index
+    ['--set', 'command_delay=1.5'],                               # not an integer
 ])
 def test_bad_arguments_exit_2(argv: list[str], tmp_path: os.PathLike[str],
                               capsys: pytest.CaptureFixture[str]) -> None:

@@ -49,6 +49,11 @@ def _value(name: str, text: str, what: str) -> float:
         from dpf_control.robust import LAWS
         if text in LAWS:
             return float(LAWS.index(text))
+        try:
+            float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f'{what}: {text!r} is not a law ({", ".join(LAWS)}) or its index') from None
     return _number(text, what)
 
 
