@@ -280,3 +280,16 @@ def test_path_resent_while_moving_keeps_the_estimates_and_the_torque() -> None:
     assert before['theta.f_v'] + before['theta.f_c'] > 0.1
     jumps = np.abs(np.diff(np.array(taus), axis=0)).max(axis=1)
     assert jumps[999] <= max(3.0 * jumps[980:999].max(), 0.01)
+
+
+def test_plant_study_prints_the_comparison_table(capsys: pytest.CaptureFixture[str]) -> None:
+    assert plant_study.main(['--laws', 'paper', 'dob']) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == '| plant | paper | dob |'
+    assert len(lines) == 2 + len(plant_study.PLANTS)
+    mass = next(line for line in lines if line.startswith('| mass x3 |'))
+    paper_cell, dob_cell = (c.strip() for c in mass.strip('|').split('|')[1:])
+    assert float(paper_cell.split('/')[0]) > 50 > float(dob_cell.split('/')[0])
+    with pytest.raises(SystemExit) as exc:
+        plant_study.main(['--laws', 'pid'])
+    assert exc.value.code == 2
