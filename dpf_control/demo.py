@@ -20,6 +20,8 @@ from collections.abc import Sequence
 from pathlib import Path as FsPath
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from dpf_control.metrics import RunSeries
 from dpf_control.resources import config_dir
 from dpf_control.tools.eval_cli import Evaluation, evaluate
@@ -54,7 +56,7 @@ FIGURES = [
     ('mixed_speed', 'Mixed path: forward speed (schedule 1.0 then 1.5 m/s, stop at the end)',
      'mixed_path', ['mixed_path'], 'speed'),
     ('real_friction', 'Real plant: mixed path with unmodelled friction (0.3 N m s/rad + 1 N m), '
-     'one period of delay and odometry noise, paper vs robust law: cross-track error',
+     'one period of delay, paper vs robust law: cross-track error',
      'real_plant_friction', ['paper', 'robust'], 'cross_track'),
     ('real_friction_speed', 'Real plant: the same, forward speed', 'real_plant_friction',
      ['paper', 'robust'], 'speed'),
@@ -141,20 +143,36 @@ def run_all(out: FsPath, pool: Any, files: Sequence[FsPath]) -> list[DemoRun]:
 
 
 def real_plant_table(results: Sequence[DemoRun]) -> list[str]:
-    """The "real plant" section: per scenario and law, the cross-track error after the first
-    5 cm (RMS, max), the final one, the RMS speed error and the peak torque."""
+    """The "real plant" section: per scenario and law, the targets of the robust law
+    (:func:`dpf_control.plant_study.path_metrics`: largest ``|h|`` within 3 s of an arc
+    transition and on the steady parts, steady speed error, after the first convergence within
+    5 mm), the final ``|h|`` and the peak torque."""
+    import math
+
+    from dpf_control.plant_study import path_metrics
+
     lines = ['## Real plant: the paper\'s law against the robust law', '',
              'Same plants, same paths; `paper` is the exact law of the paper, `robust` the '
-             'default (`adaptive_dob`). Cross-track error of `P_l` from its first entry within '
-             '5 cm on.', '',
-             '| scenario | law | RMS h (mm) | max h (mm) | final h (mm) | RMS v_d - v (m/s) | '
-             'peak torque (N m) |', '|---|---|---|---|---|---|---|']
+             'default (`adaptive_dob`). `|h|` of `P_l` after its first convergence within 5 mm '
+             '(`nan`: never within 5 mm; `-`: no arc transition); the robust law\'s targets: '
+             '< 50 mm at transitions, < 5 mm steady, speed error < 1 %.', '',
+             '| scenario | law | transitions max (mm) | steady max (mm) | speed error (%) | '
+             'mean v / v_d after 10 s | final (mm) | peak torque (N m) |',
+             '|---|---|---|---|---|---|---|---|']
     order = {name: i for i, name in enumerate(REAL_PLANT)}
     for res in sorted(results, key=lambda r: (order[r.scenario], r.name)):
-        m = res.evaluation.metrics
-        lines.append(f'| {res.scenario} | {res.name} | {1000 * m.cte_rms_converged:.1f} | '
-                     f'{1000 * m.cte_max_converged:.1f} | {1000 * m.cte_final:.1f} | '
-                     f'{m.speed_error_rms:.3f} | {m.torque_peak:.1f} |')
+        series, m = res.evaluation.series, res.evaluation.metrics
+        v_d = series.v_d[np.isfinite(series.v_d)]
+        target = float(v_d[-1]) if v_d.size else math.nan
+        pm = path_metrics(series.path, series, target, e=series.d + series.L,
+                          speed_change=0.0, stops=bool(series.v[-1] < 0.5 * target))
+        trans = '-' if len(series.path.segments) < 2 else f"{1000 * pm['transition_peak']:.1f}"
+        cruise = (series.t > 10.0) & (series.segment < len(series.path.segments) - 1) \
+            if series.v[-1] < 0.5 * target else series.t > 10.0
+        ratio = float(np.mean(series.v[cruise])) / target if cruise.any() else math.nan
+        lines.append(f"| {res.scenario} | {res.name} | {trans} | "
+                     f"{1000 * pm['steady_peak']:.1f} | {100 * pm['speed_error']:.2f} | "
+                     f'{ratio:.2f} | {1000 * m.cte_final:.1f} | {m.torque_peak:.1f} |')
     return [*lines, '']
 
 

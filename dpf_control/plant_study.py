@@ -96,11 +96,13 @@ def true_cross_track(path: Path, trace: Trace, e: float) -> tuple[np.ndarray, np
 
 
 def path_metrics(path: Path, trace: Trace, v_d: float, e: float = 0.3,
-                 end_margin: float = 0.5, speed_change: float = 12.0) -> dict[str, float]:
+                 end_margin: float = 0.5, speed_change: float = 12.0,
+                 stops: bool = False) -> dict[str, float]:
     """The metrics of the module docstring; ``v_d`` the final desired speed, set at
     ``speed_change`` s. ``trace`` needs ``t, x, y, yaw, v, tau`` (true pose of base_link).
 
-    The last ``end_margin`` m of the path (where a run may reach its end) is left out.
+    The last ``end_margin`` m of the path (where a run may reach its end) is left out, and with
+    ``stops`` (the controller stops at the end) the last segment from the speed error.
     """
     h, seg = true_cross_track(path, trace, e)
     t = trace.t
@@ -118,6 +120,8 @@ def path_metrics(path: Path, trace: Trace, v_d: float, e: float = 0.3,
     trans = usable & (since <= SETTLE)
     steady = usable & (since > SETTLE) & (t >= t_conv + SETTLE)
     last_speed = steady & (t >= speed_change + SETTLE)
+    if stops:
+        last_speed &= seg < len(path.segments) - 1
     speed_err = (abs(float(np.mean(trace.v[last_speed])) - v_d) / v_d
                  if last_speed.any() else math.nan)
     return {
