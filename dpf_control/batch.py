@@ -391,6 +391,8 @@ class BatchController:
             hold = self._held | ~valid
             if self.law_adaptive is not True:
                 hold = hold | ~self.law_adaptive
+            if not hold.any():
+                hold = False                     # no robot held: no masking needed
             robust.adapt(self.law_state, self.law_constants, ARRAY_OPS, self._law_dt, v, w,
                          hold)
         v_d = np.maximum(-self.max_speed, np.minimum(self.max_speed, vdes))

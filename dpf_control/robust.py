@@ -78,7 +78,11 @@ def _where_float(cond: bool, a: float, b: float) -> float:
 
 FLOAT_OPS = SimpleNamespace(clip=_clip_float, where=_where_float, tanh=math.tanh)
 """Operations on plain floats (one robot)."""
-ARRAY_OPS = SimpleNamespace(clip=np.clip, where=np.where, tanh=np.tanh)
+def _clip_array(x: np.ndarray, lo: Any, hi: Any) -> np.ndarray:
+    return np.minimum(np.maximum(x, lo), hi)   # np.clip costs several times more
+
+
+ARRAY_OPS = SimpleNamespace(clip=_clip_array, where=np.where, tanh=np.tanh)
 """Operations on numpy arrays (a batch)."""
 
 
