@@ -173,6 +173,9 @@ class Controller:
     def _law_setup(self) -> None:
         law, model = self.config.law, self.config.model
         self._law = law
+        # the law's parts, looked up once (the step is on the hot path)
+        self._robust = law.law != 'paper'
+        self._adaptive, self._dob, self._integral = law.adaptive, law.uses_dob, law.uses_integral
         self._bounds = robust.theta_bounds(law, model)
         self._k = robust.adapt_constants(lambda fn: fn(law, model))
         self._held = False          # last torques scaled to the limit
@@ -248,7 +251,7 @@ class Controller:
         k = kinematics(x_o, y_o, phi, v, w, cfg.model, cfg.L)
         dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
         self._t_last = t
-        if self._law.adaptive:
+        if self._adaptive:
             robust.adapt(self.law_state, self._k, FLOAT_OPS, dt, v, w, self._held)
         try:
             if cfg.mode == 'trajectory_tracking':
@@ -262,8 +265,7 @@ class Controller:
     def _finish(self, u: tuple[float, float], k: Kinematics, segment: int, h1: float,
                 h1_dot: float, speed_error: float, det: float, finished: bool,
                 x_ref: float = math.nan, y_ref: float = math.nan) -> ControlOutput:
-        law = self._law
-        if law.adaptive:
+        if self._adaptive:
             tau_r, tau_l = robust.adaptive_torque(self.law_state, self._k, FLOAT_OPS, u[0],
                                                   u[1], k.v, k.w)
         else:
@@ -278,7 +280,7 @@ class Controller:
             scale = limit / peak
             tau_r, tau_l = tau_r * scale, tau_l * scale
             saturated = True
-        if law.law != 'paper':
+        if self._robust:
             self.law_state.tau = (tau_r, tau_l)
             self._held = saturated
         return ControlOutput(tau_r, tau_l, segment, h1, h1_dot, speed_error, det, self.regime,
@@ -326,7 +328,7 @@ class Controller:
             h_lim = max(-h_max, min(h_max, h))
             w1 = -g.k_d * h_dot - g.k_p * h_lim
             w2 = self._speed_command(v_d, k.v, remaining)
-            if self._law.law != 'paper':
+            if self._robust:
                 w1, w2 = self._robust_outer(w1, w2, dt, h, h_dot, v_d - k.v, k.v, True,
                                             before != (self.segment, 'follow'))
             u = solve2(phi_m, (w1 - b[0], w2 - b[1]))
@@ -336,7 +338,7 @@ class Controller:
             err = _wrap(k.phi - phi_d)
             w_phi = -g.k_heading_d * k.w - g.k_heading_p * err
             w2 = self._speed_command(v_d * max(align, 0.0), k.v, remaining)
-            if self._law.law != 'paper':
+            if self._robust:
                 _, w2 = self._robust_outer(0.0, w2, dt, h, h_dot, v_d - k.v, k.v, False, True)
             hr, c = 0.5 * p.r, p.c
             phi_m = ((hr, hr), (c, -c))
@@ -349,10 +351,10 @@ class Controller:
                       ) -> tuple[float, float]:
         """The law's corrections (:mod:`dpf_control.robust`) added to ``(w_1, w_2)``."""
         st, law = self.law_state, self._law
-        if law.uses_dob:
+        if self._dob:
             robust.observe(st, law, FLOAT_OPS, dt, h_dot, v, follow, restart, self._held)
         c1, c2 = robust.outer(st, law, FLOAT_OPS, dt, h, speed_error, follow, self._held,
-                              law.uses_integral, law.uses_dob)
+                              self._integral, self._dob)
         w1, w2 = w1 + c1, w2 + c2
         robust.remember(st, w1, w2)
         return w1, w2
