@@ -280,16 +280,17 @@ def adapt(st: LawState, k: Any, ops: Any, dt: Any, v: Any, w: Any, hold: Any) ->
     ``e = tau_f - Y_f theta^`` enters as ``Y_f^T e`` column by column, with
     ``e_s = e_r + e_l``, ``e_d = e_r - e_l``.
     """
-    bw = k.b * w
-    s_r = ops.tanh(k.inv_eps * ((v + bw) * k.inv_r))
-    s_l = ops.tanh(k.inv_eps * ((v - bw) * k.inv_r))
+    b, inv_r, lam, c, hr, d = k.b, k.inv_r, k.lam, k.c, k.hr, k.d
+    bw = b * w
+    s_r = ops.tanh(k.inv_eps * ((v + bw) * inv_r))
+    s_l = ops.tanh(k.inv_eps * ((v - bw) * inv_r))
     st.sigma = (v, w, s_r, s_l)
     tau_r, tau_l = st.tau
     if not st.primed:
         st.filt = (v, w, w * w, v * w, s_r, s_l, tau_r, tau_l)
         st.primed = True
         return
-    g = k.lam * dt
+    g = lam * dt
     fv, fw, fww, fvw, fsr, fsl, ftr, ftl = st.filt
     fv = fv + g * (v - fv)
     fw = fw + g * (w - fw)
@@ -300,34 +301,34 @@ def adapt(st: LawState, k: Any, ops: Any, dt: Any, v: Any, w: Any, hold: Any) ->
     ftr = ftr + g * (tau_r - ftr)
     ftl = ftl + g * (tau_l - ftl)
     st.filt = (fv, fw, fww, fvw, fsr, fsl, ftr, ftl)
-    a_v, a_w = k.lam * (v - fv), k.lam * (w - fw)          # filtered accelerations
-    acc_r, acc_l = (a_v + k.b * a_w) * k.inv_r, (a_v - k.b * a_w) * k.inv_r
-    nfr, nfl = (fv + k.b * fw) * k.inv_r, (fv - k.b * fw) * k.inv_r
+    a_v, a_w = lam * (v - fv), lam * (w - fw)          # filtered accelerations
+    ba, bf = b * a_w, b * fw
+    acc_r, acc_l = (a_v + ba) * inv_r, (a_v - ba) * inv_r
+    nfr, nfl = (fv + bf) * inv_r, (fv - bf) * inv_r
     m_c, m_w, i_c, i_w, f_v, f_c = st.theta
     # regressor pieces: tau_r,l = hr F +- c M + ...
-    p_mc = k.hr * (a_v - k.d * fww)               # m_c: hr (a_v - d w^2) +- c (d^2 a_w + d vw)
-    q_mc = k.c * (k.dd * a_w + k.d * fvw)
-    p_mw = 2.0 * k.hr * a_v                       # m_w: hr 2 a_v +- c 2 b^2 a_w
-    q_mw = k.c * k.bb2 * a_w
-    q_ic = k.c * a_w                              # I_c: +- c a_w
-    q_im = k.c * k.im2 * a_w                      # known: +- 2 c I_m a_w
+    p_mc = hr * (a_v - d * fww)                   # m_c: hr (a_v - d w^2) +- c (d^2 a_w + d vw)
+    q_mc = c * (k.dd * a_w + d * fvw)
+    p_mw = 2.0 * hr * a_v                         # m_w: hr 2 a_v +- c 2 b^2 a_w
+    q_ic = c * a_w                                # I_c: +- c a_w
+    q_mw = k.bb2 * q_ic
     hf = m_c * p_mc + m_w * p_mw
-    cm = m_c * q_mc + m_w * q_mw + i_c * q_ic + q_im
+    cm = m_c * q_mc + m_w * q_mw + (i_c + k.im2) * q_ic   # + the known 2 c I_m a_w
     e_r = ftr - (hf + cm + i_w * acc_r + f_v * nfr + f_c * fsr)
     e_l = ftl - (hf - cm + i_w * acc_l + f_v * nfl + f_c * fsl)
     e_s, e_d = e_r + e_l, e_r - e_l
-    s2 = k.s2
-    norm = 1.0 + 2.0 * (s2[0] * (p_mc * p_mc + q_mc * q_mc) + s2[1] * (p_mw * p_mw + q_mw * q_mw)
-                        + s2[2] * q_ic * q_ic) + s2[3] * (acc_r * acc_r + acc_l * acc_l) \
-        + s2[4] * (nfr * nfr + nfl * nfl) + s2[5] * (fsr * fsr + fsl * fsl)
+    s0, s1, s2, s3, s4, s5 = k.s2
+    norm = 1.0 + 2.0 * (s0 * (p_mc * p_mc + q_mc * q_mc) + s1 * (p_mw * p_mw + q_mw * q_mw)
+                        + s2 * q_ic * q_ic) + s3 * (acc_r * acc_r + acc_l * acc_l) \
+        + s4 * (nfr * nfr + nfl * nfl) + s5 * (fsr * fsr + fsl * fsl)
     step = k.gamma * dt / norm
-    low, high = k.low, k.high
-    new = (ops.clip(m_c + step * s2[0] * (p_mc * e_s + q_mc * e_d), low[0], high[0]),
-           ops.clip(m_w + step * s2[1] * (p_mw * e_s + q_mw * e_d), low[1], high[1]),
-           ops.clip(i_c + step * s2[2] * (q_ic * e_d), low[2], high[2]),
-           ops.clip(i_w + step * s2[3] * (acc_r * e_r + acc_l * e_l), low[3], high[3]),
-           ops.clip(f_v + step * s2[4] * (nfr * e_r + nfl * e_l), low[4], high[4]),
-           ops.clip(f_c + step * s2[5] * (fsr * e_r + fsl * e_l), low[5], high[5]))
+    low, high, clip = k.low, k.high, ops.clip
+    new = (clip(m_c + step * s0 * (p_mc * e_s + q_mc * e_d), low[0], high[0]),
+           clip(m_w + step * s1 * (p_mw * e_s + q_mw * e_d), low[1], high[1]),
+           clip(i_c + step * s2 * (q_ic * e_d), low[2], high[2]),
+           clip(i_w + step * s3 * (acc_r * e_r + acc_l * e_l), low[3], high[3]),
+           clip(f_v + step * s4 * (nfr * e_r + nfl * e_l), low[4], high[4]),
+           clip(f_c + step * s5 * (fsr * e_r + fsl * e_l), low[5], high[5]))
     if hold is False:
         st.theta = new
     elif hold is not True:
