@@ -214,3 +214,41 @@ def test_simulator_delays_commands_and_refuses_bad_plant_values(ros_context, exe
     pub.publish(Float64MultiArray(data=[9.0, 9.0]))
     assert spin_until(executor, lambda: sim.step_count == 5, 5.0)
     assert sim.applied_torque == (0.0, 0.0)
+
+
+def test_default_law_with_odometry_noise_through_the_nodes(ros_context, executor) -> None:
+    """The real plant with the odometry noise of sensor_noise/low: the targets measured on the
+    simulator's true state (sampled while spinning), not on the noisy odometry."""
+    from dpf_sim import model
+
+    noise = {'noise.position': 0.005, 'noise.yaw': 0.002, 'noise.linear': 0.01,
+             'noise.angular': 0.005, 'noise.seed': 1}
+    sim = SimulatorNode(context=ros_context, parameter_overrides=[
+        Parameter('mode', value='lockstep'), Parameter('initial_pose', value=list(START)),
+        *(Parameter(k, value=v) for k, v in {**REAL_PLANT, **noise}.items())])
+    ctl = ControllerNode(context=ros_context,
+                         parameter_overrides=[Parameter('stop_at_end', value=False)])
+    executor.add_node(sim)
+    executor.add_node(ctl)
+    probe = Probe(ros_context, executor)
+    probe.speed_pub.publish(Float64(data=1.0))
+    probe.path_pub.publish(path_msg(to_poses(PATH)))
+    rows: dict[int, tuple[float, ...]] = {}
+
+    def sample() -> bool:
+        x = sim.state
+        xo, yo, yaw = model.base_pose(x, sim.config.robot)
+        rows[sim.step_count] = (sim.sim_time, xo, yo, yaw,
+                                model.forward_speed(x[5], x[6], sim.config.robot))
+        return sim.sim_time >= 22.0
+
+    assert spin_until(executor, sample, 120.0)
+    arr = np.array([rows[k] for k in sorted(rows)])
+    assert len(arr) > 500                                    # sampled densely enough
+    trace = SimpleNamespace(t=arr[:, 0], x=arr[:, 1], y=arr[:, 2], yaw=arr[:, 3], v=arr[:, 4],
+                            tau=np.array(probe.torques))
+    m = plant_study.path_metrics(PATH, trace, 1.0, speed_change=0.0)
+    print(m, len(arr))
+    assert m['transition_peak'] < 0.05
+    assert m['steady_peak'] < 0.005
+    assert m['speed_error'] < 0.01
