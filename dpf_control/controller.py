@@ -42,6 +42,13 @@ trajectory tracking's reference restarts at ``P_l``'s arc length there
 (:meth:`Controller.relocate`).
 Trajectory tracking limits its forward acceleration so that ``|v|`` stays within ``max_speed``
 (path following's speed loop never asks for more than ``|v_d| <= max_speed``).
+Robust and adaptive laws (``config.law``, :mod:`dpf_control.robust`): with ``law = 'paper'``
+the follower is exactly the above. Otherwise the follow regime adds the law's corrections to
+``(w_1, w_2)`` (integral action, or the disturbance observers' ``-d^``) before the decoupling,
+the align regime to ``w_2``, and the adaptive laws replace the computed torque by
+``Y(u, nu) theta^`` in every regime, with ``theta^`` estimated each step from the torques sent
+(:func:`~dpf_control.robust.adapt`). Observers and estimates are frozen while the torques are
+scaled to the limit, kept across a new path or law, and restarted at the next measurement.
 
 End of path (``stop_at_end``): on the last segment the speed loop is replaced, when it asks
 for less, by ``v' = k_stop s_rem - 2 sqrt(k_stop) v`` (``s_rem`` the arc length left), a
@@ -54,6 +61,7 @@ import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, NamedTuple
 
+from dpf_control import robust
 from dpf_control.law import (
     ComputedTorque,
     Kinematics,
@@ -65,6 +73,7 @@ from dpf_control.law import (
     type_iv,
 )
 from dpf_control.paths import Path
+from dpf_control.robust import FLOAT_OPS, LawConfig, LawState
 from dpf_control.speed_plan import SpeedPlan, TorqueModel, plan_speed
 from dpf_control.velocity_params import VelocityParams
 from dpf_sim.params import RobotParams
@@ -113,6 +122,7 @@ class ControllerConfig:
     speed_plan_resolution: float = 0.05
     relocate_distance: float = 1.0
     velocity: VelocityParams = field(default_factory=VelocityParams)
+    law: LawConfig = field(default_factory=LawConfig)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES + VELOCITY_MODES:
@@ -208,6 +218,32 @@ class Controller:
         """Times the path was re-acquired where the robot is (see :meth:`relocate`)."""
         self.relocation_reason = ''
         """Why the last re-acquisition happened (for the node's log)."""
+        self.law_state = LawState(self.config.model)
+        self._law_setup()
+
+    def _law_setup(self) -> None:
+        law, model = self.config.law, self.config.model
+        self._law = law
+        # the law's parts, looked up once (the step is on the hot path)
+        self._robust = law.law != 'paper'
+        self._adaptive, self._dob, self._integral = law.adaptive, law.uses_dob, law.uses_integral
+        self._bounds = robust.theta_bounds(law, model)
+        self._k = robust.adapt_constants(lambda fn: fn(law, model))
+        self._held = False          # last torques scaled to the limit
+
+    def law_estimates(self) -> dict[str, float]:
+        """The law's estimates and their bounds (for ``~/state``): ``theta.<name>`` with
+        ``.min``/``.max``, and the observers' disturbances ``dob.h1``/``dob.v`` (m/s^2)."""
+        out: dict[str, float] = {}
+        st = self.law_state
+        low, high = self._bounds
+        for name, value, lo, hi in zip(robust.PARAM_NAMES, st.theta, low, high, strict=True):
+            out[f'theta.{name}'] = float(value)
+            out[f'theta.{name}.min'] = lo
+            out[f'theta.{name}.max'] = hi
+        out['dob.h1'], out['dob.v'] = float(st.d1), float(st.d2)
+        out['integral.h1'], out['integral.v'] = float(st.i1), float(st.i2)
+        return out
 
     # --- configuration -------------------------------------------------------------------------
     def configure(self, config: ControllerConfig) -> None:
@@ -215,11 +251,25 @@ class Controller:
 
         A new ``mode`` takes over where the robot is: the next step re-acquires the path
         (:meth:`relocate`), so trajectory tracking's reference starts at the robot's progress.
+        The law's state is kept (a law switch starts from the estimates so far, so the torque
+        does not jump); a new model restarts the adaptive estimates at it.
+        :meth:`set_path` keeps it too.
         """
-        if config.mode != self.config.mode and self.path is not None:
-            self._relocate_reason = f'mode {self.config.mode} -> {config.mode}'
+        old = self.config
+        if config.mode != old.mode and self.path is not None:
+            self._relocate_reason = f'mode {old.mode} -> {config.mode}'
         self.config = config
         self._inner = ComputedTorque(config.model)
+        if config.model != old.model:
+            self.law_state.theta = robust.nominal_theta(config.model)
+        held = self._held
+        self._law_setup()
+        self._held = held
+        if config.law.law != old.law.law:
+            # the observers and filters restart at the next measurement (no update from state
+            # that the previous law did not keep up to date)
+            self._held = True
+            self.law_state.primed = False
         if self.path is not None:
             self._replan()
 
@@ -276,6 +326,10 @@ class Controller:
         self._relocate_reason = None
         self.relocations += 1
         self.relocation_reason = reason
+        # the motion since the last step was not the plant's doing: the law's filters and
+        # observers restart at this measurement (as after a law switch), the estimates stay
+        self._held = True
+        self.law_state.primed = False
 
     def _relocation_due(self, t: float, x_o: float, y_o: float) -> str | None:
         reason = self._relocate_reason
@@ -288,6 +342,8 @@ class Controller:
                           f'relocate_distance {self.config.relocate_distance} m)')
         self._last_position = (x_o, y_o)
         return reason
+        # the law's estimates describe the plant, not the path: kept (no torque jump); the
+        # observers restart at the next measurement (dt = 0)
 
     # --- the control step ----------------------------------------------------------------------
     def step(self, t: float, x_o: float, y_o: float, phi: float, v: float, w: float,
@@ -314,10 +370,12 @@ class Controller:
         k = kinematics(x_o, y_o, phi, v, w, cfg.model, cfg.L)
         dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
         self._t_last = t
+        if self._adaptive:
+            robust.adapt(self.law_state, self._k, FLOAT_OPS, dt, v, w, self._held)
         try:
             if cfg.mode == 'trajectory_tracking':
                 return self._track(k, v_d, dt)
-            return self._follow(k, v_d)
+            return self._follow(k, v_d, dt)
         except SingularError:
             # unreachable by design (see the module docstring); zero torque, never NaN
             return ControlOutput(0.0, 0.0, self.segment, math.nan, math.nan, math.nan, 0.0,
@@ -326,7 +384,11 @@ class Controller:
     def _finish(self, u: tuple[float, float], k: Kinematics, segment: int, h1: float,
                 h1_dot: float, speed_error: float, det: float, finished: bool,
                 x_ref: float = math.nan, y_ref: float = math.nan) -> ControlOutput:
-        tau_r, tau_l = self._inner.torque(u, k.v, k.w)
+        if self._adaptive:
+            tau_r, tau_l = robust.adaptive_torque(self.law_state, self._k, FLOAT_OPS, u[0],
+                                                  u[1], k.v, k.w)
+        else:
+            tau_r, tau_l = self._inner.torque(u, k.v, k.w)
         limit = self.config.torque_limit
         peak = max(abs(tau_r), abs(tau_l))
         saturated = False
@@ -337,6 +399,9 @@ class Controller:
             scale = limit / peak
             tau_r, tau_l = tau_r * scale, tau_l * scale
             saturated = True
+        if self._robust:
+            self.law_state.tau = (tau_r, tau_l)
+            self._held = saturated
         return ControlOutput(tau_r, tau_l, segment, h1, h1_dot, speed_error, det, self.regime,
                              finished, saturated, x_ref, y_ref)
 
@@ -354,10 +419,11 @@ class Controller:
             accel = sign * min(sign * accel, sign * stop)
         return accel
 
-    def _follow(self, k: Kinematics, v_d: float) -> ControlOutput:
+    def _follow(self, k: Kinematics, v_d: float, dt: float = 0.0) -> ControlOutput:
         cfg, g, p = self.config, self.config.gains, self.config.model
         path = self.path
         assert path is not None
+        before = (self.segment, self.regime)
         self.segment, proj = path.locate(k.x_l, k.y_l, self.segment)
         sign = cfg.direction
         tx, ty = proj.tangent
@@ -400,6 +466,9 @@ class Controller:
                     ceiling = g.k_v * (sign * v_lim - k.v) + feedforward
                     feedforward = 0.0
             w2 = self._speed_command(v_ref, k.v, remaining, feedforward, ceiling)
+            if self._robust:
+                w1, w2 = self._robust_outer(w1, w2, dt, h, h_dot, v_ref - k.v, k.v, True,
+                                            before != (self.segment, 'follow'))
             u = solve2(phi_m, (w1 - b[0], w2 - b[1]))
         else:
             theta = math.atan2(sign * ty, sign * tx)
@@ -407,6 +476,8 @@ class Controller:
             err = _wrap(k.phi - phi_d)
             w_phi = -g.k_heading_d * k.w - g.k_heading_p * err
             w2 = self._speed_command(v_ref * max(align, 0.0), k.v, remaining)
+            if self._robust:
+                _, w2 = self._robust_outer(0.0, w2, dt, h, h_dot, v_ref - k.v, k.v, False, True)
             hr, c = 0.5 * p.r, p.c
             phi_m = ((hr, hr), (c, -c))
             u = solve2(phi_m, (w2, w_phi))
@@ -428,6 +499,19 @@ class Controller:
             return u
         total, diff = bounded / half_r, u[0] - u[1]
         return (0.5 * (total + diff), 0.5 * (total - diff))
+
+    def _robust_outer(self, w1: float, w2: float, dt: float, h: float, h_dot: float,
+                      speed_error: float, v: float, follow: bool, restart: bool
+                      ) -> tuple[float, float]:
+        """The law's corrections (:mod:`dpf_control.robust`) added to ``(w_1, w_2)``."""
+        st, law = self.law_state, self._law
+        if self._dob:
+            robust.observe(st, law, FLOAT_OPS, dt, h_dot, v, follow, restart, self._held)
+        c1, c2 = robust.outer(st, law, FLOAT_OPS, dt, h, speed_error, follow, self._held,
+                              self._integral, self._dob)
+        w1, w2 = w1 + c1, w2 + c2
+        robust.remember(st, w1, w2)
+        return w1, w2
 
     def _track(self, k: Kinematics, v_d: float, dt: float) -> ControlOutput:
         """Type I: ``P_l`` tracks the point at arc length ``s_ref`` (``s_ref' = v_d``)."""

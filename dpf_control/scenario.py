@@ -16,7 +16,8 @@ A scenario names everything a closed-loop run needs::
       yaw_deg: 0.0
       speed: 0.0                       # forward speed, m/s
     robot: {m_c: 30.0}                 # plant robot parameters (dpf_sim.params.RobotParams)
-    plant: {m_c_factor: 2.0, m_w_factor: 2.0, torque_limit: .inf, wheel_friction: 0.0}
+    plant: {m_c_factor: 2.0, m_w_factor: 2.0, torque_limit: .inf, wheel_friction: 0.0,
+            coulomb_friction: 0.0, command_delay: 0, payload_mass: 0.0}  # dpf_sim PlantOptions
     noise: {position: 0.01, yaw: 0.005, linear: 0.01, angular: 0.01, seed: 1}
     controller:                        # dpf_controller parameters (config/controller.yaml)
       mode: path_following
@@ -80,7 +81,9 @@ TOP_KEYS = {'name', 'description', 'figure', 'path', 'desired_speed', 'duration'
             'control_period', 'substeps', 'initial', 'robot', 'plant', 'noise', 'controller',
             'variants'}
 INITIAL_KEYS = {'point', 'x', 'y', 'yaw_deg', 'speed'}
-PLANT_KEYS = {'m_c_factor', 'm_w_factor', 'torque_limit', 'wheel_friction'}
+PLANT_KEYS = {'m_c_factor', 'm_w_factor', 'torque_limit', 'wheel_friction', 'coulomb_friction',
+              'coulomb_speed', 'command_delay', 'payload_mass', 'payload_x', 'payload_y',
+              'payload_inertia'}
 NOISE_KEYS = {'position', 'yaw', 'linear', 'angular', 'wheel_position', 'wheel_velocity',
               'seed'}
 
@@ -99,6 +102,17 @@ MAX_COORDINATE = 1e6
 MAX_MASS_FACTOR = 100.0
 MIN_TORQUE_LIMIT = 1e-3
 MAX_WHEEL_FRICTION = 100.0
+PLANT_EFFECT_RANGES = {
+    'coulomb_friction': (0.0, 100.0),       # N m per wheel
+    'coulomb_speed': (1e-6, 10.0),          # rad/s, the smoothing of the dry friction
+    'payload_mass': (0.0, 1e4),             # kg
+    'payload_x': (-100.0, 100.0),           # m, from base_link
+    'payload_y': (-100.0, 100.0),           # m
+    'payload_inertia': (0.0, 1e5),          # kg m^2 about the payload's centre
+}
+"""Ranges of the plant effects (``plant.*``)."""
+MAX_COMMAND_DELAY = 100
+"""Most control periods a command may be delayed."""
 MAX_NOISE = {'position': 10.0, 'yaw': math.pi, 'linear': 100.0, 'angular': 100.0,
              'wheel_position': 100.0, 'wheel_velocity': 100.0}
 MAX_SEED = 2**32 - 1
@@ -323,7 +337,11 @@ def resolve(data: Mapping[str, Any], name: str, scenario: str) -> Run:
                                  positive=True, minimum=MIN_TORQUE_LIMIT, allow_inf=True,
                                  unit=' N m'),
             wheel_friction=_number(plant.get('wheel_friction', 0.0), 'plant.wheel_friction',
-                                   minimum=0.0, maximum=MAX_WHEEL_FRICTION))
+                                   minimum=0.0, maximum=MAX_WHEEL_FRICTION),
+            **{k: _number(plant[k], f'plant.{k}', minimum=low, maximum=high)
+               for k, (low, high) in PLANT_EFFECT_RANGES.items() if k in plant},
+            command_delay=_integer(plant.get('command_delay', 0), 'plant.command_delay', 0,
+                                   MAX_COMMAND_DELAY))
         noise_map = _mapping(data.get('noise'), 'noise', NOISE_KEYS)
         noise = NoiseOptions(**{
             k: (_integer(v, 'noise.seed', 0, MAX_SEED) if k == 'seed'

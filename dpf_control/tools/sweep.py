@@ -77,6 +77,18 @@ def bounded(kind: type, low: float | None, high: float | None, unit: str = '',
         return value
     convert.__name__ = kind.__name__
     return convert
+def _value(name: str, text: str, what: str) -> float:
+    """A number; for ``law`` also a law's name (its index in ``robust.LAWS``)."""
+    if name == 'law':
+        from dpf_control.robust import LAWS
+        if text in LAWS:
+            return float(LAWS.index(text))
+        try:
+            float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f'{what}: {text!r} is not a law ({", ".join(LAWS)}) or its index') from None
+    return _number(text, what)
 
 
 def _split(item: str) -> tuple[str, str]:
@@ -105,7 +117,7 @@ def parse_axis(item: str) -> tuple[str, list[float]]:
         if count > MAX_RUNS:
             raise argparse.ArgumentTypeError(f'{item!r}: {count} values is too many')
         return name, [start + k * step for k in range(count)]
-    return name, [_number(v, item) for v in text.split(',')]
+    return name, [_value(name, v, item) for v in text.split(',')]
 
 
 def parse_range(item: str) -> tuple[str, tuple[float, float]]:
@@ -123,7 +135,7 @@ def parse_range(item: str) -> tuple[str, tuple[float, float]]:
 def parse_value(item: str) -> tuple[str, float]:
     """``NAME=VALUE``."""
     name, text = _split(item)
-    return name, _number(text, item)
+    return name, _value(name, text, item)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -131,7 +143,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog='dpf_sweep', description='Sweep closed-loop runs on the batch core (no ROS).',
         epilog='Parameters: x y heading_deg initial_speed desired_speed k_p k_d k_v L '
                'm_c_factor m_w_factor model_m_c_factor model_m_w_factor noise_position '
-               'noise_yaw (see dpf_control.sweep).')
+               'noise_yaw wheel_friction coulomb_friction command_delay payload_mass payload_x '
+               'payload_y law (a name: paper, integral, dob, adaptive, adaptive_dob; or its '
+               'index) (see dpf_control.sweep).')
     where = parser.add_mutually_exclusive_group()
     where.add_argument('--path', metavar='SPEC', help='path spec text, e.g. "start 0 0 0; line '
                        f'20; arc 5 90" (default: the paper\'s circle "{DEFAULT_PATH}")')
