@@ -2,8 +2,9 @@
 # (config/controller.yaml), applied on top of each benchmark case's controller section.
 # Adding a law is one line.
 controllers:
-  dynamic: {mode: path_following}           # the paper's Type IV law
-  tracking: {mode: trajectory_tracking}     # Type I trajectory tracking
+  dynamic: {mode: path_following, law: paper, speed_plan: false}   # the paper's Type IV law
+  robust: {mode: path_following}            # the default: adaptive + observer law, speed plan
+  tracking: {mode: trajectory_tracking, law: paper}   # the paper's Type I trajectory tracking
   rpp: {mode: regulated_pure_pursuit}       # Nav2 Regulated Pure Pursuit + wheel PI
   stanley: {mode: stanley}                  # Stanley steering law + wheel PI
-  # another law is one more line, e.g.  robust: {mode: path_following, law: robust}
+  # another law is one more line, e.g.  dob: {mode: path_following, law: dob}

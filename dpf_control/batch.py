@@ -21,6 +21,10 @@ The control law (sections 2.2-2.5, :mod:`dpf_control.law`): with ``P_l = P_o + (
   in each robot's plan table, plus the plan's feedforward where it binds.
 * ``align``: outputs ``(v, phi)``, ``phi'' = -k_hd phi' - k_hp wrap(phi - phi_d)``.
 * ``tracking`` (Type I, eqs. 18-23): ``P_l`` tracks the point at arc length ``s_ref``.
+* the robust and adaptive laws of :mod:`dpf_control.robust` (``config.law``, per robot): the
+  same functions as the scalar controller's, on arrays (:data:`~dpf_control.robust.ARRAY_OPS`);
+  robots without a part of a law keep its state at rest (zero disturbance and integrals, the
+  model's parameters) and use the paper's computed torque.
 
 Differences from the scalar code: no re-acquisition of the path (``Controller.relocate``:
 simulated robots are never moved and their time never goes back); and, for states the scalar
@@ -36,15 +40,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
 
+from dpf_control import robust
 from dpf_control.closed_loop import Trace
 from dpf_control.controller import VELOCITY_MODES, ControllerConfig, speed_plan_for
 from dpf_control.geometry import TAU, Arc, Line
 from dpf_control.paths import Path
+from dpf_control.robust import ARRAY_OPS, LawState
 from dpf_sim.integrate import BatchPlant, sincos
 from dpf_sim.model import reduced_inertia
 from dpf_sim.noise import NoiseOptions
@@ -371,6 +378,36 @@ class BatchController:
         self.t_last = np.full(size, math.nan)
         self._plan = _PlanTables.build(path, distinct, index) if self.mode == 'path_following' \
             else None
+        self._law_columns(distinct, col)
+        self._reset_law()
+
+    def _law_columns(self, distinct: list[ControllerConfig],
+                     col: Callable[[Callable[[ControllerConfig, int], float]], Column]) -> None:
+        """The laws of :mod:`dpf_control.robust` as columns: gains, model, bounds, masks."""
+        def mask(pred: Callable[[ControllerConfig], bool]) -> bool | np.ndarray:
+            values = np.asarray(col(lambda c, j: 1.0 if pred(c) else 0.0)) != 0.0
+            return bool(values) if values.ndim == 0 else (bool(values.all()) if values.all()
+                                                           or not values.any() else values)
+        self.law_integral = mask(lambda c: c.law.uses_integral)
+        self.law_dob = mask(lambda c: c.law.uses_dob)
+        self.law_adaptive = mask(lambda c: c.law.adaptive)
+        self.law_any = mask(lambda c: c.law.law != 'paper') is not False
+        names = [f.name for f in fields(robust.LawConfig) if f.name != 'law']
+        self.law_gains = SimpleNamespace(**{
+            k: col(lambda c, j, k=k: getattr(c.law, k)) for k in names})
+        self.law_constants = robust.adapt_constants(
+            lambda fn: col(lambda c, j: fn(c.law, c.model)))
+        noms = [robust.nominal_theta(c.model) for c in distinct]
+        self._law_nominal = tuple(col(lambda c, j, i=i: noms[j][i]) for i in range(6))
+
+    def _reset_law(self) -> None:
+        zero = np.zeros(self.size)
+        self.law_state = LawState(RobotParams(), zero)
+        self.law_state.theta = tuple(zero + t for t in self._law_nominal)
+        self._held = np.zeros(self.size, dtype=bool)
+        self._law_t = np.full(self.size, math.nan)
+        self._prev_segment = self.segment.copy()
+        self._prev_follow = self.follow.copy()
 
     def reset(self, x_o: Array, y_o: Array, phi: Array) -> None:
         """``Controller.set_path`` for every robot: the segment nearest to ``P_l`` now."""
@@ -388,6 +425,10 @@ class BatchController:
         self.follow = np.ones(n, dtype=bool)
         self.s_ref = np.zeros(n)
         self.t_last = np.full(n, math.nan)
+        # as Controller.set_path: the law's estimates are kept, the observers restart
+        self._law_t = np.full(n, math.nan)
+        self._prev_segment = self.segment.copy()
+        self._prev_follow = self.follow.copy()
 
     # --- the control step ---------------------------------------------------------------------
     def step(self, t: float, x_o: Array, y_o: Array, phi: Array, v: Array, w: Array,
@@ -408,6 +449,20 @@ class BatchController:
                  & np.isfinite(w) & np.isfinite(vdes))
         if not math.isfinite(t):
             valid[:] = False
+        if self.law_any:
+            # time since each robot's last valid measurement (as Controller._t_last)
+            self._law_dt = np.where(np.isnan(self._law_t), 0.0,
+                                    np.maximum(0.0, t - self._law_t))
+            self._law_t = np.where(valid, t, self._law_t)
+            self._law_snapshot = dict(vars(self.law_state))
+        if self.law_adaptive is not False:
+            hold = self._held | ~valid
+            if self.law_adaptive is not True:
+                hold = hold | ~self.law_adaptive
+            if not hold.any():
+                hold = False                     # no robot held: no masking needed
+            robust.adapt(self.law_state, self.law_constants, ARRAY_OPS, self._law_dt, v, w,
+                         hold)
         v_d = np.maximum(-self.max_speed, np.minimum(self.max_speed, vdes))
         v_d = np.where(v_d * self.direction < 0.0, 0.0, v_d)
         if trig is None:
@@ -481,6 +536,20 @@ class BatchController:
         ju00, ju01, ju10, ju11 = kin
         any_follow, any_align = bool(follow.any()), not bool(follow.all())
         u0 = u1 = det = None
+        c1: Column = 0.0
+        c2: Column = 0.0
+        if self.law_any:
+            st, g = self.law_state, self.law_gains
+            hold = self._held | ~valid
+            restart = (seg != self._prev_segment) | ~self._prev_follow
+            self._prev_segment = np.where(valid, seg, self._prev_segment)
+            self._prev_follow = follow
+            if self.law_dob is not False:
+                dob_hold = hold if self.law_dob is True else hold | ~self.law_dob
+                robust.observe(st, g, ARRAY_OPS, self._law_dt, h_dot, v, follow, restart,
+                               dob_hold)
+            c1, c2 = robust.outer(st, g, ARRAY_OPS, self._law_dt, h, v_ref - v, follow, hold,
+                                  self.law_integral, self.law_dob)
         if any_follow:
             # Type IV (law.type_iv) with the Hessian of the signed distance
             q = -kappa / (1.0 - kappa * h)
@@ -502,6 +571,8 @@ class BatchController:
                 above = ~bind & (v_lim < sign * v)
                 ceiling = (above, self.k_v * (sign * v_lim - v) + rate)
             w2 = self._speed_command(v_ref, v, remaining, stopping, feedforward, ceiling)
+            if self.law_any:
+                w1, w2 = w1 + c1, w2 + c2
             r0, r1 = w1 - b1, w2 - 0.0
             det = row0 * hr - row1 * hr
             u0 = (hr * r0 - row1 * r1) / det
@@ -513,6 +584,8 @@ class BatchController:
             err = _wrap(phi - phi_d)
             w_phi = -self.k_heading_d * w - self.k_heading_p * err
             w2a = self._speed_command(v_ref * np.maximum(align, 0.0), v, remaining, stopping)
+            if self.law_any:
+                w2a = w2a + c2
             det_a = hr * -c - hr * c
             ua0 = (-c * w2a - hr * w_phi) / det_a
             ua1 = (hr * w_phi - c * w2a) / det_a
@@ -521,6 +594,11 @@ class BatchController:
                 det = np.where(follow, det, det_a)
             else:
                 u0, u1, det = ua0, ua1, np.broadcast_to(det_a, follow.shape)
+        if self.law_any:
+            w1_all = c1 if not any_follow else np.where(follow, w1, 0.0 + c1)
+            w2_all = w2a if not any_follow else (w2 if not any_align
+                                                 else np.where(follow, w2, w2a))
+            robust.remember(self.law_state, w1_all, w2_all)
         finished = stopping & (np.abs(remaining) < 0.01) & (np.abs(v) < 0.01)
         extra = {'segment': seg, 'h1': h, 'h1_dot': h_dot, 'speed_error': v_ref - v, 'det': det,
                  'regime': np.where(follow, FOLLOW, ALIGN), 'finished': finished,
@@ -583,6 +661,14 @@ class BatchController:
         hr_force, c_moment = self.half_r * force, self.c * moment
         tau_r = self.h11 * u0 + self.h12 * u1 + (hr_force + c_moment)
         tau_l = self.h12 * u0 + self.h11 * u1 + (hr_force - c_moment)
+        if self.law_adaptive is not False:
+            ta_r, ta_l = robust.adaptive_torque(self.law_state, self.law_constants, ARRAY_OPS,
+                                                u0, u1, v, w)
+            if self.law_adaptive is True:
+                tau_r, tau_l = ta_r, ta_l
+            else:
+                tau_r = np.where(self.law_adaptive, ta_r, tau_r)
+                tau_l = np.where(self.law_adaptive, ta_l, tau_l)
         det = np.broadcast_to(extra['det'], (n,))
         singular = ~(np.abs(det) >= _SOLVE_TOL)
         peak = np.maximum(np.abs(tau_r), np.abs(tau_l))
@@ -600,6 +686,21 @@ class BatchController:
 
         tau_r = np.where(invalid, 0.0, tau_r)
         tau_l = np.where(invalid, 0.0, tau_l)
+        if self.law_any:
+            st = self.law_state
+            st.tau = (tau_r, tau_l)
+            self._held = np.where(valid, saturated, self._held)
+            if not valid.all():  # invalid input leaves a robot's law state as it was
+                st.sigma = None  # a cache of this step's features
+                for name, old in self._law_snapshot.items():
+                    if name == 'sigma':
+                        continue
+                    new = getattr(st, name)
+                    if isinstance(new, tuple):
+                        setattr(st, name, tuple(np.where(valid, a, b)
+                                                for a, b in zip(new, old, strict=True)))
+                    elif isinstance(new, np.ndarray):
+                        setattr(st, name, np.where(valid, new, old))
         return BatchOutput(
             tau_r=tau_r, tau_l=tau_l, segment=self.segment.copy(),
             h1=out('h1', math.nan), h1_dot=out('h1_dot', math.nan),
@@ -725,7 +826,7 @@ def run_batch(
     initial_speeds: float | Sequence[float] | np.ndarray = 0.0,
     desired_speeds: SpeedInput = 1.0,
     plant_params: RobotParams | Sequence[RobotParams] | None = None,
-    plant_options: PlantOptions | None = None,
+    plant_options: PlantOptions | Sequence[PlantOptions] | None = None,
     duration: float = 10.0,
     period: float = 0.01,
     substeps: int = 1,
@@ -733,6 +834,7 @@ def run_batch(
     record: Sequence[int] = (),
     converge_tolerance: float = 0.05,
     hold: float = 0.0,
+    plant_changes: Sequence[tuple[float, PlantOptions | Sequence[PlantOptions]]] = (),
 ) -> BatchResult:
     """Simulate ``N`` closed loops for ``duration`` s; robot ``i`` is
     ``closed_loop.run(path, configs[i], plant_params=plant_params[i],
@@ -746,6 +848,9 @@ def run_batch(
     :class:`NoiseOptions` (robot ``i`` gets ``seed + i``) or one per robot. ``record``: indices
     of robots whose full :class:`~dpf_control.closed_loop.Trace` is kept. ``hold``: a robot
     counts as converged only if it is within ``converge_tolerance`` from ``t_end - hold`` on.
+    ``plant_options``: one for all or one per robot; robot ``i`` applies its commands
+    ``command_delay`` periods late. ``plant_changes``: ``(t, options)`` as in
+    ``closed_loop.run`` (the delays stay those of ``plant_options``).
     """
     poses = np.asarray(initial_poses, dtype=float)
     if poses.ndim == 1:
@@ -773,7 +878,22 @@ def run_batch(
         if len(plist) != n:
             raise ValueError(f'expected {n} plant params, got {len(plist)}')
     uniform = all(p == plist[0] for p in plist)
-    plant = BatchPlant(plist[0] if uniform else plist, plant_options)
+    if plant_options is None or isinstance(plant_options, PlantOptions):
+        olist = [plant_options or PlantOptions()] * n
+    else:
+        olist = list(plant_options)
+        if len(olist) != n:
+            raise ValueError(f'expected {n} plant options, got {len(olist)}')
+    same_options = all(o == olist[0] for o in olist)
+    if uniform and not same_options:
+        uniform = False
+        plist = [plist[0]] * n
+    plant = BatchPlant(plist[0] if uniform else plist, olist[0] if same_options else olist)
+    delays = np.array([o.command_delay for o in olist])
+    max_delay = int(delays.max())
+    # torques in flight: slot k % (max_delay + 1) holds the command of step k
+    queue = np.zeros((max_delay + 1, 2, n)) if max_delay else None
+    changes = sorted(plant_changes, key=lambda item: item[0])
     used = [plist[0]] if uniform else plist
     d_p = _robot_column([p.d for p in used])
     hr_p = _robot_column([0.5 * p.r for p in used])
@@ -826,6 +946,9 @@ def run_batch(
     with np.errstate(all='ignore'):
         for k in range(steps):
             t = k * period
+            while changes and changes[0][0] <= t + 1e-9:
+                new = changes.pop(0)[1]
+                plant.set_options(new if isinstance(new, PlantOptions) else list(new))
             phi = rows[2]
             sincos(phi, sn, cs, work)
             x_o = rows[0] - d_p * cs
@@ -874,7 +997,16 @@ def run_batch(
                     hist[name][k] = np.broadcast_to(value, (n,))[rec]
                 hist_states[k] = rows[:, rec].T
             if k + 1 < steps:
-                plant.advance(rows, out.tau_r, out.tau_l, period, substeps, trig=(cs, sn))
+                tau_r, tau_l = out.tau_r, out.tau_l
+                if queue is not None:
+                    queue[k % (max_delay + 1), 0] = tau_r
+                    queue[k % (max_delay + 1), 1] = tau_l
+                    src = k - delays
+                    slot = src % (max_delay + 1)
+                    cols = np.arange(n)
+                    tau_r = np.where(src >= 0, queue[slot, 0, cols], 0.0)
+                    tau_l = np.where(src >= 0, queue[slot, 1, cols], 0.0)
+                plant.advance(rows, tau_r, tau_l, period, substeps, trig=(cs, sn))
     assert out is not None
     t_end = (steps - 1) * period
     final = rows.T.copy()

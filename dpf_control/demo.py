@@ -3,11 +3,12 @@
 Runs every scenario in ``config/scenarios`` (or those named with ``--only``) on the ROS graph
 (simulator and controller nodes in lockstep, recorded to MCAP bags; two runs at a time, each on
 its own ROS domain), evaluates each bag with :mod:`dpf_control.tools.eval_cli` in the worker
-that ran it, regenerates the paper's figures (1, 4, 5, 6, 7) plus the sensor-noise and
-mixed-path runs, and writes ``report.md`` to the output folder, whose path it prints. The
-report ends with a short benchmark (:func:`benchmark_section`: ``dpf_compare`` on the paper's
-cases and a few families, pure core; ``--benchmark none`` leaves it out, as ``--only`` does).
-mixed-path runs, and writes ``report.md`` to the output folder, whose path it prints.
+that ran it, regenerates the paper's figures (1, 4, 5, 6, 7; the paper's scenarios run the
+paper's law) plus the sensor-noise and mixed-path runs and a "real plant" section (the paper's
+law against the robust law on plants with friction, delay, mass error and torque limits), and
+writes ``report.md`` to the output folder, whose path it prints. The report ends with a short
+benchmark (:func:`benchmark_section`: ``dpf_compare`` on the paper's cases and a few families,
+pure core; ``--benchmark none`` leaves it out, as ``--only`` does).
 
 The output folder is replaced on each run, but only when it holds nothing but what the demo
 writes (``report.md``, ``bags/``, ``figures/``, ``benchmark/``) and is not the working
@@ -30,6 +31,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path as FsPath
 from typing import Any, NamedTuple
+
+import numpy as np
 
 from dpf_control.metrics import RunSeries
 from dpf_control.resources import config_dir
@@ -76,7 +79,18 @@ FIGURES = [
      'path'),
     ('mixed_speed', 'Mixed path: forward speed (schedule 1.0 then 1.5 m/s, stop at the end)',
      'mixed_path', ['mixed_path'], 'speed'),
+    ('real_friction', 'Real plant: mixed path with unmodelled friction (0.3 N m s/rad + 1 N m), '
+     'one period of delay, paper vs robust law: cross-track error',
+     'real_plant_friction', ['paper', 'robust'], 'cross_track'),
+    ('real_friction_speed', 'Real plant: the same, forward speed', 'real_plant_friction',
+     ['paper', 'robust'], 'speed'),
+    ('real_mass_circle', 'Real plant: the circle of Fig. 7(b), masses x2, paper vs robust law '
+     '(the offset goes)', 'real_plant_mass_circle', ['paper', 'robust'], 'cross_track'),
+    ('real_tight_arcs', 'Real plant: arcs of R = 0.6 m at 2 m/s with 20 N m motors, paper vs '
+     'robust law', 'real_plant_tight_arcs', ['paper', 'robust'], 'path'),
 ]
+REAL_PLANT = ('real_plant_friction', 'real_plant_mass_circle', 'real_plant_tight_arcs')
+"""The scenarios of the report's "real plant" section (paper law vs robust law)."""
 
 _DOMAIN = None
 
@@ -163,6 +177,40 @@ def run_all(out: FsPath, pool: Any, files: Sequence[FsPath],
     return results
 
 
+def real_plant_table(results: Sequence[DemoRun]) -> list[str]:
+    """The "real plant" section: per scenario and law, the targets of the robust law
+    (:func:`dpf_control.plant_study.path_metrics`: largest ``|h|`` within 3 s of an arc
+    transition and on the steady parts, steady speed error, after the first convergence within
+    5 mm), the final ``|h|`` and the peak torque."""
+    import math
+
+    from dpf_control.plant_study import path_metrics
+
+    lines = ['## Real plant: the paper\'s law against the robust law', '',
+             'Same plants, same paths; `paper` is the exact law of the paper, `robust` the '
+             'default (`adaptive_dob`). `|h|` of `P_l` after its first convergence within 5 mm '
+             '(`nan`: never within 5 mm; `-`: no arc transition); the robust law\'s targets: '
+             '< 50 mm at transitions, < 5 mm steady, speed error < 1 %.', '',
+             '| scenario | law | transitions max (mm) | steady max (mm) | speed error (%) | '
+             'mean v / v_d after 10 s | final (mm) | peak torque (N m) |',
+             '|---|---|---|---|---|---|---|---|']
+    order = {name: i for i, name in enumerate(REAL_PLANT)}
+    for res in sorted(results, key=lambda r: (order[r.scenario], r.name)):
+        series, m = res.evaluation.series, res.evaluation.metrics
+        v_d = series.v_d[np.isfinite(series.v_d)]
+        target = float(v_d[-1]) if v_d.size else math.nan
+        pm = path_metrics(series.path, series, target, e=series.d + series.L,
+                          speed_change=0.0, stops=bool(series.v[-1] < 0.5 * target))
+        trans = '-' if len(series.path.segments) < 2 else f"{1000 * pm['transition_peak']:.1f}"
+        cruise = (series.t > 10.0) & (series.segment < len(series.path.segments) - 1) \
+            if series.v[-1] < 0.5 * target else series.t > 10.0
+        ratio = float(np.mean(series.v[cruise])) / target if cruise.any() else math.nan
+        lines.append(f"| {res.scenario} | {res.name} | {trans} | "
+                     f"{1000 * pm['steady_peak']:.1f} | {100 * pm['speed_error']:.2f} | "
+                     f'{ratio:.2f} | {1000 * m.cte_final:.1f} | {m.torque_peak:.1f} |')
+    return [*lines, '']
+
+
 def write_report(out: FsPath, results: Sequence[DemoRun], wall: float, pool: Any,
                  files: Sequence[FsPath],
                  benchmark: dict[str, int | None] | None = None) -> FsPath:
@@ -186,6 +234,9 @@ def write_report(out: FsPath, results: Sequence[DemoRun], wall: float, pool: Any
                                                  key=lambda res: order.index(res.name))]
         lines += [f'## {scenario}', '', runs[0].description, '',
                   format_table([(e.name, e.metrics) for e in evs], markdown=True), '']
+    real = [res for res in results if res.scenario in REAL_PLANT]
+    if real:
+        lines += real_plant_table(real)
     lines += ['## Figures', '']
     fig_dir = out / 'figures'
     figures = [(fig_id, caption, kind, [(v, evaluations[(scenario, v)].series)

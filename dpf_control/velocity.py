@@ -60,6 +60,10 @@ class VelocityController:
         """Distance ahead of base_link of the point this law puts on the path (m)."""
         return self.config.model.d + self.config.L
 
+    def law_estimates(self) -> dict[str, float]:
+        """No model is estimated here (the dynamic laws' estimates, for ``~/state``)."""
+        return {}
+
     def configure(self, config: ControllerConfig) -> None:
         """Replace the configuration (integrators kept)."""
         integral = self.pi.integral
