@@ -254,3 +254,65 @@ def decode_float64_array(data: bytes) -> tuple[float, ...]:
         return struct.unpack_from(f'{order}{count}d', data, offset)
     except struct.error as err:
         raise CdrError(f'truncated Float64MultiArray ({len(data)} bytes): {err}') from err
+
+
+# --- Path ----------------------------------------------------------------------------------
+
+class PathFields(NamedTuple):
+    """What a controller reads of a ``nav_msgs/Path``: frames, positions, orientations."""
+
+    frame_id: str
+    pose_frames: dict[str, int]
+    """Each distinct ``frame_id`` of the poses, with the index of its first pose."""
+    poses: list[tuple[float, ...]]
+    """Per pose ``(x, y, z, qx, qy, qz, qw)``."""
+
+
+_PATH_RECORD_MIN = 8 + 4 + 1 + 56   # stamp, string length, NUL, 7 doubles (no padding)
+
+
+def decode_path(data: bytes) -> PathFields:
+    """Header frame, pose frames and poses of a serialized ``nav_msgs/Path``.
+
+    Layout: ``Header``, then ``uint32`` count and per ``PoseStamped``: ``Header`` (Time, string
+    frame_id), 8-aligned ``pose`` (position xyz, orientation xyzw).
+
+    Raises:
+        CdrError: The bytes are truncated, not plain CDR, or the pose count does not fit.
+    """
+    order = _order(data)
+    u32, stamp_size, pose = _U32[order], _STAMP[order].size, _POSE[order]
+    size = len(data)
+    try:
+        offset = _skip_string(data, 4 + stamp_size, order)
+        frame_id = _text(data, 4 + stamp_size, order)
+        offset = _align(offset, 4)
+        (count,) = u32.unpack_from(data, offset)
+        offset += 4
+        if count * _PATH_RECORD_MIN > size - offset:
+            raise CdrError(f'Path of {count} poses cannot fit in {size} bytes')
+        frames: dict[str, int] = {}
+        poses: list[tuple[float, ...]] = []
+        last_raw = b''
+        for i in range(count):
+            start = _align(offset, 4) + stamp_size
+            (length,) = u32.unpack_from(data, start)
+            end = start + 4 + length
+            if end > size:
+                raise CdrError(f'pose {i}: string runs past the end of {size} bytes')
+            raw = data[start + 4:end]
+            if raw != last_raw:
+                last_raw = raw
+                frames.setdefault(raw.rstrip(b'\x00').decode('utf-8', 'replace'), i)
+            offset = _align(end, 8)
+            poses.append(pose.unpack_from(data, offset))
+            offset += pose.size
+    except struct.error as err:
+        raise CdrError(f'truncated Path ({size} bytes): {err}') from err
+    return PathFields(frame_id, frames, poses)
+
+
+def _text(data: bytes, offset: int, order: str) -> str:
+    offset = _align(offset, 4)
+    (length,) = _U32[order].unpack_from(data, offset)
+    return bytes(data[offset + 4:offset + 4 + length]).rstrip(b'\x00').decode('utf-8', 'replace')

@@ -28,6 +28,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from dpf_control.errors import PathError
 
 Point = tuple[float, float]
@@ -36,7 +38,18 @@ Matrix2 = tuple[tuple[float, float], tuple[float, float]]
 
 TAU = 2.0 * math.pi
 MIN_LENGTH = 1e-9
-"""Shortest segment length (m) and smallest radius accepted."""
+"""Shortest segment length (m) accepted."""
+MAX_COORDINATE = 1e6
+"""Largest ``|x|`` or ``|y|`` (m) of a segment end, an arc centre or a path pose. Beyond it a
+path is refused: the geometry loses precision and arc lengths overflow long before the
+floating-point range ends (``line 1e307`` would be ``inf`` metres of markers)."""
+MIN_RADIUS = 1e-3
+"""Smallest arc radius (m): the largest curvature is ``MAX_CURVATURE = 1 / MIN_RADIUS``."""
+MAX_CURVATURE = 1.0 / MIN_RADIUS
+"""Largest ``|curvature|`` (1/m) of an arc."""
+MAX_RADIUS = 1e8
+"""Largest arc radius (m); flatter than that is a line (within 1e-8 m over the coordinate
+range's precision)."""
 SWEEP_SLACK = 1e-12
 """Relative slack on ``|sweep| <= 2 pi``; sweeps within it are clamped to a full circle."""
 
@@ -71,6 +84,58 @@ def _point(value: object, name: str) -> Point:
     if isinstance(value, str) or len(items) != 2:
         raise PathError(f'{name} must be an (x, y) pair, got {value!r}')
     return (_number(items[0], f'{name} x'), _number(items[1], f'{name} y'))
+
+
+def _bounded(point: Point, name: str) -> Point:
+    if not (abs(point[0]) <= MAX_COORDINATE and abs(point[1]) <= MAX_COORDINATE):
+        raise PathError(f'{name} ({point[0]:.6g}, {point[1]:.6g}) is beyond the coordinate '
+                        f'limit of +-{MAX_COORDINATE:g} m')
+    return point
+
+
+def _radius(value: object, name: str) -> float:
+    radius = _number(value, name)
+    if not MIN_RADIUS <= radius <= MAX_RADIUS:
+        raise PathError(f'{name} must be within [{MIN_RADIUS:g}, {MAX_RADIUS:g}] m (curvature '
+                        f'at most {MAX_CURVATURE:g} 1/m), got {radius:.6g}')
+    return radius
+
+
+# --- quaternions ------------------------------------------------------------------------------
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """Yaw (rotation about z, ZYX convention) of the quaternion ``(x, y, z, w)``.
+
+    The quaternion is normalised first (``q / |q|``), so a scaled one gives the same yaw:
+    ``yaw = atan2(2 (w z + x y), 1 - 2 (y^2 + z^2))`` of the unit quaternion. A zero or
+    non-finite quaternion has no orientation: ``ValueError``.
+    """
+    values = (float(x), float(y), float(z), float(w))
+    norm = math.hypot(*values)
+    if not (math.isfinite(norm) and norm > 0.0):
+        raise ValueError(f'quaternion {values} is zero or not finite: no orientation')
+    x, y, z, w = (v / norm for v in values)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def yaws_from_quaternions(quaternions: np.ndarray) -> np.ndarray:
+    """:func:`yaw_from_quaternion` of each row ``(x, y, z, w)`` of an ``(N, 4)`` array.
+
+    A zero or non-finite row is a :class:`~dpf_control.errors.PathError` naming the pose index.
+    """
+    q = np.asarray(quaternions, dtype=float).reshape(-1, 4)
+    with np.errstate(over='ignore', invalid='ignore'):
+        scale = np.max(np.abs(q), axis=1)
+        good = np.isfinite(scale) & (scale > 0.0)
+        q = q / np.where(good, scale, 1.0)[:, None]      # no overflow in the squares
+        norm = np.sqrt(np.einsum('ij,ij->i', q, q))
+    bad = np.flatnonzero(~good)
+    if bad.size:
+        i = int(bad[0])
+        raise PathError(f'pose {i}: quaternion {tuple(quaternions[i].tolist())} is zero or '
+                        'not finite: no orientation')
+    x, y, z, w = (q / norm[:, None]).T
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 @dataclass(frozen=True)
@@ -120,8 +185,8 @@ class Line:
     _length: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        start = _point(self.start, 'Line start')
-        end = _point(self.end, 'Line end')
+        start = _bounded(_point(self.start, 'Line start'), 'Line start')
+        end = _bounded(_point(self.end, 'Line end'), 'Line end')
         length = math.hypot(end[0] - start[0], end[1] - start[1])
         if not length > MIN_LENGTH:
             raise PathError(f'Line from {start} to {end} has zero length '
@@ -135,11 +200,14 @@ class Line:
     @classmethod
     def from_heading(cls, start: Sequence[float], heading: float, length: float) -> Line:
         """The line of ``length`` metres from ``start`` in direction ``heading``."""
-        start_pt = _point(start, 'Line start')
+        start_pt = _bounded(_point(start, 'Line start'), 'Line start')
         heading = _number(heading, 'Line heading')
         length = _number(length, 'Line length')
         if not length > MIN_LENGTH:
             raise PathError(f'Line length must be more than {MIN_LENGTH} m, got {length}')
+        if not length <= 4.0 * MAX_COORDINATE:
+            raise PathError(f'Line length {length:.6g} m leaves the coordinate limit of '
+                            f'+-{MAX_COORDINATE:g} m')
         return cls(start_pt, (start_pt[0] + length * math.cos(heading),
                               start_pt[1] + length * math.sin(heading)))
 
@@ -213,11 +281,9 @@ class Arc:
 
     def __post_init__(self) -> None:
         center = _point(self.center, 'Arc center')
-        radius = _number(self.radius, 'Arc radius')
+        radius = _radius(self.radius, 'Arc radius')
         start_angle = _number(self.start_angle, 'Arc start_angle')
         sweep = _number(self.sweep, 'Arc sweep')
-        if not radius > MIN_LENGTH:
-            raise PathError(f'Arc radius must be more than {MIN_LENGTH} m, got {radius}')
         if sweep == 0.0:
             raise PathError('Arc sweep must be nonzero')
         if abs(sweep) > TAU * (1.0 + SWEEP_SLACK):
@@ -232,17 +298,17 @@ class Arc:
         object.__setattr__(self, 'start_angle', start_angle)
         object.__setattr__(self, 'sweep', sweep)
         object.__setattr__(self, '_sigma', 1.0 if sweep > 0.0 else -1.0)
+        _bounded(self.start, 'Arc start')
+        _bounded(self.end, 'Arc end')
 
     @classmethod
     def from_heading(cls, start: Sequence[float], heading: float, radius: float,
                      sweep: float) -> Arc:
         """The arc leaving ``start`` with ``heading``, of ``radius`` > 0 and signed ``sweep``."""
-        start_pt = _point(start, 'Arc start')
+        start_pt = _bounded(_point(start, 'Arc start'), 'Arc start')
         heading = _number(heading, 'Arc heading')
-        radius = _number(radius, 'Arc radius')
+        radius = _radius(radius, 'Arc radius')
         sweep = _number(sweep, 'Arc sweep')
-        if not radius > MIN_LENGTH:
-            raise PathError(f'Arc radius must be more than {MIN_LENGTH} m, got {radius}')
         if sweep == 0.0:
             raise PathError('Arc sweep must be nonzero')
         sigma = 1.0 if sweep > 0.0 else -1.0

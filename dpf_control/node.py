@@ -14,7 +14,14 @@ Topics
     twist are decoded.
   - ``~/state`` (diagnostic_msgs/DiagnosticArray, every ``state_decimation``-th step): key-values
     ``mode, regime, segment, h1, h1_dot, speed_error, det_phi, saturated, finished``.
-  - ``~/markers`` (visualization_msgs/MarkerArray, transient-local): the path's segments.
+  - ``~/markers`` (visualization_msgs/MarkerArray, transient-local): the path's segments, at
+    most :data:`~dpf_control.paths.MARKER_MAX_POINTS` points in all.
+
+A path is decoded from its CDR bytes, checked, fitted and drawn in a worker thread, never in
+the control callback: odometry keeps being answered on the previous path meanwhile, and the
+new path is swapped in at the next odometry once it is ready. Every callback is
+:func:`~dpf_control.rosutil.guarded`: an exception is logged (throttled) and, for odometry,
+answered with zero torque; it never ends the node.
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ from geometry_msgs.msg import Point
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -39,27 +47,18 @@ from dpf_control import cdr
 from dpf_control.controller import Controller, ControlOutput
 from dpf_control.controller_params import PARAMETERS, config_from_values
 from dpf_control.errors import PathError
-from dpf_control.paths import Path, from_poses
-from dpf_control.rosutil import Tap, run_node, tapped
+from dpf_control.geometry import yaw_from_quaternion, yaws_from_quaternions
+from dpf_control.paths import MARKER_MAX_POINTS, Path, from_poses, polylines
+from dpf_control.rosutil import LatestWorker, Tap, guarded, run_node, tapped
 from dpf_control.topics import STREAM_DEPTH
 
 REANSWER_GAP = 0.05
 """Wall seconds after which a repeated odometry stamp counts as the simulator's re-send."""
-MARKER_POINTS = 2000
-"""Most points per segment in ``~/markers``."""
+PREPARED_POLL = 0.02
+"""Wall seconds between two looks for a path the worker has prepared."""
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
-
-
-def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
-    """Yaw (rotation about z) of a unit quaternion."""
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-def yaw_of(q: object) -> float:
-    """Yaw of a geometry_msgs Quaternion (rotation about z)."""
-    return yaw_from_quaternion(q.x, q.y, q.z, q.w)  # type: ignore[attr-defined]
 
 
 class ControllerNode(Node):
@@ -87,9 +86,14 @@ class ControllerNode(Node):
             self.create_publisher(Float64MultiArray, '/wheel_torques', STREAM_DEPTH), tap)
         self._state_pub = tapped(self.create_publisher(DiagnosticArray, '~/state', 10), tap)
         self._marker_pub = tapped(self.create_publisher(MarkerArray, '~/markers', LATCHED), tap)
-        self.create_subscription(PathMsg, '/path', self._on_path, LATCHED)
-        self.create_subscription(Float64, '/desired_speed', self._on_speed, 10)
-        self.create_subscription(Odometry, '/odom', self._on_odom, STREAM_DEPTH, raw=True)
+        self._path_worker = LatestWorker(self._prepare_path, name='dpf_controller path')
+        self.create_subscription(PathMsg, '/path', guarded(self, self._on_path), LATCHED,
+                                 raw=True)
+        self.create_subscription(Float64, '/desired_speed', guarded(self, self._on_speed), 10)
+        self.create_subscription(Odometry, '/odom', guarded(self, self._on_odom, self._zero),
+                                 STREAM_DEPTH, raw=True)
+        self.create_timer(PREPARED_POLL, guarded(self, self._take_prepared),
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'dpf_controller ready ({self.controller.config.mode}); '
                                'waiting for a path on /path')
 
@@ -124,25 +128,60 @@ class ControllerNode(Node):
             return
         self.desired_speed = self._clamp_speed(msg.data)
 
-    def _on_path(self, msg: PathMsg) -> None:
-        frame = self._values['frame_id']
+    def _on_path(self, msg: bytes) -> None:
+        """A serialized nav_msgs/Path: prepared by the worker (:meth:`_prepare_path`)."""
+        self._path_worker.submit(msg)
+
+    def _prepare_path(self, msg: bytes) -> tuple[Path, MarkerArray]:
+        """Decode, check, fit and draw a path (the worker's thread: no publishing here)."""
+        frame = str(self._values['frame_id'])
         try:
-            if msg.header.frame_id and msg.header.frame_id != frame:
-                raise PathError(f"path frame '{msg.header.frame_id}' is not '{frame}'")
-            for i, ps in enumerate(msg.poses):
-                if ps.header.frame_id and ps.header.frame_id != frame:
-                    raise PathError(f"pose {i} frame '{ps.header.frame_id}' is not '{frame}'")
-            poses = np.array([(ps.pose.position.x, ps.pose.position.y,
-                               yaw_of(ps.pose.orientation)) for ps in msg.poses], dtype=float)
-            path = from_poses(poses, fit_tolerance=float(self._values['fit_tolerance']))
-        except (PathError, ValueError) as err:
-            kept = 'keeping the previous path' if self.controller.path else 'no path yet'
-            self.get_logger().error(f'path refused ({len(msg.poses)} poses): {err}; {kept}')
-            return
-        self._pending_path = path
-        self._publish_markers(path)
-        self.get_logger().info(f'new path: {len(path.segments)} segments, '
-                               f'{path.length:.3f} m')
+            fields = cdr.decode_path(msg)
+        except cdr.CdrError as err:
+            raise PathError(f'undecodable: {err}') from err
+        if fields.frame_id and fields.frame_id != frame:
+            raise PathError(f"path frame '{fields.frame_id}' is not '{frame}'")
+        for name, i in fields.pose_frames.items():
+            if name and name != frame:
+                raise PathError(f"pose {i} frame '{name}' is not '{frame}'")
+        raw = np.array(fields.poses, dtype=float).reshape(-1, 7)
+        poses = np.column_stack((raw[:, :2], np.zeros(len(raw))))
+        if len(raw) >= 2:
+            poses[:, 2] = yaws_from_quaternions(raw[:, 3:7])
+        path = from_poses(poses, fit_tolerance=float(self._values['fit_tolerance']))
+        return path, self._markers(path)
+
+    def _take_prepared(self) -> None:
+        """Swap in a path the worker has prepared (or log why it was refused)."""
+        for msg, result, error in self._path_worker.results():
+            if error is not None:
+                count = self._pose_count(msg)
+                kept = 'keeping the previous path' if self.controller.path else 'no path yet'
+                reason = (str(error) if isinstance(error, ValueError)
+                          else f'{type(error).__name__}: {error}')
+                self.get_logger().error(f'path refused ({count} poses): {reason}; {kept}')
+                continue
+            path, markers = result
+            self._pending_path = path
+            self._marker_pub.publish(markers)
+            self.get_logger().info(f'new path: {len(path.segments)} segments, '
+                                   f'{path.length:.3f} m')
+
+    @staticmethod
+    def _pose_count(msg: bytes) -> str:
+        try:
+            return str(len(cdr.decode_path(msg).poses))
+        except cdr.CdrError:
+            return '?'
+
+    def _zero(self, msg: bytes) -> None:
+        """Answer to odometry whose handling failed: zero torque, once a path has arrived."""
+        if self.controller.path is not None:
+            self._publish_torque(0.0, 0.0)
+
+    def destroy_node(self) -> None:
+        self._path_worker.stop()
+        super().destroy_node()
 
     def _on_odom(self, msg: bytes) -> None:
         """A serialized Odometry (raw subscription: only the fields used are decoded)."""
@@ -153,7 +192,10 @@ class ControllerNode(Node):
                                     throttle_duration_sec=1.0)
             return
         x, y, v, w = odom.x, odom.y, odom.vx, odom.wz
-        yaw = yaw_from_quaternion(odom.qx, odom.qy, odom.qz, odom.qw)
+        try:
+            yaw = yaw_from_quaternion(odom.qx, odom.qy, odom.qz, odom.qw)
+        except ValueError:
+            yaw = math.nan   # a zero or non-finite quaternion: refused below, zero torque
         if self._pending_path is not None:
             self.controller.set_path(self._pending_path, x, y, yaw)
             self._pending_path = None
@@ -205,22 +247,24 @@ class ControllerNode(Node):
         arr.status = [status]
         self._state_pub.publish(arr)
 
-    def _publish_markers(self, path: Path) -> None:
+    def _markers(self, path: Path) -> MarkerArray:
+        """The path for RViz: a line strip per run of lines (blue) or arcs (orange), at most
+        :data:`~dpf_control.paths.MARKER_MAX_POINTS` points in all; older markers deleted."""
         arr = MarkerArray()
-        for i, seg in enumerate(path.segments):
+        clear = Marker()
+        clear.ns, clear.action = 'dpf_path', Marker.DELETEALL
+        arr.markers.append(clear)
+        for i, (is_line, points) in enumerate(polylines(path, MARKER_MAX_POINTS)):
             m = Marker()
             m.header.frame_id = str(self._values['frame_id'])
             m.ns, m.id, m.type, m.action = 'dpf_path', i, Marker.LINE_STRIP, Marker.ADD
             m.scale.x = 0.03
             m.pose.orientation.w = 1.0
-            is_line = type(seg).__name__ == 'Line'
             m.color.r, m.color.g, m.color.b, m.color.a = (
                 (0.1, 0.5, 1.0, 1.0) if is_line else (1.0, 0.5, 0.1, 1.0))
-            n = min(MARKER_POINTS, max(2, math.ceil(seg.length / 0.05) + 1))
-            pts = [seg.point_at(seg.length * j / (n - 1)) for j in range(n)]
-            m.points = [Point(x=float(px), y=float(py), z=0.0) for px, py in pts]
+            m.points = [Point(x=px, y=py, z=0.0) for px, py in points.tolist()]
             arr.markers.append(m)
-        self._marker_pub.publish(arr)
+        return arr
 
 
 def main(args: list[str] | None = None) -> int:

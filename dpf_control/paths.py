@@ -50,6 +50,7 @@ import numpy as np
 
 from dpf_control.errors import PathError
 from dpf_control.geometry import (
+    MAX_COORDINATE,
     MIN_LENGTH,
     TAU,
     Arc,
@@ -73,6 +74,12 @@ LINE_PREFERENCE = 0.75
 REFINE_CANDIDATES = 100
 """Dense fit: at most this many poses are tried when moving a joint back."""
 FORMS = ('auto', 'sparse', 'dense')
+MAX_POSES = 100_000
+"""Most poses a path may have (a ``nav_msgs/Path``, a pose list)."""
+MAX_SEGMENTS = 100_000
+"""Most segments a path may have."""
+MAX_PATH_LENGTH = 1e7
+"""Longest path (m), laps included."""
 
 
 class Path:
@@ -88,6 +95,8 @@ class Path:
         segs = tuple(segments)
         if not segs:
             raise PathError('a path needs at least one segment, got none')
+        if len(segs) > MAX_SEGMENTS:
+            raise PathError(f'{len(segs)} segments: a path may have at most {MAX_SEGMENTS}')
         for i, seg in enumerate(segs):
             if not isinstance(seg, Line | Arc):
                 raise PathError(f'segment {i} is not a Line or an Arc: {seg!r}')
@@ -111,6 +120,9 @@ class Path:
             offsets.append(offsets[-1] + seg.length)
         self._offsets = tuple(offsets)
         self._length = offsets[-1] + segs[-1].length
+        if not self._length <= MAX_PATH_LENGTH:
+            raise PathError(f'path length {self._length:.6g} m is beyond the limit of '
+                            f'{MAX_PATH_LENGTH:g} m')
 
     # --- structure -----------------------------------------------------------------------------
 
@@ -266,9 +278,15 @@ def _as_poses(poses: np.ndarray | Sequence[Sequence[float]]) -> np.ndarray:
         raise PathError(f'poses must be an (N, 3) array of (x, y, yaw), got shape {arr.shape}')
     if len(arr) < 2:
         raise PathError('one pose only: a path needs at least two')
+    if len(arr) > MAX_POSES:
+        raise PathError(f'{len(arr)} poses: a path may have at most {MAX_POSES}')
     bad = np.flatnonzero(~np.isfinite(arr).all(axis=1))
     if bad.size:
         raise PathError(f'pose {bad[0]} is not finite: {tuple(arr[bad[0]].tolist())}')
+    far = np.flatnonzero((np.abs(arr[:, :2]) > MAX_COORDINATE).any(axis=1))
+    if far.size:
+        raise PathError(f'pose {far[0]} {tuple(arr[far[0], :2].tolist())} is beyond the '
+                        f'coordinate limit of +-{MAX_COORDINATE:g} m')
     steps = np.hypot(*np.diff(arr[:, :2], axis=0).T)
     repeated = np.flatnonzero(steps <= MIN_LENGTH)
     if repeated.size:
@@ -506,3 +524,70 @@ def _refine_joints(xy: np.ndarray, segments: list[Segment], joints: list[int],
             if kink < best[0]:
                 best = (kink, first, second, jj)
         _, segments[k - 1], segments[k], joints[k] = best
+
+
+# --- drawing ----------------------------------------------------------------------------------
+
+MARKER_MAX_POINTS = 20_000
+"""Most points in all the polylines that draw a path (:func:`polylines`)."""
+
+
+def points_at(path: Path, s_global: np.ndarray) -> np.ndarray:
+    """``(N, 2)`` points at the global arc lengths ``s_global`` (clamped), in numpy."""
+    s = np.clip(np.asarray(s_global, dtype=float), 0.0, path.length)
+    offsets = np.asarray(path.offsets)
+    index = np.clip(np.searchsorted(offsets, s, side='right') - 1, 0, len(path) - 1)
+    local = s - offsets[index]
+    out = np.empty((len(s), 2))
+    segs = path.segments
+    table = np.array([(*seg.start, *seg.tangent_at(0.0), 0.0, 0.0, 0.0, 0.0)
+                      if isinstance(seg, Line) else
+                      (0.0, 0.0, 0.0, 0.0, *seg.center, seg.radius,
+                       seg.start_angle + 0.0) for seg in segs]).reshape(-1, 8)
+    sigma = np.array([0.0 if isinstance(seg, Line) else (1.0 if seg.ccw else -1.0)
+                      for seg in segs])[index]
+    row = table[index]
+    is_arc = sigma != 0.0
+    line = ~is_arc
+    out[line] = row[line, 0:2] + local[line, None] * row[line, 2:4]
+    angle = row[is_arc, 7] + sigma[is_arc] * local[is_arc] / row[is_arc, 6]
+    out[is_arc] = row[is_arc, 4:6] + row[is_arc, 6, None] * np.column_stack(
+        (np.cos(angle), np.sin(angle)))
+    return out
+
+
+def polylines(path: Path, max_points: int = MARKER_MAX_POINTS,
+              spacing: float = 0.05) -> list[tuple[bool, np.ndarray]]:
+    """The path as polylines for drawing: ``(is_line, (n, 2) points)`` per run of consecutive
+    segments of one kind, with at most ``max_points`` points in all.
+
+    Points are ``spacing`` m apart along each run (fewer when the budget asks for it), always
+    with the run's ends and, budget allowing, every segment joint, so corners stay sharp. When
+    there are more runs than half the budget, the whole path is one polyline (an arc's colour
+    is lost for so many runs).
+    """
+    budget = max(4, int(max_points))
+    segs = path.segments
+    kinds = [isinstance(seg, Line) for seg in segs]
+    offsets = [*path.offsets, path.length]
+    runs: list[tuple[bool, int, int]] = []   # kind, first segment, last segment + 1
+    for i, kind in enumerate(kinds):
+        if runs and runs[-1][0] == kind:
+            runs[-1] = (kind, runs[-1][1], i + 1)
+        else:
+            runs.append((kind, i, i + 1))
+    if 2 * len(runs) > budget:
+        runs = [(all(kinds), 0, len(segs))]
+    total = path.length
+    free = budget - 2 * len(runs)
+    out = []
+    for kind, first, stop in runs:
+        s0, s1 = offsets[first], offsets[stop]
+        share = free * (s1 - s0) / total if total > 0.0 else 0.0
+        count = int(min(max(0.0, (s1 - s0) / spacing - 1.0), share))
+        joints = offsets[first + 1:stop]
+        s = np.linspace(s0, s1, count + 2)
+        if len(joints) <= count // 2:
+            s = np.union1d(s, joints)
+        out.append((kind, points_at(path, s)))
+    return out

@@ -10,9 +10,17 @@ Statements are separated by ``;`` or newlines; ``#`` starts a comment to the end
   (default ``start 0 0 0``).
 * ``line LENGTH``: a straight segment, ``LENGTH > 0``.
 * ``arc RADIUS ANGLE_DEG``: a circular arc of radius ``|RADIUS|`` turning through ``|ANGLE_DEG|``
-  (``0 < |ANGLE_DEG| <= 360``). It turns left (counter-clockwise) when ``RADIUS`` and
-  ``ANGLE_DEG`` have the same sign and right otherwise: ``arc 3 90`` and ``arc -3 -90`` are left
-  turns, ``arc -3 90`` and ``arc 3 -90`` right turns.
+  (nonzero; 360 or more is one or more laps: ``arc 3 720`` is two full circles). It turns left
+  (counter-clockwise) when ``RADIUS`` and ``ANGLE_DEG`` have the same sign and right otherwise:
+  ``arc 3 90`` and ``arc -3 -90`` are left turns, ``arc -3 90`` and ``arc 3 -90`` right turns.
+  An arc of 360 degrees or more is built of equal arcs of at most 180 degrees, except one full
+  circle that ends the path (:func:`~dpf_control.paths.circle`).
+
+Limits (refused beyond, naming the statement): coordinates within
+:data:`~dpf_control.geometry.MAX_COORDINATE`, ``|RADIUS|`` within
+[:data:`~dpf_control.geometry.MIN_RADIUS`, :data:`~dpf_control.geometry.MAX_RADIUS`], lengths
+and the whole path at most :data:`~dpf_control.paths.MAX_PATH_LENGTH`, at most
+:data:`~dpf_control.paths.MAX_SEGMENTS` segments.
 * ``turn ANGLE_DEG``: a corner, turning the heading in place (``+`` = left,
   ``|ANGLE_DEG| <= 180``); it must be followed by a ``line`` or ``arc``.
 
@@ -52,8 +60,16 @@ from typing import Any, NamedTuple
 import yaml
 
 from dpf_control.errors import PathError, PathSpecError
-from dpf_control.geometry import Arc, Line, Segment, wrap_angle
-from dpf_control.paths import Path, circle, from_poses
+from dpf_control.geometry import (
+    MAX_COORDINATE,
+    MAX_RADIUS,
+    MIN_RADIUS,
+    Arc,
+    Line,
+    Segment,
+    wrap_angle,
+)
+from dpf_control.paths import MAX_PATH_LENGTH, MAX_SEGMENTS, Path, circle, from_poses
 
 __all__ = [
     'circle',
@@ -72,6 +88,8 @@ _USAGE = {
 _ARITY = {name: len(usage.split()) - 1 for name, usage in _USAGE.items()}
 TURN_TOLERANCE = 1e-9
 """``path_to_spec`` writes a ``turn`` for heading breaks larger than this (rad)."""
+LAP_PIECE_DEG = 180.0
+"""An ``arc`` of 360 degrees or more (laps) is built as equal arcs of at most this angle."""
 
 
 class _Command(NamedTuple):
@@ -267,11 +285,50 @@ def _yaml_poses(data: Mapping[str, Any]) -> Path:
 
 # --- building and writing -----------------------------------------------------------------------
 
+def _arc_pieces(angle: float, last: bool) -> int:
+    """How many equal arcs ``arc R ANGLE_DEG`` is built of: one below 360 degrees (and for a
+    full circle that ends the path, :func:`~dpf_control.paths.circle`), else laps split into
+    arcs of at most :data:`LAP_PIECE_DEG`."""
+    if abs(angle) < 360.0 or (abs(angle) == 360.0 and last):
+        return 1
+    return math.ceil(abs(angle) / LAP_PIECE_DEG)
+
+
+def _check_limits(cmd: _Command) -> None:
+    if cmd.kind == 'start':
+        for value, name in zip(cmd.values[:2], ('X', 'Y'), strict=True):
+            if abs(value) > MAX_COORDINATE:
+                raise _fail(cmd, f'{name} must be within +-{MAX_COORDINATE:g} m, got '
+                            f'{value:g}', _fmt(value))
+    elif cmd.kind == 'line':
+        (length,) = cmd.values
+        if not length > 0.0:
+            raise _fail(cmd, f'LENGTH must be positive, got {length:g}', _fmt(length))
+        if length > MAX_PATH_LENGTH:
+            raise _fail(cmd, f'LENGTH must be at most {MAX_PATH_LENGTH:g} m, got {length:g}',
+                        _fmt(length))
+    elif cmd.kind == 'arc':
+        radius, angle = cmd.values
+        if radius == 0.0:
+            raise _fail(cmd, 'RADIUS must be nonzero', _fmt(radius))
+        if not MIN_RADIUS <= abs(radius) <= MAX_RADIUS:
+            raise _fail(cmd, f'|RADIUS| must be within [{MIN_RADIUS:g}, {MAX_RADIUS:g}] m, got '
+                        f'{radius:g}', _fmt(radius))
+        if angle == 0.0:
+            raise _fail(cmd, 'ANGLE_DEG must be nonzero', _fmt(angle))
+        if abs(radius) * math.radians(abs(angle)) > MAX_PATH_LENGTH:
+            raise _fail(cmd, f'the arc is longer than the path length limit of '
+                        f'{MAX_PATH_LENGTH:g} m', _fmt(angle))
+
+
 def _build(commands: list[_Command]) -> Path:
     x, y, heading = 0.0, 0.0, 0.0
     segments: list[Segment] = []
     pending_turn: _Command | None = None
+    last_segment = max((n for n, c in enumerate(commands) if c.kind in ('line', 'arc')),
+                       default=-1)
     for n, cmd in enumerate(commands):
+        _check_limits(cmd)
         if cmd.kind == 'start':
             if n != 0:
                 raise _fail(cmd, "'start' must be the first statement", 'start')
@@ -285,28 +342,24 @@ def _build(commands: list[_Command]) -> Path:
             heading = wrap_angle(heading + math.radians(angle))
             pending_turn = cmd
             continue
-        if cmd.kind == 'line':
-            (length,) = cmd.values
-            if not length > 0.0:
-                raise _fail(cmd, f'LENGTH must be positive, got {length:g}', _fmt(length))
-        else:
-            radius, angle = cmd.values
-            if radius == 0.0:
-                raise _fail(cmd, 'RADIUS must be nonzero', _fmt(radius))
-            if angle == 0.0 or abs(angle) > 360.0:
-                raise _fail(cmd, 'ANGLE_DEG must be nonzero and within [-360, 360], got '
-                            f'{angle:g}', _fmt(angle))
+        pieces = 1 if cmd.kind == 'line' else _arc_pieces(cmd.values[1], n == last_segment)
+        if len(segments) + pieces > MAX_SEGMENTS:
+            raise _fail(cmd, f'more than {MAX_SEGMENTS} segments (the limit of a path)')
         try:
             if cmd.kind == 'line':
-                seg: Segment = Line.from_heading((x, y), heading, cmd.values[0])
+                new: list[Segment] = [Line.from_heading((x, y), heading, cmd.values[0])]
             else:
-                sweep = math.copysign(math.radians(abs(angle)), radius * angle)
-                seg = Arc.from_heading((x, y), heading, abs(radius), sweep)
+                radius, angle = cmd.values
+                sweep = math.copysign(math.radians(abs(angle)), radius * angle) / pieces
+                new = []
+                for _ in range(pieces):
+                    new.append(Arc.from_heading((x, y), heading, abs(radius), sweep))
+                    (x, y), heading = new[-1].end, new[-1].end_heading
         except PathError as err:
             raise _fail(cmd, str(err)) from err
-        segments.append(seg)
+        segments += new
         pending_turn = None
-        (x, y), heading = seg.end, seg.end_heading
+        (x, y), heading = new[-1].end, new[-1].end_heading
     if pending_turn is not None:
         raise _fail(pending_turn, "a 'turn' must be followed by a 'line' or an 'arc'", 'turn')
     if not segments:

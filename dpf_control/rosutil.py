@@ -4,6 +4,9 @@ Executors in the PyPI Jazzy wheels (see the README, "ROS notes"): ``MultiThreade
 can freeze and is never used; ``EventsExecutor`` is fast but must always be spun with a
 timeout; ``SingleThreadedExecutor`` is the fallback.
 
+:func:`guarded` wraps a node's callbacks so that an exception is logged (throttled) instead of
+ending the executor's spin, and so the node: no input may kill a node.
+
 A :data:`Tap` lets a node in the same process as a recorder hand it every message it
 publishes, already serialised, without a trip through DDS (see
 :meth:`dpf_control.recorder.RecorderNode.record`): the nodes take ``tap=`` and wrap their
@@ -12,8 +15,10 @@ publishers with :func:`tapped`.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -26,6 +31,8 @@ from rclpy.serialization import serialize_message
 
 SPIN_STEP = 0.05
 """Timeout of one ``spin_once`` (s): keeps the EventsExecutor from busy-waiting."""
+GUARD_LOG_PERIOD = 1.0
+"""Wall seconds between two error logs of the same guarded callback."""
 
 
 Tap = Callable[[str, bytes], None]
@@ -50,6 +57,115 @@ class TappedPublisher:
         data = msg if isinstance(msg, bytes) else serialize_message(msg)
         self._publish(data)
         self._tap(self.topic_name, data)
+
+
+def guarded(node: Any, callback: Callable[..., Any],
+            fallback: Callable[..., Any] | None = None,
+            log_period: float = GUARD_LOG_PERIOD) -> Callable[..., Any]:
+    """``callback`` such that an exception in it never escapes into the executor.
+
+    The exception is logged as an error on ``node``'s logger (at most once per ``log_period``
+    wall seconds per callback, with the count of those not logged), then ``fallback`` is
+    called with the same arguments and its result returned (``None`` without one). Use the
+    fallback for what must still happen: zero torque for a controller, a failed response for
+    a service. An exception in the fallback is logged the same way.
+    """
+    name = getattr(callback, '__name__', repr(callback))
+    state = {'last': -math.inf, 'missed': 0}
+
+    def log(err: BaseException, where: str) -> None:
+        now = time.monotonic()
+        if now - state['last'] < log_period:
+            state['missed'] += 1
+            return
+        missed = f' ({state["missed"]} more since the last report)' if state['missed'] else ''
+        state['last'], state['missed'] = now, 0
+        node.get_logger().error(f'{where} {name} failed: {type(err).__name__}: {err}; '
+                                f'ignored{missed}')
+
+    def run(*args: Any) -> Any:
+        try:
+            return callback(*args)
+        except Exception as err:  # the point: nothing escapes into the executor
+            log(err, 'callback')
+        if fallback is None:
+            return None
+        try:
+            return fallback(*args)
+        except Exception as err:
+            log(err, 'fallback of')
+            return None
+
+    run.__name__ = name
+    run.__doc__ = callback.__doc__
+    return run
+
+
+class LatestWorker:
+    """Runs ``work(item)`` in a daemon thread, for the latest item submitted.
+
+    For work too slow for an executor callback (a large path): the callback calls
+    :meth:`submit` and returns at once; a timer callback calls :meth:`results` and gets
+    ``(item, result, error)`` for each finished item, on the executor's thread (publishing or
+    logging there, not from the worker). An item submitted while another waits replaces it;
+    the result of an item is dropped when a newer one was submitted before it finished.
+    Exceptions of ``work`` come back as ``error`` (the worker goes on).
+    """
+
+    def __init__(self, work: Callable[[Any], Any], name: str = 'worker') -> None:
+        self._work = work
+        self._cond = threading.Condition()
+        self._next: tuple[int, Any] | None = None
+        self._done: list[tuple[Any, Any, BaseException | None]] = []
+        self._submitted = 0
+        self._stopped = False
+        self._busy = False
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def submit(self, item: Any) -> None:
+        with self._cond:
+            self._submitted += 1
+            self._next = (self._submitted, item)
+            self._cond.notify()
+
+    @property
+    def busy(self) -> bool:
+        """An item waits or is being worked on."""
+        with self._cond:
+            return self._busy or self._next is not None
+
+    def results(self) -> list[tuple[Any, Any, BaseException | None]]:
+        """The finished items since the last call: ``(item, result, error)``."""
+        with self._cond:
+            done, self._done = self._done, []
+        return done
+
+    def stop(self, timeout: float = 1.0) -> None:
+        with self._cond:
+            self._stopped = True
+            self._next = None
+            self._cond.notify()
+        self._thread.join(timeout)
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while self._next is None and not self._stopped:
+                    self._cond.wait()
+                if self._stopped:
+                    return
+                (number, item), self._next = self._next, None
+                self._busy = True
+            result, error = None, None
+            try:
+                result = self._work(item)
+            except Exception as err:  # handed back to the executor's thread
+                error = err
+            with self._cond:
+                self._busy = False
+                if number == self._submitted:
+                    self._done.append((item, result, error))
 
 
 def tapped(publisher: Publisher, tap: Tap | None) -> Publisher | TappedPublisher:

@@ -50,6 +50,7 @@ import numpy as np
 
 from dpf_control.bag import BagError, bag_info, read_deserialized
 from dpf_control.errors import PathError
+from dpf_control.geometry import yaw_from_quaternion
 from dpf_control.metrics import RunMetrics, RunSeries, Tolerances, run_series, summarize
 from dpf_control.paths import Path, from_poses
 from dpf_control.topics import (
@@ -144,8 +145,11 @@ class RunLog:
 # --- reading ---------------------------------------------------------------------------------
 
 def _yaw(q: object) -> float:
-    x, y, z, w = q.x, q.y, q.z, q.w  # type: ignore[attr-defined]
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    """Yaw of a geometry_msgs Quaternion; NaN for a zero or non-finite one (no orientation)."""
+    try:
+        return yaw_from_quaternion(q.x, q.y, q.z, q.w)  # type: ignore[attr-defined]
+    except ValueError:
+        return math.nan
 
 
 def _stamp_ns(header: object) -> int:

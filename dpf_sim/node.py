@@ -64,6 +64,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from dpf_control import cdr
+from dpf_control.geometry import yaw_from_quaternion
 from dpf_control.rosutil import Tap, run_node, tapped
 from dpf_control.topics import STREAM_DEPTH
 from dpf_sim import model
@@ -239,11 +240,6 @@ def build_config(values: Mapping[str, Any]) -> SimConfig:
         odom_frame=frames['odom_frame'],
         base_frame=frames['base_frame'],
     )
-
-
-def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
-    """Yaw (rotation about z) of a quaternion, normalised or not."""
-    return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
 
 
 def _is_finite(values: Sequence[float]) -> bool:

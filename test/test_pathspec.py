@@ -92,12 +92,11 @@ def test_circle_spec_is_the_circle_helper():
      'nan'),
     ('line -1', 'LENGTH must be positive, got -1', '-1'),
     ('arc 0 90', 'RADIUS must be nonzero', '0'),
-    ('arc 2 400', 'ANGLE_DEG must be nonzero and within', '400'),
+    ('arc 2 0', 'ANGLE_DEG must be nonzero', '0'),
     ('line 1; start 0 0 0', "statement 2 'start 0 0 0': 'start' must be the first", 'start'),
     ('line 1; turn 200; line 1', 'within \\[-180, 180\\]', '200'),
     ('line 1; turn 20', "statement 2 'turn 20': a 'turn' must be followed", 'turn'),
     ('# nothing', 'no segments', None),
-    ('arc 10 360; line 1', 'full circle', None),
 ])
 def test_bad_text_names_the_statement_and_token(text, message, token):
     with pytest.raises(PathSpecError, match=message) as info:

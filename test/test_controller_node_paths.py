@@ -1,0 +1,178 @@
+"""The controller node's path intake: bad and huge paths, quaternions, callbacks that fail."""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+import pytest
+from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as PathMsg
+from std_msgs.msg import Float64MultiArray
+from test_controller_node import MIXED, path_msg
+from visualization_msgs.msg import MarkerArray
+
+from dpf_control.node import LATCHED, ControllerNode
+from dpf_control.paths import MARKER_MAX_POINTS, Path, to_poses
+from dpf_control.pathspec import parse_spec_text
+from dpf_control.rosutil import spin_until
+
+pytestmark = pytest.mark.ros
+
+
+class Feeder:
+    """A controller alone, fed path and odometry by a test node that records the torques."""
+
+    def __init__(self, context, executor) -> None:
+        import rclpy.node
+
+        self.executor = executor
+        self.ctl = ControllerNode(context=context)
+        executor.add_node(self.ctl)
+        self.node = rclpy.node.Node('feeder', context=context)
+        executor.add_node(self.node)
+        self.path_pub = self.node.create_publisher(PathMsg, '/path', LATCHED)
+        self.odom_pub = self.node.create_publisher(Odometry, '/odom', 10)
+        self.torques: list[list[float]] = []
+        self.markers: list[MarkerArray] = []
+        self.node.create_subscription(Float64MultiArray, '/wheel_torques',
+                                      lambda m: self.torques.append(list(m.data)), 100)
+        self.node.create_subscription(MarkerArray, '/dpf_controller/markers',
+                                      self.markers.append, LATCHED)
+        self.stamp = 0
+        assert spin_until(executor, lambda: self.odom_pub.get_subscription_count() > 0, 5.0)
+
+    def send_path(self, msg: PathMsg) -> None:
+        self.path_pub.publish(msg)
+
+    def wait_path(self, path: Path | None = None) -> None:
+        if path is None:
+            ok = spin_until(self.executor, lambda: self.ctl._pending_path is not None, 30.0)
+        else:
+            ok = spin_until(self.executor, lambda: self._has(path), 30.0)
+        assert ok
+
+    def _has(self, path: Path) -> bool:
+        new = self.ctl._pending_path or self.ctl.controller.path
+        return new is not None and len(new) == len(path) and math.isclose(
+            new.length, path.length, rel_tol=1e-9)
+
+    def odom(self, x=0.0, y=0.0, q=(0.0, 0.0, 0.0, 1.0), v=0.5) -> bool:
+        """Send the next state; True when it was answered by one torque."""
+        self.stamp += 1
+        msg = Odometry()
+        msg.header.stamp.sec = self.stamp
+        msg.pose.pose.position.x, msg.pose.pose.position.y = float(x), float(y)
+        o = msg.pose.pose.orientation
+        o.x, o.y, o.z, o.w = (float(c) for c in q)
+        msg.twist.twist.linear.x = float(v)
+        n = len(self.torques)
+        self.odom_pub.publish(msg)
+        return spin_until(self.executor, lambda: len(self.torques) > n, 5.0)
+
+
+def sparse_msg(poses) -> PathMsg:
+    return path_msg(np.asarray(poses, dtype=float))
+
+
+@pytest.mark.parametrize('poses', [
+    [(0.0, 0.0, 0.0), (1e307, 0.0, 0.0)],                  # dpf_path "line 1e307"
+    [(1e308, 0.0, 0.0), (1e308, 1.0, 0.0)],
+    [(-1e308, -1e308, 0.0), (0.0, 0.0, 0.0)],
+])
+def test_a_path_that_used_to_kill_the_node_is_refused(ros_context, executor, poses) -> None:
+    f = Feeder(ros_context, executor)
+    f.send_path(path_msg(to_poses(MIXED)))
+    f.wait_path()
+    assert f.odom()
+    kept = f.ctl.controller.path
+    f.send_path(sparse_msg(poses))
+    for _ in range(5):
+        assert f.odom()                      # still answering, on the kept path
+    assert f.ctl.controller.path is kept
+    assert all(np.isfinite(t).all() for t in f.torques)
+
+
+def test_an_exception_in_the_control_step_answers_zero_torque(ros_context, executor) -> None:
+    f = Feeder(ros_context, executor)
+    f.send_path(path_msg(to_poses(MIXED)))
+    f.wait_path()
+    assert f.odom()
+    assert f.torques[-1] != [0.0, 0.0]
+
+    def broken(*args):
+        raise OverflowError('math range error')
+
+    f.ctl.controller.step = broken
+    for _ in range(3):
+        assert f.odom()
+        assert f.torques[-1] == [0.0, 0.0]
+    del f.ctl.controller.step                  # repaired: answers go on
+    assert f.odom()
+    assert f.torques[-1] != [0.0, 0.0]
+
+
+def test_odometry_is_answered_while_a_path_is_prepared(ros_context, executor) -> None:
+    f = Feeder(ros_context, executor)
+    f.send_path(path_msg(to_poses(MIXED)))
+    f.wait_path()
+    assert f.odom()
+    release = threading.Event()
+    prepare = f.ctl._path_worker._work
+
+    def slow(msg):
+        release.wait(30.0)
+        return prepare(msg)
+
+    f.ctl._path_worker._work = slow
+    big = parse_spec_text('start 0 0 0; line 2000; arc 50 180; line 2000')
+    f.send_path(path_msg(to_poses(big, 0.05)))          # ~82,000 poses
+    assert spin_until(executor, lambda: f.ctl._path_worker.busy, 10.0)
+    answered = [f.odom() for _ in range(50)]
+    assert f.ctl._path_worker.busy                   # all of them while it was being prepared
+    assert all(answered)
+    assert f.ctl.controller.path == MIXED or len(f.ctl.controller.path) == len(MIXED)
+    release.set()
+    f.wait_path(big)
+    assert f.odom()
+    assert len(f.ctl.controller.path) == 3
+
+
+def test_large_path_markers_are_decimated(ros_context, executor) -> None:
+    f = Feeder(ros_context, executor)
+    poses = to_poses(parse_spec_text('line 30000'), 0.3)   # 100,001 poses
+    poses[:, 2] += 1e-3        # read sparse: 100,000 tiny arcs
+    f.send_path(sparse_msg(poses[:100_000]))
+    assert spin_until(executor, lambda: f.markers, 60.0)
+    points = sum(len(m.points) for m in f.markers[-1].markers)
+    assert 2 <= points <= MARKER_MAX_POINTS
+    assert len(f.ctl._pending_path or f.ctl.controller.path) == 99_999
+
+
+def test_scaled_quaternions_in_a_path_are_normalised(ros_context, executor) -> None:
+    f = Feeder(ros_context, executor)
+    msg = sparse_msg([(0.0, 0.0, 0.0), (4.0, 0.0, 0.0)])
+    for ps in msg.poses:
+        q = ps.pose.orientation
+        q.x, q.z, q.w = 0.3, 0.2, 0.5          # not unit; yaw of the unit one is ~0.79 rad
+    msg.poses[0].pose.orientation.x = 0.0
+    msg.poses[0].pose.orientation.z = 0.0      # (0, 0, 0, 0.5): yaw 0: the line 4
+    f.send_path(msg)
+    f.wait_path()
+    assert f.ctl._pending_path == parse_spec_text('line 4')
+
+
+def test_zero_quaternions_are_refused(ros_context, executor) -> None:
+    f = Feeder(ros_context, executor)
+    msg = sparse_msg([(0.0, 0.0, 0.0), (4.0, 0.0, 0.0)])
+    msg.poses[0].pose.orientation.w = 0.0      # (0, 0, 0, 0)
+    f.send_path(msg)
+    f.send_path(path_msg(to_poses(MIXED)))
+    f.wait_path(MIXED)
+    assert f.odom()
+    assert f.torques[-1] != [0.0, 0.0]
+    assert f.odom(q=(0.0, 0.0, 0.0, 0.0))        # no orientation: zero torque
+    assert f.torques[-1] == [0.0, 0.0]
+    assert f.odom(q=(0.0, 0.0, 0.0, 3.0))        # scaled: as (0, 0, 0, 1)
+    assert f.torques[-1] != [0.0, 0.0]
