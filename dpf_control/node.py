@@ -49,7 +49,14 @@ from dpf_control.controller_params import PARAMETERS, config_from_values
 from dpf_control.errors import PathError
 from dpf_control.geometry import yaw_from_quaternion, yaws_from_quaternions
 from dpf_control.paths import MARKER_MAX_POINTS, Path, from_poses, polylines
-from dpf_control.rosutil import LatestWorker, Tap, guarded, run_node, tapped
+from dpf_control.rosutil import (
+    LatestWorker,
+    Tap,
+    guarded,
+    refuse_parameters,
+    run_node,
+    tapped,
+)
 from dpf_control.topics import STREAM_DEPTH
 
 REANSWER_GAP = 0.05
@@ -74,7 +81,8 @@ class ControllerNode(Node):
         self._values = {name: self.get_parameter(name).value for name in PARAMETERS}
         self.controller = Controller(config_from_values(self._values))
         self.desired_speed = self._clamp_speed(float(self._values['desired_speed']))
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(
+            guarded(self, self._on_set_parameters, refuse_parameters))
         self.last_output: ControlOutput | None = None
         self.steps = 0
         self._answered: tuple[int, int] | None = None     # stamp of the state last answered

@@ -168,6 +168,15 @@ class LatestWorker:
                     self._done.append((item, result, error))
 
 
+def refuse_parameters(params: list[Any]) -> Any:
+    """A parameter change refused because its check failed (the fallback of a guarded
+    ``add_on_set_parameters_callback``)."""
+    from rcl_interfaces.msg import SetParametersResult
+
+    return SetParametersResult(successful=False,
+                               reason='refused: checking the new values failed (see the log)')
+
+
 def tapped(publisher: Publisher, tap: Tap | None) -> Publisher | TappedPublisher:
     """``publisher`` itself without a tap (no cost), else a :class:`TappedPublisher`."""
     return publisher if tap is None else TappedPublisher(publisher, tap)

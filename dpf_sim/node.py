@@ -65,7 +65,7 @@ from std_srvs.srv import Trigger
 
 from dpf_control import cdr
 from dpf_control.geometry import yaw_from_quaternion
-from dpf_control.rosutil import Tap, run_node, tapped
+from dpf_control.rosutil import Tap, guarded, refuse_parameters, run_node, tapped
 from dpf_control.topics import STREAM_DEPTH
 from dpf_sim import model
 from dpf_sim.integrate import Plant
@@ -242,6 +242,12 @@ def build_config(values: Mapping[str, Any]) -> SimConfig:
     )
 
 
+def _failed_reset(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+    response.success = False
+    response.message = 'reset failed (see the simulator log)'
+    return response
+
+
 def _is_finite(values: Sequence[float]) -> bool:
     return all(math.isfinite(v) for v in values)
 
@@ -319,18 +325,21 @@ class SimulatorNode(Node):
         self._joint_pub = tapped(
             self.create_publisher(JointState, 'joint_states', STREAM_DEPTH), tap)
         self._clock_pub = tapped(self.create_publisher(ClockMsg, 'clock', STREAM_DEPTH), tap)
-        self.create_subscription(Float64MultiArray, 'wheel_torques', self._on_torque,
-                                 STREAM_DEPTH, raw=True)
-        self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
-                                 10)
-        self.create_service(Trigger, '~/reset', self._on_reset)
+        # every callback guarded: an exception is logged (throttled), never ends the node
+        self.create_subscription(Float64MultiArray, 'wheel_torques',
+                                 guarded(self, self._on_torque), STREAM_DEPTH, raw=True)
+        self.create_subscription(PoseWithCovarianceStamped, 'initialpose',
+                                 guarded(self, self._on_initialpose), 10)
+        self.create_service(Trigger, '~/reset', guarded(self, self._on_reset, _failed_reset))
         if cfg.mode == 'lockstep':
-            self._timer = self.create_timer(cfg.resend_period, self._on_resend, clock=self._wall)
+            self._timer = self.create_timer(cfg.resend_period, guarded(self, self._on_resend),
+                                            clock=self._wall)
         else:
             self._timer = self.create_timer(cfg.control_period / cfg.real_time_factor,
-                                            self._on_tick, clock=self._wall)
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
+                                            guarded(self, self._on_tick), clock=self._wall)
+        self.add_on_set_parameters_callback(
+            guarded(self, self._validate_parameters, refuse_parameters))
+        self.add_post_set_parameters_callback(guarded(self, self._apply_parameters))
         self._publish(fresh=True)
         self.get_logger().info(
             f'{cfg.mode} simulation, period {cfg.control_period} s x {cfg.substeps} RK4 '

@@ -176,3 +176,52 @@ def test_zero_quaternions_are_refused(ros_context, executor) -> None:
     assert f.torques[-1] == [0.0, 0.0]
     assert f.odom(q=(0.0, 0.0, 0.0, 3.0))        # scaled: as (0, 0, 0, 1)
     assert f.torques[-1] != [0.0, 0.0]
+
+
+def test_guarded_callbacks_log_and_fall_back(ros_context) -> None:
+    import rclpy.node
+
+    from dpf_control.rosutil import guarded
+
+    node = rclpy.node.Node('guard', context=ros_context)
+    calls: list[str] = []
+
+    def boom(x):
+        calls.append('boom')
+        raise ZeroDivisionError(x)
+
+    try:
+        quiet = guarded(node, boom)
+        assert quiet(1) is None
+        loud = guarded(node, boom, lambda x: f'fallback {x}', log_period=60.0)
+        assert [loud(i) for i in range(3)] == ['fallback 0', 'fallback 1', 'fallback 2']
+        assert calls == ['boom'] * 4
+        assert loud.__name__ == 'boom'
+    finally:
+        node.destroy_node()
+
+
+def test_simulator_callbacks_survive_exceptions(ros_context, executor) -> None:
+    from std_srvs.srv import Trigger
+
+    from dpf_control.rosutil import call_service
+    from dpf_sim.node import SimulatorNode
+
+    sim = SimulatorNode(context=ros_context)
+    executor.add_node(sim)
+
+    def broken(*args):
+        raise RuntimeError('broken')
+
+    sim._set_state = broken                   # used by ~/reset
+    import rclpy.node
+
+    node = rclpy.node.Node('caller', context=ros_context)
+    executor.add_node(node)
+    client = node.create_client(Trigger, '/dpf_simulator/reset')
+    assert spin_until(executor, client.service_is_ready, 5.0)
+    response = call_service(executor, client, Trigger.Request(), timeout=10.0)
+    assert response is not None and not response.success
+    del sim._set_state
+    response = call_service(executor, client, Trigger.Request(), timeout=10.0)
+    assert response is not None and response.success
