@@ -40,7 +40,7 @@ import numpy as np
 from dpf_control.closed_loop import Trace
 from dpf_control.controller import ControllerConfig
 from dpf_control.geometry import TAU, Arc, Line
-from dpf_control.paths import Path
+from dpf_control.paths import LOCATE_WINDOW, Path
 from dpf_sim.integrate import BatchPlant, sincos
 from dpf_sim.model import reduced_inertia
 from dpf_sim.noise import NoiseOptions
@@ -178,13 +178,18 @@ class _Segments:
         return _Projection(*(np.where(pick, a, b) for a, b in zip(arc, line, strict=True)))
 
     def locate(self, x: Array, y: Array, seg: np.ndarray) -> tuple[np.ndarray, _Projection]:
-        """:meth:`Path.locate` for every robot: advance while ``s >= length`` (never back)."""
+        """:meth:`Path.locate` for every robot: advance while ``s >= length`` and the next
+        segment starts within ``LOCATE_WINDOW`` of the progress (never back)."""
         if self.count == 1:
             return seg, self.project(x, y, None)
         proj = self.project(x, y, seg)
         last = self.count - 1
+        reach = (self.offsets.take(seg) + np.clip(proj.s, 0.0, self.length.take(seg))
+                 + LOCATE_WINDOW)
         while True:
-            move = np.flatnonzero((seg < last) & (proj.s >= self.length.take(seg)))
+            following = self.offsets.take(np.minimum(seg + 1, last))
+            move = np.flatnonzero((seg < last) & (proj.s >= self.length.take(seg))
+                                  & (following <= reach))
             if move.size == 0:
                 return seg, proj
             seg = seg.copy()

@@ -157,6 +157,7 @@ class ControllerNode(Node):
         if len(raw) >= 2:
             poses[:, 2] = yaws_from_quaternions(raw[:, 3:7])
         path = from_poses(poses, fit_tolerance=float(self._values['fit_tolerance']))
+        path.closest(*path.start)     # builds its search tables here, not in the control step
         return path, self._markers(path)
 
     def _take_prepared(self) -> None:

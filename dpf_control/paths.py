@@ -73,7 +73,16 @@ LINE_PREFERENCE = 0.75
 """Dense fit: take a line if it covers at least this fraction of the poses an arc covers."""
 REFINE_CANDIDATES = 100
 """Dense fit: at most this many poses are tried when moving a joint back."""
+MAX_FIT_SWEEP = 1.5 * math.pi
+"""Dense fit: an arc turns at most this much (rad); a full circle or more is several arcs."""
 FORMS = ('auto', 'sparse', 'dense')
+ACQUIRE_SLACK = 1.0
+"""Picking the segment for a new path (:meth:`Path.closest`): the earliest segment at most this
+much (m) farther than the nearest one, so a robot at a self-crossing or on a repeated lap starts
+on the first pass."""
+LOCATE_WINDOW = 2.0
+"""Segment switching (:meth:`Path.locate`) moves on at most this far (m of arc length) beyond
+the current progress in one call, so a self-crossing or repeated path never jumps a lap."""
 MAX_POSES = 100_000
 """Most poses a path may have (a ``nav_msgs/Path``, a pose list)."""
 MAX_SEGMENTS = 100_000
@@ -224,28 +233,91 @@ class Path:
 
     # --- projection ----------------------------------------------------------------------------
 
-    def locate(self, x: float, y: float, index: int) -> tuple[int, Projection]:
+    def locate(self, x: float, y: float, index: int,
+               window: float = LOCATE_WINDOW) -> tuple[int, Projection]:
         """Segment switching: the projection of ``(x, y)`` starting from segment ``index``.
 
         While the progress ``s`` on the current segment is ``>=`` its length and there is a next
-        segment, advance to it. Never goes back; stays on the last segment. Returns
+        segment that starts at most ``window`` metres beyond the progress on segment ``index``
+        (clamped to it), advance to it. Never goes back; stays on the last segment. Returns
         ``(new_index, projection on segment new_index)``.
         """
         n = len(self._segments)
         if not 0 <= index < n:
             raise IndexError(f'segment index {index} out of range for a path of {n} segments')
-        proj = self._segments[index].project(x, y)
-        while index < n - 1 and proj.s >= self._segments[index].length:
+        seg = self._segments[index]
+        proj = seg.project(x, y)
+        reach = self._offsets[index] + min(max(proj.s, 0.0), seg.length) + window
+        while (index < n - 1 and proj.s >= self._segments[index].length
+               and self._offsets[index + 1] <= reach):
             index += 1
             proj = self._segments[index].project(x, y)
         return index, proj
 
-    def closest(self, x: float, y: float) -> tuple[int, Projection]:
-        """The segment nearest to ``(x, y)`` (by distance to the segment itself, not its
-        carrier; the first on ties) and the projection on it: for picking the initial segment.
+    def distances(self, x: float, y: float) -> np.ndarray:
+        """Distance from ``(x, y)`` to each segment itself (clipped to it), in numpy:
+        :meth:`~dpf_control.geometry.Line.distance_to` and ``Arc.distance_to`` for all."""
+        t = self._table()
+        px, py = float(x), float(y)
+        out = np.empty(len(self._segments))
+        line = t['line']
+        rx, ry = px - t['ax'][line], py - t['ay'][line]
+        sl = np.clip(rx * t['tx'][line] + ry * t['ty'][line], 0.0, t['length'][line])
+        out[line] = np.hypot(rx - sl * t['tx'][line], ry - sl * t['ty'][line])
+        arc = ~line
+        dx, dy = px - t['cx'][arc], py - t['cy'][arc]
+        rho = np.hypot(dx, dy)
+        sigma, radius, half = t['sigma'][arc], t['radius'][arc], t['half'][arc]
+        theta = np.where(rho > 0.0, np.arctan2(dy, dx), t['mid'][arc])
+        u = np.remainder(sigma * (theta - t['mid'][arc]) + math.pi, TAU) - math.pi
+        inside = np.abs(u) <= half
+        sa = np.clip(radius * (u + half), 0.0, 2.0 * radius * half)
+        angle = t['start_angle'][arc] + sigma * sa / radius
+        ends = np.hypot(px - t['cx'][arc] - radius * np.cos(angle),
+                        py - t['cy'][arc] - radius * np.sin(angle))
+        out[arc] = np.where(inside, np.abs(rho - radius), ends)
+        return out
+
+    def _table(self) -> dict[str, np.ndarray]:
+        """Segment parameters as arrays (built once, on first use)."""
+        table = getattr(self, '_cached_table', None)
+        if table is not None:
+            return table
+        rows = []
+        for seg in self._segments:
+            if isinstance(seg, Line):
+                tx, ty = seg.tangent_at(0.0)
+                rows.append((1.0, *seg.start, tx, ty, seg.length, 0.0, 0.0, 1.0, 1.0, 0.0,
+                             0.0, 0.0))
+            else:
+                rows.append((0.0, 0.0, 0.0, 0.0, 0.0, seg.length, *seg.center, seg.radius,
+                             1.0 if seg.ccw else -1.0, seg.mid_angle, 0.5 * abs(seg.sweep),
+                             seg.start_angle))
+        arr = np.array(rows, dtype=float).reshape(-1, 13).T
+        names = ('line', 'ax', 'ay', 'tx', 'ty', 'length', 'cx', 'cy', 'radius', 'sigma', 'mid',
+                 'half', 'start_angle')
+        table = dict(zip(names, arr, strict=True))
+        table['line'] = table['line'] > 0.5
+        self._cached_table = table
+        return table
+
+    def closest(self, x: float, y: float, *, start: float = 0.0,
+                window: float = math.inf) -> tuple[int, Projection]:
+        """The segment for a robot at ``(x, y)`` taking this path, and the projection on it.
+
+        Among the segments that overlap ``[start, start + window]`` (m of arc length; all of
+        them by default), the earliest whose distance to ``(x, y)`` (to the segment itself, not
+        its carrier) is within :data:`ACQUIRE_SLACK` of the least: a robot near a self-crossing
+        or on a repeated lap starts on the first pass.
         """
-        best = min(range(len(self._segments)),
-                   key=lambda i: (self._segments[i].distance_to(x, y), i))
+        dist = self.distances(x, y)
+        offsets = np.asarray(self._offsets)
+        ends = offsets + self._table()['length']
+        usable = (ends >= start) & (offsets <= start + window)
+        if not usable.any():
+            usable[self.segment_index(start)] = True
+        dist = np.where(usable, dist, math.inf)
+        best = int(np.flatnonzero(dist <= float(np.min(dist)) + ACQUIRE_SLACK)[0])
         return best, self._segments[best].project(x, y)
 
     def global_s(self, index: int, proj: Projection) -> float:
@@ -384,17 +456,25 @@ def _line_deviation(a: np.ndarray, e: np.ndarray, pts: np.ndarray) -> float:
     return float(np.max(np.hypot(*(r - s[:, None] * t).T)))
 
 
+def _travel_angles(center: np.ndarray, start_angle: float, pts: np.ndarray) -> np.ndarray:
+    """Polar angles of ``pts`` (in order along a run) about ``center``, unwrapped from
+    ``start_angle``: continuous along the run, so a second lap reads beyond ``2 pi``."""
+    d = pts - center
+    angles = np.unwrap(np.concatenate(([start_angle], np.arctan2(d[:, 1], d[:, 0]))))
+    return angles[1:]
+
+
 def _arc_deviation(arc: Arc, pts: np.ndarray) -> float:
-    """Largest distance of ``pts`` to the arc itself."""
+    """Largest distance of ``pts`` (in order along the run) to the arc itself.
+
+    The angles are followed along the run (:func:`_travel_angles`), so a pose one lap on is
+    beyond the arc's end, not on it again.
+    """
     c = np.asarray(arc.center)
-    d = pts - c
-    rho = np.hypot(*d.T)
     sigma = 1.0 if arc.ccw else -1.0
-    u = np.mod(sigma * (np.arctan2(d[:, 1], d[:, 0]) - arc.mid_angle) + math.pi, 2 * math.pi)
-    u -= math.pi
-    half = 0.5 * abs(arc.sweep)
-    dist = np.abs(rho - arc.radius)
-    after, before = u > half, u < -half
+    u = sigma * (_travel_angles(c, arc.start_angle, pts) - arc.start_angle)
+    dist = np.abs(np.hypot(*(pts - c).T) - arc.radius)
+    after, before = u > abs(arc.sweep), u < 0.0
     dist[after] = np.hypot(*(pts[after] - np.asarray(arc.end)).T)
     dist[before] = np.hypot(*(pts[before] - np.asarray(arc.start)).T)
     return float(np.max(dist))
@@ -402,7 +482,9 @@ def _arc_deviation(arc: Arc, pts: np.ndarray) -> float:
 
 def _fit_arc(a: np.ndarray, e: np.ndarray, pts: np.ndarray) -> Arc | None:
     """The circle through ``a`` and ``e`` closest to the interior ``pts`` (algebraic fit), as
-    the arc from ``a`` to ``e`` passing by the middle interior point; None if degenerate."""
+    the arc from ``a`` to ``e`` through the interior poses in their order; None if degenerate,
+    if the poses do not turn one way round it in steps below 90 degrees, or if it turns more
+    than :data:`MAX_FIT_SWEEP` (laps are several arcs)."""
     m = 0.5 * (a + e)
     chord = e - a
     d = float(np.hypot(*chord))
@@ -422,11 +504,13 @@ def _fit_arc(a: np.ndarray, e: np.ndarray, pts: np.ndarray) -> Arc | None:
     c = m + t * n
     radius = math.hypot(0.5 * d, t)
     a0 = math.atan2(a[1] - c[1], a[0] - c[0])
-    a1 = math.atan2(e[1] - c[1], e[0] - c[0])
-    mid = pts[len(pts) // 2]
-    am = math.atan2(mid[1] - c[1], mid[0] - c[0])
-    ccw_sweep = (a1 - a0) % (2 * math.pi)
-    sweep = ccw_sweep if (am - a0) % (2 * math.pi) < ccw_sweep else ccw_sweep - 2 * math.pi
+    angles = _travel_angles(c, a0, np.vstack((pts, e)))
+    steps = np.diff(np.concatenate(([a0], angles)))
+    sweep = float(angles[-1] - a0)
+    if (sweep == 0.0 or abs(sweep) > MAX_FIT_SWEEP
+            or np.any(steps * math.copysign(1.0, sweep) < 0.0)
+            or np.any(np.abs(steps) >= 0.5 * math.pi)):
+        return None
     try:
         return Arc((float(c[0]), float(c[1])), radius, a0, sweep)
     except PathError:

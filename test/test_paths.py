@@ -120,10 +120,20 @@ def test_locate_advances_at_the_end_of_each_segment():
 
 
 def test_locate_skips_several_segments_and_stays_on_the_last():
-    index, proj = EXAMPLE.locate(11.0, 9.5, 0)
+    index, proj = EXAMPLE.locate(11.0, 9.5, 0, window=math.inf)
     assert index == 3
     assert proj.s > EXAMPLE.segments[3].length      # past the end: stays on the last
     index, _ = EXAMPLE.locate(50.0, 50.0, 3)
+    assert index == 3
+
+
+def test_locate_moves_on_at_most_a_window_beyond_the_progress():
+    # progress 5 m (the end of segment 0): segment 1 starts within 2 m of it, segment 2 not
+    assert EXAMPLE.locate(11.0, 9.5, 0)[0] == 1
+    assert EXAMPLE.locate(11.0, 9.5, 0, window=5.0)[0] == 2
+    index = 0
+    for _ in range(3):                                 # one window per call
+        index, _ = EXAMPLE.locate(11.0, 9.5, index)
     assert index == 3
 
 
