@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.dpf-installed
 OUT ?= out/demo
 
-.PHONY: venv test lint demo bench clean
+.PHONY: venv test lint demo bench fuzz clean
 
 $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -29,6 +29,11 @@ demo: venv
 
 bench: venv
 	$(PY) -m bench
+
+# property-based tests with the large profile (over 100,000 cases; not part of `make test`)
+fuzz: venv
+	DPF_HYPOTHESIS_PROFILE=fuzz $(PY) -m pytest -q test/test_properties.py \
+		--hypothesis-show-statistics
 
 clean:
 	rm -rf build install log out .pytest_cache

@@ -111,9 +111,11 @@ def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
     non-finite quaternion has no orientation: ``ValueError``.
     """
     values = (float(x), float(y), float(z), float(w))
-    norm = math.hypot(*values)
-    if not (math.isfinite(norm) and norm > 0.0):
+    scale = max(map(abs, values))
+    if not (all(map(math.isfinite, values)) and scale > 0.0):
         raise ValueError(f'quaternion {values} is zero or not finite: no orientation')
+    values = tuple(v / scale for v in values)         # no overflow in the squares
+    norm = math.hypot(*values)
     x, y, z, w = (v / norm for v in values)
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 

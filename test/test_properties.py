@@ -1,0 +1,279 @@
+"""Property-based tests (hypothesis) of the path parser, path fitting, geometry and the
+controller step.
+
+Invariants: nothing but the documented error types escapes; torques are finite and within the
+limit; a path read back from its own messages equals itself. ``DPF_HYPOTHESIS_PROFILE``
+selects the profile: ``ci`` (default, a few thousand cases in all) or ``fuzz`` (``make fuzz``,
+over 100,000 cases).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, example, given, settings
+from hypothesis import strategies as st
+
+from dpf_control.batch import BatchController
+from dpf_control.controller import Controller, ControllerConfig
+from dpf_control.errors import PathError, PathSpecError
+from dpf_control.geometry import (
+    MAX_COORDINATE,
+    Arc,
+    Line,
+    wrap_angle,
+    yaw_from_quaternion,
+    yaws_from_quaternions,
+)
+from dpf_control.paths import Path, from_poses
+from dpf_control.pathspec import parse_spec_text, parse_spec_yaml, path_to_spec
+
+_COMMON = {'deadline': None, 'derandomize': False, 'print_blob': True,
+           'suppress_health_check': [HealthCheck.too_slow, HealthCheck.filter_too_much]}
+settings.register_profile('ci', max_examples=200, **_COMMON)
+settings.register_profile('fuzz', max_examples=12_000, **_COMMON)
+settings.load_profile(os.environ.get('DPF_HYPOTHESIS_PROFILE', 'ci'))
+
+CASES = {'cheap': 1.0, 'fit': 0.15}
+"""Share of the profile's ``max_examples`` by cost: dense fitting is slow per case."""
+
+
+def scaled(kind: str):
+    """``settings`` with this test's share of the profile's case count."""
+    return settings(max_examples=max(10, int(settings.default.max_examples * CASES[kind])))
+
+
+# --- strategies ---------------------------------------------------------------------------------
+
+any_float = st.floats(allow_nan=True, allow_infinity=True)
+fair = st.floats(-50.0, 50.0, allow_nan=False)
+number_text = st.one_of(
+    any_float.map(repr), st.integers(-10**400, 10**400).map(str),
+    st.sampled_from(['nan', 'inf', '-inf', '1e308', '1e-320', '0', '-0', '1e', '--1', 'x']))
+
+
+@st.composite
+def statements(draw) -> str:
+    kind = draw(st.sampled_from(['start', 'line', 'arc', 'turn', 'bogus']))
+    arity = {'start': 3, 'line': 1, 'arc': 2, 'turn': 1, 'bogus': 1}[kind]
+    count = draw(st.sampled_from([arity, arity, arity, arity - 1, arity + 1]))
+    return ' '.join([kind, *(draw(number_text) for _ in range(max(0, count)))])
+
+
+@st.composite
+def sane_segments(draw, max_segments: int = 6):
+    """A realistic text spec: start, lines, arcs (laps too) and turns."""
+    parts = [f'start {draw(fair):.6g} {draw(fair):.6g} {draw(st.floats(-180, 180)):.6g}']
+    for _ in range(draw(st.integers(1, max_segments))):
+        kind = draw(st.sampled_from(['line', 'arc', 'arc', 'turn']))
+        if kind == 'line':
+            parts.append(f'line {draw(st.floats(0.05, 30.0)):.6g}')
+        elif kind == 'arc':
+            radius = draw(st.floats(0.5, 20.0)) * draw(st.sampled_from([1, -1]))
+            angle = draw(st.floats(1.0, 800.0)) * draw(st.sampled_from([1, -1]))
+            parts.append(f'arc {radius:.6g} {angle:.6g}')
+        else:
+            parts.append(f'turn {draw(st.floats(-179, 179)):.6g}')
+            parts.append(f'line {draw(st.floats(0.05, 30.0)):.6g}')
+    return '; '.join(parts)
+
+
+def close_paths(a: Path, b: Path, tol: float = 1e-6) -> bool:
+    if len(a) != len(b):
+        return False
+    for p, q in zip(a.segments, b.segments, strict=True):
+        if type(p) is not type(q):
+            return False
+        if not (np.allclose(p.start, q.start, atol=tol) and np.allclose(p.end, q.end, atol=tol)
+                and abs(wrap_angle(p.start_heading - q.start_heading)) <= tol
+                and math.isclose(p.length, q.length, rel_tol=tol, abs_tol=tol)):
+            return False
+    return True
+
+
+# --- the path parser ----------------------------------------------------------------------------
+
+@scaled('cheap')
+@given(st.lists(statements(), min_size=0, max_size=6).map('; '.join))
+@example('line 1e307')
+@example('start 1e308 0 0; line 1')
+@example('arc 1e300 1e-300')
+def test_spec_text_gives_a_path_or_a_path_spec_error(text):
+    try:
+        path = parse_spec_text(text)
+    except PathSpecError:
+        return
+    for seg in path:
+        assert all(abs(c) <= MAX_COORDINATE for c in (*seg.start, *seg.end))
+    assert math.isfinite(path.length)
+
+
+@scaled('cheap')
+@given(st.text(max_size=80))
+def test_any_text_gives_a_path_or_a_path_spec_error(text):
+    with contextlib.suppress(PathSpecError):
+        parse_spec_text(text)
+
+
+yaml_values = st.recursive(
+    st.one_of(st.none(), st.booleans(), any_float, st.integers(-10**30, 10**30),
+              st.text(max_size=8)),
+    lambda inner: st.one_of(st.lists(inner, max_size=4),
+                            st.dictionaries(st.sampled_from(
+                                ['start', 'segments', 'poses', 'form', 'fit_tolerance', 'line',
+                                 'arc', 'turn', 'radius', 'angle', 'length', 'x']), inner,
+                                max_size=4)),
+    max_leaves=12)
+
+
+@scaled('cheap')
+@given(yaml_values)
+@example({'segments': [{'arc': [1e300, 1e-300]}]})
+@example({'poses': [[0, 0, 0], [1e308, 0, 0]]})
+def test_yaml_gives_a_path_or_a_path_spec_error(data):
+    with contextlib.suppress(PathSpecError):
+        parse_spec_yaml(data)
+
+
+@scaled('cheap')
+@given(sane_segments())
+def test_spec_round_trip(text):
+    path = parse_spec_text(text)
+    back = parse_spec_text(path_to_spec(path))
+    assert close_paths(path, back, tol=1e-6)
+
+
+# --- poses, messages and fitting ----------------------------------------------------------------
+
+pose_arrays = st.integers(0, 8).flatmap(lambda n: st.lists(
+    st.tuples(any_float, any_float, any_float) | st.tuples(fair, fair, fair),
+    min_size=n, max_size=n))
+
+
+@scaled('cheap')
+@given(pose_arrays, st.sampled_from(['auto', 'sparse', 'dense']))
+def test_poses_give_a_path_or_a_path_error(poses, form):
+    try:
+        path = from_poses(np.array(poses, dtype=float).reshape(-1, 3), form=form)
+    except PathError:
+        return
+    assert math.isfinite(path.length) and path.length > 0.0
+
+
+@scaled('cheap')
+@given(st.tuples(any_float, any_float, any_float, any_float))
+@example((0.0, 0.0, 1.2711610061536462e+308, 1.2711610061536464e+308))   # overflowed
+@example((0.0, 0.0, math.nan, 1.0))
+def test_quaternions_give_a_yaw_or_a_value_error(q):
+    try:
+        yaw = yaw_from_quaternion(*q)
+    except ValueError:
+        with pytest.raises(PathError):
+            yaws_from_quaternions(np.array([q]))
+        return
+    assert -math.pi <= yaw <= math.pi
+    assert math.cos(yaws_from_quaternions(np.array([q]))[0] - yaw) == pytest.approx(1.0)
+
+
+def message_poses(path: Path, spacing: float | None) -> np.ndarray:
+    """``path`` as dpf_path sends it, serialised, then read as the controller reads it."""
+    from rclpy.serialization import serialize_message
+
+    from dpf_control import cdr
+    from dpf_control.tools.path_cli import to_message
+
+    fields = cdr.decode_path(serialize_message(to_message(path, 'odom', spacing)))
+    raw = np.array(fields.poses).reshape(-1, 7)
+    return np.column_stack((raw[:, :2], yaws_from_quaternions(raw[:, 3:7])))
+
+
+@scaled('cheap')
+@given(sane_segments())
+def test_a_path_read_back_from_its_own_message_equals_itself(text):
+    path = parse_spec_text(text)
+    back = from_poses(message_poses(path, None), form='sparse')
+    assert close_paths(path, back, tol=1e-6)
+
+
+@scaled('fit')
+@given(sane_segments(max_segments=4), st.floats(0.02, 0.2))
+def test_dense_fit_keeps_every_pose_within_tolerance(text, spacing):
+    path = parse_spec_text(text)
+    assume(path.length < 400.0)
+    poses = message_poses(path, spacing)
+    assume(len(poses) >= 5)
+    fitted = from_poses(poses, form='dense', fit_tolerance=0.01)
+    worst = max(float(np.min(fitted.distances(x, y))) for x, y in poses[:, :2])
+    assert worst <= 0.01 + 1e-9
+    assert fitted.start == pytest.approx(tuple(poses[0, :2]), abs=1e-9)
+    assert fitted.end == pytest.approx(tuple(poses[-1, :2]), abs=1e-9)
+    assert fitted.length == pytest.approx(path.length, rel=0.02, abs=0.05)
+
+
+# --- geometry -----------------------------------------------------------------------------------
+
+@st.composite
+def segments(draw):
+    if draw(st.booleans()):
+        start = (draw(fair), draw(fair))
+        return Line.from_heading(start, draw(st.floats(-4, 4)), draw(st.floats(0.01, 30.0)))
+    return Arc((draw(fair), draw(fair)), draw(st.floats(0.01, 30.0)),
+               draw(st.floats(-10.0, 10.0)),
+               draw(st.floats(0.01, 2 * math.pi)) * draw(st.sampled_from([1, -1])))
+
+
+@scaled('cheap')
+@given(segments(), st.floats(-80.0, 80.0), st.floats(-80.0, 80.0))
+def test_projection_is_consistent(seg, x, y):
+    proj = seg.project(x, y)
+    values = (proj.distance, proj.s, *proj.foot, *proj.tangent, *proj.normal, proj.curvature)
+    assert all(math.isfinite(v) for v in values)
+    assert math.hypot(*proj.tangent) == pytest.approx(1.0)
+    # the foot is |distance| away, the left normal points from the foot towards a left point
+    assert math.dist(proj.foot, (x, y)) == pytest.approx(abs(proj.distance), abs=1e-9)
+    nx, ny = proj.normal
+    assert nx * (x - proj.foot[0]) + ny * (y - proj.foot[1]) == pytest.approx(proj.distance,
+                                                                              abs=1e-9)
+    if 0.0 <= proj.s <= seg.length:
+        assert seg.point_at(proj.s) == pytest.approx(proj.foot, abs=1e-7)
+        assert seg.distance_to(x, y) == pytest.approx(abs(proj.distance), abs=1e-9)
+    assert seg.distance_to(x, y) >= abs(proj.distance) - 1e-9
+    assert Path([seg]).distances(x, y)[0] == pytest.approx(seg.distance_to(x, y), abs=1e-7)
+
+
+# --- the controller step ------------------------------------------------------------------------
+
+CONTROL_PATHS = [parse_spec_text('line 5; arc 3 90; line 4; arc -2 90'),
+                 parse_spec_text('start 0 0 45; line 5; arc 5 270; line 10; arc -5 270; line 5'),
+                 parse_spec_text('start 0 -5 0; arc 5 720')]
+state_value = st.one_of(st.floats(-30.0, 30.0), any_float)
+
+
+@scaled('cheap')
+@given(st.sampled_from(range(len(CONTROL_PATHS))),
+       st.sampled_from(['path_following', 'trajectory_tracking']),
+       st.lists(st.tuples(state_value, state_value, state_value, state_value, state_value,
+                          state_value), min_size=1, max_size=4),
+       st.floats(0.5, 400.0), st.sampled_from([0.0, 0.3, -0.6]))
+def test_controller_step_gives_bounded_finite_torques(which, mode, states, limit, big_l):
+    path = CONTROL_PATHS[which]
+    config = ControllerConfig(mode=mode, torque_limit=limit, L=big_l)
+    ctl = Controller(config)
+    x0, y0, phi0 = states[0][:3]
+    assume(all(map(math.isfinite, (x0, y0, phi0))))
+    ctl.set_path(path, x0, y0, phi0)
+    batch = BatchController(path, config, 1)
+    batch.reset([x0], [y0], [phi0])
+    for k, (x, y, phi, v, w, vd) in enumerate(states):
+        out = ctl.step(0.01 * k, x, y, phi, v, w, vd)
+        assert math.isfinite(out.tau_r) and math.isfinite(out.tau_l)
+        assert max(abs(out.tau_r), abs(out.tau_l)) <= limit * (1 + 1e-12)
+        assert 0 <= out.segment < len(path)
+        bout = batch.step(0.01 * k, np.array([x]), np.array([y]), np.array([phi]),
+                          np.array([v]), np.array([w]), np.array([vd]))
+        assert np.all(np.isfinite(bout.tau_r)) and np.all(np.isfinite(bout.tau_l))
+        assert max(abs(float(bout.tau_r[0])), abs(float(bout.tau_l[0]))) <= limit * (1 + 1e-12)
