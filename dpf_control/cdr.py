@@ -24,6 +24,8 @@ Layouts (offsets after the header)::
     sensor_msgs/JointState       Header, string[] name, float64[] position, velocity, effort
     std_msgs/Float64MultiArray   MultiArrayDimension[] dim (string label, uint32 size,
                                  uint32 stride), uint32 data_offset, float64[] data
+    nav_msgs/Path                Header, PoseStamped[] poses (Header, then 8-aligned
+                                 position xyz, orientation xyzw)
 
 ``test/test_cdr.py`` checks every codec against rclpy's ``serialize_message`` and
 ``deserialize_message``.
@@ -31,6 +33,7 @@ Layouts (offsets after the header)::
 
 from __future__ import annotations
 
+import math
 import struct
 from collections.abc import Sequence
 from typing import NamedTuple
@@ -316,3 +319,21 @@ def _text(data: bytes, offset: int, order: str) -> str:
     offset = _align(offset, 4)
     (length,) = _U32[order].unpack_from(data, offset)
     return bytes(data[offset + 4:offset + 4 + length]).rstrip(b'\x00').decode('utf-8', 'replace')
+
+
+def encode_path(frame_id: str, poses: Sequence[Sequence[float]], sec: int = 0,
+                nanosec: int = 0) -> bytes:
+    """A serialized ``nav_msgs/Path`` of planar poses ``(x, y, yaw)``: every pose stamped as
+    the header and in ``frame_id``, orientation ``(0, 0, sin(yaw/2), cos(yaw/2))``."""
+    buf = bytearray(HEADER_LE)
+    buf += struct.pack('<iI', sec, nanosec) + _string(frame_id)
+    _pad(buf, 4)
+    buf += struct.pack('<I', len(poses))
+    head = struct.pack('<iI', sec, nanosec) + _string(frame_id)
+    pose = struct.Struct('<7d')
+    for x, y, yaw in poses:
+        _pad(buf, 4)
+        buf += head
+        _pad(buf, 8)
+        buf += pose.pack(x, y, 0.0, 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+    return bytes(buf)

@@ -200,6 +200,16 @@ class Line:
                            ((end[0] - start[0]) / length, (end[1] - start[1]) / length))
 
     @classmethod
+    def _trusted(cls, start: Point, end: Point, length: float, tangent: Vector) -> Line:
+        """A line from values already checked (vectorised builders); no validation."""
+        line = object.__new__(cls)
+        object.__setattr__(line, 'start', start)
+        object.__setattr__(line, 'end', end)
+        object.__setattr__(line, '_length', length)
+        object.__setattr__(line, '_tangent', tangent)
+        return line
+
+    @classmethod
     def from_heading(cls, start: Sequence[float], heading: float, length: float) -> Line:
         """The line of ``length`` metres from ``start`` in direction ``heading``."""
         start_pt = _bounded(_point(start, 'Line start'), 'Line start')
@@ -302,6 +312,17 @@ class Arc:
         object.__setattr__(self, '_sigma', 1.0 if sweep > 0.0 else -1.0)
         _bounded(self.start, 'Arc start')
         _bounded(self.end, 'Arc end')
+
+    @classmethod
+    def _trusted(cls, center: Point, radius: float, start_angle: float, sweep: float) -> Arc:
+        """An arc from values already checked (vectorised builders); no validation."""
+        arc = object.__new__(cls)
+        object.__setattr__(arc, 'center', center)
+        object.__setattr__(arc, 'radius', radius)
+        object.__setattr__(arc, 'start_angle', start_angle)
+        object.__setattr__(arc, 'sweep', sweep)
+        object.__setattr__(arc, '_sigma', 1.0 if sweep > 0.0 else -1.0)
+        return arc
 
     @classmethod
     def from_heading(cls, start: Sequence[float], heading: float, radius: float,

@@ -51,7 +51,9 @@ import numpy as np
 from dpf_control.errors import PathError
 from dpf_control.geometry import (
     MAX_COORDINATE,
+    MAX_RADIUS,
     MIN_LENGTH,
+    MIN_RADIUS,
     TAU,
     Arc,
     Line,
@@ -401,14 +403,39 @@ def pose_form(poses: np.ndarray | Sequence[Sequence[float]]) -> str:
 
 
 def _sparse_segments(arr: np.ndarray) -> list[Segment]:
-    segments: list[Segment] = []
-    for i in range(len(arr) - 1):
-        x, y, yaw = arr[i]
-        try:
-            segments.append(segment_through((x, y), yaw, tuple(arr[i + 1, :2]),
-                                            angle_tolerance=LINE_ANGLE_TOLERANCE))
+    """:func:`~dpf_control.geometry.segment_through` for every pair of poses, in numpy."""
+    p0, p1, yaw = arr[:-1, :2], arr[1:, :2], arr[:-1, 2]
+    d = p1 - p0
+    chord = np.hypot(d[:, 0], d[:, 1])
+    raw = np.arctan2(d[:, 1], d[:, 0]) - yaw
+    alpha = raw - TAU * np.rint(raw / TAU)            # math.remainder: (-pi, pi]
+    alpha = np.where(alpha == -math.pi, math.pi, alpha)
+    line = np.abs(alpha) <= LINE_ANGLE_TOLERANCE
+    with np.errstate(divide='ignore'):
+        radius = np.where(line, 0.0, chord / (2.0 * np.abs(np.sin(alpha))))
+    bad = np.flatnonzero(~line & ((np.abs(alpha) >= math.pi - LINE_ANGLE_TOLERANCE)
+                                  | ~(radius >= MIN_RADIUS) | ~(radius <= MAX_RADIUS)))
+    if bad.size:
+        i = int(bad[0])
+        try:   # the scalar code names the reason
+            segment_through(tuple(arr[i, :2]), float(arr[i, 2]), tuple(arr[i + 1, :2]),
+                            angle_tolerance=LINE_ANGLE_TOLERANCE)
         except PathError as err:
             raise PathError(f'poses {i} -> {i + 1}: {err}') from err
+    sigma = np.where(alpha > 0.0, 1.0, -1.0)
+    cx = p0[:, 0] - sigma * radius * np.sin(yaw)
+    cy = p0[:, 1] + sigma * radius * np.cos(yaw)
+    start_angle = yaw - sigma * 0.5 * math.pi
+    tx, ty = d[:, 0] / chord, d[:, 1] / chord
+    segments: list[Segment] = []
+    rows = zip(line.tolist(), p0.tolist(), p1.tolist(), chord.tolist(), tx.tolist(),
+               ty.tolist(), cx.tolist(), cy.tolist(), radius.tolist(), start_angle.tolist(),
+               (2.0 * alpha).tolist(), strict=True)
+    for is_line, a, e, length, ux, uy, x, y, r, angle, sweep in rows:
+        if is_line:
+            segments.append(Line._trusted((a[0], a[1]), (e[0], e[1]), length, (ux, uy)))
+        else:
+            segments.append(Arc._trusted((x, y), r, angle, sweep))
     return segments
 
 
@@ -444,33 +471,62 @@ def to_poses(path: Path, spacing: float | None = None) -> np.ndarray:
 
 # --- dense fitting ----------------------------------------------------------------------------
 
-def _line_deviation(a: np.ndarray, e: np.ndarray, pts: np.ndarray) -> float:
-    """Largest distance of ``pts`` to the segment ``a``-``e``."""
+FAIL_FAST_STRIDE = 16
+"""Dense fit: a run is first checked on every this-many-th pose; a deviation there already
+above the tolerance refuses it without the full check (a lower bound: exact)."""
+FIT_SAMPLES = 2000
+"""Dense fit: the circle of a run is fitted to at most this many of its interior poses (evenly
+spread); every pose is then checked against it."""
+
+
+def _line_deviation(a: np.ndarray, e: np.ndarray, pts: np.ndarray, tol: float) -> float:
+    """Largest distance of ``pts`` to the segment ``a``-``e`` (or a lower bound above
+    ``tol``)."""
     d = e - a
     length = float(np.hypot(*d))
     if length <= MIN_LENGTH:
         return math.inf  # a run that returns to its start (a closed loop): not one segment
     t = d / length
+    if len(pts) > 4 * FAIL_FAST_STRIDE:
+        r = pts[::FAIL_FAST_STRIDE] - a
+        cross = np.max(np.abs(r[:, 0] * t[1] - r[:, 1] * t[0]))
+        if cross > tol:   # distance to the segment >= distance to its line
+            return float(cross)
     r = pts - a
-    s = np.clip(r @ t, 0.0, length)
-    return float(np.max(np.hypot(*(r - s[:, None] * t).T)))
+    s = r @ t
+    # off the ends the distance is to the end point, which is at least that to the line
+    dev = float(np.max(np.abs(r @ np.array([-t[1], t[0]]))))
+    before, after = s < 0.0, s > length
+    if before.any():
+        dev = max(dev, float(np.max(np.hypot(*r[before].T))))
+    if after.any():
+        dev = max(dev, float(np.max(np.hypot(*(pts[after] - e).T))))
+    return dev
 
 
 def _travel_angles(center: np.ndarray, start_angle: float, pts: np.ndarray) -> np.ndarray:
     """Polar angles of ``pts`` (in order along a run) about ``center``, unwrapped from
     ``start_angle``: continuous along the run, so a second lap reads beyond ``2 pi``."""
     d = pts - center
-    angles = np.unwrap(np.concatenate(([start_angle], np.arctan2(d[:, 1], d[:, 0]))))
-    return angles[1:]
+    angles = np.arctan2(d[:, 1], d[:, 0])
+    steps = np.diff(angles, prepend=start_angle)
+    steps -= TAU * np.rint(steps / TAU)
+    return start_angle + np.cumsum(steps)
 
 
-def _arc_deviation(arc: Arc, pts: np.ndarray) -> float:
-    """Largest distance of ``pts`` (in order along the run) to the arc itself.
+def _arc_deviation(arc: Arc, pts: np.ndarray, tol: float) -> float:
+    """Largest distance of ``pts`` (in order along the run) to the arc itself (or a lower
+    bound above ``tol``).
 
     The angles are followed along the run (:func:`_travel_angles`), so a pose one lap on is
     beyond the arc's end, not on it again.
     """
     c = np.asarray(arc.center)
+    if len(pts) > 4 * FAIL_FAST_STRIDE:
+        sub = pts[::FAIL_FAST_STRIDE] - c
+        radial = float(np.max(np.abs(np.hypot(sub[:, 0], sub[:, 1]) - arc.radius)))
+        if radial > tol:   # the distance to any point of the circle is at least this
+            return radial
     sigma = 1.0 if arc.ccw else -1.0
     u = sigma * (_travel_angles(c, arc.start_angle, pts) - arc.start_angle)
     dist = np.abs(np.hypot(*(pts - c).T) - arc.radius)
@@ -481,10 +537,11 @@ def _arc_deviation(arc: Arc, pts: np.ndarray) -> float:
 
 
 def _fit_arc(a: np.ndarray, e: np.ndarray, pts: np.ndarray) -> Arc | None:
-    """The circle through ``a`` and ``e`` closest to the interior ``pts`` (algebraic fit), as
-    the arc from ``a`` to ``e`` through the interior poses in their order; None if degenerate,
-    if the poses do not turn one way round it in steps below 90 degrees, or if it turns more
-    than :data:`MAX_FIT_SWEEP` (laps are several arcs)."""
+    """The circle through ``a`` and ``e`` closest to the interior ``pts`` (algebraic fit, on at
+    most :data:`FIT_SAMPLES` of them), as the arc from ``a`` to ``e`` through the interior poses
+    in their order; None if degenerate, if the poses do not turn one way round it in steps
+    below 90 degrees, or if it turns more than :data:`MAX_FIT_SWEEP` (laps are several
+    arcs)."""
     m = 0.5 * (a + e)
     chord = e - a
     d = float(np.hypot(*chord))
@@ -492,7 +549,8 @@ def _fit_arc(a: np.ndarray, e: np.ndarray, pts: np.ndarray) -> Arc | None:
         return None
     n = np.array([-chord[1], chord[0]]) / d
     # |P - C|^2 - R^2 with C = m + t n, R^2 = d^2/4 + t^2 is linear in t.
-    r = pts - m
+    sample = pts[::max(1, math.ceil(len(pts) / FIT_SAMPLES))]
+    r = sample - m
     coef = 2.0 * (r @ n)
     rhs = np.einsum('ij,ij->i', r, r) - 0.25 * d * d
     denom = float(coef @ coef)
@@ -505,7 +563,7 @@ def _fit_arc(a: np.ndarray, e: np.ndarray, pts: np.ndarray) -> Arc | None:
     radius = math.hypot(0.5 * d, t)
     a0 = math.atan2(a[1] - c[1], a[0] - c[0])
     angles = _travel_angles(c, a0, np.vstack((pts, e)))
-    steps = np.diff(np.concatenate(([a0], angles)))
+    steps = np.diff(angles, prepend=a0)
     sweep = float(angles[-1] - a0)
     if (sweep == 0.0 or abs(sweep) > MAX_FIT_SWEEP
             or np.any(steps * math.copysign(1.0, sweep) < 0.0)
@@ -522,12 +580,12 @@ def _fit_run(a: np.ndarray, xy: np.ndarray, i: int, j: int, tol: float,
     """A segment from ``a`` to ``xy[j]`` keeping ``xy[i..j]`` within ``tol``, or None."""
     e = xy[j]
     pts = xy[i:j + 1]
-    if _line_deviation(a, e, pts) <= tol:
+    if _line_deviation(a, e, pts, tol) <= tol:
         return Line((float(a[0]), float(a[1])), (float(e[0]), float(e[1])))
     if not allow_arc or j - i < 2:
         return None
     arc = _fit_arc(a, e, xy[i + 1:j])
-    if arc is not None and _arc_deviation(arc, pts) <= tol:
+    if arc is not None and _arc_deviation(arc, pts, tol) <= tol:
         return arc
     return None
 

@@ -200,3 +200,32 @@ def test_decode_big_endian_float64_array() -> None:
 def test_decode_float64_array_refuses_bad_bytes(bad: bytes) -> None:
     with pytest.raises(cdr.CdrError):
         cdr.decode_float64_array(bad)
+
+
+@pytest.mark.parametrize('frame', ['', 'odom', 'a_longer_frame'])
+@pytest.mark.parametrize('count', [0, 1, 3])
+def test_path_round_trip(frame: str, count: int) -> None:
+    import math
+
+    from nav_msgs.msg import Path as PathMsg
+
+    poses = [(0.5 * i, -1.0 * i, 0.3 * i - 1.0) for i in range(count)]
+    data = cdr.encode_path(frame, poses, sec=4, nanosec=5)
+    msg = deserialize_message(data, PathMsg)
+    assert msg.header.frame_id == frame and msg.header.stamp.sec == 4
+    assert [(p.pose.position.x, p.pose.position.y) for p in msg.poses] == [
+        (x, y) for x, y, _ in poses]
+    assert [p.header.frame_id for p in msg.poses] == [frame] * count
+    back = cdr.decode_path(serialize_message(msg))
+    assert back.frame_id == frame
+    assert back.pose_frames == ({frame: 0} if count else {})
+    for (x, y, yaw), row in zip(poses, back.poses, strict=True):
+        assert row[:2] == (x, y)
+        assert row[5:] == pytest.approx((math.sin(yaw / 2), math.cos(yaw / 2)))
+
+
+def test_decode_path_refuses_bad_bytes() -> None:
+    data = cdr.encode_path('odom', [(0.0, 0.0, 0.0), (1.0, 0.0, 0.0)])
+    for bad in (data[:3], data[:20], data[:-8], b'\x00\x01\x00\x00' + b'\xff' * 40):
+        with pytest.raises(cdr.CdrError):
+            cdr.decode_path(bad)
