@@ -28,14 +28,20 @@ times each; a value is the median of ``WINDOWS`` windows of ``WINDOW`` s).
   subscriber in the same process: arrival-time error at rate 1 (the median offset removed),
   and the highest rate of 1, 2, 5, 10, ... at which a play ends within 5 % of its scheduled
   duration (the scheduled end plus the lateness of the last message).
+- ``ros.path_switch.*``: a controller node fed odometry at 100 Hz (wall) takes a new path:
+  wall seconds from the path message to the first torque on it, for 100,000 dense poses and
+  100,000 sparse poses (one arc each), against a 400-segment path; the fraction of odometry
+  answered meanwhile (and the longest gap without torque); the fraction answered while the
+  400-segment path is re-sent at 10 Hz, against none sent.
 - ``ros.demo``: wall time of ``python -m dpf_control.demo --out TMP``, the runs of ``make
   demo`` after set-up; ``DPF_BENCH_DEMO=0`` (or ``rows(with_demo=False)``) skips it.
 
-``python -m bench.ros [loop|recorder|mcap|replay|demo ...]`` prints the table of these alone.
+``python -m bench.ros [loop|recorder|mcap|replay|path|demo ...]`` prints the table of these alone.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import signal
@@ -51,7 +57,8 @@ from typing import Any
 
 from bench import Benchmark, Row
 
-__all__ = ['BENCHMARKS', 'closed_loop', 'demo', 'mcap_write', 'recorder', 'replay', 'rows']
+__all__ = ['BENCHMARKS', 'closed_loop', 'demo', 'mcap_write', 'path_switch', 'recorder',
+           'replay', 'rows']
 
 ROOT = Path(__file__).resolve().parents[1]
 PERIOD = 0.01
@@ -637,6 +644,136 @@ def replay() -> list[Row]:
 
 # --- the demo -------------------------------------------------------------------------------
 
+# --- taking a new path ------------------------------------------------------------------------
+
+SWITCH_SPEC = 'line 1500; arc 50 180; line 1500; arc -30 270; line 1500; arc 20 90'
+"""The large dense path: ~4,900 m, sampled to 100,000 poses (5 cm)."""
+SPARSE_SPEC = 'line 13000; arc 100 180; line 13000'
+"""The large sparse path: ~26,300 m in 100,000 poses (0.26 m), each pair an arc."""
+SWITCH_POSES = 100_000
+SWITCH_TIMEOUT = 300.0
+"""Wall seconds a path may take to be swapped in (a loaded machine is slow)."""
+RESEND_SEGMENTS = 400
+RESEND_RATE = 10.0
+"""The re-sent path: ``RESEND_SEGMENTS`` segments published at this rate (Hz)."""
+RESEND_DURATION = 3.0
+TARGET_ANSWERED = 0.9
+"""Fraction of odometry (sent at 1 / ``PERIOD``) that must be answered meanwhile."""
+
+
+def _switch_paths() -> dict[str, bytes]:
+    import numpy as np
+
+    from dpf_control import cdr
+    from dpf_control.paths import to_poses
+    from dpf_control.pathspec import parse_spec_text
+
+    big = parse_spec_text(SWITCH_SPEC)
+    long = parse_spec_text(SPARSE_SPEC)
+    sparse = to_poses(long, long.length / (SWITCH_POSES - 1))[:SWITCH_POSES]
+    sparse[:, 2] += 1e-3             # every pair of poses an arc: one segment per pose
+    wavy = np.array([(0.5 * i, 0.2 * (i % 2), 0.0) for i in range(RESEND_SEGMENTS + 1)])
+    return {'small': cdr.encode_path('odom', to_poses(parse_spec_text(
+                'line 5; arc 3 90; line 4; arc -2 90'))),
+            'dense_100k': cdr.encode_path('odom', to_poses(big, big.length / SWITCH_POSES)
+                                          [:SWITCH_POSES]),
+            'sparse_100k': cdr.encode_path('odom', sparse),
+            'resent_400': cdr.encode_path('odom', wavy)}
+
+
+class _Feeder:
+    """A controller node fed odometry at ``1 / PERIOD`` Hz (wall), its torques timed."""
+
+    def __init__(self, g: Graph, first: bytes) -> None:
+        from nav_msgs.msg import Odometry
+        from nav_msgs.msg import Path as PathMsg
+        from rclpy.node import Node
+        from std_msgs.msg import Float64MultiArray
+
+        from dpf_control import cdr
+        from dpf_control.node import LATCHED, ControllerNode
+
+        self.g = g
+        self.ctl = g.add(ControllerNode(context=g.context))
+        node = g.add(Node('bench_feeder', context=g.context))
+        self.path_pub = node.create_publisher(PathMsg, '/path', LATCHED)
+        odom_pub = node.create_publisher(Odometry, '/odom', 10)
+        self.answers: list[tuple[float, Any]] = []
+        node.create_subscription(Float64MultiArray, '/wheel_torques', lambda _m: self.answers
+                                 .append((time.perf_counter(), self.ctl.controller.path)),
+                                 100, raw=True)
+        self.sent: list[float] = []
+        encoder = cdr.OdometryEncoder('odom', 'base_link')
+
+        def tick() -> None:
+            k = len(self.sent) + 1
+            self.sent.append(time.perf_counter())
+            odom_pub.publish(encoder.encode(k // 100, k % 100 * 10_000_000,
+                                            (0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 1.0),
+                                            (0.5, 0.0, 0.0, 0.0, 0.0, 0.0)))
+
+        self.path_pub.publish(first)
+        g.wait(lambda: odom_pub.get_subscription_count() > 0)
+        node.create_timer(PERIOD, tick)
+        g.wait(lambda: len(self.answers) >= 20)
+
+    def answered(self, t0: float, t1: float) -> float:
+        sent = sum(t0 <= t < t1 for t in self.sent)
+        got = sum(t0 <= t < t1 for t, _ in self.answers)
+        return got / sent if sent else math.nan
+
+    def switch(self, data: bytes) -> tuple[float, float, float]:
+        """Seconds from publishing ``data`` to the first torque on it, the fraction of
+        odometry answered meanwhile, the longest wall gap without torque (s)."""
+        old = self.ctl.controller.path
+        first = len(self.answers)
+        t0 = time.perf_counter()
+        self.path_pub.publish(data)
+        self.g.wait(lambda: any(p is not old for _, p in self.answers[first:]), SWITCH_TIMEOUT)
+        t1 = next(t for t, p in self.answers[first:] if p is not old)
+        times = [t0] + [t for t, _ in self.answers if t0 <= t <= t1]
+        gap = max(b - a for a, b in itertools.pairwise(times))
+        return t1 - t0, self.answered(t0, t1), gap
+
+
+def path_switch() -> list[Row]:
+    """Path message to first torque on the new path, and odometry answered meanwhile."""
+    paths = _switch_paths()
+    rows: list[Row] = []
+    with graph() as g:
+        feeder = _Feeder(g, paths['small'])
+        base, base_answered, base_gap = feeder.switch(paths['resent_400'])
+        rows.append(Row('ros.path_switch.small', base, 's', None, '', None,
+                        f'{RESEND_SEGMENTS}-segment sparse path; odometry at {1 / PERIOD:g} '
+                        f'Hz; longest gap without torque {base_gap * 1e3:.0f} ms'))
+        for key in ('dense_100k', 'sparse_100k'):
+            took, answered, gap = feeder.switch(paths[key])
+            rows += [
+                Row(f'ros.path_switch.{key}', took, 's', base, '', None,
+                    f'path message to first torque on it; baseline ros.path_switch.small; '
+                    f'longest gap without torque {gap * 1e3:.0f} ms (small path: '
+                    f'{base_gap * 1e3:.0f} ms)'),
+                Row(f'ros.path_switch.{key}.answered', answered, 'fraction', base_answered,
+                    f'>= {TARGET_ANSWERED:g}', answered >= TARGET_ANSWERED,
+                    'odometry answered while the path was prepared; baseline: while the '
+                    'small one was'),
+            ]
+        t0 = time.perf_counter()
+        g.spin_for(RESEND_DURATION)
+        quiet = feeder.answered(t0, time.perf_counter())
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < RESEND_DURATION:
+            feeder.path_pub.publish(paths['resent_400'])
+            g.spin_for(1.0 / RESEND_RATE)
+        resent = feeder.answered(t0, time.perf_counter())
+        rows.append(Row('ros.path_switch.resent_400.answered', resent, 'fraction', quiet,
+                        f'>= {TARGET_ANSWERED:g}', resent >= TARGET_ANSWERED,
+                        f'odometry answered while a {RESEND_SEGMENTS}-segment path is re-sent '
+                        f'at {RESEND_RATE:g} Hz for {RESEND_DURATION:g} s; baseline: no path '
+                        'sent'))
+    return rows
+
+
 def demo(enabled: bool | None = None) -> list[Row]:
     """Wall time of ``python -m dpf_control.demo`` into a temporary folder; ``enabled=None``:
     unless ``DPF_BENCH_DEMO=0``."""
@@ -656,7 +793,8 @@ def demo(enabled: bool | None = None) -> list[Row]:
                 'DPF_BENCH_DEMO=0 skips it')]
 
 
-BENCHMARKS: tuple[Benchmark, ...] = (closed_loop, recorder, mcap_write, replay, demo)
+BENCHMARKS: tuple[Benchmark, ...] = (closed_loop, recorder, mcap_write, replay, path_switch,
+                                     demo)
 """The ROS benchmarks, for :data:`bench.__main__.BENCHMARKS`."""
 
 
@@ -680,7 +818,7 @@ def main(argv: list[str]) -> int:
     from bench.__main__ import format_table
 
     names = {'loop': closed_loop, 'recorder': recorder, 'mcap': mcap_write, 'replay': replay,
-             'demo': demo}
+             'path': path_switch, 'demo': demo}
     chosen = [names[a] for a in argv] if argv else list(BENCHMARKS)
     print(format_table([r for bench in chosen for r in bench()]))
     return 0
