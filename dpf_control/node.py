@@ -89,6 +89,7 @@ class ControllerNode(Node):
         self._answer = (0.0, 0.0)
         self._answered_wall = 0.0
         self._pending_path: Path | None = None
+        self._last_raw: np.ndarray | None = None    # poses of the last path accepted
 
         self._torque_pub = tapped(
             self.create_publisher(Float64MultiArray, '/wheel_torques', STREAM_DEPTH), tap)
@@ -140,8 +141,9 @@ class ControllerNode(Node):
         """A serialized nav_msgs/Path: prepared by the worker (:meth:`_prepare_path`)."""
         self._path_worker.submit(msg)
 
-    def _prepare_path(self, msg: bytes) -> tuple[Path, MarkerArray]:
-        """Decode, check, fit and draw a path (the worker's thread: no publishing here)."""
+    def _prepare_path(self, msg: bytes) -> tuple[Path, MarkerArray] | None:
+        """Decode, check, fit and draw a path (the worker's thread: no publishing here); None
+        for the poses of the path in use again."""
         frame = str(self._values['frame_id'])
         try:
             fields = cdr.decode_path(msg)
@@ -153,15 +155,20 @@ class ControllerNode(Node):
             if name and name != frame:
                 raise PathError(f"pose {i} frame '{name}' is not '{frame}'")
         raw = np.array(fields.poses, dtype=float).reshape(-1, 7)
+        if self._last_raw is not None and np.array_equal(raw, self._last_raw):
+            return None     # the path in use, sent again: its progress is kept
         poses = np.column_stack((raw[:, :2], np.zeros(len(raw))))
         if len(raw) >= 2:
             poses[:, 2] = yaws_from_quaternions(raw[:, 3:7])
         path = from_poses(poses, fit_tolerance=float(self._values['fit_tolerance']))
         path.closest(*path.start)     # builds its search tables here, not in the control step
-        return path, self._markers(path)
+        markers = self._markers(path)
+        self._last_raw = raw
+        return path, markers
 
     def _take_prepared(self) -> None:
-        """Swap in a path the worker has prepared (or log why it was refused)."""
+        """Swap in the last path the worker has prepared (and log why others were refused)."""
+        latest = None
         for msg, result, error in self._path_worker.results():
             if error is not None:
                 count = self._pose_count(msg)
@@ -169,12 +176,14 @@ class ControllerNode(Node):
                 reason = (str(error) if isinstance(error, ValueError)
                           else f'{type(error).__name__}: {error}')
                 self.get_logger().error(f'path refused ({count} poses): {reason}; {kept}')
-                continue
-            path, markers = result
-            self._pending_path = path
-            self._marker_pub.publish(markers)
-            self.get_logger().info(f'new path: {len(path.segments)} segments, '
-                                   f'{path.length:.3f} m')
+            elif result is not None:
+                latest = result
+        if latest is None:
+            return
+        path, markers = latest
+        self._pending_path = path
+        self._marker_pub.publish(markers)
+        self.get_logger().info(f'new path: {len(path.segments)} segments, {path.length:.3f} m')
 
     @staticmethod
     def _pose_count(msg: bytes) -> str:

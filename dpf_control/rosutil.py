@@ -107,17 +107,17 @@ class LatestWorker:
     For work too slow for an executor callback (a large path): the callback calls
     :meth:`submit` and returns at once; a timer callback calls :meth:`results` and gets
     ``(item, result, error)`` for each finished item, on the executor's thread (publishing or
-    logging there, not from the worker). An item submitted while another waits replaces it;
-    the result of an item is dropped when a newer one was submitted before it finished.
-    Exceptions of ``work`` come back as ``error`` (the worker goes on).
+    logging there, not from the worker). An item submitted while another waits replaces it
+    (the one being worked on is finished). Exceptions of ``work`` come back as ``error`` (the
+    worker goes on).
     """
 
     def __init__(self, work: Callable[[Any], Any], name: str = 'worker') -> None:
         self._work = work
         self._cond = threading.Condition()
-        self._next: tuple[int, Any] | None = None
+        self._next: Any = None
+        self._waiting = False
         self._done: list[tuple[Any, Any, BaseException | None]] = []
-        self._submitted = 0
         self._stopped = False
         self._busy = False
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
@@ -125,15 +125,14 @@ class LatestWorker:
 
     def submit(self, item: Any) -> None:
         with self._cond:
-            self._submitted += 1
-            self._next = (self._submitted, item)
+            self._next, self._waiting = item, True
             self._cond.notify()
 
     @property
     def busy(self) -> bool:
         """An item waits or is being worked on."""
         with self._cond:
-            return self._busy or self._next is not None
+            return self._busy or self._waiting
 
     def results(self) -> list[tuple[Any, Any, BaseException | None]]:
         """The finished items since the last call: ``(item, result, error)``."""
@@ -144,18 +143,18 @@ class LatestWorker:
     def stop(self, timeout: float = 1.0) -> None:
         with self._cond:
             self._stopped = True
-            self._next = None
+            self._next, self._waiting = None, False
             self._cond.notify()
         self._thread.join(timeout)
 
     def _run(self) -> None:
         while True:
             with self._cond:
-                while self._next is None and not self._stopped:
+                while not self._waiting and not self._stopped:
                     self._cond.wait()
                 if self._stopped:
                     return
-                (number, item), self._next = self._next, None
+                item, self._next, self._waiting = self._next, None, False
                 self._busy = True
             result, error = None, None
             try:
@@ -164,8 +163,7 @@ class LatestWorker:
                 error = err
             with self._cond:
                 self._busy = False
-                if number == self._submitted:
-                    self._done.append((item, result, error))
+                self._done.append((item, result, error))
 
 
 def refuse_parameters(params: list[Any]) -> Any:

@@ -225,3 +225,26 @@ def test_simulator_callbacks_survive_exceptions(ros_context, executor) -> None:
     del sim._set_state
     response = call_service(executor, client, Trigger.Request(), timeout=10.0)
     assert response is not None and response.success
+
+
+def test_the_same_path_again_keeps_the_progress(ros_context, executor) -> None:
+    """Re-sending the path in use (two laps of a circle) does not send the robot back a lap."""
+    f = Feeder(ros_context, executor)
+    laps = parse_spec_text('start 0 -5 0; arc 5 720')
+    f.send_path(path_msg(to_poses(laps)))
+    f.wait_path(laps)
+    for deg in range(0, 560, 10):                 # round the circle, into the second lap
+        a = math.radians(deg) - math.pi / 2
+        yaw = a + math.pi / 2
+        assert f.odom(5 * math.cos(a), 5 * math.sin(a), (0, 0, math.sin(yaw / 2),
+                                                         math.cos(yaw / 2)))
+    assert f.ctl.controller.segment == 3
+    f.send_path(path_msg(to_poses(laps)))          # the same again
+    worker = f.ctl._path_worker
+    assert spin_until(executor, lambda: worker.busy, 10.0) or not worker._done
+    assert spin_until(executor, lambda: not worker.busy and not worker._done, 30.0)
+    assert f.ctl._pending_path is None
+    a = math.radians(570) - math.pi / 2
+    assert f.odom(5 * math.cos(a), 5 * math.sin(a), (0, 0, math.sin(a / 2 + math.pi / 4),
+                                                     math.cos(a / 2 + math.pi / 4)))
+    assert f.ctl.controller.segment == 3           # not taken up again on the first lap
