@@ -310,14 +310,14 @@ class BatchController:
         self.t_last = np.full(size, math.nan)
 
     def reset(self, x_o: Array, y_o: Array, phi: Array) -> None:
-        """``Controller.set_path`` for every robot: the segment nearest to ``P_l`` now."""
+        """``Controller.set_path`` for every robot: the segment where ``P_l`` takes it up."""
         n = self.size
         x_o, y_o, phi = (np.broadcast_to(np.asarray(a, dtype=float), (n,)) for a in (x_o, y_o,
                                                                                     phi))
         if self._segs.count > 1:
             e = np.broadcast_to(self.e, (n,))
             self.segment = np.array([
-                self.path.closest(float(x) + float(ei) * math.cos(float(p)),
+                self.path.acquire(float(x) + float(ei) * math.cos(float(p)),
                                   float(y) + float(ei) * math.sin(float(p)))[0]
                 for x, y, p, ei in zip(x_o, y_o, phi, e, strict=True)], dtype=np.intp)
         else:

@@ -164,12 +164,12 @@ class Controller:
         self._inner = ComputedTorque(config.model)
 
     def set_path(self, path: Path, x_o: float, y_o: float, phi: float) -> None:
-        """Take a new path; the current segment is the one nearest to ``P_l`` now.
+        """Take a new path; the current segment is where ``P_l`` takes it up (``acquire``).
 
         Trajectory tracking restarts its reference at the path's start (``t_0`` = now).
         """
         e = self.config.model.d + self.config.L
-        index, _ = path.closest(x_o + e * math.cos(phi), y_o + e * math.sin(phi))
+        index, _ = path.acquire(x_o + e * math.cos(phi), y_o + e * math.sin(phi))
         self.path = path
         self.segment = index
         self.regime = 'follow'

@@ -263,7 +263,7 @@ def run_series(
     for k in range(n):
         xk, yk = float(x_l[k]), float(y_l[k])
         if index < 0:
-            index, proj = path.closest(xk, yk)
+            index, proj = path.acquire(xk, yk)
         else:
             index, proj = path.locate(xk, yk, index)
         h[k] = proj.distance

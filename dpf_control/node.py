@@ -161,7 +161,7 @@ class ControllerNode(Node):
         if len(raw) >= 2:
             poses[:, 2] = yaws_from_quaternions(raw[:, 3:7])
         path = from_poses(poses, fit_tolerance=float(self._values['fit_tolerance']))
-        path.closest(*path.start)     # builds its search tables here, not in the control step
+        path.acquire(*path.start)     # builds its search tables here, not in the control step
         markers = self._markers(path)
         self._last_raw = raw
         return path, markers

@@ -3,7 +3,8 @@
 A :class:`Path` is a position-continuous chain of :mod:`~dpf_control.geometry` segments with a
 global arc length ``s`` in ``[0, length]``. It may have heading breaks (corners), which
 :meth:`Path.heading_breaks` reports. :meth:`Path.locate` implements segment switching for the
-controller and :meth:`Path.closest` picks the initial segment.
+controller and :meth:`Path.acquire` picks the initial segment (:meth:`Path.closest` the
+nearest).
 
 Poses
 -----
@@ -79,7 +80,7 @@ MAX_FIT_SWEEP = 1.5 * math.pi
 """Dense fit: an arc turns at most this much (rad); a full circle or more is several arcs."""
 FORMS = ('auto', 'sparse', 'dense')
 ACQUIRE_SLACK = 1.0
-"""Picking the segment for a new path (:meth:`Path.closest`): the earliest segment at most this
+"""Picking the segment for a new path (:meth:`Path.acquire`): the earliest segment at most this
 much (m) farther than the nearest one, so a robot at a self-crossing or on a repeated lap starts
 on the first pass."""
 LOCATE_WINDOW = 2.0
@@ -303,14 +304,20 @@ class Path:
         self._cached_table = table
         return table
 
-    def closest(self, x: float, y: float, *, start: float = 0.0,
+    def closest(self, x: float, y: float) -> tuple[int, Projection]:
+        """The segment nearest to ``(x, y)`` (by distance to the segment itself, not its
+        carrier; the first on ties) and the projection on it."""
+        best = int(np.argmin(self.distances(x, y)))
+        return best, self._segments[best].project(x, y)
+
+    def acquire(self, x: float, y: float, *, start: float = 0.0,
                 window: float = math.inf) -> tuple[int, Projection]:
-        """The segment for a robot at ``(x, y)`` taking this path, and the projection on it.
+        """The segment on which a robot at ``(x, y)`` takes up this path, and the projection.
 
         Among the segments that overlap ``[start, start + window]`` (m of arc length; all of
-        them by default), the earliest whose distance to ``(x, y)`` (to the segment itself, not
-        its carrier) is within :data:`ACQUIRE_SLACK` of the least: a robot near a self-crossing
-        or on a repeated lap starts on the first pass.
+        them by default), the earliest whose distance to ``(x, y)`` (to the segment itself) is
+        within :data:`ACQUIRE_SLACK` of the least: a robot at a self-crossing or on a repeated
+        lap starts on the first pass, not on a later one that happens to be nearer.
         """
         dist = self.distances(x, y)
         offsets = np.asarray(self._offsets)

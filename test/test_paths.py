@@ -156,6 +156,20 @@ def test_closest_picks_the_nearest_segment():
     assert EXAMPLE.closest(0.0, 0.0)[0] == 0
 
 
+def test_acquire_takes_the_earliest_pass_and_closest_the_nearest():
+    from dpf_control.pathspec import parse_spec_text
+
+    eight = parse_spec_text('start 0 0 45; line 5; arc 5 270; line 10; arc -5 270; line 5')
+    # 0.3 m right of the start: the crossing line (segment 2) passes through the point
+    x, y = 0.3 * math.sin(PI / 4), -0.3 * math.cos(PI / 4)
+    assert eight.closest(x, y)[0] == 2
+    assert eight.acquire(x, y)[0] == 0
+    assert eight.acquire(x, y, start=10.0)[0] == 2         # searching from 10 m on
+    assert EXAMPLE.acquire(7.0, 5.0)[0] == 2               # far from the earlier segments
+    assert list(EXAMPLE.distances(7.0, 5.0)) == pytest.approx(
+        [seg.distance_to(7.0, 5.0) for seg in EXAMPLE])
+
+
 # --- sparse poses ----------------------------------------------------------------------------
 
 @pytest.mark.parametrize('form', ['sparse', 'auto'])
