@@ -108,3 +108,14 @@ def test_one_yaw_helper_everywhere():
             for f in (root / pkg).rglob('*.py')
             if 'atan2(2' in f.read_text().replace(' ', '') and f.name != 'geometry.py']
     assert hits == []
+
+
+@pytest.mark.parametrize('spec', ['line 1e307', 'start 1e308 0 0; line 1', 'arc 1e-9 90'])
+def test_dpf_path_refuses_absurd_paths_before_sending(spec, capsys):
+    from dpf_control.tools.path_cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main([spec, '--once', '--timeout', '0'])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "dpf_path: error: statement 1" in err and ('at most' in err or 'within' in err)
