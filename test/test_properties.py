@@ -83,14 +83,19 @@ def sane_segments(draw, max_segments: int = 6):
 
 
 def close_paths(a: Path, b: Path, tol: float = 1e-6) -> bool:
-    if len(a) != len(b):
+    """The same geometry: length, and point and heading at every joint of either path and
+    between them (a full circle that ends a path reads back from poses as two half circles)."""
+    if not math.isclose(a.length, b.length, rel_tol=tol, abs_tol=tol):
         return False
-    for p, q in zip(a.segments, b.segments, strict=True):
-        if type(p) is not type(q):
+    joints = np.union1d(a.offsets, b.offsets)
+    s = np.union1d(joints, 0.5 * (joints + np.append(joints[1:], a.length)))
+    s = np.append(s, a.length)
+    for v in s:
+        if math.dist(a.point_at(v), b.point_at(v)) > tol:
             return False
-        if not (np.allclose(p.start, q.start, atol=tol) and np.allclose(p.end, q.end, atol=tol)
-                and abs(wrap_angle(p.start_heading - q.start_heading)) <= tol
-                and math.isclose(p.length, q.length, rel_tol=tol, abs_tol=tol)):
+        inside = 1e-6 < v < a.length - 1e-6
+        here = v + (1e-7 if inside else 0.0)   # just after a corner: the later heading
+        if abs(wrap_angle(a.heading_at(here) - b.heading_at(here))) > 1e-6:
             return False
     return True
 
@@ -193,6 +198,7 @@ def message_poses(path: Path, spacing: float | None) -> np.ndarray:
 
 @scaled('cheap')
 @given(sane_segments())
+@example('start 0 0 0; line 1; line 1; line 1; line 1; line 1; arc 1 360')  # a full circle
 def test_a_path_read_back_from_its_own_message_equals_itself(text):
     path = parse_spec_text(text)
     back = from_poses(message_poses(path, None), form='sparse')
