@@ -34,11 +34,11 @@ from dpf_control.pathspec import parse_spec_text, parse_spec_yaml, path_to_spec
 
 _COMMON = {'deadline': None, 'derandomize': False, 'print_blob': True,
            'suppress_health_check': [HealthCheck.too_slow, HealthCheck.filter_too_much]}
-settings.register_profile('ci', max_examples=200, **_COMMON)
+settings.register_profile('ci', max_examples=300, **_COMMON)
 settings.register_profile('fuzz', max_examples=12_000, **_COMMON)
 settings.load_profile(os.environ.get('DPF_HYPOTHESIS_PROFILE', 'ci'))
 
-CASES = {'cheap': 1.0, 'fit': 0.15}
+CASES = {'cheap': 1.0, 'fit': 0.1}
 """Share of the profile's ``max_examples`` by cost: dense fitting is slow per case."""
 
 
