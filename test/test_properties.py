@@ -283,3 +283,7 @@ def test_controller_step_gives_bounded_finite_torques(which, mode, states, limit
                           np.array([v]), np.array([w]), np.array([vd]))
         assert np.all(np.isfinite(bout.tau_r)) and np.all(np.isfinite(bout.tau_l))
         assert max(abs(float(bout.tau_r[0])), abs(float(bout.tau_l[0]))) <= limit * (1 + 1e-12)
+        if all(abs(c) < 1e6 for c in (x, y, phi, v, w, vd)):   # the batch core agrees
+            assert int(bout.segment[0]) == out.segment
+            assert float(bout.tau_r[0]) == pytest.approx(out.tau_r, rel=1e-6, abs=1e-6)
+            assert float(bout.tau_l[0]) == pytest.approx(out.tau_l, rel=1e-6, abs=1e-6)
