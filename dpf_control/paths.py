@@ -30,15 +30,19 @@ Poses
   moved back (over at most :data:`REFINE_CANDIDATES` poses) to where the heading change between
   the refitted neighbours is least. Consecutive segments join exactly (position continuous);
   their headings may still differ slightly at the joints (a fraction of a degree for a
-  sampled line-and-arc path), and real corners stay corners.
+  sampled line-and-arc path), and real corners stay corners. The poses' polar angles about a
+  fitted circle are followed along the run, so an arc turns one way through its poses in
+  order and at most :data:`MAX_FIT_SWEEP` (270 degrees): full circles and repeated laps become
+  several arcs, never an arc and a reversed arc.
 
 ``form='auto'`` recognises the dense form when there are at least :data:`DENSE_MIN_POSES` (5)
 poses and the median distance between consecutive poses is below
 :data:`DENSE_MAX_MEDIAN_SPACING` (0.25 m); otherwise the poses are sparse. ``form='sparse'`` or
 ``'dense'`` forces one.
 
-For all forms, an empty array, a single pose, a non-finite number, or two consecutive poses at
-the same position is a :class:`~dpf_control.errors.PathError` naming the pose index.
+For all forms, an empty array, a single pose, more than :data:`MAX_POSES` poses, a non-finite
+number, a coordinate beyond :data:`~dpf_control.geometry.MAX_COORDINATE`, or two consecutive
+poses at the same position is a :class:`~dpf_control.errors.PathError` naming the pose index.
 """
 
 from __future__ import annotations
