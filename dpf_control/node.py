@@ -26,9 +26,12 @@ answered with zero torque; it never ends the node.
 
 from __future__ import annotations
 
+import gc
 import math
 import sys
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -48,7 +51,7 @@ from dpf_control.controller import Controller, ControlOutput
 from dpf_control.controller_params import PARAMETERS, config_from_values
 from dpf_control.errors import PathError
 from dpf_control.geometry import yaw_from_quaternion, yaws_from_quaternions
-from dpf_control.paths import MARKER_MAX_POINTS, Path, from_poses, polylines
+from dpf_control.paths import MARKER_MAX_POINTS, Path, from_poses, polylines, rows_array
 from dpf_control.rosutil import (
     LatestWorker,
     Tap,
@@ -66,6 +69,21 @@ PREPARED_POLL = 0.02
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _without_gc(work: Callable[[bytes], Any]) -> Callable[[bytes], Any]:
+    """``work`` with Python's cyclic garbage collector paused: building a large path allocates
+    hundreds of thousands of objects, which would run several full collections, each holding
+    the GIL (and so the control callback) for a few hundred milliseconds."""
+    def run(msg: bytes) -> Any:
+        enabled = gc.isenabled()
+        gc.disable()
+        try:
+            return work(msg)
+        finally:
+            if enabled:
+                gc.enable()
+    return run
 
 
 class ControllerNode(Node):
@@ -95,7 +113,8 @@ class ControllerNode(Node):
             self.create_publisher(Float64MultiArray, '/wheel_torques', STREAM_DEPTH), tap)
         self._state_pub = tapped(self.create_publisher(DiagnosticArray, '~/state', 10), tap)
         self._marker_pub = tapped(self.create_publisher(MarkerArray, '~/markers', LATCHED), tap)
-        self._path_worker = LatestWorker(self._prepare_path, name='dpf_controller path')
+        self._path_worker = LatestWorker(_without_gc(self._prepare_path),
+                                         name='dpf_controller path')
         self.create_subscription(PathMsg, '/path', guarded(self, self._on_path), LATCHED,
                                  raw=True)
         self.create_subscription(Float64, '/desired_speed', guarded(self, self._on_speed), 10)
@@ -154,7 +173,7 @@ class ControllerNode(Node):
         for name, i in fields.pose_frames.items():
             if name and name != frame:
                 raise PathError(f"pose {i} frame '{name}' is not '{frame}'")
-        raw = np.array(fields.poses, dtype=float).reshape(-1, 7)
+        raw = rows_array(fields.poses, 7)
         if self._last_raw is not None and np.array_equal(raw, self._last_raw):
             return None     # the path in use, sent again: its progress is kept
         poses = np.column_stack((raw[:, :2], np.zeros(len(raw))))

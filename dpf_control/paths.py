@@ -83,6 +83,8 @@ REFINE_CANDIDATES = 100
 MAX_FIT_SWEEP = 1.5 * math.pi
 """Dense fit: an arc turns at most this much (rad); a full circle or more is several arcs."""
 FORMS = ('auto', 'sparse', 'dense')
+CHUNK = 2048
+"""Rows converted between Python objects and numpy at a time in the large loops."""
 ACQUIRE_SLACK = 1.0
 """Picking the segment for a new path (:meth:`Path.acquire`): the earliest segment at most this
 much (m) farther than the nearest one, so a robot at a self-crossing or on a repeated lap starts
@@ -300,7 +302,7 @@ class Path:
                 rows.append((0.0, 0.0, 0.0, 0.0, 0.0, seg.length, *seg.center, seg.radius,
                              1.0 if seg.ccw else -1.0, seg.mid_angle, 0.5 * abs(seg.sweep),
                              seg.start_angle))
-        arr = np.array(rows, dtype=float).reshape(-1, 13).T
+        arr = rows_array(rows, 13).T
         names = ('line', 'ax', 'ay', 'tx', 'ty', 'length', 'cx', 'cy', 'radius', 'sigma', 'mid',
                  'half', 'start_angle')
         table = dict(zip(names, arr, strict=True))
@@ -439,15 +441,23 @@ def _sparse_segments(arr: np.ndarray) -> list[Segment]:
     start_angle = yaw - sigma * 0.5 * math.pi
     tx, ty = d[:, 0] / chord, d[:, 1] / chord
     segments: list[Segment] = []
-    rows = zip(line.tolist(), p0.tolist(), p1.tolist(), chord.tolist(), tx.tolist(),
-               ty.tolist(), cx.tolist(), cy.tolist(), radius.tolist(), start_angle.tolist(),
-               (2.0 * alpha).tolist(), strict=True)
-    for is_line, a, e, length, ux, uy, x, y, r, angle, sweep in rows:
-        if is_line:
-            segments.append(Line._trusted((a[0], a[1]), (e[0], e[1]), length, (ux, uy)))
-        else:
-            segments.append(Arc._trusted((x, y), r, angle, sweep))
+    columns = (line, p0, p1, chord, tx, ty, cx, cy, radius, start_angle, 2.0 * alpha)
+    for first in range(0, len(line), CHUNK):   # small steps: a thread waiting for the GIL
+        rows = zip(*(c[first:first + CHUNK].tolist() for c in columns), strict=True)
+        for is_line, a, e, length, ux, uy, x, y, r, angle, sweep in rows:
+            if is_line:
+                segments.append(Line._trusted((a[0], a[1]), (e[0], e[1]), length, (ux, uy)))
+            else:
+                segments.append(Arc._trusted((x, y), r, angle, sweep))
     return segments
+
+
+def rows_array(rows: Sequence[Sequence[float]], width: int) -> np.ndarray:
+    """``np.array(rows)`` of shape ``(N, width)``, converted :data:`CHUNK` rows at a time (one
+    conversion holds the GIL: a thread answering odometry waits at most for one chunk)."""
+    parts = [np.array(rows[i:i + CHUNK], dtype=float).reshape(-1, width)
+             for i in range(0, len(rows), CHUNK)]
+    return np.concatenate(parts) if parts else np.empty((0, width))
 
 
 def to_poses(path: Path, spacing: float | None = None) -> np.ndarray:
@@ -693,12 +703,12 @@ def points_at(path: Path, s_global: np.ndarray) -> np.ndarray:
     local = s - offsets[index]
     out = np.empty((len(s), 2))
     segs = path.segments
-    table = np.array([(*seg.start, *seg.tangent_at(0.0), 0.0, 0.0, 0.0, 0.0)
-                      if isinstance(seg, Line) else
-                      (0.0, 0.0, 0.0, 0.0, *seg.center, seg.radius,
-                       seg.start_angle + 0.0) for seg in segs]).reshape(-1, 8)
-    sigma = np.array([0.0 if isinstance(seg, Line) else (1.0 if seg.ccw else -1.0)
-                      for seg in segs])[index]
+    table = rows_array([(*seg.start, *seg.tangent_at(0.0), 0.0, 0.0, 0.0, 0.0)
+                        if isinstance(seg, Line) else
+                        (0.0, 0.0, 0.0, 0.0, *seg.center, seg.radius, seg.start_angle)
+                        for seg in segs], 8)
+    sigma = rows_array([(0.0,) if isinstance(seg, Line) else (1.0 if seg.ccw else -1.0,)
+                        for seg in segs], 1)[index, 0]
     row = table[index]
     is_arc = sigma != 0.0
     line = ~is_arc
