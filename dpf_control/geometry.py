@@ -50,6 +50,8 @@ MAX_CURVATURE = 1.0 / MIN_RADIUS
 MAX_RADIUS = 1e8
 """Largest arc radius (m); flatter than that is a line (within 1e-8 m over the coordinate
 range's precision)."""
+LARGE_ANGLE = 64 * TAU
+"""An arc's start angle beyond this (rad) is reduced modulo a turn (headings always are)."""
 SWEEP_SLACK = 1e-12
 """Relative slack on ``|sweep| <= 2 pi``; sweeps within it are clamped to a full circle."""
 
@@ -213,7 +215,7 @@ class Line:
     def from_heading(cls, start: Sequence[float], heading: float, length: float) -> Line:
         """The line of ``length`` metres from ``start`` in direction ``heading``."""
         start_pt = _bounded(_point(start, 'Line start'), 'Line start')
-        heading = _number(heading, 'Line heading')
+        heading = wrap_angle(_number(heading, 'Line heading'))   # exact for any finite
         length = _number(length, 'Line length')
         if not length > MIN_LENGTH:
             raise PathError(f'Line length must be more than {MIN_LENGTH} m, got {length}')
@@ -295,6 +297,8 @@ class Arc:
         center = _point(self.center, 'Arc center')
         radius = _radius(self.radius, 'Arc radius')
         start_angle = _number(self.start_angle, 'Arc start_angle')
+        if abs(start_angle) > LARGE_ANGLE:   # adding the sweep would lose it
+            start_angle = math.remainder(start_angle, TAU)
         sweep = _number(self.sweep, 'Arc sweep')
         if sweep == 0.0:
             raise PathError('Arc sweep must be nonzero')
@@ -329,7 +333,7 @@ class Arc:
                      sweep: float) -> Arc:
         """The arc leaving ``start`` with ``heading``, of ``radius`` > 0 and signed ``sweep``."""
         start_pt = _bounded(_point(start, 'Arc start'), 'Arc start')
-        heading = _number(heading, 'Arc heading')
+        heading = wrap_angle(_number(heading, 'Arc heading'))
         radius = _radius(radius, 'Arc radius')
         sweep = _number(sweep, 'Arc sweep')
         if sweep == 0.0:
@@ -452,7 +456,7 @@ def segment_through(start: Sequence[float], heading: float, end: Sequence[float]
     """
     p0 = _point(start, 'start')
     p1 = _point(end, 'end')
-    heading = _number(heading, 'heading')
+    heading = wrap_angle(_number(heading, 'heading'))
     dx, dy = p1[0] - p0[0], p1[1] - p0[1]
     chord = math.hypot(dx, dy)
     if not chord > MIN_LENGTH:

@@ -266,8 +266,11 @@ class Path:
     def distances(self, x: float, y: float) -> np.ndarray:
         """Distance from ``(x, y)`` to each segment itself (clipped to it), in numpy:
         :meth:`~dpf_control.geometry.Line.distance_to` and ``Arc.distance_to`` for all."""
+        with np.errstate(over='ignore', invalid='ignore'):   # far away: inf, never NaN
+            return self._distances(float(x), float(y))
+
+    def _distances(self, px: float, py: float) -> np.ndarray:
         t = self._table()
-        px, py = float(x), float(y)
         out = np.empty(len(self._segments))
         line = t['line']
         rx, ry = px - t['ax'][line], py - t['ay'][line]
@@ -417,7 +420,8 @@ def pose_form(poses: np.ndarray | Sequence[Sequence[float]]) -> str:
 
 def _sparse_segments(arr: np.ndarray) -> list[Segment]:
     """:func:`~dpf_control.geometry.segment_through` for every pair of poses, in numpy."""
-    p0, p1, yaw = arr[:-1, :2], arr[1:, :2], arr[:-1, 2]
+    p0, p1 = arr[:-1, :2], arr[1:, :2]
+    yaw = np.remainder(arr[:-1, 2], TAU)     # exact; any finite yaw, however large
     d = p1 - p0
     chord = np.hypot(d[:, 0], d[:, 1])
     raw = np.arctan2(d[:, 1], d[:, 0]) - yaw
@@ -435,6 +439,8 @@ def _sparse_segments(arr: np.ndarray) -> list[Segment]:
                             angle_tolerance=LINE_ANGLE_TOLERANCE)
         except PathError as err:
             raise PathError(f'poses {i} -> {i + 1}: {err}') from err
+        raise PathError(f'poses {i} -> {i + 1}: no segment (chord angle {alpha[i]:.6g} rad '
+                        f'off the yaw, radius {radius[i]:.6g} m)')
     sigma = np.where(alpha > 0.0, 1.0, -1.0)
     cx = p0[:, 0] - sigma * radius * np.sin(yaw)
     cy = p0[:, 1] + sigma * radius * np.cos(yaw)

@@ -119,3 +119,22 @@ def test_dpf_path_refuses_absurd_paths_before_sending(spec, capsys):
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert "dpf_path: error: statement 1" in err and ('at most' in err or 'within' in err)
+
+
+@pytest.mark.parametrize('heading', [1e300, -1.7976931348623157e308, 2 * math.pi * 1e9 + 0.3])
+def test_headings_are_read_modulo_a_turn(heading):
+    from dpf_control.geometry import segment_through
+
+    wrapped = math.remainder(heading, 2 * math.pi)
+    for make in (lambda h: Arc.from_heading((1.0, 2.0), h, 3.0, 1.0),
+                 lambda h: Line.from_heading((1.0, 2.0), h, 3.0),
+                 lambda h: segment_through((1.0, 2.0), h, (2.0, 1.0))):
+        a, b = make(heading), make(wrapped)
+        assert a.end == pytest.approx(b.end, abs=1e-9)
+        assert math.cos(a.start_heading - b.start_heading) == pytest.approx(1.0)
+    assert Arc((1.0, 2.0), 3.0, heading, 1.0).end == pytest.approx(
+        Arc((1.0, 2.0), 3.0, wrapped, 1.0).end, abs=1e-9)
+    sparse = from_poses([(1.0, 2.0, heading), (2.0, 1.0, 0.0)], form='sparse')
+    assert sparse.segments[0].end == pytest.approx((2.0, 1.0), abs=1e-9)
+    assert sparse == from_poses([(1.0, 2.0, wrapped), (2.0, 1.0, 0.0)], form='sparse') or \
+        math.cos(sparse.start_heading - wrapped) == pytest.approx(1.0)

@@ -161,6 +161,8 @@ pose_arrays = st.integers(0, 8).flatmap(lambda n: st.lists(
 
 @scaled('cheap')
 @given(pose_arrays, st.sampled_from(['auto', 'sparse', 'dense']))
+@example([(0.0, 0.0, 1.7976931348623157e308), (1.0, 0.0, 0.0)], 'sparse')   # a huge yaw
+@example([(0.0, 0.0, -1e300), (1.0, 1.0, 0.0), (2.0, 0.0, 5e299)], 'sparse')
 def test_poses_give_a_path_or_a_path_error(poses, form):
     try:
         path = from_poses(np.array(poses, dtype=float).reshape(-1, 3), form=form)
@@ -249,6 +251,18 @@ def test_projection_is_consistent(seg, x, y):
         assert seg.distance_to(x, y) == pytest.approx(abs(proj.distance), abs=1e-9)
     assert seg.distance_to(x, y) >= abs(proj.distance) - 1e-9
     assert Path([seg]).distances(x, y)[0] == pytest.approx(seg.distance_to(x, y), abs=1e-7)
+
+
+@scaled('cheap')
+@given(st.floats(allow_nan=False, allow_infinity=False), st.floats(0.01, 10.0),
+       st.floats(-6.0, 6.0).filter(lambda a: abs(a) > 1e-3))
+def test_any_finite_heading_is_read_modulo_a_turn(heading, radius, sweep):
+    wrapped = math.remainder(heading, 2 * math.pi)
+    a = Arc.from_heading((1.0, 2.0), heading, radius, sweep)
+    b = Arc.from_heading((1.0, 2.0), wrapped, radius, sweep)
+    assert a.end == pytest.approx(b.end, abs=1e-9)
+    assert Line.from_heading((1.0, 2.0), heading, radius).end == pytest.approx(
+        Line.from_heading((1.0, 2.0), wrapped, radius).end, abs=1e-9)
 
 
 # --- the controller step ------------------------------------------------------------------------
