@@ -428,7 +428,7 @@ def _sparse_segments(arr: np.ndarray) -> list[Segment]:
     alpha = raw - TAU * np.rint(raw / TAU)            # math.remainder: (-pi, pi]
     alpha = np.where(alpha == -math.pi, math.pi, alpha)
     line = np.abs(alpha) <= LINE_ANGLE_TOLERANCE
-    with np.errstate(divide='ignore'):
+    with np.errstate(divide='ignore', over='ignore'):   # huge radii are refused below
         radius = np.where(line, 0.0, chord / (2.0 * np.abs(np.sin(alpha))))
     bad = np.flatnonzero(~line & ((np.abs(alpha) >= math.pi - LINE_ANGLE_TOLERANCE)
                                   | ~(radius >= MIN_RADIUS) | ~(radius <= MAX_RADIUS)))

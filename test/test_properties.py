@@ -209,6 +209,7 @@ def test_a_path_read_back_from_its_own_message_equals_itself(text):
 
 @scaled('fit')
 @given(sane_segments(max_segments=4), st.floats(0.02, 0.2))
+@example('start 0 0 0; line 1; line 1; turn 103; line 0.5', 0.1875)   # a cut corner
 def test_dense_fit_keeps_every_pose_within_tolerance(text, spacing):
     path = parse_spec_text(text)
     assume(path.length < 400.0)
@@ -219,7 +220,9 @@ def test_dense_fit_keeps_every_pose_within_tolerance(text, spacing):
     assert worst <= 0.01 + 1e-9
     assert fitted.start == pytest.approx(tuple(poses[0, :2]), abs=1e-9)
     assert fitted.end == pytest.approx(tuple(poses[-1, :2]), abs=1e-9)
-    assert fitted.length == pytest.approx(path.length, rel=0.02, abs=0.05)
+    # a corner between two poses is cut, by at most one spacing
+    corners = len(path.heading_breaks(1e-3))
+    assert fitted.length == pytest.approx(path.length, rel=0.02, abs=0.05 + corners * spacing)
 
 
 # --- geometry -----------------------------------------------------------------------------------
