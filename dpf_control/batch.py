@@ -50,7 +50,7 @@ from dpf_control import robust
 from dpf_control.closed_loop import Trace
 from dpf_control.controller import VELOCITY_MODES, ControllerConfig, speed_plan_for
 from dpf_control.geometry import TAU, Arc, Line
-from dpf_control.paths import Path
+from dpf_control.paths import LOCATE_WINDOW, Path
 from dpf_control.robust import ARRAY_OPS, LawState
 from dpf_sim.integrate import BatchPlant, sincos
 from dpf_sim.model import reduced_inertia
@@ -189,13 +189,18 @@ class _Segments:
         return _Projection(*(np.where(pick, a, b) for a, b in zip(arc, line, strict=True)))
 
     def locate(self, x: Array, y: Array, seg: np.ndarray) -> tuple[np.ndarray, _Projection]:
-        """:meth:`Path.locate` for every robot: advance while ``s >= length`` (never back)."""
+        """:meth:`Path.locate` for every robot: advance while ``s >= length`` and the next
+        segment starts within ``LOCATE_WINDOW`` of the progress (never back)."""
         if self.count == 1:
             return seg, self.project(x, y, None)
         proj = self.project(x, y, seg)
         last = self.count - 1
+        reach = (self.offsets.take(seg) + np.clip(proj.s, 0.0, self.length.take(seg))
+                 + LOCATE_WINDOW)
         while True:
-            move = np.flatnonzero((seg < last) & (proj.s >= self.length.take(seg)))
+            following = self.offsets.take(np.minimum(seg + 1, last))
+            move = np.flatnonzero((seg < last) & (proj.s >= self.length.take(seg))
+                                  & (following <= reach))
             if move.size == 0:
                 return seg, proj
             seg = seg.copy()
@@ -410,16 +415,18 @@ class BatchController:
         self._prev_follow = self.follow.copy()
 
     def reset(self, x_o: Array, y_o: Array, phi: Array) -> None:
-        """``Controller.set_path`` for every robot: the segment nearest to ``P_l`` now."""
+        """``Controller.set_path`` for every robot: the segment where ``P_l`` takes it up."""
         n = self.size
         x_o, y_o, phi = (np.broadcast_to(np.asarray(a, dtype=float), (n,)) for a in (x_o, y_o,
                                                                                     phi))
         if self._segs.count > 1:
             e = np.broadcast_to(self.e, (n,))
+            sign = np.broadcast_to(self.direction, (n,))
             self.segment = np.array([
-                self.path.closest(float(x) + float(ei) * math.cos(float(p)),
-                                  float(y) + float(ei) * math.sin(float(p)))[0]
-                for x, y, p, ei in zip(x_o, y_o, phi, e, strict=True)], dtype=np.intp)
+                self.path.acquire(float(x) + float(ei) * math.cos(float(p)),
+                                  float(y) + float(ei) * math.sin(float(p)), heading=float(p),
+                                  direction=int(si))[0]
+                for x, y, p, ei, si in zip(x_o, y_o, phi, e, sign, strict=True)], dtype=np.intp)
         else:
             self.segment = np.zeros(n, dtype=np.intp)
         self.follow = np.ones(n, dtype=bool)

@@ -25,6 +25,8 @@ Layouts (offsets after the header)::
                                  (encoded and decoded)
     std_msgs/Float64MultiArray   MultiArrayDimension[] dim (string label, uint32 size,
                                  uint32 stride), uint32 data_offset, float64[] data
+    nav_msgs/Path                Header, PoseStamped[] poses (Header, then 8-aligned
+                                 position xyz, orientation xyzw)
 
 Wheel commands (:func:`encode_wheel_command`) are ``Float64MultiArray`` ``[tau_r, tau_l]``
 whose single layout dimension ``{size 2, stride 2}`` is labelled
@@ -37,6 +39,7 @@ token of the node that sent them (the lockstep protocol of ``dpf_sim.node``).
 
 from __future__ import annotations
 
+import math
 import re
 import struct
 from collections.abc import Sequence
@@ -430,3 +433,81 @@ def _decode_stamped(data: bytes) -> WheelCommand | None:
     if not -2**31 <= sec < 2**31:
         return None
     return WheelCommand(values, (sec, int(nanosec_text)), name)
+# --- Path ----------------------------------------------------------------------------------
+
+class PathFields(NamedTuple):
+    """What a controller reads of a ``nav_msgs/Path``: frames, positions, orientations."""
+
+    frame_id: str
+    pose_frames: dict[str, int]
+    """Each distinct ``frame_id`` of the poses, with the index of its first pose."""
+    poses: list[tuple[float, ...]]
+    """Per pose ``(x, y, z, qx, qy, qz, qw)``."""
+
+
+_PATH_RECORD_MIN = 8 + 4 + 1 + 56   # stamp, string length, NUL, 7 doubles (no padding)
+
+
+def decode_path(data: bytes) -> PathFields:
+    """Header frame, pose frames and poses of a serialized ``nav_msgs/Path``.
+
+    Layout: ``Header``, then ``uint32`` count and per ``PoseStamped``: ``Header`` (Time, string
+    frame_id), 8-aligned ``pose`` (position xyz, orientation xyzw).
+
+    Raises:
+        CdrError: The bytes are truncated, not plain CDR, or the pose count does not fit.
+    """
+    order = _order(data)
+    u32, stamp_size, pose = _U32[order], _STAMP[order].size, _POSE[order]
+    size = len(data)
+    try:
+        offset = _skip_string(data, 4 + stamp_size, order)
+        frame_id = _text(data, 4 + stamp_size, order)
+        offset = _align(offset, 4)
+        (count,) = u32.unpack_from(data, offset)
+        offset += 4
+        if count * _PATH_RECORD_MIN > size - offset:
+            raise CdrError(f'Path of {count} poses cannot fit in {size} bytes')
+        frames: dict[str, int] = {}
+        poses: list[tuple[float, ...]] = []
+        last_raw = b''
+        for i in range(count):
+            start = _align(offset, 4) + stamp_size
+            (length,) = u32.unpack_from(data, start)
+            end = start + 4 + length
+            if end > size:
+                raise CdrError(f'pose {i}: string runs past the end of {size} bytes')
+            raw = data[start + 4:end]
+            if raw != last_raw:
+                last_raw = raw
+                frames.setdefault(raw.rstrip(b'\x00').decode('utf-8', 'replace'), i)
+            offset = _align(end, 8)
+            poses.append(pose.unpack_from(data, offset))
+            offset += pose.size
+    except struct.error as err:
+        raise CdrError(f'truncated Path ({size} bytes): {err}') from err
+    return PathFields(frame_id, frames, poses)
+
+
+def _text(data: bytes, offset: int, order: str) -> str:
+    offset = _align(offset, 4)
+    (length,) = _U32[order].unpack_from(data, offset)
+    return bytes(data[offset + 4:offset + 4 + length]).rstrip(b'\x00').decode('utf-8', 'replace')
+
+
+def encode_path(frame_id: str, poses: Sequence[Sequence[float]], sec: int = 0,
+                nanosec: int = 0) -> bytes:
+    """A serialized ``nav_msgs/Path`` of planar poses ``(x, y, yaw)``: every pose stamped as
+    the header and in ``frame_id``, orientation ``(0, 0, sin(yaw/2), cos(yaw/2))``."""
+    buf = bytearray(HEADER_LE)
+    buf += struct.pack('<iI', sec, nanosec) + _string(frame_id)
+    _pad(buf, 4)
+    buf += struct.pack('<I', len(poses))
+    head = struct.pack('<iI', sec, nanosec) + _string(frame_id)
+    pose = struct.Struct('<7d')
+    for x, y, yaw in poses:
+        _pad(buf, 4)
+        buf += head
+        _pad(buf, 8)
+        buf += pose.pack(x, y, 0.0, 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+    return bytes(buf)

@@ -289,12 +289,13 @@ class Controller:
             self._plan_key = key
 
     def set_path(self, path: Path, x_o: float, y_o: float, phi: float) -> None:
-        """Take a new path; the current segment is the one nearest to ``P_l`` now.
+        """Take a new path; the current segment is where ``P_l`` takes it up (``acquire``).
 
         Trajectory tracking restarts its reference at the path's start (``t_0`` = now).
         """
         e = self.config.model.d + self.config.L
-        index, _ = path.closest(x_o + e * math.cos(phi), y_o + e * math.sin(phi))
+        index, _ = path.acquire(x_o + e * math.cos(phi), y_o + e * math.sin(phi), heading=phi,
+                                direction=self.config.direction)
         self.path = path
         self.segment = index
         self.regime = 'follow'
@@ -305,8 +306,10 @@ class Controller:
         self._relocate_reason = None
 
     def relocate(self, x_o: float, y_o: float, phi: float, reason: str = '') -> None:
-        """Re-acquire the path where the robot is: the segment nearest to ``P_l`` (over the
-        whole path), followed on in the path's direction; trajectory tracking's reference
+        """Re-acquire the path where the robot is: the segment where ``P_l`` takes it up
+        (:meth:`Path.acquire` over the whole path: near ``P_l``, pointing the way the robot
+        travels, the earliest such), followed on in the path's direction; trajectory tracking's
+        reference
         restarts at the arc length of ``P_l``'s projection there (``t_0`` = now).
 
         :meth:`step` calls it when the robot was moved (``P_o`` jumped by more than
@@ -317,7 +320,8 @@ class Controller:
         if path is None:
             return
         e = self.config.model.d + self.config.L
-        index, proj = path.closest(x_o + e * math.cos(phi), y_o + e * math.sin(phi))
+        index, proj = path.acquire(x_o + e * math.cos(phi), y_o + e * math.sin(phi),
+                                   heading=phi, direction=self.config.direction)
         self.segment = index
         self.regime = 'follow'
         self._s_ref = min(path.length, max(0.0, path.global_s(index, proj)))

@@ -62,6 +62,7 @@ from dpf_control.cdr import (
     decode_odometry,
 )
 from dpf_control.errors import PathError
+from dpf_control.geometry import yaw_from_quaternion
 from dpf_control.metrics import RunMetrics, RunSeries, Tolerances, run_series, summarize
 from dpf_control.paths import Path, from_poses
 from dpf_control.topics import (
@@ -156,8 +157,15 @@ class RunLog:
 # --- reading ---------------------------------------------------------------------------------
 
 def _yaw(q: object) -> float:
-    x, y, z, w = q.x, q.y, q.z, q.w  # type: ignore[attr-defined]
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    """Yaw of a geometry_msgs Quaternion; NaN for a zero or non-finite one (no orientation)."""
+    return _yaw_of(q.x, q.y, q.z, q.w)  # type: ignore[attr-defined]
+
+
+def _yaw_of(qx: float, qy: float, qz: float, qw: float) -> float:
+    try:
+        return yaw_from_quaternion(qx, qy, qz, qw)
+    except ValueError:
+        return math.nan
 
 
 def _stamp_ns(header: object) -> int:
@@ -242,7 +250,7 @@ def _check_topics(bag: FsPath, topics: dict[str, BagTopic], need_path: bool) -> 
 
 def _fast_odom(data: bytes) -> tuple[int, tuple[float, ...]]:
     f = decode_odometry(data)
-    yaw = math.atan2(2.0 * (f.qw * f.qz + f.qx * f.qy), 1.0 - 2.0 * (f.qy * f.qy + f.qz * f.qz))
+    yaw = _yaw_of(f.qx, f.qy, f.qz, f.qw)   # exactly as the typed path reads it
     return f.sec * 1_000_000_000 + f.nanosec, (f.x, f.y, yaw, f.vx, f.wz)
 
 

@@ -137,6 +137,8 @@ def start(context: rclpy.Context, executor: Any, mode: str, s: float = 0.5
     ctl = make_controller(context, executor)
     monitor = Monitor(context, executor, U_TURN, mode)
     monitor.path_pub.publish(to_message(U_TURN, 'odom', None))
+    # the path is prepared off the control callback and taken at a later odometry
+    assert spin_until(executor, lambda: ctl.controller.path is not None, WAIT)
     monitor.advance(executor, 2.0)
     return sim, ctl, monitor
 
@@ -166,7 +168,9 @@ def test_simulator_restarted_under_a_running_controller(ros_context, executor, m
     sim, ctl, monitor = start(ros_context, executor, mode, s=73.0)
     for k in range(6):
         kill(executor, sim)
-        sim = make_sim(ros_context, executor, mode, on_path_pose(0.5 if k % 2 else 75.0))
+        # every restart puts the robot far from where it was (the path's start, then the way
+        # back): a jump the controller must see, however far it got before the kill
+        sim = make_sim(ros_context, executor, mode, on_path_pose(75.0 if k % 2 else 0.5))
         assert spin_until(executor, lambda s=sim: s.step_count > 5, WAIT), 'no chain'
         monitor.advance(executor, 2.0)
         assert sim.conflicting_commands == 0

@@ -120,10 +120,20 @@ def test_locate_advances_at_the_end_of_each_segment():
 
 
 def test_locate_skips_several_segments_and_stays_on_the_last():
-    index, proj = EXAMPLE.locate(11.0, 9.5, 0)
+    index, proj = EXAMPLE.locate(11.0, 9.5, 0, window=math.inf)
     assert index == 3
     assert proj.s > EXAMPLE.segments[3].length      # past the end: stays on the last
     index, _ = EXAMPLE.locate(50.0, 50.0, 3)
+    assert index == 3
+
+
+def test_locate_moves_on_at_most_a_window_beyond_the_progress():
+    # progress 5 m (the end of segment 0): segment 1 starts within 2 m of it, segment 2 not
+    assert EXAMPLE.locate(11.0, 9.5, 0)[0] == 1
+    assert EXAMPLE.locate(11.0, 9.5, 0, window=5.0)[0] == 2
+    index = 0
+    for _ in range(3):                                 # one window per call
+        index, _ = EXAMPLE.locate(11.0, 9.5, index)
     assert index == 3
 
 
@@ -144,6 +154,20 @@ def test_closest_picks_the_nearest_segment():
     # The carrier of segment 0 passes through (20, 0); the nearest segment there is the last.
     assert EXAMPLE.closest(11.0, 0.0)[0] != 0
     assert EXAMPLE.closest(0.0, 0.0)[0] == 0
+
+
+def test_acquire_takes_the_earliest_pass_and_closest_the_nearest():
+    from dpf_control.pathspec import parse_spec_text
+
+    eight = parse_spec_text('start 0 0 45; line 5; arc 5 270; line 10; arc -5 270; line 5')
+    # 0.3 m right of the start: the crossing line (segment 2) passes through the point
+    x, y = 0.3 * math.sin(PI / 4), -0.3 * math.cos(PI / 4)
+    assert eight.closest(x, y)[0] == 2
+    assert eight.acquire(x, y)[0] == 0
+    assert eight.acquire(x, y, start=10.0)[0] == 2         # searching from 10 m on
+    assert EXAMPLE.acquire(7.0, 5.0)[0] == 2               # far from the earlier segments
+    assert list(EXAMPLE.distances(7.0, 5.0)) == pytest.approx(
+        [seg.distance_to(7.0, 5.0) for seg in EXAMPLE])
 
 
 # --- sparse poses ----------------------------------------------------------------------------
