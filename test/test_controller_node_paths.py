@@ -244,7 +244,7 @@ def test_the_same_path_again_keeps_the_progress(ros_context, executor) -> None:
     assert spin_until(executor, lambda: worker.busy, 10.0) or not worker._done
     assert spin_until(executor, lambda: not worker.busy and not worker._done, 30.0)
     assert f.ctl._pending_path is None
-    a = math.radians(570) - math.pi / 2
+    a = math.radians(560) - math.pi / 2       # one more 10 deg step (0.87 m: no re-acquisition)
     assert f.odom(5 * math.cos(a), 5 * math.sin(a), (0, 0, math.sin(a / 2 + math.pi / 4),
                                                      math.cos(a / 2 + math.pi / 4)))
     assert f.ctl.controller.segment == 3           # not taken up again on the first lap
