@@ -36,7 +36,6 @@ from dpf_control.tools.cli import (
     add_debug_flag,
     check_ros_args,
     run_tool,
-    sigterm_interrupts,
     split_ros_args,
 )
 from dpf_control.tools.publish import frame_id, timeout_seconds, topic_name
@@ -180,10 +179,10 @@ def publish(parser: argparse.ArgumentParser, args: argparse.Namespace,
           f'{len(msg.poses)} poses ({form}), frame {args.frame}')
     for i, seg in enumerate(path.segments):
         print(f'  {i}: {seg}')
-    with sigterm_interrupts():
-        return publish_once('dpf_path', PathMsg, args.topic, msg, qos_profile(PATH),
-                            once=args.once, timeout=args.timeout, args=ros_args,
-                            what='the path')
+    # Ctrl-C and SIGTERM: rclpy's own handlers (installed by rclpy.init) shut the node down;
+    # a KeyboardInterrupt raised from a Python handler could land inside an executor callback
+    return publish_once('dpf_path', PathMsg, args.topic, msg, qos_profile(PATH),
+                        once=args.once, timeout=args.timeout, args=ros_args, what='the path')
 
 
 if __name__ == '__main__':

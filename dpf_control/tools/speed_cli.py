@@ -46,15 +46,14 @@ def main(argv: list[str] | None = None) -> int:
     def body() -> int:
         from std_msgs.msg import Float64
 
-        from dpf_control.tools.cli import sigterm_interrupts
         from dpf_control.tools.publish import publish_once
         from dpf_control.topics import DESIRED_SPEED, qos_profile
 
         print(f'{args.topic}: {args.speed:g} m/s')
-        with sigterm_interrupts():
-            return publish_once('dpf_speed', Float64, args.topic, Float64(data=args.speed),
-                                qos_profile(DESIRED_SPEED), once=args.once,
-                                timeout=args.timeout, args=ros_args, what='the speed')
+        # Ctrl-C and SIGTERM: rclpy's own handlers shut the node down (as in dpf_path)
+        return publish_once('dpf_speed', Float64, args.topic, Float64(data=args.speed),
+                            qos_profile(DESIRED_SPEED), once=args.once,
+                            timeout=args.timeout, args=ros_args, what='the speed')
 
     return run_tool(PROG, body, debug=args.debug)
 
