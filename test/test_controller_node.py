@@ -213,7 +213,7 @@ def test_run_time_parameters_are_validated(ros_context, executor) -> None:
 
 
 def test_new_path_replaces_the_old_one_while_moving(ros_context, executor) -> None:
-    start_pair(ros_context, executor, (0.0, 0.0, 0.0), stop_at_end=False)
+    _, ctl = start_pair(ros_context, executor, (0.0, 0.0, 0.0), stop_at_end=False)
     probe = Probe(ros_context, executor)
     probe.speed_pub.publish(Float64(data=1.0))
     probe.path_pub.publish(path_msg(to_poses(Path([Line((0.0, 0.0), (50.0, 0.0))]))))
@@ -221,9 +221,13 @@ def test_new_path_replaces_the_old_one_while_moving(ros_context, executor) -> No
     n = len(probe.torques)
     # the same line, shifted 0.5 m to the left: the new error asks for a bounded response
     probe.path_pub.publish(path_msg(to_poses(Path([Line((0.0, 0.5), (50.0, 0.5))]))))
-    assert spin_until(executor, lambda: len(probe.torques) > n + 1500, 30.0)
+    # the path is prepared off the control callback: taken some steps later, however many
+    assert spin_until(executor, lambda: ctl.controller.path is not None
+                      and ctl.controller.path.start[1] == 0.5, 30.0)
+    m = len(probe.torques)
+    assert spin_until(executor, lambda: len(probe.torques) > m + 1500, 30.0)
     tau = np.array(probe.torques)
-    jump = np.max(np.abs(np.diff(tau[n - 5:n + 200], axis=0)))
+    jump = np.max(np.abs(np.diff(tau[n - 5:m + 200], axis=0)))
     # what the new 0.5 m error requires, from the core law at the cruise state on the old line
     from dpf_control.controller import Controller, ControllerConfig
 
