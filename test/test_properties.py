@@ -15,7 +15,7 @@ import os
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, example, given, settings
+from hypothesis import HealthCheck, Phase, assume, example, given, settings
 from hypothesis import strategies as st
 
 from dpf_control.batch import BatchController
@@ -32,10 +32,15 @@ from dpf_control.geometry import (
 from dpf_control.paths import Path, from_poses
 from dpf_control.pathspec import parse_spec_text, parse_spec_yaml, path_to_spec
 
-_COMMON = {'deadline': None, 'derandomize': False, 'print_blob': True,
+# no explain phase: it traces every line of the code under test while shrinking, minutes
+# for a controller step
+_COMMON = {'deadline': None, 'print_blob': True,
+           'phases': [Phase.explicit, Phase.reuse, Phase.generate, Phase.target, Phase.shrink],
            'suppress_health_check': [HealthCheck.too_slow, HealthCheck.filter_too_much]}
-settings.register_profile('ci', max_examples=300, **_COMMON)
-settings.register_profile('fuzz', max_examples=12_000, **_COMMON)
+# CI runs the same cases every time (derandomized: a test run never flakes); make fuzz draws
+# new ones on every run
+settings.register_profile('ci', max_examples=300, derandomize=True, **_COMMON)
+settings.register_profile('fuzz', max_examples=12_000, derandomize=False, **_COMMON)
 settings.load_profile(os.environ.get('DPF_HYPOTHESIS_PROFILE', 'ci'))
 
 CASES = {'cheap': 1.0, 'fit': 0.1}
@@ -301,7 +306,8 @@ def test_controller_step_gives_bounded_finite_torques(which, mode, states, limit
                           np.array([v]), np.array([w]), np.array([vd]))
         assert np.all(np.isfinite(bout.tau_r)) and np.all(np.isfinite(bout.tau_l))
         assert max(abs(float(bout.tau_r[0])), abs(float(bout.tau_l[0]))) <= limit * (1 + 1e-12)
-        if all(abs(c) < 1e6 for c in (x, y, phi, v, w, vd)):   # the batch core agrees
+        # the batch core agrees (it never re-acquires the path: only until the scalar does)
+        if ctl.relocations == 0 and all(abs(c) < 1e6 for c in (x, y, phi, v, w, vd)):
             assert int(bout.segment[0]) == out.segment
             assert float(bout.tau_r[0]) == pytest.approx(out.tau_r, rel=1e-6, abs=1e-6)
             assert float(bout.tau_l[0]) == pytest.approx(out.tau_l, rel=1e-6, abs=1e-6)
