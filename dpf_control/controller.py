@@ -195,7 +195,8 @@ class ControlOutput(NamedTuple):
     y_ref: float = math.nan
 
 
-def _wrap(angle: float) -> float:
+def wrap(angle: float) -> float:
+    """``angle`` wrapped to ``[-pi, pi)`` (the formula of the batch core's, bit for bit)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
@@ -477,7 +478,7 @@ class Controller:
         else:
             theta = math.atan2(sign * ty, sign * tx)
             phi_d = theta - cfg.approach_angle * math.tanh(h / cfg.approach_distance)
-            err = _wrap(k.phi - phi_d)
+            err = wrap(k.phi - phi_d)
             w_phi = -g.k_heading_d * k.w - g.k_heading_p * err
             w2 = self._speed_command(v_ref * max(align, 0.0), k.v, remaining)
             if self._robust:

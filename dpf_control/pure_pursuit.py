@@ -32,7 +32,8 @@ from __future__ import annotations
 
 import math
 
-from dpf_control.velocity import VelocityCommand, VelocityController, wrap
+from dpf_control.controller import wrap
+from dpf_control.velocity import VelocityCommand, VelocityController
 
 _SEARCH_STEP = 0.05
 """Arc-length step (m) of the carrot search before bisection."""

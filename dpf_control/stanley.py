@@ -21,7 +21,8 @@ from __future__ import annotations
 
 import math
 
-from dpf_control.velocity import VelocityCommand, VelocityController, wrap
+from dpf_control.controller import wrap
+from dpf_control.velocity import VelocityCommand, VelocityController
 
 
 class Stanley(VelocityController):

@@ -66,6 +66,7 @@ from dpf_control.batch import run_batch
 from dpf_control.controller import ControllerConfig
 from dpf_control.paths import Path
 from dpf_control.robust import LAWS
+from dpf_control.scenario import CONTROL_PERIOD_RANGE, MAX_STEPS
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions
 
@@ -114,11 +115,9 @@ LIMITS: dict[str, tuple[float, float, bool, str]] = {
     'law': (0.0, float(len(LAWS) - 1), False, ' (index in robust.LAWS)'),
 }
 """Range of each parameter: ``(low, high, low excluded, unit)``."""
-PERIOD_RANGE = (1e-4, 0.1)
-"""Shortest and longest control period (s), as for scenarios."""
+PERIOD_RANGE = CONTROL_PERIOD_RANGE
+"""Shortest and longest control period (s): those of scenarios."""
 MAX_DURATION = 3600.0
-MAX_STEPS = 1_000_000
-"""Most control periods in one run."""
 MAX_RUNS = 1_000_000
 MAX_TOTAL_STEPS = 10_000_000_000
 """Most control steps (runs x steps per run) in one sweep."""

@@ -34,11 +34,6 @@ class VelocityCommand(NamedTuple):
     y_ref: float = math.nan
 
 
-def wrap(angle: float) -> float:
-    """``angle`` wrapped to ``[-pi, pi)``."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
 class VelocityController:
     """Base of the velocity-level peers (see the module docstring)."""
 
