@@ -29,7 +29,7 @@ timing: venv
 	$(PY) -m pytest -m timing
 
 demo: venv
-	$(PY) -m dpf_control.demo --out $(OUT)
+	$(PY) -m dpf_control.tools.demo --out $(OUT)
 
 bench: venv
 	$(PY) -m bench

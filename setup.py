@@ -7,8 +7,8 @@ from setuptools import find_packages, setup
 PACKAGE = 'dpf_control'
 
 EXECUTABLES = {
-    'dpf_simulator': 'dpf_sim.node:main',
-    'dpf_controller': 'dpf_control.node:main',
+    'dpf_simulator': 'dpf_control.ros.simulator_node:main',
+    'dpf_controller': 'dpf_control.ros.controller_node:main',
     'dpf_path': 'dpf_control.tools.path_cli:main',
     'dpf_speed': 'dpf_control.tools.speed_cli:main',
     'dpf_record': 'dpf_control.tools.record:main',

@@ -5,14 +5,16 @@
   the same run (target: at most 2x).
 * ``core.batch_plant.nN``: :meth:`~dpf_sim.integrate.BatchPlant.step` robot-steps/s for
   ``N = 1, 100, 1000, 10000`` driving robots (target: 1e7 at ``N = 10000``).
-* ``core.controller.step``: :meth:`dpf_control.controller.Controller.step` per control step on a
+* ``core.controller.step``: :meth:`dpf_control.core.controller.Controller.step` per control step
+on a
   line-and-arc path with the default (robust) law, replaying the measurements of a closed-loop
   run (median, p99; target median <= 20 us), against the paper's law
   (``core.controller.step.paper``); ``core.batch_controller.n10000`` per robot.
 * ``core.controller.step.speed_plan``: the same with a binding speed plan (15 N m motors, arcs
   of R = 0.5 and 0.6 m at 3 m/s; target median <= 20 us), baseline the same run with the plan
   off; ``core.speed_plan.plan``: planning that path once (on a path or configuration change).
-* ``core.sweep``: :func:`dpf_control.sweep.run_sweep` runs/s (20 s at 0.01 s, 2 workers) and
+* ``core.sweep``: :func:`dpf_control.analysis.sweep.run_sweep` runs/s (20 s at 0.01 s, 2 workers)
+and
   the time that makes for 10,000 runs (target <= 60 s).
 """
 
@@ -27,14 +29,14 @@ from collections.abc import Callable
 import numpy as np
 
 from bench import Row, per_call, percentile
-from dpf_control import closed_loop
-from dpf_control.batch import BatchController
-from dpf_control.controller import Controller, ControllerConfig
-from dpf_control.geometry import Arc, Line
-from dpf_control.paths import Path
-from dpf_control.pathspec import parse_spec_text
-from dpf_control.robust import LawConfig
-from dpf_control.speed_plan import plan_speed
+from dpf_control.core import closed_loop
+from dpf_control.core.batch import BatchController
+from dpf_control.core.controller import Controller, ControllerConfig
+from dpf_control.core.geometry import Arc, Line
+from dpf_control.core.paths import GeometricPath
+from dpf_control.core.pathspec import parse_spec_text
+from dpf_control.core.robust import LawConfig
+from dpf_control.core.speed_plan import plan_speed
 from dpf_sim.integrate import BatchPlant, Plant
 from dpf_sim.model import reduced_inertia, state_from_pose
 from dpf_sim.params import PlantOptions, RobotParams
@@ -42,10 +44,10 @@ from dpf_sim.params import PlantOptions, RobotParams
 __all__ = ['BENCHMARKS', 'make_reference']
 
 P = RobotParams()
-MIXED = Path([Line((0.0, 0.0), (5.0, 0.0)),
-              Arc((5.0, 3.0), 3.0, -math.pi / 2, math.pi / 2),
-              Line((8.0, 3.0), (8.0, 7.0)),
-              Arc((10.0, 7.0), 2.0, math.pi, -math.pi / 2)])
+MIXED = GeometricPath([Line((0.0, 0.0), (5.0, 0.0)),
+                       Arc((5.0, 3.0), 3.0, -math.pi / 2, math.pi / 2),
+                       Line((8.0, 3.0), (8.0, 7.0)),
+                       Arc((10.0, 7.0), 2.0, math.pi, -math.pi / 2)])
 PERIOD = 0.01
 
 
@@ -195,8 +197,8 @@ def controller_rows() -> list[Row]:
 
 
 def sweep_rows() -> list[Row]:
-    from dpf_control.pathspec import parse_spec_text
-    from dpf_control.sweep import SweepSpec, grid, run_sweep
+    from dpf_control.analysis.sweep import SweepSpec, grid, run_sweep
+    from dpf_control.core.pathspec import parse_spec_text
 
     spec = SweepSpec(path=parse_spec_text('start 20 10 0; arc 10 360'),
                      config=ControllerConfig(stop_at_end=False), duration=20.0,

@@ -9,14 +9,15 @@ times each; a value is the median of ``WINDOWS`` windows of ``WINDOW`` s).
 - ``ros.closed_loop.*``: the simulator and the controller node in lockstep on ``/odom`` and
   ``/wheel_torques`` (control period 0.01 s, default parameters, a 500 m line at 1 m/s), in
   one process on one EventsExecutor, and in two (the controller as ``python -m
-  dpf_control.node``): control cycles per wall second and the real-time factor. Baseline: a
+  dpf_control.ros.controller_node``): control cycles per wall second and the real-time factor.
+  Baseline: a
   bare rclpy ping-pong in the same configuration: an Odometry out, a Float64MultiArray back,
   typed messages built per message and no work, as a naive pair of nodes would do. Each run
   is checked to be one lockstep chain (its final state is the pure closed loop's).
   ``ros.ping_pong_raw.*``: the true floor of such a loop, pre-serialised bytes on raw
   subscriptions (only the 4-byte stamp patched in and read back), one process and two; and
   ``ros.closed_loop.*.vs_raw``: the closed loop's cycles/s as a fraction of it.
-- ``ros.recorder.*``: :class:`~dpf_control.recorder.RecorderNode` with ``all_topics`` in the
+- ``ros.recorder.*``: :class:`~dpf_control.ros.recorder.RecorderNode` with ``all_topics`` in the
   process of the one-process loop, as ``dpf_run`` and ``make demo`` record (the nodes'
   topics handed over by their taps, the others subscribed): messages recorded of published
   per topic (published: the distinct stamps ``0 .. steps`` of the simulator's topics, the
@@ -24,12 +25,12 @@ times each; a value is the median of ``WINDOWS`` windows of ``WINDOW`` s).
   recorder subscribed to every topic over DDS. ``ros.recorder.subscribed.*``: the latter's
   losses and slow-down, against the slow-down that no-op raw subscriptions to the same topics
   cause (the floor: rclpy's delivery alone).
-- ``ros.mcap_write``: :class:`~dpf_control.bag.BagRecorder` writing pre-serialised Odometry
+- ``ros.mcap_write``: :class:`~dpf_control.bags.bag.BagRecorder` writing pre-serialised Odometry
   bytes (in batches, as the recorder does, and one by one; ``.zstd``, ``.lz4``: in batches
   with compressed chunks), against rosbags' ``Writer`` alone.
 - ``ros.bag_info``: ``dpf_bag info``'s reading of a 200k-message bag from its summary,
   against the full scan of the same file without one.
-- ``ros.replay.*``: :class:`~dpf_control.player.Player` on a 100 Hz Odometry bag to a raw
+- ``ros.replay.*``: :class:`~dpf_control.ros.player.Player` on a 100 Hz Odometry bag to a raw
   subscriber in the same process: arrival-time error at rate 1 (the median offset removed),
   and the highest rate of 1, 2, 5, 10, ... at which a play ends within 5 % of its scheduled
   duration (the scheduled end plus the lateness of the last message).
@@ -38,7 +39,7 @@ times each; a value is the median of ``WINDOWS`` windows of ``WINDOW`` s).
   100,000 sparse poses (one arc each), against a 400-segment path; the fraction of odometry
   answered meanwhile (and the longest gap without torque); the fraction answered while the
   400-segment path is re-sent at 10 Hz, against none sent.
-- ``ros.demo``: wall time of ``python -m dpf_control.demo --out TMP``, the runs of ``make
+- ``ros.demo``: wall time of ``python -m dpf_control.tools.demo --out TMP``, the runs of ``make
   demo`` after set-up; ``DPF_BENCH_DEMO=0`` (or ``rows(with_demo=False)``) skips it.
 
 ``python -m bench.ros [loop|recorder|mcap|info|replay|path|demo ...]`` prints the table of
@@ -117,7 +118,7 @@ class Graph:
     def __init__(self) -> None:
         import rclpy
 
-        from dpf_control.rosutil import make_executor
+        from dpf_control.ros.rosutil import make_executor
 
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         self.context = rclpy.Context()
@@ -213,7 +214,7 @@ def _odom_side(**kwargs: Any) -> Any:
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
 
-    from dpf_control.topics import STREAM_DEPTH
+    from dpf_control.bags.topics import STREAM_DEPTH
 
     class OdomSide(Node):
         def __init__(self) -> None:
@@ -253,7 +254,7 @@ def _torque_side(**kwargs: Any) -> Any:
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
 
-    from dpf_control.topics import STREAM_DEPTH
+    from dpf_control.bags.topics import STREAM_DEPTH
 
     class TorqueSide(Node):
         def __init__(self) -> None:
@@ -272,8 +273,7 @@ def _torque_side(**kwargs: Any) -> Any:
 def _raw_templates() -> tuple[bytes, bytes, int]:
     """Serialised Odometry (stamp.sec at byte 4) and Float64MultiArray ``[0, 0]`` messages,
     and the offset of the array's first double."""
-    from dpf_control import cdr
-
+    from dpf_control.bags import cdr
     odom = cdr.OdometryEncoder('odom', 'base_link').encode(
         0, 0, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0), (0.0,) * 6)
     marker = 12345.678
@@ -288,7 +288,7 @@ def _raw_odom_side(**kwargs: Any) -> Any:
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
 
-    from dpf_control.topics import STREAM_DEPTH
+    from dpf_control.bags.topics import STREAM_DEPTH
 
     odom, _, offset = _raw_templates()
 
@@ -327,7 +327,7 @@ def _raw_torque_side(**kwargs: Any) -> Any:
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
 
-    from dpf_control.topics import STREAM_DEPTH
+    from dpf_control.bags.topics import STREAM_DEPTH
 
     _, torque, offset = _raw_templates()
 
@@ -380,7 +380,7 @@ ATTEMPTS = 3
 def _simulator(g: Graph, tap: Any = None, **params: Any) -> Any:
     from rclpy.parameter import Parameter
 
-    from dpf_sim.node import SimulatorNode
+    from dpf_control.ros.simulator_node import SimulatorNode
 
     overrides = [Parameter('control_period', value=PERIOD)]
     overrides += [Parameter(k, value=v) for k, v in params.items()]
@@ -397,7 +397,8 @@ def _matched(node: Any, publishes: str, subscribes: str) -> bool:
 
 def start_loop(g: Graph, processes: bool,
                ready: Callable[[Any], bool] = lambda _sim: True, tap: Any = None) -> Any:
-    """Simulator here, controller here or as a process (``python -m dpf_control.node``), the
+    """Simulator here, controller here or as a process (``python -m
+    dpf_control.ros.controller_node``), the
     path sent; returns the simulator once the loop runs, as one chain.
 
     The controller answers every odometry it gets, re-sent copies too, and the simulator steps
@@ -414,12 +415,12 @@ def start_loop(g: Graph, processes: bool,
     from rclpy.parameter import Parameter
     from visualization_msgs.msg import MarkerArray
 
-    from dpf_control.node import LATCHED, ControllerNode
-    from dpf_control.pathspec import parse_spec_text
-    from dpf_control.tools.path_cli import to_message
+    from dpf_control.core.pathspec import parse_spec_text
+    from dpf_control.ros.controller_node import LATCHED, ControllerNode
+    from dpf_control.ros.path_message import to_message
 
     if processes:
-        g.spawn('dpf_control.node')
+        g.spawn('dpf_control.ros.controller_node')
     else:
         g.add(ControllerNode(context=g.context, tap=tap))
     markers: list[bytes] = []
@@ -440,11 +441,10 @@ def check_lockstep(g: Graph, sim: Any) -> bool:
     """Stop the simulator; whether its state is that of the pure closed loop (one chain)."""
     from rclpy.parameter import Parameter
 
-    from dpf_control import closed_loop
-    from dpf_control.controller_params import PARAMETERS, config_from_values
-    from dpf_control.pathspec import parse_spec_text
+    from dpf_control.core import closed_loop
+    from dpf_control.core.controller_params import PARAMETERS, config_from_values
+    from dpf_control.core.pathspec import parse_spec_text
     from dpf_sim import model
-
     sim.set_parameters([Parameter('stop_time', value=sim.sim_time + 2 * PERIOD)])
     g.wait(lambda: sim.stopped)
     config = config_from_values({k: v for k, (v, _) in PARAMETERS.items()})
@@ -511,8 +511,8 @@ def _no_op_subscriber(g: Graph) -> Any:
     """Raw subscriptions to the package's topics that do nothing: rclpy's delivery alone."""
     from rclpy.node import Node
 
-    from dpf_control import topics as tp
-    from dpf_control.recorder import DEFAULT_DEPTH
+    from dpf_control.bags import topics as tp
+    from dpf_control.ros.recorder import DEFAULT_DEPTH
 
     node = g.add(Node('bench_no_op', context=g.context))
     for spec in tp.DEFAULT_TOPICS:
@@ -528,8 +528,8 @@ def recorded_loop(kind: str, bag: Path) -> tuple[float, dict[str, tuple[int, int
     recorders ``{topic: (published, recorded)}``."""
     from rclpy.parameter import Parameter
 
-    from dpf_control.recorder import RecorderNode
-    from dpf_control.runner import IN_PROCESS, recorded_stamps
+    from dpf_control.ros.recorder import RecorderNode
+    from dpf_control.ros.runner import IN_PROCESS, recorded_stamps
 
     with graph() as g:
         listener, tap = None, None
@@ -626,7 +626,7 @@ def _odom_variants(count: int = 1000) -> list[bytes]:
     data that compresses as a recorded run does, not as a run of zeros."""
     import random
 
-    from dpf_control.cdr import OdometryEncoder
+    from dpf_control.bags.cdr import OdometryEncoder
 
     encoder = OdometryEncoder('odom', 'base_link')
     encoder.set_covariance([1e-4] * 36, [1e-4] * 36)
@@ -638,12 +638,12 @@ def _odom_variants(count: int = 1000) -> list[bytes]:
 
 def mcap_write(n: int = 50_000) -> list[Row]:
     """Messages/s written by BagRecorder (pre-serialised Odometry), against rosbags' Writer:
-    in batches as :class:`~dpf_control.recorder.RecorderNode` writes, one by one, and in
+    in batches as :class:`~dpf_control.ros.recorder.RecorderNode` writes, one by one, and in
     batches with zstd and lz4 chunk compression."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from dpf_control.bag import BagRecorder, jazzy_typestore
-    from dpf_control.recorder import DEFAULT_BATCH
+    from dpf_control.bags.bag import BagRecorder, jazzy_typestore
+    from dpf_control.ros.recorder import DEFAULT_BATCH
 
     variants = _odom_variants()
     data = variants[0]
@@ -707,11 +707,11 @@ def mcap_write(n: int = 50_000) -> list[Row]:
 
 
 def bag_info(n: int = 200_000) -> list[Row]:
-    """``dpf_bag info``'s reading (:func:`~dpf_control.bag_summary.describe_bag`, summary
+    """``dpf_bag info``'s reading (:func:`~dpf_control.bags.bag_summary.describe_bag`, summary
     section only) of a bag of ``n`` Odometry, against the scan it falls back to without a
     summary (every record read)."""
-    from dpf_control.bag import BagRecorder, mcap_path
-    from dpf_control.bag_summary import describe_bag
+    from dpf_control.bags.bag import BagRecorder, mcap_path
+    from dpf_control.bags.bag_summary import describe_bag
 
     data = _odom_bytes()
     with tempfile.TemporaryDirectory(prefix='dpf_bench_') as tmp:
@@ -742,7 +742,7 @@ def bag_info(n: int = 200_000) -> list[Row]:
 # --- replay ---------------------------------------------------------------------------------
 
 def _write_odom_bag(path: Path, n: int) -> None:
-    from dpf_control.bag import BagRecorder, make_qos
+    from dpf_control.bags.bag import BagRecorder, make_qos
 
     data = _odom_bytes()
     step = 1_000_000_000 // BAG_RATE
@@ -757,8 +757,8 @@ def play(bag: Path, rate: float) -> tuple[Any, list[int]]:
     from nav_msgs.msg import Odometry
     from rclpy.node import Node
 
-    from dpf_control.player import Player
-    from dpf_control.topics import qos_profile
+    from dpf_control.bags.topics import qos_profile
+    from dpf_control.ros.player import Player
 
     arrivals: list[int] = []
     with graph() as g:
@@ -837,9 +837,9 @@ TARGET_ANSWERED = 0.9
 def _switch_paths() -> dict[str, bytes]:
     import numpy as np
 
-    from dpf_control import cdr
-    from dpf_control.paths import to_poses
-    from dpf_control.pathspec import parse_spec_text
+    from dpf_control.bags import cdr
+    from dpf_control.core.paths import to_poses
+    from dpf_control.core.pathspec import parse_spec_text
 
     big = parse_spec_text(SWITCH_SPEC)
     long = parse_spec_text(SPARSE_SPEC)
@@ -863,8 +863,8 @@ class _Feeder:
         from rclpy.node import Node
         from std_msgs.msg import Float64MultiArray
 
-        from dpf_control import cdr
-        from dpf_control.node import LATCHED, ControllerNode
+        from dpf_control.bags import cdr
+        from dpf_control.ros.controller_node import LATCHED, ControllerNode
 
         self.g = g
         self.ctl = g.add(ControllerNode(context=g.context))
@@ -948,7 +948,7 @@ def path_switch() -> list[Row]:
 
 
 def demo(enabled: bool | None = None) -> list[Row]:
-    """Wall time of ``python -m dpf_control.demo`` into a temporary folder; ``enabled=None``:
+    """Wall time of ``python -m dpf_control.tools.demo`` into a temporary folder; ``enabled=None``:
     unless ``DPF_BENCH_DEMO=0``."""
     if enabled is None:
         enabled = os.environ.get('DPF_BENCH_DEMO', '1') != '0'
@@ -956,13 +956,13 @@ def demo(enabled: bool | None = None) -> list[Row]:
         return []
     with tempfile.TemporaryDirectory(prefix='dpf_bench_demo_') as tmp:
         t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, '-m', 'dpf_control.demo', '--out', tmp],
+        proc = subprocess.run([sys.executable, '-m', 'dpf_control.tools.demo', '--out', tmp],
                               cwd=ROOT, capture_output=True, text=True, check=False)
         wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise RuntimeError(f'demo failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}')
     return [Row('ros.demo', wall, 's', None, f'< {DEMO_LIMIT:g}', wall < DEMO_LIMIT,
-                'python -m dpf_control.demo --out TMP (make demo after set-up); '
+                'python -m dpf_control.tools.demo --out TMP (make demo after set-up); '
                 'DPF_BENCH_DEMO=0 skips it')]
 
 
@@ -983,7 +983,7 @@ def rows(with_demo: bool | None = None) -> list[dict[str, Any]]:
 def _serve_torques() -> None:
     """The ping-pong's controller side as a process (``python -m bench.ros [--raw]
     --ros-args ...``)."""
-    from dpf_control.rosutil import run_node
+    from dpf_control.ros.rosutil import run_node
 
     raw = '--raw' in sys.argv[:sys.argv.index('--ros-args')]
     run_node(_raw_torque_side if raw else _torque_side,

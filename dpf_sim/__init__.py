@@ -1,4 +1,4 @@
-"""LABMATE platform dynamics (Yun and Sarkar, sections 2.1-2.2) and the simulator node."""
+"""LABMATE platform dynamics (Yun and Sarkar, sections 2.1-2.2): the plant, pure numpy (no ROS)."""
 
 from dpf_sim.integrate import BatchPlant, Plant
 from dpf_sim.noise import Measurement, MeasurementNoise, NoiseOptions

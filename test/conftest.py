@@ -32,7 +32,7 @@ def ros_context():
 @pytest.fixture
 def executor(ros_context):
     """The EventsExecutor (SingleThreadedExecutor if unavailable) on ``ros_context``."""
-    from dpf_control.rosutil import make_executor
+    from dpf_control.ros.rosutil import make_executor
 
     ex = make_executor(ros_context)
     try:

@@ -1,4 +1,4 @@
-"""dpf_control.bag: write, read back (rosbags and mcap), chunking, recovery. No ROS graph."""
+"""dpf_control.bags.bag: write, read back (rosbags and mcap), chunking, recovery. No ROS graph."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from dpf_control import topics as tp
-from dpf_control.bag import (
+from dpf_control.bags import topics as tp
+from dpf_control.bags.bag import (
     BagError,
     BagRecorder,
     bag_info,

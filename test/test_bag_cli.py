@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pytest
 
-from dpf_control import topics as tp
-from dpf_control.bag import BagRecorder, make_qos
-from dpf_control.bag_summary import describe_bag
+from dpf_control.bags import topics as tp
+from dpf_control.bags.bag import BagRecorder, make_qos
+from dpf_control.bags.bag_summary import describe_bag
 
 
 def _env() -> dict[str, str]:
@@ -65,7 +65,7 @@ def small_bag(path: Path, n: int = 300, **kwargs: object) -> Path:
 
 def test_info_from_the_summary_and_from_a_scan(tmp_path: Path,
                                                monkeypatch: pytest.MonkeyPatch) -> None:
-    import dpf_control.bag_summary as summary_module
+    import dpf_control.bags.bag_summary as summary_module
 
     bag = small_bag(tmp_path / 'bag', compression='zstd', max_bag_size=4000)
     with monkeypatch.context() as patch:  # a closed bag is described from its summaries alone
@@ -291,7 +291,7 @@ def test_dpf_bag_passes_every_option_through(monkeypatch: pytest.MonkeyPatch,
 def test_info_of_a_sqlite3_bag(tmp_path: Path) -> None:
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from dpf_control.bag import jazzy_typestore
+    from dpf_control.bags.bag import jazzy_typestore
 
     store = jazzy_typestore()
     bag = tmp_path / 'sql'

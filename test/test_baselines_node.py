@@ -11,10 +11,10 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64
 from test_controller_node import MIXED, P, Probe, path_msg, start_pair
 
-from dpf_control import closed_loop
-from dpf_control.controller import ControllerConfig
-from dpf_control.paths import to_poses
-from dpf_control.rosutil import spin_until
+from dpf_control.core import closed_loop
+from dpf_control.core.controller import ControllerConfig
+from dpf_control.core.paths import to_poses
+from dpf_control.ros.rosutil import spin_until
 
 pytestmark = pytest.mark.ros
 

@@ -10,8 +10,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from dpf_control import closed_loop, robust
-from dpf_control.batch import (
+from dpf_control.core import closed_loop, robust
+from dpf_control.core.batch import (
     ALIGN,
     FAIL_NONFINITE,
     FAIL_NOT_CONVERGED,
@@ -22,10 +22,10 @@ from dpf_control.batch import (
     BatchController,
     run_batch,
 )
-from dpf_control.controller import Controller, ControllerConfig, Gains
-from dpf_control.geometry import Arc, Line
-from dpf_control.paths import Path, circle
-from dpf_control.robust import LawConfig
+from dpf_control.core.controller import Controller, ControllerConfig, Gains
+from dpf_control.core.geometry import Arc, Line
+from dpf_control.core.paths import GeometricPath, circle
+from dpf_control.core.robust import LawConfig
 from dpf_sim.integrate import BatchPlant, Plant, sincos, sincos_small
 from dpf_sim.model import state_from_pose
 from dpf_sim.noise import NoiseOptions
@@ -33,11 +33,11 @@ from dpf_sim.params import PlantOptions, RobotParams
 
 P = RobotParams()
 CIRCLE = circle((20.0, 20.0), 10.0)                       # section 3.3.1, CCW
-LINE = Path([Line((0.0, 0.0), (50.0, 0.0))])
-MIXED = Path([Line((0.0, 0.0), (5.0, 0.0)),
-              Arc((5.0, 3.0), 3.0, -math.pi / 2, math.pi / 2),
-              Line((8.0, 3.0), (8.0, 7.0)),
-              Arc((10.0, 7.0), 2.0, math.pi, -math.pi / 2)])
+LINE = GeometricPath([Line((0.0, 0.0), (50.0, 0.0))])
+MIXED = GeometricPath([Line((0.0, 0.0), (5.0, 0.0)),
+                       Arc((5.0, 3.0), 3.0, -math.pi / 2, math.pi / 2),
+                       Line((8.0, 3.0), (8.0, 7.0)),
+                       Arc((10.0, 7.0), 2.0, math.pi, -math.pi / 2)])
 TOL = 1e-9
 
 
@@ -61,7 +61,7 @@ def assert_same_trace(a: closed_loop.Trace, b: closed_loop.Trace, tol: float = T
     np.testing.assert_array_equal(a.finished, b.finished)
 
 
-def compare_with_scalar(path: Path, configs: list[ControllerConfig],
+def compare_with_scalar(path: GeometricPath, configs: list[ControllerConfig],
                         poses: list[tuple[float, float, float]], speeds: list[float],
                         desired: list[float], duration: float,
                         plants: list[RobotParams] | None = None,
@@ -143,7 +143,7 @@ def test_trajectory_tracking_matches() -> None:
 def test_trajectory_tracking_speed_bound_matches() -> None:
     """Catching up a reference far ahead: both bound the speed to ``max_speed`` alike."""
     cfg = ControllerConfig(mode='trajectory_tracking', stop_at_end=False)
-    line = Path([Line((0.0, 0.0), (300.0, 0.0))])
+    line = GeometricPath([Line((0.0, 0.0), (300.0, 0.0))])
     traces = compare_with_scalar(line, [cfg, cfg], [(-5.0, 0.0, 0.0), (0.0, 5.0, 0.0)],
                                  [0.0, 0.0], [5.0, 6.0], duration=15.0)
     assert all(np.max(np.abs(t.v)) == pytest.approx(cfg.max_speed, abs=0.05) for t in traces)

@@ -18,7 +18,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from dpf_control import cdr
+from dpf_control.bags import cdr
 
 NAMES = ['', 'o', 'od', 'odo', 'odom', 'base_link', 'ünïcode_frame', 'x' * 17]
 WHEELS = [['right_wheel_joint', 'left_wheel_joint'], ['left_wheel_joint', 'right_wheel_joint'],

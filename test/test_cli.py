@@ -12,10 +12,10 @@ import pytest
 from nav_msgs.msg import Path as PathMsg
 from std_msgs.msg import Float64
 
-from dpf_control.paths import from_poses
-from dpf_control.pathspec import parse_spec_text
-from dpf_control.rosutil import spin_until
-from dpf_control.topics import DESIRED_SPEED, PATH, qos_profile
+from dpf_control.bags.topics import DESIRED_SPEED, PATH, qos_profile
+from dpf_control.core.paths import from_poses
+from dpf_control.core.pathspec import parse_spec_text
+from dpf_control.ros.rosutil import spin_until
 
 SPEC = 'start 0 0 0; line 5; arc 3 90; line 4; arc -2 90'
 

@@ -9,14 +9,14 @@ from pathlib import Path as FsPath
 import numpy as np
 import pytest
 
-from dpf_control.benchmark import (
+from dpf_control.analysis.benchmark import (
     GENERATED,
     RANDOM_FAMILIES,
     benchmark_dir,
     family_files,
     family_text,
 )
-from dpf_control.compare import (
+from dpf_control.analysis.compare import (
     COLUMNS,
     Case,
     CompareError,
@@ -31,8 +31,8 @@ from dpf_control.compare import (
     summarize_rows,
     write_csv,
 )
-from dpf_control.metrics import run_series
-from dpf_control.scenario import load_runs
+from dpf_control.analysis.metrics import run_series
+from dpf_control.analysis.scenario import load_runs
 from dpf_control.tools.compare_cli import main
 
 TINY = {'name': 'tiny', 'path': 'start 0 0 0; line 3', 'desired_speed': 1.0,
@@ -204,8 +204,7 @@ def test_cli_errors(argv, code, message, tmp_path: FsPath, capsys) -> None:
 
 
 def test_demo_benchmark_section(tmp_path: FsPath) -> None:
-    from dpf_control import demo
-
+    from dpf_control.tools import demo
     text = '\n'.join(demo.benchmark_section(tmp_path, None, {'tight_arcs': 1}))
     assert text.startswith('## Benchmark (short)')
     assert '### tight_arcs (1 cases)' in text and '| rpp |' in text

@@ -7,17 +7,17 @@ import math
 import numpy as np
 import pytest
 
-from dpf_control import closed_loop
-from dpf_control.controller import Controller, ControllerConfig, Gains
-from dpf_control.geometry import Arc, Line
-from dpf_control.paths import Path
-from dpf_control.robust import LawConfig
+from dpf_control.core import closed_loop
+from dpf_control.core.controller import Controller, ControllerConfig, Gains
+from dpf_control.core.geometry import Arc, Line
+from dpf_control.core.paths import GeometricPath
+from dpf_control.core.robust import LawConfig
 from dpf_sim.params import RobotParams
 
 P = RobotParams()
 PAPER_LAW = LawConfig(law='paper')
-LINE_YX = Path([Line((0.0, 0.0), (200.0, 200.0))])            # y = x, section 3.2
-CIRCLE = Path([Arc((20.0, 20.0), 10.0, 0.0, 2 * math.pi)])     # section 3.3.1, CCW
+LINE_YX = GeometricPath([Line((0.0, 0.0), (200.0, 200.0))])            # y = x, section 3.2
+CIRCLE = GeometricPath([Arc((20.0, 20.0), 10.0, 0.0, 2 * math.pi)])     # section 3.3.1, CCW
 
 
 def pose_for_pl(x_l: float, y_l: float, yaw: float, L: float = 0.0) -> tuple[float, float, float]:
@@ -109,7 +109,7 @@ def test_path_following_speed_is_first_order_from_the_paper_start() -> None:
     assert np.max(np.abs(pf.v - 1.414 * (1 - np.exp(-pf.t)))) < 0.01
 
 
-def progress(path: Path, trace: closed_loop.Trace, L: float = 0.0) -> np.ndarray:
+def progress(path: GeometricPath, trace: closed_loop.Trace, L: float = 0.0) -> np.ndarray:
     e = P.d + L
     out = []
     index = 0
@@ -138,7 +138,7 @@ def test_circle_from_singular_and_backward_headings(heading_deg: float) -> None:
 
 def test_line_from_facing_backwards_turns_and_goes_the_right_way() -> None:
     cfg = no_stop()
-    path = Path([Line((0.0, 0.0), (50.0, 0.0))])
+    path = GeometricPath([Line((0.0, 0.0), (50.0, 0.0))])
     trace = closed_loop.run(path, cfg, initial_pose=(2.0, 1.0, math.pi), initial_speed=1.0,
                             desired_speed=1.0, duration=25.0, period=0.01)
     assert 'align' in trace.regime
@@ -155,7 +155,7 @@ def test_mixed_path_stops_at_its_end() -> None:
             Arc((5.0, 3.0), 3.0, -math.pi / 2, math.pi / 2),
             Line((8.0, 3.0), (8.0, 7.0)),
             Arc((10.0, 7.0), 2.0, math.pi, -math.pi / 2)]
-    path = Path(segs)
+    path = GeometricPath(segs)
     cfg = ControllerConfig()
     trace = closed_loop.run(path, cfg, initial_pose=(-1.0, 0.5, 0.0), desired_speed=1.0,
                             duration=40.0, period=0.01)
@@ -175,7 +175,7 @@ def test_mixed_path_stops_at_its_end() -> None:
 def test_reverse_motion_with_l_behind_p_o() -> None:
     L = -0.8  # L < -d: P_l behind the axle
     cfg = no_stop(L=L)
-    path = Path([Line((0.0, 0.0), (-40.0, 0.0))])   # travelled in -x, robot faces +x
+    path = GeometricPath([Line((0.0, 0.0), (-40.0, 0.0))])   # travelled in -x, robot faces +x
     trace = closed_loop.run(path, cfg, initial_pose=(0.0, 0.5, 0.0), desired_speed=-1.0,
                             duration=20.0, period=0.01)
     assert np.all(np.isfinite(trace.tau))
@@ -234,8 +234,8 @@ def test_nan_in_one_torque_gives_zero_torques(monkeypatch) -> None:
 
 
 def test_a_singular_decoupling_matrix_gives_zero_torque_not_an_exception(monkeypatch) -> None:
-    from dpf_control import controller as controller_module
-    from dpf_control.law import SingularError
+    from dpf_control.core import controller as controller_module
+    from dpf_control.core.law import SingularError
 
     def singular(*_args, **_kw):
         raise SingularError('det = 0')

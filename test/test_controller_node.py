@@ -11,21 +11,21 @@ from nav_msgs.msg import Path as PathMsg
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray
 
-from dpf_control.geometry import Arc, Line
-from dpf_control.node import LATCHED, ControllerNode
-from dpf_control.paths import Path, to_poses
-from dpf_control.rosutil import spin_until
-from dpf_sim.node import SimulatorNode
+from dpf_control.core.geometry import Arc, Line
+from dpf_control.core.paths import GeometricPath, to_poses
+from dpf_control.ros.controller_node import LATCHED, ControllerNode
+from dpf_control.ros.rosutil import spin_until
+from dpf_control.ros.simulator_node import SimulatorNode
 from dpf_sim.params import RobotParams
 
 pytestmark = pytest.mark.ros
 
 P = RobotParams()
 # two lines, a left and a right arc: 5 m east, left quarter turn, 4 m north, right quarter turn
-MIXED = Path([Line((0.0, 0.0), (5.0, 0.0)),
-              Arc((5.0, 3.0), 3.0, -math.pi / 2, math.pi / 2),
-              Line((8.0, 3.0), (8.0, 7.0)),
-              Arc((10.0, 7.0), 2.0, math.pi, -math.pi / 2)])
+MIXED = GeometricPath([Line((0.0, 0.0), (5.0, 0.0)),
+                       Arc((5.0, 3.0), 3.0, -math.pi / 2, math.pi / 2),
+                       Line((8.0, 3.0), (8.0, 7.0)),
+                       Arc((10.0, 7.0), 2.0, math.pi, -math.pi / 2)])
 
 
 def path_msg(poses: np.ndarray, frame: str = 'odom') -> PathMsg:
@@ -82,11 +82,11 @@ def start_pair(context, executor, initial_pose, **controller_params):
     return sim, ctl
 
 
-def distances(path: Path, track: np.ndarray) -> np.ndarray:
+def distances(path: GeometricPath, track: np.ndarray) -> np.ndarray:
     return np.array([abs(path.closest(x, y)[1].distance) for _, x, y, _ in track])
 
 
-def progress(path: Path, track: np.ndarray) -> np.ndarray:
+def progress(path: GeometricPath, track: np.ndarray) -> np.ndarray:
     index, out = 0, []
     for _, x, y, _ in track:
         index, proj = path.locate(x, y, index)
@@ -216,11 +216,11 @@ def test_new_path_replaces_the_old_one_while_moving(ros_context, executor) -> No
     _, ctl = start_pair(ros_context, executor, (0.0, 0.0, 0.0), stop_at_end=False)
     probe = Probe(ros_context, executor)
     probe.speed_pub.publish(Float64(data=1.0))
-    probe.path_pub.publish(path_msg(to_poses(Path([Line((0.0, 0.0), (50.0, 0.0))]))))
+    probe.path_pub.publish(path_msg(to_poses(GeometricPath([Line((0.0, 0.0), (50.0, 0.0))]))))
     assert spin_until(executor, lambda: len(probe.torques) > 800, 30.0)
     n = len(probe.torques)
     # the same line, shifted 0.5 m to the left: the new error asks for a bounded response
-    probe.path_pub.publish(path_msg(to_poses(Path([Line((0.0, 0.5), (50.0, 0.5))]))))
+    probe.path_pub.publish(path_msg(to_poses(GeometricPath([Line((0.0, 0.5), (50.0, 0.5))]))))
     # the path is prepared off the control callback: taken some steps later, however many
     assert spin_until(executor, lambda: ctl.controller.path is not None
                       and ctl.controller.path.start[1] == 0.5, 30.0)
@@ -229,12 +229,12 @@ def test_new_path_replaces_the_old_one_while_moving(ros_context, executor) -> No
     tau = np.array(probe.torques)
     jump = np.max(np.abs(np.diff(tau[n - 5:m + 200], axis=0)))
     # what the new 0.5 m error requires, from the core law at the cruise state on the old line
-    from dpf_control.controller import Controller, ControllerConfig
+    from dpf_control.core.controller import Controller, ControllerConfig
 
     core = Controller(ControllerConfig(stop_at_end=False))
-    core.set_path(Path([Line((0.0, 0.0), (50.0, 0.0))]), 8.0, 0.0, 0.0)
+    core.set_path(GeometricPath([Line((0.0, 0.0), (50.0, 0.0))]), 8.0, 0.0, 0.0)
     old = core.step(0.0, 8.0, 0.0, 0.0, 1.0, 0.0, 1.0)
-    core.set_path(Path([Line((0.0, 0.5), (50.0, 0.5))]), 8.0, 0.0, 0.0)
+    core.set_path(GeometricPath([Line((0.0, 0.5), (50.0, 0.5))]), 8.0, 0.0, 0.0)
     new = core.step(0.0, 8.0, 0.0, 0.0, 1.0, 0.0, 1.0)
     required = max(abs(new.tau_r - old.tau_r), abs(new.tau_l - old.tau_l))
     assert 0.5 * required < jump < 1.1 * required
@@ -245,8 +245,8 @@ def test_new_path_replaces_the_old_one_while_moving(ros_context, executor) -> No
 def test_shipped_yaml_matches_the_declared_parameters(ros_context) -> None:
     import yaml
 
-    from dpf_control.controller_params import PARAMETERS
-    from dpf_control.resources import config_file
+    from dpf_control.analysis.resources import config_file
+    from dpf_control.core.controller_params import PARAMETERS
 
     path = config_file('controller.yaml')
     values = yaml.safe_load(path.read_text())['/dpf_controller']['ros__parameters']
@@ -268,8 +268,7 @@ def test_every_odometry_message_gets_one_stamped_answer(ros_context, executor, c
     warning; every answer carries the stamp of the state it answers."""
     import rclpy.node
 
-    from dpf_control import cdr
-
+    from dpf_control.bags import cdr
     ctl = ControllerNode(context=ros_context)
     show_warnings(ctl)
     executor.add_node(ctl)

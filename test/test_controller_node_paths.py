@@ -13,10 +13,10 @@ from std_msgs.msg import Float64MultiArray
 from test_controller_node import MIXED, path_msg
 from visualization_msgs.msg import MarkerArray
 
-from dpf_control.node import LATCHED, ControllerNode
-from dpf_control.paths import MARKER_MAX_POINTS, Path, to_poses
-from dpf_control.pathspec import parse_spec_text
-from dpf_control.rosutil import spin_until
+from dpf_control.core.paths import MARKER_MAX_POINTS, GeometricPath, to_poses
+from dpf_control.core.pathspec import parse_spec_text
+from dpf_control.ros.controller_node import LATCHED, ControllerNode
+from dpf_control.ros.rosutil import spin_until
 
 pytestmark = pytest.mark.ros
 
@@ -46,14 +46,14 @@ class Feeder:
     def send_path(self, msg: PathMsg) -> None:
         self.path_pub.publish(msg)
 
-    def wait_path(self, path: Path | None = None) -> None:
+    def wait_path(self, path: GeometricPath | None = None) -> None:
         if path is None:
             ok = spin_until(self.executor, lambda: self.ctl._pending_path is not None, 30.0)
         else:
             ok = spin_until(self.executor, lambda: self._has(path), 30.0)
         assert ok
 
-    def _has(self, path: Path) -> bool:
+    def _has(self, path: GeometricPath) -> bool:
         new = self.ctl._pending_path or self.ctl.controller.path
         return new is not None and len(new) == len(path) and math.isclose(
             new.length, path.length, rel_tol=1e-9)
@@ -181,7 +181,7 @@ def test_zero_quaternions_are_refused(ros_context, executor) -> None:
 def test_guarded_callbacks_log_and_fall_back(ros_context) -> None:
     import rclpy.node
 
-    from dpf_control.rosutil import guarded
+    from dpf_control.ros.rosutil import guarded
 
     node = rclpy.node.Node('guard', context=ros_context)
     calls: list[str] = []
@@ -204,8 +204,8 @@ def test_guarded_callbacks_log_and_fall_back(ros_context) -> None:
 def test_simulator_callbacks_survive_exceptions(ros_context, executor) -> None:
     from std_srvs.srv import Trigger
 
-    from dpf_control.rosutil import call_service
-    from dpf_sim.node import SimulatorNode
+    from dpf_control.ros.rosutil import call_service
+    from dpf_control.ros.simulator_node import SimulatorNode
 
     sim = SimulatorNode(context=ros_context)
     executor.add_node(sim)

@@ -10,28 +10,28 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from dpf_control import closed_loop
-from dpf_control.controller import Controller, ControllerConfig
-from dpf_control.geometry import Arc, Line
-from dpf_control.paths import Path
+from dpf_control.core import closed_loop
+from dpf_control.core.controller import Controller, ControllerConfig
+from dpf_control.core.geometry import Arc, Line
+from dpf_control.core.paths import GeometricPath
 from dpf_sim.integrate import Plant
 from dpf_sim.model import base_pose, forward_speed, state_from_pose, yaw_rate
 from dpf_sim.params import RobotParams
 
 P = RobotParams()
 PERIOD = 0.01
-LINE = Path([Line((0.0, 0.0), (300.0, 0.0))])
+LINE = GeometricPath([Line((0.0, 0.0), (300.0, 0.0))])
 # out 30 m east, a left U-turn of radius 5, back 30 m west at y = 10
-U_TURN = Path([Line((0.0, 0.0), (30.0, 0.0)),
-               Arc((30.0, 5.0), 5.0, -math.pi / 2, math.pi),
-               Line((30.0, 10.0), (0.0, 10.0))])
+U_TURN = GeometricPath([Line((0.0, 0.0), (30.0, 0.0)),
+                        Arc((30.0, 5.0), 5.0, -math.pi / 2, math.pi),
+                        Line((30.0, 10.0), (0.0, 10.0))])
 
 
 @dataclass
 class Loop:
     """The core controller driving the core plant, step by step, with the robot movable."""
 
-    path: Path
+    path: GeometricPath
     config: ControllerConfig = field(default_factory=lambda: ControllerConfig(stop_at_end=False))
     pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
@@ -62,7 +62,7 @@ class Loop:
         self.x = state_from_pose(x, y, yaw, P)
 
 
-def progress(path: Path, x: float, y: float) -> float:
+def progress(path: GeometricPath, x: float, y: float) -> float:
     index, proj = path.closest(x, y)
     return path.global_s(index, proj)
 
@@ -122,8 +122,9 @@ def test_a_robot_moved_across_re_acquires_the_path_where_it_is() -> None:
 def test_small_moves_do_not_relocate_but_time_going_back_does() -> None:
     """Within ``relocate_distance`` (a narrow U-turn: the way back 0.8 m off the way out) only
     a stamp going backwards (a restarted simulator) tells that the robot is somewhere else."""
-    narrow = Path([Line((0.0, 0.0), (30.0, 0.0)), Arc((30.0, 0.4), 0.4, -math.pi / 2, math.pi),
-                   Line((30.0, 0.8), (0.0, 0.8))])
+    narrow = GeometricPath([Line((0.0, 0.0), (30.0, 0.0)),
+                            Arc((30.0, 0.4), 0.4, -math.pi / 2, math.pi),
+                            Line((30.0, 0.8), (0.0, 0.8))])
     ctl = Controller(ControllerConfig(stop_at_end=False))
     ctl.set_path(narrow, 15.0 + P.d, 0.8, math.pi)        # on the way back, heading west
     for k in range(10):
@@ -158,7 +159,7 @@ def test_relocate_distance_is_validated() -> None:
 def test_velocity_peers_re_acquire_after_a_move(mode: str) -> None:
     """The peers too: moved back to the start after the U-turn, they follow the first line
     again instead of heading for the segment they were on."""
-    from dpf_control.controllers import make_controller
+    from dpf_control.core.controllers import make_controller
 
     loop = Loop(U_TURN, ControllerConfig(mode=mode, stop_at_end=False))
     loop.ctl = make_controller(loop.config)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from conftest import DOMAIN_ID
 
-from dpf_control import demo
+from dpf_control.tools import demo
 
 pytestmark = pytest.mark.ros
 
@@ -84,7 +84,7 @@ def test_ctrl_c_stops_the_demo_quietly(tmp_path):
 
     from processes import alive, children_of, wait_for
 
-    proc = subprocess.Popen([sys.executable, '-m', 'dpf_control.demo', '--out',
+    proc = subprocess.Popen([sys.executable, '-m', 'dpf_control.tools.demo', '--out',
                              str(tmp_path / 'demo'), '--only', 'paper_3_3_1_circle',
                              '--workers', '1'], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, process_group=0,

@@ -16,16 +16,18 @@ from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.typesys import Stores, get_typestore
 
-from dpf_control.closed_loop import Trace, run
-from dpf_control.geometry import Arc, Line
-from dpf_control.metrics import compute_metrics
-from dpf_control.paths import Path, to_poses
-from dpf_control.runlog import RunLogError, read_run
-from dpf_control.tools.eval_cli import evaluate, main
+from dpf_control.analysis.evaluation import evaluate
+from dpf_control.analysis.metrics import compute_metrics
+from dpf_control.analysis.runlog import RunLogError, read_run
+from dpf_control.core.closed_loop import Trace, run
+from dpf_control.core.geometry import Arc, Line
+from dpf_control.core.paths import GeometricPath, to_poses
+from dpf_control.tools.eval_cli import main
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types
-PATH = Path([Line((0.0, 0.0), (3.0, 0.0)), Arc.from_heading((3.0, 0.0), 0.0, 2.0, math.pi / 2)])
+PATH = GeometricPath([Line((0.0, 0.0), (3.0, 0.0)),
+                      Arc.from_heading((3.0, 0.0), 0.0, 2.0, math.pi / 2)])
 PERIOD = 0.02
 SPEED = 1.0
 WALL = 1_700_000_000_000_000_000  # log times: a wall clock, unlike the simulated stamps
@@ -69,7 +71,7 @@ def torques(tau_r: float, tau_l: float) -> object:
         data=np.array([tau_r, tau_l], dtype=float))
 
 
-def path_msg(path: Path) -> object:
+def path_msg(path: GeometricPath) -> object:
     return T['nav_msgs/msg/Path'](
         header=header(0), poses=[T['geometry_msgs/msg/PoseStamped'](header=header(0),
                                                                     pose=pose(*p))
@@ -111,7 +113,7 @@ def write_bag(bag: FsPath, messages: list[Message], storage: str = 'mcap') -> Fs
     return bag
 
 
-def trace_messages(trace: Trace, path: Path = PATH, *, with_odom: bool = True,
+def trace_messages(trace: Trace, path: GeometricPath = PATH, *, with_odom: bool = True,
                    with_path: bool = True) -> list[Message]:
     """A bag as the nodes record it: path and speed first, then odometry and its answer."""
     msgs: list[Message] = []
@@ -221,7 +223,7 @@ def test_desired_speed_is_a_step_function_with_a_fallback(tmp_path: FsPath) -> N
 
 
 def test_repeated_stamps_are_dropped_and_the_last_path_counts(tmp_path: FsPath) -> None:
-    other = Path([Line((0.0, 1.0), (5.0, 1.0))])
+    other = GeometricPath([Line((0.0, 1.0), (5.0, 1.0))])
     runs = small_run(6)
     msgs: list[Message] = [('/path', 'nav_msgs/msg/Path', WALL - 2, path_msg(other))]
     msgs += [m for k, m in runs if k < 2]  # driven on the old path
@@ -384,11 +386,11 @@ def test_evaluate_in_process(bag: FsPath, trace: Trace) -> None:
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 def test_fast_decoders_give_exactly_the_typed_result(trace: Trace, tmp_path: FsPath,
                                                      storage: str) -> None:
-    """/odom and /wheel_torques read by dpf_control.cdr equal rosbags' typed decoding, array
+    """/odom and /wheel_torques read by dpf_control.bags.cdr equal rosbags' typed decoding, array
     for array, also with torque messages that carry a layout (a labelled dimension)."""
     import dataclasses
 
-    from dpf_control.runlog import read_run
+    from dpf_control.analysis.runlog import read_run
 
     messages = trace_messages(trace)
     dims, layout = T['std_msgs/msg/MultiArrayDimension'], T['std_msgs/msg/MultiArrayLayout']
@@ -417,7 +419,7 @@ def test_fast_decoders_give_exactly_the_typed_result(trace: Trace, tmp_path: FsP
 
 
 def test_read_run_opens_the_bag_once(bag: FsPath, monkeypatch: pytest.MonkeyPatch) -> None:
-    import dpf_control.bag as bag_module
+    import dpf_control.bags.bag as bag_module
 
     opened: list[object] = []
     original = bag_module._open_reader

@@ -21,13 +21,13 @@ from nav_msgs.msg import Path as PathMsg
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from dpf_control import cdr
-from dpf_control.geometry import Arc, Line
-from dpf_control.node import LATCHED, ControllerNode
-from dpf_control.paths import Path
-from dpf_control.rosutil import call_service, spin_for, spin_until
-from dpf_control.tools.path_cli import to_message
-from dpf_sim.node import SimulatorNode
+from dpf_control.bags import cdr
+from dpf_control.core.geometry import Arc, Line
+from dpf_control.core.paths import GeometricPath
+from dpf_control.ros.controller_node import LATCHED, ControllerNode
+from dpf_control.ros.path_message import to_message
+from dpf_control.ros.rosutil import call_service, spin_for, spin_until
+from dpf_control.ros.simulator_node import SimulatorNode
 from dpf_sim.params import RobotParams
 
 pytestmark = pytest.mark.ros
@@ -38,9 +38,9 @@ WAIT = 60.0          # generous wall-time limit of one condition (s)
 REAL_TIME_FACTOR = 3.0  # realtime runs: 3 simulated seconds per wall second
 DRAIN = 0.1          # spinning to run what the executor queued for a removed node (s)
 # 40 m east, a left U-turn of radius 10, 40 m back west at y = 20
-U_TURN = Path([Line((0.0, 0.0), (40.0, 0.0)),
-               Arc((40.0, 10.0), 10.0, -math.pi / 2, math.pi),
-               Line((40.0, 20.0), (0.0, 20.0))])
+U_TURN = GeometricPath([Line((0.0, 0.0), (40.0, 0.0)),
+                        Arc((40.0, 10.0), 10.0, -math.pi / 2, math.pi),
+                        Line((40.0, 20.0), (0.0, 20.0))])
 # Lockstep is deterministic: the speed loop is first order (no overshoot of the desired speed)
 # and every start is on the path, at rest, facing along it. In realtime a loaded machine can
 # starve the loop, the simulator then holding a torque for longer (up to command_timeout):
@@ -52,7 +52,8 @@ BOUNDS = {'lockstep': (SPEED + 0.1, 0.25), 'realtime': (1.5 * SPEED, 0.5)}
 class Monitor:
     """Watches ``/odom``: the speed, the distance of ``P_l`` to the path and its progress."""
 
-    def __init__(self, context: rclpy.Context, executor: Any, path: Path, mode: str) -> None:
+    def __init__(self, context: rclpy.Context, executor: Any, path: GeometricPath,
+                 mode: str) -> None:
         self.node = rclpy.node.Node('fault_monitor', context=context)
         self.path = path
         self.speed_bound, self.cross_track_bound = BOUNDS[mode]

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import ast
 import math
-from pathlib import Path as FsPath
 
 import numpy as np
 import pytest
 
-from dpf_control.errors import PathError
-from dpf_control.geometry import (
+from dpf_control.core.errors import PathError
+from dpf_control.core.geometry import (
     Arc,
     Line,
     Projection,
@@ -20,7 +18,6 @@ from dpf_control.geometry import (
 )
 
 PI = math.pi
-CORE_MODULES = ('geometry', 'paths', 'pathspec', 'errors')
 
 LEFT_ARC = Arc((0.0, 0.0), 5.0, 0.0, PI / 2)     # from (5, 0) heading north, turning left
 RIGHT_ARC = Arc((0.0, 0.0), 5.0, 0.0, -PI / 2)   # from (5, 0) heading south, turning right
@@ -247,19 +244,3 @@ def test_wrap_angle_range():
     assert wrap_angle(-PI) == PI
     assert wrap_angle(3 * PI / 2) == approx(-PI / 2)
     assert wrap_angle(-7.0) == approx(-7.0 + 2 * PI)
-
-
-def test_core_modules_do_not_import_ros():
-    package = FsPath(__file__).resolve().parents[1] / 'dpf_control'
-    for name in CORE_MODULES:
-        tree = ast.parse((package / f'{name}.py').read_text())
-        for node in ast.walk(tree):
-            if isinstance(node, ast.Import):
-                roots = [alias.name.split('.')[0] for alias in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                roots = [(node.module or '').split('.')[0]]
-            else:
-                continue
-            for root in roots:
-                assert root not in {'rclpy', 'rosbags'} and not root.endswith('_msgs'), (
-                    f'{name}.py imports {root}')

@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from dpf_control.batch import run_batch
-from dpf_control.closed_loop import run
-from dpf_control.controller import ControllerConfig
-from dpf_control.geometry import Arc
-from dpf_control.paths import Path, from_poses, to_poses
-from dpf_control.pathspec import parse_spec_text
+from dpf_control.core.batch import run_batch
+from dpf_control.core.closed_loop import run
+from dpf_control.core.controller import ControllerConfig
+from dpf_control.core.geometry import Arc
+from dpf_control.core.paths import GeometricPath, from_poses, to_poses
+from dpf_control.core.pathspec import parse_spec_text
 
 R = 5.0
 TWO_LAPS = parse_spec_text(f'start 0 {-R} 0; arc {R} 720')
@@ -31,7 +31,7 @@ def test_laps_in_the_spec_are_arcs_of_at_most_half_a_turn():
     assert parse_spec_text('arc 2 -540').length == pytest.approx(3 * math.pi * 2)
 
 
-def turning(path: Path) -> float:
+def turning(path: GeometricPath) -> float:
     """Total signed turning (rad) of a path: arcs' sweeps plus corners."""
     return sum(s.sweep for s in path if isinstance(s, Arc)) + sum(
         c for _, c in path.heading_breaks())
@@ -61,7 +61,7 @@ def test_sparse_laps_read_back(path):
     assert back.length == pytest.approx(path.length, rel=1e-12)
 
 
-def lap_count_ok(path: Path, trace_segment: np.ndarray) -> None:
+def lap_count_ok(path: GeometricPath, trace_segment: np.ndarray) -> None:
     assert np.all(np.diff(trace_segment) >= 0)          # never back, never another lap
     assert np.all(np.diff(trace_segment) <= 1)          # and never skips one
     assert trace_segment[-1] == len(path) - 1
@@ -104,7 +104,7 @@ def test_followed_lap_after_lap_in_the_closed_loop(name):
 
 
 def test_a_new_path_is_acquired_on_its_first_lap():
-    from dpf_control.controller import Controller
+    from dpf_control.core.controller import Controller
 
     ctl = Controller()
     dense = FORMS['two laps dense']

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from dpf_control import law
+from dpf_control.core import law
 from dpf_sim import model
 from dpf_sim.integrate import Plant
 from dpf_sim.params import RobotParams

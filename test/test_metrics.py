@@ -10,15 +10,21 @@ from pathlib import Path as FsPath
 import numpy as np
 import pytest
 
-from dpf_control import metrics as metrics_module
-from dpf_control.closed_loop import run
-from dpf_control.geometry import Arc, Line
-from dpf_control.metrics import RunMetrics, Tolerances, compute_metrics, format_table, run_series
-from dpf_control.paths import Path
+from dpf_control.analysis import metrics as metrics_module
+from dpf_control.analysis.metrics import (
+    RunMetrics,
+    Tolerances,
+    compute_metrics,
+    format_table,
+    run_series,
+)
+from dpf_control.core.closed_loop import run
+from dpf_control.core.geometry import Arc, Line
+from dpf_control.core.paths import GeometricPath
 from dpf_sim.params import RobotParams
 
 P = RobotParams()
-LINE = Path([Line((0.0, 0.0), (20.0, 0.0))])
+LINE = GeometricPath([Line((0.0, 0.0), (20.0, 0.0))])
 
 
 def straight_run(t: np.ndarray, x_l: np.ndarray, h: np.ndarray, **kw: object) -> RunMetrics:
@@ -105,7 +111,8 @@ def test_chatter_inside_the_deadband_is_not_counted() -> None:
 
 
 def test_cross_track_sign_is_left_positive_and_follows_segments() -> None:
-    path = Path([Line((0.0, 0.0), (5.0, 0.0)), Arc.from_heading((5.0, 0.0), 0.0, 2.0, math.pi)])
+    path = GeometricPath([Line((0.0, 0.0), (5.0, 0.0)),
+                          Arc.from_heading((5.0, 0.0), 0.0, 2.0, math.pi)])
     # P_l on the far side of the arc, 0.1 m outside (right of travel): (5, 4.1) heading -pi
     s = run_series([0.0, 1.0, 2.0], [1.0, 7.0, 5.0 + P.d], [0.2, 2.0 - P.d, 4.1],
                    [0.0, math.pi / 2, math.pi], 1.0, 0.0, np.zeros((3, 2)), 1.0, path)
@@ -225,7 +232,8 @@ def test_reference_point_offset_L_moves_P_l() -> None:
 # --- against the controller ------------------------------------------------------------------
 
 def test_cross_track_error_equals_the_controllers_h1() -> None:
-    path = Path([Line((0.0, 0.0), (4.0, 0.0)), Arc.from_heading((4.0, 0.0), 0.0, 3.0, 1.5)])
+    path = GeometricPath([Line((0.0, 0.0), (4.0, 0.0)),
+                          Arc.from_heading((4.0, 0.0), 0.0, 3.0, 1.5)])
     trace = run(path, initial_pose=(-0.5, 0.6, 0.2), desired_speed=1.0, duration=16.0,
                 period=0.02)
     m = compute_metrics(trace.t, trace.x, trace.y, trace.yaw, trace.v, trace.w, trace.tau,
@@ -291,6 +299,5 @@ def test_the_metrics_core_is_pure() -> None:
 
 
 def test_plots_import_matplotlib_lazily() -> None:
-    from dpf_control import plots
-
+    from dpf_control.analysis import plots
     assert 'matplotlib' not in _imports(plots.__file__, top_level_only=True)

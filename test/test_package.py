@@ -1,4 +1,4 @@
-"""Packaging: a colcon build of the package, the console scripts, and the purity of the core.
+"""Packaging: a colcon build of the package and the console scripts (the layout: test_layout.py).
 
 The colcon build runs on a copy of the package's sources in a temporary workspace (the
 repository itself holds ``.venv``, which colcon would crawl), with the venv's ``bin`` first on
@@ -24,15 +24,6 @@ SOURCES = ('setup.py', 'setup.cfg', 'package.xml', 'resource', 'config', 'dpf_co
            'dpf_sim')
 """What the package build needs from the repository."""
 
-# Modules that must not depend on ROS: all of dpf_sim but the node, and dpf_control's core.
-CORE_SIM_EXCLUDE = {'node.py'}
-CORE_CONTROL_PATTERNS = ('geometry.py', 'paths*.py', 'pathspec*.py', 'law.py', 'metrics*.py',
-                         'controller.py', 'closed_loop.py', 'errors.py', 'cdr.py',
-                         'velocity*.py', 'wheel_pi.py', 'pure_pursuit.py', 'stanley.py',
-                         'controllers.py', 'benchmark.py', 'compare.py')
-FORBIDDEN_EXACT = {'rclpy', 'rosbags', 'mcap', 'mcap_ros2', 'rosbag2_py'}
-FORBIDDEN_SUFFIXES = ('_msgs', '_srvs', '_interfaces')
-FORBIDDEN_PREFIXES = ('rosidl', 'rclpy', 'rosbags', 'mcap')
 
 
 def executables() -> dict[str, str]:
@@ -123,7 +114,7 @@ def test_colcon_install_is_found_through_the_ament_index(workspace: Workspace) -
     script = (
         'import dpf_sim, dpf_control\n'
         'from ament_index_python.packages import get_package_share_directory\n'
-        'from dpf_control.resources import config_file\n'
+        'from dpf_control.analysis.resources import config_file\n'
         f'print(get_package_share_directory({PACKAGE!r}))\n'
         'print(dpf_sim.__file__)\n'
         'print(config_file("sim.yaml"))\n'
@@ -165,102 +156,6 @@ def test_venv_console_scripts_help_exits_zero(tmp_path: Path) -> None:
     for name, (code, out) in results.items():
         assert code == 0, f'{name} --help exited {code}:\n{out}'
         assert 'usage:' in out, name
-
-
-# --- purity of the core ------------------------------------------------------------------------
-
-def core_modules() -> list[Path]:
-    sim = [p for p in sorted((REPO / 'dpf_sim').glob('*.py')) if p.name not in CORE_SIM_EXCLUDE]
-    control = sorted({p for pattern in CORE_CONTROL_PATTERNS
-                      for p in (REPO / 'dpf_control').glob(pattern)})
-    return sim + control
-
-
-def _forbidden(module: str) -> bool:
-    top = module.split('.')[0]
-    return (top in FORBIDDEN_EXACT or top.endswith(FORBIDDEN_SUFFIXES)
-            or top.startswith(FORBIDDEN_PREFIXES))
-
-
-def _is_type_checking(test: ast.expr) -> bool:
-    return (isinstance(test, ast.Name) and test.id == 'TYPE_CHECKING') or (
-        isinstance(test, ast.Attribute) and test.attr == 'TYPE_CHECKING')
-
-
-def imported_modules(path: Path) -> list[tuple[int, str]]:
-    """Every module a file imports (any depth, also inside functions), except under
-    ``if TYPE_CHECKING:``; also ``importlib.import_module('x')`` / ``__import__('x')``."""
-    tree = ast.parse(path.read_text(), filename=str(path))
-    found: list[tuple[int, str]] = []
-
-    def visit(node: ast.AST) -> None:
-        if isinstance(node, ast.If) and _is_type_checking(node.test):
-            for child in node.orelse:
-                visit(child)
-            return
-        if isinstance(node, ast.Import):
-            found.extend((node.lineno, alias.name) for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            found.append((node.lineno, node.module))
-        elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant):
-            func = node.func
-            name = func.attr if isinstance(func, ast.Attribute) else getattr(func, 'id', '')
-            if name in ('import_module', '__import__') and isinstance(node.args[0].value, str):
-                found.append((node.lineno, node.args[0].value))
-        for child in ast.iter_child_nodes(node):
-            visit(child)
-
-    visit(tree)
-    return found
-
-
-def test_core_modules_are_found() -> None:
-    names = {p.name for p in core_modules()}
-    assert {'model.py', 'integrate.py', 'params.py', 'noise.py'} <= names
-    assert 'node.py' not in names
-
-
-@pytest.mark.parametrize('path', core_modules(), ids=lambda p: f'{p.parent.name}/{p.name}')
-def test_core_module_does_not_import_ros(path: Path) -> None:
-    bad = [f'{path.relative_to(REPO)}:{line}: {name}' for line, name in imported_modules(path)
-           if _forbidden(name)]
-    assert not bad, 'the core must stay free of ROS and bag libraries:\n' + '\n'.join(bad)
-
-
-def test_purity_check_catches_ros_imports(tmp_path: Path) -> None:
-    """The checker itself: direct, nested, lazy and dynamic imports are all caught."""
-    sample = tmp_path / 'sample.py'
-    sample.write_text(
-        'from typing import TYPE_CHECKING\n'
-        'import math, nav_msgs.msg\n'
-        'if TYPE_CHECKING:\n'
-        '    import rclpy\n'
-        'def f():\n'
-        '    from rosbags.rosbag2 import Writer\n'
-        '    import importlib\n'
-        '    importlib.import_module("std_srvs.srv")\n'
-        'class C:\n'
-        '    def g(self):\n'
-        '        from mcap.writer import Writer\n'
-    )
-    bad = sorted(name for _, name in imported_modules(sample) if _forbidden(name))
-    assert bad == ['mcap.writer', 'nav_msgs.msg', 'rosbags.rosbag2', 'std_srvs.srv']
-
-
-def test_core_modules_import_without_ros_at_run_time() -> None:
-    """Importing every core module (and what they import) loads no ROS module."""
-    modules = [f'{p.parent.name}.{p.stem}' for p in core_modules()]
-    script = (
-        'import importlib, sys\n'
-        f'for name in {modules!r}:\n'
-        '    importlib.import_module(name)\n'
-        'print("\\n".join(sorted(sys.modules)))\n'
-    )
-    proc = subprocess.run([sys.executable, '-c', script], cwd=REPO, capture_output=True,
-                          text=True, timeout=60)
-    assert proc.returncode == 0, proc.stderr
-    loaded = [m for m in proc.stdout.split() if _forbidden(m)]
-    assert not loaded, f'core modules pulled in {loaded}'
 
 
 @pytest.mark.parametrize('tool,needle', [('record', '--recover'), ('replay', '--start-paused'),

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from dpf_control.errors import PathError, PathSpecError
-from dpf_control.geometry import (
+from dpf_control.core.errors import PathError, PathSpecError
+from dpf_control.core.geometry import (
     MAX_COORDINATE,
     MAX_RADIUS,
     MIN_RADIUS,
@@ -17,8 +17,14 @@ from dpf_control.geometry import (
     yaw_from_quaternion,
     yaws_from_quaternions,
 )
-from dpf_control.paths import MAX_PATH_LENGTH, MAX_POSES, MAX_SEGMENTS, Path, from_poses
-from dpf_control.pathspec import parse_spec_text
+from dpf_control.core.paths import (
+    MAX_PATH_LENGTH,
+    MAX_POSES,
+    MAX_SEGMENTS,
+    GeometricPath,
+    from_poses,
+)
+from dpf_control.core.pathspec import parse_spec_text
 
 
 @pytest.mark.parametrize(('text', 'message'), [
@@ -68,7 +74,7 @@ def test_segments_check_their_limits():
     half = [Arc((0.0, 0.0), 5e5, 0.0, math.pi), Arc((0.0, 0.0), 5e5, math.pi, math.pi)]
     assert 8 * half[0].length > MAX_PATH_LENGTH
     with pytest.raises(PathError, match='length'):
-        Path(half * 4)
+        GeometricPath(half * 4)
 
 
 # --- quaternions -----------------------------------------------------------------------------
@@ -123,7 +129,7 @@ def test_dpf_path_refuses_absurd_paths_before_sending(spec, capsys):
 
 @pytest.mark.parametrize('heading', [1e300, -1.7976931348623157e308, 2 * math.pi * 1e9 + 0.3])
 def test_headings_are_read_modulo_a_turn(heading):
-    from dpf_control.geometry import segment_through
+    from dpf_control.core.geometry import segment_through
 
     wrapped = math.remainder(heading, 2 * math.pi)
     for make in (lambda h: Arc.from_heading((1.0, 2.0), h, 3.0, 1.0),

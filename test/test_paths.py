@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 from pathcheck import same_segment
 
-from dpf_control.errors import PathError
-from dpf_control.geometry import Arc, Line, Segment
-from dpf_control.paths import Path, circle, from_poses, pose_form, to_poses
+from dpf_control.core.errors import PathError
+from dpf_control.core.geometry import Arc, Line, Segment
+from dpf_control.core.paths import GeometricPath, circle, from_poses, pose_form, to_poses
 
 PI = math.pi
 TOL = 0.01
 
 
-def chain(*commands: tuple, start=(0.0, 0.0), heading=0.0) -> Path:
+def chain(*commands: tuple, start=(0.0, 0.0), heading=0.0) -> GeometricPath:
     """('line', L) / ('arc', R, deg; R < 0 = right) / ('turn', deg), each from the last end."""
     segments: list[Segment] = []
     point = start
@@ -32,7 +32,7 @@ def chain(*commands: tuple, start=(0.0, 0.0), heading=0.0) -> Path:
                                    math.copysign(math.radians(angle), radius))
         segments.append(seg)
         point, heading = seg.end, seg.end_heading
-    return Path(segments)
+    return GeometricPath(segments)
 
 
 # Two lines, a left arc and a right arc (ends at (10, 9), heading 0).
@@ -64,21 +64,21 @@ def test_point_tangent_heading_by_global_arc_length_clamp():
 
 def test_empty_path_and_gaps_are_refused():
     with pytest.raises(PathError, match='at least one segment'):
-        Path([])
+        GeometricPath([])
     first = Line((0.0, 0.0), (1.0, 0.0))
     with pytest.raises(PathError, match=r'gap of 0\.01 m between the end of segment 0'):
-        Path([first, Line((1.0, 0.01), (2.0, 0.0))])
-    Path([first, Line((1.0, 5e-7), (2.0, 0.0))])            # within the tolerance
-    Path([first, Line((1.0, 0.01), (2.0, 0.0))], position_tolerance=0.02)
+        GeometricPath([first, Line((1.0, 0.01), (2.0, 0.0))])
+    GeometricPath([first, Line((1.0, 5e-7), (2.0, 0.0))])            # within the tolerance
+    GeometricPath([first, Line((1.0, 0.01), (2.0, 0.0))], position_tolerance=0.02)
     with pytest.raises(PathError, match='segment 1 is not a Line or an Arc'):
-        Path([first, (1.0, 2.0)])
+        GeometricPath([first, (1.0, 2.0)])
 
 
 def test_full_circle_must_be_last():
     full = Arc((0.0, 1.0), 1.0, -PI / 2, 2 * PI)
-    Path([Line((-1.0, 0.0), (0.0, 0.0)), full])
+    GeometricPath([Line((-1.0, 0.0), (0.0, 0.0)), full])
     with pytest.raises(PathError, match='segment 0 is a full circle'):
-        Path([full, Line((0.0, 0.0), (1.0, 0.0))])
+        GeometricPath([full, Line((0.0, 0.0), (1.0, 0.0))])
 
 
 def test_heading_breaks():
@@ -157,7 +157,7 @@ def test_closest_picks_the_nearest_segment():
 
 
 def test_acquire_takes_the_earliest_pass_and_closest_the_nearest():
-    from dpf_control.pathspec import parse_spec_text
+    from dpf_control.core.pathspec import parse_spec_text
 
     eight = parse_spec_text('start 0 0 45; line 5; arc 5 270; line 10; arc -5 270; line 5')
     # 0.3 m right of the start: the crossing line (segment 2) passes through the point
@@ -232,7 +232,7 @@ def test_bad_form_and_tolerance():
 
 # --- dense poses -----------------------------------------------------------------------------
 
-def noisy_samples(path: Path, spacing: float, noise: float, seed: int) -> np.ndarray:
+def noisy_samples(path: GeometricPath, spacing: float, noise: float, seed: int) -> np.ndarray:
     """Positions every ``spacing`` along ``path``, each moved by less than ``noise``."""
     s = np.append(np.arange(0.0, path.length, spacing), path.length)
     xy = np.array([path.point_at(v) for v in s])
@@ -242,7 +242,7 @@ def noisy_samples(path: Path, spacing: float, noise: float, seed: int) -> np.nda
     return xy + np.column_stack([radius * np.cos(angle), radius * np.sin(angle)])
 
 
-def max_deviation(path: Path, xy: np.ndarray) -> float:
+def max_deviation(path: GeometricPath, xy: np.ndarray) -> float:
     return max(min(seg.distance_to(x, y) for seg in path) for x, y in xy)
 
 

@@ -8,10 +8,15 @@ import numpy as np
 import pytest
 from pathcheck import same_segment
 
-from dpf_control.errors import PathError, PathSpecError
-from dpf_control.geometry import Arc, Line
-from dpf_control.paths import Path, circle, from_poses, to_poses
-from dpf_control.pathspec import load_path_file, parse_spec_text, parse_spec_yaml, path_to_spec
+from dpf_control.core.errors import PathError, PathSpecError
+from dpf_control.core.geometry import Arc, Line
+from dpf_control.core.paths import GeometricPath, circle, from_poses, to_poses
+from dpf_control.core.pathspec import (
+    load_path_file,
+    parse_spec_text,
+    parse_spec_yaml,
+    path_to_spec,
+)
 
 PI = math.pi
 EXAMPLE_TEXT = 'start 0 0 0; line 5; arc 3 90; line 4; arc -2 90'
@@ -33,7 +38,7 @@ EXPECTED = (
 )
 
 
-def assert_same_path(a: Path, b: Path, tol: float = 1e-9) -> None:
+def assert_same_path(a: GeometricPath, b: GeometricPath, tol: float = 1e-9) -> None:
     assert len(a) == len(b)
     for x, y in zip(a.segments, b.segments, strict=True):
         assert same_segment(x, y, tol), (x, y)
@@ -43,7 +48,7 @@ def assert_same_path(a: Path, b: Path, tol: float = 1e-9) -> None:
 
 def test_example_text_by_hand():
     path = parse_spec_text(EXAMPLE_TEXT)
-    assert_same_path(path, Path(EXPECTED), 1e-12)
+    assert_same_path(path, GeometricPath(EXPECTED), 1e-12)
     assert path.end == pytest.approx((10.0, 9.0), abs=1e-12)
     assert path.end_heading == pytest.approx(0.0, abs=1e-12)
     assert path.heading_breaks() == []
@@ -56,7 +61,7 @@ def test_text_layout_comments_and_default_start():
     arc 3 90;  line 4
     ARC -2 90
     """
-    assert_same_path(parse_spec_text(text), Path(EXPECTED), 1e-12)
+    assert_same_path(parse_spec_text(text), GeometricPath(EXPECTED), 1e-12)
 
 
 @pytest.mark.parametrize(('statement', 'ccw'), [
@@ -108,16 +113,16 @@ def test_bad_text_names_the_statement_and_token(text, message, token):
 # --- YAML ------------------------------------------------------------------------------------
 
 def test_example_yaml_equals_the_text():
-    assert_same_path(parse_spec_yaml(EXAMPLE_YAML), Path(EXPECTED), 1e-12)
+    assert_same_path(parse_spec_yaml(EXAMPLE_YAML), GeometricPath(EXPECTED), 1e-12)
     mapping = {'segments': [{'line': 5}, {'arc': {'radius': 3, 'angle': 90}}, 'line 4',
                             {'arc': {'radius': -2, 'angle': 90}}]}
-    assert_same_path(parse_spec_yaml(mapping), Path(EXPECTED), 1e-12)
-    assert_same_path(parse_spec_yaml(f'"{EXAMPLE_TEXT}"'), Path(EXPECTED), 1e-12)
+    assert_same_path(parse_spec_yaml(mapping), GeometricPath(EXPECTED), 1e-12)
+    assert_same_path(parse_spec_yaml(f'"{EXAMPLE_TEXT}"'), GeometricPath(EXPECTED), 1e-12)
 
 
 def test_yaml_poses_are_sparse_with_degrees():
     path = parse_spec_yaml('poses: [[0, 0, 0], [5, 0, 0], [8, 3, 90], [8, 7, 90], [10, 9, 0]]')
-    assert_same_path(path, Path(EXPECTED))
+    assert_same_path(path, GeometricPath(EXPECTED))
 
 
 @pytest.mark.parametrize(('text', 'message', 'token'), [
@@ -168,7 +173,7 @@ def test_load_path_file(tmp_path):
     (tmp_path / 'p.txt').write_text(EXAMPLE_TEXT.replace('; ', '\n'))
     (tmp_path / 'bad.path').write_text('line 5\narc 3\n')
     for name in ('p.yaml', 'p.txt'):
-        assert_same_path(load_path_file(tmp_path / name), Path(EXPECTED), 1e-12)
+        assert_same_path(load_path_file(tmp_path / name), GeometricPath(EXPECTED), 1e-12)
     with pytest.raises(PathSpecError, match=r"bad\.path: statement 2 \(line 2\) 'arc 3'") as info:
         load_path_file(tmp_path / 'bad.path')
     assert info.value.statement == 2

@@ -18,10 +18,10 @@ import pytest
 from hypothesis import HealthCheck, Phase, assume, example, given, settings
 from hypothesis import strategies as st
 
-from dpf_control.batch import BatchController
-from dpf_control.controller import Controller, ControllerConfig
-from dpf_control.errors import PathError, PathSpecError
-from dpf_control.geometry import (
+from dpf_control.core.batch import BatchController
+from dpf_control.core.controller import Controller, ControllerConfig
+from dpf_control.core.errors import PathError, PathSpecError
+from dpf_control.core.geometry import (
     MAX_COORDINATE,
     Arc,
     Line,
@@ -29,8 +29,8 @@ from dpf_control.geometry import (
     yaw_from_quaternion,
     yaws_from_quaternions,
 )
-from dpf_control.paths import Path, from_poses
-from dpf_control.pathspec import parse_spec_text, parse_spec_yaml, path_to_spec
+from dpf_control.core.paths import GeometricPath, from_poses
+from dpf_control.core.pathspec import parse_spec_text, parse_spec_yaml, path_to_spec
 
 # no explain phase: it traces every line of the code under test while shrinking, minutes
 # for a controller step
@@ -87,7 +87,7 @@ def sane_segments(draw, max_segments: int = 6):
     return '; '.join(parts)
 
 
-def close_paths(a: Path, b: Path, tol: float = 1e-6) -> bool:
+def close_paths(a: GeometricPath, b: GeometricPath, tol: float = 1e-6) -> bool:
     """The same geometry: length, and point and heading at every joint of either path and
     between them (a full circle that ends a path reads back from poses as two half circles)."""
     if not math.isclose(a.length, b.length, rel_tol=tol, abs_tol=tol):
@@ -191,12 +191,12 @@ def test_quaternions_give_a_yaw_or_a_value_error(q):
     assert math.cos(yaws_from_quaternions(np.array([q]))[0] - yaw) == pytest.approx(1.0)
 
 
-def message_poses(path: Path, spacing: float | None) -> np.ndarray:
+def message_poses(path: GeometricPath, spacing: float | None) -> np.ndarray:
     """``path`` as dpf_path sends it, serialised, then read as the controller reads it."""
     from rclpy.serialization import serialize_message
 
-    from dpf_control import cdr
-    from dpf_control.tools.path_cli import to_message
+    from dpf_control.bags import cdr
+    from dpf_control.ros.path_message import to_message
 
     fields = cdr.decode_path(serialize_message(to_message(path, 'odom', spacing)))
     raw = np.array(fields.poses).reshape(-1, 7)
@@ -258,7 +258,8 @@ def test_projection_is_consistent(seg, x, y):
         assert seg.point_at(proj.s) == pytest.approx(proj.foot, abs=1e-7)
         assert seg.distance_to(x, y) == pytest.approx(abs(proj.distance), abs=1e-9)
     assert seg.distance_to(x, y) >= abs(proj.distance) - 1e-9
-    assert Path([seg]).distances(x, y)[0] == pytest.approx(seg.distance_to(x, y), abs=1e-7)
+    nearest = GeometricPath([seg]).distances(x, y)[0]
+    assert nearest == pytest.approx(seg.distance_to(x, y), abs=1e-7)
 
 
 @scaled('cheap')

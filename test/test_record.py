@@ -17,10 +17,10 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 
-from dpf_control import topics as tp
-from dpf_control.bag import bag_info, jazzy_typestore, mcap_path, read_messages
-from dpf_control.recorder import RecorderNode, clock_ns
-from dpf_control.rosutil import spin_for, spin_until
+from dpf_control.bags import topics as tp
+from dpf_control.bags.bag import bag_info, jazzy_typestore, mcap_path, read_messages
+from dpf_control.ros.recorder import RecorderNode, clock_ns
+from dpf_control.ros.rosutil import spin_for, spin_until
 
 pytestmark = pytest.mark.ros
 
@@ -179,12 +179,12 @@ def test_in_process_tap_records_what_a_subscription_records(ros_context, executo
     from rclpy.parameter import Parameter
     from std_msgs.msg import Float64
 
-    from dpf_control.geometry import Line
-    from dpf_control.node import LATCHED, ControllerNode
-    from dpf_control.paths import Path
-    from dpf_control.runner import IN_PROCESS
-    from dpf_control.tools.path_cli import to_message
-    from dpf_sim.node import SimulatorNode
+    from dpf_control.core.geometry import Line
+    from dpf_control.core.paths import GeometricPath
+    from dpf_control.ros.controller_node import LATCHED, ControllerNode
+    from dpf_control.ros.path_message import to_message
+    from dpf_control.ros.runner import IN_PROCESS
+    from dpf_control.ros.simulator_node import SimulatorNode
 
     tapped = RecorderNode(tmp_path / 'tap', context=ros_context, in_process=IN_PROCESS,
                           node_name='tapped')
@@ -205,7 +205,7 @@ def test_in_process_tap_records_what_a_subscription_records(ros_context, executo
                             if p.topic_name in IN_PROCESS], subscribed)
     assert spin_until(executor, lambda: speed_pub.get_subscription_count() == 3, TIMEOUT)
     speed_pub.publish(Float64(data=0.5))
-    path_pub.publish(to_message(Path([Line((0.0, 0.0), (5.0, 0.0))]), 'odom', None))
+    path_pub.publish(to_message(GeometricPath([Line((0.0, 0.0), (5.0, 0.0))]), 'odom', None))
     assert spin_until(executor, lambda: sim.stopped, TIMEOUT)
     assert spin_until(executor, lambda: subscribed.received == tapped.received, TIMEOUT)
     spin_for(executor, 0.2)
@@ -532,7 +532,7 @@ def test_regex_exclude_and_relative_names(ros_context, executor, tmp_path):
 
 
 def test_qos_overrides_file(ros_context, executor, tmp_path):
-    from dpf_control.recorder import load_qos_overrides
+    from dpf_control.ros.recorder import load_qos_overrides
 
     file = tmp_path / 'qos.yaml'
     file.write_text('/odom:\n  reliability: best_effort\n  history: keep_last\n  depth: 7\n'
@@ -577,7 +577,7 @@ def test_compressed_split_recording_with_its_time_base(ros_context, executor, tm
     assert len(list(bag.glob('bag_*.mcap'))) > 1
     values = [deserialize_message(m.data, Float64).data for m in read_messages(bag)]
     assert values == [float(i) for i in range(300)]
-    from dpf_control.bag_summary import describe_bag
+    from dpf_control.bags.bag_summary import describe_bag
 
     desc = describe_bag(bag)
     assert desc.compression == 'lz4' and desc.time_source == 'wall'
@@ -609,7 +609,7 @@ class _FullDisk:
 def test_full_disk_stops_the_recording_with_one_error(ros_context, executor, tmp_path):
     from std_msgs.msg import Float64
 
-    from dpf_control.bag import BagError, recover_bag
+    from dpf_control.bags.bag import BagError, recover_bag
 
     bag = tmp_path / 'bag'
     recorder = RecorderNode(bag, [tp.DESIRED_SPEED.name], time_source='wall', chunk_size=256,

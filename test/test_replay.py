@@ -13,10 +13,10 @@ import pytest
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 
-from dpf_control import topics as tp
-from dpf_control.bag import BagRecorder, make_qos, read_messages
-from dpf_control.player import Player
-from dpf_control.rosutil import call_service, spin_for, spin_until
+from dpf_control.bags import topics as tp
+from dpf_control.bags.bag import BagRecorder, make_qos, read_messages
+from dpf_control.ros.player import Player
+from dpf_control.ros.rosutil import call_service, spin_for, spin_until
 
 pytestmark = pytest.mark.ros
 

@@ -7,13 +7,13 @@ import pytest
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
-from dpf_control import cdr
-from dpf_control.bag import read_deserialized
-from dpf_control.node import ControllerNode
-from dpf_control.player import Player
-from dpf_control.rosutil import spin_until
-from dpf_control.runner import controller_parameters, run_scenario
-from dpf_control.scenario import load_runs
+from dpf_control.analysis.scenario import load_runs
+from dpf_control.bags import cdr
+from dpf_control.bags.bag import read_deserialized
+from dpf_control.ros.controller_node import ControllerNode
+from dpf_control.ros.player import Player
+from dpf_control.ros.rosutil import spin_until
+from dpf_control.ros.runner import controller_parameters, run_scenario
 
 pytestmark = pytest.mark.ros
 

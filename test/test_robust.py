@@ -1,4 +1,4 @@
-"""The robust and adaptive laws (dpf_control.robust) on the pure closed loop: the targets on
+"""The robust and adaptive laws (dpf_control.core.robust) on the pure closed loop: the targets on
 "real" plants (mass error, friction, delay, noise, a payload put on while moving), the nominal
 response of the paper, the building blocks, and a law switch at run time."""
 
@@ -10,11 +10,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from dpf_control import closed_loop, plant_study, robust
-from dpf_control.controller import Controller, ControllerConfig
-from dpf_control.geometry import Arc, Line
-from dpf_control.paths import Path, circle
-from dpf_control.robust import FLOAT_OPS, LawConfig, LawState
+from dpf_control.analysis import plant_study
+from dpf_control.core import closed_loop, robust
+from dpf_control.core.controller import Controller, ControllerConfig
+from dpf_control.core.geometry import Arc, Line
+from dpf_control.core.paths import GeometricPath, circle
+from dpf_control.core.robust import FLOAT_OPS, LawConfig, LawState
 from dpf_sim.params import PlantOptions, RobotParams
 
 P = RobotParams()
@@ -61,7 +62,7 @@ def test_nominal_plant_keeps_the_papers_response(law: str) -> None:
     """Section 3.2 (y = x, P_l from (0.8, 0.2) at rest, 1.414 m/s) on the model's own plant:
     ``h`` within 5 mm of ``h'' + k_d h' + k_p h = 0`` and the speed of ``v' = k_v (v_d - v)``."""
     cfg = ControllerConfig(stop_at_end=False, law=LawConfig(law=law))
-    line = Path([Line((0.0, 0.0), (200.0, 200.0))])
+    line = GeometricPath([Line((0.0, 0.0), (200.0, 200.0))])
     start = (0.8 - P.d, 0.2, 0.0)
     trace = closed_loop.run(line, cfg, initial_pose=start, desired_speed=1.414, duration=12.0)
     g = cfg.gains
@@ -126,7 +127,7 @@ def test_observer_estimates_a_constant_disturbance() -> None:
 
 
 def test_adaptive_torque_at_the_model_is_the_papers_computed_torque() -> None:
-    from dpf_control.law import ComputedTorque
+    from dpf_control.core.law import ComputedTorque
     cfg = LawConfig()
     st = LawState(P)
     k = robust.adapt_constants(lambda fn: fn(cfg, P))
@@ -154,8 +155,9 @@ def test_adaptive_estimates_stay_within_their_bounds() -> None:
 
 def test_adaptive_estimates_approach_the_plant() -> None:
     """On a heavy plant (x3 masses) the mass estimate moves from the model towards the plant."""
-    path = Path([Line((0.0, 0.0), (5.0, 0.0)), Arc((5.0, 3.0), 3.0, -math.pi / 2, math.pi / 2),
-                 Line((8.0, 3.0), (8.0, 30.0))])
+    path = GeometricPath([Line((0.0, 0.0), (5.0, 0.0)),
+                          Arc((5.0, 3.0), 3.0, -math.pi / 2, math.pi / 2),
+                          Line((8.0, 3.0), (8.0, 30.0))])
     cfg = ControllerConfig(stop_at_end=False, law=LawConfig(law='adaptive'))
     ctl = Controller(cfg)
     plant = P.with_mass_factors(3.0, 3.0)
@@ -218,9 +220,9 @@ def test_law_switch_while_moving_gives_no_torque_jump(first: str, second: str) -
 # --- scenario files ---------------------------------------------------------------------------
 
 def test_paper_scenarios_run_the_papers_law_and_real_plant_ones_compare_both() -> None:
-    from dpf_control.demo import REAL_PLANT
-    from dpf_control.resources import config_dir
-    from dpf_control.scenario import load_runs
+    from dpf_control.analysis.resources import config_dir
+    from dpf_control.analysis.scenario import load_runs
+    from dpf_control.tools.demo import REAL_PLANT
 
     for file in sorted((config_dir() / 'scenarios').glob('paper_*.yaml')):
         for run in load_runs(file):
@@ -236,11 +238,11 @@ def test_paper_scenarios_run_the_papers_law_and_real_plant_ones_compare_both() -
 def test_fig7_circle_offset_with_the_papers_law_goes_with_the_robust_law() -> None:
     """The circle of Fig. 7(b) (plant masses x2): the paper's law keeps its ~2.8 cm offset,
     the default law ends within 5 mm."""
-    from dpf_control.resources import config_dir
-    from dpf_control.scenario import load_runs
+    from dpf_control.analysis.resources import config_dir
+    from dpf_control.analysis.scenario import load_runs
 
     for run in load_runs(config_dir() / 'scenarios' / 'real_plant_mass_circle.yaml'):
-        from dpf_control.controller_params import PARAMETERS, config_from_values
+        from dpf_control.core.controller_params import PARAMETERS, config_from_values
         values = {k: d for k, (d, _) in PARAMETERS.items()}
         values.update(run.controller)
         trace = closed_loop.run(run.path, config_from_values(values), plant_params=run.robot,
@@ -283,7 +285,9 @@ def test_path_resent_while_moving_keeps_the_estimates_and_the_torque() -> None:
 
 
 def test_plant_study_prints_the_comparison_table(capsys: pytest.CaptureFixture[str]) -> None:
-    assert plant_study.main(['--laws', 'paper', 'dob']) == 0
+    from dpf_control.tools.plant_study import main
+
+    assert main(['--laws', 'paper', 'dob']) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0] == '| plant | paper | dob |'
     assert len(lines) == 2 + len(plant_study.PLANTS)
@@ -291,5 +295,5 @@ def test_plant_study_prints_the_comparison_table(capsys: pytest.CaptureFixture[s
     paper_cell, dob_cell = (c.strip() for c in mass.strip('|').split('|')[1:])
     assert float(paper_cell.split('/')[0]) > 50 > float(dob_cell.split('/')[0])
     with pytest.raises(SystemExit) as exc:
-        plant_study.main(['--laws', 'pid'])
+        main(['--laws', 'pid'])
     assert exc.value.code == 2

@@ -16,11 +16,12 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from dpf_control import pathspec, plant_study
-from dpf_control.node import LATCHED, ControllerNode
-from dpf_control.paths import to_poses
-from dpf_control.rosutil import spin_until
-from dpf_sim.node import SimulatorNode
+from dpf_control.analysis import plant_study
+from dpf_control.core import pathspec
+from dpf_control.core.paths import to_poses
+from dpf_control.ros.controller_node import LATCHED, ControllerNode
+from dpf_control.ros.rosutil import spin_until
+from dpf_control.ros.simulator_node import SimulatorNode
 from dpf_sim.params import RobotParams
 
 pytestmark = pytest.mark.ros
@@ -220,7 +221,6 @@ def test_default_law_with_odometry_noise_through_the_nodes(ros_context, executor
     """The real plant with the odometry noise of sensor_noise/low: the targets measured on the
     simulator's true state (sampled while spinning), not on the noisy odometry."""
     from dpf_sim import model
-
     noise = {'noise.position': 0.005, 'noise.yaw': 0.002, 'noise.linear': 0.01,
              'noise.angular': 0.005, 'noise.seed': 1}
     sim = SimulatorNode(context=ros_context, parameter_overrides=[

@@ -17,7 +17,7 @@ import pytest
 import yaml
 from processes import alive, children_of, wait_for
 
-from dpf_control.bag import bag_info, mcap_path, recover_bag
+from dpf_control.bags.bag import bag_info, mcap_path, recover_bag
 
 pytestmark = pytest.mark.ros
 

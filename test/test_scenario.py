@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from dpf_control.resources import config_dir
-from dpf_control.scenario import ScenarioError, load_runs
+from dpf_control.analysis.resources import config_dir
+from dpf_control.analysis.scenario import ScenarioError, load_runs
 
 BASE = {'name': 's', 'path': 'line 5', 'desired_speed': 1.0, 'duration': 2.0}
 

@@ -27,12 +27,18 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from dpf_control import cdr
-from dpf_control.resources import config_file
-from dpf_control.rosutil import call_service, spin_for, spin_until
+from dpf_control.analysis.resources import config_file
+from dpf_control.bags import cdr
+from dpf_control.ros.rosutil import call_service, spin_for, spin_until
+from dpf_control.ros.simulator_node import (
+    MAX_CATCH_UP,
+    PARAMETERS,
+    SimulatorNode,
+    build_config,
+    main,
+)
 from dpf_sim import model
 from dpf_sim.integrate import Plant
-from dpf_sim.node import MAX_CATCH_UP, PARAMETERS, SimulatorNode, build_config, main
 from dpf_sim.params import PlantOptions, RobotParams
 
 pytestmark = pytest.mark.ros
@@ -572,8 +578,9 @@ def test_run_time_parameter_changes(ros_context, executor) -> None:
 
 def test_executable_serves_a_lockstep_controller_and_stops_on_sigint(ros_context, executor
                                                                      ) -> None:
-    """``python -m dpf_sim.node --ros-args --params-file ...`` in its own process."""
-    cmd = [sys.executable, '-m', 'dpf_sim.node', '--ros-args', '--params-file',
+    """``python -m dpf_control.ros.simulator_node --ros-args --params-file ...`` in its own
+    process."""
+    cmd = [sys.executable, '-m', 'dpf_control.ros.simulator_node', '--ros-args', '--params-file',
            str(config_file('sim.yaml')), '-p', 'initial_pose:=[1.0, 2.0, 0.0]']
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -609,8 +616,8 @@ def test_stop_time_holds_the_state(ros_context, executor) -> None:
     from rclpy.parameter import Parameter
     from std_msgs.msg import Float64MultiArray
 
-    from dpf_control.rosutil import spin_until
-    from dpf_sim.node import SimulatorNode
+    from dpf_control.ros.rosutil import spin_until
+    from dpf_control.ros.simulator_node import SimulatorNode
 
     sim = SimulatorNode(context=ros_context, parameter_overrides=[
         Parameter('stop_time', value=0.05)])

@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from dpf_control import closed_loop
-from dpf_control.batch import run_batch
-from dpf_control.controller import Controller, ControllerConfig, speed_plan_for
-from dpf_control.geometry import Line
-from dpf_control.paths import Path, circle
-from dpf_control.pathspec import parse_spec_text
-from dpf_control.speed_plan import (
+from dpf_control.core import closed_loop
+from dpf_control.core.batch import run_batch
+from dpf_control.core.controller import Controller, ControllerConfig, speed_plan_for
+from dpf_control.core.geometry import Line
+from dpf_control.core.paths import GeometricPath, circle
+from dpf_control.core.pathspec import parse_spec_text
+from dpf_control.core.speed_plan import (
     TorqueModel,
     jump_speed_limit,
     plan_speed,
@@ -103,7 +103,7 @@ def test_jump_bound_below_the_steady_bound_and_symmetric_in_direction() -> None:
 
 def test_friction_costs_speed_on_a_line() -> None:
     """Viscous wheel friction f_v: cruising needs f_v v / r per wheel, so v <= T r / f_v."""
-    line = Path([Line((0.0, 0.0), (20.0, 0.0))])
+    line = GeometricPath([Line((0.0, 0.0), (20.0, 0.0))])
     tm = TorqueModel(P, E, 15.0, margin=0.8, viscous_friction=1.0)
     plan = plan_speed(line, tm)
     assert plan.binds
@@ -153,7 +153,7 @@ def test_capping_commutes_with_the_plan() -> None:
 
 def test_paper_paths_at_the_default_limit_do_not_bind() -> None:
     cfg = ControllerConfig()
-    for path in (circle((20.0, 20.0), 10.0), Path([Line((0.0, 0.0), (50.0, 0.0))]),
+    for path in (circle((20.0, 20.0), 10.0), GeometricPath([Line((0.0, 0.0), (50.0, 0.0))]),
                  parse_spec_text('start 0 0 0; line 5; arc 3 90; line 4; arc -2 90; line 3; '
                                  'arc 2 -180')):
         plan = speed_plan_for(path, cfg)
@@ -188,14 +188,14 @@ def test_plan_follows_configuration_changes() -> None:
 
 # --- the closed loop -------------------------------------------------------------------------
 
-def lines_longer_than(path: Path, length: float) -> list[int]:
+def lines_longer_than(path: GeometricPath, length: float) -> list[int]:
     """Lines longer than ``length`` but the last (the end stop, critically damped with
     ``k_stop = 1``, peaks at about 2.2 m/s over 6 m whatever the plan)."""
     return [i for i, seg in enumerate(path.segments[:-1])
             if isinstance(seg, Line) and seg.length > length]
 
 
-def closed_loop_figures(path: Path, v_d: float, limit: float, *, speed_plan: bool = True,
+def closed_loop_figures(path: GeometricPath, v_d: float, limit: float, *, speed_plan: bool = True,
                         initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
                         initial_speed: float | None = None) -> dict[str, float]:
     """Cross-track error after convergence, share of saturated steps, and the lowest top speed
@@ -289,7 +289,7 @@ def test_batch_equals_scalar_with_binding_plans() -> None:
         assert batch.regime == trace.regime
 
 
-def run_with_curvature_heuristic(path: Path, v_d: float, limit: float, r_min: float
+def run_with_curvature_heuristic(path: GeometricPath, v_d: float, limit: float, r_min: float
                                  ) -> dict[str, float]:
     """Nav2 Regulated Pure Pursuit's speed rule on this controller (plan off): below the
     radius ``r_min`` the speed is ``v_d R / r_min``, ``R`` the radius at the look-ahead point

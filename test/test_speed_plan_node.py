@@ -8,11 +8,11 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64
 from test_controller_node import Probe, distances, path_msg
 
-from dpf_control.node import ControllerNode
-from dpf_control.paths import to_poses
-from dpf_control.pathspec import parse_spec_text
-from dpf_control.rosutil import spin_until
-from dpf_sim.node import SimulatorNode
+from dpf_control.core.paths import to_poses
+from dpf_control.core.pathspec import parse_spec_text
+from dpf_control.ros.controller_node import ControllerNode
+from dpf_control.ros.rosutil import spin_until
+from dpf_control.ros.simulator_node import SimulatorNode
 
 pytestmark = pytest.mark.ros
 

@@ -9,11 +9,7 @@ import os
 import numpy as np
 import pytest
 
-from dpf_control import closed_loop
-from dpf_control.controller import ControllerConfig
-from dpf_control.paths import Path
-from dpf_control.pathspec import parse_spec_text
-from dpf_control.sweep import (
+from dpf_control.analysis.sweep import (
     METRICS,
     PARAMETERS,
     SweepError,
@@ -24,6 +20,10 @@ from dpf_control.sweep import (
     run_sweep,
     write_csv,
 )
+from dpf_control.core import closed_loop
+from dpf_control.core.controller import ControllerConfig
+from dpf_control.core.paths import GeometricPath
+from dpf_control.core.pathspec import parse_spec_text
 from dpf_control.tools.sweep import main
 from dpf_sim.params import PlantOptions
 
@@ -32,7 +32,7 @@ MIXED = parse_spec_text('start 0 0 0; line 4; arc 3 90; line 3')
 PNG = b'\x89PNG\r\n\x1a\n'
 
 
-def scalar_metrics(trace: closed_loop.Trace, path: Path, e: float, tol: float = 0.05
+def scalar_metrics(trace: closed_loop.Trace, path: GeometricPath, e: float, tol: float = 0.05
                    ) -> dict[str, float]:
     """The sweep's metrics computed from a whole scalar trace. The cross-track ``h`` is the
     true one, of ``P_l = P_o + e X`` to the controller's segment (``trace.h1`` is measured)."""
@@ -255,11 +255,11 @@ def test_sweep_agrees_with_single_runs_of_the_ros_loop(tmp_path) -> None:
 
     from conftest import DOMAIN_ID
 
-    from dpf_control.bag import read_deserialized
-    from dpf_control.pathspec import parse_spec_text
-    from dpf_control.runner import run_scenario
-    from dpf_control.scenario import load_runs
-    from dpf_control.sweep import SweepSpec, run_sweep
+    from dpf_control.analysis.scenario import load_runs
+    from dpf_control.analysis.sweep import SweepSpec, run_sweep
+    from dpf_control.bags.bag import read_deserialized
+    from dpf_control.core.pathspec import parse_spec_text
+    from dpf_control.ros.runner import run_scenario
 
     circle = 'start 20 10 0; arc 10 360'
     headings, speeds = [0.0, 153.4], [5.0, 2.0]
@@ -335,7 +335,7 @@ def test_core_refuses_absurd_sweeps() -> None:
         SweepSpec(path=CIRCLE, period=1e-9)
     with pytest.raises(SweepError, match='steps per run'):
         SweepSpec(path=CIRCLE, duration=3600.0, period=1e-3)
-    from dpf_control.sweep import MAX_RUNS, check_size, estimate_seconds
+    from dpf_control.analysis.sweep import MAX_RUNS, check_size, estimate_seconds
 
     with pytest.raises(SweepError, match='too many'):
         check_size(MAX_RUNS + 1, 10)

@@ -33,7 +33,7 @@ def info_command(bag: Path, *, as_json: bool = False) -> int:
     Raises:
         BagError: Not a bag; ToolError: a damaged or truncated file (after printing).
     """
-    from dpf_control.bag_summary import describe_bag, format_description
+    from dpf_control.bags.bag_summary import describe_bag, format_description
 
     desc = describe_bag(bag)
     text = json.dumps(desc.to_dict(), indent=2, allow_nan=False) if as_json else (

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 from dpf_control.tools.cli import ToolError, add_debug_flag, run_tool, split_ros_args
 
 if TYPE_CHECKING:
-    from dpf_control.compare import Case, ControllerSpec
+    from dpf_control.analysis.compare import Case, ControllerSpec
 
 PROG = 'dpf_compare'
 DEFAULT_TRACE_CASES = ('off_path/offset_1', 'tight_arcs/hairpins_r1.5')
@@ -60,8 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
 def trace_figures(cases: Sequence[Case], controllers: Sequence[ControllerSpec],
                   wanted: Sequence[str], out: FsPath) -> dict[str, str]:
     """Traces of every controller on each wanted case: ``{caption: relative png path}``."""
-    from dpf_control.compare import simulate
-    from dpf_control.compare_plots import plot_traces
+    from dpf_control.analysis.compare import simulate
+    from dpf_control.analysis.compare_plots import plot_traces
 
     figures = {}
     by_key = {f'{c.family}/{c.name}': c for c in cases}
@@ -77,8 +77,8 @@ def trace_figures(cases: Sequence[Case], controllers: Sequence[ControllerSpec],
 
 
 def compare(args: argparse.Namespace) -> int:
-    from dpf_control.benchmark import family_files
-    from dpf_control.compare import (
+    from dpf_control.analysis.benchmark import family_files
+    from dpf_control.analysis.compare import (
         load_cases,
         load_controllers,
         report_markdown,
@@ -113,7 +113,7 @@ def compare(args: argparse.Namespace) -> int:
     write_csv(rows, out / 'results.csv')
     figures: dict[str, str] = {}
     if not args.no_plots:
-        from dpf_control.compare_plots import plot_families
+        from dpf_control.analysis.compare_plots import plot_families
 
         names = [c.name for c in controllers]
         families = list(dict.fromkeys(r['family'] for r in rows))

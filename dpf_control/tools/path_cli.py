@@ -6,7 +6,7 @@ Examples::
     dpf_path --file path.yaml --once
     dpf_path --csv poses.csv --dense 0.05
 
-The path comes from a spec (text form, see :mod:`dpf_control.pathspec`), ``--file`` (YAML or
+The path comes from a spec (text form, see :mod:`dpf_control.core.pathspec`), ``--file`` (YAML or
 text form) or ``--csv`` (rows ``x,y,yaw`` in m, m, rad; a header line is skipped; read as the
 sparse pose form). It is sent sparse (one pose per segment end, exact) or, with ``--dense
 SPACING``, sampled every ``SPACING`` metres: below 0.25 m (the controller reads poses further
@@ -28,9 +28,10 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from dpf_control.errors import PathError
-from dpf_control.paths import DENSE_MAX_MEDIAN_SPACING, Path, from_poses, to_poses
-from dpf_control.pathspec import load_path_file, parse_spec_text
+from dpf_control.core.errors import PathError
+from dpf_control.core.paths import DENSE_MAX_MEDIAN_SPACING, GeometricPath, from_poses
+from dpf_control.core.pathspec import load_path_file, parse_spec_text
+from dpf_control.ros.path_message import to_message
 from dpf_control.tools.cli import (
     ToolError,
     add_debug_flag,
@@ -69,12 +70,12 @@ def build_parser() -> argparse.ArgumentParser:
     return add_debug_flag(parser)
 
 
-def dense_pose_count(path: Path, spacing: float) -> int:
-    """How many poses :func:`~dpf_control.paths.to_poses` makes at ``spacing`` (at most)."""
+def dense_pose_count(path: GeometricPath, spacing: float) -> int:
+    """How many poses :func:`~dpf_control.core.paths.to_poses` makes at ``spacing`` (at most)."""
     return math.floor(path.length / spacing + 1e-9) + 2
 
 
-def check_dense(path: Path, spacing: float) -> None:
+def check_dense(path: GeometricPath, spacing: float) -> None:
     """``ValueError`` naming ``--dense`` when ``spacing`` is out of range for ``path``."""
     if not (math.isfinite(spacing) and 0.0 < spacing < DENSE_MAX_MEDIAN_SPACING):
         raise ValueError(f'--dense SPACING must be in (0, {DENSE_MAX_MEDIAN_SPACING:g}) m (the '
@@ -103,7 +104,7 @@ def _readable(name: str) -> None:
                         f'{MAX_FILE_BYTES >> 20} MiB')
 
 
-def load(args: argparse.Namespace) -> Path:
+def load(args: argparse.Namespace) -> GeometricPath:
     """The path the arguments name; :class:`PathError` when it is malformed."""
     if args.file:
         _readable(args.file)
@@ -131,25 +132,6 @@ def _header_rows(csv_path: str) -> int:
     return 0
 
 
-def to_message(path: Path, frame: str, spacing: float | None):
-    """``nav_msgs/Path`` of ``path``: sparse, or sampled every ``spacing`` m."""
-    import math
-
-    from geometry_msgs.msg import PoseStamped
-    from nav_msgs.msg import Path as PathMsg
-
-    msg = PathMsg()
-    msg.header.frame_id = frame
-    for x, y, yaw in to_poses(path, spacing):
-        ps = PoseStamped()
-        ps.header.frame_id = frame
-        ps.pose.position.x, ps.pose.position.y = float(x), float(y)
-        ps.pose.orientation.z = math.sin(0.5 * yaw)
-        ps.pose.orientation.w = math.cos(0.5 * yaw)
-        msg.poses.append(ps)
-    return msg
-
-
 def main(argv: list[str] | None = None) -> int:
     own, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -170,8 +152,8 @@ def publish(parser: argparse.ArgumentParser, args: argparse.Namespace,
         parser.error(str(err))
     from nav_msgs.msg import Path as PathMsg
 
+    from dpf_control.bags.topics import PATH, qos_profile
     from dpf_control.tools.publish import publish_once
-    from dpf_control.topics import PATH, qos_profile
 
     msg = to_message(path, args.frame, args.dense)
     form = f'dense, every {args.dense:g} m' if args.dense else 'sparse'

@@ -11,7 +11,7 @@ import math
 import time
 from typing import Any
 
-from dpf_control.rosutil import SPIN_STEP, make_executor, spin_until
+from dpf_control.ros.rosutil import SPIN_STEP, make_executor, spin_until
 from dpf_control.tools.cli import ToolError
 
 MAX_TIMEOUT = 3600.0

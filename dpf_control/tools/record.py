@@ -8,10 +8,10 @@ Usage::
     dpf_record --recover DIR [-o OUT]          (= dpf_bag recover DIR [-o OUT])
 
 Without topics (and without ``--regex``) it records the package's topics
-(``dpf_control.topics.DEFAULT_TOPICS``), including ``/clock``. Stamps are receive times: in
+(``dpf_control.bags.topics.DEFAULT_TOPICS``), including ``/clock``. Stamps are receive times: in
 simulated time when ``/clock`` is recorded (``--sim-time``, alias ``--use-sim-time``), else in
 wall time (``--wall-time``); the bag's ``metadata.yaml`` says which, and ``dpf_bag info``
-shows both time ranges (see :mod:`dpf_control.recorder`). SIGINT or SIGTERM close the bag
+shows both time ranges (see :mod:`dpf_control.ros.recorder`). SIGINT or SIGTERM close the bag
 cleanly and print a summary; after a SIGKILL ``dpf_bag recover DIR`` rebuilds the bag from its
 complete chunks. A failed write (a full disk) stops the recording with one error line, exit 1.
 """
@@ -27,7 +27,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from dpf_control.bag import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_INTERVAL, format_counts
+from dpf_control.bags.bag import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_INTERVAL, format_counts
 from dpf_control.tools.cli import ToolError, add_debug_flag, run_tool, split_ros_args
 
 DEFAULT_PREFIX = 'dpf_bag'
@@ -81,7 +81,7 @@ def count(*, low: int = 0, high: int | None = None) -> Callable[[str], int]:
 
 def topic_name(text: str) -> str:
     """An argparse type: a valid ROS topic name."""
-    from dpf_control.recorder import check_topic_name
+    from dpf_control.ros.recorder import check_topic_name
 
     try:
         return check_topic_name(text)
@@ -102,7 +102,7 @@ def regex(text: str) -> str:
 
 def qos_overrides(text: str) -> dict:
     """An argparse type: a rosbag2 QoS overrides file, loaded."""
-    from dpf_control.recorder import load_qos_overrides
+    from dpf_control.ros.recorder import load_qos_overrides
 
     try:
         return load_qos_overrides(text)
@@ -196,7 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def recover_command(bag_dir: Path, output: Path | None) -> int:
     """Rebuild a damaged bag; print what was recovered."""
-    from dpf_control.bag import recover_bag
+    from dpf_control.bags.bag import recover_bag
 
     if output is not None and output.exists():
         raise ToolError(f'{output} exists; recover writes a new bag directory')
@@ -242,8 +242,8 @@ def record_command(
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from dpf_control.recorder import RecorderNode
-    from dpf_control.rosutil import SPIN_STEP, make_executor
+    from dpf_control.ros.recorder import RecorderNode
+    from dpf_control.ros.rosutil import SPIN_STEP, make_executor
 
     prepare_output(output, overwrite)
     stop: list[int] = []

@@ -13,7 +13,7 @@ time order. ``--clock`` publishes ``/clock`` from the bag time (100 Hz without a
 instead of the recorded ``/clock``. ``--start-paused`` waits for the ``/dpf_player/resume``
 service or, on a terminal, Enter; while playing, the services ``/dpf_player/pause``,
 ``resume``, ``toggle_paused``, ``play_next``, ``is_paused`` (std_srvs/srv/Trigger) and the
-parameter ``rate`` control it (see :mod:`dpf_control.player`); Enter toggles pause.
+parameter ``rate`` control it (see :mod:`dpf_control.ros.player`); Enter toggles pause.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import threading
 from collections.abc import Callable
 from pathlib import Path
 
-from dpf_control.bag import format_counts
+from dpf_control.bags.bag import format_counts
 from dpf_control.tools.cli import ToolError, add_debug_flag, run_tool, split_ros_args
 from dpf_control.tools.record import number, regex, topic_name
 
@@ -127,8 +127,8 @@ def replay_command(
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from dpf_control.player import Player
-    from dpf_control.rosutil import make_executor, spin_for
+    from dpf_control.ros.player import Player
+    from dpf_control.ros.rosutil import make_executor, spin_for
 
     bag_list = [bags] if isinstance(bags, Path) else list(bags)
     rclpy.init(args=[prog, *(ros_args or [])], signal_handler_options=SignalHandlerOptions.NO)

@@ -24,7 +24,7 @@ import sys
 import time
 from pathlib import Path as FsPath
 
-from dpf_control.scenario import Run, ScenarioError, ScenarioFileError, load_runs
+from dpf_control.analysis.scenario import Run, ScenarioError, ScenarioFileError, load_runs
 from dpf_control.tools.cli import (
     ToolError,
     add_debug_flag,
@@ -159,8 +159,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace, ros_args: lis
     for bag in bags:
         make_folder(bag.parent)
 
-    from dpf_control.runner import RunError, run_scenario
-    from dpf_control.tools.eval_cli import evaluate
+    from dpf_control.analysis.evaluation import evaluate
+    from dpf_control.ros.runner import RunError, run_scenario
 
     results = []
     for run_, bag in zip(runs, bags, strict=True):
@@ -183,7 +183,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace, ros_args: lis
     if args.json:
         print(json.dumps([e.to_dict() for e in evaluations], indent=2))
     else:
-        from dpf_control.metrics import format_table
+        from dpf_control.analysis.metrics import format_table
 
         print(format_table([(e.name, e.metrics) for e in evaluations]))
         for r in results:

@@ -11,10 +11,11 @@ Examples::
 
 Writes ``OUT/sweep.csv`` (``--parquet``: also ``OUT/sweep.parquet``, needs pyarrow) and heat maps
 ``OUT/heatmap_{converge_time,peak_torque,failed}.png`` over two axes (``--plot X Y``; default
-the first two swept parameters). Parameters and result columns: :mod:`dpf_control.sweep`.
+the first two swept parameters). Parameters and result columns: :mod:`dpf_control.analysis.sweep`.
 
 Before it starts it prints how long the sweep should take; it refuses sweeps beyond the limits
-of :mod:`dpf_control.sweep` (a million runs, 1e10 control steps, periods 1e-4 .. 0.1 s) and
+of :mod:`dpf_control.analysis.sweep` (a million runs, 1e10 control steps, periods 1e-4 .. 0.1 s)
+and
 options out of range, with the reason.
 
 Exit codes: 0 done; 2 bad arguments (the message names the option); 1 a failure while running
@@ -31,15 +32,16 @@ import sys
 import time
 from typing import TextIO
 
-from dpf_control.controller import MODES, ControllerConfig
-from dpf_control.errors import PathError
+from dpf_control.core.controller import MODES, ControllerConfig
+from dpf_control.core.errors import PathError
 from dpf_control.tools.cli import add_debug_flag, run_tool, sigterm_interrupts, split_ros_args
 
 DEFAULT_PATH = 'start 20 10 0; arc 10 360'
 """The paper's circle: centre (20, 20), radius 10, counter-clockwise (section 3.3.1), starting
 at its bottom so that from the paper's start (P_l at (30, 15)) most of the lap lies ahead."""
 MAX_RUNS = 1_000_000
-"""As :data:`dpf_control.sweep.MAX_RUNS` (kept here so that parsing needs no numpy import)."""
+"""As :data:`dpf_control.analysis.sweep.MAX_RUNS` (kept here so that parsing needs no numpy
+import)."""
 MAX_WORKERS = 64
 MAX_CHUNK = 100_000
 
@@ -80,7 +82,7 @@ def bounded(kind: type, low: float | None, high: float | None, unit: str = '',
 def _value(name: str, text: str, what: str) -> float:
     """A number; for ``law`` also a law's name (its index in ``robust.LAWS``)."""
     if name == 'law':
-        from dpf_control.robust import LAWS
+        from dpf_control.core.robust import LAWS
         if text in LAWS:
             return float(LAWS.index(text))
         try:
@@ -92,7 +94,7 @@ def _value(name: str, text: str, what: str) -> float:
 
 
 def _split(item: str) -> tuple[str, str]:
-    from dpf_control.sweep import PARAMETERS
+    from dpf_control.analysis.sweep import PARAMETERS
 
     name, sep, value = item.partition('=')
     if not sep or not name or not value:
@@ -145,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
                'm_c_factor m_w_factor model_m_c_factor model_m_w_factor noise_position '
                'noise_yaw wheel_friction coulomb_friction command_delay payload_mass payload_x '
                'payload_y law (a name: paper, integral, dob, adaptive, adaptive_dob; or its '
-               'index) (see dpf_control.sweep).')
+               'index) (see dpf_control.analysis.sweep).')
     where = parser.add_mutually_exclusive_group()
     where.add_argument('--path', metavar='SPEC', help='path spec text, e.g. "start 0 0 0; line '
                        f'20; arc 5 90" (default: the paper\'s circle "{DEFAULT_PATH}")')
@@ -236,8 +238,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def sweep_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
-    from dpf_control import sweep
-    from dpf_control.pathspec import load_path_file, parse_spec_text
+    from dpf_control.analysis import sweep
+    from dpf_control.core.pathspec import load_path_file, parse_spec_text
 
     if args.ranges and args.random is None:
         parser.error('--range needs --random N')
@@ -305,7 +307,7 @@ def sweep_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int
         sweep.write_parquet(table, written[-1])
     axes = args.plot or [name for name in swept if len(set(table[name].tolist())) > 1][:2]
     if axes and not args.no_plot:
-        from dpf_control.sweep_plots import plot_sweep
+        from dpf_control.analysis.sweep_plots import plot_sweep
 
         written += plot_sweep(table, axes[0], axes[1] if len(axes) > 1 else None, args.out,
                               scatter=args.random is not None)

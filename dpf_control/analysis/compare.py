@@ -1,0 +1,360 @@
+"""Every controller on every benchmark case, on the pure core: rows, per-family summaries, report.
+
+Controllers are **named configuration overrides** of ``dpf_controller`` (``config/compare.yaml``)::
+
+    controllers:
+      dynamic: {mode: path_following}
+      rpp: {mode: regulated_pure_pursuit}
+
+applied on top of each case's own ``controller`` section (so a new law is one line). Cases are
+the variants of the family files in ``config/benchmark`` (:mod:`dpf_control.analysis.benchmark`).
+Each
+(case, controller) pair is one :func:`~dpf_control.core.closed_loop.run` (the scalar core; the
+velocity-level laws have no batch core), spread over worker processes.
+
+Metrics (:mod:`dpf_control.analysis.metrics`, tolerances 5 cm and 1 cm) are taken at the point
+each law
+puts on the path: ``P_l = P_o + (d + L) X`` for the dynamic laws and Stanley (its front point),
+base_link ``P_o`` for pure pursuit. Per row:
+
+* ``success``: converged (within 5 cm from some time to the end) and reached the end (within
+  5 cm of the path's end, below 5 cm/s, at the last sample);
+* ``time_to_5cm``, ``time_to_1cm``: settling times into the bands;
+* ``cte_rms_conv``, ``cte_max_conv``: cross-track RMS and max after first entering 5 cm;
+* ``speed_error_rms``: RMS of ``v_d - v`` until the steered point is within
+  :data:`STOP_ZONE` of the end (how each law stops is its own; the stop is in ``travel_time``);
+* ``overshoot``: excursion to the side opposite the initial error;
+* ``torque_peak``, ``torque_rms``, ``energy`` (positive mechanical work of the motors);
+* ``travel_time``: first time the end is reached (within 5 cm, below 5 cm/s).
+
+Summaries are per controller and family: the success rate and the **median** of each metric
+over the family's cases where it is defined (a run that never converges has no settling time;
+its failure shows in the success rate).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import yaml
+
+from dpf_control.analysis.metrics import RunSeries, run_series, summarize
+from dpf_control.analysis.resources import config_file
+from dpf_control.analysis.scenario import Run, ScenarioError, load_runs
+from dpf_control.core import closed_loop
+from dpf_control.core.controller_params import PARAMETERS, config_from_values
+from dpf_control.core.controllers import reference_lead
+
+STOP_ZONE = 2.0
+"""Arc length before the path's end (m) from which the speed error is not counted."""
+END_DISTANCE = 0.05
+END_SPEED = 0.05
+
+METRICS = ('time_to_5cm', 'time_to_1cm', 'cte_rms_conv', 'cte_max_conv', 'speed_error_rms',
+           'overshoot', 'torque_peak', 'torque_rms', 'energy', 'travel_time')
+"""Per-run metric columns, in report order (all smaller is better)."""
+
+UNITS = {'time_to_5cm': 's', 'time_to_1cm': 's', 'cte_rms_conv': 'cm', 'cte_max_conv': 'cm',
+         'speed_error_rms': 'm/s', 'overshoot': 'cm', 'torque_peak': 'N m',
+         'torque_rms': 'N m', 'energy': 'J', 'travel_time': 's'}
+_SCALE = {'cte_rms_conv': 100.0, 'cte_max_conv': 100.0, 'overshoot': 100.0}
+
+COLUMNS = ('family', 'case', 'controller', 'success', 'converged', 'end_reached', *METRICS,
+           'cte_final', 'path_length', 'duration', 'wall_time')
+
+
+class CompareError(ValueError):
+    """A controller list or benchmark file is malformed; the message names it."""
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A named set of ``dpf_controller`` parameter overrides."""
+
+    name: str
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One benchmark case: a resolved scenario run and its family."""
+
+    family: str
+    run: Run
+
+    @property
+    def name(self) -> str:
+        return self.run.name
+
+
+def load_controllers(source: str | os.PathLike[str] | Mapping[str, Any] | None = None,
+                     only: Sequence[str] = ()) -> list[ControllerSpec]:
+    """The controllers of a ``controllers:`` mapping (file, mapping, or the shipped list)."""
+    if source is None:
+        source = config_file('compare.yaml')
+    if isinstance(source, Mapping):
+        data: Any = source
+    else:
+        try:
+            with open(source, encoding='utf-8') as f:
+                data = yaml.safe_load(f)
+        except OSError as err:
+            raise CompareError(f'{os.fspath(source)}: cannot read: {err}') from err
+        except yaml.YAMLError as err:
+            raise CompareError(f'{os.fspath(source)}: not valid YAML: {err}') from err
+    table = data.get('controllers') if isinstance(data, Mapping) else None
+    if not isinstance(table, Mapping) or not table:
+        raise CompareError("expected a non-empty mapping 'controllers: {name: {overrides}}'")
+    specs = []
+    for name, overrides in table.items():
+        overrides = overrides or {}
+        if not isinstance(overrides, Mapping):
+            raise CompareError(f'controllers.{name}: expected a mapping of parameters')
+        unknown = sorted(set(overrides) - set(PARAMETERS))
+        if unknown:
+            raise CompareError(f'controllers.{name}: unknown parameter(s) {unknown}')
+        specs.append(ControllerSpec(str(name), dict(overrides)))
+    names = [s.name for s in specs]
+    missing = sorted(set(only) - set(names))
+    if missing:
+        raise CompareError(f'unknown controller(s) {missing}; known: {names}')
+    return [s for s in specs if not only or s.name in only]
+
+
+def load_cases(files: Sequence[str | os.PathLike[str]], families: Sequence[str] = (),
+               limit: int | None = None) -> list[Case]:
+    """The cases of the family ``files`` (only ``families`` if given; ``limit`` per family)."""
+    cases: list[Case] = []
+    seen = set()
+    for file in files:
+        try:
+            runs = load_runs(file)
+        except ScenarioError as err:
+            raise CompareError(str(err)) from err
+        family = runs[0].scenario
+        seen.add(family)
+        if families and family not in families:
+            continue
+        cases += [Case(family, run) for run in runs[:limit]]
+    missing = sorted(set(families) - seen)
+    if missing:
+        raise CompareError(f'unknown famil(y/ies) {missing}; known: {sorted(seen)}')
+    return cases
+
+
+def case_config(case: Case, controller: ControllerSpec) -> Any:
+    """The ``ControllerConfig`` of ``controller`` on ``case`` (its overrides win)."""
+    values = {k: default for k, (default, _) in PARAMETERS.items()}
+    values.update(case.run.controller)
+    values.update(controller.overrides)
+    try:
+        return config_from_values(values)
+    except (TypeError, ValueError) as err:
+        raise CompareError(f'controller {controller.name} on {case.family}/{case.name}: '
+                           f'{err}') from err
+
+
+def simulate(case: Case, controller: ControllerSpec) -> RunSeries:
+    """The closed-loop run of ``controller`` on ``case``, as metric series at its point."""
+    run = case.run
+    config = case_config(case, controller)
+    trace = closed_loop.run(
+        run.path, config, plant_params=run.robot, plant_options=run.plant,
+        initial_pose=run.initial_pose, initial_speed=run.initial_speed,
+        desired_speed=run.speed_at, duration=run.duration, period=run.control_period,
+        substeps=run.substeps, noise=run.noise)
+    v_d = np.array([run.speed_at(float(t)) for t in trace.t])
+    p = run.robot
+    return run_series(trace.t, trace.x, trace.y, trace.yaw, trace.v, trace.w, trace.tau, v_d,
+                      run.path, b=p.b, r=p.r, d=p.d, L=reference_lead(config) - p.d)
+
+
+def row_of(case: Case, controller: ControllerSpec, series: RunSeries,
+           wall: float) -> dict[str, Any]:
+    """The CSV row of one run (module docstring)."""
+    cruise = series.s < series.path.length - STOP_ZONE
+    cruise_series = replace(series, v_d=np.where(cruise, series.v_d, np.nan))
+    m = summarize(cruise_series)
+    ex, ey = series.path.end
+    at_end = ((np.hypot(series.x_l - ex, series.y_l - ey) <= END_DISTANCE)
+              & (np.abs(series.v) < END_SPEED))
+    travel = float(series.t[np.argmax(at_end)] - series.t[0]) if at_end.any() else math.nan
+    converged = math.isfinite(m.time_to_5cm)
+    return {
+        'family': case.family, 'case': case.name, 'controller': controller.name,
+        'success': bool(converged and m.end_reached), 'converged': converged,
+        'end_reached': m.end_reached, 'time_to_5cm': m.time_to_5cm,
+        'time_to_1cm': m.time_to_1cm, 'cte_rms_conv': m.cte_rms_converged,
+        'cte_max_conv': m.cte_max_converged, 'speed_error_rms': m.speed_error_rms,
+        'overshoot': m.overshoot, 'torque_peak': m.torque_peak, 'torque_rms': m.torque_rms,
+        'energy': m.energy_positive, 'travel_time': travel, 'cte_final': m.cte_final,
+        'path_length': m.path_length, 'duration': m.duration, 'wall_time': wall,
+    }
+
+
+def run_one(task: tuple[Case, ControllerSpec]) -> dict[str, Any]:
+    """Simulate and evaluate one (case, controller) pair (a worker's job)."""
+    case, controller = task
+    t0 = time.perf_counter()
+    series = simulate(case, controller)
+    return row_of(case, controller, series, time.perf_counter() - t0)
+
+
+def run_all(cases: Sequence[Case], controllers: Sequence[ControllerSpec], *,
+            workers: int = 2, progress: Any = None, pool: Any = None) -> list[dict[str, Any]]:
+    """Rows of every controller on every case, in (case, controller) order.
+
+    ``workers > 1`` uses that many processes (or the given ``pool``); ``progress(done,
+    total)`` is called per row.
+    """
+    for case in cases:   # configuration errors before any simulation
+        for controller in controllers:
+            case_config(case, controller)
+    tasks = [(case, ctl) for case in cases for ctl in controllers]
+    # longest first keeps the workers busy to the end
+    order = sorted(range(len(tasks)), key=lambda i: -tasks[i][0].run.duration)
+    rows: list[dict[str, Any] | None] = [None] * len(tasks)
+    def collect(results: Any) -> None:
+        for done, (i, row) in enumerate(zip(order, results, strict=True), 1):
+            rows[i] = row
+            if progress:
+                progress(done, len(tasks))
+
+    ordered = [tasks[i] for i in order]
+    if pool is not None:
+        collect(pool.imap(run_one, ordered, chunksize=2))
+    elif workers <= 1:
+        collect(map(run_one, ordered))
+    else:
+        with mp.get_context('spawn').Pool(workers) as own:
+            collect(own.imap(run_one, ordered, chunksize=2))
+    return [r for r in rows if r is not None]
+
+
+def summarize_rows(rows: Sequence[Mapping[str, Any]], by_family: bool = True
+                   ) -> dict[tuple[str, str], dict[str, float]]:
+    """``{(controller, family or 'all'): {'cases', 'success', metric medians...}}``."""
+    groups: dict[tuple[str, str], list[Mapping[str, Any]]] = {}
+    for row in rows:
+        groups.setdefault((row['controller'], 'all'), []).append(row)
+        if by_family:
+            groups.setdefault((row['controller'], row['family']), []).append(row)
+    out = {}
+    for key, group in groups.items():
+        stats: dict[str, float] = {'cases': float(len(group)),
+                                   'success': float(np.mean([r['success'] for r in group]))}
+        for metric in METRICS:
+            values = np.array([float(r[metric]) for r in group], dtype=float)
+            values = values[np.isfinite(values)]
+            stats[metric] = float(np.median(values)) if len(values) else math.nan
+        out[key] = stats
+    return out
+
+
+def write_csv(rows: Sequence[Mapping[str, Any]], path: str | os.PathLike[str]) -> None:
+    """All rows, columns :data:`COLUMNS`."""
+    with open(path, 'w', newline='', encoding='utf-8') as f:
+        writer = csv.DictWriter(f, fieldnames=list(COLUMNS))
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (f'{v:.6g}' if isinstance(v, float) else v)
+                             for k, v in row.items()})
+
+
+def read_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """Rows written by :func:`write_csv`, with numbers and booleans restored."""
+    with open(path, newline='', encoding='utf-8') as f:
+        rows = list(csv.DictReader(f))
+    out = []
+    for row in rows:
+        typed: dict[str, Any] = {}
+        for k, v in row.items():
+            if k in ('family', 'case', 'controller'):
+                typed[k] = v
+            elif v in ('True', 'False'):
+                typed[k] = v == 'True'
+            else:
+                typed[k] = float(v)
+        out.append(typed)
+    return out
+
+
+def _cell(metric: str, value: float) -> str:
+    if not math.isfinite(value):
+        return '-'
+    value *= _SCALE.get(metric, 1.0)
+    return f'{value:.3g}' if abs(value) < 100 else f'{value:.0f}'
+
+
+def summary_table(summary: Mapping[tuple[str, str], Mapping[str, float]],
+                  controllers: Sequence[str], family: str) -> str:
+    """Markdown table: one line per controller, success and the metric medians."""
+    head = ['controller', 'success'] + [f'{m} ({UNITS[m]})' for m in METRICS]
+    lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+    for name in controllers:
+        stats = summary.get((name, family))
+        if stats is None:
+            continue
+        cells = [name, f'{100.0 * stats["success"]:.0f} %']
+        cells += [_cell(m, stats[m]) for m in METRICS]
+        lines.append('| ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
+def best_table(summary: Mapping[tuple[str, str], Mapping[str, float]],
+               controllers: Sequence[str], families: Sequence[str]) -> str:
+    """Markdown: per family, the controller with the highest success rate and the best
+    (smallest) median of the headline metrics (ties: all named)."""
+    metrics = ('success', 'cte_rms_conv', 'speed_error_rms', 'time_to_5cm', 'travel_time',
+               'torque_peak', 'energy')
+    lines = ['| family | ' + ' | '.join(metrics) + ' |', '|' + '---|' * (len(metrics) + 1)]
+    for family in families:
+        cells = [family]
+        for metric in metrics:
+            vals = {c: summary[(c, family)][metric] for c in controllers
+                    if (c, family) in summary and math.isfinite(summary[(c, family)][metric])}
+            if not vals:
+                cells.append('-')
+                continue
+            pick = max if metric == 'success' else min
+            best = pick(vals.values())
+            cells.append(', '.join(c for c, v in vals.items() if math.isclose(v, best)))
+        lines.append('| ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
+def report_markdown(rows: Sequence[Mapping[str, Any]], controllers: Sequence[ControllerSpec],
+                    *, wall: float, workers: int, title: str = 'Path-following benchmark',
+                    figures: Mapping[str, str] | None = None, level: int = 1) -> str:
+    """The markdown report: overview, best per family, one table per family, figures."""
+    names = [c.name for c in controllers]
+    families = list(dict.fromkeys(r['family'] for r in rows))
+    cases = len({(r['family'], r['case']) for r in rows})
+    summary = summarize_rows(rows)
+    h = '#' * level
+    lines = [f'{h} {title}', '',
+             f'{cases} cases in {len(families)} families, {len(names)} controllers: '
+             f'{len(rows)} closed-loop runs on the pure core in {wall:.1f} s of wall time '
+             f'({workers} worker(s)).', '',
+             'Controllers (parameter overrides of `dpf_controller`): '
+             + '; '.join(f'**{c.name}** `{dict(c.overrides)}`' for c in controllers) + '.', '',
+             'Success: converged within 5 cm and reached the end (within 5 cm, at rest). Other '
+             'columns: medians over the cases where the metric is defined; cross-track after '
+             'first entering 5 cm; speed error until 2 m before the end; energy = positive '
+             'work of the motors; travel time = time to reach the end at rest.', '',
+             f'{h}# All cases', '', summary_table(summary, names, 'all'), '',
+             f'{h}# Best per family', '', best_table(summary, names, families), '']
+    for family in families:
+        count = len({r['case'] for r in rows if r['family'] == family})
+        lines += [f'{h}# {family} ({count} cases)', '', summary_table(summary, names, family), '']
+    for caption, rel in (figures or {}).items():
+        lines += [f'{h}# {caption}', '', f'![{caption}]({rel})', '']
+    return '\n'.join(lines)

@@ -1,0 +1,464 @@
+"""One recorded run read from a rosbag2 bag into numpy arrays (:class:`RunLog`).
+
+The bag is a rosbag2 directory (``metadata.yaml`` and MCAP or sqlite3 storage), recorded by
+``dpf_record`` or by other tools (``ros2 bag record``); messages are decoded with the
+definitions stored in the bag, else those of ROS 2 Jazzy (via :mod:`dpf_control.bags.bag`). The
+bag is opened once. ``/odom``, ``/wheel_torques`` and ``/joint_states``, most of a run's
+messages, are read with the package's own CDR decoders (:mod:`dpf_control.bags.cdr`) when the bag
+stores the standard definition of their type (the same numbers as rosbags' typed decoding,
+which the tests check, at a fraction of the time); other topics, or a non-standard definition, are
+deserialised by rosbags from the definitions in the bag. A damaged bag raises
+:class:`RunLogError` naming it.
+
+What is read, and how the topics are put on one time base (``n`` = /odom samples):
+
+``/odom`` (required, ``nav_msgs/Odometry``)
+    base_link pose ``(x, y, yaw)`` and ``twist.linear.x``, ``twist.angular.z``. **Time base**:
+    the header stamps (simulated time, which starts at 0), unless all stamps are zero or they
+    decrease; then the bag's log (receive) times. A message whose time is not later than the
+    previous kept one (the simulator re-sends a waiting state with the same stamp) is dropped.
+``/path`` (required unless a path is given, ``nav_msgs/Path``)
+    The evaluated path is the **last** ``/path`` message of the bag, converted as the
+    controller does (:func:`~dpf_control.core.paths.from_poses`). The run starts at the first
+    ``/odom`` message recorded after the first message of the final streak of identical
+    ``/path`` messages: samples before it belonged to an earlier path (or to the robot waiting
+    for one). A path published once, transient-local, and recorded once is the common case:
+    then every ``/odom`` recorded after it is used. With a path given by the caller, no sample
+    is dropped.
+``/wheel_torques`` (``std_msgs/Float64MultiArray`` ``[tau_r, tau_l]``)
+    In bag order: the torque of sample ``k`` (held over ``[t_k, t_{k+1})``) is the last command
+    recorded after ``/odom`` ``k`` and before ``/odom`` ``k + 1`` (the controller answers each
+    odometry once); without one the previous torque is held, and zero before the first.
+    If the topic is absent: ``/joint_states`` effort, which the simulator stamps at the end of
+    the period it was applied over, so sample ``k`` takes the first joint state stamped after
+    ``t_k``. Neither: ``nan``.
+``/joint_states`` (``sensor_msgs/JointState``, optional)
+    Wheel rates ``[right, left]`` (by joint name when the names say ``right``/``left``, else
+    in message order): the last joint state stamped at or before ``t_k``.
+``/desired_speed`` (``std_msgs/Float64``, optional)
+    A step function in bag order: sample ``k`` takes the last message recorded before
+    ``/odom`` ``k``; before the first message (or without any) the ``speed`` fallback, else
+    ``nan``.
+``/dpf_controller/state`` (``diagnostic_msgs/DiagnosticArray``, optional)
+    Every key of the controller node's status as arrays on its own header stamps
+    (:class:`ControllerStateLog`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from dpf_control.analysis.metrics import RunMetrics, RunSeries, Tolerances, run_series, summarize
+from dpf_control.bags.bag import BagError, BagReader, BagTopic
+from dpf_control.bags.cdr import (
+    CdrError,
+    decode_float64_array,
+    decode_joint_state,
+    decode_odometry,
+)
+from dpf_control.bags.topics import (
+    CONTROLLER_STATE,
+    DESIRED_SPEED,
+    JOINT_STATES,
+    ODOM,
+    PATH,
+    WHEEL_TORQUES,
+)
+from dpf_control.core.errors import PathError
+from dpf_control.core.geometry import yaw_from_quaternion
+from dpf_control.core.paths import GeometricPath, from_poses
+from dpf_sim.params import RobotParams
+
+__all__ = ['ControllerStateLog', 'RunLog', 'RunLogError', 'read_run']
+
+_DEFAULT_ROBOT = RobotParams()
+_TOPICS = (ODOM, PATH, WHEEL_TORQUES, JOINT_STATES, DESIRED_SPEED, CONTROLLER_STATE)
+
+
+class RunLogError(ValueError):
+    """A bag cannot be read as a run: unreadable, a required topic missing, a bad path."""
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerStateLog:
+    """The controller node's ``~/state`` messages (decimated), on their header stamps."""
+
+    t: np.ndarray
+    mode: tuple[str, ...]
+    regime: tuple[str, ...]
+    segment: np.ndarray
+    h1: np.ndarray
+    h1_dot: np.ndarray
+    speed_error: np.ndarray
+    det_phi: np.ndarray
+    saturated: np.ndarray
+    finished: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+@dataclass(frozen=True, eq=False)
+class RunLog:
+    """A run as arrays on the /odom time base (see the module docstring)."""
+
+    name: str
+    source: str
+    """The bag directory."""
+    t: np.ndarray
+    """Time (s): odom header stamps or log times, see ``time_source``."""
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+    tau: np.ndarray
+    """``(n, 2)`` torques ``[right, left]`` held over each sample's period."""
+    desired_speed: np.ndarray
+    path: GeometricPath
+    wheel_rates: np.ndarray | None
+    """``(n, 2)`` measured wheel rates from /joint_states, or None."""
+    state: ControllerStateLog | None
+    time_source: str
+    """``'header'`` (odom stamps) or ``'log'`` (bag receive times)."""
+    torque_source: str
+    """``'/wheel_torques'``, ``'/joint_states'`` or ``'none'``."""
+    path_source: str
+    """``'/path'`` or ``'given'``."""
+    path_messages: int
+    """Number of /path messages in the bag."""
+    dropped_samples: int
+    """/odom messages not used: repeated stamps, or recorded before the evaluated path."""
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def series(self, *, b: float = _DEFAULT_ROBOT.b, r: float = _DEFAULT_ROBOT.r,
+               d: float = _DEFAULT_ROBOT.d, L: float = 0.0) -> RunSeries:
+        """:func:`~dpf_control.analysis.metrics.run_series` of this run."""
+        return run_series(self.t, self.x, self.y, self.yaw, self.v, self.w, self.tau,
+                          self.desired_speed, self.path, wheel_rates=self.wheel_rates,
+                          b=b, r=r, d=d, L=L)
+
+    def metrics(self, *, b: float = _DEFAULT_ROBOT.b, r: float = _DEFAULT_ROBOT.r,
+                d: float = _DEFAULT_ROBOT.d, L: float = 0.0,
+                tolerances: Tolerances | None = None) -> RunMetrics:
+        """:class:`~dpf_control.analysis.metrics.RunMetrics` of this run (``det Phi`` from the
+        state)."""
+        det = self.state.det_phi if self.state is not None else None
+        return summarize(self.series(b=b, r=r, d=d, L=L), det_phi=det, tolerances=tolerances)
+
+
+# --- reading ---------------------------------------------------------------------------------
+
+def _yaw(q: object) -> float:
+    """Yaw of a geometry_msgs Quaternion; NaN for a zero or non-finite one (no orientation)."""
+    return _yaw_of(q.x, q.y, q.z, q.w)  # type: ignore[attr-defined]
+
+
+def _yaw_of(qx: float, qy: float, qz: float, qw: float) -> float:
+    try:
+        return yaw_from_quaternion(qx, qy, qz, qw)
+    except ValueError:
+        return math.nan
+
+
+def _stamp_ns(header: object) -> int:
+    stamp = header.stamp  # type: ignore[attr-defined]
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _path_poses(msg: object) -> np.ndarray:
+    poses = msg.poses  # type: ignore[attr-defined]
+    return np.array([(p.pose.position.x, p.pose.position.y, _yaw(p.pose.orientation))
+                     for p in poses], dtype=float).reshape(-1, 3)
+
+
+def _wheel_order(names: Sequence[str]) -> tuple[int, int]:
+    lower = [n.lower() for n in names]
+    right = [i for i, n in enumerate(lower) if 'right' in n]
+    left = [i for i, n in enumerate(lower) if 'left' in n]
+    if len(right) == 1 and len(left) == 1:
+        return right[0], left[0]
+    return 0, 1
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
+def _state_log(rows: list[tuple[int, dict[str, str]]]) -> ControllerStateLog:
+    def col(key: str) -> np.ndarray:
+        return np.array([_number(values.get(key, 'nan')) for _, values in rows])
+
+    def flag(key: str) -> np.ndarray:
+        return np.array([values.get(key, '').lower() == 'true' for _, values in rows])
+
+    segment = col('segment')
+    return ControllerStateLog(
+        t=np.array([t for t, _ in rows], dtype=float) * 1e-9,
+        mode=tuple(values.get('mode', '') for _, values in rows),
+        regime=tuple(values.get('regime', '') for _, values in rows),
+        segment=np.where(np.isfinite(segment), segment, -1).astype(int),
+        h1=col('h1'), h1_dot=col('h1_dot'), speed_error=col('speed_error'),
+        det_phi=col('det_phi'), saturated=flag('saturated'), finished=flag('finished'))
+
+
+@dataclass
+class _Raw:
+    """Messages in bag order; ``pos`` is the position in the merged stream."""
+
+    odom: list[tuple[int, int, int, tuple[float, ...]]]  # pos, log, stamp, (x, y, yaw, v, w)
+    paths: list[tuple[int, np.ndarray]]                   # pos, poses
+    torques: list[tuple[int, tuple[float, float]]]        # pos, (r, l)
+    joints: list[tuple[int, int, tuple[float, ...], tuple[float, ...]]]  # log, stamp, vel, eff
+    speeds: list[tuple[int, float]]                       # pos, value
+    states: list[tuple[int, dict[str, str]]]              # stamp, key-values
+
+
+def _check_topics(bag: FsPath, topics: dict[str, BagTopic], need_path: bool) -> set[str]:
+    present = {name: topic for name, topic in topics.items() if topic.message_count}
+    listing = ', '.join(f'{n} ({t.msgtype})' for n, t in sorted(present.items())) or 'none'
+    required = [ODOM] + ([PATH] if need_path else [])
+    missing = [spec for spec in required if spec.name not in present]
+    if missing:
+        names = ' and '.join(f'{s.name} ({s.msgtype})' for s in missing)
+        hint = ' (or give the path with --path-spec)' if PATH in missing else ''
+        raise RunLogError(f'{bag}: no {names} messages in the bag{hint}; '
+                          f'topics with messages: {listing}')
+    usable = set()
+    for spec in _TOPICS:
+        topic = present.get(spec.name)
+        if topic is None:
+            continue
+        if topic.msgtype != spec.msgtype:
+            if spec in required:
+                raise RunLogError(f'{bag}: {spec.name} is {topic.msgtype}, '
+                                  f'expected {spec.msgtype}')
+            continue
+        usable.add(spec.name)
+    return usable
+
+
+def _fast_odom(data: bytes) -> tuple[int, tuple[float, ...]]:
+    f = decode_odometry(data)
+    yaw = _yaw_of(f.qx, f.qy, f.qz, f.qw)   # exactly as the typed path reads it
+    return f.sec * 1_000_000_000 + f.nanosec, (f.x, f.y, yaw, f.vx, f.wz)
+
+
+def _typed_odom(msg: object) -> tuple[int, tuple[float, ...]]:
+    pose, twist = msg.pose.pose, msg.twist.twist  # type: ignore[attr-defined]
+    return _stamp_ns(msg.header), (  # type: ignore[attr-defined]
+        float(pose.position.x), float(pose.position.y), _yaw(pose.orientation),
+        float(twist.linear.x), float(twist.angular.z))
+
+
+def _read_raw(bag: FsPath, need_path: bool, skip_path: bool, *, fast: bool = True
+              ) -> tuple[_Raw, set[str]]:
+    """Open the bag once: check its topics, then read them in bag order.
+
+    ``fast``: decode standard /odom and /wheel_torques with :mod:`dpf_control.bags.cdr` (False:
+    rosbags' typed decoding for every topic, the reference the tests compare with).
+    """
+    raw = _Raw([], [], [], [], [], [])
+    try:
+        with BagReader(bag) as reader:
+            usable = _check_topics(bag, reader.topics, need_path)
+            if skip_path:
+                usable.discard(PATH.name)
+            fast_odom = fast and ODOM.name in usable and reader.is_standard(ODOM.name)
+            fast_torque = (fast and WHEEL_TORQUES.name in usable
+                           and reader.is_standard(WHEEL_TORQUES.name))
+            fast_joints = (fast and JOINT_STATES.name in usable
+                           and reader.is_standard(JOINT_STATES.name))
+            deserialize = reader.deserialize
+            for pos, item in enumerate(reader.messages(usable)):
+                topic, log, data = item.topic, item.timestamp, item.data
+                if topic == ODOM.name:
+                    stamp, values = (_fast_odom(data) if fast_odom
+                                     else _typed_odom(deserialize(data, item.msgtype)))
+                    raw.odom.append((pos, log, stamp, values))
+                    continue
+                if topic == WHEEL_TORQUES.name:
+                    values = (decode_float64_array(data) if fast_torque else
+                              [float(v) for v in deserialize(data, item.msgtype).data])  # type: ignore[attr-defined]
+                    if len(values) == 2:
+                        raw.torques.append((pos, (values[0], values[1])))
+                    continue
+                if topic == JOINT_STATES.name:
+                    if fast_joints:
+                        js = decode_joint_state(data)
+                        names, vel, eff = js.name, js.velocity, js.effort
+                        stamp = js.sec * 1_000_000_000 + js.nanosec
+                    else:
+                        msg = deserialize(data, item.msgtype)
+                        names = list(msg.name)  # type: ignore[attr-defined]
+                        vel, eff = list(msg.velocity), list(msg.effort)  # type: ignore[attr-defined]
+                        stamp = _stamp_ns(msg.header)  # type: ignore[attr-defined]
+                    i, j = _wheel_order(list(names))
+                    raw.joints.append((
+                        log, stamp,
+                        (float(vel[i]), float(vel[j])) if len(vel) > max(i, j) else (),
+                        (float(eff[i]), float(eff[j])) if len(eff) > max(i, j) else ()))
+                    continue
+                msg = deserialize(data, item.msgtype)
+                if topic == PATH.name:
+                    raw.paths.append((pos, _path_poses(msg)))
+                elif topic == DESIRED_SPEED.name:
+                    raw.speeds.append((pos, float(msg.data)))  # type: ignore[attr-defined]
+                elif topic == CONTROLLER_STATE.name:
+                    for status in msg.status:  # type: ignore[attr-defined]
+                        values = {kv.key: kv.value for kv in status.values}
+                        if 'det_phi' in values or 'regime' in values:
+                            raw.states.append((_stamp_ns(msg.header), values))  # type: ignore[attr-defined]
+                            break
+    except BagError as err:
+        raise RunLogError(str(err)) from err
+    except CdrError as err:
+        raise RunLogError(f'{bag} is damaged: a message does not decode ({err})') from err
+    return raw, usable
+
+
+def _evaluated_path(raw: _Raw, fit_tolerance: float, bag: FsPath) -> tuple[GeometricPath, int]:
+    """The last /path and the stream position from which the run counts."""
+    last = raw.paths[-1][1]
+    first = len(raw.paths) - 1
+    while first > 0 and np.array_equal(raw.paths[first - 1][1], last):
+        first -= 1
+    try:
+        path = from_poses(last, fit_tolerance=fit_tolerance)
+    except PathError as err:
+        raise RunLogError(f'{bag}: the last /path message ({len(last)} poses) is not a '
+                          f'usable path: {err}') from err
+    return path, raw.paths[first][0]
+
+
+def _after(query: np.ndarray, times: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """For each query, the value of the first time strictly after it (the last one if none)."""
+    idx = np.minimum(np.searchsorted(times, query, side='right'), len(times) - 1)
+    return values[idx]
+
+
+def _at_or_before(query: np.ndarray, times: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """For each query, the value of the last time at or before it (nan before the first)."""
+    idx = np.searchsorted(times, query, side='right') - 1
+    out = values[np.maximum(idx, 0)].astype(float)
+    out[idx < 0] = np.nan
+    return out
+
+
+def read_run(
+    bag: str | os.PathLike[str],
+    *,
+    path: GeometricPath | None = None,
+    speed: float | None = None,
+    name: str | None = None,
+    fit_tolerance: float = 0.01,
+    fast: bool = True,
+) -> RunLog:
+    """Read the run recorded in ``bag`` (rules in the module docstring).
+
+    Args:
+        bag: The bag directory.
+        path: The desired path; replaces the bag's /path (which is then not required).
+        speed: Desired speed (m/s) before the first /desired_speed message, or throughout if
+            there is none.
+        name: The run's name, default the bag directory's name.
+        fit_tolerance: For dense /path messages, as the controller's ``fit_tolerance``.
+        fast: Decode standard /odom and /wheel_torques with the package's decoders (False:
+            rosbags' typed decoding throughout; the same result).
+
+    Raises:
+        RunLogError: Not a readable bag, /odom (or /path) missing, or an unusable path.
+    """
+    bag_dir = FsPath(bag)
+    raw, _ = _read_raw(bag_dir, need_path=path is None, skip_path=path is not None, fast=fast)
+    if not raw.odom:
+        raise RunLogError(f'{bag_dir}: no {ODOM.name} messages could be read')
+
+    start_pos = -1
+    path_source = 'given'
+    if path is None:
+        path, start_pos = _evaluated_path(raw, fit_tolerance, bag_dir)
+        path_source = PATH.name
+
+    stamps = np.array([o[2] for o in raw.odom], dtype=np.int64)
+    use_header = bool(np.any(stamps != 0) and np.all(np.diff(stamps) >= 0))
+    times = stamps if use_header else np.array([o[1] for o in raw.odom], dtype=np.int64)
+    keep: list[int] = []
+    for k, (pos, _, _, _) in enumerate(raw.odom):
+        if pos < start_pos or (keep and times[k] <= times[keep[-1]]):
+            continue
+        keep.append(k)
+    if not keep:
+        raise RunLogError(f'{bag_dir}: no {ODOM.name} messages after the last {PATH.name} '
+                          f'message')
+    odom = [raw.odom[k] for k in keep]
+    n = len(odom)
+    t_ns = times[keep]
+    values = np.array([o[3] for o in odom], dtype=float).reshape(n, 5)
+    odom_pos = np.array([o[0] for o in odom], dtype=np.int64)
+    # interval of sample k in bag order: [odom_pos[k], next_pos[k]); every later odom message,
+    # also a dropped repeat, belongs to it
+    next_pos = np.append(odom_pos[1:], np.iinfo(np.int64).max)
+
+    torque_source = 'none'
+    tau = np.full((n, 2), np.nan)
+    if raw.torques:
+        torque_source = WHEEL_TORQUES.name
+        cmd_pos = np.array([p for p, _ in raw.torques], dtype=np.int64)
+        cmds = np.array([c for _, c in raw.torques], dtype=float)
+        idx = np.searchsorted(cmd_pos, next_pos, side='left') - 1  # last command before k+1
+        tau = np.where(idx[:, None] >= 0, cmds[np.maximum(idx, 0)], 0.0)
+    joint_time = None
+    if raw.joints:
+        joint_time = np.array([j[1] if use_header else j[0] for j in raw.joints], dtype=np.int64)
+        order = np.argsort(joint_time, kind='stable')
+        joint_time = joint_time[order]
+        joints = [raw.joints[i] for i in order]
+    if torque_source == 'none' and joint_time is not None:
+        eff = [(i, j[3]) for i, j in enumerate(joints) if len(j[3]) == 2]
+        if eff:
+            torque_source = JOINT_STATES.name
+            tau = _after(t_ns, joint_time[[i for i, _ in eff]],
+                         np.array([e for _, e in eff], dtype=float))
+    wheel_rates = None
+    if joint_time is not None:
+        vel = [(i, j[2]) for i, j in enumerate(joints) if len(j[2]) == 2]
+        if vel:
+            wheel_rates = _at_or_before(t_ns, joint_time[[i for i, _ in vel]],
+                                        np.array([v for _, v in vel], dtype=float))
+
+    fallback = math.nan if speed is None else float(speed)
+    desired = np.full(n, fallback)
+    if raw.speeds:
+        sp_pos = np.array([p for p, _ in raw.speeds], dtype=np.int64)
+        sp_val = np.array([s for _, s in raw.speeds], dtype=float)
+        idx = np.searchsorted(sp_pos, odom_pos, side='left') - 1  # last message before k
+        desired = np.where(idx >= 0, sp_val[np.maximum(idx, 0)], fallback)
+
+    return RunLog(
+        name=name if name is not None else (bag_dir.resolve().name or str(bag_dir)),
+        source=str(bag_dir),
+        t=t_ns.astype(float) * 1e-9,
+        x=values[:, 0], y=values[:, 1], yaw=values[:, 2], v=values[:, 3], w=values[:, 4],
+        tau=tau,
+        desired_speed=desired,
+        path=path,
+        wheel_rates=wheel_rates,
+        state=_state_log(raw.states) if raw.states else None,
+        time_source='header' if use_header else 'log',
+        torque_source=torque_source,
+        path_source=path_source,
+        path_messages=len(raw.paths),
+        dropped_samples=len(raw.odom) - n,
+    )

@@ -1,0 +1,1054 @@
+"""The closed loop for ``N`` robots at once in numpy: :class:`BatchController`, :func:`run_batch`.
+
+:class:`BatchController` is :class:`~dpf_control.core.controller.Controller` vectorised over robots
+that share one :class:`~dpf_control.core.paths.GeometricPath`: robot ``i`` behaves as
+``Controller(configs[i])`` (same formulas, evaluated in the same order, same regime switching
+with hysteresis, same segment switching, end stop and torque scaling), each with its own current
+segment, regime, desired speed, gains, ``L``, model (mass errors) and limits. :func:`run_batch`
+drives it with :class:`~dpf_sim.integrate.BatchPlant` exactly as
+:func:`~dpf_control.core.closed_loop.run` drives one robot, and accumulates per-robot metrics on
+the
+fly. Both agree with the scalar code to rounding (about ``1e-12`` over a 20 s run).
+
+The control law (sections 2.2-2.5, :mod:`dpf_control.core.law`): with ``P_l = P_o + (d + L) X``,
+``P_l'' = Ju u + a0`` and the computed torque ``tau = H u + C(nu)``,
+
+* ``follow`` (Type IV, eqs. 27-33): ``h_1`` the signed distance of ``P_l`` to the current segment,
+  gradient ``n`` (the left normal), Hessian ``-k / (1 - k h) t t^T``;
+  ``Phi = [n^T Ju ; r/2 (1, 1)]``, ``b_1 = n.a0 + P_l'^T G P_l'``;
+  ``u = Phi^-1 (w - b)`` with ``w_1 = -k_d h_1' - k_p sat(h_1, h_max)`` (eq. 32) and the speed
+  loop ``w_2 = k_v (v_d - v)`` (eq. 33), or the end stop ``k_stop s_rem - 2 sqrt(k_stop) v``;
+  with a speed plan (:mod:`dpf_control.core.speed_plan`) ``v_d`` is capped by ``v_lim(s)`` looked
+  up
+  in each robot's plan table, plus the plan's feedforward where it binds.
+* ``align``: outputs ``(v, phi)``, ``phi'' = -k_hd phi' - k_hp wrap(phi - phi_d)``.
+* ``tracking`` (Type I, eqs. 18-23): ``P_l`` tracks the point at arc length ``s_ref``.
+* the robust and adaptive laws of :mod:`dpf_control.core.robust` (``config.law``, per robot): the
+  same functions as the scalar controller's, on arrays
+  (:data:`~dpf_control.core.robust.ARRAY_OPS`);
+  robots without a part of a law keep its state at rest (zero disturbance and integrals, the
+  model's parameters) and use the paper's computed torque.
+
+Differences from the scalar code: no re-acquisition of the path (``Controller.relocate``:
+simulated robots are never moved and their time never goes back); and, for states the scalar
+code does not survive, a singular
+decoupling matrix (``|det Phi| < 1e-12``, where :func:`~dpf_control.core.law.solve2` raises) gives
+zero
+torque and the robot is flagged ``failed``; non-finite torques are zeroed and flagged as the
+scalar code does, but also when only one of the two is NaN.
+
+No ROS here (the package's pure core).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, fields, replace
+from types import SimpleNamespace
+from typing import NamedTuple
+
+import numpy as np
+
+from dpf_control.core import robust
+from dpf_control.core.closed_loop import Trace
+from dpf_control.core.controller import VELOCITY_MODES, ControllerConfig, speed_plan_for
+from dpf_control.core.geometry import TAU, Arc, Line
+from dpf_control.core.paths import LOCATE_WINDOW, GeometricPath
+from dpf_control.core.robust import ARRAY_OPS, LawState
+from dpf_sim.integrate import BatchPlant, sincos
+from dpf_sim.model import reduced_inertia
+from dpf_sim.noise import NoiseOptions
+from dpf_sim.params import PlantOptions, RobotParams
+
+__all__ = [
+    'ALIGN',
+    'FAIL_NONFINITE',
+    'FAIL_NOT_CONVERGED',
+    'FAIL_WRONG_WAY',
+    'FOLLOW',
+    'INVALID',
+    'REGIMES',
+    'TRACKING',
+    'BatchController',
+    'BatchOutput',
+    'BatchResult',
+    'run_batch',
+]
+
+Array = np.ndarray
+Column = float | np.ndarray
+SpeedInput = float | Sequence[float] | np.ndarray | Callable[[float], 'float | np.ndarray']
+
+REGIMES = ('follow', 'align', 'tracking', 'invalid')
+"""Regime names by code (``BatchOutput.regime``): as :class:`ControlOutput.regime`."""
+FOLLOW, ALIGN, TRACKING, INVALID = range(4)
+
+FAIL_NONFINITE = 1
+"""Failure bit: a non-finite state or torque, or a singular decoupling matrix."""
+FAIL_NOT_CONVERGED = 2
+"""Failure bit: ``|h_1|`` was not below the tolerance at the end (or never after ``hold``)."""
+FAIL_WRONG_WAY = 4
+"""Failure bit: at the end the heading is more than ``follow_exit_angle`` from the path
+direction, or the robot moves against its direction of travel (path following only)."""
+
+_SOLVE_TOL = 1e-12  # as law.solve2
+
+
+def _wrap(angle: Array) -> Array:
+    """``(angle + pi) mod 2 pi - pi`` (``controller._wrap``; numpy's mod is Python's)."""
+    return np.mod(angle + math.pi, TAU) - math.pi
+
+
+def _wrap_low(angle: Array) -> Array:
+    """``angle`` wrapped to ``[-pi, pi)`` exactly (``geometry._wrap_low``).
+
+    ``fmod`` is exact, and so are the corrections by ``2 pi`` (Sterbenz); ``+-pi`` both give
+    ``-pi``, as ``math.remainder`` followed by the ``pi -> -pi`` rule does.
+    """
+    r = np.fmod(angle, TAU)
+    r = np.where(r >= math.pi, r - TAU, r)
+    return np.where(r < -math.pi, r + TAU, r)
+
+
+class _Projection(NamedTuple):
+    """:class:`~dpf_control.core.geometry.Projection` for many points (arrays or floats)."""
+
+    distance: Column
+    s: Column
+    tx: Column
+    ty: Column
+    nx: Column
+    ny: Column
+    curvature: Column
+
+
+class _Segments:
+    """The path's segments as parameter tables, projected onto in numpy.
+
+    The formulas are :meth:`Line.project` and :meth:`Arc.project` term by term.
+    """
+
+    def __init__(self, path: GeometricPath) -> None:
+        segs = path.segments
+        self.count = len(segs)
+        self.path = path
+        self.is_arc = np.array([isinstance(s, Arc) for s in segs])
+        self.any_line = not bool(self.is_arc.all())
+        self.any_arc = bool(self.is_arc.any())
+        zero = [0.0] * self.count
+
+        def table(values: list[float]) -> np.ndarray:
+            return np.asarray(values, dtype=float)
+
+        lines = [s if isinstance(s, Line) else None for s in segs]
+        arcs = [s if isinstance(s, Arc) else None for s in segs]
+        self.sx = table([s.start[0] if s else 0.0 for s in lines])
+        self.sy = table([s.start[1] if s else 0.0 for s in lines])
+        self.tx = table([s.tangent_at(0.0)[0] if s else 0.0 for s in lines])
+        self.ty = table([s.tangent_at(0.0)[1] if s else 0.0 for s in lines])
+        self.cx = table([a.center[0] if a else 0.0 for a in arcs])
+        self.cy = table([a.center[1] if a else 0.0 for a in arcs])
+        self.radius = table([a.radius if a else 1.0 for a in arcs])
+        self.sigma = table([(1.0 if a.ccw else -1.0) if a else 1.0 for a in arcs])
+        self.mid = table([a.mid_angle if a else 0.0 for a in arcs])
+        self.half = table([0.5 * abs(a.sweep) if a else 0.0 for a in arcs])
+        self.start_angle = table([a.start_angle if a else 0.0 for a in arcs])
+        self.cos_mid = table([math.cos(a.mid_angle) if a else 1.0 for a in arcs])
+        self.sin_mid = table([math.sin(a.mid_angle) if a else 0.0 for a in arcs])
+        self.kappa = table([a.curvature if a else 0.0 for a in arcs] if arcs else zero)
+        self.length = table([s.length for s in segs])
+        self.offsets = table(list(path.offsets))
+        self.total = path.length
+
+    def _param(self, values: np.ndarray, seg: np.ndarray | None) -> Column:
+        return float(values[0]) if seg is None else values.take(seg)
+
+    def project(self, x: Array, y: Array, seg: np.ndarray | None) -> _Projection:
+        """Projection of the points ``(x, y)`` onto segments ``seg`` (None: the only one)."""
+        p = self._param
+        line = arc = None
+        if self.any_line:
+            tx, ty = p(self.tx, seg), p(self.ty, seg)
+            rx, ry = x - p(self.sx, seg), y - p(self.sy, seg)
+            line = _Projection(tx * ry - ty * rx, rx * tx + ry * ty, tx, ty, -ty, tx, 0.0)
+        if self.any_arc:
+            sigma, radius, mid = p(self.sigma, seg), p(self.radius, seg), p(self.mid, seg)
+            dx, dy = x - p(self.cx, seg), y - p(self.cy, seg)
+            rho = np.hypot(dx, dy)
+            inside = rho > 0.0
+            theta = np.where(inside, np.arctan2(dy, dx), mid)
+            u = _wrap_low(sigma * (theta - mid))
+            s = radius * (u + p(self.half, seg))
+            c = np.where(inside, dx / rho, p(self.cos_mid, seg))
+            sn = np.where(inside, dy / rho, p(self.sin_mid, seg))
+            tx, ty = -sigma * sn, sigma * c
+            arc = _Projection(sigma * (radius - rho), s, tx, ty, -ty, tx, sigma / radius)
+        if line is None:
+            assert arc is not None
+            return arc
+        if arc is None:
+            return line
+        pick = self.is_arc[0] if seg is None else self.is_arc.take(seg)
+        return _Projection(*(np.where(pick, a, b) for a, b in zip(arc, line, strict=True)))
+
+    def locate(self, x: Array, y: Array, seg: np.ndarray) -> tuple[np.ndarray, _Projection]:
+        """:meth:`GeometricPath.locate` for every robot: advance while ``s >= length`` and the next
+        segment starts within ``LOCATE_WINDOW`` of the progress (never back)."""
+        if self.count == 1:
+            return seg, self.project(x, y, None)
+        proj = self.project(x, y, seg)
+        last = self.count - 1
+        reach = (self.offsets.take(seg) + np.clip(proj.s, 0.0, self.length.take(seg))
+                 + LOCATE_WINDOW)
+        while True:
+            following = self.offsets.take(np.minimum(seg + 1, last))
+            move = np.flatnonzero((seg < last) & (proj.s >= self.length.take(seg))
+                                  & (following <= reach))
+            if move.size == 0:
+                return seg, proj
+            seg = seg.copy()
+            seg[move] += 1
+            sub = self.project(np.asarray(x)[move], np.asarray(y)[move], seg[move])
+            fields = []
+            for whole, part in zip(proj, sub, strict=True):
+                arr = np.array(np.broadcast_to(whole, seg.shape), dtype=float)
+                arr[move] = part
+                fields.append(arr)
+            proj = _Projection(*fields)
+
+    def point_and_tangent(self, s_global: Array) -> tuple[Array, Array, Array, Array]:
+        """``GeometricPath.point_at`` and ``tangent_at`` (clamped to ``[0, length]``)."""
+        s = np.minimum(np.maximum(s_global, 0.0), self.total)
+        i = np.maximum(np.searchsorted(self.offsets, s, side='right') - 1, 0)
+        local = np.minimum(s - self.offsets.take(i), self.length.take(i))
+        px = self.sx.take(i) + local * self.tx.take(i)
+        py = self.sy.take(i) + local * self.ty.take(i)
+        tx, ty = self.tx.take(i), self.ty.take(i)
+        if self.any_arc:
+            sigma, radius = self.sigma.take(i), self.radius.take(i)
+            angle = self.start_angle.take(i) + sigma * local / radius
+            ca, sa = np.cos(angle), np.sin(angle)
+            pick = self.is_arc.take(i)
+            px = np.where(pick, self.cx.take(i) + radius * ca, px)
+            py = np.where(pick, self.cy.take(i) + radius * sa, py)
+            tx = np.where(pick, -sigma * sa, tx)
+            ty = np.where(pick, sigma * ca, ty)
+        return px, py, tx, ty
+
+
+class _PlanTables:
+    """Every robot's :class:`~dpf_control.core.speed_plan.SpeedPlan` as flat tables.
+
+    Robots whose configuration has no binding plan get one cell per segment with
+    ``v_lim = inf`` (never binding, as in ``Controller``). :meth:`lookup` is
+    :meth:`SpeedPlan.lookup` term by term.
+    """
+
+    def __init__(self, nseg: int, start: np.ndarray, cells: np.ndarray, ds: np.ndarray,
+                 inv_ds: np.ndarray, node_s: np.ndarray, x: np.ndarray, u: np.ndarray,
+                 row: np.ndarray | int) -> None:
+        self.nseg, self.start, self.cells, self.ds, self.inv_ds = nseg, start, cells, ds, inv_ds
+        self.node_s, self.x, self.u, self.row = node_s, x, u, row
+
+    @classmethod
+    def build(cls, path: GeometricPath, distinct: Sequence[ControllerConfig],
+              index: np.ndarray | None) -> _PlanTables | None:
+        plans = [speed_plan_for(path, cfg) for cfg in distinct]
+        if not any(p is not None and p.binds for p in plans):
+            return None
+        nseg = len(path.segments)
+        start, cells, ds, inv_ds = [], [], [], []
+        node_s: list[float] = []
+        x: list[float] = []
+        u: list[float] = []
+        for plan in plans:
+            base = len(x)
+            if plan is None or not plan.binds:
+                start += [base + i for i in range(nseg)]
+                cells += [1] * nseg
+                ds += [seg.length for seg in path.segments]
+                inv_ds += [1.0 / seg.length for seg in path.segments]
+                node_s += [0.0] * nseg
+                x += [math.inf] * nseg
+                u += [0.0] * nseg
+                continue
+            start += [base + i for i in plan.start]
+            cells += list(plan.cells)
+            ds += list(plan.ds)
+            inv_ds += list(plan.inv_ds)
+            node_s += list(plan.node_s)
+            x += list(plan.x)
+            u += list(plan.u)
+        row: np.ndarray | int = 0 if index is None else np.asarray(index, dtype=np.intp) * nseg
+        return cls(nseg, np.asarray(start, dtype=np.intp), np.asarray(cells, dtype=np.intp),
+                   np.asarray(ds), np.asarray(inv_ds), np.asarray(node_s), np.asarray(x),
+                   np.asarray(u), row)
+
+    def lookup(self, seg: np.ndarray, s: Column) -> tuple[np.ndarray, np.ndarray]:
+        """``(v_lim, u)`` for each robot at arc length ``s`` on its segment ``seg``."""
+        k = self.row + seg
+        n = self.cells.take(k)
+        s = np.minimum(np.where(s >= 0.0, s, 0.0), n * self.ds.take(k))   # NaN (invalid): 0
+        j = np.minimum((s * self.inv_ds.take(k)).astype(np.intp), n - 1)
+        i = self.start.take(k) + j
+        u = self.u.take(i)
+        x = self.x.take(i) + 2.0 * u * (s - self.node_s.take(i))
+        return np.sqrt(x), u
+
+
+class BatchOutput(NamedTuple):
+    """One control step for every robot: :class:`ControlOutput` as arrays."""
+
+    tau_r: np.ndarray
+    tau_l: np.ndarray
+    segment: np.ndarray     # int
+    h1: np.ndarray
+    h1_dot: np.ndarray
+    speed_error: np.ndarray
+    det_phi: np.ndarray
+    regime: np.ndarray      # int codes into REGIMES
+    finished: np.ndarray
+    saturated: np.ndarray
+    x_ref: np.ndarray
+    y_ref: np.ndarray
+    failed: np.ndarray      # invalid input, singular matrix or non-finite torque
+    cos_psi: np.ndarray     # path following: cos of the heading error (nan for tracking)
+
+
+def _columns(configs: Sequence[ControllerConfig], n: int) -> tuple[list[ControllerConfig],
+                                                                   np.ndarray | None]:
+    """The distinct configs and, if more than one, each robot's index into them."""
+    if len(configs) != n:
+        raise ValueError(f'expected {n} controller configs, got {len(configs)}')
+    unique: dict[ControllerConfig, int] = {}
+    index = [unique.setdefault(cfg, len(unique)) for cfg in configs]
+    distinct = list(unique)
+    return distinct, (None if len(distinct) == 1 else np.asarray(index))
+
+
+class BatchController:
+    """:class:`~dpf_control.core.controller.Controller` for ``size`` robots on one path.
+
+    ``configs``: one :class:`ControllerConfig` for all robots or one per robot (all with the
+    same ``mode``). Robot ``i`` reproduces ``Controller(configs[i])`` after
+    ``set_path(path, *pose_i)``.
+    """
+
+    def __init__(self, path: GeometricPath, configs: ControllerConfig | Sequence[ControllerConfig],
+                 size: int) -> None:
+        if size < 1:
+            raise ValueError(f'size must be >= 1, got {size}')
+        clist = [configs] * size if isinstance(configs, ControllerConfig) else list(configs)
+        distinct, index = _columns(clist, size)
+        modes = {cfg.mode for cfg in distinct}
+        if len(modes) != 1:
+            raise ValueError(f'all robots must use one mode, got {sorted(modes)}')
+        self.mode = modes.pop()
+        if self.mode in VELOCITY_MODES:
+            raise ValueError(f'mode {self.mode!r} has no batch core; use closed_loop.run')
+        self.size = size
+        self.path = path
+        self._segs = _Segments(path)
+
+        inertia = {j: reduced_inertia(cfg.model) for j, cfg in enumerate(distinct)}
+
+        def col(fn: Callable[[ControllerConfig, int], float]) -> Column:
+            values = [float(fn(cfg, j)) for j, cfg in enumerate(distinct)]
+            return values[0] if index is None else np.asarray(values).take(index)
+
+        self.k_p = col(lambda c, j: c.gains.k_p)
+        self.k_d = col(lambda c, j: c.gains.k_d)
+        self.k_v = col(lambda c, j: c.gains.k_v)
+        self.k_heading_p = col(lambda c, j: c.gains.k_heading_p)
+        self.k_heading_d = col(lambda c, j: c.gains.k_heading_d)
+        self.k_stop = col(lambda c, j: c.gains.k_stop)
+        self.sqrt_k_stop = col(lambda c, j: math.sqrt(c.gains.k_stop))
+        self.e = col(lambda c, j: c.model.d + c.L)
+        self.direction = col(lambda c, j: c.direction)
+        self.half_r = col(lambda c, j: 0.5 * c.model.r)
+        self.c = col(lambda c, j: c.model.c)
+        self.ec = col(lambda c, j: (c.model.d + c.L) * c.model.c)
+        self.mcd = col(lambda c, j: c.model.m_c * c.model.d)
+        self.neg_mcd = col(lambda c, j: -(c.model.m_c * c.model.d))
+        self.h11 = col(lambda c, j: inertia[j][0])
+        self.h12 = col(lambda c, j: inertia[j][1])
+        self.torque_limit = col(lambda c, j: c.torque_limit)
+        self.max_speed = col(lambda c, j: c.max_speed)
+        self.stop_at_end = col(lambda c, j: 1.0 if c.stop_at_end else 0.0)
+        self.cos_enter = col(lambda c, j: math.cos(c.follow_enter_angle))
+        self.cos_exit = col(lambda c, j: math.cos(c.follow_exit_angle))
+        self.sin_approach = col(lambda c, j: math.sin(c.approach_angle))
+        self.approach_angle = col(lambda c, j: c.approach_angle)
+        self.approach_distance = col(lambda c, j: c.approach_distance)
+        self.segment = np.zeros(size, dtype=np.intp)
+        self.follow = np.ones(size, dtype=bool)
+        self.s_ref = np.zeros(size)
+        self.t_last = np.full(size, math.nan)
+        self._plan = _PlanTables.build(path, distinct, index) if self.mode == 'path_following' \
+            else None
+        self._law_columns(distinct, col)
+        self._reset_law()
+
+    def _law_columns(self, distinct: list[ControllerConfig],
+                     col: Callable[[Callable[[ControllerConfig, int], float]], Column]) -> None:
+        """The laws of :mod:`dpf_control.core.robust` as columns: gains, model, bounds, masks."""
+        def mask(pred: Callable[[ControllerConfig], bool]) -> bool | np.ndarray:
+            values = np.asarray(col(lambda c, j: 1.0 if pred(c) else 0.0)) != 0.0
+            return bool(values) if values.ndim == 0 else (bool(values.all()) if values.all()
+                                                           or not values.any() else values)
+        self.law_integral = mask(lambda c: c.law.uses_integral)
+        self.law_dob = mask(lambda c: c.law.uses_dob)
+        self.law_adaptive = mask(lambda c: c.law.adaptive)
+        self.law_any = mask(lambda c: c.law.law != 'paper') is not False
+        names = [f.name for f in fields(robust.LawConfig) if f.name != 'law']
+        self.law_gains = SimpleNamespace(**{
+            k: col(lambda c, j, k=k: getattr(c.law, k)) for k in names})
+        self.law_constants = robust.adapt_constants(
+            lambda fn: col(lambda c, j: fn(c.law, c.model)))
+        noms = [robust.nominal_theta(c.model) for c in distinct]
+        self._law_nominal = tuple(col(lambda c, j, i=i: noms[j][i]) for i in range(6))
+
+    def _reset_law(self) -> None:
+        zero = np.zeros(self.size)
+        self.law_state = LawState(RobotParams(), zero)
+        self.law_state.theta = tuple(zero + t for t in self._law_nominal)
+        self._held = np.zeros(self.size, dtype=bool)
+        self._law_t = np.full(self.size, math.nan)
+        self._prev_segment = self.segment.copy()
+        self._prev_follow = self.follow.copy()
+
+    def reset(self, x_o: Array, y_o: Array, phi: Array) -> None:
+        """``Controller.set_path`` for every robot: the segment where ``P_l`` takes it up."""
+        n = self.size
+        x_o, y_o, phi = (np.broadcast_to(np.asarray(a, dtype=float), (n,)) for a in (x_o, y_o,
+                                                                                    phi))
+        if self._segs.count > 1:
+            e = np.broadcast_to(self.e, (n,))
+            sign = np.broadcast_to(self.direction, (n,))
+            self.segment = np.array([
+                self.path.acquire(float(x) + float(ei) * math.cos(float(p)),
+                                  float(y) + float(ei) * math.sin(float(p)), heading=float(p),
+                                  direction=int(si))[0]
+                for x, y, p, ei, si in zip(x_o, y_o, phi, e, sign, strict=True)], dtype=np.intp)
+        else:
+            self.segment = np.zeros(n, dtype=np.intp)
+        self.follow = np.ones(n, dtype=bool)
+        self.s_ref = np.zeros(n)
+        self.t_last = np.full(n, math.nan)
+        # as Controller.set_path: the law's estimates are kept, the observers restart
+        self._law_t = np.full(n, math.nan)
+        self._prev_segment = self.segment.copy()
+        self._prev_follow = self.follow.copy()
+
+    # --- the control step ---------------------------------------------------------------------
+    def step(self, t: float, x_o: Array, y_o: Array, phi: Array, v: Array, w: Array,
+             v_desired: Array | float, trig: tuple[Array, Array] | None = None
+             ) -> BatchOutput:
+        """``Controller.step`` for every robot (arrays of shape ``(size,)``).
+
+        ``trig``: ``(cos phi, sin phi)`` if the caller has them.
+        """
+        with np.errstate(all='ignore'):
+            return self._step(t, x_o, y_o, phi, v, w, v_desired, trig)
+
+    def _step(self, t: float, x_o: Array, y_o: Array, phi: Array, v: Array, w: Array,
+              v_desired: Array | float, trig: tuple[Array, Array] | None) -> BatchOutput:
+        n = self.size
+        vdes = np.broadcast_to(np.asarray(v_desired, dtype=float), (n,))
+        valid = (np.isfinite(x_o) & np.isfinite(y_o) & np.isfinite(phi) & np.isfinite(v)
+                 & np.isfinite(w) & np.isfinite(vdes))
+        if not math.isfinite(t):
+            valid[:] = False
+        if self.law_any:
+            # time since each robot's last valid measurement (as Controller._t_last)
+            self._law_dt = np.where(np.isnan(self._law_t), 0.0,
+                                    np.maximum(0.0, t - self._law_t))
+            self._law_t = np.where(valid, t, self._law_t)
+            self._law_snapshot = dict(vars(self.law_state))
+        if self.law_adaptive is not False:
+            hold = self._held | ~valid
+            if self.law_adaptive is not True:
+                hold = hold | ~self.law_adaptive
+            if not hold.any():
+                hold = False                     # no robot held: no masking needed
+            robust.adapt(self.law_state, self.law_constants, ARRAY_OPS, self._law_dt, v, w,
+                         hold)
+        v_d = np.maximum(-self.max_speed, np.minimum(self.max_speed, vdes))
+        v_d = np.where(v_d * self.direction < 0.0, 0.0, v_d)
+        if trig is None:
+            cs, sn = np.empty(n), np.empty(n)
+            sincos(np.asarray(phi, dtype=float), sn, cs, np.empty((3, n)))
+        else:
+            cs, sn = trig
+        # kinematics (law.kinematics)
+        e, hr, ec = self.e, self.half_r, self.ec
+        ew = e * w
+        vx_l = v * cs - ew * sn
+        vy_l = v * sn + ew * cs
+        kin = (hr * cs - ec * sn, hr * cs + ec * sn, hr * sn + ec * cs, hr * sn - ec * cs)
+        vw = v * w
+        eww = ew * w
+        a0x = -v * w * sn - eww * cs
+        a0y = vw * cs - eww * sn
+        x_l = x_o + e * cs
+        y_l = y_o + e * sn
+        if self.mode == 'trajectory_tracking':
+            t_last = np.where(np.isnan(self.t_last), t, self.t_last)
+            dt = np.maximum(0.0, t - t_last)
+            self.t_last = np.where(valid, t, self.t_last)
+            u0, u1, extra = self._track(valid, kin, a0x, a0y, x_l, y_l, vx_l, vy_l, v, v_d, dt)
+        else:
+            u0, u1, extra = self._follow(valid, kin, a0x, a0y, x_l, y_l, vx_l, vy_l, phi, v,
+                                         w, v_d, cs, sn)
+        return self._finish(valid, u0, u1, v, w, extra)
+
+    def _speed_command(self, v_ref: Array, v: Array, remaining: Array,
+                       stopping: Array | bool, feedforward: Array | float = 0.0,
+                       ceiling: tuple[Array, Array] | None = None) -> Array:
+        """``Controller._speed_command``; ``stopping``: robots on the last segment;
+        ``ceiling``: ``(robots, value)`` with a ceiling."""
+        accel = self.k_v * (v_ref - v) + feedforward
+        sign = self.direction
+        if ceiling is not None:
+            capped, value = ceiling
+            accel = np.where(capped, sign * np.minimum(sign * accel, sign * value), accel)
+        stop = sign * self.k_stop * remaining - 2.0 * self.sqrt_k_stop * v
+        limited = sign * np.minimum(sign * accel, sign * stop)
+        return np.where(stopping, limited, accel)
+
+    def _follow(self, valid: Array, kin: tuple[Array, ...], a0x: Array, a0y: Array,
+                x_l: Array, y_l: Array, vx_l: Array, vy_l: Array, phi: Array, v: Array,
+                w: Array, v_d: Array, cs: Array, sn: Array) -> tuple[Array, Array, dict]:
+        segs = self._segs
+        seg, proj = segs.locate(x_l, y_l, self.segment)
+        self.segment = np.where(valid, seg, self.segment)
+        sign = self.direction
+        tx, ty, nx, ny = proj.tx, proj.ty, proj.nx, proj.ny
+        align = sign * (tx * cs + ty * sn)
+        h = proj.distance
+        kappa = proj.curvature
+        near_centre = np.abs(1.0 - kappa * h) < 0.2
+        follow = np.where(self.follow, ~((align < self.cos_exit) | near_centre),
+                          (align >= self.cos_enter) & ~near_centre)
+        follow = np.where(valid, follow, self.follow)
+        self.follow = follow
+        stopping = (self.stop_at_end != 0.0) & (seg == segs.count - 1)
+        remaining = segs.length[-1] - proj.s
+        h_dot = nx * vx_l + ny * vy_l
+        v_ref: Array = v_d
+        bind: Array | bool = False
+        v_lim = u_plan = None
+        if self._plan is not None:
+            v_lim, u_plan = self._plan.lookup(seg, proj.s)
+            bind = v_lim < sign * v_d
+            v_ref = np.where(bind, sign * v_lim, v_d)
+        hr = self.half_r
+        ju00, ju01, ju10, ju11 = kin
+        any_follow, any_align = bool(follow.any()), not bool(follow.all())
+        u0 = u1 = det = None
+        c1: Column = 0.0
+        c2: Column = 0.0
+        if self.law_any:
+            st, g = self.law_state, self.law_gains
+            hold = self._held | ~valid
+            restart = (seg != self._prev_segment) | ~self._prev_follow
+            self._prev_segment = np.where(valid, seg, self._prev_segment)
+            self._prev_follow = follow
+            if self.law_dob is not False:
+                dob_hold = hold if self.law_dob is True else hold | ~self.law_dob
+                robust.observe(st, g, ARRAY_OPS, self._law_dt, h_dot, v, follow, restart,
+                               dob_hold)
+            c1, c2 = robust.outer(st, g, ARRAY_OPS, self._law_dt, h, v_ref - v, follow, hold,
+                                  self.law_integral, self.law_dob)
+        if any_follow:
+            # Type IV (law.type_iv) with the Hessian of the signed distance
+            q = -kappa / (1.0 - kappa * h)
+            qtx, qty = q * tx, q * ty
+            g00, g01, g11 = qtx * tx, qtx * ty, qty * ty
+            row0 = nx * ju00 + ny * ju10
+            row1 = nx * ju01 + ny * ju11
+            curv = vx_l * (g00 * vx_l + g01 * vy_l) + vy_l * (g01 * vx_l + g11 * vy_l)
+            b1 = nx * a0x + ny * a0y + curv
+            h_max = self.k_d * np.maximum(np.abs(v_ref), 0.2) * self.sin_approach / self.k_p
+            h_lim = np.maximum(-h_max, np.minimum(h_max, h))
+            w1 = -self.k_d * h_dot - self.k_p * h_lim
+            feedforward: Array | float = 0.0
+            ceiling = None
+            if v_lim is not None:
+                s_dot = (tx * vx_l + ty * vy_l) / (1.0 - kappa * h)
+                rate = sign * u_plan * s_dot / v_lim
+                feedforward = np.where(bind, rate, 0.0)
+                above = ~bind & (v_lim < sign * v)
+                ceiling = (above, self.k_v * (sign * v_lim - v) + rate)
+            w2 = self._speed_command(v_ref, v, remaining, stopping, feedforward, ceiling)
+            if self.law_any:
+                w1, w2 = w1 + c1, w2 + c2
+            r0, r1 = w1 - b1, w2 - 0.0
+            det = row0 * hr - row1 * hr
+            u0 = (hr * r0 - row1 * r1) / det
+            u1 = (row0 * r1 - hr * r0) / det
+        if any_align:
+            c = self.c
+            theta = np.arctan2(sign * ty, sign * tx)
+            phi_d = theta - self.approach_angle * np.tanh(h / self.approach_distance)
+            err = _wrap(phi - phi_d)
+            w_phi = -self.k_heading_d * w - self.k_heading_p * err
+            w2a = self._speed_command(v_ref * np.maximum(align, 0.0), v, remaining, stopping)
+            if self.law_any:
+                w2a = w2a + c2
+            det_a = hr * -c - hr * c
+            ua0 = (-c * w2a - hr * w_phi) / det_a
+            ua1 = (hr * w_phi - c * w2a) / det_a
+            if any_follow:
+                u0, u1 = np.where(follow, u0, ua0), np.where(follow, u1, ua1)
+                det = np.where(follow, det, det_a)
+            else:
+                u0, u1, det = ua0, ua1, np.broadcast_to(det_a, follow.shape)
+        if self.law_any:
+            w1_all = c1 if not any_follow else np.where(follow, w1, 0.0 + c1)
+            w2_all = w2a if not any_follow else (w2 if not any_align
+                                                 else np.where(follow, w2, w2a))
+            robust.remember(self.law_state, w1_all, w2_all)
+        finished = stopping & (np.abs(remaining) < 0.01) & (np.abs(v) < 0.01)
+        extra = {'segment': seg, 'h1': h, 'h1_dot': h_dot, 'speed_error': v_ref - v, 'det': det,
+                 'regime': np.where(follow, FOLLOW, ALIGN), 'finished': finished,
+                 'x_ref': math.nan, 'y_ref': math.nan, 'cos_psi': align}
+        return u0, u1, extra
+
+    def _bound_speed(self, u0: Array, u1: Array, v: Array, dt: Array) -> tuple[Array, Array]:
+        """``Controller._bound_speed``: the forward acceleration limited so that ``|v|`` does
+        not pass ``max_speed`` within ``dt`` (yaw acceleration kept)."""
+        hr = self.half_r
+        accel = hr * (u0 + u1)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            bounded = np.minimum((self.max_speed - v) / dt,
+                                 np.maximum((-self.max_speed - v) / dt, accel))
+        keep = (np.asarray(dt) <= 0.0) | (bounded == accel)
+        total, diff = bounded / hr, u0 - u1
+        return (np.where(keep, u0, 0.5 * (total + diff)),
+                np.where(keep, u1, 0.5 * (total - diff)))
+
+    def _track(self, valid: Array, kin: tuple[Array, ...], a0x: Array, a0y: Array,
+               x_l: Array, y_l: Array, vx_l: Array, vy_l: Array, v: Array, v_d: Array,
+               dt: Array) -> tuple[Array, Array, dict]:
+        segs = self._segs
+        s_ref = np.minimum(segs.total, np.maximum(0.0, self.s_ref + v_d * dt))
+        self.s_ref = np.where(valid, s_ref, self.s_ref)
+        s = s_ref
+        xd, yd, tx, ty = segs.point_and_tangent(s)
+        moving = (s > 0.0) & (s < segs.total)
+        vx_d = np.where(moving, v_d * tx, 0.0)
+        vy_d = np.where(moving, v_d * ty, 0.0)
+        seg, proj = segs.locate(xd, yd, self.segment)
+        self.segment = np.where(valid, seg, self.segment)
+        kappa = np.where(moving, proj.curvature, 0.0)
+        ax_d = -kappa * v_d * v_d * ty
+        ay_d = kappa * v_d * v_d * tx
+        ex, ey = xd - x_l, yd - y_l
+        evx, evy = vx_d - vx_l, vy_d - vy_l
+        w1 = ax_d + self.k_d * evx + self.k_p * ex
+        w2 = ay_d + self.k_d * evy + self.k_p * ey
+        ju00, ju01, ju10, ju11 = kin
+        r0, r1 = w1 - a0x, w2 - a0y
+        det = ju00 * ju11 - ju01 * ju10
+        u0 = (ju11 * r0 - ju01 * r1) / det
+        u1 = (ju00 * r1 - ju10 * r0) / det
+        u0, u1 = self._bound_speed(u0, u1, v, dt)
+        err = np.hypot(ex, ey)
+        finished = (s >= segs.total) & (err < 0.01) & (np.abs(v) < 0.01)
+        extra = {'segment': seg, 'h1': err, 'h1_dot': np.zeros_like(err),
+                 'speed_error': np.where(moving, v_d, 0.0) - v, 'det': det,
+                 'regime': np.full(err.shape, TRACKING), 'finished': finished,
+                 'x_ref': xd, 'y_ref': yd, 'cos_psi': math.nan}
+        return u0, u1, extra
+
+    def _finish(self, valid: Array, u0: Array, u1: Array, v: Array, w: Array,
+                extra: dict) -> BatchOutput:
+        """Computed torque (``ComputedTorque.torque``) and the joint torque scaling."""
+        n = self.size
+        force = self.neg_mcd * w * w
+        moment = self.mcd * v * w
+        hr_force, c_moment = self.half_r * force, self.c * moment
+        tau_r = self.h11 * u0 + self.h12 * u1 + (hr_force + c_moment)
+        tau_l = self.h12 * u0 + self.h11 * u1 + (hr_force - c_moment)
+        if self.law_adaptive is not False:
+            ta_r, ta_l = robust.adaptive_torque(self.law_state, self.law_constants, ARRAY_OPS,
+                                                u0, u1, v, w)
+            if self.law_adaptive is True:
+                tau_r, tau_l = ta_r, ta_l
+            else:
+                tau_r = np.where(self.law_adaptive, ta_r, tau_r)
+                tau_l = np.where(self.law_adaptive, ta_l, tau_l)
+        det = np.broadcast_to(extra['det'], (n,))
+        singular = ~(np.abs(det) >= _SOLVE_TOL)
+        peak = np.maximum(np.abs(tau_r), np.abs(tau_l))
+        nonfinite = ~np.isfinite(peak) | singular
+        over = peak > self.torque_limit
+        scale = np.where(over, self.torque_limit / peak, 1.0)
+        tau_r = np.where(nonfinite, 0.0, np.where(over, tau_r * scale, tau_r))
+        tau_l = np.where(nonfinite, 0.0, np.where(over, tau_l * scale, tau_l))
+        saturated = nonfinite | over
+        invalid = ~valid
+
+        def out(name: str, fill: float) -> np.ndarray:
+            value = np.broadcast_to(np.asarray(extra[name], dtype=float), (n,))
+            return np.where(invalid, fill, value)
+
+        tau_r = np.where(invalid, 0.0, tau_r)
+        tau_l = np.where(invalid, 0.0, tau_l)
+        if self.law_any:
+            st = self.law_state
+            st.tau = (tau_r, tau_l)
+            self._held = np.where(valid, saturated, self._held)
+            if not valid.all():  # invalid input leaves a robot's law state as it was
+                st.sigma = None  # a cache of this step's features
+                for name, old in self._law_snapshot.items():
+                    if name == 'sigma':
+                        continue
+                    new = getattr(st, name)
+                    if isinstance(new, tuple):
+                        setattr(st, name, tuple(np.where(valid, a, b)
+                                                for a, b in zip(new, old, strict=True)))
+                    elif isinstance(new, np.ndarray):
+                        setattr(st, name, np.where(valid, new, old))
+        return BatchOutput(
+            tau_r=tau_r, tau_l=tau_l, segment=self.segment.copy(),
+            h1=out('h1', math.nan), h1_dot=out('h1_dot', math.nan),
+            speed_error=out('speed_error', math.nan), det_phi=out('det', math.nan),
+            regime=np.where(invalid, INVALID, extra['regime']),
+            finished=np.where(invalid, False, extra['finished']),
+            saturated=np.where(invalid, False, saturated),
+            x_ref=out('x_ref', math.nan), y_ref=out('y_ref', math.nan),
+            failed=invalid | (nonfinite & valid), cos_psi=out('cos_psi', math.nan))
+
+
+# --- the closed loop ----------------------------------------------------------------------------
+
+@dataclass
+class BatchResult:
+    """Per-robot outcome of :func:`run_batch` (arrays of shape ``(N,)`` unless noted).
+
+    Metrics, accumulated over the control steps ``t_k = k T`` (``k = 0 .. n - 1``):
+
+    * ``converge_time``: the first ``t_k`` after which ``|h_1| < tol`` holds to the end, i.e.
+      ``t_{j+1}`` for the last sample ``j`` with ``|h_1| >= tol`` (``0`` if there is none,
+      ``nan`` if it is the last sample). ``h_1`` is the true cross-track distance of ``P_l`` to
+      the controller's current segment (the tracking error norm for trajectory tracking); it is
+      the controller's own ``h_1`` when there is no measurement noise.
+    * ``peak_torque``: the largest ``max(|tau_r|, |tau_l|)`` commanded.
+    * ``rms_cross_track``: ``sqrt(mean h_1^2)`` over the samples from ``converge_time`` on
+      (``nan`` if not converged).
+    * ``align_time``: time spent in the ``align`` regime.
+    * ``failure``: bit flags :data:`FAIL_NONFINITE`, :data:`FAIL_NOT_CONVERGED` (no
+      ``converge_time``, or one later than ``t_end - hold``), :data:`FAIL_WRONG_WAY`.
+    """
+
+    t_end: float
+    final_state: np.ndarray       # (N, 7) true plant states at t_end
+    segment: np.ndarray
+    regime: np.ndarray            # final regime codes (REGIMES)
+    finished: np.ndarray
+    final_h1: np.ndarray
+    final_speed: np.ndarray       # forward speed of P_o
+    converge_time: np.ndarray
+    peak_torque: np.ndarray
+    rms_cross_track: np.ndarray
+    align_time: np.ndarray
+    failure: np.ndarray           # int bit flags
+    histories: dict[int, Trace]   # recorded robots, by index
+
+    @property
+    def failed(self) -> np.ndarray:
+        return self.failure != 0
+
+    @property
+    def converged(self) -> np.ndarray:
+        return (self.failure & FAIL_NOT_CONVERGED) == 0
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The per-robot metrics as named columns (for a table)."""
+        return {
+            'converge_time': self.converge_time,
+            'peak_torque': self.peak_torque,
+            'rms_cross_track': self.rms_cross_track,
+            'final_h1': self.final_h1,
+            'final_speed': self.final_speed,
+            'align_time': self.align_time,
+            'final_segment': self.segment,
+            'finished': self.finished,
+            'failure': self.failure,
+            'failed': self.failed,
+        }
+
+
+def _robot_column(values: list[float]) -> Column:
+    arr = np.asarray(values, dtype=float)
+    return float(arr[0]) if len(arr) == 1 else arr
+
+
+class _Noise:
+    """Per-robot :class:`MeasurementNoise` streams, drawn in blocks (the same numbers)."""
+
+    def __init__(self, options: list[NoiseOptions]) -> None:
+        self.index = np.flatnonzero([o.enabled for o in options])
+        chosen = [options[i] for i in self.index]
+        self.position = np.array([o.position for o in chosen])
+        self.yaw = np.array([o.yaw for o in chosen])
+        self.linear = np.array([o.linear for o in chosen])
+        self.angular = np.array([o.angular for o in chosen])
+        self.any_yaw = bool(np.any(self.yaw != 0.0))
+        self._rngs = [np.random.default_rng(o.seed) for o in chosen]
+        self._block = max(1, min(64, 2_000_000 // max(1, 9 * len(chosen))))
+        self._draws = np.empty((0, len(chosen), 9))
+        self._next = 0
+
+    @property
+    def enabled(self) -> bool:
+        return self.index.size > 0
+
+    def sample(self) -> np.ndarray:
+        """``(E, 9)`` standard normals: each robot's next ``standard_normal(9)``."""
+        if self._next == len(self._draws):
+            self._draws = np.stack([g.standard_normal((self._block, 9)) for g in self._rngs],
+                                   axis=1)
+            self._next = 0
+        out = self._draws[self._next]
+        self._next += 1
+        return out
+
+
+def _as_noise(noise: NoiseOptions | Sequence[NoiseOptions] | None, n: int) -> list[NoiseOptions]:
+    if noise is None:
+        return [NoiseOptions()] * n
+    if isinstance(noise, NoiseOptions):
+        return [replace(noise, seed=noise.seed + i) for i in range(n)]
+    options = list(noise)
+    if len(options) != n:
+        raise ValueError(f'expected {n} noise options, got {len(options)}')
+    return options
+
+
+def run_batch(
+    path: GeometricPath,
+    configs: ControllerConfig | Sequence[ControllerConfig] | None = None,
+    *,
+    initial_poses: np.ndarray | Sequence[Sequence[float]],
+    initial_speeds: float | Sequence[float] | np.ndarray = 0.0,
+    desired_speeds: SpeedInput = 1.0,
+    plant_params: RobotParams | Sequence[RobotParams] | None = None,
+    plant_options: PlantOptions | Sequence[PlantOptions] | None = None,
+    duration: float = 10.0,
+    period: float = 0.01,
+    substeps: int = 1,
+    noise: NoiseOptions | Sequence[NoiseOptions] | None = None,
+    record: Sequence[int] = (),
+    converge_tolerance: float = 0.05,
+    hold: float = 0.0,
+    plant_changes: Sequence[tuple[float, PlantOptions | Sequence[PlantOptions]]] = (),
+) -> BatchResult:
+    """Simulate ``N`` closed loops for ``duration`` s; robot ``i`` is
+    ``closed_loop.run(path, configs[i], plant_params=plant_params[i],
+    initial_pose=initial_poses[i], initial_speed=initial_speeds[i],
+    desired_speed=desired_speeds[i], noise=noise[i], ...)``.
+
+    ``initial_poses``: ``(N, 3)`` base_link poses ``(x, y, yaw)``. ``configs``,
+    ``plant_params``: one for all or one per robot; ``plant_params=None`` uses each robot's
+    controller model (no modelling error), as ``closed_loop.run`` does. ``desired_speeds``: a
+    number, ``(N,)`` numbers, or a function of ``t`` returning either. ``noise``: one
+    :class:`NoiseOptions` (robot ``i`` gets ``seed + i``) or one per robot. ``record``: indices
+    of robots whose full :class:`~dpf_control.core.closed_loop.Trace` is kept. ``hold``: a robot
+    counts as converged only if it is within ``converge_tolerance`` from ``t_end - hold`` on.
+    ``plant_options``: one for all or one per robot; robot ``i`` applies its commands
+    ``command_delay`` periods late. ``plant_changes``: ``(t, options)`` as in
+    ``closed_loop.run`` (the delays stay those of ``plant_options``).
+    """
+    poses = np.asarray(initial_poses, dtype=float)
+    if poses.ndim == 1:
+        poses = poses[None, :]
+    if poses.ndim != 2 or poses.shape[1] != 3 or len(poses) == 0:
+        raise ValueError(f'initial_poses must have shape (N, 3), got {poses.shape}')
+    if not np.all(np.isfinite(poses)):
+        raise ValueError('initial_poses must be finite')
+    n = len(poses)
+    if not (math.isfinite(period) and period > 0.0):
+        raise ValueError(f'period must be positive, got {period}')
+    if not (math.isfinite(duration) and duration >= 0.0):
+        raise ValueError(f'duration must be >= 0, got {duration}')
+    if substeps < 1:
+        raise ValueError(f'substeps must be >= 1, got {substeps}')
+    configs = ControllerConfig() if configs is None else configs
+    clist = [configs] * n if isinstance(configs, ControllerConfig) else list(configs)
+    ctl = BatchController(path, clist, n)
+    if plant_params is None:
+        plist = [cfg.model for cfg in clist]
+    elif isinstance(plant_params, RobotParams):
+        plist = [plant_params] * n
+    else:
+        plist = list(plant_params)
+        if len(plist) != n:
+            raise ValueError(f'expected {n} plant params, got {len(plist)}')
+    uniform = all(p == plist[0] for p in plist)
+    if plant_options is None or isinstance(plant_options, PlantOptions):
+        olist = [plant_options or PlantOptions()] * n
+    else:
+        olist = list(plant_options)
+        if len(olist) != n:
+            raise ValueError(f'expected {n} plant options, got {len(olist)}')
+    same_options = all(o == olist[0] for o in olist)
+    if uniform and not same_options:
+        uniform = False
+        plist = [plist[0]] * n
+    plant = BatchPlant(plist[0] if uniform else plist, olist[0] if same_options else olist)
+    delays = np.array([o.command_delay for o in olist])
+    max_delay = int(delays.max())
+    # torques in flight: slot k % (max_delay + 1) holds the command of step k
+    queue = np.zeros((max_delay + 1, 2, n)) if max_delay else None
+    changes = sorted(plant_changes, key=lambda item: item[0])
+    used = [plist[0]] if uniform else plist
+    d_p = _robot_column([p.d for p in used])
+    hr_p = _robot_column([0.5 * p.r for p in used])
+    c_p = _robot_column([p.c for p in used])
+    b_p = _robot_column([p.b for p in used])
+    r_p = _robot_column([p.r for p in used])
+    v0 = np.broadcast_to(np.asarray(initial_speeds, dtype=float), (n,))
+    if callable(desired_speeds):
+        speed_at = desired_speeds
+    else:
+        fixed = np.broadcast_to(np.asarray(desired_speeds, dtype=float), (n,))
+
+        def speed_at(_t: float) -> np.ndarray:
+            return fixed
+
+    meas_noise = _Noise(_as_noise(noise, n))
+
+    # state_from_pose(x_o, y_o, yaw, p, speed=v0)
+    x_o0, y_o0, yaw0 = poses[:, 0], poses[:, 1], poses[:, 2]
+    rows = np.empty((7, n))
+    rows[0] = x_o0 + d_p * np.cos(yaw0)
+    rows[1] = y_o0 + d_p * np.sin(yaw0)
+    rows[2] = yaw0
+    rows[3:5] = 0.0
+    rows[5] = (v0 + b_p * 0.0) / r_p
+    rows[6] = (v0 - b_p * 0.0) / r_p
+    ctl.reset(x_o0, y_o0, yaw0)
+
+    steps = round(duration / period) + 1
+    rec = [int(i) for i in record]
+    for i in rec:
+        if not 0 <= i < n:
+            raise ValueError(f'record index {i} out of range for {n} robots')
+    hist = {name: np.empty((steps, len(rec))) for name in (
+        't', 'x', 'y', 'yaw', 'v', 'w', 'tau_r', 'tau_l', 'h1', 'h1_dot', 'segment', 'det',
+        'finished', 'x_ref', 'y_ref', 'regime')}
+    hist_states = np.empty((steps, len(rec), 7))
+
+    last_bad = np.full(n, -1)
+    sum_sq = np.zeros(n)
+    count = np.zeros(n)
+    peak = np.zeros(n)
+    align_steps = np.zeros(n)
+    nonfinite = np.zeros(n, dtype=bool)
+    cs, sn, work = np.empty(n), np.empty(n), np.empty((3, n))
+    tracking = ctl.mode == 'trajectory_tracking'
+    out: BatchOutput | None = None
+    h_true = np.zeros(n)
+    v = np.zeros(n)
+    with np.errstate(all='ignore'):
+        for k in range(steps):
+            t = k * period
+            while changes and changes[0][0] <= t + 1e-9:
+                new = changes.pop(0)[1]
+                plant.set_options(new if isinstance(new, PlantOptions) else list(new))
+            phi = rows[2]
+            sincos(phi, sn, cs, work)
+            x_o = rows[0] - d_p * cs
+            y_o = rows[1] - d_p * sn
+            v = hr_p * (rows[5] + rows[6])
+            w = c_p * (rows[5] - rows[6])
+            m_x, m_y, m_yaw, m_v, m_w = x_o, y_o, phi, v, w
+            trig: tuple[Array, Array] | None = (cs, sn)
+            if meas_noise.enabled:
+                draw = meas_noise.sample()
+                idx = meas_noise.index
+                m_x, m_y, m_yaw, m_v, m_w = (a.copy() for a in (x_o, y_o, phi, v, w))
+                m_x[idx] = x_o[idx] + meas_noise.position * draw[:, 0]
+                m_y[idx] = y_o[idx] + meas_noise.position * draw[:, 1]
+                m_yaw[idx] = phi[idx] + meas_noise.yaw * draw[:, 2]
+                m_v[idx] = v[idx] + meas_noise.linear * draw[:, 3]
+                m_w[idx] = w[idx] + meas_noise.angular * draw[:, 4]
+                if meas_noise.any_yaw:
+                    trig = None
+            out = ctl.step(t, m_x, m_y, m_yaw, m_v, m_w, speed_at(t), trig)
+            # metrics
+            if not meas_noise.enabled:
+                h_true = out.h1
+            else:
+                e = ctl.e
+                x_l, y_l = x_o + e * cs, y_o + e * sn
+                if tracking:
+                    h_true = np.hypot(out.x_ref - x_l, out.y_ref - y_l)
+                else:
+                    seg = None if ctl._segs.count == 1 else ctl.segment
+                    h_true = np.asarray(ctl._segs.project(x_l, y_l, seg).distance)
+            bad = ~(np.abs(h_true) < converge_tolerance)
+            last_bad = np.where(bad, k, last_bad)
+            sum_sq = np.where(bad, 0.0, sum_sq + h_true * h_true)
+            count = np.where(bad, 0.0, count + 1.0)
+            np.maximum(peak, np.maximum(np.abs(out.tau_r), np.abs(out.tau_l)), out=peak)
+            align_steps += out.regime == ALIGN
+            nonfinite |= out.failed
+            if rec:
+                for name, value in (('t', t), ('x', x_o), ('y', y_o), ('yaw', phi), ('v', v),
+                                    ('w', w), ('tau_r', out.tau_r), ('tau_l', out.tau_l),
+                                    ('h1', out.h1), ('h1_dot', out.h1_dot),
+                                    ('segment', out.segment), ('det', out.det_phi),
+                                    ('finished', out.finished), ('x_ref', out.x_ref),
+                                    ('y_ref', out.y_ref), ('regime', out.regime)):
+                    hist[name][k] = np.broadcast_to(value, (n,))[rec]
+                hist_states[k] = rows[:, rec].T
+            if k + 1 < steps:
+                tau_r, tau_l = out.tau_r, out.tau_l
+                if queue is not None:
+                    queue[k % (max_delay + 1), 0] = tau_r
+                    queue[k % (max_delay + 1), 1] = tau_l
+                    src = k - delays
+                    slot = src % (max_delay + 1)
+                    cols = np.arange(n)
+                    tau_r = np.where(src >= 0, queue[slot, 0, cols], 0.0)
+                    tau_l = np.where(src >= 0, queue[slot, 1, cols], 0.0)
+                plant.advance(rows, tau_r, tau_l, period, substeps, trig=(cs, sn))
+    assert out is not None
+    t_end = (steps - 1) * period
+    final = rows.T.copy()
+    nonfinite |= ~np.all(np.isfinite(final), axis=1)
+    converged_at = (last_bad + 1) * period
+    converge_time = np.where(last_bad < steps - 1, converged_at, math.nan)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        rms = np.where(count > 0, np.sqrt(sum_sq / count), math.nan)
+    failure = np.where(nonfinite, FAIL_NONFINITE, 0)
+    late = ~(converge_time <= t_end - hold)
+    failure |= np.where(late, FAIL_NOT_CONVERGED, 0)
+    if not tracking:
+        with np.errstate(invalid='ignore'):
+            wrong = ~(out.cos_psi >= ctl.cos_exit) | (ctl.direction * v < -0.05)
+        failure |= np.where(wrong, FAIL_WRONG_WAY, 0)
+    histories = {}
+    for j, i in enumerate(rec):
+        histories[i] = Trace(
+            t=hist['t'][:, j].copy(), x=hist['x'][:, j].copy(), y=hist['y'][:, j].copy(),
+            yaw=hist['yaw'][:, j].copy(), v=hist['v'][:, j].copy(), w=hist['w'][:, j].copy(),
+            tau=np.column_stack([hist['tau_r'][:, j], hist['tau_l'][:, j]]),
+            h1=hist['h1'][:, j].copy(), h1_dot=hist['h1_dot'][:, j].copy(),
+            segment=hist['segment'][:, j].astype(int), det_phi=hist['det'][:, j].copy(),
+            finished=hist['finished'][:, j].astype(bool),
+            regime=[REGIMES[int(c)] for c in hist['regime'][:, j]],
+            states=hist_states[:, j].copy(), x_ref=hist['x_ref'][:, j].copy(),
+            y_ref=hist['y_ref'][:, j].copy())
+    return BatchResult(
+        t_end=t_end, final_state=final, segment=out.segment.copy(), regime=out.regime.copy(),
+        finished=out.finished.copy(), final_h1=np.asarray(h_true, dtype=float).copy(),
+        final_speed=np.broadcast_to(v, (n,)).copy(), converge_time=converge_time,
+        peak_torque=peak, rms_cross_track=np.where(late, math.nan, rms),
+        align_time=align_steps * period, failure=failure.astype(np.int64),
+        histories=histories)

@@ -1,0 +1,546 @@
+"""Closed-loop controllers: dynamic path following (Type IV) and trajectory tracking (Type I).
+
+Both are plain-float state machines: :meth:`step` takes the measured pose and twist of
+base_link and returns wheel torques. No ROS here; the node only converts messages.
+
+Outer loops (section 2.5, PAPER_NOTES): the distance subsystem ``h_1'' + k_d h_1' + k_p h_1 = 0``
+and the speed subsystem ``h_2' = k_v (v_d - h_2)`` (eqs. 32-33); Type I places
+``e'' + k_d e' + k_p e = 0`` on each axis of the tracking error.
+
+Singular set and direction (the fallback)
+-----------------------------------------
+``det Phi = r c (d + L) cos(psi)`` with ``psi`` the angle between the heading (``X``, or ``-X``
+when driving backwards) and the path tangent: Type IV is singular when the platform faces the
+path normal, and ``h_1`` does not encode the direction of travel, so facing backwards it would
+follow the path the wrong way. The follower therefore runs one of two regimes:
+
+- ``follow``: the paper's Type IV law, used while ``cos(psi) >= cos(follow_exit_angle)``. To
+  keep the approach off the singular set, the distance fed to the outer loop is limited to
+  ``h_max = k_d |v_d| sin(approach_angle) / k_p``, which bounds the steady approach angle (it
+  is inactive whenever ``|h_1| < h_max``, so the paper's linear response is unchanged there).
+- ``align``: entered when the heading leaves that cone, left when
+  ``cos(psi) >= cos(follow_enter_angle)`` (hysteresis). It decouples the non-singular outputs
+  ``(phi, v)`` (``det = -2 c^2 b``, never zero) and steers the heading to the approach direction
+  ``theta_path - approach_angle * tanh(h_1 / approach_distance)`` with
+  ``phi'' + k_heading_d phi' + k_heading_p (phi - phi_d) = 0``, while the speed reference is
+  scaled by ``max(cos psi, 0)`` (it turns in place when facing away).
+
+Torques are scaled down together (direction kept) to ``torque_limit``; a non-finite result is
+replaced by zero torque and reported.
+
+Speed plan (``speed_plan``, :mod:`dpf_control.core.speed_plan`): in ``follow`` the speed reference
+is ``min(|v_d|, v_lim(s))`` at the current progress, ``v_lim`` the torque-limited profile of the
+path (planned once per path and configuration, looked up per step), tracked with the feedforward
+of its rate ``d/dt v_ref`` added to the speed loop (and, when faster than ``v_lim`` with ``v_d``
+below it, the speed loop's ``v'`` at most that plan-tracking one); where ``v_lim`` is above both
+``|v_d|`` and the speed the law is the paper's unchanged. In ``align`` the capped reference is
+scaled by ``cos psi`` as before.
+Re-acquisition: when the robot is moved under the controller (``P_o`` jumps by more than
+``relocate_distance`` between two steps), when time goes backwards (a restarted simulator) and
+after a mode switch, the current segment is chosen afresh as the one nearest to ``P_l`` and
+trajectory tracking's reference restarts at ``P_l``'s arc length there
+(:meth:`Controller.relocate`).
+Trajectory tracking limits its forward acceleration so that ``|v|`` stays within ``max_speed``
+(path following's speed loop never asks for more than ``|v_d| <= max_speed``).
+Robust and adaptive laws (``config.law``, :mod:`dpf_control.core.robust`): with ``law = 'paper'``
+the follower is exactly the above. Otherwise the follow regime adds the law's corrections to
+``(w_1, w_2)`` (integral action, or the disturbance observers' ``-d^``) before the decoupling,
+the align regime to ``w_2``, and the adaptive laws replace the computed torque by
+``Y(u, nu) theta^`` in every regime, with ``theta^`` estimated each step from the torques sent
+(:func:`~dpf_control.core.robust.adapt`). Observers and estimates are frozen while the torques are
+scaled to the limit, kept across a new path or law, and restarted at the next measurement.
+
+End of path (``stop_at_end``): on the last segment the speed loop is replaced, when it asks
+for less, by ``v' = k_stop s_rem - 2 sqrt(k_stop) v`` (``s_rem`` the arc length left), a
+critically damped stop at the last point without overshoot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, NamedTuple
+
+from dpf_control.core import robust
+from dpf_control.core.law import (
+    ComputedTorque,
+    Kinematics,
+    SingularError,
+    det2,
+    kinematics,
+    solve2,
+    type_i,
+    type_iv,
+)
+from dpf_control.core.paths import GeometricPath
+from dpf_control.core.robust import FLOAT_OPS, LawConfig, LawState
+from dpf_control.core.speed_plan import SpeedPlan, TorqueModel, plan_speed
+from dpf_control.core.velocity_params import VelocityParams
+from dpf_sim.params import RobotParams
+
+MODES = ('path_following', 'trajectory_tracking')
+VELOCITY_MODES = ('regulated_pure_pursuit', 'stanley')
+"""Velocity-level peers (:mod:`dpf_control.core.velocity`): same interface, not run by this
+class."""
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Outer-loop gains (defaults from PAPER_NOTES: poles -0.5 and -2, ``k_v = 1``)."""
+
+    k_p: float = 1.0
+    k_d: float = 2.5
+    k_v: float = 1.0
+    k_heading_p: float = 4.0
+    k_heading_d: float = 4.0
+    k_stop: float = 1.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = float(getattr(self, f.name))
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f'gain {f.name} must be a positive finite number, got {value}')
+            object.__setattr__(self, f.name, value)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Everything the controller needs; validated on construction (``ValueError``)."""
+
+    mode: str = 'path_following'
+    gains: Gains = field(default_factory=Gains)
+    L: float = 0.0
+    model: RobotParams = field(default_factory=RobotParams)
+    torque_limit: float = 200.0
+    max_speed: float = 6.0
+    stop_at_end: bool = True
+    follow_enter_angle: float = math.radians(70.0)
+    follow_exit_angle: float = math.radians(80.0)
+    approach_angle: float = math.radians(45.0)
+    approach_distance: float = 1.0
+    speed_plan: bool = True
+    speed_plan_margin: float = 0.7
+    speed_plan_resolution: float = 0.05
+    relocate_distance: float = 1.0
+    velocity: VelocityParams = field(default_factory=VelocityParams)
+    law: LawConfig = field(default_factory=LawConfig)
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES + VELOCITY_MODES:
+            raise ValueError(f'mode must be one of {MODES + VELOCITY_MODES}, got {self.mode!r}')
+        for name in ('L', 'torque_limit', 'max_speed', 'follow_enter_angle',
+                     'follow_exit_angle', 'approach_angle', 'approach_distance',
+                     'speed_plan_margin', 'speed_plan_resolution', 'relocate_distance'):
+            value = float(getattr(self, name))
+            if math.isnan(value) or (name != 'torque_limit' and not math.isfinite(value)):
+                raise ValueError(f'{name} must be a finite number, got {value}')
+            object.__setattr__(self, name, value)
+        if abs(self.model.d + self.L) < 1e-3:
+            raise ValueError(
+                f'L = {self.L} puts P_l on P_o (L = -d = {-self.model.d}): the decoupling '
+                'matrix is singular there (paper section 2.3); choose L > -d (forward) '
+                'or L < -d (reverse)')
+        if self.torque_limit <= 0.0:
+            raise ValueError(f'torque_limit must be positive, got {self.torque_limit}')
+        if self.max_speed <= 0.0:
+            raise ValueError(f'max_speed must be positive, got {self.max_speed}')
+        if not 0.0 < self.follow_enter_angle < self.follow_exit_angle < math.pi / 2:
+            raise ValueError('need 0 < follow_enter_angle < follow_exit_angle < pi/2 (rad)')
+        if not 0.0 < self.approach_angle < self.follow_enter_angle:
+            raise ValueError('need 0 < approach_angle < follow_enter_angle (rad)')
+        if self.approach_distance <= 0.0:
+            raise ValueError('approach_distance must be positive')
+        if not 0.0 < self.speed_plan_margin <= 1.0:
+            raise ValueError(f'speed_plan_margin must be in (0, 1], got {self.speed_plan_margin}')
+        if self.speed_plan_resolution <= 0.0:
+            raise ValueError('speed_plan_resolution must be positive')
+        object.__setattr__(self, 'speed_plan', bool(self.speed_plan))
+        if self.relocate_distance <= 0.0:
+            raise ValueError(f'relocate_distance must be positive, got {self.relocate_distance}')
+
+    @property
+    def direction(self) -> int:
+        """+1 when ``P_l`` leads (``L > -d``, forward motion), -1 for reverse (``L < -d``)."""
+        return 1 if self.model.d + self.L > 0.0 else -1
+
+    def with_values(self, **values: Any) -> ControllerConfig:
+        return replace(self, **values)
+
+    def torque_model(self) -> TorqueModel:
+        """What :func:`~dpf_control.core.speed_plan.plan_speed` needs of this configuration."""
+        return TorqueModel(self.model, self.model.d + self.L, self.torque_limit,
+                           self.speed_plan_margin, self.max_speed)
+
+
+def speed_plan_for(path: GeometricPath, config: ControllerConfig) -> SpeedPlan | None:
+    """The speed plan the controller uses on ``path`` (None: no plan, path following only)."""
+    if not config.speed_plan or config.mode != 'path_following':
+        return None
+    return plan_speed(path, config.torque_model(), config.speed_plan_resolution)
+
+
+class ControlOutput(NamedTuple):
+    """One control step: torques and what a person or a tool wants to see of it."""
+
+    tau_r: float
+    tau_l: float
+    segment: int
+    h1: float             # signed distance of P_l (left positive) or tracking error norm
+    h1_dot: float
+    speed_error: float    # speed reference (v_d, or the speed plan where lower) - actual
+    det_phi: float        # determinant of the decoupling matrix in use
+    regime: str           # follow | align | tracking | idle
+    finished: bool        # at rest at the end of the path
+    saturated: bool       # torques were scaled to the limit
+    x_ref: float = math.nan   # Type I reference point (nan for path following)
+    y_ref: float = math.nan
+
+
+def wrap(angle: float) -> float:
+    """``angle`` wrapped to ``[-pi, pi)`` (the formula of the batch core's, bit for bit)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class Controller:
+    """Path follower (Type IV with the fallback above) or trajectory tracker (Type I)."""
+
+    def __init__(self, config: ControllerConfig | None = None) -> None:
+        self.config = config or ControllerConfig()
+        self._inner = ComputedTorque(self.config.model)
+        self.path: GeometricPath | None = None
+        self.segment = 0
+        self.regime = 'follow'
+        self._s_ref = 0.0        # Type I reference arc length
+        self._t_last: float | None = None
+        self._plan: SpeedPlan | None = None
+        self._plan_key: tuple[Any, ...] | None = None
+        self._last_position: tuple[float, float] | None = None   # P_o at the last step
+        self._relocate_reason: str | None = None
+        self.relocations = 0
+        """Times the path was re-acquired where the robot is (see :meth:`relocate`)."""
+        self.relocation_reason = ''
+        """Why the last re-acquisition happened (for the node's log)."""
+        self.law_state = LawState(self.config.model)
+        self._law_setup()
+
+    def _law_setup(self) -> None:
+        law, model = self.config.law, self.config.model
+        self._law = law
+        # the law's parts, looked up once (the step is on the hot path)
+        self._robust = law.law != 'paper'
+        self._adaptive, self._dob, self._integral = law.adaptive, law.uses_dob, law.uses_integral
+        self._bounds = robust.theta_bounds(law, model)
+        self._k = robust.adapt_constants(lambda fn: fn(law, model))
+        self._held = False          # last torques scaled to the limit
+
+    def law_estimates(self) -> dict[str, float]:
+        """The law's estimates and their bounds (for ``~/state``): ``theta.<name>`` with
+        ``.min``/``.max``, and the observers' disturbances ``dob.h1``/``dob.v`` (m/s^2)."""
+        out: dict[str, float] = {}
+        st = self.law_state
+        low, high = self._bounds
+        for name, value, lo, hi in zip(robust.PARAM_NAMES, st.theta, low, high, strict=True):
+            out[f'theta.{name}'] = float(value)
+            out[f'theta.{name}.min'] = lo
+            out[f'theta.{name}.max'] = hi
+        out['dob.h1'], out['dob.v'] = float(st.d1), float(st.d2)
+        out['integral.h1'], out['integral.v'] = float(st.i1), float(st.i2)
+        return out
+
+    # --- configuration -------------------------------------------------------------------------
+    def configure(self, config: ControllerConfig) -> None:
+        """Replace the configuration (validated already by ``ControllerConfig``).
+
+        A new ``mode`` takes over where the robot is: the next step re-acquires the path
+        (:meth:`relocate`), so trajectory tracking's reference starts at the robot's progress.
+        The law's state is kept (a law switch starts from the estimates so far, so the torque
+        does not jump); a new model restarts the adaptive estimates at it.
+        :meth:`set_path` keeps it too.
+        """
+        old = self.config
+        if config.mode != old.mode and self.path is not None:
+            self._relocate_reason = f'mode {old.mode} -> {config.mode}'
+        self.config = config
+        self._inner = ComputedTorque(config.model)
+        if config.model != old.model:
+            self.law_state.theta = robust.nominal_theta(config.model)
+        held = self._held
+        self._law_setup()
+        self._held = held
+        if config.law.law != old.law.law:
+            # the observers and filters restart at the next measurement (no update from state
+            # that the previous law did not keep up to date)
+            self._held = True
+            self.law_state.primed = False
+        if self.path is not None:
+            self._replan()
+
+    @property
+    def speed_plan(self) -> SpeedPlan | None:
+        """The current speed plan (None when off or without a path)."""
+        return self._plan
+
+    def _replan(self) -> None:
+        """Recompute the speed plan if the path or anything it depends on changed."""
+        cfg, path = self.config, self.path
+        assert path is not None
+        key = (path, cfg.mode, cfg.speed_plan, cfg.model, cfg.L, cfg.torque_limit,
+               cfg.speed_plan_margin, cfg.max_speed, cfg.speed_plan_resolution)
+        if key != self._plan_key:
+            self._plan = speed_plan_for(path, cfg)
+            self._plan_key = key
+
+    def set_path(self, path: GeometricPath, x_o: float, y_o: float, phi: float) -> None:
+        """Take a new path; the current segment is where ``P_l`` takes it up (``acquire``).
+
+        Trajectory tracking restarts its reference at the path's start (``t_0`` = now).
+        """
+        e = self.config.model.d + self.config.L
+        index, _ = path.acquire(x_o + e * math.cos(phi), y_o + e * math.sin(phi), heading=phi,
+                                direction=self.config.direction)
+        self.path = path
+        self.segment = index
+        self.regime = 'follow'
+        self._s_ref = 0.0
+        self._t_last = None
+        self._replan()
+        self._last_position = (x_o, y_o)
+        self._relocate_reason = None
+
+    def relocate(self, x_o: float, y_o: float, phi: float, reason: str = '') -> None:
+        """Re-acquire the path where the robot is: the segment where ``P_l`` takes it up
+        (:meth:`GeometricPath.acquire` over the whole path: near ``P_l``, pointing the way the
+        robot travels, the earliest such), followed on in the path's direction; trajectory
+        tracking's reference restarts at the arc length of ``P_l``'s projection there
+        (``t_0`` = now).
+
+        :meth:`step` calls it when the robot was moved (``P_o`` jumped by more than
+        ``relocate_distance`` between two steps: a reset, a new initial pose, another
+        simulator), when time went backwards (a restarted simulator), and after a mode switch.
+        """
+        path = self.path
+        if path is None:
+            return
+        e = self.config.model.d + self.config.L
+        index, proj = path.acquire(x_o + e * math.cos(phi), y_o + e * math.sin(phi),
+                                   heading=phi, direction=self.config.direction)
+        self.segment = index
+        self.regime = 'follow'
+        self._s_ref = min(path.length, max(0.0, path.global_s(index, proj)))
+        self._t_last = None
+        self._last_position = (x_o, y_o)
+        self._relocate_reason = None
+        self.relocations += 1
+        self.relocation_reason = reason
+        # the motion since the last step was not the plant's doing: the law's filters and
+        # observers restart at this measurement (as after a law switch), the estimates stay
+        self._held = True
+        self.law_state.primed = False
+
+    def _relocation_due(self, t: float, x_o: float, y_o: float) -> str | None:
+        reason = self._relocate_reason
+        if self._t_last is not None and t < self._t_last:
+            reason = f'time went back from {self._t_last:.6f} s to {t:.6f} s'
+        if self._last_position is not None:
+            jump = math.hypot(x_o - self._last_position[0], y_o - self._last_position[1])
+            if jump > self.config.relocate_distance:
+                reason = (f'the robot moved {jump:.3f} m between two steps (more than '
+                          f'relocate_distance {self.config.relocate_distance} m)')
+        self._last_position = (x_o, y_o)
+        return reason
+        # the law's estimates describe the plant, not the path: kept (no torque jump); the
+        # observers restart at the next measurement (dt = 0)
+
+    # --- the control step ----------------------------------------------------------------------
+    def step(self, t: float, x_o: float, y_o: float, phi: float, v: float, w: float,
+             v_desired: float) -> ControlOutput:
+        """Torques for the base_link pose ``(x_o, y_o, phi)``, speed ``v``, yaw rate ``w``.
+
+        ``v_desired`` is clamped to ``+-max_speed``; its sign must match the direction set by
+        ``L`` (a mismatch is treated as 0: the platform stops on the path). A jump of the
+        pose or a time ``t`` before the previous one first re-acquires the path
+        (:meth:`relocate`).
+        """
+        cfg = self.config
+        if self.path is None:
+            return ControlOutput(0.0, 0.0, -1, 0.0, 0.0, 0.0, 0.0, 'idle', False, False)
+        if not all(map(math.isfinite, (t, x_o, y_o, phi, v, w, v_desired))):
+            return ControlOutput(0.0, 0.0, self.segment, math.nan, math.nan, math.nan,
+                                 math.nan, 'invalid', False, False)
+        v_d = max(-cfg.max_speed, min(cfg.max_speed, v_desired))
+        if v_d * cfg.direction < 0.0:
+            v_d = 0.0
+        reason = self._relocation_due(t, x_o, y_o)
+        if reason is not None:
+            self.relocate(x_o, y_o, phi, reason)
+        k = kinematics(x_o, y_o, phi, v, w, cfg.model, cfg.L)
+        dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
+        self._t_last = t
+        if self._adaptive:
+            robust.adapt(self.law_state, self._k, FLOAT_OPS, dt, v, w, self._held)
+        try:
+            if cfg.mode == 'trajectory_tracking':
+                return self._track(k, v_d, dt)
+            return self._follow(k, v_d, dt)
+        except SingularError:
+            # unreachable by design (see the module docstring); zero torque, never NaN
+            return ControlOutput(0.0, 0.0, self.segment, math.nan, math.nan, math.nan, 0.0,
+                                 'singular', False, True)
+
+    def _finish(self, u: tuple[float, float], k: Kinematics, segment: int, h1: float,
+                h1_dot: float, speed_error: float, det: float, finished: bool,
+                x_ref: float = math.nan, y_ref: float = math.nan) -> ControlOutput:
+        if self._adaptive:
+            tau_r, tau_l = robust.adaptive_torque(self.law_state, self._k, FLOAT_OPS, u[0],
+                                                  u[1], k.v, k.w)
+        else:
+            tau_r, tau_l = self._inner.torque(u, k.v, k.w)
+        limit = self.config.torque_limit
+        peak = max(abs(tau_r), abs(tau_l))
+        saturated = False
+        if not (math.isfinite(tau_r) and math.isfinite(tau_l)):
+            tau_r = tau_l = 0.0
+            saturated = True
+        elif peak > limit:
+            scale = limit / peak
+            tau_r, tau_l = tau_r * scale, tau_l * scale
+            saturated = True
+        if self._robust:
+            self.law_state.tau = (tau_r, tau_l)
+            self._held = saturated
+        return ControlOutput(tau_r, tau_l, segment, h1, h1_dot, speed_error, det, self.regime,
+                             finished, saturated, x_ref, y_ref)
+
+    def _speed_command(self, v_ref: float, v: float, remaining: float | None,
+                       feedforward: float = 0.0, ceiling: float | None = None) -> float:
+        """``v'`` demanded: the first-order speed loop (plus the plan's feedforward), at most
+        ``ceiling`` (in the direction of travel), or the critically damped end stop."""
+        g = self.config.gains
+        sign = self.config.direction
+        accel = g.k_v * (v_ref - v) + feedforward
+        if ceiling is not None:
+            accel = sign * min(sign * accel, sign * ceiling)
+        if remaining is not None:
+            stop = sign * g.k_stop * remaining - 2.0 * math.sqrt(g.k_stop) * v
+            accel = sign * min(sign * accel, sign * stop)
+        return accel
+
+    def _follow(self, k: Kinematics, v_d: float, dt: float = 0.0) -> ControlOutput:
+        cfg, g, p = self.config, self.config.gains, self.config.model
+        path = self.path
+        assert path is not None
+        before = (self.segment, self.regime)
+        self.segment, proj = path.locate(k.x_l, k.y_l, self.segment)
+        sign = cfg.direction
+        tx, ty = proj.tangent
+        align = sign * (tx * k.cos_phi + ty * k.sin_phi)  # cos(psi)
+        h = proj.distance
+        kappa = proj.curvature
+        near_centre = abs(1.0 - kappa * h) < 0.2
+        if self.regime == 'follow':
+            if align < math.cos(cfg.follow_exit_angle) or near_centre:
+                self.regime = 'align'
+        elif align >= math.cos(cfg.follow_enter_angle) and not near_centre:
+            self.regime = 'follow'
+
+        last = self.segment == len(path.segments) - 1
+        remaining = None
+        if cfg.stop_at_end and last:
+            remaining = path.segments[-1].length - proj.s
+        nx, ny = proj.normal
+        h_dot = nx * k.vx_l + ny * k.vy_l
+        v_ref, v_lim, u_plan = v_d, math.inf, 0.0
+        plan = self._plan
+        if plan is not None and plan.binds:
+            v_lim, u_plan = plan.lookup(self.segment, proj.s)
+            if v_lim < sign * v_d:
+                v_ref = sign * v_lim
+        if self.regime == 'follow':
+            q = -kappa / (1.0 - kappa * h)
+            hess = ((q * tx * tx, q * tx * ty), (q * tx * ty, q * ty * ty))
+            phi_m, b, h_dot = type_iv(k, p, (nx, ny), hess)
+            h_max = g.k_d * max(abs(v_ref), 0.2) * math.sin(cfg.approach_angle) / g.k_p
+            h_lim = max(-h_max, min(h_max, h))
+            w1 = -g.k_d * h_dot - g.k_p * h_lim
+            feedforward, ceiling = 0.0, None
+            if v_lim < sign * v_d or v_lim < sign * k.v:
+                # d/dt v_ref = sigma (dv_lim/ds) s', dv_lim/ds = u / v_lim
+                s_dot = (tx * k.vx_l + ty * k.vy_l) / (1.0 - kappa * h)
+                feedforward = sign * u_plan * s_dot / v_lim
+                if v_lim >= sign * v_d:
+                    # faster than the plan with v_d below it: brake at least as it does
+                    ceiling = g.k_v * (sign * v_lim - k.v) + feedforward
+                    feedforward = 0.0
+            w2 = self._speed_command(v_ref, k.v, remaining, feedforward, ceiling)
+            if self._robust:
+                w1, w2 = self._robust_outer(w1, w2, dt, h, h_dot, v_ref - k.v, k.v, True,
+                                            before != (self.segment, 'follow'))
+            u = solve2(phi_m, (w1 - b[0], w2 - b[1]))
+        else:
+            theta = math.atan2(sign * ty, sign * tx)
+            phi_d = theta - cfg.approach_angle * math.tanh(h / cfg.approach_distance)
+            err = wrap(k.phi - phi_d)
+            w_phi = -g.k_heading_d * k.w - g.k_heading_p * err
+            w2 = self._speed_command(v_ref * max(align, 0.0), k.v, remaining)
+            if self._robust:
+                _, w2 = self._robust_outer(0.0, w2, dt, h, h_dot, v_ref - k.v, k.v, False, True)
+            hr, c = 0.5 * p.r, p.c
+            phi_m = ((hr, hr), (c, -c))
+            u = solve2(phi_m, (w2, w_phi))
+        finished = remaining is not None and abs(remaining) < 0.01 and abs(k.v) < 0.01
+        return self._finish(u, k, self.segment, h, h_dot, v_ref - k.v, det2(phi_m), finished)
+
+    def _bound_speed(self, u: tuple[float, float], v: float, dt: float) -> tuple[float, float]:
+        """Wheel accelerations ``u`` with the forward acceleration ``v' = r/2 (u_r + u_l)``
+        limited so that ``|v|`` does not pass ``max_speed`` within ``dt``; the yaw acceleration
+        ``w' = c (u_r - u_l)`` is kept. (Type I's error feedback would otherwise drive faster
+        than any reference to catch up with it.)"""
+        if dt <= 0.0:
+            return u
+        p, cap = self.config.model, self.config.max_speed
+        half_r = 0.5 * p.r
+        accel = half_r * (u[0] + u[1])
+        bounded = min((cap - v) / dt, max((-cap - v) / dt, accel))
+        if bounded == accel:
+            return u
+        total, diff = bounded / half_r, u[0] - u[1]
+        return (0.5 * (total + diff), 0.5 * (total - diff))
+
+    def _robust_outer(self, w1: float, w2: float, dt: float, h: float, h_dot: float,
+                      speed_error: float, v: float, follow: bool, restart: bool
+                      ) -> tuple[float, float]:
+        """The law's corrections (:mod:`dpf_control.core.robust`) added to ``(w_1, w_2)``."""
+        st, law = self.law_state, self._law
+        if self._dob:
+            robust.observe(st, law, FLOAT_OPS, dt, h_dot, v, follow, restart, self._held)
+        c1, c2 = robust.outer(st, law, FLOAT_OPS, dt, h, speed_error, follow, self._held,
+                              self._integral, self._dob)
+        w1, w2 = w1 + c1, w2 + c2
+        robust.remember(st, w1, w2)
+        return w1, w2
+
+    def _track(self, k: Kinematics, v_d: float, dt: float) -> ControlOutput:
+        """Type I: ``P_l`` tracks the point at arc length ``s_ref`` (``s_ref' = v_d``)."""
+        g, path = self.config.gains, self.path
+        assert path is not None
+        self._s_ref = min(path.length, max(0.0, self._s_ref + v_d * dt))
+        s = self._s_ref
+        xd, yd = path.point_at(s)
+        moving = 0.0 < s < path.length
+        tx, ty = path.tangent_at(s)
+        vx_d, vy_d = (v_d * tx, v_d * ty) if moving else (0.0, 0.0)
+        index, proj = path.locate(xd, yd, self.segment)
+        self.segment = index
+        kappa = proj.curvature if moving else 0.0
+        ax_d, ay_d = -kappa * v_d * v_d * ty, kappa * v_d * v_d * tx
+        ex, ey = xd - k.x_l, yd - k.y_l
+        evx, evy = vx_d - k.vx_l, vy_d - k.vy_l
+        w1 = ax_d + g.k_d * evx + g.k_p * ex
+        w2 = ay_d + g.k_d * evy + g.k_p * ey
+        phi_m, b = type_i(k)
+        u = self._bound_speed(solve2(phi_m, (w1 - b[0], w2 - b[1])), k.v, dt)
+        self.regime = 'tracking'
+        err = math.hypot(ex, ey)
+        finished = s >= path.length and err < 0.01 and abs(k.v) < 0.01
+        speed_err = (v_d if moving else 0.0) - k.v
+        return self._finish(u, k, index, err, 0.0, speed_err, det2(phi_m), finished, xd, yd)

@@ -1,0 +1,57 @@
+"""The Stanley steering law (Thrun et al. 2006; Hoffmann et al. 2007) on a differential drive.
+
+Stanley steers the front axle: with ``e`` the signed cross-track error of the front point
+(left positive) and ``psi = theta_path - phi`` the heading error at its foot, the steering
+angle is
+
+    ``delta = psi - atan(k e / (k_soft + |v|))``,   clamped to ``+-max_steer``.
+
+On a differential drive the front point is ``P_f = P_o + l X`` with ``l = d + L`` (the
+controller's reference point ``P_l``), and the direction of its velocity relative to the
+heading is ``atan(l w / v)``: a steered wheel at ``P_f``. The law's ``delta`` is realised by the
+yaw rate ``w = v tan(delta) / l``; for small errors ``e' = -k e`` (time constant ``1 / k``)
+and, the kinematics being exact, there is no steady offset on arcs. Speed: ``v = v_d``, or
+``min(v_d, sqrt(2 a s_rem), lambda s_rem)`` on the last segment when the robot is to stop at
+the end (``s_rem`` the arc length left; constant deceleration, then exponential); once within
+1 cm and at rest the command is zero (a goal checker's end of the motion, as for pure
+pursuit). Forward motion only: a negative desired speed (or ``L < -d``) stops the robot.
+"""
+
+from __future__ import annotations
+
+import math
+
+from dpf_control.core.controller import wrap
+from dpf_control.core.velocity import VelocityCommand, VelocityController
+
+
+class Stanley(VelocityController):
+    """The Stanley law on the front point ``P_l`` (module docstring), then the wheel PI."""
+
+    def reset(self) -> None:
+        self._done = False
+
+    def command(self, x_o: float, y_o: float, phi: float, v: float, w: float, v_d: float,
+                dt: float) -> VelocityCommand:
+        cfg, p, path = self.config, self.config.velocity.stanley, self.path
+        assert path is not None
+        lead = self.lead
+        fx, fy = x_o + lead * math.cos(phi), y_o + lead * math.sin(phi)
+        self.segment, proj = path.locate(fx, fy, self.segment)
+        h = proj.distance
+        if self._done:
+            return VelocityCommand(0.0, 0.0, h, 'finished', True)
+        tx, ty = proj.tangent
+        psi = wrap(math.atan2(ty, tx) - phi)
+        delta = psi - math.atan(p.k * h / (p.k_soft + abs(v)))
+        delta = max(-p.max_steer, min(p.max_steer, delta))
+        speed = v_d if (v_d > 0.0 and lead > 0.0) else 0.0
+        finished = False
+        if cfg.stop_at_end and self.segment == len(path.segments) - 1:
+            remaining = path.segments[-1].length - proj.s
+            left = max(remaining, 0.0)
+            speed = min(speed, math.sqrt(2.0 * p.stop_decel * left), p.stop_gain * left)
+            finished = self._done = abs(remaining) < 0.01 and abs(v) < 0.01
+        rate = speed * math.tan(delta) / lead if lead > 0.0 else 0.0
+        fx_ref, fy_ref = proj.foot
+        return VelocityCommand(speed, rate, h, 'stanley', finished, fx_ref, fy_ref)

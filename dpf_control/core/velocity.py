@@ -1,0 +1,122 @@
+"""Velocity-level path followers: a path law giving ``(v, w)``, then the wheel PI loop.
+
+:class:`VelocityController` has the interface of :class:`~dpf_control.core.controller.Controller`
+(``configure``, ``set_path``, ``step(t, x_o, y_o, phi, v, w, v_desired) -> ControlOutput``):
+a subclass supplies :meth:`VelocityController.command`, the velocity command of its law
+(:mod:`dpf_control.core.pure_pursuit`, :mod:`dpf_control.core.stanley`), and the base turns it into
+torques with :class:`~dpf_control.core.wheel_pi.WheelPI` (same ``torque_limit``).
+
+``ControlOutput`` fields as the dynamic controller fills them: ``h1`` is the signed
+cross-track error of the point the law steers (:attr:`VelocityController.lead` ahead of
+base_link), ``h1_dot`` its rate (finite difference), ``speed_error`` is ``v_d - v``,
+``det_phi`` is ``nan`` (no decoupling matrix), ``x_ref, y_ref`` the law's target point.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from dpf_control.core.controller import ControllerConfig, ControlOutput
+from dpf_control.core.paths import GeometricPath
+from dpf_control.core.wheel_pi import WheelPI
+
+
+class VelocityCommand(NamedTuple):
+    """What a velocity-level law decides in one step."""
+
+    v: float              # forward speed command of base_link (m/s)
+    w: float              # yaw rate command (rad/s)
+    h: float              # signed cross-track error of the steered point (m)
+    regime: str
+    finished: bool
+    x_ref: float = math.nan
+    y_ref: float = math.nan
+
+
+class VelocityController:
+    """Base of the velocity-level peers (see the module docstring)."""
+
+    def __init__(self, config: ControllerConfig | None = None) -> None:
+        self.config = config or ControllerConfig()
+        self.pi = WheelPI(self.config.model, self.config.velocity.wheel_pi,
+                          self.config.torque_limit)
+        self.path: GeometricPath | None = None
+        self.segment = 0
+        self._t_last: float | None = None
+        self._h_last: float | None = None
+        self._last_position: tuple[float, float] | None = None
+        self.relocations = 0
+        """Times the path was re-acquired where the robot is (as the dynamic laws do)."""
+        self.relocation_reason = ''
+
+    @property
+    def lead(self) -> float:
+        """Distance ahead of base_link of the point this law puts on the path (m)."""
+        return self.config.model.d + self.config.L
+
+    def law_estimates(self) -> dict[str, float]:
+        """No model is estimated here (the dynamic laws' estimates, for ``~/state``)."""
+        return {}
+
+    def configure(self, config: ControllerConfig) -> None:
+        """Replace the configuration (integrators kept)."""
+        integral = self.pi.integral
+        self.config = config
+        self.pi = WheelPI(config.model, config.velocity.wheel_pi, config.torque_limit)
+        self.pi.integral = integral
+
+    def set_path(self, path: GeometricPath, x_o: float, y_o: float, phi: float) -> None:
+        """Take a new path; the current segment is the one nearest to the steered point."""
+        e = self.lead
+        self.segment, _ = path.closest(x_o + e * math.cos(phi), y_o + e * math.sin(phi))
+        self.path = path
+        self._t_last = None
+        self._h_last = None
+        self.pi.reset()
+        self.reset()
+
+    def _relocate_if_moved(self, t: float, x_o: float, y_o: float, phi: float) -> None:
+        """Re-acquire the path where the robot is after a jump of base_link by more than
+        ``relocate_distance`` or when time went back (a reset or a restarted simulator)."""
+        reason = ''
+        if self._t_last is not None and t < self._t_last:
+            reason = f'time went back from {self._t_last:.6f} s to {t:.6f} s'
+        if self._last_position is not None:
+            jump = math.hypot(x_o - self._last_position[0], y_o - self._last_position[1])
+            if jump > self.config.relocate_distance:
+                reason = f'the robot moved {jump:.3f} m between two steps'
+        self._last_position = (x_o, y_o)
+        if reason and self.path is not None:
+            self.set_path(self.path, x_o, y_o, phi)
+            self._last_position = (x_o, y_o)
+            self.relocations += 1
+            self.relocation_reason = reason
+
+    def reset(self) -> None:
+        """Hook for the law's own state on a new path."""
+
+    def command(self, x_o: float, y_o: float, phi: float, v: float, w: float, v_d: float,
+                dt: float) -> VelocityCommand:
+        """The law's velocity command (``self.path`` is set, inputs finite)."""
+        raise NotImplementedError
+
+    def step(self, t: float, x_o: float, y_o: float, phi: float, v: float, w: float,
+             v_desired: float) -> ControlOutput:
+        """Torques for the base_link pose ``(x_o, y_o, phi)``, speed ``v``, yaw rate ``w``."""
+        cfg = self.config
+        if self.path is None:
+            return ControlOutput(0.0, 0.0, -1, 0.0, 0.0, 0.0, 0.0, 'idle', False, False)
+        if not all(map(math.isfinite, (t, x_o, y_o, phi, v, w, v_desired))):
+            return ControlOutput(0.0, 0.0, self.segment, math.nan, math.nan, math.nan,
+                                 math.nan, 'invalid', False, False)
+        self._relocate_if_moved(t, x_o, y_o, phi)
+        v_d = max(-cfg.max_speed, min(cfg.max_speed, v_desired))
+        dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
+        self._t_last = t
+        cmd = self.command(x_o, y_o, phi, v, w, v_d, dt)
+        h_dot = 0.0 if self._h_last is None or dt <= 0.0 else (cmd.h - self._h_last) / dt
+        self._h_last = cmd.h
+        tau_r, tau_l, saturated = self.pi.torques(cmd.v, cmd.w, v, w, dt)
+        return ControlOutput(tau_r, tau_l, self.segment, cmd.h, h_dot, v_d - v, math.nan,
+                             cmd.regime, cmd.finished, saturated, cmd.x_ref, cmd.y_ref)

@@ -1,0 +1,268 @@
+"""Small rclpy helpers shared by the nodes, the tools and the tests.
+
+Executors in the PyPI Jazzy wheels (see the README, "ROS notes"): ``MultiThreadedExecutor``
+can freeze and is never used; ``EventsExecutor`` is fast but must always be spun with a
+timeout; ``SingleThreadedExecutor`` is the fallback.
+
+:func:`guarded` wraps a node's callbacks so that an exception is logged (throttled) instead of
+ending the executor's spin, and so the node: no input may kill a node.
+
+A :data:`Tap` lets a node in the same process as a recorder hand it every message it
+publishes, already serialised, without a trip through DDS (see
+:meth:`dpf_control.ros.recorder.RecorderNode.record`): the nodes take ``tap=`` and wrap their
+publishers with :func:`tapped`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.publisher import Publisher
+from rclpy.serialization import serialize_message
+
+SPIN_STEP = 0.05
+"""Timeout of one ``spin_once`` (s): keeps the EventsExecutor from busy-waiting."""
+GUARD_LOG_PERIOD = 1.0
+"""Wall seconds between two error logs of the same guarded callback."""
+
+
+Tap = Callable[[str, bytes], None]
+"""Receives each message a node publishes: the resolved topic name and the CDR bytes."""
+
+
+class TappedPublisher:
+    """A publisher that also hands every message, serialised, to a :data:`Tap`.
+
+    Typed messages are serialised once, and those bytes are published and tapped.
+    """
+
+    __slots__ = ('_publish', '_tap', 'topic_name')
+
+    def __init__(self, publisher: Publisher, tap: Tap) -> None:
+        self.topic_name: str = publisher.topic_name
+        self._publish = publisher.publish
+        self._tap = tap
+
+    def publish(self, msg: Any) -> None:
+        """Publish ``msg`` (bytes or a message), then pass its bytes to the tap."""
+        data = msg if isinstance(msg, bytes) else serialize_message(msg)
+        self._publish(data)
+        self._tap(self.topic_name, data)
+
+
+def guarded(node: Any, callback: Callable[..., Any],
+            fallback: Callable[..., Any] | None = None,
+            log_period: float = GUARD_LOG_PERIOD) -> Callable[..., Any]:
+    """``callback`` such that an exception in it never escapes into the executor.
+
+    The exception is logged as an error on ``node``'s logger (at most once per ``log_period``
+    wall seconds per callback, with the count of those not logged), then ``fallback`` is
+    called with the same arguments and its result returned (``None`` without one). Use the
+    fallback for what must still happen: zero torque for a controller, a failed response for
+    a service. An exception in the fallback is logged the same way.
+    """
+    name = getattr(callback, '__name__', repr(callback))
+    state = {'last': -math.inf, 'missed': 0}
+
+    def log(err: BaseException, where: str) -> None:
+        now = time.monotonic()
+        if now - state['last'] < log_period:
+            state['missed'] += 1
+            return
+        missed = f' ({state["missed"]} more since the last report)' if state['missed'] else ''
+        state['last'], state['missed'] = now, 0
+        node.get_logger().error(f'{where} {name} failed: {type(err).__name__}: {err}; '
+                                f'ignored{missed}')
+
+    def run(*args: Any) -> Any:
+        try:
+            return callback(*args)
+        except Exception as err:  # the point: nothing escapes into the executor
+            log(err, 'callback')
+        if fallback is None:
+            return None
+        try:
+            return fallback(*args)
+        except Exception as err:
+            log(err, 'fallback of')
+            return None
+
+    run.__name__ = name
+    run.__doc__ = callback.__doc__
+    return run
+
+
+class LatestWorker:
+    """Runs ``work(item)`` in a daemon thread, for the latest item submitted.
+
+    For work too slow for an executor callback (a large path): the callback calls
+    :meth:`submit` and returns at once; a timer callback calls :meth:`results` and gets
+    ``(item, result, error)`` for each finished item, on the executor's thread (publishing or
+    logging there, not from the worker). An item submitted while another waits replaces it
+    (the one being worked on is finished). Exceptions of ``work`` come back as ``error`` (the
+    worker goes on).
+    """
+
+    def __init__(self, work: Callable[[Any], Any], name: str = 'worker') -> None:
+        self._work = work
+        self._cond = threading.Condition()
+        self._next: Any = None
+        self._waiting = False
+        self._done: list[tuple[Any, Any, BaseException | None]] = []
+        self._stopped = False
+        self._busy = False
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def submit(self, item: Any) -> None:
+        with self._cond:
+            self._next, self._waiting = item, True
+            self._cond.notify()
+
+    @property
+    def busy(self) -> bool:
+        """An item waits or is being worked on."""
+        with self._cond:
+            return self._busy or self._waiting
+
+    def results(self) -> list[tuple[Any, Any, BaseException | None]]:
+        """The finished items since the last call: ``(item, result, error)``."""
+        with self._cond:
+            done, self._done = self._done, []
+        return done
+
+    def stop(self, timeout: float = 1.0) -> None:
+        with self._cond:
+            self._stopped = True
+            self._next, self._waiting = None, False
+            self._cond.notify()
+        self._thread.join(timeout)
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while not self._waiting and not self._stopped:
+                    self._cond.wait()
+                if self._stopped:
+                    return
+                item, self._next, self._waiting = self._next, None, False
+                self._busy = True
+            result, error = None, None
+            try:
+                result = self._work(item)
+            except Exception as err:  # handed back to the executor's thread
+                error = err
+            with self._cond:
+                self._busy = False
+                self._done.append((item, result, error))
+
+
+def refuse_parameters(params: list[Any]) -> Any:
+    """A parameter change refused because its check failed (the fallback of a guarded
+    ``add_on_set_parameters_callback``)."""
+    from rcl_interfaces.msg import SetParametersResult
+
+    return SetParametersResult(successful=False,
+                               reason='refused: checking the new values failed (see the log)')
+
+
+def tapped(publisher: Publisher, tap: Tap | None) -> Publisher | TappedPublisher:
+    """``publisher`` itself without a tap (no cost), else a :class:`TappedPublisher`."""
+    return publisher if tap is None else TappedPublisher(publisher, tap)
+
+
+def make_executor(context: Context | None = None, kind: str | None = None) -> Executor:
+    """An executor on ``context``: ``events`` (default) or ``single``.
+
+    ``DPF_EXECUTOR=single`` in the environment selects the SingleThreadedExecutor.
+    """
+    kind = kind or os.environ.get('DPF_EXECUTOR', 'events')
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:  # pragma: no cover - other rclpy builds
+            return SingleThreadedExecutor(context=context)
+        # EventsExecutor enables faulthandler on sys.stderr, which fails when stderr has been
+        # replaced by an object without a file descriptor (pytest's capture, notebooks)
+        stderr = sys.stderr
+        try:
+            sys.stderr = sys.__stderr__
+            return EventsExecutor(context=context)
+        finally:
+            sys.stderr = stderr
+    if kind == 'single':
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"unknown executor kind {kind!r}: use 'events' or 'single'")
+
+
+def spin_until(
+    executor: Executor,
+    predicate: Callable[[], bool],
+    timeout: float,
+    step: float = SPIN_STEP,
+) -> bool:
+    """Spin until ``predicate()`` holds or ``timeout`` wall seconds pass; returns the predicate."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        remaining = deadline - time.monotonic()
+        if remaining <= 0.0:
+            return predicate()
+        executor.spin_once(timeout_sec=min(step, remaining))
+    return True
+
+
+def spin_for(executor: Executor, duration: float, step: float = SPIN_STEP) -> None:
+    """Spin for ``duration`` wall seconds."""
+    spin_until(executor, lambda: False, duration, step)
+
+
+def run_node(node_factory: Callable[..., object], args: list[str] | None = None) -> int:
+    """Standard ``main``: init, create the node, spin with timeouts, clean shutdown.
+
+    Ctrl-C and an external shutdown end it quietly with exit code 0.
+    """
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_factory()
+        executor = make_executor()
+        executor.add_node(node)  # type: ignore[arg-type]
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_STEP)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()  # type: ignore[attr-defined]
+        rclpy.try_shutdown()
+    return 0
+
+
+def call_service(executor: Executor, client: object, request: object, timeout: float = 5.0,
+                 attempt: float = 1.0) -> object | None:
+    """Call a service and wait for the response; ``None`` after ``timeout`` wall seconds.
+
+    A request sent right after discovery can go unanswered (the response's route is not
+    matched yet although ``service_is_ready()`` holds), so the request is re-sent after
+    ``attempt`` seconds without a response. Use it for idempotent services (Trigger resets).
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        future = client.call_async(request)  # type: ignore[attr-defined]
+        wait = min(attempt, max(0.0, deadline - time.monotonic()))
+        if spin_until(executor, future.done, wait):
+            return future.result()
+        client.remove_pending_request(future)  # type: ignore[attr-defined]
+        if time.monotonic() >= deadline:
+            return None
