@@ -208,8 +208,9 @@ def test_demo_benchmark_section(tmp_path: FsPath) -> None:
     text = '\n'.join(demo.benchmark_section(tmp_path, None, {'tight_arcs': 1}))
     assert text.startswith('## Benchmark (short)')
     assert '### tight_arcs (1 cases)' in text and '| rpp |' in text
-    assert '![Traces on tight_arcs/hairpins_r1.5](benchmark/traces.png)' in text
-    for name in ('results.csv', 'families.png', 'traces.png'):
+    traces = 'traces_tight_arcs_hairpins_r1.5.png'
+    assert f'![Traces on tight_arcs/hairpins_r1.5](benchmark/{traces})' in text
+    for name in ('results.csv', 'families.png', traces):
         assert (tmp_path / 'benchmark' / name).stat().st_size > 500
     assert demo.benchmark_section(tmp_path, None, None) == []
 

@@ -41,6 +41,7 @@ import os
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from pathlib import Path as FsPath
 from typing import Any
 
 import numpy as np
@@ -358,3 +359,51 @@ def report_markdown(rows: Sequence[Mapping[str, Any]], controllers: Sequence[Con
     for caption, rel in (figures or {}).items():
         lines += [f'{h}# {caption}', '', f'![{caption}]({rel})', '']
     return '\n'.join(lines)
+
+
+def trace_figures(cases: Sequence[Case], controllers: Sequence[ControllerSpec],
+                  wanted: Sequence[str], out: FsPath, prefix: str = '') -> dict[str, str]:
+    """Traces of every controller on each wanted case (``FAMILY/CASE``; missing ones are
+    skipped), as PNGs in ``out``: ``{caption: prefix + file name}``."""
+    from dpf_control.analysis.compare_plots import plot_traces
+
+    figures = {}
+    by_key = {f'{c.family}/{c.name}': c for c in cases}
+    for key in wanted:
+        case = by_key.get(key)
+        if case is None:
+            continue
+        runs = [(ctl.name, simulate(case, ctl)) for ctl in controllers]
+        name = f'traces_{case.family}_{case.name}.png'
+        plot_traces(runs, f'{key}: cross-track error and speed', out / name)
+        figures[f'Traces on {key}'] = prefix + name
+    return figures
+
+
+def run_benchmark(cases: Sequence[Case], controllers: Sequence[ControllerSpec], out: FsPath, *,
+                  workers: int = 2, pool: Any = None, progress: Any = None, plots: bool = True,
+                  trace_cases: Sequence[str] = (), prefix: str = '',
+                  title: str = 'Path-following benchmark', level: int = 1,
+                  ) -> tuple[list[dict[str, Any]], str]:
+    """Run every controller on every case, write ``out/results.csv`` and the figures
+    (``families.png``, one trace figure per ``trace_cases`` entry), and return the rows and
+    the markdown report (figure links are ``prefix`` + file name). ``dpf_compare`` and the
+    demo's short benchmark both run this."""
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    rows = run_all(cases, controllers, workers=workers, progress=progress, pool=pool)
+    wall = time.monotonic() - t0
+    write_csv(rows, out / 'results.csv')
+    figures: dict[str, str] = {}
+    if plots:
+        from dpf_control.analysis.compare_plots import plot_families
+
+        names = [c.name for c in controllers]
+        families = list(dict.fromkeys(r['family'] for r in rows))
+        plot_families(summarize_rows(rows), names, families, out / 'families.png')
+        figures['Success and cross-track RMS per family'] = prefix + 'families.png'
+        figures.update(trace_figures(cases, controllers, trace_cases, out, prefix))
+    used = getattr(pool, '_processes', None) or (workers if pool is None else 1)
+    report = report_markdown(rows, controllers, wall=wall, workers=used, title=title,
+                             figures=figures, level=level)
+    return rows, report

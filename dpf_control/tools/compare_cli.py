@@ -19,14 +19,13 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Sequence
 from pathlib import Path as FsPath
 from typing import TYPE_CHECKING
 
 from dpf_control.tools.cli import ToolError, add_debug_flag, run_tool, split_ros_args
 
 if TYPE_CHECKING:
-    from dpf_control.analysis.compare import Case, ControllerSpec
+    pass
 
 PROG = 'dpf_compare'
 DEFAULT_TRACE_CASES = ('off_path/offset_1', 'tight_arcs/hairpins_r1.5')
@@ -57,35 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     return add_debug_flag(parser)
 
 
-def trace_figures(cases: Sequence[Case], controllers: Sequence[ControllerSpec],
-                  wanted: Sequence[str], out: FsPath) -> dict[str, str]:
-    """Traces of every controller on each wanted case: ``{caption: relative png path}``."""
-    from dpf_control.analysis.compare import simulate
-    from dpf_control.analysis.compare_plots import plot_traces
-
-    figures = {}
-    by_key = {f'{c.family}/{c.name}': c for c in cases}
-    for key in wanted:
-        case = by_key.get(key)
-        if case is None:
-            continue
-        runs = [(ctl.name, simulate(case, ctl)) for ctl in controllers]
-        name = f'traces_{case.family}_{case.name}.png'
-        plot_traces(runs, f'{key}: cross-track error and speed', out / name)
-        figures[f'Traces on {key}'] = name
-    return figures
-
-
 def compare(args: argparse.Namespace) -> int:
     from dpf_control.analysis.benchmark import family_files
-    from dpf_control.analysis.compare import (
-        load_cases,
-        load_controllers,
-        report_markdown,
-        run_all,
-        summarize_rows,
-        write_csv,
-    )
+    from dpf_control.analysis.compare import load_cases, load_controllers, run_benchmark
 
     suite = FsPath(args.suite) if args.suite else None
     if suite is not None and not suite.is_dir():
@@ -102,30 +75,19 @@ def compare(args: argparse.Namespace) -> int:
         print(f'{PROG}: {len(cases)} cases x {len(controllers)} controllers = {total} runs, '
               f'{args.workers} worker(s)', flush=True)
     step = max(1, total // 20)
+    t0 = time.monotonic()
 
     def progress(done: int, count: int) -> None:
         if not args.quiet and (done % step == 0 or done == count):
             print(f'  {done}/{count} runs', flush=True)
 
-    t0 = time.monotonic()
-    rows = run_all(cases, controllers, workers=args.workers, progress=progress)
-    wall = time.monotonic() - t0
-    write_csv(rows, out / 'results.csv')
-    figures: dict[str, str] = {}
-    if not args.no_plots:
-        from dpf_control.analysis.compare_plots import plot_families
-
-        names = [c.name for c in controllers]
-        families = list(dict.fromkeys(r['family'] for r in rows))
-        plot_families(summarize_rows(rows), names, families, out / 'families.png')
-        figures['Success and cross-track RMS per family'] = 'families.png'
-        wanted = args.trace_case if args.trace_case is not None else DEFAULT_TRACE_CASES
-        figures.update(trace_figures(cases, controllers, wanted, out))
-    report = report_markdown(rows, controllers, wall=wall, workers=args.workers,
-                             figures=figures)
+    wanted = args.trace_case if args.trace_case is not None else DEFAULT_TRACE_CASES
+    rows, report = run_benchmark(cases, controllers, out, workers=args.workers,
+                                 progress=progress, plots=not args.no_plots, trace_cases=wanted)
     (out / 'report.md').write_text(report + '\n', encoding='utf-8')
     if not args.quiet:
-        print(f'{PROG}: {len(rows)} runs in {wall:.1f} s; report: {out / "report.md"}')
+        print(f'{PROG}: {len(rows)} runs in {time.monotonic() - t0:.1f} s; '
+              f'report: {out / "report.md"}')
     return 0
 
 

@@ -265,38 +265,17 @@ def benchmark_section(out: FsPath, pool: Any, families: dict[str, int | None] | 
     if not families:
         return []
     from dpf_control.analysis.benchmark import family_files
-    from dpf_control.analysis.compare import (
-        load_cases,
-        load_controllers,
-        report_markdown,
-        run_all,
-        summarize_rows,
-        write_csv,
-    )
-    from dpf_control.analysis.compare_plots import plot_families, plot_traces
+    from dpf_control.analysis.compare import load_cases, load_controllers, run_benchmark
 
     files = family_files()
     cases = [case for family, limit in families.items()
              for case in load_cases(files, [family], limit)]
-    controllers = load_controllers()
-    folder = out / 'benchmark'
-    folder.mkdir(parents=True, exist_ok=True)
-    t0 = time.monotonic()
-    rows = run_all(cases, controllers, pool=pool, workers=1)
-    wall = time.monotonic() - t0
-    write_csv(rows, folder / 'results.csv')
-    names = [c.name for c in controllers]
-    plot_families(summarize_rows(rows), names, list(families), folder / 'families.png')
-    figures = {'Success and cross-track RMS per family': 'benchmark/families.png'}
-    from dpf_control.analysis.compare import simulate
-
     trace_case = next((c for c in cases if c.family == 'off_path'), cases[0])
-    runs = [(ctl.name, simulate(trace_case, ctl)) for ctl in controllers]
-    plot_traces(runs, f'{trace_case.family}/{trace_case.name}', folder / 'traces.png')
-    figures[f'Traces on {trace_case.family}/{trace_case.name}'] = 'benchmark/traces.png'
-    text = report_markdown(rows, controllers, wall=wall, workers=getattr(pool, '_processes', 1),
-                           title='Benchmark (short): the dynamic laws and their velocity-level '
-                           'peers', figures=figures, level=2)
+    _, text = run_benchmark(cases, load_controllers(), out / 'benchmark', workers=1, pool=pool,
+                            trace_cases=[f'{trace_case.family}/{trace_case.name}'],
+                            prefix='benchmark/', level=2,
+                            title='Benchmark (short): the dynamic laws and their velocity-level '
+                            'peers')
     return [text, '', 'The full suite: `dpf_compare` (README, "Baselines and benchmark").', '']
 def replaceable(out: FsPath) -> str | None:
     """Why the existing folder ``out`` must not be replaced, or ``None`` when it may be."""
