@@ -1,150 +1,162 @@
 # Parameters of the dpf_controller node (defaults; see README "Controller").
+# Written from dpf_control/controller_params.py by `make params`: edit the table there.
 # Load with: dpf_controller --ros-args --params-file config/controller.yaml
 /dpf_controller:
   ros__parameters:
-    # 'path_following' (Type IV), 'trajectory_tracking' (Type I), 'regulated_pure_pursuit' or
-    # 'stanley' (velocity laws behind a wheel PI loop)
+    # --- node
+    # wait in the lifecycle state unconfigured for a lifecycle manager (configure, activate);
+    # false: configure and activate at start; read-only
+    managed: false
+    # path following (Type IV), trajectory tracking (Type I), or a velocity law (regulated
+    # pure pursuit, Stanley) behind a wheel PI loop; one of path_following,
+    # trajectory_tracking, regulated_pure_pursuit, stanley
     mode: 'path_following'
-    # distance loop stiffness (1/s^2)
+    # distance loop stiffness (1/s^2), > 0; [0, 10000]
     k_p: 1.0
-    # distance loop damping (1/s)
+    # distance loop damping (1/s), > 0; [0, 10000]
     k_d: 2.5
-    # speed loop gain (1/s)
+    # speed loop gain (1/s), > 0; [0, 10000]
     k_v: 1.0
-    # heading loop stiffness of the align regime (1/s^2)
+    # heading loop stiffness of the align regime (1/s^2), > 0; [0, 10000]
     k_heading_p: 4.0
-    # heading loop damping of the align regime (1/s)
+    # heading loop damping of the align regime (1/s), > 0; [0, 10000]
     k_heading_d: 4.0
-    # end-of-path stop stiffness (1/s^2)
+    # end-of-path stop stiffness (1/s^2), > 0; [0, 10000]
     k_stop: 1.0
-    # P_l ahead of P_c on the X axis (m); L = -d is singular
+    # P_l ahead of P_c on the X axis (m); L = -d is singular; L > -d drives forwards, L < -d
+    # backwards; [-10, 10]
     L: 0.0
-    # model robot parameter b (SI)
+    # model: half the track: driving wheel to the axis of symmetry (m); [0, 10]
     model.b: 0.75
-    # model robot parameter d (SI)
+    # model: distance from P_o (base_link) forward to the centre of mass P_c (m); [-10, 10]
     model.d: 0.3
-    # model robot parameter a (SI)
+    # model: length of the platform (m), not used by the dynamics; [0, 100]
     model.a: 2.0
-    # model robot parameter m_c (SI)
+    # model: platform mass without wheels and rotors (kg); [0, 10000]
     model.m_c: 30.0
-    # model robot parameter m_w (SI)
+    # model: mass of one wheel with its motor rotor (kg); [0, 1000]
     model.m_w: 1.0
-    # model robot parameter I_c (SI)
+    # model: platform inertia about the vertical through P_c (kg m^2); [0, 100000]
     model.I_c: 15.625
-    # model robot parameter I_w (SI)
+    # model: wheel + rotor inertia about the wheel axis (kg m^2); [0, 1000]
     model.I_w: 0.005
-    # model robot parameter I_m (SI)
+    # model: wheel + rotor inertia about a wheel diameter (kg m^2); [0, 1000]
     model.I_m: 0.0025
-    # model robot parameter r (SI)
+    # model: wheel radius (m); [0, 10]
     model.r: 0.15
-    # factor applied to the model m_c (modelling-error study)
+    # factor applied to the model m_c (modelling-error study), > 0; [0, 100]
     model.m_c_factor: 1.0
-    # factor applied to the model m_w
+    # factor applied to the model m_w, > 0; [0, 100]
     model.m_w_factor: 1.0
     # --- control law (README "Robust and adaptive laws"); 'paper' reproduces the paper
-    # 'paper' (the paper's exact law), 'integral', 'dob', 'adaptive' or 'adaptive_dob'
+    # the control law; 'paper' is the paper's exact law; one of paper, integral, dob,
+    # adaptive, adaptive_dob
     law: 'adaptive_dob'
-    # disturbance observer poles beta (1/s)
+    # disturbance observer poles beta (1/s), > 0; [0, 10000]
     law.dob_bandwidth: 12.0
-    # distance integral gain (1/s^3), law 'integral'
+    # distance integral gain (1/s^3), law 'integral', > 0; [0, 10000]
     law.k_i: 0.2
-    # speed integral gain (1/s^2), law 'integral'
+    # speed integral gain (1/s^2), law 'integral', > 0; [0, 10000]
     law.k_vi: 1.0
-    # clamp of each integral term (m/s^2)
+    # clamp of each integral term (m/s^2), > 0; [0, 1000]
     law.integral_limit: 3.0
-    # integrate h_1 only while |h_1| is below this (m)
+    # integrate h_1 only while |h_1| is below this (m), > 0; [0, 100]
     law.integral_band: 0.05
-    # adaptation gain gamma (1/s) of the normalised gradient
+    # adaptation gain gamma (1/s) of the normalised gradient, > 0; [0, 10000]
     law.adapt_gain: 40.0
-    # regressor filter lambda (1/s)
+    # regressor filter lambda (1/s), > 0; [0, 10000]
     law.adapt_filter: 5.0
-    # inertial estimates >= this x the model value
+    # inertial estimates >= this x the model value, <= 1, > 0; [0, 1]
     law.bound_low: 0.25
-    # inertial estimates <= this x the model value
+    # inertial estimates <= this x the model value, >= 1, > 0; [1, 1000]
     law.bound_high: 4.0
-    # upper bound of the viscous friction estimate (N m s/rad)
+    # upper bound of the viscous friction estimate (N m s/rad), > 0; [0, 1000]
     law.max_viscous: 2.0
-    # upper bound of the Coulomb friction estimate (N m)
+    # upper bound of the Coulomb friction estimate (N m), > 0; [0, 1000]
     law.max_coulomb: 4.0
-    # wheel rate (rad/s) of the tanh smoothing of the Coulomb regressor
+    # wheel rate (rad/s) of the tanh smoothing of the Coulomb regressor, > 0; [0, 100]
     law.coulomb_speed: 0.05
-    # forward speed used until /desired_speed arrives (m/s)
+    # --- speed, limits, paths
+    # speed used until /desired_speed arrives (m/s); its sign must match the direction set by
+    # L; [-100, 100]
     desired_speed: 1.0
-    # |desired speed| is clamped to this (m/s)
+    # |desired speed| is clamped to this (m/s), > 0; [0, 100]
     max_speed: 6.0
-    # per-wheel torque limit (N m); both are scaled together
+    # per-wheel torque limit (N m), > 0; both are scaled together; [0, 1000000]
     torque_limit: 200.0
-    # max deviation when fitting a dense path into lines/arcs (m)
+    # max deviation when fitting a dense path into lines/arcs (m), > 0; [0, 10]
     fit_tolerance: 0.01
     # decelerate to rest at the last point of the path
     stop_at_end: true
-    # enter Type IV when the heading error is below this
+    # enter Type IV when the heading error is below this (deg); [0, 90]
     follow_enter_angle_deg: 70.0
-    # leave Type IV (align) when the heading error exceeds this
+    # leave Type IV (align) when the heading error exceeds this (deg); approach < enter <
+    # exit < 90; [0, 90]
     follow_exit_angle_deg: 80.0
-    # largest approach angle to the path
+    # largest approach angle to the path (deg); [0, 90]
     approach_angle_deg: 45.0
-    # distance scale of the approach angle (m)
+    # distance scale of the approach angle (m), > 0; [0, 1000]
     approach_distance: 1.0
     # limit the speed along the path to what torque_limit can deliver
     speed_plan: true
-    # fraction of torque_limit the planned motion may use
+    # fraction of torque_limit the planned motion may use, in (0, 1]; [0, 1]
     speed_plan_margin: 0.7
-    # grid spacing of the speed plan along the path (m)
+    # grid spacing of the speed plan along the path (m), > 0; [0, 10]
     speed_plan_resolution: 0.05
     # a jump of base_link by more than this between two odometry messages re-acquires the
-    # path where the robot is (m)
+    # path where the robot is (m), > 0; [0, 1000000]
     relocate_distance: 1.0
     # the frame paths must be given in
     frame_id: 'odom'
-    # publish ~/state every N control steps
+    # publish ~/state every N control steps; [1, 1000000]
     state_decimation: 10
-    # --- velocity-level peers (modes regulated_pure_pursuit, stanley); see README "Baselines"
-    # fixed lookahead distance when not velocity scaled (m)
+    # --- velocity-level peers (modes regulated_pure_pursuit, stanley); see README
+    # "Baselines"
+    # fixed lookahead distance when not velocity scaled (m); [0, 1000]
     rpp.lookahead_dist: 1.2
-    # smallest velocity-scaled lookahead distance (m)
+    # smallest velocity-scaled lookahead distance (m); [0, 1000]
     rpp.min_lookahead_dist: 0.6
-    # largest velocity-scaled lookahead distance (m)
+    # largest velocity-scaled lookahead distance (m); [0, 1000]
     rpp.max_lookahead_dist: 1.8
-    # lookahead distance = |v| * lookahead_time (s)
+    # lookahead distance = |v| * lookahead_time (s); [0, 1000]
     rpp.lookahead_time: 1.5
     # scale the lookahead with the speed
     rpp.use_velocity_scaled_lookahead_dist: true
     # slow down on curvature below the min radius
     rpp.use_regulated_linear_velocity_scaling: true
-    # curvature regulation starts below this (m)
+    # curvature regulation starts below this (m); [0, 1000]
     rpp.regulated_linear_scaling_min_radius: 1.8
-    # regulated speed is not reduced below this (m/s)
+    # regulated speed is not reduced below this (m/s); [0, 1000]
     rpp.regulated_linear_scaling_min_speed: 0.5
-    # slow down over this distance to the end (m)
+    # slow down over this distance to the end (m); [0, 1000]
     rpp.approach_velocity_scaling_dist: 1.2
-    # smallest speed on the approach to the end (m/s)
+    # smallest speed on the approach to the end (m/s); [0, 1000]
     rpp.min_approach_linear_velocity: 0.1
     # rotate in place when the carrot is far off the heading
     rpp.use_rotate_to_heading: true
-    # rotate in place above this angle to the carrot (rad)
+    # rotate in place above this angle to the carrot (rad); [0, 3.14159]
     rpp.rotate_to_heading_min_angle: 0.785
-    # yaw rate of the rotation in place (rad/s)
+    # yaw rate of the rotation in place (rad/s); [0, 1000]
     rpp.rotate_to_heading_angular_vel: 1.8
-    # yaw acceleration of the rotation in place (rad/s^2)
+    # yaw acceleration of the rotation in place (rad/s^2); [0, 1000]
     rpp.max_angular_accel: 3.2
     # drive backwards to a carrot behind (needs no rotate to heading)
     rpp.allow_reversing: false
-    # within this of the end: rotate to the end heading and stop (m)
+    # within this of the end: rotate to the end heading and stop (m); [0, 1000]
     rpp.goal_dist_tolerance: 0.03
-    # end heading tolerance of the final rotation (rad)
+    # end heading tolerance of the final rotation (rad); [0, 3.14159]
     rpp.goal_yaw_tolerance: 0.25
-    # cross-track gain of the Stanley law (1/s)
+    # cross-track gain of the Stanley law (1/s); [0, 1000]
     stanley.k: 2.5
-    # softening speed of the Stanley law (m/s)
+    # softening speed of the Stanley law (m/s); [0, 1000]
     stanley.k_soft: 1.0
-    # largest steering angle of the front point (rad)
+    # largest steering angle of the front point (rad); [0, 1.5708]
     stanley.max_steer: 1.2
-    # deceleration of the stop at the end of the path (m/s^2)
+    # deceleration of the stop at the end of the path (m/s^2); [0, 1000]
     stanley.stop_decel: 1.0
-    # speed / distance left in the last part of the stop (1/s)
+    # speed / distance left in the last part of the stop (1/s); [0, 1000]
     stanley.stop_gain: 2.0
-    # natural frequency of the wheel-velocity PI loop (rad/s)
+    # natural frequency of the wheel-velocity PI loop (rad/s); [0, 1000]
     wheel_pi.bandwidth: 10.0
-    # damping ratio of the wheel-velocity PI loop
+    # damping ratio of the wheel-velocity PI loop; [0, 1000]
     wheel_pi.damping: 1.0

@@ -55,21 +55,25 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
+from rclpy.exceptions import ParameterException
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
+from rclpy.timer import Timer
 from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
 from dpf_control import cdr
 from dpf_control.controller import ControllerConfig, ControlOutput
-from dpf_control.controller_params import PARAMETERS, config_from_values
-from dpf_control.controllers import make_controller, reconfigure
+from dpf_control.controller_params import NODE_NAME, NODE_SPECS, PARAMETERS, config_from_values
+from dpf_control.controllers import AnyController, make_controller, reconfigure
 from dpf_control.errors import PathError
 from dpf_control.geometry import yaw_from_quaternion, yaws_from_quaternions
 from dpf_control.paths import MARKER_MAX_POINTS, Path, from_poses, polylines, rows_array
+from dpf_control.ros_params import declare
 from dpf_control.rosutil import (
     LatestWorker,
     Tap,
@@ -106,37 +110,79 @@ def _without_gc(work: Callable[[bytes], Any]) -> Callable[[bytes], Any]:
     return run
 
 
-class ControllerNode(Node):
+class ControllerNode(LifecycleNode):
     """Subscribes path, speed and odometry; publishes one torque command per odometry.
 
-    ``tap`` receives every message it publishes, serialised (see :data:`rosutil.Tap`).
+    A managed (lifecycle) node (see :data:`LIFECYCLE`); with ``managed`` false (the default)
+    it configures and activates itself at construction and raises ``ValueError`` (after an
+    error log) if the parameters are invalid. ``tap`` receives every message it publishes,
+    serialised (see :data:`rosutil.Tap`).
     """
 
     def __init__(self, *, tap: Tap | None = None, **kwargs: object) -> None:
-        super().__init__('dpf_controller', **kwargs)  # type: ignore[arg-type]
-        for name, (default, doc) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=doc))
+        super().__init__(NODE_NAME, **kwargs)  # type: ignore[arg-type]
+        self._tap = tap
+        self._entities: list[Any] = []              # made by configure, destroyed by cleanup
+        self._path_worker: LatestWorker | None = None
+        try:
+            declare(self, NODE_SPECS)
+        except ParameterException as err:   # an override of the wrong type or out of range
+            self.get_logger().fatal(f'invalid parameters: {err}')
+            self.destroy_node()
+            raise ValueError(f'invalid parameters: {err}') from err
         self._values = {name: self.get_parameter(name).value for name in PARAMETERS}
-        self.controller = make_controller(config_from_values(self._values))
-        self.desired_speed = self._clamp_speed(float(self._values['desired_speed']))
-        if self.desired_speed * self.controller.config.direction < 0.0:
-            self.get_logger().warning(
-                f'{self._wrong_sign(self.desired_speed, self.controller.config)}: the robot '
-                'stops on the path until a speed of the right sign arrives')
-        self.add_on_set_parameters_callback(
-            guarded(self, self._on_set_parameters, refuse_parameters))
+        self.controller: AnyController | None = None
+        """The control law; None while unconfigured."""
+        self.desired_speed = float(self._values['desired_speed'])
+        self.active = False
+        """Answering odometry (the lifecycle state ``active``)."""
         self.last_output: ControlOutput | None = None
         self.steps = 0
         self.refused_speeds = 0
         """``/desired_speed`` messages refused (not finite, or the wrong sign for ``L``)."""
         self.repeated_stamps = 0
         """Odometry messages whose stamp did not advance although the state changed."""
+        self.configure_error = ''
+        """Why the last ``configure`` failed ('' if it did not)."""
         self._last_odom: cdr.OdometryFields | None = None   # the state last answered
         self._answer = (0.0, 0.0)
         self._sender = f'{self.get_fully_qualified_name()}#{secrets.token_hex(4)}'
         self._pending_path: Path | None = None
         self._last_raw: np.ndarray | None = None    # poses of the last path accepted
+        self.add_on_set_parameters_callback(
+            guarded(self, self._on_set_parameters, refuse_parameters))
+        self.add_post_set_parameters_callback(guarded(self, self._apply_parameters))
+        if self.get_parameter('managed').value:
+            self.get_logger().info('managed: unconfigured, waiting for a lifecycle manager '
+                                   '(~/change_state: configure, activate)')
+            return
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            error = self.configure_error
+            self.destroy_node()
+            raise ValueError(error)
+        self.trigger_activate()
 
+    # --- lifecycle -----------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Read and validate the parameters, build the law, create topics and the path
+        worker; invalid parameters fail the transition (one error log naming them)."""
+        values = {name: self.get_parameter(name).value for name in PARAMETERS}
+        try:
+            controller = make_controller(config_from_values(values))
+        except (TypeError, ValueError) as err:
+            self.configure_error = f'invalid parameters: {err}'
+            self.get_logger().error(f'configure failed, still unconfigured: '
+                                    f'{self.configure_error}')
+            return TransitionCallbackReturn.FAILURE
+        self.configure_error = ''
+        self._values, self.controller = values, controller
+        self.desired_speed = self._clamp_speed(float(self._values['desired_speed']))
+        if self.desired_speed * self.controller.config.direction < 0.0:
+            self.get_logger().warning(
+                f'{self._wrong_sign(self.desired_speed, self.controller.config)}: the robot '
+                'stops on the path until a speed of the right sign arrives')
+        tap = self._tap
+        before = self._interfaces()
         self._torque_pub = tapped(
             self.create_publisher(Float64MultiArray, '/wheel_torques', STREAM_DEPTH), tap)
         self._state_pub = tapped(self.create_publisher(DiagnosticArray, '~/state', 10), tap)
@@ -150,11 +196,76 @@ class ControllerNode(Node):
                                  STREAM_DEPTH, raw=True)
         self.create_timer(PREPARED_POLL, guarded(self, self._take_prepared),
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f'dpf_controller ready ({self.controller.config.mode}); '
+        self._entities = [e for e in self._interfaces() if e not in before]
+        self.get_logger().info(f'configured ({self.controller.config.mode}); '
                                'waiting for a path on /path')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start answering odometry."""
+        self.active = True
+        self._last_odom = None
+        self.get_logger().info(f'dpf_controller active ({self.controller.config.mode}); '
+                               'answering /odom once a path has arrived on /path')
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop answering odometry, after one zero torque (unstamped: a lockstep simulator
+        applies it to the state it waits on, a realtime one holds it)."""
+        self._stop()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Destroy topics and the path worker, forget the law and its path."""
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """From any state: a zero torque if active, then as ``cleanup``."""
+        if self.active:
+            self._stop()
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """A transition raised: release everything and go back to unconfigured."""
+        self.active = False
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _stop(self) -> None:
+        self.active = False
+        self._torque_pub.publish(cdr.encode_float64_array((0.0, 0.0)))
+        self.get_logger().info('dpf_controller inactive: zero torque sent once, odometry no '
+                               'longer answered')
+
+    def _interfaces(self) -> list[Any]:
+        """The node's publishers, subscriptions and timers (those of rclpy's own included)."""
+        return [*self.publishers, *self.subscriptions, *self.timers]
+
+    def _release(self) -> None:
+        """Destroy what ``configure`` created (every publisher, subscription and timer)."""
+        if self._path_worker is not None:
+            self._path_worker.stop()
+            self._path_worker = None
+        for entity in self._entities:
+            if isinstance(entity, Timer):
+                self.destroy_timer(entity)
+            elif isinstance(entity, Subscription):
+                self.destroy_subscription(entity)
+            else:
+                self.destroy_publisher(entity)
+        self._entities = []
+        self.controller = None
+        self._pending_path, self._last_raw, self._last_odom = None, None, None
 
     # --- parameters ----------------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Refuse a change that makes the configuration invalid (type, range and read-only
+        are rclpy's checks, before this). Unconfigured, anything in range is accepted:
+        ``configure`` validates the whole set."""
+        if self.controller is None:
+            return SetParametersResult(successful=True)
         values = dict(self._values)
         for p in params:
             if p.name in values:
@@ -167,6 +278,16 @@ class ControllerNode(Node):
         if 'desired_speed' in names and float(values['desired_speed']) * config.direction < 0:
             return SetParametersResult(successful=False, reason=self._wrong_sign(
                 float(values['desired_speed']), config))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: list[Parameter]) -> None:
+        """Apply accepted changes (configured only; unconfigured, ``configure`` reads them)."""
+        names = {p.name for p in params} & set(PARAMETERS)
+        if self.controller is None or not names:
+            return
+        values = dict(self._values)
+        values.update({p.name: p.value for p in params if p.name in names})
+        config = config_from_values(values)
         self._values = values
         controller = reconfigure(self.controller, config)
         if controller is not self.controller:   # another mode: the new law takes the path
@@ -178,7 +299,6 @@ class ControllerNode(Node):
             self.get_logger().warning(
                 f'{self._wrong_sign(self.desired_speed, config)}: the robot stops on the path '
                 'until a speed of the right sign arrives')
-        return SetParametersResult(successful=True)
 
     # --- inputs --------------------------------------------------------------------------------
     def _clamp_speed(self, speed: float) -> float:
@@ -272,7 +392,7 @@ class ControllerNode(Node):
         """Answer to odometry whose handling failed: zero torque, once a path has arrived,
         stamped with the state when its stamp can be read (else unstamped: a lockstep
         simulator applies it to its current state)."""
-        if self.controller.path is None:
+        if not self.active or self.controller is None or self.controller.path is None:
             return
         try:
             odom = cdr.decode_odometry(msg)
@@ -282,7 +402,8 @@ class ControllerNode(Node):
         self._publish_torque(0.0, 0.0, odom.sec, odom.nanosec)
 
     def destroy_node(self) -> None:
-        self._path_worker.stop()
+        if self._path_worker is not None:
+            self._path_worker.stop()
         super().destroy_node()
 
     def _on_odom(self, msg: bytes) -> None:
@@ -290,8 +411,10 @@ class ControllerNode(Node):
 
         Every message gets exactly one answer, stamped with its stamp (see the module
         docstring): a copy of the state answered last gets the same torques again, anything
-        else a control step.
+        else a control step. Not answered unless active.
         """
+        if not self.active:
+            return
         try:
             odom = cdr.decode_odometry(msg)
         except cdr.CdrError as err:
@@ -391,8 +514,9 @@ def main(args: list[str] | None = None) -> int:
         print(__doc__)
         print('usage: dpf_controller [--ros-args --params-file config/controller.yaml ...]')
         print('parameters:')
-        for name, (default, doc) in PARAMETERS.items():
-            print(f'  {name} (default {default!r}): {doc}')
+        for spec in NODE_SPECS:
+            extra = f'; {spec.constraints}' if spec.constraints else ''
+            print(f'  {spec.name} (default {spec.default!r}): {spec.description}{extra}')
         return 0
     return run_node(ControllerNode, args)
 

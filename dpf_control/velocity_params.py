@@ -36,8 +36,10 @@ because the benchmark asks every controller to stop within 5 cm of the path's en
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
+
+from dpf_control.param_spec import ParamSpec
 
 RPP_SCALE = 2.0
 """Factor applied to Nav2's default lengths and speeds (see the module docstring)."""
@@ -165,12 +167,29 @@ _DOCS = {
 _GROUPS: dict[str, Any] = {'rpp': PurePursuitParams, 'stanley': StanleyParams,
                            'wheel_pi': WheelPIParams}
 _DEFAULTS = VelocityParams()
+_HIGH = {'rpp.rotate_to_heading_min_angle': math.pi, 'rpp.goal_yaw_tolerance': math.pi,
+         'stanley.max_steer': math.pi / 2}
+"""Upper bounds of node parameters that differ from :data:`HIGH`."""
+HIGH = 1e3
+"""Upper bound of the numeric node parameters (all >= 0)."""
 
-PARAMETERS: dict[str, tuple[object, str]] = {
-    name: (getattr(getattr(_DEFAULTS, name.split('.')[0]), name.split('.')[1]), doc)
-    for name, doc in _DOCS.items()
-}
-"""``dpf_controller`` parameters of the velocity-level peers: ``name: (default, doc)``."""
+
+def _spec(name: str, doc: str) -> ParamSpec:
+    group, key = name.split('.')
+    default = getattr(getattr(_DEFAULTS, group), key)
+    if isinstance(default, bool):
+        return ParamSpec(name, default, doc)
+    return ParamSpec(name, default, doc, 0.0, _HIGH.get(name, HIGH))
+
+
+SPECS: tuple[ParamSpec, ...] = tuple(
+    replace(_spec(name, doc), section='--- velocity-level peers (modes regulated_pure_pursuit, '
+                                      'stanley); see README "Baselines"') if i == 0
+    else _spec(name, doc) for i, (name, doc) in enumerate(_DOCS.items()))
+"""``dpf_controller`` parameters of the velocity-level peers (defaults from the dataclasses)."""
+
+PARAMETERS: dict[str, tuple[object, str]] = {s.name: (s.default, s.description) for s in SPECS}
+"""``{name: (default, description)}`` of :data:`SPECS`."""
 
 
 def velocity_params_from_values(values: dict[str, object]) -> VelocityParams:

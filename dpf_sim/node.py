@@ -49,7 +49,8 @@ In both modes, commands from two senders (``from=``) answering the same state me
 controllers: a throttled error log and :attr:`conflicting_commands` report it (lockstep
 applies the first answer only; realtime holds the latest command, as for any command).
 
-Parameters (defaults equal ``config/sim.yaml``). Read-only, fixed at start: ``robot.*``,
+Parameters (:data:`dpf_sim.sim_params.SIM_SPECS`, written to ``config/sim.yaml``; ranges
+and read-only flags are enforced by rclpy). Read-only, fixed at start: ``robot.*``,
 ``plant.torque_limit`` (0 or .inf = no limit), ``plant.wheel_friction``,
 ``plant.coulomb_friction``, ``plant.coulomb_speed``, ``plant.command_delay``,
 ``control_period``, ``substeps``, ``mode``, ``wheel_joints``, ``odom_frame``, ``base_frame``.
@@ -75,7 +76,7 @@ from typing import Any
 
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
@@ -87,15 +88,15 @@ from std_srvs.srv import Trigger
 
 from dpf_control import cdr
 from dpf_control.geometry import yaw_from_quaternion
+from dpf_control.ros_params import declare
 from dpf_control.rosutil import Tap, guarded, refuse_parameters, run_node, tapped
 from dpf_control.topics import STREAM_DEPTH
 from dpf_sim import model
 from dpf_sim.integrate import Plant
 from dpf_sim.noise import Measurement, MeasurementNoise, NoiseOptions
 from dpf_sim.params import CommandDelay, PlantOptions, RobotParams, as_number, check_finite
+from dpf_sim.sim_params import MODES, NODE_NAME, PARAMETERS, SIM_SPECS
 
-NODE_NAME = 'dpf_simulator'
-MODES = ('lockstep', 'realtime')
 LOG_THROTTLE = 1.0
 """Minimum wall seconds between two repeated error logs of one kind."""
 MAX_CATCH_UP = 20
@@ -105,66 +106,9 @@ ANSWERS_KEPT = 64
 DIVERGED = 1e100
 """A state component this large (or non-finite) means the integration blew up."""
 
-_ROBOT = RobotParams()
-_ROBOT_DOC = {
-    'b': 'half the track: driving wheel to the axis of symmetry (m)',
-    'd': 'distance from P_o (base_link) forward to the centre of mass P_c (m)',
-    'a': 'length of the platform (m), not used by the dynamics',
-    'm_c': 'platform mass without wheels and rotors (kg)',
-    'm_w': 'mass of one wheel with its motor rotor (kg)',
-    'I_c': 'platform inertia about the vertical through P_c (kg m^2)',
-    'I_w': 'wheel + rotor inertia about the wheel axis (kg m^2)',
-    'I_m': 'wheel + rotor inertia about a wheel diameter (kg m^2)',
-    'r': 'wheel radius (m)',
-}
-
 PLANT_EFFECTS = ('wheel_friction', 'coulomb_friction', 'coulomb_speed', 'command_delay',
                  'payload_mass', 'payload_x', 'payload_y', 'payload_inertia')
 """The ``plant.*`` parameters that are :class:`PlantOptions` fields of the same name."""
-
-# name -> (default, description, read_only). The defaults are those of config/sim.yaml.
-PARAMETERS: dict[str, tuple[Any, str, bool]] = {
-    **{f'robot.{f.name}': (getattr(_ROBOT, f.name), _ROBOT_DOC[f.name], True)
-       for f in fields(RobotParams)},
-    'plant.torque_limit': (0.0, 'motor saturation |tau| <= limit (N m); 0 or .inf: none', True),
-    'plant.wheel_friction': (0.0, 'viscous wheel friction (N m s/rad), >= 0', True),
-    'plant.coulomb_friction': (0.0, 'dry (Coulomb) wheel friction (N m per wheel), >= 0', True),
-    'plant.coulomb_speed': (0.05, 'wheel rate (rad/s) over which the dry friction is smoothed '
-                                  '(tanh), > 0', True),
-    'plant.command_delay': (0, 'torque applied this many control periods after it is '
-                               'commanded, integer >= 0', True),
-    'plant.payload_mass': (0.0, 'payload on the platform (kg), >= 0; settable while moving',
-                           False),
-    'plant.payload_x': (0.0, 'payload position forward of base_link (m)', False),
-    'plant.payload_y': (0.0, 'payload position left of base_link (m)', False),
-    'plant.payload_inertia': (0.0, 'payload inertia about its own vertical axis (kg m^2)',
-                              False),
-    'initial_pose': ([0.0, 0.0, 0.0], 'base_link pose [x, y, yaw] (m, m, rad) at start/reset',
-                     False),
-    'initial_speed': (0.0, 'forward speed of P_o at start/reset (m/s)', False),
-    'control_period': (0.01, 'period of one step, torque held over it (s), > 0', True),
-    'substeps': (2, 'RK4 steps per control period, >= 1', True),
-    'mode': ('lockstep', "'lockstep' (wait for a torque each step) or 'realtime'", True),
-    'real_time_factor': (1.0, 'realtime mode: simulated seconds per wall second, > 0', False),
-    'command_timeout': (0.5, 'realtime mode: zero torque once the last command is older '
-                             '(simulated s), > 0', False),
-    'resend_period': (0.1, 'lockstep mode: re-send the waiting state every this (wall s)',
-                      False),
-    'stop_time': (0.0, 'simulated time (s) at which stepping stops and the state is held; '
-                       '0: never', False),
-    'wheel_joints': (['right_wheel_joint', 'left_wheel_joint'],
-                     'JointState names [right, left]', True),
-    'odom_frame': ('odom', 'frame of the odometry pose', True),
-    'base_frame': ('base_link', 'child frame of the odometry (P_o)', True),
-    'noise.position': (0.0, 'std of published x and y (m)', False),
-    'noise.yaw': (0.0, 'std of published yaw (rad)', False),
-    'noise.linear': (0.0, 'std of published forward speed (m/s)', False),
-    'noise.angular': (0.0, 'std of published yaw rate (rad/s)', False),
-    'noise.wheel_position': (0.0, 'std of published wheel angles (rad)', False),
-    'noise.wheel_velocity': (0.0, 'std of published wheel rates (rad/s)', False),
-    'noise.seed': (0, 'seed of the measurement noise, >= 0', False),
-}
-
 
 @dataclass(frozen=True)
 class SimConfig:
@@ -324,9 +268,7 @@ class SimulatorNode(Node):
                  **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         try:
-            for name, (default, description, read_only) in PARAMETERS.items():
-                self.declare_parameter(name, default, ParameterDescriptor(
-                    description=description, read_only=read_only))
+            declare(self, SIM_SPECS)
             cfg = build_config(self._parameter_values())
         except (ValueError, ParameterException) as err:
             # e.g. an override of the wrong type: 'initial_pose: [0, 0, 0]' (ints)

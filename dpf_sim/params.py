@@ -32,6 +32,21 @@ def check_finite(name: str, value: Any) -> float:
     return out
 
 
+ROBOT_FIELDS: dict[str, tuple[str, float, float]] = {
+    'b': ('half the track: driving wheel to the axis of symmetry (m)', 0.0, 10.0),
+    'd': ('distance from P_o (base_link) forward to the centre of mass P_c (m)', -10.0, 10.0),
+    'a': ('length of the platform (m), not used by the dynamics', 0.0, 100.0),
+    'm_c': ('platform mass without wheels and rotors (kg)', 0.0, 1e4),
+    'm_w': ('mass of one wheel with its motor rotor (kg)', 0.0, 1e3),
+    'I_c': ('platform inertia about the vertical through P_c (kg m^2)', 0.0, 1e5),
+    'I_w': ('wheel + rotor inertia about the wheel axis (kg m^2)', 0.0, 1e3),
+    'I_m': ('wheel + rotor inertia about a wheel diameter (kg m^2)', 0.0, 1e3),
+    'r': ('wheel radius (m)', 0.0, 10.0),
+}
+"""Each :class:`RobotParams` field: description and the range its node parameters accept
+(``robot.*`` of the simulator, ``model.*`` of the controller); all but ``d`` must be > 0."""
+
+
 @dataclass(frozen=True)
 class RobotParams:
     """Geometric and inertial parameters; defaults are the paper's LABMATE values, r = 0.15 m."""

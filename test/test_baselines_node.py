@@ -67,5 +67,7 @@ def test_mode_changes_at_run_time_keep_the_path(ros_context, executor) -> None:
     assert type(ctl.controller).__name__ == 'Stanley'
     assert ctl.controller.path is not None and ctl.last_output.regime == 'stanley'
     result = ctl.set_parameters([Parameter('stanley.k', value=-1.0)])[0]
+    assert not result.successful and 'stanley.k out of range' in result.reason   # rclpy's
+    result = ctl.set_parameters([Parameter('stanley.k', value=0.0)])[0]   # in range: the node's
     assert not result.successful and 'k must be positive' in result.reason
     assert all(np.isfinite(tau).all() for tau in probe.torques)

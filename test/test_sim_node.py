@@ -517,7 +517,7 @@ def test_params_file_overrides(ros_context, executor, tmp_path: Path) -> None:
     ('substeps', 0, 'substeps'),
     ('mode', 'fast', 'mode'),
     ('robot.m_c', -1.0, 'm_c'),
-    ('robot.r', math.nan, r'\br must be finite'),
+    ('robot.r', math.nan, r'robot\.r out of range'),  # refused by rclpy (its range)
     ('plant.torque_limit', -1.0, 'torque_limit'),
     ('plant.wheel_friction', -0.1, 'wheel_friction'),
     ('initial_pose', [0.0, math.nan, 0.0], 'initial_pose'),

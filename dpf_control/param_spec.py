@@ -1,0 +1,205 @@
+"""Node parameters as plain data: one :class:`ParamSpec` per parameter (no ROS here).
+
+A node's table of specs is the one place that holds each parameter's default, range,
+description and read-only flag. The nodes declare their parameters from it (the ROS
+descriptors come from :func:`dpf_control.rosutil.descriptor`, so rclpy itself refuses a
+value of the wrong type, out of range or read-only), and the shipped YAML files are written
+from it by :func:`yaml_text` (``make params``); a test fails when a shipped file and its
+table disagree.
+
+Ranges are closed intervals ``[low, high]``, as ROS's ``FloatingPointRange`` and
+``IntegerRange`` are; an upper bound may be infinite (rclpy then accepts ``inf`` itself, as
+the bound's edge). rclpy accepts a double within a relative ``1e-6`` of either bound
+(``Node.PARAM_REL_TOL``), so a value just beyond a bound passes rclpy's check: the node's own
+validation (the core's dataclasses) still refuses it where the bound matters, and the spec
+gives open bounds ("> 0") in the description only. Float ranges have no step (rclpy's step
+check is relative to the value, so it would accept almost anything far from zero).
+
+``python -m dpf_control.param_spec`` rewrites ``config/controller.yaml`` and
+``config/sim.yaml`` from the tables (``--check`` exits 1 naming the files that differ).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import textwrap
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+Value = bool | int | float | str | list[float] | list[str]
+INDENT = 2
+WIDTH = 99
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One node parameter: ``name`` (dotted for groups), its ``default`` (which also fixes its
+    type), a ``description`` with the unit, an optional closed range ``[low, high]`` (numbers
+    only), the allowed ``choices`` (strings only; checked by the node, listed in the
+    descriptor's constraints), ``read_only`` (fixed once the node is created) and ``section``,
+    a heading written above it in the YAML file."""
+
+    name: str
+    default: Value
+    description: str
+    low: float | None = None
+    high: float | None = None
+    read_only: bool = False
+    choices: tuple[str, ...] = ()
+    section: str = ''
+
+    def __post_init__(self) -> None:
+        if (self.low is None) != (self.high is None):
+            raise ValueError(f'{self.name}: give both bounds of the range or neither')
+        if self.low is not None:
+            if isinstance(self.default, bool) or not isinstance(self.default, (int, float)):
+                raise ValueError(f'{self.name}: a range needs a numeric default')
+            assert self.high is not None
+            if not (math.isfinite(self.low) and self.low <= self.default <= self.high):
+                raise ValueError(f'{self.name}: default {self.default} outside the range '
+                                 f'[{self.low}, {self.high}] (the low bound finite)')
+        if self.choices and self.default not in self.choices:
+            raise ValueError(f'{self.name}: default {self.default!r} not in {self.choices}')
+
+    @property
+    def constraints(self) -> str:
+        """The constraints in words (the descriptor's ``additional_constraints``)."""
+        parts = []
+        if self.low is not None:
+            parts.append(f'[{_bound(self.low)}, {_bound(self.high)}]')  # type: ignore[arg-type]
+        if self.choices:
+            parts.append('one of ' + ', '.join(self.choices))
+        if self.read_only:
+            parts.append('read-only')
+        return '; '.join(parts)
+
+
+def defaults(specs: Iterable[ParamSpec]) -> dict[str, Value]:
+    """``{name: default}``."""
+    return {s.name: s.default for s in specs}
+
+
+def table(specs: Sequence[ParamSpec]) -> dict[str, ParamSpec]:
+    """``{name: spec}``; a ``ValueError`` for a name given twice."""
+    out: dict[str, ParamSpec] = {}
+    for spec in specs:
+        if spec.name in out:
+            raise ValueError(f'parameter {spec.name} specified twice')
+        out[spec.name] = spec
+    return out
+
+
+# --- YAML --------------------------------------------------------------------------------------
+
+def _number(value: float) -> str:
+    """A float as YAML that every reader takes for a float (``1.0e-05``, not ``1e-05``)."""
+    if math.isinf(value):
+        return '.inf' if value > 0 else '-.inf'
+    text = repr(float(value))
+    if 'e' in text and '.' not in text.split('e')[0]:
+        mantissa, exponent = text.split('e')
+        text = f'{mantissa}.0e{exponent}'
+    return text
+
+
+def _bound(value: float) -> str:
+    """A bound in words: ``0``, ``0.05``, ``10000``, ``1e+09``, ``.inf``."""
+    if math.isinf(value):
+        return '.inf' if value > 0 else '-.inf'
+    if float(value).is_integer() and abs(value) < 1e7:
+        return str(int(value))
+    return f'{value:g}'
+
+
+def _scalar(value: Value) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return _number(value)
+    if isinstance(value, str):
+        return "'" + value.replace("'", "''") + "'"
+    return '[' + ', '.join(_scalar(v) for v in value) + ']'
+
+
+def _comment(text: str, indent: int) -> list[str]:
+    prefix = ' ' * indent + '# '
+    return textwrap.wrap(text, WIDTH - len(prefix), initial_indent=prefix,
+                         subsequent_indent=prefix, break_on_hyphens=False)
+
+
+def yaml_text(node: str, specs: Sequence[ParamSpec], header: Sequence[str] = (),
+              nested: bool = False) -> str:
+    """The parameter file of ``node``: ``/<node>: ros__parameters:`` with every spec's default,
+    each under a comment with its description and constraints (``header``: comment lines
+    at the top). ``nested`` writes ``a.b`` as ``b`` under ``a:`` (one level)."""
+    lines = [f'# {h}'.rstrip() for h in header]
+    lines += [f'/{node}:', ' ' * INDENT + 'ros__parameters:']
+    base = 2 * INDENT
+    group = None
+    for spec in specs:
+        key, indent = spec.name, base
+        if nested and '.' in spec.name:
+            head, key = spec.name.split('.', 1)
+            if head != group:
+                lines += _comment(spec.section, base) if spec.section else []
+                lines.append(' ' * base + f'{head}:')
+                group = head
+            indent = base + INDENT
+        else:
+            group = None
+            lines += _comment(spec.section, base) if spec.section else []
+        note = spec.description + (f'; {spec.constraints}' if spec.constraints else '')
+        lines += _comment(note, indent)
+        lines.append(' ' * indent + f'{key}: {_scalar(spec.default)}')
+    return '\n'.join(lines) + '\n'
+
+
+def shipped_files() -> dict[str, str]:
+    """``{file name in config/: text}`` of the parameter files written from the tables."""
+    from dpf_control.controller_params import NODE_NAME as CONTROLLER
+    from dpf_control.controller_params import NODE_SPECS, YAML_HEADER
+    from dpf_sim.sim_params import NODE_NAME as SIMULATOR
+    from dpf_sim.sim_params import SIM_SPECS
+    from dpf_sim.sim_params import YAML_HEADER as SIM_HEADER
+
+    return {
+        'controller.yaml': yaml_text(CONTROLLER, NODE_SPECS, YAML_HEADER),
+        'sim.yaml': yaml_text(SIMULATOR, SIM_SPECS, SIM_HEADER, nested=True),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog='python -m dpf_control.param_spec',
+        description='Write config/controller.yaml and config/sim.yaml from the parameter '
+                    'tables (the defaults, ranges and descriptions the nodes declare).')
+    parser.add_argument('--config-dir', type=Path,
+                        default=Path(__file__).resolve().parent.parent / 'config',
+                        help='directory of the parameter files (default: the source tree\'s '
+                             'config/)')
+    parser.add_argument('--check', action='store_true',
+                        help='write nothing; exit 1 if a file differs from its table')
+    args = parser.parse_args(argv)
+    stale = []
+    for name, text in shipped_files().items():
+        path = args.config_dir / name
+        if not path.is_file() or path.read_text() != text:
+            stale.append(str(path))
+            if not args.check:
+                path.write_text(text)
+    if args.check and stale:
+        print(f'{parser.prog}: error: out of date: {", ".join(stale)} '
+              '(run: make params)', file=sys.stderr)
+        return 1
+    for path in stale:
+        print(f'wrote {path}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
