@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.dpf-installed
 OUT ?= out/demo
 
-.PHONY: venv test timing lint demo bench fuzz clean
+.PHONY: venv test timing lint demo bench fuzz params clean
 
 $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -38,6 +38,10 @@ bench: venv
 fuzz: venv
 	DPF_HYPOTHESIS_PROFILE=fuzz $(PY) -m pytest -q test/test_properties.py \
 		--hypothesis-show-statistics
+
+# rewrite config/controller.yaml and config/sim.yaml from the parameter tables (a test checks them)
+params: venv
+	$(PY) -m dpf_control.param_spec
 
 clean:
 	rm -rf build install log out .pytest_cache
