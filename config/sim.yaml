@@ -6,6 +6,9 @@
 # (set_parameters); values out of range or invalid are refused with a reason.
 /dpf_simulator:
   ros__parameters:
+    # wait in the lifecycle state unconfigured for a lifecycle manager (configure, activate);
+    # false: configure and activate at start; read-only
+    managed: false
     # LABMATE parameters, paper section 3.1 (r = 0.15 m is our choice, see PAPER_NOTES). SI
     # units.
     robot:

@@ -34,6 +34,26 @@ Topics
   - ``~/markers`` (visualization_msgs/MarkerArray, transient-local): the path's segments, at
     most :data:`~dpf_control.paths.MARKER_MAX_POINTS` points in all.
 
+Lifecycle (a managed node, ``rclpy.lifecycle``; services ``~/change_state``, ``~/get_state``,
+...). ``managed`` false (the default): configured and activated at construction. ``managed``
+true: it waits in ``unconfigured`` for a lifecycle manager.
+
+- ``configure``: reads and validates the parameters (an invalid set fails the transition with
+  one error log and :attr:`ControllerNode.configure_error`; the node stays unconfigured),
+  builds the law, creates the topics above and the path worker.
+- ``activate``: answers odometry (once a path has arrived); after a ``deactivate`` the path
+  is first re-acquired where the robot is and the law's filters and observers restart (the
+  time in between was not controlled).
+- ``deactivate``: publishes one zero torque (unstamped), then answers no odometry; path and
+  speed messages are still taken.
+- ``cleanup``: destroys the topics and the worker, forgets the law and the path;
+  ``shutdown``: a zero torque if active, then as ``cleanup``.
+
+Parameters (:data:`dpf_control.controller_params.NODE_SPECS`, ``config/controller.yaml``):
+rclpy enforces their types, ranges and read-only flags; while unconfigured any in-range value
+is accepted (``configure`` checks the set); once configured a change that makes the set
+invalid is refused with the reason, and accepted changes are applied after they are set.
+
 A path is decoded from its CDR bytes, checked, fitted and drawn in a worker thread, never in
 the control callback: odometry keeps being answered on the previous path meanwhile, and the
 new path is swapped in at the next odometry once it is ready. Every callback is
@@ -113,7 +133,7 @@ def _without_gc(work: Callable[[bytes], Any]) -> Callable[[bytes], Any]:
 class ControllerNode(LifecycleNode):
     """Subscribes path, speed and odometry; publishes one torque command per odometry.
 
-    A managed (lifecycle) node (see :data:`LIFECYCLE`); with ``managed`` false (the default)
+    A managed (lifecycle) node (see the module docstring); with ``managed`` false (the default)
     it configures and activates itself at construction and raises ``ValueError`` (after an
     error log) if the parameters are invalid. ``tap`` receives every message it publishes,
     serialised (see :data:`rosutil.Tap`).
@@ -136,6 +156,7 @@ class ControllerNode(LifecycleNode):
         self.desired_speed = float(self._values['desired_speed'])
         self.active = False
         """Answering odometry (the lifecycle state ``active``)."""
+        self._resume = False   # the next answer follows an inactive spell
         self.last_output: ControlOutput | None = None
         self.steps = 0
         self.refused_speeds = 0
@@ -233,7 +254,20 @@ class ControllerNode(LifecycleNode):
         self._release()
         return TransitionCallbackReturn.SUCCESS
 
+    def _restart(self, x: float, y: float, yaw: float) -> None:
+        """After an inactive spell: the path re-acquired where the robot is, and the law's
+        filters and observers restarted (the time since the last step was not controlled)."""
+        reason = 'active again after a deactivate'
+        restart = getattr(self.controller, 'relocate', None)
+        if restart is not None:
+            restart(x, y, yaw, reason)
+        else:   # the velocity peers: a path taken afresh
+            self.controller.set_path(self.controller.path, x, y, yaw)
+            self.controller.relocations += 1
+        self.get_logger().info(f'path re-acquired where the robot is: {reason}')
+
     def _stop(self) -> None:
+        self._resume = True
         self.active = False
         self._torque_pub.publish(cdr.encode_float64_array((0.0, 0.0)))
         self.get_logger().info('dpf_controller inactive: zero torque sent once, odometry no '
@@ -258,6 +292,7 @@ class ControllerNode(LifecycleNode):
         self._entities = []
         self.controller = None
         self._pending_path, self._last_raw, self._last_odom = None, None, None
+        self._resume = False
 
     # --- parameters ----------------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -450,6 +485,9 @@ class ControllerNode(LifecycleNode):
             self._publish_torque(0.0, 0.0, odom.sec, odom.nanosec)
             self._last_odom = None
             return
+        if self._resume:
+            self._resume = False
+            self._restart(x, y, yaw)
         t = odom.sec + 1e-9 * odom.nanosec
         relocations = self.controller.relocations
         out = self.controller.step(t, x, y, yaw, v, w, self.desired_speed)

@@ -59,6 +59,15 @@ load put on the robot while it moves: applies from the next step), ``real_time_f
 ``command_timeout``, ``resend_period``, ``noise.*`` (a new seed restarts the noise sequence),
 ``initial_pose`` and ``initial_speed`` (used by the next ``~/reset``).
 
+Lifecycle (a managed node, ``rclpy.lifecycle``; services ``~/change_state``, ``~/get_state``,
+...). ``managed`` false (the default): configured and activated at construction; true: it
+waits in ``unconfigured`` for a lifecycle manager. ``configure`` validates the parameters (an
+invalid set fails the transition, :attr:`SimulatorNode.configure_error`), builds the plant at
+``initial_pose`` (step 0), creates the topics, ``~/reset`` and the timer, and publishes
+nothing; ``activate`` publishes the current state and steps; ``deactivate`` holds (no steps,
+nothing published, torques ignored; ``~/reset`` and ``initialpose`` still set the state, which
+goes out at ``activate``); ``cleanup`` and ``shutdown`` destroy topics, service and timer.
+
 ``plant.command_delay`` (an integer number of control periods): each step integrates the
 command received that many steps earlier (zero torque before; a reset or a new pose clears the
 commands in flight), so lockstep runs stay deterministic.
@@ -79,8 +88,11 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.service import Service
+from rclpy.subscription import Subscription
+from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -255,28 +267,61 @@ class _Throttle:
         return True
 
 
-class SimulatorNode(Node):
+class SimulatorNode(LifecycleNode):
     """The simulator node; keyword arguments go to ``rclpy.node.Node`` (context, overrides...).
 
     ``tap`` receives every message it publishes (``/clock``, ``/odom``, ``/joint_states``, as
     CDR bytes), e.g. :meth:`dpf_control.recorder.RecorderNode.record` in the same process.
 
-    Raises ``ValueError`` (after logging it) if the parameters are invalid.
+    A managed (lifecycle) node (see the module docstring); with ``managed`` false (the
+    default) it configures and activates itself at construction and raises ``ValueError``
+    (after logging it) if the parameters are invalid.
     """
 
     def __init__(self, node_name: str = NODE_NAME, *, tap: Tap | None = None,
                  **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        self._tap = tap
+        self.active = False
+        """Stepping and publishing (the lifecycle state ``active``)."""
+        self.configure_error = ''
+        """Why the last ``configure`` failed ('' if it did not)."""
+        self._cfg: SimConfig | None = None
+        self._entities: list[Any] = []   # made by configure, destroyed by cleanup
         try:
             declare(self, SIM_SPECS)
-            cfg = build_config(self._parameter_values())
-        except (ValueError, ParameterException) as err:
+        except ParameterException as err:
             # e.g. an override of the wrong type: 'initial_pose: [0, 0, 0]' (ints)
             self.get_logger().fatal(f'invalid parameters: {err}')
             self.destroy_node()
-            if isinstance(err, ValueError):
-                raise
             raise ValueError(f'invalid parameters: {err}') from err
+        # every callback guarded: an exception is logged (throttled), never ends the node
+        self.add_on_set_parameters_callback(
+            guarded(self, self._validate_parameters, refuse_parameters))
+        self.add_post_set_parameters_callback(guarded(self, self._apply_parameters))
+        if self.get_parameter('managed').value:
+            self.get_logger().info('managed: unconfigured, waiting for a lifecycle manager '
+                                   '(~/change_state: configure, activate)')
+            return
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            error = self.configure_error
+            self.destroy_node()
+            raise ValueError(error)
+        self.trigger_activate()
+
+    # --- lifecycle -------------------------------------------------------------------------
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Read and validate the parameters, build the plant at ``initial_pose`` (step 0),
+        create topics, ``~/reset`` and the timer (not running); nothing is published yet.
+        Invalid parameters fail the transition (one error log naming them)."""
+        try:
+            cfg = build_config(self._parameter_values())
+        except ValueError as err:
+            self.configure_error = str(err)
+            self.get_logger().fatal(f'invalid parameters: {err}')
+            return TransitionCallbackReturn.FAILURE
+        self.configure_error = ''
         self._cfg = cfg
         self._plant = Plant(cfg.robot, cfg.plant)
         self._delay = CommandDelay(cfg.plant.command_delay)
@@ -307,6 +352,8 @@ class SimulatorNode(Node):
         self._messages = (b'', b'', b'')  # clock, odom, joint states of the current step
         self._set_covariance(cfg.noise)
 
+        tap = self._tap
+        before = self._interfaces()
         self._odom_pub = tapped(self.create_publisher(Odometry, 'odom', STREAM_DEPTH), tap)
         self._joint_pub = tapped(
             self.create_publisher(JointState, 'joint_states', STREAM_DEPTH), tap)
@@ -323,13 +370,65 @@ class SimulatorNode(Node):
         else:
             self._timer = self.create_timer(cfg.control_period / cfg.real_time_factor,
                                             guarded(self, self._on_tick), clock=self._wall)
-        self.add_on_set_parameters_callback(
-            guarded(self, self._validate_parameters, refuse_parameters))
-        self.add_post_set_parameters_callback(guarded(self, self._apply_parameters))
-        self._publish(fresh=True)
+        self._timer.cancel()   # runs while active
+        self._entities = [e for e in self._interfaces() if e not in before]
         self.get_logger().info(
             f'{cfg.mode} simulation, period {cfg.control_period} s x {cfg.substeps} RK4 '
             f'substeps, start {list(cfg.initial_pose)} at {cfg.initial_speed} m/s')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Publish the current state and start stepping (lockstep: on each answer, with the
+        re-send timer; realtime: the timer, anchored to the wall clock afresh)."""
+        self.active = True
+        self._anchor_wall = None
+        self._timer.reset()
+        self._publish(fresh=True)
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Hold: the timer stops, torque commands are not applied, nothing is published;
+        the state and the simulated time stay where they are until ``activate``."""
+        self._hold()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Destroy topics, ``~/reset`` and the timer; forget the plant and its state."""
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._hold()
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._hold()
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _hold(self) -> None:
+        self.active = False
+        if self._cfg is not None:
+            self._timer.cancel()
+
+    def _interfaces(self) -> list[Any]:
+        """The node's publishers, subscriptions, services and timers (rclpy's own too)."""
+        return [*self.publishers, *self.subscriptions, *self.services, *self.timers]
+
+    def _release(self) -> None:
+        """Destroy what ``configure`` created."""
+        for entity in self._entities:
+            if isinstance(entity, Timer):
+                self.destroy_timer(entity)
+            elif isinstance(entity, Subscription):
+                self.destroy_subscription(entity)
+            elif isinstance(entity, Service):
+                self.destroy_service(entity)
+            else:
+                self.destroy_publisher(entity)
+        self._entities = []
+        self._cfg = None
 
     # --- exposed for tests and tools -------------------------------------------------------
 
@@ -399,6 +498,8 @@ class SimulatorNode(Node):
         """Publish odom, joint states and clock; ``fresh=False`` re-sends the last messages."""
         if fresh:
             self._fill_messages()
+        if not self.active:   # held: the state goes out at activate
+            return
         clock, odom, joints = self._messages
         self._clock_pub.publish(clock)
         self._odom_pub.publish(odom)
@@ -467,7 +568,7 @@ class SimulatorNode(Node):
                     f'[tau_right, tau_left] ({self._rejected} rejected so far)')
             return
         tau = (data[0], data[1])
-        if self.stopped:
+        if self.stopped or not self.active:
             return
         if stamp is not None and not self._check_answer(stamp[0] * 1_000_000_000 + stamp[1],
                                                         sender):
@@ -613,7 +714,7 @@ class SimulatorNode(Node):
     def _apply_parameters(self, params: list[Parameter]) -> None:
         """Apply accepted run-time changes (read-only parameters never get here)."""
         names = {p.name for p in params}
-        if not names & set(PARAMETERS):
+        if not names & set(PARAMETERS) or self._cfg is None:   # unconfigured: read at configure
             return
         old = self._cfg
         cfg = build_config(self._parameter_values())
@@ -628,10 +729,12 @@ class SimulatorNode(Node):
             self._reanchor(time.monotonic(), self._step)
             self._timer.timer_period_ns = round(
                 cfg.control_period / cfg.real_time_factor * 1e9)
-            self._timer.reset()
+            if self.active:
+                self._timer.reset()
         if cfg.mode == 'lockstep' and cfg.resend_period != old.resend_period:
             self._timer.timer_period_ns = round(cfg.resend_period * 1e9)
-            self._timer.reset()
+            if self.active:
+                self._timer.reset()
 
 
 def build_parser() -> argparse.ArgumentParser:

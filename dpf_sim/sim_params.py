@@ -37,6 +37,9 @@ _NOISE_DOC = {
 }
 
 SIM_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec('managed', False, 'wait in the lifecycle state unconfigured for a lifecycle '
+              'manager (configure, activate); false: configure and activate at start',
+              read_only=True),
     *(ParamSpec(f'robot.{f.name}', getattr(_ROBOT, f.name), ROBOT_FIELDS[f.name][0],
                 *ROBOT_FIELDS[f.name][1:], read_only=True,
                 section=_ROBOT_SECTION if i == 0 else '')

@@ -139,9 +139,10 @@ def test_controller_lifecycle_through_the_services(ros_context, executor, capfd)
     assert manager.state() == 'inactive'
     assert spin_until(executor, lambda: [0.0, 0.0] in bench.received, WAIT)   # it went out
 
-    step = bench.sim.step_count
+    step, relocations = bench.sim.step_count, ctl.controller.relocations
     assert manager.transition('activate') is True           # answers again
     bench.wait_answers(10)
+    assert ctl.controller.relocations == relocations + 1    # taking the path up afresh
     assert spin_until(executor, lambda: bench.sim.step_count >= step + 10, WAIT)
     assert ctl.last_output is not None and math.isfinite(ctl.last_output.h1)
 
@@ -184,3 +185,69 @@ def test_unmanaged_controller_with_bad_parameters_raises(ros_context) -> None:
         ControllerNode(context=ros_context, parameter_overrides=[Parameter('L', value=-0.3)])
     with pytest.raises(ValueError, match='k_p out of range'):   # rclpy's range, at declare
         ControllerNode(context=ros_context, parameter_overrides=[Parameter('k_p', value=-1.0)])
+
+
+class SimBench:
+    """A managed simulator (its publications tapped) and a probe that sends torques."""
+
+    def __init__(self, context: rclpy.Context, executor) -> None:
+        self.executor = executor
+        self.published: list[str] = []
+        self.sim = SimulatorNode(context=context, tap=lambda topic, _: self.published.append(
+            topic), parameter_overrides=[Parameter('managed', value=True)])
+        executor.add_node(self.sim)
+        self.probe = rclpy.create_node('sim_probe', context=context)
+        executor.add_node(self.probe)
+        self.torque_pub = self.probe.create_publisher(Float64MultiArray, 'wheel_torques', 10)
+        self.manager = Manager(context, executor, 'dpf_simulator')
+
+    def send_and_wait_handled(self, tau: list[float]) -> None:
+        """Send ``tau``, then a malformed command, and spin until the simulator has rejected
+        that one: the commands of one publisher arrive in order, so ``tau`` was handled."""
+        rejected = self.sim.rejected_commands
+        assert spin_until(self.executor, lambda: self.probe.count_subscribers('wheel_torques')
+                          >= 1, WAIT)
+        self.torque_pub.publish(Float64MultiArray(data=tau))
+        self.torque_pub.publish(Float64MultiArray(data=[1.0]))
+        assert spin_until(self.executor, lambda: self.sim.rejected_commands > rejected, WAIT)
+
+
+def test_simulator_lifecycle_holds_while_inactive(ros_context, executor) -> None:
+    bench = SimBench(ros_context, executor)
+    sim, manager = bench.sim, bench.manager
+    assert manager.state() == 'unconfigured' and sim.count_publishers('odom') == 0
+
+    assert manager.transition('configure') is True
+    assert manager.state() == 'inactive'
+    bench.send_and_wait_handled([1.0, 1.0])          # inactive: not applied, nothing sent
+    assert sim.step_count == 0 and bench.published == []
+
+    assert manager.transition('activate') is True    # publishes the state, then steps
+    assert bench.published[:3] == ['/clock', '/odom', '/joint_states']
+    bench.send_and_wait_handled([1.0, 1.0])
+    assert sim.step_count == 1
+
+    assert manager.transition('deactivate') is True  # hold
+    sent = len(bench.published)
+    bench.send_and_wait_handled([1.0, 1.0])
+    held = sim.state
+    assert sim.step_count == 1 and len(bench.published) == sent
+
+    assert manager.transition('activate') is True    # the held state again, then on
+    assert bench.published[sent:sent + 3] == ['/clock', '/odom', '/joint_states']
+    assert sim.state == held
+    bench.send_and_wait_handled([1.0, 1.0])
+    assert sim.step_count == 2
+
+    assert manager.transition('deactivate') and manager.transition('cleanup')
+    assert manager.state() == 'unconfigured'
+    assert spin_until(executor, lambda: bench.probe.count_publishers('odom') == 0, WAIT)
+
+
+def test_simulator_configure_with_bad_parameters_fails(ros_context, executor) -> None:
+    sim = SimulatorNode('bad_sim', context=ros_context, parameter_overrides=[
+        Parameter('managed', value=True), Parameter('mode', value='fast')])
+    executor.add_node(sim)
+    manager = Manager(ros_context, executor, 'bad_sim')
+    assert manager.transition('configure') is False
+    assert manager.state() == 'unconfigured' and 'mode' in sim.configure_error
