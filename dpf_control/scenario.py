@@ -72,10 +72,15 @@ import yaml
 from dpf_control.controller import ControllerConfig
 from dpf_control.controller_params import PARAMETERS, config_from_values
 from dpf_control.errors import PathError
+from dpf_control.param_spec import defaults
 from dpf_control.paths import Path
 from dpf_control.pathspec import parse_spec_text, parse_spec_yaml
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions, RobotParams
+from dpf_sim.sim_params import SIM_SPECS
+
+SIM_DEFAULTS = defaults(SIM_SPECS)
+"""The simulator's defaults: a scenario's ``control_period`` and ``substeps`` default to them."""
 
 TOP_KEYS = {'name', 'description', 'figure', 'path', 'desired_speed', 'duration',
             'control_period', 'substeps', 'initial', 'robot', 'plant', 'noise', 'controller',
@@ -371,9 +376,9 @@ def resolve(data: Mapping[str, Any], name: str, scenario: str) -> Run:
         x, y = x - e * math.cos(yaw), y - e * math.sin(yaw)
     speed = _bounded(initial.get('speed', 0.0), 'initial.speed', max_speed,
                      why=' m/s (the controller\'s max_speed)')
-    period = _control_period(data.get('control_period', 0.01), config)
+    period = _control_period(data.get('control_period', SIM_DEFAULTS['control_period']), config)
     duration = _duration(data['duration'], period)
-    substeps = data.get('substeps', 2)
+    substeps = data.get('substeps', SIM_DEFAULTS['substeps'])
     if not isinstance(substeps, int) or isinstance(substeps, bool) or substeps < 1:
         raise ScenarioError(f'substeps: expected an integer >= 1, got {substeps!r}')
     if substeps > MAX_SUBSTEPS:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import pytest
+import rclpy
 import yaml
 from rclpy.parameter import Parameter
 
@@ -171,3 +172,28 @@ def test_simulator_refuses_bad_values_and_keeps_the_old(ros_context, name, value
 def test_simulator_defaults_build_its_config() -> None:
     config = build_config({s.name: s.default for s in SIM_SPECS})
     assert config.plant.torque_limit == math.inf      # 0: no limit
+
+
+def test_float_ranges_have_no_step_because_rclpy_checks_it_relative_to_the_value(
+        ros_context) -> None:
+    """rclpy's step check allows a relative 1e-6 of the value: near the range's start it
+    refuses a value between two steps, far from it it accepts one. A step would promise a
+    grid it does not keep, so the specs' float ranges have none."""
+    from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+
+    from dpf_control.ros_params import descriptor
+
+    node = rclpy.create_node('step_quirk', context=ros_context)
+    try:
+        node.declare_parameter('x', 0.0, ParameterDescriptor(floating_point_range=[
+            FloatingPointRange(from_value=0.0, to_value=1e7, step=0.1)]))
+        assert node.set_parameters([Parameter('x', value=0.3)])[0].successful  # 3 * 0.1
+        assert not node.set_parameters([Parameter('x', value=0.35)])[0].successful
+        assert node.set_parameters([Parameter('x', value=1e6 + 0.05)])[0].successful   # !
+    finally:
+        node.destroy_node()
+    for spec in (*NODE_SPECS, *SIM_SPECS):
+        for r in descriptor(spec).floating_point_range:
+            assert r.step == 0.0, spec.name
+        for r in descriptor(spec).integer_range:
+            assert r.step == 1, spec.name
