@@ -251,3 +251,26 @@ def test_simulator_configure_with_bad_parameters_fails(ros_context, executor) ->
     manager = Manager(ros_context, executor, 'bad_sim')
     assert manager.transition('configure') is False
     assert manager.state() == 'unconfigured' and 'mode' in sim.configure_error
+
+
+def test_managed_executable_is_driven_from_another_process(ros_context, executor) -> None:
+    """``dpf_controller --ros-args -p managed:=true`` in its own process (EventsExecutor,
+    spun with a timeout) answers the lifecycle services of a manager here."""
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, '-m', 'dpf_control.node', '--ros-args', '-p',
+                             'managed:=true'], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        manager = Manager(ros_context, executor, 'dpf_controller')
+        assert manager.state() == 'unconfigured'
+        assert manager.transition('configure') is True
+        assert manager.transition('activate') is True
+        assert manager.state() == 'active'
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=10)
+    assert proc.returncode == 0, out
+    assert 'Traceback' not in out and 'dpf_controller active' in out
