@@ -250,6 +250,8 @@ class ControllerNode(LifecycleNode):
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         """A transition raised: release everything and go back to unconfigured."""
+        self.get_logger().error(f'a transition from {state.label} raised: everything '
+                                'released, back to unconfigured')
         self.active = False
         self._release()
         return TransitionCallbackReturn.SUCCESS

@@ -403,6 +403,9 @@ class SimulatorNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """A transition raised: release everything and go back to unconfigured."""
+        self.get_logger().error(f'a transition from {state.label} raised: everything '
+                                'released, back to unconfigured')
         self._hold()
         self._release()
         return TransitionCallbackReturn.SUCCESS
