@@ -274,3 +274,22 @@ def test_managed_executable_is_driven_from_another_process(ros_context, executor
         out, _ = proc.communicate(timeout=10)
     assert proc.returncode == 0, out
     assert 'Traceback' not in out and 'dpf_controller active' in out
+
+
+def test_a_transition_that_raises_is_logged_and_leaves_the_node_unconfigured(
+        ros_context, executor, monkeypatch, capfd) -> None:
+    import dpf_control.node
+
+    def broken(config):
+        raise RuntimeError('broken law')
+
+    monkeypatch.setattr(dpf_control.node, 'make_controller', broken)
+    ctl = ControllerNode(context=ros_context,
+                         parameter_overrides=[Parameter('managed', value=True)])
+    executor.add_node(ctl)
+    manager = Manager(ros_context, executor, 'dpf_controller')
+    assert manager.transition('configure') is False
+    assert manager.state() == 'unconfigured' and ctl.controller is None
+    assert 'a transition from unconfigured raised' in capfd.readouterr().err
+    monkeypatch.undo()
+    assert manager.transition('configure') is True
