@@ -747,7 +747,8 @@ def build_parser() -> argparse.ArgumentParser:
                     'subscribes wheel_torques [tau_right, tau_left] (Float64MultiArray) and '
                     'initialpose; publishes odom, joint_states and clock; service ~/reset.',
         epilog='ROS arguments follow --ros-args, e.g. '
-               '--ros-args --params-file config/sim.yaml -p mode:=realtime',
+               '--ros-args --params-file config/sim.yaml -p mode:=realtime '
+               '(-p managed:=true: wait unconfigured for a lifecycle manager)',
     )
     return parser
 
