@@ -4,8 +4,7 @@ A scenario names everything a closed-loop run needs::
 
     name: line_yx                      # required, used for bag and figure names
     description: section 3.2, line y = x
-    path: "start 0 0 45; line 30"      # spec text, or the YAML spec mapping
-    (dpf_control.core.pathspec)
+    path: "start 0 0 45; line 30"      # spec text, or the YAML spec mapping (core.pathspec)
     desired_speed: 1.414               # m/s, or a schedule [[t, v], ...] (steps at t, s)
     duration: 10.0                     # simulated seconds
     control_period: 0.01               # s
@@ -73,10 +72,15 @@ import yaml
 from dpf_control.core.controller import ControllerConfig
 from dpf_control.core.controller_params import PARAMETERS, config_from_values
 from dpf_control.core.errors import PathError
+from dpf_control.core.param_spec import defaults
 from dpf_control.core.paths import GeometricPath
 from dpf_control.core.pathspec import parse_spec_text, parse_spec_yaml
+from dpf_control.core.sim_params import SIM_SPECS
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions, RobotParams
+
+SIM_DEFAULTS = defaults(SIM_SPECS)
+"""The simulator's defaults: a scenario's ``control_period`` and ``substeps`` default to them."""
 
 TOP_KEYS = {'name', 'description', 'figure', 'path', 'desired_speed', 'duration',
             'control_period', 'substeps', 'initial', 'robot', 'plant', 'noise', 'controller',
@@ -372,9 +376,9 @@ def resolve(data: Mapping[str, Any], name: str, scenario: str) -> Run:
         x, y = x - e * math.cos(yaw), y - e * math.sin(yaw)
     speed = _bounded(initial.get('speed', 0.0), 'initial.speed', max_speed,
                      why=' m/s (the controller\'s max_speed)')
-    period = _control_period(data.get('control_period', 0.01), config)
+    period = _control_period(data.get('control_period', SIM_DEFAULTS['control_period']), config)
     duration = _duration(data['duration'], period)
-    substeps = data.get('substeps', 2)
+    substeps = data.get('substeps', SIM_DEFAULTS['substeps'])
     if not isinstance(substeps, int) or isinstance(substeps, bool) or substeps < 1:
         raise ScenarioError(f'substeps: expected an integer >= 1, got {substeps!r}')
     if substeps > MAX_SUBSTEPS:

@@ -49,7 +49,8 @@ In both modes, commands from two senders (``from=``) answering the same state me
 controllers: a throttled error log and :attr:`conflicting_commands` report it (lockstep
 applies the first answer only; realtime holds the latest command, as for any command).
 
-Parameters (defaults equal ``config/sim.yaml``). Read-only, fixed at start: ``robot.*``,
+Parameters (:data:`dpf_control.core.sim_params.SIM_SPECS`, written to ``config/sim.yaml``; ranges
+and read-only flags are enforced by rclpy). Read-only, fixed at start: ``robot.*``,
 ``plant.torque_limit`` (0 or .inf = no limit), ``plant.wheel_friction``,
 ``plant.coulomb_friction``, ``plant.coulomb_speed``, ``plant.command_delay``,
 ``control_period``, ``substeps``, ``mode``, ``wheel_joints``, ``odom_frame``, ``base_frame``.
@@ -57,6 +58,15 @@ Changeable at run time (validated, refused with a reason otherwise): ``plant.pay
 load put on the robot while it moves: applies from the next step), ``real_time_factor``,
 ``command_timeout``, ``resend_period``, ``noise.*`` (a new seed restarts the noise sequence),
 ``initial_pose`` and ``initial_speed`` (used by the next ``~/reset``).
+
+Lifecycle (a managed node, ``rclpy.lifecycle``; services ``~/change_state``, ``~/get_state``,
+...). ``managed`` false (the default): configured and activated at construction; true: it
+waits in ``unconfigured`` for a lifecycle manager. ``configure`` validates the parameters (an
+invalid set fails the transition, :attr:`SimulatorNode.configure_error`), builds the plant at
+``initial_pose`` (step 0), creates the topics, ``~/reset`` and the timer, and publishes
+nothing; ``activate`` publishes the current state and steps; ``deactivate`` holds (no steps,
+nothing published, torques ignored; ``~/reset`` and ``initialpose`` still set the state, which
+goes out at ``activate``); ``cleanup`` and ``shutdown`` destroy topics, service and timer.
 
 ``plant.command_delay`` (an integer number of control periods): each step integrates the
 command received that many steps earlier (zero torque before; a reset or a new pose clears the
@@ -75,11 +85,14 @@ from typing import Any
 
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.service import Service
+from rclpy.subscription import Subscription
+from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -88,14 +101,14 @@ from std_srvs.srv import Trigger
 from dpf_control.bags import cdr
 from dpf_control.bags.topics import STREAM_DEPTH
 from dpf_control.core.geometry import yaw_from_quaternion
+from dpf_control.core.sim_params import MODES, NODE_NAME, PARAMETERS, SIM_SPECS
+from dpf_control.ros.ros_params import declare
 from dpf_control.ros.rosutil import Tap, guarded, refuse_parameters, run_node, tapped
 from dpf_sim import model
 from dpf_sim.integrate import Plant
 from dpf_sim.noise import Measurement, MeasurementNoise, NoiseOptions
 from dpf_sim.params import CommandDelay, PlantOptions, RobotParams, as_number, check_finite
 
-NODE_NAME = 'dpf_simulator'
-MODES = ('lockstep', 'realtime')
 LOG_THROTTLE = 1.0
 """Minimum wall seconds between two repeated error logs of one kind."""
 MAX_CATCH_UP = 20
@@ -105,66 +118,9 @@ ANSWERS_KEPT = 64
 DIVERGED = 1e100
 """A state component this large (or non-finite) means the integration blew up."""
 
-_ROBOT = RobotParams()
-_ROBOT_DOC = {
-    'b': 'half the track: driving wheel to the axis of symmetry (m)',
-    'd': 'distance from P_o (base_link) forward to the centre of mass P_c (m)',
-    'a': 'length of the platform (m), not used by the dynamics',
-    'm_c': 'platform mass without wheels and rotors (kg)',
-    'm_w': 'mass of one wheel with its motor rotor (kg)',
-    'I_c': 'platform inertia about the vertical through P_c (kg m^2)',
-    'I_w': 'wheel + rotor inertia about the wheel axis (kg m^2)',
-    'I_m': 'wheel + rotor inertia about a wheel diameter (kg m^2)',
-    'r': 'wheel radius (m)',
-}
-
 PLANT_EFFECTS = ('wheel_friction', 'coulomb_friction', 'coulomb_speed', 'command_delay',
                  'payload_mass', 'payload_x', 'payload_y', 'payload_inertia')
 """The ``plant.*`` parameters that are :class:`PlantOptions` fields of the same name."""
-
-# name -> (default, description, read_only). The defaults are those of config/sim.yaml.
-PARAMETERS: dict[str, tuple[Any, str, bool]] = {
-    **{f'robot.{f.name}': (getattr(_ROBOT, f.name), _ROBOT_DOC[f.name], True)
-       for f in fields(RobotParams)},
-    'plant.torque_limit': (0.0, 'motor saturation |tau| <= limit (N m); 0 or .inf: none', True),
-    'plant.wheel_friction': (0.0, 'viscous wheel friction (N m s/rad), >= 0', True),
-    'plant.coulomb_friction': (0.0, 'dry (Coulomb) wheel friction (N m per wheel), >= 0', True),
-    'plant.coulomb_speed': (0.05, 'wheel rate (rad/s) over which the dry friction is smoothed '
-                                  '(tanh), > 0', True),
-    'plant.command_delay': (0, 'torque applied this many control periods after it is '
-                               'commanded, integer >= 0', True),
-    'plant.payload_mass': (0.0, 'payload on the platform (kg), >= 0; settable while moving',
-                           False),
-    'plant.payload_x': (0.0, 'payload position forward of base_link (m)', False),
-    'plant.payload_y': (0.0, 'payload position left of base_link (m)', False),
-    'plant.payload_inertia': (0.0, 'payload inertia about its own vertical axis (kg m^2)',
-                              False),
-    'initial_pose': ([0.0, 0.0, 0.0], 'base_link pose [x, y, yaw] (m, m, rad) at start/reset',
-                     False),
-    'initial_speed': (0.0, 'forward speed of P_o at start/reset (m/s)', False),
-    'control_period': (0.01, 'period of one step, torque held over it (s), > 0', True),
-    'substeps': (2, 'RK4 steps per control period, >= 1', True),
-    'mode': ('lockstep', "'lockstep' (wait for a torque each step) or 'realtime'", True),
-    'real_time_factor': (1.0, 'realtime mode: simulated seconds per wall second, > 0', False),
-    'command_timeout': (0.5, 'realtime mode: zero torque once the last command is older '
-                             '(simulated s), > 0', False),
-    'resend_period': (0.1, 'lockstep mode: re-send the waiting state every this (wall s)',
-                      False),
-    'stop_time': (0.0, 'simulated time (s) at which stepping stops and the state is held; '
-                       '0: never', False),
-    'wheel_joints': (['right_wheel_joint', 'left_wheel_joint'],
-                     'JointState names [right, left]', True),
-    'odom_frame': ('odom', 'frame of the odometry pose', True),
-    'base_frame': ('base_link', 'child frame of the odometry (P_o)', True),
-    'noise.position': (0.0, 'std of published x and y (m)', False),
-    'noise.yaw': (0.0, 'std of published yaw (rad)', False),
-    'noise.linear': (0.0, 'std of published forward speed (m/s)', False),
-    'noise.angular': (0.0, 'std of published yaw rate (rad/s)', False),
-    'noise.wheel_position': (0.0, 'std of published wheel angles (rad)', False),
-    'noise.wheel_velocity': (0.0, 'std of published wheel rates (rad/s)', False),
-    'noise.seed': (0, 'seed of the measurement noise, >= 0', False),
-}
-
 
 @dataclass(frozen=True)
 class SimConfig:
@@ -311,30 +267,61 @@ class _Throttle:
         return True
 
 
-class SimulatorNode(Node):
+class SimulatorNode(LifecycleNode):
     """The simulator node; keyword arguments go to ``rclpy.node.Node`` (context, overrides...).
 
     ``tap`` receives every message it publishes (``/clock``, ``/odom``, ``/joint_states``, as
     CDR bytes), e.g. :meth:`dpf_control.ros.recorder.RecorderNode.record` in the same process.
 
-    Raises ``ValueError`` (after logging it) if the parameters are invalid.
+    A managed (lifecycle) node (see the module docstring); with ``managed`` false (the
+    default) it configures and activates itself at construction and raises ``ValueError``
+    (after logging it) if the parameters are invalid.
     """
 
     def __init__(self, node_name: str = NODE_NAME, *, tap: Tap | None = None,
                  **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        self._tap = tap
+        self.active = False
+        """Stepping and publishing (the lifecycle state ``active``)."""
+        self.configure_error = ''
+        """Why the last ``configure`` failed ('' if it did not)."""
+        self._cfg: SimConfig | None = None
+        self._entities: list[Any] = []   # made by configure, destroyed by cleanup
         try:
-            for name, (default, description, read_only) in PARAMETERS.items():
-                self.declare_parameter(name, default, ParameterDescriptor(
-                    description=description, read_only=read_only))
-            cfg = build_config(self._parameter_values())
-        except (ValueError, ParameterException) as err:
+            declare(self, SIM_SPECS)
+        except ParameterException as err:
             # e.g. an override of the wrong type: 'initial_pose: [0, 0, 0]' (ints)
             self.get_logger().fatal(f'invalid parameters: {err}')
             self.destroy_node()
-            if isinstance(err, ValueError):
-                raise
             raise ValueError(f'invalid parameters: {err}') from err
+        # every callback guarded: an exception is logged (throttled), never ends the node
+        self.add_on_set_parameters_callback(
+            guarded(self, self._validate_parameters, refuse_parameters))
+        self.add_post_set_parameters_callback(guarded(self, self._apply_parameters))
+        if self.get_parameter('managed').value:
+            self.get_logger().info('managed: unconfigured, waiting for a lifecycle manager '
+                                   '(~/change_state: configure, activate)')
+            return
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            error = self.configure_error
+            self.destroy_node()
+            raise ValueError(error)
+        self.trigger_activate()
+
+    # --- lifecycle -------------------------------------------------------------------------
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Read and validate the parameters, build the plant at ``initial_pose`` (step 0),
+        create topics, ``~/reset`` and the timer (not running); nothing is published yet.
+        Invalid parameters fail the transition (one error log naming them)."""
+        try:
+            cfg = build_config(self._parameter_values())
+        except ValueError as err:
+            self.configure_error = str(err)
+            self.get_logger().fatal(f'invalid parameters: {err}')
+            return TransitionCallbackReturn.FAILURE
+        self.configure_error = ''
         self._cfg = cfg
         self._plant = Plant(cfg.robot, cfg.plant)
         self._delay = CommandDelay(cfg.plant.command_delay)
@@ -365,6 +352,8 @@ class SimulatorNode(Node):
         self._messages = (b'', b'', b'')  # clock, odom, joint states of the current step
         self._set_covariance(cfg.noise)
 
+        tap = self._tap
+        before = self._interfaces()
         self._odom_pub = tapped(self.create_publisher(Odometry, 'odom', STREAM_DEPTH), tap)
         self._joint_pub = tapped(
             self.create_publisher(JointState, 'joint_states', STREAM_DEPTH), tap)
@@ -381,13 +370,68 @@ class SimulatorNode(Node):
         else:
             self._timer = self.create_timer(cfg.control_period / cfg.real_time_factor,
                                             guarded(self, self._on_tick), clock=self._wall)
-        self.add_on_set_parameters_callback(
-            guarded(self, self._validate_parameters, refuse_parameters))
-        self.add_post_set_parameters_callback(guarded(self, self._apply_parameters))
-        self._publish(fresh=True)
+        self._timer.cancel()   # runs while active
+        self._entities = [e for e in self._interfaces() if e not in before]
         self.get_logger().info(
             f'{cfg.mode} simulation, period {cfg.control_period} s x {cfg.substeps} RK4 '
             f'substeps, start {list(cfg.initial_pose)} at {cfg.initial_speed} m/s')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Publish the current state and start stepping (lockstep: on each answer, with the
+        re-send timer; realtime: the timer, anchored to the wall clock afresh)."""
+        self.active = True
+        self._anchor_wall = None
+        self._timer.reset()
+        self._publish(fresh=True)
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Hold: the timer stops, torque commands are not applied, nothing is published;
+        the state and the simulated time stay where they are until ``activate``."""
+        self._hold()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Destroy topics, ``~/reset`` and the timer; forget the plant and its state."""
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._hold()
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """A transition raised: release everything and go back to unconfigured."""
+        self.get_logger().error(f'a transition from {state.label} raised: everything '
+                                'released, back to unconfigured')
+        self._hold()
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _hold(self) -> None:
+        self.active = False
+        if self._cfg is not None:
+            self._timer.cancel()
+
+    def _interfaces(self) -> list[Any]:
+        """The node's publishers, subscriptions, services and timers (rclpy's own too)."""
+        return [*self.publishers, *self.subscriptions, *self.services, *self.timers]
+
+    def _release(self) -> None:
+        """Destroy what ``configure`` created."""
+        for entity in self._entities:
+            if isinstance(entity, Timer):
+                self.destroy_timer(entity)
+            elif isinstance(entity, Subscription):
+                self.destroy_subscription(entity)
+            elif isinstance(entity, Service):
+                self.destroy_service(entity)
+            else:
+                self.destroy_publisher(entity)
+        self._entities = []
+        self._cfg = None
 
     # --- exposed for tests and tools -------------------------------------------------------
 
@@ -457,6 +501,8 @@ class SimulatorNode(Node):
         """Publish odom, joint states and clock; ``fresh=False`` re-sends the last messages."""
         if fresh:
             self._fill_messages()
+        if not self.active:   # held: the state goes out at activate
+            return
         clock, odom, joints = self._messages
         self._clock_pub.publish(clock)
         self._odom_pub.publish(odom)
@@ -525,7 +571,7 @@ class SimulatorNode(Node):
                     f'[tau_right, tau_left] ({self._rejected} rejected so far)')
             return
         tau = (data[0], data[1])
-        if self.stopped:
+        if self.stopped or not self.active:
             return
         if stamp is not None and not self._check_answer(stamp[0] * 1_000_000_000 + stamp[1],
                                                         sender):
@@ -671,7 +717,7 @@ class SimulatorNode(Node):
     def _apply_parameters(self, params: list[Parameter]) -> None:
         """Apply accepted run-time changes (read-only parameters never get here)."""
         names = {p.name for p in params}
-        if not names & set(PARAMETERS):
+        if not names & set(PARAMETERS) or self._cfg is None:   # unconfigured: read at configure
             return
         old = self._cfg
         cfg = build_config(self._parameter_values())
@@ -686,10 +732,12 @@ class SimulatorNode(Node):
             self._reanchor(time.monotonic(), self._step)
             self._timer.timer_period_ns = round(
                 cfg.control_period / cfg.real_time_factor * 1e9)
-            self._timer.reset()
+            if self.active:
+                self._timer.reset()
         if cfg.mode == 'lockstep' and cfg.resend_period != old.resend_period:
             self._timer.timer_period_ns = round(cfg.resend_period * 1e9)
-            self._timer.reset()
+            if self.active:
+                self._timer.reset()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -699,7 +747,8 @@ def build_parser() -> argparse.ArgumentParser:
                     'subscribes wheel_torques [tau_right, tau_left] (Float64MultiArray) and '
                     'initialpose; publishes odom, joint_states and clock; service ~/reset.',
         epilog='ROS arguments follow --ros-args, e.g. '
-               '--ros-args --params-file config/sim.yaml -p mode:=realtime',
+               '--ros-args --params-file config/sim.yaml -p mode:=realtime '
+               '(-p managed:=true: wait unconfigured for a lifecycle manager)',
     )
     return parser
 
