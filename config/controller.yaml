@@ -148,3 +148,19 @@
     wheel_pi.bandwidth: 10.0
     # damping ratio of the wheel-velocity PI loop
     wheel_pi.damping: 1.0
+    # --- /diagnostics (read-only; see README "Diagnostics") ---
+    # wall seconds between two /diagnostics reports; 0 disables
+    diagnostics_period: 1.0
+    # |det Phi| below this warns: near singular (LABMATE: 4.5e-3 aligned, 1.6e-3 at 70 deg, 7.8e-4
+    # at 80 deg off the path)
+    diagnostics.det_warn: 0.001
+    # fraction of saturated steps in a report window above which it warns
+    diagnostics.saturation_warn: 0.25
+    # wall seconds without odometry after which it warns
+    diagnostics.odom_timeout: 2.0
+    # seconds (odometry time) without progress while a speed is commanded: error, stuck
+    diagnostics.stuck_time: 5.0
+    # least motion (m) within stuck_time that counts as progress
+    diagnostics.stuck_distance: 0.02
+    # least |desired_speed| (m/s) that counts as a commanded motion
+    diagnostics.stuck_speed: 0.05

@@ -43,7 +43,7 @@ from dpf_control.tools.cli import (
     sigterm_interrupts,
     split_ros_args,
 )
-from dpf_control.tools.eval_cli import Evaluation, evaluate
+from dpf_control.tools.eval_cli import Evaluation, evaluate, namespace_arg
 
 PROG = 'dpf_demo'
 OUTPUTS = frozenset({'report.md', 'bags', 'figures', 'benchmark'})
@@ -125,16 +125,16 @@ def _init_worker(counter, base: int) -> None:  # type: ignore[no-untyped-def]
         counter.value += 1
 
 
-def _run_one(task: tuple[str, str, str, list[str]]) -> DemoRun:
+def _run_one(task: tuple[str, str, str, list[str], str]) -> DemoRun:
     """Run one variant to its bag and evaluate the bag (in a worker)."""
     from dpf_control.runner import run_scenario
     from dpf_control.scenario import load_runs
 
-    scenario_file, variant, bag, ros_args = task
+    scenario_file, variant, bag, ros_args, namespace = task
     run = next(r for r in load_runs(scenario_file) if r.name == variant)
-    result = run_scenario(run, bag, domain_id=_DOMAIN, ros_args=ros_args)
+    result = run_scenario(run, bag, domain_id=_DOMAIN, ros_args=ros_args, namespace=namespace)
     evaluation = evaluate([bag], names=[run.name], L=run.L, d=run.robot.d, b=run.robot.b,
-                          r=run.robot.r)[0]
+                          r=run.robot.r, namespace=namespace)[0]
     return DemoRun(run.scenario, run.name, bag, result.wall_time, result.sim_time,
                    result.record.bag.message_count,
                    result.record.dropped + result.lost_odometry, evaluation)
@@ -158,15 +158,16 @@ def scenario_files(only: Sequence[str] = ()) -> list[FsPath]:
 
 
 def run_all(out: FsPath, pool: Any, files: Sequence[FsPath],
-            ros_args: Sequence[str] = ()) -> list[DemoRun]:
-    """Run and evaluate every variant of the scenario ``files`` into ``out/bags``."""
+            ros_args: Sequence[str] = (), namespace: str = '/') -> list[DemoRun]:
+    """Run and evaluate every variant of the scenario ``files`` into ``out/bags``, the robot
+    in ``namespace`` (its topics ``<namespace>/odom`` ... in the bags)."""
     from dpf_control.scenario import load_runs
 
     runs = [(file, run) for file in files for run in load_runs(file)]
     # longest first keeps both workers busy to the end
     runs.sort(key=lambda fr: -fr[1].duration)
     tasks = [(os.fspath(file), run.name, os.fspath(out / 'bags' / run.scenario / run.name),
-              list(ros_args)) for file, run in runs]
+              list(ros_args), namespace) for file, run in runs]
     (out / 'bags').mkdir(parents=True, exist_ok=True)
     results = []
     for i, res in enumerate(pool.imap_unordered(_run_one, tasks), 1):
@@ -341,6 +342,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--benchmark', choices=('short', 'none'), default=None,
                         help='add the short benchmark of the peers (default: short, none '
                              'with --only)')
+    parser.add_argument('--namespace', type=namespace_arg, default='/', metavar='NS',
+                        help="the robot's namespace in every run (default: none, /)")
     add_debug_flag(parser)
     args = parser.parse_args(own)
     check_ros_args(parser, ros_args)
@@ -358,13 +361,15 @@ def main(argv: list[str] | None = None) -> int:
     def body() -> int:
         with sigterm_interrupts():
             return run_demo(out.resolve(), args.workers, files, ros_args,
-                            BENCHMARK_FAMILIES if benchmark == 'short' else None)
+                            BENCHMARK_FAMILIES if benchmark == 'short' else None,
+                            namespace=args.namespace)
 
     return run_tool(PROG, body, debug=args.debug)
 
 
 def run_demo(out: FsPath, workers: int, files: Sequence[FsPath], ros_args: Sequence[str],
-             benchmark: dict[str, int | None] | None = None) -> int:
+             benchmark: dict[str, int | None] | None = None, *, namespace: str = '/'
+             ) -> int:
     """Replace ``out`` by the runs of ``files``, their report and figures, and the short
     benchmark of ``benchmark``'s families (none when ``None``)."""
     if out.exists():
@@ -383,7 +388,7 @@ def run_demo(out: FsPath, workers: int, files: Sequence[FsPath], ros_args: Seque
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, held)
     with pool:
-        results = run_all(out, pool, files, ros_args)
+        results = run_all(out, pool, files, ros_args, namespace)
         runs_wall = time.monotonic() - t0
         report = write_report(out, results, runs_wall, pool, files, benchmark)
     print(f'runs and their evaluation: {runs_wall:.1f} s; report and figures: '

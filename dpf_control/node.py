@@ -1,16 +1,17 @@
 """``dpf_controller``: the dynamic path following controller node (thin: messages <-> core).
 
-Topics
-  - ``/path`` (nav_msgs/Path, subscribed transient-local): lines and arcs, sparse or dense form
+Topics (names relative to the node's namespace, so ``--ros-args -r __ns:=/r1`` puts the node
+under ``/r1`` and ``-r odom:=odom2`` remaps one; :mod:`dpf_control.topics`)
+  - ``path`` (nav_msgs/Path, subscribed transient-local): lines and arcs, sparse or dense form
     (see :mod:`dpf_control.paths`); frame ``odom``. A bad path is refused with one error log and
     the previous one is kept.
-  - ``/desired_speed`` (std_msgs/Float64, m/s): NaN/inf refused; beyond ``max_speed`` clamped
+  - ``desired_speed`` (std_msgs/Float64, m/s): NaN/inf refused; beyond ``max_speed`` clamped
     (with a warning, at most one a second). Its sign must match the direction of travel set
     by ``L``: forwards (``>= 0``) for ``L > -d``, backwards (``<= 0``) for ``L < -d``; a speed
     of the other sign is refused with an error (at most one a second) and the previous speed
     kept (the ``desired_speed`` parameter likewise, with the reason).
-  - ``/odom`` (nav_msgs/Odometry): *every message gets exactly one answer* on
-    ``/wheel_torques`` (std_msgs/Float64MultiArray ``[tau_right, tau_left]``, N m), once a
+  - ``odom`` (nav_msgs/Odometry): *every message gets exactly one answer* on
+    ``wheel_torques`` (std_msgs/Float64MultiArray ``[tau_right, tau_left]``, N m), once a
     path has arrived, stamped with the odometry's stamp (the layout label
     ``stamp=<sec>.<nanosec> from=<node>#<token>``, :func:`dpf_control.cdr.encode_wheel_command`;
     readers of plain ``[tau_r, tau_l]`` are unaffected). A copy of the state answered last
@@ -22,15 +23,21 @@ Topics
     counts them); time for the law then stands still (trajectory tracking's reference does
     not advance). The path is re-acquired where the robot is (nearest point, followed on in
     the path's direction; an info log says why) when base_link jumps by more than
-    ``relocate_distance`` between two messages (``~/reset``, ``/initialpose``, another
+    ``relocate_distance`` between two messages (``~/reset``, ``initialpose``, another
     simulator), when the stamp goes backwards (a restarted simulator), and after a ``mode``
     change (trajectory tracking's reference then starts at the robot's progress). Both
     travel as CDR bytes (raw subscription and publisher, :mod:`dpf_control.cdr`): only the
     stamp, pose and twist are decoded.
-  - ``~/state`` (diagnostic_msgs/DiagnosticArray, every ``state_decimation``-th step): key-values
-    ``mode, regime, segment, h1, h1_dot, speed_error, det_phi, saturated, finished``, the
-    ``law`` and its estimates with their bounds (``theta.<m_c|m_w|I_c|I_w|f_v|f_c>[.min|.max]``,
-    ``dob.h1``, ``dob.v``, ``integral.h1``, ``integral.v``; :meth:`Controller.law_estimates`).
+  - ``~/state`` (std_msgs/Float64MultiArray, every ``state_decimation``-th step): numbers
+    named by the layout's label, ``t, mode, regime, segment, h1, h1_dot, speed_error,
+    det_phi, saturated, finished, law, tau_r, tau_l, desired_speed`` and the law's estimates
+    with their bounds (``theta.<m_c|m_w|I_c|I_w|f_v|f_c>[.min|.max]``, ``dob.h1``, ``dob.v``,
+    ``integral.h1``, ``integral.v``); fields and codes in :mod:`dpf_control.controller_state`.
+  - ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, absolute, every
+    ``diagnostics_period`` wall seconds; 0 disables): one status named
+    ``<node's fully qualified name>: control``, OK / WARN (no path, stale odometry, near
+    singular, saturated) / ERROR (stuck, NaN odometry refused, a second controller), with
+    the main numbers as key-values (:mod:`dpf_control.diagnostics`).
   - ``~/markers`` (visualization_msgs/MarkerArray, transient-local): the path's segments, at
     most :data:`~dpf_control.paths.MARKER_MAX_POINTS` points in all.
 
@@ -47,6 +54,7 @@ import gc
 import math
 import secrets
 import sys
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -60,10 +68,11 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from visualization_msgs.msg import Marker, MarkerArray
 
-from dpf_control import cdr
+from dpf_control import cdr, controller_state, diagnostics
+from dpf_control import topics as tp
 from dpf_control.controller import ControllerConfig, ControlOutput
 from dpf_control.controller_params import PARAMETERS, config_from_values
 from dpf_control.controllers import make_controller, reconfigure
@@ -138,20 +147,22 @@ class ControllerNode(Node):
         self._last_raw: np.ndarray | None = None    # poses of the last path accepted
 
         self._torque_pub = tapped(
-            self.create_publisher(Float64MultiArray, '/wheel_torques', STREAM_DEPTH), tap)
-        self._state_pub = tapped(self.create_publisher(DiagnosticArray, '~/state', 10), tap)
+            self.create_publisher(Float64MultiArray, tp.WHEEL_TORQUES.name, STREAM_DEPTH), tap)
+        self._state_pub = tapped(self.create_publisher(Float64MultiArray, '~/state', 10), tap)
         self._marker_pub = tapped(self.create_publisher(MarkerArray, '~/markers', LATCHED), tap)
         self._path_worker = LatestWorker(_without_gc(self._prepare_path),
                                          name='dpf_controller path')
-        self.create_subscription(PathMsg, '/path', guarded(self, self._on_path), LATCHED,
+        self.create_subscription(PathMsg, tp.PATH.name, guarded(self, self._on_path), LATCHED,
                                  raw=True)
-        self.create_subscription(Float64, '/desired_speed', guarded(self, self._on_speed), 10)
-        self.create_subscription(Odometry, '/odom', guarded(self, self._on_odom, self._zero),
-                                 STREAM_DEPTH, raw=True)
+        self.create_subscription(Float64, tp.DESIRED_SPEED.name,
+                                 guarded(self, self._on_speed), 10)
+        self.create_subscription(Odometry, tp.ODOM.name,
+                                 guarded(self, self._on_odom, self._zero), STREAM_DEPTH, raw=True)
         self.create_timer(PREPARED_POLL, guarded(self, self._take_prepared),
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._setup_diagnostics(tap)
         self.get_logger().info(f'dpf_controller ready ({self.controller.config.mode}); '
-                               'waiting for a path on /path')
+                               f'waiting for a path on {self.resolve_topic_name(tp.PATH.name)}')
 
     # --- parameters ----------------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -324,6 +335,7 @@ class ControllerNode(Node):
         if not all(map(math.isfinite, (x, y, yaw, v, w))):
             self.get_logger().error('odometry with NaN/inf: zero torque sent',
                                     throttle_duration_sec=LOG_THROTTLE)
+            self._diag_window.refused_odometry += 1
             self._publish_torque(0.0, 0.0, odom.sec, odom.nanosec)
             self._last_odom = None
             return
@@ -335,6 +347,7 @@ class ControllerNode(Node):
                 f'path re-acquired at segment {out.segment} where the robot is: '
                 f'{self.controller.relocation_reason}')
         self.last_output = out
+        self._diagnose_step(out, t, x, y)
         self._publish_torque(out.tau_r, out.tau_l, odom.sec, odom.nanosec)
         self._last_odom, self._answer = odom, (out.tau_r, out.tau_l)
         self.steps += 1
@@ -348,22 +361,79 @@ class ControllerNode(Node):
             cdr.encode_wheel_command(tau_r, tau_l, sec, nanosec, self._sender))
 
     def _publish_state(self, out: ControlOutput, sec: int, nanosec: int) -> None:
-        status = DiagnosticStatus(name='dpf_controller', hardware_id='dpf_controller')
-        status.level = DiagnosticStatus.WARN if out.saturated else DiagnosticStatus.OK
-        status.message = out.regime
-        items = {
-            'mode': self.controller.config.mode, 'regime': out.regime,
-            'segment': str(out.segment), 'h1': f'{out.h1:.6g}', 'h1_dot': f'{out.h1_dot:.6g}',
-            'speed_error': f'{out.speed_error:.6g}', 'det_phi': f'{out.det_phi:.6g}',
-            'saturated': str(out.saturated).lower(), 'finished': str(out.finished).lower(),
-            'law': self.controller.config.law.law,
-            **{k: f'{v:.6g}' for k, v in self.controller.law_estimates().items()},
-        }
-        status.values = [KeyValue(key=k, value=v) for k, v in items.items()]
-        arr = DiagnosticArray()
-        arr.header.stamp.sec, arr.header.stamp.nanosec = sec, nanosec
-        arr.status = [status]
-        self._state_pub.publish(arr)
+        """``~/state``: the step's numbers, named by the layout (:mod:`controller_state`)."""
+        config = self.controller.config
+        names, values = controller_state.encode(
+            sec + 1e-9 * nanosec, mode=config.mode, regime=out.regime, segment=out.segment,
+            h1=out.h1, h1_dot=out.h1_dot, speed_error=out.speed_error, det_phi=out.det_phi,
+            saturated=out.saturated, finished=out.finished, law=config.law.law,
+            tau_r=out.tau_r, tau_l=out.tau_l, desired_speed=self.desired_speed,
+            estimates=self.controller.law_estimates())
+        msg = Float64MultiArray(data=values)
+        msg.layout.dim = [MultiArrayDimension(label=controller_state.label(names),
+                                              size=len(values), stride=len(values))]
+        self._state_pub.publish(msg)
+
+    # --- diagnostics ---------------------------------------------------------------------------
+    def _setup_diagnostics(self, tap: Tap | None) -> None:
+        """Declare the ``diagnostics*`` parameters (read-only) and start the report timer."""
+        for name, (default, doc) in diagnostics.PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=doc, read_only=True))
+        values = {name: self.get_parameter(name).value for name in diagnostics.PARAMETERS}
+        period = diagnostics.check_period(values['diagnostics_period'])
+        self._diag_thresholds = diagnostics.thresholds_from_values(values)
+        self._diag_window = diagnostics.Window()
+        self._diag_watch = diagnostics.ProgressWatch(self._diag_thresholds.stuck_distance,
+                                                     self._diag_thresholds.stuck_speed)
+        self._diag_last_odom = -math.inf    # monotonic wall time of the last step
+        self._diag_path: Path | None = None
+        self._diag_pub = None
+        if period > 0.0:
+            self._diag_pub = tapped(
+                self.create_publisher(DiagnosticArray, tp.DIAGNOSTICS.name, 10), tap)
+            self.create_timer(period, guarded(self, self._publish_diagnostics),
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _diagnose_step(self, out: ControlOutput, t: float, x: float, y: float) -> None:
+        """Count a control step for the next report."""
+        self._diag_last_odom = time.monotonic()
+        if self.controller.path is not self._diag_path:    # a new path: progress anew
+            self._diag_path = self.controller.path
+            self._diag_watch.reset()
+        self._diag_window.add(regime=out.regime, det_phi=out.det_phi, saturated=out.saturated,
+                              det_warn=self._diag_thresholds.det_warn)
+        self._diag_watch.update(t, x, y, self.desired_speed, out.finished)
+
+    def diagnostic_status(self) -> diagnostics.Status:
+        """The report on the steps since the last one (:func:`diagnostics.assess`)."""
+        out = self.last_output
+        last = {} if out is None else {
+            'segment': float(out.segment), 'h1': out.h1, 'speed_error': out.speed_error,
+            'det_phi': out.det_phi}
+        return diagnostics.assess(
+            self._diag_window, self._diag_thresholds,
+            has_path=self.controller.path is not None or self._pending_path is not None,
+            finished=bool(out and out.finished),
+            odom_age=time.monotonic() - self._diag_last_odom,
+            stalled_for=self._diag_watch.stalled_for,
+            torque_publishers=self.count_publishers(self._torque_pub.topic_name),
+            regime=out.regime if out is not None else '',
+            values={**last, 'desired_speed': self.desired_speed, 'steps_total': self.steps,
+                    'refused_speeds': self.refused_speeds,
+                    'repeated_stamps': self.repeated_stamps})
+
+    def _publish_diagnostics(self) -> None:
+        report = self.diagnostic_status()
+        self._diag_window.clear()
+        name = self.get_fully_qualified_name()
+        status = DiagnosticStatus(name=f'{name}: control', hardware_id=name,
+                                  level=bytes([report.level]), message=report.message)
+        status.values = [KeyValue(key=k, value=v) for k, v in report.values.items()]
+        arr = DiagnosticArray(status=[status])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        assert self._diag_pub is not None
+        self._diag_pub.publish(arr)
 
     def _markers(self, path: Path) -> MarkerArray:
         """The path for RViz: a line strip per run of lines (blue) or arcs (orange), at most
@@ -391,7 +461,7 @@ def main(args: list[str] | None = None) -> int:
         print(__doc__)
         print('usage: dpf_controller [--ros-args --params-file config/controller.yaml ...]')
         print('parameters:')
-        for name, (default, doc) in PARAMETERS.items():
+        for name, (default, doc) in {**PARAMETERS, **diagnostics.PARAMETERS}.items():
             print(f'  {name} (default {default!r}): {doc}')
         return 0
     return run_node(ControllerNode, args)

@@ -224,6 +224,8 @@ class RecorderNode(Node):
         all_topics: Record every topic that appears (``topics`` is then ignored).
         in_process: Topics of the package published by nodes in this process that pass them
             to :meth:`record`: recorded (also when not in ``topics``) but not subscribed.
+            Relative names (``odom``) are resolved in this node's namespace, as the nodes
+            sharing its context and namespace resolve them.
         time_source: ``auto``, ``sim`` or ``wall`` (see the module docstring).
         depth: History depth of each subscription.
         discovery_period: Seconds between graph checks.
@@ -283,17 +285,22 @@ class RecorderNode(Node):
             check_topic_name(name)
         if time_source not in ('auto', 'sim', 'wall'):
             raise ValueError(f"time_source must be 'auto', 'sim' or 'wall', not {time_source!r}")
-        unknown = sorted(set(in_process) - set(tp.TOPICS_BY_NAME))
+        unknown = sorted(name for name in in_process if tp.topic_spec(name) is None)
         if unknown:
-            raise ValueError(f'in_process topics must be among {sorted(tp.TOPICS_BY_NAME)}, '
+            raise ValueError('in_process topics must be the package\'s topics '
+                             f'({", ".join(s.name for s in tp.DEFAULT_TOPICS)}), '
                              f'not {unknown}')
         super().__init__(node_name, **node_kwargs)  # type: ignore[arg-type]
+        # the package's topics, resolved in this node's namespace (with its remappings)
+        self.package_topics: dict[str, tp.TopicSpec] = {
+            self.resolve_topic_name(spec.name): spec for spec in tp.DEFAULT_TOPICS}
         if topics is None:
-            requested = [] if regex else [spec.name for spec in tp.DEFAULT_TOPICS]
+            requested = [] if regex else list(self.package_topics)
         else:
             requested = [self.resolve_topic_name(name) for name in topics]
         self._named: frozenset[str] = frozenset(requested) if topics is not None else frozenset()
-        self.in_process: frozenset[str] = frozenset(in_process)
+        self.in_process: frozenset[str] = frozenset(
+            self.resolve_topic_name(name) for name in in_process)
         self.requested: frozenset[str] = frozenset(requested) | self.in_process
         self.all_topics = all_topics
         self.depth = depth
@@ -303,7 +310,9 @@ class RecorderNode(Node):
         """The write error that stopped the recording, if any."""
         self._wall_first = 0
         self._wall_last = 0
-        records_clock = self._wants(tp.CLOCK.name)
+        self.clock_topic = self.resolve_topic_name(tp.CLOCK.name)
+        """``/clock`` (or where it is remapped to): the time of ``sim`` stamps."""
+        records_clock = self._wants(self.clock_topic)
         self._mode: TimeSource = (
             ('sim' if records_clock else 'wall') if time_source == 'auto' else time_source
         )
@@ -331,16 +340,16 @@ class RecorderNode(Node):
                                compression=compression, max_bag_size=max_bag_size,
                                max_bag_duration=max_bag_duration)
         self.bag.open()
-        for name in sorted(set(tp.TOPICS_BY_NAME) | self.requested):
-            spec = tp.topic_spec(name)
+        for name in sorted(set(self.package_topics) | self.requested):
+            spec = self._spec(name)
             if spec is not None and (self._wants(name) or name in self.in_process):
                 self._subscribe(name, spec.msgtype, latched=spec.latched, reliable=True,
                                 subscribe=name not in self.in_process)
-        if self._mode == 'sim' and tp.CLOCK.name not in self._received:
+        if self._mode == 'sim' and self.clock_topic not in self._received:
             # Sim time without recording /clock: subscribe for the time only.
             self.create_subscription(
                 tp.message_class(tp.CLOCK.msgtype),
-                tp.CLOCK.name,
+                self.clock_topic,
                 self._on_clock_only,
                 self._qos(latched=False, reliable=True),
                 raw=True,
@@ -377,6 +386,10 @@ class RecorderNode(Node):
             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
         )
+
+    def _spec(self, name: str) -> tp.TopicSpec | None:
+        """The package's spec of resolved topic ``name`` (remapped names included)."""
+        return self.package_topics.get(name) or tp.topic_spec(name)
 
     def _wants(self, name: str) -> bool:
         if self._exclude is not None and self._exclude.search(name):
@@ -448,7 +461,7 @@ class RecorderNode(Node):
             if not known:
                 self._ignore(name, f'message type {types} not in the typestore')
                 continue
-            spec = tp.topic_spec(name)
+            spec = self._spec(name)
             if spec is not None and spec.msgtype in known:
                 self._subscribe(name, spec.msgtype, latched=spec.latched, reliable=True)
                 continue
@@ -562,7 +575,7 @@ class RecorderNode(Node):
             self._wall_last = max(self._wall_last, walls[-1])
         queue = zip(self._queued_topics, self._queued_data, self._queued_wall, strict=True)
         self._queued_topics, self._queued_data, self._queued_wall = [], [], []
-        clock = tp.CLOCK.name
+        clock = self.clock_topic
         out = self._out
         for topic, data, wall in queue:
             if topic == clock or topic is _CLOCK_ONLY:

@@ -3,12 +3,18 @@
 The bag is a rosbag2 directory (``metadata.yaml`` and MCAP or sqlite3 storage), recorded by
 ``dpf_record`` or by other tools (``ros2 bag record``); messages are decoded with the
 definitions stored in the bag, else those of ROS 2 Jazzy (via :mod:`dpf_control.bag`). The
-bag is opened once. ``/odom``, ``/wheel_torques`` and ``/joint_states``, most of a run's
+bag is opened once. ``odom``, ``wheel_torques`` and ``joint_states``, most of a run's
 messages, are read with the package's own CDR decoders (:mod:`dpf_control.cdr`) when the bag
 stores the standard definition of their type (the same numbers as rosbags' typed decoding,
 which the tests check, at a fraction of the time); other topics, or a non-standard definition, are
 deserialised by rosbags from the definitions in the bag. A damaged bag raises
 :class:`RunLogError` naming it.
+
+Namespace: the topics are read under one namespace (``/r1/odom``, ``/r1/path``, ...;
+``namespace=``, ``dpf_eval --namespace``); by default the one namespace in which the bag has
+an ``odom`` topic of type ``nav_msgs/Odometry`` (``/`` for ``/odom``). A bag with robots in
+several namespaces needs the namespace named (the error lists those found). Names below are
+given without a namespace.
 
 What is read, and how the topics are put on one time base (``n`` = /odom samples):
 
@@ -39,21 +45,25 @@ What is read, and how the topics are put on one time base (``n`` = /odom samples
     A step function in bag order: sample ``k`` takes the last message recorded before
     ``/odom`` ``k``; before the first message (or without any) the ``speed`` fallback, else
     ``nan``.
-``/dpf_controller/state`` (``diagnostic_msgs/DiagnosticArray``, optional)
-    Every key of the controller node's status as arrays on its own header stamps
-    (:class:`ControllerStateLog`).
+``/dpf_controller/state`` (``std_msgs/Float64MultiArray``, optional)
+    The controller's numbers, named by the layout (:mod:`dpf_control.controller_state`), as
+    arrays on their ``t`` (:class:`ControllerStateLog`). Older bags, with the state as
+    ``diagnostic_msgs/DiagnosticArray`` string key-values, are read too.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 
 import numpy as np
 
+from dpf_control import controller_state
+from dpf_control import topics as tp
 from dpf_control.bag import BagError, BagReader, BagTopic
 from dpf_control.cdr import (
     CdrError,
@@ -87,7 +97,10 @@ class RunLogError(ValueError):
 
 @dataclass(frozen=True, eq=False)
 class ControllerStateLog:
-    """The controller node's ``~/state`` messages (decimated), on their header stamps."""
+    """The controller node's ``~/state`` messages (decimated), on their stamps ``t``.
+
+    ``values`` holds every numeric field by name (:mod:`dpf_control.controller_state`;
+    NaN where a message lacks one); the attributes are the common ones."""
 
     t: np.ndarray
     mode: tuple[str, ...]
@@ -99,6 +112,7 @@ class ControllerStateLog:
     det_phi: np.ndarray
     saturated: np.ndarray
     finished: np.ndarray
+    values: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.t)
@@ -212,6 +226,27 @@ def _state_log(rows: list[tuple[int, dict[str, str]]]) -> ControllerStateLog:
         det_phi=col('det_phi'), saturated=flag('saturated'), finished=flag('finished'))
 
 
+def _numeric_state_log(rows: list[dict[str, float]]) -> ControllerStateLog:
+    """The log of numeric ``~/state`` messages (:mod:`dpf_control.controller_state`)."""
+    names = list(dict.fromkeys(k for row in rows for k in row))
+    values = {k: np.array([row.get(k, math.nan) for row in rows]) for k in names}
+    nan = np.full(len(rows), math.nan)
+
+    def col(key: str) -> np.ndarray:
+        return values.get(key, nan)
+
+    segment = col('segment')
+    return ControllerStateLog(
+        t=col('t'),
+        mode=tuple(controller_state.name_of(v, controller_state.MODES) for v in col('mode')),
+        regime=tuple(controller_state.name_of(v, controller_state.REGIMES)
+                     for v in col('regime')),
+        segment=np.where(np.isfinite(segment), segment, -1).astype(int),
+        h1=col('h1'), h1_dot=col('h1_dot'), speed_error=col('speed_error'),
+        det_phi=col('det_phi'), saturated=col('saturated') == 1.0,
+        finished=col('finished') == 1.0, values=values)
+
+
 @dataclass
 class _Raw:
     """Messages in bag order; ``pos`` is the position in the merged stream."""
@@ -221,27 +256,50 @@ class _Raw:
     torques: list[tuple[int, tuple[float, float]]]        # pos, (r, l)
     joints: list[tuple[int, int, tuple[float, ...], tuple[float, ...]]]  # log, stamp, vel, eff
     speeds: list[tuple[int, float]]                       # pos, value
-    states: list[tuple[int, dict[str, str]]]              # stamp, key-values
+    states: list[tuple[int, dict[str, str]]]              # stamp, key-values (old bags)
+    numeric_states: list[dict[str, float]] = field(default_factory=list)   # field -> value
 
 
-def _check_topics(bag: FsPath, topics: dict[str, BagTopic], need_path: bool) -> set[str]:
+def bag_namespaces(topics: dict[str, BagTopic]) -> list[str]:
+    """The namespaces in which ``topics`` have an ``odom`` of type ``nav_msgs/Odometry``."""
+    found = (tp.namespace_of(name, ODOM) for name, topic in topics.items()
+             if topic.msgtype == ODOM.msgtype)
+    return sorted(ns for ns in found if ns is not None)
+
+
+def _names(bag: FsPath, topics: dict[str, BagTopic], namespace: str | None) -> dict[str, str]:
+    """Spec name -> the bag's topic name, in ``namespace`` (default: the bag's one)."""
+    if namespace is None:
+        found = bag_namespaces(topics)
+        if len(found) > 1:
+            raise RunLogError(f'{bag}: robots in several namespaces ({", ".join(found)}); '
+                              'choose one with --namespace')
+        namespace = found[0] if found else '/'
+    names = {spec.name: tp.resolve(spec.name, namespace) for spec in _TOPICS}
+    return names
+
+
+def _check_topics(bag: FsPath, topics: dict[str, BagTopic], need_path: bool,
+                  names: dict[str, str]) -> set[str]:
+    """The spec names of the usable topics (``names`` maps them to the bag's names)."""
     present = {name: topic for name, topic in topics.items() if topic.message_count}
     listing = ', '.join(f'{n} ({t.msgtype})' for n, t in sorted(present.items())) or 'none'
     required = [ODOM] + ([PATH] if need_path else [])
-    missing = [spec for spec in required if spec.name not in present]
+    missing = [spec for spec in required if names[spec.name] not in present]
     if missing:
-        names = ' and '.join(f'{s.name} ({s.msgtype})' for s in missing)
+        what = ' and '.join(f'{names[s.name]} ({s.msgtype})' for s in missing)
         hint = ' (or give the path with --path-spec)' if PATH in missing else ''
-        raise RunLogError(f'{bag}: no {names} messages in the bag{hint}; '
+        raise RunLogError(f'{bag}: no {what} messages in the bag{hint}; '
                           f'topics with messages: {listing}')
     usable = set()
     for spec in _TOPICS:
-        topic = present.get(spec.name)
+        topic = present.get(names[spec.name])
         if topic is None:
             continue
-        if topic.msgtype != spec.msgtype:
+        if topic.msgtype != spec.msgtype and not (
+                spec is CONTROLLER_STATE and topic.msgtype == tp.LEGACY_CONTROLLER_STATE_TYPE):
             if spec in required:
-                raise RunLogError(f'{bag}: {spec.name} is {topic.msgtype}, '
+                raise RunLogError(f'{bag}: {names[spec.name]} is {topic.msgtype}, '
                                   f'expected {spec.msgtype}')
             continue
         usable.add(spec.name)
@@ -261,8 +319,8 @@ def _typed_odom(msg: object) -> tuple[int, tuple[float, ...]]:
         float(twist.linear.x), float(twist.angular.z))
 
 
-def _read_raw(bag: FsPath, need_path: bool, skip_path: bool, *, fast: bool = True
-              ) -> tuple[_Raw, set[str]]:
+def _read_raw(bag: FsPath, need_path: bool, skip_path: bool, *, fast: bool = True,
+              namespace: str | None = None) -> tuple[_Raw, set[str], dict[str, str]]:
     """Open the bag once: check its topics, then read them in bag order.
 
     ``fast``: decode standard /odom and /wheel_torques with :mod:`dpf_control.cdr` (False:
@@ -271,17 +329,19 @@ def _read_raw(bag: FsPath, need_path: bool, skip_path: bool, *, fast: bool = Tru
     raw = _Raw([], [], [], [], [], [])
     try:
         with BagReader(bag) as reader:
-            usable = _check_topics(bag, reader.topics, need_path)
+            names = _names(bag, reader.topics, namespace)
+            usable = _check_topics(bag, reader.topics, need_path, names)
             if skip_path:
                 usable.discard(PATH.name)
-            fast_odom = fast and ODOM.name in usable and reader.is_standard(ODOM.name)
+            fast_odom = fast and ODOM.name in usable and reader.is_standard(names[ODOM.name])
             fast_torque = (fast and WHEEL_TORQUES.name in usable
-                           and reader.is_standard(WHEEL_TORQUES.name))
+                           and reader.is_standard(names[WHEEL_TORQUES.name]))
             fast_joints = (fast and JOINT_STATES.name in usable
-                           and reader.is_standard(JOINT_STATES.name))
+                           and reader.is_standard(names[JOINT_STATES.name]))
             deserialize = reader.deserialize
-            for pos, item in enumerate(reader.messages(usable)):
-                topic, log, data = item.topic, item.timestamp, item.data
+            spec_of = {names[n]: n for n in usable}     # the bag's name -> the spec's
+            for pos, item in enumerate(reader.messages(set(spec_of))):
+                topic, log, data = spec_of[item.topic], item.timestamp, item.data
                 if topic == ODOM.name:
                     stamp, values = (_fast_odom(data) if fast_odom
                                      else _typed_odom(deserialize(data, item.msgtype)))
@@ -296,14 +356,14 @@ def _read_raw(bag: FsPath, need_path: bool, skip_path: bool, *, fast: bool = Tru
                 if topic == JOINT_STATES.name:
                     if fast_joints:
                         js = decode_joint_state(data)
-                        names, vel, eff = js.name, js.velocity, js.effort
+                        joint_names, vel, eff = js.name, js.velocity, js.effort
                         stamp = js.sec * 1_000_000_000 + js.nanosec
                     else:
                         msg = deserialize(data, item.msgtype)
-                        names = list(msg.name)  # type: ignore[attr-defined]
+                        joint_names = list(msg.name)  # type: ignore[attr-defined]
                         vel, eff = list(msg.velocity), list(msg.effort)  # type: ignore[attr-defined]
                         stamp = _stamp_ns(msg.header)  # type: ignore[attr-defined]
-                    i, j = _wheel_order(list(names))
+                    i, j = _wheel_order(list(joint_names))
                     raw.joints.append((
                         log, stamp,
                         (float(vel[i]), float(vel[j])) if len(vel) > max(i, j) else (),
@@ -314,6 +374,11 @@ def _read_raw(bag: FsPath, need_path: bool, skip_path: bool, *, fast: bool = Tru
                     raw.paths.append((pos, _path_poses(msg)))
                 elif topic == DESIRED_SPEED.name:
                     raw.speeds.append((pos, float(msg.data)))  # type: ignore[attr-defined]
+                elif topic == CONTROLLER_STATE.name and item.msgtype == CONTROLLER_STATE.msgtype:
+                    dims = msg.layout.dim  # type: ignore[attr-defined]
+                    with contextlib.suppress(ValueError):   # not a state message: ignored
+                        raw.numeric_states.append(controller_state.decode(
+                            dims[0].label if dims else '', msg.data))  # type: ignore[attr-defined]
                 elif topic == CONTROLLER_STATE.name:
                     for status in msg.status:  # type: ignore[attr-defined]
                         values = {kv.key: kv.value for kv in status.values}
@@ -324,7 +389,7 @@ def _read_raw(bag: FsPath, need_path: bool, skip_path: bool, *, fast: bool = Tru
         raise RunLogError(str(err)) from err
     except CdrError as err:
         raise RunLogError(f'{bag} is damaged: a message does not decode ({err})') from err
-    return raw, usable
+    return raw, usable, names
 
 
 def _evaluated_path(raw: _Raw, fit_tolerance: float, bag: FsPath) -> tuple[Path, int]:
@@ -363,6 +428,7 @@ def read_run(
     name: str | None = None,
     fit_tolerance: float = 0.01,
     fast: bool = True,
+    namespace: str | None = None,
 ) -> RunLog:
     """Read the run recorded in ``bag`` (rules in the module docstring).
 
@@ -375,20 +441,22 @@ def read_run(
         fit_tolerance: For dense /path messages, as the controller's ``fit_tolerance``.
         fast: Decode standard /odom and /wheel_torques with the package's decoders (False:
             rosbags' typed decoding throughout; the same result).
+        namespace: The robot's namespace (``/r1``); default: the bag's only one.
 
     Raises:
         RunLogError: Not a readable bag, /odom (or /path) missing, or an unusable path.
     """
     bag_dir = FsPath(bag)
-    raw, _ = _read_raw(bag_dir, need_path=path is None, skip_path=path is not None, fast=fast)
+    raw, _, names = _read_raw(bag_dir, need_path=path is None, skip_path=path is not None,
+                              fast=fast, namespace=namespace)
     if not raw.odom:
-        raise RunLogError(f'{bag_dir}: no {ODOM.name} messages could be read')
+        raise RunLogError(f'{bag_dir}: no {names[ODOM.name]} messages could be read')
 
     start_pos = -1
     path_source = 'given'
     if path is None:
         path, start_pos = _evaluated_path(raw, fit_tolerance, bag_dir)
-        path_source = PATH.name
+        path_source = names[PATH.name]
 
     stamps = np.array([o[2] for o in raw.odom], dtype=np.int64)
     use_header = bool(np.any(stamps != 0) and np.all(np.diff(stamps) >= 0))
@@ -399,8 +467,8 @@ def read_run(
             continue
         keep.append(k)
     if not keep:
-        raise RunLogError(f'{bag_dir}: no {ODOM.name} messages after the last {PATH.name} '
-                          f'message')
+        raise RunLogError(f'{bag_dir}: no {names[ODOM.name]} messages after the last '
+                          f'{names[PATH.name]} message')
     odom = [raw.odom[k] for k in keep]
     n = len(odom)
     t_ns = times[keep]
@@ -413,7 +481,7 @@ def read_run(
     torque_source = 'none'
     tau = np.full((n, 2), np.nan)
     if raw.torques:
-        torque_source = WHEEL_TORQUES.name
+        torque_source = names[WHEEL_TORQUES.name]
         cmd_pos = np.array([p for p, _ in raw.torques], dtype=np.int64)
         cmds = np.array([c for _, c in raw.torques], dtype=float)
         idx = np.searchsorted(cmd_pos, next_pos, side='left') - 1  # last command before k+1
@@ -427,7 +495,7 @@ def read_run(
     if torque_source == 'none' and joint_time is not None:
         eff = [(i, j[3]) for i, j in enumerate(joints) if len(j[3]) == 2]
         if eff:
-            torque_source = JOINT_STATES.name
+            torque_source = names[JOINT_STATES.name]
             tau = _after(t_ns, joint_time[[i for i, _ in eff]],
                          np.array([e for _, e in eff], dtype=float))
     wheel_rates = None
@@ -454,7 +522,8 @@ def read_run(
         desired_speed=desired,
         path=path,
         wheel_rates=wheel_rates,
-        state=_state_log(raw.states) if raw.states else None,
+        state=(_numeric_state_log(raw.numeric_states) if raw.numeric_states
+               else _state_log(raw.states) if raw.states else None),
         time_source='header' if use_header else 'log',
         torque_source=torque_source,
         path_source=path_source,

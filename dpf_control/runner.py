@@ -48,7 +48,9 @@ from dpf_control.tools.path_cli import to_message
 
 IN_PROCESS = tuple(spec.name for spec in (tp.CLOCK, tp.ODOM, tp.JOINT_STATES, tp.WHEEL_TORQUES,
                                            tp.CONTROLLER_STATE, tp.CONTROLLER_MARKERS))
-"""Topics of the simulator and the controller, recorded in one process from their taps."""
+"""Topics of the simulator and the controller, recorded in one process from their taps
+(relative names: the recorder resolves them in the run's namespace)."""
+
 
 GRAPH_TIMEOUT = 10.0
 """Wall seconds to wait for the graph to match before giving up."""
@@ -145,17 +147,18 @@ class Driver(Node):
                                                tp.PATH.name, tp.qos_profile(tp.PATH))
         self._speed_pub = self.create_publisher(Float64, tp.DESIRED_SPEED.name,
                                                 tp.qos_profile(tp.DESIRED_SPEED))
-        self.create_subscription(Clock, '/clock', self._on_clock, 10)
+        self.create_subscription(Clock, tp.CLOCK.name, self._on_clock, 10)
 
     def graph_ready(self, recorded_in_process: bool) -> bool:
         """All subscriptions matched: the nodes', the recorder's unless it records in process."""
         by_dds = 0 if recorded_in_process else 1
-        return (self.count_subscribers('/odom') >= 1 + by_dds
-                and self.count_publishers('/odom') >= 1
-                and self.count_subscribers('/wheel_torques') >= 1 + by_dds
-                and self.count_subscribers(tp.PATH.name) >= 2
-                and self.count_subscribers(tp.DESIRED_SPEED.name) >= 2
-                and self.count_subscribers('/clock') >= 1 + by_dds)
+        name = self.resolve_topic_name
+        return (self.count_subscribers(name(tp.ODOM.name)) >= 1 + by_dds
+                and self.count_publishers(name(tp.ODOM.name)) >= 1
+                and self.count_subscribers(name(tp.WHEEL_TORQUES.name)) >= 1 + by_dds
+                and self.count_subscribers(name(tp.PATH.name)) >= 2
+                and self.count_subscribers(name(tp.DESIRED_SPEED.name)) >= 2
+                and self.count_subscribers(name(tp.CLOCK.name)) >= 1 + by_dds)
 
     def start(self) -> None:
         self._speed_pub.publish(Float64(data=float(self.run.speed_schedule[0][1])))
@@ -178,10 +181,11 @@ def recording(recorder: RecorderNode) -> bool:
     can match the recorder's subscription later than the subscription sees it).
     """
     received = recorder.received
-    return (all(received.get(name, 0) > 0 for name in (tp.ODOM.name, tp.JOINT_STATES.name,
-                                                          tp.CLOCK.name))
+    name = recorder.resolve_topic_name
+    return (all(received.get(name(spec.name), 0) > 0
+                for spec in (tp.ODOM, tp.JOINT_STATES, tp.CLOCK))
             and all(sub.get_publisher_count() > 0 for sub in recorder.subscriptions
-                    if sub.topic_name == tp.WHEEL_TORQUES.name))
+                    if sub.topic_name == name(tp.WHEEL_TORQUES.name)))
 
 
 def recorded_stamps(bag: FsPath, topic: str) -> set[int]:
@@ -195,10 +199,11 @@ def recorded_stamps(bag: FsPath, topic: str) -> set[int]:
     return stamps
 
 
-def _params_file(node: str, params: dict[str, Any], folder: str) -> str:
+def _params_file(node: str, params: dict[str, Any], folder: str, namespace: str = '/'
+                 ) -> str:
     path = os.path.join(folder, f'{node}.yaml')
     with open(path, 'w', encoding='utf-8') as f:
-        yaml.safe_dump({f'/{node}': {'ros__parameters': params}}, f)
+        yaml.safe_dump({tp.resolve(node, namespace): {'ros__parameters': params}}, f)
     return path
 
 
@@ -251,8 +256,12 @@ def _tail(log: str, lines: int = 5) -> str:
 def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = False,
                  domain_id: int | None = None, stall_timeout: float = 10.0,
                  log_level: str = 'warn', ros_args: list[str] | None = None,
-                 catch_signals: bool = False) -> RunResult:
+                 catch_signals: bool = False, namespace: str = '/') -> RunResult:
     """Run ``run`` to its duration in simulated time, recording everything to ``bag``.
+
+    ``namespace``: the robot's (``/r1``): every node of the run, the recorder and the driver
+    included, runs in it, so the bag's topics are ``/r1/odom``, ``/r1/wheel_torques``, ...
+    (``/clock`` stays absolute; run simultaneous runs on distinct domains).
 
     ``log_level`` applies to the nodes of this run (``info`` shows their start-up messages);
     ``ros_args`` (``--ros-args ...`` groups) are passed to every node of the run. With
@@ -263,6 +272,7 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
     from dpf_sim.node import SimulatorNode
 
     bag = FsPath(bag)
+    namespace = tp.check_namespace(namespace)
     context = rclpy.Context()
     ros_args = ['--ros-args', '--log-level', log_level, *(ros_args or [])]
     rclpy.init(args=ros_args, context=context, domain_id=domain_id)
@@ -284,22 +294,26 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
                 env['ROS_DOMAIN_ID'] = str(domain_id)
             for module, name, params in (('dpf_sim.node', 'dpf_simulator', sim_params),
                                          ('dpf_control.node', 'dpf_controller', ctl_params)):
-                pfile = _params_file(name, params, tmp.name)
+                pfile = _params_file(name, params, tmp.name, namespace)
                 # stderr to a file: a pipe nobody reads would block a chatty node
                 with open(os.path.join(tmp.name, f'{name}.log'), 'wb') as log:
                     children.append(subprocess.Popen(
-                        child_command(module, [*ros_args, '--params-file', pfile]),
+                        child_command(module, [*ros_args, '-r', f'__ns:={namespace}',
+                                               '--params-file', pfile]),
                         env=env, stdout=subprocess.DEVNULL, stderr=log,
                         process_group=0))
                 names[children[-1].pid] = name
-            recorder = RecorderNode(bag, context=context)
+            recorder = RecorderNode(bag, context=context, namespace=namespace)
         else:
-            recorder = RecorderNode(bag, context=context, in_process=IN_PROCESS)
-            nodes.append(SimulatorNode(context=context, tap=recorder.record, parameter_overrides=[
-                Parameter(k, value=v) for k, v in sim_params.items()]))
-            nodes.append(ControllerNode(context=context, tap=recorder.record, parameter_overrides=[
-                Parameter(k, value=v) for k, v in ctl_params.items()]))
-        driver = Driver(run, context=context)
+            recorder = RecorderNode(bag, context=context, namespace=namespace,
+                                    in_process=IN_PROCESS)
+            nodes.append(SimulatorNode(
+                context=context, namespace=namespace, tap=recorder.record,
+                parameter_overrides=[Parameter(k, value=v) for k, v in sim_params.items()]))
+            nodes.append(ControllerNode(
+                context=context, namespace=namespace, tap=recorder.record,
+                parameter_overrides=[Parameter(k, value=v) for k, v in ctl_params.items()]))
+        driver = Driver(run, context=context, namespace=namespace)
         nodes += [recorder, driver]
         for node in nodes:
             executor.add_node(node)
@@ -331,7 +345,8 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
         summary = recorder.close()
         steps = round(driver.sim_time / run.control_period)
         return RunResult(run, bag, driver.sim_time, wall, steps, summary,
-                         steps + 1 - len(recorded_stamps(bag, '/odom')))
+                         steps + 1 - len(recorded_stamps(
+                             bag, recorder.resolve_topic_name(tp.ODOM.name))))
     finally:
         try:
             for child in children:

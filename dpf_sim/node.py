@@ -5,7 +5,9 @@ the torque held over a control period); this module only converts messages and k
 messages on the per-step path travel as CDR bytes (:mod:`dpf_control.cdr`): the published ones
 are built in place, the torques are read from a raw subscription; no message object is made.
 
-Topics and services (names relative to the node's namespace):
+Topics and services (names relative to the node's namespace, except ``/clock``; so
+``--ros-args -r __ns:=/r1`` runs a second robot beside the first, and ``-r odom:=odom2``
+remaps one):
 
 - subscribes ``wheel_torques`` (``std_msgs/Float64MultiArray``): ``[tau_right, tau_left]`` N m;
   a wrong length or a non-finite entry is rejected (throttled error log) and not applied.
@@ -18,8 +20,10 @@ Topics and services (names relative to the node's namespace):
   the covariance diagonal holds the noise variances (zeros when noise is off).
 - publishes ``joint_states`` (``sensor_msgs/JointState``): both wheels in ``wheel_joints``
   order; effort is the torque applied (saturated) over the period that ended at the stamp.
-- publishes ``clock`` (``rosgraph_msgs/Clock``): simulated time, ``step * control_period``,
-  starting at 0; every stamp is simulated time. The clock is monotonic: resets move the robot
+- publishes ``/clock`` (``rosgraph_msgs/Clock``, absolute as ROS requires): simulated time,
+  ``step * control_period``, starting at 0; every stamp is simulated time. Two simulators on
+  one graph both publish ``/clock``: remap one (``-r /clock:=/r2/clock``) when a node uses sim
+  time. The clock is monotonic: resets move the robot
   and take one period, they never set the time back.
 - subscribes ``initialpose`` (``geometry_msgs/PoseWithCovarianceStamped``): base_link pose,
   the robot is put there at rest (yaw from the quaternion). Non-finite poses are rejected.
@@ -88,7 +92,7 @@ from std_srvs.srv import Trigger
 from dpf_control import cdr
 from dpf_control.geometry import yaw_from_quaternion
 from dpf_control.rosutil import Tap, guarded, refuse_parameters, run_node, tapped
-from dpf_control.topics import STREAM_DEPTH
+from dpf_control.topics import CLOCK, STREAM_DEPTH
 from dpf_sim import model
 from dpf_sim.integrate import Plant
 from dpf_sim.noise import Measurement, MeasurementNoise, NoiseOptions
@@ -314,8 +318,9 @@ class _Throttle:
 class SimulatorNode(Node):
     """The simulator node; keyword arguments go to ``rclpy.node.Node`` (context, overrides...).
 
-    ``tap`` receives every message it publishes (``/clock``, ``/odom``, ``/joint_states``, as
-    CDR bytes), e.g. :meth:`dpf_control.recorder.RecorderNode.record` in the same process.
+    ``tap`` receives every message it publishes (``/clock``, ``odom``, ``joint_states``, as
+    CDR bytes, with their resolved names), e.g.
+    :meth:`dpf_control.recorder.RecorderNode.record` in the same process.
 
     Raises ``ValueError`` (after logging it) if the parameters are invalid.
     """
@@ -368,7 +373,8 @@ class SimulatorNode(Node):
         self._odom_pub = tapped(self.create_publisher(Odometry, 'odom', STREAM_DEPTH), tap)
         self._joint_pub = tapped(
             self.create_publisher(JointState, 'joint_states', STREAM_DEPTH), tap)
-        self._clock_pub = tapped(self.create_publisher(ClockMsg, 'clock', STREAM_DEPTH), tap)
+        self._clock_pub = tapped(
+            self.create_publisher(ClockMsg, CLOCK.name, STREAM_DEPTH), tap)
         # every callback guarded: an exception is logged (throttled), never ends the node
         self.create_subscription(Float64MultiArray, 'wheel_torques',
                                  guarded(self, self._on_torque), STREAM_DEPTH, raw=True)

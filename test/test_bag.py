@@ -5,6 +5,7 @@ from __future__ import annotations
 import shutil
 from collections.abc import Callable
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -24,6 +25,10 @@ from dpf_control.bag import (
     read_messages,
     recover_bag,
 )
+
+N = SimpleNamespace(**{k: v.full_name() for k, v in vars(tp).items()
+                     if isinstance(v, tp.TopicSpec)})
+"""The package's topics by their names in the root namespace (``N.ODOM`` = ``/odom``)."""
 
 STORE = jazzy_typestore()
 
@@ -66,18 +71,18 @@ def write_bag(path: Path, n: int = 200, **kwargs: object) -> list[tuple[str, int
     """A bag with ``n`` Odometry at 10 ms and every 10th a Float64; returns what was written."""
     written = []
     with BagRecorder(path, **kwargs) as rec:  # type: ignore[arg-type]
-        rec.add_topic(tp.ODOM.name, tp.ODOM.msgtype, qos=[make_qos()])
-        rec.add_topic(tp.DESIRED_SPEED.name, tp.DESIRED_SPEED.msgtype, qos=[make_qos()])
-        rec.add_topic(tp.PATH.name, tp.PATH.msgtype, qos=[make_qos(transient_local=True, depth=1)])
+        rec.add_topic(N.ODOM, tp.ODOM.msgtype, qos=[make_qos()])
+        rec.add_topic(N.DESIRED_SPEED, tp.DESIRED_SPEED.msgtype, qos=[make_qos()])
+        rec.add_topic(N.PATH, tp.PATH.msgtype, qos=[make_qos(transient_local=True, depth=1)])
         for i in range(n):
             t = 1_000_000_000 + i * 10_000_000
             data = odom_bytes(i)
-            rec.write(tp.ODOM.name, t, data)
-            written.append((tp.ODOM.name, t, data))
+            rec.write(N.ODOM, t, data)
+            written.append((N.ODOM, t, data))
             if i % 10 == 0:
                 data = speed_bytes(0.1 * i)
-                rec.write(tp.DESIRED_SPEED.name, t, data)
-                written.append((tp.DESIRED_SPEED.name, t, data))
+                rec.write(N.DESIRED_SPEED, t, data)
+                written.append((N.DESIRED_SPEED, t, data))
     return written
 
 
@@ -91,14 +96,14 @@ def test_round_trip_rosbags(tmp_path: Path) -> None:
     assert info.message_count == len(written)
     assert info.start_ns == 1_000_000_000
     assert info.duration_ns == 199 * 10_000_000
-    assert info.topics[tp.ODOM.name].message_count == 200
-    assert info.topics[tp.PATH.name].message_count == 0
-    assert info.topics[tp.PATH.name].latched
-    assert not info.topics[tp.ODOM.name].latched
+    assert info.topics[N.ODOM].message_count == 200
+    assert info.topics[N.PATH].message_count == 0
+    assert info.topics[N.PATH].latched
+    assert not info.topics[N.ODOM].latched
     assert bag_topics(bag) == {
-        tp.ODOM.name: tp.ODOM.msgtype,
-        tp.DESIRED_SPEED.name: tp.DESIRED_SPEED.msgtype,
-        tp.PATH.name: tp.PATH.msgtype,
+        N.ODOM: tp.ODOM.msgtype,
+        N.DESIRED_SPEED: tp.DESIRED_SPEED.msgtype,
+        N.PATH: tp.PATH.msgtype,
     }
 
 
@@ -124,8 +129,8 @@ def test_bag_reads_as_the_rosbags_writer_bag(tmp_path: Path) -> None:
     theirs = tmp_path / 'theirs'
     with Writer(theirs, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         conns = {
-            spec.name: writer.add_connection(
-                spec.name, spec.msgtype, typestore=STORE, offered_qos_profiles=[qos])
+            spec.full_name(): writer.add_connection(
+                spec.full_name(), spec.msgtype, typestore=STORE, offered_qos_profiles=[qos])
             for spec, qos in ((tp.ODOM, make_qos()), (tp.DESIRED_SPEED, make_qos()),
                               (tp.PATH, make_qos(transient_local=True, depth=1)))
         }
@@ -138,9 +143,9 @@ def test_bag_reads_as_the_rosbags_writer_bag(tmp_path: Path) -> None:
 def test_deserialized_and_filters(tmp_path: Path) -> None:
     bag = tmp_path / 'bag'
     write_bag(bag, n=50)
-    speeds = list(read_deserialized(bag, [tp.DESIRED_SPEED.name]))
+    speeds = list(read_deserialized(bag, [N.DESIRED_SPEED]))
     assert [round(m.msg.data, 9) for m in speeds] == [0.0, 1.0, 2.0, 3.0, 4.0]
-    odom = list(read_deserialized(bag, {tp.ODOM.name}, start=1_100_000_000, stop=1_200_000_000))
+    odom = list(read_deserialized(bag, {N.ODOM}, start=1_100_000_000, stop=1_200_000_000))
     assert [m.msg.pose.pose.position.x for m in odom] == [float(i) for i in range(10, 20)]
     assert odom[3].msg.header.frame_id == 'odom'
     assert list(read_messages(bag, ['/absent'])) == []
@@ -156,7 +161,7 @@ def test_mcap_library_decodes(tmp_path: Path) -> None:
         assert summary.statistics.message_count == 33
         schemas = {s.name: s for s in summary.schemas.values()}
         assert schemas[tp.ODOM.msgtype].encoding == 'ros2msg'
-        decoded = list(reader.iter_decoded_messages(topics=[tp.ODOM.name]))
+        decoded = list(reader.iter_decoded_messages(topics=[N.ODOM]))
     assert [d.pose.pose.position.x for _, _, _, d in decoded] == [float(i) for i in range(30)]
     assert decoded[7][3].child_frame_id == 'base_link'
     assert decoded[7][2].log_time == 1_070_000_000
@@ -202,26 +207,26 @@ def _crash_copy(rec: BagRecorder, dest: Path) -> Path:
 def test_recover_after_kill_keeps_flushed_messages(tmp_path: Path) -> None:
     rec = BagRecorder(tmp_path / 'live', chunk_size=4096, flush_interval=0.0)
     rec.open()
-    rec.add_topic(tp.ODOM.name, tp.ODOM.msgtype, qos=[make_qos()])
-    rec.add_topic(tp.PATH.name, tp.PATH.msgtype, qos=[make_qos(transient_local=True, depth=1)])
+    rec.add_topic(N.ODOM, tp.ODOM.msgtype, qos=[make_qos()])
+    rec.add_topic(N.PATH, tp.PATH.msgtype, qos=[make_qos(transient_local=True, depth=1)])
     for i in range(100):
-        rec.write(tp.ODOM.name, i, odom_bytes(i))
+        rec.write(N.ODOM, i, odom_bytes(i))
     rec.flush()
     for i in range(100, 103):  # in the open chunk: lost on a kill
-        rec.write(tp.ODOM.name, i, odom_bytes(i))
+        rec.write(N.ODOM, i, odom_bytes(i))
     crashed = _crash_copy(rec, tmp_path / 'crashed')
     rec.close()
 
     result = recover_bag(crashed)
     assert result.rebuilt and result.path == crashed
-    assert result.message_counts[tp.ODOM.name] == 100
+    assert result.message_counts[N.ODOM] == 100
     assert result.backup == crashed / 'crashed.mcap.damaged'
     data = [m.data for m in read_messages(crashed)]
     assert data == [odom_bytes(i) for i in range(100)]
     info = bag_info(crashed)
-    assert info.topics[tp.ODOM.name].qos == (make_qos(),)
-    assert tp.PATH.name in info.topics  # a connection known before the kill survives
-    assert info.topics[tp.PATH.name].latched
+    assert info.topics[N.ODOM].qos == (make_qos(),)
+    assert N.PATH in info.topics  # a connection known before the kill survives
+    assert info.topics[N.PATH].latched
     # The rebuilt bag is complete: a second recover leaves it alone.
     assert not recover_bag(crashed).rebuilt
 
@@ -277,7 +282,7 @@ def test_compressed_chunks_read_by_rosbags_and_mcap(tmp_path: Path, compression:
         summary = reader.get_summary()
         assert summary is not None
         assert {c.compression for c in summary.chunk_indexes} == {compression}
-        decoded = list(reader.iter_decoded_messages(topics=[tp.ODOM.name]))
+        decoded = list(reader.iter_decoded_messages(topics=[N.ODOM]))
     assert [d.pose.pose.position.x for _, _, _, d in decoded] == [float(i) for i in range(400)]
     assert mcap_path(bag).stat().st_size < 0.7 * mcap_path(plain).stat().st_size
 
@@ -307,7 +312,7 @@ def test_split_bag_lists_every_file_in_one_metadata(tmp_path: Path, limit: dict)
             summary = make_reader(stream, validate_crcs=True).get_summary()
         assert summary is not None
         assert {c.topic for c in summary.channels.values()} == {
-            tp.ODOM.name, tp.DESIRED_SPEED.name, tp.PATH.name}
+            N.ODOM, N.DESIRED_SPEED, N.PATH}
         assert summary.statistics.message_count == entry['message_count']
         if 'max_bag_size' in limit:
             assert file.stat().st_size <= 1.3 * limit['max_bag_size']  # + index, summary
@@ -319,9 +324,9 @@ def test_recover_split_bag_after_kill(tmp_path: Path) -> None:
     rec = BagRecorder(tmp_path / 'live', chunk_size=2048, flush_interval=0.0,
                       max_bag_size=10_000)
     rec.open()
-    rec.add_topic(tp.ODOM.name, tp.ODOM.msgtype, qos=[make_qos()])
+    rec.add_topic(N.ODOM, tp.ODOM.msgtype, qos=[make_qos()])
     for i in range(150):
-        rec.write(tp.ODOM.name, i, odom_bytes(i))
+        rec.write(N.ODOM, i, odom_bytes(i))
     rec.flush()
     crashed = tmp_path / 'crashed'
     crashed.mkdir()
@@ -331,7 +336,7 @@ def test_recover_split_bag_after_kill(tmp_path: Path) -> None:
         shutil.copyfile(file, crashed / file.name)
     rec.close()
     result = recover_bag(crashed)
-    assert result.rebuilt and result.message_counts[tp.ODOM.name] == 150
+    assert result.rebuilt and result.message_counts[N.ODOM] == 150
     assert [m.data for m in read_messages(crashed)] == [odom_bytes(i) for i in range(150)]
 
 
@@ -414,7 +419,7 @@ def test_a_read_shorter_than_the_metadata_counts_is_an_error(tmp_path: Path) -> 
     meta_file = bag / 'metadata.yaml'
     meta = yaml.safe_load(meta_file.read_text())
     for topic in meta['rosbag2_bagfile_information']['topics_with_message_count']:
-        if topic['topic_metadata']['name'] == tp.ODOM.name:
+        if topic['topic_metadata']['name'] == N.ODOM:
             topic['message_count'] += 3
     meta_file.write_text(yaml.safe_dump(meta))
     info = bag_info(bag)

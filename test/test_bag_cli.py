@@ -12,12 +12,17 @@ import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
 from dpf_control import topics as tp
 from dpf_control.bag import BagRecorder, make_qos
 from dpf_control.bag_summary import describe_bag
+
+N = SimpleNamespace(**{k: v.full_name() for k, v in vars(tp).items()
+                     if isinstance(v, tp.TopicSpec)})
+"""The package's topics by their names in the root namespace (``N.ODOM`` = ``/odom``)."""
 
 
 def _env() -> dict[str, str]:
@@ -47,7 +52,7 @@ def clock_bytes(t: int) -> bytes:
 def small_bag(path: Path, n: int = 300, **kwargs: object) -> Path:
     """/clock at 100 Hz and a latched /path-like topic; stamps from 5 s (sim time)."""
     with BagRecorder(path, chunk_size=2048, **kwargs) as rec:  # type: ignore[arg-type]
-        rec.add_topic(tp.CLOCK.name, tp.CLOCK.msgtype, qos=[make_qos()])
+        rec.add_topic(N.CLOCK, tp.CLOCK.msgtype, qos=[make_qos()])
         rec.add_topic('/desired_speed', 'std_msgs/msg/Float64',
                       qos=[make_qos(transient_local=True, depth=1)])
         rec.custom_data.update({'dpf_control.time_source': 'sim',
@@ -55,7 +60,7 @@ def small_bag(path: Path, n: int = 300, **kwargs: object) -> Path:
                                 'dpf_control.wall_end_ns': '1700000003000000000'})
         for k in range(n):
             t = 5 * 10**9 + k * 10**7
-            rec.write(tp.CLOCK.name, t, clock_bytes(t))
+            rec.write(N.CLOCK, t, clock_bytes(t))
             if k % 100 == 0:
                 rec.write('/desired_speed', t, b'\x00\x01\x00\x00' + bytes(4) + bytes(8))
     return path
@@ -77,7 +82,7 @@ def test_info_from_the_summary_and_from_a_scan(tmp_path: Path,
     assert (desc.start_ns, desc.end_ns) == (5 * 10**9, 5 * 10**9 + 299 * 10**7)
     assert desc.sim_range() == (desc.start_ns, desc.end_ns)
     assert desc.wall_range() == (1_700_000_000 * 10**9, 1_700_000_003 * 10**9)
-    clock = desc.topics[tp.CLOCK.name]
+    clock = desc.topics[N.CLOCK]
     assert clock.msgtype == tp.CLOCK.msgtype and clock.message_count == 300
     assert clock.frequency == pytest.approx(300 / 2.99)
     assert desc.topics['/desired_speed'].qos[0].durability.name == 'TRANSIENT_LOCAL'
@@ -90,7 +95,7 @@ def test_info_from_the_summary_and_from_a_scan(tmp_path: Path,
         (unclosed / file.name).write_bytes(raw[: len(raw) - 200])
     scanned = describe_bag(unclosed)
     assert scanned.scanned and scanned.damaged
-    assert scanned.topics[tp.CLOCK.name].msgtype == tp.CLOCK.msgtype
+    assert scanned.topics[N.CLOCK].msgtype == tp.CLOCK.msgtype
     assert 0 < scanned.message_count <= 303
 
 
@@ -118,7 +123,7 @@ def test_dpf_bag_info_text_json_and_errors(tmp_path: Path,
     code, out, _ = results['json']
     doc = json.loads(out)
     assert code == 0 and doc['message_count'] == 303 and doc['compression'] == 'lz4'
-    assert {t['name'] for t in doc['topics']} == {tp.CLOCK.name, '/desired_speed'}
+    assert {t['name'] for t in doc['topics']} == {N.CLOCK, '/desired_speed'}
     for name in ('truncated', 'empty', 'missing'):
         code, _, err = results[name]
         assert code == 1, name
@@ -296,11 +301,11 @@ def test_info_of_a_sqlite3_bag(tmp_path: Path) -> None:
     store = jazzy_typestore()
     bag = tmp_path / 'sql'
     with Writer(bag, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
-        conn = writer.add_connection(tp.CLOCK.name, tp.CLOCK.msgtype, typestore=store)
+        conn = writer.add_connection(N.CLOCK, tp.CLOCK.msgtype, typestore=store)
         for k in range(10):
             writer.write(conn, 10**9 + k * 10**8, clock_bytes(10**9 + k * 10**8))
     desc = describe_bag(bag)
     assert desc.storage == 'sqlite3' and desc.message_count == 10
-    assert desc.topics[tp.CLOCK.name].message_count == 10
+    assert desc.topics[N.CLOCK].message_count == 10
     assert (desc.start_ns, desc.end_ns) == (10**9, 10**9 + 9 * 10**8)
     assert desc.size > 0 and desc.time_source == 'sim'

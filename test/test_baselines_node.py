@@ -6,12 +6,11 @@ import math
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter import Parameter
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray
 from test_controller_node import MIXED, P, Probe, path_msg, start_pair
 
-from dpf_control import closed_loop
+from dpf_control import closed_loop, controller_state
 from dpf_control.controller import ControllerConfig
 from dpf_control.paths import to_poses
 from dpf_control.rosutil import spin_until
@@ -23,10 +22,10 @@ def test_pure_pursuit_mode_drives_the_simulator_to_the_end(ros_context, executor
     start = (-1.0, 0.4, 0.0)
     _, ctl = start_pair(ros_context, executor, start, mode='regulated_pure_pursuit')
     probe = Probe(ros_context, executor)
-    states: list[dict[str, str]] = []
+    states: list[dict[str, float]] = []
     probe.node.create_subscription(
-        DiagnosticArray, '/dpf_controller/state',
-        lambda m: states.append({kv.key: kv.value for kv in m.status[0].values}), 10)
+        Float64MultiArray, '/dpf_controller/state',
+        lambda m: states.append(controller_state.decode(m.layout.dim[0].label, m.data)), 10)
     probe.speed_pub.publish(Float64(data=1.0))
     probe.path_pub.publish(path_msg(to_poses(MIXED)))
     assert spin_until(executor, lambda: ctl.controller.path is not None, 5.0)
@@ -41,8 +40,9 @@ def test_pure_pursuit_mode_drives_the_simulator_to_the_end(ros_context, executor
     assert all(np.isfinite(tau).all() and np.max(np.abs(tau)) <= 200.0
                for tau in probe.torques)
     assert spin_until(executor, lambda: bool(states), 5.0)
-    assert states[-1]['mode'] == 'regulated_pure_pursuit'
-    assert {s['regime'] for s in states} >= {'pursuit'}
+    cs = controller_state
+    assert cs.name_of(states[-1]['mode'], cs.MODES) == 'regulated_pure_pursuit'
+    assert {cs.name_of(s['regime'], cs.REGIMES) for s in states} >= {'pursuit'}
     # the pure core on the same case ends at the same place
     core = closed_loop.run(MIXED, ControllerConfig(mode='regulated_pure_pursuit'),
                            initial_pose=start, desired_speed=1.0, duration=track[-1, 0] + 5.0)

@@ -50,7 +50,7 @@ def test_dpf_path_publishes_the_spec(ros_context, executor, dense) -> None:
     node = rclpy.node.Node('listener', context=ros_context)
     executor.add_node(node)
     got: list[PathMsg] = []
-    node.create_subscription(PathMsg, PATH.name, got.append, qos_profile(PATH))
+    node.create_subscription(PathMsg, PATH.full_name(), got.append, qos_profile(PATH))
     args = [SPEC, '--once', '--timeout', '10'] + (['--dense', dense] if dense else [])
     proc = run_tool('dpf_control.tools.path_cli', *args)
     assert spin_until(executor, lambda: bool(got), 20.0)
@@ -73,7 +73,7 @@ def test_dpf_speed_publishes(ros_context, executor) -> None:
     node = rclpy.node.Node('listener', context=ros_context)
     executor.add_node(node)
     got: list[float] = []
-    node.create_subscription(Float64, DESIRED_SPEED.name, lambda m: got.append(m.data),
+    node.create_subscription(Float64, DESIRED_SPEED.full_name(), lambda m: got.append(m.data),
                              qos_profile(DESIRED_SPEED))
     proc = run_tool('dpf_control.tools.speed_cli', '1.25', '--once', '--timeout', '10')
     assert spin_until(executor, lambda: bool(got), 20.0)

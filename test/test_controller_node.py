@@ -245,14 +245,16 @@ def test_new_path_replaces_the_old_one_while_moving(ros_context, executor) -> No
 def test_shipped_yaml_matches_the_declared_parameters(ros_context) -> None:
     import yaml
 
+    from dpf_control import diagnostics
     from dpf_control.controller_params import PARAMETERS
     from dpf_control.resources import config_file
 
     path = config_file('controller.yaml')
     values = yaml.safe_load(path.read_text())['/dpf_controller']['ros__parameters']
-    assert set(values) == set(PARAMETERS)
+    declared = {**PARAMETERS, **diagnostics.PARAMETERS}
+    assert set(values) == set(declared)
     for name, value in values.items():
-        assert value == PARAMETERS[name][0], name
+        assert value == declared[name][0], name
     node = ControllerNode(context=ros_context,
                           cli_args=['--ros-args', '--params-file', str(path)])
     try:

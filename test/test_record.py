@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 from mcap.reader import make_reader
@@ -22,6 +23,10 @@ from dpf_control.bag import bag_info, jazzy_typestore, mcap_path, read_messages
 from dpf_control.recorder import RecorderNode, clock_ns
 from dpf_control.rosutil import spin_for, spin_until
 
+N = SimpleNamespace(**{k: v.full_name() for k, v in vars(tp).items()
+                     if isinstance(v, tp.TopicSpec)})
+"""The package's topics by their names in the root namespace (``N.ODOM`` = ``/odom``)."""
+
 pytestmark = pytest.mark.ros
 
 TIMEOUT = 5.0
@@ -29,12 +34,11 @@ TIMEOUT = 5.0
 
 def sample_messages() -> dict[str, object]:
     """One message with distinctive content for each of the package's topics."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from geometry_msgs.msg import PoseStamped
     from nav_msgs.msg import Odometry, Path
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64, Float64MultiArray
+    from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
     from visualization_msgs.msg import Marker, MarkerArray
 
     odom = Odometry()
@@ -56,21 +60,18 @@ def sample_messages() -> dict[str, object]:
         pose = PoseStamped()
         pose.pose.position.x = float(i)
         path.poses.append(pose)
-    state = DiagnosticArray(
-        status=[
-            DiagnosticStatus(name='dpf', message='ok', values=[KeyValue(key='e', value='0.1')])
-        ]
-    )
+    state = Float64MultiArray(data=[1.5, 0.1])
+    state.layout.dim = [MultiArrayDimension(label='t,h1', size=2, stride=2)]
     marker = Marker(ns='path', id=4, type=Marker.LINE_STRIP)
     return {
-        tp.ODOM.name: odom,
-        tp.JOINT_STATES.name: joints,
-        tp.CLOCK.name: clock,
-        tp.WHEEL_TORQUES.name: torques,
-        tp.PATH.name: path,
-        tp.DESIRED_SPEED.name: Float64(data=0.7),
-        tp.CONTROLLER_STATE.name: state,
-        tp.CONTROLLER_MARKERS.name: MarkerArray(markers=[marker]),
+        N.ODOM: odom,
+        N.JOINT_STATES: joints,
+        N.CLOCK: clock,
+        N.WHEEL_TORQUES: torques,
+        N.PATH: path,
+        N.DESIRED_SPEED: Float64(data=0.7),
+        N.CONTROLLER_STATE: state,
+        N.CONTROLLER_MARKERS: MarkerArray(markers=[marker]),
     }
 
 
@@ -97,15 +98,15 @@ def test_records_package_topics_readable_by_rosbags_and_mcap(ros_context, execut
         name: pub_node.create_publisher(type(msg), name, tp.qos_profile(name))
         for name, msg in samples.items()
     }
-    pubs[tp.PATH.name].publish(samples[tp.PATH.name])  # latched, before the recorder exists
+    pubs[N.PATH].publish(samples[N.PATH])  # latched, before the recorder exists
 
     recorder = RecorderNode(tmp_path / 'bag', context=ros_context, time_source='wall')
     executor.add_node(recorder)
     assert set(recorder.subscribed) == set(samples)
     wait_matched(executor, list(pubs.values()), recorder)
-    assert spin_until(executor, lambda: recorder.received[tp.PATH.name] == 1, TIMEOUT)
+    assert spin_until(executor, lambda: recorder.received[N.PATH] == 1, TIMEOUT)
     for name, msg in samples.items():
-        if name != tp.PATH.name:
+        if name != N.PATH:
             pubs[name].publish(msg)
     assert spin_until(executor, lambda: all(recorder.received.values()), TIMEOUT)
     summary = recorder.close()
@@ -114,18 +115,18 @@ def test_records_package_topics_readable_by_rosbags_and_mcap(ros_context, execut
 
     for message in read_messages(tmp_path / 'bag'):
         original = samples[message.topic]
-        assert message.msgtype == tp.TOPICS_BY_NAME[message.topic].msgtype
+        assert message.msgtype == tp.topic_spec(message.topic).msgtype
         assert deserialize_message(message.data, type(original)) == original
     with mcap_path(tmp_path / 'bag').open('rb') as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         decoded = {ch.topic: msg for _, ch, _, msg in reader.iter_decoded_messages()}
-    assert decoded[tp.ODOM.name].pose.pose.position.x == 1.25
-    assert decoded[tp.ODOM.name].child_frame_id == 'base_link'
-    assert list(decoded[tp.JOINT_STATES.name].name) == ['left_wheel', 'right_wheel']
-    assert len(decoded[tp.PATH.name].poses) == 3
-    assert decoded[tp.CONTROLLER_STATE.name].status[0].values[0].key == 'e'
-    assert decoded[tp.CONTROLLER_MARKERS.name].markers[0].id == 4
-    assert bag_info(tmp_path / 'bag').topics[tp.PATH.name].latched
+    assert decoded[N.ODOM].pose.pose.position.x == 1.25
+    assert decoded[N.ODOM].child_frame_id == 'base_link'
+    assert list(decoded[N.JOINT_STATES].name) == ['left_wheel', 'right_wheel']
+    assert len(decoded[N.PATH].poses) == 3
+    assert decoded[N.CONTROLLER_STATE].layout.dim[0].label == 't,h1'
+    assert decoded[N.CONTROLLER_MARKERS].markers[0].id == 4
+    assert bag_info(tmp_path / 'bag').topics[N.PATH].latched
 
 
 def test_typestore_hashes_match_jazzy_messages(ros_context, executor):
@@ -135,7 +136,7 @@ def test_typestore_hashes_match_jazzy_messages(ros_context, executor):
         node.create_publisher(tp.message_class(spec.msgtype), spec.name, 1)
     store = jazzy_typestore()
     for spec in tp.DEFAULT_TOPICS:
-        (info,) = node.get_publishers_info_by_topic(spec.name)
+        (info,) = node.get_publishers_info_by_topic(spec.full_name())
         assert str(info.topic_type_hash) == store.hash_rihs01(spec.msgtype), spec.msgtype
 
 
@@ -144,9 +145,9 @@ def test_forwarded_bytes_identical_and_throughput(ros_context, executor, tmp_pat
 
     pub_node = Node('odom_source', context=ros_context)
     executor.add_node(pub_node)
-    pub = pub_node.create_publisher(Odometry, tp.ODOM.name, 1000)
+    pub = pub_node.create_publisher(Odometry, N.ODOM, 1000)
     recorder = RecorderNode(
-        tmp_path / 'bag', [tp.ODOM.name], context=ros_context, time_source='wall'
+        tmp_path / 'bag', [N.ODOM], context=ros_context, time_source='wall'
     )
     executor.add_node(recorder)
     wait_matched(executor, [pub], recorder)
@@ -160,10 +161,10 @@ def test_forwarded_bytes_identical_and_throughput(ros_context, executor, tmp_pat
     for k in range(0, n, burst):
         for i in range(k, k + burst):
             pub.publish(payloads[i % len(payloads)])
-        assert spin_until(executor, lambda k=k: recorder.received[tp.ODOM.name] >= k + burst, 5)
+        assert spin_until(executor, lambda k=k: recorder.received[N.ODOM] >= k + burst, 5)
     elapsed = time.perf_counter() - started
     summary = recorder.close()
-    assert summary.bag.message_counts[tp.ODOM.name] == n
+    assert summary.bag.message_counts[N.ODOM] == n
     stamps = [m.timestamp for m in read_messages(tmp_path / 'bag')]
     assert stamps == sorted(stamps)
     data = [m.data for m in read_messages(tmp_path / 'bag')]
@@ -198,11 +199,11 @@ def test_in_process_tap_records_what_a_subscription_records(ros_context, executo
     for node in (tapped, subscribed, sim, ctl, driver):
         executor.add_node(node)
     assert tapped.subscriptions and not {s.topic_name for s in tapped.subscriptions} & set(
-        IN_PROCESS)
-    path_pub = driver.create_publisher(PathMsg, tp.PATH.name, LATCHED)
-    speed_pub = driver.create_publisher(Float64, tp.DESIRED_SPEED.name, 10)
+        tapped.in_process)
+    path_pub = driver.create_publisher(PathMsg, N.PATH, LATCHED)
+    speed_pub = driver.create_publisher(Float64, N.DESIRED_SPEED, 10)
     wait_matched(executor, [p for p in (*sim.publishers, *ctl.publishers)
-                            if p.topic_name in IN_PROCESS], subscribed)
+                            if p.topic_name in tapped.in_process], subscribed)
     assert spin_until(executor, lambda: speed_pub.get_subscription_count() == 3, TIMEOUT)
     speed_pub.publish(Float64(data=0.5))
     path_pub.publish(to_message(Path([Line((0.0, 0.0), (5.0, 0.0))]), 'odom', None))
@@ -213,17 +214,17 @@ def test_in_process_tap_records_what_a_subscription_records(ros_context, executo
     got = [r.close() for r in (tapped, subscribed)]
     assert got[0].bag.message_counts == got[1].bag.message_counts
     counts = got[0].bag.message_counts
-    assert counts[tp.WHEEL_TORQUES.name] >= ctl.steps >= 50   # and re-answers of re-sends
-    assert counts[tp.CONTROLLER_STATE.name] == ctl.steps // 5
-    assert counts[tp.CONTROLLER_MARKERS.name] == 1
-    assert counts[tp.ODOM.name] >= 51 and counts[tp.DESIRED_SPEED.name] == 1
+    assert counts[N.WHEEL_TORQUES] >= ctl.steps >= 50   # and re-answers of re-sends
+    assert counts[N.CONTROLLER_STATE] == ctl.steps // 5
+    assert counts[N.CONTROLLER_MARKERS] == 1
+    assert counts[N.ODOM] >= 51 and counts[N.DESIRED_SPEED] == 1
     for spec in tp.DEFAULT_TOPICS:
-        tap_data, dds_data = ([m.data for m in read_messages(b, [spec.name])] for b in bags)
-        assert tap_data == dds_data, spec.name  # typed ones too: the bytes published
+        tap_data, dds_data = ([m.data for m in read_messages(b, [spec.full_name()])] for b in bags)
+        assert tap_data == dds_data, spec.full_name()  # typed ones too: the bytes published
     # sim time stamps: each /clock message carries its own time in both
     for bag in bags:
-        assert [m.timestamp for m in read_messages(bag, [tp.CLOCK.name])] == [
-            clock_ns(m.data) for m in read_messages(bag, [tp.CLOCK.name])]
+        assert [m.timestamp for m in read_messages(bag, [N.CLOCK])] == [
+            clock_ns(m.data) for m in read_messages(bag, [N.CLOCK])]
 
 
 def test_in_process_topics_must_be_known_and_batch_positive(ros_context, tmp_path):
@@ -287,10 +288,10 @@ def test_sim_time_stamps_held_until_first_clock_and_monotonic(ros_context, execu
 
     node = Node('sim', context=ros_context)
     executor.add_node(node)
-    clock_pub = node.create_publisher(Clock, tp.CLOCK.name, 10)
-    speed_pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, 10)
+    clock_pub = node.create_publisher(Clock, N.CLOCK, 10)
+    speed_pub = node.create_publisher(Float64, N.DESIRED_SPEED, 10)
     recorder = RecorderNode(
-        tmp_path / 'bag', [tp.CLOCK.name, tp.DESIRED_SPEED.name], context=ros_context
+        tmp_path / 'bag', [N.CLOCK, N.DESIRED_SPEED], context=ros_context
     )
     executor.add_node(recorder)
     assert recorder.time_source == 'sim'
@@ -309,13 +310,13 @@ def test_sim_time_stamps_held_until_first_clock_and_monotonic(ros_context, execu
     recorder.close()
     got = [(m.topic, m.timestamp) for m in read_messages(tmp_path / 'bag')]
     assert got == [
-        (tp.DESIRED_SPEED.name, 5_000_000_000),
-        (tp.CLOCK.name, 5_000_000_000),
-        (tp.DESIRED_SPEED.name, 5_000_000_000),
-        (tp.CLOCK.name, 5_250_000_000),
-        (tp.DESIRED_SPEED.name, 5_250_000_000),
-        (tp.CLOCK.name, 5_250_000_000),
-        (tp.DESIRED_SPEED.name, 5_250_000_000),
+        (N.DESIRED_SPEED, 5_000_000_000),
+        (N.CLOCK, 5_000_000_000),
+        (N.DESIRED_SPEED, 5_000_000_000),
+        (N.CLOCK, 5_250_000_000),
+        (N.DESIRED_SPEED, 5_250_000_000),
+        (N.CLOCK, 5_250_000_000),
+        (N.DESIRED_SPEED, 5_250_000_000),
     ]
 
 
@@ -330,9 +331,9 @@ def test_tapped_and_subscribed_messages_keep_arrival_order(ros_context, executor
 
     node = Node('speeds', context=ros_context)
     executor.add_node(node)
-    speed_pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, 10)
-    recorder = RecorderNode(tmp_path / 'bag', [tp.DESIRED_SPEED.name], context=ros_context,
-                            in_process=[tp.CLOCK.name], batch=batch)
+    speed_pub = node.create_publisher(Float64, N.DESIRED_SPEED, 10)
+    recorder = RecorderNode(tmp_path / 'bag', [N.DESIRED_SPEED], context=ros_context,
+                            in_process=[N.CLOCK], batch=batch)
     executor.add_node(recorder)
     wait_matched(executor, [speed_pub], recorder)
     expected = []
@@ -341,14 +342,14 @@ def test_tapped_and_subscribed_messages_keep_arrival_order(ros_context, executor
             t = 1_000_000_000 * k + j
             msg = Clock()
             msg.clock.sec, msg.clock.nanosec = divmod(t, 1_000_000_000)
-            recorder.record(tp.CLOCK.name, serialize_message(msg))
-            recorder.record(tp.DESIRED_SPEED.name, b'not recorded: not in process')
-            expected.append((tp.CLOCK.name, t))
+            recorder.record(N.CLOCK, serialize_message(msg))
+            recorder.record(N.DESIRED_SPEED, b'not recorded: not in process')
+            expected.append((N.CLOCK, t))
         _publish_and_wait(executor, recorder, speed_pub, Float64(data=float(k)),
-                          tp.DESIRED_SPEED.name)
-        expected.append((tp.DESIRED_SPEED.name, t))
+                          N.DESIRED_SPEED)
+        expected.append((N.DESIRED_SPEED, t))
     summary = recorder.close()
-    assert summary.received == {tp.CLOCK.name: 15, tp.DESIRED_SPEED.name: 5}
+    assert summary.received == {N.CLOCK: 15, N.DESIRED_SPEED: 5}
     assert [(m.topic, m.timestamp) for m in read_messages(tmp_path / 'bag')] == expected
 
 
@@ -357,16 +358,16 @@ def test_auto_falls_back_to_wall_time_without_clock(ros_context, executor, tmp_p
 
     node = Node('noclock', context=ros_context)
     executor.add_node(node)
-    pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, 10)
+    pub = node.create_publisher(Float64, N.DESIRED_SPEED, 10)
     recorder = RecorderNode(
         tmp_path / 'bag', clock_wait=0.3, discovery_period=0.1, context=ros_context
     )
     executor.add_node(recorder)
     wait_matched(executor, [pub], recorder)
     before = time.time_ns()
-    _publish_and_wait(executor, recorder, pub, Float64(data=1.0), tp.DESIRED_SPEED.name)
+    _publish_and_wait(executor, recorder, pub, Float64(data=1.0), N.DESIRED_SPEED)
     assert spin_until(executor, lambda: recorder.time_source == 'wall', 2.0)
-    _publish_and_wait(executor, recorder, pub, Float64(data=2.0), tp.DESIRED_SPEED.name)
+    _publish_and_wait(executor, recorder, pub, Float64(data=2.0), N.DESIRED_SPEED)
     after = time.time_ns()
     recorder.close()
     stamps = [m.timestamp for m in read_messages(tmp_path / 'bag')]
@@ -379,10 +380,10 @@ def test_sim_time_without_recording_clock(ros_context, executor, tmp_path):
 
     node = Node('sim2', context=ros_context)
     executor.add_node(node)
-    clock_pub = node.create_publisher(Clock, tp.CLOCK.name, 10)
-    pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, 10)
+    clock_pub = node.create_publisher(Clock, N.CLOCK, 10)
+    pub = node.create_publisher(Float64, N.DESIRED_SPEED, 10)
     recorder = RecorderNode(
-        tmp_path / 'bag', [tp.DESIRED_SPEED.name], time_source='sim', context=ros_context
+        tmp_path / 'bag', [N.DESIRED_SPEED], time_source='sim', context=ros_context
     )
     executor.add_node(recorder)
     assert spin_until(executor, lambda: clock_pub.get_subscription_count() == 1, TIMEOUT)
@@ -391,10 +392,10 @@ def test_sim_time_without_recording_clock(ros_context, executor, tmp_path):
     msg.clock.sec = 7
     clock_pub.publish(msg)
     spin_for(executor, 0.2)
-    _publish_and_wait(executor, recorder, pub, Float64(data=1.0), tp.DESIRED_SPEED.name)
+    _publish_and_wait(executor, recorder, pub, Float64(data=1.0), N.DESIRED_SPEED)
     recorder.close()
     assert [(m.topic, m.timestamp) for m in read_messages(tmp_path / 'bag')] == [
-        (tp.DESIRED_SPEED.name, 7_000_000_000)
+        (N.DESIRED_SPEED, 7_000_000_000)
     ]
 
 
@@ -434,7 +435,7 @@ def _speed_publisher(ros_context, executor, proc):
 
     node = Node('speed_source', context=ros_context)
     executor.add_node(node)
-    pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, 100)
+    pub = node.create_publisher(Float64, N.DESIRED_SPEED, 100)
     matched = spin_until(executor, lambda: pub.get_subscription_count() > 0, 8.0)
     if not matched:
         proc.kill()
@@ -446,7 +447,7 @@ def _speed_publisher(ros_context, executor, proc):
 def _values(bag: Path) -> list[float]:
     return [
         deserialize_message(m.data, tp.message_class(tp.DESIRED_SPEED.msgtype)).data
-        for m in read_messages(bag, [tp.DESIRED_SPEED.name])
+        for m in read_messages(bag, [N.DESIRED_SPEED])
     ]
 
 
@@ -468,7 +469,7 @@ def test_signal_closes_bag_cleanly(ros_context, executor, tmp_path, signum):
     values = _values(bag)
     assert values == [float(i) for i in range(n - len(values), n)]  # contiguous to the end
     assert len(values) >= n - 2  # at most a first message lost to discovery
-    assert re.search(rf'^\s+{tp.DESIRED_SPEED.name}\s+{len(values)}$', out, re.MULTILINE)
+    assert re.search(rf'^\s+{N.DESIRED_SPEED}\s+{len(values)}$', out, re.MULTILINE)
 
 
 def test_sigkill_then_recover(ros_context, executor, tmp_path):
@@ -515,7 +516,7 @@ def test_regex_exclude_and_relative_names(ros_context, executor, tmp_path):
                             exclude='^/r1/secret', discovery_period=0.1, time_source='wall',
                             context=ros_context)
     executor.add_node(recorder)
-    assert set(recorder.subscribed) == {tp.ODOM.name, tp.JOINT_STATES.name}  # package topics
+    assert set(recorder.subscribed) == {N.ODOM, N.JOINT_STATES}  # package topics
     node = Node('pubs', context=ros_context)
     executor.add_node(node)
     pubs = {name: node.create_publisher(Float64, name, 10)
@@ -527,7 +528,7 @@ def test_regex_exclude_and_relative_names(ros_context, executor, tmp_path):
     assert recorder.missing == ['/never']  # requested, never published: reported
     recorder.close()
     assert set(bag_info(tmp_path / 'bag').topics) == {
-        tp.ODOM.name, tp.JOINT_STATES.name, '/extra', '/r1/speed'}
+        N.ODOM, N.JOINT_STATES, '/extra', '/r1/speed'}
     del pubs
 
 
@@ -539,14 +540,14 @@ def test_qos_overrides_file(ros_context, executor, tmp_path):
                     '  deadline: {sec: 0, nsec: 0}\n')
     overrides = load_qos_overrides(file)
     assert overrides['/odom'].reliable is False and overrides['/odom'].depth == 7
-    recorder = RecorderNode(tmp_path / 'bag', [tp.ODOM.name], qos_overrides=overrides,
+    recorder = RecorderNode(tmp_path / 'bag', [N.ODOM], qos_overrides=overrides,
                             context=ros_context)
-    (sub,) = [s for s in recorder.subscriptions if s.topic_name == tp.ODOM.name]
+    (sub,) = [s for s in recorder.subscriptions if s.topic_name == N.ODOM]
     assert sub.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
     assert sub.qos_profile.depth == 7
     recorder.close()
     recorder.destroy_node()
-    assert bag_info(tmp_path / 'bag').topics[tp.ODOM.name].qos[0].reliability.name == \
+    assert bag_info(tmp_path / 'bag').topics[N.ODOM].qos[0].reliability.name == \
         'BEST_EFFORT'
     for text, needle in (('[1, 2]', 'mapping'), ('/odom: {reliability: sometimes}', 'reliability'),
                          ('/odom: {depth: -1}', 'depth'), ('/odom: {colour: red}', 'unknown')):
@@ -559,21 +560,21 @@ def test_compressed_split_recording_with_its_time_base(ros_context, executor, tm
     from std_msgs.msg import Float64
 
     bag = tmp_path / 'bag'
-    recorder = RecorderNode(bag, [tp.DESIRED_SPEED.name], time_source='wall',
+    recorder = RecorderNode(bag, [N.DESIRED_SPEED], time_source='wall',
                             compression='lz4', max_bag_size=3000, chunk_size=512,
                             context=ros_context)
     executor.add_node(recorder)
     node = Node('speed', context=ros_context)
     executor.add_node(node)
-    pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, tp.qos_profile(tp.DESIRED_SPEED))
+    pub = node.create_publisher(Float64, N.DESIRED_SPEED, tp.qos_profile(tp.DESIRED_SPEED))
     wait_matched(executor, [pub], recorder)
     for i in range(300):
         pub.publish(Float64(data=float(i)))
         spin_for(executor, 0.001)
-    assert spin_until(executor, lambda: recorder.received[tp.DESIRED_SPEED.name] == 300,
+    assert spin_until(executor, lambda: recorder.received[N.DESIRED_SPEED] == 300,
                       TIMEOUT)
     summary = recorder.close()
-    assert summary.bag.message_counts == {tp.DESIRED_SPEED.name: 300}
+    assert summary.bag.message_counts == {N.DESIRED_SPEED: 300}
     assert len(list(bag.glob('bag_*.mcap'))) > 1
     values = [deserialize_message(m.data, Float64).data for m in read_messages(bag)]
     assert values == [float(i) for i in range(300)]
@@ -612,14 +613,14 @@ def test_full_disk_stops_the_recording_with_one_error(ros_context, executor, tmp
     from dpf_control.bag import BagError, recover_bag
 
     bag = tmp_path / 'bag'
-    recorder = RecorderNode(bag, [tp.DESIRED_SPEED.name], time_source='wall', chunk_size=256,
+    recorder = RecorderNode(bag, [N.DESIRED_SPEED], time_source='wall', chunk_size=256,
                             context=ros_context)
     executor.add_node(recorder)
     writer = recorder.bag._file
     writer._file = _FullDisk(writer._file, room=2000)
     node = Node('speed', context=ros_context)
     executor.add_node(node)
-    pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, tp.qos_profile(tp.DESIRED_SPEED))
+    pub = node.create_publisher(Float64, N.DESIRED_SPEED, tp.qos_profile(tp.DESIRED_SPEED))
     wait_matched(executor, [pub], recorder)
     for i in range(400):
         pub.publish(Float64(data=float(i)))

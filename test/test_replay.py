@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 from rclpy.node import Node
@@ -17,6 +18,10 @@ from dpf_control import topics as tp
 from dpf_control.bag import BagRecorder, make_qos, read_messages
 from dpf_control.player import Player
 from dpf_control.rosutil import call_service, spin_for, spin_until
+
+N = SimpleNamespace(**{k: v.full_name() for k, v in vars(tp).items()
+                     if isinstance(v, tp.TopicSpec)})
+"""The package's topics by their names in the root namespace (``N.ODOM`` = ``/odom``)."""
 
 pytestmark = pytest.mark.ros
 
@@ -37,24 +42,24 @@ def bag(tmp_path: Path) -> Path:
     with BagRecorder(path) as rec:
         for spec in (tp.ODOM, tp.DESIRED_SPEED, tp.CLOCK, tp.PATH):
             rec.add_topic(
-                spec.name,
+                spec.full_name(),
                 spec.msgtype,
                 qos=[make_qos(transient_local=spec.latched, depth=1 if spec.latched else 10)],
             )
         route = Path()
         route.header.frame_id = 'odom'
-        rec.write(tp.PATH.name, T0, serialize_message(route))
+        rec.write(N.PATH, T0, serialize_message(route))
         for k in range(100):
             t = T0 + k * 10_000_000
             clock = Clock()
             clock.clock.sec, clock.clock.nanosec = divmod(t, 1_000_000_000)
-            rec.write(tp.CLOCK.name, t, serialize_message(clock))
+            rec.write(N.CLOCK, t, serialize_message(clock))
             if k % 2 == 0:
                 odom = Odometry()
                 odom.pose.pose.position.x = float(k // 2)
-                rec.write(tp.ODOM.name, t, serialize_message(odom))
+                rec.write(N.ODOM, t, serialize_message(odom))
             if k % 10 == 0:
-                rec.write(tp.DESIRED_SPEED.name, t, serialize_message(Float64(data=k / 10)))
+                rec.write(N.DESIRED_SPEED, t, serialize_message(Float64(data=k / 10)))
     return path
 
 
@@ -66,7 +71,7 @@ class Sink:
         self.got: dict[str, list[tuple[float, bytes]]] = {name: [] for name in names}
         self.subs = []
         for name in names:
-            spec = tp.TOPICS_BY_NAME[name]
+            spec = tp.topic_spec(name)
             self.subs.append(
                 node.create_subscription(
                     tp.message_class(spec.msgtype),
@@ -105,10 +110,10 @@ def bag_bytes(bag: Path, topic: str, start: int | None = None) -> list[bytes]:
 
 
 def _play_odom(ros_context, executor, bag, rate):
-    names = [tp.ODOM.name, tp.DESIRED_SPEED.name, tp.CLOCK.name, tp.PATH.name]
+    names = [N.ODOM, N.DESIRED_SPEED, N.CLOCK, N.PATH]
     player, sink = make_player(ros_context, executor, bag, names, rate=rate)
     stats = player.play(executor)
-    assert spin_until(executor, lambda: len(sink.got[tp.ODOM.name]) == N_ODOM, 2.0)
+    assert spin_until(executor, lambda: len(sink.got[N.ODOM]) == N_ODOM, 2.0)
     spin_for(executor, 0.1)
     return names, stats, sink
 
@@ -119,13 +124,13 @@ def test_bytes_identical(ros_context, executor, bag, rate):
     for name in names:
         assert sink.data(name) == bag_bytes(bag, name), name
     assert stats.published == {
-        tp.ODOM.name: 50,
-        tp.DESIRED_SPEED.name: 10,
-        tp.CLOCK.name: 100,
-        tp.PATH.name: 1,
+        N.ODOM: 50,
+        N.DESIRED_SPEED: 10,
+        N.CLOCK: 100,
+        N.PATH: 1,
     }
     assert stats.loops == 1
-    arrivals = sink.times(tp.ODOM.name)
+    arrivals = sink.times(N.ODOM)
     # the bag's 0.98 s last a little less than that at rate 2 (a lower bound: load only adds)
     assert arrivals[-1] - arrivals[0] >= 0.98 / rate - 0.02
 
@@ -134,7 +139,7 @@ def test_bytes_identical(ros_context, executor, bag, rate):
 @pytest.mark.parametrize('rate', [1.0, 2.0])
 def test_timing(ros_context, executor, bag, rate, capsys):
     _, stats, sink = _play_odom(ros_context, executor, bag, rate)
-    arrivals = sink.times(tp.ODOM.name)
+    arrivals = sink.times(N.ODOM)
     scheduled = [i * ODOM_PERIOD / 1e9 / rate for i in range(N_ODOM)]
     offset = statistics.median(a - s for a, s in zip(arrivals, scheduled, strict=True))
     errors = [abs(a - s - offset) for a, s in zip(arrivals, scheduled, strict=True)]
@@ -156,12 +161,12 @@ def _play_with_clock(ros_context, executor, bag, rate):
     from rosgraph_msgs.msg import Clock
 
     player, sink = make_player(
-        ros_context, executor, bag, [tp.CLOCK.name, tp.ODOM.name], rate=rate, clock_hz=100.0
+        ros_context, executor, bag, [N.CLOCK, N.ODOM], rate=rate, clock_hz=100.0
     )
-    assert tp.CLOCK.name not in player.topics
+    assert N.CLOCK not in player.topics
     player.play(executor)
     spin_for(executor, 0.05)
-    clocks = [(t, deserialize_message(data, Clock).clock) for t, data in sink.got[tp.CLOCK.name]]
+    clocks = [(t, deserialize_message(data, Clock).clock) for t, data in sink.got[N.CLOCK]]
     return sink, clocks, [c.sec * 10**9 + c.nanosec for _, c in clocks]
 
 
@@ -171,7 +176,7 @@ def test_clock_publishes_bag_time_instead_of_recorded_clock(ros_context, executo
     assert values == sorted(values)
     assert T0 <= values[0] < T0 + 20_000_000
     assert values[-1] <= T0 + 1_000_000_000
-    assert set(sink.data(tp.CLOCK.name)).isdisjoint(bag_bytes(bag, tp.CLOCK.name))
+    assert set(sink.data(N.CLOCK)).isdisjoint(bag_bytes(bag, N.CLOCK))
 
 
 @pytest.mark.timing
@@ -190,20 +195,20 @@ def test_topics_filter(ros_context, executor, bag):
         ros_context,
         executor,
         bag,
-        [tp.ODOM.name, tp.DESIRED_SPEED.name],
-        topics=[tp.ODOM.name],
+        [N.ODOM, N.DESIRED_SPEED],
+        topics=[N.ODOM],
         rate=4.0,
     )
-    assert player.topics == [tp.ODOM.name]
+    assert player.topics == [N.ODOM]
     stats = player.play(executor)
     spin_for(executor, 0.1)
-    assert stats.published == {tp.ODOM.name: N_ODOM}
-    assert len(sink.got[tp.ODOM.name]) == N_ODOM
-    assert sink.got[tp.DESIRED_SPEED.name] == []
+    assert stats.published == {N.ODOM: N_ODOM}
+    assert len(sink.got[N.ODOM]) == N_ODOM
+    assert sink.got[N.DESIRED_SPEED] == []
 
 
 def _play_from_offset(ros_context, executor, bag):
-    player, sink = make_player(ros_context, executor, bag, [tp.ODOM.name], start_offset=0.5)
+    player, sink = make_player(ros_context, executor, bag, [N.ODOM], start_offset=0.5)
     started = time.monotonic()
     stats = player.play(executor)
     spin_for(executor, 0.05)
@@ -213,16 +218,16 @@ def _play_from_offset(ros_context, executor, bag):
 def test_start_offset_skips(ros_context, executor, bag):
     _, _, sink = _play_from_offset(ros_context, executor, bag)
     offset = T0 + 500_000_000
-    assert sink.data(tp.ODOM.name) == bag_bytes(bag, tp.ODOM.name, start=offset)
-    assert len(sink.got[tp.ODOM.name]) == 25
-    arrivals = sink.times(tp.ODOM.name)
+    assert sink.data(N.ODOM) == bag_bytes(bag, N.ODOM, start=offset)
+    assert len(sink.got[N.ODOM]) == 25
+    arrivals = sink.times(N.ODOM)
     assert arrivals[-1] - arrivals[0] >= 0.48 - 0.02  # the half played at rate 1
 
 
 @pytest.mark.timing
 def test_start_offset_starts_at_once(ros_context, executor, bag):
     started, stats, sink = _play_from_offset(ros_context, executor, bag)
-    arrivals = sink.times(tp.ODOM.name)
+    arrivals = sink.times(N.ODOM)
     assert arrivals[0] - started < 0.25  # no wait for the skipped 0.5 s
     assert abs((arrivals[-1] - arrivals[0]) - 0.48) < 0.02
     assert stats.wall_duration < 0.7
@@ -232,7 +237,7 @@ def test_start_paused_until_resume_service(ros_context, executor, bag):
     from std_srvs.srv import Trigger
 
     player, sink = make_player(
-        ros_context, executor, bag, [tp.ODOM.name], start_paused=True, rate=4.0
+        ros_context, executor, bag, [N.ODOM], start_paused=True, rate=4.0
     )
     caller = Node('caller', context=ros_context)
     executor.add_node(caller)
@@ -252,42 +257,42 @@ def test_start_paused_until_resume_service(ros_context, executor, bag):
     spin_for(executor, 0.05)
     assert responses and responses[0].success
     assert not player.paused
-    assert len(sink.got[tp.ODOM.name]) == N_ODOM
-    assert sink.times(tp.ODOM.name)[0] - started >= 0.29
+    assert len(sink.got[N.ODOM]) == N_ODOM
+    assert sink.times(N.ODOM)[0] - started >= 0.29
     assert stats.wall_duration >= 0.29 + 0.24
 
 
 def test_loop_until_stopped(ros_context, executor, bag):
     player, sink = make_player(
-        ros_context, executor, bag, [tp.ODOM.name], rate=8.0, loop=True, topics=[tp.ODOM.name]
+        ros_context, executor, bag, [N.ODOM], rate=8.0, loop=True, topics=[N.ODOM]
     )
     target = 2 * N_ODOM + 10
     original = sink.subs[0].callback
 
     def count_and_stop(data: bytes) -> None:
         original(data)
-        if len(sink.got[tp.ODOM.name]) >= target:
+        if len(sink.got[N.ODOM]) >= target:
             player.stop()
 
     sink.subs[0].callback = count_and_stop
     stats = player.play(executor)
     spin_for(executor, 0.05)
     assert stats.loops >= 2
-    expected = bag_bytes(bag, tp.ODOM.name) * 3
-    got = sink.data(tp.ODOM.name)
+    expected = bag_bytes(bag, N.ODOM) * 3
+    got = sink.data(N.ODOM)
     assert got == expected[: len(got)]
     assert len(got) >= target
 
 
 def test_path_is_latched_for_late_subscribers(ros_context, executor, bag):
-    player = Player(bag, context=ros_context, topics=[tp.PATH.name])
+    player = Player(bag, context=ros_context, topics=[N.PATH])
     executor.add_node(player)
     player.play(executor)
     late = Node('late', context=ros_context)
     executor.add_node(late)
-    sink = Sink(late, [tp.PATH.name])
-    assert spin_until(executor, lambda: sink.got[tp.PATH.name], 5.0)
-    assert sink.data(tp.PATH.name) == bag_bytes(bag, tp.PATH.name)
+    sink = Sink(late, [N.PATH])
+    assert spin_until(executor, lambda: sink.got[N.PATH], 5.0)
+    assert sink.data(N.PATH) == bag_bytes(bag, N.PATH)
 
 
 def _env() -> dict[str, str]:
@@ -310,8 +315,8 @@ def test_cli_start_paused_resume_and_play(ros_context, executor, bag):
             '--rate',
             '4',
             '--topics',
-            tp.ODOM.name,
-            tp.PATH.name,
+            N.ODOM,
+            N.PATH,
         ],
         env=_env(),
         stdin=subprocess.DEVNULL,
@@ -322,7 +327,7 @@ def test_cli_start_paused_resume_and_play(ros_context, executor, bag):
     try:
         node = Node('cli_sink', context=ros_context)
         executor.add_node(node)
-        sink = Sink(node, [tp.ODOM.name, tp.PATH.name])
+        sink = Sink(node, [N.ODOM, N.PATH])
         client = node.create_client(Trigger, '/dpf_player/resume')
         assert spin_until(
             executor,
@@ -331,14 +336,14 @@ def test_cli_start_paused_resume_and_play(ros_context, executor, bag):
         ), proc.stderr
         response = call_service(executor, client, Trigger.Request(), timeout=8.0)
         assert response is not None and response.success
-        assert spin_until(executor, lambda: len(sink.got[tp.ODOM.name]) == N_ODOM, 5.0)
+        assert spin_until(executor, lambda: len(sink.got[N.ODOM]) == N_ODOM, 5.0)
         out, err = proc.communicate(timeout=10)
     finally:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 0, err
-    assert sink.data(tp.ODOM.name) == bag_bytes(bag, tp.ODOM.name)
-    assert sink.data(tp.PATH.name) == bag_bytes(bag, tp.PATH.name)
+    assert sink.data(N.ODOM) == bag_bytes(bag, N.ODOM)
+    assert sink.data(N.PATH) == bag_bytes(bag, N.PATH)
     assert f'published {N_ODOM + 1} messages' in out
     assert 'lateness: median' in out
 
@@ -370,35 +375,35 @@ def test_several_bags_merge_in_time_order_remapped(ros_context, executor, bag, t
     """A split, zstd-compressed second bag interleaves with the first, published remapped."""
     other = tmp_path / 'other'
     with BagRecorder(other, compression='zstd', max_bag_size=3000, chunk_size=1024) as rec:
-        rec.add_topic(tp.ODOM.name, tp.ODOM.msgtype, qos=[make_qos()])
+        rec.add_topic(N.ODOM, tp.ODOM.msgtype, qos=[make_qos()])
         for k in range(N_ODOM):
-            rec.write(tp.ODOM.name, T0 + 5_000_000 + k * ODOM_PERIOD, _odom_bytes(1000.0 + k))
+            rec.write(N.ODOM, T0 + 5_000_000 + k * ODOM_PERIOD, _odom_bytes(1000.0 + k))
     assert len(list(other.glob('*.mcap'))) > 1
-    player = Player([bag, other], context=ros_context, topics=[tp.ODOM.name], rate=4.0,
-                    remap={tp.ODOM.name: '/r1/odom'})
+    player = Player([bag, other], context=ros_context, topics=[N.ODOM], rate=4.0,
+                    remap={N.ODOM: '/r1/odom'})
     executor.add_node(player)
     remapped = RawSink(ros_context, executor, '/r1/odom')
-    plain = RawSink(ros_context, executor, tp.ODOM.name)
+    plain = RawSink(ros_context, executor, N.ODOM)
     assert spin_until(executor, lambda: remapped.sub.get_publisher_count() == 1, 5.0)
     assert plain.sub.get_publisher_count() == 0
     stats = player.play(executor)
     assert spin_until(executor, lambda: len(remapped.got) == 2 * N_ODOM, 5.0)
-    first, second = bag_bytes(bag, tp.ODOM.name), bag_bytes(other, tp.ODOM.name)
+    first, second = bag_bytes(bag, N.ODOM), bag_bytes(other, N.ODOM)
     expected = [m for pair in zip(first, second, strict=True) for m in pair]
     assert remapped.got == expected
-    assert stats.published == {tp.ODOM.name: 2 * N_ODOM} and plain.got == []
+    assert stats.published == {N.ODOM: 2 * N_ODOM} and plain.got == []
 
 
 def test_regex_exclude_and_playback_duration(ros_context, executor, bag):
-    player, sink = make_player(ros_context, executor, bag, [tp.ODOM.name, tp.CLOCK.name],
+    player, sink = make_player(ros_context, executor, bag, [N.ODOM, N.CLOCK],
                                regex='^/(odom|clock|path)$', exclude='^/(clock|path)',
                                playback_duration=0.3, rate=4.0)
-    assert player.topics == [tp.ODOM.name]
+    assert player.topics == [N.ODOM]
     stats = player.play(executor)
-    assert spin_until(executor, lambda: len(sink.got[tp.ODOM.name]) == 16, 5.0)
-    assert stats.published == {tp.ODOM.name: 16}  # stamps 0, 20, ..., 300 ms
-    assert sink.data(tp.ODOM.name) == bag_bytes(bag, tp.ODOM.name)[:16]
-    assert sink.got[tp.CLOCK.name] == []
+    assert spin_until(executor, lambda: len(sink.got[N.ODOM]) == 16, 5.0)
+    assert stats.published == {N.ODOM: 16}  # stamps 0, 20, ..., 300 ms
+    assert sink.data(N.ODOM) == bag_bytes(bag, N.ODOM)[:16]
+    assert sink.got[N.CLOCK] == []
 
 
 def test_play_next_is_paused_rate_parameter_and_toggle(ros_context, executor, bag):
@@ -407,8 +412,8 @@ def test_play_next_is_paused_rate_parameter_and_toggle(ros_context, executor, ba
     from rclpy.parameter import Parameter
     from std_srvs.srv import Trigger
 
-    player, sink = make_player(ros_context, executor, bag, [tp.ODOM.name],
-                               topics=[tp.ODOM.name], start_paused=True)
+    player, sink = make_player(ros_context, executor, bag, [N.ODOM],
+                               topics=[N.ODOM], start_paused=True)
     caller = Node('caller', context=ros_context)
     executor.add_node(caller)
     clients = {name: caller.create_client(Trigger, f'/dpf_player/{name}')
@@ -423,20 +428,20 @@ def test_play_next_is_paused_rate_parameter_and_toggle(ros_context, executor, ba
         """Next call of the script once the previous one is answered (and delivered)."""
         if pending or not script:
             return
-        if log and log[-1][0] == 'play_next' and len(sink.got[tp.ODOM.name]) < sum(
+        if log and log[-1][0] == 'play_next' and len(sink.got[N.ODOM]) < sum(
                 1 for entry in log if entry[0] == 'play_next'):
             return  # wait for the stepped message to arrive
         name = script.pop(0)
         if name == 'rate':
             result = player.set_parameters([Parameter('rate', value=8.0)])[0]
-            log.append((name, result.successful, len(sink.got[tp.ODOM.name])))
+            log.append((name, result.successful, len(sink.got[N.ODOM])))
             return
         future = clients[name].call_async(Trigger.Request())
         pending.append(future)
 
         def done(f, name=name) -> None:
             pending.clear()
-            log.append((name, f.result().success, len(sink.got[tp.ODOM.name])))
+            log.append((name, f.result().success, len(sink.got[N.ODOM])))
 
         future.add_done_callback(done)
 
@@ -445,15 +450,15 @@ def test_play_next_is_paused_rate_parameter_and_toggle(ros_context, executor, ba
     stats = player.play(executor)
     timer.cancel()
     watchdog.cancel()
-    assert spin_until(executor, lambda: len(sink.got[tp.ODOM.name]) == N_ODOM, 5.0)
+    assert spin_until(executor, lambda: len(sink.got[N.ODOM]) == N_ODOM, 5.0)
     names = [entry[0] for entry in log]
     assert names == ['play_next', 'play_next', 'play_next', 'is_paused', 'rate',
                      'toggle_paused']
     assert all(ok for _, ok, _ in log)
     assert [n for name, _, n in log if name in ('is_paused', 'rate')] == [3, 3]
     assert player.rate == 8.0 and not player.paused
-    assert sink.data(tp.ODOM.name) == bag_bytes(bag, tp.ODOM.name)
-    assert stats.published == {tp.ODOM.name: N_ODOM}
+    assert sink.data(N.ODOM) == bag_bytes(bag, N.ODOM)
+    assert stats.published == {N.ODOM: N_ODOM}
 
 
 def test_play_next_fails_when_not_paused(ros_context, executor, bag):
@@ -469,9 +474,9 @@ def test_play_next_fails_when_not_paused(ros_context, executor, bag):
 
 
 def test_delay_waits_before_the_first_message(ros_context, executor, bag):
-    player, sink = make_player(ros_context, executor, bag, [tp.ODOM.name],
-                               topics=[tp.ODOM.name], rate=8.0, delay=0.4)
+    player, sink = make_player(ros_context, executor, bag, [N.ODOM],
+                               topics=[N.ODOM], rate=8.0, delay=0.4)
     started = time.monotonic()
     player.play(executor)
-    assert spin_until(executor, lambda: len(sink.got[tp.ODOM.name]) == N_ODOM, 5.0)
-    assert sink.times(tp.ODOM.name)[0] - started >= 0.4  # a lower bound: load only adds
+    assert spin_until(executor, lambda: len(sink.got[N.ODOM]) == N_ODOM, 5.0)
+    assert sink.times(N.ODOM)[0] - started >= 0.4  # a lower bound: load only adds

@@ -9,14 +9,13 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from dpf_control import pathspec, plant_study
+from dpf_control import controller_state, pathspec, plant_study
 from dpf_control.node import LATCHED, ControllerNode
 from dpf_control.paths import to_poses
 from dpf_control.rosutil import spin_until
@@ -57,13 +56,14 @@ class Probe:
         self.speed_pub = self.node.create_publisher(Float64, '/desired_speed', 10)
         self.rows: list[tuple[float, ...]] = []
         self.torques: list[tuple[float, float]] = []
-        self.states: list[dict[str, str]] = []
+        self.states: list[dict[str, float]] = []
         self.node.create_subscription(Odometry, '/odom', self._odom, 1000)
         self.node.create_subscription(Float64MultiArray, '/wheel_torques',
                                       lambda m: self.torques.append(tuple(m.data)), 1000)
         self.node.create_subscription(
-            DiagnosticArray, '/dpf_controller/state',
-            lambda m: self.states.append({kv.key: kv.value for kv in m.status[0].values}), 100)
+            Float64MultiArray, '/dpf_controller/state',
+            lambda m: self.states.append(controller_state.decode(m.layout.dim[0].label, m.data)),
+            100)
 
     def _odom(self, m: Odometry) -> None:
         q = m.pose.pose.orientation
@@ -121,10 +121,9 @@ def test_default_law_holds_path_and_speed_on_a_real_plant(ros_context, executor,
     assert m['speed_error'] < 0.01
     # estimates and their bounds on ~/state
     state = probe.states[-1]
-    assert state['law'] == 'adaptive_dob'
-    assert float(state['theta.m_c.min']) <= float(state['theta.m_c']) <= float(
-        state['theta.m_c.max'])
-    assert float(state['theta.f_c']) > 0.0          # it has learnt some dry friction
+    assert controller_state.name_of(state['law'], controller_state.LAWS) == 'adaptive_dob'
+    assert state['theta.m_c.min'] <= state['theta.m_c'] <= state['theta.m_c.max']
+    assert state['theta.f_c'] > 0.0          # it has learnt some dry friction
 
 
 def test_paper_law_on_the_same_plant_misses_the_targets(ros_context, executor) -> None:

@@ -87,12 +87,14 @@ def evaluate(
     path: Path | None = None,
     fit_tolerance: float = 0.01,
     tolerances: Tolerances | None = None,
+    namespace: str | None = None,
 ) -> list[Evaluation]:
     """Read and evaluate each bag.
 
     ``names`` default to the bag directory names (the full paths if those repeat). ``path``
     replaces every bag's /path; ``speed`` is the desired-speed fallback
-    (:func:`~dpf_control.runlog.read_run`).
+    (:func:`~dpf_control.runlog.read_run`). ``namespace``: the robot's (``/r1``: its topics
+    ``/r1/odom`` ...); default: the one namespace of each bag.
 
     Raises:
         RunLogError: A bag cannot be evaluated (the message names the bag and the problem).
@@ -104,7 +106,8 @@ def evaluate(
         raise ValueError(f'{len(run_names)} names for {len(paths)} bags')
     out = []
     for bag, name in zip(paths, run_names, strict=True):
-        log = read_run(bag, path=path, speed=speed, name=name, fit_tolerance=fit_tolerance)
+        log = read_run(bag, path=path, speed=speed, name=name, fit_tolerance=fit_tolerance,
+                       namespace=namespace)
         try:
             series = log.series(b=b, r=r, d=d, L=L)
             det = log.state.det_phi if log.state is not None else None
@@ -182,7 +185,20 @@ def build_parser() -> argparse.ArgumentParser:
                              '"start 0 0 0; line 10"), instead of the bags\' /path')
     parser.add_argument('--name', action='append', dest='names', metavar='NAME',
                         help='run name, once per bag in order (default: bag directory names)')
+    parser.add_argument('--namespace', metavar='NS', type=namespace_arg,
+                        help="the robot's namespace in the bags (/r1: topics /r1/odom, ...; "
+                             'default: the only one in each bag)')
     return add_debug_flag(parser)
+
+
+def namespace_arg(text: str) -> str:
+    """argparse type of ``--namespace``: made absolute, checked as ROS checks it."""
+    from dpf_control.topics import check_namespace
+
+    try:
+        return check_namespace(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from err
 
 
 def _load_path_spec(spec: str) -> Path:
@@ -206,6 +222,7 @@ def run_eval(
     speed: float | None = None,
     path_spec: str | None = None,
     names: Sequence[str] | None = None,
+    namespace: str | None = None,
     stdout: TextIO | None = None,
     stderr: TextIO | None = None,
 ) -> int:
@@ -232,7 +249,8 @@ def run_eval(
         except (PathError, OSError) as exc:
             return fail(f'--path-spec {path_spec!r}: {exc}')
     try:
-        evaluations = evaluate(bags, names=names, L=L, d=d, b=b, r=r, speed=speed, path=path)
+        evaluations = evaluate(bags, names=names, L=L, d=d, b=b, r=r, speed=speed, path=path,
+                               namespace=namespace)
     except RunLogError as exc:
         return fail(str(exc), 1)
 
@@ -276,7 +294,8 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code) if isinstance(exc.code, int) else 2
     return run_tool('dpf_eval', lambda: run_eval(
         args.bags, as_json=args.json, plots=args.plots, report=args.report, L=args.L, d=args.d,
-        b=args.b, r=args.r, speed=args.speed, path_spec=args.path_spec, names=args.names),
+        b=args.b, r=args.r, speed=args.speed, path_spec=args.path_spec, names=args.names,
+        namespace=args.namespace),
         debug=args.debug)
 
 

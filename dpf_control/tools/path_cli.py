@@ -60,8 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help='send poses every SPACING m instead of one per segment end')
     parser.add_argument('--frame', type=frame_id, default='odom',
                         help='frame_id (default: odom)')
-    parser.add_argument('--topic', type=topic_name, default='/path',
-                        help='topic (default: /path)')
+    parser.add_argument('--topic', type=topic_name, default='path',
+                        help='topic (default: path, relative: in the namespace of '
+                             '--ros-args -r __ns:=/r1)')
     parser.add_argument('--once', action='store_true',
                         help='exit once a subscriber got it (default: stay up, latched)')
     parser.add_argument('--timeout', type=timeout_seconds, default=5.0,

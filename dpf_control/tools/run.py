@@ -33,6 +33,7 @@ from dpf_control.tools.cli import (
     sigterm_interrupts,
     split_ros_args,
 )
+from dpf_control.tools.eval_cli import namespace_arg
 
 PROG = 'dpf_run'
 DEFAULT_ROOT = FsPath('out') / 'runs'
@@ -61,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--json', action='store_true', help='print the metrics as JSON')
     parser.add_argument('--log-level', default='warn', choices=['debug', 'info', 'warn', 'error'],
                         help='log level of the nodes (default: warn)')
+    parser.add_argument('--namespace', type=namespace_arg, default='/', metavar='NS',
+                        help="the robot's namespace: every node of the run in it, the bag's "
+                             'topics under it (/r1/odom, ...; default: none, /)')
     return add_debug_flag(parser)
 
 
@@ -168,7 +172,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace, ros_args: lis
         try:
             result = run_scenario(run_, bag, processes=args.processes,
                                   log_level=args.log_level, ros_args=ros_args,
-                                  catch_signals=True)
+                                  catch_signals=True, namespace=args.namespace)
         except RunError as err:
             raise ToolError(f'{run_.title}: {err}') from err
         results.append(result)
@@ -179,7 +183,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace, ros_args: lis
               f'states missing -> {bag}', file=sys.stderr)
     evaluations = evaluate([r.bag for r in results], names=[r.run.name for r in results],
                            L=runs[0].L, d=runs[0].robot.d, b=runs[0].robot.b,
-                           r=runs[0].robot.r)
+                           r=runs[0].robot.r, namespace=args.namespace)
     if args.json:
         print(json.dumps([e.to_dict() for e in evaluations], indent=2))
     else:

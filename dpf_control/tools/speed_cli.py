@@ -21,12 +21,13 @@ MAX_SPEED = 100.0
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog=PROG, description='Publish the desired speed (m/s) on /desired_speed.',
+        prog=PROG, description='Publish the desired speed (m/s) on desired_speed (relative: '
+                                 'in the namespace given by --ros-args -r __ns:=/r1).',
         epilog='ROS arguments: --ros-args ... [--] (e.g. --ros-args -r __ns:=/r1).')
     parser.add_argument('speed', type=float, help='desired forward speed (m/s); negative: '
                         'reverse (needs L < -d in the controller)')
-    parser.add_argument('--topic', type=topic_name, default='/desired_speed',
-                        help='default: /desired_speed')
+    parser.add_argument('--topic', type=topic_name, default='desired_speed',
+                        help='default: desired_speed (relative)')
     parser.add_argument('--once', action='store_true', help='exit once a subscriber got it')
     parser.add_argument('--timeout', type=timeout_seconds, default=5.0,
                         help='seconds to wait for a subscriber (default: 5)')

@@ -1,0 +1,245 @@
+"""The controller's health for ``/diagnostics``: OK, WARN or ERROR from a window of steps.
+
+Pure (no ROS): the node counts what happened since its last report in a :class:`Window`,
+follows the robot's progress with a :class:`ProgressWatch`, and :func:`assess` turns both into
+a level, a message and key-values; the node only wraps them in a
+``diagnostic_msgs/DiagnosticStatus`` (levels as there: 0 OK, 1 WARN, 2 ERROR).
+
+Rules (thresholds in :class:`Thresholds`, node parameters ``diagnostics.*``):
+
+ERROR
+  - *stuck*: a speed is commanded (``|desired_speed| >= stuck_speed``), the path is not
+    finished, and the robot has moved less than ``stuck_distance`` for ``stuck_time`` seconds
+    of odometry time;
+  - *refused odometry*: a message with NaN/inf was answered with zero torque in the window;
+  - *a second controller*: more than one publisher on the controller's ``wheel_torques``.
+WARN
+  - *no path yet*;
+  - *stale odometry*: no new state (a control step; a lockstep simulator's re-sends of a
+    waiting state do not count) for ``odom_timeout`` wall seconds: the simulator stopped or
+    stalled;
+  - *near singular*: a step in the ``align`` or ``singular`` regime (the controller turns the
+    platform because Type IV's decoupling matrix nears singularity, section 2.3), or
+    ``|det Phi| < det_warn`` in a step;
+  - *saturated*: more than ``saturation_warn`` of the window's steps had their torques scaled
+    to ``torque_limit``.
+OK
+  otherwise (the message says what it does: following, finished, waiting).
+
+The level is the worst of the rules that hold; the message lists every problem found.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+OK, WARN, ERROR = 0, 1, 2
+"""Levels, as ``diagnostic_msgs/DiagnosticStatus`` numbers them."""
+
+NEAR_SINGULAR_REGIMES = ('align', 'singular')
+"""Regimes the controller enters when its decoupling matrix nears (or is) singular."""
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """When a rule of the module docstring fires (defaults of the ``diagnostics.*`` params)."""
+
+    det_warn: float = 1e-3
+    """``|det Phi|`` below this is near singular. For the LABMATE model the Type IV
+    determinant is ~4.5e-3 aligned with the path, ~1.6e-3 at the ``follow_enter_angle``
+    (70 deg) and ~7.8e-4 at the ``follow_exit_angle`` (80 deg)."""
+    saturation_warn: float = 0.25
+    """Fraction of saturated steps in a window above which it warns (0..1)."""
+    odom_timeout: float = 2.0
+    """Wall seconds without odometry after which it warns (> 0)."""
+    stuck_time: float = 5.0
+    """Seconds of odometry time without progress that make the robot stuck (> 0)."""
+    stuck_distance: float = 0.02
+    """Least motion (m) within ``stuck_time`` that counts as progress (> 0)."""
+    stuck_speed: float = 0.05
+    """Least ``|desired_speed|`` (m/s) that counts as a commanded motion (> 0)."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+                    math.isfinite(value) and value > 0.0):
+                raise ValueError(f'diagnostics.{f.name} must be a finite number > 0, '
+                                 f'got {value!r}')
+        if self.saturation_warn > 1.0:
+            raise ValueError(f'diagnostics.saturation_warn must be <= 1, got '
+                             f'{self.saturation_warn}')
+
+
+THRESHOLD_DOCS = {
+    'det_warn': '|det Phi| below this warns: near singular (LABMATE: 4.5e-3 aligned, 1.6e-3 '
+                'at 70 deg, 7.8e-4 at 80 deg off the path)',
+    'saturation_warn': 'fraction of saturated steps in a report window above which it warns',
+    'odom_timeout': 'wall seconds without odometry after which it warns',
+    'stuck_time': 'seconds (odometry time) without progress while a speed is commanded: '
+                  'error, stuck',
+    'stuck_distance': 'least motion (m) within stuck_time that counts as progress',
+    'stuck_speed': 'least |desired_speed| (m/s) that counts as a commanded motion',
+}
+
+PARAMETERS: dict[str, tuple[Any, str]] = {
+    'diagnostics_period': (1.0, 'wall seconds between two /diagnostics reports; 0 disables'),
+    **{f'diagnostics.{f.name}': (f.default, THRESHOLD_DOCS[f.name]) for f in fields(Thresholds)},
+}
+"""The node's diagnostics parameters: name -> (default, description)."""
+
+
+def thresholds_from_values(values: dict[str, Any]) -> Thresholds:
+    """:class:`Thresholds` from ``diagnostics.*`` parameter values (``ValueError`` if bad)."""
+    return Thresholds(**{f.name: values[f'diagnostics.{f.name}'] for f in fields(Thresholds)})
+
+
+def check_period(value: Any) -> float:
+    """``diagnostics_period`` checked: a finite number >= 0."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+            math.isfinite(value) and value >= 0.0):
+        raise ValueError(f'diagnostics_period must be a finite number >= 0, got {value!r}')
+    return float(value)
+
+
+@dataclass
+class Window:
+    """What happened since the last report (the node adds each step, then :meth:`clear`)."""
+
+    steps: int = 0
+    saturated: int = 0
+    near_singular: int = 0
+    """Steps in an ``align``/``singular`` regime or with ``|det Phi| < det_warn``."""
+    min_abs_det: float = math.inf
+    """Smallest finite ``|det Phi|`` of the window's steps (inf: none)."""
+    refused_odometry: int = 0
+    regimes: dict[str, int] = field(default_factory=dict)
+
+    def add(self, *, regime: str, det_phi: float, saturated: bool, det_warn: float) -> None:
+        """Count one control step."""
+        self.steps += 1
+        self.saturated += bool(saturated)
+        self.regimes[regime] = self.regimes.get(regime, 0) + 1
+        det = abs(det_phi)
+        if math.isfinite(det):
+            self.min_abs_det = min(self.min_abs_det, det)
+        if regime in NEAR_SINGULAR_REGIMES or (math.isfinite(det) and det < det_warn):
+            self.near_singular += 1
+
+    def clear(self) -> None:
+        self.steps = self.saturated = self.near_singular = self.refused_odometry = 0
+        self.min_abs_det = math.inf
+        self.regimes = {}
+
+
+class ProgressWatch:
+    """How long (odometry time) the robot has made no progress while a speed is commanded.
+
+    Progress is a motion of at least ``distance`` from where the watch last anchored; the
+    watch re-anchors at every progress, whenever no motion is commanded (``|v_d| < speed``)
+    or the path is finished, and when time goes backwards.
+    """
+
+    def __init__(self, distance: float, speed: float) -> None:
+        self.distance = distance
+        self.speed = speed
+        self._anchor: tuple[float, float, float] | None = None   # t, x, y
+        self._last_t = -math.inf
+
+    def update(self, t: float, x: float, y: float, desired_speed: float,
+               finished: bool) -> None:
+        """Add one odometry sample (finite values)."""
+        anchor = self._anchor
+        if (anchor is None or t < self._last_t or finished or abs(desired_speed) < self.speed
+                or math.hypot(x - anchor[1], y - anchor[2]) >= self.distance):
+            self._anchor = (t, x, y)
+        self._last_t = t
+
+    def reset(self) -> None:
+        """Forget the anchor (a new path, a relocated robot)."""
+        self._anchor = None
+        self._last_t = -math.inf
+
+    @property
+    def stalled_for(self) -> float:
+        """Seconds since the last progress (0 without samples)."""
+        return 0.0 if self._anchor is None else max(0.0, self._last_t - self._anchor[0])
+
+
+@dataclass(frozen=True)
+class Status:
+    """One report: level, message and key-values (strings, as DiagnosticStatus has them)."""
+
+    level: int
+    message: str
+    values: dict[str, str]
+
+
+def _g(value: float) -> str:
+    return f'{value:.6g}'
+
+
+def assess(window: Window, thresholds: Thresholds, *, has_path: bool, finished: bool,
+           odom_age: float, stalled_for: float, torque_publishers: int,
+           regime: str = '', values: dict[str, float] | None = None) -> Status:
+    """The level, message and key-values of one report (rules in the module docstring).
+
+    Args:
+        window: The steps since the last report.
+        thresholds: When the rules fire.
+        has_path: A path has been accepted.
+        finished: The last step was at rest at the end of the path.
+        odom_age: Wall seconds since the last odometry (inf: none yet).
+        stalled_for: :attr:`ProgressWatch.stalled_for`.
+        torque_publishers: Publishers on the controller's torque topic (itself included).
+        regime: The last step's regime.
+        values: More numbers to report (the last step's ``h1``, ``speed_error`` ...).
+    """
+    errors: list[str] = []
+    warnings: list[str] = []
+    if stalled_for >= thresholds.stuck_time:
+        errors.append(f'stuck: no progress for {stalled_for:.1f} s with a speed commanded')
+    if window.refused_odometry:
+        errors.append(f'{window.refused_odometry} odometry messages with NaN/inf refused '
+                      '(zero torque sent)')
+    if torque_publishers > 1:
+        errors.append(f'{torque_publishers} publishers on wheel_torques: another controller '
+                      'drives this robot')
+    if not has_path:
+        warnings.append('no path yet')
+    if odom_age >= thresholds.odom_timeout:
+        warnings.append('no odometry yet' if math.isinf(odom_age)
+                        else f'no new odometry for {odom_age:.1f} s')
+    if window.near_singular:
+        warnings.append(f'near singular in {window.near_singular} of {window.steps} steps '
+                        f'(min |det Phi| {_g(window.min_abs_det)})')
+    fraction = window.saturated / window.steps if window.steps else 0.0
+    if fraction > thresholds.saturation_warn:
+        warnings.append(f'torque saturated in {100.0 * fraction:.0f} % of the steps')
+    if errors:
+        level, message = ERROR, '; '.join(errors + warnings)
+    elif warnings:
+        level, message = WARN, '; '.join(warnings)
+    elif finished:
+        level, message = OK, 'finished: at rest at the end of the path'
+    elif window.steps:
+        level, message = OK, f'{regime or "running"}'
+    else:
+        level, message = OK, 'waiting'
+    out = {
+        'steps': str(window.steps),
+        'saturated_fraction': _g(fraction),
+        'near_singular_steps': str(window.near_singular),
+        'min_abs_det_phi': _g(window.min_abs_det),
+        'refused_odometry': str(window.refused_odometry),
+        'odometry_age': _g(odom_age),
+        'stalled_for': _g(stalled_for),
+        'torque_publishers': str(torque_publishers),
+        'has_path': str(has_path).lower(),
+        'finished': str(finished).lower(),
+        'regime': regime,
+        **{k: _g(v) for k, v in (values or {}).items()},
+    }
+    return Status(level, message, out)
