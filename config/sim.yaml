@@ -43,6 +43,7 @@
     command_timeout: 0.5   # realtime: zero torque once the last command is older (simulated s)
     resend_period: 0.1     # lockstep: re-send the waiting state every this many wall s
     stop_time: 0.0         # simulated s at which stepping stops (state held); 0: never
+    diagnostics_period: 1.0  # wall s between two /diagnostics reports; 0: none
     wheel_joints: [right_wheel_joint, left_wheel_joint]  # JointState names (read-only)
     odom_frame: odom       # read-only
     base_frame: base_link  # read-only

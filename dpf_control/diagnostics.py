@@ -32,7 +32,7 @@ The level is the worst of the rules that hold; the message lists every problem f
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from typing import Any
 
 OK, WARN, ERROR = 0, 1, 2
@@ -113,25 +113,24 @@ class Window:
     near_singular: int = 0
     """Steps in an ``align``/``singular`` regime or with ``|det Phi| < det_warn``."""
     min_abs_det: float = math.inf
-    """Smallest finite ``|det Phi|`` of the window's steps (inf: none)."""
+    """Smallest ``|det Phi|`` of the window's steps (inf: none; NaN, the velocity laws',
+    is left out)."""
     refused_odometry: int = 0
-    regimes: dict[str, int] = field(default_factory=dict)
 
-    def add(self, *, regime: str, det_phi: float, saturated: bool, det_warn: float) -> None:
-        """Count one control step."""
+    def add(self, regime: str, det_phi: float, saturated: bool, det_warn: float) -> None:
+        """Count one control step (kept lean: it runs in every control step)."""
         self.steps += 1
-        self.saturated += bool(saturated)
-        self.regimes[regime] = self.regimes.get(regime, 0) + 1
+        if saturated:
+            self.saturated += 1
         det = abs(det_phi)
-        if math.isfinite(det):
-            self.min_abs_det = min(self.min_abs_det, det)
-        if regime in NEAR_SINGULAR_REGIMES or (math.isfinite(det) and det < det_warn):
+        if det < self.min_abs_det:      # False for NaN
+            self.min_abs_det = det
+        if det < det_warn or regime in NEAR_SINGULAR_REGIMES:
             self.near_singular += 1
 
     def clear(self) -> None:
         self.steps = self.saturated = self.near_singular = self.refused_odometry = 0
         self.min_abs_det = math.inf
-        self.regimes = {}
 
 
 class ProgressWatch:
@@ -153,7 +152,7 @@ class ProgressWatch:
         """Add one odometry sample (finite values)."""
         anchor = self._anchor
         if (anchor is None or t < self._last_t or finished or abs(desired_speed) < self.speed
-                or math.hypot(x - anchor[1], y - anchor[2]) >= self.distance):
+                or (x - anchor[1]) ** 2 + (y - anchor[2]) ** 2 >= self.distance ** 2):
             self._anchor = (t, x, y)
         self._last_t = t
 

@@ -383,6 +383,7 @@ class ControllerNode(Node):
         values = {name: self.get_parameter(name).value for name in diagnostics.PARAMETERS}
         period = diagnostics.check_period(values['diagnostics_period'])
         self._diag_thresholds = diagnostics.thresholds_from_values(values)
+        self._det_warn = self._diag_thresholds.det_warn
         self._diag_window = diagnostics.Window()
         self._diag_watch = diagnostics.ProgressWatch(self._diag_thresholds.stuck_distance,
                                                      self._diag_thresholds.stuck_speed)
@@ -401,8 +402,7 @@ class ControllerNode(Node):
         if self.controller.path is not self._diag_path:    # a new path: progress anew
             self._diag_path = self.controller.path
             self._diag_watch.reset()
-        self._diag_window.add(regime=out.regime, det_phi=out.det_phi, saturated=out.saturated,
-                              det_warn=self._diag_thresholds.det_warn)
+        self._diag_window.add(out.regime, out.det_phi, out.saturated, self._det_warn)
         self._diag_watch.update(t, x, y, self.desired_speed, out.finished)
 
     def diagnostic_status(self) -> diagnostics.Status:

@@ -17,7 +17,9 @@ DDS hop (~8 µs per message saved). ``dpf_run`` records this way. Measured on th
 lockstep loop (``make bench``): recording every topic this way slows the loop by ~15 %, a
 recorder subscribed over DDS by ~35 %.
 
-Topics: the package's topics (:data:`dpf_control.topics.DEFAULT_TOPICS`) by default, else the
+Topics: the package's topics (:data:`dpf_control.topics.DEFAULT_TOPICS`, resolved in the
+recorder's namespace with its remappings: ``-r __ns:=/r1`` records ``/r1/odom``, ...,
+``/clock``) by default, else the
 requested ones, or with ``all_topics`` every topic that appears (hidden ones excepted). The
 package's topics (type known) are subscribed at once; others when the periodic graph check
 sees a publisher, with the publishers' durability and reliability (transient-local if all

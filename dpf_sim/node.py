@@ -62,6 +62,11 @@ load put on the robot while it moves: applies from the next step), ``real_time_f
 ``command_timeout``, ``resend_period``, ``noise.*`` (a new seed restarts the noise sequence),
 ``initial_pose`` and ``initial_speed`` (used by the next ``~/reset``).
 
+``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, every ``diagnostics_period`` wall
+seconds, read-only, default 1; 0 disables): ``<node name>: simulation``, ERROR when two
+controllers answer the same states, WARN for rejected or ignored commands
+(:mod:`dpf_sim.diagnostics`).
+
 ``plant.command_delay`` (an integer number of control periods): each step integrates the
 command received that many steps earlier (zero torque before; a reset or a new pose clears the
 commands in flight), so lockstep runs stay deterministic.
@@ -77,6 +82,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -92,8 +98,8 @@ from std_srvs.srv import Trigger
 from dpf_control import cdr
 from dpf_control.geometry import yaw_from_quaternion
 from dpf_control.rosutil import Tap, guarded, refuse_parameters, run_node, tapped
-from dpf_control.topics import CLOCK, STREAM_DEPTH
-from dpf_sim import model
+from dpf_control.topics import CLOCK, DIAGNOSTICS, STREAM_DEPTH
+from dpf_sim import diagnostics, model
 from dpf_sim.integrate import Plant
 from dpf_sim.noise import Measurement, MeasurementNoise, NoiseOptions
 from dpf_sim.params import CommandDelay, PlantOptions, RobotParams, as_number, check_finite
@@ -390,6 +396,7 @@ class SimulatorNode(Node):
         self.add_on_set_parameters_callback(
             guarded(self, self._validate_parameters, refuse_parameters))
         self.add_post_set_parameters_callback(guarded(self, self._apply_parameters))
+        self._setup_diagnostics(tap)
         self._publish(fresh=True)
         self.get_logger().info(
             f'{cfg.mode} simulation, period {cfg.control_period} s x {cfg.substeps} RK4 '
@@ -436,6 +443,47 @@ class SimulatorNode(Node):
     def conflicting_commands(self) -> int:
         """Commands answering a state that another sender answered first (two controllers)."""
         return self._conflicts
+
+    # --- diagnostics -----------------------------------------------------------------------
+
+    def _setup_diagnostics(self, tap: Tap | None) -> None:
+        """``diagnostics_period`` (read-only): report on ``/diagnostics`` at that period."""
+        period = self.declare_parameter(
+            'diagnostics_period', diagnostics.DEFAULT_PERIOD, ParameterDescriptor(
+                description='wall seconds between two /diagnostics reports; 0 disables',
+                read_only=True)).value
+        if isinstance(period, bool) or not isinstance(period, (int, float)) or not (
+                math.isfinite(period) and period >= 0.0):
+            message = f'parameter diagnostics_period must be >= 0, got {period!r}'
+            self.get_logger().fatal(f'invalid parameters: {message}')
+            self.destroy_node()
+            raise ValueError(message)
+        self._diag_counters = self._counters()
+        if period > 0.0:
+            self._diag_pub = tapped(
+                self.create_publisher(DiagnosticArray, DIAGNOSTICS.name, 10), tap)
+            self.create_timer(period, guarded(self, self._publish_diagnostics),
+                              clock=self._wall)
+
+    def _counters(self) -> diagnostics.Counters:
+        return diagnostics.Counters(self._rejected, self._ignored, self._conflicts)
+
+    def diagnostic_status(self) -> diagnostics.SimStatus:
+        """The report on the commands since the last one (:mod:`dpf_sim.diagnostics`)."""
+        return diagnostics.simulator_status(
+            self._counters(), self._diag_counters, mode=self._cfg.mode,
+            sim_time=self.sim_time, steps=self._step, stopped=self.stopped)
+
+    def _publish_diagnostics(self) -> None:
+        report = self.diagnostic_status()
+        self._diag_counters = self._counters()
+        name = self.get_fully_qualified_name()
+        status = DiagnosticStatus(name=f'{name}: simulation', hardware_id=name,
+                                  level=bytes([report.level]), message=report.message)
+        status.values = [KeyValue(key=k, value=v) for k, v in report.values.items()]
+        arr = DiagnosticArray(status=[status])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(arr)
 
     # --- stepping --------------------------------------------------------------------------
 

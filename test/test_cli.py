@@ -155,7 +155,7 @@ def test_ros_args_reach_the_node(ros_context, executor) -> None:
     got: list[float] = []
     node.create_subscription(Float64, '/r1/desired_speed', lambda m: got.append(m.data),
                              qos_profile(DESIRED_SPEED))
-    proc = run_tool('dpf_control.tools.speed_cli', '0.75', '--topic', 'desired_speed',
+    proc = run_tool('dpf_control.tools.speed_cli', '0.75',     # the default topic: relative
                     '--ros-args', '-r', '__ns:=/r1', '-r', '__node:=speed_r1', '--')
     try:
         assert spin_until(executor, lambda: bool(got) and ('speed_r1', '/r1')

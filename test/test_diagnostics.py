@@ -111,9 +111,11 @@ def test_an_empty_window_waits() -> None:
 def test_window_clear_and_minimum() -> None:
     w = window(3, det=-2e-3)
     w.add(regime='follow', det_phi=-1.5e-3, saturated=True, det_warn=TH.det_warn)
-    assert (w.steps, w.saturated, w.min_abs_det, w.regimes) == (4, 1, 1.5e-3, {'follow': 4})
+    assert (w.steps, w.saturated, w.min_abs_det) == (4, 1, 1.5e-3)
+    w.add(regime='pursuit', det_phi=math.nan, saturated=False, det_warn=TH.det_warn)
+    assert (w.steps, w.min_abs_det, w.near_singular) == (5, 1.5e-3, 0)
     w.clear()
-    assert (w.steps, w.saturated, w.min_abs_det, w.regimes) == (0, 0, math.inf, {})
+    assert (w.steps, w.saturated, w.min_abs_det) == (0, 0, math.inf)
 
 
 def test_progress_watch() -> None:
@@ -170,6 +172,27 @@ def test_state_fields_round_trip() -> None:
         cs.decode('a,b', [1.0, 2.0, 3.0])
 
 
+def test_simulator_status_per_level() -> None:
+    from dpf_sim.diagnostics import Counters, simulator_status
+
+    zero = Counters(0, 0, 0)
+    ok = simulator_status(Counters(1, 2, 3), Counters(1, 2, 3), mode='lockstep',
+                          sim_time=1.5, steps=150, stopped=False)
+    assert (ok.level, ok.message) == (OK, 'lockstep, t = 1.500 s')
+    assert ok.values['ignored_commands'] == '2' and ok.values['window_ignored'] == '0'
+    done = simulator_status(zero, zero, mode='lockstep', sim_time=6.0, steps=600, stopped=True)
+    assert done.level == OK and done.message.startswith('stopped at stop_time')
+    warn = simulator_status(Counters(2, 1, 0), zero, mode='realtime', sim_time=1.0, steps=100,
+                            stopped=False)
+    assert warn.level == WARN
+    assert warn.message == ('2 malformed torque commands rejected; 1 commands ignored (a state '
+                            'answered already or not sent yet)')
+    error = simulator_status(Counters(0, 5, 4), Counters(0, 1, 0), mode='lockstep',
+                             sim_time=1.0, steps=100, stopped=False)
+    assert error.level == ERROR and error.message.startswith('4 commands from a second')
+    assert error.values['window_ignored'] == '4' and error.values['conflicting_commands'] == '4'
+
+
 # --- the node ------------------------------------------------------------------------------
 
 
@@ -191,8 +214,8 @@ def test_node_reports_warn_without_a_path_and_ok_while_following(ros_context,
     reports: list = []
     node.create_subscription(DiagnosticArray, '/diagnostics',
                              lambda m: reports.extend(m.status), 10)
-    assert spin_until(executor, lambda: bool(reports), 10.0)
-    first = reports[-1]
+    assert spin_until(executor, lambda: any(r.name.endswith(': control') for r in reports), 10.0)
+    first = next(r for r in reports if r.name.endswith(': control'))
     assert first.name == '/dpf_controller: control' and first.hardware_id == '/dpf_controller'
     assert first.level == bytes([WARN]) and 'no path yet' in first.message
 
@@ -203,11 +226,17 @@ def test_node_reports_warn_without_a_path_and_ok_while_following(ros_context,
     del reports[:]
 
     def following_ok() -> bool:
-        return any(r.level == bytes([OK]) and r.message == 'follow' for r in reports)
+        return any(r.level == bytes([OK]) and r.message == 'follow' for r in reports
+                   if r.name.endswith(': control'))
 
     assert spin_until(executor, following_ok, 30.0), [(r.level, r.message) for r in reports]
-    ok = next(r for r in reports if r.level == bytes([OK]))
+    ok = next(r for r in reports if r.level == bytes([OK]) and r.name.endswith(': control'))
     values = {kv.key: kv.value for kv in ok.values}
     assert int(values['steps']) > 0 and values['has_path'] == 'true'
     assert values['torque_publishers'] == '1'
     assert not ctl.last_output.finished
+    # the simulator reports too (default period 1 s): one controller, nothing ignored
+    assert spin_until(executor, lambda: any(r.name == '/dpf_simulator: simulation'
+                                            for r in reports), 10.0)
+    sim = next(r for r in reports if r.name == '/dpf_simulator: simulation')
+    assert sim.level == bytes([OK]) and sim.message.startswith('lockstep, t = ')

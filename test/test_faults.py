@@ -22,6 +22,7 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from dpf_control import cdr
+from dpf_control.diagnostics import ERROR
 from dpf_control.geometry import Arc, Line
 from dpf_control.node import LATCHED, ControllerNode
 from dpf_control.paths import Path
@@ -215,6 +216,10 @@ def test_a_second_controller_joining_is_reported_and_the_run_goes_on(ros_context
     sim, first, monitor = start(ros_context, executor, mode)
     second = make_controller(ros_context, executor)
     assert spin_until(executor, lambda: sim.conflicting_commands > 10, WAIT)
+    # both report it on /diagnostics: two publishers on wheel_torques, two senders per state
+    assert spin_until(executor, lambda: first.diagnostic_status().level == ERROR, WAIT)
+    assert 'another controller' in first.diagnostic_status().message
+    assert sim.diagnostic_status().level == ERROR
     monitor.advance(executor, 4.0)
     assert second.steps > 0
     kill(executor, first)

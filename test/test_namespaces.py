@@ -92,6 +92,25 @@ def test_two_robots_in_namespaces_follow_their_own_paths(ros_context, executor) 
 
 
 @pytest.mark.ros
+def test_the_recorder_records_the_package_topics_of_its_namespace(ros_context, tmp_path):
+    from dpf_control.recorder import RecorderNode
+    from dpf_control.runner import IN_PROCESS
+
+    rec = RecorderNode(tmp_path / 'bag', context=ros_context, namespace='/r1',
+                       in_process=IN_PROCESS, cli_args=['--ros-args', '-r', 'path:=route'])
+    try:
+        assert set(rec.subscribed) == {'/clock', '/r1/odom', '/r1/joint_states',
+                                       '/r1/wheel_torques', '/r1/route', '/r1/desired_speed',
+                                       '/r1/dpf_controller/state', '/r1/dpf_controller/markers'}
+        assert rec.in_process == {'/clock', '/r1/odom', '/r1/joint_states', '/r1/wheel_torques',
+                                  '/r1/dpf_controller/state', '/r1/dpf_controller/markers'}
+        assert rec.subscribed['/r1/route'] == tp.PATH.msgtype
+    finally:
+        rec.close()
+        rec.destroy_node()
+
+
+@pytest.mark.ros
 def test_a_remapped_topic_connects_the_pair(ros_context, executor) -> None:
     remap = ['--ros-args', '-r', 'odom:=sim/odometry']
     sim = SimulatorNode(context=ros_context, cli_args=remap)

@@ -470,7 +470,8 @@ def test_a_new_resend_period_counts_from_now(ros_context, executor) -> None:
 
 def test_config_file_keys_are_declared_with_the_same_defaults(ros_context) -> None:
     values = _yaml_parameters(config_file('sim.yaml'))
-    assert set(values) == set(PARAMETERS)  # every YAML key declared, every parameter in YAML
+    # every YAML key declared, every parameter in YAML (diagnostics_period: not a SimConfig's)
+    assert set(values) == set(PARAMETERS) | {'diagnostics_period'}
     sim = SimulatorNode(context=ros_context)
     try:
         for name, value in values.items():
