@@ -13,6 +13,7 @@ from std_msgs.msg import Float64MultiArray
 from test_controller_node import MIXED, path_msg
 from visualization_msgs.msg import MarkerArray
 
+from dpf_control.diagnostics import ERROR, OK
 from dpf_control.node import LATCHED, ControllerNode
 from dpf_control.paths import MARKER_MAX_POINTS, Path, to_poses
 from dpf_control.pathspec import parse_spec_text
@@ -172,8 +173,11 @@ def test_zero_quaternions_are_refused(ros_context, executor) -> None:
     f.wait_path(MIXED)
     assert f.odom()
     assert f.torques[-1] != [0.0, 0.0]
+    assert f.ctl.diagnostic_status().level == OK
     assert f.odom(q=(0.0, 0.0, 0.0, 0.0))        # no orientation: zero torque
     assert f.torques[-1] == [0.0, 0.0]
+    report = f.ctl.diagnostic_status()           # and an unusable state on /diagnostics
+    assert report.level == ERROR and report.values['refused_odometry'] == '1'
     assert f.odom(q=(0.0, 0.0, 0.0, 3.0))        # scaled: as (0, 0, 0, 1)
     assert f.torques[-1] != [0.0, 0.0]
 
@@ -248,3 +252,20 @@ def test_the_same_path_again_keeps_the_progress(ros_context, executor) -> None:
     assert f.odom(5 * math.cos(a), 5 * math.sin(a), (0, 0, math.sin(a / 2 + math.pi / 4),
                                                      math.cos(a / 2 + math.pi / 4)))
     assert f.ctl.controller.segment == 3           # not taken up again on the first lap
+
+
+def test_a_robot_that_does_not_move_is_reported_stuck(ros_context, executor) -> None:
+    """A speed commanded, the odometry's stamps advance, the pose does not: ERROR after
+    ``diagnostics.stuck_time`` (5 s of odometry time), not before."""
+    f = Feeder(ros_context, executor)
+    f.send_path(path_msg(to_poses(MIXED)))
+    f.wait_path(MIXED)
+    assert f.ctl.desired_speed > 0.0
+    for _ in range(5):                           # stamps 1 s .. 5 s: stalled for 4 s
+        assert f.odom()
+    assert f.ctl.diagnostic_status().level < ERROR      # (saturated: a WARN)
+    assert f.odom()                              # 5 s without progress
+    report = f.ctl.diagnostic_status()
+    assert report.level == ERROR and report.message.startswith('stuck: no progress for 5.0 s')
+    assert f.odom(x=0.1)                         # it moved: no longer stuck
+    assert f.ctl.diagnostic_status().level < ERROR
