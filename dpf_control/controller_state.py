@@ -9,7 +9,9 @@ that order::
     data = [12.34, 0.0, 0.0, 2.0, 0.0031, ...]
 
 so any reader finds a field by its name (:func:`parse_label`), and fields can be added
-without breaking readers. The fixed fields (:data:`STATE_FIELDS`), always present first:
+without breaking readers. No NaN or inf is published: a field without a finite value (``det_phi``
+of the velocity laws, ``h1`` of a singular step) is left out of that message. The fixed fields
+(:data:`STATE_FIELDS`), first and in this order:
 
 ==================  ==========================================================================
 ``t``               stamp of the odometry answered (s; sim time for the simulator)
@@ -19,7 +21,7 @@ without breaking readers. The fixed fields (:data:`STATE_FIELDS`), always presen
 ``h1``              signed distance of the look-ahead point to the path (m; tracking: error)
 ``h1_dot``          its rate (m/s)
 ``speed_error``     speed reference minus actual speed (m/s)
-``det_phi``         determinant of the decoupling matrix in use (NaN for the velocity laws)
+``det_phi``         determinant of the decoupling matrix in use (absent for the velocity laws)
 ``saturated``       1 when the torques were scaled to ``torque_limit``, else 0
 ``finished``        1 when at rest at the end of the path, else 0
 ``law``             index of the control ``law`` in :data:`LAWS`
@@ -81,13 +83,17 @@ def encode(t: float, *, mode: str, regime: str, segment: int, h1: float, h1_dot:
            speed_error: float, det_phi: float, saturated: bool, finished: bool, law: str,
            tau_r: float, tau_l: float, desired_speed: float,
            estimates: Mapping[str, float] | None = None) -> tuple[tuple[str, ...], list[float]]:
-    """The field names and the numbers of one state message (fixed fields, then estimates)."""
+    """The field names and the numbers of one state message (fixed fields, then estimates),
+    the fields without a finite value left out."""
     values = [float(t), code(mode, MODES), code(regime, REGIMES), float(segment), float(h1),
               float(h1_dot), float(speed_error), float(det_phi), float(bool(saturated)),
               float(bool(finished)), code(law, LAWS), float(tau_r), float(tau_l),
               float(desired_speed)]
     extra = dict(estimates or {})
-    return STATE_FIELDS + tuple(extra), values + [float(v) for v in extra.values()]
+    pairs = [(n, v) for n, v in zip(STATE_FIELDS + tuple(extra),
+                                    values + [float(v) for v in extra.values()], strict=True)
+             if math.isfinite(v)]
+    return tuple(n for n, _ in pairs), [v for _, v in pairs]
 
 
 def label(names: Sequence[str]) -> str:

@@ -168,6 +168,12 @@ def test_state_fields_round_trip() -> None:
     assert cs.name_of(got['regime'], cs.REGIMES) == 'align'
     assert cs.name_of(got['law'], cs.LAWS) == 'dob'
     assert cs.code('other', cs.REGIMES) == -1.0 and cs.name_of(-1.0, cs.REGIMES) == ''
+    names, values = cs.encode(1.5, mode='stanley', regime='stanley', segment=0, h1=0.1,
+                              h1_dot=math.nan, speed_error=0.3, det_phi=math.nan,
+                              saturated=False, finished=False, law='paper', tau_r=1.0,
+                              tau_l=-1.0, desired_speed=0.8)
+    assert 'det_phi' not in names and 'h1_dot' not in names and 'h1' in names   # no NaN sent
+    assert all(math.isfinite(v) for v in values) and len(names) == len(values)
     with pytest.raises(ValueError, match='2 fields for 3 numbers'):
         cs.decode('a,b', [1.0, 2.0, 3.0])
 
