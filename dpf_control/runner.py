@@ -199,11 +199,12 @@ def recorded_stamps(bag: FsPath, topic: str) -> set[int]:
     return stamps
 
 
-def _params_file(node: str, params: dict[str, Any], folder: str, namespace: str = '/'
-                 ) -> str:
+def _params_file(node: str, params: dict[str, Any], folder: str) -> str:
+    """A parameter file for the node ``node`` in any namespace (``/**/node``: the run's, or
+    one set by ``-r __ns:=...`` in the ROS arguments)."""
     path = os.path.join(folder, f'{node}.yaml')
     with open(path, 'w', encoding='utf-8') as f:
-        yaml.safe_dump({tp.resolve(node, namespace): {'ros__parameters': params}}, f)
+        yaml.safe_dump({f'/**/{node}': {'ros__parameters': params}}, f)
     return path
 
 
@@ -294,12 +295,12 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
                 env['ROS_DOMAIN_ID'] = str(domain_id)
             for module, name, params in (('dpf_sim.node', 'dpf_simulator', sim_params),
                                          ('dpf_control.node', 'dpf_controller', ctl_params)):
-                pfile = _params_file(name, params, tmp.name, namespace)
+                pfile = _params_file(name, params, tmp.name)
+                where = [] if namespace == '/' else ['-r', f'__ns:={namespace}']
                 # stderr to a file: a pipe nobody reads would block a chatty node
                 with open(os.path.join(tmp.name, f'{name}.log'), 'wb') as log:
                     children.append(subprocess.Popen(
-                        child_command(module, [*ros_args, '-r', f'__ns:={namespace}',
-                                               '--params-file', pfile]),
+                        child_command(module, [*ros_args, *where, '--params-file', pfile]),
                         env=env, stdout=subprocess.DEVNULL, stderr=log,
                         process_group=0))
                 names[children[-1].pid] = name

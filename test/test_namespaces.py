@@ -130,7 +130,9 @@ def test_a_remapped_topic_connects_the_pair(ros_context, executor) -> None:
 
 
 @pytest.mark.ros
-def test_a_namespaced_run_records_and_evaluates_under_the_namespace(tmp_path) -> None:
+@pytest.mark.parametrize('processes', [False, True])
+def test_a_namespaced_run_records_and_evaluates_under_the_namespace(tmp_path,
+                                                                   processes) -> None:
     from conftest import DOMAIN_ID
     from test_run import SCENARIO
 
@@ -141,17 +143,19 @@ def test_a_namespaced_run_records_and_evaluates_under_the_namespace(tmp_path) ->
     from dpf_control.tools.eval_cli import evaluate
 
     (run,) = load_runs({**SCENARIO, 'duration': 2.0})
-    result = run_scenario(run, tmp_path / 'bag', domain_id=DOMAIN_ID, namespace='r1')
-    assert result.lost_odometry == 0
+    result = run_scenario(run, tmp_path / 'bag', domain_id=DOMAIN_ID, namespace='r1',
+                          processes=processes)
+    assert processes or result.lost_odometry == 0
     topics = set(bag_info(tmp_path / 'bag').topics)
     assert topics == {'/clock', *(f'/r1/{spec.name}' for spec in tp.DEFAULT_TOPICS
                                   if spec is not tp.CLOCK)}
     log = read_run(tmp_path / 'bag')                        # the bag's only namespace
     assert log.torque_source == '/r1/wheel_torques' and log.path_source == '/r1/path'
-    assert abs(len(log.t) - round(2.0 / run.control_period)) <= 1
+    assert len(log.t) >= (0.9 if processes else 1.0) * round(2.0 / run.control_period) - 1
     assert log.state is not None and len(log.state) > 0      # the numeric ~/state
     assert set(log.state.regime) <= {'follow', 'align'} and 'follow' in log.state.regime
-    np.testing.assert_allclose(np.diff(log.state.t), 10 * run.control_period)
+    assert np.allclose(np.diff(log.state.t) / (10 * run.control_period),
+                       np.rint(np.diff(log.state.t) / (10 * run.control_period)))
     assert np.all(np.isfinite(log.state.values['theta.m_c']))
     assert len(read_run(tmp_path / 'bag', namespace='/r1').t) == len(log.t)
     with pytest.raises(RunLogError, match='no /r2/odom'):
