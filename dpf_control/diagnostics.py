@@ -15,9 +15,9 @@ ERROR
   - *a second controller*: more than one publisher on the controller's ``wheel_torques``.
 WARN
   - *no path yet*;
-  - *stale odometry*: no new state (a control step; a lockstep simulator's re-sends of a
-    waiting state do not count) for ``odom_timeout`` wall seconds: the simulator stopped or
-    stalled;
+  - *stale odometry*: no new state (an odometry message with a new stamp; a lockstep
+    simulator's re-sends of a waiting state do not count) for ``odom_timeout`` wall seconds:
+    the simulator stopped or stalled;
   - *near singular*: a step in the ``align`` or ``singular`` regime (the controller turns the
     platform because Type IV's decoupling matrix nears singularity, section 2.3), or
     ``|det Phi| < det_warn`` in a step;

@@ -315,6 +315,8 @@ class ControllerNode(Node):
         except ValueError:
             yaw = math.nan   # a zero or non-finite quaternion: refused below, zero torque
         last = self._last_odom
+        if last is None or (odom.sec, odom.nanosec) != (last.sec, last.nanosec):
+            self._diag_last_odom = time.monotonic()     # a new state, not a re-send
         if self._pending_path is not None:
             self.controller.set_path(self._pending_path, x, y, yaw)
             self._pending_path = None
@@ -387,7 +389,7 @@ class ControllerNode(Node):
         self._diag_window = diagnostics.Window()
         self._diag_watch = diagnostics.ProgressWatch(self._diag_thresholds.stuck_distance,
                                                      self._diag_thresholds.stuck_speed)
-        self._diag_last_odom = -math.inf    # monotonic wall time of the last step
+        self._diag_last_odom = -math.inf    # monotonic wall time of the last new state
         self._diag_path: Path | None = None
         self._diag_pub = None
         if period > 0.0:
@@ -398,7 +400,6 @@ class ControllerNode(Node):
 
     def _diagnose_step(self, out: ControlOutput, t: float, x: float, y: float) -> None:
         """Count a control step for the next report."""
-        self._diag_last_odom = time.monotonic()
         if self.controller.path is not self._diag_path:    # a new path: progress anew
             self._diag_path = self.controller.path
             self._diag_watch.reset()

@@ -751,7 +751,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog=NODE_NAME,
         description='LABMATE dynamics simulator node (Yun and Sarkar, section 2.2): '
                     'subscribes wheel_torques [tau_right, tau_left] (Float64MultiArray) and '
-                    'initialpose; publishes odom, joint_states and clock; service ~/reset.',
+                    'initialpose; publishes odom, joint_states, /clock and /diagnostics; '
+                    'service ~/reset. Names are relative: --ros-args -r __ns:=/r1.',
         epilog='ROS arguments follow --ros-args, e.g. '
                '--ros-args --params-file config/sim.yaml -p mode:=realtime',
     )

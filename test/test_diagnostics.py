@@ -223,7 +223,7 @@ def test_node_reports_warn_without_a_path_and_ok_while_following(ros_context,
     assert spin_until(executor, lambda: any(r.name.endswith(': control') for r in reports), 10.0)
     first = next(r for r in reports if r.name.endswith(': control'))
     assert first.name == '/dpf_controller: control' and first.hardware_id == '/dpf_controller'
-    assert first.level == bytes([WARN]) and 'no path yet' in first.message
+    assert first.level == bytes([WARN]) and first.message == 'no path yet'  # odometry comes
 
     node.create_publisher(Float64, '/desired_speed', 10).publish(Float64(data=0.5))
     node.create_publisher(type(path_msg(to_poses(MIXED))), '/path', LATCHED).publish(
