@@ -60,7 +60,7 @@ PATH = TopicSpec('path', 'nav_msgs/msg/Path', latched=True)
 DESIRED_SPEED = TopicSpec('desired_speed', 'std_msgs/msg/Float64')
 INITIAL_POSE = TopicSpec('initialpose', 'geometry_msgs/msg/PoseWithCovarianceStamped')
 CONTROLLER_STATE = TopicSpec('dpf_controller/state', 'std_msgs/msg/Float64MultiArray')
-"""The controller's ``~/state``: numbers named by the layout (:mod:`dpf_control.state`)."""
+"""The controller's ``~/state``: numbers named by the layout (:mod:`dpf_control.controller_state`)."""
 CONTROLLER_MARKERS = TopicSpec('dpf_controller/markers', 'visualization_msgs/msg/MarkerArray')
 DIAGNOSTICS = TopicSpec('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray')
 """The nodes' status for the ROS diagnostic tools (absolute, as they expect)."""
