@@ -79,6 +79,8 @@
     odom_frame: 'odom'
     # child frame of the odometry (P_o); read-only
     base_frame: 'base_link'
+    # wall seconds between two /diagnostics reports; 0 disables; [0, 3600]; read-only
+    diagnostics_period: 1.0
     # Gaussian noise on what is published (never on the true state); std devs, 0 = off.
     noise:
       # std of published x and y (m); [0, 100]

@@ -71,12 +71,14 @@ def evaluate(
     path: GeometricPath | None = None,
     fit_tolerance: float = 0.01,
     tolerances: Tolerances | None = None,
+    namespace: str | None = None,
 ) -> list[Evaluation]:
     """Read and evaluate each bag.
 
     ``names`` default to the bag directory names (the full paths if those repeat). ``path``
     replaces every bag's /path; ``speed`` is the desired-speed fallback
-    (:func:`~dpf_control.analysis.runlog.read_run`).
+    (:func:`~dpf_control.analysis.runlog.read_run`). ``namespace``: the robot's (``/r1``: its
+    topics ``/r1/odom`` ...); default: the one namespace of each bag.
 
     Raises:
         RunLogError: A bag cannot be evaluated (the message names the bag and the problem).
@@ -88,7 +90,8 @@ def evaluate(
         raise ValueError(f'{len(run_names)} names for {len(paths)} bags')
     out = []
     for bag, name in zip(paths, run_names, strict=True):
-        log = read_run(bag, path=path, speed=speed, name=name, fit_tolerance=fit_tolerance)
+        log = read_run(bag, path=path, speed=speed, name=name, fit_tolerance=fit_tolerance,
+                       namespace=namespace)
         try:
             series = log.series(b=b, r=r, d=d, L=L)
             det = log.state.det_phi if log.state is not None else None

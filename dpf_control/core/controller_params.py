@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import fields
 
+from dpf_control.core import diagnostics
 from dpf_control.core.controller import MODES, VELOCITY_MODES, ControllerConfig, Gains
 from dpf_control.core.param_spec import ParamSpec, defaults, table
 from dpf_control.core.robust import LAWS, LawConfig
@@ -117,6 +118,7 @@ NODE_SPECS: tuple[ParamSpec, ...] = (
               'manager (configure, activate); false: configure and activate at start',
               read_only=True, section='--- node'),
     *SPECS,
+    *diagnostics.SPECS,
 )
 """The ``dpf_controller`` node's parameters: :data:`SPECS` and the node's own."""
 

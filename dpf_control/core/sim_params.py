@@ -13,6 +13,7 @@ from dataclasses import fields
 from typing import Any
 
 from dpf_control.core.param_spec import ParamSpec, table
+from dpf_control.core.sim_diagnostics import DEFAULT_PERIOD
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import ROBOT_FIELDS, PlantOptions, RobotParams
 
@@ -87,6 +88,8 @@ SIM_SPECS: tuple[ParamSpec, ...] = (
               'JointState names [right, left]', read_only=True),
     ParamSpec('odom_frame', 'odom', 'frame of the odometry pose', read_only=True),
     ParamSpec('base_frame', 'base_link', 'child frame of the odometry (P_o)', read_only=True),
+    ParamSpec('diagnostics_period', DEFAULT_PERIOD, 'wall seconds between two /diagnostics '
+              'reports; 0 disables', 0.0, 3600.0, read_only=True),
     *(ParamSpec(f'noise.{k}', getattr(_NOISE, k), doc, 0.0, 100.0,
                 section=_NOISE_SECTION if i == 0 else '')
       for i, (k, doc) in enumerate(_NOISE_DOC.items())),

@@ -5,7 +5,9 @@ the torque held over a control period); this module only converts messages and k
 messages on the per-step path travel as CDR bytes (:mod:`dpf_control.bags.cdr`): the published ones
 are built in place, the torques are read from a raw subscription; no message object is made.
 
-Topics and services (names relative to the node's namespace):
+Topics and services (names relative to the node's namespace, except ``/clock``; so
+``--ros-args -r __ns:=/r1`` runs a second robot beside the first, and ``-r odom:=odom2``
+remaps one):
 
 - subscribes ``wheel_torques`` (``std_msgs/Float64MultiArray``): ``[tau_right, tau_left]`` N m;
   a wrong length or a non-finite entry is rejected (throttled error log) and not applied.
@@ -18,8 +20,10 @@ Topics and services (names relative to the node's namespace):
   the covariance diagonal holds the noise variances (zeros when noise is off).
 - publishes ``joint_states`` (``sensor_msgs/JointState``): both wheels in ``wheel_joints``
   order; effort is the torque applied (saturated) over the period that ended at the stamp.
-- publishes ``clock`` (``rosgraph_msgs/Clock``): simulated time, ``step * control_period``,
-  starting at 0; every stamp is simulated time. The clock is monotonic: resets move the robot
+- publishes ``/clock`` (``rosgraph_msgs/Clock``, absolute as ROS requires): simulated time,
+  ``step * control_period``, starting at 0; every stamp is simulated time. Two simulators on
+  one graph both publish ``/clock``: remap one (``-r /clock:=/r2/clock``) when a node uses sim
+  time. The clock is monotonic: resets move the robot
   and take one period, they never set the time back.
 - subscribes ``initialpose`` (``geometry_msgs/PoseWithCovarianceStamped``): base_link pose,
   the robot is put there at rest (yaw from the quaternion). Non-finite poses are rejected.
@@ -67,6 +71,10 @@ invalid set fails the transition, :attr:`SimulatorNode.configure_error`), builds
 nothing; ``activate`` publishes the current state and steps; ``deactivate`` holds (no steps,
 nothing published, torques ignored; ``~/reset`` and ``initialpose`` still set the state, which
 goes out at ``activate``); ``cleanup`` and ``shutdown`` destroy topics, service and timer.
+``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, every ``diagnostics_period`` wall
+seconds, read-only, default 1; 0 disables): ``<node name>: simulation``, ERROR when two
+controllers answer the same states, WARN for rejected or ignored commands
+(:mod:`dpf_control.core.sim_diagnostics`).
 
 ``plant.command_delay`` (an integer number of control periods): each step integrates the
 command received that many steps earlier (zero torque before; a reset or a new pose clears the
@@ -83,6 +91,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
@@ -99,7 +108,8 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from dpf_control.bags import cdr
-from dpf_control.bags.topics import STREAM_DEPTH
+from dpf_control.bags.topics import CLOCK, DIAGNOSTICS, STREAM_DEPTH
+from dpf_control.core import sim_diagnostics as diagnostics
 from dpf_control.core.geometry import yaw_from_quaternion
 from dpf_control.core.sim_params import MODES, NODE_NAME, PARAMETERS, SIM_SPECS
 from dpf_control.ros.ros_params import declare
@@ -270,8 +280,9 @@ class _Throttle:
 class SimulatorNode(LifecycleNode):
     """The simulator node; keyword arguments go to ``rclpy.node.Node`` (context, overrides...).
 
-    ``tap`` receives every message it publishes (``/clock``, ``/odom``, ``/joint_states``, as
-    CDR bytes), e.g. :meth:`dpf_control.ros.recorder.RecorderNode.record` in the same process.
+    ``tap`` receives every message it publishes (``/clock``, ``odom``, ``joint_states``, as
+    CDR bytes, with their resolved names), e.g.
+    :meth:`dpf_control.ros.recorder.RecorderNode.record` in the same process.
 
     A managed (lifecycle) node (see the module docstring); with ``managed`` false (the
     default) it configures and activates itself at construction and raises ``ValueError``
@@ -357,7 +368,8 @@ class SimulatorNode(LifecycleNode):
         self._odom_pub = tapped(self.create_publisher(Odometry, 'odom', STREAM_DEPTH), tap)
         self._joint_pub = tapped(
             self.create_publisher(JointState, 'joint_states', STREAM_DEPTH), tap)
-        self._clock_pub = tapped(self.create_publisher(ClockMsg, 'clock', STREAM_DEPTH), tap)
+        self._clock_pub = tapped(
+            self.create_publisher(ClockMsg, CLOCK.name, STREAM_DEPTH), tap)
         # every callback guarded: an exception is logged (throttled), never ends the node
         self.create_subscription(Float64MultiArray, 'wheel_torques',
                                  guarded(self, self._on_torque), STREAM_DEPTH, raw=True)
@@ -371,6 +383,7 @@ class SimulatorNode(LifecycleNode):
             self._timer = self.create_timer(cfg.control_period / cfg.real_time_factor,
                                             guarded(self, self._on_tick), clock=self._wall)
         self._timer.cancel()   # runs while active
+        self._setup_diagnostics(tap)
         self._entities = [e for e in self._interfaces() if e not in before]
         self.get_logger().info(
             f'{cfg.mode} simulation, period {cfg.control_period} s x {cfg.substeps} RK4 '
@@ -474,6 +487,39 @@ class SimulatorNode(LifecycleNode):
     def conflicting_commands(self) -> int:
         """Commands answering a state that another sender answered first (two controllers)."""
         return self._conflicts
+
+    # --- diagnostics -----------------------------------------------------------------------
+
+    def _setup_diagnostics(self, tap: Tap | None) -> None:
+        """Report on ``/diagnostics`` every ``diagnostics_period`` (read-only; 0: never)."""
+        period = float(self.get_parameter('diagnostics_period').value)
+        self._diag_counters = self._counters()
+        if period > 0.0:
+            self._diag_pub = tapped(
+                self.create_publisher(DiagnosticArray, DIAGNOSTICS.name, 10), tap)
+            self.create_timer(period, guarded(self, self._publish_diagnostics),
+                              clock=self._wall)
+
+    def _counters(self) -> diagnostics.Counters:
+        return diagnostics.Counters(self._rejected, self._ignored, self._conflicts)
+
+    def diagnostic_status(self) -> diagnostics.SimStatus:
+        """The report on the commands since the last one
+        (:mod:`dpf_control.core.sim_diagnostics`)."""
+        return diagnostics.simulator_status(
+            self._counters(), self._diag_counters, mode=self._cfg.mode,
+            sim_time=self.sim_time, steps=self._step, stopped=self.stopped)
+
+    def _publish_diagnostics(self) -> None:
+        report = self.diagnostic_status()
+        self._diag_counters = self._counters()
+        name = self.get_fully_qualified_name()
+        status = DiagnosticStatus(name=f'{name}: simulation', hardware_id=name,
+                                  level=bytes([report.level]), message=report.message)
+        status.values = [KeyValue(key=k, value=v) for k, v in report.values.items()]
+        arr = DiagnosticArray(status=[status])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(arr)
 
     # --- stepping --------------------------------------------------------------------------
 
@@ -745,7 +791,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog=NODE_NAME,
         description='LABMATE dynamics simulator node (Yun and Sarkar, section 2.2): '
                     'subscribes wheel_torques [tau_right, tau_left] (Float64MultiArray) and '
-                    'initialpose; publishes odom, joint_states and clock; service ~/reset.',
+                    'initialpose; publishes odom, joint_states, /clock and /diagnostics; '
+                    'service ~/reset. Names are relative: --ros-args -r __ns:=/r1.',
         epilog='ROS arguments follow --ros-args, e.g. '
                '--ros-args --params-file config/sim.yaml -p mode:=realtime '
                '(-p managed:=true: wait unconfigured for a lifecycle manager)',
