@@ -49,7 +49,7 @@ import numpy as np
 from dpf_control import robust
 from dpf_control.closed_loop import Trace
 from dpf_control.controller import VELOCITY_MODES, ControllerConfig, speed_plan_for
-from dpf_control.geometry import TAU, Arc, Line
+from dpf_control.geometry import Arc, Line, wrap_angle
 from dpf_control.paths import LOCATE_WINDOW, Path
 from dpf_control.robust import ARRAY_OPS, LawState
 from dpf_sim.integrate import BatchPlant, sincos
@@ -89,22 +89,6 @@ FAIL_WRONG_WAY = 4
 direction, or the robot moves against its direction of travel (path following only)."""
 
 _SOLVE_TOL = 1e-12  # as law.solve2
-
-
-def _wrap(angle: Array) -> Array:
-    """``(angle + pi) mod 2 pi - pi`` (``controller._wrap``; numpy's mod is Python's)."""
-    return np.mod(angle + math.pi, TAU) - math.pi
-
-
-def _wrap_low(angle: Array) -> Array:
-    """``angle`` wrapped to ``[-pi, pi)`` exactly (``geometry._wrap_low``).
-
-    ``fmod`` is exact, and so are the corrections by ``2 pi`` (Sterbenz); ``+-pi`` both give
-    ``-pi``, as ``math.remainder`` followed by the ``pi -> -pi`` rule does.
-    """
-    r = np.fmod(angle, TAU)
-    r = np.where(r >= math.pi, r - TAU, r)
-    return np.where(r < -math.pi, r + TAU, r)
 
 
 class _Projection(NamedTuple):
@@ -174,7 +158,7 @@ class _Segments:
             rho = np.hypot(dx, dy)
             inside = rho > 0.0
             theta = np.where(inside, np.arctan2(dy, dx), mid)
-            u = _wrap_low(sigma * (theta - mid))
+            u = wrap_angle(sigma * (theta - mid), low=True)
             s = radius * (u + p(self.half, seg))
             c = np.where(inside, dx / rho, p(self.cos_mid, seg))
             sn = np.where(inside, dy / rho, p(self.sin_mid, seg))
@@ -588,7 +572,7 @@ class BatchController:
             c = self.c
             theta = np.arctan2(sign * ty, sign * tx)
             phi_d = theta - self.approach_angle * np.tanh(h / self.approach_distance)
-            err = _wrap(phi - phi_d)
+            err = wrap_angle(phi - phi_d)
             w_phi = -self.k_heading_d * w - self.k_heading_p * err
             w2a = self._speed_command(v_ref * np.maximum(align, 0.0), v, remaining, stopping)
             if self.law_any:

@@ -62,6 +62,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any, NamedTuple
 
 from dpf_control import robust
+from dpf_control.geometry import wrap_angle
 from dpf_control.law import (
     ComputedTorque,
     Kinematics,
@@ -193,11 +194,6 @@ class ControlOutput(NamedTuple):
     saturated: bool       # torques were scaled to the limit
     x_ref: float = math.nan   # Type I reference point (nan for path following)
     y_ref: float = math.nan
-
-
-def wrap(angle: float) -> float:
-    """``angle`` wrapped to ``[-pi, pi)`` (the formula of the batch core's, bit for bit)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class Controller:
@@ -478,7 +474,7 @@ class Controller:
         else:
             theta = math.atan2(sign * ty, sign * tx)
             phi_d = theta - cfg.approach_angle * math.tanh(h / cfg.approach_distance)
-            err = wrap(k.phi - phi_d)
+            err = wrap_angle(k.phi - phi_d)
             w_phi = -g.k_heading_d * k.w - g.k_heading_p * err
             w2 = self._speed_command(v_ref * max(align, 0.0), k.v, remaining)
             if self._robust:

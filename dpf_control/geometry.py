@@ -35,6 +35,7 @@ from dpf_control.errors import PathError
 Point = tuple[float, float]
 Vector = tuple[float, float]
 Matrix2 = tuple[tuple[float, float], tuple[float, float]]
+Angle = float | np.ndarray
 
 TAU = 2.0 * math.pi
 MIN_LENGTH = 1e-9
@@ -56,16 +57,28 @@ SWEEP_SLACK = 1e-12
 """Relative slack on ``|sweep| <= 2 pi``; sweeps within it are clamped to a full circle."""
 
 
-def wrap_angle(angle: float) -> float:
-    """``angle`` wrapped to ``(-pi, pi]``."""
-    r = math.remainder(angle, TAU)
-    return math.pi if r == -math.pi else r
+def wrap_angle(angle: Angle, low: bool = False) -> Angle:
+    """``angle`` wrapped to ``(-pi, pi]`` (``low``: to ``[-pi, pi)``), exactly; a float or an
+    array of them.
 
-
-def _wrap_low(angle: float) -> float:
-    """``angle`` wrapped to ``[-pi, pi)``."""
-    r = math.remainder(angle, TAU)
-    return -math.pi if r == math.pi else r
+    The result is ``angle - 2 pi k`` for the integer ``k`` that puts it in the range, with no
+    rounding: ``math.remainder`` for a float; for an array ``fmod`` (exact) and one correction by
+    ``2 pi`` (exact, Sterbenz), so both give the same bits. The closed end only matters for
+    ``+-pi``: headings and heading errors use ``(-pi, pi]``; the progress on an arc, measured
+    from its middle in the direction of travel, uses ``[-pi, pi)`` (the ray opposite the middle
+    is the start of a full circle, never its end).
+    """
+    if not isinstance(angle, np.ndarray):
+        r = math.remainder(angle, TAU)
+        if low:
+            return -math.pi if r == math.pi else r
+        return math.pi if r == -math.pi else r
+    r = np.fmod(angle, TAU)
+    if low:
+        r = np.where(r >= math.pi, r - TAU, r)
+        return np.where(r < -math.pi, r + TAU, r)
+    r = np.where(r > math.pi, r - TAU, r)
+    return np.where(r <= -math.pi, r + TAU, r)
 
 
 def _number(value: object, name: str) -> float:
@@ -298,7 +311,7 @@ class Arc:
         radius = _radius(self.radius, 'Arc radius')
         start_angle = _number(self.start_angle, 'Arc start_angle')
         if abs(start_angle) > LARGE_ANGLE:   # adding the sweep would lose it
-            start_angle = math.remainder(start_angle, TAU)
+            start_angle = wrap_angle(start_angle)
         sweep = _number(self.sweep, 'Arc sweep')
         if sweep == 0.0:
             raise PathError('Arc sweep must be nonzero')
@@ -414,7 +427,7 @@ class Arc:
         rho = math.hypot(dx, dy)
         mid = self.mid_angle
         theta = math.atan2(dy, dx) if rho > 0.0 else mid
-        u = _wrap_low(sigma * (theta - mid))  # travel-direction angle from the middle
+        u = wrap_angle(sigma * (theta - mid), low=True)  # direction-of-travel angle from mid
         s = radius * (u + 0.5 * abs(self.sweep))
         if rho > 0.0:
             c, sn = dx / rho, dy / rho

@@ -281,7 +281,7 @@ class Path:
         rho = np.hypot(dx, dy)
         sigma, radius, half = t['sigma'][arc], t['radius'][arc], t['half'][arc]
         theta = np.where(rho > 0.0, np.arctan2(dy, dx), t['mid'][arc])
-        u = np.remainder(sigma * (theta - t['mid'][arc]) + math.pi, TAU) - math.pi
+        u = wrap_angle(sigma * (theta - t['mid'][arc]), low=True)
         inside = np.abs(u) <= half
         sa = np.clip(radius * (u + half), 0.0, 2.0 * radius * half)
         angle = t['start_angle'][arc] + sigma * sa / radius
@@ -432,12 +432,11 @@ def pose_form(poses: np.ndarray | Sequence[Sequence[float]]) -> str:
 def _sparse_segments(arr: np.ndarray) -> list[Segment]:
     """:func:`~dpf_control.geometry.segment_through` for every pair of poses, in numpy."""
     p0, p1 = arr[:-1, :2], arr[1:, :2]
-    yaw = np.remainder(arr[:-1, 2], TAU)     # exact; any finite yaw, however large
+    yaw = wrap_angle(arr[:-1, 2])     # exact; any finite yaw, however large
     d = p1 - p0
     chord = np.hypot(d[:, 0], d[:, 1])
     raw = np.arctan2(d[:, 1], d[:, 0]) - yaw
-    alpha = raw - TAU * np.rint(raw / TAU)            # math.remainder: (-pi, pi]
-    alpha = np.where(alpha == -math.pi, math.pi, alpha)
+    alpha = wrap_angle(raw)
     line = np.abs(alpha) <= LINE_ANGLE_TOLERANCE
     with np.errstate(divide='ignore', over='ignore'):   # huge radii are refused below
         radius = np.where(line, 0.0, chord / (2.0 * np.abs(np.sin(alpha))))

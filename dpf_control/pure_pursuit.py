@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 
-from dpf_control.controller import wrap
+from dpf_control.geometry import wrap_angle
 from dpf_control.velocity import VelocityCommand, VelocityController
 
 _SEARCH_STEP = 0.05
@@ -138,7 +138,7 @@ class RegulatedPurePursuit(VelocityController):
         if cfg.stop_at_end and is_end and (
                 self._goal_xy or math.sqrt(d2) < p.goal_dist_tolerance):
             self._goal_xy = True
-            err = wrap(path.end_heading - phi)
+            err = wrap_angle(path.end_heading - phi)
             if abs(err) < p.goal_yaw_tolerance or not p.use_rotate_to_heading:
                 at_rest = abs(v) < _STOP_SPEED and abs(w) < _STOP_SPEED
                 self._done = at_rest
@@ -146,7 +146,7 @@ class RegulatedPurePursuit(VelocityController):
             return VelocityCommand(0.0, self._rotate(err, w, dt), h, 'goal', False, cx, cy)
         angle = math.atan2(yc, xc)
         if sign < 0.0:
-            angle = wrap(angle + math.pi)
+            angle = wrap_angle(angle + math.pi)
         if p.use_rotate_to_heading and abs(angle) > p.rotate_to_heading_min_angle:
             return VelocityCommand(0.0, self._rotate(angle, w, dt), h, 'rotate', False, cx, cy)
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 
-from dpf_control.controller import wrap
+from dpf_control.geometry import wrap_angle
 from dpf_control.velocity import VelocityCommand, VelocityController
 
 
@@ -42,7 +42,7 @@ class Stanley(VelocityController):
         if self._done:
             return VelocityCommand(0.0, 0.0, h, 'finished', True)
         tx, ty = proj.tangent
-        psi = wrap(math.atan2(ty, tx) - phi)
+        psi = wrap_angle(math.atan2(ty, tx) - phi)
         delta = psi - math.atan(p.k * h / (p.k_soft + abs(v)))
         delta = max(-p.max_steer, min(p.max_steer, delta))
         speed = v_d if (v_d > 0.0 and lead > 0.0) else 0.0

@@ -247,6 +247,32 @@ def test_wrap_angle_range():
     assert wrap_angle(-PI) == PI
     assert wrap_angle(3 * PI / 2) == approx(-PI / 2)
     assert wrap_angle(-7.0) == approx(-7.0 + 2 * PI)
+    assert wrap_angle(PI, low=True) == -PI
+    assert wrap_angle(-PI, low=True) == -PI
+
+
+def test_wrap_angle_is_exact_and_the_same_for_floats_and_arrays():
+    """``angle - 2 pi k`` with no rounding (a tiny angle or one a turn away keeps every bit,
+    which ``(a + pi) % 2 pi - pi`` does not), the same bits for a float and in an array, in
+    ``(-pi, pi]`` or (``low``) ``[-pi, pi)``."""
+    tiny = 1e-20
+    assert wrap_angle(tiny) == tiny and wrap_angle(-tiny) == -tiny
+    assert wrap_angle(tiny + 2 * PI) == wrap_angle(2 * PI) == 0.0
+    assert wrap_angle(0.1 + 2 * PI) == (0.1 + 2 * PI) - 2 * PI     # exact (Sterbenz)
+    rng = np.random.default_rng(3)
+    angles = np.concatenate([rng.uniform(-20.0, 20.0, 5000), rng.uniform(-1e6, 1e6, 500),
+                             [PI, -PI, 3 * PI, -3 * PI, 2 * PI, -2 * PI, 0.0, 1e-300, 5e15]])
+    for low in (False, True):
+        wrapped = wrap_angle(angles, low=low)
+        assert isinstance(wrapped, np.ndarray)
+        singles = np.array([wrap_angle(float(a), low=low) for a in angles])
+        np.testing.assert_array_equal(wrapped, singles)
+        if low:
+            assert np.all((wrapped >= -PI) & (wrapped < PI))
+        else:
+            assert np.all((wrapped > -PI) & (wrapped <= PI))
+        turns = (angles - wrapped) / (2 * PI)
+        np.testing.assert_allclose(turns, np.rint(turns), rtol=0.0, atol=1e-6)
 
 
 def test_core_modules_do_not_import_ros():
