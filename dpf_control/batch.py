@@ -50,6 +50,7 @@ from dpf_control import robust
 from dpf_control.closed_loop import Trace
 from dpf_control.controller import VELOCITY_MODES, ControllerConfig, speed_plan_for
 from dpf_control.geometry import Arc, Line, wrap_angle
+from dpf_control.law import computed_torque
 from dpf_control.paths import LOCATE_WINDOW, Path
 from dpf_control.robust import ARRAY_OPS, LawState
 from dpf_sim.integrate import BatchPlant, sincos
@@ -350,7 +351,6 @@ class BatchController:
         self.c = col(lambda c, j: c.model.c)
         self.ec = col(lambda c, j: (c.model.d + c.L) * c.model.c)
         self.mcd = col(lambda c, j: c.model.m_c * c.model.d)
-        self.neg_mcd = col(lambda c, j: -(c.model.m_c * c.model.d))
         self.h11 = col(lambda c, j: inertia[j][0])
         self.h12 = col(lambda c, j: inertia[j][1])
         self.torque_limit = col(lambda c, j: c.torque_limit)
@@ -647,11 +647,8 @@ class BatchController:
                 extra: dict) -> BatchOutput:
         """Computed torque (``ComputedTorque.torque``) and the joint torque scaling."""
         n = self.size
-        force = self.neg_mcd * w * w
-        moment = self.mcd * v * w
-        hr_force, c_moment = self.half_r * force, self.c * moment
-        tau_r = self.h11 * u0 + self.h12 * u1 + (hr_force + c_moment)
-        tau_l = self.h12 * u0 + self.h11 * u1 + (hr_force - c_moment)
+        tau_r, tau_l = computed_torque(self.h11, self.h12, self.mcd, self.half_r, self.c, u0,
+                                       u1, v, w)
         if self.law_adaptive is not False:
             ta_r, ta_l = robust.adaptive_torque(self.law_state, self.law_constants, ARRAY_OPS,
                                                 u0, u1, v, w)

@@ -30,11 +30,15 @@ import math
 from collections.abc import Callable
 from typing import NamedTuple
 
-from dpf_sim.model import reduced_inertia
+import numpy as np
+
+from dpf_sim.model import bias_torques, reduced_inertia
 from dpf_sim.params import RobotParams
 
 Matrix2 = tuple[tuple[float, float], tuple[float, float]]
 Vector2 = tuple[float, float]
+Value = float | np.ndarray
+"""A float, or an array of them (one per robot)."""
 
 
 class SingularError(ArithmeticError):
@@ -98,12 +102,16 @@ class ComputedTorque:
 
     def torque(self, u: Vector2, v: float, w: float) -> Vector2:
         """Wheel torques ``(tau_r, tau_l)`` that give ``nu' = u`` in the model."""
-        force = -self._mcd * w * w
-        moment = self._mcd * v * w
-        c_r = self._hr * force + self._c * moment
-        c_l = self._hr * force - self._c * moment
-        return (self.h11 * u[0] + self.h12 * u[1] + c_r,
-                self.h12 * u[0] + self.h11 * u[1] + c_l)
+        return computed_torque(self.h11, self.h12, self._mcd, self._hr, self._c, u[0], u[1],
+                               v, w)
+
+
+def computed_torque(h11: Value, h12: Value, mcd: Value, half_r: Value, c: Value, u0: Value,
+                    u1: Value, v: Value, w: Value) -> tuple[Value, Value]:
+    """``tau = H u + C(nu)`` (section 2.2) with ``H = [[h11, h12], [h12, h11]]`` and the bias
+    :func:`~dpf_sim.model.bias_torques` (``mcd = m_c d``); floats or arrays."""
+    c_r, c_l = bias_torques(mcd, half_r, c, v, w)
+    return h11 * u0 + h12 * u1 + c_r, h12 * u0 + h11 * u1 + c_l
 
 
 # --- output types ------------------------------------------------------------------------------

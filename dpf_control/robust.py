@@ -60,6 +60,7 @@ from typing import Any
 
 import numpy as np
 
+from dpf_sim.model import bias_torques
 from dpf_sim.params import RobotParams
 
 LAWS = ('paper', 'integral', 'dob', 'adaptive', 'adaptive_dob')
@@ -263,11 +264,11 @@ def adaptive_torque(st: LawState, k: Any, ops: Any, u0: Any, u1: Any, v: Any, w:
         s_r, s_l = ops.tanh(k.inv_eps * nu_r), ops.tanh(k.inv_eps * nu_l)
     else:  # computed by adapt() for this measurement
         s_r, s_l = st.sigma[2], st.sigma[3]
-    force = m_c * (a_v - k.d * w * w) + 2.0 * m_w * a_v
-    moment = (i_c + m_c * k.dd + m_w * k.bb2 + k.im2) * a_w + m_c * k.d * v * w
-    hf, cm = k.hr * force, k.c * moment
-    return (hf + cm + i_w * u0 + f_v * nu_r + f_c * s_r,
-            hf - cm + i_w * u1 + f_v * nu_l + f_c * s_l)
+    c_r, c_l = bias_torques(m_c * k.d, k.hr, k.c, v, w)
+    hf = k.hr * ((m_c + 2.0 * m_w) * a_v)
+    cm = k.c * ((i_c + m_c * k.dd + m_w * k.bb2 + k.im2) * a_w)
+    return (hf + cm + c_r + i_w * u0 + f_v * nu_r + f_c * s_r,
+            hf - cm + c_l + i_w * u1 + f_v * nu_l + f_c * s_l)
 
 
 def adapt(st: LawState, k: Any, ops: Any, dt: Any, v: Any, w: Any, hold: Any) -> None:

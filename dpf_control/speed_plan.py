@@ -86,7 +86,7 @@ import numpy as np
 
 from dpf_control.geometry import wrap_angle
 from dpf_control.paths import Path
-from dpf_sim.model import reduced_inertia
+from dpf_sim.model import bias_torques, reduced_inertia
 from dpf_sim.params import RobotParams
 
 __all__ = [
@@ -155,13 +155,12 @@ class TorqueModel:
         cos = np.cos(psi)
         omega = -np.tan(psi) / e
         lam = (np.sin(psi) + e * k) / (e * e * cos**3)
-        mcd, b, r, c = p.m_c * p.d, p.b, p.r, p.c
+        b, r = p.b, p.r
         plus, minus = sigma + b * omega, sigma - b * omega
-        centripetal = -0.5 * r * omega * omega
-        coriolis = c * sigma * omega
+        # C is quadratic in (v, w) = v_t (sigma, omega): C / x at (sigma, omega)
+        c_r, c_l = bias_torques(p.m_c * p.d, 0.5 * r, p.c, sigma, omega)
         yaw = (h11 - h12) * b * lam / r
-        alpha = np.stack([yaw + mcd * (centripetal + coriolis),
-                          -yaw + mcd * (centripetal - coriolis)])
+        alpha = np.stack([yaw + c_r, -yaw + c_l])
         beta = np.stack([(h11 * plus + h12 * minus) / (r * cos),
                          (h12 * plus + h11 * minus) / (r * cos)])
         gamma = self.viscous_friction * np.stack([plus, minus]) / r

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from dpf_sim.model import mass_properties, reduced_inertia_matrix
+from dpf_sim.model import bias_torques, mass_properties, reduced_inertia_matrix
 from dpf_sim.params import PlantOptions, RobotParams
 
 State = tuple[float, float, float, float, float, float, float]
@@ -75,11 +75,10 @@ class Plant:
         w = c * (nu_r - nu_l)
         cs, sn = math.cos(phi), math.sin(phi)
         dw = self._d * w
-        force = -self._mcd * w * w
-        moment = self._mcd * v * w
+        c_r, c_l = bias_torques(self._mcd, hr, c, v, w)
         fr = self.options.wheel_friction
-        f_r = tau_r - fr * nu_r - (hr * force + c * moment)
-        f_l = tau_l - fr * nu_l - (hr * force - c * moment)
+        f_r = tau_r - fr * nu_r - c_r
+        f_l = tau_l - fr * nu_l - c_l
         if self._fc:
             f_r -= self._fc * math.tanh(self._inv_eps * nu_r)
             f_l -= self._fc * math.tanh(self._inv_eps * nu_l)

@@ -13,7 +13,7 @@ reference and tests. The simulator uses the closed forms below them, in plain fl
 the reduced dynamics ``S^T M S nu' + S^T M S' nu + S^T V = tau`` (PAPER_NOTES 9) become
 
     H nu' + C(nu) = tau,   H = P^T diag(m, I_o) P + I_w 1,   P = [[r/2, r/2], [c, -c]]
-    C(nu) = P^T [-m_c d w^2, m_c d v w]
+    C(nu) = P^T [-m_c d w^2, m_c d v w]            (bias_torques)
 
 (``H = S^T M S`` is constant; ``C`` does no work: ``nu . C = 0``.)
 
@@ -29,6 +29,9 @@ from typing import NamedTuple
 import numpy as np
 
 from dpf_sim.params import PlantOptions, RobotParams
+
+Value = float | np.ndarray
+"""A float, or an array of them (one per robot)."""
 
 STATE_SIZE = 7
 STATE_NAMES = ('x_c', 'y_c', 'phi', 'theta_r', 'theta_l', 'theta_r_dot', 'theta_l_dot')
@@ -103,13 +106,29 @@ def reduced_inertia(p: RobotParams) -> tuple[float, float]:
     return k + j + p.I_w, k - j
 
 
+def bias_torques(s_x: Value, half_r: Value, c: Value, v: Value, w: Value
+                 ) -> tuple[Value, Value]:
+    """The velocity terms of the reduced dynamics as wheel torques, ``(C_r, C_l)``:
+
+        C(nu) = S^T M S' nu + S^T V = P^T (-s_x w^2, s_x v w),   P = [[r/2, r/2], [c, -c]]
+
+    the part of eq. (12) without ``nu'`` (there ``f_2 = -(S^T M S)^-1 C(nu)``; PAPER_NOTES 9
+    for the reduced form), with ``s_x = m_c d`` (:func:`mass_properties` with a payload),
+    ``half_r = r/2``, ``v``, ``w`` the forward speed of ``P_o`` and the yaw rate: a centripetal
+    force ``-s_x w^2`` along ``X`` and a Coriolis moment ``s_x v w``. ``C`` does no work
+    (``nu . C = 0``). Floats or numpy arrays (one value per robot): the one formula the plant,
+    the computed torque, the adaptive law and the speed plan use.
+    """
+    force = -s_x * w * w
+    moment = s_x * v * w
+    hf, cm = half_r * force, c * moment
+    return hf + cm, hf - cm
+
+
 def reduced_bias(nu_r: float, nu_l: float, p: RobotParams) -> tuple[float, float]:
-    """``C(nu) = S^T M S' nu + S^T V`` in closed form (see the module docstring)."""
-    v = 0.5 * p.r * (nu_r + nu_l)
-    w = p.c * (nu_r - nu_l)
-    force = -p.m_c * p.d * w * w
-    moment = p.m_c * p.d * v * w
-    return 0.5 * p.r * force + p.c * moment, 0.5 * p.r * force - p.c * moment
+    """``C(nu) = S^T M S' nu + S^T V`` at the wheel rates ``nu`` (:func:`bias_torques`)."""
+    return bias_torques(p.m_c * p.d, 0.5 * p.r, p.c, forward_speed(nu_r, nu_l, p),
+                        yaw_rate(nu_r, nu_l, p))
 
 
 def forward_speed(nu_r: float, nu_l: float, p: RobotParams) -> float:
@@ -202,9 +221,6 @@ def reduced_inertia_matrix(mp: MassProperties, p: RobotParams) -> tuple[float, f
 
 def reduced_bias_general(nu_r: float, nu_l: float, mp: MassProperties, p: RobotParams
                          ) -> tuple[float, float]:
-    """``C(nu) = P^T (-s_x w^2, s_x v w)`` (does no work, ``nu . C = 0``)."""
-    v = 0.5 * p.r * (nu_r + nu_l)
-    w = p.c * (nu_r - nu_l)
-    force = -mp.s_x * w * w
-    moment = mp.s_x * v * w
-    return 0.5 * p.r * force + p.c * moment, 0.5 * p.r * force - p.c * moment
+    """``C(nu) = P^T (-s_x w^2, s_x v w)`` with a payload (:func:`bias_torques`)."""
+    return bias_torques(mp.s_x, 0.5 * p.r, p.c, forward_speed(nu_r, nu_l, p),
+                        yaw_rate(nu_r, nu_l, p))

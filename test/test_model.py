@@ -189,6 +189,25 @@ def test_reduced_bias_is_not_trivially_zero() -> None:
     assert model.reduced_bias(4.0, 1.0, RobotParams(d=0.0)) == (0.0, 0.0)
 
 
+def test_bias_torques_on_arrays_are_the_per_robot_values() -> None:
+    """The one bias formula on arrays (the batch cores) gives each robot's float result, bit
+    for bit, and with a payload it is ``reduced_bias_general`` (``s_x`` for ``m_c d``)."""
+    rng = np.random.default_rng(8)
+    nu = rng.uniform(-8.0, 8.0, (2, 50))
+    p = PAPER
+    v, w = model.forward_speed(nu[0], nu[1], p), model.yaw_rate(nu[0], nu[1], p)
+    s_x = rng.uniform(0.0, 20.0, 50)
+    c_r, c_l = model.bias_torques(s_x, 0.5 * p.r, p.c, v, w)
+    opts = PlantOptions(payload_mass=10.0, payload_x=0.4)
+    mp = model.mass_properties(p, opts)
+    for i in range(50):
+        assert (c_r[i], c_l[i]) == model.bias_torques(float(s_x[i]), 0.5 * p.r, p.c,
+                                                      float(v[i]), float(w[i]))
+        general = model.reduced_bias_general(nu[0, i], nu[1, i], mp, p)
+        assert general == model.bias_torques(mp.s_x, 0.5 * p.r, p.c, v[i], w[i])
+        assert mp.s_x != p.m_c * p.d and general != model.reduced_bias(nu[0, i], nu[1, i], p)
+
+
 def test_speeds_and_wheel_rates_round_trip() -> None:
     p = PAPER
     for v, w in [(1.0, 0.0), (0.0, 1.0), (-0.7, 0.3), (2.0, -1.5)]:
