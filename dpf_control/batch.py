@@ -7,31 +7,22 @@ with hysteresis, same segment switching, end stop and torque scaling), each with
 segment, regime, desired speed, gains, ``L``, model (mass errors) and limits. :func:`run_batch`
 drives it with :class:`~dpf_sim.integrate.BatchPlant` exactly as
 :func:`~dpf_control.closed_loop.run` drives one robot, and accumulates per-robot metrics on the
-fly. Both agree with the scalar code to rounding (about ``1e-12`` over a 20 s run).
+fly. Both agree with the scalar code to rounding (a few ``1e-15`` relative in one step, where
+libm and numpy differ by an ulp; about ``1e-12`` over a 20 s run).
 
-The control law (sections 2.2-2.5, :mod:`dpf_control.law`): with ``P_l = P_o + (d + L) X``,
-``P_l'' = Ju u + a0`` and the computed torque ``tau = H u + C(nu)``,
-
-* ``follow`` (Type IV, eqs. 27-33): ``h_1`` the signed distance of ``P_l`` to the current segment,
-  gradient ``n`` (the left normal), Hessian ``-k / (1 - k h) t t^T``;
-  ``Phi = [n^T Ju ; r/2 (1, 1)]``, ``b_1 = n.a0 + P_l'^T G P_l'``;
-  ``u = Phi^-1 (w - b)`` with ``w_1 = -k_d h_1' - k_p sat(h_1, h_max)`` (eq. 32) and the speed
-  loop ``w_2 = k_v (v_d - v)`` (eq. 33), or the end stop ``k_stop s_rem - 2 sqrt(k_stop) v``;
-  with a speed plan (:mod:`dpf_control.speed_plan`) ``v_d`` is capped by ``v_lim(s)`` looked up
-  in each robot's plan table, plus the plan's feedforward where it binds.
-* ``align``: outputs ``(v, phi)``, ``phi'' = -k_hd phi' - k_hp wrap(phi - phi_d)``.
-* ``tracking`` (Type I, eqs. 18-23): ``P_l`` tracks the point at arc length ``s_ref``.
-* the robust and adaptive laws of :mod:`dpf_control.robust` (``config.law``, per robot): the
-  same functions as the scalar controller's, on arrays (:data:`~dpf_control.robust.ARRAY_OPS`);
-  robots without a part of a law keep its state at rest (zero disturbance and integrals, the
-  model's parameters) and use the paper's computed torque.
+The control law (sections 2.2-2.5) is not written here: the step calls the scalar
+controller's functions (:mod:`dpf_control.control_step`, :mod:`dpf_control.law`,
+:mod:`dpf_control.robust`) on arrays of one value per robot, with
+:data:`~dpf_control.ops.ARRAY_OPS`; what is left here is the path as tables (projection, segment
+switching, the speed plans), the per-robot state and invalid input. The robust and adaptive laws
+are per robot too: robots without a part of a law keep its state at rest (zero disturbance and
+integrals, the model's parameters) and use the paper's computed torque.
 
 Differences from the scalar code: no re-acquisition of the path (``Controller.relocate``:
 simulated robots are never moved and their time never goes back); and, for states the scalar
-code does not survive, a singular
-decoupling matrix (``|det Phi| < 1e-12``, where :func:`~dpf_control.law.solve2` raises) gives zero
-torque and the robot is flagged ``failed``; non-finite torques are zeroed and flagged as the
-scalar code does, but also when only one of the two is NaN.
+code does not survive, a singular decoupling matrix (``|det Phi| < 1e-12``, where
+:func:`~dpf_control.law.solve2_terms` raises for one robot) gives zero torque and the robot is
+flagged ``failed``.
 
 No ROS here (the package's pure core).
 """
@@ -46,15 +37,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from dpf_control import robust
+from dpf_control import control_step, robust
 from dpf_control.closed_loop import Trace
 from dpf_control.controller import VELOCITY_MODES, ControllerConfig, speed_plan_for
 from dpf_control.geometry import Arc, Line, wrap_angle
-from dpf_control.law import computed_torque
+from dpf_control.law import SOLVE_TOL, reference_point
 from dpf_control.paths import LOCATE_WINDOW, Path
 from dpf_control.robust import ARRAY_OPS, LawState
 from dpf_sim.integrate import BatchPlant, sincos
-from dpf_sim.model import reduced_inertia
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions, RobotParams
 
@@ -88,9 +78,6 @@ FAIL_NOT_CONVERGED = 2
 FAIL_WRONG_WAY = 4
 """Failure bit: at the end the heading is more than ``follow_exit_angle`` from the path
 direction, or the robot moves against its direction of travel (path following only)."""
-
-_SOLVE_TOL = 1e-12  # as law.solve2
-
 
 class _Projection(NamedTuple):
     """:class:`~dpf_control.geometry.Projection` for many points (arrays or floats)."""
@@ -332,35 +319,16 @@ class BatchController:
         self.path = path
         self._segs = _Segments(path)
 
-        inertia = {j: reduced_inertia(cfg.model) for j, cfg in enumerate(distinct)}
-
         def col(fn: Callable[[ControllerConfig, int], float]) -> Column:
             values = [float(fn(cfg, j)) for j, cfg in enumerate(distinct)]
             return values[0] if index is None else np.asarray(values).take(index)
 
-        self.k_p = col(lambda c, j: c.gains.k_p)
-        self.k_d = col(lambda c, j: c.gains.k_d)
-        self.k_v = col(lambda c, j: c.gains.k_v)
-        self.k_heading_p = col(lambda c, j: c.gains.k_heading_p)
-        self.k_heading_d = col(lambda c, j: c.gains.k_heading_d)
-        self.k_stop = col(lambda c, j: c.gains.k_stop)
-        self.sqrt_k_stop = col(lambda c, j: math.sqrt(c.gains.k_stop))
-        self.e = col(lambda c, j: c.model.d + c.L)
-        self.direction = col(lambda c, j: c.direction)
-        self.half_r = col(lambda c, j: 0.5 * c.model.r)
-        self.c = col(lambda c, j: c.model.c)
-        self.ec = col(lambda c, j: (c.model.d + c.L) * c.model.c)
-        self.mcd = col(lambda c, j: c.model.m_c * c.model.d)
-        self.h11 = col(lambda c, j: inertia[j][0])
-        self.h12 = col(lambda c, j: inertia[j][1])
-        self.torque_limit = col(lambda c, j: c.torque_limit)
-        self.max_speed = col(lambda c, j: c.max_speed)
-        self.stop_at_end = col(lambda c, j: 1.0 if c.stop_at_end else 0.0)
-        self.cos_enter = col(lambda c, j: math.cos(c.follow_enter_angle))
-        self.cos_exit = col(lambda c, j: math.cos(c.follow_exit_angle))
-        self.sin_approach = col(lambda c, j: math.sin(c.approach_angle))
-        self.approach_angle = col(lambda c, j: c.approach_angle)
-        self.approach_distance = col(lambda c, j: c.approach_distance)
+        self._loop = control_step.loop_constants(lambda fn: col(lambda c, j: fn(c)))
+        self.e = self._loop.e
+        self.direction = self._loop.direction
+        self.max_speed = self._loop.max_speed
+        self.cos_exit = self._loop.cos_exit
+        self.stop_at_end = np.asarray(col(lambda c, j: 1.0 if c.stop_at_end else 0.0)) != 0.0
         self.segment = np.zeros(size, dtype=np.intp)
         self.follow = np.ones(size, dtype=bool)
         self.s_ref = np.zeros(size)
@@ -461,211 +429,78 @@ class BatchController:
             sincos(np.asarray(phi, dtype=float), sn, cs, np.empty((3, n)))
         else:
             cs, sn = trig
-        # kinematics (law.kinematics)
-        e, hr, ec = self.e, self.half_r, self.ec
-        ew = e * w
-        vx_l = v * cs - ew * sn
-        vy_l = v * sn + ew * cs
-        kin = (hr * cs - ec * sn, hr * cs + ec * sn, hr * sn + ec * cs, hr * sn - ec * cs)
-        vw = v * w
-        eww = ew * w
-        a0x = -v * w * sn - eww * cs
-        a0y = vw * cs - eww * sn
-        x_l = x_o + e * cs
-        y_l = y_o + e * sn
+        k = self._loop
+        kin = reference_point(x_o, y_o, cs, sn, v, w, k.e, k.half_r, k.ec)
         if self.mode == 'trajectory_tracking':
             t_last = np.where(np.isnan(self.t_last), t, self.t_last)
             dt = np.maximum(0.0, t - t_last)
             self.t_last = np.where(valid, t, self.t_last)
-            u0, u1, extra = self._track(valid, kin, a0x, a0y, x_l, y_l, vx_l, vy_l, v, v_d, dt)
+            u0, u1, extra = self._track(valid, kin, v, v_d, dt)
         else:
-            u0, u1, extra = self._follow(valid, kin, a0x, a0y, x_l, y_l, vx_l, vy_l, phi, v,
-                                         w, v_d, cs, sn)
+            u0, u1, extra = self._follow(valid, kin, phi, cs, sn, v, w, v_d)
         return self._finish(valid, u0, u1, v, w, extra)
 
-    def _speed_command(self, v_ref: Array, v: Array, remaining: Array,
-                       stopping: Array | bool, feedforward: Array | float = 0.0,
-                       ceiling: tuple[Array, Array] | None = None) -> Array:
-        """``Controller._speed_command``; ``stopping``: robots on the last segment;
-        ``ceiling``: ``(robots, value)`` with a ceiling."""
-        accel = self.k_v * (v_ref - v) + feedforward
-        sign = self.direction
-        if ceiling is not None:
-            capped, value = ceiling
-            accel = np.where(capped, sign * np.minimum(sign * accel, sign * value), accel)
-        stop = sign * self.k_stop * remaining - 2.0 * self.sqrt_k_stop * v
-        limited = sign * np.minimum(sign * accel, sign * stop)
-        return np.where(stopping, limited, accel)
-
-    def _follow(self, valid: Array, kin: tuple[Array, ...], a0x: Array, a0y: Array,
-                x_l: Array, y_l: Array, vx_l: Array, vy_l: Array, phi: Array, v: Array,
-                w: Array, v_d: Array, cs: Array, sn: Array) -> tuple[Array, Array, dict]:
-        segs = self._segs
+    def _follow(self, valid: Array, kin: tuple[Array, ...], phi: Array, cs: Array, sn: Array,
+                v: Array, w: Array, v_d: Array) -> tuple[Array, Array, dict]:
+        k, segs = self._loop, self._segs
+        x_l, y_l, vx_l, vy_l, ju, a0 = kin
         seg, proj = segs.locate(x_l, y_l, self.segment)
         self.segment = np.where(valid, seg, self.segment)
-        sign = self.direction
-        tx, ty, nx, ny = proj.tx, proj.ty, proj.nx, proj.ny
-        align = sign * (tx * cs + ty * sn)
-        h = proj.distance
-        kappa = proj.curvature
-        near_centre = np.abs(1.0 - kappa * h) < 0.2
-        follow = np.where(self.follow, ~((align < self.cos_exit) | near_centre),
-                          (align >= self.cos_enter) & ~near_centre)
+        tx, ty, h, kappa = proj.tx, proj.ty, proj.distance, proj.curvature
+        align = k.direction * (tx * cs + ty * sn)
+        follow = control_step.follow_regime(self.follow, align, kappa, h, k, ARRAY_OPS)
         follow = np.where(valid, follow, self.follow)
         self.follow = follow
-        stopping = (self.stop_at_end != 0.0) & (seg == segs.count - 1)
+        stopping = self.stop_at_end & (seg == segs.count - 1)
         remaining = segs.length[-1] - proj.s
-        h_dot = nx * vx_l + ny * vy_l
-        v_ref: Array = v_d
-        bind: Array | bool = False
-        v_lim = u_plan = None
-        if self._plan is not None:
-            v_lim, u_plan = self._plan.lookup(seg, proj.s)
-            bind = v_lim < sign * v_d
-            v_ref = np.where(bind, sign * v_lim, v_d)
-        hr = self.half_r
-        ju00, ju01, ju10, ju11 = kin
-        any_follow, any_align = bool(follow.any()), not bool(follow.all())
-        u0 = u1 = det = None
-        c1: Column = 0.0
-        c2: Column = 0.0
+        plan = None if self._plan is None else self._plan.lookup(seg, proj.s)
+        law = None
         if self.law_any:
-            st, g = self.law_state, self.law_gains
-            hold = self._held | ~valid
             restart = (seg != self._prev_segment) | ~self._prev_follow
             self._prev_segment = np.where(valid, seg, self._prev_segment)
             self._prev_follow = follow
-            if self.law_dob is not False:
-                dob_hold = hold if self.law_dob is True else hold | ~self.law_dob
-                robust.observe(st, g, ARRAY_OPS, self._law_dt, h_dot, v, follow, restart,
-                               dob_hold)
-            c1, c2 = robust.outer(st, g, ARRAY_OPS, self._law_dt, h, v_ref - v, follow, hold,
-                                  self.law_integral, self.law_dob)
-        if any_follow:
-            # Type IV (law.type_iv) with the Hessian of the signed distance
-            q = -kappa / (1.0 - kappa * h)
-            qtx, qty = q * tx, q * ty
-            g00, g01, g11 = qtx * tx, qtx * ty, qty * ty
-            row0 = nx * ju00 + ny * ju10
-            row1 = nx * ju01 + ny * ju11
-            curv = vx_l * (g00 * vx_l + g01 * vy_l) + vy_l * (g01 * vx_l + g11 * vy_l)
-            b1 = nx * a0x + ny * a0y + curv
-            h_max = self.k_d * np.maximum(np.abs(v_ref), 0.2) * self.sin_approach / self.k_p
-            h_lim = np.maximum(-h_max, np.minimum(h_max, h))
-            w1 = -self.k_d * h_dot - self.k_p * h_lim
-            feedforward: Array | float = 0.0
-            ceiling = None
-            if v_lim is not None:
-                s_dot = (tx * vx_l + ty * vy_l) / (1.0 - kappa * h)
-                rate = sign * u_plan * s_dot / v_lim
-                feedforward = np.where(bind, rate, 0.0)
-                above = ~bind & (v_lim < sign * v)
-                ceiling = (above, self.k_v * (sign * v_lim - v) + rate)
-            w2 = self._speed_command(v_ref, v, remaining, stopping, feedforward, ceiling)
-            if self.law_any:
-                w1, w2 = w1 + c1, w2 + c2
-            r0, r1 = w1 - b1, w2 - 0.0
-            det = row0 * hr - row1 * hr
-            u0 = (hr * r0 - row1 * r1) / det
-            u1 = (row0 * r1 - hr * r0) / det
-        if any_align:
-            c = self.c
-            theta = np.arctan2(sign * ty, sign * tx)
-            phi_d = theta - self.approach_angle * np.tanh(h / self.approach_distance)
-            err = wrap_angle(phi - phi_d)
-            w_phi = -self.k_heading_d * w - self.k_heading_p * err
-            w2a = self._speed_command(v_ref * np.maximum(align, 0.0), v, remaining, stopping)
-            if self.law_any:
-                w2a = w2a + c2
-            det_a = hr * -c - hr * c
-            ua0 = (-c * w2a - hr * w_phi) / det_a
-            ua1 = (hr * w_phi - c * w2a) / det_a
-            if any_follow:
-                u0, u1 = np.where(follow, u0, ua0), np.where(follow, u1, ua1)
-                det = np.where(follow, det, det_a)
-            else:
-                u0, u1, det = ua0, ua1, np.broadcast_to(det_a, follow.shape)
-        if self.law_any:
-            w1_all = c1 if not any_follow else np.where(follow, w1, 0.0 + c1)
-            w2_all = w2a if not any_follow else (w2 if not any_align
-                                                 else np.where(follow, w2, w2a))
-            robust.remember(self.law_state, w1_all, w2_all)
+            law = (self.law_state, self.law_gains, self._law_dt, self._held | ~valid, restart,
+                   self.law_integral, self.law_dob)
+        u0, u1, det, h_dot, v_ref = control_step.follow_accelerations(
+            k, ARRAY_OPS, follow, bool(follow.any()), not bool(follow.all()), ju, a0, vx_l, vy_l,
+            phi, v, w, align, (h, kappa, tx, ty, proj.nx, proj.ny), v_d, plan, stopping,
+            remaining, law, None)
         finished = stopping & (np.abs(remaining) < 0.01) & (np.abs(v) < 0.01)
-        extra = {'segment': seg, 'h1': h, 'h1_dot': h_dot, 'speed_error': v_ref - v, 'det': det,
-                 'regime': np.where(follow, FOLLOW, ALIGN), 'finished': finished,
-                 'x_ref': math.nan, 'y_ref': math.nan, 'cos_psi': align}
+        extra = {'segment': seg, 'h1': h, 'h1_dot': h_dot, 'speed_error': v_ref - v,
+                 'det': det, 'regime': np.where(follow, FOLLOW, ALIGN),
+                 'finished': finished, 'x_ref': math.nan, 'y_ref': math.nan, 'cos_psi': align}
         return u0, u1, extra
 
-    def _bound_speed(self, u0: Array, u1: Array, v: Array, dt: Array) -> tuple[Array, Array]:
-        """``Controller._bound_speed``: the forward acceleration limited so that ``|v|`` does
-        not pass ``max_speed`` within ``dt`` (yaw acceleration kept)."""
-        hr = self.half_r
-        accel = hr * (u0 + u1)
-        with np.errstate(divide='ignore', invalid='ignore'):
-            bounded = np.minimum((self.max_speed - v) / dt,
-                                 np.maximum((-self.max_speed - v) / dt, accel))
-        keep = (np.asarray(dt) <= 0.0) | (bounded == accel)
-        total, diff = bounded / hr, u0 - u1
-        return (np.where(keep, u0, 0.5 * (total + diff)),
-                np.where(keep, u1, 0.5 * (total - diff)))
-
-    def _track(self, valid: Array, kin: tuple[Array, ...], a0x: Array, a0y: Array,
-               x_l: Array, y_l: Array, vx_l: Array, vy_l: Array, v: Array, v_d: Array,
-               dt: Array) -> tuple[Array, Array, dict]:
+    def _track(self, valid: Array, kin: tuple[Array, ...], v: Array, v_d: Array, dt: Array
+               ) -> tuple[Array, Array, dict]:
         segs = self._segs
+        x_l, y_l, vx_l, vy_l, ju, a0 = kin
         s_ref = np.minimum(segs.total, np.maximum(0.0, self.s_ref + v_d * dt))
         self.s_ref = np.where(valid, s_ref, self.s_ref)
         s = s_ref
-        xd, yd, tx, ty = segs.point_and_tangent(s)
+        ref = segs.point_and_tangent(s)
         moving = (s > 0.0) & (s < segs.total)
-        vx_d = np.where(moving, v_d * tx, 0.0)
-        vy_d = np.where(moving, v_d * ty, 0.0)
-        seg, proj = segs.locate(xd, yd, self.segment)
+        seg, proj = segs.locate(ref[0], ref[1], self.segment)
         self.segment = np.where(valid, seg, self.segment)
-        kappa = np.where(moving, proj.curvature, 0.0)
-        ax_d = -kappa * v_d * v_d * ty
-        ay_d = kappa * v_d * v_d * tx
-        ex, ey = xd - x_l, yd - y_l
-        evx, evy = vx_d - vx_l, vy_d - vy_l
-        w1 = ax_d + self.k_d * evx + self.k_p * ex
-        w2 = ay_d + self.k_d * evy + self.k_p * ey
-        ju00, ju01, ju10, ju11 = kin
-        r0, r1 = w1 - a0x, w2 - a0y
-        det = ju00 * ju11 - ju01 * ju10
-        u0 = (ju11 * r0 - ju01 * r1) / det
-        u1 = (ju00 * r1 - ju10 * r0) / det
-        u0, u1 = self._bound_speed(u0, u1, v, dt)
-        err = np.hypot(ex, ey)
+        u0, u1, det, err = control_step.track_accelerations(
+            self._loop, ARRAY_OPS, ju, a0, x_l, y_l, vx_l, vy_l, v, v_d, dt, ref,
+            proj.curvature, moving, None)
         finished = (s >= segs.total) & (err < 0.01) & (np.abs(v) < 0.01)
         extra = {'segment': seg, 'h1': err, 'h1_dot': np.zeros_like(err),
                  'speed_error': np.where(moving, v_d, 0.0) - v, 'det': det,
                  'regime': np.full(err.shape, TRACKING), 'finished': finished,
-                 'x_ref': xd, 'y_ref': yd, 'cos_psi': math.nan}
+                 'x_ref': ref[0], 'y_ref': ref[1], 'cos_psi': math.nan}
         return u0, u1, extra
 
     def _finish(self, valid: Array, u0: Array, u1: Array, v: Array, w: Array,
                 extra: dict) -> BatchOutput:
-        """Computed torque (``ComputedTorque.torque``) and the joint torque scaling."""
+        """The torques (:func:`~dpf_control.control_step.torques`) and the outputs."""
         n = self.size
-        tau_r, tau_l = computed_torque(self.h11, self.h12, self.mcd, self.half_r, self.c, u0,
-                                       u1, v, w)
-        if self.law_adaptive is not False:
-            ta_r, ta_l = robust.adaptive_torque(self.law_state, self.law_constants, ARRAY_OPS,
-                                                u0, u1, v, w)
-            if self.law_adaptive is True:
-                tau_r, tau_l = ta_r, ta_l
-            else:
-                tau_r = np.where(self.law_adaptive, ta_r, tau_r)
-                tau_l = np.where(self.law_adaptive, ta_l, tau_l)
-        det = np.broadcast_to(extra['det'], (n,))
-        singular = ~(np.abs(det) >= _SOLVE_TOL)
-        peak = np.maximum(np.abs(tau_r), np.abs(tau_l))
-        nonfinite = ~np.isfinite(peak) | singular
-        over = peak > self.torque_limit
-        scale = np.where(over, self.torque_limit / peak, 1.0)
-        tau_r = np.where(nonfinite, 0.0, np.where(over, tau_r * scale, tau_r))
-        tau_l = np.where(nonfinite, 0.0, np.where(over, tau_l * scale, tau_l))
-        saturated = nonfinite | over
+        usable = np.abs(np.broadcast_to(extra['det'], (n,))) >= SOLVE_TOL   # not singular
+        tau_r, tau_l, saturated, ok = control_step.torques(
+            self._loop, ARRAY_OPS, u0, u1, v, w, self.law_adaptive, self.law_state,
+            self.law_constants, usable)
+        nonfinite = ~ok
         invalid = ~valid
 
         def out(name: str, fill: float) -> np.ndarray:

@@ -53,6 +53,11 @@ scaled to the limit, kept across a new path or law, and restarted at the next me
 End of path (``stop_at_end``): on the last segment the speed loop is replaced, when it asks
 for less, by ``v' = k_stop s_rem - 2 sqrt(k_stop) v`` (``s_rem`` the arc length left), a
 critically damped stop at the last point without overshoot.
+
+The arithmetic of a step is :mod:`dpf_control.control_step` (regimes, outer loops, decoupling,
+torques) on :mod:`dpf_control.law` and :mod:`dpf_control.robust`, called here with floats; the
+batch core (:class:`~dpf_control.batch.BatchController`) calls the same functions with arrays.
+This class keeps the path lookups, re-acquisition and the state between steps.
 """
 
 from __future__ import annotations
@@ -62,22 +67,22 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any, NamedTuple
 
 from dpf_control import robust
-from dpf_control.geometry import wrap_angle
-from dpf_control.law import (
-    ComputedTorque,
-    Kinematics,
-    SingularError,
-    det2,
-    kinematics,
-    solve2,
-    type_i,
-    type_iv,
+from dpf_control.control_step import (
+    follow_accelerations,
+    follow_regime,
+    loop_constants,
+    torques,
+    track_accelerations,
 )
+from dpf_control.law import SOLVE_TOL, SingularError, reference_point
 from dpf_control.paths import Path
 from dpf_control.robust import FLOAT_OPS, LawConfig, LawState
 from dpf_control.speed_plan import SpeedPlan, TorqueModel, plan_speed
 from dpf_control.velocity_params import VelocityParams
 from dpf_sim.params import RobotParams
+
+ReferencePoint = tuple[Any, ...]
+"""``P_l`` and its derivatives, :func:`~dpf_control.law.reference_point`."""
 
 MODES = ('path_following', 'trajectory_tracking')
 VELOCITY_MODES = ('regulated_pure_pursuit', 'stanley')
@@ -201,7 +206,6 @@ class Controller:
 
     def __init__(self, config: ControllerConfig | None = None) -> None:
         self.config = config or ControllerConfig()
-        self._inner = ComputedTorque(self.config.model)
         self.path: Path | None = None
         self.segment = 0
         self.regime = 'follow'
@@ -216,6 +220,7 @@ class Controller:
         self.relocation_reason = ''
         """Why the last re-acquisition happened (for the node's log)."""
         self.law_state = LawState(self.config.model)
+        self._loop = loop_constants(lambda fn: fn(self.config))
         self._law_setup()
 
     def _law_setup(self) -> None:
@@ -256,7 +261,7 @@ class Controller:
         if config.mode != old.mode and self.path is not None:
             self._relocate_reason = f'mode {old.mode} -> {config.mode}'
         self.config = config
-        self._inner = ComputedTorque(config.model)
+        self._loop = loop_constants(lambda fn: fn(config))
         if config.model != old.model:
             self.law_state.theta = robust.nominal_theta(config.model)
         held = self._held
@@ -368,174 +373,77 @@ class Controller:
         reason = self._relocation_due(t, x_o, y_o)
         if reason is not None:
             self.relocate(x_o, y_o, phi, reason)
-        k = kinematics(x_o, y_o, phi, v, w, cfg.model, cfg.L)
+        k = self._loop
+        cs, sn = math.cos(phi), math.sin(phi)
+        kin = reference_point(x_o, y_o, cs, sn, v, w, k.e, k.half_r, k.ec)
         dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
         self._t_last = t
         if self._adaptive:
             robust.adapt(self.law_state, self._k, FLOAT_OPS, dt, v, w, self._held)
         try:
             if cfg.mode == 'trajectory_tracking':
-                return self._track(k, v_d, dt)
-            return self._follow(k, v_d, dt)
+                return self._track(kin, v, w, v_d, dt)
+            return self._follow(kin, phi, cs, sn, v, w, v_d, dt)
         except SingularError:
             # unreachable by design (see the module docstring); zero torque, never NaN
             return ControlOutput(0.0, 0.0, self.segment, math.nan, math.nan, math.nan, 0.0,
                                  'singular', False, True)
 
-    def _finish(self, u: tuple[float, float], k: Kinematics, segment: int, h1: float,
+    def _finish(self, u0: float, u1: float, v: float, w: float, segment: int, h1: float,
                 h1_dot: float, speed_error: float, det: float, finished: bool,
                 x_ref: float = math.nan, y_ref: float = math.nan) -> ControlOutput:
-        if self._adaptive:
-            tau_r, tau_l = robust.adaptive_torque(self.law_state, self._k, FLOAT_OPS, u[0],
-                                                  u[1], k.v, k.w)
-        else:
-            tau_r, tau_l = self._inner.torque(u, k.v, k.w)
-        limit = self.config.torque_limit
-        peak = max(abs(tau_r), abs(tau_l))
-        saturated = False
-        if not (math.isfinite(tau_r) and math.isfinite(tau_l)):
-            tau_r = tau_l = 0.0
-            saturated = True
-        elif peak > limit:
-            scale = limit / peak
-            tau_r, tau_l = tau_r * scale, tau_l * scale
-            saturated = True
+        tau_r, tau_l, saturated, _ = torques(self._loop, FLOAT_OPS, u0, u1, v, w,
+                                             self._adaptive, self.law_state, self._k)
         if self._robust:
             self.law_state.tau = (tau_r, tau_l)
             self._held = saturated
         return ControlOutput(tau_r, tau_l, segment, h1, h1_dot, speed_error, det, self.regime,
                              finished, saturated, x_ref, y_ref)
 
-    def _speed_command(self, v_ref: float, v: float, remaining: float | None,
-                       feedforward: float = 0.0, ceiling: float | None = None) -> float:
-        """``v'`` demanded: the first-order speed loop (plus the plan's feedforward), at most
-        ``ceiling`` (in the direction of travel), or the critically damped end stop."""
-        g = self.config.gains
-        sign = self.config.direction
-        accel = g.k_v * (v_ref - v) + feedforward
-        if ceiling is not None:
-            accel = sign * min(sign * accel, sign * ceiling)
-        if remaining is not None:
-            stop = sign * g.k_stop * remaining - 2.0 * math.sqrt(g.k_stop) * v
-            accel = sign * min(sign * accel, sign * stop)
-        return accel
+    def _follow(self, kin: ReferencePoint, phi: float, cs: float, sn: float, v: float, w: float,
+                v_d: float, dt: float) -> ControlOutput:
+        k, path = self._loop, self.path
+        assert path is not None
+        x_l, y_l, vx, vy, ju, a0 = kin
+        before = (self.segment, self.regime)
+        self.segment, proj = path.locate(x_l, y_l, self.segment)
+        tx, ty = proj.tangent
+        nx, ny = proj.normal
+        h, kappa = proj.distance, proj.curvature
+        align = k.direction * (tx * cs + ty * sn)  # cos(psi)
+        follow = follow_regime(self.regime == 'follow', align, kappa, h, k, FLOAT_OPS)
+        self.regime = 'follow' if follow else 'align'
+        stopping = self.config.stop_at_end and self.segment == len(path.segments) - 1
+        remaining = path.segments[-1].length - proj.s
+        plan = self._plan
+        look = plan.lookup(self.segment, proj.s) if plan is not None and plan.binds else None
+        law = None
+        if self._robust:
+            law = (self.law_state, self._law, dt, self._held,
+                   before != (self.segment, 'follow'), self._integral, self._dob)
+        u0, u1, det, h_dot, v_ref = follow_accelerations(
+            k, FLOAT_OPS, follow, follow, not follow, ju, a0, vx, vy, phi, v, w, align,
+            (h, kappa, tx, ty, nx, ny), v_d, look, stopping, remaining, law, SOLVE_TOL)
+        finished = stopping and abs(remaining) < 0.01 and abs(v) < 0.01
+        return self._finish(u0, u1, v, w, self.segment, h, h_dot, v_ref - v, det, finished)
 
-    def _follow(self, k: Kinematics, v_d: float, dt: float = 0.0) -> ControlOutput:
-        cfg, g, p = self.config, self.config.gains, self.config.model
+    def _track(self, kin: ReferencePoint, v: float, w: float, v_d: float, dt: float
+               ) -> ControlOutput:
+        """Type I: ``P_l`` tracks the point at arc length ``s_ref`` (``s_ref' = v_d``)."""
         path = self.path
         assert path is not None
-        before = (self.segment, self.regime)
-        self.segment, proj = path.locate(k.x_l, k.y_l, self.segment)
-        sign = cfg.direction
-        tx, ty = proj.tangent
-        align = sign * (tx * k.cos_phi + ty * k.sin_phi)  # cos(psi)
-        h = proj.distance
-        kappa = proj.curvature
-        near_centre = abs(1.0 - kappa * h) < 0.2
-        if self.regime == 'follow':
-            if align < math.cos(cfg.follow_exit_angle) or near_centre:
-                self.regime = 'align'
-        elif align >= math.cos(cfg.follow_enter_angle) and not near_centre:
-            self.regime = 'follow'
-
-        last = self.segment == len(path.segments) - 1
-        remaining = None
-        if cfg.stop_at_end and last:
-            remaining = path.segments[-1].length - proj.s
-        nx, ny = proj.normal
-        h_dot = nx * k.vx_l + ny * k.vy_l
-        v_ref, v_lim, u_plan = v_d, math.inf, 0.0
-        plan = self._plan
-        if plan is not None and plan.binds:
-            v_lim, u_plan = plan.lookup(self.segment, proj.s)
-            if v_lim < sign * v_d:
-                v_ref = sign * v_lim
-        if self.regime == 'follow':
-            q = -kappa / (1.0 - kappa * h)
-            hess = ((q * tx * tx, q * tx * ty), (q * tx * ty, q * ty * ty))
-            phi_m, b, h_dot = type_iv(k, p, (nx, ny), hess)
-            h_max = g.k_d * max(abs(v_ref), 0.2) * math.sin(cfg.approach_angle) / g.k_p
-            h_lim = max(-h_max, min(h_max, h))
-            w1 = -g.k_d * h_dot - g.k_p * h_lim
-            feedforward, ceiling = 0.0, None
-            if v_lim < sign * v_d or v_lim < sign * k.v:
-                # d/dt v_ref = sigma (dv_lim/ds) s', dv_lim/ds = u / v_lim
-                s_dot = (tx * k.vx_l + ty * k.vy_l) / (1.0 - kappa * h)
-                feedforward = sign * u_plan * s_dot / v_lim
-                if v_lim >= sign * v_d:
-                    # faster than the plan with v_d below it: brake at least as it does
-                    ceiling = g.k_v * (sign * v_lim - k.v) + feedforward
-                    feedforward = 0.0
-            w2 = self._speed_command(v_ref, k.v, remaining, feedforward, ceiling)
-            if self._robust:
-                w1, w2 = self._robust_outer(w1, w2, dt, h, h_dot, v_ref - k.v, k.v, True,
-                                            before != (self.segment, 'follow'))
-            u = solve2(phi_m, (w1 - b[0], w2 - b[1]))
-        else:
-            theta = math.atan2(sign * ty, sign * tx)
-            phi_d = theta - cfg.approach_angle * math.tanh(h / cfg.approach_distance)
-            err = wrap_angle(k.phi - phi_d)
-            w_phi = -g.k_heading_d * k.w - g.k_heading_p * err
-            w2 = self._speed_command(v_ref * max(align, 0.0), k.v, remaining)
-            if self._robust:
-                _, w2 = self._robust_outer(0.0, w2, dt, h, h_dot, v_ref - k.v, k.v, False, True)
-            hr, c = 0.5 * p.r, p.c
-            phi_m = ((hr, hr), (c, -c))
-            u = solve2(phi_m, (w2, w_phi))
-        finished = remaining is not None and abs(remaining) < 0.01 and abs(k.v) < 0.01
-        return self._finish(u, k, self.segment, h, h_dot, v_ref - k.v, det2(phi_m), finished)
-
-    def _bound_speed(self, u: tuple[float, float], v: float, dt: float) -> tuple[float, float]:
-        """Wheel accelerations ``u`` with the forward acceleration ``v' = r/2 (u_r + u_l)``
-        limited so that ``|v|`` does not pass ``max_speed`` within ``dt``; the yaw acceleration
-        ``w' = c (u_r - u_l)`` is kept. (Type I's error feedback would otherwise drive faster
-        than any reference to catch up with it.)"""
-        if dt <= 0.0:
-            return u
-        p, cap = self.config.model, self.config.max_speed
-        half_r = 0.5 * p.r
-        accel = half_r * (u[0] + u[1])
-        bounded = min((cap - v) / dt, max((-cap - v) / dt, accel))
-        if bounded == accel:
-            return u
-        total, diff = bounded / half_r, u[0] - u[1]
-        return (0.5 * (total + diff), 0.5 * (total - diff))
-
-    def _robust_outer(self, w1: float, w2: float, dt: float, h: float, h_dot: float,
-                      speed_error: float, v: float, follow: bool, restart: bool
-                      ) -> tuple[float, float]:
-        """The law's corrections (:mod:`dpf_control.robust`) added to ``(w_1, w_2)``."""
-        st, law = self.law_state, self._law
-        if self._dob:
-            robust.observe(st, law, FLOAT_OPS, dt, h_dot, v, follow, restart, self._held)
-        c1, c2 = robust.outer(st, law, FLOAT_OPS, dt, h, speed_error, follow, self._held,
-                              self._integral, self._dob)
-        w1, w2 = w1 + c1, w2 + c2
-        robust.remember(st, w1, w2)
-        return w1, w2
-
-    def _track(self, k: Kinematics, v_d: float, dt: float) -> ControlOutput:
-        """Type I: ``P_l`` tracks the point at arc length ``s_ref`` (``s_ref' = v_d``)."""
-        g, path = self.config.gains, self.path
-        assert path is not None
+        x_l, y_l, vx, vy, ju, a0 = kin
         self._s_ref = min(path.length, max(0.0, self._s_ref + v_d * dt))
         s = self._s_ref
         xd, yd = path.point_at(s)
         moving = 0.0 < s < path.length
         tx, ty = path.tangent_at(s)
-        vx_d, vy_d = (v_d * tx, v_d * ty) if moving else (0.0, 0.0)
         index, proj = path.locate(xd, yd, self.segment)
         self.segment = index
-        kappa = proj.curvature if moving else 0.0
-        ax_d, ay_d = -kappa * v_d * v_d * ty, kappa * v_d * v_d * tx
-        ex, ey = xd - k.x_l, yd - k.y_l
-        evx, evy = vx_d - k.vx_l, vy_d - k.vy_l
-        w1 = ax_d + g.k_d * evx + g.k_p * ex
-        w2 = ay_d + g.k_d * evy + g.k_p * ey
-        phi_m, b = type_i(k)
-        u = self._bound_speed(solve2(phi_m, (w1 - b[0], w2 - b[1])), k.v, dt)
+        u0, u1, det, err = track_accelerations(self._loop, FLOAT_OPS, ju, a0, x_l, y_l, vx, vy,
+                                               v, v_d, dt, (xd, yd, tx, ty), proj.curvature,
+                                               moving, SOLVE_TOL)
         self.regime = 'tracking'
-        err = math.hypot(ex, ey)
-        finished = s >= path.length and err < 0.01 and abs(k.v) < 0.01
-        speed_err = (v_d if moving else 0.0) - k.v
-        return self._finish(u, k, index, err, 0.0, speed_err, det2(phi_m), finished, xd, yd)
+        finished = s >= path.length and err < 0.01 and abs(v) < 0.01
+        speed_err = (v_d if moving else 0.0) - v
+        return self._finish(u0, u1, v, w, index, err, 0.0, speed_err, det, finished, xd, yd)

@@ -1,4 +1,4 @@
-"""Input-output linearisation and decoupling (paper sections 2.2-2.4), in plain floats.
+"""Input-output linearisation and decoupling (paper sections 2.2-2.4), for floats and arrays.
 
 Notation (paper, PAPER_NOTES): base_link ``P_o``, centre of mass ``P_c = P_o + d X``, reference
 point ``P_l = P_c + L X = P_o + e X`` with ``e = d + L`` (eqs. 14-15), heading ``phi``,
@@ -22,6 +22,11 @@ feedback of eq. (23), ``u = Phi^-1 (v - Phi' nu)``, is ``u = Phi^-1 (w - b)``: t
   function (eq. 31) with gradient ``g`` and Hessian ``G``;
   ``h_1'' = g.Ju u + g.a0 + P_l'^T G P_l'`` and ``h_2' = r/2 (u_1 + u_2)`` (eqs. 29, 32-33);
   ``det Phi = r c (d + L) (g.Y)``.
+
+The arithmetic (:func:`reference_point`, :func:`type_iv_rows`, :func:`signed_distance_rows`,
+:func:`solve2_terms`, :func:`computed_torque`) works on floats and on numpy arrays (one value per
+robot): :class:`~dpf_control.controller.Controller` and :class:`~dpf_control.batch.BatchController`
+share it. The tuple forms (:class:`Kinematics`, :func:`type_iv`, :func:`solve2`) are for one robot.
 """
 
 from __future__ import annotations
@@ -39,6 +44,10 @@ Matrix2 = tuple[tuple[float, float], tuple[float, float]]
 Vector2 = tuple[float, float]
 Value = float | np.ndarray
 """A float, or an array of them (one per robot)."""
+
+
+SOLVE_TOL = 1e-12
+"""``|det Phi|`` below this is singular (:func:`solve2`)."""
 
 
 class SingularError(ArithmeticError):
@@ -62,27 +71,53 @@ class Kinematics(NamedTuple):
     a0: Vector2
 
 
+def reference_point(x_o: Value, y_o: Value, cs: Value, sn: Value, v: Value, w: Value,
+                    e: Value, half_r: Value, ec: Value
+                    ) -> tuple[Value, Value, Value, Value, tuple[Value, Value, Value, Value],
+                               tuple[Value, Value]]:
+    """``P_l = P_o + e X`` (eqs. 14-15), ``P_l'`` and ``P_l'' = Ju u + a0`` for the heading's
+    ``cs = cos phi``, ``sn = sin phi``, ``e = d + L``, ``half_r = r/2``, ``ec = e c``:
+
+        P_l' = v X + e w Y,   Ju = [r/2 X + e c Y,  r/2 X - e c Y],   a0 = v w Y - e w^2 X
+
+    Returns ``(x_l, y_l, vx_l, vy_l, (Ju_00, Ju_01, Ju_10, Ju_11), (a0_x, a0_y))``.
+    """
+    ew = e * w
+    eww = ew * w
+    ju = (half_r * cs - ec * sn, half_r * cs + ec * sn, half_r * sn + ec * cs,
+          half_r * sn - ec * cs)
+    return (x_o + e * cs, y_o + e * sn, v * cs - ew * sn, v * sn + ew * cs, ju,
+            (-v * w * sn - eww * cs, v * w * cs - eww * sn))
+
+
 def kinematics(x_o: float, y_o: float, phi: float, v: float, w: float,
                p: RobotParams, L: float) -> Kinematics:
     """Reference point ``P_l`` (eqs. 14-15), its velocity, and its acceleration map."""
     cs, sn = math.cos(phi), math.sin(phi)
     e = p.d + L
-    hr, ec = 0.5 * p.r, e * p.c
-    vx = v * cs - e * w * sn
-    vy = v * sn + e * w * cs
-    ju = ((hr * cs - ec * sn, hr * cs + ec * sn),
-          (hr * sn + ec * cs, hr * sn - ec * cs))
-    a0 = (-v * w * sn - e * w * w * cs, v * w * cs - e * w * w * sn)
-    return Kinematics(phi, cs, sn, v, w, e, x_o + e * cs, y_o + e * sn, vx, vy, ju, a0)
+    x_l, y_l, vx, vy, (j00, j01, j10, j11), a0 = reference_point(
+        x_o, y_o, cs, sn, v, w, e, 0.5 * p.r, e * p.c)
+    return Kinematics(phi, cs, sn, v, w, e, x_l, y_l, vx, vy, ((j00, j01), (j10, j11)), a0)
 
 
-def solve2(phi: Matrix2, rhs: Vector2, det_tol: float = 1e-12) -> Vector2:
+def solve2_terms(a: Value, b: Value, c: Value, d: Value, r0: Value, r1: Value,
+                 det_tol: float | None = SOLVE_TOL) -> tuple[Value, Value, Value]:
+    """``(u_0, u_1, det)`` with ``u = Phi^-1 r`` for ``Phi = [[a, b], [c, d]]`` (Cramer's rule).
+
+    Raises :class:`SingularError` if ``|det| < det_tol`` (a float ``det``); ``det_tol=None``
+    does not check (a batch: its caller flags the robots whose ``det`` is singular).
+    """
+    det = a * d - b * c
+    if det_tol is not None and not abs(det) >= det_tol:  # also catches NaN
+        raise SingularError(f'decoupling matrix is singular (det = {det:.3g})')
+    return (d * r0 - b * r1) / det, (a * r1 - c * r0) / det, det
+
+
+def solve2(phi: Matrix2, rhs: Vector2, det_tol: float = SOLVE_TOL) -> Vector2:
     """``Phi^-1 rhs`` for a 2x2 ``Phi``; raises :class:`SingularError` if ``|det| < det_tol``."""
     (a, b), (c, d) = phi
-    det = a * d - b * c
-    if not abs(det) >= det_tol:  # also catches NaN
-        raise SingularError(f'decoupling matrix is singular (det = {det:.3g})')
-    return (d * rhs[0] - b * rhs[1]) / det, (a * rhs[1] - c * rhs[0]) / det
+    u0, u1, _ = solve2_terms(a, b, c, d, rhs[0], rhs[1], det_tol)
+    return u0, u1
 
 
 def det2(phi: Matrix2) -> float:
@@ -138,14 +173,38 @@ def type_iv(k: Kinematics, p: RobotParams, grad: Vector2, hess: Matrix2
     ``grad`` and ``hess`` are the gradient and Hessian of ``h_1`` at ``P_l``. Returns
     ``(Phi, b, h_1')`` with ``h_1'' = Phi[0] u + b[0]``, ``h_2' = Phi[1] u``.
     """
-    gx, gy = grad
     (ju00, ju01), (ju10, ju11) = k.ju
-    row1 = (gx * ju00 + gy * ju10, gx * ju01 + gy * ju11)
-    vx, vy = k.vx_l, k.vy_l
-    curv = vx * (hess[0][0] * vx + hess[0][1] * vy) + vy * (hess[1][0] * vx + hess[1][1] * vy)
-    b1 = gx * k.a0[0] + gy * k.a0[1] + curv
+    (g00, g01), (g10, g11) = hess
+    row0, row1, b1, h_dot = type_iv_rows(grad[0], grad[1], g00, g01, g10, g11,
+                                         (ju00, ju01, ju10, ju11), k.a0, k.vx_l, k.vy_l)
     hr = 0.5 * p.r
-    return (row1, (hr, hr)), (b1, 0.0), gx * vx + gy * vy
+    return ((row0, row1), (hr, hr)), (b1, 0.0), h_dot
+
+
+def type_iv_rows(gx: Value, gy: Value, g00: Value, g01: Value, g10: Value, g11: Value,
+                 ju: tuple[Value, Value, Value, Value], a0: tuple[Value, Value], vx: Value,
+                 vy: Value) -> tuple[Value, Value, Value, Value]:
+    """Type IV's first row (eqs. 29-31) for ``h_1`` with gradient ``g`` and Hessian
+    ``G = [[g00, g01], [g10, g11]]`` at ``P_l``: ``h_1'' = Phi_0 u + b_1`` with
+
+        Phi_0 = g^T Ju,   b_1 = g.a0 + P_l'^T G P_l',   h_1' = g.P_l'
+
+    Returns ``(Phi_00, Phi_01, b_1, h_1')``; the second row is ``(r/2, r/2)``, drift 0.
+    """
+    ju00, ju01, ju10, ju11 = ju
+    curv = vx * (g00 * vx + g01 * vy) + vy * (g10 * vx + g11 * vy)
+    return (gx * ju00 + gy * ju10, gx * ju01 + gy * ju11, gx * a0[0] + gy * a0[1] + curv,
+            gx * vx + gy * vy)
+
+
+def signed_distance_rows(nx: Value, ny: Value, tx: Value, ty: Value, kappa: Value, h: Value,
+                         ju: tuple[Value, Value, Value, Value], a0: tuple[Value, Value],
+                         vx: Value, vy: Value) -> tuple[Value, Value, Value, Value]:
+    """:func:`type_iv_rows` for ``h_1`` the signed distance (eq. 30): gradient the left normal
+    ``n``, Hessian ``-k / (1 - k h) t t^T`` (:func:`~dpf_control.geometry.distance_hessian`)."""
+    q = -kappa / (1.0 - kappa * h)
+    qtx, qty = q * tx, q * ty
+    return type_iv_rows(nx, ny, qtx * tx, qtx * ty, qtx * ty, qty * ty, ju, a0, vx, vy)
 
 
 def type_iv_implicit(k: Kinematics, p: RobotParams,

@@ -44,10 +44,11 @@ the model the linearised outputs see a disturbance,
     both: the adaptive torque removes the structured error, the observer what is left (delay,
     unmodelled effects) and the transients while the estimates converge.
 
-Every function takes an ``ops`` namespace (:data:`FLOAT_OPS` or :data:`ARRAY_OPS`) for the few
-operations that differ between floats and arrays (``where``, ``clip``, ``tanh``); the rest is
-arithmetic, so :class:`~dpf_control.controller.Controller` and
-:class:`~dpf_control.batch.BatchController` run the same code.
+Every function takes an ``ops`` namespace (:data:`~dpf_control.ops.FLOAT_OPS` or
+:data:`~dpf_control.ops.ARRAY_OPS`) for the few operations that differ between floats and arrays
+(``where``, ``clip``, ``tanh``); the rest is arithmetic, so
+:class:`~dpf_control.controller.Controller` and :class:`~dpf_control.batch.BatchController` run
+the same code.
 """
 
 from __future__ import annotations
@@ -58,8 +59,7 @@ from dataclasses import dataclass, fields
 from types import SimpleNamespace
 from typing import Any
 
-import numpy as np
-
+from dpf_control.ops import ARRAY_OPS, FLOAT_OPS
 from dpf_sim.model import bias_torques
 from dpf_sim.params import RobotParams
 
@@ -67,24 +67,9 @@ LAWS = ('paper', 'integral', 'dob', 'adaptive', 'adaptive_dob')
 """Names of the laws; ``paper`` is the exact law of the paper."""
 PARAM_NAMES = ('m_c', 'm_w', 'I_c', 'I_w', 'f_v', 'f_c')
 """Order of the adaptive parameters ``theta``."""
-
-
-def _clip_float(x: float, lo: float, hi: float) -> float:
-    return lo if x < lo else hi if x > hi else x
-
-
-def _where_float(cond: bool, a: float, b: float) -> float:
-    return a if cond else b
-
-
-FLOAT_OPS = SimpleNamespace(clip=_clip_float, where=_where_float, tanh=math.tanh)
-"""Operations on plain floats (one robot)."""
-def _clip_array(x: np.ndarray, lo: Any, hi: Any) -> np.ndarray:
-    return np.minimum(np.maximum(x, lo), hi)   # np.clip costs several times more
-
-
-ARRAY_OPS = SimpleNamespace(clip=_clip_array, where=np.where, tanh=np.tanh)
-"""Operations on numpy arrays (a batch)."""
+__all__ = ['ARRAY_OPS', 'FLOAT_OPS', 'LAWS', 'PARAM_NAMES', 'LawConfig', 'LawState', 'adapt',
+           'adapt_constants', 'adaptive_torque', 'nominal_theta', 'observe', 'outer',
+           'remember', 'scales_of', 'theta_bounds']
 
 
 @dataclass(frozen=True)

@@ -280,14 +280,26 @@ def test_failure_flags() -> None:
 
 # --- the controller step by step --------------------------------------------------------------
 
+STEP_RTOL = 1e-12
+"""Scalar and batch steps share their arithmetic (dpf_control.control_step, law, robust) and
+differ only where libm and numpy differ by an ulp or two (the batch's sin/cos kernel, ``tanh``,
+``atan2``, ``hypot``): a few 1e-15 relative at most, measured."""
+
+
+def _close(a: float, b: float) -> bool:
+    return abs(a - b) <= STEP_RTOL * max(1.0, abs(b))
+
+
+@pytest.mark.parametrize('mode', ['path_following', 'trajectory_tracking'])
 @pytest.mark.parametrize('law', robust.LAWS)
-def test_controller_step_matches_including_invalid_input(law: str) -> None:
+def test_controller_step_matches_including_invalid_input(law: str, mode: str) -> None:
     """Random measurements, one robot with a NaN in between: outputs and kept state as the
-    scalar controller's (which returns 'invalid' and leaves its state alone), for each law."""
+    scalar controller's (which returns 'invalid' and leaves its state alone), for each law and
+    mode, to a relative 1e-12 (STEP_RTOL)."""
     rng = np.random.default_rng(4)
     n = 6
     # measurements jump about at random: no re-acquisition (which the batch leaves out)
-    cfg = ControllerConfig(relocate_distance=100.0, law=LawConfig(law=law))
+    cfg = ControllerConfig(mode=mode, relocate_distance=100.0, law=LawConfig(law=law))
     poses = np.column_stack([rng.uniform(-1, 9, n), rng.uniform(-1, 8, n),
                              rng.uniform(-3, 3, n)])
     batch = BatchController(MIXED, cfg, n)
@@ -295,6 +307,7 @@ def test_controller_step_matches_including_invalid_input(law: str) -> None:
     singles = [Controller(cfg) for _ in range(n)]
     for ctl, pose in zip(singles, poses, strict=True):
         ctl.set_path(MIXED, *pose)
+    regimes = set()
     for k in range(40):
         meas = np.column_stack([poses + rng.normal(0, 0.3, (n, 3)) * k / 10,
                                 rng.uniform(-1, 2, n), rng.uniform(-1, 1, n)])
@@ -308,15 +321,16 @@ def test_controller_step_matches_including_invalid_input(law: str) -> None:
                 assert out.regime[i] == INVALID and ref.regime == 'invalid'
                 assert out.tau_r[i] == 0.0 and out.tau_l[i] == 0.0 and out.failed[i]
                 continue
+            regimes.add(ref.regime)
             assert REGIMES[out.regime[i]] == ref.regime
             assert out.segment[i] == ref.segment
-            assert out.tau_r[i] == pytest.approx(ref.tau_r, abs=1e-9)
-            assert out.tau_l[i] == pytest.approx(ref.tau_l, abs=1e-9)
-            assert out.h1[i] == pytest.approx(ref.h1, abs=1e-12)
-            assert out.det_phi[i] == pytest.approx(ref.det_phi, abs=1e-12)
+            for name in ('tau_r', 'tau_l', 'h1', 'det_phi', 'speed_error', 'x_ref', 'y_ref'):
+                got, want = float(getattr(out, name)[i]), getattr(ref, name)
+                assert _close(got, want) or (math.isnan(got) and math.isnan(want)), \
+                    (k, i, name, got, want)
             assert bool(out.saturated[i]) == ref.saturated
             assert bool(out.finished[i]) == ref.finished
-            assert out.speed_error[i] == pytest.approx(ref.speed_error, abs=1e-12)
+    assert regimes == ({'tracking'} if mode == 'trajectory_tracking' else {'follow', 'align'})
 
 
 def test_controller_rejects_bad_configs() -> None:

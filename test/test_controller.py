@@ -226,21 +226,23 @@ def test_idle_without_path_and_no_nan_on_bad_measurement() -> None:
 
 
 def test_nan_in_one_torque_gives_zero_torques(monkeypatch) -> None:
+    from dpf_control import control_step
+
     ctl = Controller(ControllerConfig(law=PAPER_LAW))
     ctl.set_path(LINE_YX, 0.0, 0.0, 0.0)
-    monkeypatch.setattr(ctl._inner, 'torque', lambda u, v, w: (1.0, math.nan))
+    monkeypatch.setattr(control_step, 'computed_torque', lambda *_args: (1.0, math.nan))
     out = ctl.step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
     assert (out.tau_r, out.tau_l) == (0.0, 0.0) and out.saturated
 
 
 def test_a_singular_decoupling_matrix_gives_zero_torque_not_an_exception(monkeypatch) -> None:
-    from dpf_control import controller as controller_module
+    from dpf_control import control_step
     from dpf_control.law import SingularError
 
     def singular(*_args, **_kw):
         raise SingularError('det = 0')
 
-    monkeypatch.setattr(controller_module, 'solve2', singular)
+    monkeypatch.setattr(control_step, 'solve2_terms', singular)
     ctl = Controller()
     ctl.set_path(LINE_YX, 0.0, 0.0, 0.0)
     out = ctl.step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)

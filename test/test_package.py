@@ -29,7 +29,8 @@ CORE_SIM_EXCLUDE = {'node.py'}
 CORE_CONTROL_PATTERNS = ('geometry.py', 'paths*.py', 'pathspec*.py', 'law.py', 'metrics*.py',
                          'controller.py', 'closed_loop.py', 'errors.py', 'cdr.py',
                          'velocity*.py', 'wheel_pi.py', 'pure_pursuit.py', 'stanley.py',
-                         'controllers.py', 'benchmark.py', 'compare.py')
+                         'controllers.py', 'benchmark.py', 'compare.py', 'control_step.py',
+                         'ops.py')
 FORBIDDEN_EXACT = {'rclpy', 'rosbags', 'mcap', 'mcap_ros2', 'rosbag2_py'}
 FORBIDDEN_SUFFIXES = ('_msgs', '_srvs', '_interfaces')
 FORBIDDEN_PREFIXES = ('rosidl', 'rclpy', 'rosbags', 'mcap')
