@@ -519,7 +519,10 @@ class BatchController:
                     if name == 'sigma':
                         continue
                     new = getattr(st, name)
-                    if isinstance(new, tuple):
+                    if name == 'primed':     # a robot's filters start at its first valid one
+                        primed = np.where(valid, new, old)
+                        st.primed = True if primed.all() else primed
+                    elif isinstance(new, tuple):
                         setattr(st, name, tuple(np.where(valid, a, b)
                                                 for a, b in zip(new, old, strict=True)))
                     elif isinstance(new, np.ndarray):

@@ -136,7 +136,8 @@ class LawState:
     Attributes: ``y1``, ``d1`` (distance observer), ``y2``, ``d2`` (speed observer), ``i1``,
     ``i2`` (integrals), ``w1``, ``w2`` (the commands of the last step), ``theta`` (6 estimates),
     ``filt`` (8 filtered signals: v, w, w^2, v w, sigma_r, sigma_l, tau_r, tau_l),
-    ``tau`` (torques of the last step), ``primed`` (filters initialised, one flag for all).
+    ``tau`` (torques of the last step), ``primed`` (filters initialised: a bool, or in a
+    batch a bool for all or a per-robot mask, for robots whose measurements start later).
     """
 
     def __init__(self, model: RobotParams, zero: Any = 0.0) -> None:
@@ -272,7 +273,8 @@ def adapt(st: LawState, k: Any, ops: Any, dt: Any, v: Any, w: Any, hold: Any) ->
     s_l = ops.tanh(k.inv_eps * ((v - bw) * inv_r))
     st.sigma = (v, w, s_r, s_l)
     tau_r, tau_l = st.tau
-    if not st.primed:
+    primed = st.primed
+    if primed is False:
         st.filt = (v, w, w * w, v * w, s_r, s_l, tau_r, tau_l)
         st.primed = True
         return
@@ -315,6 +317,13 @@ def adapt(st: LawState, k: Any, ops: Any, dt: Any, v: Any, w: Any, hold: Any) ->
            clip(i_w + step * s3 * (acc_r * e_r + acc_l * e_l), low[3], high[3]),
            clip(f_v + step * s4 * (nfr * e_r + nfl * e_l), low[4], high[4]),
            clip(f_c + step * s5 * (fsr * e_r + fsl * e_l), low[5], high[5]))
+    if primed is not True:
+        # robots not primed yet (per-robot mask): their filters start at this measurement,
+        # their estimates wait for the next one
+        start = (v, w, w * w, v * w, s_r, s_l, tau_r, tau_l)
+        st.filt = tuple(ops.where(primed, f, s) for f, s in zip(st.filt, start, strict=True))
+        hold = ops.not_(primed) if hold is False else hold | ops.not_(primed)
+        st.primed = True
     if hold is False:
         st.theta = new
     elif hold is not True:

@@ -333,6 +333,37 @@ def test_controller_step_matches_including_invalid_input(law: str, mode: str) ->
     assert regimes == ({'tracking'} if mode == 'trajectory_tracking' else {'follow', 'align'})
 
 
+@pytest.mark.parametrize('mode', ['path_following', 'trajectory_tracking'])
+def test_a_robot_whose_first_measurement_is_invalid_starts_its_law_later(mode: str) -> None:
+    """The adaptive law's filters start at a robot's first valid measurement, in the batch as
+    in the scalar controller, whatever the other robots measure then (a batch once started
+    every robot's filters at the first step, valid or not)."""
+    cfg = ControllerConfig(mode=mode, relocate_distance=100.0)
+    assert cfg.law.adaptive
+    n = 3
+    poses = np.zeros((n, 3))
+    batch = BatchController(MIXED, cfg, n)
+    batch.reset(*poses.T)
+    singles = [Controller(cfg) for _ in range(n)]
+    for ctl in singles:
+        ctl.set_path(MIXED, 0.0, 0.0, 0.0)
+    rng = np.random.default_rng(9)
+    for k in range(12):
+        meas = np.zeros((n, 5))
+        meas[:, 3:] = rng.uniform(-1.0, 1.0, (n, 2))
+        desired = np.full(n, 1.0)
+        if k == 0:
+            desired[1] = math.inf          # robot 1: invalid first measurement
+        out = batch.step(0.01 * k, *meas.T, desired)
+        for i, ctl in enumerate(singles):
+            ref = ctl.step(0.01 * k, *meas[i], float(desired[i]))
+            assert REGIMES[out.regime[i]] == ref.regime
+            assert _close(float(out.tau_r[i]), ref.tau_r), (k, i, out.tau_r[i], ref.tau_r)
+            assert _close(float(out.tau_l[i]), ref.tau_l), (k, i, out.tau_l[i], ref.tau_l)
+            assert not ref.saturated          # the estimates are updated every step
+    assert batch.law_state.theta[0][1] != cfg.model.m_c
+
+
 def test_controller_rejects_bad_configs() -> None:
     with pytest.raises(ValueError, match='one mode'):
         BatchController(LINE, [ControllerConfig(), ControllerConfig(mode='trajectory_tracking')],

@@ -287,6 +287,11 @@ state_value = st.one_of(st.floats(-30.0, 30.0), any_float)
        st.lists(st.tuples(state_value, state_value, state_value, state_value, state_value,
                           state_value), min_size=1, max_size=4),
        st.floats(0.5, 400.0), st.sampled_from([0.0, 0.3, -0.6]))
+# an invalid first measurement: the adaptive law's filters start at the next one in both cores
+@example(0, 'trajectory_tracking', [(0.0, 0.0, 0.0, 0.0, 0.0, math.inf),
+                                    (0.0, 0.0, 0.0, 0.0, 1.0, 0.0),
+                                    (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+                                    (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)], 1.0, 0.0)
 def test_controller_step_gives_bounded_finite_torques(which, mode, states, limit, big_l):
     path = CONTROL_PATHS[which]
     # the states jump about at random: no re-acquisition (which the batch core leaves out)
