@@ -271,6 +271,9 @@ class BatchPlant:
         w' = Q (tau_r - tau_l) - 2 Q c m_c d v w - (Q f / c) w
         (x_c, y_c)' = R(phi) (v, d w),   phi' = w,   theta_{r,l}' = (v +- b w) / r
 
+    (the ``w^2`` and ``v w`` terms are ``-H^-1 C(nu)``, the bias of
+    :func:`~dpf_sim.model.bias_torques`, folded into per-robot coefficients with a payload's
+    ``s_x`` for ``m_c d``; ``test_batch`` checks them against :class:`Plant`, which calls it).
     RK4 commutes with this linear change of variables, so the result is the one of
     :class:`Plant` up to rounding (``1e-15``-ish). Each stage ``k`` evaluates ``R(phi_k)`` as
     ``R(phi) R(delta_k)`` with the small stage angle ``delta_k`` (``phi_k = phi + delta_k``),
