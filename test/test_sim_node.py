@@ -28,6 +28,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from dpf_control import cdr
+from dpf_control.geometry import wrap_angle
 from dpf_control.resources import config_file
 from dpf_control.rosutil import call_service, spin_for, spin_until
 from dpf_sim import model
@@ -51,10 +52,6 @@ def _yaw(msg: Odometry) -> float:
     q = msg.pose.pose.orientation
     assert q.x == 0.0 and q.y == 0.0
     return 2.0 * math.atan2(q.z, q.w)
-
-
-def _wrap(angle: float) -> float:
-    return math.atan2(math.sin(angle), math.cos(angle))
 
 
 class Probe:
@@ -156,7 +153,7 @@ def test_lockstep_odometry_matches_plant(ros_context, executor) -> None:
         assert msg.header.frame_id == 'odom' and msg.child_frame_id == 'base_link'
         assert abs(msg.pose.pose.position.x - xo) < 1e-12
         assert abs(msg.pose.pose.position.y - yo) < 1e-12
-        assert abs(_wrap(_yaw(msg) - yaw)) < 1e-12
+        assert abs(wrap_angle(_yaw(msg) - yaw)) < 1e-12
         assert abs(msg.twist.twist.linear.x - model.forward_speed(x[5], x[6], params)) < 1e-12
         assert abs(msg.twist.twist.angular.z - model.yaw_rate(x[5], x[6], params)) < 1e-12
         assert not any(msg.pose.covariance) and not any(msg.twist.covariance)
