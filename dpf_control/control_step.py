@@ -68,7 +68,8 @@ LawInputs = tuple[robust.LawState, Any, Value, Mask, Mask, Mask, Mask]
 (torques at the limit last step, invalid input); ``restart``: the distance observer restarts at
 the measurement (the segment changed, or ``follow`` was not the regime last step);
 ``integral``, ``dob``: the parts of the law in use (``False``, ``True`` or per-robot masks).
-A plain tuple, as the results below: a NamedTuple costs about 0.3 us a step to make.
+A plain tuple, as the results below: the scalar step makes them on every call, and a
+NamedTuple costs far more to make than a tuple.
 """
 
 
