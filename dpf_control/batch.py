@@ -448,7 +448,7 @@ class BatchController:
         self.segment = np.where(valid, seg, self.segment)
         tx, ty, h, kappa = proj.tx, proj.ty, proj.distance, proj.curvature
         align = k.direction * (tx * cs + ty * sn)
-        follow = control_step.follow_regime(self.follow, align, kappa, h, k, ARRAY_OPS)
+        follow = control_step.follow_regime(k, self.follow, align, kappa, h, ARRAY_OPS)
         follow = np.where(valid, follow, self.follow)
         self.follow = follow
         stopping = self.stop_at_end & (seg == segs.count - 1)

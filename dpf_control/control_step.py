@@ -75,7 +75,7 @@ NamedTuple costs far more to make than a tuple.
 
 # --- path following ----------------------------------------------------------------------------
 
-def follow_regime(following: Mask, align: Value, kappa: Value, h: Value, k: Any, ops: Any
+def follow_regime(k: Any, following: Mask, align: Value, kappa: Value, h: Value, ops: Any
                   ) -> Mask:
     """The regime after this measurement (``True``: ``follow``, ``False``: ``align``).
 

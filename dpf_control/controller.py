@@ -411,7 +411,7 @@ class Controller:
         nx, ny = proj.normal
         h, kappa = proj.distance, proj.curvature
         align = k.direction * (tx * cs + ty * sn)  # cos(psi)
-        follow = follow_regime(self.regime == 'follow', align, kappa, h, k, FLOAT_OPS)
+        follow = follow_regime(k, self.regime == 'follow', align, kappa, h, FLOAT_OPS)
         self.regime = 'follow' if follow else 'align'
         stopping = self.config.stop_at_end and self.segment == len(path.segments) - 1
         remaining = path.segments[-1].length - proj.s
