@@ -53,6 +53,7 @@ class Plant:
         self._c = params.c
         self._d = params.d
         self._mcd = mp.s_x
+        self._fv = options.wheel_friction
         self._fc = options.coulomb_friction
         self._inv_eps = 1.0 / options.coulomb_speed
 
@@ -76,7 +77,7 @@ class Plant:
         cs, sn = math.cos(phi), math.sin(phi)
         dw = self._d * w
         c_r, c_l = bias_torques(self._mcd, hr, c, v, w)
-        fr = self.options.wheel_friction
+        fr = self._fv
         f_r = tau_r - fr * nu_r - c_r
         f_l = tau_l - fr * nu_l - c_l
         if self._fc:
