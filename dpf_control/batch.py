@@ -326,7 +326,6 @@ class BatchController:
         self._loop = control_step.loop_constants(lambda fn: col(lambda c, j: fn(c)))
         self.e = self._loop.e
         self.direction = self._loop.direction
-        self.max_speed = self._loop.max_speed
         self.cos_exit = self._loop.cos_exit
         self.stop_at_end = np.asarray(col(lambda c, j: 1.0 if c.stop_at_end else 0.0)) != 0.0
         self.segment = np.zeros(size, dtype=np.intp)
@@ -422,8 +421,7 @@ class BatchController:
                 hold = False                     # no robot held: no masking needed
             robust.adapt(self.law_state, self.law_constants, ARRAY_OPS, self._law_dt, v, w,
                          hold)
-        v_d = np.maximum(-self.max_speed, np.minimum(self.max_speed, vdes))
-        v_d = np.where(v_d * self.direction < 0.0, 0.0, v_d)
+        v_d = control_step.desired_speed(self._loop, vdes, ARRAY_OPS)
         if trig is None:
             cs, sn = np.empty(n), np.empty(n)
             sincos(np.asarray(phi, dtype=float), sn, cs, np.empty((3, n)))

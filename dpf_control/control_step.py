@@ -73,6 +73,13 @@ NamedTuple costs far more to make than a tuple.
 """
 
 
+def desired_speed(k: Any, v_desired: Value, ops: Any) -> Value:
+    """``v_d``: the desired speed clamped to ``+-max_speed``; one against the direction of
+    travel set by ``L`` is 0 (the platform stops on the path)."""
+    v_d = ops.maximum(-k.max_speed, ops.minimum(k.max_speed, v_desired))
+    return ops.where(v_d * k.direction < 0.0, 0.0, v_d)
+
+
 # --- path following ----------------------------------------------------------------------------
 
 def follow_regime(k: Any, following: Mask, align: Value, kappa: Value, h: Value, ops: Any

@@ -68,6 +68,7 @@ from typing import Any, NamedTuple
 
 from dpf_control import robust
 from dpf_control.control_step import (
+    desired_speed,
     follow_accelerations,
     follow_regime,
     loop_constants,
@@ -367,9 +368,7 @@ class Controller:
         if not all(map(math.isfinite, (t, x_o, y_o, phi, v, w, v_desired))):
             return ControlOutput(0.0, 0.0, self.segment, math.nan, math.nan, math.nan,
                                  math.nan, 'invalid', False, False)
-        v_d = max(-cfg.max_speed, min(cfg.max_speed, v_desired))
-        if v_d * cfg.direction < 0.0:
-            v_d = 0.0
+        v_d = desired_speed(self._loop, v_desired, FLOAT_OPS)
         reason = self._relocation_due(t, x_o, y_o)
         if reason is not None:
             self.relocate(x_o, y_o, phi, reason)

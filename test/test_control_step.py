@@ -105,6 +105,7 @@ def test_outer_loops_are_the_same_on_floats_and_arrays() -> None:
     cases = [
         (control_step.follow_regime, (follows, align, kappa, h)),
         (control_step.distance_command, (h, h_dot, v_ref)),
+        (control_step.desired_speed, (column(-9, 9),)),
         (control_step.speed_command, (v_ref, v, column(-1, 5), mask(), column(-1, 1), mask(),
                                       column(-3, 3))),
         (control_step.plan_feedforward, (column(0.2, 3), column(-2, 2), mask(), column(-1, 1),
