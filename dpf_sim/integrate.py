@@ -22,7 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from dpf_sim.model import mass_properties, reduced_inertia_matrix
+from dpf_sim.model import bias_torques, mass_properties, reduced_inertia_matrix
 from dpf_sim.params import PlantOptions, RobotParams
 
 State = tuple[float, float, float, float, float, float, float]
@@ -53,6 +53,7 @@ class Plant:
         self._c = params.c
         self._d = params.d
         self._mcd = mp.s_x
+        self._fv = options.wheel_friction
         self._fc = options.coulomb_friction
         self._inv_eps = 1.0 / options.coulomb_speed
 
@@ -75,11 +76,10 @@ class Plant:
         w = c * (nu_r - nu_l)
         cs, sn = math.cos(phi), math.sin(phi)
         dw = self._d * w
-        force = -self._mcd * w * w
-        moment = self._mcd * v * w
-        fr = self.options.wheel_friction
-        f_r = tau_r - fr * nu_r - (hr * force + c * moment)
-        f_l = tau_l - fr * nu_l - (hr * force - c * moment)
+        c_r, c_l = bias_torques(self._mcd, hr, c, v, w)
+        fr = self._fv
+        f_r = tau_r - fr * nu_r - c_r
+        f_l = tau_l - fr * nu_l - c_l
         if self._fc:
             f_r -= self._fc * math.tanh(self._inv_eps * nu_r)
             f_l -= self._fc * math.tanh(self._inv_eps * nu_l)
@@ -272,6 +272,9 @@ class BatchPlant:
         w' = Q (tau_r - tau_l) - 2 Q c m_c d v w - (Q f / c) w
         (x_c, y_c)' = R(phi) (v, d w),   phi' = w,   theta_{r,l}' = (v +- b w) / r
 
+    (the ``w^2`` and ``v w`` terms are ``-H^-1 C(nu)``, the bias of
+    :func:`~dpf_sim.model.bias_torques`, folded into per-robot coefficients with a payload's
+    ``s_x`` for ``m_c d``; ``test_batch`` checks them against :class:`Plant`, which calls it).
     RK4 commutes with this linear change of variables, so the result is the one of
     :class:`Plant` up to rounding (``1e-15``-ish). Each stage ``k`` evaluates ``R(phi_k)`` as
     ``R(phi) R(delta_k)`` with the small stage angle ``delta_k`` (``phi_k = phi + delta_k``),

@@ -44,9 +44,10 @@ the model the linearised outputs see a disturbance,
     both: the adaptive torque removes the structured error, the observer what is left (delay,
     unmodelled effects) and the transients while the estimates converge.
 
-Every function takes an ``ops`` namespace (:data:`FLOAT_OPS` or :data:`ARRAY_OPS`) for the few
-operations that differ between floats and arrays (``where``, ``clip``, ``tanh``); the rest is
-arithmetic, so :class:`~dpf_control.core.controller.Controller` and
+Every function takes an ``ops`` namespace (:data:`~dpf_control.core.ops.FLOAT_OPS` or
+:data:`~dpf_control.core.ops.ARRAY_OPS`) for the few operations that differ between floats and
+arrays (``where``, ``clip``, ``tanh``); the rest is arithmetic, so
+:class:`~dpf_control.core.controller.Controller` and
 :class:`~dpf_control.core.batch.BatchController` run the same code.
 """
 
@@ -58,32 +59,17 @@ from dataclasses import dataclass, fields
 from types import SimpleNamespace
 from typing import Any
 
-import numpy as np
-
+from dpf_control.core.ops import ARRAY_OPS, FLOAT_OPS
+from dpf_sim.model import bias_torques
 from dpf_sim.params import RobotParams
 
 LAWS = ('paper', 'integral', 'dob', 'adaptive', 'adaptive_dob')
 """Names of the laws; ``paper`` is the exact law of the paper."""
 PARAM_NAMES = ('m_c', 'm_w', 'I_c', 'I_w', 'f_v', 'f_c')
 """Order of the adaptive parameters ``theta``."""
-
-
-def _clip_float(x: float, lo: float, hi: float) -> float:
-    return lo if x < lo else hi if x > hi else x
-
-
-def _where_float(cond: bool, a: float, b: float) -> float:
-    return a if cond else b
-
-
-FLOAT_OPS = SimpleNamespace(clip=_clip_float, where=_where_float, tanh=math.tanh)
-"""Operations on plain floats (one robot)."""
-def _clip_array(x: np.ndarray, lo: Any, hi: Any) -> np.ndarray:
-    return np.minimum(np.maximum(x, lo), hi)   # np.clip costs several times more
-
-
-ARRAY_OPS = SimpleNamespace(clip=_clip_array, where=np.where, tanh=np.tanh)
-"""Operations on numpy arrays (a batch)."""
+__all__ = ['ARRAY_OPS', 'FLOAT_OPS', 'LAWS', 'PARAM_NAMES', 'LawConfig', 'LawState', 'adapt',
+           'adapt_constants', 'adaptive_torque', 'nominal_theta', 'observe', 'outer',
+           'remember', 'scales_of', 'theta_bounds']
 
 
 @dataclass(frozen=True)
@@ -150,7 +136,8 @@ class LawState:
     Attributes: ``y1``, ``d1`` (distance observer), ``y2``, ``d2`` (speed observer), ``i1``,
     ``i2`` (integrals), ``w1``, ``w2`` (the commands of the last step), ``theta`` (6 estimates),
     ``filt`` (8 filtered signals: v, w, w^2, v w, sigma_r, sigma_l, tau_r, tau_l),
-    ``tau`` (torques of the last step), ``primed`` (filters initialised, one flag for all).
+    ``tau`` (torques of the last step), ``primed`` (filters initialised: a bool, or in a
+    batch a bool for all or a per-robot mask, for robots whose measurements start later).
     """
 
     def __init__(self, model: RobotParams, zero: Any = 0.0) -> None:
@@ -263,11 +250,11 @@ def adaptive_torque(st: LawState, k: Any, ops: Any, u0: Any, u1: Any, v: Any, w:
         s_r, s_l = ops.tanh(k.inv_eps * nu_r), ops.tanh(k.inv_eps * nu_l)
     else:  # computed by adapt() for this measurement
         s_r, s_l = st.sigma[2], st.sigma[3]
-    force = m_c * (a_v - k.d * w * w) + 2.0 * m_w * a_v
-    moment = (i_c + m_c * k.dd + m_w * k.bb2 + k.im2) * a_w + m_c * k.d * v * w
-    hf, cm = k.hr * force, k.c * moment
-    return (hf + cm + i_w * u0 + f_v * nu_r + f_c * s_r,
-            hf - cm + i_w * u1 + f_v * nu_l + f_c * s_l)
+    c_r, c_l = bias_torques(m_c * k.d, k.hr, k.c, v, w)
+    hf = k.hr * ((m_c + 2.0 * m_w) * a_v)
+    cm = k.c * ((i_c + m_c * k.dd + m_w * k.bb2 + k.im2) * a_w)
+    return (hf + cm + c_r + i_w * u0 + f_v * nu_r + f_c * s_r,
+            hf - cm + c_l + i_w * u1 + f_v * nu_l + f_c * s_l)
 
 
 def adapt(st: LawState, k: Any, ops: Any, dt: Any, v: Any, w: Any, hold: Any) -> None:
@@ -286,7 +273,8 @@ def adapt(st: LawState, k: Any, ops: Any, dt: Any, v: Any, w: Any, hold: Any) ->
     s_l = ops.tanh(k.inv_eps * ((v - bw) * inv_r))
     st.sigma = (v, w, s_r, s_l)
     tau_r, tau_l = st.tau
-    if not st.primed:
+    primed = st.primed
+    if primed is False:
         st.filt = (v, w, w * w, v * w, s_r, s_l, tau_r, tau_l)
         st.primed = True
         return
@@ -329,6 +317,13 @@ def adapt(st: LawState, k: Any, ops: Any, dt: Any, v: Any, w: Any, hold: Any) ->
            clip(i_w + step * s3 * (acc_r * e_r + acc_l * e_l), low[3], high[3]),
            clip(f_v + step * s4 * (nfr * e_r + nfl * e_l), low[4], high[4]),
            clip(f_c + step * s5 * (fsr * e_r + fsl * e_l), low[5], high[5]))
+    if primed is not True:
+        # robots not primed yet (per-robot mask): their filters start at this measurement,
+        # their estimates wait for the next one
+        start = (v, w, w * w, v * w, s_r, s_l, tau_r, tau_l)
+        st.filt = tuple(ops.where(primed, f, s) for f, s in zip(st.filt, start, strict=True))
+        hold = ops.not_(primed) if hold is False else hold | ops.not_(primed)
+        st.primed = True
     if hold is False:
         st.theta = new
     elif hold is not True:
