@@ -4,7 +4,7 @@
 # Write floats with a decimal point (0.0, not 0): the parameter types are fixed.
 # "read-only" parameters are fixed at start; the others can be changed at run time
 # (set_parameters); values out of range or invalid are refused with a reason.
-/dpf_simulator:
+/**/dpf_simulator:
   ros__parameters:
     # wait in the lifecycle state unconfigured for a lifecycle manager (configure, activate);
     # false: configure and activate at start; read-only

@@ -249,7 +249,7 @@ def test_shipped_yaml_matches_the_declared_parameters(ros_context) -> None:
     from dpf_control.core.controller_params import SPEC_TABLE
 
     path = config_file('controller.yaml')
-    values = yaml.safe_load(path.read_text())['/dpf_controller']['ros__parameters']
+    values = yaml.safe_load(path.read_text())['/**/dpf_controller']['ros__parameters']
     assert set(values) == set(SPEC_TABLE)
     for name, value in values.items():
         assert value == SPEC_TABLE[name].default, name

@@ -208,3 +208,37 @@ def test_run_and_demo_take_a_namespace(tmp_path, monkeypatch, capsys) -> None:
     assert seen['namespace'] == '/robot_c'
     assert demo.main(['--out', str(tmp_path / 'out'), '--only', 'mixed_path']) == 0
     assert seen['namespace'] == '/'
+
+
+@pytest.mark.parametrize('shipped,node_class,name', [
+    ('controller.yaml', ControllerNode, 'k_p'), ('sim.yaml', SimulatorNode, 'noise.seed')])
+def test_the_shipped_parameter_files_reach_a_node_in_a_namespace(tmp_path, shipped, node_class,
+                                                                 name) -> None:
+    """``--params-file config/<node>.yaml`` applies to the node in any namespace (its key is
+    ``/**/<node>``): a changed value arrives at ``/r1/<node>``."""
+    import yaml
+    from conftest import DOMAIN_ID
+
+    from dpf_control.analysis.resources import config_file
+
+    text = config_file(shipped).read_text()
+    data = yaml.safe_load(text)
+    (key,) = data
+    params = data[key]['ros__parameters']
+    group, _, leaf = name.rpartition('.')
+    (params[group] if group else params)[leaf] = 3 if name == 'noise.seed' else 3.0
+    file = tmp_path / shipped
+    file.write_text(yaml.safe_dump(data))
+    context = rclpy.Context()
+    rclpy.init(args=['--ros-args', '--params-file', str(file)], context=context,
+               domain_id=DOMAIN_ID)
+    try:
+        node = node_class(context=context, namespace='/r1')
+        try:
+            assert node.get_fully_qualified_name() == f'/r1/{node.get_name()}'
+            assert node.get_parameter(name).value == 3
+        finally:
+            node.destroy_node()
+    finally:
+        context.try_shutdown()
+        context.destroy()

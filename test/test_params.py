@@ -31,7 +31,7 @@ def test_shipped_yaml_is_written_from_the_table(name: str) -> None:
 @pytest.mark.parametrize(('name', 'specs', 'node'), [
     ('controller.yaml', NODE_SPECS, 'dpf_controller'), ('sim.yaml', SIM_SPECS, 'dpf_simulator')])
 def test_yaml_values_are_the_defaults_with_their_types(name, specs, node) -> None:
-    data = yaml.safe_load(shipped_files()[name])[f'/{node}']['ros__parameters']
+    data = yaml.safe_load(shipped_files()[name])[f'/**/{node}']['ros__parameters']
     flat = {}
     for key, value in data.items():
         if isinstance(value, dict):   # sim.yaml's groups
@@ -61,7 +61,7 @@ def test_yaml_text_writes_floats_that_stay_floats() -> None:
     specs = [ParamSpec('small', 1e-05, 'a small number'), ParamSpec('g.big', 1e300, 'big'),
              ParamSpec('g.inf', math.inf, 'no limit'), ParamSpec('s', "it's", 'quoted')]
     text = yaml_text('n', specs, nested=True)
-    values = yaml.safe_load(text)['/n']['ros__parameters']
+    values = yaml.safe_load(text)['/**/n']['ros__parameters']
     assert values == {'small': 1e-05, 'g': {'big': 1e300, 'inf': math.inf}, 's': "it's"}
 
 

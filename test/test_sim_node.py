@@ -122,8 +122,8 @@ def _flatten(tree: dict[str, Any], prefix: str = '') -> dict[str, Any]:
 
 def _yaml_parameters(path: Path) -> dict[str, Any]:
     data = yaml.safe_load(path.read_text())
-    assert list(data) == ['/dpf_simulator']
-    return _flatten(data['/dpf_simulator']['ros__parameters'])
+    assert list(data) == ['/**/dpf_simulator']
+    return _flatten(data['/**/dpf_simulator']['ros__parameters'])
 
 
 # --- lockstep against the pure core -----------------------------------------------------------
@@ -493,7 +493,7 @@ def test_params_file_overrides(ros_context, executor, tmp_path: Path) -> None:
     sim.destroy_node()
 
     data = yaml.safe_load(shipped.read_text())
-    ros = data['/dpf_simulator']['ros__parameters']
+    ros = data['/**/dpf_simulator']['ros__parameters']
     ros['robot']['m_c'] = 60.0
     ros['control_period'] = 0.02
     ros['wheel_joints'] = ['r_joint', 'l_joint']

@@ -134,11 +134,12 @@ def _comment(text: str, indent: int) -> list[str]:
 
 def yaml_text(node: str, specs: Sequence[ParamSpec], header: Sequence[str] = (),
               nested: bool = False) -> str:
-    """The parameter file of ``node``: ``/<node>: ros__parameters:`` with every spec's default,
+    """The parameter file of ``node``: ``/**/<node>: ros__parameters:`` (the node in any
+    namespace, so ``-r __ns:=/r1`` keeps the file's values) with every spec's default,
     each under a comment with its description and constraints (``header``: comment lines
     at the top). ``nested`` writes ``a.b`` as ``b`` under ``a:`` (one level)."""
     lines = [f'# {h}'.rstrip() for h in header]
-    lines += [f'/{node}:', ' ' * INDENT + 'ros__parameters:']
+    lines += [f'/**/{node}:', ' ' * INDENT + 'ros__parameters:']
     base = 2 * INDENT
     group = None
     for spec in specs:
