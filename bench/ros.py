@@ -414,8 +414,9 @@ def start_loop(g: Graph, processes: bool,
     from rclpy.parameter import Parameter
     from visualization_msgs.msg import MarkerArray
 
-    from dpf_control.node import LATCHED, ControllerNode
+    from dpf_control.node import ControllerNode
     from dpf_control.pathspec import parse_spec_text
+    from dpf_control.qos import LATCHED
     from dpf_control.tools.path_cli import to_message
 
     if processes:
@@ -512,12 +513,13 @@ def _no_op_subscriber(g: Graph) -> Any:
     from rclpy.node import Node
 
     from dpf_control import topics as tp
+    from dpf_control.qos import qos_profile
     from dpf_control.recorder import DEFAULT_DEPTH
 
     node = g.add(Node('bench_no_op', context=g.context))
     for spec in tp.DEFAULT_TOPICS:
         node.create_subscription(tp.message_class(spec.msgtype), spec.name, lambda _data: None,
-                                 tp.qos_profile(spec, depth=DEFAULT_DEPTH), raw=True)
+                                 qos_profile(spec, depth=DEFAULT_DEPTH), raw=True)
     return node
 
 
@@ -758,7 +760,7 @@ def play(bag: Path, rate: float) -> tuple[Any, list[int]]:
     from rclpy.node import Node
 
     from dpf_control.player import Player
-    from dpf_control.topics import qos_profile
+    from dpf_control.qos import qos_profile
 
     arrivals: list[int] = []
     with graph() as g:
@@ -864,7 +866,8 @@ class _Feeder:
         from std_msgs.msg import Float64MultiArray
 
         from dpf_control import cdr
-        from dpf_control.node import LATCHED, ControllerNode
+        from dpf_control.node import ControllerNode
+        from dpf_control.qos import LATCHED
 
         self.g = g
         self.ctl = g.add(ControllerNode(context=g.context))

@@ -59,7 +59,6 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -70,6 +69,7 @@ from dpf_control.controllers import make_controller, reconfigure
 from dpf_control.errors import PathError
 from dpf_control.geometry import yaw_from_quaternion, yaws_from_quaternions
 from dpf_control.paths import MARKER_MAX_POINTS, Path, from_poses, polylines, rows_array
+from dpf_control.qos import LATCHED
 from dpf_control.rosutil import (
     LatestWorker,
     Tap,
@@ -86,10 +86,6 @@ REPEAT_THROTTLE = 10.0
 """Least wall seconds between two warnings about odometry stamps that do not advance."""
 PREPARED_POLL = 0.02
 """Wall seconds between two looks for a path the worker has prepared."""
-
-LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                     reliability=ReliabilityPolicy.RELIABLE)
-
 
 def _without_gc(work: Callable[[bytes], Any]) -> Callable[[bytes], Any]:
     """``work`` with Python's cyclic garbage collector paused: building a large path allocates

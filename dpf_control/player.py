@@ -54,11 +54,11 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParam
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from dpf_control import topics as tp
 from dpf_control.bag import BagError, BagInfo, BagMessage, BagTopic, bag_info, read_messages
+from dpf_control.qos import profile
 
 DEFAULT_DEPTH = 100
 """History depth of the player's volatile publishers."""
@@ -446,12 +446,7 @@ class Player(Node):
             return
         spec = tp.topic_spec(name)
         latched = topic.latched if topic.qos else spec is not None and spec.latched
-        qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=1 if latched else DEFAULT_DEPTH,
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-        )
+        qos = profile(1 if latched else DEFAULT_DEPTH, latched=latched)
         self._publishers_by_topic[name] = self.create_publisher(msg_class, out_name, qos)
 
     def _srv(self, action: Callable[[], object], word: str) -> Callable[[Any, Any], Any]:

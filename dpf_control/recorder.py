@@ -74,6 +74,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
+from dpf_control import qos
 from dpf_control import topics as tp
 from dpf_control.bag import (
     DEFAULT_CHUNK_SIZE,
@@ -371,12 +372,7 @@ class RecorderNode(Node):
         return self.bag.message_counts()
 
     def _qos(self, *, latched: bool, reliable: bool) -> QoSProfile:
-        return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=self.depth,
-            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-        )
+        return qos.profile(self.depth, latched=latched, reliable=reliable)
 
     def _wants(self, name: str) -> bool:
         if self._exclude is not None and self._exclude.search(name):

@@ -41,6 +41,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 
 from dpf_control import topics as tp
+from dpf_control.qos import qos_profile
 from dpf_control.recorder import RecorderNode, RecordSummary
 from dpf_control.rosutil import make_executor, spin_until
 from dpf_control.scenario import Run
@@ -142,9 +143,9 @@ class Driver(Node):
         self.clock_count = 0
         self._next_speed = 1
         self._path_pub = self.create_publisher(type(to_message(run.path, 'odom', None)),
-                                               tp.PATH.name, tp.qos_profile(tp.PATH))
+                                               tp.PATH.name, qos_profile(tp.PATH))
         self._speed_pub = self.create_publisher(Float64, tp.DESIRED_SPEED.name,
-                                                tp.qos_profile(tp.DESIRED_SPEED))
+                                                qos_profile(tp.DESIRED_SPEED))
         self.create_subscription(Clock, '/clock', self._on_clock, 10)
 
     def graph_ready(self, recorded_in_process: bool) -> bool:

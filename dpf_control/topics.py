@@ -3,8 +3,8 @@
 Nodes, the recorder, the player and the offline tools take topic names and types from here, so a
 rename happens once. Type strings use the ROS 2 form ``package/msg/Name``.
 
-This module imports no ROS package at import time; :func:`qos_profile` and
-:func:`message_class` import ``rclpy`` and the message packages when called.
+This module imports no ROS package at import time; :func:`message_class` imports the message
+packages when called. The rclpy QoS profiles for these topics are in :mod:`dpf_control.qos`.
 
 >>> ODOM.name, ODOM.msgtype
 ('/odom', 'nav_msgs/msg/Odometry')
@@ -16,10 +16,7 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, NamedTuple
-
-if TYPE_CHECKING:
-    from rclpy.qos import QoSProfile
+from typing import NamedTuple
 
 
 class TopicSpec(NamedTuple):
@@ -71,24 +68,6 @@ so the writers keep a deeper history than the default."""
 def topic_spec(name: str) -> TopicSpec | None:
     """The package's spec of topic ``name``, or ``None`` for a foreign topic."""
     return TOPICS_BY_NAME.get(name)
-
-
-def qos_profile(topic: TopicSpec | str, depth: int = DEFAULT_DEPTH) -> QoSProfile:
-    """The QoS to publish or subscribe ``topic`` with: reliable, keep-last ``depth``.
-
-    Latched topics (``/path``) are transient-local: a late subscriber still gets the last
-    ``depth`` messages. Foreign topic names get volatile durability.
-    """
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    spec = topic_spec(topic) if isinstance(topic, str) else topic
-    latched = spec is not None and spec.latched
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-    )
 
 
 def message_class(msgtype: str) -> type:

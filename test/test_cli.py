@@ -14,8 +14,9 @@ from std_msgs.msg import Float64
 
 from dpf_control.paths import from_poses
 from dpf_control.pathspec import parse_spec_text
+from dpf_control.qos import qos_profile
 from dpf_control.rosutil import spin_until
-from dpf_control.topics import DESIRED_SPEED, PATH, qos_profile
+from dpf_control.topics import DESIRED_SPEED, PATH
 
 SPEC = 'start 0 0 0; line 5; arc 3 90; line 4; arc -2 90'
 

@@ -12,8 +12,9 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray
 
 from dpf_control.geometry import Arc, Line
-from dpf_control.node import LATCHED, ControllerNode
+from dpf_control.node import ControllerNode
 from dpf_control.paths import Path, to_poses
+from dpf_control.qos import LATCHED
 from dpf_control.rosutil import spin_until
 from dpf_sim.node import SimulatorNode
 from dpf_sim.params import RobotParams

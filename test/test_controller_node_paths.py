@@ -13,9 +13,10 @@ from std_msgs.msg import Float64MultiArray
 from test_controller_node import MIXED, path_msg
 from visualization_msgs.msg import MarkerArray
 
-from dpf_control.node import LATCHED, ControllerNode
+from dpf_control.node import ControllerNode
 from dpf_control.paths import MARKER_MAX_POINTS, Path, to_poses
 from dpf_control.pathspec import parse_spec_text
+from dpf_control.qos import LATCHED
 from dpf_control.rosutil import spin_until
 
 pytestmark = pytest.mark.ros

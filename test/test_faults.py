@@ -23,8 +23,9 @@ from std_srvs.srv import Trigger
 
 from dpf_control import cdr
 from dpf_control.geometry import Arc, Line
-from dpf_control.node import LATCHED, ControllerNode
+from dpf_control.node import ControllerNode
 from dpf_control.paths import Path
+from dpf_control.qos import LATCHED
 from dpf_control.rosutil import call_service, spin_for, spin_until
 from dpf_control.tools.path_cli import to_message
 from dpf_sim.node import SimulatorNode

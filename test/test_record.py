@@ -19,6 +19,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from dpf_control import topics as tp
 from dpf_control.bag import bag_info, jazzy_typestore, mcap_path, read_messages
+from dpf_control.qos import qos_profile
 from dpf_control.recorder import RecorderNode, clock_ns
 from dpf_control.rosutil import spin_for, spin_until
 
@@ -94,7 +95,7 @@ def test_records_package_topics_readable_by_rosbags_and_mcap(ros_context, execut
     pub_node = Node('publisher', context=ros_context)
     executor.add_node(pub_node)
     pubs = {
-        name: pub_node.create_publisher(type(msg), name, tp.qos_profile(name))
+        name: pub_node.create_publisher(type(msg), name, qos_profile(name))
         for name, msg in samples.items()
     }
     pubs[tp.PATH.name].publish(samples[tp.PATH.name])  # latched, before the recorder exists
@@ -180,8 +181,9 @@ def test_in_process_tap_records_what_a_subscription_records(ros_context, executo
     from std_msgs.msg import Float64
 
     from dpf_control.geometry import Line
-    from dpf_control.node import LATCHED, ControllerNode
+    from dpf_control.node import ControllerNode
     from dpf_control.paths import Path
+    from dpf_control.qos import LATCHED
     from dpf_control.runner import IN_PROCESS
     from dpf_control.tools.path_cli import to_message
     from dpf_sim.node import SimulatorNode
@@ -565,7 +567,7 @@ def test_compressed_split_recording_with_its_time_base(ros_context, executor, tm
     executor.add_node(recorder)
     node = Node('speed', context=ros_context)
     executor.add_node(node)
-    pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, tp.qos_profile(tp.DESIRED_SPEED))
+    pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, qos_profile(tp.DESIRED_SPEED))
     wait_matched(executor, [pub], recorder)
     for i in range(300):
         pub.publish(Float64(data=float(i)))
@@ -619,7 +621,7 @@ def test_full_disk_stops_the_recording_with_one_error(ros_context, executor, tmp
     writer._file = _FullDisk(writer._file, room=2000)
     node = Node('speed', context=ros_context)
     executor.add_node(node)
-    pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, tp.qos_profile(tp.DESIRED_SPEED))
+    pub = node.create_publisher(Float64, tp.DESIRED_SPEED.name, qos_profile(tp.DESIRED_SPEED))
     wait_matched(executor, [pub], recorder)
     for i in range(400):
         pub.publish(Float64(data=float(i)))

@@ -16,6 +16,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from dpf_control import topics as tp
 from dpf_control.bag import BagRecorder, make_qos, read_messages
 from dpf_control.player import Player
+from dpf_control.qos import qos_profile
 from dpf_control.rosutil import call_service, spin_for, spin_until
 
 pytestmark = pytest.mark.ros
@@ -72,7 +73,7 @@ class Sink:
                     tp.message_class(spec.msgtype),
                     name,
                     lambda data, name=name: self.got[name].append((time.monotonic(), data)),
-                    tp.qos_profile(spec, depth=200),
+                    qos_profile(spec, depth=200),
                     raw=True,
                 )
             )
@@ -363,7 +364,7 @@ class RawSink:
         executor.add_node(self.node)
         self.got: list[bytes] = []
         self.sub = self.node.create_subscription(Odometry, topic, self.got.append,
-                                                 tp.qos_profile(tp.ODOM, depth=500), raw=True)
+                                                 qos_profile(tp.ODOM, depth=500), raw=True)
 
 
 def test_several_bags_merge_in_time_order_remapped(ros_context, executor, bag, tmp_path):

@@ -17,8 +17,9 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from dpf_control import pathspec, plant_study
-from dpf_control.node import LATCHED, ControllerNode
+from dpf_control.node import ControllerNode
 from dpf_control.paths import to_poses
+from dpf_control.qos import LATCHED
 from dpf_control.rosutil import spin_until
 from dpf_sim.node import SimulatorNode
 from dpf_sim.params import RobotParams

@@ -170,8 +170,9 @@ def publish(parser: argparse.ArgumentParser, args: argparse.Namespace,
         parser.error(str(err))
     from nav_msgs.msg import Path as PathMsg
 
+    from dpf_control.qos import qos_profile
     from dpf_control.tools.publish import publish_once
-    from dpf_control.topics import PATH, qos_profile
+    from dpf_control.topics import PATH
 
     msg = to_message(path, args.frame, args.dense)
     form = f'dense, every {args.dense:g} m' if args.dense else 'sparse'

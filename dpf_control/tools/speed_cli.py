@@ -46,8 +46,9 @@ def main(argv: list[str] | None = None) -> int:
     def body() -> int:
         from std_msgs.msg import Float64
 
+        from dpf_control.qos import qos_profile
         from dpf_control.tools.publish import publish_once
-        from dpf_control.topics import DESIRED_SPEED, qos_profile
+        from dpf_control.topics import DESIRED_SPEED
 
         print(f'{args.topic}: {args.speed:g} m/s')
         # Ctrl-C and SIGTERM: rclpy's own handlers shut the node down (as in dpf_path)
