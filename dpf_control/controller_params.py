@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import fields
 
+from dpf_control import validate
 from dpf_control.controller import ControllerConfig, Gains
 from dpf_control.robust import LAWS, LawConfig
 from dpf_control.velocity_params import PARAMETERS as VELOCITY_PARAMETERS
@@ -79,14 +80,10 @@ def config_from_values(values: dict[str, object]) -> ControllerConfig:
                                     float(values['model.m_w_factor']))  # type: ignore[arg-type]
     gains = Gains(**{k: float(values[k]) for k in  # type: ignore[arg-type]
                      ('k_p', 'k_d', 'k_v', 'k_heading_p', 'k_heading_d', 'k_stop')})
-    fit = float(values['fit_tolerance'])  # type: ignore[arg-type]
-    if not (math.isfinite(fit) and fit > 0.0):
-        raise ValueError(f'fit_tolerance must be positive, got {fit}')
+    validate.number(values['fit_tolerance'], 'fit_tolerance', positive=True)
     if int(values['state_decimation']) < 1:  # type: ignore[call-overload]
         raise ValueError('state_decimation must be >= 1')
-    speed = float(values['desired_speed'])  # type: ignore[arg-type]
-    if not math.isfinite(speed):
-        raise ValueError(f'desired_speed must be finite, got {speed}')
+    validate.number(values['desired_speed'], 'desired_speed')
     law = LawConfig(law=str(values['law']),
                     **{k: float(values[f'law.{k}']) for k in LAW_KEYS})  # type: ignore[arg-type]
     return ControllerConfig(

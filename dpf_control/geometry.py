@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dpf_control.errors import PathError
+from dpf_control.validate import number
 
 Point = tuple[float, float]
 Vector = tuple[float, float]
@@ -68,16 +69,6 @@ def _wrap_low(angle: float) -> float:
     return -math.pi if r == math.pi else r
 
 
-def _number(value: object, name: str) -> float:
-    try:
-        number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as err:
-        raise PathError(f'{name} must be a number, got {value!r}') from err
-    if not math.isfinite(number):
-        raise PathError(f'{name} must be finite, got {number}')
-    return number
-
-
 def _point(value: object, name: str) -> Point:
     try:
         items = tuple(value)  # type: ignore[call-overload]
@@ -85,7 +76,8 @@ def _point(value: object, name: str) -> Point:
         raise PathError(f'{name} must be an (x, y) pair, got {value!r}') from err
     if isinstance(value, str) or len(items) != 2:
         raise PathError(f'{name} must be an (x, y) pair, got {value!r}')
-    return (_number(items[0], f'{name} x'), _number(items[1], f'{name} y'))
+    return (number(items[0], f'{name} x', error=PathError),
+            number(items[1], f'{name} y', error=PathError))
 
 
 def _bounded(point: Point, name: str) -> Point:
@@ -96,7 +88,7 @@ def _bounded(point: Point, name: str) -> Point:
 
 
 def _radius(value: object, name: str) -> float:
-    radius = _number(value, name)
+    radius = number(value, name, error=PathError)
     if not MIN_RADIUS <= radius <= MAX_RADIUS:
         raise PathError(f'{name} must be within [{MIN_RADIUS:g}, {MAX_RADIUS:g}] m (curvature '
                         f'at most {MAX_CURVATURE:g} 1/m), got {radius:.6g}')
@@ -215,8 +207,9 @@ class Line:
     def from_heading(cls, start: Sequence[float], heading: float, length: float) -> Line:
         """The line of ``length`` metres from ``start`` in direction ``heading``."""
         start_pt = _bounded(_point(start, 'Line start'), 'Line start')
-        heading = wrap_angle(_number(heading, 'Line heading'))   # exact for any finite
-        length = _number(length, 'Line length')
+        # exact for any finite heading
+        heading = wrap_angle(number(heading, 'Line heading', error=PathError))
+        length = number(length, 'Line length', error=PathError)
         if not length > MIN_LENGTH:
             raise PathError(f'Line length must be more than {MIN_LENGTH} m, got {length}')
         if not length <= 4.0 * MAX_COORDINATE:
@@ -296,10 +289,10 @@ class Arc:
     def __post_init__(self) -> None:
         center = _point(self.center, 'Arc center')
         radius = _radius(self.radius, 'Arc radius')
-        start_angle = _number(self.start_angle, 'Arc start_angle')
+        start_angle = number(self.start_angle, 'Arc start_angle', error=PathError)
         if abs(start_angle) > LARGE_ANGLE:   # adding the sweep would lose it
             start_angle = math.remainder(start_angle, TAU)
-        sweep = _number(self.sweep, 'Arc sweep')
+        sweep = number(self.sweep, 'Arc sweep', error=PathError)
         if sweep == 0.0:
             raise PathError('Arc sweep must be nonzero')
         if abs(sweep) > TAU * (1.0 + SWEEP_SLACK):
@@ -333,9 +326,9 @@ class Arc:
                      sweep: float) -> Arc:
         """The arc leaving ``start`` with ``heading``, of ``radius`` > 0 and signed ``sweep``."""
         start_pt = _bounded(_point(start, 'Arc start'), 'Arc start')
-        heading = wrap_angle(_number(heading, 'Arc heading'))
+        heading = wrap_angle(number(heading, 'Arc heading', error=PathError))
         radius = _radius(radius, 'Arc radius')
-        sweep = _number(sweep, 'Arc sweep')
+        sweep = number(sweep, 'Arc sweep', error=PathError)
         if sweep == 0.0:
             raise PathError('Arc sweep must be nonzero')
         sigma = 1.0 if sweep > 0.0 else -1.0
@@ -456,7 +449,7 @@ def segment_through(start: Sequence[float], heading: float, end: Sequence[float]
     """
     p0 = _point(start, 'start')
     p1 = _point(end, 'end')
-    heading = wrap_angle(_number(heading, 'heading'))
+    heading = wrap_angle(number(heading, 'heading', error=PathError))
     dx, dy = p1[0] - p0[0], p1[1] - p0[1]
     chord = math.hypot(dx, dy)
     if not chord > MIN_LENGTH:

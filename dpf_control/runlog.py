@@ -188,7 +188,8 @@ def _wheel_order(names: Sequence[str]) -> tuple[int, int]:
     return 0, 1
 
 
-def _number(text: str) -> float:
+def _float_or_nan(text: str) -> float:
+    """A state value as recorded; NaN where it is not a number (a lenient read, no check)."""
     try:
         return float(text)
     except ValueError:
@@ -197,7 +198,7 @@ def _number(text: str) -> float:
 
 def _state_log(rows: list[tuple[int, dict[str, str]]]) -> ControllerStateLog:
     def col(key: str) -> np.ndarray:
-        return np.array([_number(values.get(key, 'nan')) for _, values in rows])
+        return np.array([_float_or_nan(values.get(key, 'nan')) for _, values in rows])
 
     def flag(key: str) -> np.ndarray:
         return np.array([values.get(key, '').lower() == 'true' for _, values in rows])

@@ -69,6 +69,7 @@ from typing import Any
 
 import yaml
 
+from dpf_control import validate
 from dpf_control.controller import ControllerConfig
 from dpf_control.controller_params import PARAMETERS, config_from_values
 from dpf_control.errors import PathError
@@ -166,23 +167,9 @@ class Run:
         return v
 
 
-def _number(value: Any, key: str, *, positive: bool = False, minimum: float | None = None,
-            maximum: float | None = None, allow_inf: bool = False, unit: str = '') -> float:
-    if isinstance(value, bool):
-        raise ScenarioError(f'{key}: expected a number, got {value!r}')
-    try:
-        number = float(value)
-    except (TypeError, ValueError) as err:
-        raise ScenarioError(f'{key}: expected a number, got {value!r}') from err
-    if math.isnan(number) or (math.isinf(number) and not allow_inf):
-        raise ScenarioError(f'{key}: must be finite, got {value!r}')
-    if positive and not number > 0.0:
-        raise ScenarioError(f'{key}: must be positive, got {value!r}')
-    if minimum is not None and number < minimum:
-        raise ScenarioError(f'{key}: must be >= {minimum:g}{unit}, got {value!r}')
-    if maximum is not None and number > maximum and not (allow_inf and math.isinf(number)):
-        raise ScenarioError(f'{key}: must be <= {maximum:g}{unit}, got {value!r}')
-    return number
+def _number(value: Any, key: str, **limits: Any) -> float:
+    """:func:`dpf_control.validate.number` in this module's terms (``key: must be ...``)."""
+    return validate.number(value, f'{key}:', error=ScenarioError, **limits)
 
 
 def _bounded(value: Any, key: str, bound: float, unit: str = '', why: str = '') -> float:

@@ -39,6 +39,8 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from dpf_control import validate
+
 RPP_SCALE = 2.0
 """Factor applied to Nav2's default lengths and speeds (see the module docstring)."""
 
@@ -48,12 +50,9 @@ def _check(obj: object, *, allow_zero: tuple[str, ...] = ()) -> None:
         value = getattr(obj, f.name)
         if isinstance(value, bool):
             continue
-        number = float(value)
-        if not math.isfinite(number):
-            raise ValueError(f'{f.name} must be a finite number, got {value}')
-        if number < 0.0 or (number == 0.0 and f.name not in allow_zero):
-            raise ValueError(f'{f.name} must be positive, got {value}')
-        object.__setattr__(obj, f.name, number)
+        zero_ok = f.name in allow_zero
+        object.__setattr__(obj, f.name, validate.number(
+            value, f.name, positive=not zero_ok, minimum=0.0 if zero_ok else None))
 
 
 @dataclass(frozen=True)

@@ -85,14 +85,14 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from dpf_control import cdr
+from dpf_control import cdr, validate
 from dpf_control.geometry import yaw_from_quaternion
 from dpf_control.rosutil import Tap, guarded, refuse_parameters, run_node, tapped
 from dpf_control.topics import STREAM_DEPTH
 from dpf_sim import model
 from dpf_sim.integrate import Plant
 from dpf_sim.noise import Measurement, MeasurementNoise, NoiseOptions
-from dpf_sim.params import CommandDelay, PlantOptions, RobotParams, as_number, check_finite
+from dpf_sim.params import CommandDelay, PlantOptions, RobotParams
 
 NODE_NAME = 'dpf_simulator'
 MODES = ('lockstep', 'realtime')
@@ -193,22 +193,15 @@ class SimConfig:
 
 
 def _finite(name: str, value: Any) -> float:
-    return check_finite(f'parameter {name}', value)
+    return validate.number(value, f'parameter {name}')
 
 
 def _positive(name: str, value: Any, allow_inf: bool = False) -> float:
-    out = as_number(f'parameter {name}', value)
-    if math.isnan(out) or out <= 0.0 or (math.isinf(out) and not allow_inf):
-        raise ValueError(f'parameter {name} must be > 0{"" if allow_inf else " and finite"}, '
-                         f'got {out}')
-    return out
+    return validate.number(value, f'parameter {name}', positive=True, allow_inf=allow_inf)
 
 
 def _non_negative(name: str, value: Any) -> float:
-    out = _finite(name, value)
-    if out < 0.0:
-        raise ValueError(f'parameter {name} must be >= 0, got {out}')
-    return out
+    return validate.number(value, f'parameter {name}', minimum=0.0)
 
 
 def build_config(values: Mapping[str, Any]) -> SimConfig:

@@ -17,7 +17,12 @@ from typing import Any
 
 
 def as_number(name: str, value: Any) -> float:
-    """``float(value)``; a ``ValueError`` naming ``name`` if it is not a number."""
+    """``float(value)``; a ``ValueError`` naming ``name`` if it is not a number.
+
+    The plant package has no dependency on :mod:`dpf_control`, whose
+    :func:`dpf_control.validate.number` checks every other user-given number; these two checks
+    are the plant parameters' own, with the same messages.
+    """
     try:
         return float(value)
     except (TypeError, ValueError) as err:

@@ -50,7 +50,7 @@ def test_mass_factors_scale_the_plant() -> None:
 @pytest.mark.parametrize('change,needle', [
     ({'colour': 'red'}, "unknown key(s) ['colour']"),
     ({'duration': -1}, 'duration: must be positive'),
-    ({'duration': 'long'}, 'duration: expected a number'),
+    ({'duration': 'long'}, 'duration: must be a number'),
     ({'desired_speed': float('nan')}, 'desired_speed: must be finite'),
     ({'desired_speed': [[0, 1], [0, 2]]}, 'schedule times must increase'),
     ({'path': 'line -5'}, 'path:'),
@@ -102,7 +102,7 @@ def test_scenario_and_variant_names_must_be_plain_names(name) -> None:
     ({'substeps': 1000}, 'substeps: must be <= 100'),
     ({'desired_speed': 1e9}, "desired_speed: must be in [-6, 6] m/s (the controller's max_"),
     ({'desired_speed': [[0, 1], [1, -7]]}, 'desired_speed[1] v: must be in [-6, 6] m/s'),
-    ({'desired_speed': [[0, 1], [1, 'x']]}, 'desired_speed[1] v: expected a number'),
+    ({'desired_speed': [[0, 1], [1, 'x']]}, 'desired_speed[1] v: must be a number'),
     ({'desired_speed': 7, 'controller': {'max_speed': 8.0}}, None),
     ({'initial': {'speed': 50}}, 'initial.speed: must be in [-6, 6] m/s'),
     ({'initial': {'x': 1e300}}, 'initial.x: must be in [-1e+06, 1e+06] m'),

@@ -31,6 +31,7 @@ import sys
 import time
 from typing import TextIO
 
+from dpf_control import validate
 from dpf_control.controller import MODES, ControllerConfig
 from dpf_control.errors import PathError
 from dpf_control.tools.cli import add_debug_flag, run_tool, sigterm_interrupts, split_ros_args
@@ -45,13 +46,8 @@ MAX_CHUNK = 100_000
 
 
 def _number(text: str, what: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{what}: {text!r} is not a number') from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f'{what}: {text!r} is not finite')
-    return value
+    """A finite number (:func:`dpf_control.validate.number`) as argparse reports errors."""
+    return validate.number(text, what, error=argparse.ArgumentTypeError)
 
 
 def bounded(kind: type, low: float | None, high: float | None, unit: str = '',
