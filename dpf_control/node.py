@@ -127,6 +127,10 @@ class ControllerNode(Node):
         """``/desired_speed`` messages refused (not finite, or the wrong sign for ``L``)."""
         self.repeated_stamps = 0
         """Odometry messages whose stamp did not advance although the state changed."""
+        self.refused_paths = 0
+        """``/path`` messages refused (the previous path, if any, kept)."""
+        self.invalid_odometry = 0
+        """Odometry messages with NaN/inf (or no orientation), answered with zero torque."""
         self._last_odom: cdr.OdometryFields | None = None   # the state last answered
         self._answer = (0.0, 0.0)
         self._sender = f'{self.get_fully_qualified_name()}#{secrets.token_hex(4)}'
@@ -243,6 +247,7 @@ class ControllerNode(Node):
         latest = None
         for msg, result, error in self._path_worker.results():
             if error is not None:
+                self.refused_paths += 1
                 count = self._pose_count(msg)
                 kept = 'keeping the previous path' if self.controller.path else 'no path yet'
                 reason = (str(error) if isinstance(error, ValueError)
@@ -318,6 +323,7 @@ class ControllerNode(Node):
         if self.controller.path is None:
             return
         if not all(map(math.isfinite, (x, y, yaw, v, w))):
+            self.invalid_odometry += 1
             self.get_logger().error('odometry with NaN/inf: zero torque sent',
                                     throttle_duration_sec=LOG_THROTTLE)
             self._publish_torque(0.0, 0.0, odom.sec, odom.nanosec)

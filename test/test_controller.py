@@ -221,8 +221,14 @@ def test_idle_without_path_and_no_nan_on_bad_measurement() -> None:
     out = ctl.step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
     assert out.regime == 'idle' and out.tau_r == 0.0 and out.tau_l == 0.0
     ctl.set_path(LINE_YX, 0.0, 0.0, 0.0)
-    out = ctl.step(0.0, math.nan, 0.0, 0.0, 0.0, 0.0, 1.0)
-    assert math.isfinite(out.tau_r) and math.isfinite(out.tau_l)
+    for bad in range(7):                 # NaN or inf in each of t, x, y, phi, v, w, v_d
+        args = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+        args[bad] = math.nan if bad % 2 else -math.inf
+        out = ctl.step(*args)
+        assert (out.tau_r, out.tau_l) == (0.0, 0.0) and out.regime == 'invalid', bad
+        assert not out.saturated and not out.finished, bad
+    out = ctl.step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)     # a good measurement: control again
+    assert out.regime != 'invalid' and (out.tau_r, out.tau_l) != (0.0, 0.0)
 
 
 def test_nan_in_one_torque_gives_zero_torques(monkeypatch) -> None:

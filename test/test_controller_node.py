@@ -149,16 +149,17 @@ def test_bad_paths_and_speeds_are_refused(ros_context, executor) -> None:
         'repeated': path_msg(np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])),
         'frame': path_msg(to_poses(MIXED), frame='map'),
     }
-    for name, msg in bad.items():
+    for count, (name, msg) in enumerate(bad.items(), start=1):
         probe.path_pub.publish(msg)
-        executor.spin_once(timeout_sec=0.05)
-        spin_until(executor, lambda: False, 0.2)
+        assert spin_until(executor, lambda n=count: ctl.refused_paths == n, 10.0), name
         assert ctl.controller.path is kept, name
         assert ctl._pending_path is None, name
     probe.speed_pub.publish(Float64(data=math.nan))
     probe.speed_pub.publish(Float64(data=1e6))
-    spin_until(executor, lambda: False, 0.3)
+    assert spin_until(executor, lambda: ctl.desired_speed != 1.0, 5.0)
+    assert ctl.refused_speeds == 1          # the NaN; 1e6 is clamped
     assert ctl.desired_speed == pytest.approx(ctl.controller.config.max_speed)
+    assert ctl.refused_paths == len(bad) and ctl.controller.path is kept
     assert all(math.isfinite(v) for tau in probe.torques for v in tau)
 
 

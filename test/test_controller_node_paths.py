@@ -89,6 +89,7 @@ def test_a_path_that_used_to_kill_the_node_is_refused(ros_context, executor, pos
     assert f.odom()
     kept = f.ctl.controller.path
     f.send_path(sparse_msg(poses))
+    assert spin_until(executor, lambda: f.ctl.refused_paths == 1, 30.0)
     for _ in range(5):
         assert f.odom()                      # still answering, on the kept path
     assert f.ctl.controller.path is kept
@@ -174,9 +175,26 @@ def test_zero_quaternions_are_refused(ros_context, executor) -> None:
     assert f.odom()
     assert f.torques[-1] != [0.0, 0.0]
     assert f.odom(q=(0.0, 0.0, 0.0, 0.0))        # no orientation: zero torque
-    assert f.torques[-1] == [0.0, 0.0]
+    assert f.torques[-1] == [0.0, 0.0] and f.ctl.invalid_odometry == 1
     assert f.odom(q=(0.0, 0.0, 0.0, 3.0))        # scaled: as (0, 0, 0, 1)
     assert f.torques[-1] != [0.0, 0.0]
+
+
+def test_odometry_with_nan_or_inf_is_answered_with_zero_torque(ros_context, executor) -> None:
+    f = Feeder(ros_context, executor)
+    f.send_path(path_msg(to_poses(MIXED)))
+    f.wait_path()
+    assert f.odom()
+    assert f.torques[-1] != [0.0, 0.0]
+    steps = f.ctl.steps
+    for count, bad in enumerate(({'x': math.nan}, {'y': math.inf}, {'v': -math.inf},
+                                 {'q': (0.0, 0.0, math.nan, 1.0)}), start=1):
+        assert f.odom(**bad), bad
+        assert f.torques[-1] == [0.0, 0.0], bad
+        assert f.ctl.invalid_odometry == count, bad
+    assert f.ctl.steps == steps                  # no control step on those
+    assert f.odom()                              # a good state: a control step again
+    assert f.torques[-1] != [0.0, 0.0] and f.ctl.steps == steps + 1
 
 
 def test_guarded_callbacks_log_and_fall_back(ros_context) -> None:

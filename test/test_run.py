@@ -74,7 +74,12 @@ def test_cli_prints_summary_and_bag(tmp_path, capsys) -> None:
     assert code == 0, out.err
     data = json.loads(out.out)
     assert [d['name'] for d in data] == ['a', 'b']
-    assert data[0]['metrics']['end_reached'] is False or data[0]['metrics']['progress'] > 5.0
+    a, b = data[0]['metrics'], data[1]['metrics']
+    # the 9.14 m path is not done in 6 s from rest; the run at half the speed gets about half
+    # as far (both start 0.5 m before the path and accelerate from rest)
+    assert a['path_length'] == pytest.approx(6.0 + math.pi) == b['path_length']
+    assert a['end_reached'] is False and b['end_reached'] is False
+    assert 4.0 < a['progress'] < 6.0 and 1.5 < b['progress'] < 3.0
     assert (tmp_path / 'bags' / 'a' / 'metadata.yaml').exists()
     assert (tmp_path / 'bags' / 'b' / 'metadata.yaml').exists()
     # refusing to overwrite
@@ -194,4 +199,3 @@ def test_bad_scenario_is_a_usage_error(tmp_path) -> None:
     proc = run_cli_subprocess(str(bad))
     assert proc.returncode == 2
     assert 'desired_speed' in proc.stderr
-    assert not math.isnan(0.0)
