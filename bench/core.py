@@ -12,6 +12,12 @@
 * ``core.controller.step.speed_plan``: the same with a binding speed plan (15 N m motors, arcs
   of R = 0.5 and 0.6 m at 3 m/s; target median <= 20 us), baseline the same run with the plan
   off; ``core.speed_plan.plan``: planning that path once (on a path or configuration change).
+* ``core.sincos.nN``, ``core.sincos_small.nN``: numpy's ``sin`` and ``cos`` (used by the batch
+  plant and the batch controller) per call on ``N = 1, 1000, 10000`` angles (one robot, the
+  sweep's default chunk, a large batch), against the hand-written fdlibm kernels of
+  :mod:`bench.sincos_kernels` in the same run (target at 1 and 1000: numpy no slower, ratio
+  <= 1). ``_small`` is for the RK4 stage angles (``|angle| <= 0.05``), against the short Taylor
+  series.
 * ``core.sweep``: :func:`dpf_control.sweep.run_sweep` runs/s (20 s at 0.01 s, 2 workers) and
   the time that makes for 10,000 runs (target <= 60 s).
 """
@@ -26,7 +32,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from bench import Row, per_call, percentile
+from bench import Row, per_call, percentile, sincos_kernels
 from dpf_control import closed_loop
 from dpf_control.batch import BatchController
 from dpf_control.controller import Controller, ControllerConfig
@@ -115,6 +121,40 @@ def plant_rows() -> list[Row]:
     return [Row('core.plant.step', value, 'us', baseline, 'ratio <= 2',
                 value / baseline <= 2.0, f'one robot, RK4 1 substep; median of 5 x {number}; '
                 'baseline: bench.core.make_reference')]
+
+
+def sincos_rows() -> list[Row]:
+    rng = np.random.default_rng(3)
+    rows = []
+    for kind, peak in (('sincos', math.pi), ('sincos_small', 0.05)):
+        for n in (1, 1000, 10_000):
+            angle = rng.uniform(-peak, peak, n)
+            s, c = np.empty(n), np.empty(n)
+            work = np.empty((3, n)) if kind == 'sincos' else np.empty(n)
+            kernel = getattr(sincos_kernels, kind)
+
+            def with_numpy(a: np.ndarray = angle, s: np.ndarray = s, c: np.ndarray = c) -> None:
+                np.sin(a, out=s)
+                np.cos(a, out=c)
+
+            def with_kernel(a: np.ndarray = angle, s: np.ndarray = s, c: np.ndarray = c,
+                            w: np.ndarray = work, k: Callable[..., None] = kernel) -> None:
+                k(a, s, c, w)
+
+            with_kernel()
+            assert np.allclose(s, np.sin(angle), rtol=0.0, atol=1e-15)
+            number = {1: 2000, 1000: 200}.get(n, 20)
+            ours_t, ref_t = [], []
+            for _ in range(5):  # interleaved, so that load on the machine hits both alike
+                ours_t += per_call(with_numpy, number, 1)
+                ref_t += per_call(with_kernel, number, 1)
+            value, baseline = statistics.median(ours_t) * 1e6, statistics.median(ref_t) * 1e6
+            target = n <= 1000      # one robot and the sweep's chunk: where it must not lose
+            rows.append(Row(f'core.{kind}.n{n}', value, 'us', baseline,
+                            'ratio <= 1' if target else '', value <= baseline if target else None,
+                            f'numpy sin+cos of {n} angles in +-{peak:g}; '
+                            f'baseline: bench.sincos_kernels.{kind}; median of 5 x {number}'))
+    return rows
 
 
 def _batch_plant_rate(n: int, repeats: int = 7) -> tuple[float, int]:
@@ -246,4 +286,5 @@ def speed_plan_rows() -> list[Row]:
                 f'plan_speed for that {path.length:.1f} m path, 0.05 m grid (per path change)')]
 
 
-BENCHMARKS = (plant_rows, batch_plant_rows, controller_rows, speed_plan_rows, sweep_rows)
+BENCHMARKS = (plant_rows, sincos_rows, batch_plant_rows, controller_rows, speed_plan_rows,
+              sweep_rows)

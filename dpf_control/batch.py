@@ -52,7 +52,7 @@ from dpf_control.controller import VELOCITY_MODES, ControllerConfig, speed_plan_
 from dpf_control.geometry import TAU, Arc, Line
 from dpf_control.paths import LOCATE_WINDOW, Path
 from dpf_control.robust import ARRAY_OPS, LawState
-from dpf_sim.integrate import BatchPlant, sincos
+from dpf_sim.integrate import BatchPlant
 from dpf_sim.model import reduced_inertia
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions, RobotParams
@@ -473,8 +473,8 @@ class BatchController:
         v_d = np.maximum(-self.max_speed, np.minimum(self.max_speed, vdes))
         v_d = np.where(v_d * self.direction < 0.0, 0.0, v_d)
         if trig is None:
-            cs, sn = np.empty(n), np.empty(n)
-            sincos(np.asarray(phi, dtype=float), sn, cs, np.empty((3, n)))
+            phi = np.asarray(phi, dtype=float)
+            cs, sn = np.cos(phi), np.sin(phi)
         else:
             cs, sn = trig
         # kinematics (law.kinematics)
@@ -945,7 +945,7 @@ def run_batch(
     peak = np.zeros(n)
     align_steps = np.zeros(n)
     nonfinite = np.zeros(n, dtype=bool)
-    cs, sn, work = np.empty(n), np.empty(n), np.empty((3, n))
+    cs, sn = np.empty(n), np.empty(n)
     tracking = ctl.mode == 'trajectory_tracking'
     out: BatchOutput | None = None
     h_true = np.zeros(n)
@@ -957,7 +957,8 @@ def run_batch(
                 new = changes.pop(0)[1]
                 plant.set_options(new if isinstance(new, PlantOptions) else list(new))
             phi = rows[2]
-            sincos(phi, sn, cs, work)
+            np.sin(phi, out=sn)
+            np.cos(phi, out=cs)
             x_o = rows[0] - d_p * cs
             y_o = rows[1] - d_p * sn
             v = hr_p * (rows[5] + rows[6])

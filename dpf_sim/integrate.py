@@ -10,9 +10,9 @@ payload is off the axis of symmetry).
 
 ``Plant`` steps one robot in plain Python floats (fast for one robot); ``BatchPlant`` steps
 ``N`` robots at once on ``(N, 7)`` numpy arrays, each robot with its own parameters if wanted,
-with the same results to rounding (``1e-12``). :func:`sincos` and :func:`sincos_small` are the
-vectorised sine and cosine it uses (numpy's call libm once per element, which would cost more
-than the rest of a batch step).
+with the same results to rounding (``1e-12``). Its sines and cosines are numpy's (``make
+bench`` row ``core.sincos``: no hand-written vectorised kernel beats them at the batch sizes
+used).
 """
 
 from __future__ import annotations
@@ -140,122 +140,8 @@ class Plant:
         return y  # type: ignore[return-value]
 
 
-# --- vectorised sine and cosine ----------------------------------------------------------------
-# numpy's float64 sin/cos call libm per element (10-20 ns each): in the batch they would cost more
-# than the rest of an RK4 step. These evaluate the same functions to ~1 ulp with a few ufuncs.
-
-_INV_PIO2 = 6.36619772367581382433e-01      # 2 / pi
-_PIO2_HI = 1.57079632673412561417e+00       # first 33 bits of pi / 2 (k * _PIO2_HI is exact)
-_PIO2_LO = 6.07710050650619224932e-11       # pi / 2 - _PIO2_HI
-_SIN_KERNEL = (1.58969099521155010221e-10, -2.50507602534068634195e-08,
-               2.75573137070700676789e-06, -1.98412698298579493134e-04,
-               8.33333333332248946124e-03)  # fdlibm __kernel_sin S6..S2 (S1 below)
-_SIN_S1 = -1.66666666666666324348e-01
-_COS_KERNEL = (-1.13596475577881948265e-11, 2.08757232129817482790e-09,
-               -2.75573143513906633035e-07, 2.48015872894767294178e-05,
-               -1.38888888888741095749e-03, 4.16666666666666019037e-02)  # C6..C1
-_QUAD_COS = np.array([1.0, 0.0, -1.0, 0.0])  # cos(q pi / 2)
-_QUAD_SIN = np.array([0.0, 1.0, 0.0, -1.0])  # sin(q pi / 2)
-_SINCOS_RANGE = 1e6                          # |angle| beyond this: numpy's sin/cos
-_TAYLOR_LIMIT = 2.0**-57                     # truncation error of the short series
-_SMALL_ANGLE = 0.8                           # sincos_small: numpy's sin/cos beyond this
-_TAYLOR_TERMS = 12
-# sin a = a (1 + z (-1/3! + z (1/5! - ...))), cos a = 1 + z (-1/2! + z (1/4! - ...)), z = a^2,
-# coefficients highest first; with n terms the remainder is below _TAYLOR_LIMIT for
-# |a| <= _SIN_BOUNDS[n - 1] (resp. _COS_BOUNDS[n - 1]).
-_SIN_TAYLOR = tuple((-1.0) ** j / math.factorial(2 * j + 1)
-                    for j in range(_TAYLOR_TERMS, 0, -1))
-_COS_TAYLOR = tuple((-1.0) ** j / math.factorial(2 * j) for j in range(_TAYLOR_TERMS, 0, -1))
-_SIN_BOUNDS = tuple((_TAYLOR_LIMIT * math.factorial(2 * n + 3)) ** (1.0 / (2 * n + 3))
-                    for n in range(1, _TAYLOR_TERMS + 1))
-_COS_BOUNDS = tuple((_TAYLOR_LIMIT * math.factorial(2 * n + 2)) ** (1.0 / (2 * n + 2))
-                    for n in range(1, _TAYLOR_TERMS + 1))
 _WORK_ROWS = 26
-_TRIG_REFRESH = 32   # BatchPlant.step: a full sincos at least every this many chained steps
-
-
-def _horner(z: np.ndarray, coefs: Sequence[float], out: np.ndarray) -> np.ndarray:
-    """``out = (((c0 z + c1) z + c2) ... ) z`` (the last coefficient is multiplied by z too)."""
-    np.multiply(z, coefs[0], out=out)
-    for coef in coefs[1:]:
-        np.add(out, coef, out=out)
-        np.multiply(out, z, out=out)
-    return out
-
-
-def sincos(angle: np.ndarray, sin_out: np.ndarray, cos_out: np.ndarray,
-           work: np.ndarray) -> None:
-    """``sin`` and ``cos`` of ``angle`` (1-D) into the given arrays, to about 1 ulp.
-
-    Cody-Waite reduction ``angle = k pi/2 + r`` (``|r| <= pi/4``), the fdlibm kernels for
-    ``sin r`` and ``cos r``, and the quadrant ``q = k mod 4``:
-    ``sin(angle) = sin r cos(q pi/2) + cos r sin(q pi/2)``, likewise ``cos``. ``work`` is
-    scratch of shape ``(3, n)``.
-    """
-    peak = float(np.max(np.abs(angle))) if angle.size else 0.0
-    if not peak < _SINCOS_RANGE:  # also NaN
-        np.sin(angle, out=sin_out)
-        np.cos(angle, out=cos_out)
-        return
-    k, r, z = work[0], work[1], work[2]
-    np.multiply(angle, _INV_PIO2, out=k)
-    np.rint(k, out=k)
-    np.multiply(k, _PIO2_HI, out=r)
-    np.subtract(angle, r, out=r)
-    np.multiply(k, _PIO2_LO, out=z)
-    np.subtract(r, z, out=r)
-    np.multiply(r, r, out=z)
-    # sin r = r + r z (S1 + z (S2 + ... + z S6))
-    s = _horner(z, _SIN_KERNEL, sin_out)
-    np.add(s, _SIN_S1, out=s)
-    np.multiply(s, z, out=s)
-    np.multiply(s, r, out=s)
-    np.add(s, r, out=s)
-    # cos r = 1 - z/2 + z^2 (C1 + z (C2 + ... + z C6))
-    c = _horner(z, _COS_KERNEL[:-1], cos_out)
-    np.add(c, _COS_KERNEL[-1], out=c)
-    np.multiply(c, z, out=c)
-    np.multiply(c, z, out=c)
-    np.multiply(z, -0.5, out=z)
-    np.add(z, 1.0, out=z)
-    np.add(c, z, out=c)
-    quadrant = k.astype(np.int64)
-    np.bitwise_and(quadrant, 3, out=quadrant)
-    qc = _QUAD_COS.take(quadrant)
-    qs = _QUAD_SIN.take(quadrant)
-    # sin(a) = s qc + c qs, cos(a) = c qc - s qs (products with 0 and +-1 are exact)
-    np.multiply(s, qs, out=r)
-    np.multiply(c, qs, out=z)
-    np.multiply(s, qc, out=s)
-    np.add(s, z, out=s)          # sin(angle)
-    np.multiply(c, qc, out=c)
-    np.subtract(c, r, out=c)     # cos(angle)
-
-
-def sincos_small(angle: np.ndarray, sin_out: np.ndarray, cos_out: np.ndarray,
-                 work: np.ndarray, peak: float | None = None) -> None:
-    """``sin`` and ``cos`` of small angles by a Taylor series cut where its remainder is below
-    ``2^-57`` for the largest ``|angle|`` (numpy's sin/cos beyond 0.8 rad). ``work``: ``(n,)``;
-    ``peak``: a bound on ``|angle|`` if the caller knows one.
-
-    The RK4 stage angles are small (``h |w|``, a few hundredths of a radian), where four or
-    five terms suffice.
-    """
-    if peak is None:
-        peak = float(np.max(np.abs(angle))) if angle.size else 0.0
-    if not peak <= _SMALL_ANGLE:
-        np.sin(angle, out=sin_out)
-        np.cos(angle, out=cos_out)
-        return
-    n_sin = next(n for n, bound in enumerate(_SIN_BOUNDS, start=1) if peak <= bound)
-    n_cos = next(n for n, bound in enumerate(_COS_BOUNDS, start=1) if peak <= bound)
-    z = work
-    np.multiply(angle, angle, out=z)
-    _horner(z, _SIN_TAYLOR[-n_sin:], sin_out)
-    np.multiply(sin_out, angle, out=sin_out)
-    np.add(sin_out, angle, out=sin_out)
-    _horner(z, _COS_TAYLOR[-n_cos:], cos_out)
-    np.add(cos_out, 1.0, out=cos_out)
+_TRIG_REFRESH = 32   # BatchPlant.step: full sine and cosine at least every this many steps
 
 
 class BatchPlant:
@@ -275,8 +161,8 @@ class BatchPlant:
     RK4 commutes with this linear change of variables, so the result is the one of
     :class:`Plant` up to rounding (``1e-15``-ish). Each stage ``k`` evaluates ``R(phi_k)`` as
     ``R(phi) R(delta_k)`` with the small stage angle ``delta_k`` (``phi_k = phi + delta_k``),
-    so only ``R(phi)`` of the start of a step needs a full sine and cosine; the stage rotations
-    ``R(delta_k)`` are short series (:func:`sincos_small`). States are worked on as ``(7, N)``
+    so ``R(phi)`` is carried from step to step (below) and each stage turns it by
+    ``R(delta_k)``. States are worked on as ``(7, N)``
     rows in place with preallocated work rows (:meth:`advance`); :meth:`step` returns a new
     ``(N, 7)`` array, a transposed view of such rows (Fortran order). When the state passed to
     :meth:`step` is the array it returned last, with ``phi`` unchanged, ``R(phi)`` is that
@@ -497,7 +383,8 @@ class BatchPlant:
         sub(nu_r, nu_l, w)
         mul(w, c, w)
         if trig is None:
-            sincos(phi, sn_own, cs_own, stage[0:3])
+            np.sin(phi, out=sn_own)
+            np.cos(phi, out=cs_own)
             cs, sn = cs_own, sn_own
         else:
             cs, sn = trig
@@ -561,10 +448,10 @@ class BatchPlant:
             prev, scale = first, 0.5 * h
             for k in range(3):
                 mul(prev[1], scale, delta)                  # delta_k, as phi' = w
-                peak = abs(scale) * max(abs(float(prev[1].max())), abs(float(prev[1].min())))
                 mul(prev[2:4], scale, stage[0:2])
                 add(first[0:2], stage[0:2], stage[0:2])
-                sincos_small(delta, sd, cd, z, peak)
+                np.sin(delta, out=sd)
+                np.cos(delta, out=cd)
                 accel(stage)
                 mul(stage[1], d, z)                         # R(delta_k) (v_k, d w_k)
                 mul(stage[0], cd, stage[4])
@@ -605,7 +492,8 @@ class BatchPlant:
             add(rows[0:2], tmp[0:2], rows[0:2])
             last = sub_index + 1 == substeps
             if not last or trig_out is not None:            # R(phi) of the next substep
-                sincos_small(delta, sd, cd, z)
+                np.sin(delta, out=sd)
+                np.cos(delta, out=cd)
                 new_cs, new_sn = trig_out if last and trig_out is not None else (cs_own, sn_own)
                 mul(cs, cd, tmp[0])
                 mul(sn, sd, z)

@@ -26,7 +26,7 @@ from dpf_control.controller import Controller, ControllerConfig, Gains
 from dpf_control.geometry import Arc, Line
 from dpf_control.paths import Path, circle
 from dpf_control.robust import LawConfig
-from dpf_sim.integrate import BatchPlant, Plant, sincos, sincos_small
+from dpf_sim.integrate import BatchPlant, Plant
 from dpf_sim.model import state_from_pose
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions, RobotParams
@@ -332,22 +332,6 @@ def test_controller_rejects_bad_configs() -> None:
 
 
 # --- the batch plant ----------------------------------------------------------------------------
-
-def test_sincos_to_an_ulp() -> None:
-    rng = np.random.default_rng(0)
-    for angles in (rng.uniform(-50.0, 50.0, 5000), rng.uniform(-1e5, 1e5, 500),
-                   np.array([0.0, -0.0, math.pi / 4, -math.pi / 4, math.pi, 1e7, -3e8])):
-        s, c = np.empty_like(angles), np.empty_like(angles)
-        sincos(angles, s, c, np.empty((3, angles.size)))
-        np.testing.assert_allclose(s, np.sin(angles), rtol=0.0, atol=4.5e-16)
-        np.testing.assert_allclose(c, np.cos(angles), rtol=0.0, atol=4.5e-16)
-    for peak in (1e-4, 0.01, 0.05, 0.3, 0.79, 2.0):
-        angles = rng.uniform(-peak, peak, 2000)
-        s, c = np.empty_like(angles), np.empty_like(angles)
-        sincos_small(angles, s, c, np.empty_like(angles))
-        np.testing.assert_allclose(s, np.sin(angles), rtol=4.5e-16, atol=1e-300)
-        np.testing.assert_allclose(c, np.cos(angles), rtol=0.0, atol=2.3e-16)
-
 
 @pytest.mark.parametrize('substeps', [1, 3])
 def test_batch_plant_matches_plant_for_driving_states(substeps: int) -> None:
