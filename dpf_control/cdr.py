@@ -1,9 +1,10 @@
 """CDR codecs of the messages on the lockstep hot path, in pure Python (``struct``, no ROS).
 
-A typed rclpy subscription deserialises every field of a message into Python objects (~37 µs
-for an Odometry) and a typed publish converts and serialises them again; the simulator and the
-controller need a handful of numbers. They subscribe raw (``raw=True`` delivers the CDR bytes),
-read those numbers here, and publish bytes built here (``Publisher.publish(bytes)``).
+A typed rclpy subscription deserialises every field of a message into Python objects (for an
+Odometry, more work than the control step itself) and a typed publish converts and serialises
+them again; the simulator and the controller need a handful of numbers. They subscribe raw
+(``raw=True`` delivers the CDR bytes), read those numbers here, and publish bytes built here
+(``Publisher.publish(bytes)``).
 
 The format is ROS 2's plain CDR (XCDR1): a 4-byte encapsulation header ``00 01 00 00`` (little
 endian; ``00 00 00 00`` is big endian), then the fields in declaration order, each primitive

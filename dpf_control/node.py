@@ -90,7 +90,7 @@ PREPARED_POLL = 0.02
 def _without_gc(work: Callable[[bytes], Any]) -> Callable[[bytes], Any]:
     """``work`` with Python's cyclic garbage collector paused: building a large path allocates
     hundreds of thousands of objects, which would run several full collections, each holding
-    the GIL (and so the control callback) for a few hundred milliseconds."""
+    the GIL (and so the control callback) for long."""
     def run(msg: bytes) -> Any:
         enabled = gc.isenabled()
         gc.disable()

@@ -395,7 +395,7 @@ class Player(Node):
             if due is not None and wait < _SLEEP_BELOW_NS:
                 time.sleep(wait / 1e9)
             else:
-                # spin_once overshoots by ~0.3 ms: leave the last millisecond to sleep()
+                # spin_once overshoots its timeout: leave the last millisecond to sleep()
                 timeout = wait - _SLEEP_BELOW_NS // 2 if due is not None else wait
                 executor.spin_once(timeout_sec=min(timeout, _SPIN_STEP_NS) / 1e9)
                 self._last_spin = time.monotonic_ns()

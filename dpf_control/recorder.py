@@ -1,11 +1,11 @@
 """The recorder node: serialized subscriptions written to a rosbag2 MCAP bag.
 
-:class:`RecorderNode` subscribes with ``raw=True`` (no deserialisation, ~37 µs saved per
-Odometry). A callback only queues the message with its wall time; the queue is written to the
+:class:`RecorderNode` subscribes with ``raw=True`` (no deserialisation). A callback only queues
+the message with its wall time; the queue is written to the
 :class:`~dpf_control.bag.BagRecorder` in batches of ``batch`` messages (and every
 ``flush_interval``, and on :meth:`~RecorderNode.close`), stamped in arrival order. Writing a
-batch at once keeps the caches warm: ~1.2 µs per message in all, against ~2.5 µs when each
-message was written from its own callback. Nothing is dropped by the recorder itself: messages
+batch at once keeps the caches warm, which costs less than writing each message from its own
+callback. Nothing is dropped by the recorder itself: messages
 received and written are counted and a failed write is reported. Losses before the callback
 (a full DDS history) are avoided with deep (1000) reliable subscriptions. What a SIGKILL
 loses is the queue and the open chunk: at most ``flush_interval`` of messages.
@@ -13,9 +13,8 @@ loses is the queue and the open chunk: at most ``flush_interval`` of messages.
 In-process recording: topics named in ``in_process`` are not subscribed; nodes in the same
 process hand their messages to :meth:`RecorderNode.record` instead (their ``tap=``, see
 :data:`dpf_control.rosutil.Tap`), which queues them as a subscription callback would, with no
-DDS hop (~8 µs per message saved). ``dpf_run`` records this way. Measured on the one-process
-lockstep loop (``make bench``): recording every topic this way slows the loop by ~15 %, a
-recorder subscribed over DDS by ~35 %.
+DDS hop. ``dpf_run`` records this way. ``make bench`` rows ``ros.recorder.*`` measure what
+recording costs the one-process lockstep loop this way and subscribed over DDS.
 
 Topics: the package's topics (:data:`dpf_control.topics.DEFAULT_TOPICS`) by default, else the
 requested ones, or with ``all_topics`` every topic that appears (hidden ones excepted). The

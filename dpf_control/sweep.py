@@ -122,8 +122,9 @@ MAX_RUNS = 1_000_000
 MAX_TOTAL_STEPS = 10_000_000_000
 """Most control steps (runs x steps per run) in one sweep."""
 STEPS_PER_SECOND = 1_000_000
-"""Control steps a worker simulates per second, roughly (robots x steps, batches of 1000 runs;
-about 0.8 M to 1.5 M measured on the development machine)."""
+"""Control steps a worker simulates per second (robots x steps, batches of 1000 runs): a rough
+figure for :func:`estimate_seconds`; ``make bench`` row ``core.sweep.runs_per_s`` measures it
+on the machine at hand."""
 
 
 class SweepError(ValueError):
