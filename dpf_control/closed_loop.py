@@ -25,7 +25,18 @@ SpeedProfile = float | Callable[[float], float]
 
 @dataclass
 class Trace:
-    """Time histories of one run, one row per control step (arrays of equal length)."""
+    """Time histories of one simulated run, one row per control step (arrays of equal length).
+
+    Produced by :func:`run` and, for the robots it is asked to record, by
+    :func:`dpf_control.batch.run_batch` (``BatchResult.histories``); read by the tests,
+    :mod:`dpf_control.plant_study`, :mod:`dpf_control.compare` and the bench. It holds what
+    only a simulation knows: the true plant states (``states``, the pose and speeds without
+    measurement noise) and the controller's internals at each step (``h1``, ``regime``,
+    ``det_phi``, the reference ``x_ref``, ``y_ref``). A recorded run is a
+    :class:`dpf_control.runlog.RunLog` instead (measured odometry, the messages' provenance);
+    both become a :class:`dpf_control.metrics.RunSeries` (the common input of the metrics)
+    through :func:`dpf_control.metrics.run_series`.
+    """
 
     t: np.ndarray
     x: np.ndarray          # base_link x (true)

@@ -76,7 +76,15 @@ class Tolerances:
 
 @dataclass(frozen=True, eq=False)
 class RunSeries:
-    """Per-sample histories of one run (arrays of length ``n``; see the module docstring)."""
+    """Per-sample histories of one run (arrays of length ``n``; see the module docstring).
+
+    The one input of :func:`summarize`, the plots and the comparison, whatever the run's
+    source: :func:`run_series` builds it from a simulated :class:`dpf_control.closed_loop.Trace`
+    or a recorded :class:`dpf_control.runlog.RunLog` (the pose, speeds and torques they both
+    have), and adds what the metrics need and neither source holds: the reference point
+    ``P_l``, the signed cross-track error ``h`` and the arc length ``s`` on the given path
+    (segment switching as the controller does), the heading to the path and the wheel rates.
+    """
 
     t: np.ndarray
     x: np.ndarray

@@ -106,7 +106,17 @@ class ControllerStateLog:
 
 @dataclass(frozen=True, eq=False)
 class RunLog:
-    """A run as arrays on the /odom time base (see the module docstring)."""
+    """A run as arrays on the /odom time base (see the module docstring).
+
+    Produced by :func:`read_run` from a bag (``dpf_eval``, ``dpf_run``, ``make demo``); read by
+    the evaluation through :meth:`series` and :meth:`metrics`. It holds what a bag holds: the
+    measured odometry, the torques held over each sample, the desired speed as published, the
+    path as published, the measured wheel rates if recorded, the controller's decimated
+    ``~/state`` (:class:`ControllerStateLog`), and where each came from (``*_source``, dropped
+    samples). A simulation's true plant states and per-step controller internals are in
+    :class:`dpf_control.closed_loop.Trace` instead; both become a
+    :class:`dpf_control.metrics.RunSeries` for the metrics.
+    """
 
     name: str
     source: str
