@@ -26,7 +26,7 @@ test: venv lint
 
 # tests that assert wall-clock figures (replay timing, real-time pacing): not part of make test
 timing: venv
-	$(PY) -m pytest -m timing
+	$(PY) -m pytest -m timing -n 0
 
 demo: venv
 	$(PY) -m dpf_control.demo --out $(OUT)

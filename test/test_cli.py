@@ -131,10 +131,10 @@ def test_a_huge_path_file_is_refused_before_it_is_read(tmp_path) -> None:
      'cannot read /nonexistent/path.yaml: No such file or directory'),
     ('dpf_control.tools.path_cli', ['--csv', '/'], 'cannot read /: Is a directory'),
     ('dpf_control.tools.path_cli', ['line 1', '--once', '--timeout', '0', '--topic',
-                                    f'/nobody_listens_{os.getpid()}'],
-     f'no subscriber on /nobody_listens_{os.getpid()} within 0 s; the path was sent but'),
+                                    '/nobody_listens'],
+     'no subscriber on /nobody_listens within 0 s; the path was sent but'),
     ('dpf_control.tools.speed_cli', ['1', '--once', '--timeout', '0', '--topic',
-                                     f'/nobody_listens_{os.getpid()}', '--ros-args', '-r',
+                                     '/nobody_listens', '--ros-args', '-r',
                                      '__ns:=/r1', '--'], 'the speed was sent but nobody'),
 ])
 def test_runtime_errors_are_one_line_exit_1(module, args, needle) -> None:

@@ -143,13 +143,14 @@ def test_odometry_is_answered_while_a_path_is_prepared(ros_context, executor) ->
 
 def test_large_path_markers_are_decimated(ros_context, executor) -> None:
     f = Feeder(ros_context, executor)
-    poses = to_poses(parse_spec_text('line 30000'), 0.3)   # 100,001 poses
-    poses[:, 2] += 1e-3        # read sparse: 100,000 tiny arcs
-    f.send_path(sparse_msg(poses[:100_000]))
+    n = MARKER_MAX_POINTS * 3 // 2             # more segments than marker points
+    poses = to_poses(parse_spec_text(f'line {0.3 * n}'), 0.3)
+    poses[:, 2] += 1e-3        # read sparse: n - 1 tiny arcs, each drawn with 2 points or more
+    f.send_path(sparse_msg(poses[:n]))
     assert spin_until(executor, lambda: f.markers, 60.0)
     points = sum(len(m.points) for m in f.markers[-1].markers)
     assert 2 <= points <= MARKER_MAX_POINTS
-    assert len(f.ctl._pending_path or f.ctl.controller.path) == 99_999
+    assert len(f.ctl._pending_path or f.ctl.controller.path) == n - 1
 
 
 def test_scaled_quaternions_in_a_path_are_normalised(ros_context, executor) -> None:

@@ -105,6 +105,7 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> Workspace:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group('colcon')    # one worker builds the workspace once
 def test_colcon_build_installs_executables_that_run(workspace: Workspace) -> None:
     lib = workspace.prefix / 'lib' / PACKAGE
     exes = executables()
@@ -119,6 +120,7 @@ def test_colcon_build_installs_executables_that_run(workspace: Workspace) -> Non
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group('colcon')    # one worker builds the workspace once
 def test_colcon_install_is_found_through_the_ament_index(workspace: Workspace) -> None:
     script = (
         'import dpf_sim, dpf_control\n'
