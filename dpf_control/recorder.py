@@ -1,14 +1,14 @@
 """The recorder node: serialized subscriptions written to a rosbag2 MCAP bag.
 
 :class:`RecorderNode` subscribes with ``raw=True`` (no deserialisation). A callback only queues
-the message with its wall time; the queue is written to the
-:class:`~dpf_control.bag.BagRecorder` in batches of ``batch`` messages (and every
-``flush_interval``, and on :meth:`~RecorderNode.close`), stamped in arrival order. Writing a
-batch at once keeps the caches warm, which costs less than writing each message from its own
-callback. Nothing is dropped by the recorder itself: messages
-received and written are counted and a failed write is reported. Losses before the callback
-(a full DDS history) are avoided with deep (1000) reliable subscriptions. What a SIGKILL
-loses is the queue and the open chunk: at most ``flush_interval`` of messages.
+the message with its wall time; the queue is written to the :class:`~dpf_control.bag.BagRecorder`
+in batches of ``batch`` messages (and every ``flush_interval``, and on
+:meth:`~RecorderNode.close`), stamped in arrival order. Writing a batch at once keeps the caches
+warm, which costs less than writing each message from its own callback. Nothing is dropped by
+the recorder itself: messages received and written are counted and a failed write is reported.
+Losses before the callback (a full DDS history) are avoided with deep (1000) reliable
+subscriptions. What a SIGKILL loses is the queue and the open chunk: at most ``flush_interval``
+of messages.
 
 In-process recording: topics named in ``in_process`` are not subscribed; nodes in the same
 process hand their messages to :meth:`RecorderNode.record` instead (their ``tap=``, see

@@ -112,7 +112,7 @@ def test_bad_arguments_give_a_usage_error(module, args, needle) -> None:
     proc = run_tool(module, *args)
     err = finish(proc)
     assert proc.returncode == 2, err
-    assert 'usage:' in err and needle in err
+    assert err.startswith('usage: ') and needle in err, err
     assert 'Traceback' not in err
 
 
@@ -126,13 +126,9 @@ def test_a_huge_path_file_is_refused_before_it_is_read(tmp_path) -> None:
     assert 'is 60 MiB; a path file is at most 50 MiB' in err
 
 
+# (more in test_tool_exit_codes: dpf_path --file and --once without a subscriber, with --debug)
 @pytest.mark.parametrize('module,args,needle', [
-    ('dpf_control.tools.path_cli', ['--file', '/nonexistent/path.yaml'],
-     'cannot read /nonexistent/path.yaml: No such file or directory'),
     ('dpf_control.tools.path_cli', ['--csv', '/'], 'cannot read /: Is a directory'),
-    ('dpf_control.tools.path_cli', ['line 1', '--once', '--timeout', '0', '--topic',
-                                    '/nobody_listens'],
-     'no subscriber on /nobody_listens within 0 s; the path was sent but'),
     ('dpf_control.tools.speed_cli', ['1', '--once', '--timeout', '0', '--topic',
                                      '/nobody_listens', '--ros-args', '-r',
                                      '__ns:=/r1', '--'], 'the speed was sent but nobody'),

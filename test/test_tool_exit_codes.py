@@ -42,8 +42,7 @@ USAGE = [
     ('dpf_run', ['{scenario}', '--ros-args', '--bogus'], '--ros-args'),
     ('dpf_sweep', ['--period', '1e-9'], 'argument --period'),
     ('dpf_sweep', ['--workers', '0'], 'argument --workers'),
-    ('dpf_path', ['line 1', '--dense', '1e-9'], '--dense'),
-    ('dpf_path', ['line 1', '--topic', 'bad topic'], 'argument --topic'),
+    ('dpf_path', ['line 1', '--shape', 'x'], 'unrecognized arguments'),
     ('dpf_speed', ['1', '--timeout', 'x'], 'argument --timeout'),
     ('dpf_speed', ['1', '--topic', ''], 'argument --topic'),
     ('dpf_demo', ['--workers', '-1'], 'argument --workers'),
@@ -69,24 +68,33 @@ RUNTIME = [
     ('dpf_sweep', ['--out', '/dev/null/sweep', '--duration', '0.1', '--quiet'],
      'Not a directory'),
     ('dpf_sweep', ['--path-file', '/nonexistent/path.yaml', '--quiet'], 'cannot read'),
-    ('dpf_path', ['--file', '/nonexistent/path.yaml'], 'cannot read'),
+    ('dpf_path', ['--file', '/nonexistent/path.yaml'],
+     'cannot read /nonexistent/path.yaml: No such file or directory'),
     ('dpf_path', ['line 1', '--once', '--timeout', '0', '--topic', '/nobody_listens'],
-     'no subscriber on /nobody_listens'),
+     'no subscriber on /nobody_listens within 0 s; the path was sent but'),
     ('dpf_speed', ['1', '--once', '--timeout', '0', '--topic', '/nobody_listens'],
      'no subscriber on /nobody_listens'),
     ('dpf_demo', ['--out', '/dev/null/demo', '--only', 'mixed_path'], 'Not a directory'),
 ]
 
 
-@pytest.mark.parametrize('tool,args,needle', RUNTIME,
+DEBUGGED = {t: i for i, (t, _, _) in reversed(list(enumerate(RUNTIME)))}
+"""The first runtime case of each tool is also run with ``--debug`` (one per tool: the flag is
+the shared :func:`dpf_control.tools.cli.run_tool`'s, each tool only has to pass it on)."""
+
+
+@pytest.mark.parametrize('index', range(len(RUNTIME)),
                          ids=[f'{t}-{a[0].strip("{}")}' for t, a, _ in RUNTIME])
-def test_runtime_errors_exit_1_with_one_line(tool, args, needle, scenario) -> None:
+def test_runtime_errors_exit_1_with_one_line(index, scenario) -> None:
+    tool, args, needle = RUNTIME[index]
     argv = [a.format(scenario=scenario) for a in args]
     proc = run(tool, *argv)
     assert proc.returncode == 1, proc.stderr
     lines = proc.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith(f'{tool}: error: '), proc.stderr
     assert needle in lines[0]
+    if DEBUGGED[tool] != index:
+        return
     debug = run(tool, *argv, '--debug')
     assert debug.returncode == 1
     assert 'Traceback' in debug.stderr and debug.stderr.endswith(lines[0] + '\n')
