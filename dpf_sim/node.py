@@ -339,6 +339,8 @@ class SimulatorNode(Node):
         self._rejected = 0
         self._ignored = 0
         self._conflicts = 0
+        self.rejected_poses = 0
+        """``/initialpose`` messages rejected (not finite, or a zero quaternion)."""
         self._lockstep = cfg.mode == 'lockstep'
         self._answered_by: dict[int, str | None] = {}  # stamp (ns) -> sender of its 1st answer
         self._throttle = _Throttle(LOG_THROTTLE)
@@ -621,6 +623,7 @@ class SimulatorNode(Node):
         pos, q = msg.pose.pose.position, msg.pose.pose.orientation
         values = (pos.x, pos.y, q.x, q.y, q.z, q.w)
         if not _is_finite(values) or q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w < 1e-12:
+            self.rejected_poses += 1
             if self._throttle.ready('initialpose'):
                 self.get_logger().error(f'rejected initialpose {values}: not finite or zero '
                                         'quaternion')

@@ -347,7 +347,7 @@ def test_initialpose_and_reset_service(ros_context, executor) -> None:
     probe.pose_pub.publish(msg)
     msg.pose.pose.orientation.w = math.nan
     probe.pose_pub.publish(msg)
-    spin_for(executor, 0.2)
+    assert spin_until(executor, lambda: sim.rejected_poses == 4, WAIT)
     assert sim.state == placed_state
 
     assert spin_until(executor, probe.reset_client.service_is_ready, WAIT)
