@@ -11,7 +11,7 @@ payload is off the axis of symmetry).
 ``Plant`` steps one robot in plain Python floats (fast for one robot); ``BatchPlant`` steps
 ``N`` robots at once on ``(N, 7)`` numpy arrays, each robot with its own parameters if wanted,
 with the same results to rounding (``1e-12``). Its sines and cosines are numpy's (``make
-bench`` row ``core.sincos``: no hand-written vectorised kernel beats them at the batch sizes
+bench`` rows ``core.sincos.*``: a hand-written vectorised kernel does not pay at the batch sizes
 used).
 """
 
