@@ -27,6 +27,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from dpf_control import validate
 from dpf_control.bag import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_INTERVAL, format_counts
 from dpf_control.tools.cli import ToolError, add_debug_flag, run_tool, split_ros_args
 
@@ -43,19 +44,15 @@ def default_output() -> Path:
 
 def number(*, low: float = 0.0, strict: bool = False,
            high: float = math.inf) -> Callable[[str], float]:
-    """An argparse type: a finite float ``>= low`` (``> low`` if ``strict``), ``<= high``."""
+    """An argparse type: a finite float ``>= low`` (``> low`` if ``strict``), ``<= high``
+    (:func:`dpf_control.validate.number`)."""
 
     def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
-        if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f'must be finite, not {text}')
-        if value < low or (strict and value == low) or value > high:
-            bound = f'> {low:g}' if strict else f'>= {low:g}'
-            limit = f' and <= {high:g}' if math.isfinite(high) else ''
-            raise argparse.ArgumentTypeError(f'must be {bound}{limit}, not {text}')
+        value = validate.number(text, 'the value', error=argparse.ArgumentTypeError,
+                                maximum=high if math.isfinite(high) else None)
+        if value < low or (strict and value == low):
+            raise argparse.ArgumentTypeError(
+                f'the value must be {"> " if strict else ">= "}{low:g}, got {text!r}')
         return value
 
     return parse
