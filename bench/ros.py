@@ -416,8 +416,9 @@ def start_loop(g: Graph, processes: bool,
     from visualization_msgs.msg import MarkerArray
 
     from dpf_control.core.pathspec import parse_spec_text
-    from dpf_control.ros.controller_node import LATCHED, ControllerNode
+    from dpf_control.ros.controller_node import ControllerNode
     from dpf_control.ros.path_message import to_message
+    from dpf_control.ros.qos import LATCHED
 
     if processes:
         g.spawn('dpf_control.ros.controller_node')
@@ -512,12 +513,14 @@ def _no_op_subscriber(g: Graph) -> Any:
     from rclpy.node import Node
 
     from dpf_control.bags import topics as tp
+    from dpf_control.ros.qos import qos_profile
     from dpf_control.ros.recorder import DEFAULT_DEPTH
+    from dpf_control.ros.rosutil import message_class
 
     node = g.add(Node('bench_no_op', context=g.context))
     for spec in tp.DEFAULT_TOPICS:
-        node.create_subscription(tp.message_class(spec.msgtype), spec.name, lambda _data: None,
-                                 tp.qos_profile(spec, depth=DEFAULT_DEPTH), raw=True)
+        node.create_subscription(message_class(spec.msgtype), spec.name, lambda _data: None,
+                                 qos_profile(spec, depth=DEFAULT_DEPTH), raw=True)
     return node
 
 
@@ -757,8 +760,8 @@ def play(bag: Path, rate: float) -> tuple[Any, list[int]]:
     from nav_msgs.msg import Odometry
     from rclpy.node import Node
 
-    from dpf_control.bags.topics import qos_profile
     from dpf_control.ros.player import Player
+    from dpf_control.ros.qos import qos_profile
 
     arrivals: list[int] = []
     with graph() as g:
@@ -864,7 +867,8 @@ class _Feeder:
         from std_msgs.msg import Float64MultiArray
 
         from dpf_control.bags import cdr
-        from dpf_control.ros.controller_node import LATCHED, ControllerNode
+        from dpf_control.ros.controller_node import ControllerNode
+        from dpf_control.ros.qos import LATCHED
 
         self.g = g
         self.ctl = g.add(ControllerNode(context=g.context))

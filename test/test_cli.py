@@ -12,9 +12,10 @@ import pytest
 from nav_msgs.msg import Path as PathMsg
 from std_msgs.msg import Float64
 
-from dpf_control.bags.topics import DESIRED_SPEED, PATH, qos_profile
+from dpf_control.bags.topics import DESIRED_SPEED, PATH
 from dpf_control.core.paths import from_poses
 from dpf_control.core.pathspec import parse_spec_text
+from dpf_control.ros.qos import qos_profile
 from dpf_control.ros.rosutil import spin_until
 
 SPEC = 'start 0 0 0; line 5; arc 3 90; line 4; arc -2 90'
@@ -111,7 +112,7 @@ def test_bad_arguments_give_a_usage_error(module, args, needle) -> None:
     proc = run_tool(module, *args)
     err = finish(proc)
     assert proc.returncode == 2, err
-    assert 'usage:' in err and needle in err
+    assert err.startswith('usage: ') and needle in err, err
     assert 'Traceback' not in err
 
 
@@ -125,15 +126,11 @@ def test_a_huge_path_file_is_refused_before_it_is_read(tmp_path) -> None:
     assert 'is 60 MiB; a path file is at most 50 MiB' in err
 
 
+# (more in test_tool_exit_codes: dpf_path --file and --once without a subscriber, with --debug)
 @pytest.mark.parametrize('module,args,needle', [
-    ('dpf_control.tools.path_cli', ['--file', '/nonexistent/path.yaml'],
-     'cannot read /nonexistent/path.yaml: No such file or directory'),
     ('dpf_control.tools.path_cli', ['--csv', '/'], 'cannot read /: Is a directory'),
-    ('dpf_control.tools.path_cli', ['line 1', '--once', '--timeout', '0', '--topic',
-                                    f'/nobody_listens_{os.getpid()}'],
-     f'no subscriber on /nobody_listens_{os.getpid()} within 0 s; the path was sent but'),
     ('dpf_control.tools.speed_cli', ['1', '--once', '--timeout', '0', '--topic',
-                                     f'/nobody_listens_{os.getpid()}', '--ros-args', '-r',
+                                     '/nobody_listens', '--ros-args', '-r',
                                      '__ns:=/r1', '--'], 'the speed was sent but nobody'),
 ])
 def test_runtime_errors_are_one_line_exit_1(module, args, needle) -> None:

@@ -16,7 +16,8 @@ from visualization_msgs.msg import MarkerArray
 from dpf_control.core.diagnostics import ERROR, OK
 from dpf_control.core.paths import MARKER_MAX_POINTS, GeometricPath, to_poses
 from dpf_control.core.pathspec import parse_spec_text
-from dpf_control.ros.controller_node import LATCHED, ControllerNode
+from dpf_control.ros.controller_node import ControllerNode
+from dpf_control.ros.qos import LATCHED
 from dpf_control.ros.rosutil import spin_until
 
 pytestmark = pytest.mark.ros
@@ -89,6 +90,7 @@ def test_a_path_that_used_to_kill_the_node_is_refused(ros_context, executor, pos
     assert f.odom()
     kept = f.ctl.controller.path
     f.send_path(sparse_msg(poses))
+    assert spin_until(executor, lambda: f.ctl.refused_paths == 1, 30.0)
     for _ in range(5):
         assert f.odom()                      # still answering, on the kept path
     assert f.ctl.controller.path is kept
@@ -142,13 +144,14 @@ def test_odometry_is_answered_while_a_path_is_prepared(ros_context, executor) ->
 
 def test_large_path_markers_are_decimated(ros_context, executor) -> None:
     f = Feeder(ros_context, executor)
-    poses = to_poses(parse_spec_text('line 30000'), 0.3)   # 100,001 poses
-    poses[:, 2] += 1e-3        # read sparse: 100,000 tiny arcs
-    f.send_path(sparse_msg(poses[:100_000]))
+    n = MARKER_MAX_POINTS * 3 // 2             # more segments than marker points
+    poses = to_poses(parse_spec_text(f'line {0.3 * n}'), 0.3)
+    poses[:, 2] += 1e-3        # read sparse: n - 1 tiny arcs, each drawn with 2 points or more
+    f.send_path(sparse_msg(poses[:n]))
     assert spin_until(executor, lambda: f.markers, 60.0)
     points = sum(len(m.points) for m in f.markers[-1].markers)
     assert 2 <= points <= MARKER_MAX_POINTS
-    assert len(f.ctl._pending_path or f.ctl.controller.path) == 99_999
+    assert len(f.ctl._pending_path or f.ctl.controller.path) == n - 1
 
 
 def test_scaled_quaternions_in_a_path_are_normalised(ros_context, executor) -> None:
@@ -175,11 +178,28 @@ def test_zero_quaternions_are_refused(ros_context, executor) -> None:
     assert f.torques[-1] != [0.0, 0.0]
     assert f.ctl.diagnostic_status().level == OK
     assert f.odom(q=(0.0, 0.0, 0.0, 0.0))        # no orientation: zero torque
-    assert f.torques[-1] == [0.0, 0.0]
+    assert f.torques[-1] == [0.0, 0.0] and f.ctl.invalid_odometry == 1
     report = f.ctl.diagnostic_status()           # and an unusable state on /diagnostics
     assert report.level == ERROR and report.values['refused_odometry'] == '1'
     assert f.odom(q=(0.0, 0.0, 0.0, 3.0))        # scaled: as (0, 0, 0, 1)
     assert f.torques[-1] != [0.0, 0.0]
+
+
+def test_odometry_with_nan_or_inf_is_answered_with_zero_torque(ros_context, executor) -> None:
+    f = Feeder(ros_context, executor)
+    f.send_path(path_msg(to_poses(MIXED)))
+    f.wait_path()
+    assert f.odom()
+    assert f.torques[-1] != [0.0, 0.0]
+    steps = f.ctl.steps
+    for count, bad in enumerate(({'x': math.nan}, {'y': math.inf}, {'v': -math.inf},
+                                 {'q': (0.0, 0.0, math.nan, 1.0)}), start=1):
+        assert f.odom(**bad), bad
+        assert f.torques[-1] == [0.0, 0.0], bad
+        assert f.ctl.invalid_odometry == count, bad
+    assert f.ctl.steps == steps                  # no control step on those
+    assert f.odom()                              # a good state: a control step again
+    assert f.torques[-1] != [0.0, 0.0] and f.ctl.steps == steps + 1
 
 
 def test_guarded_callbacks_log_and_fall_back(ros_context) -> None:

@@ -25,8 +25,9 @@ from dpf_control.bags import cdr
 from dpf_control.core.diagnostics import ERROR
 from dpf_control.core.geometry import Arc, Line
 from dpf_control.core.paths import GeometricPath
-from dpf_control.ros.controller_node import LATCHED, ControllerNode
+from dpf_control.ros.controller_node import ControllerNode
 from dpf_control.ros.path_message import to_message
+from dpf_control.ros.qos import LATCHED
 from dpf_control.ros.rosutil import call_service, spin_for, spin_until
 from dpf_control.ros.simulator_node import SimulatorNode
 from dpf_sim.params import RobotParams

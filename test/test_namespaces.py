@@ -15,7 +15,8 @@ from test_controller_node import path_msg
 from dpf_control.bags import topics as tp
 from dpf_control.core.geometry import Line
 from dpf_control.core.paths import GeometricPath, to_poses
-from dpf_control.ros.controller_node import LATCHED, ControllerNode
+from dpf_control.ros.controller_node import ControllerNode
+from dpf_control.ros.qos import LATCHED
 from dpf_control.ros.rosutil import spin_until
 from dpf_control.ros.simulator_node import SimulatorNode
 from dpf_sim.params import RobotParams

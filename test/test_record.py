@@ -20,8 +20,9 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from dpf_control.bags import topics as tp
 from dpf_control.bags.bag import bag_info, jazzy_typestore, mcap_path, read_messages
+from dpf_control.ros.qos import qos_profile
 from dpf_control.ros.recorder import RecorderNode, clock_ns
-from dpf_control.ros.rosutil import spin_for, spin_until
+from dpf_control.ros.rosutil import message_class, spin_for, spin_until
 
 N = SimpleNamespace(**{k: v.full_name() for k, v in vars(tp).items()
                      if isinstance(v, tp.TopicSpec)})
@@ -95,7 +96,7 @@ def test_records_package_topics_readable_by_rosbags_and_mcap(ros_context, execut
     pub_node = Node('publisher', context=ros_context)
     executor.add_node(pub_node)
     pubs = {
-        name: pub_node.create_publisher(type(msg), name, tp.qos_profile(name))
+        name: pub_node.create_publisher(type(msg), name, qos_profile(name))
         for name, msg in samples.items()
     }
     pubs[N.PATH].publish(samples[N.PATH])  # latched, before the recorder exists
@@ -133,7 +134,7 @@ def test_typestore_hashes_match_jazzy_messages(ros_context, executor):
     node = Node('hashes', context=ros_context)
     executor.add_node(node)
     for spec in tp.DEFAULT_TOPICS:
-        node.create_publisher(tp.message_class(spec.msgtype), spec.name, 1)
+        node.create_publisher(message_class(spec.msgtype), spec.name, 1)
     store = jazzy_typestore()
     for spec in tp.DEFAULT_TOPICS:
         (info,) = node.get_publishers_info_by_topic(spec.full_name())
@@ -182,8 +183,9 @@ def test_in_process_tap_records_what_a_subscription_records(ros_context, executo
 
     from dpf_control.core.geometry import Line
     from dpf_control.core.paths import GeometricPath
-    from dpf_control.ros.controller_node import LATCHED, ControllerNode
+    from dpf_control.ros.controller_node import ControllerNode
     from dpf_control.ros.path_message import to_message
+    from dpf_control.ros.qos import LATCHED
     from dpf_control.ros.runner import IN_PROCESS
     from dpf_control.ros.simulator_node import SimulatorNode
 
@@ -446,7 +448,7 @@ def _speed_publisher(ros_context, executor, proc):
 
 def _values(bag: Path) -> list[float]:
     return [
-        deserialize_message(m.data, tp.message_class(tp.DESIRED_SPEED.msgtype)).data
+        deserialize_message(m.data, message_class(tp.DESIRED_SPEED.msgtype)).data
         for m in read_messages(bag, [N.DESIRED_SPEED])
     ]
 
@@ -566,7 +568,7 @@ def test_compressed_split_recording_with_its_time_base(ros_context, executor, tm
     executor.add_node(recorder)
     node = Node('speed', context=ros_context)
     executor.add_node(node)
-    pub = node.create_publisher(Float64, N.DESIRED_SPEED, tp.qos_profile(tp.DESIRED_SPEED))
+    pub = node.create_publisher(Float64, N.DESIRED_SPEED, qos_profile(tp.DESIRED_SPEED))
     wait_matched(executor, [pub], recorder)
     for i in range(300):
         pub.publish(Float64(data=float(i)))
@@ -620,7 +622,7 @@ def test_full_disk_stops_the_recording_with_one_error(ros_context, executor, tmp
     writer._file = _FullDisk(writer._file, room=2000)
     node = Node('speed', context=ros_context)
     executor.add_node(node)
-    pub = node.create_publisher(Float64, N.DESIRED_SPEED, tp.qos_profile(tp.DESIRED_SPEED))
+    pub = node.create_publisher(Float64, N.DESIRED_SPEED, qos_profile(tp.DESIRED_SPEED))
     wait_matched(executor, [pub], recorder)
     for i in range(400):
         pub.publish(Float64(data=float(i)))

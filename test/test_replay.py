@@ -17,7 +17,8 @@ from rclpy.serialization import deserialize_message, serialize_message
 from dpf_control.bags import topics as tp
 from dpf_control.bags.bag import BagRecorder, make_qos, read_messages
 from dpf_control.ros.player import Player
-from dpf_control.ros.rosutil import call_service, spin_for, spin_until
+from dpf_control.ros.qos import qos_profile
+from dpf_control.ros.rosutil import call_service, message_class, spin_for, spin_until
 
 N = SimpleNamespace(**{k: v.full_name() for k, v in vars(tp).items()
                      if isinstance(v, tp.TopicSpec)})
@@ -74,10 +75,10 @@ class Sink:
             spec = tp.topic_spec(name)
             self.subs.append(
                 node.create_subscription(
-                    tp.message_class(spec.msgtype),
+                    message_class(spec.msgtype),
                     name,
                     lambda data, name=name: self.got[name].append((time.monotonic(), data)),
-                    tp.qos_profile(spec, depth=200),
+                    qos_profile(spec, depth=200),
                     raw=True,
                 )
             )
@@ -368,7 +369,7 @@ class RawSink:
         executor.add_node(self.node)
         self.got: list[bytes] = []
         self.sub = self.node.create_subscription(Odometry, topic, self.got.append,
-                                                 tp.qos_profile(tp.ODOM, depth=500), raw=True)
+                                                 qos_profile(tp.ODOM, depth=500), raw=True)
 
 
 def test_several_bags_merge_in_time_order_remapped(ros_context, executor, bag, tmp_path):

@@ -120,7 +120,17 @@ class ControllerStateLog:
 
 @dataclass(frozen=True, eq=False)
 class RunLog:
-    """A run as arrays on the /odom time base (see the module docstring)."""
+    """A run as arrays on the /odom time base (see the module docstring).
+
+    Produced by :func:`read_run` from a bag (``dpf_eval``, ``dpf_run``, ``make demo``); read by
+    the evaluation through :meth:`series` and :meth:`metrics`. It holds what a bag holds: the
+    measured odometry, the torques held over each sample, the desired speed as published, the
+    path as published, the measured wheel rates if recorded, the controller's decimated
+    ``~/state`` (:class:`ControllerStateLog`), and where each came from (``*_source``, dropped
+    samples). A simulation's true plant states and per-step controller internals are in
+    :class:`dpf_control.core.closed_loop.Trace` instead; both become a
+    :class:`dpf_control.analysis.metrics.RunSeries` for the metrics.
+    """
 
     name: str
     source: str
@@ -203,7 +213,8 @@ def _wheel_order(names: Sequence[str]) -> tuple[int, int]:
     return 0, 1
 
 
-def _number(text: str) -> float:
+def _float_or_nan(text: str) -> float:
+    """A state value as recorded; NaN where it is not a number (a lenient read, no check)."""
     try:
         return float(text)
     except ValueError:
@@ -212,7 +223,7 @@ def _number(text: str) -> float:
 
 def _state_log(rows: list[tuple[int, dict[str, str]]]) -> ControllerStateLog:
     def col(key: str) -> np.ndarray:
-        return np.array([_number(values.get(key, 'nan')) for _, values in rows])
+        return np.array([_float_or_nan(values.get(key, 'nan')) for _, values in rows])
 
     def flag(key: str) -> np.ndarray:
         return np.array([values.get(key, '').lower() == 'true' for _, values in rows])

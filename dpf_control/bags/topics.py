@@ -12,8 +12,9 @@ on one graph under ``/r1`` and ``/r2``. The controller's private topics (``~/sta
 (``/r1/odom``); :func:`topic_spec` finds the spec of a resolved name by its suffix and
 :func:`resolve` resolves a spec's name in a namespace without rclpy.
 
-This module imports no ROS package at import time; :func:`qos_profile` and
-:func:`message_class` import ``rclpy`` and the message packages when called.
+This module imports no ROS package. The rclpy QoS profiles for these topics are in
+:mod:`dpf_control.ros.qos`, the message classes come from
+:func:`dpf_control.ros.rosutil.message_class`.
 
 >>> ODOM.name, ODOM.msgtype
 ('odom', 'nav_msgs/msg/Odometry')
@@ -27,13 +28,9 @@ True
 
 from __future__ import annotations
 
-import importlib
 import re
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, NamedTuple
-
-if TYPE_CHECKING:
-    from rclpy.qos import QoSProfile
+from typing import NamedTuple
 
 
 class TopicSpec(NamedTuple):
@@ -158,39 +155,3 @@ def topic_spec(name: str) -> TopicSpec | None:
     # the longest matching suffix: /r1/dpf_controller/state is the state, not a foreign 'state'
     matches = [s for s in DEFAULT_TOPICS if namespace_of(name, s) is not None]
     return max(matches, key=lambda s: len(s.name)) if matches else None
-
-
-def qos_profile(topic: TopicSpec | str, depth: int = DEFAULT_DEPTH) -> QoSProfile:
-    """The QoS to publish or subscribe ``topic`` with: reliable, keep-last ``depth``.
-
-    Latched topics (``path``) are transient-local: a late subscriber still gets the last
-    ``depth`` messages. Foreign topic names get volatile durability.
-    """
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    spec = topic_spec(topic) if isinstance(topic, str) else topic
-    latched = spec is not None and spec.latched
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-    )
-
-
-def message_class(msgtype: str) -> type:
-    """The rclpy message class of ``msgtype`` (``nav_msgs/msg/Odometry`` -> ``Odometry``).
-
-    Raises:
-        ValueError: ``msgtype`` is not of the form ``package/msg/Name``.
-        ImportError: The message package is not installed.
-    """
-    parts = msgtype.split('/')
-    if len(parts) != 3 or not all(parts):
-        raise ValueError(f'message type {msgtype!r} is not of the form package/msg/Name')
-    package, kind, name = parts
-    module = importlib.import_module(f'{package}.{kind}')
-    try:
-        return getattr(module, name)  # type: ignore[no-any-return]
-    except AttributeError as err:
-        raise ImportError(f'{package}.{kind} has no message {name!r}') from err

@@ -44,7 +44,7 @@ from dpf_control.core.geometry import Arc, Line, wrap_angle
 from dpf_control.core.law import SOLVE_TOL, reference_point
 from dpf_control.core.paths import LOCATE_WINDOW, GeometricPath
 from dpf_control.core.robust import ARRAY_OPS, LawState
-from dpf_sim.integrate import BatchPlant, sincos
+from dpf_sim.integrate import BatchPlant
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions, RobotParams
 
@@ -423,8 +423,8 @@ class BatchController:
                          hold)
         v_d = control_step.desired_speed(self._loop, vdes, ARRAY_OPS)
         if trig is None:
-            cs, sn = np.empty(n), np.empty(n)
-            sincos(np.asarray(phi, dtype=float), sn, cs, np.empty((3, n)))
+            phi = np.asarray(phi, dtype=float)
+            cs, sn = np.cos(phi), np.sin(phi)
         else:
             cs, sn = trig
         k = self._loop
@@ -762,7 +762,7 @@ def run_batch(
     peak = np.zeros(n)
     align_steps = np.zeros(n)
     nonfinite = np.zeros(n, dtype=bool)
-    cs, sn, work = np.empty(n), np.empty(n), np.empty((3, n))
+    cs, sn = np.empty(n), np.empty(n)
     tracking = ctl.mode == 'trajectory_tracking'
     out: BatchOutput | None = None
     h_true = np.zeros(n)
@@ -774,7 +774,8 @@ def run_batch(
                 new = changes.pop(0)[1]
                 plant.set_options(new if isinstance(new, PlantOptions) else list(new))
             phi = rows[2]
-            sincos(phi, sn, cs, work)
+            np.sin(phi, out=sn)
+            np.cos(phi, out=cs)
             x_o = rows[0] - d_p * cs
             y_o = rows[1] - d_p * sn
             v = hr_p * (rows[5] + rows[6])

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import fields
 
-from dpf_control.core import diagnostics
+from dpf_control.core import diagnostics, validate
 from dpf_control.core.controller import MODES, VELOCITY_MODES, ControllerConfig, Gains
 from dpf_control.core.param_spec import ParamSpec, defaults, table
 from dpf_control.core.robust import LAWS, LawConfig
@@ -142,14 +142,10 @@ def config_from_values(values: dict[str, object]) -> ControllerConfig:
                                     float(values['model.m_w_factor']))  # type: ignore[arg-type]
     gains = Gains(**{k: float(values[k]) for k in  # type: ignore[arg-type]
                      ('k_p', 'k_d', 'k_v', 'k_heading_p', 'k_heading_d', 'k_stop')})
-    fit = float(values['fit_tolerance'])  # type: ignore[arg-type]
-    if not (math.isfinite(fit) and fit > 0.0):
-        raise ValueError(f'fit_tolerance must be positive, got {fit}')
+    validate.number(values['fit_tolerance'], 'fit_tolerance', positive=True)
     if int(values['state_decimation']) < 1:  # type: ignore[call-overload]
         raise ValueError('state_decimation must be >= 1')
-    speed = float(values['desired_speed'])  # type: ignore[arg-type]
-    if not math.isfinite(speed):
-        raise ValueError(f'desired_speed must be finite, got {speed}')
+    validate.number(values['desired_speed'], 'desired_speed')
     law = LawConfig(law=str(values['law']),
                     **{k: float(values[f'law.{k}']) for k in LAW_KEYS})  # type: ignore[arg-type]
     return ControllerConfig(

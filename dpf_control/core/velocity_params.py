@@ -39,6 +39,7 @@ import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
+from dpf_control.core import validate
 from dpf_control.core.param_spec import ParamSpec
 
 RPP_SCALE = 2.0
@@ -50,12 +51,9 @@ def _check(obj: object, *, allow_zero: tuple[str, ...] = ()) -> None:
         value = getattr(obj, f.name)
         if isinstance(value, bool):
             continue
-        number = float(value)
-        if not math.isfinite(number):
-            raise ValueError(f'{f.name} must be a finite number, got {value}')
-        if number < 0.0 or (number == 0.0 and f.name not in allow_zero):
-            raise ValueError(f'{f.name} must be positive, got {value}')
-        object.__setattr__(obj, f.name, number)
+        zero_ok = f.name in allow_zero
+        object.__setattr__(obj, f.name, validate.number(
+            value, f.name, positive=not zero_ok, minimum=0.0 if zero_ok else None))
 
 
 @dataclass(frozen=True)

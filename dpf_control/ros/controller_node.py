@@ -87,7 +87,6 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from rclpy.timer import Timer
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
@@ -114,6 +113,7 @@ from dpf_control.core.paths import (
     polylines,
     rows_array,
 )
+from dpf_control.ros.qos import LATCHED
 from dpf_control.ros.ros_params import declare
 from dpf_control.ros.rosutil import (
     LatestWorker,
@@ -131,14 +131,10 @@ REPEAT_THROTTLE = 10.0
 PREPARED_POLL = 0.02
 """Wall seconds between two looks for a path the worker has prepared."""
 
-LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                     reliability=ReliabilityPolicy.RELIABLE)
-
-
 def _without_gc(work: Callable[[bytes], Any]) -> Callable[[bytes], Any]:
     """``work`` with Python's cyclic garbage collector paused: building a large path allocates
     hundreds of thousands of objects, which would run several full collections, each holding
-    the GIL (and so the control callback) for a few hundred milliseconds."""
+    the GIL (and so the control callback) for long."""
     def run(msg: bytes) -> Any:
         enabled = gc.isenabled()
         gc.disable()
@@ -185,6 +181,10 @@ class ControllerNode(LifecycleNode):
         """Odometry messages whose stamp did not advance although the state changed."""
         self.configure_error = ''
         """Why the last ``configure`` failed ('' if it did not)."""
+        self.refused_paths = 0
+        """``path`` messages refused (the previous path, if any, kept)."""
+        self.invalid_odometry = 0
+        """Odometry messages with NaN/inf (or no orientation), answered with zero torque."""
         self._last_odom: cdr.OdometryFields | None = None   # the state last answered
         self._answer = (0.0, 0.0)
         self._sender = f'{self.get_fully_qualified_name()}#{secrets.token_hex(4)}'
@@ -427,6 +427,7 @@ class ControllerNode(LifecycleNode):
         latest = None
         for msg, result, error in self._path_worker.results():
             if error is not None:
+                self.refused_paths += 1
                 count = self._pose_count(msg)
                 kept = 'keeping the previous path' if self.controller.path else 'no path yet'
                 reason = (str(error) if isinstance(error, ValueError)
@@ -507,6 +508,7 @@ class ControllerNode(LifecycleNode):
         if self.controller.path is None:
             return
         if not all(map(math.isfinite, (x, y, yaw, v, w))):
+            self.invalid_odometry += 1
             self.get_logger().error('odometry with NaN/inf: zero torque sent',
                                     throttle_duration_sec=LOG_THROTTLE)
             self._diag_window.refused_odometry += 1

@@ -54,11 +54,12 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParam
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from dpf_control.bags import topics as tp
 from dpf_control.bags.bag import BagError, BagInfo, BagMessage, BagTopic, bag_info, read_messages
+from dpf_control.ros.qos import profile
+from dpf_control.ros.rosutil import message_class
 
 DEFAULT_DEPTH = 100
 """History depth of the player's volatile publishers."""
@@ -194,7 +195,7 @@ class Player(Node):
         self._clock_pub: Publisher | None = None
         if clock_hz is not None:
             self._clock_pub = self.create_publisher(
-                tp.message_class(tp.CLOCK.msgtype), tp.CLOCK.name, 10
+                message_class(tp.CLOCK.msgtype), tp.CLOCK.name, 10
             )
         self._requests: deque[str] = deque()
         self._paused = start_paused
@@ -363,7 +364,7 @@ class Player(Node):
 
     def _publish_clock(self, t: int) -> None:
         assert self._clock_pub is not None
-        msg = tp.message_class(tp.CLOCK.msgtype)()
+        msg = message_class(tp.CLOCK.msgtype)()
         msg.clock.sec, msg.clock.nanosec = divmod(t, 1_000_000_000)
         self._clock_pub.publish(msg)
 
@@ -395,7 +396,7 @@ class Player(Node):
             if due is not None and wait < _SLEEP_BELOW_NS:
                 time.sleep(wait / 1e9)
             else:
-                # spin_once overshoots by ~0.3 ms: leave the last millisecond to sleep()
+                # spin_once overshoots its timeout: leave the last millisecond to sleep()
                 timeout = wait - _SLEEP_BELOW_NS // 2 if due is not None else wait
                 executor.spin_once(timeout_sec=min(timeout, _SPIN_STEP_NS) / 1e9)
                 self._last_spin = time.monotonic_ns()
@@ -440,18 +441,13 @@ class Player(Node):
         topic = self.info.topics[name]
         out_name = self.remap.get(name, name)
         try:
-            msg_class = tp.message_class(topic.msgtype)
+            msg_class = message_class(topic.msgtype)
         except (ImportError, ValueError) as err:
             self.get_logger().warning(f'not playing {name}: {err}')
             return
         spec = tp.topic_spec(name)
         latched = topic.latched if topic.qos else spec is not None and spec.latched
-        qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=1 if latched else DEFAULT_DEPTH,
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-        )
+        qos = profile(1 if latched else DEFAULT_DEPTH, latched=latched)
         self._publishers_by_topic[name] = self.create_publisher(msg_class, out_name, qos)
 
     def _srv(self, action: Callable[[], object], word: str) -> Callable[[Any, Any], Any]:

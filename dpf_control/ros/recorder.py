@@ -1,21 +1,19 @@
 """The recorder node: serialized subscriptions written to a rosbag2 MCAP bag.
 
-:class:`RecorderNode` subscribes with ``raw=True`` (no deserialisation, ~37 µs saved per
-Odometry). A callback only queues the message with its wall time; the queue is written to the
-:class:`~dpf_control.bags.bag.BagRecorder` in batches of ``batch`` messages (and every
-``flush_interval``, and on :meth:`~RecorderNode.close`), stamped in arrival order. Writing a
-batch at once keeps the caches warm: ~1.2 µs per message in all, against ~2.5 µs when each
-message was written from its own callback. Nothing is dropped by the recorder itself: messages
-received and written are counted and a failed write is reported. Losses before the callback
-(a full DDS history) are avoided with deep (1000) reliable subscriptions. What a SIGKILL
-loses is the queue and the open chunk: at most ``flush_interval`` of messages.
+:class:`RecorderNode` subscribes with ``raw=True`` (no deserialisation). A callback only queues the
+message with its wall time; the queue is written to the :class:`~dpf_control.bags.bag.BagRecorder`
+in batches of ``batch`` messages (and every ``flush_interval``, and on
+:meth:`~RecorderNode.close`), stamped in arrival order. Writing a batch at once keeps the caches
+warm, which costs less than writing each message from its own callback. Nothing is dropped by the
+recorder itself: messages received and written are counted and a failed write is reported. Losses
+before the callback (a full DDS history) are avoided with deep (1000) reliable subscriptions. What
+a SIGKILL loses is the queue and the open chunk: at most ``flush_interval`` of messages.
 
 In-process recording: topics named in ``in_process`` are not subscribed; nodes in the same
 process hand their messages to :meth:`RecorderNode.record` instead (their ``tap=``, see
 :data:`dpf_control.ros.rosutil.Tap`), which queues them as a subscription callback would, with no
-DDS hop (~8 µs per message saved). ``dpf_run`` records this way. Measured on the one-process
-lockstep loop (``make bench``): recording every topic this way slows the loop by ~15 %, a
-recorder subscribed over DDS by ~35 %.
+DDS hop. ``dpf_run`` records this way. ``make bench`` rows ``ros.recorder.*`` measure what
+recording costs the one-process lockstep loop this way and subscribed over DDS.
 
 Topics: the package's topics (:data:`dpf_control.bags.topics.DEFAULT_TOPICS`, resolved in the
 recorder's namespace with its remappings: ``-r __ns:=/r1`` records ``/r1/odom``, ...,
@@ -89,6 +87,8 @@ from dpf_control.bags.bag import (
     BagSummary,
     make_qos,
 )
+from dpf_control.ros import qos
+from dpf_control.ros.rosutil import message_class
 
 TimeSource = Literal['auto', 'sim', 'wall']
 
@@ -351,7 +351,7 @@ class RecorderNode(Node):
         if self._mode == 'sim' and self.clock_topic not in self._received:
             # Sim time without recording /clock: subscribe for the time only.
             self.create_subscription(
-                tp.message_class(tp.CLOCK.msgtype),
+                message_class(tp.CLOCK.msgtype),
                 self.clock_topic,
                 self._on_clock_only,
                 self._qos(latched=False, reliable=True),
@@ -383,12 +383,7 @@ class RecorderNode(Node):
         return self.bag.message_counts()
 
     def _qos(self, *, latched: bool, reliable: bool) -> QoSProfile:
-        return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=self.depth,
-            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-        )
+        return qos.profile(self.depth, latched=latched, reliable=reliable)
 
     def _spec(self, name: str) -> tp.TopicSpec | None:
         """The package's spec of resolved topic ``name`` (remapped names included)."""
@@ -414,7 +409,7 @@ class RecorderNode(Node):
         if override is not None:
             latched, reliable = override.transient_local, override.reliable
         try:
-            msg_class = tp.message_class(msgtype)
+            msg_class = message_class(msgtype)
         except (ImportError, ValueError) as err:
             self._ignore(topic, f'no Python message package for {msgtype} ({err})')
             return False

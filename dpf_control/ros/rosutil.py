@@ -15,6 +15,7 @@ publishers with :func:`tapped`.
 
 from __future__ import annotations
 
+import importlib
 import math
 import os
 import sys
@@ -266,3 +267,21 @@ def call_service(executor: Executor, client: object, request: object, timeout: f
         client.remove_pending_request(future)  # type: ignore[attr-defined]
         if time.monotonic() >= deadline:
             return None
+
+
+def message_class(msgtype: str) -> type:
+    """The rclpy message class of ``msgtype`` (``nav_msgs/msg/Odometry`` -> ``Odometry``).
+
+    Raises:
+        ValueError: ``msgtype`` is not of the form ``package/msg/Name``.
+        ImportError: The message package is not installed.
+    """
+    parts = msgtype.split('/')
+    if len(parts) != 3 or not all(parts):
+        raise ValueError(f'message type {msgtype!r} is not of the form package/msg/Name')
+    package, kind, name = parts
+    module = importlib.import_module(f'{package}.{kind}')
+    try:
+        return getattr(module, name)  # type: ignore[no-any-return]
+    except AttributeError as err:
+        raise ImportError(f'{package}.{kind} has no message {name!r}') from err

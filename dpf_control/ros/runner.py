@@ -43,6 +43,7 @@ from std_msgs.msg import Float64
 from dpf_control.analysis.scenario import Run
 from dpf_control.bags import topics as tp
 from dpf_control.ros.path_message import to_message
+from dpf_control.ros.qos import qos_profile
 from dpf_control.ros.recorder import RecorderNode, RecordSummary
 from dpf_control.ros.rosutil import make_executor, spin_until
 
@@ -144,9 +145,9 @@ class Driver(Node):
         self.clock_count = 0
         self._next_speed = 1
         self._path_pub = self.create_publisher(type(to_message(run.path, 'odom', None)),
-                                               tp.PATH.name, tp.qos_profile(tp.PATH))
+                                               tp.PATH.name, qos_profile(tp.PATH))
         self._speed_pub = self.create_publisher(Float64, tp.DESIRED_SPEED.name,
-                                                tp.qos_profile(tp.DESIRED_SPEED))
+                                                qos_profile(tp.DESIRED_SPEED))
         self.create_subscription(Clock, tp.CLOCK.name, self._on_clock, 10)
 
     def graph_ready(self, recorded_in_process: bool) -> bool:

@@ -110,6 +110,7 @@ from std_srvs.srv import Trigger
 from dpf_control.bags import cdr
 from dpf_control.bags.topics import CLOCK, DIAGNOSTICS, STREAM_DEPTH
 from dpf_control.core import sim_diagnostics as diagnostics
+from dpf_control.core import validate
 from dpf_control.core.geometry import yaw_from_quaternion
 from dpf_control.core.sim_params import MODES, NODE_NAME, PARAMETERS, SIM_SPECS
 from dpf_control.ros.ros_params import declare
@@ -117,7 +118,7 @@ from dpf_control.ros.rosutil import Tap, guarded, refuse_parameters, run_node, t
 from dpf_sim import model
 from dpf_sim.integrate import Plant
 from dpf_sim.noise import Measurement, MeasurementNoise, NoiseOptions
-from dpf_sim.params import CommandDelay, PlantOptions, RobotParams, as_number, check_finite
+from dpf_sim.params import CommandDelay, PlantOptions, RobotParams
 
 LOG_THROTTLE = 1.0
 """Minimum wall seconds between two repeated error logs of one kind."""
@@ -159,22 +160,15 @@ class SimConfig:
 
 
 def _finite(name: str, value: Any) -> float:
-    return check_finite(f'parameter {name}', value)
+    return validate.number(value, f'parameter {name}')
 
 
 def _positive(name: str, value: Any, allow_inf: bool = False) -> float:
-    out = as_number(f'parameter {name}', value)
-    if math.isnan(out) or out <= 0.0 or (math.isinf(out) and not allow_inf):
-        raise ValueError(f'parameter {name} must be > 0{"" if allow_inf else " and finite"}, '
-                         f'got {out}')
-    return out
+    return validate.number(value, f'parameter {name}', positive=True, allow_inf=allow_inf)
 
 
 def _non_negative(name: str, value: Any) -> float:
-    out = _finite(name, value)
-    if out < 0.0:
-        raise ValueError(f'parameter {name} must be >= 0, got {out}')
-    return out
+    return validate.number(value, f'parameter {name}', minimum=0.0)
 
 
 def build_config(values: Mapping[str, Any]) -> SimConfig:
@@ -344,6 +338,8 @@ class SimulatorNode(LifecycleNode):
         self._rejected = 0
         self._ignored = 0
         self._conflicts = 0
+        self.rejected_poses = 0
+        """``/initialpose`` messages rejected (not finite, or a zero quaternion)."""
         self._lockstep = cfg.mode == 'lockstep'
         self._answered_by: dict[int, str | None] = {}  # stamp (ns) -> sender of its 1st answer
         self._throttle = _Throttle(LOG_THROTTLE)
@@ -720,6 +716,7 @@ class SimulatorNode(LifecycleNode):
         pos, q = msg.pose.pose.position, msg.pose.pose.orientation
         values = (pos.x, pos.y, q.x, q.y, q.z, q.w)
         if not _is_finite(values) or q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w < 1e-12:
+            self.rejected_poses += 1
             if self._throttle.ready('initialpose'):
                 self.get_logger().error(f'rejected initialpose {values}: not finite or zero '
                                         'quaternion')

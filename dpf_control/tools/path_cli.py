@@ -153,7 +153,8 @@ def publish(parser: argparse.ArgumentParser, args: argparse.Namespace,
         parser.error(str(err))
     from nav_msgs.msg import Path as PathMsg
 
-    from dpf_control.bags.topics import PATH, qos_profile
+    from dpf_control.bags.topics import PATH
+    from dpf_control.ros.qos import qos_profile
     from dpf_control.tools.publish import publish_once
 
     msg = to_message(path, args.frame, args.dense)

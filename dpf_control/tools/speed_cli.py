@@ -47,7 +47,8 @@ def main(argv: list[str] | None = None) -> int:
     def body() -> int:
         from std_msgs.msg import Float64
 
-        from dpf_control.bags.topics import DESIRED_SPEED, qos_profile
+        from dpf_control.bags.topics import DESIRED_SPEED
+        from dpf_control.ros.qos import qos_profile
         from dpf_control.tools.publish import publish_once
 
         print(f'{args.topic}: {args.speed:g} m/s')
