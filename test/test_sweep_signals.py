@@ -66,3 +66,41 @@ def test_a_killed_worker_ends_the_sweep_with_an_error(running_sweep) -> None:
                         'the sweep is incomplete\n'), err
     assert 'Traceback' not in err
     assert wait_for(lambda: not any(alive(pid) for pid in workers), DEADLINE)
+
+
+def test_workers_killed_while_one_is_idle_break_the_pool_without_a_hang() -> None:
+    """Both workers killed, one of them idle (``multiprocessing.Pool``'s idle worker holds its
+    task queue's lock: stopping that pool waited for the lock for ever): the results end with
+    :class:`WorkerDied` and the pool stops."""
+    import threading
+
+    from dpf_control.analysis import sweep
+    from dpf_control.core.geometry import Line
+    from dpf_control.core.paths import GeometricPath
+
+    spec = sweep.SweepSpec(path=GeometricPath([Line((0.0, 0.0), (50.0, 0.0))]), duration=30.0)
+    table = sweep._complete(spec, {'k_p': [1.0] * 40})
+    bounds = [(i, i + 20) for i in range(0, 40, 20)]
+    pool, first = sweep._start_pool(2, spec, table, bounds[:1])    # one busy, one idle
+    outcome: list[BaseException | None] = []
+
+    def consume() -> None:
+        try:
+            list(sweep._pool_results(pool, first, iter(bounds[1:]), poll=0.05))
+            outcome.append(None)
+        except BaseException as err:
+            outcome.append(err)
+        finally:
+            sweep._stop_pool(pool, timeout=5.0)
+            outcome.append(None)
+
+    pids = [p.pid for p in pool._processes.values()]
+    assert len(pids) == 2
+    for pid in pids:
+        os.kill(pid, signal.SIGKILL)
+    thread = threading.Thread(target=consume, daemon=True)
+    thread.start()
+    thread.join(DEADLINE)
+    assert not thread.is_alive(), 'the pool did not stop'
+    assert isinstance(outcome[0], sweep.WorkerDied), outcome
+    assert not any(alive(pid) for pid in pids)

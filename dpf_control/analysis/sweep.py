@@ -58,7 +58,7 @@ import os
 import signal
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -69,6 +69,9 @@ from dpf_control.core.paths import GeometricPath
 from dpf_control.core.robust import LAWS
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions
+
+if TYPE_CHECKING:
+    from concurrent.futures import Future
 
 __all__ = [
     'METRICS',
@@ -355,57 +358,73 @@ def _run_slice(bounds: tuple[int, int]) -> dict[str, np.ndarray]:
     return _run_chunk((spec, {k: v[start:stop] for k, v in table.items()}, start))
 
 
-def _start_pool(workers: int, spec: SweepSpec, table: dict[str, np.ndarray]) -> Any:
-    """A pool of ``workers`` processes, started with SIGINT and SIGTERM held back.
+def _start_pool(workers: int, spec: SweepSpec, table: dict[str, np.ndarray],
+                first: Sequence[tuple[int, int]]) -> tuple[Any, list[Future[Any]]]:
+    """A ``ProcessPoolExecutor`` of ``workers`` forked processes and the futures of the
+    ``first`` tasks, submitted (which forks every worker) with SIGINT and SIGTERM held back.
 
-    A Ctrl-C while the pool starts would otherwise interrupt its constructor (leaving workers
-    nobody terminates) or a worker before it ignores Ctrl-C. Held back, the signal is raised in
-    the caller once the pool exists (``KeyboardInterrupt``), and the workers never see it.
+    A Ctrl-C while the pool starts would otherwise interrupt its start (leaving workers nobody
+    stops) or reach a worker before it ignores Ctrl-C. Held back, the signal is raised in the
+    caller once the pool exists (``KeyboardInterrupt``), and the workers never see it. The
+    executor, unlike ``multiprocessing.Pool``, notices a worker that dies (the pool is broken)
+    and holds no lock a dead worker could take with it, so stopping it cannot hang.
     """
     import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
 
     context = multiprocessing.get_context('fork' if os.name == 'posix' else 'spawn')
-    if not hasattr(signal, 'pthread_sigmask'):   # pragma: no cover - not POSIX
-        return context.Pool(workers, initializer=_init_worker, initargs=(spec, table))
-    held = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+    posix = hasattr(signal, 'pthread_sigmask')
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS) if posix else None
     try:
-        return context.Pool(workers, initializer=_init_worker, initargs=(spec, table))
+        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
+                                   initargs=(spec, table))
+        return pool, [pool.submit(_run_slice, task) for task in first]
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        if held is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
 
-def _pool_results(pool: Any, bounds: Sequence[tuple[int, int]], in_flight: int,
+def _pool_results(pool: Any, pending: Sequence[Future[Any]], todo: Iterator[tuple[int, int]],
                   poll: float = 0.5) -> Iterator[dict[str, np.ndarray]]:
-    """The results of the tasks ``bounds`` in order, at most ``in_flight`` queued at a time.
+    """The results of the ``pending`` tasks and then of ``todo``'s, in order, one new task
+    submitted per result (few tasks in flight keep stopping quick).
 
-    Few small tasks in the pool's queue keep ``Pool.terminate`` from hanging (its task thread
-    can block for ever writing a full pipe nobody reads any more). ``multiprocessing.Pool``
-    replaces a dead worker and waits for its lost task for ever: a worker that is no longer
-    among the pool's processes (they are replaced only when one dies) raises
-    :class:`WorkerDied` instead.
+    A worker that died (killed, out of memory) breaks the pool: :class:`WorkerDied`.
     """
-    import multiprocessing
     from collections import deque
+    from concurrent.futures import TimeoutError as FutureTimeout
+    from concurrent.futures.process import BrokenProcessPool
 
-    workers = {p.pid for p in getattr(pool, '_pool', [])}
-    todo = iter(bounds)
-    pending: deque[Any] = deque()
-    for task in itertools.islice(todo, in_flight):
-        pending.append(pool.apply_async(_run_slice, (task,)))
-    while pending:
-        result = pending.popleft()
+    queue = deque(pending)
+    while queue:
+        future = queue.popleft()
         while True:
             try:
-                part = result.get(timeout=poll)
+                part = future.result(timeout=poll)   # a timeout lets Ctrl-C through
                 break
-            except multiprocessing.TimeoutError:
-                now = {p.pid for p in getattr(pool, '_pool', [])}
-                if workers and now != workers:
-                    raise WorkerDied('a worker process died (killed, or out of memory?); '
-                                     'the sweep is incomplete') from None
+            except FutureTimeout:
+                continue
+            except BrokenProcessPool:
+                raise WorkerDied('a worker process died (killed, or out of memory?); '
+                                 'the sweep is incomplete') from None
         for task in itertools.islice(todo, 1):
-            pending.append(pool.apply_async(_run_slice, (task,)))
+            queue.append(pool.submit(_run_slice, task))
         yield part
+
+
+def _stop_pool(pool: Any, timeout: float = 10.0) -> None:
+    """Stop the pool now: queued tasks cancelled, the workers terminated (SIGTERM, which
+    they die on; SIGKILL after ``timeout``), then joined."""
+    processes = list(getattr(pool, '_processes', {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout)
+        if process.is_alive():
+            process.kill()
+            process.join(timeout)
+    pool.shutdown(wait=True)
 
 
 def _run_chunk(job: tuple[SweepSpec, dict[str, np.ndarray], int]) -> dict[str, np.ndarray]:
@@ -453,20 +472,19 @@ def run_sweep(spec: SweepSpec, runs: Mapping[str, Sequence[float] | np.ndarray],
                 _run_chunk((spec, {k: v[a:b] for k, v in table.items()}, a)) for a, b in bounds)
         else:
             count = min(workers, len(bounds))
-            pool = _start_pool(count, spec, table)
-            results = _pool_results(pool, bounds, in_flight=2 * count)
+            todo = iter(bounds)
+            pool, first = _start_pool(count, spec, table, list(itertools.islice(todo, 2 * count)))
+            results = _pool_results(pool, first, todo)
         for (_, stop), part in zip(bounds, results, strict=True):
             parts.append(part)
             if progress is not None:
                 progress(stop, n)
     except BaseException:
         if pool is not None:
-            pool.terminate()
-            pool.join()
+            _stop_pool(pool)
         raise
     if pool is not None:
-        pool.close()
-        pool.join()
+        pool.shutdown(wait=True)
     out: dict[str, np.ndarray] = {'run': np.arange(n)}
     out.update(table)
     for name in METRICS:
