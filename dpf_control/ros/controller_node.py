@@ -85,10 +85,8 @@ from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.subscription import Subscription
-from rclpy.timer import Timer
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -113,6 +111,7 @@ from dpf_control.core.paths import (
     polylines,
     rows_array,
 )
+from dpf_control.ros.managed import ManagedNode
 from dpf_control.ros.qos import LATCHED
 from dpf_control.ros.ros_params import declare
 from dpf_control.ros.rosutil import (
@@ -146,7 +145,7 @@ def _without_gc(work: Callable[[bytes], Any]) -> Callable[[bytes], Any]:
     return run
 
 
-class ControllerNode(LifecycleNode):
+class ControllerNode(ManagedNode):
     """Subscribes path, speed and odometry; publishes one torque command per odometry.
 
     A managed (lifecycle) node (see the module docstring); with ``managed`` false (the default)
@@ -158,7 +157,6 @@ class ControllerNode(LifecycleNode):
     def __init__(self, *, tap: Tap | None = None, **kwargs: object) -> None:
         super().__init__(NODE_NAME, **kwargs)  # type: ignore[arg-type]
         self._tap = tap
-        self._entities: list[Any] = []              # made by configure, destroyed by cleanup
         self._path_worker: LatestWorker | None = None
         try:
             declare(self, NODE_SPECS)
@@ -193,15 +191,7 @@ class ControllerNode(LifecycleNode):
         self.add_on_set_parameters_callback(
             guarded(self, self._on_set_parameters, refuse_parameters))
         self.add_post_set_parameters_callback(guarded(self, self._apply_parameters))
-        if self.get_parameter('managed').value:
-            self.get_logger().info('managed: unconfigured, waiting for a lifecycle manager '
-                                   '(~/change_state: configure, activate)')
-            return
-        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-            error = self.configure_error
-            self.destroy_node()
-            raise ValueError(error)
-        self.trigger_activate()
+        self.start()
 
     # --- lifecycle -----------------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -223,23 +213,24 @@ class ControllerNode(LifecycleNode):
                 f'{self._wrong_sign(self.desired_speed, self.controller.config)}: the robot '
                 'stops on the path until a speed of the right sign arrives')
         tap = self._tap
-        before = self._interfaces()
-        self._torque_pub = tapped(
-            self.create_publisher(Float64MultiArray, tp.WHEEL_TORQUES.name, STREAM_DEPTH), tap)
-        self._state_pub = tapped(self.create_publisher(Float64MultiArray, '~/state', 10), tap)
-        self._marker_pub = tapped(self.create_publisher(MarkerArray, '~/markers', LATCHED), tap)
-        self._path_worker = LatestWorker(_without_gc(self._prepare_path),
-                                         name='dpf_controller path')
-        self.create_subscription(PathMsg, tp.PATH.name, guarded(self, self._on_path), LATCHED,
-                                 raw=True)
-        self.create_subscription(Float64, tp.DESIRED_SPEED.name,
-                                 guarded(self, self._on_speed), 10)
-        self.create_subscription(Odometry, tp.ODOM.name,
-                                 guarded(self, self._on_odom, self._zero), STREAM_DEPTH, raw=True)
-        self.create_timer(PREPARED_POLL, guarded(self, self._take_prepared),
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self._setup_diagnostics(tap)
-        self._entities = [e for e in self._interfaces() if e not in before]
+        with self.configured():   # destroyed by cleanup
+            self._torque_pub = tapped(self.create_publisher(
+                Float64MultiArray, tp.WHEEL_TORQUES.name, STREAM_DEPTH), tap)
+            self._state_pub = tapped(self.create_publisher(Float64MultiArray, '~/state', 10), tap)
+            self._marker_pub = tapped(
+                self.create_publisher(MarkerArray, '~/markers', LATCHED), tap)
+            self._path_worker = LatestWorker(_without_gc(self._prepare_path),
+                                             name='dpf_controller path')
+            self.create_subscription(PathMsg, tp.PATH.name, guarded(self, self._on_path), LATCHED,
+                                     raw=True)
+            self.create_subscription(Float64, tp.DESIRED_SPEED.name,
+                                     guarded(self, self._on_speed), 10)
+            self.create_subscription(Odometry, tp.ODOM.name,
+                                     guarded(self, self._on_odom, self._zero), STREAM_DEPTH,
+                                     raw=True)
+            self.create_timer(PREPARED_POLL, guarded(self, self._take_prepared),
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self._setup_diagnostics(tap)
         self.get_logger().info(f'configured ({self.controller.config.mode}); waiting for a path '
                                f'on {self.resolve_topic_name(tp.PATH.name)}')
         return TransitionCallbackReturn.SUCCESS
@@ -273,8 +264,7 @@ class ControllerNode(LifecycleNode):
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         """A transition raised: release everything and go back to unconfigured."""
-        self.get_logger().error(f'a transition from {state.label} raised: everything '
-                                'released, back to unconfigured')
+        self.log_transition_error(state)
         self.active = False
         self._release()
         return TransitionCallbackReturn.SUCCESS
@@ -298,23 +288,12 @@ class ControllerNode(LifecycleNode):
         self.get_logger().info('dpf_controller inactive: zero torque sent once, odometry no '
                                'longer answered')
 
-    def _interfaces(self) -> list[Any]:
-        """The node's publishers, subscriptions and timers (those of rclpy's own included)."""
-        return [*self.publishers, *self.subscriptions, *self.timers]
-
     def _release(self) -> None:
-        """Destroy what ``configure`` created (every publisher, subscription and timer)."""
+        """Destroy what ``configure`` created (topics, timer, the path worker)."""
         if self._path_worker is not None:
             self._path_worker.stop()
             self._path_worker = None
-        for entity in self._entities:
-            if isinstance(entity, Timer):
-                self.destroy_timer(entity)
-            elif isinstance(entity, Subscription):
-                self.destroy_subscription(entity)
-            else:
-                self.destroy_publisher(entity)
-        self._entities = []
+        self.release_configured()
         self.controller = None
         self._pending_path, self._last_raw, self._last_odom = None, None, None
         self._resume = False

@@ -97,11 +97,8 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.service import Service
-from rclpy.subscription import Subscription
-from rclpy.timer import Timer
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -113,6 +110,7 @@ from dpf_control.core import sim_diagnostics as diagnostics
 from dpf_control.core import validate
 from dpf_control.core.geometry import yaw_from_quaternion
 from dpf_control.core.sim_params import MODES, NODE_NAME, PARAMETERS, SIM_SPECS
+from dpf_control.ros.managed import ManagedNode
 from dpf_control.ros.ros_params import declare
 from dpf_control.ros.rosutil import Tap, guarded, refuse_parameters, run_node, tapped
 from dpf_sim import model
@@ -271,7 +269,7 @@ class _Throttle:
         return True
 
 
-class SimulatorNode(LifecycleNode):
+class SimulatorNode(ManagedNode):
     """The simulator node; keyword arguments go to ``rclpy.node.Node`` (context, overrides...).
 
     ``tap`` receives every message it publishes (``/clock``, ``odom``, ``joint_states``, as
@@ -292,7 +290,6 @@ class SimulatorNode(LifecycleNode):
         self.configure_error = ''
         """Why the last ``configure`` failed ('' if it did not)."""
         self._cfg: SimConfig | None = None
-        self._entities: list[Any] = []   # made by configure, destroyed by cleanup
         try:
             declare(self, SIM_SPECS)
         except ParameterException as err:
@@ -304,15 +301,7 @@ class SimulatorNode(LifecycleNode):
         self.add_on_set_parameters_callback(
             guarded(self, self._validate_parameters, refuse_parameters))
         self.add_post_set_parameters_callback(guarded(self, self._apply_parameters))
-        if self.get_parameter('managed').value:
-            self.get_logger().info('managed: unconfigured, waiting for a lifecycle manager '
-                                   '(~/change_state: configure, activate)')
-            return
-        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-            error = self.configure_error
-            self.destroy_node()
-            raise ValueError(error)
-        self.trigger_activate()
+        self.start()
 
     # --- lifecycle -------------------------------------------------------------------------
 
@@ -360,27 +349,26 @@ class SimulatorNode(LifecycleNode):
         self._set_covariance(cfg.noise)
 
         tap = self._tap
-        before = self._interfaces()
-        self._odom_pub = tapped(self.create_publisher(Odometry, 'odom', STREAM_DEPTH), tap)
-        self._joint_pub = tapped(
-            self.create_publisher(JointState, 'joint_states', STREAM_DEPTH), tap)
-        self._clock_pub = tapped(
-            self.create_publisher(ClockMsg, CLOCK.name, STREAM_DEPTH), tap)
-        # every callback guarded: an exception is logged (throttled), never ends the node
-        self.create_subscription(Float64MultiArray, 'wheel_torques',
-                                 guarded(self, self._on_torque), STREAM_DEPTH, raw=True)
-        self.create_subscription(PoseWithCovarianceStamped, 'initialpose',
-                                 guarded(self, self._on_initialpose), 10)
-        self.create_service(Trigger, '~/reset', guarded(self, self._on_reset, _failed_reset))
-        if cfg.mode == 'lockstep':
-            self._timer = self.create_timer(cfg.resend_period, guarded(self, self._on_resend),
-                                            clock=self._wall)
-        else:
-            self._timer = self.create_timer(cfg.control_period / cfg.real_time_factor,
-                                            guarded(self, self._on_tick), clock=self._wall)
-        self._timer.cancel()   # runs while active
-        self._setup_diagnostics(tap)
-        self._entities = [e for e in self._interfaces() if e not in before]
+        with self.configured():   # destroyed by cleanup
+            self._odom_pub = tapped(self.create_publisher(Odometry, 'odom', STREAM_DEPTH), tap)
+            self._joint_pub = tapped(
+                self.create_publisher(JointState, 'joint_states', STREAM_DEPTH), tap)
+            self._clock_pub = tapped(
+                self.create_publisher(ClockMsg, CLOCK.name, STREAM_DEPTH), tap)
+            # every callback guarded: an exception is logged (throttled), never ends the node
+            self.create_subscription(Float64MultiArray, 'wheel_torques',
+                                     guarded(self, self._on_torque), STREAM_DEPTH, raw=True)
+            self.create_subscription(PoseWithCovarianceStamped, 'initialpose',
+                                     guarded(self, self._on_initialpose), 10)
+            self.create_service(Trigger, '~/reset', guarded(self, self._on_reset, _failed_reset))
+            if cfg.mode == 'lockstep':
+                self._timer = self.create_timer(cfg.resend_period, guarded(self, self._on_resend),
+                                                clock=self._wall)
+            else:
+                self._timer = self.create_timer(cfg.control_period / cfg.real_time_factor,
+                                                guarded(self, self._on_tick), clock=self._wall)
+            self._timer.cancel()   # runs while active
+            self._setup_diagnostics(tap)
         self.get_logger().info(
             f'{cfg.mode} simulation, period {cfg.control_period} s x {cfg.substeps} RK4 '
             f'substeps, start {list(cfg.initial_pose)} at {cfg.initial_speed} m/s')
@@ -413,8 +401,7 @@ class SimulatorNode(LifecycleNode):
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         """A transition raised: release everything and go back to unconfigured."""
-        self.get_logger().error(f'a transition from {state.label} raised: everything '
-                                'released, back to unconfigured')
+        self.log_transition_error(state)
         self._hold()
         self._release()
         return TransitionCallbackReturn.SUCCESS
@@ -424,22 +411,9 @@ class SimulatorNode(LifecycleNode):
         if self._cfg is not None:
             self._timer.cancel()
 
-    def _interfaces(self) -> list[Any]:
-        """The node's publishers, subscriptions, services and timers (rclpy's own too)."""
-        return [*self.publishers, *self.subscriptions, *self.services, *self.timers]
-
     def _release(self) -> None:
         """Destroy what ``configure`` created."""
-        for entity in self._entities:
-            if isinstance(entity, Timer):
-                self.destroy_timer(entity)
-            elif isinstance(entity, Subscription):
-                self.destroy_subscription(entity)
-            elif isinstance(entity, Service):
-                self.destroy_service(entity)
-            else:
-                self.destroy_publisher(entity)
-        self._entities = []
+        self.release_configured()
         self._cfg = None
 
     # --- exposed for tests and tools -------------------------------------------------------

@@ -1,0 +1,75 @@
+"""What the controller and the simulator share as lifecycle nodes (``rclpy.lifecycle``).
+
+:class:`ManagedNode` starts the node the unmanaged way (configure and activate at once, the
+default) or leaves it ``unconfigured`` for a lifecycle manager (parameter ``managed``), and
+keeps what ``configure`` creates (publishers, subscriptions, services, timers) so that
+``cleanup`` destroys exactly that: :meth:`ManagedNode.configured` around the creation,
+:meth:`ManagedNode.release_configured` to destroy it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.service import Service
+from rclpy.subscription import Subscription
+from rclpy.timer import Timer
+
+
+class ManagedNode(LifecycleNode):
+    """A lifecycle node that tracks what its ``configure`` creates."""
+
+    configure_error: str = ''
+    """Why the last ``configure`` failed ('' if it did not); set by the subclass."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._configured: list[Any] = []
+
+    def start(self) -> None:
+        """Unmanaged (``managed`` false): configure and activate now; a failed configure
+        destroys the node and raises ``ValueError`` with the reason. Managed: stay
+        ``unconfigured`` for a lifecycle manager."""
+        if self.get_parameter('managed').value:
+            self.get_logger().info('managed: unconfigured, waiting for a lifecycle manager '
+                                   '(~/change_state: configure, activate)')
+            return
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            error = self.configure_error
+            self.destroy_node()
+            raise ValueError(error)
+        self.trigger_activate()
+
+    def _interfaces(self) -> list[Any]:
+        """The node's publishers, subscriptions, services and timers (rclpy's own too)."""
+        return [*self.publishers, *self.subscriptions, *self.services, *self.timers]
+
+    @contextmanager
+    def configured(self) -> Iterator[None]:
+        """Everything created inside this block is destroyed by :meth:`release_configured`."""
+        before = self._interfaces()
+        try:
+            yield
+        finally:
+            self._configured += [e for e in self._interfaces() if e not in before]
+
+    def release_configured(self) -> None:
+        """Destroy what was created inside :meth:`configured`."""
+        for entity in self._configured:
+            if isinstance(entity, Timer):
+                self.destroy_timer(entity)
+            elif isinstance(entity, Subscription):
+                self.destroy_subscription(entity)
+            elif isinstance(entity, Service):
+                self.destroy_service(entity)
+            else:
+                self.destroy_publisher(entity)
+        self._configured = []
+
+    def log_transition_error(self, state: LifecycleState) -> None:
+        """``on_error``'s log line (rclpy swallows the exception of a transition)."""
+        self.get_logger().error(f'a transition from {state.label} raised: everything '
+                                'released, back to unconfigured')
