@@ -196,11 +196,22 @@ class ControlOutput(NamedTuple):
     h1_dot: float
     speed_error: float    # speed reference (v_d, or the speed plan where lower) - actual
     det_phi: float        # determinant of the decoupling matrix in use
-    regime: str           # follow | align | tracking | idle
+    regime: str           # follow | align | tracking | idle | invalid | singular
     finished: bool        # at rest at the end of the path
     saturated: bool       # torques were scaled to the limit
     x_ref: float = math.nan   # Type I reference point (nan for path following)
     y_ref: float = math.nan
+
+
+def output_without_control(segment: int | None, inputs: tuple[float, ...]) -> ControlOutput | None:
+    """Zero torque where no control step is taken, else ``None``: no path yet (``segment``
+    ``None``: regime ``idle``) or a non-finite input (regime ``invalid``, NaN errors)."""
+    if segment is None:
+        return ControlOutput(0.0, 0.0, -1, 0.0, 0.0, 0.0, 0.0, 'idle', False, False)
+    if not all(map(math.isfinite, inputs)):
+        return ControlOutput(0.0, 0.0, segment, math.nan, math.nan, math.nan, math.nan,
+                             'invalid', False, False)
+    return None
 
 
 class Controller:
@@ -364,11 +375,10 @@ class Controller:
         (:meth:`relocate`).
         """
         cfg = self.config
-        if self.path is None:
-            return ControlOutput(0.0, 0.0, -1, 0.0, 0.0, 0.0, 0.0, 'idle', False, False)
-        if not all(map(math.isfinite, (t, x_o, y_o, phi, v, w, v_desired))):
-            return ControlOutput(0.0, 0.0, self.segment, math.nan, math.nan, math.nan,
-                                 math.nan, 'invalid', False, False)
+        skip = output_without_control(None if self.path is None else self.segment,
+                                      (t, x_o, y_o, phi, v, w, v_desired))
+        if skip is not None:
+            return skip
         v_d = desired_speed(self._loop, v_desired, FLOAT_OPS)
         reason = self._relocation_due(t, x_o, y_o)
         if reason is not None:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from dpf_control.core.controller import ControllerConfig, ControlOutput
+from dpf_control.core.controller import ControllerConfig, ControlOutput, output_without_control
 from dpf_control.core.paths import GeometricPath
 from dpf_control.core.wheel_pi import WheelPI
 
@@ -105,11 +105,10 @@ class VelocityController:
              v_desired: float) -> ControlOutput:
         """Torques for the base_link pose ``(x_o, y_o, phi)``, speed ``v``, yaw rate ``w``."""
         cfg = self.config
-        if self.path is None:
-            return ControlOutput(0.0, 0.0, -1, 0.0, 0.0, 0.0, 0.0, 'idle', False, False)
-        if not all(map(math.isfinite, (t, x_o, y_o, phi, v, w, v_desired))):
-            return ControlOutput(0.0, 0.0, self.segment, math.nan, math.nan, math.nan,
-                                 math.nan, 'invalid', False, False)
+        skip = output_without_control(None if self.path is None else self.segment,
+                                      (t, x_o, y_o, phi, v, w, v_desired))
+        if skip is not None:
+            return skip
         self._relocate_if_moved(t, x_o, y_o, phi)
         v_d = max(-cfg.max_speed, min(cfg.max_speed, v_desired))
         dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
