@@ -104,3 +104,26 @@ def test_workers_killed_while_one_is_idle_break_the_pool_without_a_hang() -> Non
     assert not thread.is_alive(), 'the pool did not stop'
     assert isinstance(outcome[0], sweep.WorkerDied), outcome
     assert not any(alive(pid) for pid in pids)
+
+
+def test_a_pool_broken_between_two_results_is_a_dead_worker() -> None:
+    """The workers killed after a task finished: the next submission finds the pool broken,
+    which is a :class:`WorkerDied` too (not the executor's own error)."""
+    from dpf_control.analysis import sweep
+    from dpf_control.core.geometry import Line
+    from dpf_control.core.paths import GeometricPath
+
+    spec = sweep.SweepSpec(path=GeometricPath([Line((0.0, 0.0), (5.0, 0.0))]), duration=0.1)
+    table = sweep._complete(spec, {'k_p': [1.0] * 2})
+    pool, first = sweep._start_pool(2, spec, table, [(0, 1)])
+    try:
+        first[0].result(timeout=DEADLINE)
+        pids = [p.pid for p in pool._processes.values()]
+        for pid in pids:
+            os.kill(pid, signal.SIGKILL)
+        assert wait_for(lambda: pool._broken, DEADLINE)
+        results = sweep._pool_results(pool, first, iter([(1, 2)]), poll=0.05)
+        with pytest.raises(sweep.WorkerDied, match='a worker process died'):
+            list(results)
+    finally:
+        sweep._stop_pool(pool, timeout=5.0)

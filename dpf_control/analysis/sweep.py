@@ -384,6 +384,9 @@ def _start_pool(workers: int, spec: SweepSpec, table: dict[str, np.ndarray],
             signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
 
+_DIED = 'a worker process died (killed, or out of memory?); the sweep is incomplete'
+
+
 def _pool_results(pool: Any, pending: Sequence[Future[Any]], todo: Iterator[tuple[int, int]],
                   poll: float = 0.5) -> Iterator[dict[str, np.ndarray]]:
     """The results of the ``pending`` tasks and then of ``todo``'s, in order, one new task
@@ -405,10 +408,12 @@ def _pool_results(pool: Any, pending: Sequence[Future[Any]], todo: Iterator[tupl
             except FutureTimeout:
                 continue
             except BrokenProcessPool:
-                raise WorkerDied('a worker process died (killed, or out of memory?); '
-                                 'the sweep is incomplete') from None
+                raise WorkerDied(_DIED) from None
         for task in itertools.islice(todo, 1):
-            queue.append(pool.submit(_run_slice, task))
+            try:     # a worker may have died since the last result: the pool is broken
+                queue.append(pool.submit(_run_slice, task))
+            except BrokenProcessPool:
+                raise WorkerDied(_DIED) from None
         yield part
 
 
