@@ -263,10 +263,14 @@ def test_the_same_path_again_keeps_the_progress(ros_context, executor) -> None:
         assert f.odom(5 * math.cos(a), 5 * math.sin(a), (0, 0, math.sin(yaw / 2),
                                                          math.cos(yaw / 2)))
     assert f.ctl.controller.segment == 3
-    f.send_path(path_msg(to_poses(laps)))          # the same again
     worker = f.ctl._path_worker
-    assert spin_until(executor, lambda: worker.busy, 10.0) or not worker._done
-    assert spin_until(executor, lambda: not worker.busy and not worker._done, 30.0)
+    prepared = []                                  # the paths the worker has prepared since
+    work = worker._work
+    worker._work = lambda msg: (prepared.append(msg), work(msg))[1]
+    f.send_path(path_msg(to_poses(laps)))          # the same again
+    # prepared (at once: the poses in use again) and its outcome taken by the node
+    assert spin_until(executor, lambda: prepared and not worker.busy and not worker._done,
+                      30.0)
     assert f.ctl._pending_path is None
     a = math.radians(560) - math.pi / 2       # one more 10 deg step (0.87 m: no re-acquisition)
     assert f.odom(5 * math.cos(a), 5 * math.sin(a), (0, 0, math.sin(a / 2 + math.pi / 4),
