@@ -5,11 +5,16 @@ parallel runs on one machine cannot cross-talk. A plain run derives it from its 
 pytest-xdist (``-n``, see setup.cfg) each worker is a process of its own and takes the id of
 the run's controlling process (its parent's pid) plus its worker number, so the workers of one
 run never share a domain; the nodes a test starts in subprocesses get the worker's id.
+
+Bytecode is cached even where PYTHONDONTWRITEBYTECODE is set: the tests start hundreds of
+Python processes (the tools, the nodes), each of which would otherwise compile the package
+anew (``__pycache__`` is ignored by git).
 """
 
 from __future__ import annotations
 
 import os
+import sys
 
 DOMAIN_COUNT = 200
 """Domain ids used: 1 .. DOMAIN_COUNT (ROS 2 allows up to 232 on Linux with Fast DDS)."""
@@ -26,6 +31,8 @@ def _domain_id() -> int:
 DOMAIN_ID = _domain_id()
 os.environ['ROS_DOMAIN_ID'] = str(DOMAIN_ID)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.pop('PYTHONDONTWRITEBYTECODE', None)
+sys.dont_write_bytecode = False
 
 import pytest  # noqa: E402
 
