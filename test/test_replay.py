@@ -18,7 +18,7 @@ from dpf_control.bags import topics as tp
 from dpf_control.bags.bag import BagRecorder, make_qos, read_messages
 from dpf_control.ros.player import Player
 from dpf_control.ros.qos import qos_profile
-from dpf_control.ros.rosutil import call_service, message_class, spin_for, spin_until
+from dpf_control.ros.rosutil import call_service, message_class, spin_until
 
 N = SimpleNamespace(**{k: v.full_name() for k, v in vars(tp).items()
                      if isinstance(v, tp.TopicSpec)})
@@ -90,6 +90,18 @@ class Sink:
         return [t for t, _ in self.got[name]]
 
 
+ARRIVAL = 10.0
+"""Deadline (s) for published messages to reach the sink (a condition, not a pause)."""
+
+
+def all_arrived(executor, sink: Sink, stats, extra=lambda: True) -> bool:
+    """Spin until the sink holds every message the player published on its topics (and
+    ``extra()`` holds)."""
+    return spin_until(executor, lambda: extra() and all(
+        len(sink.got[name]) == count for name, count in stats.published.items()
+        if name in sink.got), ARRIVAL)
+
+
 def make_player(ros_context, executor, bag: Path, sink_topics: list[str], **kwargs):
     player = Player(bag, context=ros_context, **kwargs)
     node = Node('sink', context=ros_context)
@@ -114,8 +126,7 @@ def _play_odom(ros_context, executor, bag, rate):
     names = [N.ODOM, N.DESIRED_SPEED, N.CLOCK, N.PATH]
     player, sink = make_player(ros_context, executor, bag, names, rate=rate)
     stats = player.play(executor)
-    assert spin_until(executor, lambda: len(sink.got[N.ODOM]) == N_ODOM, 2.0)
-    spin_for(executor, 0.1)
+    assert all_arrived(executor, sink, stats)
     return names, stats, sink
 
 
@@ -165,8 +176,8 @@ def _play_with_clock(ros_context, executor, bag, rate):
         ros_context, executor, bag, [N.CLOCK, N.ODOM], rate=rate, clock_hz=100.0
     )
     assert N.CLOCK not in player.topics
-    player.play(executor)
-    spin_for(executor, 0.05)
+    stats = player.play(executor)
+    assert all_arrived(executor, sink, stats, lambda: len(sink.got[N.CLOCK]) >= 2)
     clocks = [(t, deserialize_message(data, Clock).clock) for t, data in sink.got[N.CLOCK]]
     return sink, clocks, [c.sec * 10**9 + c.nanosec for _, c in clocks]
 
@@ -202,7 +213,7 @@ def test_topics_filter(ros_context, executor, bag):
     )
     assert player.topics == [N.ODOM]
     stats = player.play(executor)
-    spin_for(executor, 0.1)
+    assert all_arrived(executor, sink, stats)
     assert stats.published == {N.ODOM: N_ODOM}
     assert len(sink.got[N.ODOM]) == N_ODOM
     assert sink.got[N.DESIRED_SPEED] == []
@@ -212,7 +223,7 @@ def _play_from_offset(ros_context, executor, bag):
     player, sink = make_player(ros_context, executor, bag, [N.ODOM], start_offset=0.5)
     started = time.monotonic()
     stats = player.play(executor)
-    spin_for(executor, 0.05)
+    assert all_arrived(executor, sink, stats)
     return started, stats, sink
 
 
@@ -255,7 +266,7 @@ def test_start_paused_until_resume_service(ros_context, executor, bag):
     started = time.monotonic()
     timer = caller.create_timer(0.3, call_once)
     stats = player.play(executor)
-    spin_for(executor, 0.05)
+    assert all_arrived(executor, sink, stats, lambda: bool(responses))
     assert responses and responses[0].success
     assert not player.paused
     assert len(sink.got[N.ODOM]) == N_ODOM
@@ -277,7 +288,7 @@ def test_loop_until_stopped(ros_context, executor, bag):
 
     sink.subs[0].callback = count_and_stop
     stats = player.play(executor)
-    spin_for(executor, 0.05)
+    assert spin_until(executor, lambda: len(sink.got[N.ODOM]) >= target, ARRIVAL)
     assert stats.loops >= 2
     expected = bag_bytes(bag, N.ODOM) * 3
     got = sink.data(N.ODOM)
