@@ -19,6 +19,7 @@ from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
 from rclpy.parameter import Parameter
+from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from dpf_control.bags import cdr
@@ -28,7 +29,7 @@ from dpf_control.core.paths import GeometricPath
 from dpf_control.ros.controller_node import ControllerNode
 from dpf_control.ros.path_message import to_message
 from dpf_control.ros.qos import LATCHED
-from dpf_control.ros.rosutil import call_service, spin_for, spin_until
+from dpf_control.ros.rosutil import call_service, spin_until
 from dpf_control.ros.simulator_node import SimulatorNode
 from dpf_sim.params import RobotParams
 
@@ -38,7 +39,6 @@ P = RobotParams()
 SPEED = 2.0
 WAIT = 60.0          # generous wall-time limit of one condition (s)
 REAL_TIME_FACTOR = 3.0  # realtime runs: 3 simulated seconds per wall second
-DRAIN = 0.1          # spinning to run what the executor queued for a removed node (s)
 # 40 m east, a left U-turn of radius 10, 40 m back west at y = 20
 U_TURN = GeometricPath([Line((0.0, 0.0), (40.0, 0.0)),
                         Arc((40.0, 10.0), 10.0, -math.pi / 2, math.pi),
@@ -130,8 +130,26 @@ def kill(executor: Any, node: rclpy.node.Node) -> None:
     for timer in list(node.timers):
         timer.cancel()
     executor.remove_node(node)
-    spin_for(executor, DRAIN)
+    drain(executor, node.context)
     node.destroy_node()
+
+
+def drain(executor: Any, context: rclpy.Context) -> None:
+    """Spin until a marker sent after everything queued so far comes back: the executor runs
+    its events in order, so what it had queued before the marker has run."""
+    marker = rclpy.node.Node('fault_drain', context=context)
+    got: list[object] = []
+    sub = marker.create_subscription(Float64, '~/marker', got.append, 10)
+    pub = marker.create_publisher(Float64, '~/marker', 10)
+    executor.add_node(marker)
+    try:
+        assert spin_until(executor, lambda: pub.get_subscription_count() > 0, WAIT)
+        pub.publish(Float64(data=1.0))
+        assert spin_until(executor, lambda: bool(got), WAIT)
+    finally:
+        executor.remove_node(marker)
+        marker.destroy_subscription(sub)
+        marker.destroy_node()
 
 
 def start(context: rclpy.Context, executor: Any, mode: str, s: float = 0.5

@@ -30,7 +30,7 @@ from std_srvs.srv import Trigger
 from dpf_control.analysis.resources import config_file
 from dpf_control.bags import cdr
 from dpf_control.core.geometry import wrap_angle
-from dpf_control.ros.rosutil import call_service, spin_for, spin_until
+from dpf_control.ros.rosutil import call_service, spin_until
 from dpf_control.ros.simulator_node import (
     MAX_CATCH_UP,
     PARAMETERS,
@@ -141,7 +141,10 @@ def test_lockstep_odometry_matches_plant(ros_context, executor) -> None:
     assert spin_until(executor, lambda: sim.step_count >= steps and
                       len(set(probe.stamps())) > steps and
                       len({_ns(m.header.stamp) for m in probe.joints}) > steps, WAIT)
-    spin_for(executor, 0.05)
+    # the simulator waits on its last state: it re-sends it (unanswered) instead of stepping
+    last = steps * PERIOD_NS
+    assert spin_until(executor, lambda: sum(
+        _ns(m.header.stamp) == last for m in probe.odom) >= 2, WAIT)
     assert sim.step_count == steps  # no extra steps from re-sends or duplicate answers
 
     plant = Plant(params, PlantOptions(torque_limit=3.0, wheel_friction=0.1))
@@ -390,7 +393,7 @@ def test_realtime_advances_and_command_timeout_zeroes_torque(ros_context, execut
 
     # The simulation never runs ahead of real time times the factor.
     clock_start, wall_start = sim.sim_time, time.monotonic()
-    spin_for(executor, 0.3)
+    assert spin_until(executor, lambda: sim.sim_time - clock_start >= 0.3 * rtf, WAIT)
     wall = time.monotonic() - wall_start
     advanced = sim.sim_time - clock_start
     # (a backlog of at most MAX_CATCH_UP steps may be caught up within the window; how far
@@ -416,7 +419,7 @@ def _advance_at_factor_5(ros_context, executor) -> tuple[float, float]:
     assert result.successful
     assert sim.config.real_time_factor == 5.0
     start, wall_start = sim.sim_time, time.monotonic()
-    spin_for(executor, 0.4)
+    assert spin_until(executor, lambda: sim.sim_time - start >= 2.0, WAIT)
     return sim.sim_time - start, time.monotonic() - wall_start
 
 
@@ -437,7 +440,7 @@ def test_realtime_keeps_up_with_the_factor(ros_context, executor) -> None:
     sim = make_sim(ros_context, executor, mode='realtime', real_time_factor=rtf)
     assert spin_until(executor, lambda: sim.step_count > 3, WAIT)
     clock_start, wall_start = sim.sim_time, time.monotonic()
-    spin_for(executor, 0.3)
+    assert spin_until(executor, lambda: sim.sim_time - clock_start >= 1.2, WAIT)
     wall = time.monotonic() - wall_start
     assert 0.2 * rtf * wall < sim.sim_time - clock_start
 
@@ -446,7 +449,7 @@ def test_realtime_keeps_up_with_the_factor(ros_context, executor) -> None:
 
 def test_late_subscriber_gets_the_resent_state(ros_context, executor) -> None:
     sim = make_sim(ros_context, executor, initial_pose=[0.5, 0.0, 0.0])
-    spin_for(executor, 0.3)  # the initial state was published to nobody
+    # the initial state was published (at activation, in make_sim) to nobody
     probe = Probe(ros_context, executor, name='late_probe')
     assert spin_until(executor, lambda: len(probe.odom) >= 2 and len(probe.clock) >= 2, WAIT)
     assert all(_ns(m.header.stamp) == 0 for m in probe.odom)
@@ -462,7 +465,8 @@ def test_a_new_resend_period_counts_from_now(ros_context, executor) -> None:
     """Shortening ``resend_period`` applies at once, not after the old period has run out."""
     sim = make_sim(ros_context, executor, resend_period=1000.0)
     probe = Probe(ros_context, executor, name='late_probe')
-    spin_for(executor, 0.3)
+    assert spin_until(executor, lambda: sim.count_subscribers(sim.resolve_topic_name('odom'))
+                      > 0, WAIT)                          # the probe is connected, and
     assert probe.odom == []  # the initial state went to nobody; no re-send for 1000 s
     assert sim.set_parameters([Parameter('resend_period', value=0.1)])[0].successful
     assert spin_until(executor, lambda: len(probe.odom) >= 2, WAIT)
