@@ -47,15 +47,10 @@ LAYERS: dict[str, tuple[str, ...]] = {
 }
 """Each layer and the packages it may import from (its own included)."""
 
-ALLOWED_OUTSIDE = {
-    'dpf_sim': (),
-    'dpf_control.core': (),
-    'dpf_control.bags': BAG_LIBRARIES,
-    'dpf_control.analysis': (),
-    'dpf_control.ros': BAG_LIBRARIES + ROS,
-    'dpf_control.tools': BAG_LIBRARIES + ROS,
-}
-"""ROS and bag libraries each layer may import (message packages count as ROS)."""
+MAY_IMPORT_ROS = {'dpf_control.ros', 'dpf_control.tools'}
+"""The layers that may import ROS (rclpy, message packages)."""
+MAY_IMPORT_BAG_LIBRARIES = {'dpf_control.bags', 'dpf_control.ros', 'dpf_control.tools'}
+"""The layers that may import rosbags and mcap."""
 
 PACKAGE_INIT = ('dpf_control/__init__.py',)
 
@@ -130,7 +125,6 @@ def violations(path: Path, layer: str) -> list[str]:
     """The imports of ``path`` that break ``layer``'s rule, as ``file:line: module (why)``."""
     bad = []
     own = LAYERS[layer]
-    outside = ALLOWED_OUTSIDE[layer]
     for line, module in imported_modules(path):
         where = f'{path.relative_to(REPO)}:{line}: {module}'
         if _within(module, 'dpf_control') or _within(module, 'dpf_sim'):
@@ -138,10 +132,9 @@ def violations(path: Path, layer: str) -> list[str]:
                 continue
             if not any(_within(module, p) for p in own):
                 bad.append(f'{where} (a layer above {layer})')
-        elif is_ros(module) and not any(_within(module, p) for p in outside) and not (
-                module.split('.')[0].endswith(ROS_SUFFIXES) and ROS[0] in outside):
+        elif is_ros(module) and layer not in MAY_IMPORT_ROS:
             bad.append(f'{where} (ROS in {layer})')
-        elif is_bag_library(module) and not any(_within(module, p) for p in outside):
+        elif is_bag_library(module) and layer not in MAY_IMPORT_BAG_LIBRARIES:
             bad.append(f'{where} (a bag library in {layer})')
     return bad
 
