@@ -5,10 +5,9 @@
   the same run (target: at most 2x).
 * ``core.batch_plant.nN``: :meth:`~dpf_sim.integrate.BatchPlant.step` robot-steps/s for
   ``N = 1, 100, 1000, 10000`` driving robots (target: 1e7 at ``N = 10000``).
-* ``core.controller.step``: :meth:`dpf_control.core.controller.Controller.step` per control step
-on a
-  line-and-arc path with the default (robust) law, replaying the measurements of a closed-loop
-  run (median, p99; target median <= 20 us), against the paper's law
+* ``core.controller.step``: :meth:`dpf_control.core.controller.Controller.step` per control
+  step on a line-and-arc path with the default (robust) law, replaying the measurements of a
+  closed-loop run (median, p99; target median <= 20 us), against the paper's law
   (``core.controller.step.paper``); ``core.batch_controller.n10000`` per robot.
 * ``core.controller.step.speed_plan``: the same with a binding speed plan (15 N m motors, arcs
   of R = 0.5 and 0.6 m at 3 m/s; target median <= 20 us), baseline the same run with the plan

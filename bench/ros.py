@@ -7,15 +7,14 @@ measured in the same run, in the same configuration, alternately with the subjec
 times each; a value is the median of ``WINDOWS`` windows of ``WINDOW`` s).
 
 - ``ros.closed_loop.*``: the simulator and the controller node in lockstep on ``/odom`` and
-  ``/wheel_torques`` (control period 0.01 s, default parameters, a 500 m line at 1 m/s), in
-  one process on one EventsExecutor, and in two (the controller as ``python -m
+  ``/wheel_torques`` (control period 0.01 s, default parameters, a 500 m line at 1 m/s), in one
+  process on one EventsExecutor, and in two (the controller as ``python -m
   dpf_control.ros.controller_node``): control cycles per wall second and the real-time factor.
-  Baseline: a
-  bare rclpy ping-pong in the same configuration: an Odometry out, a Float64MultiArray back,
-  typed messages built per message and no work, as a naive pair of nodes would do. Each run
+  Baseline: a bare rclpy ping-pong in the same configuration: an Odometry out, a Float64MultiArray
+  back, typed messages built per message and no work, as a naive pair of nodes would do. Each run
   is checked to be one lockstep chain (its final state is the pure closed loop's).
-  ``ros.ping_pong_raw.*``: the true floor of such a loop, pre-serialised bytes on raw
-  subscriptions (only the 4-byte stamp patched in and read back), one process and two; and
+  ``ros.ping_pong_raw.*``: the true floor of such a loop, pre-serialised bytes on raw subscriptions
+  (only the 4-byte stamp patched in and read back), one process and two; and
   ``ros.closed_loop.*.vs_raw``: the closed loop's cycles/s as a fraction of it.
 - ``ros.recorder.*``: :class:`~dpf_control.ros.recorder.RecorderNode` with ``all_topics`` in the
   process of the one-process loop, as ``dpf_run`` and ``make demo`` record (the nodes'

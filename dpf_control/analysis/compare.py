@@ -6,15 +6,13 @@ Controllers are **named configuration overrides** of ``dpf_controller`` (``confi
       dynamic: {mode: path_following}
       rpp: {mode: regulated_pure_pursuit}
 
-applied on top of each case's own ``controller`` section (so a new law is one line). Cases are
-the variants of the family files in ``config/benchmark`` (:mod:`dpf_control.analysis.benchmark`).
-Each
+applied on top of each case's own ``controller`` section (so a new law is one line). Cases are the
+variants of the family files in ``config/benchmark`` (:mod:`dpf_control.analysis.benchmark`). Each
 (case, controller) pair is one :func:`~dpf_control.core.closed_loop.run` (the scalar core; the
 velocity-level laws have no batch core), spread over worker processes.
 
-Metrics (:mod:`dpf_control.analysis.metrics`, tolerances 5 cm and 1 cm) are taken at the point
-each law
-puts on the path: ``P_l = P_o + (d + L) X`` for the dynamic laws and Stanley (its front point),
+Metrics (:mod:`dpf_control.analysis.metrics`, tolerances 5 cm and 1 cm) are taken at the point each
+law puts on the path: ``P_l = P_o + (d + L) X`` for the dynamic laws and Stanley (its front point),
 base_link ``P_o`` for pure pursuit. Per row:
 
 * ``success``: converged (within 5 cm from some time to the end) and reached the end (within

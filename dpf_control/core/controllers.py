@@ -2,10 +2,8 @@
 
 ``path_following`` and ``trajectory_tracking`` are the dynamic laws of
 :class:`~dpf_control.core.controller.Controller`; ``regulated_pure_pursuit`` and ``stanley`` are
-the
-velocity-level peers (:mod:`dpf_control.core.pure_pursuit`, :mod:`dpf_control.core.stanley`)
-behind a
-wheel PI loop. All share ``configure``, ``set_path`` and ``step``.
+the velocity-level peers (:mod:`dpf_control.core.pure_pursuit`, :mod:`dpf_control.core.stanley`)
+behind a wheel PI loop. All share ``configure``, ``set_path`` and ``step``.
 """
 
 from __future__ import annotations

@@ -13,9 +13,8 @@ Writes ``OUT/sweep.csv`` (``--parquet``: also ``OUT/sweep.parquet``, needs pyarr
 ``OUT/heatmap_{converge_time,peak_torque,failed}.png`` over two axes (``--plot X Y``; default
 the first two swept parameters). Parameters and result columns: :mod:`dpf_control.analysis.sweep`.
 
-Before it starts it prints how long the sweep should take; it refuses sweeps beyond the limits
-of :mod:`dpf_control.analysis.sweep` (a million runs, 1e10 control steps, periods 1e-4 .. 0.1 s)
-and
+Before it starts it prints how long the sweep should take; it refuses sweeps beyond the limits of
+:mod:`dpf_control.analysis.sweep` (a million runs, 1e10 control steps, periods 1e-4 .. 0.1 s) and
 options out of range, with the reason.
 
 Exit codes: 0 done; 2 bad arguments (the message names the option); 1 a failure while running
