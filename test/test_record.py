@@ -19,10 +19,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 
 from dpf_control.bags import topics as tp
-from dpf_control.bags.bag import bag_info, jazzy_typestore, mcap_path, read_messages
+from dpf_control.bags.bag import BagError, bag_info, jazzy_typestore, mcap_path, read_messages
 from dpf_control.ros.qos import qos_profile
 from dpf_control.ros.recorder import RecorderNode, clock_ns
-from dpf_control.ros.rosutil import message_class, spin_for, spin_until
+from dpf_control.ros.rosutil import message_class, spin_until
 
 N = SimpleNamespace(**{k: v.full_name() for k, v in vars(tp).items()
                      if isinstance(v, tp.TopicSpec)})
@@ -210,8 +210,8 @@ def test_in_process_tap_records_what_a_subscription_records(ros_context, executo
     speed_pub.publish(Float64(data=0.5))
     path_pub.publish(to_message(GeometricPath([Line((0.0, 0.0), (5.0, 0.0))]), 'odom', None))
     assert spin_until(executor, lambda: sim.stopped, TIMEOUT)
+    # no callback runs between this check and the closes: both bags get these counts
     assert spin_until(executor, lambda: subscribed.received == tapped.received, TIMEOUT)
-    spin_for(executor, 0.2)
     bags = [tmp_path / 'tap', tmp_path / 'dds']
     got = [r.close() for r in (tapped, subscribed)]
     assert got[0].bag.message_counts == got[1].bag.message_counts
@@ -243,13 +243,17 @@ def test_discovers_topic_appearing_later_with_its_qos(ros_context, executor, tmp
 
     recorder = RecorderNode(
         tmp_path / 'bag',
-        None if all_topics else ['/late', '/lossy'],
+        None if all_topics else ['/late', '/lossy', '/early'],
         all_topics=all_topics,
         discovery_period=0.1,
         context=ros_context,
     )
     executor.add_node(recorder)
-    spin_for(executor, 0.3)
+    early = Node('early', context=ros_context)
+    executor.add_node(early)
+    early.create_publisher(Float64, '/early', 10)
+    # a topic that appeared is discovered; the ones not published yet are not subscribed
+    assert spin_until(executor, lambda: '/early' in recorder.subscribed, TIMEOUT)
     assert '/late' not in recorder.subscribed
     late = Node('late', context=ros_context)
     executor.add_node(late)
@@ -393,7 +397,7 @@ def test_sim_time_without_recording_clock(ros_context, executor, tmp_path):
     msg = Clock()
     msg.clock.sec = 7
     clock_pub.publish(msg)
-    spin_for(executor, 0.2)
+    assert spin_until(executor, lambda: recorder.clocks_read == 1, TIMEOUT)
     _publish_and_wait(executor, recorder, pub, Float64(data=1.0), N.DESIRED_SPEED)
     recorder.close()
     assert [(m.topic, m.timestamp) for m in read_messages(tmp_path / 'bag')] == [
@@ -442,8 +446,33 @@ def _speed_publisher(ros_context, executor, proc):
     if not matched:
         proc.kill()
         pytest.fail(f'recorder never subscribed: {proc.communicate()[1][-2000:]}')
-    spin_for(executor, 0.2)
     return pub, lambda i: serialize_message(Float64(data=float(i)))
+
+
+def _on_disk(bag: Path, topic: str = N.DESIRED_SPEED) -> list[float]:
+    """The Float64 values of ``topic`` that a running recorder has written to its file so far
+    (the complete records; the one being written is left out)."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+    from std_msgs.msg import Float64
+
+    try:
+        path = mcap_path(bag)
+    except BagError:
+        return []  # not created yet
+    channels: dict[int, str] = {}
+    values = []
+    with path.open('rb') as stream:
+        try:
+            for record in StreamReader(stream).records:
+                if isinstance(record, Channel):
+                    channels[record.id] = record.topic
+                elif isinstance(record, Message) and channels.get(record.channel_id) == topic:
+                    values.append(deserialize_message(record.data, Float64).data)
+        except (McapError, EOFError, ValueError):
+            pass  # the end of what is written
+    return values
 
 
 def _values(bag: Path) -> list[float]:
@@ -461,8 +490,8 @@ def test_signal_closes_bag_cleanly(ros_context, executor, tmp_path, signum):
     n = 100
     for i in range(n):
         pub.publish(payload(i))
-        spin_for(executor, 0.003)
-    spin_for(executor, 0.3)
+    # the recorder took the last message (its flush timer wrote it)
+    assert spin_until(executor, lambda: _on_disk(bag)[-1:] == [float(n - 1)], 10.0)
     proc.send_signal(signum)
     out, err = proc.communicate(timeout=10)
     assert proc.returncode == 0, err
@@ -483,8 +512,8 @@ def test_sigkill_then_recover(ros_context, executor, tmp_path):
     flushed, extra = 100, 50
     for i in range(flushed):
         pub.publish(payload(i))
-        spin_for(executor, 0.002)
-    spin_for(executor, 0.7)  # the recorder's flush timer writes the chunk
+    # the recorder's flush timer wrote the chunk with the last of them
+    assert spin_until(executor, lambda: _on_disk(bag)[-1:] == [float(flushed - 1)], 10.0)
     for i in range(flushed, flushed + extra):
         pub.publish(payload(i))
     proc.kill()
@@ -525,12 +554,17 @@ def test_regex_exclude_and_relative_names(ros_context, executor, tmp_path):
             for name in ('/extra', '/r1/speed', '/r1/secret', '/other')}
     assert spin_until(executor, lambda: {'/extra', '/r1/speed'} <= set(recorder.subscribed),
                       TIMEOUT)
-    spin_for(executor, 0.3)
+    # once the recorder sees the unwanted topics, a topic appearing later is discovered by a
+    # graph check that had them in view
+    assert spin_until(executor, lambda: {'/r1/secret', '/other'} <= {
+        name for name, _ in recorder.get_topic_names_and_types()}, TIMEOUT)
+    pubs['/r1/marker'] = node.create_publisher(Float64, '/r1/marker', 10)
+    assert spin_until(executor, lambda: '/r1/marker' in recorder.subscribed, TIMEOUT)
     assert '/r1/secret' not in recorder.subscribed and '/other' not in recorder.subscribed
     assert recorder.missing == ['/never']  # requested, never published: reported
     recorder.close()
     assert set(bag_info(tmp_path / 'bag').topics) == {
-        N.ODOM, N.JOINT_STATES, '/extra', '/r1/speed'}
+        N.ODOM, N.JOINT_STATES, '/extra', '/r1/speed', '/r1/marker'}
     del pubs
 
 
@@ -572,7 +606,8 @@ def test_compressed_split_recording_with_its_time_base(ros_context, executor, tm
     wait_matched(executor, [pub], recorder)
     for i in range(300):
         pub.publish(Float64(data=float(i)))
-        spin_for(executor, 0.001)
+        assert spin_until(executor, lambda i=i: recorder.received[N.DESIRED_SPEED] == i + 1,
+                          TIMEOUT)
     assert spin_until(executor, lambda: recorder.received[N.DESIRED_SPEED] == 300,
                       TIMEOUT)
     summary = recorder.close()
@@ -626,7 +661,8 @@ def test_full_disk_stops_the_recording_with_one_error(ros_context, executor, tmp
     wait_matched(executor, [pub], recorder)
     for i in range(400):
         pub.publish(Float64(data=float(i)))
-        spin_for(executor, 0.001)
+        assert spin_until(executor, lambda i=i: recorder.failure is not None
+                          or recorder.received[N.DESIRED_SPEED] == i + 1, TIMEOUT)
         if recorder.failure is not None:
             break
     assert spin_until(executor, lambda: recorder.failure is not None, TIMEOUT)
@@ -652,11 +688,9 @@ def test_ros_args_namespace_applies_to_relative_topics(ros_context, executor, tm
     if not spin_until(executor, lambda: pub.get_subscription_count() > 0, 8.0):
         proc.kill()
         pytest.fail(f'recorder never subscribed: {proc.communicate()[1][-2000:]}')
-    spin_for(executor, 0.2)
     for i in range(5):
         pub.publish(Float64(data=float(i)))
-        spin_for(executor, 0.01)
-    spin_for(executor, 0.3)
+    assert spin_until(executor, lambda: _on_disk(bag, '/r1/speed')[-1:] == [4.0], 10.0)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=10)
     assert proc.returncode == 0, err

@@ -311,6 +311,8 @@ class RecorderNode(Node):
         self.qos_overrides = dict(qos_overrides or {})
         self.failure: BagError | None = None
         """The write error that stopped the recording, if any."""
+        self.clocks_read = 0
+        """``/clock`` messages read for the time only (sim time, ``/clock`` not recorded)."""
         self._wall_first = 0
         self._wall_last = 0
         self.clock_topic = self.resolve_topic_name(tp.CLOCK.name)
@@ -551,6 +553,7 @@ class RecorderNode(Node):
 
     def _on_clock_only(self, data: bytes) -> None:
         if not self._closed and self._mode == 'sim':
+            self.clocks_read += 1
             self._queued_topics.append(_CLOCK_ONLY)
             self._queued_data.append(data)
             self._queued_wall.append(0)
