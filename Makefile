@@ -41,7 +41,7 @@ fuzz: venv
 
 # rewrite config/controller.yaml and config/sim.yaml from the parameter tables (a test checks them)
 params: venv
-	$(PY) -m dpf_control.core.param_spec
+	$(PY) -m dpf_control.tools.params
 
 clean:
 	rm -rf build install log out .pytest_cache

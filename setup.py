@@ -9,15 +9,15 @@ PACKAGE = 'dpf_control'
 EXECUTABLES = {
     'dpf_simulator': 'dpf_control.ros.simulator_node:main',
     'dpf_controller': 'dpf_control.ros.controller_node:main',
-    'dpf_path': 'dpf_control.tools.path_cli:main',
-    'dpf_speed': 'dpf_control.tools.speed_cli:main',
+    'dpf_path': 'dpf_control.tools.path:main',
+    'dpf_speed': 'dpf_control.tools.speed:main',
     'dpf_record': 'dpf_control.tools.record:main',
     'dpf_replay': 'dpf_control.tools.replay:main',
-    'dpf_bag': 'dpf_control.tools.bag_cli:main',
-    'dpf_eval': 'dpf_control.tools.eval_cli:main',
+    'dpf_bag': 'dpf_control.tools.bag:main',
+    'dpf_eval': 'dpf_control.tools.evaluate:main',
     'dpf_run': 'dpf_control.tools.run:main',
     'dpf_sweep': 'dpf_control.tools.sweep:main',
-    'dpf_compare': 'dpf_control.tools.compare_cli:main',
+    'dpf_compare': 'dpf_control.tools.compare:main',
 }
 
 setup(

@@ -5,7 +5,7 @@
   the same run (target: at most 2x).
 * ``core.batch_plant.nN``: :meth:`~dpf_sim.integrate.BatchPlant.step` robot-steps/s for
   ``N = 1, 100, 1000, 10000`` driving robots (target: 1e7 at ``N = 10000``).
-* ``core.controller.step``: :meth:`dpf_control.core.controller.Controller.step` per control
+* ``core.controller.step``: :meth:`dpf_control.core.law.controller.Controller.step` per control
   step on a line-and-arc path with the default (robust) law, replaying the measurements of a
   closed-loop run (median, p99; target median <= 20 us), against the paper's law
   (``core.controller.step.paper``); ``core.batch_controller.n10000`` per robot.
@@ -33,14 +33,14 @@ from collections.abc import Callable
 import numpy as np
 
 from bench import Row, per_call, percentile, sincos_kernels
-from dpf_control.core import closed_loop
-from dpf_control.core.batch import BatchController
-from dpf_control.core.controller import Controller, ControllerConfig
-from dpf_control.core.geometry import Arc, Line
-from dpf_control.core.paths import GeometricPath
-from dpf_control.core.pathspec import parse_spec_text
-from dpf_control.core.robust import LawConfig
-from dpf_control.core.speed_plan import plan_speed
+from dpf_control.core.law.batch_controller import BatchController
+from dpf_control.core.law.controller import Controller, ControllerConfig
+from dpf_control.core.law.robust import LawConfig
+from dpf_control.core.law.speed_plan import plan_speed
+from dpf_control.core.loop import closed_loop
+from dpf_control.core.paths.geometry import Arc, Line
+from dpf_control.core.paths.path import GeometricPath
+from dpf_control.core.paths.pathspec import parse_spec_text
 from dpf_sim.integrate import BatchPlant, Plant
 from dpf_sim.model import reduced_inertia, state_from_pose
 from dpf_sim.params import PlantOptions, RobotParams
@@ -236,7 +236,7 @@ def controller_rows() -> list[Row]:
 
 def sweep_rows() -> list[Row]:
     from dpf_control.analysis.sweep import SweepSpec, grid, run_sweep
-    from dpf_control.core.pathspec import parse_spec_text
+    from dpf_control.core.paths.pathspec import parse_spec_text
 
     spec = SweepSpec(path=parse_spec_text('start 20 10 0; arc 10 360'),
                      config=ControllerConfig(stop_at_end=False), duration=20.0,

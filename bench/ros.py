@@ -414,7 +414,7 @@ def start_loop(g: Graph, processes: bool,
     from rclpy.parameter import Parameter
     from visualization_msgs.msg import MarkerArray
 
-    from dpf_control.core.pathspec import parse_spec_text
+    from dpf_control.core.paths.pathspec import parse_spec_text
     from dpf_control.ros.controller_node import ControllerNode
     from dpf_control.ros.path_message import to_message
     from dpf_control.ros.qos import LATCHED
@@ -441,9 +441,9 @@ def check_lockstep(g: Graph, sim: Any) -> bool:
     """Stop the simulator; whether its state is that of the pure closed loop (one chain)."""
     from rclpy.parameter import Parameter
 
-    from dpf_control.core import closed_loop
-    from dpf_control.core.controller_params import PARAMETERS, config_from_values
-    from dpf_control.core.pathspec import parse_spec_text
+    from dpf_control.core.loop import closed_loop
+    from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
+    from dpf_control.core.paths.pathspec import parse_spec_text
     from dpf_sim import model
     sim.set_parameters([Parameter('stop_time', value=sim.sim_time + 2 * PERIOD)])
     g.wait(lambda: sim.stopped)
@@ -840,8 +840,8 @@ def _switch_paths() -> dict[str, bytes]:
     import numpy as np
 
     from dpf_control.bags import cdr
-    from dpf_control.core.paths import to_poses
-    from dpf_control.core.pathspec import parse_spec_text
+    from dpf_control.core.paths.path import to_poses
+    from dpf_control.core.paths.pathspec import parse_spec_text
 
     big = parse_spec_text(SWITCH_SPEC)
     long = parse_spec_text(SPARSE_SPEC)

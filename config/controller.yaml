@@ -1,5 +1,5 @@
 # Parameters of the dpf_controller node (defaults; see README "Controller").
-# Written from dpf_control/core/controller_params.py by `make params`: edit the table there.
+# Written from dpf_control/core/nodes/controller_params.py by `make params`: edit the table there.
 # Load with: dpf_controller --ros-args --params-file config/controller.yaml
 /**/dpf_controller:
   ros__parameters:

@@ -1,5 +1,5 @@
 # Parameters of the dpf_simulator node (dpf_control/ros/simulator_node.py). These are the node's defaults.
-# Written from dpf_control/core/sim_params.py by `make params`: edit the table there.
+# Written from dpf_control/core/nodes/sim_params.py by `make params`: edit the table there.
 # Nested keys are dotted parameter names: robot.b, plant.torque_limit, noise.seed, ...
 # Write floats with a decimal point (0.0, not 0): the parameter types are fixed.
 # "read-only" parameters are fixed at start; the others can be changed at run time

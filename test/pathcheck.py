@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dpf_control.core.geometry import Line, Segment, wrap_angle
+from dpf_control.core.paths.geometry import Line, Segment, wrap_angle
 
 
 def same_segment(a: Segment, b: Segment, tol: float = 1e-9) -> bool:

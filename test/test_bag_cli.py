@@ -101,7 +101,7 @@ def test_info_from_the_summary_and_from_a_scan(tmp_path: Path,
 
 def test_dpf_bag_info_text_json_and_errors(tmp_path: Path,
                                            capsys: pytest.CaptureFixture) -> None:
-    from dpf_control.tools import bag_cli
+    from dpf_control.tools import bag as bag_tool
 
     bag = small_bag(tmp_path / 'bag', compression='lz4')
     truncated = tmp_path / 'truncated'
@@ -112,7 +112,7 @@ def test_dpf_bag_info_text_json_and_errors(tmp_path: Path,
     for name, argv in {'text': [str(bag)], 'json': [str(bag), '--json'],
                        'truncated': [str(truncated)], 'empty': [str(tmp_path / 'empty')],
                        'missing': [str(tmp_path / 'missing')]}.items():
-        code = bag_cli.main(['info', *argv])
+        code = bag_tool.main(['info', *argv])
         captured = capsys.readouterr()
         results[name] = (code, captured.out, captured.err)
     code, out, err = results['text']
@@ -135,7 +135,8 @@ def test_dpf_bag_info_text_json_and_errors(tmp_path: Path,
 
 def test_damaged_bags_fail_with_one_line_for_every_command(
         tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    from dpf_control.tools import bag_cli, eval_cli, record
+    from dpf_control.tools import bag as bag_tool
+    from dpf_control.tools import evaluate, record
 
     good = small_bag(tmp_path / 'good')
     raw = (good / 'good.mcap').read_bytes()
@@ -154,12 +155,12 @@ def test_damaged_bags_fail_with_one_line_for_every_command(
     bags['not_a_bag'] = tmp_path / 'not_a_bag'
     bags['not_a_bag'].mkdir()
     (bags['not_a_bag'] / 'notes.txt').write_text('hello')
-    commands = {f'play {name}': ['dpf_control.tools.bag_cli', 'play', str(bag), '-r', '100']
+    commands = {f'play {name}': ['dpf_control.tools.bag', 'play', str(bag), '-r', '100']
                 for name, bag in bags.items()}
     commands['replay junk'] = ['dpf_control.tools.replay', str(bags['junk']), '--rate', '100']
     results = run_all(commands, tmp_path)  # the players start ROS: in processes
-    in_process = {f'eval {name}': (eval_cli.main, [str(bag)]) for name, bag in bags.items()}
-    in_process['recover cut8'] = (bag_cli.main, ['recover', str(bags['cut8'])])
+    in_process = {f'eval {name}': (evaluate.main, [str(bag)]) for name, bag in bags.items()}
+    in_process['recover cut8'] = (bag_tool.main, ['recover', str(bags['cut8'])])
     in_process['recover not_a_bag'] = (record.main, ['--recover', str(bags['not_a_bag'])])
     for name, (main, argv) in in_process.items():
         code = main(argv)
@@ -185,9 +186,10 @@ def usage_error(main: Callable[[list[str]], int], argv: list[str],
 @pytest.mark.parametrize('tool', ['dpf_record', 'dpf_bag record'])
 def test_record_usage_errors_exit_2_naming_the_option(tool: str, tmp_path: Path,
                                                       capsys: pytest.CaptureFixture) -> None:
-    from dpf_control.tools import bag_cli, record
+    from dpf_control.tools import bag as bag_tool
+    from dpf_control.tools import record
 
-    main = record.main if tool == 'dpf_record' else bag_cli.main
+    main = record.main if tool == 'dpf_record' else bag_tool.main
     base = [] if tool == 'dpf_record' else ['record']
     cases = {
         '--discovery-period': ['--discovery-period', '-1'],
@@ -239,7 +241,7 @@ def test_existing_output_is_never_overwritten_without_overwrite(tmp_path: Path) 
     before = (existing / 'existing.mcap').read_bytes()
     results = run_all({
         'record': ['dpf_control.tools.record', '-o', str(existing), '--wall-time'],
-        'recover': ['dpf_control.tools.bag_cli', 'recover', str(small_bag(tmp_path / 'x')),
+        'recover': ['dpf_control.tools.bag', 'recover', str(small_bag(tmp_path / 'x')),
                     '-o', str(existing)],
     }, tmp_path)
     for name, (code, _, err) in results.items():
@@ -248,12 +250,12 @@ def test_existing_output_is_never_overwritten_without_overwrite(tmp_path: Path) 
 
 
 def test_dpf_bag_help_lists_the_commands(capsys: pytest.CaptureFixture) -> None:
-    from dpf_control.tools import bag_cli
+    from dpf_control.tools import bag as bag_tool
 
-    assert usage_error(bag_cli.main, ['--help'], capsys)[0] == 0
-    assert usage_error(bag_cli.main, [], capsys)[0] == 2
+    assert usage_error(bag_tool.main, ['--help'], capsys)[0] == 0
+    assert usage_error(bag_tool.main, [], capsys)[0] == 2
     with pytest.raises(SystemExit):
-        bag_cli.main(['--help'])
+        bag_tool.main(['--help'])
     out = capsys.readouterr().out
     assert all(word in out for word in ('info', 'record', 'play', 'recover'))
 
@@ -262,7 +264,8 @@ def test_dpf_bag_passes_every_option_through(monkeypatch: pytest.MonkeyPatch,
                                              tmp_path: Path) -> None:
     """``dpf_bag record``/``play`` hand their options to the same commands as ``dpf_record``/
     ``dpf_replay`` (the commands themselves are tested with real nodes)."""
-    from dpf_control.tools import bag_cli, record, replay
+    from dpf_control.tools import bag as bag_tool
+    from dpf_control.tools import record, replay
 
     calls: dict[str, tuple[tuple, dict]] = {}
     monkeypatch.setattr(record, 'record_command',
@@ -271,7 +274,7 @@ def test_dpf_bag_passes_every_option_through(monkeypatch: pytest.MonkeyPatch,
                         lambda *a, **k: calls.setdefault('play', (a, k)) and 0)
     qos = tmp_path / 'qos.yaml'
     qos.write_text('/odom: {reliability: best_effort}\n')
-    assert bag_cli.main(['record', '-o', 'out', 'odom', '-e', '^/r1', '-x', 'secret',
+    assert bag_tool.main(['record', '-o', 'out', 'odom', '-e', '^/r1', '-x', 'secret',
                          '--compression', 'zstd', '--max-bag-size', '2M',
                          '--max-bag-duration', '30', '--qos-profile-overrides-path', str(qos),
                          '--use-sim-time', '--overwrite', '--ros-args', '-r',
@@ -283,7 +286,7 @@ def test_dpf_bag_passes_every_option_through(monkeypatch: pytest.MonkeyPatch,
     assert kwargs['max_bag_duration'] == 30.0 and kwargs['time_source'] == 'sim'
     assert kwargs['qos_overrides']['/odom'].reliable is False and kwargs['overwrite']
     assert kwargs['ros_args'] == ['--ros-args', '-r', '__ns:=/r1']
-    assert bag_cli.main(['play', 'a', 'b', '-r', '2', '--remap', '/odom:=/r1/odom',
+    assert bag_tool.main(['play', 'a', 'b', '-r', '2', '--remap', '/odom:=/r1/odom',
                          '--playback-duration', '5', '--delay', '1', '-x', 'clock',
                          '--clock', '50']) == 0
     args, kwargs = calls['play']

@@ -12,16 +12,16 @@ import numpy as np
 import pytest
 
 from dpf_control.analysis.metrics import compute_metrics
-from dpf_control.core import closed_loop
-from dpf_control.core.batch import BatchController
-from dpf_control.core.controller import Controller, ControllerConfig
-from dpf_control.core.controller_params import PARAMETERS, config_from_values
-from dpf_control.core.controllers import make_controller, reconfigure, reference_lead
-from dpf_control.core.pathspec import parse_spec_text
-from dpf_control.core.pure_pursuit import RegulatedPurePursuit
-from dpf_control.core.stanley import Stanley
-from dpf_control.core.velocity_params import PurePursuitParams, VelocityParams, WheelPIParams
-from dpf_control.core.wheel_pi import WheelPI, pi_gains
+from dpf_control.core.law.batch_controller import BatchController
+from dpf_control.core.law.controller import Controller, ControllerConfig
+from dpf_control.core.loop import closed_loop
+from dpf_control.core.modes import make_controller, reconfigure, reference_lead
+from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
+from dpf_control.core.paths.pathspec import parse_spec_text
+from dpf_control.core.peers.pure_pursuit import RegulatedPurePursuit
+from dpf_control.core.peers.stanley import Stanley
+from dpf_control.core.peers.velocity_params import PurePursuitParams, VelocityParams, WheelPIParams
+from dpf_control.core.peers.wheel_pi import WheelPI, pi_gains
 from dpf_sim.model import reduced_inertia
 from dpf_sim.params import RobotParams
 

@@ -11,9 +11,9 @@ from std_msgs.msg import Float64, Float64MultiArray
 from test_controller_node import MIXED, P, Probe, path_msg, start_pair
 
 from dpf_control.bags import controller_state
-from dpf_control.core import closed_loop
-from dpf_control.core.controller import ControllerConfig
-from dpf_control.core.paths import to_poses
+from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.loop import closed_loop
+from dpf_control.core.paths.path import to_poses
 from dpf_control.ros.rosutil import spin_until
 
 pytestmark = pytest.mark.ros

@@ -10,22 +10,25 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from dpf_control.core import closed_loop, robust
-from dpf_control.core.batch import (
+from dpf_control.core.law import robust
+from dpf_control.core.law.batch_controller import (
     ALIGN,
-    FAIL_NONFINITE,
-    FAIL_NOT_CONVERGED,
-    FAIL_WRONG_WAY,
     FOLLOW,
     INVALID,
     REGIMES,
     BatchController,
+)
+from dpf_control.core.law.controller import Controller, ControllerConfig, Gains
+from dpf_control.core.law.robust import LawConfig
+from dpf_control.core.loop import closed_loop
+from dpf_control.core.loop.batch import (
+    FAIL_NONFINITE,
+    FAIL_NOT_CONVERGED,
+    FAIL_WRONG_WAY,
     run_batch,
 )
-from dpf_control.core.controller import Controller, ControllerConfig, Gains
-from dpf_control.core.geometry import Arc, Line
-from dpf_control.core.paths import GeometricPath, circle
-from dpf_control.core.robust import LawConfig
+from dpf_control.core.paths.geometry import Arc, Line
+from dpf_control.core.paths.path import GeometricPath, circle
 from dpf_sim.integrate import BatchPlant, Plant
 from dpf_sim.model import state_from_pose
 from dpf_sim.noise import NoiseOptions
@@ -281,8 +284,8 @@ def test_failure_flags() -> None:
 # --- the controller step by step --------------------------------------------------------------
 
 STEP_RTOL = 1e-12
-"""Scalar and batch steps share their arithmetic (dpf_control.core.control_step, law, robust) and
-differ only where libm and numpy differ by an ulp or two (the batch's sin/cos kernel, ``tanh``,
+"""Scalar and batch steps share their arithmetic (dpf_control.core.law.control_step, law, robust)
+and differ only where libm and numpy differ by an ulp or two (the batch's sin/cos kernel, ``tanh``,
 ``atan2``, ``hypot``): a few 1e-15 relative at most, measured."""
 
 

@@ -13,8 +13,8 @@ from nav_msgs.msg import Path as PathMsg
 from std_msgs.msg import Float64
 
 from dpf_control.bags.topics import DESIRED_SPEED, PATH
-from dpf_control.core.paths import from_poses
-from dpf_control.core.pathspec import parse_spec_text
+from dpf_control.core.paths.path import from_poses
+from dpf_control.core.paths.pathspec import parse_spec_text
 from dpf_control.ros.qos import qos_profile
 from dpf_control.ros.rosutil import spin_until
 
@@ -53,7 +53,7 @@ def test_dpf_path_publishes_the_spec(ros_context, executor, dense) -> None:
     got: list[PathMsg] = []
     node.create_subscription(PathMsg, PATH.full_name(), got.append, qos_profile(PATH))
     args = [SPEC, '--once', '--timeout', '10'] + (['--dense', dense] if dense else [])
-    proc = run_tool('dpf_control.tools.path_cli', *args)
+    proc = run_tool('dpf_control.tools.path', *args)
     assert spin_until(executor, lambda: bool(got), 20.0)
     out, err = proc.communicate(timeout=20)
     assert proc.returncode == 0, err
@@ -76,7 +76,7 @@ def test_dpf_speed_publishes(ros_context, executor) -> None:
     got: list[float] = []
     node.create_subscription(Float64, DESIRED_SPEED.full_name(), lambda m: got.append(m.data),
                              qos_profile(DESIRED_SPEED))
-    proc = run_tool('dpf_control.tools.speed_cli', '1.25', '--once', '--timeout', '10')
+    proc = run_tool('dpf_control.tools.speed', '1.25', '--once', '--timeout', '10')
     assert spin_until(executor, lambda: bool(got), 20.0)
     proc.communicate(timeout=20)
     assert proc.returncode == 0
@@ -84,29 +84,29 @@ def test_dpf_speed_publishes(ros_context, executor) -> None:
 
 
 @pytest.mark.parametrize('module,args,needle', [
-    ('dpf_control.tools.path_cli', ['start 0 0 0; line 5; arc 3 9x'], "'9x' is not a number"),
-    ('dpf_control.tools.path_cli', ['line -1'], 'line'),
-    ('dpf_control.tools.path_cli', [], 'required'),
-    ('dpf_control.tools.path_cli', ['line 1', '--dense', '-1'], 'positive'),
-    ('dpf_control.tools.path_cli', ['line 1', '--dense', '1e-9'],
+    ('dpf_control.tools.path', ['start 0 0 0; line 5; arc 3 9x'], "'9x' is not a number"),
+    ('dpf_control.tools.path', ['line -1'], 'line'),
+    ('dpf_control.tools.path', [], 'required'),
+    ('dpf_control.tools.path', ['line 1', '--dense', '-1'], 'positive'),
+    ('dpf_control.tools.path', ['line 1', '--dense', '1e-9'],
      '--dense 1e-09 makes 1000000001 poses for 1 m; at most 100000'),
-    ('dpf_control.tools.path_cli', ['line 100', '--dense', '1e-4', '--once', '--timeout', '0'],
+    ('dpf_control.tools.path', ['line 100', '--dense', '1e-4', '--once', '--timeout', '0'],
      '--dense 0.0001 makes 1000002 poses'),
-    ('dpf_control.tools.path_cli', ['line 1', '--dense', '0.5'], '--dense SPACING must be in'),
-    ('dpf_control.tools.path_cli', ['line 1', '--topic', 'bad topic'],
+    ('dpf_control.tools.path', ['line 1', '--dense', '0.5'], '--dense SPACING must be in'),
+    ('dpf_control.tools.path', ['line 1', '--topic', 'bad topic'],
      "argument --topic: 'bad topic' is not a valid topic name"),
-    ('dpf_control.tools.path_cli', ['line 1', '--topic', '/a//b'], 'argument --topic'),
-    ('dpf_control.tools.path_cli', ['line 1', '--frame', 'my frame'], 'argument --frame'),
-    ('dpf_control.tools.path_cli', ['line 1', '--timeout', 'nan'], 'argument --timeout'),
-    ('dpf_control.tools.path_cli', ['line 1', '--ros-args', '--bogus'],
+    ('dpf_control.tools.path', ['line 1', '--topic', '/a//b'], 'argument --topic'),
+    ('dpf_control.tools.path', ['line 1', '--frame', 'my frame'], 'argument --frame'),
+    ('dpf_control.tools.path', ['line 1', '--timeout', 'nan'], 'argument --timeout'),
+    ('dpf_control.tools.path', ['line 1', '--ros-args', '--bogus'],
      '--ros-args: not valid ROS arguments'),
-    ('dpf_control.tools.speed_cli', ['nan'], 'finite'),
-    ('dpf_control.tools.speed_cli', ['fast'], 'invalid float'),
-    ('dpf_control.tools.speed_cli', ['1e9'], 'speed must be in [-100, 100] m/s, got 1e+09'),
-    ('dpf_control.tools.speed_cli', ['1', '--topic', 'bad topic'], 'argument --topic'),
-    ('dpf_control.tools.speed_cli', ['1', '--timeout', '-1'],
+    ('dpf_control.tools.speed', ['nan'], 'finite'),
+    ('dpf_control.tools.speed', ['fast'], 'invalid float'),
+    ('dpf_control.tools.speed', ['1e9'], 'speed must be in [-100, 100] m/s, got 1e+09'),
+    ('dpf_control.tools.speed', ['1', '--topic', 'bad topic'], 'argument --topic'),
+    ('dpf_control.tools.speed', ['1', '--timeout', '-1'],
      'argument --timeout: must be in [0, 3600] s'),
-    ('dpf_control.tools.speed_cli', ['1', '--ros-args', '--bogus'], '--ros-args'),
+    ('dpf_control.tools.speed', ['1', '--ros-args', '--bogus'], '--ros-args'),
 ])
 def test_bad_arguments_give_a_usage_error(module, args, needle) -> None:
     proc = run_tool(module, *args)
@@ -120,7 +120,7 @@ def test_a_huge_path_file_is_refused_before_it_is_read(tmp_path) -> None:
     huge = tmp_path / 'huge.csv'
     with open(huge, 'wb') as f:
         f.truncate(60 << 20)            # sparse: no disk space used
-    proc = run_tool('dpf_control.tools.path_cli', '--csv', str(huge))
+    proc = run_tool('dpf_control.tools.path', '--csv', str(huge))
     err = finish(proc)
     assert proc.returncode == 2, err
     assert 'is 60 MiB; a path file is at most 50 MiB' in err
@@ -128,8 +128,8 @@ def test_a_huge_path_file_is_refused_before_it_is_read(tmp_path) -> None:
 
 # (more in test_tool_exit_codes: dpf_path --file and --once without a subscriber, with --debug)
 @pytest.mark.parametrize('module,args,needle', [
-    ('dpf_control.tools.path_cli', ['--csv', '/'], 'cannot read /: Is a directory'),
-    ('dpf_control.tools.speed_cli', ['1', '--once', '--timeout', '0', '--topic',
+    ('dpf_control.tools.path', ['--csv', '/'], 'cannot read /: Is a directory'),
+    ('dpf_control.tools.speed', ['1', '--once', '--timeout', '0', '--topic',
                                      '/nobody_listens', '--ros-args', '-r',
                                      '__ns:=/r1', '--'], 'the speed was sent but nobody'),
 ])
@@ -137,7 +137,7 @@ def test_runtime_errors_are_one_line_exit_1(module, args, needle) -> None:
     proc = run_tool(module, *args)
     err = finish(proc)
     assert proc.returncode == 1, err
-    prog = 'dpf_path' if 'path_cli' in module else 'dpf_speed'
+    prog = 'dpf_path' if module.endswith('.path') else 'dpf_speed'
     assert err.startswith(f'{prog}: error: ') and err.count('\n') == 1, err
     assert needle in err
 
@@ -152,7 +152,7 @@ def test_ros_args_reach_the_node(ros_context, executor) -> None:
     got: list[float] = []
     node.create_subscription(Float64, '/r1/desired_speed', lambda m: got.append(m.data),
                              qos_profile(DESIRED_SPEED))
-    proc = run_tool('dpf_control.tools.speed_cli', '0.75',     # the default topic: relative
+    proc = run_tool('dpf_control.tools.speed', '0.75',     # the default topic: relative
                     '--ros-args', '-r', '__ns:=/r1', '-r', '__node:=speed_r1', '--')
     try:
         assert spin_until(executor, lambda: bool(got) and ('speed_r1', '/r1')

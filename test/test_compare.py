@@ -33,7 +33,7 @@ from dpf_control.analysis.compare import (
 )
 from dpf_control.analysis.metrics import run_series
 from dpf_control.analysis.scenario import load_runs
-from dpf_control.tools.compare_cli import main
+from dpf_control.tools.compare import main
 
 TINY = {'name': 'tiny', 'path': 'start 0 0 0; line 3', 'desired_speed': 1.0,
         'duration': 8.0, 'initial': {'y': 0.2}, 'controller': {'stop_at_end': True}}

@@ -1,8 +1,9 @@
 """The control step's arithmetic on floats and on arrays: the same numbers, robot by robot.
 
-``Controller`` calls :mod:`dpf_control.core.control_step` and :mod:`dpf_control.core.law` with
-floats and ``FLOAT_OPS``, ``BatchController`` with arrays and ``ARRAY_OPS``; where only arithmetic
-and the exact operations are involved, the two give the same bits.
+``Controller`` calls :mod:`dpf_control.core.law.control_step` and
+:mod:`dpf_control.core.law.decoupling` with floats and ``FLOAT_OPS``, ``BatchController`` with
+arrays and ``ARRAY_OPS``; where only arithmetic and the exact operations are involved, the two give
+the same bits.
 """
 
 from __future__ import annotations
@@ -13,9 +14,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from dpf_control.core import control_step, law
-from dpf_control.core.controller import ControllerConfig
-from dpf_control.core.ops import ARRAY_OPS, FLOAT_OPS
+from dpf_control.core.law import control_step, decoupling
+from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.law.ops import ARRAY_OPS, FLOAT_OPS
 from dpf_sim import model
 
 N = 400
@@ -79,21 +80,23 @@ def test_linearisation_is_the_same_on_floats_and_arrays() -> None:
     v, w = column(-3, 3), column(-2, 2)
     cs, sn = np.cos(phi), np.sin(phi)
     args = (x_o, y_o, cs, sn, v, w, K.e, K.half_r, K.ec)
-    ref = law.reference_point(*args)
-    assert_same(ref[:4], per_robot(lambda *a: law.reference_point(*a)[:4], *args))
-    assert_same(ref[4], per_robot(lambda *a: law.reference_point(*a)[4], *args))
-    assert_same(ref[5], per_robot(lambda *a: law.reference_point(*a)[5], *args))
+    ref = decoupling.reference_point(*args)
+    assert_same(ref[:4], per_robot(lambda *a: decoupling.reference_point(*a)[:4], *args))
+    assert_same(ref[4], per_robot(lambda *a: decoupling.reference_point(*a)[4], *args))
+    assert_same(ref[5], per_robot(lambda *a: decoupling.reference_point(*a)[5], *args))
     _, _, vx, vy, ju, a0 = ref
     t = column(-math.pi, math.pi)
     tx, ty = np.cos(t), np.sin(t)
     kappa, h = column(-0.5, 0.5), column(-1.0, 1.0)
     rows = (-ty, tx, tx, ty, kappa, h, ju, a0, vx, vy)
-    assert_same(law.signed_distance_rows(*rows), per_robot(law.signed_distance_rows, *rows))
+    assert_same(decoupling.signed_distance_rows(*rows),
+                per_robot(decoupling.signed_distance_rows, *rows))
     solve = (ju[0], ju[1], ju[2], ju[3], column(-5, 5), column(-5, 5))
-    assert_same(law.solve2_terms(*solve, det_tol=None),
-                per_robot(lambda *a: law.solve2_terms(*a, det_tol=None), *solve))
+    assert_same(decoupling.solve2_terms(*solve, det_tol=None),
+                per_robot(lambda *a: decoupling.solve2_terms(*a, det_tol=None), *solve))
     torque = (K.h11, K.h12, K.mcd, K.half_r, K.c, column(-9, 9), column(-9, 9), v, w)
-    assert_same(law.computed_torque(*torque), per_robot(law.computed_torque, *torque))
+    assert_same(decoupling.computed_torque(*torque),
+                per_robot(decoupling.computed_torque, *torque))
     bias = (column(0, 20), K.half_r, K.c, v, w)
     assert_same(model.bias_torques(*bias), per_robot(model.bias_torques, *bias))
 
@@ -135,7 +138,7 @@ def test_torques_are_the_same_on_floats_and_arrays_and_scaled_together() -> None
     usable = mask(0.9)
     with np.errstate(all='ignore'):      # as the batch core runs (NaN and inf on purpose)
         batch = control_step.torques(K, ARRAY_OPS, u0, u1, v, w, False, None, None, usable)
-        raw_r, raw_l = law.computed_torque(K.h11, K.h12, K.mcd, K.half_r, K.c, u0, u1, v, w)
+        raw_r, raw_l = decoupling.computed_torque(K.h11, K.h12, K.mcd, K.half_r, K.c, u0, u1, v, w)
     singles = per_robot(lambda *a: control_step.torques(K, FLOAT_OPS, *a[:4], False, None,
                                                         None, a[4]), u0, u1, v, w, usable)
     assert_same(batch, singles)
@@ -161,5 +164,5 @@ def test_one_robot_constants_are_the_batch_columns() -> None:
         for name, value in vars(single).items():
             assert float(getattr(batch, name)[j]) == value, name
     assert SimpleNamespace is type(batch)
-    with pytest.raises(law.SingularError):
-        law.solve2_terms(1.0, 2.0, 2.0, 4.0, 1.0, 1.0)
+    with pytest.raises(decoupling.SingularError):
+        decoupling.solve2_terms(1.0, 2.0, 2.0, 4.0, 1.0, 1.0)

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from dpf_control.core import closed_loop
-from dpf_control.core.controller import Controller, ControllerConfig, Gains
-from dpf_control.core.geometry import Arc, Line
-from dpf_control.core.paths import GeometricPath
-from dpf_control.core.robust import LawConfig
+from dpf_control.core.law.controller import Controller, ControllerConfig, Gains
+from dpf_control.core.law.robust import LawConfig
+from dpf_control.core.loop import closed_loop
+from dpf_control.core.paths.geometry import Arc, Line
+from dpf_control.core.paths.path import GeometricPath
 from dpf_sim.params import RobotParams
 
 P = RobotParams()
@@ -232,7 +232,7 @@ def test_idle_without_path_and_no_nan_on_bad_measurement() -> None:
 
 
 def test_nan_in_one_torque_gives_zero_torques(monkeypatch) -> None:
-    from dpf_control.core import control_step
+    from dpf_control.core.law import control_step
     ctl = Controller(ControllerConfig(law=PAPER_LAW))
     ctl.set_path(LINE_YX, 0.0, 0.0, 0.0)
     monkeypatch.setattr(control_step, 'computed_torque', lambda *_args: (1.0, math.nan))
@@ -241,8 +241,8 @@ def test_nan_in_one_torque_gives_zero_torques(monkeypatch) -> None:
 
 
 def test_a_singular_decoupling_matrix_gives_zero_torque_not_an_exception(monkeypatch) -> None:
-    from dpf_control.core import control_step
-    from dpf_control.core.law import SingularError
+    from dpf_control.core.law import control_step
+    from dpf_control.core.law.decoupling import SingularError
 
     def singular(*_args, **_kw):
         raise SingularError('det = 0')

@@ -11,8 +11,8 @@ from nav_msgs.msg import Path as PathMsg
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray
 
-from dpf_control.core.geometry import Arc, Line
-from dpf_control.core.paths import GeometricPath, to_poses
+from dpf_control.core.paths.geometry import Arc, Line
+from dpf_control.core.paths.path import GeometricPath, to_poses
 from dpf_control.ros.controller_node import ControllerNode
 from dpf_control.ros.qos import LATCHED
 from dpf_control.ros.rosutil import spin_until
@@ -231,7 +231,7 @@ def test_new_path_replaces_the_old_one_while_moving(ros_context, executor) -> No
     tau = np.array(probe.torques)
     jump = np.max(np.abs(np.diff(tau[n - 5:m + 200], axis=0)))
     # what the new 0.5 m error requires, from the core law at the cruise state on the old line
-    from dpf_control.core.controller import Controller, ControllerConfig
+    from dpf_control.core.law.controller import Controller, ControllerConfig
 
     core = Controller(ControllerConfig(stop_at_end=False))
     core.set_path(GeometricPath([Line((0.0, 0.0), (50.0, 0.0))]), 8.0, 0.0, 0.0)
@@ -248,7 +248,7 @@ def test_shipped_yaml_matches_the_declared_parameters(ros_context) -> None:
     import yaml
 
     from dpf_control.analysis.resources import config_file
-    from dpf_control.core.controller_params import SPEC_TABLE
+    from dpf_control.core.nodes.controller_params import SPEC_TABLE
 
     path = config_file('controller.yaml')
     values = yaml.safe_load(path.read_text())['/**/dpf_controller']['ros__parameters']

@@ -13,9 +13,9 @@ from std_msgs.msg import Float64MultiArray
 from test_controller_node import MIXED, path_msg
 from visualization_msgs.msg import MarkerArray
 
-from dpf_control.core.diagnostics import ERROR, OK
-from dpf_control.core.paths import MARKER_MAX_POINTS, GeometricPath, to_poses
-from dpf_control.core.pathspec import parse_spec_text
+from dpf_control.core.nodes.diagnostics import ERROR, OK
+from dpf_control.core.paths.path import MARKER_MAX_POINTS, GeometricPath, to_poses
+from dpf_control.core.paths.pathspec import parse_spec_text
 from dpf_control.ros.controller_node import ControllerNode
 from dpf_control.ros.qos import LATCHED
 from dpf_control.ros.rosutil import spin_until

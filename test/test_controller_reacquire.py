@@ -10,10 +10,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from dpf_control.core import closed_loop
-from dpf_control.core.controller import Controller, ControllerConfig
-from dpf_control.core.geometry import Arc, Line
-from dpf_control.core.paths import GeometricPath
+from dpf_control.core.law.controller import Controller, ControllerConfig
+from dpf_control.core.loop import closed_loop
+from dpf_control.core.paths.geometry import Arc, Line
+from dpf_control.core.paths.path import GeometricPath
 from dpf_sim.integrate import Plant
 from dpf_sim.model import base_pose, forward_speed, state_from_pose, yaw_rate
 from dpf_sim.params import RobotParams
@@ -159,7 +159,7 @@ def test_relocate_distance_is_validated() -> None:
 def test_velocity_peers_re_acquire_after_a_move(mode: str) -> None:
     """The peers too: moved back to the start after the U-turn, they follow the first line
     again instead of heading for the segment they were on."""
-    from dpf_control.core.controllers import make_controller
+    from dpf_control.core.modes import make_controller
 
     loop = Loop(U_TURN, ControllerConfig(mode=mode, stop_at_end=False))
     loop.ctl = make_controller(loop.config)

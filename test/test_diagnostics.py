@@ -7,7 +7,7 @@ import math
 import pytest
 
 from dpf_control.bags import controller_state as cs
-from dpf_control.core.diagnostics import (
+from dpf_control.core.nodes.diagnostics import (
     ERROR,
     OK,
     PARAMETERS,
@@ -179,7 +179,7 @@ def test_state_fields_round_trip() -> None:
 
 
 def test_simulator_status_per_level() -> None:
-    from dpf_control.core.sim_diagnostics import Counters, simulator_status
+    from dpf_control.core.nodes.sim_diagnostics import Counters, simulator_status
 
     zero = Counters(0, 0, 0)
     ok = simulator_status(Counters(1, 2, 3), Counters(1, 2, 3), mode='lockstep',
@@ -210,7 +210,7 @@ def test_node_reports_warn_without_a_path_and_ok_while_following(ros_context,
     from std_msgs.msg import Float64
     from test_controller_node import MIXED, path_msg, start_pair
 
-    from dpf_control.core.paths import to_poses
+    from dpf_control.core.paths.path import to_poses
     from dpf_control.ros.controller_node import LATCHED
     from dpf_control.ros.rosutil import spin_until
 

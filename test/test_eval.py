@@ -19,10 +19,10 @@ from rosbags.typesys import Stores, get_typestore
 from dpf_control.analysis.evaluation import evaluate
 from dpf_control.analysis.metrics import compute_metrics
 from dpf_control.analysis.runlog import RunLogError, read_run
-from dpf_control.core.closed_loop import Trace, run
-from dpf_control.core.geometry import Arc, Line
-from dpf_control.core.paths import GeometricPath, to_poses
-from dpf_control.tools.eval_cli import main
+from dpf_control.core.loop.closed_loop import Trace, run
+from dpf_control.core.paths.geometry import Arc, Line
+from dpf_control.core.paths.path import GeometricPath, to_poses
+from dpf_control.tools.evaluate import main
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types
@@ -309,11 +309,11 @@ def test_dpf_eval_prints_a_table(bag: FsPath, capsys: pytest.CaptureFixture) -> 
 
 def test_dpf_eval_console_script(bag: FsPath, trace: Trace) -> None:
     (ep,) = [e for e in entry_points(group='console_scripts') if e.name == 'dpf_eval']
-    assert ep.value == 'dpf_control.tools.eval_cli:main'
+    assert ep.value == 'dpf_control.tools.evaluate:main'
     script = FsPath(sys.executable).with_name('dpf_eval')
     # the script exists once the package is (re)installed into the venv (make venv)
     cmd = [str(script)] if script.exists() else [sys.executable, '-m',
-                                                 'dpf_control.tools.eval_cli']
+                                                 'dpf_control.tools.evaluate']
     done = subprocess.run([*cmd, str(bag), '--json'], capture_output=True, text=True,
                           timeout=120, check=False)
     assert done.returncode == 0, done.stderr

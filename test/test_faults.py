@@ -23,9 +23,9 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from dpf_control.bags import cdr
-from dpf_control.core.diagnostics import ERROR
-from dpf_control.core.geometry import Arc, Line
-from dpf_control.core.paths import GeometricPath
+from dpf_control.core.nodes.diagnostics import ERROR
+from dpf_control.core.paths.geometry import Arc, Line
+from dpf_control.core.paths.path import GeometricPath
 from dpf_control.ros.controller_node import ControllerNode
 from dpf_control.ros.path_message import to_message
 from dpf_control.ros.qos import LATCHED

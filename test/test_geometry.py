@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from dpf_control.core.errors import PathError
-from dpf_control.core.geometry import (
+from dpf_control.core.paths.geometry import (
     Arc,
     Line,
     Projection,

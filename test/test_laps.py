@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from dpf_control.core.batch import run_batch
-from dpf_control.core.closed_loop import run
-from dpf_control.core.controller import ControllerConfig
-from dpf_control.core.geometry import Arc
-from dpf_control.core.paths import GeometricPath, from_poses, to_poses
-from dpf_control.core.pathspec import parse_spec_text
+from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.loop.batch import run_batch
+from dpf_control.core.loop.closed_loop import run
+from dpf_control.core.paths.geometry import Arc
+from dpf_control.core.paths.path import GeometricPath, from_poses, to_poses
+from dpf_control.core.paths.pathspec import parse_spec_text
 
 R = 5.0
 TWO_LAPS = parse_spec_text(f'start 0 {-R} 0; arc {R} 720')
@@ -104,7 +104,7 @@ def test_followed_lap_after_lap_in_the_closed_loop(name):
 
 
 def test_a_new_path_is_acquired_on_its_first_lap():
-    from dpf_control.core.controller import Controller
+    from dpf_control.core.law.controller import Controller
 
     ctl = Controller()
     dense = FORMS['two laps dense']

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from dpf_control.core import law
+from dpf_control.core.law import decoupling
 from dpf_sim import model
 from dpf_sim.integrate import Plant
 from dpf_sim.params import RobotParams
@@ -23,10 +23,10 @@ def random_state(rng: np.random.Generator = RNG) -> tuple[np.ndarray, np.ndarray
     return q, nu
 
 
-def kin(q: np.ndarray, nu: np.ndarray, L: float) -> law.Kinematics:
+def kin(q: np.ndarray, nu: np.ndarray, L: float) -> decoupling.Kinematics:
     x_o, y_o, phi = model.base_pose(q, P)
     v, w = model.forward_speed(nu[0], nu[1], P), model.yaw_rate(nu[0], nu[1], P)
-    return law.kinematics(x_o, y_o, phi, v, w, P, L)
+    return decoupling.kinematics(x_o, y_o, phi, v, w, P, L)
 
 
 def p_l(q: np.ndarray, L: float) -> np.ndarray:
@@ -73,8 +73,8 @@ def test_type_i_decoupling_matrix_is_jacobian_times_s(L: float) -> None:
         paper = [[c * (b * cs - e * sn), c * (b * cs + e * sn)],
                  [c * (b * sn + e * cs), c * (b * sn - e * cs)]]
         np.testing.assert_allclose(np.array(k.ju), paper, atol=1e-12)
-        assert law.det2(k.ju) == pytest.approx(law.det_type_i(ph, P, L), rel=1e-10)
-        assert law.det_type_i(ph, P, L) == pytest.approx(-P.r**2 * (P.d + L) / (2 * P.b))
+        assert decoupling.det2(k.ju) == pytest.approx(decoupling.det_type_i(ph, P, L), rel=1e-10)
+        assert decoupling.det_type_i(ph, P, L) == pytest.approx(-P.r**2 * (P.d + L) / (2 * P.b))
 
 
 @pytest.mark.parametrize('L', [0.0, 0.4])
@@ -97,18 +97,18 @@ def test_type_ii_and_iii_determinants() -> None:
     for _ in range(10):
         q, nu = random_state()
         k = kin(q, nu, 0.0)
-        phi2, _ = law.type_ii(k, P)
-        phi3, _ = law.type_iii(k, P)
-        assert law.det2(phi2) == pytest.approx(law.det_type_ii(q[2], P), abs=1e-12)
-        assert law.det2(phi3) == pytest.approx(law.det_type_iii(q[2], P), abs=1e-12)
+        phi2, _ = decoupling.type_ii(k, P)
+        phi3, _ = decoupling.type_iii(k, P)
+        assert decoupling.det2(phi2) == pytest.approx(decoupling.det_type_ii(q[2], P), abs=1e-12)
+        assert decoupling.det2(phi3) == pytest.approx(decoupling.det_type_iii(q[2], P), abs=1e-12)
         # rows against finite differences of (x_l, phi) and (y_l, phi); the closed-form
         # determinants against the determinants of those independent Jacobians
         jac = jacobian_fd(lambda qq: np.array([p_l(qq, 0.0)[0], qq[2]]), q) @ model.S(q, P)
         np.testing.assert_allclose(np.array(phi2), jac, atol=1e-8)
-        assert np.linalg.det(jac) == pytest.approx(law.det_type_ii(q[2], P), abs=1e-7)
+        assert np.linalg.det(jac) == pytest.approx(decoupling.det_type_ii(q[2], P), abs=1e-7)
         jac = jacobian_fd(lambda qq: np.array([p_l(qq, 0.0)[1], qq[2]]), q) @ model.S(q, P)
         np.testing.assert_allclose(np.array(phi3), jac, atol=1e-8)
-        assert np.linalg.det(jac) == pytest.approx(law.det_type_iii(q[2], P), abs=1e-7)
+        assert np.linalg.det(jac) == pytest.approx(decoupling.det_type_iii(q[2], P), abs=1e-7)
 
 
 def line_h(A: float, B: float, C: float, L: float):
@@ -127,15 +127,15 @@ def test_type_iv_line_against_finite_differences_and_paper(L: float) -> None:
     for _ in range(8):
         q, nu = random_state()
         k = kin(q, nu, L)
-        phi_m, b, h_dot = law.type_iv(k, P, grad, ((0.0, 0.0), (0.0, 0.0)))
+        phi_m, b, h_dot = decoupling.type_iv(k, P, grad, ((0.0, 0.0), (0.0, 0.0)))
         row_fd = (jacobian_fd(h, q) @ model.S(q, P))[0]
         np.testing.assert_allclose(phi_m[0], row_fd, atol=1e-8)
         np.testing.assert_allclose(phi_m[1], [P.r / 2, P.r / 2])          # J_h2, eq. (28)
         assert h_dot == pytest.approx(float(row_fd @ nu), abs=1e-6)
         assert b[0] == pytest.approx(float(second_derivative_along_motion(h, q, nu)[0]),
                                      rel=1e-4, abs=1e-4)
-        assert law.det2(phi_m) == pytest.approx(
-            law.det_type_iv_line(q[2], P, L, A, B), rel=1e-9, abs=1e-12)
+        assert decoupling.det2(phi_m) == pytest.approx(
+            decoupling.det_type_iv_line(q[2], P, L, A, B), rel=1e-9, abs=1e-12)
 
 
 @pytest.mark.parametrize('L', [0.0, 0.5])
@@ -152,7 +152,7 @@ def test_type_iv_circle_against_finite_differences_and_paper(L: float) -> None:
         n = (dx / dc, dy / dc)
         hess = ((1 / dc - n[0] * n[0] / dc, -n[0] * n[1] / dc),
                 (-n[0] * n[1] / dc, 1 / dc - n[1] * n[1] / dc))
-        phi_m, b, _ = law.type_iv(k, P, n, hess)
+        phi_m, b, _ = decoupling.type_iv(k, P, n, hess)
         jac = jacobian_fd(h, q)
         # PAPER_NOTES 6: third entry L[(y_l - y_f) cos phi - (x_l - x_f) sin phi] / d_c
         third = L * (dy * math.cos(q[2]) - dx * math.sin(q[2])) / dc
@@ -160,22 +160,22 @@ def test_type_iv_circle_against_finite_differences_and_paper(L: float) -> None:
         np.testing.assert_allclose(phi_m[0], (jac @ model.S(q, P))[0], atol=1e-8)
         assert b[0] == pytest.approx(float(second_derivative_along_motion(h, q, nu)[0]),
                                      rel=1e-4, abs=1e-4)
-        assert law.det2(phi_m) == pytest.approx(
-            law.det_type_iv_circle(q[0], q[1], q[2], P, L, xf, yf), rel=1e-9, abs=1e-12)
+        assert decoupling.det2(phi_m) == pytest.approx(
+            decoupling.det_type_iv_circle(q[0], q[1], q[2], P, L, xf, yf), rel=1e-9, abs=1e-12)
 
 
 def test_type_iv_singular_when_heading_normal_to_line() -> None:
     # line y = x: heading along the normal (135 deg) makes det Phi vanish
-    det = law.det_type_iv_line(math.radians(135), P, 0.0, -1.0, 1.0)
+    det = decoupling.det_type_iv_line(math.radians(135), P, 0.0, -1.0, 1.0)
     assert det == pytest.approx(0, abs=1e-15)
-    assert abs(law.det_type_iv_line(math.radians(45), P, 0.0, -1.0, 1.0)) > 1e-3
-    with pytest.raises(law.SingularError):
-        law.solve2(((1.0, 2.0), (2.0, 4.0)), (1.0, 1.0))
+    assert abs(decoupling.det_type_iv_line(math.radians(45), P, 0.0, -1.0, 1.0)) > 1e-3
+    with pytest.raises(decoupling.SingularError):
+        decoupling.solve2(((1.0, 2.0), (2.0, 4.0)), (1.0, 1.0))
 
 
 def test_computed_torque_gives_commanded_wheel_accelerations() -> None:
     plant = Plant(P)
-    inner = law.ComputedTorque(P)
+    inner = decoupling.ComputedTorque(P)
     for _ in range(10):
         q, nu = random_state()
         u = RNG.uniform(-5, 5, size=2)
@@ -188,7 +188,7 @@ def test_computed_torque_gives_commanded_wheel_accelerations() -> None:
 
 def test_computed_torque_with_model_error_differs() -> None:
     plant = Plant(P.with_mass_factors(2.0, 2.0))
-    inner = law.ComputedTorque(P)
+    inner = decoupling.ComputedTorque(P)
     tau = inner.torque((2.0, 1.0), 1.0, 0.5)
     dx = plant.derivative((0, 0, 0, 0, 0, *model.wheel_rates(1.0, 0.5, P)), *tau)
     assert abs(dx[5] - 2.0) > 0.1
@@ -196,14 +196,14 @@ def test_computed_torque_with_model_error_differs() -> None:
 
 def closed_loop(outputs, x0, duration: float = 6.0, dt: float = 1e-3):
     """Integrate plant + computed torque + a decoupling law ``outputs(k) -> (Phi, b, w)``."""
-    plant, inner = Plant(P), law.ComputedTorque(P)
+    plant, inner = Plant(P), decoupling.ComputedTorque(P)
     x, hist = x0, []
     for _ in range(round(duration / dt)):
         x_o, y_o, phi = model.base_pose(x, P)
         v, w = model.forward_speed(x[5], x[6], P), model.yaw_rate(x[5], x[6], P)
-        k = law.kinematics(x_o, y_o, phi, v, w, P, 0.0)
+        k = decoupling.kinematics(x_o, y_o, phi, v, w, P, 0.0)
         phi_m, b, target, record = outputs(k)
-        u = law.solve2(phi_m, (target[0] - b[0], target[1] - b[1]))
+        u = decoupling.solve2(phi_m, (target[0] - b[0], target[1] - b[1]))
         hist.append(record)
         x = plant.step(x, inner.torque(u, v, w), dt)
     return np.array(hist)
@@ -228,7 +228,7 @@ def test_implicit_path_function_eq_31_follows_the_linear_response() -> None:
         return ((1 / 8, 0.0), (0.0, 1 / 2))
 
     def outputs(k):
-        phi_m, b, h, h_dot = law.type_iv_implicit(k, P, f, grad, hess)
+        phi_m, b, h, h_dot = decoupling.type_iv_implicit(k, P, f, grad, hess)
         w1 = -2.5 * h_dot - 1.0 * h
         w2 = 1.0 * (1.0 - k.v)
         return phi_m, b, (w1, w2), (h, h_dot, k.v)
@@ -248,10 +248,10 @@ def test_type_ii_and_iii_regulate_position_and_heading(kind: str) -> None:
 
     def outputs(k):
         if kind == 'II':
-            phi_m, b = law.type_ii(k, P)
+            phi_m, b = decoupling.type_ii(k, P)
             pos, vel = k.x_l, k.vx_l
         else:
-            phi_m, b = law.type_iii(k, P)
+            phi_m, b = decoupling.type_iii(k, P)
             pos, vel = k.y_l, k.vy_l
         w1 = -2.5 * vel - 1.0 * (pos - target_pos)
         w2 = -2.5 * k.w - 1.0 * (k.phi - target_phi)

@@ -214,3 +214,82 @@ def test_pure_layers_import_without_ros_at_run_time() -> None:
     loaded = [m for m in proc.stdout.split() if is_ros(m)]
     assert not loaded, f'pure modules pulled in {loaded}'
     assert len(modules) > 30
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(REPO).with_suffix('').parts
+    return '.'.join(parts[:-1] if parts[-1] == '__init__' else parts)
+
+
+def import_graph(paths: list[Path]) -> dict[str, set[str]]:
+    """``{module: the package modules it imports}``, every import counted (lazy ones too);
+    ``from a import b`` counts ``a.b`` when that is a module, else ``a``."""
+    known = {module_name(p): p for p in paths}
+    graph: dict[str, set[str]] = {}
+    for name, path in known.items():
+        edges = set()
+        for _, module in imported_modules(path):
+            while module and module not in known:
+                module = module.rpartition('.')[0]
+            if module and module != name:
+                edges.add(module)
+        graph[name] = edges
+    return graph
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    cycles: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return cycles
+
+
+def test_no_import_cycles() -> None:
+    """No module imports itself through others (lazy imports count: a cycle hidden in a function
+    is still a tangle to read)."""
+    cycles = import_cycles(import_graph(sources()))
+    assert not cycles, 'import cycles:\n' + '\n'.join(' <-> '.join(c) for c in cycles)
+
+
+def test_the_cycle_check_finds_a_lazy_cycle(tmp_path: Path,
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    pkg = tmp_path / 'dpf_control' / 'core'
+    pkg.mkdir(parents=True)
+    (pkg / '__init__.py').write_text('')
+    (pkg / 'a.py').write_text('from dpf_control.core.b import f\n')
+    (pkg / 'b.py').write_text('def f():\n    from dpf_control.core import c\n')
+    (pkg / 'c.py').write_text('import dpf_control.core.a\n')
+    (pkg / 'd.py').write_text('from dpf_control.core import a\n')
+    monkeypatch.setattr(sys.modules[__name__], 'REPO', tmp_path)
+    graph = import_graph(sorted(pkg.glob('*.py')))
+    assert graph['dpf_control.core.d'] == {'dpf_control.core', 'dpf_control.core.a'}
+    assert import_cycles(graph) == [['dpf_control.core.a', 'dpf_control.core.b',
+                                     'dpf_control.core.c']]

@@ -16,8 +16,8 @@ from std_msgs.msg import Float64, Float64MultiArray
 from test_controller_node import path_msg
 
 from dpf_control.bags import cdr
-from dpf_control.core.geometry import Line
-from dpf_control.core.paths import GeometricPath, to_poses
+from dpf_control.core.paths.geometry import Line
+from dpf_control.core.paths.path import GeometricPath, to_poses
 from dpf_control.ros.controller_node import ControllerNode
 from dpf_control.ros.qos import LATCHED
 from dpf_control.ros.rosutil import call_service, spin_until

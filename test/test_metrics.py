@@ -18,9 +18,9 @@ from dpf_control.analysis.metrics import (
     format_table,
     run_series,
 )
-from dpf_control.core.closed_loop import run
-from dpf_control.core.geometry import Arc, Line
-from dpf_control.core.paths import GeometricPath
+from dpf_control.core.loop.closed_loop import run
+from dpf_control.core.paths.geometry import Arc, Line
+from dpf_control.core.paths.path import GeometricPath
 from dpf_sim.params import RobotParams
 
 P = RobotParams()

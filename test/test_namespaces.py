@@ -13,8 +13,8 @@ from std_msgs.msg import Float64
 from test_controller_node import path_msg
 
 from dpf_control.bags import topics as tp
-from dpf_control.core.geometry import Line
-from dpf_control.core.paths import GeometricPath, to_poses
+from dpf_control.core.paths.geometry import Line
+from dpf_control.core.paths.path import GeometricPath, to_poses
 from dpf_control.ros.controller_node import ControllerNode
 from dpf_control.ros.qos import LATCHED
 from dpf_control.ros.rosutil import spin_until
@@ -141,7 +141,7 @@ def test_a_namespaced_run_records_and_evaluates_under_the_namespace(tmp_path,
     from dpf_control.analysis.scenario import load_runs
     from dpf_control.bags.bag import bag_info
     from dpf_control.ros.runner import run_scenario
-    from dpf_control.tools.eval_cli import evaluate
+    from dpf_control.tools.evaluate import evaluate
 
     (run,) = load_runs({**SCENARIO, 'duration': 2.0})
     result = run_scenario(run, tmp_path / 'bag', domain_id=DOMAIN_ID, namespace='r1',
@@ -168,7 +168,7 @@ def test_a_namespaced_run_records_and_evaluates_under_the_namespace(tmp_path,
 def test_eval_refuses_a_bag_with_two_robots_without_a_namespace(tmp_path) -> None:
     from dpf_control.analysis.runlog import RunLogError, read_run
     from dpf_control.bags.bag import BagRecorder
-    from dpf_control.tools.eval_cli import main as eval_main
+    from dpf_control.tools.evaluate import main as eval_main
 
     with BagRecorder(tmp_path / 'two') as rec:
         for ns in ('/r1', '/r2'):

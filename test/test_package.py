@@ -161,7 +161,7 @@ def test_venv_console_scripts_help_exits_zero(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize('tool,needle', [('record', '--recover'), ('replay', '--start-paused'),
-                                         ('bag_cli', 'recover')])
+                                         ('bag', 'recover')])
 def test_bag_tools_help_does_not_start_ros(tool: str, needle: str) -> None:
     """``dpf_record``, ``dpf_replay`` and ``dpf_bag --help`` exit 0 without importing rclpy."""
     import subprocess
@@ -179,5 +179,5 @@ def test_bag_tools_help_does_not_start_ros(tool: str, needle: str) -> None:
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           timeout=20)
     assert done.returncode == 0, done.stderr
-    prog = 'dpf_bag' if tool == 'bag_cli' else f'dpf_{tool}'
+    prog = 'dpf_bag' if tool == 'bag' else f'dpf_{tool}'
     assert f'usage: {prog}' in done.stdout and needle in done.stdout

@@ -11,13 +11,19 @@ import yaml
 from rclpy.parameter import Parameter
 
 from dpf_control.analysis.resources import config_file
-from dpf_control.core import param_spec
-from dpf_control.core.controller_params import DEFAULTS, NODE_SPECS, SPEC_TABLE, config_from_values
-from dpf_control.core.param_spec import ParamSpec, shipped_files, yaml_text
-from dpf_control.core.sim_params import SIM_SPECS
-from dpf_control.core.sim_params import SPEC_TABLE as SIM_TABLE
+from dpf_control.core.nodes.controller_params import (
+    DEFAULTS,
+    NODE_SPECS,
+    SPEC_TABLE,
+    config_from_values,
+)
+from dpf_control.core.nodes.shipped import shipped_files
+from dpf_control.core.nodes.sim_params import SIM_SPECS
+from dpf_control.core.nodes.sim_params import SPEC_TABLE as SIM_TABLE
+from dpf_control.core.param_spec import ParamSpec, yaml_text
 from dpf_control.ros.controller_node import ControllerNode
 from dpf_control.ros.simulator_node import SimulatorNode, build_config
+from dpf_control.tools import params as params_tool
 
 pytestmark = pytest.mark.ros
 
@@ -47,13 +53,13 @@ def test_yaml_values_are_the_defaults_with_their_types(name, specs, node) -> Non
 def test_check_and_regenerate(tmp_path, capsys) -> None:
     for name, text in shipped_files().items():
         (tmp_path / name).write_text(text)
-    assert param_spec.main(['--check', '--config-dir', str(tmp_path)]) == 0
+    assert params_tool.main(['--check', '--config-dir', str(tmp_path)]) == 0
     edited = (tmp_path / 'sim.yaml').read_text().replace('b: 0.75', 'b: 0.8')
     (tmp_path / 'sim.yaml').write_text(edited)
-    assert param_spec.main(['--check', '--config-dir', str(tmp_path)]) == 1
+    assert params_tool.main(['--check', '--config-dir', str(tmp_path)]) == 1
     err = capsys.readouterr().err
     assert 'out of date' in err and 'sim.yaml' in err and 'controller.yaml' not in err
-    assert param_spec.main(['--config-dir', str(tmp_path)]) == 0     # regenerates
+    assert params_tool.main(['--config-dir', str(tmp_path)]) == 0     # regenerates
     assert (tmp_path / 'sim.yaml').read_text() == shipped_files()['sim.yaml']
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from dpf_control.core.errors import PathError, PathSpecError
-from dpf_control.core.geometry import (
+from dpf_control.core.paths.geometry import (
     MAX_COORDINATE,
     MAX_RADIUS,
     MIN_RADIUS,
@@ -17,14 +17,14 @@ from dpf_control.core.geometry import (
     yaw_from_quaternion,
     yaws_from_quaternions,
 )
-from dpf_control.core.paths import (
+from dpf_control.core.paths.path import (
     MAX_PATH_LENGTH,
     MAX_POSES,
     MAX_SEGMENTS,
     GeometricPath,
     from_poses,
 )
-from dpf_control.core.pathspec import parse_spec_text
+from dpf_control.core.paths.pathspec import parse_spec_text
 
 
 @pytest.mark.parametrize(('text', 'message'), [
@@ -118,7 +118,7 @@ def test_one_yaw_helper_everywhere():
 
 @pytest.mark.parametrize('spec', ['line 1e307', 'start 1e308 0 0; line 1', 'arc 1e-9 90'])
 def test_dpf_path_refuses_absurd_paths_before_sending(spec, capsys):
-    from dpf_control.tools.path_cli import main
+    from dpf_control.tools.path import main
 
     with pytest.raises(SystemExit) as info:
         main([spec, '--once', '--timeout', '0'])
@@ -129,7 +129,7 @@ def test_dpf_path_refuses_absurd_paths_before_sending(spec, capsys):
 
 @pytest.mark.parametrize('heading', [1e300, -1.7976931348623157e308, 2 * math.pi * 1e9 + 0.3])
 def test_headings_are_read_modulo_a_turn(heading):
-    from dpf_control.core.geometry import segment_through
+    from dpf_control.core.paths.geometry import segment_through
 
     wrapped = math.remainder(heading, 2 * math.pi)
     for make in (lambda h: Arc.from_heading((1.0, 2.0), h, 3.0, 1.0),

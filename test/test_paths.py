@@ -9,8 +9,8 @@ import pytest
 from pathcheck import same_segment
 
 from dpf_control.core.errors import PathError
-from dpf_control.core.geometry import Arc, Line, Segment
-from dpf_control.core.paths import GeometricPath, circle, from_poses, pose_form, to_poses
+from dpf_control.core.paths.geometry import Arc, Line, Segment
+from dpf_control.core.paths.path import GeometricPath, circle, from_poses, pose_form, to_poses
 
 PI = math.pi
 TOL = 0.01
@@ -157,7 +157,7 @@ def test_closest_picks_the_nearest_segment():
 
 
 def test_acquire_takes_the_earliest_pass_and_closest_the_nearest():
-    from dpf_control.core.pathspec import parse_spec_text
+    from dpf_control.core.paths.pathspec import parse_spec_text
 
     eight = parse_spec_text('start 0 0 45; line 5; arc 5 270; line 10; arc -5 270; line 5')
     # 0.3 m right of the start: the crossing line (segment 2) passes through the point

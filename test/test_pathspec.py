@@ -9,9 +9,9 @@ import pytest
 from pathcheck import same_segment
 
 from dpf_control.core.errors import PathError, PathSpecError
-from dpf_control.core.geometry import Arc, Line
-from dpf_control.core.paths import GeometricPath, circle, from_poses, to_poses
-from dpf_control.core.pathspec import (
+from dpf_control.core.paths.geometry import Arc, Line
+from dpf_control.core.paths.path import GeometricPath, circle, from_poses, to_poses
+from dpf_control.core.paths.pathspec import (
     load_path_file,
     parse_spec_text,
     parse_spec_yaml,

@@ -18,10 +18,10 @@ import pytest
 from hypothesis import HealthCheck, Phase, assume, example, given, settings
 from hypothesis import strategies as st
 
-from dpf_control.core.batch import BatchController
-from dpf_control.core.controller import Controller, ControllerConfig
 from dpf_control.core.errors import PathError, PathSpecError
-from dpf_control.core.geometry import (
+from dpf_control.core.law.batch_controller import BatchController
+from dpf_control.core.law.controller import Controller, ControllerConfig
+from dpf_control.core.paths.geometry import (
     MAX_COORDINATE,
     Arc,
     Line,
@@ -29,8 +29,8 @@ from dpf_control.core.geometry import (
     yaw_from_quaternion,
     yaws_from_quaternions,
 )
-from dpf_control.core.paths import GeometricPath, from_poses
-from dpf_control.core.pathspec import parse_spec_text, parse_spec_yaml, path_to_spec
+from dpf_control.core.paths.path import GeometricPath, from_poses
+from dpf_control.core.paths.pathspec import parse_spec_text, parse_spec_yaml, path_to_spec
 
 # no explain phase: it traces every line of the code under test while shrinking, minutes
 # for a controller step

@@ -181,8 +181,8 @@ def test_in_process_tap_records_what_a_subscription_records(ros_context, executo
     from rclpy.parameter import Parameter
     from std_msgs.msg import Float64
 
-    from dpf_control.core.geometry import Line
-    from dpf_control.core.paths import GeometricPath
+    from dpf_control.core.paths.geometry import Line
+    from dpf_control.core.paths.path import GeometricPath
     from dpf_control.ros.controller_node import ControllerNode
     from dpf_control.ros.path_message import to_message
     from dpf_control.ros.qos import LATCHED

@@ -1,5 +1,5 @@
-"""The robust and adaptive laws (dpf_control.core.robust) on the pure closed loop: the targets on
-"real" plants (mass error, friction, delay, noise, a payload put on while moving), the nominal
+"""The robust and adaptive laws (dpf_control.core.law.robust) on the pure closed loop: the targets
+on "real" plants (mass error, friction, delay, noise, a payload put on while moving), the nominal
 response of the paper, the building blocks, and a law switch at run time."""
 
 from __future__ import annotations
@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 
 from dpf_control.analysis import plant_study
-from dpf_control.core import closed_loop, robust
-from dpf_control.core.controller import Controller, ControllerConfig
-from dpf_control.core.geometry import Arc, Line
-from dpf_control.core.paths import GeometricPath, circle
-from dpf_control.core.robust import FLOAT_OPS, LawConfig, LawState
+from dpf_control.core.law import robust
+from dpf_control.core.law.controller import Controller, ControllerConfig
+from dpf_control.core.law.robust import FLOAT_OPS, LawConfig, LawState
+from dpf_control.core.loop import closed_loop
+from dpf_control.core.paths.geometry import Arc, Line
+from dpf_control.core.paths.path import GeometricPath, circle
 from dpf_sim.params import PlantOptions, RobotParams
 
 P = RobotParams()
@@ -127,7 +128,7 @@ def test_observer_estimates_a_constant_disturbance() -> None:
 
 
 def test_adaptive_torque_at_the_model_is_the_papers_computed_torque() -> None:
-    from dpf_control.core.law import ComputedTorque
+    from dpf_control.core.law.decoupling import ComputedTorque
     cfg = LawConfig()
     st = LawState(P)
     k = robust.adapt_constants(lambda fn: fn(cfg, P))
@@ -242,7 +243,7 @@ def test_fig7_circle_offset_with_the_papers_law_goes_with_the_robust_law() -> No
     from dpf_control.analysis.scenario import load_runs
 
     for run in load_runs(config_dir() / 'scenarios' / 'real_plant_mass_circle.yaml'):
-        from dpf_control.core.controller_params import PARAMETERS, config_from_values
+        from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
         values = {k: d for k, (d, _) in PARAMETERS.items()}
         values.update(run.controller)
         trace = closed_loop.run(run.path, config_from_values(values), plant_params=run.robot,

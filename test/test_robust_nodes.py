@@ -17,8 +17,8 @@ from std_srvs.srv import Trigger
 
 from dpf_control.analysis import plant_study
 from dpf_control.bags import controller_state
-from dpf_control.core import pathspec
-from dpf_control.core.paths import to_poses
+from dpf_control.core.paths import pathspec
+from dpf_control.core.paths.path import to_poses
 from dpf_control.ros.controller_node import ControllerNode
 from dpf_control.ros.qos import LATCHED
 from dpf_control.ros.rosutil import spin_until

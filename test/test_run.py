@@ -13,8 +13,8 @@ import pytest
 
 from dpf_control.analysis.runlog import read_run
 from dpf_control.analysis.scenario import load_runs
-from dpf_control.core import closed_loop
-from dpf_control.core.controller_params import PARAMETERS, config_from_values
+from dpf_control.core.loop import closed_loop
+from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
 from dpf_control.ros.runner import recorded_stamps, run_scenario
 from dpf_control.tools import run as run_cli
 

@@ -29,7 +29,7 @@ from std_srvs.srv import Trigger
 
 from dpf_control.analysis.resources import config_file
 from dpf_control.bags import cdr
-from dpf_control.core.geometry import wrap_angle
+from dpf_control.core.paths.geometry import wrap_angle
 from dpf_control.ros.rosutil import call_service, spin_until
 from dpf_control.ros.simulator_node import (
     MAX_CATCH_UP,

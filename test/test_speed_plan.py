@@ -8,18 +8,18 @@ import math
 import numpy as np
 import pytest
 
-from dpf_control.core import closed_loop
-from dpf_control.core.batch import run_batch
-from dpf_control.core.controller import Controller, ControllerConfig, speed_plan_for
-from dpf_control.core.geometry import Line
-from dpf_control.core.paths import GeometricPath, circle
-from dpf_control.core.pathspec import parse_spec_text
-from dpf_control.core.speed_plan import (
+from dpf_control.core.law.controller import Controller, ControllerConfig, speed_plan_for
+from dpf_control.core.law.speed_plan import (
     TorqueModel,
     jump_speed_limit,
     plan_speed,
     steady_speed_limit,
 )
+from dpf_control.core.loop import closed_loop
+from dpf_control.core.loop.batch import run_batch
+from dpf_control.core.paths.geometry import Line
+from dpf_control.core.paths.path import GeometricPath, circle
+from dpf_control.core.paths.pathspec import parse_spec_text
 from dpf_sim.model import reduced_bias, wheel_rates
 from dpf_sim.params import PlantOptions, RobotParams
 

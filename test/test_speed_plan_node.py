@@ -8,8 +8,8 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64
 from test_controller_node import Probe, distances, path_msg
 
-from dpf_control.core.paths import to_poses
-from dpf_control.core.pathspec import parse_spec_text
+from dpf_control.core.paths.path import to_poses
+from dpf_control.core.paths.pathspec import parse_spec_text
 from dpf_control.ros.controller_node import ControllerNode
 from dpf_control.ros.rosutil import spin_until
 from dpf_control.ros.simulator_node import SimulatorNode

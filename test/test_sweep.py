@@ -20,10 +20,10 @@ from dpf_control.analysis.sweep import (
     run_sweep,
     write_csv,
 )
-from dpf_control.core import closed_loop
-from dpf_control.core.controller import ControllerConfig
-from dpf_control.core.paths import GeometricPath
-from dpf_control.core.pathspec import parse_spec_text
+from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.loop import closed_loop
+from dpf_control.core.paths.path import GeometricPath
+from dpf_control.core.paths.pathspec import parse_spec_text
 from dpf_control.tools.sweep import main
 from dpf_sim.params import PlantOptions
 
@@ -258,7 +258,7 @@ def test_sweep_agrees_with_single_runs_of_the_ros_loop(tmp_path) -> None:
     from dpf_control.analysis.scenario import load_runs
     from dpf_control.analysis.sweep import SweepSpec, run_sweep
     from dpf_control.bags.bag import read_deserialized
-    from dpf_control.core.pathspec import parse_spec_text
+    from dpf_control.core.paths.pathspec import parse_spec_text
     from dpf_control.ros.runner import run_scenario
 
     circle = 'start 20 10 0; arc 10 360'

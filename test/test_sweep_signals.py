@@ -75,8 +75,8 @@ def test_workers_killed_while_one_is_idle_break_the_pool_without_a_hang() -> Non
     import threading
 
     from dpf_control.analysis import sweep
-    from dpf_control.core.geometry import Line
-    from dpf_control.core.paths import GeometricPath
+    from dpf_control.core.paths.geometry import Line
+    from dpf_control.core.paths.path import GeometricPath
 
     spec = sweep.SweepSpec(path=GeometricPath([Line((0.0, 0.0), (50.0, 0.0))]), duration=30.0)
     table = sweep._complete(spec, {'k_p': [1.0] * 40})
@@ -110,8 +110,8 @@ def test_a_pool_broken_between_two_results_is_a_dead_worker() -> None:
     """The workers killed after a task finished: the next submission finds the pool broken,
     which is a :class:`WorkerDied` too (not the executor's own error)."""
     from dpf_control.analysis import sweep
-    from dpf_control.core.geometry import Line
-    from dpf_control.core.paths import GeometricPath
+    from dpf_control.core.paths.geometry import Line
+    from dpf_control.core.paths.path import GeometricPath
 
     spec = sweep.SweepSpec(path=GeometricPath([Line((0.0, 0.0), (5.0, 0.0))]), duration=0.1)
     table = sweep._complete(spec, {'k_p': [1.0] * 2})

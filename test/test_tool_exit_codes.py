@@ -19,7 +19,7 @@ SCENARIO = 'name: s\npath: line 3\ndesired_speed: 1\nduration: 1\n'
 
 def command(tool: str) -> list[str]:
     module = {'dpf_run': 'dpf_control.tools.run', 'dpf_sweep': 'dpf_control.tools.sweep',
-              'dpf_path': 'dpf_control.tools.path_cli', 'dpf_speed': 'dpf_control.tools.speed_cli',
+              'dpf_path': 'dpf_control.tools.path', 'dpf_speed': 'dpf_control.tools.speed',
               'dpf_demo': 'dpf_control.tools.demo'}[tool]
     return [sys.executable, '-m', module]
 

@@ -112,7 +112,7 @@ def _start(rng: np.random.Generator, kind: str) -> dict[str, float]:
 
 def random_family(name: str, seed: int, count: int) -> dict[str, Any]:
     """The scenario mapping of one random family (module docstring)."""
-    from dpf_control.core.pathspec import parse_spec_text
+    from dpf_control.core.paths.pathspec import parse_spec_text
 
     rng = np.random.default_rng(seed)
     variants = []

@@ -8,7 +8,7 @@ Controllers are **named configuration overrides** of ``dpf_controller`` (``confi
 
 applied on top of each case's own ``controller`` section (so a new law is one line). Cases are the
 variants of the family files in ``config/benchmark`` (:mod:`dpf_control.analysis.benchmark`). Each
-(case, controller) pair is one :func:`~dpf_control.core.closed_loop.run` (the scalar core; the
+(case, controller) pair is one :func:`~dpf_control.core.loop.closed_loop.run` (the scalar core; the
 velocity-level laws have no batch core), spread over worker processes.
 
 Metrics (:mod:`dpf_control.analysis.metrics`, tolerances 5 cm and 1 cm) are taken at the point each
@@ -48,9 +48,9 @@ import yaml
 from dpf_control.analysis.metrics import RunSeries, run_series, summarize
 from dpf_control.analysis.resources import config_file
 from dpf_control.analysis.scenario import Run, ScenarioError, load_runs
-from dpf_control.core import closed_loop
-from dpf_control.core.controller_params import PARAMETERS, config_from_values
-from dpf_control.core.controllers import reference_lead
+from dpf_control.core.loop import closed_loop
+from dpf_control.core.modes import reference_lead
+from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
 
 STOP_ZONE = 2.0
 """Arc length before the path's end (m) from which the speed error is not counted."""

@@ -3,7 +3,7 @@
 :func:`evaluate` reads each bag with :func:`~dpf_control.analysis.runlog.read_run` and summarises
 it with :func:`~dpf_control.analysis.metrics.summarize`; :func:`write_report` writes the
 markdown report of ``dpf_eval --report`` and of the demo. The command ``dpf_eval`` is
-:mod:`dpf_control.tools.eval_cli`.
+:mod:`dpf_control.tools.evaluate`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from typing import Any
 
 from dpf_control.analysis.metrics import RunMetrics, RunSeries, Tolerances, format_table, summarize
 from dpf_control.analysis.runlog import RunLog, RunLogError, read_run
-from dpf_control.core.paths import GeometricPath
+from dpf_control.core.paths.path import GeometricPath
 from dpf_sim.params import RobotParams
 
 __all__ = ['Evaluation', 'evaluate', 'write_report']

@@ -4,7 +4,7 @@ Inputs are time histories of the base_link point ``P_o`` as a simulator or an od
 reports them: time ``t`` (s, strictly increasing), position ``(x, y)`` (m), yaw ``phi`` (rad),
 forward speed ``v`` of ``P_o`` (m/s), yaw rate ``w`` (rad/s), wheel torques ``tau`` (``(n, 2)``,
 ``[right, left]``, N m), the desired speed ``v_d`` (m/s, an array or a scalar; ``nan`` where
-unknown) and the desired :class:`~dpf_control.core.paths.GeometricPath`.
+unknown) and the desired :class:`~dpf_control.core.paths.path.GeometricPath`.
 
 Geometry (paper section 2.3, ``dpf_sim.model``): the reference point is
 ``P_l = P_o + (d + L) X`` with ``X = (cos phi, sin phi)``; ``b`` is half the track and ``r``
@@ -13,9 +13,9 @@ the wheel radius (defaults: :class:`dpf_sim.params.RobotParams`, ``L = 0``).
 Per sample ``k`` (:func:`run_series`):
 
 * ``h_k``: the **signed cross-track error** of ``P_l``, positive to the left of travel: the
-  signed distance to the carrier of the current segment (:mod:`~dpf_control.core.geometry`). The
-  segment is the one nearest to ``P_l`` at the first sample (:meth:`GeometricPath.closest`), then
-  advanced by segment switching (:meth:`GeometricPath.locate`), as the controller does.
+  signed distance to the carrier of the current segment (:mod:`~dpf_control.core.paths.geometry`).
+  The segment is the one nearest to ``P_l`` at the first sample (:meth:`GeometricPath.closest`),
+  then advanced by segment switching (:meth:`GeometricPath.locate`), as the controller does.
 * ``s_k``: global arc length of the foot of ``P_l`` (not clamped).
 * ``cos psi_k = t . X``: cosine of the angle between the heading and the path tangent ``t`` at
   the foot. The Type IV law is singular at ``cos psi = 0`` (``det Phi = r c (d + L) cos psi``).
@@ -40,7 +40,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from dpf_control.core.paths import GeometricPath
+from dpf_control.core.paths.path import GeometricPath
 from dpf_sim.params import RobotParams
 
 __all__ = [
@@ -79,10 +79,10 @@ class RunSeries:
     """Per-sample histories of one run (arrays of length ``n``; see the module docstring).
 
     The one input of :func:`summarize`, the plots and the comparison, whatever the run's source:
-    :func:`run_series` builds it from a simulated :class:`dpf_control.core.closed_loop.Trace` or a
-    recorded :class:`dpf_control.analysis.runlog.RunLog` (the pose, speeds and torques they both
-    have), and adds what the metrics need and neither source holds: the reference point ``P_l``,
-    the signed cross-track error ``h`` and the arc length ``s`` on the given path (segment
+    :func:`run_series` builds it from a simulated :class:`dpf_control.core.loop.closed_loop.Trace`
+    or a recorded :class:`dpf_control.analysis.runlog.RunLog` (the pose, speeds and torques they
+    both have), and adds what the metrics need and neither source holds: the reference point
+    ``P_l``, the signed cross-track error ``h`` and the arc length ``s`` on the given path (segment
     switching as the controller does), the heading to the path and the wheel rates.
     """
 

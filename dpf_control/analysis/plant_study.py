@@ -23,11 +23,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from dpf_control.core import closed_loop, pathspec
-from dpf_control.core.closed_loop import Trace
-from dpf_control.core.controller import ControllerConfig
-from dpf_control.core.paths import GeometricPath
-from dpf_control.core.robust import LAWS, LawConfig
+from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.law.robust import LAWS, LawConfig
+from dpf_control.core.loop import closed_loop
+from dpf_control.core.loop.closed_loop import Trace
+from dpf_control.core.paths import pathspec
+from dpf_control.core.paths.path import GeometricPath
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions, RobotParams
 

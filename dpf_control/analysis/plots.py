@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from dpf_control.analysis.metrics import RunSeries
-from dpf_control.core.paths import GeometricPath
+from dpf_control.core.paths.path import GeometricPath
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

@@ -25,7 +25,7 @@ What is read, and how the topics are put on one time base (``n`` = /odom samples
     previous kept one (the simulator re-sends a waiting state with the same stamp) is dropped.
 ``/path`` (required unless a path is given, ``nav_msgs/Path``)
     The evaluated path is the **last** ``/path`` message of the bag, converted as the
-    controller does (:func:`~dpf_control.core.paths.from_poses`). The run starts at the first
+    controller does (:func:`~dpf_control.core.paths.path.from_poses`). The run starts at the first
     ``/odom`` message recorded after the first message of the final streak of identical
     ``/path`` messages: samples before it belonged to an earlier path (or to the robot waiting
     for one). A path published once, transient-local, and recorded once is the common case:
@@ -81,8 +81,8 @@ from dpf_control.bags.topics import (
     WHEEL_TORQUES,
 )
 from dpf_control.core.errors import PathError
-from dpf_control.core.geometry import yaw_from_quaternion
-from dpf_control.core.paths import GeometricPath, from_poses
+from dpf_control.core.paths.geometry import yaw_from_quaternion
+from dpf_control.core.paths.path import GeometricPath, from_poses
 from dpf_sim.params import RobotParams
 
 __all__ = ['ControllerStateLog', 'RunLog', 'RunLogError', 'read_run']
@@ -128,7 +128,7 @@ class RunLog:
     path as published, the measured wheel rates if recorded, the controller's decimated
     ``~/state`` (:class:`ControllerStateLog`), and where each came from (``*_source``, dropped
     samples). A simulation's true plant states and per-step controller internals are in
-    :class:`dpf_control.core.closed_loop.Trace` instead; both become a
+    :class:`dpf_control.core.loop.closed_loop.Trace` instead; both become a
     :class:`dpf_control.analysis.metrics.RunSeries` for the metrics.
     """
 

@@ -70,13 +70,13 @@ from typing import Any
 import yaml
 
 from dpf_control.core import validate
-from dpf_control.core.controller import ControllerConfig
-from dpf_control.core.controller_params import PARAMETERS, config_from_values
 from dpf_control.core.errors import PathError
+from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
+from dpf_control.core.nodes.sim_params import SIM_SPECS
 from dpf_control.core.param_spec import defaults
-from dpf_control.core.paths import GeometricPath
-from dpf_control.core.pathspec import parse_spec_text, parse_spec_yaml
-from dpf_control.core.sim_params import SIM_SPECS
+from dpf_control.core.paths.path import GeometricPath
+from dpf_control.core.paths.pathspec import parse_spec_text, parse_spec_yaml
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions, RobotParams
 

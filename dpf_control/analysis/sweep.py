@@ -1,10 +1,10 @@
 """Parameter sweeps of the closed loop on the batch core (no ROS graph): grids, random samples.
 
 A sweep is a table of runs, one column per swept parameter (:data:`PARAMETERS`), all on one
-path; :func:`run_sweep` simulates them with :func:`~dpf_control.core.batch.run_batch` in chunks
-(optionally in worker processes) and returns the table with the metrics of
-:class:`~dpf_control.core.batch.BatchResult` appended (:data:`METRICS`). Run ``i`` is the scalar
-``closed_loop.run`` with :func:`run_settings` ``(spec, i)``.
+path; :func:`run_sweep` simulates them with :func:`~dpf_control.core.loop.batch.run_batch` in
+chunks (optionally in worker processes) and returns the table with the metrics of
+:class:`~dpf_control.core.loop.batch.BatchResult` appended (:data:`METRICS`). Run ``i`` is the
+scalar ``closed_loop.run`` with :func:`run_settings` ``(spec, i)``.
 
 Parameters (defaults in brackets):
 
@@ -29,7 +29,7 @@ Parameters (defaults in brackets):
 ``payload_mass``,   a payload (kg) at ``(payload_x, payload_y)`` in the frame of base_link (m)
 ``payload_x``,      [the spec's]
 ``payload_y``
-``law``             the control law, by its index in :data:`dpf_control.core.robust.LAWS`
+``law``             the control law, by its index in :data:`dpf_control.core.law.robust.LAWS`
                     (0 = ``paper`` ... 4 = ``adaptive_dob``) [the config's]
 ==================  ===========================================================================
 
@@ -63,10 +63,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dpf_control.analysis.scenario import CONTROL_PERIOD_RANGE, MAX_STEPS
-from dpf_control.core.batch import run_batch
-from dpf_control.core.controller import ControllerConfig
-from dpf_control.core.paths import GeometricPath
-from dpf_control.core.robust import LAWS
+from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.law.robust import LAWS
+from dpf_control.core.loop.batch import run_batch
+from dpf_control.core.paths.path import GeometricPath
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions
 
@@ -99,7 +99,7 @@ PARAMETERS = ('x', 'y', 'heading_deg', 'initial_speed', 'desired_speed', 'k_p', 
 METRICS = ('converge_time', 'peak_torque', 'rms_cross_track', 'final_h1', 'final_speed',
            'align_time', 'final_segment', 'finished', 'failure', 'failed')
 """Result columns appended by :func:`run_sweep` (see
-:class:`~dpf_control.core.batch.BatchResult`)."""
+:class:`~dpf_control.core.loop.batch.BatchResult`)."""
 PLACES = ('base', 'reference')
 LIMITS: dict[str, tuple[float, float, bool, str]] = {
     'x': (-1e6, 1e6, False, ' m'), 'y': (-1e6, 1e6, False, ' m'),

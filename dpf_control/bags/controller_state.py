@@ -31,7 +31,7 @@ of the velocity laws, ``h1`` of a singular step) is left out of that message. Th
 ==================  ==========================================================================
 
 Then the law's estimates and their bounds, by the names of
-:meth:`dpf_control.core.controller.Controller.law_estimates` (``theta.m_c``, ``theta.m_c.min``,
+:meth:`dpf_control.core.law.controller.Controller.law_estimates` (``theta.m_c``, ``theta.m_c.min``,
 ..., ``dob.h1``, ``dob.v``, ``integral.h1``, ``integral.v``); the velocity laws have none.
 """
 
@@ -40,9 +40,9 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 
-from dpf_control.core.controller import MODES as _TYPE_MODES
-from dpf_control.core.controller import VELOCITY_MODES
-from dpf_control.core.robust import LAWS
+from dpf_control.core.law.controller import MODES as _TYPE_MODES
+from dpf_control.core.law.controller import VELOCITY_MODES
+from dpf_control.core.law.robust import LAWS
 
 STATE_FIELDS: tuple[str, ...] = (
     't', 'mode', 'regime', 'segment', 'h1', 'h1_dot', 'speed_error', 'det_phi', 'saturated',

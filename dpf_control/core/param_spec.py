@@ -15,19 +15,16 @@ validation (the core's dataclasses) still refuses it where the bound matters, an
 gives open bounds ("> 0") in the description only. Float ranges have no step (rclpy's step
 check is relative to the value, so it would accept almost anything far from zero).
 
-``python -m dpf_control.core.param_spec`` rewrites ``config/controller.yaml`` and
-``config/sim.yaml`` from the tables (``--check`` exits 1 naming the files that differ).
+``make params`` (:mod:`dpf_control.tools.params`) rewrites ``config/controller.yaml`` and
+``config/sim.yaml`` from the tables (:func:`dpf_control.core.nodes.shipped.shipped_files`).
 """
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 import textwrap
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 Value = bool | int | float | str | list[float] | list[str]
 INDENT = 2
@@ -158,49 +155,3 @@ def yaml_text(node: str, specs: Sequence[ParamSpec], header: Sequence[str] = (),
         lines += _comment(note, indent)
         lines.append(' ' * indent + f'{key}: {_scalar(spec.default)}')
     return '\n'.join(lines) + '\n'
-
-
-def shipped_files() -> dict[str, str]:
-    """``{file name in config/: text}`` of the parameter files written from the tables."""
-    from dpf_control.core.controller_params import NODE_NAME as CONTROLLER
-    from dpf_control.core.controller_params import NODE_SPECS, YAML_HEADER
-    from dpf_control.core.sim_params import NODE_NAME as SIMULATOR
-    from dpf_control.core.sim_params import SIM_SPECS
-    from dpf_control.core.sim_params import YAML_HEADER as SIM_HEADER
-
-    return {
-        'controller.yaml': yaml_text(CONTROLLER, NODE_SPECS, YAML_HEADER),
-        'sim.yaml': yaml_text(SIMULATOR, SIM_SPECS, SIM_HEADER, nested=True),
-    }
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog='python -m dpf_control.core.param_spec',
-        description='Write config/controller.yaml and config/sim.yaml from the parameter '
-                    'tables (the defaults, ranges and descriptions the nodes declare).')
-    parser.add_argument('--config-dir', type=Path,
-                        default=Path(__file__).resolve().parents[2] / 'config',
-                        help='directory of the parameter files (default: the source tree\'s '
-                             'config/)')
-    parser.add_argument('--check', action='store_true',
-                        help='write nothing; exit 1 if a file differs from its table')
-    args = parser.parse_args(argv)
-    stale = []
-    for name, text in shipped_files().items():
-        path = args.config_dir / name
-        if not path.is_file() or path.read_text() != text:
-            stale.append(str(path))
-            if not args.check:
-                path.write_text(text)
-    if args.check and stale:
-        print(f'{parser.prog}: error: out of date: {", ".join(stale)} '
-              '(run: make params)', file=sys.stderr)
-        return 1
-    for path in stale:
-        print(f'wrote {path}')
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())

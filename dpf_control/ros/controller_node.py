@@ -3,8 +3,8 @@
 Topics (names relative to the node's namespace, so ``--ros-args -r __ns:=/r1`` puts the node
 under ``/r1`` and ``-r odom:=odom2`` remaps one; :mod:`dpf_control.bags.topics`)
   - ``path`` (nav_msgs/Path, subscribed transient-local): lines and arcs, sparse or dense form (see
-    :mod:`dpf_control.core.paths`); frame ``odom``. A bad path is refused with one error log and
-    the previous one is kept.
+    :mod:`dpf_control.core.paths.path`); frame ``odom``. A bad path is refused with one error log
+    and the previous one is kept.
   - ``desired_speed`` (std_msgs/Float64, m/s): NaN/inf refused; beyond ``max_speed`` clamped
     (with a warning, at most one a second). Its sign must match the direction of travel set
     by ``L``: forwards (``>= 0``) for ``L > -d``, backwards (``<= 0``) for ``L < -d``; a speed
@@ -36,9 +36,9 @@ under ``/r1`` and ``-r odom:=odom2`` remaps one; :mod:`dpf_control.bags.topics`)
     ``diagnostics_period`` wall seconds; 0 disables): one status named
     ``<node's fully qualified name>: control``, OK / WARN (no path, stale odometry, near
     singular, saturated) / ERROR (stuck, NaN odometry refused, a second controller), with
-    the main numbers as key-values (:mod:`dpf_control.core.diagnostics`).
+    the main numbers as key-values (:mod:`dpf_control.core.nodes.diagnostics`).
   - ``~/markers`` (visualization_msgs/MarkerArray, transient-local): the path's segments, at
-    most :data:`~dpf_control.core.paths.MARKER_MAX_POINTS` points in all.
+    most :data:`~dpf_control.core.paths.path.MARKER_MAX_POINTS` points in all.
 
 Lifecycle (a managed node, ``rclpy.lifecycle``; services ``~/change_state``, ``~/get_state``,
 ...). ``managed`` false (the default): configured and activated at construction. ``managed``
@@ -55,10 +55,11 @@ true: it waits in ``unconfigured`` for a lifecycle manager.
 - ``cleanup``: destroys the topics and the worker, forgets the law and the path;
   ``shutdown``: a zero torque if active, then as ``cleanup``.
 
-Parameters (:data:`dpf_control.core.controller_params.NODE_SPECS`, ``config/controller.yaml``):
-rclpy enforces their types, ranges and read-only flags; while unconfigured any in-range value
-is accepted (``configure`` checks the set); once configured a change that makes the set
-invalid is refused with the reason, and accepted changes are applied after they are set.
+Parameters (:data:`dpf_control.core.nodes.controller_params.NODE_SPECS`,
+``config/controller.yaml``): rclpy enforces their types, ranges and read-only flags; while
+unconfigured any in-range value is accepted (``configure`` checks the set); once configured a
+change that makes the set invalid is refused with the reason, and accepted changes are applied
+after they are set.
 
 A path is decoded from its CDR bytes, checked, fitted and drawn in a worker thread, never in
 the control callback: odometry keeps being answered on the previous path meanwhile, and the
@@ -93,18 +94,18 @@ from visualization_msgs.msg import Marker, MarkerArray
 from dpf_control.bags import cdr, controller_state
 from dpf_control.bags import topics as tp
 from dpf_control.bags.topics import STREAM_DEPTH
-from dpf_control.core import diagnostics
-from dpf_control.core.controller import ControllerConfig, ControlOutput
-from dpf_control.core.controller_params import (
+from dpf_control.core.errors import PathError
+from dpf_control.core.law.controller import ControllerConfig, ControlOutput
+from dpf_control.core.modes import AnyController, make_controller, reconfigure
+from dpf_control.core.nodes import diagnostics
+from dpf_control.core.nodes.controller_params import (
     NODE_NAME,
     NODE_SPECS,
     PARAMETERS,
     config_from_values,
 )
-from dpf_control.core.controllers import AnyController, make_controller, reconfigure
-from dpf_control.core.errors import PathError
-from dpf_control.core.geometry import yaw_from_quaternion, yaws_from_quaternions
-from dpf_control.core.paths import (
+from dpf_control.core.paths.geometry import yaw_from_quaternion, yaws_from_quaternions
+from dpf_control.core.paths.path import (
     MARKER_MAX_POINTS,
     GeometricPath,
     from_poses,
@@ -591,7 +592,8 @@ class ControllerNode(ManagedNode):
 
     def _markers(self, path: GeometricPath) -> MarkerArray:
         """The path for RViz: a line strip per run of lines (blue) or arcs (orange), at most
-        :data:`~dpf_control.core.paths.MARKER_MAX_POINTS` points in all; older markers deleted."""
+        :data:`~dpf_control.core.paths.path.MARKER_MAX_POINTS` points in all; older markers
+        deleted."""
         arr = MarkerArray()
         clear = Marker()
         clear.ns, clear.action = 'dpf_path', Marker.DELETEALL

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from dpf_control.core.paths import GeometricPath, to_poses
+from dpf_control.core.paths.path import GeometricPath, to_poses
 
 
 def to_message(path: GeometricPath, frame: str, spacing: float | None):

@@ -53,8 +53,8 @@ In both modes, commands from two senders (``from=``) answering the same state me
 controllers: a throttled error log and :attr:`conflicting_commands` report it (lockstep
 applies the first answer only; realtime holds the latest command, as for any command).
 
-Parameters (:data:`dpf_control.core.sim_params.SIM_SPECS`, written to ``config/sim.yaml``; ranges
-and read-only flags are enforced by rclpy). Read-only, fixed at start: ``robot.*``,
+Parameters (:data:`dpf_control.core.nodes.sim_params.SIM_SPECS`, written to ``config/sim.yaml``;
+ranges and read-only flags are enforced by rclpy). Read-only, fixed at start: ``robot.*``,
 ``plant.torque_limit`` (0 or .inf = no limit), ``plant.wheel_friction``,
 ``plant.coulomb_friction``, ``plant.coulomb_speed``, ``plant.command_delay``,
 ``control_period``, ``substeps``, ``mode``, ``wheel_joints``, ``odom_frame``, ``base_frame``.
@@ -74,7 +74,7 @@ goes out at ``activate``); ``cleanup`` and ``shutdown`` destroy topics, service 
 ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``, every ``diagnostics_period`` wall
 seconds, read-only, default 1; 0 disables): ``<node name>: simulation``, ERROR when two
 controllers answer the same states, WARN for rejected or ignored commands
-(:mod:`dpf_control.core.sim_diagnostics`).
+(:mod:`dpf_control.core.nodes.sim_diagnostics`).
 
 ``plant.command_delay`` (an integer number of control periods): each step integrates the
 command received that many steps earlier (zero torque before; a reset or a new pose clears the
@@ -106,10 +106,10 @@ from std_srvs.srv import Trigger
 
 from dpf_control.bags import cdr
 from dpf_control.bags.topics import CLOCK, DIAGNOSTICS, STREAM_DEPTH
-from dpf_control.core import sim_diagnostics as diagnostics
 from dpf_control.core import validate
-from dpf_control.core.geometry import yaw_from_quaternion
-from dpf_control.core.sim_params import MODES, NODE_NAME, PARAMETERS, SIM_SPECS
+from dpf_control.core.nodes import sim_diagnostics as diagnostics
+from dpf_control.core.nodes.sim_params import MODES, NODE_NAME, PARAMETERS, SIM_SPECS
+from dpf_control.core.paths.geometry import yaw_from_quaternion
 from dpf_control.ros.managed import ManagedNode
 from dpf_control.ros.ros_params import declare
 from dpf_control.ros.rosutil import Tap, guarded, refuse_parameters, run_node, tapped
@@ -475,7 +475,7 @@ class SimulatorNode(ManagedNode):
 
     def diagnostic_status(self) -> diagnostics.SimStatus:
         """The report on the commands since the last one
-        (:mod:`dpf_control.core.sim_diagnostics`)."""
+        (:mod:`dpf_control.core.nodes.sim_diagnostics`)."""
         return diagnostics.simulator_status(
             self._counters(), self._diag_counters, mode=self._cfg.mode,
             sim_time=self.sim_time, steps=self._step, stopped=self.stopped)

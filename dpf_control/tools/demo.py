@@ -2,7 +2,7 @@
 
 Runs every scenario in ``config/scenarios`` (or those named with ``--only``) on the ROS graph
 (simulator and controller nodes in lockstep, recorded to MCAP bags; two runs at a time, each on
-its own ROS domain), evaluates each bag with :mod:`dpf_control.tools.eval_cli` in the worker
+its own ROS domain), evaluates each bag with :mod:`dpf_control.tools.evaluate` in the worker
 that ran it, regenerates the paper's figures (1, 4, 5, 6, 7; the paper's scenarios run the
 paper's law) plus the sensor-noise and mixed-path runs and a "real plant" section (the paper's
 law against the robust law on plants with friction, delay, mass error and torque limits), and
@@ -44,7 +44,7 @@ from dpf_control.tools.cli import (
     sigterm_interrupts,
     split_ros_args,
 )
-from dpf_control.tools.eval_cli import namespace_arg
+from dpf_control.tools.evaluate import namespace_arg
 
 PROG = 'dpf_demo'
 OUTPUTS = frozenset({'report.md', 'bags', 'figures', 'benchmark'})

@@ -33,7 +33,7 @@ from dpf_control.tools.cli import (
     sigterm_interrupts,
     split_ros_args,
 )
-from dpf_control.tools.eval_cli import namespace_arg
+from dpf_control.tools.evaluate import namespace_arg
 
 PROG = 'dpf_run'
 DEFAULT_ROOT = FsPath('out') / 'runs'

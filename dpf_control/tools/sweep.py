@@ -32,8 +32,8 @@ import time
 from typing import TextIO
 
 from dpf_control.core import validate
-from dpf_control.core.controller import MODES, ControllerConfig
 from dpf_control.core.errors import PathError
+from dpf_control.core.law.controller import MODES, ControllerConfig
 from dpf_control.tools.cli import add_debug_flag, run_tool, sigterm_interrupts, split_ros_args
 
 DEFAULT_PATH = 'start 20 10 0; arc 10 360'
@@ -77,7 +77,7 @@ def bounded(kind: type, low: float | None, high: float | None, unit: str = '',
 def _value(name: str, text: str, what: str) -> float:
     """A number; for ``law`` also a law's name (its index in ``robust.LAWS``)."""
     if name == 'law':
-        from dpf_control.core.robust import LAWS
+        from dpf_control.core.law.robust import LAWS
         if text in LAWS:
             return float(LAWS.index(text))
         try:
@@ -234,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def sweep_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from dpf_control.analysis import sweep
-    from dpf_control.core.pathspec import load_path_file, parse_spec_text
+    from dpf_control.core.paths.pathspec import load_path_file, parse_spec_text
 
     if args.ranges and args.random is None:
         parser.error('--range needs --random N')

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 
-from dpf_control.core.velocity_params import WheelPIParams
+from dpf_control.core.peers.velocity_params import WheelPIParams
 from dpf_sim.model import reduced_inertia
 from dpf_sim.params import RobotParams
 

@@ -1,17 +1,18 @@
 """One constructor for every ``mode`` of ``dpf_controller`` (pure core, no ROS).
 
 ``path_following`` and ``trajectory_tracking`` are the dynamic laws of
-:class:`~dpf_control.core.controller.Controller`; ``regulated_pure_pursuit`` and ``stanley`` are
-the velocity-level peers (:mod:`dpf_control.core.pure_pursuit`, :mod:`dpf_control.core.stanley`)
-behind a wheel PI loop. All share ``configure``, ``set_path`` and ``step``.
+:class:`~dpf_control.core.law.controller.Controller`; ``regulated_pure_pursuit`` and ``stanley``
+are the velocity-level peers (:mod:`dpf_control.core.peers.pure_pursuit`,
+:mod:`dpf_control.core.peers.stanley`) behind a wheel PI loop. All share ``configure``,
+``set_path`` and ``step``.
 """
 
 from __future__ import annotations
 
-from dpf_control.core.controller import Controller, ControllerConfig
-from dpf_control.core.pure_pursuit import RegulatedPurePursuit
-from dpf_control.core.stanley import Stanley
-from dpf_control.core.velocity import VelocityController
+from dpf_control.core.law.controller import Controller, ControllerConfig
+from dpf_control.core.peers.pure_pursuit import RegulatedPurePursuit
+from dpf_control.core.peers.stanley import Stanley
+from dpf_control.core.peers.velocity import VelocityController
 
 AnyController = Controller | VelocityController
 

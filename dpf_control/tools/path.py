@@ -6,9 +6,9 @@ Examples::
     dpf_path --file path.yaml --once
     dpf_path --csv poses.csv --dense 0.05
 
-The path comes from a spec (text form, see :mod:`dpf_control.core.pathspec`), ``--file`` (YAML or
-text form) or ``--csv`` (rows ``x,y,yaw`` in m, m, rad; a header line is skipped; read as the
-sparse pose form). It is sent sparse (one pose per segment end, exact) or, with ``--dense
+The path comes from a spec (text form, see :mod:`dpf_control.core.paths.pathspec`), ``--file``
+(YAML or text form) or ``--csv`` (rows ``x,y,yaw`` in m, m, rad; a header line is skipped; read as
+the sparse pose form). It is sent sparse (one pose per segment end, exact) or, with ``--dense
 SPACING``, sampled every ``SPACING`` metres: below 0.25 m (the controller reads poses further
 apart as the sparse form) and at most :data:`MAX_DENSE_POSES` poses.
 
@@ -29,8 +29,8 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from dpf_control.core.errors import PathError
-from dpf_control.core.paths import DENSE_MAX_MEDIAN_SPACING, GeometricPath, from_poses
-from dpf_control.core.pathspec import load_path_file, parse_spec_text
+from dpf_control.core.paths.path import DENSE_MAX_MEDIAN_SPACING, GeometricPath, from_poses
+from dpf_control.core.paths.pathspec import load_path_file, parse_spec_text
 from dpf_control.ros.path_message import to_message
 from dpf_control.tools.cli import (
     ToolError,
@@ -72,7 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def dense_pose_count(path: GeometricPath, spacing: float) -> int:
-    """How many poses :func:`~dpf_control.core.paths.to_poses` makes at ``spacing`` (at most)."""
+    """How many poses :func:`~dpf_control.core.paths.path.to_poses` makes at ``spacing`` (at
+    most)."""
     return math.floor(path.length / spacing + 1e-9) + 2
 
 

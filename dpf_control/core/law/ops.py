@@ -1,11 +1,12 @@
 """The few operations that differ between plain floats (one robot) and numpy arrays (a batch).
 
-The control law is written once (:mod:`dpf_control.core.law`, :mod:`dpf_control.core.control_step`,
-:mod:`dpf_control.core.robust`): arithmetic (``+ - * /``, ``abs``, comparisons, ``&``, ``|``) works
-on both, and the rest goes through an ``ops`` namespace, :data:`FLOAT_OPS` for
-:class:`~dpf_control.core.controller.Controller` or :data:`ARRAY_OPS` for
-:class:`~dpf_control.core.batch.BatchController`. The float versions are the ``math`` functions and
-builtins (a numpy call on a float costs about ten times more), so the scalar step stays fast.
+The control law is written once (:mod:`dpf_control.core.law.decoupling`,
+:mod:`dpf_control.core.law.control_step`, :mod:`dpf_control.core.law.robust`): arithmetic
+(``+ - * /``, ``abs``, comparisons, ``&``, ``|``) works on both, and the rest goes through an
+``ops`` namespace, :data:`FLOAT_OPS` for :class:`~dpf_control.core.law.controller.Controller` or
+:data:`ARRAY_OPS` for :class:`~dpf_control.core.law.batch_controller.BatchController`. The float
+versions are the ``math`` functions and builtins (a numpy call on a float costs about ten times
+more), so the scalar step stays fast.
 
 Selections are ``ops.where(cond, a, b)``: both ``a`` and ``b`` are evaluated (a float
 division in them must not divide by zero). Code that only needs one side for a plain ``True``

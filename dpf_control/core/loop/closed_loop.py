@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dpf_control.core.controller import ControllerConfig
-from dpf_control.core.controllers import make_controller
-from dpf_control.core.paths import GeometricPath
+from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.modes import make_controller
+from dpf_control.core.paths.path import GeometricPath
 from dpf_sim.integrate import Plant
 from dpf_sim.model import base_pose, forward_speed, state_from_pose, yaw_rate
 from dpf_sim.noise import Measurement, MeasurementNoise, NoiseOptions
@@ -28,7 +28,7 @@ class Trace:
     """Time histories of one simulated run, one row per control step (arrays of equal length).
 
     Produced by :func:`run` and, for the robots it is asked to record, by
-    :func:`dpf_control.core.batch.run_batch` (``BatchResult.histories``); read by the tests,
+    :func:`dpf_control.core.loop.batch.run_batch` (``BatchResult.histories``); read by the tests,
     :mod:`dpf_control.analysis.plant_study`, :mod:`dpf_control.analysis.compare` and the bench. It
     holds what only a simulation knows: the true plant states (``states``, the pose and speeds
     without measurement noise) and the controller's internals at each step (``h1``, ``regime``,

@@ -1,10 +1,12 @@
 """Velocity-level path followers: a path law giving ``(v, w)``, then the wheel PI loop.
 
-:class:`VelocityController` has the interface of :class:`~dpf_control.core.controller.Controller`
-(``configure``, ``set_path``, ``step(t, x_o, y_o, phi, v, w, v_desired) -> ControlOutput``):
-a subclass supplies :meth:`VelocityController.command`, the velocity command of its law
-(:mod:`dpf_control.core.pure_pursuit`, :mod:`dpf_control.core.stanley`), and the base turns it into
-torques with :class:`~dpf_control.core.wheel_pi.WheelPI` (same ``torque_limit``).
+:class:`VelocityController` has the interface of
+:class:`~dpf_control.core.law.controller.Controller` (``configure``, ``set_path``, ``step(t, x_o,
+y_o, phi, v, w, v_desired) -> ControlOutput``): a subclass supplies
+:meth:`VelocityController.command`, the velocity command of its law
+(:mod:`dpf_control.core.peers.pure_pursuit`, :mod:`dpf_control.core.peers.stanley`), and the base
+turns it into torques with :class:`~dpf_control.core.peers.wheel_pi.WheelPI` (same
+``torque_limit``).
 
 ``ControlOutput`` fields as the dynamic controller fills them: ``h1`` is the signed
 cross-track error of the point the law steers (:attr:`VelocityController.lead` ahead of
@@ -17,9 +19,9 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from dpf_control.core.controller import ControllerConfig, ControlOutput, output_without_control
-from dpf_control.core.paths import GeometricPath
-from dpf_control.core.wheel_pi import WheelPI
+from dpf_control.core.law.controller import ControllerConfig, ControlOutput, output_without_control
+from dpf_control.core.paths.path import GeometricPath
+from dpf_control.core.peers.wheel_pi import WheelPI
 
 
 class VelocityCommand(NamedTuple):

@@ -25,8 +25,9 @@ feedback of eq. (23), ``u = Phi^-1 (v - Phi' nu)``, is ``u = Phi^-1 (w - b)``: t
 
 The arithmetic (:func:`reference_point`, :func:`type_iv_rows`, :func:`signed_distance_rows`,
 :func:`solve2_terms`, :func:`computed_torque`) works on floats and on numpy arrays (one value per
-robot): :class:`~dpf_control.core.controller.Controller` and
-:class:`~dpf_control.core.batch.BatchController` share it. The tuple forms (:class:`Kinematics`,
+robot): :class:`~dpf_control.core.law.controller.Controller` and
+:class:`~dpf_control.core.law.batch_controller.BatchController` share it. The tuple forms
+(:class:`Kinematics`,
 :func:`type_iv`, :func:`solve2`) are for one robot.
 """
 
@@ -203,7 +204,7 @@ def signed_distance_rows(nx: Value, ny: Value, tx: Value, ty: Value, kappa: Valu
                          vx: Value, vy: Value) -> tuple[Value, Value, Value, Value]:
     """:func:`type_iv_rows` for ``h_1`` the signed distance (eq. 30): gradient the left normal
     ``n``, Hessian ``-k / (1 - k h) t t^T``
-    (:func:`~dpf_control.core.geometry.distance_hessian`)."""
+    (:func:`~dpf_control.core.paths.geometry.distance_hessian`)."""
     q = -kappa / (1.0 - kappa * h)
     qtx, qty = q * tx, q * ty
     return type_iv_rows(nx, ny, qtx * tx, qtx * ty, qtx * ty, qty * ty, ju, a0, vx, vy)

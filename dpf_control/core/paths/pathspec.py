@@ -14,14 +14,14 @@ Statements are separated by ``;`` or newlines; ``#`` starts a comment to the end
   (counter-clockwise) when ``RADIUS`` and ``ANGLE_DEG`` have the same sign and right otherwise:
   ``arc 3 90`` and ``arc -3 -90`` are left turns, ``arc -3 90`` and ``arc 3 -90`` right turns.
   An arc of 360 degrees or more is built of equal arcs of at most 180 degrees, except one full
-  circle that ends the path (:func:`~dpf_control.core.paths.circle`).
+  circle that ends the path (:func:`~dpf_control.core.paths.path.circle`).
 
 Limits (refused beyond, naming the statement): coordinates within
-:data:`~dpf_control.core.geometry.MAX_COORDINATE`, ``|RADIUS|`` within
-[:data:`~dpf_control.core.geometry.MIN_RADIUS`, :data:`~dpf_control.core.geometry.MAX_RADIUS`],
-lengths
-and the whole path at most :data:`~dpf_control.core.paths.MAX_PATH_LENGTH`, at most
-:data:`~dpf_control.core.paths.MAX_SEGMENTS` segments.
+:data:`~dpf_control.core.paths.geometry.MAX_COORDINATE`, ``|RADIUS|`` within
+[:data:`~dpf_control.core.paths.geometry.MIN_RADIUS`,
+:data:`~dpf_control.core.paths.geometry.MAX_RADIUS`], lengths
+and the whole path at most :data:`~dpf_control.core.paths.path.MAX_PATH_LENGTH`, at most
+:data:`~dpf_control.core.paths.path.MAX_SEGMENTS` segments.
 * ``turn ANGLE_DEG``: a corner, turning the heading in place (``+`` = left,
   ``|ANGLE_DEG| <= 180``); it must be followed by a ``line`` or ``arc``.
 
@@ -40,14 +40,14 @@ YAML form, the same path::
       - line: 4
       - arc: {radius: -2, angle: 90}
 
-or a list of sparse poses, read by :func:`~dpf_control.core.paths.from_poses`::
+or a list of sparse poses, read by :func:`~dpf_control.core.paths.path.from_poses`::
 
     poses: [[0, 0, 0], [5, 0, 0], [8, 3, 90]]   # x, y, yaw_deg
     form: sparse              # optional: sparse (default), dense or auto
     fit_tolerance: 0.01       # optional, for the dense form
 
 A YAML document that is a single string is read as the text form. :func:`path_to_spec` writes
-the text form of any :class:`~dpf_control.core.paths.GeometricPath` (exact round trip, up to
+the text form of any :class:`~dpf_control.core.paths.path.GeometricPath` (exact round trip, up to
 rounding).
 Errors are :class:`~dpf_control.core.errors.PathSpecError` naming the statement and the token.
 """
@@ -62,7 +62,7 @@ from typing import Any, NamedTuple
 import yaml
 
 from dpf_control.core.errors import PathError, PathSpecError
-from dpf_control.core.geometry import (
+from dpf_control.core.paths.geometry import (
     MAX_COORDINATE,
     MAX_RADIUS,
     MIN_RADIUS,
@@ -71,7 +71,13 @@ from dpf_control.core.geometry import (
     Segment,
     wrap_angle,
 )
-from dpf_control.core.paths import MAX_PATH_LENGTH, MAX_SEGMENTS, GeometricPath, circle, from_poses
+from dpf_control.core.paths.path import (
+    MAX_PATH_LENGTH,
+    MAX_SEGMENTS,
+    GeometricPath,
+    circle,
+    from_poses,
+)
 
 __all__ = [
     'circle',
@@ -289,8 +295,8 @@ def _yaml_poses(data: Mapping[str, Any]) -> GeometricPath:
 
 def _arc_pieces(angle: float, last: bool) -> int:
     """How many equal arcs ``arc R ANGLE_DEG`` is built of: one below 360 degrees (and for a
-    full circle that ends the path, :func:`~dpf_control.core.paths.circle`), else laps split into
-    arcs of at most :data:`LAP_PIECE_DEG`."""
+    full circle that ends the path, :func:`~dpf_control.core.paths.path.circle`), else laps split
+    into arcs of at most :data:`LAP_PIECE_DEG`."""
     if abs(angle) < 360.0 or (abs(angle) == 360.0 and last):
         return 1
     return math.ceil(abs(angle) / LAP_PIECE_DEG)

@@ -44,11 +44,11 @@ the model the linearised outputs see a disturbance,
     both: the adaptive torque removes the structured error, the observer what is left (delay,
     unmodelled effects) and the transients while the estimates converge.
 
-Every function takes an ``ops`` namespace (:data:`~dpf_control.core.ops.FLOAT_OPS` or
-:data:`~dpf_control.core.ops.ARRAY_OPS`) for the few operations that differ between floats and
+Every function takes an ``ops`` namespace (:data:`~dpf_control.core.law.ops.FLOAT_OPS` or
+:data:`~dpf_control.core.law.ops.ARRAY_OPS`) for the few operations that differ between floats and
 arrays (``where``, ``clip``, ``tanh``); the rest is arithmetic, so
-:class:`~dpf_control.core.controller.Controller` and
-:class:`~dpf_control.core.batch.BatchController` run the same code.
+:class:`~dpf_control.core.law.controller.Controller` and
+:class:`~dpf_control.core.law.batch_controller.BatchController` run the same code.
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ from dataclasses import dataclass, fields
 from types import SimpleNamespace
 from typing import Any
 
-from dpf_control.core.ops import ARRAY_OPS, FLOAT_OPS
+from dpf_control.core.law.ops import ARRAY_OPS, FLOAT_OPS
 from dpf_sim.model import bias_torques
 from dpf_sim.params import RobotParams
 

@@ -1,11 +1,13 @@
 """One control step of the dynamic laws, written once for one robot (floats) and a batch (arrays).
 
-:class:`~dpf_control.core.controller.Controller` calls these functions with plain floats and
-:data:`~dpf_control.core.ops.FLOAT_OPS`, :class:`~dpf_control.core.batch.BatchController` with
-arrays of one value per robot and :data:`~dpf_control.core.ops.ARRAY_OPS`; the controllers keep
-only what differs (path lookups, state, invalid input, output). What the laws are is in the module
-docstring of :mod:`dpf_control.core.controller`; the linearisation is :mod:`dpf_control.core.law`,
-the robust and adaptive parts :mod:`dpf_control.core.robust`.
+:class:`~dpf_control.core.law.controller.Controller` calls these functions with plain floats and
+:data:`~dpf_control.core.law.ops.FLOAT_OPS`,
+:class:`~dpf_control.core.law.batch_controller.BatchController` with arrays of one value per robot
+and :data:`~dpf_control.core.law.ops.ARRAY_OPS`; the controllers keep only what differs (path
+lookups, state, invalid input, output). What the laws are is in the module docstring of
+:mod:`dpf_control.core.law.controller`; the linearisation is
+:mod:`dpf_control.core.law.decoupling`, the robust and adaptive parts
+:mod:`dpf_control.core.law.robust`.
 
 * :func:`follow_regime`: the switch between ``follow`` and ``align`` (hysteresis).
 * :func:`follow_accelerations`: wheel accelerations ``u`` of path following. ``follow``: Type IV
@@ -28,9 +30,9 @@ from collections.abc import Callable
 from types import SimpleNamespace
 from typing import Any
 
-from dpf_control.core import robust
-from dpf_control.core.geometry import wrap_angle
-from dpf_control.core.law import computed_torque, signed_distance_rows, solve2_terms
+from dpf_control.core.law import robust
+from dpf_control.core.law.decoupling import computed_torque, signed_distance_rows, solve2_terms
+from dpf_control.core.paths.geometry import wrap_angle
 from dpf_sim.model import reduced_inertia
 
 Value = Any
@@ -40,7 +42,7 @@ Mask = Any
 
 
 def loop_constants(get: Callable[[Callable[[Any], float]], Value]) -> SimpleNamespace:
-    """The gains and model values of :class:`~dpf_control.core.controller.ControllerConfig` the
+    """The gains and model values of :class:`~dpf_control.core.law.controller.ControllerConfig` the
     step uses, computed once: ``get(fn)`` evaluates ``fn(config)`` (a float for one robot, a
     column for a batch)."""
     return SimpleNamespace(
@@ -63,7 +65,7 @@ def loop_constants(get: Callable[[Callable[[Any], float]], Value]) -> SimpleName
 
 
 LawInputs = tuple[robust.LawState, Any, Value, Mask, Mask, Mask, Mask]
-"""What the robust laws' outer-loop corrections need (:mod:`dpf_control.core.robust`):
+"""What the robust laws' outer-loop corrections need (:mod:`dpf_control.core.law.robust`):
 ``(state, gains, dt, hold, restart, integral, dob)``. ``hold``: no observer or integral update
 (torques at the limit last step, invalid input); ``restart``: the distance observer restarts at
 the measurement (the segment changed, or ``follow`` was not the regime last step);
@@ -165,11 +167,11 @@ def follow_accelerations(
 
     ``proj = (h, k, t_x, t_y, n_x, n_y)``: signed distance, curvature, tangent and left normal
     at the projection of ``P_l``; ``ju``, ``a0``, ``(vx, vy)``: ``Ju``, ``a0`` and ``P_l'`` of
-    :func:`~dpf_control.core.law.reference_point`; ``plan``: ``(v_lim, u)`` of the speed plan here,
-    or None; ``law``: the robust law's inputs, or None for the paper's law.
+    :func:`~dpf_control.core.law.decoupling.reference_point`; ``plan``: ``(v_lim, u)`` of the
+    speed plan here, or None; ``law``: the robust law's inputs, or None for the paper's law.
     ``any_follow``/``any_align``: whether any robot is in that regime (only those are computed).
-    ``det_tol``: as :func:`~dpf_control.core.law.solve2_terms` (a float raises
-    :class:`~dpf_control.core.law.SingularError`)."""
+    ``det_tol``: as :func:`~dpf_control.core.law.decoupling.solve2_terms` (a float raises
+    :class:`~dpf_control.core.law.decoupling.SingularError`)."""
     h, kappa, tx, ty, nx, ny = proj
     sign, hr = k.direction, k.half_r
     h_dot = nx * vx + ny * vy

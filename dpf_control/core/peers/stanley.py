@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import math
 
-from dpf_control.core.geometry import wrap_angle
-from dpf_control.core.velocity import VelocityCommand, VelocityController
+from dpf_control.core.paths.geometry import wrap_angle
+from dpf_control.core.peers.velocity import VelocityCommand, VelocityController
 
 
 class Stanley(VelocityController):

@@ -84,8 +84,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dpf_control.core.geometry import wrap_angle
-from dpf_control.core.paths import GeometricPath
+from dpf_control.core.paths.geometry import wrap_angle
+from dpf_control.core.paths.path import GeometricPath
 from dpf_sim.model import bias_torques, reduced_inertia
 from dpf_sim.params import RobotParams
 

@@ -1,19 +1,19 @@
-"""The closed loop for ``N`` robots at once in numpy: :class:`BatchController`, :func:`run_batch`.
+"""The controller for ``N`` robots at once in numpy: :class:`BatchController`.
 
-:class:`BatchController` is :class:`~dpf_control.core.controller.Controller` vectorised over robots
-that share one :class:`~dpf_control.core.paths.GeometricPath`: robot ``i`` behaves as
+:class:`BatchController` is :class:`~dpf_control.core.law.controller.Controller` vectorised over
+robots that share one :class:`~dpf_control.core.paths.path.GeometricPath`: robot ``i`` behaves as
 ``Controller(configs[i])`` (same formulas, evaluated in the same order, same regime switching with
 hysteresis, same segment switching, end stop and torque scaling), each with its own current
-segment, regime, desired speed, gains, ``L``, model (mass errors) and limits. :func:`run_batch`
-drives it with :class:`~dpf_sim.integrate.BatchPlant` exactly as
-:func:`~dpf_control.core.closed_loop.run` drives one robot, and accumulates per-robot metrics on
-the fly. Both agree with the scalar code to rounding (a few ``1e-15`` relative in one step, where
-libm and numpy differ by an ulp; about ``1e-12`` over a 20 s run).
+segment, regime, desired speed, gains, ``L``, model (mass errors) and limits.
+:func:`~dpf_control.core.loop.batch.run_batch` drives it with
+:class:`~dpf_sim.integrate.BatchPlant` exactly as :func:`~dpf_control.core.loop.closed_loop.run`
+drives one robot. Both agree with the scalar code to rounding (a few ``1e-15`` relative in one
+step, where libm and numpy differ by an ulp; about ``1e-12`` over a 20 s run).
 
 The control law (sections 2.2-2.5) is not written here: the step calls the scalar controller's
-functions (:mod:`dpf_control.core.control_step`, :mod:`dpf_control.core.law`,
-:mod:`dpf_control.core.robust`) on arrays of one value per robot, with
-:data:`~dpf_control.core.ops.ARRAY_OPS`; what is left here is the path as tables (projection,
+functions (:mod:`dpf_control.core.law.control_step`, :mod:`dpf_control.core.law.decoupling`,
+:mod:`dpf_control.core.law.robust`) on arrays of one value per robot, with
+:data:`~dpf_control.core.law.ops.ARRAY_OPS`; what is left here is the path as tables (projection,
 segment switching, the speed plans), the per-robot state and invalid input. The robust and adaptive
 laws are per robot too: robots without a part of a law keep its state at rest (zero disturbance and
 integrals, the model's parameters) and use the paper's computed torque.
@@ -21,8 +21,8 @@ integrals, the model's parameters) and use the paper's computed torque.
 Differences from the scalar code: no re-acquisition of the path (``Controller.relocate``:
 simulated robots are never moved and their time never goes back); and, for states the scalar
 code does not survive, a singular decoupling matrix (``|det Phi| < 1e-12``, where
-:func:`~dpf_control.core.law.solve2_terms` raises for one robot) gives zero torque and the robot is
-flagged ``failed``.
+:func:`~dpf_control.core.law.decoupling.solve2_terms` raises for one robot) gives zero torque and
+the robot is flagged ``failed``.
 
 No ROS here (the package's pure core).
 """
@@ -31,56 +31,40 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields, replace
+from dataclasses import fields
 from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
 
-from dpf_control.core import control_step, robust
-from dpf_control.core.closed_loop import Trace
-from dpf_control.core.controller import VELOCITY_MODES, ControllerConfig, speed_plan_for
-from dpf_control.core.geometry import Arc, Line, wrap_angle
-from dpf_control.core.law import SOLVE_TOL, reference_point
-from dpf_control.core.paths import LOCATE_WINDOW, GeometricPath
-from dpf_control.core.robust import ARRAY_OPS, LawState
-from dpf_sim.integrate import BatchPlant
-from dpf_sim.noise import NoiseOptions
-from dpf_sim.params import PlantOptions, RobotParams
+from dpf_control.core.law import control_step, robust
+from dpf_control.core.law.controller import VELOCITY_MODES, ControllerConfig, speed_plan_for
+from dpf_control.core.law.decoupling import SOLVE_TOL, reference_point
+from dpf_control.core.law.robust import ARRAY_OPS, LawState
+from dpf_control.core.paths.geometry import Arc, Line, wrap_angle
+from dpf_control.core.paths.path import LOCATE_WINDOW, GeometricPath
+from dpf_sim.params import RobotParams
 
 __all__ = [
     'ALIGN',
-    'FAIL_NONFINITE',
-    'FAIL_NOT_CONVERGED',
-    'FAIL_WRONG_WAY',
     'FOLLOW',
     'INVALID',
     'REGIMES',
     'TRACKING',
     'BatchController',
     'BatchOutput',
-    'BatchResult',
-    'run_batch',
 ]
 
 Array = np.ndarray
 Column = float | np.ndarray
-SpeedInput = float | Sequence[float] | np.ndarray | Callable[[float], 'float | np.ndarray']
 
 REGIMES = ('follow', 'align', 'tracking', 'invalid')
 """Regime names by code (``BatchOutput.regime``): as :class:`ControlOutput.regime`."""
 FOLLOW, ALIGN, TRACKING, INVALID = range(4)
 
-FAIL_NONFINITE = 1
-"""Failure bit: a non-finite state or torque, or a singular decoupling matrix."""
-FAIL_NOT_CONVERGED = 2
-"""Failure bit: ``|h_1|`` was not below the tolerance at the end (or never after ``hold``)."""
-FAIL_WRONG_WAY = 4
-"""Failure bit: at the end the heading is more than ``follow_exit_angle`` from the path
-direction, or the robot moves against its direction of travel (path following only)."""
 
 class _Projection(NamedTuple):
-    """:class:`~dpf_control.core.geometry.Projection` for many points (arrays or floats)."""
+    """:class:`~dpf_control.core.paths.geometry.Projection` for many points (arrays or floats)."""
 
     distance: Column
     s: Column
@@ -206,7 +190,7 @@ class _Segments:
 
 
 class _PlanTables:
-    """Every robot's :class:`~dpf_control.core.speed_plan.SpeedPlan` as flat tables.
+    """Every robot's :class:`~dpf_control.core.law.speed_plan.SpeedPlan` as flat tables.
 
     Robots whose configuration has no binding plan get one cell per segment with
     ``v_lim = inf`` (never binding, as in ``Controller``). :meth:`lookup` is
@@ -296,7 +280,7 @@ def _columns(configs: Sequence[ControllerConfig], n: int) -> tuple[list[Controll
 
 
 class BatchController:
-    """:class:`~dpf_control.core.controller.Controller` for ``size`` robots on one path.
+    """:class:`~dpf_control.core.law.controller.Controller` for ``size`` robots on one path.
 
     ``configs``: one :class:`ControllerConfig` for all robots or one per robot (all with the
     same ``mode``). Robot ``i`` reproduces ``Controller(configs[i])`` after
@@ -339,7 +323,8 @@ class BatchController:
 
     def _law_columns(self, distinct: list[ControllerConfig],
                      col: Callable[[Callable[[ControllerConfig, int], float]], Column]) -> None:
-        """The laws of :mod:`dpf_control.core.robust` as columns: gains, model, bounds, masks."""
+        """The laws of :mod:`dpf_control.core.law.robust` as columns: gains, model, bounds,
+        masks."""
         def mask(pred: Callable[[ControllerConfig], bool]) -> bool | np.ndarray:
             values = np.asarray(col(lambda c, j: 1.0 if pred(c) else 0.0)) != 0.0
             return bool(values) if values.ndim == 0 else (bool(values.all()) if values.all()
@@ -387,6 +372,12 @@ class BatchController:
         self._law_t = np.full(n, math.nan)
         self._prev_segment = self.segment.copy()
         self._prev_follow = self.follow.copy()
+
+    def distance_to_path(self, x_l: Array, y_l: Array) -> np.ndarray:
+        """Signed distance of the points ``(x_l, y_l)`` (one per robot) to each robot's current
+        segment (the whole path when it has one segment): the true ``h_1`` of a measured step."""
+        seg = None if self._segs.count == 1 else self.segment
+        return np.asarray(self._segs.project(x_l, y_l, seg).distance)
 
     # --- the control step ---------------------------------------------------------------------
     def step(self, t: float, x_o: Array, y_o: Array, phi: Array, v: Array, w: Array,
@@ -492,7 +483,7 @@ class BatchController:
 
     def _finish(self, valid: Array, u0: Array, u1: Array, v: Array, w: Array,
                 extra: dict) -> BatchOutput:
-        """The torques (:func:`~dpf_control.core.control_step.torques`) and the outputs."""
+        """The torques (:func:`~dpf_control.core.law.control_step.torques`) and the outputs."""
         n = self.size
         usable = np.abs(np.broadcast_to(extra['det'], (n,))) >= SOLVE_TOL   # not singular
         tau_r, tau_l, saturated, ok = control_step.torques(
@@ -534,335 +525,3 @@ class BatchController:
             saturated=np.where(invalid, False, saturated),
             x_ref=out('x_ref', math.nan), y_ref=out('y_ref', math.nan),
             failed=invalid | (nonfinite & valid), cos_psi=out('cos_psi', math.nan))
-
-
-# --- the closed loop ----------------------------------------------------------------------------
-
-@dataclass
-class BatchResult:
-    """Per-robot outcome of :func:`run_batch` (arrays of shape ``(N,)`` unless noted).
-
-    Metrics, accumulated over the control steps ``t_k = k T`` (``k = 0 .. n - 1``):
-
-    * ``converge_time``: the first ``t_k`` after which ``|h_1| < tol`` holds to the end, i.e.
-      ``t_{j+1}`` for the last sample ``j`` with ``|h_1| >= tol`` (``0`` if there is none,
-      ``nan`` if it is the last sample). ``h_1`` is the true cross-track distance of ``P_l`` to
-      the controller's current segment (the tracking error norm for trajectory tracking); it is
-      the controller's own ``h_1`` when there is no measurement noise.
-    * ``peak_torque``: the largest ``max(|tau_r|, |tau_l|)`` commanded.
-    * ``rms_cross_track``: ``sqrt(mean h_1^2)`` over the samples from ``converge_time`` on
-      (``nan`` if not converged).
-    * ``align_time``: time spent in the ``align`` regime.
-    * ``failure``: bit flags :data:`FAIL_NONFINITE`, :data:`FAIL_NOT_CONVERGED` (no
-      ``converge_time``, or one later than ``t_end - hold``), :data:`FAIL_WRONG_WAY`.
-    """
-
-    t_end: float
-    final_state: np.ndarray       # (N, 7) true plant states at t_end
-    segment: np.ndarray
-    regime: np.ndarray            # final regime codes (REGIMES)
-    finished: np.ndarray
-    final_h1: np.ndarray
-    final_speed: np.ndarray       # forward speed of P_o
-    converge_time: np.ndarray
-    peak_torque: np.ndarray
-    rms_cross_track: np.ndarray
-    align_time: np.ndarray
-    failure: np.ndarray           # int bit flags
-    histories: dict[int, Trace]   # recorded robots, by index
-
-    @property
-    def failed(self) -> np.ndarray:
-        return self.failure != 0
-
-    @property
-    def converged(self) -> np.ndarray:
-        return (self.failure & FAIL_NOT_CONVERGED) == 0
-
-    def columns(self) -> dict[str, np.ndarray]:
-        """The per-robot metrics as named columns (for a table)."""
-        return {
-            'converge_time': self.converge_time,
-            'peak_torque': self.peak_torque,
-            'rms_cross_track': self.rms_cross_track,
-            'final_h1': self.final_h1,
-            'final_speed': self.final_speed,
-            'align_time': self.align_time,
-            'final_segment': self.segment,
-            'finished': self.finished,
-            'failure': self.failure,
-            'failed': self.failed,
-        }
-
-
-def _robot_column(values: list[float]) -> Column:
-    arr = np.asarray(values, dtype=float)
-    return float(arr[0]) if len(arr) == 1 else arr
-
-
-class _Noise:
-    """Per-robot :class:`MeasurementNoise` streams, drawn in blocks (the same numbers)."""
-
-    def __init__(self, options: list[NoiseOptions]) -> None:
-        self.index = np.flatnonzero([o.enabled for o in options])
-        chosen = [options[i] for i in self.index]
-        self.position = np.array([o.position for o in chosen])
-        self.yaw = np.array([o.yaw for o in chosen])
-        self.linear = np.array([o.linear for o in chosen])
-        self.angular = np.array([o.angular for o in chosen])
-        self.any_yaw = bool(np.any(self.yaw != 0.0))
-        self._rngs = [np.random.default_rng(o.seed) for o in chosen]
-        self._block = max(1, min(64, 2_000_000 // max(1, 9 * len(chosen))))
-        self._draws = np.empty((0, len(chosen), 9))
-        self._next = 0
-
-    @property
-    def enabled(self) -> bool:
-        return self.index.size > 0
-
-    def sample(self) -> np.ndarray:
-        """``(E, 9)`` standard normals: each robot's next ``standard_normal(9)``."""
-        if self._next == len(self._draws):
-            self._draws = np.stack([g.standard_normal((self._block, 9)) for g in self._rngs],
-                                   axis=1)
-            self._next = 0
-        out = self._draws[self._next]
-        self._next += 1
-        return out
-
-
-def _as_noise(noise: NoiseOptions | Sequence[NoiseOptions] | None, n: int) -> list[NoiseOptions]:
-    if noise is None:
-        return [NoiseOptions()] * n
-    if isinstance(noise, NoiseOptions):
-        return [replace(noise, seed=noise.seed + i) for i in range(n)]
-    options = list(noise)
-    if len(options) != n:
-        raise ValueError(f'expected {n} noise options, got {len(options)}')
-    return options
-
-
-def run_batch(
-    path: GeometricPath,
-    configs: ControllerConfig | Sequence[ControllerConfig] | None = None,
-    *,
-    initial_poses: np.ndarray | Sequence[Sequence[float]],
-    initial_speeds: float | Sequence[float] | np.ndarray = 0.0,
-    desired_speeds: SpeedInput = 1.0,
-    plant_params: RobotParams | Sequence[RobotParams] | None = None,
-    plant_options: PlantOptions | Sequence[PlantOptions] | None = None,
-    duration: float = 10.0,
-    period: float = 0.01,
-    substeps: int = 1,
-    noise: NoiseOptions | Sequence[NoiseOptions] | None = None,
-    record: Sequence[int] = (),
-    converge_tolerance: float = 0.05,
-    hold: float = 0.0,
-    plant_changes: Sequence[tuple[float, PlantOptions | Sequence[PlantOptions]]] = (),
-) -> BatchResult:
-    """Simulate ``N`` closed loops for ``duration`` s; robot ``i`` is
-    ``closed_loop.run(path, configs[i], plant_params=plant_params[i],
-    initial_pose=initial_poses[i], initial_speed=initial_speeds[i],
-    desired_speed=desired_speeds[i], noise=noise[i], ...)``.
-
-    ``initial_poses``: ``(N, 3)`` base_link poses ``(x, y, yaw)``. ``configs``,
-    ``plant_params``: one for all or one per robot; ``plant_params=None`` uses each robot's
-    controller model (no modelling error), as ``closed_loop.run`` does. ``desired_speeds``: a
-    number, ``(N,)`` numbers, or a function of ``t`` returning either. ``noise``: one
-    :class:`NoiseOptions` (robot ``i`` gets ``seed + i``) or one per robot. ``record``: indices
-    of robots whose full :class:`~dpf_control.core.closed_loop.Trace` is kept. ``hold``: a robot
-    counts as converged only if it is within ``converge_tolerance`` from ``t_end - hold`` on.
-    ``plant_options``: one for all or one per robot; robot ``i`` applies its commands
-    ``command_delay`` periods late. ``plant_changes``: ``(t, options)`` as in
-    ``closed_loop.run`` (the delays stay those of ``plant_options``).
-    """
-    poses = np.asarray(initial_poses, dtype=float)
-    if poses.ndim == 1:
-        poses = poses[None, :]
-    if poses.ndim != 2 or poses.shape[1] != 3 or len(poses) == 0:
-        raise ValueError(f'initial_poses must have shape (N, 3), got {poses.shape}')
-    if not np.all(np.isfinite(poses)):
-        raise ValueError('initial_poses must be finite')
-    n = len(poses)
-    if not (math.isfinite(period) and period > 0.0):
-        raise ValueError(f'period must be positive, got {period}')
-    if not (math.isfinite(duration) and duration >= 0.0):
-        raise ValueError(f'duration must be >= 0, got {duration}')
-    if substeps < 1:
-        raise ValueError(f'substeps must be >= 1, got {substeps}')
-    configs = ControllerConfig() if configs is None else configs
-    clist = [configs] * n if isinstance(configs, ControllerConfig) else list(configs)
-    ctl = BatchController(path, clist, n)
-    if plant_params is None:
-        plist = [cfg.model for cfg in clist]
-    elif isinstance(plant_params, RobotParams):
-        plist = [plant_params] * n
-    else:
-        plist = list(plant_params)
-        if len(plist) != n:
-            raise ValueError(f'expected {n} plant params, got {len(plist)}')
-    uniform = all(p == plist[0] for p in plist)
-    if plant_options is None or isinstance(plant_options, PlantOptions):
-        olist = [plant_options or PlantOptions()] * n
-    else:
-        olist = list(plant_options)
-        if len(olist) != n:
-            raise ValueError(f'expected {n} plant options, got {len(olist)}')
-    same_options = all(o == olist[0] for o in olist)
-    if uniform and not same_options:
-        uniform = False
-        plist = [plist[0]] * n
-    plant = BatchPlant(plist[0] if uniform else plist, olist[0] if same_options else olist)
-    delays = np.array([o.command_delay for o in olist])
-    max_delay = int(delays.max())
-    # torques in flight: slot k % (max_delay + 1) holds the command of step k
-    queue = np.zeros((max_delay + 1, 2, n)) if max_delay else None
-    changes = sorted(plant_changes, key=lambda item: item[0])
-    used = [plist[0]] if uniform else plist
-    d_p = _robot_column([p.d for p in used])
-    hr_p = _robot_column([0.5 * p.r for p in used])
-    c_p = _robot_column([p.c for p in used])
-    b_p = _robot_column([p.b for p in used])
-    r_p = _robot_column([p.r for p in used])
-    v0 = np.broadcast_to(np.asarray(initial_speeds, dtype=float), (n,))
-    if callable(desired_speeds):
-        speed_at = desired_speeds
-    else:
-        fixed = np.broadcast_to(np.asarray(desired_speeds, dtype=float), (n,))
-
-        def speed_at(_t: float) -> np.ndarray:
-            return fixed
-
-    meas_noise = _Noise(_as_noise(noise, n))
-
-    # state_from_pose(x_o, y_o, yaw, p, speed=v0)
-    x_o0, y_o0, yaw0 = poses[:, 0], poses[:, 1], poses[:, 2]
-    rows = np.empty((7, n))
-    rows[0] = x_o0 + d_p * np.cos(yaw0)
-    rows[1] = y_o0 + d_p * np.sin(yaw0)
-    rows[2] = yaw0
-    rows[3:5] = 0.0
-    rows[5] = (v0 + b_p * 0.0) / r_p
-    rows[6] = (v0 - b_p * 0.0) / r_p
-    ctl.reset(x_o0, y_o0, yaw0)
-
-    steps = round(duration / period) + 1
-    rec = [int(i) for i in record]
-    for i in rec:
-        if not 0 <= i < n:
-            raise ValueError(f'record index {i} out of range for {n} robots')
-    hist = {name: np.empty((steps, len(rec))) for name in (
-        't', 'x', 'y', 'yaw', 'v', 'w', 'tau_r', 'tau_l', 'h1', 'h1_dot', 'segment', 'det',
-        'finished', 'x_ref', 'y_ref', 'regime')}
-    hist_states = np.empty((steps, len(rec), 7))
-
-    last_bad = np.full(n, -1)
-    sum_sq = np.zeros(n)
-    count = np.zeros(n)
-    peak = np.zeros(n)
-    align_steps = np.zeros(n)
-    nonfinite = np.zeros(n, dtype=bool)
-    cs, sn = np.empty(n), np.empty(n)
-    tracking = ctl.mode == 'trajectory_tracking'
-    out: BatchOutput | None = None
-    h_true = np.zeros(n)
-    v = np.zeros(n)
-    with np.errstate(all='ignore'):
-        for k in range(steps):
-            t = k * period
-            while changes and changes[0][0] <= t + 1e-9:
-                new = changes.pop(0)[1]
-                plant.set_options(new if isinstance(new, PlantOptions) else list(new))
-            phi = rows[2]
-            np.sin(phi, out=sn)
-            np.cos(phi, out=cs)
-            x_o = rows[0] - d_p * cs
-            y_o = rows[1] - d_p * sn
-            v = hr_p * (rows[5] + rows[6])
-            w = c_p * (rows[5] - rows[6])
-            m_x, m_y, m_yaw, m_v, m_w = x_o, y_o, phi, v, w
-            trig: tuple[Array, Array] | None = (cs, sn)
-            if meas_noise.enabled:
-                draw = meas_noise.sample()
-                idx = meas_noise.index
-                m_x, m_y, m_yaw, m_v, m_w = (a.copy() for a in (x_o, y_o, phi, v, w))
-                m_x[idx] = x_o[idx] + meas_noise.position * draw[:, 0]
-                m_y[idx] = y_o[idx] + meas_noise.position * draw[:, 1]
-                m_yaw[idx] = phi[idx] + meas_noise.yaw * draw[:, 2]
-                m_v[idx] = v[idx] + meas_noise.linear * draw[:, 3]
-                m_w[idx] = w[idx] + meas_noise.angular * draw[:, 4]
-                if meas_noise.any_yaw:
-                    trig = None
-            out = ctl.step(t, m_x, m_y, m_yaw, m_v, m_w, speed_at(t), trig)
-            # metrics
-            if not meas_noise.enabled:
-                h_true = out.h1
-            else:
-                e = ctl.e
-                x_l, y_l = x_o + e * cs, y_o + e * sn
-                if tracking:
-                    h_true = np.hypot(out.x_ref - x_l, out.y_ref - y_l)
-                else:
-                    seg = None if ctl._segs.count == 1 else ctl.segment
-                    h_true = np.asarray(ctl._segs.project(x_l, y_l, seg).distance)
-            bad = ~(np.abs(h_true) < converge_tolerance)
-            last_bad = np.where(bad, k, last_bad)
-            sum_sq = np.where(bad, 0.0, sum_sq + h_true * h_true)
-            count = np.where(bad, 0.0, count + 1.0)
-            np.maximum(peak, np.maximum(np.abs(out.tau_r), np.abs(out.tau_l)), out=peak)
-            align_steps += out.regime == ALIGN
-            nonfinite |= out.failed
-            if rec:
-                for name, value in (('t', t), ('x', x_o), ('y', y_o), ('yaw', phi), ('v', v),
-                                    ('w', w), ('tau_r', out.tau_r), ('tau_l', out.tau_l),
-                                    ('h1', out.h1), ('h1_dot', out.h1_dot),
-                                    ('segment', out.segment), ('det', out.det_phi),
-                                    ('finished', out.finished), ('x_ref', out.x_ref),
-                                    ('y_ref', out.y_ref), ('regime', out.regime)):
-                    hist[name][k] = np.broadcast_to(value, (n,))[rec]
-                hist_states[k] = rows[:, rec].T
-            if k + 1 < steps:
-                tau_r, tau_l = out.tau_r, out.tau_l
-                if queue is not None:
-                    queue[k % (max_delay + 1), 0] = tau_r
-                    queue[k % (max_delay + 1), 1] = tau_l
-                    src = k - delays
-                    slot = src % (max_delay + 1)
-                    cols = np.arange(n)
-                    tau_r = np.where(src >= 0, queue[slot, 0, cols], 0.0)
-                    tau_l = np.where(src >= 0, queue[slot, 1, cols], 0.0)
-                plant.advance(rows, tau_r, tau_l, period, substeps, trig=(cs, sn))
-    assert out is not None
-    t_end = (steps - 1) * period
-    final = rows.T.copy()
-    nonfinite |= ~np.all(np.isfinite(final), axis=1)
-    converged_at = (last_bad + 1) * period
-    converge_time = np.where(last_bad < steps - 1, converged_at, math.nan)
-    with np.errstate(invalid='ignore', divide='ignore'):
-        rms = np.where(count > 0, np.sqrt(sum_sq / count), math.nan)
-    failure = np.where(nonfinite, FAIL_NONFINITE, 0)
-    late = ~(converge_time <= t_end - hold)
-    failure |= np.where(late, FAIL_NOT_CONVERGED, 0)
-    if not tracking:
-        with np.errstate(invalid='ignore'):
-            wrong = ~(out.cos_psi >= ctl.cos_exit) | (ctl.direction * v < -0.05)
-        failure |= np.where(wrong, FAIL_WRONG_WAY, 0)
-    histories = {}
-    for j, i in enumerate(rec):
-        histories[i] = Trace(
-            t=hist['t'][:, j].copy(), x=hist['x'][:, j].copy(), y=hist['y'][:, j].copy(),
-            yaw=hist['yaw'][:, j].copy(), v=hist['v'][:, j].copy(), w=hist['w'][:, j].copy(),
-            tau=np.column_stack([hist['tau_r'][:, j], hist['tau_l'][:, j]]),
-            h1=hist['h1'][:, j].copy(), h1_dot=hist['h1_dot'][:, j].copy(),
-            segment=hist['segment'][:, j].astype(int), det_phi=hist['det'][:, j].copy(),
-            finished=hist['finished'][:, j].astype(bool),
-            regime=[REGIMES[int(c)] for c in hist['regime'][:, j]],
-            states=hist_states[:, j].copy(), x_ref=hist['x_ref'][:, j].copy(),
-            y_ref=hist['y_ref'][:, j].copy())
-    return BatchResult(
-        t_end=t_end, final_state=final, segment=out.segment.copy(), regime=out.regime.copy(),
-        finished=out.finished.copy(), final_h1=np.asarray(h_true, dtype=float).copy(),
-        final_speed=np.broadcast_to(v, (n,)).copy(), converge_time=converge_time,
-        peak_torque=peak, rms_cross_track=np.where(late, math.nan, rms),
-        align_time=align_steps * period, failure=failure.astype(np.int64),
-        histories=histories)

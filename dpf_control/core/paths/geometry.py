@@ -448,7 +448,7 @@ class Arc:
 
 Segment = Line | Arc
 """A path segment: both types share the interface used by
-:class:`dpf_control.core.paths.GeometricPath`."""
+:class:`dpf_control.core.paths.path.GeometricPath`."""
 
 
 def segment_through(start: Sequence[float], heading: float, end: Sequence[float], *,

@@ -12,8 +12,8 @@ from __future__ import annotations
 from dataclasses import fields
 from typing import Any
 
+from dpf_control.core.nodes.sim_diagnostics import DEFAULT_PERIOD
 from dpf_control.core.param_spec import ParamSpec, table
-from dpf_control.core.sim_diagnostics import DEFAULT_PERIOD
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import ROBOT_FIELDS, PlantOptions, RobotParams
 
@@ -101,7 +101,7 @@ SIM_SPECS: tuple[ParamSpec, ...] = (
 YAML_HEADER = (
     'Parameters of the dpf_simulator node (dpf_control/ros/simulator_node.py). These are the '
     'node\'s defaults.',
-    'Written from dpf_control/core/sim_params.py by `make params`: edit the table there.',
+    'Written from dpf_control/core/nodes/sim_params.py by `make params`: edit the table there.',
     'Nested keys are dotted parameter names: robot.b, plant.torque_limit, noise.seed, ...',
     'Write floats with a decimal point (0.0, not 0): the parameter types are fixed.',
     '"read-only" parameters are fixed at start; the others can be changed at run time',

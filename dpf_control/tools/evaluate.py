@@ -32,7 +32,7 @@ from typing import Any, TextIO
 from dpf_control.analysis.evaluation import evaluate, write_report
 from dpf_control.analysis.metrics import format_table
 from dpf_control.analysis.runlog import RunLogError
-from dpf_control.core.paths import GeometricPath
+from dpf_control.core.paths.path import GeometricPath
 from dpf_control.tools.cli import add_debug_flag, run_tool
 from dpf_sim.params import RobotParams
 
@@ -89,7 +89,7 @@ def namespace_arg(text: str) -> str:
 
 
 def _load_path_spec(spec: str) -> GeometricPath:
-    from dpf_control.core.pathspec import load_path_file, parse_spec_text
+    from dpf_control.core.paths.pathspec import load_path_file, parse_spec_text
 
     if FsPath(spec).is_file():
         return load_path_file(spec)

@@ -1,6 +1,6 @@
 """Paths made of line and arc segments, and their conversion from and to lists of poses.
 
-A :class:`GeometricPath` is a position-continuous chain of :mod:`~dpf_control.core.geometry`
+A :class:`GeometricPath` is a position-continuous chain of :mod:`~dpf_control.core.paths.geometry`
 segments with a global arc length ``s`` in ``[0, length]``. It may have heading breaks
 (corners), which :meth:`GeometricPath.heading_breaks` reports. :meth:`GeometricPath.locate`
 implements segment switching for the controller and :meth:`GeometricPath.acquire` picks the
@@ -14,11 +14,11 @@ Poses
 * **sparse**: pose ``i`` and pose ``i + 1`` bound segment ``i``. If the yaw of pose ``i`` lies
   within :data:`LINE_ANGLE_TOLERANCE` (1e-6 rad) of the chord direction the segment is a line,
   otherwise it is the unique arc tangent to that yaw through pose ``i + 1``
-  (:func:`~dpf_control.core.geometry.segment_through`: chord angle ``alpha`` relative to the yaw,
-  ``sweep = 2 alpha``, ``R = chord / (2 |sin alpha|)``). A yaw within 1e-6 rad of the *opposite*
-  of the chord is refused (a reversal, which a path cannot express). The last pose's yaw is the
-  path's end heading; it is implied by the geometry and not used. Corners are expressed by the
-  yaw of the pose at the corner. So a path of lines and arcs is sent exactly with one pose per
+  (:func:`~dpf_control.core.paths.geometry.segment_through`: chord angle ``alpha`` relative to the
+  yaw, ``sweep = 2 alpha``, ``R = chord / (2 |sin alpha|)``). A yaw within 1e-6 rad of the
+  *opposite* of the chord is refused (a reversal, which a path cannot express). The last pose's yaw
+  is the path's end heading; it is implied by the geometry and not used. Corners are expressed by
+  the yaw of the pose at the corner. So a path of lines and arcs is sent exactly with one pose per
   segment end (:func:`to_poses` without ``spacing``).
 * **dense** (a planner's output, poses a few centimetres apart): the *positions* are fitted by
   few lines and arcs such that every pose lies within ``fit_tolerance`` of the fitted path; the
@@ -41,8 +41,9 @@ poses and the median distance between consecutive poses is below
 ``'dense'`` forces one.
 
 For all forms, an empty array, a single pose, more than :data:`MAX_POSES` poses, a non-finite
-number, a coordinate beyond :data:`~dpf_control.core.geometry.MAX_COORDINATE`, or two consecutive
-poses at the same position is a :class:`~dpf_control.core.errors.PathError` naming the pose index.
+number, a coordinate beyond :data:`~dpf_control.core.paths.geometry.MAX_COORDINATE`, or two
+consecutive poses at the same position is a :class:`~dpf_control.core.errors.PathError` naming the
+pose index.
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ from collections.abc import Iterable, Iterator, Sequence
 import numpy as np
 
 from dpf_control.core.errors import PathError
-from dpf_control.core.geometry import (
+from dpf_control.core.paths.geometry import (
     MAX_COORDINATE,
     MAX_RADIUS,
     MIN_LENGTH,
@@ -265,7 +266,8 @@ class GeometricPath:
 
     def distances(self, x: float, y: float) -> np.ndarray:
         """Distance from ``(x, y)`` to each segment itself (clipped to it), in numpy:
-        :meth:`~dpf_control.core.geometry.Line.distance_to` and ``Arc.distance_to`` for all."""
+        :meth:`~dpf_control.core.paths.geometry.Line.distance_to` and ``Arc.distance_to`` for
+        all."""
         with np.errstate(over='ignore', invalid='ignore'):   # far away: inf, never NaN
             return self._distances(float(x), float(y))
 
@@ -356,7 +358,7 @@ class GeometricPath:
 
 def circle(center: Sequence[float], radius: float, start_angle: float = 0.0,
            ccw: bool = True) -> GeometricPath:
-    """A path of one full-circle :class:`~dpf_control.core.geometry.Arc` (sweep ``+-2 pi``).
+    """A path of one full-circle :class:`~dpf_control.core.paths.geometry.Arc` (sweep ``+-2 pi``).
 
     ``start_angle`` (rad) is the polar angle of the start point about ``center``; ``ccw``
     travels counter-clockwise (the centre on the left). The paper's circle experiment
@@ -430,7 +432,8 @@ def pose_form(poses: np.ndarray | Sequence[Sequence[float]]) -> str:
 
 
 def _sparse_segments(arr: np.ndarray) -> list[Segment]:
-    """:func:`~dpf_control.core.geometry.segment_through` for every pair of poses, in numpy."""
+    """:func:`~dpf_control.core.paths.geometry.segment_through` for every pair of poses, in
+    numpy."""
     p0, p1 = arr[:-1, :2], arr[1:, :2]
     yaw = wrap_angle(arr[:-1, 2])     # exact; any finite yaw, however large
     d = p1 - p0

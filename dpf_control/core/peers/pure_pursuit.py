@@ -32,8 +32,8 @@ from __future__ import annotations
 
 import math
 
-from dpf_control.core.geometry import wrap_angle
-from dpf_control.core.velocity import VelocityCommand, VelocityController
+from dpf_control.core.paths.geometry import wrap_angle
+from dpf_control.core.peers.velocity import VelocityCommand, VelocityController
 
 _SEARCH_STEP = 0.05
 """Arc-length step (m) of the carrot search before bisection."""

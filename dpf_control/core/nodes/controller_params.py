@@ -1,13 +1,13 @@
 """Parameters of the ``dpf_controller`` node, as plain data (no ROS): the table of specs.
 
 :data:`SPECS` holds every controller parameter once: name, default (taken from the core's
-dataclasses, :class:`~dpf_control.core.controller.ControllerConfig`, :class:`Gains`,
-:class:`~dpf_control.core.robust.LawConfig`, :class:`~dpf_sim.params.RobotParams` and the
+dataclasses, :class:`~dpf_control.core.law.controller.ControllerConfig`, :class:`Gains`,
+:class:`~dpf_control.core.law.robust.LawConfig`, :class:`~dpf_sim.params.RobotParams` and the
 velocity peers'), range, description. :data:`NODE_SPECS` adds the node's own (``managed``);
 ``config/controller.yaml`` is written from it (``make params``, checked by a test).
 :func:`config_from_values` turns a flat ``{name: value}`` mapping (node parameters or a
 scenario's ``controller`` section) into a validated
-:class:`~dpf_control.core.controller.ControllerConfig`.
+:class:`~dpf_control.core.law.controller.ControllerConfig`.
 """
 
 from __future__ import annotations
@@ -15,12 +15,13 @@ from __future__ import annotations
 import math
 from dataclasses import fields
 
-from dpf_control.core import diagnostics, validate
-from dpf_control.core.controller import MODES, VELOCITY_MODES, ControllerConfig, Gains
+from dpf_control.core import validate
+from dpf_control.core.law.controller import MODES, VELOCITY_MODES, ControllerConfig, Gains
+from dpf_control.core.law.robust import LAWS, LawConfig
+from dpf_control.core.nodes import diagnostics
 from dpf_control.core.param_spec import ParamSpec, defaults, table
-from dpf_control.core.robust import LAWS, LawConfig
-from dpf_control.core.velocity_params import SPECS as VELOCITY_SPECS
-from dpf_control.core.velocity_params import velocity_params_from_values
+from dpf_control.core.peers.velocity_params import SPECS as VELOCITY_SPECS
+from dpf_control.core.peers.velocity_params import velocity_params_from_values
 from dpf_sim.params import ROBOT_FIELDS, RobotParams
 
 NODE_NAME = 'dpf_controller'
@@ -124,7 +125,8 @@ NODE_SPECS: tuple[ParamSpec, ...] = (
 
 YAML_HEADER = (
     'Parameters of the dpf_controller node (defaults; see README "Controller").',
-    'Written from dpf_control/core/controller_params.py by `make params`: edit the table there.',
+    'Written from dpf_control/core/nodes/controller_params.py by `make params`: edit the '
+    'table there.',
     'Load with: dpf_controller --ros-args --params-file config/controller.yaml',
 )
 

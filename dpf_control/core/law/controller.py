@@ -28,13 +28,13 @@ follow the path the wrong way. The follower therefore runs one of two regimes:
 Torques are scaled down together (direction kept) to ``torque_limit``; a non-finite result is
 replaced by zero torque and reported.
 
-Speed plan (``speed_plan``, :mod:`dpf_control.core.speed_plan`): in ``follow`` the speed reference
-is ``min(|v_d|, v_lim(s))`` at the current progress, ``v_lim`` the torque-limited profile of the
-path (planned once per path and configuration, looked up per step), tracked with the feedforward
-of its rate ``d/dt v_ref`` added to the speed loop (and, when faster than ``v_lim`` with ``v_d``
-below it, the speed loop's ``v'`` at most that plan-tracking one); where ``v_lim`` is above both
-``|v_d|`` and the speed the law is the paper's unchanged. In ``align`` the capped reference is
-scaled by ``cos psi`` as before.
+Speed plan (``speed_plan``, :mod:`dpf_control.core.law.speed_plan`): in ``follow`` the speed
+reference is ``min(|v_d|, v_lim(s))`` at the current progress, ``v_lim`` the torque-limited profile
+of the path (planned once per path and configuration, looked up per step), tracked with the
+feedforward of its rate ``d/dt v_ref`` added to the speed loop (and, when faster than ``v_lim``
+with ``v_d`` below it, the speed loop's ``v'`` at most that plan-tracking one); where ``v_lim`` is
+above both ``|v_d|`` and the speed the law is the paper's unchanged. In ``align`` the capped
+reference is scaled by ``cos psi`` as before.
 Re-acquisition: when the robot is moved under the controller (``P_o`` jumps by more than
 ``relocate_distance`` between two steps), when time goes backwards (a restarted simulator) and
 after a mode switch, the current segment is chosen afresh as the one nearest to ``P_l`` and
@@ -42,22 +42,23 @@ trajectory tracking's reference restarts at ``P_l``'s arc length there
 (:meth:`Controller.relocate`).
 Trajectory tracking limits its forward acceleration so that ``|v|`` stays within ``max_speed``
 (path following's speed loop never asks for more than ``|v_d| <= max_speed``).
-Robust and adaptive laws (``config.law``, :mod:`dpf_control.core.robust`): with ``law = 'paper'``
-the follower is exactly the above. Otherwise the follow regime adds the law's corrections to
-``(w_1, w_2)`` (integral action, or the disturbance observers' ``-d^``) before the decoupling,
+Robust and adaptive laws (``config.law``, :mod:`dpf_control.core.law.robust`): with ``law =
+'paper'`` the follower is exactly the above. Otherwise the follow regime adds the law's corrections
+to ``(w_1, w_2)`` (integral action, or the disturbance observers' ``-d^``) before the decoupling,
 the align regime to ``w_2``, and the adaptive laws replace the computed torque by
 ``Y(u, nu) theta^`` in every regime, with ``theta^`` estimated each step from the torques sent
-(:func:`~dpf_control.core.robust.adapt`). Observers and estimates are frozen while the torques are
-scaled to the limit, kept across a new path or law, and restarted at the next measurement.
+(:func:`~dpf_control.core.law.robust.adapt`). Observers and estimates are frozen while the torques
+are scaled to the limit, kept across a new path or law, and restarted at the next measurement.
 
 End of path (``stop_at_end``): on the last segment the speed loop is replaced, when it asks
 for less, by ``v' = k_stop s_rem - 2 sqrt(k_stop) v`` (``s_rem`` the arc length left), a
 critically damped stop at the last point without overshoot.
 
-The arithmetic of a step is :mod:`dpf_control.core.control_step` (regimes, outer loops, decoupling,
-torques) on :mod:`dpf_control.core.law` and :mod:`dpf_control.core.robust`, called here with
-floats; the batch core (:class:`~dpf_control.core.batch.BatchController`) calls the same functions
-with arrays. This class keeps the path lookups, re-acquisition and the state between steps.
+The arithmetic of a step is :mod:`dpf_control.core.law.control_step` (regimes, outer loops,
+decoupling, torques) on :mod:`dpf_control.core.law.decoupling` and
+:mod:`dpf_control.core.law.robust`, called here with floats; the batch core
+(:class:`~dpf_control.core.law.batch_controller.BatchController`) calls the same functions with
+arrays. This class keeps the path lookups, re-acquisition and the state between steps.
 """
 
 from __future__ import annotations
@@ -66,8 +67,8 @@ import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, NamedTuple
 
-from dpf_control.core import robust
-from dpf_control.core.control_step import (
+from dpf_control.core.law import robust
+from dpf_control.core.law.control_step import (
     desired_speed,
     follow_accelerations,
     follow_regime,
@@ -75,19 +76,19 @@ from dpf_control.core.control_step import (
     torques,
     track_accelerations,
 )
-from dpf_control.core.law import SOLVE_TOL, SingularError, reference_point
-from dpf_control.core.paths import GeometricPath
-from dpf_control.core.robust import FLOAT_OPS, LawConfig, LawState
-from dpf_control.core.speed_plan import SpeedPlan, TorqueModel, plan_speed
-from dpf_control.core.velocity_params import VelocityParams
+from dpf_control.core.law.decoupling import SOLVE_TOL, SingularError, reference_point
+from dpf_control.core.law.robust import FLOAT_OPS, LawConfig, LawState
+from dpf_control.core.law.speed_plan import SpeedPlan, TorqueModel, plan_speed
+from dpf_control.core.paths.path import GeometricPath
+from dpf_control.core.peers.velocity_params import VelocityParams
 from dpf_sim.params import RobotParams
 
 ReferencePoint = tuple[Any, ...]
-"""``P_l`` and its derivatives, :func:`~dpf_control.core.law.reference_point`."""
+"""``P_l`` and its derivatives, :func:`~dpf_control.core.law.decoupling.reference_point`."""
 
 MODES = ('path_following', 'trajectory_tracking')
 VELOCITY_MODES = ('regulated_pure_pursuit', 'stanley')
-"""Velocity-level peers (:mod:`dpf_control.core.velocity`): same interface, not run by this
+"""Velocity-level peers (:mod:`dpf_control.core.peers.velocity`): same interface, not run by this
 class."""
 
 
@@ -174,7 +175,7 @@ class ControllerConfig:
         return replace(self, **values)
 
     def torque_model(self) -> TorqueModel:
-        """What :func:`~dpf_control.core.speed_plan.plan_speed` needs of this configuration."""
+        """What :func:`~dpf_control.core.law.speed_plan.plan_speed` needs of this configuration."""
         return TorqueModel(self.model, self.model.d + self.L, self.torque_limit,
                            self.speed_plan_margin, self.max_speed)
 
