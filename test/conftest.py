@@ -1,10 +1,11 @@
 """Shared fixtures: an isolated ROS graph per test session, executors, spin helpers.
 
 The ROS domain id is unique to this pytest process and discovery is restricted to localhost, so
-parallel runs on one machine cannot cross-talk. A plain run derives it from its pid. Under
-pytest-xdist (``-n``, see setup.cfg) each worker is a process of its own and takes the id of
-the run's controlling process (its parent's pid) plus its worker number, so the workers of one
-run never share a domain; the nodes a test starts in subprocesses get the worker's id.
+parallel runs on one machine cannot cross-talk: each process (each pytest-xdist worker, see
+setup.cfg) claims a free id by holding an exclusive lock on a file of its own for that id
+(``$TMPDIR/dpf_control_ros_domains/<id>.lock``) as long as it runs, starting its search at an id
+derived from its pid; a crashed process's lock goes with it. The nodes a test starts in
+subprocesses inherit the id through ``ROS_DOMAIN_ID``.
 
 Bytecode is cached even where PYTHONDONTWRITEBYTECODE is set: the tests start hundreds of
 Python processes (the tools, the nodes), each of which would otherwise compile the package
@@ -13,22 +14,36 @@ anew (``__pycache__`` is ignored by git).
 
 from __future__ import annotations
 
+import fcntl
 import os
 import sys
+import tempfile
+from pathlib import Path
 
 DOMAIN_COUNT = 200
 """Domain ids used: 1 .. DOMAIN_COUNT (ROS 2 allows up to 232 on Linux with Fast DDS)."""
 
 
-def _domain_id() -> int:
-    worker = os.environ.get('PYTEST_XDIST_WORKER', '')     # 'gw0', 'gw1', ...
-    if worker.startswith('gw') and worker[2:].isdigit():
-        count = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1'))
-        return 1 + (os.getppid() * count + int(worker[2:])) % DOMAIN_COUNT
-    return 1 + os.getpid() % DOMAIN_COUNT
+def _claim_domain_id() -> int:
+    """The first id from a pid-derived start whose lock this process can take (held open)."""
+    locks = Path(tempfile.gettempdir()) / 'dpf_control_ros_domains'
+    locks.mkdir(exist_ok=True)
+    start = os.getpid() % DOMAIN_COUNT
+    for k in range(DOMAIN_COUNT):
+        candidate = 1 + (start + k) % DOMAIN_COUNT
+        handle = open(locks / f'{candidate}.lock', 'a')   # noqa: SIM115 - held until exit
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        _HELD.append(handle)
+        return candidate
+    raise RuntimeError(f'all {DOMAIN_COUNT} ROS domain ids are taken by other test runs')
 
 
-DOMAIN_ID = _domain_id()
+_HELD: list = []
+DOMAIN_ID = _claim_domain_id()
 os.environ['ROS_DOMAIN_ID'] = str(DOMAIN_ID)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('PYTHONDONTWRITEBYTECODE', None)

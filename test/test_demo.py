@@ -18,6 +18,18 @@ def test_demo_on_one_scenario(tmp_path, monkeypatch, capsys):
     assert 'mixed_path/mixed_path' in printed and ', 0 lost' in printed
     report = (out / 'report.md').read_text()
     assert '## mixed_path' in report and '| mixed_path |' in report
+    table = {cells[1].strip(): cells[2].strip() for cells in
+             (line.split('|') for line in report.split('## mixed_path', 1)[1].splitlines())
+             if len(cells) == 4 and cells[1].strip() not in ('metric', '---')}
+    assert table['end reached'] == 'yes'
+    assert float(table['progress [fraction]']) > 0.99
+    assert float(table['P_l to path end [m]']) < 0.05
+    assert abs(float(table['final speed [m/s]'])) < 0.05
+    assert float(table['settled within 5 cm [s]']) < 15.0
+    assert float(table['cross-track max after 5 cm [m]']) <= 0.05
+    assert float(table['cross-track RMS after 5 cm [m]']) < 0.02
+    assert 0.0 < float(table['torque peak [N m]']) <= 200.0
+    assert float(table['near singular (det Phi)']) == 0
     assert '## paper_3_2_line' not in report
     for fig in ('mixed', 'mixed_speed'):
         assert f'![{fig}](figures/{fig}_' in report

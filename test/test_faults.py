@@ -204,7 +204,7 @@ def test_reset_and_initialpose_re_acquire_the_path(ros_context, executor) -> Non
     assert ctl.controller.segment == 2
     # ~/reset: back to the initial pose on the way back; then /initialpose: on the way out
     assert spin_until(executor, monitor.reset.service_is_ready, WAIT)
-    assert call_service(executor, monitor.reset, Trigger.Request(), WAIT) is not None
+    assert call_service(executor, monitor.reset, Trigger.Request(), WAIT).success
     monitor.advance(executor, 2.0)
     msg = PoseWithCovarianceStamped()
     x, y, yaw = on_path_pose(10.0)

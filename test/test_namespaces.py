@@ -146,7 +146,9 @@ def test_a_namespaced_run_records_and_evaluates_under_the_namespace(tmp_path,
     (run,) = load_runs({**SCENARIO, 'duration': 2.0})
     result = run_scenario(run, tmp_path / 'bag', domain_id=DOMAIN_ID, namespace='r1',
                           processes=processes)
-    assert processes or result.lost_odometry == 0
+    # in one process the recorder takes every message from the nodes; across processes DDS
+    # may drop a few under load, never many
+    assert result.lost_odometry <= (0.1 * result.steps if processes else 0)
     topics = set(bag_info(tmp_path / 'bag').topics)
     assert topics == {'/clock', *(f'/r1/{spec.name}' for spec in tp.DEFAULT_TOPICS
                                   if spec is not tp.CLOCK)}

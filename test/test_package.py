@@ -181,3 +181,18 @@ def test_bag_tools_help_does_not_start_ros(tool: str, needle: str) -> None:
     assert done.returncode == 0, done.stderr
     prog = 'dpf_bag' if tool == 'bag' else f'dpf_{tool}'
     assert f'usage: {prog}' in done.stdout and needle in done.stdout
+
+
+def test_a_hung_test_fails_instead_of_holding_the_run(pytestconfig: pytest.Config,
+                                                      tmp_path: Path) -> None:
+    """pytest-timeout is active with the suite's limit, and it turns a hang into a failure."""
+    import subprocess
+    import sys
+
+    assert pytestconfig.pluginmanager.hasplugin('timeout')
+    assert 60.0 <= float(pytestconfig.getini('timeout')) <= 600.0
+    (tmp_path / 'test_hang.py').write_text('import time\n\ndef test_hang():\n    time.sleep(60)\n')
+    done = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider',
+                           '-p', 'no:xdist', '--timeout', '1', str(tmp_path / 'test_hang.py')],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=50)
+    assert done.returncode == 1 and 'Timeout' in done.stdout, done.stdout

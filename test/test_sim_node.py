@@ -572,7 +572,7 @@ def test_run_time_parameter_changes(ros_context, executor) -> None:
                       _ns(probe.odom[-1].header.stamp) == PERIOD_NS, WAIT)
     assert probe.odom[-1].pose.covariance[0] == pytest.approx(0.01)
     assert spin_until(executor, probe.reset_client.service_is_ready, WAIT)
-    assert call_service(executor, probe.reset_client, Trigger.Request(), WAIT) is not None
+    assert call_service(executor, probe.reset_client, Trigger.Request(), WAIT).success
     assert model.base_pose(sim.state, sim.config.robot)[0] == pytest.approx(5.0)
 
 
