@@ -7,4 +7,5 @@ controllers:
   tracking: {mode: trajectory_tracking, law: paper}   # the paper's Type I trajectory tracking
   rpp: {mode: regulated_pure_pursuit}       # Nav2 Regulated Pure Pursuit + wheel PI
   stanley: {mode: stanley}                  # Stanley steering law + wheel PI
+  mppi: {mode: mppi}                        # Nav2 MPPI (2000 x 56 rollouts at 20 Hz) + wheel PI
   # another law is one more line, e.g.  dob: {mode: path_following, law: dob}

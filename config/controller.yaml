@@ -8,8 +8,8 @@
     # false: configure and activate at start; read-only
     managed: false
     # path following (Type IV), trajectory tracking (Type I), or a velocity law (regulated
-    # pure pursuit, Stanley) behind a wheel PI loop; one of path_following,
-    # trajectory_tracking, regulated_pure_pursuit, stanley
+    # pure pursuit, Stanley, MPPI) behind a wheel PI loop; one of path_following,
+    # trajectory_tracking, regulated_pure_pursuit, stanley, mppi
     mode: 'path_following'
     # distance loop stiffness (1/s^2), > 0; [0, 10000]
     k_p: 1.0
@@ -160,6 +160,113 @@
     wheel_pi.bandwidth: 10.0
     # damping ratio of the wheel-velocity PI loop; [0, 1000]
     wheel_pi.damping: 1.0
+    # --- MPPI (mode mppi): Nav2's nav2_mppi_controller, defaults scaled; see README
+    # "Baselines"
+    # sampled control sequences per update (Nav2 batch_size); [1, 100000]
+    mppi.batch_size: 2000
+    # steps of each sampled sequence (Nav2 time_steps), >= 2; [2, 1000]
+    mppi.time_steps: 56
+    # time step of the sampled sequences (s); [0, 1000]
+    mppi.model_dt: 0.05
+    # MPPI updates per second, the command held between them (Hz); 1 / frequency <= model_dt,
+    # equal: sequence shifted; [0, 1000]
+    mppi.controller_frequency: 20.0
+    # optimisation iterations per update; [1, 100]
+    mppi.iteration_count: 1
+    # softmax temperature of the trajectory weights (lower: greedier); [0, 1000]
+    mppi.temperature: 0.3
+    # weight of the control cost gamma / std^2 sum_t u_t (u_b,t - u_t) (Nav2 gamma); [0,
+    # 1000]
+    mppi.gamma: 0.015
+    # standard deviation of the sampled forward speed (m/s); [0, 1000]
+    mppi.vx_std: 0.4
+    # standard deviation of the sampled yaw rate (rad/s); [0, 1000]
+    mppi.wz_std: 0.4
+    # lowest forward speed (m/s, <= 0: reversing allowed); vx_max is the desired speed;
+    # [-100, 0]
+    mppi.vx_min: -0.7
+    # largest yaw rate (rad/s); [0, 1000]
+    mppi.wz_max: 1.9
+    # largest acceleration of the forward speed (m/s^2); [0, 1000]
+    mppi.ax_max: 6.0
+    # largest deceleration of the forward speed (m/s^2, < 0); [-1000, 0]
+    mppi.ax_min: -6.0
+    # largest yaw acceleration (rad/s^2); [0, 1000]
+    mppi.az_max: 3.5
+    # draw new noise every update (false: once per path, Nav2 option)
+    mppi.regenerate_noises: true
+    # seed of the noise generator (runs are reproducible); [0, 2.14748e+09]
+    mppi.seed: 0
+    # length of the local path ahead of the robot (m), at least 1.2 vx_max time_steps
+    # model_dt; [0, 1000]
+    mppi.prune_distance: 3.4
+    # spacing of the path points the critics see (m); [0, 1000]
+    mppi.path_resolution: 0.1
+    # the robot is located on the path within this of the last place (m; Nav2
+    # max_robot_pose_search_dist); [0, 1000]
+    mppi.pose_search_distance: 3.0
+    # goal checker: within this of the end, the end heading (m); [0, 1000]
+    mppi.goal_dist_tolerance: 0.03
+    # goal checker: then within this of the end heading, stop (rad); [0, 3.14159]
+    mppi.goal_yaw_tolerance: 0.25
+    # ConstraintCritic weight (speed outside [vx_min, vx_max]); [0, 1000]
+    mppi.constraint_weight: 4.0
+    # ConstraintCritic power; [0, 1000]
+    mppi.constraint_power: 1
+    # GoalCritic weight (mean distance to the end); [0, 1000]
+    mppi.goal_weight: 5.0
+    # GoalCritic power; [0, 1000]
+    mppi.goal_power: 1
+    # GoalCritic acts within this of the end (m); [0, 1000]
+    mppi.goal_threshold: 2.8
+    # GoalAngleCritic weight (mean angle to the end heading); [0, 1000]
+    mppi.goal_angle_weight: 3.0
+    # GoalAngleCritic power; [0, 1000]
+    mppi.goal_angle_power: 1
+    # GoalAngleCritic acts within this of the end (m); [0, 1000]
+    mppi.goal_angle_threshold: 1.0
+    # PreferForwardCritic weight (backward distance); [0, 1000]
+    mppi.prefer_forward_weight: 5.0
+    # PreferForwardCritic power; [0, 1000]
+    mppi.prefer_forward_power: 1
+    # PreferForwardCritic acts farther than this from the end (m); [0, 1000]
+    mppi.prefer_forward_threshold: 1.0
+    # PathAlignCritic weight (mean distance to the path); [0, 1000]
+    mppi.path_align_weight: 14.0
+    # PathAlignCritic power; [0, 1000]
+    mppi.path_align_power: 1
+    # PathAlignCritic acts farther than this from the end (m); [0, 1000]
+    mppi.path_align_threshold: 1.0
+    # PathAlignCritic acts once the furthest reached path point is at least this index (Nav2
+    # offset_from_furthest); [0, 1000]
+    mppi.path_align_offset: 20
+    # PathAlignCritic uses every this-many-th trajectory point; [0, 1000]
+    mppi.path_align_point_step: 4
+    # PathFollowCritic weight (end distance to a path point ahead); [0, 1000]
+    mppi.path_follow_weight: 5.0
+    # PathFollowCritic power; [0, 1000]
+    mppi.path_follow_power: 1
+    # PathFollowCritic acts farther than this from the end (m); [0, 1000]
+    mppi.path_follow_threshold: 2.8
+    # PathFollowCritic target: this many points past the furthest reached; [0, 1000]
+    mppi.path_follow_offset: 5
+    # PathAngleCritic weight (end heading to a path point ahead); [0, 1000]
+    mppi.path_angle_weight: 2.0
+    # PathAngleCritic power; [0, 1000]
+    mppi.path_angle_power: 1
+    # PathAngleCritic acts farther than this from the end (m); [0, 1000]
+    mppi.path_angle_threshold: 1.0
+    # PathAngleCritic target: this many points past the furthest reached; [0, 1000]
+    mppi.path_angle_offset: 4
+    # PathAngleCritic acts when the target is more than this off the heading (rad); [0,
+    # 3.14159]
+    mppi.path_angle_max_angle: 1.0
+    # TwirlingCritic on (commented out in Nav2's shipped parameters)
+    mppi.twirling_enabled: false
+    # TwirlingCritic weight (mean |yaw rate|); [0, 1000]
+    mppi.twirling_weight: 10.0
+    # TwirlingCritic power; [0, 1000]
+    mppi.twirling_power: 1
     # --- diagnostics
     # wall seconds between two /diagnostics reports; 0 disables; [0, 3600]; read-only
     diagnostics_period: 1.0

@@ -3,13 +3,15 @@
 ``path_following`` and ``trajectory_tracking`` are the dynamic laws of
 :class:`~dpf_control.core.law.controller.Controller`; ``regulated_pure_pursuit`` and ``stanley``
 are the velocity-level peers (:mod:`dpf_control.core.peers.pure_pursuit`,
-:mod:`dpf_control.core.peers.stanley`) behind a wheel PI loop. All share ``configure``,
+:mod:`dpf_control.core.peers.stanley`) behind a wheel PI loop, and so is ``mppi`` (Nav2's MPPI,
+:mod:`dpf_control.core.peers.mppi`). All share ``configure``,
 ``set_path`` and ``step``.
 """
 
 from __future__ import annotations
 
 from dpf_control.core.law.controller import Controller, ControllerConfig
+from dpf_control.core.peers.mppi import Mppi
 from dpf_control.core.peers.pure_pursuit import RegulatedPurePursuit
 from dpf_control.core.peers.stanley import Stanley
 from dpf_control.core.peers.velocity import VelocityController
@@ -19,6 +21,7 @@ AnyController = Controller | VelocityController
 _CLASSES: dict[str, type[VelocityController]] = {
     'regulated_pure_pursuit': RegulatedPurePursuit,
     'stanley': Stanley,
+    'mppi': Mppi,
 }
 
 
@@ -45,6 +48,6 @@ def reconfigure(ctl: AnyController, config: ControllerConfig) -> AnyController:
 
 def reference_lead(config: ControllerConfig) -> float:
     """Distance ahead of base_link of the point the mode's law puts on the path (m)."""
-    if controller_class(config) is RegulatedPurePursuit:
+    if controller_class(config) in (RegulatedPurePursuit, Mppi):
         return 0.0
     return config.model.d + config.L

@@ -87,7 +87,7 @@ ReferencePoint = tuple[Any, ...]
 """``P_l`` and its derivatives, :func:`~dpf_control.core.law.decoupling.reference_point`."""
 
 MODES = ('path_following', 'trajectory_tracking')
-VELOCITY_MODES = ('regulated_pure_pursuit', 'stanley')
+VELOCITY_MODES = ('regulated_pure_pursuit', 'stanley', 'mppi')
 """Velocity-level peers (:mod:`dpf_control.core.peers.velocity`): same interface, not run by this
 class."""
 

@@ -63,7 +63,7 @@ def _degrees(radians: float) -> float:
 
 SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('mode', _CONFIG.mode, 'path following (Type IV), trajectory tracking (Type I), '
-              'or a velocity law (regulated pure pursuit, Stanley) behind a wheel PI loop',
+              'or a velocity law (regulated pure pursuit, Stanley, MPPI) behind a wheel PI loop',
               choices=MODES + VELOCITY_MODES),
     *(ParamSpec(k, getattr(_GAINS, k), doc, 0.0, GAIN_MAX) for k, doc in _GAIN_DOC.items()),
     ParamSpec('L', _CONFIG.L, 'P_l ahead of P_c on the X axis (m); L = -d is singular; '

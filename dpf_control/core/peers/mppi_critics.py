@@ -1,0 +1,266 @@
+"""The critics of Nav2's MPPI controller on a batch of rollouts (pure numpy, no ROS).
+
+Each critic of ``nav2_mppi_controller/src/critics`` (Jazzy) is one function here that returns
+the cost it adds to every sampled trajectory. Arrays carry the robots as their leading axis:
+``N`` robots, ``B`` sampled sequences (``batch_size``), ``T`` steps (``time_steps``), ``P``
+points of the local path; one robot is ``N = 1``. A cost term ``c`` with weight ``w`` and
+power ``p`` enters as ``(w c)^p`` (Nav2 writes ``pow(c * weight, power)``). Obstacle and cost
+critics are left out: the benchmark has no obstacles (and so every path point is valid, which
+makes PathAlign's occupancy check and PathFollow's search for a valid point no-ops).
+
+Rollouts (:class:`Rollouts`): ``x, y, yaw`` of base_link after each step and the velocities
+``vx, wz`` of each step (column 0 the robot's current speed), as Nav2's ``CriticData``
+(``trajectories``, ``state.vx``, ``state.wz``). The local path (:class:`LocalPath`) is the path
+from the point nearest the robot onwards, ``count`` points long, padded with its last point
+to ``P`` columns (a padded point repeats the last one, so no critic sees a difference).
+
+Gating (:func:`score`), as in Nav2 with ``d`` the robot's distance to the goal: Goal acts when
+``d < goal_threshold``, GoalAngle when ``d < goal_angle_threshold``; PreferForward, PathAlign,
+PathFollow and PathAngle act when ``d >= `` their thresholds; Twirling when ``d >=`` the goal
+checker's tolerance. Without a goal (a path not to stop at), the path critics always act and the
+goal critics never.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dpf_control.core.peers.velocity_params import MppiParams
+
+FORWARD_PREFERENCE = 0
+"""PathAngleCritic mode 0: penalise the angle to the target point from the heading."""
+NO_DIRECTIONAL_PREFERENCE = 1
+"""PathAngleCritic mode 1: from the heading or its reverse, whichever is smaller."""
+
+
+@dataclass(frozen=True)
+class Rollouts:
+    """Sampled trajectories, ``(N, B, T)`` each (module docstring); ``dt`` = ``model_dt``."""
+
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    vx: np.ndarray
+    wz: np.ndarray
+    dt: float
+
+
+@dataclass(frozen=True)
+class LocalPath:
+    """The path the critics see: ``(N, P)`` points, ``count`` ``(N,)`` of them real."""
+
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    count: np.ndarray
+
+
+@dataclass(frozen=True)
+class Situation:
+    """Per robot ``(N,)``: its pose, speed limits, the goal and how the critics are set."""
+
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    vx_max: np.ndarray
+    vx_min: np.ndarray
+    goal_x: np.ndarray
+    goal_y: np.ndarray
+    goal_yaw: np.ndarray
+    has_goal: np.ndarray
+    prefer_forward: np.ndarray
+    """PreferForward on and PathAngle in forward-preference mode (off: a reversing robot)."""
+
+    @property
+    def goal_distance(self) -> np.ndarray:
+        """The robot's distance to the goal (``inf`` without one)."""
+        d = np.hypot(self.goal_x - self.x, self.goal_y - self.y)
+        return np.where(self.has_goal, d, np.inf)
+
+
+def angle_distance(a: np.ndarray | float, b: np.ndarray | float) -> np.ndarray:
+    """``|shortest_angular_distance(a, b)|`` in ``[0, pi]``."""
+    return np.abs(np.remainder(np.asarray(b) - a + math.pi, 2.0 * math.pi) - math.pi)
+
+
+def weighted(term: np.ndarray, weight: float, power: int) -> np.ndarray:
+    """``(weight term)^power`` (Nav2's ``pow(term * weight, power)``; power 1: ``weight term``)."""
+    out = term * weight
+    return out if power == 1 else out ** power
+
+
+# --- the critics (each the term before weight and power) -----------------------------------
+
+def constraint_term(r: Rollouts, vx_max: np.ndarray, vx_min: np.ndarray) -> np.ndarray:
+    """ConstraintCritic (differential drive): ``sum_t (max(vx - vx_max, 0) + max(vx_min - vx,
+    0)) dt``, the speed outside ``[vx_min, vx_max]`` integrated over the horizon."""
+    over = np.maximum(r.vx - vx_max[:, None, None], 0.0)
+    under = np.maximum(vx_min[:, None, None] - r.vx, 0.0)
+    return (over + under).sum(axis=-1) * r.dt
+
+
+def goal_term(r: Rollouts, goal_x: np.ndarray, goal_y: np.ndarray) -> np.ndarray:
+    """GoalCritic: ``mean_t |p_t - goal|``."""
+    return np.hypot(r.x - goal_x[:, None, None], r.y - goal_y[:, None, None]).mean(axis=-1)
+
+
+def goal_angle_term(r: Rollouts, goal_yaw: np.ndarray) -> np.ndarray:
+    """GoalAngleCritic: ``mean_t |yaw_t - goal_yaw|`` (shortest angular distance). Nav2 takes
+    the goal yaw from the last point of the local path: the goal itself within the critic's
+    threshold, where it acts."""
+    return angle_distance(r.yaw, goal_yaw[:, None, None]).mean(axis=-1)
+
+
+def prefer_forward_term(r: Rollouts) -> np.ndarray:
+    """PreferForwardCritic: ``sum_t max(-vx, 0) dt``, the distance driven backwards."""
+    return np.maximum(-r.vx, 0.0).sum(axis=-1) * r.dt
+
+
+def twirling_term(r: Rollouts) -> np.ndarray:
+    """TwirlingCritic: ``mean_t |wz|``."""
+    return np.abs(r.wz).mean(axis=-1)
+
+
+def furthest_reached(r: Rollouts, path: LocalPath) -> np.ndarray:
+    """Nav2's ``findPathFurthestReachedPoint``: per robot ``(N,)``, the largest over the
+    trajectories of the index of the path point nearest to the trajectory's end.
+
+    Nav2 (Jazzy) searches each trajectory's nearest point from the index found so far on
+    (trajectories taken in order); that is this maximum whenever the distance from an end point
+    along the local path has one minimum, as on a local path of lines and arcs a few metres long
+    (a distance rising again after the running index could otherwise move it on). Ties go to the
+    first point, as in Nav2.
+    """
+    dx = path.x[:, None, :] - r.x[:, :, -1:]
+    dy = path.y[:, None, :] - r.y[:, :, -1:]
+    nearest = np.argmin(dx * dx + dy * dy, axis=-1)
+    return nearest.max(axis=-1)
+
+
+def _take(values: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``values[n, index[n]]`` for every robot."""
+    return np.take_along_axis(values, index[:, None], axis=1)[:, 0]
+
+
+def path_follow_term(r: Rollouts, path: LocalPath, furthest: np.ndarray,
+                     offset: int) -> np.ndarray:
+    """PathFollowCritic: ``|p_T - q_k|``, the distance from the trajectory's end to the path
+    point ``k = min(furthest + offset, count - 1)``."""
+    k = np.minimum(furthest + offset, path.count - 1)
+    qx, qy = _take(path.x, k), _take(path.y, k)
+    return np.hypot(r.x[:, :, -1] - qx[:, None], r.y[:, :, -1] - qy[:, None])
+
+
+def path_angle_target(path: LocalPath, furthest: np.ndarray,
+                      offset: int) -> tuple[np.ndarray, np.ndarray]:
+    """The point PathAngleCritic aims at: ``q_k``, ``k = min(furthest + offset, count - 1)``."""
+    k = np.minimum(furthest + offset, path.count - 1)
+    return _take(path.x, k), _take(path.y, k)
+
+
+def path_angle_term(r: Rollouts, target_x: np.ndarray, target_y: np.ndarray,
+                    forward: np.ndarray) -> np.ndarray:
+    """PathAngleCritic: the angle between the trajectory's final heading and the direction from
+    its end to the target point; for a robot without forward preference (mode 1) the smaller of
+    that and its supplement (the heading reversed)."""
+    bearing = np.arctan2(target_y[:, None] - r.y[:, :, -1], target_x[:, None] - r.x[:, :, -1])
+    angle = angle_distance(r.yaw[:, :, -1], bearing)
+    return np.where(forward[:, None], angle, np.minimum(angle, math.pi - angle))
+
+
+def path_angle_active(s: Situation, target_x: np.ndarray, target_y: np.ndarray,
+                      max_angle: float) -> np.ndarray:
+    """PathAngleCritic acts when the target is at least ``max_angle`` off the robot's heading
+    (Nav2's ``posePointAngle``; without forward preference, off the heading or its reverse)."""
+    angle = angle_distance(np.arctan2(target_y - s.y, target_x - s.x), s.yaw)
+    angle = np.where(s.prefer_forward, angle, np.minimum(angle, math.pi - angle))
+    return angle >= max_angle
+
+
+def path_align_term(r: Rollouts, path: LocalPath, furthest: np.ndarray,
+                    step: int) -> np.ndarray:
+    """PathAlignCritic: the mean distance from every ``step``-th trajectory point (after the
+    first) to the path point at the same distance along the path.
+
+    The path used is its first ``furthest`` points (``f`` = ``furthest``), with arc lengths
+    ``s_j``; trajectory point ``m`` has travelled ``l_m`` (the sum of the distances between the
+    sampled points). Nav2's ``findClosestPathPt`` takes the point ``j`` whose ``s_j`` is nearest
+    to ``l_m`` (of the two around it, the lower on a tie; ``f - 1`` beyond the last), searching
+    from the point found for ``m - 1``: the index is therefore the running maximum over ``m`` of
+    the nearest index.
+    """
+    xs, ys = r.x[:, :, ::step], r.y[:, :, ::step]
+    seg = np.hypot(np.diff(xs, axis=-1), np.diff(ys, axis=-1))
+    travelled = np.cumsum(seg, axis=-1)                            # (N, B, M - 1)
+    s_path = np.concatenate([np.zeros((path.x.shape[0], 1), dtype=path.x.dtype), np.cumsum(
+        np.hypot(np.diff(path.x, axis=1), np.diff(path.y, axis=1)), axis=1)], axis=1)
+    n, points = s_path.shape
+    size = np.maximum(furthest, 1)                                  # points in use
+    # one sorted array for all robots: robot i's arc lengths shifted by i * span
+    span = s_path[:, -1].max() + travelled.max(initial=0.0) + 1.0
+    shift = np.arange(n)[:, None] * span
+    flat = (s_path + shift).ravel()
+    query = travelled + shift[:, :, None]
+    above = np.searchsorted(flat, query, side='right') - (np.arange(n) * points)[:, None, None]
+    above = np.clip(above, 1, points - 1)        # first index with s_j > l (>= 1: s_0 = 0)
+    s_lo = np.take_along_axis(s_path[:, None, :], above - 1, axis=2)
+    s_hi = np.take_along_axis(s_path[:, None, :], above, axis=2)
+    idx = np.where(travelled - s_lo < s_hi - travelled, above - 1, above)
+    beyond = (above >= size[:, None, None]) | (s_hi <= travelled)   # no s_j > l in use
+    idx = np.where(beyond, size[:, None, None] - 1, np.minimum(idx, size[:, None, None] - 1))
+    idx = np.maximum.accumulate(idx, axis=-1)
+    px = np.take_along_axis(path.x[:, None, :], idx, axis=2)
+    py = np.take_along_axis(path.y[:, None, :], idx, axis=2)
+    return np.hypot(px - xs[:, :, 1:], py - ys[:, :, 1:]).mean(axis=-1)
+
+
+# --- all of them -------------------------------------------------------------------------------
+
+def score(r: Rollouts, path: LocalPath, s: Situation, p: MppiParams) -> np.ndarray:
+    """The total cost ``(N, B)`` of the enabled critics, each gated as in Nav2 (module
+    docstring); a weight of 0 skips a critic."""
+    n, b = r.x.shape[:2]
+    costs = np.zeros((n, b), dtype=r.x.dtype)
+    d = s.goal_distance
+    has_path = path.count >= 2
+
+    def add(term: np.ndarray, weight: float, power: int, active: np.ndarray) -> None:
+        if active.any():
+            costs[active] += weighted(term, weight, power)[active]
+
+    if p.constraint_weight > 0.0:
+        add(constraint_term(r, s.vx_max, s.vx_min), p.constraint_weight, p.constraint_power,
+            np.ones(n, dtype=bool))
+    if p.goal_weight > 0.0 and (d < p.goal_threshold).any():
+        add(goal_term(r, s.goal_x, s.goal_y), p.goal_weight, p.goal_power,
+            d < p.goal_threshold)
+    if p.goal_angle_weight > 0.0 and (d < p.goal_angle_threshold).any():
+        add(goal_angle_term(r, s.goal_yaw), p.goal_angle_weight, p.goal_angle_power,
+            d < p.goal_angle_threshold)
+    if p.prefer_forward_weight > 0.0:
+        add(prefer_forward_term(r), p.prefer_forward_weight, p.prefer_forward_power,
+            (d >= p.prefer_forward_threshold) & s.prefer_forward)
+    need_furthest = p.path_align_weight > 0.0 or p.path_follow_weight > 0.0 or (
+        p.path_angle_weight > 0.0)
+    furthest = furthest_reached(r, path) if need_furthest else np.zeros(n, dtype=int)
+    if p.path_align_weight > 0.0:
+        active = (d >= p.path_align_threshold) & (furthest >= p.path_align_offset) & has_path
+        if active.any():
+            add(path_align_term(r, path, furthest, p.path_align_point_step),
+                p.path_align_weight, p.path_align_power, active)
+    if p.path_follow_weight > 0.0:
+        add(path_follow_term(r, path, furthest, p.path_follow_offset), p.path_follow_weight,
+            p.path_follow_power, (d >= p.path_follow_threshold) & has_path)
+    if p.path_angle_weight > 0.0:
+        tx, ty = path_angle_target(path, furthest, p.path_angle_offset)
+        active = (d >= p.path_angle_threshold) & path_angle_active(s, tx, ty,
+                                                                   p.path_angle_max_angle)
+        if active.any():
+            add(path_angle_term(r, tx, ty, s.prefer_forward), p.path_angle_weight,
+                p.path_angle_power, active)
+    if p.twirling_enabled and p.twirling_weight > 0.0:
+        add(twirling_term(r), p.twirling_weight, p.twirling_power, d >= p.goal_dist_tolerance)
+    return costs
