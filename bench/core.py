@@ -18,6 +18,10 @@
   :mod:`bench.sincos_kernels` in the same run (target at 1 and 1000: numpy no slower, ratio
   <= 1). ``_small`` is for the RK4 stage angles (``|angle| <= 0.05``), against the short Taylor
   series.
+* ``core.mppi.update``: one update of Nav2's MPPI (:class:`dpf_control.core.peers.mppi.Mppi`,
+  one robot, Nav2's 2000 x 56 batch, noise drawn anew) replaying the states of a closed-loop
+  run on the line-and-arc path (median; target <= 50 ms, real time at Nav2's 20 Hz), against
+  one step of the default law in the same run.
 * ``core.sweep``: :func:`dpf_control.analysis.sweep.run_sweep` runs/s (20 s at 0.01 s, 2 workers)
   and the time that makes for 10,000 runs (target <= 60 s).
 """
@@ -38,9 +42,11 @@ from dpf_control.core.law.controller import Controller, ControllerConfig
 from dpf_control.core.law.robust import LawConfig
 from dpf_control.core.law.speed_plan import plan_speed
 from dpf_control.core.loop import closed_loop
+from dpf_control.core.modes import make_controller
 from dpf_control.core.paths.geometry import Arc, Line
 from dpf_control.core.paths.path import GeometricPath
 from dpf_control.core.paths.pathspec import parse_spec_text
+from dpf_control.core.peers.mppi import Mppi
 from dpf_sim.integrate import BatchPlant, Plant
 from dpf_sim.model import reduced_inertia, state_from_pose
 from dpf_sim.params import PlantOptions, RobotParams
@@ -234,6 +240,29 @@ def controller_rows() -> list[Row]:
     return rows
 
 
+def mppi_rows() -> list[Row]:
+    cfg = ControllerConfig(mode='mppi')
+    trace = closed_loop.run(MIXED, cfg, initial_pose=(-1.0, 0.5, 0.0), duration=6.0)
+    stride = round(1.0 / (cfg.velocity.mppi.controller_frequency * PERIOD))
+    samples = list(zip(trace.x.tolist(), trace.y.tolist(), trace.yaw.tolist(),
+                       trace.v.tolist(), trace.w.tolist(), strict=True))[::stride]
+    ctl = make_controller(cfg)
+    assert isinstance(ctl, Mppi)
+    ctl.set_path(MIXED, -1.0, 0.5, 0.0)
+    times = []
+    for sample in samples:
+        start = time.perf_counter()
+        ctl._update(*sample, 1.0)
+        times.append(time.perf_counter() - start)
+    law = statistics.median(_controller_step_times(ControllerConfig())) * 1e3
+    median, p99 = statistics.median(times) * 1e3, percentile(times, 99.0) * 1e3
+    p = cfg.velocity.mppi
+    return [Row('core.mppi.update', median, 'ms', law, '<= 50', median <= 50.0,
+                f'one robot, {p.batch_size} x {p.time_steps} rollouts, {len(times)} updates '
+                f'replayed from a 6 s run (p99 {p99:.1f} ms); baseline: one step of the '
+                'default law')]
+
+
 def sweep_rows() -> list[Row]:
     from dpf_control.analysis.sweep import SweepSpec, grid, run_sweep
     from dpf_control.core.paths.pathspec import parse_spec_text
@@ -287,4 +316,4 @@ def speed_plan_rows() -> list[Row]:
 
 
 BENCHMARKS = (plant_rows, sincos_rows, batch_plant_rows, controller_rows, speed_plan_rows,
-              sweep_rows)
+              mppi_rows, sweep_rows)

@@ -171,21 +171,21 @@ def test_motion_model_integrates_the_clamped_controls_by_euler_steps() -> None:
     cwz = np.array([[[2.0]], [[0.0]], [[0.0]], [[9.0]]], dtype=np.float32)
     r = rollout(np.array([[1.0, 2.0, 0.3]]), np.array([[0.4, 0.0]]), cvx, cwz, p)
     # v: 0.4 -> u_0 = 0.5 (+0.1 allowed) -> u_1 = 0.2 (-0.2 allowed: 0.3) -> u_2 = -0.5 (0.1)
-    assert r.vx[0, 0] == pytest.approx([0.4, 0.5, 0.3, 0.1])
-    assert r.wz[0, 0] == pytest.approx([0.0, 0.1, 0.0, 0.0])      # |dw| <= 0.1 per step
+    assert r.vx[:, 0, 0] == pytest.approx([0.4, 0.5, 0.3, 0.1])
+    assert r.wz[:, 0, 0] == pytest.approx([0.0, 0.1, 0.0, 0.0])      # |dw| <= 0.1 per step
     assert cvx[:3, 0, 0] == pytest.approx([0.5, 0.3, 0.1])        # samples clamped in place
     assert cvx[3, 0, 0] == 9.0                                    # the last one is never used
     x, y, yaw = 1.0, 2.0, 0.3
     for k in range(4):
-        x += r.vx[0, 0, k] * math.cos(yaw) * 0.1
-        y += r.vx[0, 0, k] * math.sin(yaw) * 0.1
-        yaw += r.wz[0, 0, k] * 0.1
-        assert (r.x[0, 0, k], r.y[0, 0, k], r.yaw[0, 0, k]) == (
+        x += r.vx[k, 0, 0] * math.cos(yaw) * 0.1
+        y += r.vx[k, 0, 0] * math.sin(yaw) * 0.1
+        yaw += r.wz[k, 0, 0] * 0.1
+        assert (r.x[k, 0, 0], r.y[k, 0, 0], r.yaw[k, 0, 0]) == (
             pytest.approx(x), pytest.approx(y), pytest.approx(yaw))
     # reversing: the limits mirror (accelerate backwards at ax_max, brake at ax_min)
     back = rollout(np.zeros((1, 3)), np.array([[-0.4, 0.0]]),
                    np.full((4, 1, 1), -2.0, np.float32), np.zeros((4, 1, 1), np.float32), p)
-    assert back.vx[0, 0] == pytest.approx([-0.4, -0.5, -0.6, -0.7])
+    assert back.vx[:, 0, 0] == pytest.approx([-0.4, -0.5, -0.6, -0.7])
 
 
 def test_softmax_and_control_cost_are_nav2s() -> None:
@@ -242,7 +242,7 @@ def _tiny() -> tuple[Rollouts, LocalPath]:
     yaw = np.array([[[0.1, 0.2, 0.3], [-0.3, -0.8, -1.2]], [[1.6, 1.6, 1.6], [3.1, -3.1, 3.0]]])
     vx = np.array([[[0.8, 1.0, 1.2], [0.6, -0.4, 0.2]], [[1.0, 1.0, 1.0], [-1.0, -1.0, -1.0]]])
     wz = np.array([[[0.2, 0.2, 0.2], [-0.6, -1.0, -0.8]], [[0.0, 0.0, 0.0], [0.1, -0.1, 0.0]]])
-    r = Rollouts(x, y, yaw, vx, wz, 0.5)
+    r = Rollouts(*(np.moveaxis(a, -1, 0) for a in (x, y, yaw, vx, wz)), 0.5)   # (T, N, B)
     px = np.array([[0.0, 0.5, 1.0, 1.5, 1.5], [0.0, 0.0, 0.0, 0.0, 0.0]])
     py = np.array([[0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.5, 1.0, 1.5, 2.0]])
     pyaw = np.array([[0.0] * 5, [math.pi / 2] * 5])
@@ -283,8 +283,8 @@ def _nav2_furthest(r: Rollouts, path: LocalPath, n: int) -> int:
     """``findPathFurthestReachedPoint`` as Nav2 (Jazzy) writes it, on robot ``n``'s real
     points."""
     best = 0
-    for b in range(r.x.shape[1]):
-        dists = [(path.x[n, j] - r.x[n, b, -1]) ** 2 + (path.y[n, j] - r.y[n, b, -1]) ** 2
+    for b in range(r.x.shape[2]):
+        dists = [(path.x[n, j] - r.x[-1, n, b]) ** 2 + (path.y[n, j] - r.y[-1, n, b]) ** 2
                  for j in range(path.count[n])]
         best = max(best, best + int(np.argmin(dists[best:])))
     return best
@@ -341,7 +341,7 @@ def _nav2_path_align(r: Rollouts, path: LocalPath, furthest: int, step: int, n: 
             distim1 = vec[i]
         return len(vec) - 1
 
-    xs, ys = r.x[n, b, ::step], r.y[n, b, ::step]
+    xs, ys = r.x[::step, n, b], r.y[::step, n, b]
     total, travelled, pt = 0.0, 0.0, 0
     for k in range(1, len(xs)):
         travelled += math.hypot(xs[k] - xs[k - 1], ys[k] - ys[k - 1])
@@ -362,6 +362,7 @@ def test_path_align_critic_against_nav2s_loop() -> None:
     path = LocalPath(px, py, heading, np.full(n, pts))
     x = np.cumsum(rng.uniform(0.0, 0.3, (n, b, t)), axis=2) + rng.normal(0, 0.2, (n, b, 1))
     y = np.cumsum(rng.normal(0.0, 0.1, (n, b, t)), axis=2)
+    x, y = np.moveaxis(x, -1, 0), np.moveaxis(y, -1, 0)
     zero = np.zeros_like(x)
     r = Rollouts(x, y, zero, zero, zero, 0.05)
     for furthest in (2, 11, 30):

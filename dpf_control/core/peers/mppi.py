@@ -109,7 +109,7 @@ def rollout(pose: np.ndarray, speed: np.ndarray, cvx: np.ndarray, cwz: np.ndarra
             p: MppiParams) -> Rollouts:
     """The differential-drive motion model (step 2 of the module docstring) on sampled controls
     stored time first, ``(T, N, B)`` (each step contiguous); ``cvx``, ``cwz`` are clamped in
-    place. ``pose`` ``(N, 3)``, ``speed`` ``(N, 2)``. The rollouts are ``(N, B, T)`` views."""
+    place. ``pose`` ``(N, 3)``, ``speed`` ``(N, 2)``."""
     dt = p.model_dt
     t = cvx.shape[0]
     dtype = cvx.dtype
@@ -135,7 +135,7 @@ def rollout(pose: np.ndarray, speed: np.ndarray, cvx: np.ndarray, cwz: np.ndarra
     x += pose[:, 0, None].astype(dtype)
     y = _accumulate(step * np.sin(heading))
     y += pose[:, 1, None].astype(dtype)
-    return Rollouts(*(np.moveaxis(a, 0, -1) for a in (x, y, yaw, vx, wz)), dt)
+    return Rollouts(x, y, yaw, vx, wz, dt)
 
 
 def softmax_weights(costs: np.ndarray, temperature: float) -> np.ndarray:
@@ -153,13 +153,25 @@ def control_cost(u: np.ndarray, samples: np.ndarray, gamma: float, std: float) -
 def constrain_sequence(vx: np.ndarray, wz: np.ndarray, lim: Limits,
                        p: MppiParams) -> None:
     """Nav2's ``applyControlSequenceConstraints`` on ``(N, T)`` sequences, in place: clip to the
-    speed window, then limit each step's change from the one before by the accelerations."""
-    np.clip(vx, lim.vx_min[:, None], lim.vx_max[:, None], out=vx)
-    np.clip(wz, -p.wz_max, p.wz_max, out=wz)
+    speed window, then limit each step's change from the one before by the accelerations (a
+    recursion: a loop over the steps in floats)."""
     dt = p.model_dt
-    for j in range(1, vx.shape[1]):
-        vx[:, j] = clamp_by_accel(vx[:, j - 1], vx[:, j], p.ax_min * dt, p.ax_max * dt)
-        wz[:, j] = np.clip(wz[:, j], wz[:, j - 1] - p.az_max * dt, wz[:, j - 1] + p.az_max * dt)
+    dec, acc, dw = p.ax_min * dt, p.ax_max * dt, p.az_max * dt
+    for n, (v_row, w_row) in enumerate(zip(vx.tolist(), wz.tolist(), strict=True)):
+        lo, hi = float(lim.vx_min[n]), float(lim.vx_max[n])
+        v_last = min(max(v_row[0], lo), hi)
+        w_last = min(max(w_row[0], -p.wz_max), p.wz_max)
+        v_row[0], w_row[0] = v_last, w_last
+        for j in range(1, len(v_row)):
+            v = min(max(v_row[j], lo), hi)
+            if v_last > 0.0:
+                v = min(max(v, v_last + dec), v_last + acc)
+            else:
+                v = min(max(v, v_last - acc), v_last - dec)
+            w = min(max(w_row[j], -p.wz_max), p.wz_max)
+            w = min(max(w, w_last - dw), w_last + dw)
+            v_row[j], w_row[j] = v_last, w_last = v, w
+        vx[n], wz[n] = v_row, w_row
 
 
 def savitzky_golay(seq: np.ndarray, history: np.ndarray) -> np.ndarray:

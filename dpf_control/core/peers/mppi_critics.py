@@ -1,15 +1,17 @@
 """The critics of Nav2's MPPI controller on a batch of rollouts (pure numpy, no ROS).
 
 Each critic of ``nav2_mppi_controller/src/critics`` (Jazzy) is one function here that returns
-the cost it adds to every sampled trajectory. Arrays carry the robots as their leading axis:
-``N`` robots, ``B`` sampled sequences (``batch_size``), ``T`` steps (``time_steps``), ``P``
-points of the local path; one robot is ``N = 1``. A cost term ``c`` with weight ``w`` and
-power ``p`` enters as ``(w c)^p`` (Nav2 writes ``pow(c * weight, power)``). Obstacle and cost
-critics are left out: the benchmark has no obstacles (and so every path point is valid, which
-makes PathAlign's occupancy check and PathFollow's search for a valid point no-ops).
+the cost it adds to every sampled trajectory. Arrays carry the robots as their leading axis,
+``N`` robots (one robot is ``N = 1``), with ``B`` sampled sequences (``batch_size``) and ``P``
+points of the local path; rollouts are stored time first, ``(T, N, B)`` for ``T`` steps
+(``time_steps``), so that each step is one contiguous ``(N, B)`` block; costs are ``(N, B)``.
+A cost term ``c`` with weight ``w`` and power ``p`` enters as ``(w c)^p`` (Nav2 writes
+``pow(c * weight, power)``). Obstacle and cost critics are left out: the benchmark has no
+obstacles (and so every path point is valid, which makes PathAlign's occupancy check and
+PathFollow's search for a valid point no-ops).
 
 Rollouts (:class:`Rollouts`): ``x, y, yaw`` of base_link after each step and the velocities
-``vx, wz`` of each step (column 0 the robot's current speed), as Nav2's ``CriticData``
+``vx, wz`` of each step (step 0 the robot's current speed), as Nav2's ``CriticData``
 (``trajectories``, ``state.vx``, ``state.wz``). The local path (:class:`LocalPath`) is the path
 from the point nearest the robot onwards, ``count`` points long, padded with its last point
 to ``P`` columns (a padded point repeats the last one, so no critic sees a difference).
@@ -38,7 +40,7 @@ NO_DIRECTIONAL_PREFERENCE = 1
 
 @dataclass(frozen=True)
 class Rollouts:
-    """Sampled trajectories, ``(N, B, T)`` each (module docstring); ``dt`` = ``model_dt``."""
+    """Sampled trajectories, ``(T, N, B)`` each (module docstring); ``dt`` = ``model_dt``."""
 
     x: np.ndarray
     y: np.ndarray
@@ -97,31 +99,31 @@ def weighted(term: np.ndarray, weight: float, power: int) -> np.ndarray:
 def constraint_term(r: Rollouts, vx_max: np.ndarray, vx_min: np.ndarray) -> np.ndarray:
     """ConstraintCritic (differential drive): ``sum_t (max(vx - vx_max, 0) + max(vx_min - vx,
     0)) dt``, the speed outside ``[vx_min, vx_max]`` integrated over the horizon."""
-    over = np.maximum(r.vx - vx_max[:, None, None], 0.0)
-    under = np.maximum(vx_min[:, None, None] - r.vx, 0.0)
-    return (over + under).sum(axis=-1) * r.dt
+    over = np.maximum(r.vx - vx_max[:, None], 0.0)
+    over += np.maximum(vx_min[:, None] - r.vx, 0.0)
+    return over.sum(axis=0) * r.dt
 
 
 def goal_term(r: Rollouts, goal_x: np.ndarray, goal_y: np.ndarray) -> np.ndarray:
     """GoalCritic: ``mean_t |p_t - goal|``."""
-    return np.hypot(r.x - goal_x[:, None, None], r.y - goal_y[:, None, None]).mean(axis=-1)
+    return np.hypot(r.x - goal_x[:, None], r.y - goal_y[:, None]).mean(axis=0)
 
 
 def goal_angle_term(r: Rollouts, goal_yaw: np.ndarray) -> np.ndarray:
     """GoalAngleCritic: ``mean_t |yaw_t - goal_yaw|`` (shortest angular distance). Nav2 takes
     the goal yaw from the last point of the local path: the goal itself within the critic's
     threshold, where it acts."""
-    return angle_distance(r.yaw, goal_yaw[:, None, None]).mean(axis=-1)
+    return angle_distance(r.yaw, goal_yaw[:, None]).mean(axis=0)
 
 
 def prefer_forward_term(r: Rollouts) -> np.ndarray:
     """PreferForwardCritic: ``sum_t max(-vx, 0) dt``, the distance driven backwards."""
-    return np.maximum(-r.vx, 0.0).sum(axis=-1) * r.dt
+    return np.maximum(-r.vx, 0.0).sum(axis=0) * r.dt
 
 
 def twirling_term(r: Rollouts) -> np.ndarray:
     """TwirlingCritic: ``mean_t |wz|``."""
-    return np.abs(r.wz).mean(axis=-1)
+    return np.abs(r.wz).mean(axis=0)
 
 
 def furthest_reached(r: Rollouts, path: LocalPath) -> np.ndarray:
@@ -134,8 +136,8 @@ def furthest_reached(r: Rollouts, path: LocalPath) -> np.ndarray:
     (a distance rising again after the running index could otherwise move it on). Ties go to the
     first point, as in Nav2.
     """
-    dx = path.x[:, None, :] - r.x[:, :, -1:]
-    dy = path.y[:, None, :] - r.y[:, :, -1:]
+    dx = path.x[:, None, :] - r.x[-1, :, :, None]
+    dy = path.y[:, None, :] - r.y[-1, :, :, None]
     nearest = np.argmin(dx * dx + dy * dy, axis=-1)
     return nearest.max(axis=-1)
 
@@ -151,7 +153,7 @@ def path_follow_term(r: Rollouts, path: LocalPath, furthest: np.ndarray,
     point ``k = min(furthest + offset, count - 1)``."""
     k = np.minimum(furthest + offset, path.count - 1)
     qx, qy = _take(path.x, k), _take(path.y, k)
-    return np.hypot(r.x[:, :, -1] - qx[:, None], r.y[:, :, -1] - qy[:, None])
+    return np.hypot(r.x[-1] - qx[:, None], r.y[-1] - qy[:, None])
 
 
 def path_angle_target(path: LocalPath, furthest: np.ndarray,
@@ -166,8 +168,8 @@ def path_angle_term(r: Rollouts, target_x: np.ndarray, target_y: np.ndarray,
     """PathAngleCritic: the angle between the trajectory's final heading and the direction from
     its end to the target point; for a robot without forward preference (mode 1) the smaller of
     that and its supplement (the heading reversed)."""
-    bearing = np.arctan2(target_y[:, None] - r.y[:, :, -1], target_x[:, None] - r.x[:, :, -1])
-    angle = angle_distance(r.yaw[:, :, -1], bearing)
+    bearing = np.arctan2(target_y[:, None] - r.y[-1], target_x[:, None] - r.x[-1])
+    angle = angle_distance(r.yaw[-1], bearing)
     return np.where(forward[:, None], angle, np.minimum(angle, math.pi - angle))
 
 
@@ -189,32 +191,31 @@ def path_align_term(r: Rollouts, path: LocalPath, furthest: np.ndarray,
     ``s_j``; trajectory point ``m`` has travelled ``l_m`` (the sum of the distances between the
     sampled points). Nav2's ``findClosestPathPt`` takes the point ``j`` whose ``s_j`` is nearest
     to ``l_m`` (of the two around it, the lower on a tie; ``f - 1`` beyond the last), searching
-    from the point found for ``m - 1``: the index is therefore the running maximum over ``m`` of
-    the nearest index.
+    from the point found for ``m - 1``; ``l_m`` only grows, so that is the nearest point.
     """
-    xs, ys = r.x[:, :, ::step], r.y[:, :, ::step]
-    seg = np.hypot(np.diff(xs, axis=-1), np.diff(ys, axis=-1))
-    travelled = np.cumsum(seg, axis=-1)                            # (N, B, M - 1)
-    s_path = np.concatenate([np.zeros((path.x.shape[0], 1), dtype=path.x.dtype), np.cumsum(
-        np.hypot(np.diff(path.x, axis=1), np.diff(path.y, axis=1)), axis=1)], axis=1)
-    n, points = s_path.shape
-    size = np.maximum(furthest, 1)                                  # points in use
+    xs, ys = r.x[::step], r.y[::step]                              # (M, N, B)
+    travelled = np.hypot(np.diff(xs, axis=0), np.diff(ys, axis=0))
+    for m in range(1, len(travelled)):
+        travelled[m] += travelled[m - 1]                            # (M - 1, N, B)
+    n, points = path.x.shape
+    s_path = np.zeros((n, points), dtype=path.x.dtype)
+    s_path[:, 1:] = np.cumsum(np.hypot(np.diff(path.x, axis=1), np.diff(path.y, axis=1)),
+                              axis=1)
+    size = np.maximum(furthest, 1)[:, None]                         # points in use
     # one sorted array for all robots: robot i's arc lengths shifted by i * span
-    span = s_path[:, -1].max() + travelled.max(initial=0.0) + 1.0
-    shift = np.arange(n)[:, None] * span
-    flat = (s_path + shift).ravel()
-    query = travelled + shift[:, :, None]
-    above = np.searchsorted(flat, query, side='right') - (np.arange(n) * points)[:, None, None]
-    above = np.clip(above, 1, points - 1)        # first index with s_j > l (>= 1: s_0 = 0)
-    s_lo = np.take_along_axis(s_path[:, None, :], above - 1, axis=2)
-    s_hi = np.take_along_axis(s_path[:, None, :], above, axis=2)
+    span = float(s_path[:, -1].max() + travelled.max(initial=0.0) + 1.0)
+    shift = (np.arange(n) * span)[:, None]
+    base = (np.arange(n) * points)[:, None]
+    above = np.searchsorted((s_path + shift).ravel(), travelled + shift, side='right') - base
+    above = np.clip(above, 1, points - 1)     # first index with s_j > l (>= 1: s_0 = 0)
+    flat = s_path.ravel()
+    s_lo, s_hi = flat[above - 1 + base], flat[above + base]
     idx = np.where(travelled - s_lo < s_hi - travelled, above - 1, above)
-    beyond = (above >= size[:, None, None]) | (s_hi <= travelled)   # no s_j > l in use
-    idx = np.where(beyond, size[:, None, None] - 1, np.minimum(idx, size[:, None, None] - 1))
-    idx = np.maximum.accumulate(idx, axis=-1)
-    px = np.take_along_axis(path.x[:, None, :], idx, axis=2)
-    py = np.take_along_axis(path.y[:, None, :], idx, axis=2)
-    return np.hypot(px - xs[:, :, 1:], py - ys[:, :, 1:]).mean(axis=-1)
+    beyond = (above >= size) | (s_hi <= travelled)                  # no s_j > l in use
+    idx = np.where(beyond, size - 1, np.minimum(idx, size - 1))
+    idx += base
+    dist = np.hypot(path.x.ravel()[idx] - xs[1:], path.y.ravel()[idx] - ys[1:])
+    return dist.mean(axis=0)
 
 
 # --- all of them -------------------------------------------------------------------------------
@@ -222,7 +223,7 @@ def path_align_term(r: Rollouts, path: LocalPath, furthest: np.ndarray,
 def score(r: Rollouts, path: LocalPath, s: Situation, p: MppiParams) -> np.ndarray:
     """The total cost ``(N, B)`` of the enabled critics, each gated as in Nav2 (module
     docstring); a weight of 0 skips a critic."""
-    n, b = r.x.shape[:2]
+    n, b = r.x.shape[1:]
     costs = np.zeros((n, b), dtype=r.x.dtype)
     d = s.goal_distance
     has_path = path.count >= 2
