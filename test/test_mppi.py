@@ -85,6 +85,26 @@ def test_reverses_along_a_path_behind_as_nav2_allows() -> None:
     assert math.hypot(trace.x[-1] + 10.0, trace.y[-1]) < 0.05 and m.end_reached
 
 
+def test_drives_on_past_the_end_of_a_path_not_to_stop_at() -> None:
+    short = parse_spec_text('start 0 0 0; line 3')
+    config = replace(ControllerConfig(mode='mppi'), stop_at_end=False)
+    trace = closed_loop.run(short, config, initial_pose=(0.0, 0.2, 0.0), duration=7.0)
+    assert trace.x[-1] > 5.0 and abs(trace.y[-1]) < 0.05     # along the end tangent
+    assert abs(trace.v[-1] - 1.0) < 0.05 and not trace.finished.any()
+
+
+def test_a_new_configuration_restarts_the_optimizer_only_when_mppi_changes() -> None:
+    ctl = make_controller(ControllerConfig(mode='mppi'))
+    ctl.set_path(LINE, 0.0, 0.2, 0.0)
+    ctl.step(0.0, 0.0, 0.2, 0.0, 0.0, 0.0, 1.0)
+    optimizer = ctl.optimizer
+    ctl.configure(replace(ctl.config, torque_limit=100.0))
+    assert ctl.optimizer is optimizer and ctl.updates == 1
+    ctl.configure(mppi_config(batch_size=100))
+    assert ctl.optimizer is not optimizer and ctl.optimizer.params.batch_size == 100
+    assert ctl.updates == 0
+
+
 def test_runs_are_reproducible_with_a_seed() -> None:
     def run(seed: int):
         return closed_loop.run(LINE, mppi_config(seed=seed), initial_pose=(0.0, 0.5, 0.0),

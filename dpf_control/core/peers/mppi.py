@@ -331,9 +331,11 @@ class Mppi(VelocityController):
         return 0.0
 
     def configure(self, config: ControllerConfig) -> None:
-        old = self.config.velocity.mppi
+        """Replace the configuration; a change of ``mppi.*`` or ``stop_at_end`` starts the
+        optimizer and the path window anew (Nav2 resets on a parameter change too)."""
+        old = (self.config.velocity.mppi, self.config.stop_at_end)
         super().configure(config)
-        if config.velocity.mppi != old and self.path is not None:
+        if (config.velocity.mppi, config.stop_at_end) != old and self.path is not None:
             self.reset()
 
     def reset(self) -> None:
