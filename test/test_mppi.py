@@ -105,6 +105,14 @@ def test_a_new_configuration_restarts_the_optimizer_only_when_mppi_changes() -> 
     assert ctl.updates == 0
 
 
+def test_goes_round_a_path_that_ends_near_its_start() -> None:
+    loop = parse_spec_text('start 0 0 0; arc 1.5 340')        # its end 0.52 m from the start
+    trace, m = run_case(loop, (0.0, 0.0, 0.0), duration=16.0)
+    assert np.max(trace.y) > 2.9                               # over the top of the circle
+    assert np.max(np.abs(trace.h1[trace.t > 3.0])) < 0.05
+    assert m.end_reached and trace.finished[-1]
+
+
 def test_runs_are_reproducible_with_a_seed() -> None:
     def run(seed: int):
         return closed_loop.run(LINE, mppi_config(seed=seed), initial_pose=(0.0, 0.5, 0.0),
@@ -440,9 +448,11 @@ def test_path_window_prunes_and_pads_the_local_path() -> None:
     window.start = np.array([20, 190])
     local = window.local(np.array([3.4, 3.4]))
     assert list(local.count) == [35, 11] and np.all(local.x[1, 10:] == 20.0)   # padded
+    assert list(window.reaches_end(np.array([3.4, 3.4]))) == [False, True]
     window.locate(np.array([1.0, 10.0]), np.array([0.0, 0.0]))
     assert list(window.start) == [20, 190]                                      # no way back
     open_end = PathWindow(LINE, p, prolong=True)
     open_end.start = np.array([195])
     local = open_end.local(np.array([3.4]))
     assert local.count[0] == 35 and local.x[0, -1] == pytest.approx(22.9, abs=1e-5)
+    assert not open_end.reaches_end(np.array([3.4]))[0]

@@ -27,13 +27,18 @@ The mode (:class:`Mppi`) updates at ``controller_frequency`` (Nav2's 20 Hz) and 
 command between updates while the wheel PI runs at the control period. The path handler's part
 (:class:`PathWindow`): the path sampled every ``path_resolution`` (a planner's path), the point
 nearest the robot searched within ``pose_search_distance`` of the last one (the path before it
-pruned, so progress only goes forward), the local path ``prune_distance`` long from there. Goal
-checker (Nav2's stateful ``SimpleGoalChecker``): once within ``goal_dist_tolerance`` of the end
-(latched) and within ``goal_yaw_tolerance`` of its heading the command is zero; finished at
-rest. A negative desired speed runs MPPI configured for a reversing robot: ``vx_min = v_d``,
-``vx_max = -mppi.vx_min``, PreferForwardCritic off, PathAngleCritic without directional
-preference (Nav2's mode 1) and the end heading reversed. Robots draw their noise from their own
-generators seeded by ``(seed, robot index)``: a batch gives each robot what it gets alone.
+pruned, so progress only goes forward), the local path ``prune_distance`` long from there; on
+a new path the sample nearest to the robot (Nav2's plan starts at the robot; a benchmark path
+need not). Goal checker (Nav2's stateful ``SimpleGoalChecker``): once within
+``goal_dist_tolerance`` of the end (latched) and within ``goal_yaw_tolerance`` of its heading
+the command is zero; finished at rest. The goal (the checker and the critics' distance to it)
+counts only once the local path reaches the path's end: Nav2 measures the straight distance
+from anywhere, which on a path that comes back near its end (a closed circle) would stop the
+robot there or hand over to the goal critics early. A negative desired speed runs MPPI
+configured for a reversing robot: ``vx_min = v_d``, ``vx_max = -mppi.vx_min``,
+PreferForwardCritic off, PathAngleCritic without directional preference (Nav2's mode 1) and the
+end heading reversed. Robots draw their noise from their own generators seeded by
+``(seed, robot index)``: a batch gives each robot what it gets alone.
 """
 
 from __future__ import annotations
@@ -294,6 +299,12 @@ class PathWindow:
         d2 = (self.x[idx] - x[:, None]) ** 2 + (self.y[idx] - y[:, None]) ** 2
         self.start = idx[np.arange(len(idx)), np.argmin(d2, axis=1)]
 
+    def reaches_end(self, length: np.ndarray) -> np.ndarray:
+        """Whether the local path ``length`` long ends at the path's end (never when the path
+        is prolonged): only then does the goal count (``(N,)``)."""
+        counts = np.floor(length / self.params.path_resolution + 1e-9).astype(int) + 1
+        return (self.start + counts > len(self.x) - 1) & (not self.prolong)
+
     def local(self, length: np.ndarray) -> LocalPath:
         """The local paths ``length`` ``(N,)`` long from each start, padded to one width."""
         step = self.params.path_resolution
@@ -352,6 +363,15 @@ class Mppi(VelocityController):
         """MPPI updates since the path was set."""
         self.last_rollouts: Rollouts | None = None
 
+    def set_path(self, path: GeometricPath, x_o: float, y_o: float, phi: float) -> None:
+        """Take a new path; MPPI's local path starts at the sample nearest to the robot."""
+        super().set_path(path, x_o, y_o, phi)
+        self.window.start[:] = np.argmin((self.window.x - x_o) ** 2 + (self.window.y - y_o) ** 2)
+
+    def _length(self, v_d: float) -> np.ndarray:
+        lim = speed_limits(np.array([v_d]), self.config.velocity.mppi)
+        return local_length(self.config.velocity.mppi, np.maximum(lim.vx_max, -lim.vx_min))
+
     def _due(self, dt: float) -> bool:
         period = 1.0 / self.config.velocity.mppi.controller_frequency
         if self._since is None:
@@ -375,7 +395,9 @@ class Mppi(VelocityController):
         if not self._due(dt):
             regime = 'goal' if self._goal else 'mppi'
             return VelocityCommand(*self._held, h, regime, False, fx, fy)
-        if cfg.stop_at_end and not self._goal:
+        self.window.locate(np.array([x_o]), np.array([y_o]))
+        in_view = cfg.stop_at_end and bool(self.window.reaches_end(self._length(v_d))[0])
+        if in_view and not self._goal:
             ex, ey = path.end
             self._goal_xy = self._goal_xy or math.hypot(ex - x_o, ey - y_o) < (
                 p.goal_dist_tolerance)
@@ -395,8 +417,9 @@ class Mppi(VelocityController):
         assert path is not None
         lim = speed_limits(np.array([v_d]), p)
         self.window.locate(np.array([x_o]), np.array([y_o]))
-        local = self.window.local(local_length(p, np.maximum(lim.vx_max, -lim.vx_min)))
-        stop = self.config.stop_at_end
+        length = self._length(v_d)
+        local = self.window.local(length)
+        stop = self.config.stop_at_end and bool(self.window.reaches_end(length)[0])
         ex, ey = path.end
         situation = Situation(*(np.array([value], dtype=DTYPE) for value in (
             x_o, y_o, phi, lim.vx_max[0], lim.vx_min[0], ex, ey, goal_yaw(path, v_d))),
