@@ -84,15 +84,16 @@ def speed_limits(v_d: np.ndarray, p: MppiParams) -> Limits:
     return Limits(vx_max, vx_min, ~back)
 
 
-_ONE = np.float32(1.0)
-
-
-def clamp_by_accel(last: np.ndarray, value: np.ndarray, dec: float, acc: float,
-                   out: np.ndarray | None = None) -> np.ndarray:
+def clamp_by_accel(last: np.ndarray, value: np.ndarray, dec: float | np.ndarray,
+                   acc: float | np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """Nav2's acceleration clamp: ``value`` within ``[last + dec, last + acc]`` moving forward
     (``last > 0``), ``[last - acc, last - dec]`` otherwise (``dec < 0 < acc`` per step): with
-    ``s = +-1`` the direction, ``last + s clip(s (value - last), dec, acc)``."""
-    sign = np.where(last > 0.0, _ONE, -_ONE).astype(value.dtype, copy=False)
+    ``s = +-1`` the direction, ``last + s clip(s (value - last), dec, acc)``. ``dec``, ``acc``
+    may be arrays of ``value``'s shape (numpy's ``maximum`` against a scalar is many times
+    slower on float32 here)."""
+    sign = (last > 0.0).astype(value.dtype)
+    sign *= 2.0
+    sign -= 1.0
     step = np.subtract(value, last, out=out)
     step *= sign
     np.maximum(step, dec, out=step)
@@ -122,7 +123,8 @@ def rollout(pose: np.ndarray, speed: np.ndarray, cvx: np.ndarray, cwz: np.ndarra
     wz = np.empty_like(cwz)
     vx[0] = speed[:, 0, None]
     wz[0] = speed[:, 1, None]
-    dv_hi, dv_lo, dw = p.ax_max * dt, p.ax_min * dt, p.az_max * dt
+    dv_hi, dv_lo = np.full_like(vx[0], p.ax_max * dt), np.full_like(vx[0], p.ax_min * dt)
+    dw = p.az_max * dt
     last_v, last_w = vx[0], wz[0]
     for j in range(t - 1):          # v_{j+1} = clamp(u_j) around v_j
         last_v = clamp_by_accel(last_v, cvx[j], dv_lo, dv_hi, out=cvx[j])

@@ -80,12 +80,29 @@ class Situation:
     def goal_distance(self) -> np.ndarray:
         """The robot's distance to the goal (``inf`` without one)."""
         d = np.hypot(self.goal_x - self.x, self.goal_y - self.y)
-        return np.where(self.has_goal, d, np.inf)
+        return np.where(self.has_goal, d, np.inf)                   # (N,): small
 
 
 def angle_distance(a: np.ndarray | float, b: np.ndarray | float) -> np.ndarray:
-    """``|shortest_angular_distance(a, b)|`` in ``[0, pi]``."""
-    return np.abs(np.remainder(np.asarray(b) - a + math.pi, 2.0 * math.pi) - math.pi)
+    """``|shortest_angular_distance(a, b)|`` in ``[0, pi]``: ``|d - 2 pi floor((d + pi) /
+    2 pi)|``, ``d = b - a`` (``floor``, not numpy's ``remainder``, which is many times slower on
+    float32 here)."""
+    d = np.asarray(b) - a
+    turns = np.floor((d + math.pi) * (0.5 / math.pi))
+    d -= turns * (2.0 * math.pi)
+    return np.abs(d)
+
+
+def positive(a: np.ndarray) -> np.ndarray:
+    """``max(a, 0)`` as ``a (a > 0)`` (numpy's ``maximum`` against a scalar is many times
+    slower than arithmetic on these float32 arrays)."""
+    a *= a > 0.0
+    return a
+
+
+def distance(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    """``sqrt(dx^2 + dy^2)`` (numpy's ``hypot`` is many times slower on float32 here)."""
+    return np.sqrt(dx * dx + dy * dy)
 
 
 def weighted(term: np.ndarray, weight: float, power: int) -> np.ndarray:
@@ -99,14 +116,14 @@ def weighted(term: np.ndarray, weight: float, power: int) -> np.ndarray:
 def constraint_term(r: Rollouts, vx_max: np.ndarray, vx_min: np.ndarray) -> np.ndarray:
     """ConstraintCritic (differential drive): ``sum_t (max(vx - vx_max, 0) + max(vx_min - vx,
     0)) dt``, the speed outside ``[vx_min, vx_max]`` integrated over the horizon."""
-    over = np.maximum(r.vx - vx_max[:, None], 0.0)
-    over += np.maximum(vx_min[:, None] - r.vx, 0.0)
+    over = positive(r.vx - vx_max[:, None])
+    over += positive(vx_min[:, None] - r.vx)
     return over.sum(axis=0) * r.dt
 
 
 def goal_term(r: Rollouts, goal_x: np.ndarray, goal_y: np.ndarray) -> np.ndarray:
     """GoalCritic: ``mean_t |p_t - goal|``."""
-    return np.hypot(r.x - goal_x[:, None], r.y - goal_y[:, None]).mean(axis=0)
+    return distance(r.x - goal_x[:, None], r.y - goal_y[:, None]).mean(axis=0)
 
 
 def goal_angle_term(r: Rollouts, goal_yaw: np.ndarray) -> np.ndarray:
@@ -118,7 +135,7 @@ def goal_angle_term(r: Rollouts, goal_yaw: np.ndarray) -> np.ndarray:
 
 def prefer_forward_term(r: Rollouts) -> np.ndarray:
     """PreferForwardCritic: ``sum_t max(-vx, 0) dt``, the distance driven backwards."""
-    return np.maximum(-r.vx, 0.0).sum(axis=0) * r.dt
+    return positive(-r.vx).sum(axis=0) * r.dt
 
 
 def twirling_term(r: Rollouts) -> np.ndarray:
@@ -153,7 +170,7 @@ def path_follow_term(r: Rollouts, path: LocalPath, furthest: np.ndarray,
     point ``k = min(furthest + offset, count - 1)``."""
     k = np.minimum(furthest + offset, path.count - 1)
     qx, qy = _take(path.x, k), _take(path.y, k)
-    return np.hypot(r.x[-1] - qx[:, None], r.y[-1] - qy[:, None])
+    return distance(r.x[-1] - qx[:, None], r.y[-1] - qy[:, None])
 
 
 def path_angle_target(path: LocalPath, furthest: np.ndarray,
@@ -194,7 +211,7 @@ def path_align_term(r: Rollouts, path: LocalPath, furthest: np.ndarray,
     from the point found for ``m - 1``; ``l_m`` only grows, so that is the nearest point.
     """
     xs, ys = r.x[::step], r.y[::step]                              # (M, N, B)
-    travelled = np.hypot(np.diff(xs, axis=0), np.diff(ys, axis=0))
+    travelled = distance(np.diff(xs, axis=0), np.diff(ys, axis=0))
     for m in range(1, len(travelled)):
         travelled[m] += travelled[m - 1]                            # (M - 1, N, B)
     n, points = path.x.shape
@@ -214,7 +231,7 @@ def path_align_term(r: Rollouts, path: LocalPath, furthest: np.ndarray,
     beyond = (above >= size) | (s_hi <= travelled)                  # no s_j > l in use
     idx = np.where(beyond, size - 1, np.minimum(idx, size - 1))
     idx += base
-    dist = np.hypot(path.x.ravel()[idx] - xs[1:], path.y.ravel()[idx] - ys[1:])
+    dist = distance(path.x.ravel()[idx] - xs[1:], path.y.ravel()[idx] - ys[1:])
     return dist.mean(axis=0)
 
 
