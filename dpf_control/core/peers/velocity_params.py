@@ -39,22 +39,23 @@ pursuit's: lengths, linear speeds and linear accelerations by :data:`MPPI_SCALE`
 angular rates and angular accelerations, weights, powers and point counts unchanged. ``vx_max``
 is the desired speed (as ``desired_linear_vel`` above):
 
-==========================================  =======  =======
-Nav2 parameter                              Nav2     here
-==========================================  =======  =======
-batch_size x time_steps, model_dt (s)       2000 x 56, 0.05
-controller_frequency (Hz)                   20       20
-temperature, gamma                          0.3, 0.015
-vx_std (m/s), wz_std (rad/s)                0.2      0.4, 0.4
-vx_max, vx_min (m/s)                        0.5      v_d, -0.35 -> -0.7
-wz_max (rad/s), az_max (rad/s^2)            1.9, 3.5
-ax_max, ax_min (m/s^2)                      +-3      +-6
-prune_distance (m)                          1.7      3.4
-path resolution (global costmap, m)         0.05     0.1
-pose search distance (costmap half, m)      1.5      3.0
-xy_goal_tolerance (m)                       0.25     0.03
-thresholds_to_consider 1.4 / 0.5 (m)        1.4/0.5  2.8/1.0
-==========================================  =======  =======
+=========================================  ===========  ===========
+Nav2 parameter                             Nav2         here
+=========================================  ===========  ===========
+batch_size, time_steps                     2000, 56     2000, 56
+model_dt (s), controller_frequency (Hz)    0.05, 20     0.05, 20
+temperature, gamma                         0.3, 0.015   0.3, 0.015
+regenerate_noises                          true         true
+vx_std (m/s), wz_std (rad/s)               0.2, 0.4     0.4, 0.4
+vx_max, vx_min (m/s)                       0.5, -0.35   v_d, -0.7
+wz_max (rad/s), az_max (rad/s^2)           1.9, 3.5     1.9, 3.5
+ax_max, ax_min (m/s^2)                     3, -3        6, -6
+prune_distance (m)                         1.7          3.4
+path spacing (global costmap, m)           0.05         0.1
+pose search distance (costmap half, m)     1.5          3.0
+xy_goal_tolerance (m)                      0.25         0.03
+threshold_to_consider (m)                  1.4 / 0.5    2.8 / 1.0
+=========================================  ===========  ===========
 
 Critic weights and powers are the bringup file's: Constraint 4, Goal 5, GoalAngle 3,
 PreferForward 5, PathAlign 14 (offset 20, point step 4), PathFollow 5 (offset 5), PathAngle 2
