@@ -40,6 +40,7 @@ ROSDEP_KEYS = {
     'mcap_ros2': 'python3-mcap-ros2-support-pip',
     'zstandard': 'python3-zstandard',
     'lz4': 'python3-lz4',
+    'mujoco': 'python3-mujoco-pip',
     'numba': 'python3-numba',
     'tqdm': 'python3-tqdm',
     'pytest': 'python3-pytest',
