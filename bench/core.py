@@ -18,6 +18,10 @@
   :mod:`bench.sincos_kernels` in the same run (target at 1 and 1000: numpy no slower, ratio
   <= 1). ``_small`` is for the RK4 stage angles (``|angle| <= 0.05``), against the short Taylor
   series.
+* ``core.engine.mujoco.step``: one control period (0.01 s) of the MuJoCo engine
+  (:class:`dpf_sim.mujoco_engine.MujocoEngine`, 1 ms steps, a robot driving and turning),
+  against one period of the native engine with the simulator's default 2 RK4 substeps in the
+  same run (target: at most 1 ms, a tenth of the period, so that realtime at 100 Hz has room).
 * ``core.sweep``: :func:`dpf_control.analysis.sweep.run_sweep` runs/s (20 s at 0.01 s, 2 workers)
   and the time that makes for 10,000 runs (target <= 60 s).
 """
@@ -234,6 +238,31 @@ def controller_rows() -> list[Row]:
     return rows
 
 
+def engine_rows() -> list[Row]:
+    from dpf_sim.engines import make_engine
+
+    options = PlantOptions(torque_limit=20.0)
+    try:
+        engines = {name: make_engine(name, P, options, substeps=2)
+                   for name in ('mujoco', 'native')}
+    except ImportError as err:
+        return [Row('core.engine.mujoco.step', math.nan, 'us', None, '', None, str(err))]
+    number, times = 200, {name: [] for name in engines}
+    for _ in range(5):  # interleaved, so that load on the machine hits both alike
+        for name, engine in engines.items():
+            engine.reset(0.0, 0.0, 0.0, speed=1.0)
+
+            def step(engine=engine) -> None:
+                engine.step(1.0, 0.6, PERIOD)
+
+            times[name] += per_call(step, number, 1)
+    value = statistics.median(times['mujoco']) * 1e6
+    baseline = statistics.median(times['native']) * 1e6
+    return [Row('core.engine.mujoco.step', value, 'us', baseline, '<= 1000', value <= 1000.0,
+                f'one {PERIOD} s period, 1 ms MuJoCo steps, driving and turning; median of '
+                f'5 x {number}; baseline: the native engine, 2 RK4 substeps')]
+
+
 def sweep_rows() -> list[Row]:
     from dpf_control.analysis.sweep import SweepSpec, grid, run_sweep
     from dpf_control.core.paths.pathspec import parse_spec_text
@@ -287,4 +316,4 @@ def speed_plan_rows() -> list[Row]:
 
 
 BENCHMARKS = (plant_rows, sincos_rows, batch_plant_rows, controller_rows, speed_plan_rows,
-              sweep_rows)
+              engine_rows, sweep_rows)
