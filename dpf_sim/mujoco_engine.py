@@ -289,7 +289,7 @@ class MujocoEngine:
         return floor_friction(self.options, self._mu)
 
     def _build(self, options: PlantOptions) -> None:
-        """Compile the model for ``options`` and find its resting pose (height and tilt)."""
+        """Compile the model for ``options`` (the state is the model's initial one)."""
         self.options = options
         self.xml = mjcf(self.params, options, self._mu, self.model_options)
         model = mujoco.MjModel.from_xml_string(self.xml)
@@ -301,17 +301,25 @@ class MujocoEngine:
         self._wheel_dof = [int(model.jnt_dofadr[j]) for j in joints]
         self._pairs = [int(np.flatnonzero(model.pair_geom2 == mujoco.mj_name2id(
             model, obj.mjOBJ_GEOM, f'{w}_wheel'))[0]) for w in WHEELS]
-        for _ in range(round(0.3 / model.opt.timestep)):   # come to rest on the contacts
-            mujoco.mj_step(model, data)
-        self._rest_z = float(data.qpos[2])
-        w, x, y, z = data.qpos[3:7].tolist()
-        half = 0.5 * _yaw(w, x, y, z)        # the tilt alone: q_yaw^-1 q
-        cw, sw = math.cos(half), math.sin(half)
-        self._rest_tilt = np.array([cw * w + sw * z, cw * x + sw * y, cw * y - sw * x,
-                                    cw * z - sw * w])
+        self._rest: tuple[float, np.ndarray] | None = None     # found by the next reset()
         self._period, self._n = math.nan, 0      # the period of the last step, its MuJoCo steps
         self._warnings = data.warning.number      # a view of MuJoCo's warning counters
         self._unstable = int(self._warnings[_UNSTABLE].sum())
+
+    def _rest_pose(self) -> tuple[float, np.ndarray]:
+        """Height and tilt (a quaternion without yaw) of base_link at rest on its contacts:
+        0.3 s from the model's initial pose, with the motors off (this resets the state)."""
+        if self._rest is None:
+            model, data = self.model, self.data
+            mujoco.mj_resetData(model, data)
+            for _ in range(round(0.3 / model.opt.timestep)):
+                mujoco.mj_step(model, data)
+            w, x, y, z = data.qpos[3:7].tolist()
+            half = 0.5 * _yaw(w, x, y, z)        # the tilt alone: q_yaw^-1 q
+            cw, sw = math.cos(half), math.sin(half)
+            self._rest = (float(data.qpos[2]), np.array(
+                [cw * w + sw * z, cw * x + sw * y, cw * y - sw * x, cw * z - sw * w]))
+        return self._rest
 
     def set_options(self, options: PlantOptions) -> None:
         """New plant effects from the next step on: the model is generated and compiled again
@@ -330,13 +338,14 @@ class MujocoEngine:
     # --- the Engine protocol ----------------------------------------------------------------
 
     def reset(self, x: float, y: float, yaw: float, speed: float = 0.0) -> None:
+        rest_z, rest_tilt = self._rest_pose()
         data = self.data
         mujoco.mj_resetData(self.model, data)
         half = 0.5 * yaw
         quat = np.empty(4)
         mujoco.mju_mulQuat(quat, np.array([math.cos(half), 0.0, 0.0, math.sin(half)]),
-                           self._rest_tilt)
-        data.qpos[0:3] = (x, y, self._rest_z)
+                           rest_tilt)
+        data.qpos[0:3] = (x, y, rest_z)
         data.qpos[3:7] = quat
         data.qvel[0:3] = (speed * math.cos(yaw), speed * math.sin(yaw), 0.0)
         for dof in self._wheel_dof:
