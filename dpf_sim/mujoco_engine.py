@@ -250,9 +250,11 @@ def mjcf(params: RobotParams, options: PlantOptions | None = None, mu: float | N
 """
 
 
-def _yaw(w: float, x: float, y: float, z: float) -> float:
-    """Yaw of the unit quaternion ``(w, x, y, z)``: the heading of its ``x`` axis."""
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+def _rotation(quat: np.ndarray) -> list[float]:
+    """The rotation matrix of a quaternion (MuJoCo's ``mju_quat2Mat``), row by row."""
+    out = np.empty(9)
+    mujoco.mju_quat2Mat(out, quat)
+    return out.tolist()
 
 
 class MujocoEngine:
@@ -315,7 +317,8 @@ class MujocoEngine:
             for _ in range(round(0.3 / model.opt.timestep)):
                 mujoco.mj_step(model, data)
             w, x, y, z = data.qpos[3:7].tolist()
-            half = 0.5 * _yaw(w, x, y, z)        # the tilt alone: q_yaw^-1 q
+            rot = _rotation(data.qpos[3:7])
+            half = 0.5 * math.atan2(rot[3], rot[0])     # the tilt alone: q_yaw^-1 q
             cw, sw = math.cos(half), math.sin(half)
             self._rest = (float(data.qpos[2]), np.array(
                 [cw * w + sw * z, cw * x + sw * y, cw * y - sw * x, cw * z - sw * w]))
@@ -413,19 +416,18 @@ class MujocoEngine:
         return False
 
     def observe(self) -> Observation:
-        q, u = self.data.qpos.tolist(), self.data.qvel.tolist()
-        w, x, y, z = q[3:7]
+        qpos = self.data.qpos
+        q, u = qpos.tolist(), self.data.qvel.tolist()
+        rot = _rotation(qpos[3:7])
         vx, vy, vz = u[0:3]
-        # base_link's velocity in base_link: R(quat)^T times the free joint's (world) velocity
-        v = ((1.0 - 2.0 * (y * y + z * z)) * vx + 2.0 * (x * y + w * z) * vy
-             + 2.0 * (x * z - w * y) * vz)
-        v_lat = (2.0 * (x * y - w * z) * vx + (1.0 - 2.0 * (x * x + z * z)) * vy
-                 + 2.0 * (y * z + w * x) * vz)
         q_r, q_l = self._wheel_qpos
         d_r, d_l = self._wheel_dof
         return Observation(
-            x=q[0], y=q[1], yaw=_yaw(w, x, y, z),
-            v=v, v_lat=v_lat, w=u[5],      # the free joint's angular velocity is in base_link
+            x=q[0], y=q[1], yaw=math.atan2(rot[3], rot[0]),     # the heading of base_link's x
+            # base_link's velocity in base_link: R^T times the free joint's (world) velocity
+            v=rot[0] * vx + rot[3] * vy + rot[6] * vz,
+            v_lat=rot[1] * vx + rot[4] * vy + rot[7] * vz,
+            w=u[5],                        # the free joint's angular velocity is in base_link
             wheel_position=(q[q_r], q[q_l]), wheel_velocity=(u[d_r], u[d_l]),
             effort=(float(self.applied[0]), float(self.applied[1])))
 
