@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -140,8 +141,27 @@ class Plant:
         return y  # type: ignore[return-value]
 
 
-_WORK_ROWS = 26
+_WORK_ROWS = 28
 _TRIG_REFRESH = 32   # BatchPlant.step: full sine and cosine at least every this many steps
+
+
+class _Work(NamedTuple):
+    """The preallocated work rows of :meth:`BatchPlant.advance` (each ``(N,)``): blocks of six
+    rows ``(v, w, v', w', body-frame velocity of P_c x, y)`` for the first stage, the current
+    stage and the RK4 sum, and single rows."""
+
+    first: np.ndarray
+    stage: np.ndarray
+    acc: np.ndarray
+    drive_v: np.ndarray
+    drive_w: np.ndarray
+    cs_own: np.ndarray
+    sn_own: np.ndarray
+    cd: np.ndarray
+    sd: np.ndarray
+    delta: np.ndarray
+    z: np.ndarray
+    coul: np.ndarray           # (2, N): the dry-friction torques
 
 
 class BatchPlant:
@@ -183,7 +203,7 @@ class BatchPlant:
             raise ValueError('BatchPlant needs at least one RobotParams')
         self._plist = plist
         self.size = None if len(plist) == 1 else len(plist)
-        self._work: np.ndarray | None = None
+        self._work: _Work | None = None
         self._carried: tuple[np.ndarray, np.ndarray] | None = None
         self._carry: tuple[np.ndarray, np.ndarray, int] | None = None
         self.set_options(options or PlantOptions())
@@ -308,10 +328,10 @@ class BatchPlant:
         tau = np.asarray(tau, dtype=float)
         if tau.shape[-1:] != (2,):
             raise ValueError(f'torques must have shape (N, 2) or (2,), got {tau.shape}')
-        rows = np.empty((7, n))
-        np.copyto(rows, x.T)
         tau_r = np.broadcast_to(tau[..., 0], (n,))
         tau_l = np.broadcast_to(tau[..., 1], (n,))
+        rows = np.empty((7, n))
+        np.copyto(rows, x.T)
         # R(phi) of a state this method returned, if it is passed back unchanged
         carry, trig = self._carry, None
         if (carry is not None and x is carry[0] and carry[2] < _TRIG_REFRESH
@@ -333,9 +353,10 @@ class BatchPlant:
             self._carry = None
         return self._carried
 
-    def _scratch(self, n: int) -> np.ndarray:
-        if self._work is None or self._work.shape[1] != n:
-            self._work = np.empty((_WORK_ROWS, n))
+    def _scratch(self, n: int) -> _Work:
+        if self._work is None or self._work.first.shape[1] != n:
+            rows = np.empty((_WORK_ROWS, n))
+            self._work = _Work(rows[0:6], rows[6:12], rows[12:18], *rows[18:26], rows[26:28])
         return self._work
 
     def advance(self, rows: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray, period: float,
@@ -353,23 +374,48 @@ class BatchPlant:
             raise ValueError(f'expected {self.size} states, got {n}')
         if substeps < 1:
             raise ValueError(f'substeps must be >= 1, got {substeps}')
-        mul, add, sub = np.multiply, np.add, np.subtract
         tau_r, tau_l = self.saturate(tau_r, tau_l)
-        work = self._scratch(n)
-        # blocks of six rows: (v, w, v', w', body-frame velocity of P_c x, y)
-        first, stage, acc = work[0:6], work[6:12], work[12:18]
-        drive_v, drive_w, cs_own, sn_own, cd, sd, delta, z = work[18:26]
-        v, w = first[0], first[1]
-        hr, c, d, b = self._half_r, self._c, self._d, self._b
-        coef_ww, coef_vw = self._coef_ww, self._coef_vw
-        fric_v, fric_w = self._fric_v, self._fric_w
-        friction, coulomb, coupled = self._any_viscous, self._any_coulomb, self._coupled
-        coul, coul_k, b_w = self._coul, self._coul_k, self._b
-        gvr, gvl, gwr, gwl = self._gain_vr, self._gain_vl, self._gain_wr, self._gain_wl
-        coul_rows = np.empty((2, n)) if coulomb else None
-        phi, nu_r, nu_l = rows[2], rows[5], rows[6]
+        self._advance_rolling(rows, tau_r, tau_l, period / substeps, substeps, trig, trig_out)
 
-        if coupled:
+    def _advance_rolling(self, rows: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray,
+                         h: float, substeps: int, trig: tuple[np.ndarray, np.ndarray] | None,
+                         trig_out: tuple[np.ndarray, np.ndarray] | None) -> None:
+        """``substeps`` RK4 steps of length ``h`` of eq. (12) in ``(v, w)`` (class docstring)
+        on the states ``rows``, in place."""
+        mul, add, sub = np.multiply, np.add, np.subtract
+        wk = self._scratch(rows.shape[1])
+        v, w = wk.first[0], wk.first[1]
+        phi, nu_r, nu_l = rows[2], rows[5], rows[6]
+        self._drive(tau_r, tau_l, wk)
+        add(nu_r, nu_l, v)
+        mul(v, self._half_r, v)
+        sub(nu_r, nu_l, w)
+        mul(w, self._c, w)
+        if trig is None:
+            np.sin(phi, out=wk.sn_own)
+            np.cos(phi, out=wk.cs_own)
+            cs, sn = wk.cs_own, wk.sn_own
+        else:
+            cs, sn = trig
+        for sub_index in range(substeps):
+            last = sub_index + 1 == substeps
+            self._stages(wk, h)
+            self._update(rows, wk, h, cs, sn, exact_phi=not last or trig_out is not None)
+            if not last or trig_out is not None:            # R(phi) of the next substep
+                new_cs, new_sn = trig_out if last and trig_out is not None else (wk.cs_own,
+                                                                                 wk.sn_own)
+                self._turn(cs, sn, wk, new_cs, new_sn)
+                cs, sn = new_cs, new_sn
+        mul(w, self._b, wk.z)
+        add(v, wk.z, nu_r)
+        sub(v, wk.z, nu_l)
+        mul(rows[5:7], self._inv_r, rows[5:7])
+
+    def _drive(self, tau_r: np.ndarray, tau_l: np.ndarray, wk: _Work) -> None:
+        """The torques' part of ``(v', w')``, into ``wk.drive_v``, ``wk.drive_w``."""
+        mul, add, sub = np.multiply, np.add, np.subtract
+        drive_v, drive_w, z = wk.drive_v, wk.drive_w, wk.z
+        if self._coupled:
             mul(tau_r, self._gain_vr, drive_v)
             mul(tau_l, self._gain_vl, z)
             add(drive_v, z, drive_v)
@@ -381,132 +427,138 @@ class BatchPlant:
             mul(drive_v, self._gain_vr, drive_v)
             sub(tau_r, tau_l, drive_w)
             mul(drive_w, self._gain_wr, drive_w)
-        add(nu_r, nu_l, v)
-        mul(v, hr, v)
-        sub(nu_r, nu_l, w)
-        mul(w, c, w)
-        if trig is None:
-            np.sin(phi, out=sn_own)
-            np.cos(phi, out=cs_own)
-            cs, sn = cs_own, sn_own
-        else:
-            cs, sn = trig
 
-        def accel(block: np.ndarray) -> None:
-            """``block[2:4] = (v', w')`` at the speeds ``block[0:2]``: the equations above."""
-            vs, ws, dv, dw = block[0], block[1], block[2], block[3]
-            mul(ws, coef_ww, dv)
-            mul(dv, ws, dv)
-            add(dv, drive_v, dv)
-            mul(vs, coef_vw, dw)
-            mul(dw, ws, dw)
-            add(dw, drive_w, dw)
-            if friction:
-                mul(vs, fric_v, z)
-                add(dv, z, dv)
-                mul(ws, fric_w, z)
-                add(dw, z, dw)
-                if coupled:
-                    mul(ws, self._fric_vw, z)
-                    add(dv, z, dv)
-                    mul(vs, self._fric_wv, z)
-                    add(dw, z, dw)
+    def _accel(self, block: np.ndarray, wk: _Work) -> None:
+        """``block[2:4] = (v', w')`` at the speeds ``block[0:2]``: the class docstring's
+        equations, with the torques' part from :meth:`_drive`."""
+        mul, add, sub = np.multiply, np.add, np.subtract
+        vs, ws, dv, dw = block[0], block[1], block[2], block[3]
+        z = wk.z
+        mul(ws, self._coef_ww, dv)
+        mul(dv, ws, dv)
+        add(dv, wk.drive_v, dv)
+        mul(vs, self._coef_vw, dw)
+        mul(dw, ws, dw)
+        add(dw, wk.drive_w, dw)
+        coupled = self._coupled
+        if self._any_viscous:
+            mul(vs, self._fric_v, z)
+            add(dv, z, dv)
+            mul(ws, self._fric_w, z)
+            add(dw, z, dw)
             if coupled:
-                mul(vs, self._cross_v, z)
-                mul(z, ws, z)
+                mul(ws, self._fric_vw, z)
                 add(dv, z, dv)
-                mul(ws, self._cross_w, z)
-                mul(z, ws, z)
+                mul(vs, self._fric_wv, z)
                 add(dw, z, dw)
-            if coulomb:
-                # friction torques -F_c tanh(nu / eps) at nu = (v +- b w) / r
-                t_r, t_l = coul_rows[0], coul_rows[1]  # type: ignore[index]
-                mul(ws, b_w, z)
-                add(vs, z, t_r)
-                sub(vs, z, t_l)
-                mul(coul_rows, self._inv_r, coul_rows)
-                mul(coul_rows, coul_k, coul_rows)
-                np.tanh(coul_rows, out=coul_rows)
-                mul(coul_rows, coul, coul_rows)
-                mul(t_r, gvr, z)
-                sub(dv, z, dv)
-                mul(t_l, gvl, z)
-                sub(dv, z, dv)
-                mul(t_r, gwr, z)
-                sub(dw, z, dw)
-                mul(t_l, gwl, z)
-                sub(dw, z, dw)
+        if coupled:
+            mul(vs, self._cross_v, z)
+            mul(z, ws, z)
+            add(dv, z, dv)
+            mul(ws, self._cross_w, z)
+            mul(z, ws, z)
+            add(dw, z, dw)
+        if self._any_coulomb:
+            # friction torques -F_c tanh(nu / eps) at nu = (v +- b w) / r
+            coul_rows = wk.coul
+            t_r, t_l = coul_rows[0], coul_rows[1]
+            mul(ws, self._b, z)
+            add(vs, z, t_r)
+            sub(vs, z, t_l)
+            mul(coul_rows, self._inv_r, coul_rows)
+            mul(coul_rows, self._coul_k, coul_rows)
+            np.tanh(coul_rows, out=coul_rows)
+            mul(coul_rows, self._coul, coul_rows)
+            mul(t_r, self._gain_vr, z)
+            sub(dv, z, dv)
+            mul(t_l, self._gain_vl, z)
+            sub(dv, z, dv)
+            mul(t_r, self._gain_wr, z)
+            sub(dw, z, dw)
+            mul(t_l, self._gain_wl, z)
+            sub(dw, z, dw)
 
-        h = period / substeps
+    def _stages(self, wk: _Work, h: float) -> None:
+        """The four RK4 stages of one step of length ``h`` from the speeds ``wk.first[0:2]``:
+        ``wk.acc = k1 + 2 k2 + 2 k3 + k4`` of ``(v, w)`` and of the body-frame velocity of
+        ``P_c``, each stage's ``R(delta_k)`` applied."""
+        mul, add, sub = np.multiply, np.add, np.subtract
+        first, stage, acc = wk.first, wk.stage, wk.acc
+        delta, cd, sd, z = wk.delta, wk.cd, wk.sd, wk.z
+        d = self._d
+        # stage 1 (delta_1 = 0): the body-frame velocity of P_c is (v, d w)
+        self._accel(first, wk)
+        np.copyto(first[4], first[0])
+        mul(first[1], d, first[5])
+        # stages 2-4 at y + a * (the previous stage's derivative), a = h/2, h/2, h; a stage
+        # block is doubled in place once added to acc (2 k2, 2 k3), and then stepped with
+        # a / 2: multiplying by powers of two is exact
+        prev, scale = first, 0.5 * h
+        for k in range(3):
+            mul(prev[1], scale, delta)                  # delta_k, as phi' = w
+            mul(prev[2:4], scale, stage[0:2])
+            add(first[0:2], stage[0:2], stage[0:2])
+            np.sin(delta, out=sd)
+            np.cos(delta, out=cd)
+            self._accel(stage, wk)
+            mul(stage[1], d, z)                         # R(delta_k) (v_k, d w_k)
+            mul(stage[0], cd, stage[4])
+            mul(z, sd, delta)
+            sub(stage[4], delta, stage[4])
+            mul(stage[0], sd, stage[5])
+            mul(z, cd, delta)
+            add(stage[5], delta, stage[5])
+            if k == 2:                                  # acc = k1 + 2 k2 + 2 k3 + k4
+                add(acc, stage, acc)
+            else:
+                mul(stage, 2.0, stage)
+                add(acc if k else first, stage, acc)
+            prev, scale = stage, (0.25 * h if k == 0 else 0.5 * h)
+
+    def _update(self, rows: np.ndarray, wk: _Work, h: float, cs: np.ndarray, sn: np.ndarray,
+                exact_phi: bool) -> None:
+        """``y += h/6 acc`` (:meth:`_stages`): ``(v, w)`` in ``wk.first``, ``phi``, the wheel
+        angles and ``(x_c, y_c)`` (the body-frame sum turned by ``R(phi)``) in ``rows``;
+        ``wk.delta`` receives the change of ``phi``, exactly the one made if ``exact_phi``."""
+        mul, add, sub = np.multiply, np.add, np.subtract
+        first, acc, tmp = wk.first, wk.acc, wk.stage
+        delta, z, phi = wk.delta, wk.z, rows[2]
         h6 = h / 6.0
-        h6_inv_r = h6 * self._inv_r
-        for sub_index in range(substeps):
-            # stage 1 (delta_1 = 0): the body-frame velocity of P_c is (v, d w)
-            accel(first)
-            np.copyto(first[4], v)
-            mul(w, d, first[5])
-            # stages 2-4 at y + a * (the previous stage's derivative), a = h/2, h/2, h; a stage
-            # block is doubled in place once added to acc (2 k2, 2 k3), and then stepped with
-            # a / 2: multiplying by powers of two is exact
-            prev, scale = first, 0.5 * h
-            for k in range(3):
-                mul(prev[1], scale, delta)                  # delta_k, as phi' = w
-                mul(prev[2:4], scale, stage[0:2])
-                add(first[0:2], stage[0:2], stage[0:2])
-                np.sin(delta, out=sd)
-                np.cos(delta, out=cd)
-                accel(stage)
-                mul(stage[1], d, z)                         # R(delta_k) (v_k, d w_k)
-                mul(stage[0], cd, stage[4])
-                mul(z, sd, delta)
-                sub(stage[4], delta, stage[4])
-                mul(stage[0], sd, stage[5])
-                mul(z, cd, delta)
-                add(stage[5], delta, stage[5])
-                if k == 2:                                  # acc = k1 + 2 k2 + 2 k3 + k4
-                    add(acc, stage, acc)
-                else:
-                    mul(stage, 2.0, stage)
-                    add(acc if k else first, stage, acc)
-                prev, scale = stage, (0.25 * h if k == 0 else 0.5 * h)
-            # y += h/6 acc
-            tmp = stage
-            mul(acc[2:4], h6, tmp[0:2])
-            add(first[0:2], tmp[0:2], first[0:2])          # v, w
-            mul(acc[1], h6, delta)                          # the change of phi
-            if trig_out is None and sub_index + 1 == substeps:
-                add(phi, delta, phi)
-            else:                                           # exactly the change made
-                add(phi, delta, z)
-                sub(z, phi, delta)
-                np.copyto(phi, z)
-            mul(acc[1], b, z)                               # theta_{r,l}' = (v +- b w) / r
-            add(acc[0], z, tmp[2])
-            sub(acc[0], z, tmp[3])
-            mul(tmp[2:4], h6_inv_r, tmp[2:4])
-            add(rows[3:5], tmp[2:4], rows[3:5])
-            mul(cs, acc[4], tmp[0])                         # R(phi) times the body-frame sum
-            mul(sn, acc[5], z)
-            sub(tmp[0], z, tmp[0])
-            mul(sn, acc[4], tmp[1])
-            mul(cs, acc[5], z)
-            add(tmp[1], z, tmp[1])
-            mul(tmp[0:2], h6, tmp[0:2])
-            add(rows[0:2], tmp[0:2], rows[0:2])
-            last = sub_index + 1 == substeps
-            if not last or trig_out is not None:            # R(phi) of the next substep
-                np.sin(delta, out=sd)
-                np.cos(delta, out=cd)
-                new_cs, new_sn = trig_out if last and trig_out is not None else (cs_own, sn_own)
-                mul(cs, cd, tmp[0])
-                mul(sn, sd, z)
-                sub(tmp[0], z, tmp[0])
-                mul(sn, cd, tmp[1])
-                mul(cs, sd, z)
-                add(tmp[1], z, new_sn)
-                np.copyto(new_cs, tmp[0])
-                cs, sn = new_cs, new_sn
-        mul(w, b, z)
-        add(v, z, nu_r)
-        sub(v, z, nu_l)
-        mul(rows[5:7], self._inv_r, rows[5:7])
+        mul(acc[2:4], h6, tmp[0:2])
+        add(first[0:2], tmp[0:2], first[0:2])          # v, w
+        mul(acc[1], h6, delta)                          # the change of phi
+        if not exact_phi:
+            add(phi, delta, phi)
+        else:                                           # exactly the change made
+            add(phi, delta, z)
+            sub(z, phi, delta)
+            np.copyto(phi, z)
+        mul(acc[1], self._b, z)                         # theta_{r,l}' = (v +- b w) / r
+        add(acc[0], z, tmp[2])
+        sub(acc[0], z, tmp[3])
+        mul(tmp[2:4], h6 * self._inv_r, tmp[2:4])
+        add(rows[3:5], tmp[2:4], rows[3:5])
+        mul(cs, acc[4], tmp[0])                         # R(phi) times the body-frame sum
+        mul(sn, acc[5], z)
+        sub(tmp[0], z, tmp[0])
+        mul(sn, acc[4], tmp[1])
+        mul(cs, acc[5], z)
+        add(tmp[1], z, tmp[1])
+        mul(tmp[0:2], h6, tmp[0:2])
+        add(rows[0:2], tmp[0:2], rows[0:2])
+
+    @staticmethod
+    def _turn(cs: np.ndarray, sn: np.ndarray, wk: _Work, new_cs: np.ndarray,
+              new_sn: np.ndarray) -> None:
+        """``(new_cs, new_sn)`` = ``R(phi)`` turned by the change ``wk.delta``."""
+        mul, add, sub = np.multiply, np.add, np.subtract
+        tmp, z, cd, sd = wk.stage, wk.z, wk.cd, wk.sd
+        np.sin(wk.delta, out=sd)
+        np.cos(wk.delta, out=cd)
+        mul(cs, cd, tmp[0])
+        mul(sn, sd, z)
+        sub(tmp[0], z, tmp[0])
+        mul(sn, cd, tmp[1])
+        mul(cs, sd, z)
+        add(tmp[1], z, new_sn)
+        np.copyto(new_cs, tmp[0])
