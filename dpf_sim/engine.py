@@ -85,7 +85,8 @@ class NativeEngine:
         options = options or PlantOptions()
         self.plant = Plant(params, options)
         self.delay = CommandDelay(options.command_delay)
-        self.state: tuple[float, ...] = model.state_from_pose(0.0, 0.0, 0.0, params)
+        self.state: tuple[float, ...] = self._layout(model.state_from_pose(0.0, 0.0, 0.0,
+                                                                           params))
         self.applied: tuple[float, float] = (0.0, 0.0)
 
     @property
@@ -93,17 +94,31 @@ class NativeEngine:
         return self.plant.options
 
     def set_options(self, options: PlantOptions) -> None:
+        """Options the plant refuses (a robot that tips over with slip) change nothing.
+        Switching slip on starts the robot rolling; off, it rolls on at its wheel rates."""
+        self.plant.set_options(options)
         if options.command_delay != self.delay.steps:
             self.delay.resize(options.command_delay)
-        self.plant.set_options(options)
+        self.state = self._layout(self.state)
+
+    def _layout(self, state: tuple[float, ...]) -> tuple[float, ...]:
+        """``state`` in the plant's layout: ten entries with slip, seven without."""
+        if self.plant.options.slip:
+            return model.slip_state(state)
+        return tuple(float(v) for v in state[:model.STATE_SIZE])
 
     def reset(self, x: float, y: float, yaw: float, speed: float = 0.0) -> None:
         self.set_state(model.state_from_pose(x, y, yaw, self.params, speed=speed))
 
     def set_state(self, state: tuple[float, ...]) -> None:
-        """Replace the state (``(x_c, y_c, phi, theta_r, theta_l, theta_r', theta_l')``);
-        the commands in flight and the applied torque are forgotten."""
-        self.state = tuple(float(v) for v in state)
+        """Replace the state (``(x_c, y_c, phi, theta_r, theta_l, theta_r', theta_l')``, with
+        slip the three slip speeds after them, :data:`dpf_sim.model.SLIP_STATE_NAMES`; a
+        seven-entry state rolls); the commands in flight and the applied torque are
+        forgotten."""
+        if len(state) not in (model.STATE_SIZE, model.SLIP_STATE_SIZE):
+            raise ValueError(f'a state has {model.STATE_SIZE} or {model.SLIP_STATE_SIZE} '
+                             f'entries, got {len(state)}')
+        self.state = self._layout(tuple(state))
         self.applied = (0.0, 0.0)
         self.delay.clear()
 
@@ -117,17 +132,20 @@ class NativeEngine:
             new = None
         if new is None or not all(abs(v) < DIVERGED for v in new):   # False for NaN
             old = self.state
-            self.state = (old[0], old[1], old[2], old[3], old[4], 0.0, 0.0)
+            self.state = (*old[:5], *(0.0 for _ in old[5:]))
             return False
         self.state = new
         return True
 
     def observe(self) -> Observation:
+        """Odometry from the chassis (:func:`dpf_sim.model.chassis_twist`: with slip it
+        differs from the wheels' own rates while a wheel slides), joint states from the
+        wheels."""
         p, s = self.params, self.state
         x_o, y_o, yaw = model.base_pose(s, p)
+        v, v_lat, w = model.chassis_twist(s, p)
         return Observation(
-            x=x_o, y=y_o, yaw=yaw,
-            v=model.forward_speed(s[5], s[6], p), v_lat=0.0, w=model.yaw_rate(s[5], s[6], p),
+            x=x_o, y=y_o, yaw=yaw, v=v, v_lat=v_lat, w=w,
             wheel_position=(s[3], s[4]), wheel_velocity=(s[5], s[6]), effort=self.applied)
 
 

@@ -13,6 +13,11 @@ payload is off the axis of symmetry).
 with the same results to rounding (``1e-12``). Its sines and cosines are numpy's (``make
 bench`` rows ``core.sincos.*``: a hand-written vectorised kernel does not pay at the batch sizes
 used).
+
+With wheel slip (``PlantOptions.slip``) the state has ten entries (the slips of the contacts
+after the seven above, :data:`dpf_sim.model.SLIP_STATE_NAMES`): a substep that starts rolling
+with the contact forces within the friction capacities is the RK4 above, unchanged; the others
+are :func:`dpf_sim.slip.slide` (one robot in floats, a batch in arrays: the same arithmetic).
 """
 
 from __future__ import annotations
@@ -23,8 +28,17 @@ from typing import NamedTuple
 
 import numpy as np
 
-from dpf_sim.model import bias_torques, mass_properties, reduced_inertia_matrix
+from dpf_sim.contact import SlipConstants, slip_constants, stack_constants
+from dpf_sim.model import (
+    SLIP_STATE_SIZE,
+    STATE_SIZE,
+    bias_torques,
+    mass_properties,
+    reduced_inertia_matrix,
+    slip_state,
+)
 from dpf_sim.params import PlantOptions, RobotParams
+from dpf_sim.slip import ARRAY, FLOAT, contact_forces, rolling_holds, slide
 
 State = tuple[float, float, float, float, float, float, float]
 
@@ -41,8 +55,12 @@ class Plant:
         self.set_options(options or PlantOptions())
 
     def set_options(self, options: PlantOptions) -> None:
-        """Change the plant effects (friction, limit, payload) from the next step on."""
+        """Change the plant effects (friction, limit, payload, slip) from the next step on.
+
+        With ``options.slip``, options that tip the robot over are refused (``ValueError``,
+        the plant unchanged; :func:`dpf_sim.contact.contact_loads`)."""
         params = self.params
+        contacts = slip_constants(params, options) if options.slip else None
         self.options = options
         mp = mass_properties(params, options)
         h11, h12, h22 = reduced_inertia_matrix(mp, params)
@@ -57,6 +75,7 @@ class Plant:
         self._fv = options.wheel_friction
         self._fc = options.coulomb_friction
         self._inv_eps = 1.0 / options.coulomb_speed
+        self._slip = contacts
 
     def saturate(self, tau_r: float, tau_l: float) -> tuple[float, float]:
         """Torque actually applied: clipped to ``+-torque_limit``."""
@@ -99,12 +118,22 @@ class Plant:
         Classical RK4, ``y + h/6 (k1 + 2 k2 + 2 k3 + k4)``. The derivative depends on
         ``(phi, theta_r', theta_l')`` only, so each stage evaluates :meth:`_rates` at those three
         stage values (the same, bit for bit, as stepping all seven). A subclass that overrides
-        :meth:`derivative` is stepped through it.
+        :meth:`derivative` is stepped through it. With ``options.slip`` the state has ten
+        entries (a seven-entry one is taken as rolling) and so has the result
+        (:mod:`dpf_sim.slip`).
         """
         tau_r, tau_l = self.saturate(tau[0], tau[1])
         h = period / substeps
+        if self._slip is not None:
+            return self._step_slip(x, tau_r, tau_l, h, substeps)
         if type(self).derivative is not Plant.derivative:
             return self._step_generic(x, tau_r, tau_l, h, substeps)
+        return self._rk4(x, tau_r, tau_l, h, substeps)
+
+    def _rk4(self, x: Sequence[float], tau_r: float, tau_l: float, h: float, substeps: int
+             ) -> State:
+        """``substeps`` RK4 steps of eq. (12) of length ``h`` (the first seven entries of
+        ``x``)."""
         hh, h6 = 0.5 * h, h / 6.0
         rates = self._rates
         x0, x1, x2, x3, x4, x5, x6 = x
@@ -124,6 +153,32 @@ class Plant:
             x5 = x5 + h6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
             x6 = x6 + h6 * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
         return (x0, x1, x2, x3, x4, x5, x6)
+
+    def _step_slip(self, x: Sequence[float], tau_r: float, tau_l: float, h: float,
+                   substeps: int) -> tuple[float, ...]:
+        """Slip on: each substep that starts rolling and keeps its contact forces within the
+        friction capacities is :meth:`_rk4` (eq. 12 as without slip); the others are
+        :func:`dpf_sim.slip.slide`."""
+        k = self._slip
+        assert k is not None
+        st = slip_state(x)
+        for _ in range(substeps):
+            if (st[7] == 0.0 and st[8] == 0.0 and st[9] == 0.0
+                    and rolling_holds(k, st, tau_r, tau_l, FLOAT)):
+                st = (*self._rk4(st[:7], tau_r, tau_l, h, 1), 0.0, 0.0, 0.0)
+            else:
+                st = tuple(slide(k, st, tau_r, tau_l, h, FLOAT))
+        return st
+
+    def contact_forces(self, x: Sequence[float], tau: Sequence[float]) -> tuple[float, float,
+                                                                                float]:
+        """With slip: the contact forces ``(F_r, F_l, L)`` (N, on the robot, in base_link:
+        longitudinal at each wheel, lateral of the axle) at ``x`` under the torque ``tau``
+        (saturated here), :func:`dpf_sim.slip.contact_forces`."""
+        if self._slip is None:
+            raise ValueError('contact forces need PlantOptions.slip')
+        tau_r, tau_l = self.saturate(tau[0], tau[1])
+        return contact_forces(self._slip, slip_state(x), tau_r, tau_l, FLOAT)
 
     def _step_generic(self, x: Sequence[float], tau_r: float, tau_l: float, h: float,
                       substeps: int) -> State:
@@ -216,16 +271,22 @@ class BatchPlant:
         ``(v', w') = P nu'``: ``v' = a_r f_r + a_l f_l``, ``w' = b_r f_r + b_l f_l`` with
         ``a = r/2 (H^-1_11 + H^-1_12, H^-1_12 + H^-1_22)``, ``b = c (H^-1_11 - H^-1_12,
         H^-1_12 - H^-1_22)`` (``a_r = a_l``, ``b_r = -b_l`` unless a payload is off the axis).
+
+        With slip for any robot, options that tip one over are refused (``ValueError``, the
+        plant unchanged).
         """
         plist = self._plist
         if isinstance(options, PlantOptions):
             olist = [options] * len(plist)
-            self.options = options
         else:
             olist = list(options)
             if len(olist) != len(plist) or len(plist) == 1:
                 raise ValueError(f'expected one PlantOptions or {len(plist)} of them, '
                                  f'got {len(olist)}')
+        self._slip = self._slip_constants(plist, olist)
+        if isinstance(options, PlantOptions):
+            self.options = options
+        else:
             self.options = olist[0] if all(o == olist[0] for o in olist) else None
         self.option_list = olist
         n_col = len(plist)
@@ -278,6 +339,15 @@ class BatchPlant:
         self._any_coulomb = any(f != 0.0 for f in fc)
         self._coupled = any(o.payload_mass * o.payload_y != 0.0 for o in olist)
 
+    @staticmethod
+    def _slip_constants(plist: list[RobotParams], olist: list[PlantOptions]
+                        ) -> SlipConstants | None:
+        """The contact constants if any robot slips (the others grip: infinite capacity)."""
+        if not any(o.slip for o in olist):
+            return None
+        return stack_constants([slip_constants(p, o, gripping=not o.slip)
+                                for p, o in zip(plist, olist, strict=True)])
+
     def derivative(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """``x'`` of eq. (12) for every row of ``x`` (torques already saturated)."""
         phi, nu_r, nu_l = x[:, 2], x[:, 5], x[:, 6]
@@ -317,11 +387,13 @@ class BatchPlant:
         """Advance every robot ``period`` seconds with its torque held; returns new states.
 
         ``x`` is not modified. The result has shape ``(N, 7)`` in Fortran order (the transpose
-        of the ``(7, N)`` rows :meth:`advance` works on).
+        of the ``(7, N)`` rows :meth:`advance` works on); with slip, ``(N, 10)``
+        (:data:`dpf_sim.model.SLIP_STATE_NAMES`; ``(N, 7)`` states are taken as rolling).
         """
         x = np.asarray(x, dtype=float)
-        if x.ndim != 2 or x.shape[1] != 7:
-            raise ValueError(f'states must have shape (N, 7), got {x.shape}')
+        size = SLIP_STATE_SIZE if self._slip is not None else STATE_SIZE
+        if x.ndim != 2 or x.shape[1] not in (STATE_SIZE, size):
+            raise ValueError(f'states must have shape (N, {size}), got {x.shape}')
         n = x.shape[0]
         if self.size is not None and n != self.size:
             raise ValueError(f'expected {self.size} states, got {n}')
@@ -330,6 +402,11 @@ class BatchPlant:
             raise ValueError(f'torques must have shape (N, 2) or (2,), got {tau.shape}')
         tau_r = np.broadcast_to(tau[..., 0], (n,))
         tau_l = np.broadcast_to(tau[..., 1], (n,))
+        if self._slip is not None:
+            rows = np.zeros((size, n))
+            rows[:x.shape[1]] = x.T
+            self.advance(rows, tau_r, tau_l, period, substeps)
+            return rows.T
         rows = np.empty((7, n))
         np.copyto(rows, x.T)
         # R(phi) of a state this method returned, if it is passed back unchanged
@@ -362,7 +439,8 @@ class BatchPlant:
     def advance(self, rows: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray, period: float,
                 substeps: int = 1, trig: tuple[np.ndarray, np.ndarray] | None = None,
                 trig_out: tuple[np.ndarray, np.ndarray] | None = None) -> None:
-        """Advance the states ``rows`` (shape ``(7, N)``, one state per column) in place.
+        """Advance the states ``rows`` (shape ``(7, N)``, one state per column; ``(10, N)``
+        with slip) in place.
 
         ``tau_r``, ``tau_l``: ``(N,)`` torques, saturated here. ``trig``: ``(cos phi, sin phi)``
         of ``rows[2]`` if the caller has them already (they are not modified). ``trig_out``:
@@ -375,13 +453,45 @@ class BatchPlant:
         if substeps < 1:
             raise ValueError(f'substeps must be >= 1, got {substeps}')
         tau_r, tau_l = self.saturate(tau_r, tau_l)
-        self._advance_rolling(rows, tau_r, tau_l, period / substeps, substeps, trig, trig_out)
+        if self._slip is not None:
+            self._advance_slip(rows, tau_r, tau_l, period / substeps, substeps, trig_out)
+        else:
+            self._advance_rolling(rows, tau_r, tau_l, period / substeps, substeps, trig,
+                                  trig_out)
+
+    def _advance_slip(self, rows: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray, h: float,
+                      substeps: int, trig_out: tuple[np.ndarray, np.ndarray] | None) -> None:
+        """With slip: per substep, the robots that start rolling and keep their contact forces
+        within the capacities take :meth:`_advance_rolling` (eq. 12 as without slip), the
+        others :func:`dpf_sim.slip.slide` (as :class:`Plant`)."""
+        if rows.shape[0] != SLIP_STATE_SIZE:
+            raise ValueError(f'with slip the states have {SLIP_STATE_SIZE} rows, '
+                             f'got {rows.shape[0]}')
+        k = self._slip
+        assert k is not None
+        for _ in range(substeps):
+            rolling = ((rows[7] == 0.0) & (rows[8] == 0.0) & (rows[9] == 0.0)
+                       & rolling_holds(k, rows, tau_r, tau_l, ARRAY))
+            if rolling.all():
+                self._advance_rolling(rows[0:7], tau_r, tau_l, h, 1, None, None)
+                continue
+            index = np.flatnonzero(~rolling)
+            sliding = list(rows[:, index])
+            if rolling.any():
+                part = rows[0:7].copy()
+                self._advance_rolling(part, tau_r, tau_l, h, 1, None, None)
+                rows[0:7, rolling] = part[:, rolling]
+            rows[:, index] = slide(k.take(index), sliding, tau_r[index], tau_l[index], h,
+                                        ARRAY)
+        if trig_out is not None:
+            np.cos(rows[2], out=trig_out[0])
+            np.sin(rows[2], out=trig_out[1])
 
     def _advance_rolling(self, rows: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray,
                          h: float, substeps: int, trig: tuple[np.ndarray, np.ndarray] | None,
                          trig_out: tuple[np.ndarray, np.ndarray] | None) -> None:
         """``substeps`` RK4 steps of length ``h`` of eq. (12) in ``(v, w)`` (class docstring)
-        on the states ``rows``, in place."""
+        on the rolling states ``rows[0:7]``, in place."""
         mul, add, sub = np.multiply, np.add, np.subtract
         wk = self._scratch(rows.shape[1])
         v, w = wk.first[0], wk.first[1]

@@ -35,6 +35,12 @@ Value = float | np.ndarray
 
 STATE_SIZE = 7
 STATE_NAMES = ('x_c', 'y_c', 'phi', 'theta_r', 'theta_l', 'theta_r_dot', 'theta_l_dot')
+SLIP_STATE_SIZE = 10
+SLIP_STATE_NAMES = (*STATE_NAMES, 'sigma_r', 'sigma_l', 'v_lat')
+"""The state with wheel slip (``PlantOptions.slip``, :mod:`dpf_sim.slip`): the seven above
+(``theta_i'`` the wheels' own rates) and the slip speeds of the contacts, ``sigma_i`` (m/s,
+the forward speed of wheel ``i``'s contact point over the floor) and ``v_lat`` (the lateral
+speed of ``P_o``). All three zero: rolling."""
 
 
 # --- the paper's matrices ----------------------------------------------------------------------
@@ -154,6 +160,30 @@ def state_from_pose(
     return (x_o + p.d * math.cos(yaw), y_o + p.d * math.sin(yaw), yaw, 0.0, 0.0, nu_r, nu_l)
 
 
+def slip_state(x: tuple[float, ...] | np.ndarray) -> tuple[float, ...]:
+    """A state in the layout of :data:`SLIP_STATE_NAMES`: a seven-entry one rolls (zero
+    slips), a ten-entry one is returned as floats."""
+    if len(x) == STATE_SIZE:
+        return (*(float(v) for v in x), 0.0, 0.0, 0.0)
+    if len(x) == SLIP_STATE_SIZE:
+        return tuple(float(v) for v in x)
+    raise ValueError(f'a plant state has {STATE_SIZE} or {SLIP_STATE_SIZE} entries, '
+                     f'got {len(x)}')
+
+
+def chassis_twist(x: tuple[float, ...] | np.ndarray, p: RobotParams
+                  ) -> tuple[float, float, float]:
+    """Twist of base_link ``(v, v_lat, w)`` (forward, lateral speed of ``P_o``, yaw rate):
+    from the wheel rates for a seven-entry state (rolling), with the slips for a ten-entry one,
+    ``v = (r (nu_1 + nu_2) + sigma_r + sigma_l) / 2``,
+    ``w = (r (nu_1 - nu_2) + sigma_r - sigma_l) / (2 b)``."""
+    if len(x) == STATE_SIZE:
+        return forward_speed(x[5], x[6], p), 0.0, yaw_rate(x[5], x[6], p)
+    v = (p.r * (x[5] + x[6]) + x[7] + x[8]) * 0.5
+    w = (p.r * (x[5] - x[6]) + x[7] - x[8]) * (1.0 / (2.0 * p.b))
+    return v, x[9], w
+
+
 def base_pose(x: tuple[float, ...] | np.ndarray, p: RobotParams) -> tuple[float, float, float]:
     """Pose ``(x_o, y_o, yaw)`` of base_link ``P_o = P_c - d (cos phi, sin phi)``."""
     return x[0] - p.d * math.cos(x[2]), x[1] - p.d * math.sin(x[2]), x[2]
@@ -161,8 +191,19 @@ def base_pose(x: tuple[float, ...] | np.ndarray, p: RobotParams) -> tuple[float,
 
 def kinetic_energy(x: tuple[float, ...] | np.ndarray, p: RobotParams,
                    options: PlantOptions | None = None) -> float:
-    """``T = 1/2 q'^T M q' = 1/2 nu^T H nu`` (with the payload of ``options`` if any)."""
-    h11, h12, h22 = reduced_inertia_matrix(mass_properties(p, options), p)
+    """``T = 1/2 q'^T M q' = 1/2 nu^T H nu`` (with the payload of ``options`` if any).
+
+    For a state with slip (ten entries), with the chassis twist ``(u, s, w)``
+    (:func:`chassis_twist`) and the wheels' own rates ``omega_i``:
+    ``T = 1/2 m (u^2 + s^2) + s_x w s - s_y w u + 1/2 i_o w^2 + 1/2 i_w (omega_r^2 +
+    omega_l^2)`` (:func:`mass_properties`).
+    """
+    mp = mass_properties(p, options)
+    if len(x) == SLIP_STATE_SIZE:
+        u, s, w = chassis_twist(x, p)
+        return (0.5 * mp.m * (u * u + s * s) + mp.s_x * w * s - mp.s_y * w * u
+                + 0.5 * mp.i_o * w * w + 0.5 * mp.i_w * (x[5] ** 2 + x[6] ** 2))
+    h11, h12, h22 = reduced_inertia_matrix(mp, p)
     nu_r, nu_l = x[5], x[6]
     return 0.5 * (h11 * nu_r**2 + h22 * nu_l**2 + 2.0 * h12 * nu_r * nu_l)
 

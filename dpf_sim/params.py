@@ -126,6 +126,11 @@ class PlantOptions:
     ``payload_mass`` at ``(payload_x, payload_y)`` in the platform frame of ``P_o`` (base_link;
     ``x`` forward, ``y`` left), with inertia ``payload_inertia`` about its own centre: a rigid
     load on the platform (see :func:`dpf_sim.model.mass_properties`).
+    ``slip``: wheel-ground contact with the finite floor friction coefficient ``mu`` (static =
+    kinetic): a wheel rolls exactly while the force it needs stays within what its contact
+    carries (``mu`` times its normal load, :func:`dpf_sim.contact.contact_loads`) and slides
+    beyond (:mod:`dpf_sim.contact`); the state then has ten entries
+    (:data:`dpf_sim.model.SLIP_STATE_NAMES`). ``False``: exact rolling, ``mu`` unused.
     """
 
     torque_limit: float = math.inf
@@ -137,6 +142,8 @@ class PlantOptions:
     payload_x: float = 0.0
     payload_y: float = 0.0
     payload_inertia: float = 0.0
+    slip: bool = False
+    mu: float = 1.0
 
     def __post_init__(self) -> None:
         limit = as_number('torque_limit', self.torque_limit)
@@ -160,6 +167,12 @@ class PlantOptions:
         if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
             raise ValueError(f'command_delay must be an integer >= 0, got {self.command_delay!r}')
         object.__setattr__(self, 'command_delay', delay)
+        if not isinstance(self.slip, bool):
+            raise ValueError(f'slip must be true or false, got {self.slip!r}')
+        mu = check_finite('mu', self.mu)
+        if mu <= 0.0:
+            raise ValueError(f'mu must be positive, got {mu}')
+        object.__setattr__(self, 'mu', mu)
 
     @property
     def has_payload(self) -> bool:
