@@ -20,6 +20,7 @@ from dpf_control.core.law.controller import ControllerConfig
 from dpf_control.core.loop.closed_loop import Trace
 from dpf_control.core.paths.path import GeometricPath
 from dpf_sim.integrate import BatchPlant
+from dpf_sim.model import SLIP_STATE_SIZE, STATE_SIZE
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions, RobotParams
 
@@ -63,7 +64,7 @@ class BatchResult:
     """
 
     t_end: float
-    final_state: np.ndarray       # (N, 7) true plant states at t_end
+    final_state: np.ndarray       # (N, 7) true plant states at t_end; (N, 10) with slip
     segment: np.ndarray
     regime: np.ndarray            # final regime codes (REGIMES)
     finished: np.ndarray
@@ -179,7 +180,9 @@ def run_batch(
     robot counts as converged only if it is within ``converge_tolerance`` from ``t_end - hold`` on.
     ``plant_options``: one for all or one per robot; robot ``i`` applies its commands
     ``command_delay`` periods late. ``plant_changes``: ``(t, options)`` as in
-    ``closed_loop.run`` (the delays stay those of ``plant_options``).
+    ``closed_loop.run`` (the delays stay those of ``plant_options``). With slip for any robot
+    (``PlantOptions.slip``) the states have ten entries and the controllers measure the
+    chassis twist, as in ``closed_loop.run``.
     """
     poses = np.asarray(initial_poses, dtype=float)
     if poses.ndim == 1:
@@ -240,9 +243,13 @@ def run_batch(
 
     meas_noise = _Noise(_as_noise(noise, n))
 
-    # state_from_pose(x_o, y_o, yaw, p, speed=v0)
+    # state_from_pose(x_o, y_o, yaw, p, speed=v0); with slip the three slips, zero (rolling)
+    slips = any(o.slip for o in olist) or any(
+        o.slip for _, new in plant_changes
+        for o in ([new] if isinstance(new, PlantOptions) else new))
+    size = SLIP_STATE_SIZE if slips else STATE_SIZE
     x_o0, y_o0, yaw0 = poses[:, 0], poses[:, 1], poses[:, 2]
-    rows = np.empty((7, n))
+    rows = np.zeros((size, n)) if slips else np.empty((7, n))
     rows[0] = x_o0 + d_p * np.cos(yaw0)
     rows[1] = y_o0 + d_p * np.sin(yaw0)
     rows[2] = yaw0
@@ -259,7 +266,8 @@ def run_batch(
     hist = {name: np.empty((steps, len(rec))) for name in (
         't', 'x', 'y', 'yaw', 'v', 'w', 'tau_r', 'tau_l', 'h1', 'h1_dot', 'segment', 'det',
         'finished', 'x_ref', 'y_ref', 'regime')}
-    hist_states = np.empty((steps, len(rec), 7))
+    hist_states = np.empty((steps, len(rec), size))
+    inv_2b = _robot_column([1.0 / (2.0 * p.b) for p in used])
 
     last_bad = np.full(n, -1)
     sum_sq = np.zeros(n)
@@ -278,13 +286,19 @@ def run_batch(
             while changes and changes[0][0] <= t + 1e-9:
                 new = changes.pop(0)[1]
                 plant.set_options(new if isinstance(new, PlantOptions) else list(new))
+                if slips:   # a robot without slip from now on rolls on at its wheel rates
+                    rows[7:10, [not o.slip for o in plant.option_list]] = 0.0
             phi = rows[2]
             np.sin(phi, out=sn)
             np.cos(phi, out=cs)
             x_o = rows[0] - d_p * cs
             y_o = rows[1] - d_p * sn
-            v = hr_p * (rows[5] + rows[6])
-            w = c_p * (rows[5] - rows[6])
+            if slips:   # the chassis (odometry), not the wheels (model.chassis_twist)
+                v = (r_p * (rows[5] + rows[6]) + rows[7] + rows[8]) * 0.5
+                w = (r_p * (rows[5] - rows[6]) + rows[7] - rows[8]) * inv_2b
+            else:
+                v = hr_p * (rows[5] + rows[6])
+                w = c_p * (rows[5] - rows[6])
             m_x, m_y, m_yaw, m_v, m_w = x_o, y_o, phi, v, w
             trig: tuple[Array, Array] | None = (cs, sn)
             if meas_noise.enabled:

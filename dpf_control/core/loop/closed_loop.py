@@ -16,7 +16,16 @@ from dpf_control.core.law.controller import ControllerConfig
 from dpf_control.core.modes import make_controller
 from dpf_control.core.paths.path import GeometricPath
 from dpf_sim.integrate import Plant
-from dpf_sim.model import base_pose, forward_speed, state_from_pose, yaw_rate
+from dpf_sim.model import (
+    SLIP_STATE_SIZE,
+    STATE_SIZE,
+    base_pose,
+    chassis_twist,
+    forward_speed,
+    slip_state,
+    state_from_pose,
+    yaw_rate,
+)
 from dpf_sim.noise import Measurement, MeasurementNoise, NoiseOptions
 from dpf_sim.params import CommandDelay, PlantOptions, RobotParams
 
@@ -51,7 +60,7 @@ class Trace:
     regime: list[str]
     det_phi: np.ndarray
     finished: np.ndarray
-    states: np.ndarray     # (n, 7) true plant states
+    states: np.ndarray     # (n, 7) true plant states; (n, 10) with slip (zero slips: rolling)
     x_ref: np.ndarray
     y_ref: np.ndarray
 
@@ -75,7 +84,9 @@ def run(
 
     The plant applies each command ``plant_options.command_delay`` periods late;
     ``plant_changes``: ``(t, options)`` pairs, the plant's options from the first step at or
-    after ``t`` on (a payload put on while moving); their delays are ignored.
+    after ``t`` on (a payload put on while moving); their delays are ignored. With slip
+    (``PlantOptions.slip``), the controller measures the chassis (its twist, as the odometry
+    of a simulator) and the wheels' own rates and angles (as its joint states).
     """
     config = config or ControllerConfig()
     params = plant_params or config.model
@@ -85,22 +96,29 @@ def run(
     ctl = make_controller(config)
     meas_noise = MeasurementNoise(noise or NoiseOptions())
     x = state_from_pose(*initial_pose, params, speed=initial_speed)
+    slips = plant.options.slip or any(o.slip for _, o in changes)
+    if plant.options.slip:
+        x = slip_state(x)
     ctl.set_path(path, *initial_pose)
     speed = desired_speed if callable(desired_speed) else (lambda _t, s=desired_speed: s)
     n = round(duration / period) + 1
     rows = []
-    states = np.empty((n, 7))
+    states = np.zeros((n, SLIP_STATE_SIZE if slips else STATE_SIZE))
     for k in range(n):
         t = k * period
         while changes and changes[0][0] <= t + 1e-9:
             plant.set_options(changes.pop(0)[1])
+            x = slip_state(x) if plant.options.slip else x[:STATE_SIZE]
         xo, yo, yaw = base_pose(x, params)
-        v, w = forward_speed(x[5], x[6], params), yaw_rate(x[5], x[6], params)
+        if slips:   # the chassis (odometry), which differs from the wheels while they slide
+            v, _, w = chassis_twist(x, params)
+        else:
+            v, w = forward_speed(x[5], x[6], params), yaw_rate(x[5], x[6], params)
         m = meas_noise.apply(Measurement(xo, yo, yaw, v, w, (x[3], x[4]), (x[5], x[6])))
         out = ctl.step(t, m.x, m.y, m.yaw, m.linear, m.angular, speed(t))
         rows.append((t, xo, yo, yaw, v, w, out.tau_r, out.tau_l, out.h1, out.h1_dot,
                      out.segment, out.det_phi, out.finished, out.x_ref, out.y_ref, out.regime))
-        states[k] = x
+        states[k, :len(x)] = x
         x = plant.step(x, delay.push((out.tau_r, out.tau_l)), period, substeps)
     cols = list(zip(*rows, strict=True))
     arr = [np.asarray(c, dtype=float) for c in cols[:15]]
