@@ -54,6 +54,12 @@
       payload_y: 0.0
       # payload inertia about its own vertical axis (kg m^2); [0, 100000]
       payload_inertia: 0.0
+      # wheel slip: the wheels roll while their contacts carry the force needed (mu times
+      # the normal load) and slide beyond; false: exact rolling; read-only
+      slip: false
+      # floor friction coefficient with plant.slip (static = kinetic), > 0; settable while
+      # moving (a floor that changes); [0, 100]
+      mu: 1.0
     # base_link pose [x, y, yaw] (m, m, rad) at start and ~/reset
     initial_pose: [0.0, 0.0, 0.0]
     # forward speed of P_o (m/s) at start and ~/reset; [-100, 100]

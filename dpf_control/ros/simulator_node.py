@@ -128,7 +128,7 @@ DIVERGED = 1e100
 """A state component this large (or non-finite) means the integration blew up."""
 
 PLANT_EFFECTS = ('wheel_friction', 'coulomb_friction', 'coulomb_speed', 'command_delay',
-                 'payload_mass', 'payload_x', 'payload_y', 'payload_inertia')
+                 'payload_mass', 'payload_x', 'payload_y', 'payload_inertia', 'slip', 'mu')
 """The ``plant.*`` parameters that are :class:`PlantOptions` fields of the same name."""
 
 @dataclass(frozen=True)

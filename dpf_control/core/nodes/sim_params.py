@@ -67,6 +67,11 @@ SIM_SPECS: tuple[ParamSpec, ...] = (
               -100.0, 100.0),
     ParamSpec('plant.payload_inertia', _PLANT.payload_inertia,
               'payload inertia about its own vertical axis (kg m^2)', 0.0, 1e5),
+    ParamSpec('plant.slip', _PLANT.slip, 'wheel slip: the wheels roll while their contacts '
+              'carry the force needed (mu times the normal load) and slide beyond; false: '
+              'exact rolling', read_only=True),
+    ParamSpec('plant.mu', _PLANT.mu, 'floor friction coefficient with plant.slip (static = '
+              'kinetic), > 0; settable while moving (a floor that changes)', 0.0, 100.0),
     ParamSpec('initial_pose', [0.0, 0.0, 0.0],
               'base_link pose [x, y, yaw] (m, m, rad) at start and ~/reset'),
     ParamSpec('initial_speed', 0.0, 'forward speed of P_o (m/s) at start and ~/reset',
