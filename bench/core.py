@@ -5,6 +5,9 @@
   the same run (target: at most 2x).
 * ``core.batch_plant.nN``: :meth:`~dpf_sim.integrate.BatchPlant.step` robot-steps/s for
   ``N = 1, 100, 1000, 10000`` driving robots (target: 1e7 at ``N = 10000``).
+* ``core.plant.step.slip``, ``core.plant.step.slip_sliding``, ``core.batch_plant.slip.nN``,
+  ``core.batch_plant.slip_sliding.nN``: the same with wheel slip on, rolling (``mu`` 1) and
+  sliding (``mu`` 0.3, torques beyond traction), against slip off in the same run.
 * ``core.controller.step``: :meth:`dpf_control.core.law.controller.Controller.step` per control
   step on a line-and-arc path with the default (robust) law, replaying the measurements of a
   closed-loop run (median, p99; target median <= 20 us), against the paper's law
@@ -42,7 +45,7 @@ from dpf_control.core.paths.geometry import Arc, Line
 from dpf_control.core.paths.path import GeometricPath
 from dpf_control.core.paths.pathspec import parse_spec_text
 from dpf_sim.integrate import BatchPlant, Plant
-from dpf_sim.model import reduced_inertia, state_from_pose
+from dpf_sim.model import reduced_inertia, slip_state, state_from_pose
 from dpf_sim.params import PlantOptions, RobotParams
 
 __all__ = ['BENCHMARKS', 'make_reference']
@@ -157,12 +160,14 @@ def sincos_rows() -> list[Row]:
     return rows
 
 
-def _batch_plant_rate(n: int, repeats: int = 7) -> tuple[float, int]:
+def _batch_plant_rate(n: int, repeats: int = 7, options: PlantOptions | None = None,
+                      torque: tuple[float, float] = (-2.0, 2.0), number: int = 0
+                      ) -> tuple[float, int]:
     """Median robot-steps/s of ``BatchPlant.step`` chained over ``number`` steps."""
-    plant = BatchPlant(P)
+    plant = BatchPlant(P, options)
     x0 = _driving_states(n)
-    tau = np.random.default_rng(1).uniform(-2.0, 2.0, (n, 2))
-    number = {1: 300, 100: 300, 1000: 200}.get(n, 40)
+    tau = np.random.default_rng(1).uniform(*torque, (n, 2))
+    number = number or {1: 300, 100: 300, 1000: 200}.get(n, 40)
     times = []
     for _ in range(repeats):
         x = x0
@@ -181,6 +186,45 @@ def batch_plant_rows() -> list[Row]:
         rows.append(Row(f'core.batch_plant.n{n}', rate, 'robot-steps/s', None,
                         '>= 1e7' if target else '', (rate >= 1e7) if target else None,
                         f'RK4 1 substep, median of 7 x {number} steps'))
+    return rows
+
+
+def slip_rows() -> list[Row]:
+    """Plant steps with wheel slip, against slip off in the same run: rolling (``mu`` 1, the
+    torque of ``core.plant.step``: the rolling check, then the same RK4) and sliding (``mu``
+    0.3, wheels spinning and the chassis sliding sideways: the hybrid integration)."""
+    off, rolling = Plant(P), Plant(P, PlantOptions(slip=True))
+    sliding = Plant(P, PlantOptions(slip=True, mu=0.3))
+    x = state_from_pose(1.0, 2.0, 0.3, P, speed=2.0, yaw_rate=2.0)
+    x_slip = slip_state(x)
+    assert rolling.step(x_slip, (2.0, -1.0), PERIOD)[:7] == off.step(x, (2.0, -1.0), PERIOD)
+    x_slide = sliding.step(x_slip, (20.0, 8.0), PERIOD)
+    assert all(v != 0.0 for v in x_slide[7:])
+
+    runs = {'off': lambda: off.step(x, (2.0, -1.0), PERIOD),
+            'rolling': lambda: rolling.step(x_slip, (2.0, -1.0), PERIOD),
+            'sliding': lambda: sliding.step(x_slide, (20.0, 8.0), PERIOD)}
+    times: dict[str, list[float]] = {name: [] for name in runs}
+    for _ in range(5):  # interleaved, so that load on the machine hits all alike
+        for name, run in runs.items():
+            times[name] += per_call(run, 2000 if name == 'sliding' else 10_000, 1)
+    us = {name: statistics.median(t) * 1e6 for name, t in times.items()}
+    rows = [Row('core.plant.step.slip', us['rolling'], 'us', us['off'], '', None,
+                'one robot rolling with slip on (mu 1), RK4 1 substep; baseline: slip off'),
+            Row('core.plant.step.slip_sliding', us['sliding'], 'us', us['off'], '', None,
+                'one robot sliding (mu 0.3, 20/8 N m: wheels spin, lateral slide); '
+                'baseline: slip off')]
+    for n in (1000, 10_000):
+        number = 100 if n == 1000 else 20
+        base, _ = _batch_plant_rate(n, 5, number=number)
+        grip, _ = _batch_plant_rate(n, 5, PlantOptions(slip=True, mu=10.0), number=number)
+        slide, _ = _batch_plant_rate(n, 5, PlantOptions(slip=True, mu=0.3), (10.0, 20.0),
+                                     number // 4)
+        rows += [Row(f'core.batch_plant.slip.n{n}', grip, 'robot-steps/s', base, '', None,
+                     f'slip on, mu 10: all rolling; median of 5 x {number}; baseline: slip off'),
+                 Row(f'core.batch_plant.slip_sliding.n{n}', slide, 'robot-steps/s', base, '',
+                     None, f'slip on, mu 0.3, 10-20 N m: all sliding; median of 5 x '
+                     f'{number // 4}; baseline: slip off')]
     return rows
 
 
@@ -286,5 +330,5 @@ def speed_plan_rows() -> list[Row]:
                 f'plan_speed for that {path.length:.1f} m path, 0.05 m grid (per path change)')]
 
 
-BENCHMARKS = (plant_rows, sincos_rows, batch_plant_rows, controller_rows, speed_plan_rows,
-              sweep_rows)
+BENCHMARKS = (plant_rows, sincos_rows, batch_plant_rows, slip_rows, controller_rows,
+              speed_plan_rows, sweep_rows)

@@ -260,38 +260,61 @@ def rk4(k: SlipConstants, mode: Mode, state: Sequence[Value], tau_r: Value, tau_
             for y, d1, d2, d3, d4 in zip(state, k1, k2, k3, k4, strict=True)]
 
 
+def _event_step(k: SlipConstants, st: list[Value], tau_r: Value, tau_l: Value, left: Value,
+                locate: bool, ops: Any) -> tuple[list[Value], Value]:
+    """One step over the time ``left`` in the mode at ``st``; with ``locate``, cut at the
+    first slip reversal, that slip set to zero. Returns the new state and the time used."""
+    wh = ops.where
+    mode = solve_mode(k, st, tau_r, tau_l, ops)
+    new = rk4(k, mode, st, tau_r, tau_l, left, ops)
+    if not locate:
+        return new, left
+    before, after = st[7:10], new[7:10]
+    cross = [(s0 != 0.0) & (s0 * s1 <= 0.0) for s0, s1 in zip(before, after, strict=True)]
+    crossed = cross[0] | cross[1] | cross[2]
+    if not ops.any(crossed):
+        return new, left
+    theta = [wh(c, s0 / wh(c, s0 - s1, 1.0), 2.0)
+             for c, s0, s1 in zip(cross, before, after, strict=True)]
+    used = wh(crossed, ops.minimum(ops.minimum(theta[0], theta[1]), theta[2]) * left, left)
+    redo = rk4(k, mode, st, tau_r, tau_l, used, ops)
+    new = [wh(crossed, a, b) for a, b in zip(redo, new, strict=True)]
+    first = _first(*cross, *(-t for t in theta), ops)
+    inv_r = 1.0 / k.r
+    new[5] = wh(first[0], new[5] + new[7] * inv_r, new[5])   # the residual into the wheel
+    new[6] = wh(first[1], new[6] + new[8] * inv_r, new[6])
+    for j in range(3):
+        new[7 + j] = wh(first[j], 0.0, new[7 + j])
+    return new, used
+
+
 def slide(k: SlipConstants, state: Sequence[Value], tau_r: Value, tau_l: Value, h: float,
           ops: Any) -> list[Value]:
     """Advance the ten-entry ``state`` by one substep ``h`` with the torques held, locating
-    the slip reversals (module docstring). Returns the new state."""
-    wh = ops.where
+    the slip reversals (module docstring). Returns the new state. With arrays, each step
+    works on the robots with time left only (the same operations for each robot)."""
     st = list(state)
-    left = h + 0.0 * st[9]                  # time left in the substep, per robot
+    if ops is FLOAT:
+        left = h
+        for event in range(MAX_EVENTS):
+            if not left > 0.0:
+                break
+            st, used = _event_step(k, st, tau_r, tau_l, left, event < MAX_EVENTS - 1, ops)
+            left = left - used
+        return st
+    index = np.arange(len(st[0]))
+    left = np.full(len(index), h)
     for event in range(MAX_EVENTS):
-        active = left > 0.0
-        if not ops.any(active):
-            break
-        mode = solve_mode(k, st, tau_r, tau_l, ops)
-        new = rk4(k, mode, st, tau_r, tau_l, left, ops)
-        used = left
-        if event < MAX_EVENTS - 1:
-            before, after = st[7:10], new[7:10]
-            cross = [active & (s0 != 0.0) & (s0 * s1 <= 0.0)
-                     for s0, s1 in zip(before, after, strict=True)]
-            crossed = cross[0] | cross[1] | cross[2]
-            if ops.any(crossed):
-                theta = [wh(c, s0 / wh(c, s0 - s1, 1.0), 2.0)
-                         for c, s0, s1 in zip(cross, before, after, strict=True)]
-                used = wh(crossed, ops.minimum(ops.minimum(theta[0], theta[1]), theta[2])
-                          * left, left)
-                redo = rk4(k, mode, st, tau_r, tau_l, used, ops)
-                new = [wh(crossed, a, b) for a, b in zip(redo, new, strict=True)]
-                first = _first(*cross, *(-t for t in theta), ops)
-                inv_r = 1.0 / k.r
-                new[5] = wh(first[0], new[5] + new[7] * inv_r, new[5])
-                new[6] = wh(first[1], new[6] + new[8] * inv_r, new[6])
-                for j in range(3):
-                    new[7 + j] = wh(first[j], 0.0, new[7 + j])
-        st = [wh(active, a, b) for a, b in zip(new, st, strict=True)]
-        left = wh(active, left - used, 0.0)
+        if event:
+            keep = left > 0.0
+            index, left = index[keep], left[keep]
+            if not len(index):
+                break
+        part = [a[index] for a in st]
+        k_part = k.take(index) if event else k
+        tau_part = (tau_r[index], tau_l[index]) if event else (tau_r, tau_l)
+        new, used = _event_step(k_part, part, *tau_part, left, event < MAX_EVENTS - 1, ops)
+        for a, b in zip(st, new, strict=True):
+            a[index] = b
+        left = left - used
     return st
