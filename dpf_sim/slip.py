@@ -28,9 +28,9 @@ answer is unique.
 
 **Integration** (:func:`slide`, used by :class:`~dpf_sim.integrate.Plant` and
 :class:`~dpf_sim.integrate.BatchPlant` per substep). A substep that starts rolling with all
-three forces within their capacities is today's RK4 of eq. (12), bit for bit. Otherwise the
-substep is integrated by RK4 on the ten-entry state with the mode (which directions stick,
-the kinetic forces) fixed, the stuck forces solved at every stage; when a sliding
+three forces within their capacities is the RK4 of eq. (12) without slip, bit for bit.
+Otherwise the substep is integrated by RK4 on the ten-entry state with the mode (which
+directions stick, the kinetic forces) fixed, the stuck forces solved at every stage; when a sliding
 direction's slip changes sign in the step, the step is redone to the crossing (linear in the
 slip, a quadratic residual), that slip is set to exactly zero (a wheel's residual goes into its
 rate, the chassis keeping its twist), and the rest of the substep starts from a new mode: the
@@ -39,8 +39,8 @@ direction sticks if the force it needs fits, else slides the other way. At most
 each substep and after each crossing.
 
 Everything here is written once for plain floats (one robot, :data:`FLOAT`) and numpy arrays
-(a batch, :data:`ARRAY`), with the same operations in the same order: the two give the same
-bits.
+(a batch, :data:`ARRAY`), with the same operations in the same order (numpy's and ``math``'s
+sines may differ in the last bit).
 """
 
 from __future__ import annotations

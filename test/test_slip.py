@@ -120,22 +120,22 @@ def test_rolling_dynamics_of_the_slip_model_are_eq12() -> None:
             mode = solve_mode(k, state, *tau, FLOAT)
             assert (mode.stick_r, mode.stick_l, mode.stick_t) == (True, True, True)
             ours = derivative(k, mode, state, *tau, FLOAT)
-            today = rolling.derivative(x, *tau)
-            assert np.allclose(ours[:7], today, rtol=1e-12, atol=1e-12)
+            eq12 = rolling.derivative(x, *tau)
+            assert np.allclose(ours[:7], eq12, rtol=1e-12, atol=1e-12)
             assert ours[7:] == [0.0, 0.0, 0.0]
 
 
 @pytest.mark.parametrize('options', [PlantOptions(),
                                      PlantOptions(wheel_friction=0.2, coulomb_friction=0.5,
                                                   torque_limit=30.0, **PAYLOAD)])
-def test_with_a_large_mu_the_plant_is_todays_plant(options: PlantOptions) -> None:
+def test_with_a_large_mu_the_plant_is_the_rolling_plant(options: PlantOptions) -> None:
     """Slip on with ``mu = 1e6`` against slip off: the same run to 1e-9 m (in fact to the
-    bit: every substep rolls, and rolling is today's RK4), the slips stay zero."""
-    today, slipping = Plant(P, options), Plant(P, PlantOptions(**{**options.__dict__,
-                                                                  'slip': True, 'mu': 1e6}))
+    bit: every substep rolls, and rolling is the RK4 without slip), the slips stay zero."""
+    rolling, slipping = Plant(P, options), Plant(P, PlantOptions(**{**options.__dict__,
+                                                                    'slip': True, 'mu': 1e6}))
     x = y = _moving()
     for tau in _torques(1000, 60.0):
-        x = today.step(x, tau, 0.01, 2)
+        x = rolling.step(x, tau, 0.01, 2)
         y = slipping.step(y, tau, 0.01, 2)
     assert max(abs(a - b) for a, b in zip(x, y[:7], strict=True)) <= 1e-9
     assert y[7:] == (0.0, 0.0, 0.0)
