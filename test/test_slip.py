@@ -125,6 +125,21 @@ def test_rolling_dynamics_of_the_slip_model_are_eq12() -> None:
             assert ours[7:] == [0.0, 0.0, 0.0]
 
 
+def test_kinetic_energy_of_a_rolling_slip_state_is_the_reduced_one() -> None:
+    """``1/2 m (u^2 + s^2) + s_x w s - s_y w u + 1/2 i_o w^2 + 1/2 i_w |omega|^2`` with zero
+    slips is ``1/2 nu^T H nu``; a lateral slide adds its own energy."""
+    options = PlantOptions(**PAYLOAD)
+    x = _moving(speed=1.3, yaw_rate=-0.7)
+    rolling = model.kinetic_energy(x, P, options)
+    assert model.kinetic_energy(model.slip_state(x), P, options) == pytest.approx(rolling,
+                                                                                rel=1e-14)
+    drifting = (*x, 0.0, 0.0, 0.5)
+    mp = model.mass_properties(P, options)
+    extra = 0.5 * mp.m * 0.25 + mp.s_x * model.yaw_rate(x[5], x[6], P) * 0.5
+    assert model.kinetic_energy(drifting, P, options) == pytest.approx(rolling + extra,
+                                                                       rel=1e-14)
+
+
 @pytest.mark.parametrize('options', [PlantOptions(),
                                      PlantOptions(wheel_friction=0.2, coulomb_friction=0.5,
                                                   torque_limit=30.0, **PAYLOAD)])
