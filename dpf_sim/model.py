@@ -164,9 +164,9 @@ def slip_state(x: tuple[float, ...] | np.ndarray) -> tuple[float, ...]:
     """A state in the layout of :data:`SLIP_STATE_NAMES`: a seven-entry one rolls (zero
     slips), a ten-entry one is returned as floats."""
     if len(x) == STATE_SIZE:
-        return (*(float(v) for v in x), 0.0, 0.0, 0.0)
+        return (*map(float, x), 0.0, 0.0, 0.0)
     if len(x) == SLIP_STATE_SIZE:
-        return tuple(float(v) for v in x)
+        return tuple(map(float, x))
     raise ValueError(f'a plant state has {STATE_SIZE} or {SLIP_STATE_SIZE} entries, '
                      f'got {len(x)}')
 

@@ -106,9 +106,8 @@ def free_motion(k: SlipConstants, state: Sequence[Value], tau_r: Value, tau_l: V
     du = k.g00 * q1 + k.g01 * q2 + k.g02 * q3
     ds = k.g01 * q1 + k.g11 * q2 + k.g12 * q3
     dw = k.g02 * q1 + k.g12 * q2 + k.g22 * q3
-    r_iw = r * k.inv_iw
-    return Free(u=u, w=w, t_r=t_r, t_l=t_l, a_r=du + k.b * dw - r_iw * t_r,
-                a_l=du - k.b * dw - r_iw * t_l, a_t=ds)
+    r_iw, bdw = r * k.inv_iw, k.b * dw
+    return Free(u, w, t_r, t_l, du + bdw - r_iw * t_r, du - bdw - r_iw * t_l, ds)
 
 
 def rolling_holds(k: SlipConstants, state: Sequence[Value], tau_r: Value, tau_l: Value,
