@@ -24,7 +24,7 @@ times each; a value is the median of ``WINDOWS`` windows of ``WINDOW`` s).
   recorder subscribed to every topic over DDS. ``ros.recorder.subscribed.*``: the latter's
   losses and slow-down, against the slow-down that no-op raw subscriptions to the same topics
   cause (the floor: rclpy's delivery alone).
-- ``ros.mcap_write``: :class:`~dpf_control.bags.bag.BagRecorder` writing pre-serialised Odometry
+- ``ros.mcap_write``: :class:`~dpf_control.bags.writer.BagRecorder` writing pre-serialised Odometry
   bytes (in batches, as the recorder does, and one by one; ``.zstd``, ``.lz4``: in batches
   with compressed chunks), against rosbags' ``Writer`` alone.
 - ``ros.bag_info``: ``dpf_bag info``'s reading of a 200k-message bag from its summary,
@@ -644,7 +644,8 @@ def mcap_write(n: int = 50_000) -> list[Row]:
     batches with zstd and lz4 chunk compression."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from dpf_control.bags.bag import BagRecorder, jazzy_typestore
+    from dpf_control.bags.typestore import jazzy_typestore
+    from dpf_control.bags.writer import BagRecorder
     from dpf_control.ros.recorder import DEFAULT_BATCH
 
     variants = _odom_variants()
@@ -712,8 +713,9 @@ def bag_info(n: int = 200_000) -> list[Row]:
     """``dpf_bag info``'s reading (:func:`~dpf_control.bags.bag_summary.describe_bag`, summary
     section only) of a bag of ``n`` Odometry, against the scan it falls back to without a
     summary (every record read)."""
-    from dpf_control.bags.bag import BagRecorder, mcap_path
     from dpf_control.bags.bag_summary import describe_bag
+    from dpf_control.bags.metadata import mcap_path
+    from dpf_control.bags.writer import BagRecorder
 
     data = _odom_bytes()
     with tempfile.TemporaryDirectory(prefix='dpf_bench_') as tmp:
@@ -744,7 +746,8 @@ def bag_info(n: int = 200_000) -> list[Row]:
 # --- replay ---------------------------------------------------------------------------------
 
 def _write_odom_bag(path: Path, n: int) -> None:
-    from dpf_control.bags.bag import BagRecorder, make_qos
+    from dpf_control.bags.bag_qos import make_qos
+    from dpf_control.bags.writer import BagRecorder
 
     data = _odom_bytes()
     step = 1_000_000_000 // BAG_RATE

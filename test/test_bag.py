@@ -1,4 +1,5 @@
-"""dpf_control.bags.bag: write, read back (rosbags and mcap), chunking, recovery. No ROS graph."""
+"""dpf_control.bags writer, reader and recovery: write, read back (rosbags and mcap), chunking,
+recovery. No ROS graph."""
 
 from __future__ import annotations
 
@@ -13,18 +14,13 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from dpf_control.bags import topics as tp
-from dpf_control.bags.bag import (
-    BagError,
-    BagRecorder,
-    bag_info,
-    bag_topics,
-    jazzy_typestore,
-    make_qos,
-    mcap_path,
-    read_deserialized,
-    read_messages,
-    recover_bag,
-)
+from dpf_control.bags.bag_qos import make_qos
+from dpf_control.bags.errors import BagError
+from dpf_control.bags.metadata import mcap_path
+from dpf_control.bags.reader import bag_info, bag_topics, read_deserialized, read_messages
+from dpf_control.bags.recovery import recover_bag
+from dpf_control.bags.typestore import jazzy_typestore
+from dpf_control.bags.writer import BagRecorder
 
 N = SimpleNamespace(**{k: v.full_name() for k, v in vars(tp).items()
                      if isinstance(v, tp.TopicSpec)})

@@ -17,8 +17,9 @@ from types import SimpleNamespace
 import pytest
 
 from dpf_control.bags import topics as tp
-from dpf_control.bags.bag import BagRecorder, make_qos
+from dpf_control.bags.bag_qos import make_qos
 from dpf_control.bags.bag_summary import describe_bag
+from dpf_control.bags.writer import BagRecorder
 
 N = SimpleNamespace(**{k: v.full_name() for k, v in vars(tp).items()
                      if isinstance(v, tp.TopicSpec)})
@@ -299,7 +300,7 @@ def test_dpf_bag_passes_every_option_through(monkeypatch: pytest.MonkeyPatch,
 def test_info_of_a_sqlite3_bag(tmp_path: Path) -> None:
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from dpf_control.bags.bag import jazzy_typestore
+    from dpf_control.bags.typestore import jazzy_typestore
 
     store = jazzy_typestore()
     bag = tmp_path / 'sql'

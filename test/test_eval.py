@@ -419,7 +419,7 @@ def test_fast_decoders_give_exactly_the_typed_result(trace: Trace, tmp_path: FsP
 
 
 def test_read_run_opens_the_bag_once(bag: FsPath, monkeypatch: pytest.MonkeyPatch) -> None:
-    import dpf_control.bags.bag as bag_module
+    import dpf_control.bags.reader as bag_module
 
     opened: list[object] = []
     original = bag_module._open_reader

@@ -139,7 +139,7 @@ def test_a_namespaced_run_records_and_evaluates_under_the_namespace(tmp_path,
 
     from dpf_control.analysis.runlog import RunLogError, read_run
     from dpf_control.analysis.scenario import load_runs
-    from dpf_control.bags.bag import bag_info
+    from dpf_control.bags.reader import bag_info
     from dpf_control.ros.runner import run_scenario
     from dpf_control.tools.evaluate import evaluate
 
@@ -167,7 +167,7 @@ def test_a_namespaced_run_records_and_evaluates_under_the_namespace(tmp_path,
 
 def test_eval_refuses_a_bag_with_two_robots_without_a_namespace(tmp_path) -> None:
     from dpf_control.analysis.runlog import RunLogError, read_run
-    from dpf_control.bags.bag import BagRecorder
+    from dpf_control.bags.writer import BagRecorder
     from dpf_control.tools.evaluate import main as eval_main
 
     with BagRecorder(tmp_path / 'two') as rec:
@@ -184,7 +184,7 @@ def test_run_and_demo_take_a_namespace(tmp_path, monkeypatch, capsys) -> None:
     from conftest import DOMAIN_ID
     from test_run import SCENARIO
 
-    from dpf_control.bags.bag import bag_info
+    from dpf_control.bags.reader import bag_info
     from dpf_control.tools import demo
     from dpf_control.tools import run as run_cli
 

@@ -19,7 +19,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 
 from dpf_control.bags import topics as tp
-from dpf_control.bags.bag import BagError, bag_info, jazzy_typestore, mcap_path, read_messages
+from dpf_control.bags.errors import BagError
+from dpf_control.bags.metadata import mcap_path
+from dpf_control.bags.reader import bag_info, read_messages
+from dpf_control.bags.typestore import jazzy_typestore
 from dpf_control.ros.qos import qos_profile
 from dpf_control.ros.recorder import RecorderNode, clock_ns
 from dpf_control.ros.rosutil import message_class, spin_until
@@ -647,7 +650,8 @@ class _FullDisk:
 def test_full_disk_stops_the_recording_with_one_error(ros_context, executor, tmp_path):
     from std_msgs.msg import Float64
 
-    from dpf_control.bags.bag import BagError, recover_bag
+    from dpf_control.bags.errors import BagError
+    from dpf_control.bags.recovery import recover_bag
 
     bag = tmp_path / 'bag'
     recorder = RecorderNode(bag, [N.DESIRED_SPEED], time_source='wall', chunk_size=256,

@@ -15,7 +15,9 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 
 from dpf_control.bags import topics as tp
-from dpf_control.bags.bag import BagRecorder, make_qos, read_messages
+from dpf_control.bags.bag_qos import make_qos
+from dpf_control.bags.reader import read_messages
+from dpf_control.bags.writer import BagRecorder
 from dpf_control.ros.player import Player
 from dpf_control.ros.qos import qos_profile
 from dpf_control.ros.rosutil import call_service, message_class, spin_until

@@ -9,7 +9,7 @@ from std_msgs.msg import Float64MultiArray
 
 from dpf_control.analysis.scenario import load_runs
 from dpf_control.bags import cdr
-from dpf_control.bags.bag import read_deserialized
+from dpf_control.bags.reader import read_deserialized
 from dpf_control.ros.controller_node import ControllerNode
 from dpf_control.ros.player import Player
 from dpf_control.ros.rosutil import spin_until

@@ -17,7 +17,9 @@ import pytest
 import yaml
 from processes import alive, children_of, wait_for
 
-from dpf_control.bags.bag import bag_info, mcap_path, recover_bag
+from dpf_control.bags.metadata import mcap_path
+from dpf_control.bags.reader import bag_info
+from dpf_control.bags.recovery import recover_bag
 
 pytestmark = pytest.mark.ros
 

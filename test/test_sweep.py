@@ -257,7 +257,7 @@ def test_sweep_agrees_with_single_runs_of_the_ros_loop(tmp_path) -> None:
 
     from dpf_control.analysis.scenario import load_runs
     from dpf_control.analysis.sweep import SweepSpec, run_sweep
-    from dpf_control.bags.bag import read_deserialized
+    from dpf_control.bags.reader import read_deserialized
     from dpf_control.core.paths.pathspec import parse_spec_text
     from dpf_control.ros.runner import run_scenario
 

@@ -2,7 +2,7 @@
 
 The bag is a rosbag2 directory (``metadata.yaml`` and MCAP or sqlite3 storage), recorded by
 ``dpf_record`` or by other tools (``ros2 bag record``); messages are decoded with the
-definitions stored in the bag, else those of ROS 2 Jazzy (via :mod:`dpf_control.bags.bag`). The
+definitions stored in the bag, else those of ROS 2 Jazzy (via :mod:`dpf_control.bags.reader`). The
 bag is opened once. ``odom``, ``wheel_torques`` and ``joint_states``, most of a run's
 messages, are read with the package's own CDR decoders (:mod:`dpf_control.bags.cdr`) when the bag
 stores the standard definition of their type (the same numbers as rosbags' typed decoding,
@@ -65,13 +65,14 @@ import numpy as np
 from dpf_control.analysis.metrics import RunMetrics, RunSeries, Tolerances, run_series, summarize
 from dpf_control.bags import controller_state
 from dpf_control.bags import topics as tp
-from dpf_control.bags.bag import BagError, BagReader, BagTopic
 from dpf_control.bags.cdr import (
     CdrError,
     decode_float64_array,
     decode_joint_state,
     decode_odometry,
 )
+from dpf_control.bags.errors import BagError
+from dpf_control.bags.reader import BagReader, BagTopic
 from dpf_control.bags.topics import (
     CONTROLLER_STATE,
     DESIRED_SPEED,

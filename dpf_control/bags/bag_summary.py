@@ -25,22 +25,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from dpf_control.bags.bag import (
+from dpf_control.bags.bag_qos import qos_from_dicts, qos_to_dict
+from dpf_control.bags.errors import BagError, damaged
+from dpf_control.bags.metadata import (
+    MCAP_MAGIC,
     TIME_SOURCE_KEY,
     WALL_END_KEY,
     WALL_START_KEY,
-    BagError,
-    damaged,
-    load_yaml,
     mcap_files,
-    qos_from_dicts,
-    qos_to_dict,
+    read_metadata,
 )
 
 __all__ = ['BagDescription', 'FileDescription', 'TopicDescription', 'describe_bag',
-           'format_description']
+           'format_counts', 'format_description']
 
 SIM_BEFORE_NS = 10**18
 """A bag that does not say its time base and ends before this stamp (2001) is in sim time."""
@@ -156,19 +153,6 @@ class BagDescription:
         }
 
 
-def _metadata(path: Path) -> dict[str, Any]:
-    try:
-        doc = load_yaml((path / 'metadata.yaml').read_text(encoding='utf-8'))
-    except FileNotFoundError:
-        return {}
-    except (OSError, yaml.YAMLError, UnicodeDecodeError) as err:
-        raise BagError(f'{path / "metadata.yaml"} is unreadable: {err}') from err
-    info = doc.get('rosbag2_bagfile_information') if isinstance(doc, dict) else None
-    if not isinstance(info, dict):
-        raise BagError(f'{path / "metadata.yaml"} is not rosbag2 metadata')
-    return info
-
-
 class _Channels:
     """Topics met in the files, merged by name."""
 
@@ -270,7 +254,7 @@ def describe_bag(bag_dir: str | os.PathLike[str]) -> BagDescription:
     path = Path(bag_dir)
     if not path.is_dir():
         raise BagError(f'{path} is not a bag directory')
-    meta = _metadata(path)
+    meta = read_metadata(path)
     custom = {str(k): str(v) for k, v in (meta.get('custom_data') or {}).items()}
     source = custom.get(TIME_SOURCE_KEY, 'unknown')
     if meta.get('storage_identifier', 'mcap') != 'mcap':
@@ -280,7 +264,7 @@ def describe_bag(bag_dir: str | os.PathLike[str]) -> BagDescription:
     for file in mcap_files(path):
         try:
             with file.open('rb') as stream:
-                if stream.read(8) != b'\x89MCAP0\r\n':
+                if stream.read(8) != MCAP_MAGIC:
                     raise BagError(f'{file} is not an MCAP file')
             described = _from_summary(file, channels)
         except BagError:
@@ -323,7 +307,7 @@ def _build(path: Path, storage: str, files: tuple[FileDescription, ...], start: 
 
 def _describe_with_rosbags(path: Path, meta: dict[str, Any], custom: dict[str, str],
                            source: str) -> BagDescription:
-    from dpf_control.bags.bag import bag_info
+    from dpf_control.bags.reader import bag_info
 
     info = bag_info(path)
     channels = _Channels()
@@ -386,3 +370,9 @@ def format_description(desc: BagDescription) -> str:
         lines.append(f'  {t.name:<{width}}  {t.msgtype:<{twidth}}  {t.message_count:>9}  '
                      f'{hz}  {_qos_text(t.qos)}')
     return '\n'.join(lines)
+
+
+def format_counts(counts: Mapping[str, int]) -> list[str]:
+    """Lines ``topic: count`` sorted by topic, for summaries printed by the tools."""
+    width = max((len(topic) for topic in counts), default=0)
+    return [f'{topic:<{width}}  {counts[topic]}' for topic in sorted(counts)]

@@ -17,7 +17,7 @@ summary repeats them for readers that seek (rosbags, ``mcap``, Foxglove).
 
 Crash safety: every closed chunk is written and flushed to the file with its message indexes;
 a process killed mid-recording loses only the open chunk (see
-``dpf_control.bags.bag.recover_bag``).
+``dpf_control.bags.recovery.recover_bag``).
 
 Why hand-written: rosbags' writer offers no chunk size, no flush per chunk and no lz4, and
 changing them means overriding its private state; ``mcap``'s writer needs a record object per

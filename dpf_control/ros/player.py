@@ -57,7 +57,8 @@ from rclpy.publisher import Publisher
 from std_srvs.srv import Trigger
 
 from dpf_control.bags import topics as tp
-from dpf_control.bags.bag import BagError, BagInfo, BagMessage, BagTopic, bag_info, read_messages
+from dpf_control.bags.errors import BagError
+from dpf_control.bags.reader import BagInfo, BagMessage, BagTopic, bag_info, read_messages
 from dpf_control.ros.qos import profile
 from dpf_control.ros.rosutil import message_class
 

@@ -7,7 +7,7 @@ gets the last message) and volatile for the rest.
 
 Topic names, types and which topics are latched live in :mod:`dpf_control.bags.topics` (which
 imports no ROS package); this module turns them into ``rclpy.qos.QoSProfile`` objects. Bag files
-store QoS in rosbags' own types, built in :mod:`dpf_control.bags.bag` without rclpy.
+store QoS in rosbags' own types, built in :mod:`dpf_control.bags.bag_qos` without rclpy.
 
 >>> LATCHED.depth, LATCHED.durability.name
 (1, 'TRANSIENT_LOCAL')

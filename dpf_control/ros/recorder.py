@@ -1,13 +1,14 @@
 """The recorder node: serialized subscriptions written to a rosbag2 MCAP bag.
 
-:class:`RecorderNode` subscribes with ``raw=True`` (no deserialisation). A callback only queues the
-message with its wall time; the queue is written to the :class:`~dpf_control.bags.bag.BagRecorder`
-in batches of ``batch`` messages (and every ``flush_interval``, and on
-:meth:`~RecorderNode.close`), stamped in arrival order. Writing a batch at once keeps the caches
-warm, which costs less than writing each message from its own callback. Nothing is dropped by the
-recorder itself: messages received and written are counted and a failed write is reported. Losses
-before the callback (a full DDS history) are avoided with deep (1000) reliable subscriptions. What
-a SIGKILL loses is the queue and the open chunk: at most ``flush_interval`` of messages.
+:class:`RecorderNode` subscribes with ``raw=True`` (no deserialisation). A callback only queues
+the message with its wall time; the queue is written to the
+:class:`~dpf_control.bags.writer.BagRecorder` in batches of ``batch`` messages (and every
+``flush_interval``, and on :meth:`~RecorderNode.close`), stamped in arrival order. Writing a batch
+at once keeps the caches warm, which costs less than writing each message from its own callback.
+Nothing is dropped by the recorder itself: messages received and written are counted and a
+failed write is reported. Losses before the callback (a full DDS history) are avoided with deep
+(1000) reliable subscriptions. What a SIGKILL loses is the queue and the open chunk: at most
+``flush_interval`` of messages.
 
 In-process recording: topics named in ``in_process`` are not subscribed; nodes in the same
 process hand their messages to :meth:`RecorderNode.record` instead (their ``tap=``, see
@@ -55,7 +56,7 @@ for the topic.
 
 Failures: a write that fails (a full disk) stops the recording at once: :attr:`failure` holds
 the error, nothing more is written, and :meth:`close` raises
-:class:`~dpf_control.bags.bag.BagError`
+:class:`~dpf_control.bags.errors.BagError`
 after closing the file as far as possible (the chunks flushed before stay recoverable).
 """
 
@@ -76,16 +77,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
 from dpf_control.bags import topics as tp
-from dpf_control.bags.bag import (
+from dpf_control.bags.bag_qos import make_qos
+from dpf_control.bags.errors import BagError
+from dpf_control.bags.metadata import TIME_SOURCE_KEY, WALL_END_KEY, WALL_START_KEY
+from dpf_control.bags.writer import (
     DEFAULT_CHUNK_SIZE,
     DEFAULT_FLUSH_INTERVAL,
-    TIME_SOURCE_KEY,
-    WALL_END_KEY,
-    WALL_START_KEY,
-    BagError,
     BagRecorder,
     BagSummary,
-    make_qos,
 )
 from dpf_control.ros import qos
 from dpf_control.ros.rosutil import message_class

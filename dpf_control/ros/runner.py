@@ -191,7 +191,7 @@ def recording(recorder: RecorderNode) -> bool:
 
 def recorded_stamps(bag: FsPath, topic: str) -> set[int]:
     """Distinct header stamps (ns) of a stamped topic in ``bag`` (read from the CDR bytes)."""
-    from dpf_control.bags.bag import read_messages
+    from dpf_control.bags.reader import read_messages
 
     stamps = set()
     for m in read_messages(bag, [topic]):

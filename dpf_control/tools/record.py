@@ -27,7 +27,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from dpf_control.bags.bag import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_INTERVAL, format_counts
+from dpf_control.bags.bag_summary import format_counts
+from dpf_control.bags.writer import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_INTERVAL
 from dpf_control.core import validate
 from dpf_control.tools.cli import ToolError, add_debug_flag, run_tool, split_ros_args
 
@@ -193,7 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def recover_command(bag_dir: Path, output: Path | None) -> int:
     """Rebuild a damaged bag; print what was recovered."""
-    from dpf_control.bags.bag import recover_bag
+    from dpf_control.bags.recovery import recover_bag
 
     if output is not None and output.exists():
         raise ToolError(f'{output} exists; recover writes a new bag directory')

@@ -25,7 +25,7 @@ import threading
 from collections.abc import Callable
 from pathlib import Path
 
-from dpf_control.bags.bag import format_counts
+from dpf_control.bags.bag_summary import format_counts
 from dpf_control.tools.cli import ToolError, add_debug_flag, run_tool, split_ros_args
 from dpf_control.tools.record import number, regex, topic_name
 
