@@ -216,7 +216,7 @@ def test_recover_after_kill_keeps_flushed_messages(tmp_path: Path) -> None:
     result = recover_bag(crashed)
     assert result.rebuilt and result.path == crashed
     assert result.message_counts[N.ODOM] == 100
-    assert result.backup == crashed / 'crashed.mcap.damaged'
+    assert result.backups == (crashed / 'crashed.mcap.damaged',)
     data = [m.data for m in read_messages(crashed)]
     assert data == [odom_bytes(i) for i in range(100)]
     info = bag_info(crashed)
@@ -425,3 +425,94 @@ def test_a_read_shorter_than_the_metadata_counts_is_an_error(tmp_path: Path) -> 
         list(read_messages(bag, start=info.start_ns))
     window = list(read_messages(bag, start=info.start_ns + 1))  # a part: not checked
     assert len(window) == 50 + 5 - 2  # the first /odom and /desired_speed left out
+
+
+# --- a split, compressed recording killed (issue: the last file left at 0 bytes) --------------
+
+def _killed_split_bag(tmp_path: Path, compression: str = 'zstd') -> tuple[Path, int, int]:
+    """What a SIGKILL leaves of a split, compressed recording: the files as they are on disk
+    while the recorder writes (the last one just started). Returns (bag, messages written,
+    messages flushed before the kill)."""
+    rec = BagRecorder(tmp_path / 'live', chunk_size=8192, flush_interval=0.0,
+                      max_bag_size=30_000, compression=compression)
+    rec.open()
+    rec.add_topic(N.ODOM, tp.ODOM.msgtype, qos=[make_qos()])
+    rec.add_topic(N.PATH, tp.PATH.msgtype, qos=[make_qos(transient_local=True, depth=1)])
+    n = 0
+    while len(rec.files) < 4:  # up to the first message of a new file (in its open chunk)
+        rec.write(N.ODOM, n, odom_bytes(n))
+        n += 1
+    crashed = tmp_path / 'crashed'
+    crashed.mkdir()
+    for file in rec.files:
+        shutil.copyfile(file, crashed / file.name)
+    rec.close()
+    return crashed, n, n - 1
+
+
+@pytest.mark.parametrize('compression', ['zstd', 'lz4'])
+def test_recover_a_killed_split_compressed_bag_keeps_split_and_compression(
+        tmp_path: Path, compression: str) -> None:
+    crashed, _, flushed = _killed_split_bag(tmp_path, compression)
+    before = sorted(p.name for p in crashed.glob('*.mcap'))
+    assert before[-1] == 'live_3.mcap' and len(before) == 4
+    intact = {name: (crashed / name).read_bytes() for name in before[:-1]}
+    result = recover_bag(crashed)
+    assert result.rebuilt and result.message_counts[N.ODOM] == flushed
+    assert [m.data for m in read_messages(crashed)] == [odom_bytes(i) for i in range(flushed)]
+    # the complete files are kept as they were; only the unfinished one is set aside
+    for name, raw in intact.items():
+        assert (crashed / name).read_bytes() == raw
+    assert sorted(p.name for p in crashed.glob('*.damaged')) == [
+        p.name + '.damaged' for p in [crashed / before[-1]] if result.backups]
+    listed = yaml_listed(crashed)
+    assert listed == [n for n in before if (crashed / n).is_file()] and len(listed) >= 3
+    for name in listed:
+        with (crashed / name).open('rb') as stream:
+            summary = make_reader(stream, validate_crcs=True).get_summary()
+        assert summary is not None
+        assert {c.compression for c in summary.chunk_indexes} <= {compression}
+    assert not recover_bag(crashed).rebuilt  # now intact
+
+
+def test_recover_a_split_bag_whose_last_file_is_torn_keeps_every_readable_file(
+        tmp_path: Path) -> None:
+    rec = BagRecorder(tmp_path / 'live', chunk_size=2048, flush_interval=0.0,
+                      max_bag_size=12_000, compression='zstd')
+    rec.open()
+    rec.add_topic(N.ODOM, tp.ODOM.msgtype, qos=[make_qos()])
+    for i in range(120):
+        rec.write(N.ODOM, i, odom_bytes(i))
+    rec.flush()
+    for i in range(120, 123):  # the open chunk: what a kill loses
+        rec.write(N.ODOM, i, odom_bytes(i))
+    files = rec.files
+    crashed = tmp_path / 'crashed'
+    crashed.mkdir()
+    for file in files:
+        shutil.copyfile(file, crashed / file.name)
+    rec.close()
+    last = crashed / files[-1].name
+    last.write_bytes(last.read_bytes()[:-5])  # torn inside its last chunk
+    result = recover_bag(crashed, output=tmp_path / 'out')
+    got = [m.data for m in read_messages(tmp_path / 'out')]
+    assert got == [odom_bytes(i) for i in range(len(got))]
+    assert 120 - len(got) <= 2048 // 100  # at most the torn chunk's messages (~100 B each)
+    assert result.truncated
+    assert len(yaml_listed(tmp_path / 'out')) == len(files)
+    assert last.stat().st_size > 0 and not list(crashed.glob('*.damaged'))  # input untouched
+
+
+def test_a_new_split_file_is_on_disk_at_once(tmp_path: Path) -> None:
+    """The header of a new file reaches the disk when the file starts, so a kill right after a
+    split leaves an MCAP file, not an empty one."""
+    crashed, _, _ = _killed_split_bag(tmp_path)
+    last = sorted(crashed.glob('*.mcap'))[-1]
+    assert last.read_bytes()[:8] == b'\x89MCAP0\r\n'
+
+
+def yaml_listed(bag: Path) -> list[str]:
+    import yaml
+
+    return yaml.safe_load((bag / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information']['relative_file_paths']

@@ -313,3 +313,59 @@ def test_info_of_a_sqlite3_bag(tmp_path: Path) -> None:
     assert desc.topics[N.CLOCK].message_count == 10
     assert (desc.start_ns, desc.end_ns) == (10**9, 10**9 + 9 * 10**8)
     assert desc.size > 0 and desc.time_source == 'sim'
+
+
+# --- info checks the file list and the counts of metadata.yaml ---------------------------------
+
+def test_info_fails_on_a_listed_file_missing_or_counts_that_differ(
+        tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    import yaml
+
+    from dpf_control.tools import bag as bag_tool
+
+    bag = small_bag(tmp_path / 'bag', compression='zstd', max_bag_size=4000)
+    names = sorted(p.name for p in bag.glob('*.mcap'))
+    assert len(names) > 2
+    assert bag_tool.main(['info', str(bag)]) == 0
+    capsys.readouterr()
+    missing = tmp_path / 'missing'
+    shutil.copytree(bag, missing)
+    (missing / names[1]).unlink()
+    recounted = tmp_path / 'recounted'
+    shutil.copytree(bag, recounted)
+    meta = yaml.safe_load((recounted / 'metadata.yaml').read_text())
+    meta['rosbag2_bagfile_information']['message_count'] += 7
+    (recounted / 'metadata.yaml').write_text(yaml.safe_dump(meta))
+    for damaged, needle in ((missing, f'{names[1]} is missing'),
+                            (recounted, 'metadata.yaml counts 310 messages, the files hold 303')):
+        code = bag_tool.main(['info', str(damaged)])
+        out, err = capsys.readouterr()
+        assert code == 1, (damaged.name, out, err)
+        assert needle in out, out  # said where the files are listed
+        lines = [line for line in err.splitlines() if line]
+        assert len(lines) == 1 and needle in lines[0] and 'Traceback' not in err, err
+    assert not describe_bag(missing).files[1].size
+
+
+# --- damaged bags: one clear line, no Python internals -----------------------------------------
+
+def test_damage_is_named_in_words_not_in_python_internals(tmp_path: Path) -> None:
+    import struct
+
+    from dpf_control.bags.errors import BagError, describe_damage
+    from dpf_control.bags.reader import bag_info, read_messages
+
+    bag = small_bag(tmp_path / 'bag')
+    raw = bytearray((bag / 'bag.mcap').read_bytes())
+    footer = len(raw) - 8 - 4 - 8 - 8 - 9
+    summary_start, = struct.unpack_from('<Q', raw, footer + 9)
+    raw[summary_start + 8] = 0x80  # the top byte of the first summary record's length
+    (bag / 'bag.mcap').write_bytes(bytes(raw))
+    for read in (bag_info, lambda b: list(read_messages(b))):
+        with pytest.raises(BagError) as err:
+            read(bag)
+        text = str(err.value)
+        assert 'index-sized' not in text and 'cannot fit' not in text, text
+        assert 'a record length is out of range' in text and str(bag) in text
+    cut = describe_damage(TypeError('ord() expected a character, but string of length 0 found'))
+    assert cut == 'a record is cut short (the file ends early)'

@@ -7,6 +7,11 @@ without a summary (a recorder killed, a truncated copy) is scanned record by rec
 leniently up to the first damaged record, and the description says so (``scanned``).
 sqlite3 bags are described from ``metadata.yaml`` through rosbags.
 
+Checks: a file ``metadata.yaml`` lists that is missing, an empty or non-MCAP file, and message
+counts of ``metadata.yaml`` (in total and per topic) that differ from what the files hold are
+found damaged (:attr:`BagDescription.damaged`; ``dpf_bag info`` prints the description and then
+fails naming them), as every reader of the bag would fail on them.
+
 Times: the message stamps of a bag recorded by ``dpf_record`` are simulated time when its
 ``custom_data`` says ``dpf_control.time_source: sim`` (the recorder then also stores the wall
 times of the first and last message as ``dpf_control.wall_start_ns``/``wall_end_ns``), wall
@@ -21,7 +26,7 @@ import contextlib
 import datetime
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +37,7 @@ from dpf_control.bags.metadata import (
     TIME_SOURCE_KEY,
     WALL_END_KEY,
     WALL_START_KEY,
+    listed_files,
     mcap_files,
     read_metadata,
 )
@@ -73,7 +79,17 @@ class FileDescription:
     note: str = ''
     """What the scan met (a torn or damaged record)."""
     damaged: bool = False
-    """The scan stopped at a damaged or torn record, or skipped a damaged chunk."""
+    """The scan stopped at a damaged or torn record, or skipped a damaged chunk; or the file is
+    empty, not MCAP, or missing."""
+    missing: bool = False
+    """Listed in ``metadata.yaml`` but not in the directory."""
+
+    @property
+    def problem(self) -> str:
+        """What is wrong with the file, one line (``''`` if nothing)."""
+        if self.missing:
+            return f'{self.name} is missing (listed in metadata.yaml)'
+        return f'{self.name}: {self.note}' if self.damaged else ''
 
 
 @dataclass(frozen=True)
@@ -90,6 +106,8 @@ class BagDescription:
     time_source: str
     """``'sim'`` or ``'wall'``: as the recorder stored it, else :data:`SIM_BEFORE_NS`."""
     custom_data: dict[str, str] = field(default_factory=dict)
+    problems: tuple[str, ...] = ()
+    """What does not agree between ``metadata.yaml`` and the files (message counts)."""
 
     @property
     def size(self) -> int:
@@ -108,8 +126,8 @@ class BagDescription:
 
     @property
     def damaged(self) -> list[str]:
-        """What was found damaged, one line per file."""
-        return [f'{f.name}: {f.note}' for f in self.files if f.damaged]
+        """What was found damaged, one line per file, then what the metadata gets wrong."""
+        return [f.problem for f in self.files if f.damaged] + list(self.problems)
 
     @property
     def compression(self) -> str:
@@ -144,7 +162,9 @@ class BagDescription:
             'files': [{'name': f.name, 'size': f.size, 'message_count': f.message_count,
                        'start_ns': f.start_ns, 'end_ns': f.end_ns,
                        'compression': list(f.compression), 'scanned': f.scanned,
-                       'note': f.note} for f in self.files],
+                       'note': f.note, 'damaged': f.damaged, 'missing': f.missing}
+                      for f in self.files],
+            'problems': self.damaged,
             'topics': [{'name': t.name, 'type': t.msgtype, 'message_count': t.message_count,
                         'frequency': t.frequency, 'type_hash': t.type_hash,
                         'qos': [qos_to_dict(q) for q in t.qos]}
@@ -261,14 +281,21 @@ def describe_bag(bag_dir: str | os.PathLike[str]) -> BagDescription:
         return _describe_with_rosbags(path, meta, custom, source)
     channels = _Channels()
     files = []
-    for file in mcap_files(path):
+    listed = listed_files(path)
+    for file in listed or mcap_files(path):
+        if not file.is_file():
+            files.append(FileDescription(file.name, 0, 0, 0, 0, (), scanned=False,
+                                         note='missing', damaged=True, missing=True))
+            continue
         try:
             with file.open('rb') as stream:
                 if stream.read(8) != MCAP_MAGIC:
-                    raise BagError(f'{file} is not an MCAP file')
+                    files.append(FileDescription(
+                        file.name, file.stat().st_size, 0, 0, 0, (), scanned=False,
+                        note='an empty file' if not file.stat().st_size else 'not an MCAP file',
+                        damaged=True))
+                    continue
             described = _from_summary(file, channels)
-        except BagError:
-            raise
         except Exception:  # a damaged summary: scan the file instead
             described = None
         if described is None:
@@ -277,6 +304,9 @@ def describe_bag(bag_dir: str | os.PathLike[str]) -> BagDescription:
             except Exception as err:  # nothing readable at all
                 raise damaged(path, err) from err
         files.append(described)
+    if not any(f.size and f.note not in ('an empty file', 'not an MCAP file') for f in files):
+        unusable = [f.problem for f in files]
+        raise BagError(f'{path} is not a bag: {"; ".join(unusable)}')
     for item in meta.get('topics_with_message_count') or []:  # QoS of rosbag2's own bags
         topic = (item or {}).get('topic_metadata') or {}
         name = topic.get('name')
@@ -288,7 +318,27 @@ def describe_bag(bag_dir: str | os.PathLike[str]) -> BagDescription:
     counted = [f for f in files if f.message_count]
     start = min((f.start_ns for f in counted), default=0)
     end = max((f.end_ns for f in counted), default=0)
-    return _build(path, 'mcap', tuple(files), start, end, channels, source, custom)
+    desc = _build(path, 'mcap', tuple(files), start, end, channels, source, custom)
+    return replace(desc, problems=tuple(_count_problems(meta, desc)))
+
+
+def _count_problems(meta: Mapping[str, Any], desc: BagDescription) -> list[str]:
+    """Where the counts of ``metadata.yaml`` differ from what the files hold."""
+    total = meta.get('message_count')
+    if not isinstance(total, int) or isinstance(total, bool):
+        return []
+    problems = []
+    if total != desc.message_count:
+        problems.append(f'metadata.yaml counts {total} messages, the files hold '
+                        f'{desc.message_count}')
+    for item in meta.get('topics_with_message_count') or []:
+        name = ((item or {}).get('topic_metadata') or {}).get('name')
+        count = (item or {}).get('message_count')
+        held = desc.topics[name].message_count if name in desc.topics else 0
+        if isinstance(count, int) and count != held:
+            problems.append(f'metadata.yaml counts {count} messages of {name}, the files '
+                            f'hold {held}')
+    return problems
 
 
 def _build(path: Path, storage: str, files: tuple[FileDescription, ...], start: int, end: int,
@@ -362,6 +412,10 @@ def format_description(desc: BagDescription) -> str:
     for f in desc.files:
         if f.scanned:
             lines.append(f'Note:          {f.name}: {f.note}; read by a full scan')
+        elif f.damaged:
+            lines.append(f'Note:          {f.problem}')
+    for problem in desc.problems:
+        lines.append(f'Note:          {problem}')
     lines.append('Topics:')
     width = max((len(t) for t in desc.topics), default=0)
     twidth = max((len(t.msgtype) for t in desc.topics.values()), default=0)

@@ -15,9 +15,9 @@ Schemas and channels are written into the chunk that holds their first message, 
 and rosbags do, so a reader streaming a truncated file meets them before their messages; the
 summary repeats them for readers that seek (rosbags, ``mcap``, Foxglove).
 
-Crash safety: every closed chunk is written and flushed to the file with its message indexes;
-a process killed mid-recording loses only the open chunk (see
-``dpf_control.bags.recovery.recover_bag``).
+Crash safety: the header is flushed when the file is created, and every closed chunk is written
+and flushed to the file with its message indexes; a process killed mid-recording loses only the
+open chunk (see ``dpf_control.bags.recovery.recover_bag``).
 
 Why hand-written: rosbags' writer offers no chunk size, no flush per chunk and no lz4, and
 changing them means overriding its private state; ``mcap``'s writer needs a record object per
@@ -138,6 +138,13 @@ class McapFileWriter:
         self._chunk = _Chunk()
         self._closed = False
         self._write(MAGIC + _record(0x01, _string('ros2') + _string(library)))
+        self._flush()  # on disk at once: a file killed before its first chunk is still MCAP
+
+    def _flush(self) -> None:
+        try:
+            self._file.flush()
+        except OSError as err:
+            raise McapError(f'cannot write {self.path}: {err.strerror or err}') from err
 
     # --- low level ------------------------------------------------------------------------
 
@@ -256,10 +263,7 @@ class McapFileWriter:
         self.start_time = min(self.start_time, chunk.start)
         self.end_time = max(self.end_time, chunk.end)
         self._chunk = _Chunk()
-        try:
-            self._file.flush()
-        except OSError as err:
-            raise McapError(f'cannot write {self.path}: {err.strerror or err}') from err
+        self._flush()
 
     # --- end --------------------------------------------------------------------------------
 

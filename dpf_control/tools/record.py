@@ -202,12 +202,19 @@ def recover_command(bag_dir: Path, output: Path | None) -> int:
     if not result.rebuilt:
         print(f'{result.path}: bag is intact, nothing to do ({result.message_count} messages)')
         return 0
-    state = 'truncated' if result.truncated else 'unclosed'
-    print(f'recovered {result.message_count} messages from a {state} bag into {result.path}')
-    if result.skipped_chunks:
-        print(f'left out {result.skipped_chunks} damaged chunk(s) (CRC mismatch)')
-    if result.backup is not None:
-        print(f'damaged file kept as {result.backup}')
+    rebuilt = [f for f in result.files if f.state == 'rebuilt']
+    print(f'recovered {result.message_count} messages into {result.path}: '
+          f'{len(result.files) - len(rebuilt)} of {len(result.files)} file(s) kept as they were, '
+          f'{len(rebuilt)} rebuilt')
+    for file in result.files:
+        if file.state != 'intact':
+            how = ', '.join(w for w in ('truncated' if file.truncated else '',
+                                        f'{file.skipped_chunks} damaged chunk(s) left out'
+                                        if file.skipped_chunks else '') if w)
+            print(f'  {file.name}: {file.state}, {file.message_count} messages'
+                  + (f' ({how})' if how else ''))
+    for backup in result.backups:
+        print(f'damaged file kept as {backup}')
     for line in format_counts(result.message_counts):
         print(f'  {line}')
     return 0
