@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import statistics
+import signal
 import subprocess
 import sys
 import time
@@ -494,3 +495,30 @@ def test_delay_waits_before_the_first_message(ros_context, executor, bag):
     player.play(executor)
     assert spin_until(executor, lambda: len(sink.got[N.ODOM]) == N_ODOM, 5.0)
     assert sink.times(N.ODOM)[0] - started >= 0.4  # a lower bound: load only adds
+
+
+def test_ctrl_c_during_the_delay_stops_and_a_start_offset_past_the_end_fails(bag):
+    """``--delay 1000`` then SIGINT: the player ends at once (exit 0, nothing published);
+    ``--start-offset`` beyond the bag's end: exit 1 with one line saying so."""
+    delayed = subprocess.Popen(
+        [sys.executable, '-m', 'dpf_control.tools.replay', str(bag), '--delay', '1000'],
+        env=_env(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True)
+    past = subprocess.run(
+        [sys.executable, '-m', 'dpf_control.tools.replay', str(bag), '--start-offset', '1e9'],
+        env=_env(), stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60)
+    try:
+        assert delayed.stderr is not None
+        assert 'playing' in delayed.stderr.readline()  # the player is up, in its delay
+        delayed.send_signal(signal.SIGINT)
+        out, err = delayed.communicate(timeout=20)
+    finally:
+        if delayed.poll() is None:
+            delayed.kill()
+            delayed.communicate()
+    assert delayed.returncode == 0, err
+    assert 'published 0 messages' in out
+    assert past.returncode == 1, past.stdout + past.stderr
+    lines = past.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'start offset' in lines[0] and '0.990 s' in lines[0], lines
+    assert 'Traceback' not in past.stderr

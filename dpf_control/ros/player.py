@@ -18,7 +18,8 @@ Several bags (and the files of a split bag, and compressed chunks) are played as
 messages merged in time order (equal stamps in the order the bags are given). Topics are chosen
 by name (``topics``), ``regex`` and ``exclude`` (``re.search``), and published under
 ``remap`` names. ``playback_duration`` stops after that much bag time from the start offset;
-``delay`` waits that many wall seconds (spinning) before the first message.
+``delay`` waits that many wall seconds (spinning; :meth:`~Player.stop` ends it) before the first
+message. A start offset past the bag's end is refused (nothing would play).
 
 Run-time control (``rosbag2_interfaces`` is not available as a wheel, so std_srvs types and a
 parameter):
@@ -124,7 +125,8 @@ class Player(Node):
 
     Raises:
         BagError: A bag is not readable, or two bags hold a topic with different types.
-        ValueError: A bad rate, offset, clock rate, duration, delay or regex.
+        ValueError: A bad rate, offset (also one past the end), clock rate, duration, delay or
+            regex.
     """
 
     def __init__(
@@ -166,6 +168,9 @@ class Player(Node):
         if not bags:
             raise ValueError('no bag to play')
         info = _merged_info(bags)
+        if info.message_count and round(start_offset * 1e9) > info.duration_ns:
+            raise ValueError(f'start offset {start_offset:g} s is past the end of the bag '
+                             f'(it lasts {info.duration_ns / 1e9:.3f} s): nothing to play')
         super().__init__(node_name, **node_kwargs)
         self.bags: tuple[Path, ...] = tuple(bags)
         self.bag: Path = bags[0]
@@ -419,10 +424,8 @@ class Player(Node):
             return True
         messages = self._messages()
         first = next(messages, None)  # opening the bag takes tens of ms: before the anchors
-        if self.delay:
-            from dpf_control.ros.rosutil import spin_for
-
-            spin_for(executor, self.delay)
+        if self.delay and not self._wait_delay(executor):
+            return False
         self._reset_anchors()
         self._last_spin = time.monotonic_ns()
         if first is None:
@@ -435,6 +438,16 @@ class Player(Node):
             publishers[topic].publish(data)
             self._published[topic] += 1
         return True
+
+    def _wait_delay(self, executor: Executor) -> bool:
+        """Spin for ``delay`` wall seconds; False if stopped meanwhile (a Ctrl-C)."""
+        end = time.monotonic_ns() + round(self.delay * 1e9)
+        while not self._stopped:
+            left = end - time.monotonic_ns()
+            if left <= 0:
+                return True
+            executor.spin_once(timeout_sec=min(left, _SPIN_STEP_NS) / 1e9)
+        return False
 
     # --- setup helpers --------------------------------------------------------------------
 
