@@ -512,8 +512,8 @@ def _no_op_subscriber(g: Graph) -> Any:
     from rclpy.node import Node
 
     from dpf_control.bags import topics as tp
+    from dpf_control.bags.record_options import DEFAULT_DEPTH
     from dpf_control.ros.qos import qos_profile
-    from dpf_control.ros.recorder import DEFAULT_DEPTH
     from dpf_control.ros.rosutil import message_class
 
     node = g.add(Node('bench_no_op', context=g.context))
@@ -530,16 +530,18 @@ def recorded_loop(kind: str, bag: Path) -> tuple[float, dict[str, tuple[int, int
     recorders ``{topic: (published, recorded)}``."""
     from rclpy.parameter import Parameter
 
+    from dpf_control.bags.record_options import RecordOptions
     from dpf_control.ros.recorder import RecorderNode
     from dpf_control.ros.runner import IN_PROCESS, recorded_stamps
 
     with graph() as g:
         listener, tap = None, None
         if kind == 'subscribed':
-            listener = g.add(RecorderNode(bag, all_topics=True, context=g.context))
-        elif kind == 'tap':
-            listener = g.add(RecorderNode(bag, all_topics=True, in_process=IN_PROCESS,
+            listener = g.add(RecorderNode(RecordOptions(bag, all_topics=True),
                                           context=g.context))
+        elif kind == 'tap':
+            listener = g.add(RecorderNode(
+                RecordOptions(bag, all_topics=True, in_process=IN_PROCESS), context=g.context))
             tap = listener.record
         elif kind == 'no-op':
             listener = _no_op_subscriber(g)
@@ -549,7 +551,8 @@ def recorded_loop(kind: str, bag: Path) -> tuple[float, dict[str, tuple[int, int
                 return True
             return (all(p.get_subscription_count() >= (2 if p.topic_name == '/odom' else 1)
                         for p in sim.publishers if p.topic_name in RECORDED)
-                    and all(s.get_publisher_count() for s in listener.subscriptions
+                    and all(s.get_publisher_count() for s in getattr(
+                        listener, 'recording_subscriptions', listener.subscriptions)
                             if s.topic_name in RECORDED))
 
         sim = start_loop(g, processes=False, ready=ready, tap=tap)
@@ -644,9 +647,9 @@ def mcap_write(n: int = 50_000) -> list[Row]:
     batches with zstd and lz4 chunk compression."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
+    from dpf_control.bags.record_options import DEFAULT_BATCH
     from dpf_control.bags.typestore import jazzy_typestore
     from dpf_control.bags.writer import BagRecorder
-    from dpf_control.ros.recorder import DEFAULT_BATCH
 
     variants = _odom_variants()
     data = variants[0]

@@ -197,6 +197,9 @@ def test_record_usage_errors_exit_2_naming_the_option(tool: str, tmp_path: Path,
         '--flush-interval': ['--flush-interval', 'nan'],
         '--max-bag-duration': ['--max-bag-duration', 'inf'],
         '--max-bag-size': ['--max-bag-size', 'big'],
+        '--max-bag-size 1': ['--max-bag-size', '1'],  # below the floor: a file per message
+        '--max-bag-size 64k-1': ['--max-bag-size', str(64 * 1024 - 1)],
+        '--max-bag-duration 0.5': ['--max-bag-duration', '0.5'],
         '--chunk-size': ['--chunk-size', '0'],
         'TOPIC': ['bad topic'],
         '--regex': ['--regex', '('],
@@ -207,7 +210,9 @@ def test_record_usage_errors_exit_2_naming_the_option(tool: str, tmp_path: Path,
     for option, args in cases.items():
         code, err = usage_error(main, base + args, capsys)
         assert code == 2, f'{option}: {code}\n{err}'
-        assert option in err and 'Traceback' not in err, err
+        assert option.split()[0] in err and 'Traceback' not in err, err
+        if ' ' in option:
+            assert 'at least' in err, err
 
 
 def test_replay_usage_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
@@ -280,12 +285,12 @@ def test_dpf_bag_passes_every_option_through(monkeypatch: pytest.MonkeyPatch,
                          '--max-bag-duration', '30', '--qos-profile-overrides-path', str(qos),
                          '--use-sim-time', '--overwrite', '--ros-args', '-r',
                          '__ns:=/r1']) == 0
-    args, kwargs = calls['record']
-    assert args == (Path('out'), ['odom'])
-    assert kwargs['regex'] == '^/r1' and kwargs['exclude'] == 'secret'
-    assert kwargs['compression'] == 'zstd' and kwargs['max_bag_size'] == 2 * 2**20
-    assert kwargs['max_bag_duration'] == 30.0 and kwargs['time_source'] == 'sim'
-    assert kwargs['qos_overrides']['/odom'].reliable is False and kwargs['overwrite']
+    (options,), kwargs = calls['record']
+    assert options.output == Path('out') and options.topics == ('odom',)
+    assert options.regex == '^/r1' and options.exclude == 'secret'
+    assert options.compression == 'zstd' and options.max_bag_size == 2 * 2**20
+    assert options.max_bag_duration == 30.0 and options.time_source == 'sim'
+    assert options.qos_overrides['/odom'].reliable is False and kwargs['overwrite']
     assert kwargs['ros_args'] == ['--ros-args', '-r', '__ns:=/r1']
     assert bag_tool.main(['play', 'a', 'b', '-r', '2', '--remap', '/odom:=/r1/odom',
                          '--playback-duration', '5', '--delay', '1', '-x', 'clock',

@@ -94,11 +94,13 @@ def test_two_robots_in_namespaces_follow_their_own_paths(ros_context, executor) 
 
 @pytest.mark.ros
 def test_the_recorder_records_the_package_topics_of_its_namespace(ros_context, tmp_path):
+    from dpf_control.bags.record_options import RecordOptions
     from dpf_control.ros.recorder import RecorderNode
     from dpf_control.ros.runner import IN_PROCESS
 
-    rec = RecorderNode(tmp_path / 'bag', context=ros_context, namespace='/r1',
-                       in_process=IN_PROCESS, cli_args=['--ros-args', '-r', 'path:=route'])
+    rec = RecorderNode(RecordOptions(tmp_path / 'bag', in_process=IN_PROCESS),
+                       context=ros_context, namespace='/r1',
+                       cli_args=['--ros-args', '-r', 'path:=route'])
     try:
         assert set(rec.subscribed) == {'/clock', '/r1/odom', '/r1/joint_states',
                                        '/r1/wheel_torques', '/r1/route', '/r1/desired_speed',

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import random
 import re
 import signal
 import subprocess
@@ -22,6 +23,7 @@ from dpf_control.bags import topics as tp
 from dpf_control.bags.errors import BagError
 from dpf_control.bags.metadata import mcap_path
 from dpf_control.bags.reader import bag_info, read_messages
+from dpf_control.bags.record_options import RecordOptions
 from dpf_control.bags.typestore import jazzy_typestore
 from dpf_control.ros.qos import qos_profile
 from dpf_control.ros.recorder import RecorderNode, clock_ns
@@ -79,10 +81,21 @@ def sample_messages() -> dict[str, object]:
     }
 
 
+_NODE_KEYS = ('context', 'node_name', 'namespace', 'cli_args')
+
+
+def recorder_node(output, topics=None, **kwargs) -> RecorderNode:
+    """A :class:`RecorderNode` of ``RecordOptions(output, topics, **options)``; ``context``,
+    ``node_name``, ``namespace`` and ``cli_args`` go to the node."""
+    node = {k: kwargs.pop(k) for k in _NODE_KEYS if k in kwargs}
+    return RecorderNode(RecordOptions(output, None if topics is None else tuple(topics),
+                                      **kwargs), **node)
+
+
 def wait_matched(executor, pubs, recorder: RecorderNode) -> None:
     """Both sides matched: every publisher has a subscriber, every subscription a publisher."""
     topics = {p.topic_name for p in pubs}
-    subs = [s for s in recorder.subscriptions if s.topic_name in topics]
+    subs = [s for s in recorder.recording_subscriptions if s.topic_name in topics]
     assert spin_until(
         executor,
         lambda: (
@@ -104,7 +117,7 @@ def test_records_package_topics_readable_by_rosbags_and_mcap(ros_context, execut
     }
     pubs[N.PATH].publish(samples[N.PATH])  # latched, before the recorder exists
 
-    recorder = RecorderNode(tmp_path / 'bag', context=ros_context, time_source='wall')
+    recorder = recorder_node(tmp_path / 'bag', context=ros_context, time_source='wall')
     executor.add_node(recorder)
     assert set(recorder.subscribed) == set(samples)
     wait_matched(executor, list(pubs.values()), recorder)
@@ -150,7 +163,7 @@ def test_forwarded_bytes_identical_and_throughput(ros_context, executor, tmp_pat
     pub_node = Node('odom_source', context=ros_context)
     executor.add_node(pub_node)
     pub = pub_node.create_publisher(Odometry, N.ODOM, 1000)
-    recorder = RecorderNode(
+    recorder = recorder_node(
         tmp_path / 'bag', [N.ODOM], context=ros_context, time_source='wall'
     )
     executor.add_node(recorder)
@@ -192,9 +205,9 @@ def test_in_process_tap_records_what_a_subscription_records(ros_context, executo
     from dpf_control.ros.runner import IN_PROCESS
     from dpf_control.ros.simulator_node import SimulatorNode
 
-    tapped = RecorderNode(tmp_path / 'tap', context=ros_context, in_process=IN_PROCESS,
+    tapped = recorder_node(tmp_path / 'tap', context=ros_context, in_process=IN_PROCESS,
                           node_name='tapped')
-    subscribed = RecorderNode(tmp_path / 'dds', context=ros_context, node_name='subscribed')
+    subscribed = recorder_node(tmp_path / 'dds', context=ros_context, node_name='subscribed')
     sim = SimulatorNode(context=ros_context, tap=tapped.record, parameter_overrides=[
         Parameter('mode', value='lockstep'), Parameter('stop_time', value=0.5),
         Parameter('initial_pose', value=[0.0, 0.3, 0.0])])
@@ -203,8 +216,8 @@ def test_in_process_tap_records_what_a_subscription_records(ros_context, executo
     driver = Node('driver', context=ros_context)
     for node in (tapped, subscribed, sim, ctl, driver):
         executor.add_node(node)
-    assert tapped.subscriptions and not {s.topic_name for s in tapped.subscriptions} & set(
-        tapped.in_process)
+    subs = tapped.recording_subscriptions
+    assert subs and not {s.topic_name for s in subs} & set(tapped.in_process)
     path_pub = driver.create_publisher(PathMsg, N.PATH, LATCHED)
     speed_pub = driver.create_publisher(Float64, N.DESIRED_SPEED, 10)
     wait_matched(executor, [p for p in (*sim.publishers, *ctl.publishers)
@@ -234,9 +247,9 @@ def test_in_process_tap_records_what_a_subscription_records(ros_context, executo
 
 def test_in_process_topics_must_be_known_and_batch_positive(ros_context, tmp_path):
     with pytest.raises(ValueError, match='/nope'):
-        RecorderNode(tmp_path / 'bag', context=ros_context, in_process=['/odom', '/nope'])
+        recorder_node(tmp_path / 'bag', context=ros_context, in_process=['/odom', '/nope'])
     with pytest.raises(ValueError, match='batch must be at least 1'):
-        RecorderNode(tmp_path / 'bag', context=ros_context, batch=0)
+        recorder_node(tmp_path / 'bag', context=ros_context, batch=0)
     assert not (tmp_path / 'bag').exists()
 
 
@@ -244,7 +257,7 @@ def test_in_process_topics_must_be_known_and_batch_positive(ros_context, tmp_pat
 def test_discovers_topic_appearing_later_with_its_qos(ros_context, executor, tmp_path, all_topics):
     from std_msgs.msg import Float64, String
 
-    recorder = RecorderNode(
+    recorder = recorder_node(
         tmp_path / 'bag',
         None if all_topics else ['/late', '/lossy', '/early'],
         all_topics=all_topics,
@@ -299,7 +312,7 @@ def test_sim_time_stamps_held_until_first_clock_and_monotonic(ros_context, execu
     executor.add_node(node)
     clock_pub = node.create_publisher(Clock, N.CLOCK, 10)
     speed_pub = node.create_publisher(Float64, N.DESIRED_SPEED, 10)
-    recorder = RecorderNode(
+    recorder = recorder_node(
         tmp_path / 'bag', [N.CLOCK, N.DESIRED_SPEED], context=ros_context
     )
     executor.add_node(recorder)
@@ -341,7 +354,7 @@ def test_tapped_and_subscribed_messages_keep_arrival_order(ros_context, executor
     node = Node('speeds', context=ros_context)
     executor.add_node(node)
     speed_pub = node.create_publisher(Float64, N.DESIRED_SPEED, 10)
-    recorder = RecorderNode(tmp_path / 'bag', [N.DESIRED_SPEED], context=ros_context,
+    recorder = recorder_node(tmp_path / 'bag', [N.DESIRED_SPEED], context=ros_context,
                             in_process=[N.CLOCK], batch=batch)
     executor.add_node(recorder)
     wait_matched(executor, [speed_pub], recorder)
@@ -368,7 +381,7 @@ def test_auto_falls_back_to_wall_time_without_clock(ros_context, executor, tmp_p
     node = Node('noclock', context=ros_context)
     executor.add_node(node)
     pub = node.create_publisher(Float64, N.DESIRED_SPEED, 10)
-    recorder = RecorderNode(
+    recorder = recorder_node(
         tmp_path / 'bag', clock_wait=0.3, discovery_period=0.1, context=ros_context
     )
     executor.add_node(recorder)
@@ -391,7 +404,7 @@ def test_sim_time_without_recording_clock(ros_context, executor, tmp_path):
     executor.add_node(node)
     clock_pub = node.create_publisher(Clock, N.CLOCK, 10)
     pub = node.create_publisher(Float64, N.DESIRED_SPEED, 10)
-    recorder = RecorderNode(
+    recorder = recorder_node(
         tmp_path / 'bag', [N.DESIRED_SPEED], time_source='sim', context=ros_context
     )
     executor.add_node(recorder)
@@ -545,7 +558,7 @@ def test_sigkill_then_recover(ros_context, executor, tmp_path):
 def test_regex_exclude_and_relative_names(ros_context, executor, tmp_path):
     from std_msgs.msg import Float64
 
-    recorder = RecorderNode(tmp_path / 'bag', ['extra', '/never'],
+    recorder = recorder_node(tmp_path / 'bag', ['extra', '/never'],
                             regex='^/(odom|joint_states|r1/.*)$',
                             exclude='^/r1/secret', discovery_period=0.1, time_source='wall',
                             context=ros_context)
@@ -572,16 +585,16 @@ def test_regex_exclude_and_relative_names(ros_context, executor, tmp_path):
 
 
 def test_qos_overrides_file(ros_context, executor, tmp_path):
-    from dpf_control.ros.recorder import load_qos_overrides
+    from dpf_control.bags.record_options import load_qos_overrides
 
     file = tmp_path / 'qos.yaml'
     file.write_text('/odom:\n  reliability: best_effort\n  history: keep_last\n  depth: 7\n'
                     '  deadline: {sec: 0, nsec: 0}\n')
     overrides = load_qos_overrides(file)
     assert overrides['/odom'].reliable is False and overrides['/odom'].depth == 7
-    recorder = RecorderNode(tmp_path / 'bag', [N.ODOM], qos_overrides=overrides,
+    recorder = recorder_node(tmp_path / 'bag', [N.ODOM], qos_overrides=overrides,
                             context=ros_context)
-    (sub,) = [s for s in recorder.subscriptions if s.topic_name == N.ODOM]
+    (sub,) = [s for s in recorder.recording_subscriptions if s.topic_name == N.ODOM]
     assert sub.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
     assert sub.qos_profile.depth == 7
     recorder.close()
@@ -596,27 +609,28 @@ def test_qos_overrides_file(ros_context, executor, tmp_path):
 
 
 def test_compressed_split_recording_with_its_time_base(ros_context, executor, tmp_path):
-    from std_msgs.msg import Float64
+    from std_msgs.msg import Float64MultiArray
 
     bag = tmp_path / 'bag'
-    recorder = RecorderNode(bag, [N.DESIRED_SPEED], time_source='wall',
-                            compression='lz4', max_bag_size=3000, chunk_size=512,
-                            context=ros_context)
+    recorder = recorder_node(bag, [N.WHEEL_TORQUES], time_source='wall',
+                             compression='lz4', max_bag_size=64 * 1024, chunk_size=4096,
+                             context=ros_context)
     executor.add_node(recorder)
-    node = Node('speed', context=ros_context)
+    node = Node('torques', context=ros_context)
     executor.add_node(node)
-    pub = node.create_publisher(Float64, N.DESIRED_SPEED, qos_profile(tp.DESIRED_SPEED))
+    pub = node.create_publisher(Float64MultiArray, N.WHEEL_TORQUES,
+                                qos_profile(tp.WHEEL_TORQUES))
     wait_matched(executor, [pub], recorder)
-    for i in range(300):
-        pub.publish(Float64(data=float(i)))
-        assert spin_until(executor, lambda i=i: recorder.received[N.DESIRED_SPEED] == i + 1,
+    rng = random.Random(4)
+    for i in range(300):  # 800 B each, random (lz4 cannot shrink them): ~240 kB, 3 files or more
+        pub.publish(Float64MultiArray(data=[float(i)] + [rng.random() for _ in range(99)]))
+        assert spin_until(executor, lambda i=i: recorder.received[N.WHEEL_TORQUES] == i + 1,
                           TIMEOUT)
-    assert spin_until(executor, lambda: recorder.received[N.DESIRED_SPEED] == 300,
-                      TIMEOUT)
     summary = recorder.close()
-    assert summary.bag.message_counts == {N.DESIRED_SPEED: 300}
-    assert len(list(bag.glob('bag_*.mcap'))) > 1
-    values = [deserialize_message(m.data, Float64).data for m in read_messages(bag)]
+    assert summary.bag.message_counts == {N.WHEEL_TORQUES: 300}
+    assert summary.lost == {} and summary.dropped == 0
+    assert len(list(bag.glob('bag_*.mcap'))) >= 3
+    values = [deserialize_message(m.data, Float64MultiArray).data[0] for m in read_messages(bag)]
     assert values == [float(i) for i in range(300)]
     from dpf_control.bags.bag_summary import describe_bag
 
@@ -654,7 +668,7 @@ def test_full_disk_stops_the_recording_with_one_error(ros_context, executor, tmp
     from dpf_control.bags.recovery import recover_bag
 
     bag = tmp_path / 'bag'
-    recorder = RecorderNode(bag, [N.DESIRED_SPEED], time_source='wall', chunk_size=256,
+    recorder = recorder_node(bag, [N.DESIRED_SPEED], time_source='wall', chunk_size=256,
                             context=ros_context)
     executor.add_node(recorder)
     writer = recorder.bag._file
@@ -701,3 +715,87 @@ def test_ros_args_namespace_applies_to_relative_topics(ros_context, executor, tm
     assert set(bag_info(bag).topics) == {'/r1/speed'}
     assert [deserialize_message(m.data, Float64).data for m in read_messages(bag)] == [
         0.0, 1.0, 2.0, 3.0, 4.0]
+
+
+# --- what the middleware loses, and one time base -------------------------------------------
+
+def test_messages_lost_before_reception_are_counted(ros_context, executor, tmp_path):
+    """A recorder that falls behind loses messages in its subscription's history: counted from
+    the publisher's sequence numbers, reported in the summary (dropped stays what it is)."""
+    from std_msgs.msg import Float64
+
+    recorder = recorder_node(tmp_path / 'bag', [N.DESIRED_SPEED], time_source='wall', depth=10,
+                             context=ros_context)
+    executor.add_node(recorder)
+    node = Node('burst', context=ros_context)
+    executor.add_node(node)
+    pub = node.create_publisher(Float64, N.DESIRED_SPEED, 1000)
+    wait_matched(executor, [pub], recorder)
+    for i in range(5):
+        pub.publish(Float64(data=float(i)))
+    assert spin_until(executor, lambda: recorder.received[N.DESIRED_SPEED] == 5, TIMEOUT)
+    for i in range(5, 505):  # without spinning: the history (depth 10) keeps the last 10
+        pub.publish(Float64(data=float(i)))
+    assert spin_until(executor, lambda: recorder.received[N.DESIRED_SPEED] == 15, TIMEOUT)
+    summary = recorder.close()
+    assert summary.dropped == 0 and summary.written_count == 15
+    assert summary.lost == {N.DESIRED_SPEED: 490} and summary.lost_count == 490
+    values = [deserialize_message(m.data, Float64).data for m in read_messages(tmp_path / 'bag')]
+    assert values == [float(i) for i in (*range(5), *range(495, 505))]
+
+
+def test_the_summary_reports_losses_and_fails(capsys):
+    from dpf_control.bags.writer import BagSummary
+    from dpf_control.ros.recorder import RecordSummary
+    from dpf_control.tools.record import report
+
+    bag = BagSummary(Path('b'), {'/odom': 843}, 0, 10**9)
+    lossy = RecordSummary(bag, {'/odom': 843}, 'sim', {'/odom': 11157})
+    assert report(lossy, 12.0, [], 'dpf_record') == 1
+    out = capsys.readouterr().out
+    assert 'dropped 0 of 843 received' in out and 'lost 11157 messages before reception' in out
+    clean = RecordSummary(bag, {'/odom': 843}, 'sim', {})
+    assert report(clean, 12.0, [], 'dpf_record') == 0
+    assert 'lost 0 messages' in capsys.readouterr().out
+
+
+def test_two_clocks_on_the_graph_give_wall_time_not_a_mix(ros_context, executor, tmp_path):
+    """Two simulators (two robots) publish the one /clock: a recording cannot tell their
+    clocks apart, so it stamps in wall time and leaves /clock out; one clock is kept."""
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
+
+    clocks = []
+    for ns, offset in (('/r1', 0), ('/r2', 6_500_000_000)):
+        node = Node('dpf_simulator', namespace=ns, context=ros_context)
+        executor.add_node(node)
+        clocks.append((node.create_publisher(Clock, '/clock', 10), offset))
+    speed_node = Node('speed', namespace='/r1', context=ros_context)
+    executor.add_node(speed_node)
+    speed = speed_node.create_publisher(Float64, 'desired_speed', 10)
+    recorder = recorder_node(tmp_path / 'bag', context=ros_context, namespace='/r1',
+                             discovery_period=0.1)
+    executor.add_node(recorder)
+    assert spin_until(executor, lambda: speed.get_subscription_count() > 0, TIMEOUT)
+
+    def tick(k: int) -> None:
+        for pub, offset in clocks:
+            msg = Clock()
+            msg.clock.sec, msg.clock.nanosec = divmod(offset + k * 10_000_000, 10**9)
+            pub.publish(msg)
+        speed.publish(Float64(data=float(k)))
+
+    k = 0
+    while recorder.time_source == 'sim' and k < 300:
+        tick(k)
+        k += 1
+        spin_until(executor, lambda k=k: recorder.received['/r1/desired_speed'] >= k, TIMEOUT)
+    for j in range(k, k + 5):
+        tick(j)
+    assert spin_until(executor, lambda: recorder.received['/r1/desired_speed'] == k + 5, TIMEOUT)
+    summary = recorder.close()
+    assert summary.time_source == 'wall'
+    info = bag_info(tmp_path / 'bag')
+    stamps = [m.timestamp for m in read_messages(tmp_path / 'bag', ['/r1/desired_speed'])]
+    assert len(stamps) == k + 5 and stamps[0] > 1.6e18  # wall time, all kept
+    assert info.topics.get(N.CLOCK) is None or info.topics[N.CLOCK].message_count <= 2 * k

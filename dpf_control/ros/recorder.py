@@ -1,14 +1,24 @@
 """The recorder node: serialized subscriptions written to a rosbag2 MCAP bag.
 
-:class:`RecorderNode` subscribes with ``raw=True`` (no deserialisation). A callback only queues
-the message with its wall time; the queue is written to the
+:class:`RecorderNode` takes one :class:`~dpf_control.bags.record_options.RecordOptions`. Its
+subscriptions (``raw=True``: no deserialisation) belong to an intake node that no executor
+spins: every ``POLL_PERIOD`` (2 ms) the recorder takes every waiting message itself, with its
+message info, and queues it with its reception time, in the order the middleware received
+them. (The EventsExecutor of these wheels cannot hand a callback its message info, and the
+single-threaded one, which can, records a fifth as fast.) The queue is written to the
 :class:`~dpf_control.bags.writer.BagRecorder` in batches of ``batch`` messages (and every
 ``flush_interval``, and on :meth:`~RecorderNode.close`), stamped in arrival order. Writing a batch
-at once keeps the caches warm, which costs less than writing each message from its own callback.
-Nothing is dropped by the recorder itself: messages received and written are counted and a
-failed write is reported. Losses before the callback (a full DDS history) are avoided with deep
-(1000) reliable subscriptions. What a SIGKILL loses is the queue and the open chunk: at most
-``flush_interval`` of messages.
+at once keeps the caches warm, which costs less than writing each message on its own.
+
+Losses: nothing is dropped by the recorder itself: messages received and written are counted
+and a failed write is reported. Messages lost before reception (a recorder that falls behind
+more than the subscription's depth, 1000: the middleware drops the oldest) are counted from the
+gaps in each publisher's publication sequence numbers (:attr:`RecordSummary.lost`); a topic with
+several publishers cannot be counted (the message info names no publisher) and is listed as
+``uncounted``. The middleware's own lost-message event (``SubscriptionEventCallbacks
+(message_lost=...)``) never fires for such losses with these wheels (Fast DDS 2.14: 0 events
+while 2,266 of 3,000 messages were lost). What a SIGKILL loses is the queue and the open chunk:
+at most ``flush_interval`` of messages.
 
 In-process recording: topics named in ``in_process`` are not subscribed; nodes in the same
 process hand their messages to :meth:`RecorderNode.record` instead (their ``tap=``, see
@@ -41,6 +51,14 @@ Timestamps (receive time):
     ``/clock`` arrives within ``clock_wait`` seconds of the first held message the recording
     switches to ``wall`` for good (so a bag never mixes the two time bases).
 
+One time base: a ``/clock`` published by two nodes (two simulators, two robots on one graph)
+cannot be told apart message by message, and stamps taken from it would jump between the two
+times. So the clock is taken only once two graph checks in a row saw one publisher of it
+(messages are held meanwhile, then stamped as they came); with several, ``auto`` stamps with
+wall time and stops recording ``/clock``, and ``sim`` goes on with an error logged. To record
+one robot's simulated time, remap its clock on its simulator and on the recorder (``-r
+/clock:=/r1/clock``).
+
 Stamps are clamped to be non-decreasing over the whole bag (so per topic too): a clock that
 jumps back (a restarted simulator, an NTP step) is held at its last value. The bag's
 ``metadata.yaml`` says which (``custom_data``: ``dpf_control.time_source`` ``sim`` or
@@ -62,50 +80,73 @@ after closing the file as far as possible (the chunks flushed before stay recove
 
 from __future__ import annotations
 
-import functools
-import os
 import re
 import struct
 import time
-from collections.abc import Collection, Mapping, Sequence
-from pathlib import Path
-from typing import Any, Literal, NamedTuple
+from typing import Literal, NamedTuple
 
-import yaml
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
 from dpf_control.bags import topics as tp
 from dpf_control.bags.bag_qos import make_qos
 from dpf_control.bags.errors import BagError
 from dpf_control.bags.metadata import TIME_SOURCE_KEY, WALL_END_KEY, WALL_START_KEY
-from dpf_control.bags.writer import (
-    DEFAULT_CHUNK_SIZE,
-    DEFAULT_FLUSH_INTERVAL,
-    BagRecorder,
-    BagSummary,
-)
+from dpf_control.bags.record_options import DEFAULT_FLUSH_INTERVAL, RecordOptions, TimeSource
+from dpf_control.bags.writer import BagRecorder, BagSummary
 from dpf_control.ros import qos
 from dpf_control.ros.rosutil import message_class
 
-TimeSource = Literal['auto', 'sim', 'wall']
-
-DEFAULT_DEPTH = 1000
-"""History depth of the recorder's subscriptions: bursts up to this size are not lost."""
-
-DEFAULT_DISCOVERY_PERIOD = 0.5
-"""Seconds between graph checks for newly appearing topics."""
-
-DEFAULT_BATCH = 256
-"""In-process messages written together (see :meth:`RecorderNode.record`)."""
-
-DEFAULT_CLOCK_WAIT = 2.0
-"""Seconds ``auto`` waits for a first ``/clock`` before falling back to wall time."""
+POLL_PERIOD = 0.002
+"""Seconds between two takes of the waiting messages: at the subscriptions' depth of 1000,
+up to 500,000 messages/s of a topic are taken before the middleware drops any."""
 
 _CDR_LE = b'\x00\x01'
 _CLOCK_ONLY = '<clock only>'
 """Queue entry of a /clock message read for the time only (not recorded)."""
+
+
+def _never(_data: bytes) -> None:
+    """The callback of the intake subscriptions: never called (no executor spins them)."""
+
+
+class _Sequence:
+    """The publication sequence numbers a subscription has seen: what the middleware lost.
+
+    The middleware numbers each publisher's messages 1, 2, 3, ...; a message that the
+    subscription's history dropped (the recorder fell behind) is a number never seen. With
+    several publishers on the topic their numbers interleave and cannot be told apart (rclpy's
+    message info names no publisher): the topic is then left uncounted.
+    """
+
+    __slots__ = ('first', 'last', 'lost', 'span', 'uncounted')
+
+    def __init__(self) -> None:
+        self.first = self.last = 0
+        self.span = 0
+        """Messages received from ``first`` to ``last`` (inclusive)."""
+        self.lost = 0
+        """Lost in earlier runs of numbers (a publisher restarted)."""
+        self.uncounted = False
+
+    def numbered(self, seq: int) -> None:
+        if self.first and seq > self.last:
+            self.span += 1
+            self.last = seq
+            return
+        self.lost += self.gap()  # the first, or numbers start again: a publisher restarted
+        self.first = self.last = seq
+        self.span = 1
+
+    def gap(self) -> int:
+        return self.last - self.first + 1 - self.span if self.first else 0
+
+    @property
+    def total(self) -> int:
+        """Messages lost before reception (0 when uncounted)."""
+        return 0 if self.uncounted else self.lost + self.gap()
 
 
 class RecordSummary(NamedTuple):
@@ -116,6 +157,11 @@ class RecordSummary(NamedTuple):
     """Messages received per subscribed topic."""
     time_source: Literal['sim', 'wall']
     """The time base the stamps are in."""
+    lost: dict[str, int]
+    """Messages lost before reception per subscribed topic (gaps in the publishers' sequence
+    numbers: the recorder fell behind and the middleware dropped them)."""
+    uncounted: tuple[str, ...] = ()
+    """Topics whose losses could not be counted (several publishers)."""
 
     @property
     def received_count(self) -> int:
@@ -132,62 +178,10 @@ class RecordSummary(NamedTuple):
         """Messages received but not written (0 unless writes failed)."""
         return self.received_count - self.written_count
 
-
-class QosOverride(NamedTuple):
-    """The QoS the recorder subscribes a topic with (a ``--qos-profile-overrides-path`` entry)."""
-
-    reliable: bool = True
-    transient_local: bool = False
-    depth: int = DEFAULT_DEPTH
-    keep_all: bool = False
-
-
-_QOS_KEYS = {'history', 'depth', 'reliability', 'durability'}
-_QOS_IGNORED = {'deadline', 'lifespan', 'liveliness', 'liveliness_lease_duration',
-                'avoid_ros_namespace_conventions'}
-
-
-def load_qos_overrides(path: str | os.PathLike[str]) -> dict[str, QosOverride]:
-    """Read a rosbag2 QoS overrides file: ``/topic: {reliability: best_effort, durability:
-    transient_local, history: keep_last, depth: 10}`` per topic (deadline, lifespan and
-    liveliness are accepted and ignored).
-
-    Raises:
-        ValueError: Unreadable, not a mapping of topics to QoS, or a bad value (named).
-    """
-    file = Path(path)
-    try:
-        doc = yaml.safe_load(file.read_text(encoding='utf-8'))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
-        raise ValueError(f'cannot read {file}: {err}') from err
-    if not isinstance(doc, dict):
-        raise ValueError(f'{file}: expected a mapping of topic names to QoS profiles')
-    out = {}
-    for topic, profile in doc.items():
-        if not isinstance(topic, str) or not isinstance(profile, dict):
-            raise ValueError(f'{file}: {topic!r} must map a topic name to a QoS mapping')
-        unknown = set(profile) - _QOS_KEYS - _QOS_IGNORED
-        if unknown:
-            raise ValueError(f'{file}: {topic}: unknown QoS keys {sorted(unknown)}')
-
-        def choice(key: str, values: tuple[str, ...], default: str,
-                   profile: dict[str, Any] = profile, topic: str = topic) -> str:
-            value = str(profile.get(key, default)).lower()
-            if value not in values:
-                raise ValueError(f'{file}: {topic}: {key} must be one of {values}, not {value!r}')
-            return value
-
-        reliability = choice('reliability', ('reliable', 'best_effort', 'system_default'),
-                             'reliable')
-        durability = choice('durability', ('volatile', 'transient_local', 'system_default'),
-                            'volatile')
-        history = choice('history', ('keep_last', 'keep_all', 'system_default'), 'keep_last')
-        depth = profile.get('depth', DEFAULT_DEPTH)
-        if isinstance(depth, bool) or not isinstance(depth, int) or depth < 0:
-            raise ValueError(f'{file}: {topic}: depth must be an integer >= 0, not {depth!r}')
-        out[topic] = QosOverride(reliability != 'best_effort', durability == 'transient_local',
-                                 depth or DEFAULT_DEPTH, history == 'keep_all')
-    return out
+    @property
+    def lost_count(self) -> int:
+        """Messages lost before reception in total."""
+        return sum(self.lost.values())
 
 
 def check_topic_name(name: str) -> str:
@@ -221,93 +215,45 @@ class RecorderNode(Node):
     """Records topics into a new bag until :meth:`close`.
 
     Args:
-        output: The bag directory to create (must not exist).
-        topics: Topic names to record; ``None`` records the package's topics.
-        all_topics: Record every topic that appears (``topics`` is then ignored).
-        in_process: Topics of the package published by nodes in this process that pass them
-            to :meth:`record`: recorded (also when not in ``topics``) but not subscribed.
-            Relative names (``odom``) are resolved in this node's namespace, as the nodes
-            sharing its context and namespace resolve them.
-        time_source: ``auto``, ``sim`` or ``wall`` (see the module docstring).
-        depth: History depth of each subscription.
-        discovery_period: Seconds between graph checks.
-        clock_wait: Seconds ``auto`` waits for a first ``/clock``.
-        chunk_size: Bytes per MCAP chunk.
-        flush_interval: Seconds after which received messages are flushed to the file.
-        batch: In-process messages queued before they are written (also written on any
-            subscribed message, every ``flush_interval`` and on :meth:`close`).
+        options: What to record, where, and how (:class:`~dpf_control.bags.record_options.
+            RecordOptions`; the module docstring says what each does here).
         node_name: Name of the node.
-        **node_kwargs: Passed to :class:`rclpy.node.Node` (e.g. ``context``).
+        **node_kwargs: Passed to :class:`rclpy.node.Node` (e.g. ``context``, ``namespace``).
 
     Raises:
         BagError: The bag cannot be created.
-        ValueError: An ``in_process`` topic is not one of the package's.
+        ValueError: A topic name is not valid.
     """
 
-    def __init__(
-        self,
-        output: str | os.PathLike[str],
-        topics: Sequence[str] | None = None,
-        *,
-        all_topics: bool = False,
-        in_process: Collection[str] = (),
-        time_source: TimeSource = 'auto',
-        depth: int = DEFAULT_DEPTH,
-        discovery_period: float = DEFAULT_DISCOVERY_PERIOD,
-        clock_wait: float = DEFAULT_CLOCK_WAIT,
-        chunk_size: int = DEFAULT_CHUNK_SIZE,
-        flush_interval: float = DEFAULT_FLUSH_INTERVAL,
-        batch: int = DEFAULT_BATCH,
-        regex: str | None = None,
-        exclude: str | None = None,
-        qos_overrides: Mapping[str, QosOverride] | None = None,
-        compression: str = '',
-        max_bag_size: int = 0,
-        max_bag_duration: float = 0.0,
-        node_name: str = 'dpf_recorder',
-        **node_kwargs: object,
-    ) -> None:
-        for name, value in (('discovery_period', discovery_period),
-                            ('flush_interval', flush_interval), ('clock_wait', clock_wait)):
-            if not (value >= 0.0 and value < float('inf')) or (
-                    name == 'discovery_period' and value == 0.0):
-                raise ValueError(f'{name} must be a finite number '
-                                 f'{"> 0" if name == "discovery_period" else ">= 0"}, '
-                                 f'not {value}')
-        if depth < 1:
-            raise ValueError(f'depth must be at least 1, not {depth}')
-        try:
-            self._regex = re.compile(regex) if regex else None
-            self._exclude = re.compile(exclude) if exclude else None
-        except re.error as err:
-            raise ValueError(f'bad topic regex: {err}') from err
-        if batch < 1:
-            raise ValueError(f'batch must be at least 1, not {batch}')
-        for name in topics or ():
+    def __init__(self, options: RecordOptions, *, node_name: str = 'dpf_recorder',
+                 **node_kwargs: object) -> None:
+        for name in options.topics or ():
             check_topic_name(name)
-        if time_source not in ('auto', 'sim', 'wall'):
-            raise ValueError(f"time_source must be 'auto', 'sim' or 'wall', not {time_source!r}")
-        unknown = sorted(name for name in in_process if tp.topic_spec(name) is None)
-        if unknown:
-            raise ValueError('in_process topics must be the package\'s topics '
-                             f'({", ".join(s.name for s in tp.DEFAULT_TOPICS)}), '
-                             f'not {unknown}')
+        self.options = options
+        self._regex = re.compile(options.regex) if options.regex else None
+        self._exclude = re.compile(options.exclude) if options.exclude else None
         super().__init__(node_name, **node_kwargs)  # type: ignore[arg-type]
+        # The subscriptions live on a node no executor spins: the recorder takes their
+        # messages itself, with their message info (see the module docstring).
+        self._intake = Node(f'{self.get_name()}_intake', context=self.context,
+                            namespace=self.get_namespace(), use_global_arguments=False,
+                            enable_rosout=False, start_parameter_services=False)
         # the package's topics, resolved in this node's namespace (with its remappings)
         self.package_topics: dict[str, tp.TopicSpec] = {
             self.resolve_topic_name(spec.name): spec for spec in tp.DEFAULT_TOPICS}
+        topics = options.topics
         if topics is None:
-            requested = [] if regex else list(self.package_topics)
+            requested = [] if options.regex else list(self.package_topics)
         else:
             requested = [self.resolve_topic_name(name) for name in topics]
         self._named: frozenset[str] = frozenset(requested) if topics is not None else frozenset()
         self.in_process: frozenset[str] = frozenset(
-            self.resolve_topic_name(name) for name in in_process)
+            self.resolve_topic_name(name) for name in options.in_process)
         self.requested: frozenset[str] = frozenset(requested) | self.in_process
-        self.all_topics = all_topics
-        self.depth = depth
-        self.clock_wait = clock_wait
-        self.qos_overrides = dict(qos_overrides or {})
+        self.all_topics = options.all_topics
+        self.depth = options.depth
+        self.clock_wait = options.clock_wait
+        self.qos_overrides = dict(options.qos_overrides)
         self.failure: BagError | None = None
         """The write error that stopped the recording, if any."""
         self.clocks_read = 0
@@ -317,32 +263,40 @@ class RecorderNode(Node):
         self.clock_topic = self.resolve_topic_name(tp.CLOCK.name)
         """``/clock`` (or where it is remapped to): the time of ``sim`` stamps."""
         records_clock = self._wants(self.clock_topic)
+        time_source = options.time_source
         self._mode: TimeSource = (
             ('sim' if records_clock else 'wall') if time_source == 'auto' else time_source
         )
         self._auto = time_source == 'auto'
         self._sim_clock: int | None = None
+        self._clock_ticks = 0  # graph checks that saw one clock publisher while clocks waited
+        self._clock_confirmed = self.clock_topic in self.in_process
+        self._warned_clocks = False
         self._last_stamp = 0
         self._held: list[tuple[str, bytes, int]] = []
         self._held_since = 0  # wall time (ns) of the first held message
         self._warned_no_clock = False
         self._received: dict[str, int] = {}
+        self._sequences: dict[str, _Sequence] = {}
+        self._subs_by_topic: dict[str, Subscription] = {}
         # arrived, not yet written: topic, data and wall time (three lists: no tuple per
         # message for the garbage collector to track)
         self._queued_topics: list[str] = []
         self._queued_data: list[bytes] = []
         self._queued_wall: list[int] = []
         self._out: list[tuple[str, int, bytes]] = []  # stamped, to write: topic, stamp, data
-        self.batch = batch
+        self.batch = options.batch
         self._write_errors = 0
         self._ignored: set[str] = set()
         self._checked_hash: set[str] = set()
         self._closed = False
         self._summary: RecordSummary | None = None
 
-        self.bag = BagRecorder(output, chunk_size=chunk_size, flush_interval=flush_interval,
-                               compression=compression, max_bag_size=max_bag_size,
-                               max_bag_duration=max_bag_duration)
+        self.bag = BagRecorder(options.output, chunk_size=options.chunk_size,
+                               flush_interval=options.flush_interval,
+                               compression=options.compression,
+                               max_bag_size=options.max_bag_size,
+                               max_bag_duration=options.max_bag_duration)
         self.bag.open()
         for name in sorted(set(self.package_topics) | self.requested):
             spec = self._spec(name)
@@ -351,15 +305,16 @@ class RecorderNode(Node):
                                 subscribe=name not in self.in_process)
         if self._mode == 'sim' and self.clock_topic not in self._received:
             # Sim time without recording /clock: subscribe for the time only.
-            self.create_subscription(
+            self._clock_only = self._intake.create_subscription(
                 message_class(tp.CLOCK.msgtype),
                 self.clock_topic,
-                self._on_clock_only,
+                _never,
                 self._qos(latched=False, reliable=True),
                 raw=True,
             )
-        self.create_timer(discovery_period, self._discover)
-        self.create_timer(flush_interval or DEFAULT_FLUSH_INTERVAL, self._periodic_flush)
+        self.create_timer(POLL_PERIOD, self._poll)
+        self.create_timer(options.discovery_period, self._discover)
+        self.create_timer(options.flush_interval or DEFAULT_FLUSH_INTERVAL, self._periodic_flush)
         self._discover()
 
     @property
@@ -435,9 +390,9 @@ class RecorderNode(Node):
         if override is not None:
             qos.history = HistoryPolicy.KEEP_ALL if override.keep_all else HistoryPolicy.KEEP_LAST
             qos.depth = override.depth
-        self.create_subscription(
-            msg_class, topic, functools.partial(self._on_message, topic), qos, raw=True
-        )
+        self._sequences[topic] = _Sequence()
+        self._subs_by_topic[topic] = self._intake.create_subscription(
+            msg_class, topic, _never, qos, raw=True)
         self.get_logger().info(f'recording {topic} [{msgtype}]')
         return True
 
@@ -449,7 +404,11 @@ class RecorderNode(Node):
         """Subscribe to wanted topics that appeared; check type hashes of publishers."""
         if self._closed:
             return
+        self._check_clocks()
         self._check_clock_wait()
+        for topic, sub in self._subs_by_topic.items():
+            if sub.get_publisher_count() > 1:  # their sequence numbers interleave
+                self._sequences[topic].uncounted = True
         for name, types in self.get_topic_names_and_types():
             if name in self._ignored or not self._wants(name):
                 continue
@@ -509,6 +468,8 @@ class RecorderNode(Node):
         self._drain()
         if not self._held or time.time_ns() - self._held_since < self.clock_wait * 1e9:
             return
+        if any(t == self.clock_topic or t is _CLOCK_ONLY for t, _, _ in self._held):
+            return  # a clock came: waiting for the graph to confirm it
         if self._auto:
             self.get_logger().warning(
                 f'no /clock within {self.clock_wait:g} s: recording with wall time'
@@ -524,29 +485,136 @@ class RecorderNode(Node):
             )
 
     def _release_held(self, clock: int | None) -> None:
+        """Stamp the held messages with ``clock`` (their wall times if None), in order."""
         held, self._held = self._held, []
         for topic, data, wall in held:
-            self._out.append((topic, self._stamp(wall if clock is None else clock), data))
+            if topic is not _CLOCK_ONLY:
+                self._out.append((topic, self._stamp(wall if clock is None else clock), data))
 
-    def _set_clock(self, data: bytes) -> None:
-        t = clock_ns(data)
-        first = self._sim_clock is None
-        self._sim_clock = t
-        if first and self._held:
-            self._release_held(t)
+    def _check_clocks(self) -> None:
+        """One time base: the clock is taken once the graph shows one publisher of it.
+
+        Two simulators publish the one ``/clock`` (two robots on a graph): their messages
+        cannot be told apart (rclpy's message info names no publisher), so stamps from them
+        would jump between two times. Clocks and messages are held until two graph checks in
+        a row saw one clock publisher; with several, ``auto`` records in wall time and stops
+        recording ``/clock`` (``sim`` goes on, warned).
+        """
+        if self._mode != 'sim':
+            return
+        publishers = self.get_publishers_info_by_topic(self.clock_topic)
+        if len(publishers) > 1:
+            names = ', '.join(sorted(f'{p.node_namespace.rstrip("/")}/{p.node_name}'
+                                     for p in publishers))
+            advice = (f'remap one robot\'s clock (-r {tp.CLOCK.name}:=/r1{tp.CLOCK.name} on its '
+                      'simulator and on the recorder) to record its simulated time')
+            if self._auto and not self._clock_confirmed:
+                self.get_logger().warning(
+                    f'{self.clock_topic} has {len(publishers)} publishers ({names}): their '
+                    f'clocks cannot be told apart; stamping with wall time and not recording '
+                    f'{self.clock_topic}; {advice}')
+                self._mode = 'wall'
+                self._drop_clock()
+                self._release_held(None)
+                self._write_out()
+            elif not self._warned_clocks:
+                self._warned_clocks = True
+                self.get_logger().error(
+                    f'{self.clock_topic} has {len(publishers)} publishers ({names}): sim-time '
+                    f'stamps mix their clocks; {advice}')
+            return
+        if self._clock_confirmed or not publishers:
+            return
+        self._drain()
+        if any(t == self.clock_topic or t is _CLOCK_ONLY for t, _, _ in self._held):
+            self._clock_ticks += 1
+            if self._clock_ticks >= 2:
+                self._confirm_clock()
+
+    def _drop_clock(self) -> None:
+        """Stop subscribing to the clock (several publishers, stamped in wall time)."""
+        sub = self._subs_by_topic.pop(self.clock_topic, None)
+        if sub is not None:
+            self._intake.destroy_subscription(sub)
+            self._ignored.add(self.clock_topic)
+        clock_only = getattr(self, '_clock_only', None)
+        if clock_only is not None:
+            self._intake.destroy_subscription(clock_only)
+            self._clock_only = None
+
+    def _confirm_clock(self) -> None:
+        """Take the clock: stamp the held messages in order with the clock as it went."""
+        self._clock_confirmed = True
+        held, self._held = self._held, []
+        clock = self.clock_topic
+        first = next((clock_ns(d) for t, d, _ in held if t == clock or t is _CLOCK_ONLY), None)
+        if first is None:
+            self._held = held
+            return
+        for topic, data, _wall in held:
+            if topic == clock or topic is _CLOCK_ONLY:
+                self._sim_clock = clock_ns(data)
+                if topic is _CLOCK_ONLY:
+                    continue
+            stamp = first if self._sim_clock is None else self._sim_clock
+            self._out.append((topic, self._stamp(stamp), data))
+        self._write_out()
 
     # --- messages -----------------------------------------------------------------------
     # Every message, subscribed or handed over in process, is queued with its wall time on
     # arrival and written with the next batch: stamped, held or written in arrival order.
 
-    def _on_message(self, topic: str, data: bytes) -> None:
+    @property
+    def recording_subscriptions(self) -> list[Subscription]:
+        """The subscriptions that record (on the intake node, which no executor spins)."""
+        return list(self._intake.subscriptions)
+
+    def _poll(self) -> None:
+        """Take every message waiting on the subscriptions, with its message info: queued in
+        the order the middleware received them (their reception time), and their publication
+        sequence numbers checked for gaps (messages lost before reception)."""
+        if self._closed:
+            return
+        taken: list[tuple[int, str, bytes]] = []
+        for topic, sub in self._subs_by_topic.items():
+            sequence = self._sequences[topic]
+            handle, msg_type = sub.handle, sub.msg_type
+            with handle:
+                while True:
+                    item = handle.take_message(msg_type, True)
+                    if item is None:
+                        break
+                    data, info = item
+                    number = info.get('publication_sequence_number')
+                    if number and number < 2**63:  # RMW's UINT64_MAX: not supported
+                        sequence.numbered(number)
+                    taken.append((info.get('received_timestamp') or time.time_ns(), topic,
+                                  data))
+        clock_only = getattr(self, '_clock_only', None)
+        if clock_only is not None:
+            with clock_only.handle:
+                while (item := clock_only.handle.take_message(clock_only.msg_type,
+                                                              True)) is not None:
+                    taken.append((item[1].get('received_timestamp') or time.time_ns(),
+                                  _CLOCK_ONLY, item[0]))
+        if not taken:
+            return
+        if len({t for _, t, _ in taken}) > 1:
+            taken.sort(key=lambda item: item[0])  # stable: a topic's own order is kept
+        for wall, topic, data in taken:
+            if topic is _CLOCK_ONLY:
+                self._on_clock_only(data)
+            else:
+                self._on_message(topic, data, wall)
+
+    def _on_message(self, topic: str, data: bytes, wall: int = 0) -> None:
         if self._closed:
             return
         self._received[topic] += 1
         topics = self._queued_topics
         topics.append(topic)
         self._queued_data.append(data)
-        self._queued_wall.append(time.time_ns())
+        self._queued_wall.append(wall or time.time_ns())
         if len(topics) >= self.batch:
             self._drain()
 
@@ -578,11 +646,18 @@ class RecorderNode(Node):
         clock = self.clock_topic
         out = self._out
         for topic, data, wall in queue:
-            if topic == clock or topic is _CLOCK_ONLY:
-                if self._mode == 'sim':
-                    self._set_clock(data)
-                if topic is _CLOCK_ONLY:
+            if (topic == clock or topic is _CLOCK_ONLY) and self._mode == 'sim':
+                if self._clock_confirmed:
+                    self._sim_clock = clock_ns(data)
+                    if topic is _CLOCK_ONLY:
+                        continue
+                else:  # held with the messages until the clock is confirmed
+                    if not self._held:
+                        self._held_since = wall
+                    self._held.append((topic, data, wall))
                     continue
+            elif topic is _CLOCK_ONLY:
+                continue
             if self._mode == 'wall':
                 out.append((topic, self._stamp(wall), data))
             elif self._sim_clock is not None:
@@ -622,6 +697,9 @@ class RecorderNode(Node):
         self._closed = True
         if self.failure is not None:
             self._fail()
+        if (self._held and self._mode == 'sim' and not self._clock_confirmed
+                and len(self.get_publishers_info_by_topic(self.clock_topic)) <= 1):
+            self._confirm_clock()  # the clocks held are the one publisher's
         if self._held:
             if self._mode == 'sim':
                 self.get_logger().warning(
@@ -640,8 +718,16 @@ class RecorderNode(Node):
         except BagError as err:
             self.failure = err
             self._fail()
-        self._summary = RecordSummary(bag, dict(self._received), self.time_source)
+        lost = {topic: seq.total for topic, seq in self._sequences.items() if seq.total}
+        uncounted = tuple(sorted(t for t, seq in self._sequences.items() if seq.uncounted))
+        self._summary = RecordSummary(bag, dict(self._received), self.time_source, lost,
+                                      uncounted)
         return self._summary
+
+    def lost(self) -> dict[str, int]:
+        """Messages lost before reception so far, per subscribed topic (see
+        :attr:`RecordSummary.lost`)."""
+        return {topic: seq.total for topic, seq in self._sequences.items()}
 
     def _fail(self) -> None:
         """Close what can be closed after a failed write, then raise the failure."""
@@ -662,4 +748,5 @@ class RecorderNode(Node):
         except BagError as err:
             self.get_logger().error(str(err))
         finally:
+            self._intake.destroy_node()
             super().destroy_node()

@@ -42,6 +42,7 @@ from std_msgs.msg import Float64
 
 from dpf_control.analysis.scenario import Run
 from dpf_control.bags import topics as tp
+from dpf_control.bags.record_options import RecordOptions
 from dpf_control.ros.path_message import to_message
 from dpf_control.ros.qos import qos_profile
 from dpf_control.ros.recorder import RecorderNode, RecordSummary
@@ -185,7 +186,7 @@ def recording(recorder: RecorderNode) -> bool:
     name = recorder.resolve_topic_name
     return (all(received.get(name(spec.name), 0) > 0
                 for spec in (tp.ODOM, tp.JOINT_STATES, tp.CLOCK))
-            and all(sub.get_publisher_count() > 0 for sub in recorder.subscriptions
+            and all(sub.get_publisher_count() > 0 for sub in recorder.recording_subscriptions
                     if sub.topic_name == name(tp.WHEEL_TORQUES.name)))
 
 
@@ -306,10 +307,10 @@ def run_scenario(run: Run, bag: str | os.PathLike[str], *, processes: bool = Fal
                         env=env, stdout=subprocess.DEVNULL, stderr=log,
                         process_group=0))
                 names[children[-1].pid] = name
-            recorder = RecorderNode(bag, context=context, namespace=namespace)
+            recorder = RecorderNode(RecordOptions(bag), context=context, namespace=namespace)
         else:
-            recorder = RecorderNode(bag, context=context, namespace=namespace,
-                                    in_process=IN_PROCESS)
+            recorder = RecorderNode(RecordOptions(bag, in_process=IN_PROCESS),
+                                    context=context, namespace=namespace)
             nodes.append(SimulatorNode(
                 context=context, namespace=namespace, tap=recorder.record,
                 parameter_overrides=[Parameter(k, value=v) for k, v in sim_params.items()]))

@@ -26,14 +26,18 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from dpf_control.bags import record_options as ro
 from dpf_control.bags.bag_summary import format_counts
-from dpf_control.bags.writer import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_INTERVAL
+from dpf_control.bags.writer import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_INTERVAL, MAX_CHUNK_SIZE
 from dpf_control.core import validate
 from dpf_control.tools.cli import ToolError, add_debug_flag, run_tool, split_ros_args
 
+if TYPE_CHECKING:
+    from dpf_control.ros.recorder import RecordSummary
+
 DEFAULT_PREFIX = 'dpf_bag'
-MAX_CHUNK_SIZE = 64 * 2**20
 
 
 def default_output() -> Path:
@@ -77,6 +81,28 @@ def count(*, low: int = 0, high: int | None = None) -> Callable[[str], int]:
     return parse
 
 
+def split_size(text: str) -> int:
+    """An argparse type: 0 or a split size of at least 64k (:data:`~dpf_control.bags.
+    record_options.MIN_SPLIT_SIZE`)."""
+    value = count()(text)
+    try:
+        return ro.check_split_size(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f'must be 0 (no split) or at least {ro.MIN_SPLIT_SIZE} (64k), not {text}') from None
+
+
+def split_duration(text: str) -> float:
+    """An argparse type: 0 or a split duration of at least 1 s (:data:`~dpf_control.bags.
+    record_options.MIN_SPLIT_DURATION`)."""
+    value = number()(text)
+    try:
+        return ro.check_split_duration(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f'must be 0 (no split) or at least {ro.MIN_SPLIT_DURATION:g} s, not {text}') from None
+
+
 def topic_name(text: str) -> str:
     """An argparse type: a valid ROS topic name."""
     from dpf_control.ros.recorder import check_topic_name
@@ -100,10 +126,8 @@ def regex(text: str) -> str:
 
 def qos_overrides(text: str) -> dict:
     """An argparse type: a rosbag2 QoS overrides file, loaded."""
-    from dpf_control.ros.recorder import load_qos_overrides
-
     try:
-        return load_qos_overrides(text)
+        return ro.load_qos_overrides(text)
     except ValueError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
 
@@ -150,12 +174,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.set_defaults(time_source='auto')
     parser.add_argument('--compression', choices=('zstd', 'lz4'), default='',
                         help='compress the MCAP chunks (default: none)')
-    parser.add_argument('--max-bag-size', type=count(), default=0, metavar='BYTES',
-                        help='split: start a new file when one reaches this size (k, M, G '
-                             'suffixes; default 0: never)')
-    parser.add_argument('--max-bag-duration', type=number(), default=0.0, metavar='S',
-                        help='split: start a new file after this many seconds of stamps '
-                             '(default 0: never)')
+    parser.add_argument('--max-bag-size', type=split_size, default=0, metavar='BYTES',
+                        help='split: start a new file when one reaches this size, at least 64k '
+                             '(k, M, G suffixes; default 0: never)')
+    parser.add_argument('--max-bag-duration', type=split_duration, default=0.0, metavar='S',
+                        help='split: start a new file after this many seconds of stamps, at '
+                             'least 1 (default 0: never)')
     parser.add_argument('--qos-profile-overrides-path', type=qos_overrides, default=None,
                         metavar='FILE', dest='qos_overrides',
                         help='YAML of topic -> QoS (reliability, durability, history, depth) '
@@ -220,26 +244,10 @@ def recover_command(bag_dir: Path, output: Path | None) -> int:
     return 0
 
 
-def record_command(
-    output: Path,
-    topics: list[str] | None,
-    *,
-    all_topics: bool = False,
-    time_source: str = 'auto',
-    discovery_period: float = 0.5,
-    chunk_size: int = DEFAULT_CHUNK_SIZE,
-    flush_interval: float = DEFAULT_FLUSH_INTERVAL,
-    regex: str | None = None,
-    exclude: str | None = None,
-    compression: str = '',
-    max_bag_size: int = 0,
-    max_bag_duration: float = 0.0,
-    qos_overrides: dict | None = None,
-    overwrite: bool = False,
-    ros_args: list[str] | None = None,
-    prog: str = 'dpf_record',
-) -> int:
-    """Record until SIGINT/SIGTERM, close the bag, print a summary; the exit code.
+def record_command(options: ro.RecordOptions, *, overwrite: bool = False,
+                   ros_args: list[str] | None = None, prog: str = 'dpf_record') -> int:
+    """Record until SIGINT/SIGTERM, close the bag, print a summary; the exit code (1 when
+    messages were lost before reception or not written).
 
     Raises:
         ToolError, BagError: The bag cannot be created, or a write failed.
@@ -250,6 +258,7 @@ def record_command(
     from dpf_control.ros.recorder import RecorderNode
     from dpf_control.ros.rosutil import SPIN_STEP, make_executor
 
+    output = options.output
     prepare_output(output, overwrite)
     stop: list[int] = []
 
@@ -262,14 +271,7 @@ def record_command(
     executor = make_executor()
     try:
         try:
-            node = RecorderNode(
-                output, topics, all_topics=all_topics,
-                time_source=time_source,  # type: ignore[arg-type]
-                discovery_period=discovery_period, chunk_size=chunk_size,
-                flush_interval=flush_interval, regex=regex, exclude=exclude,
-                compression=compression, max_bag_size=max_bag_size,
-                max_bag_duration=max_bag_duration, qos_overrides=qos_overrides,
-            )
+            node = RecorderNode(options)
         except ValueError as err:
             raise ToolError(str(err)) from err
         executor.add_node(node)
@@ -288,6 +290,12 @@ def record_command(
             node.destroy_node()
         rclpy.try_shutdown()
 
+    return report(summary, elapsed, missing, prog)
+
+
+def report(summary: RecordSummary, elapsed: float, missing: list[str], prog: str) -> int:
+    """Print the summary of a recording; the exit code: 1 when messages were lost before
+    reception or received and not written, else 0."""
     bag = summary.bag
     print(f'bag: {bag.path}')
     print(
@@ -299,22 +307,42 @@ def record_command(
     for name in missing:
         print(f'{prog}: warning: {name} was requested but never recorded (no publisher of a '
               'known type appeared)', file=sys.stderr)
-    if summary.dropped:
-        print(f'dropped {summary.dropped} of {summary.received_count} received messages')
-        return 1
-    print(f'dropped 0 of {summary.received_count} received messages')
-    return 0
+    print(f'dropped {summary.dropped} of {summary.received_count} received messages')
+    if summary.lost_count:
+        print(f'lost {summary.lost_count} messages before reception (the recorder fell '
+              f'behind; gaps in the publishers\' sequence numbers):')
+        for line in format_counts(summary.lost):
+            print(f'  {line}')
+    else:
+        print('lost 0 messages before reception')
+    if summary.uncounted:
+        print(f'{prog}: warning: losses not counted on {", ".join(summary.uncounted)} '
+              '(several publishers)', file=sys.stderr)
+    return 1 if summary.dropped or summary.lost_count else 0
+
+
+def options_from(args: argparse.Namespace) -> ro.RecordOptions:
+    """The recording the parsed command line asks for.
+
+    Raises:
+        ToolError: A value the options refuse.
+    """
+    try:
+        return ro.RecordOptions(
+            output=args.output or default_output(), topics=tuple(args.topics) or None,
+            all_topics=args.all, regex=args.regex, exclude=args.exclude,
+            time_source=args.time_source, qos_overrides=args.qos_overrides or {},
+            compression=args.compression, max_bag_size=args.max_bag_size,
+            max_bag_duration=args.max_bag_duration, chunk_size=args.chunk_size,
+            flush_interval=args.flush_interval, discovery_period=args.discovery_period)
+    except ValueError as err:
+        raise ToolError(str(err)) from err
 
 
 def run_parsed(args: argparse.Namespace, ros_args: list[str], prog: str) -> int:
     """Run ``dpf_record``/``dpf_bag record`` with parsed arguments."""
-    return record_command(
-        args.output or default_output(), args.topics or None, all_topics=args.all,
-        time_source=args.time_source, discovery_period=args.discovery_period,
-        chunk_size=args.chunk_size, flush_interval=args.flush_interval, regex=args.regex,
-        exclude=args.exclude, compression=args.compression, max_bag_size=args.max_bag_size,
-        max_bag_duration=args.max_bag_duration, qos_overrides=args.qos_overrides,
-        overwrite=args.overwrite, ros_args=ros_args, prog=prog)
+    return record_command(options_from(args), overwrite=args.overwrite, ros_args=ros_args,
+                          prog=prog)
 
 
 def main(argv: list[str] | None = None) -> int:
