@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.dpf-installed
 OUT ?= out/demo
 
-.PHONY: venv test timing lint demo bench fuzz params clean
+.PHONY: venv test timing lint demo bench fuzz soak params clean
 
 $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -33,6 +33,11 @@ demo: venv
 
 bench: venv
 	$(PY) -m bench
+
+# the recording soak: the full loop recorded, the recorder SIGKILLed and recovered 20 times in
+# 30 minutes (SOAK_ARGS='--duration 600 --kills 8' for a shorter one; not part of make test)
+soak: venv
+	$(PY) -m bench.soak $(SOAK_ARGS)
 
 # property-based tests with the large profile (over 100,000 cases; not part of `make test`)
 fuzz: venv

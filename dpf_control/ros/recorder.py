@@ -606,6 +606,7 @@ class RecorderNode(Node):
                 self._on_clock_only(data)
             else:
                 self._on_message(topic, data, wall)
+        self._drain()  # into the open chunk: a kill loses that chunk, not a queue besides
 
     def _on_message(self, topic: str, data: bytes, wall: int = 0) -> None:
         if self._closed:
