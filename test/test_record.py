@@ -553,6 +553,62 @@ def test_sigkill_then_recover(ros_context, executor, tmp_path):
     assert (bag / 'bag.mcap.damaged').is_file()
 
 
+def test_sigkill_of_a_split_compressed_recording_then_recover_and_info(ros_context, executor,
+                                                                        tmp_path):
+    """Killed after a split: every file is kept (the complete ones as they were), the bag stays
+    split and compressed, and ``dpf_bag info`` reads it (before: the last file was left at 0
+    bytes and recover and info refused the whole bag)."""
+    from mcap.reader import make_reader as mcap_reader
+    from std_msgs.msg import Float64MultiArray
+
+    bag = tmp_path / 'bag'
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'dpf_control.tools.bag', 'record', '-o', str(bag), '--wall-time',
+         '--compression', 'zstd', '--max-bag-size', '64k', '--flush-interval', '0.2',
+         '--chunk-size', '16k', N.WHEEL_TORQUES], env=_env(), stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True)
+    node = Node('torque_source', context=ros_context)
+    executor.add_node(node)
+    pub = node.create_publisher(Float64MultiArray, N.WHEEL_TORQUES, 1000)
+    if not spin_until(executor, lambda: pub.get_subscription_count() > 0, 8.0):
+        proc.kill()
+        pytest.fail(f'recorder never subscribed: {proc.communicate()[1][-2000:]}')
+    rng = random.Random(5)
+    sent = 0
+
+    def files() -> list[Path]:
+        return sorted(bag.glob('bag_*.mcap'), key=lambda f: int(f.stem.rpartition('_')[2]))
+
+    while len(files()) < 4 and sent < 5000:  # until a fourth file has started
+        for _ in range(20):
+            pub.publish(Float64MultiArray(data=[float(sent)] + [rng.random() for _ in range(99)]))
+            sent += 1
+        spin_until(executor, lambda: False, 0.02)
+    proc.kill()
+    proc.communicate(timeout=10)
+    complete = {f.name: f.read_bytes() for f in files()[:-1]}
+    last = files()[-1].name
+    assert len(complete) >= 3
+    run = [sys.executable, '-m', 'dpf_control.tools.bag']
+    done = subprocess.run([*run, 'recover', str(bag)], env=_env(), capture_output=True,
+                          text=True, timeout=60)
+    assert done.returncode == 0, done.stdout + done.stderr
+    info = subprocess.run([*run, 'info', str(bag)], env=_env(), capture_output=True,
+                          text=True, timeout=60)
+    assert info.returncode == 0, info.stdout + info.stderr
+    for name, raw in complete.items():
+        assert (bag / name).read_bytes() == raw  # kept as they were
+    assert {p.name for p in bag.glob('*.damaged')} <= {last + '.damaged'}  # only the last
+    for file in files():
+        with file.open('rb') as stream:
+            summary = mcap_reader(stream, validate_crcs=True).get_summary()
+        assert {c.compression for c in summary.chunk_indexes} <= {'zstd'}
+    values = [deserialize_message(m.data, Float64MultiArray).data[0] for m in read_messages(bag)]
+    first = int(values[0])
+    assert values == [float(i) for i in range(first, first + len(values))]
+    assert sent - values[-1] <= 16 * 1024 // 800 + 60  # one open chunk, the last take, flight
+
+
 # --- selection, QoS overrides, compression and splitting, failures ----------------------------
 
 def test_regex_exclude_and_relative_names(ros_context, executor, tmp_path):
