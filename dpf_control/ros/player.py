@@ -250,7 +250,8 @@ class Player(Node):
         self._requests.append('toggle')
 
     def stop(self) -> None:
-        """Make :meth:`play` return after the current message."""
+        """Make :meth:`play` return after the current message (at once if it has not started:
+        a Ctrl-C just before playing is not forgotten)."""
         self._stopped = True
 
     def play_next(self) -> bool:
@@ -293,7 +294,6 @@ class Player(Node):
         The player must be added to ``executor`` for its services to work.
         """
         started = time.monotonic()
-        self._stopped = False
         loops = 0
         while not self._stopped:
             before = sum(self._published.values())
