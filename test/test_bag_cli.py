@@ -374,3 +374,9 @@ def test_damage_is_named_in_words_not_in_python_internals(tmp_path: Path) -> Non
         assert 'a record length is out of range' in text and str(bag) in text
     cut = describe_damage(TypeError('ord() expected a character, but string of length 0 found'))
     assert cut == 'a record is cut short (the file ends early)'
+    torn = tmp_path / 'torn'  # scanned by info: the note says it in the same words
+    torn.mkdir()
+    good = small_bag(tmp_path / 'good')
+    (torn / 'torn.mcap').write_bytes((good / 'good.mcap').read_bytes()[:5000])
+    (note,) = [f.note for f in describe_bag(torn).files]
+    assert 'cut short' in note and 'EndOfFile' not in note, note

@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from dpf_control.bags.bag_qos import qos_from_dicts, qos_to_dict
-from dpf_control.bags.errors import BagError, damaged
+from dpf_control.bags.errors import BagError, damaged, describe_damage
 from dpf_control.bags.metadata import (
     MCAP_MAGIC,
     TIME_SOURCE_KEY,
@@ -243,14 +243,14 @@ def _scan(file: Path, channels: _Channels) -> FileDescription:
             except StopIteration:
                 break
             except Exception as err:  # a torn or damaged record ends the scan
-                note = f'stopped at a damaged or torn record ({str(err) or type(err).__name__})'
+                note = f'stopped at a damaged or torn record ({describe_damage(err)})'
                 break
             if isinstance(record, Chunk):
                 compression.add(record.compression)
                 try:
                     inner = breakup_chunk(record, validate_crc=True)
                 except Exception as err:  # a damaged chunk: skipped, said in the note
-                    note = f'a damaged chunk skipped ({str(err) or type(err).__name__})'
+                    note = f'a damaged chunk skipped ({describe_damage(err)})'
                     continue
                 for item in inner:
                     take(item)
