@@ -361,7 +361,10 @@ class Player(Node):
         if self._clock_pub is None or self.clock_hz is None:
             return None
         if now >= self._next_clock:
-            self._publish_clock(self.bag_time(now))
+            # never past the played part: a late last wait under load would run the clock on
+            end = self.info.end_ns if self.stop_ns is None else min(self.stop_ns,
+                                                                    self.info.end_ns)
+            self._publish_clock(min(self.bag_time(now), end))
             period = round(1e9 / self.clock_hz)
             self._next_clock += period
             if self._next_clock <= now:
