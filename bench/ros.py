@@ -24,7 +24,7 @@ times each; a value is the median of ``WINDOWS`` windows of ``WINDOW`` s).
   recorder subscribed to every topic over DDS. ``ros.recorder.subscribed.*``: the latter's
   losses and slow-down, against the slow-down that no-op raw subscriptions to the same topics
   cause (the floor: rclpy's delivery alone).
-- ``ros.mcap_write``: :class:`~dpf_control.bags.bag.BagRecorder` writing pre-serialised Odometry
+- ``ros.mcap_write``: :class:`~dpf_control.bags.writer.BagRecorder` writing pre-serialised Odometry
   bytes (in batches, as the recorder does, and one by one; ``.zstd``, ``.lz4``: in batches
   with compressed chunks), against rosbags' ``Writer`` alone.
 - ``ros.bag_info``: ``dpf_bag info``'s reading of a 200k-message bag from its summary,
@@ -512,8 +512,8 @@ def _no_op_subscriber(g: Graph) -> Any:
     from rclpy.node import Node
 
     from dpf_control.bags import topics as tp
+    from dpf_control.bags.record_options import DEFAULT_DEPTH
     from dpf_control.ros.qos import qos_profile
-    from dpf_control.ros.recorder import DEFAULT_DEPTH
     from dpf_control.ros.rosutil import message_class
 
     node = g.add(Node('bench_no_op', context=g.context))
@@ -530,16 +530,18 @@ def recorded_loop(kind: str, bag: Path) -> tuple[float, dict[str, tuple[int, int
     recorders ``{topic: (published, recorded)}``."""
     from rclpy.parameter import Parameter
 
+    from dpf_control.bags.record_options import RecordOptions
     from dpf_control.ros.recorder import RecorderNode
     from dpf_control.ros.runner import IN_PROCESS, recorded_stamps
 
     with graph() as g:
         listener, tap = None, None
         if kind == 'subscribed':
-            listener = g.add(RecorderNode(bag, all_topics=True, context=g.context))
-        elif kind == 'tap':
-            listener = g.add(RecorderNode(bag, all_topics=True, in_process=IN_PROCESS,
+            listener = g.add(RecorderNode(RecordOptions(bag, all_topics=True),
                                           context=g.context))
+        elif kind == 'tap':
+            listener = g.add(RecorderNode(
+                RecordOptions(bag, all_topics=True, in_process=IN_PROCESS), context=g.context))
             tap = listener.record
         elif kind == 'no-op':
             listener = _no_op_subscriber(g)
@@ -549,7 +551,8 @@ def recorded_loop(kind: str, bag: Path) -> tuple[float, dict[str, tuple[int, int
                 return True
             return (all(p.get_subscription_count() >= (2 if p.topic_name == '/odom' else 1)
                         for p in sim.publishers if p.topic_name in RECORDED)
-                    and all(s.get_publisher_count() for s in listener.subscriptions
+                    and all(s.get_publisher_count() for s in getattr(
+                        listener, 'recording_subscriptions', listener.subscriptions)
                             if s.topic_name in RECORDED))
 
         sim = start_loop(g, processes=False, ready=ready, tap=tap)
@@ -644,8 +647,9 @@ def mcap_write(n: int = 50_000) -> list[Row]:
     batches with zstd and lz4 chunk compression."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from dpf_control.bags.bag import BagRecorder, jazzy_typestore
-    from dpf_control.ros.recorder import DEFAULT_BATCH
+    from dpf_control.bags.record_options import DEFAULT_BATCH
+    from dpf_control.bags.typestore import jazzy_typestore
+    from dpf_control.bags.writer import BagRecorder
 
     variants = _odom_variants()
     data = variants[0]
@@ -712,8 +716,9 @@ def bag_info(n: int = 200_000) -> list[Row]:
     """``dpf_bag info``'s reading (:func:`~dpf_control.bags.bag_summary.describe_bag`, summary
     section only) of a bag of ``n`` Odometry, against the scan it falls back to without a
     summary (every record read)."""
-    from dpf_control.bags.bag import BagRecorder, mcap_path
     from dpf_control.bags.bag_summary import describe_bag
+    from dpf_control.bags.metadata import mcap_path
+    from dpf_control.bags.writer import BagRecorder
 
     data = _odom_bytes()
     with tempfile.TemporaryDirectory(prefix='dpf_bench_') as tmp:
@@ -744,7 +749,8 @@ def bag_info(n: int = 200_000) -> list[Row]:
 # --- replay ---------------------------------------------------------------------------------
 
 def _write_odom_bag(path: Path, n: int) -> None:
-    from dpf_control.bags.bag import BagRecorder, make_qos
+    from dpf_control.bags.bag_qos import make_qos
+    from dpf_control.bags.writer import BagRecorder
 
     data = _odom_bytes()
     step = 1_000_000_000 // BAG_RATE

@@ -17,8 +17,9 @@ from types import SimpleNamespace
 import pytest
 
 from dpf_control.bags import topics as tp
-from dpf_control.bags.bag import BagRecorder, make_qos
+from dpf_control.bags.bag_qos import make_qos
 from dpf_control.bags.bag_summary import describe_bag
+from dpf_control.bags.writer import BagRecorder
 
 N = SimpleNamespace(**{k: v.full_name() for k, v in vars(tp).items()
                      if isinstance(v, tp.TopicSpec)})
@@ -196,6 +197,9 @@ def test_record_usage_errors_exit_2_naming_the_option(tool: str, tmp_path: Path,
         '--flush-interval': ['--flush-interval', 'nan'],
         '--max-bag-duration': ['--max-bag-duration', 'inf'],
         '--max-bag-size': ['--max-bag-size', 'big'],
+        '--max-bag-size 1': ['--max-bag-size', '1'],  # below the floor: a file per message
+        '--max-bag-size 64k-1': ['--max-bag-size', str(64 * 1024 - 1)],
+        '--max-bag-duration 0.5': ['--max-bag-duration', '0.5'],
         '--chunk-size': ['--chunk-size', '0'],
         'TOPIC': ['bad topic'],
         '--regex': ['--regex', '('],
@@ -206,7 +210,9 @@ def test_record_usage_errors_exit_2_naming_the_option(tool: str, tmp_path: Path,
     for option, args in cases.items():
         code, err = usage_error(main, base + args, capsys)
         assert code == 2, f'{option}: {code}\n{err}'
-        assert option in err and 'Traceback' not in err, err
+        assert option.split()[0] in err and 'Traceback' not in err, err
+        if ' ' in option:
+            assert 'at least' in err, err
 
 
 def test_replay_usage_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
@@ -279,12 +285,12 @@ def test_dpf_bag_passes_every_option_through(monkeypatch: pytest.MonkeyPatch,
                          '--max-bag-duration', '30', '--qos-profile-overrides-path', str(qos),
                          '--use-sim-time', '--overwrite', '--ros-args', '-r',
                          '__ns:=/r1']) == 0
-    args, kwargs = calls['record']
-    assert args == (Path('out'), ['odom'])
-    assert kwargs['regex'] == '^/r1' and kwargs['exclude'] == 'secret'
-    assert kwargs['compression'] == 'zstd' and kwargs['max_bag_size'] == 2 * 2**20
-    assert kwargs['max_bag_duration'] == 30.0 and kwargs['time_source'] == 'sim'
-    assert kwargs['qos_overrides']['/odom'].reliable is False and kwargs['overwrite']
+    (options,), kwargs = calls['record']
+    assert options.output == Path('out') and options.topics == ('odom',)
+    assert options.regex == '^/r1' and options.exclude == 'secret'
+    assert options.compression == 'zstd' and options.max_bag_size == 2 * 2**20
+    assert options.max_bag_duration == 30.0 and options.time_source == 'sim'
+    assert options.qos_overrides['/odom'].reliable is False and kwargs['overwrite']
     assert kwargs['ros_args'] == ['--ros-args', '-r', '__ns:=/r1']
     assert bag_tool.main(['play', 'a', 'b', '-r', '2', '--remap', '/odom:=/r1/odom',
                          '--playback-duration', '5', '--delay', '1', '-x', 'clock',
@@ -299,7 +305,7 @@ def test_dpf_bag_passes_every_option_through(monkeypatch: pytest.MonkeyPatch,
 def test_info_of_a_sqlite3_bag(tmp_path: Path) -> None:
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from dpf_control.bags.bag import jazzy_typestore
+    from dpf_control.bags.typestore import jazzy_typestore
 
     store = jazzy_typestore()
     bag = tmp_path / 'sql'
@@ -312,3 +318,65 @@ def test_info_of_a_sqlite3_bag(tmp_path: Path) -> None:
     assert desc.topics[N.CLOCK].message_count == 10
     assert (desc.start_ns, desc.end_ns) == (10**9, 10**9 + 9 * 10**8)
     assert desc.size > 0 and desc.time_source == 'sim'
+
+
+# --- info checks the file list and the counts of metadata.yaml ---------------------------------
+
+def test_info_fails_on_a_listed_file_missing_or_counts_that_differ(
+        tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    import yaml
+
+    from dpf_control.tools import bag as bag_tool
+
+    bag = small_bag(tmp_path / 'bag', compression='zstd', max_bag_size=4000)
+    names = sorted(p.name for p in bag.glob('*.mcap'))
+    assert len(names) > 2
+    assert bag_tool.main(['info', str(bag)]) == 0
+    capsys.readouterr()
+    missing = tmp_path / 'missing'
+    shutil.copytree(bag, missing)
+    (missing / names[1]).unlink()
+    recounted = tmp_path / 'recounted'
+    shutil.copytree(bag, recounted)
+    meta = yaml.safe_load((recounted / 'metadata.yaml').read_text())
+    meta['rosbag2_bagfile_information']['message_count'] += 7
+    (recounted / 'metadata.yaml').write_text(yaml.safe_dump(meta))
+    for damaged, needle in ((missing, f'{names[1]} is missing'),
+                            (recounted, 'metadata.yaml counts 310 messages, the files hold 303')):
+        code = bag_tool.main(['info', str(damaged)])
+        out, err = capsys.readouterr()
+        assert code == 1, (damaged.name, out, err)
+        assert needle in out, out  # said where the files are listed
+        lines = [line for line in err.splitlines() if line]
+        assert len(lines) == 1 and needle in lines[0] and 'Traceback' not in err, err
+    assert not describe_bag(missing).files[1].size
+
+
+# --- damaged bags: one clear line, no Python internals -----------------------------------------
+
+def test_damage_is_named_in_words_not_in_python_internals(tmp_path: Path) -> None:
+    import struct
+
+    from dpf_control.bags.errors import BagError, describe_damage
+    from dpf_control.bags.reader import bag_info, read_messages
+
+    bag = small_bag(tmp_path / 'bag')
+    raw = bytearray((bag / 'bag.mcap').read_bytes())
+    footer = len(raw) - 8 - 4 - 8 - 8 - 9
+    summary_start, = struct.unpack_from('<Q', raw, footer + 9)
+    raw[summary_start + 8] = 0x80  # the top byte of the first summary record's length
+    (bag / 'bag.mcap').write_bytes(bytes(raw))
+    for read in (bag_info, lambda b: list(read_messages(b))):
+        with pytest.raises(BagError) as err:
+            read(bag)
+        text = str(err.value)
+        assert 'index-sized' not in text and 'cannot fit' not in text, text
+        assert 'a record length is out of range' in text and str(bag) in text
+    cut = describe_damage(TypeError('ord() expected a character, but string of length 0 found'))
+    assert cut == 'a record is cut short (the file ends early)'
+    torn = tmp_path / 'torn'  # scanned by info: the note says it in the same words
+    torn.mkdir()
+    good = small_bag(tmp_path / 'good')
+    (torn / 'torn.mcap').write_bytes((good / 'good.mcap').read_bytes()[:5000])
+    (note,) = [f.note for f in describe_bag(torn).files]
+    assert 'cut short' in note and 'EndOfFile' not in note, note

@@ -94,11 +94,13 @@ def test_two_robots_in_namespaces_follow_their_own_paths(ros_context, executor) 
 
 @pytest.mark.ros
 def test_the_recorder_records_the_package_topics_of_its_namespace(ros_context, tmp_path):
+    from dpf_control.bags.record_options import RecordOptions
     from dpf_control.ros.recorder import RecorderNode
     from dpf_control.ros.runner import IN_PROCESS
 
-    rec = RecorderNode(tmp_path / 'bag', context=ros_context, namespace='/r1',
-                       in_process=IN_PROCESS, cli_args=['--ros-args', '-r', 'path:=route'])
+    rec = RecorderNode(RecordOptions(tmp_path / 'bag', in_process=IN_PROCESS),
+                       context=ros_context, namespace='/r1',
+                       cli_args=['--ros-args', '-r', 'path:=route'])
     try:
         assert set(rec.subscribed) == {'/clock', '/r1/odom', '/r1/joint_states',
                                        '/r1/wheel_torques', '/r1/route', '/r1/desired_speed',
@@ -139,7 +141,7 @@ def test_a_namespaced_run_records_and_evaluates_under_the_namespace(tmp_path,
 
     from dpf_control.analysis.runlog import RunLogError, read_run
     from dpf_control.analysis.scenario import load_runs
-    from dpf_control.bags.bag import bag_info
+    from dpf_control.bags.reader import bag_info
     from dpf_control.ros.runner import run_scenario
     from dpf_control.tools.evaluate import evaluate
 
@@ -169,7 +171,7 @@ def test_a_namespaced_run_records_and_evaluates_under_the_namespace(tmp_path,
 
 def test_eval_refuses_a_bag_with_two_robots_without_a_namespace(tmp_path) -> None:
     from dpf_control.analysis.runlog import RunLogError, read_run
-    from dpf_control.bags.bag import BagRecorder
+    from dpf_control.bags.writer import BagRecorder
     from dpf_control.tools.evaluate import main as eval_main
 
     with BagRecorder(tmp_path / 'two') as rec:
@@ -186,7 +188,7 @@ def test_run_and_demo_take_a_namespace(tmp_path, monkeypatch, capsys) -> None:
     from conftest import DOMAIN_ID
     from test_run import SCENARIO
 
-    from dpf_control.bags.bag import bag_info
+    from dpf_control.bags.reader import bag_info
     from dpf_control.tools import demo
     from dpf_control.tools import run as run_cli
 

@@ -18,7 +18,8 @@ Several bags (and the files of a split bag, and compressed chunks) are played as
 messages merged in time order (equal stamps in the order the bags are given). Topics are chosen
 by name (``topics``), ``regex`` and ``exclude`` (``re.search``), and published under
 ``remap`` names. ``playback_duration`` stops after that much bag time from the start offset;
-``delay`` waits that many wall seconds (spinning) before the first message.
+``delay`` waits that many wall seconds (spinning; :meth:`~Player.stop` ends it) before the first
+message. A start offset past the bag's end is refused (nothing would play).
 
 Run-time control (``rosbag2_interfaces`` is not available as a wheel, so std_srvs types and a
 parameter):
@@ -57,7 +58,8 @@ from rclpy.publisher import Publisher
 from std_srvs.srv import Trigger
 
 from dpf_control.bags import topics as tp
-from dpf_control.bags.bag import BagError, BagInfo, BagMessage, BagTopic, bag_info, read_messages
+from dpf_control.bags.errors import BagError
+from dpf_control.bags.reader import BagInfo, BagMessage, BagTopic, bag_info, read_messages
 from dpf_control.ros.qos import profile
 from dpf_control.ros.rosutil import message_class
 
@@ -123,7 +125,8 @@ class Player(Node):
 
     Raises:
         BagError: A bag is not readable, or two bags hold a topic with different types.
-        ValueError: A bad rate, offset, clock rate, duration, delay or regex.
+        ValueError: A bad rate, offset (also one past the end), clock rate, duration, delay or
+            regex.
     """
 
     def __init__(
@@ -165,6 +168,9 @@ class Player(Node):
         if not bags:
             raise ValueError('no bag to play')
         info = _merged_info(bags)
+        if info.message_count and round(start_offset * 1e9) > info.duration_ns:
+            raise ValueError(f'start offset {start_offset:g} s is past the end of the bag '
+                             f'(it lasts {info.duration_ns / 1e9:.3f} s): nothing to play')
         super().__init__(node_name, **node_kwargs)
         self.bags: tuple[Path, ...] = tuple(bags)
         self.bag: Path = bags[0]
@@ -244,7 +250,8 @@ class Player(Node):
         self._requests.append('toggle')
 
     def stop(self) -> None:
-        """Make :meth:`play` return after the current message."""
+        """Make :meth:`play` return after the current message (at once if it has not started:
+        a Ctrl-C just before playing is not forgotten)."""
         self._stopped = True
 
     def play_next(self) -> bool:
@@ -287,7 +294,6 @@ class Player(Node):
         The player must be added to ``executor`` for its services to work.
         """
         started = time.monotonic()
-        self._stopped = False
         loops = 0
         while not self._stopped:
             before = sum(self._published.values())
@@ -355,7 +361,10 @@ class Player(Node):
         if self._clock_pub is None or self.clock_hz is None:
             return None
         if now >= self._next_clock:
-            self._publish_clock(self.bag_time(now))
+            # never past the played part: a late last wait under load would run the clock on
+            end = self.info.end_ns if self.stop_ns is None else min(self.stop_ns,
+                                                                    self.info.end_ns)
+            self._publish_clock(min(self.bag_time(now), end))
             period = round(1e9 / self.clock_hz)
             self._next_clock += period
             if self._next_clock <= now:
@@ -418,10 +427,8 @@ class Player(Node):
             return True
         messages = self._messages()
         first = next(messages, None)  # opening the bag takes tens of ms: before the anchors
-        if self.delay:
-            from dpf_control.ros.rosutil import spin_for
-
-            spin_for(executor, self.delay)
+        if self.delay and not self._wait_delay(executor):
+            return False
         self._reset_anchors()
         self._last_spin = time.monotonic_ns()
         if first is None:
@@ -434,6 +441,16 @@ class Player(Node):
             publishers[topic].publish(data)
             self._published[topic] += 1
         return True
+
+    def _wait_delay(self, executor: Executor) -> bool:
+        """Spin for ``delay`` wall seconds; False if stopped meanwhile (a Ctrl-C)."""
+        end = time.monotonic_ns() + round(self.delay * 1e9)
+        while not self._stopped:
+            left = end - time.monotonic_ns()
+            if left <= 0:
+                return True
+            executor.spin_once(timeout_sec=min(left, _SPIN_STEP_NS) / 1e9)
+        return False
 
     # --- setup helpers --------------------------------------------------------------------
 
