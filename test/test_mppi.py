@@ -195,14 +195,15 @@ def test_a_batch_of_robots_gives_each_what_it_gets_alone() -> None:
 def test_motion_model_integrates_the_clamped_controls_by_euler_steps() -> None:
     p = replace(DEFAULTS, time_steps=4, model_dt=0.1, ax_max=1.0, ax_min=-2.0, az_max=1.0,
                 controller_frequency=10.0)
-    cvx = np.array([[[0.5]], [[0.2]], [[-0.5]], [[9.0]]], dtype=np.float32)   # (T, N, B)
-    cwz = np.array([[[2.0]], [[0.0]], [[0.0]], [[9.0]]], dtype=np.float32)
+    # buffers of T + 1 rows (T, N, B = 4, 1, 1): row 0 for the speed, the samples below it
+    cvx = np.array([[[0.0]], [[0.5]], [[0.2]], [[-0.5]], [[9.0]]], dtype=np.float32)
+    cwz = np.array([[[0.0]], [[2.0]], [[0.0]], [[0.0]], [[9.0]]], dtype=np.float32)
     r = rollout(np.array([[1.0, 2.0, 0.3]]), np.array([[0.4, 0.0]]), cvx, cwz, p)
     # v: 0.4 -> u_0 = 0.5 (+0.1 allowed) -> u_1 = 0.2 (-0.2 allowed: 0.3) -> u_2 = -0.5 (0.1)
     assert r.vx[:, 0, 0] == pytest.approx([0.4, 0.5, 0.3, 0.1])
     assert r.wz[:, 0, 0] == pytest.approx([0.0, 0.1, 0.0, 0.0])      # |dw| <= 0.1 per step
-    assert cvx[:3, 0, 0] == pytest.approx([0.5, 0.3, 0.1])        # samples clamped in place
-    assert cvx[3, 0, 0] == 9.0                                    # the last one is never used
+    assert cvx[1:4, 0, 0] == pytest.approx([0.5, 0.3, 0.1])       # samples clamped in place
+    assert cvx[4, 0, 0] == 9.0                                    # the last one is never used
     x, y, yaw = 1.0, 2.0, 0.3
     for k in range(4):
         x += r.vx[k, 0, 0] * math.cos(yaw) * 0.1
@@ -212,7 +213,7 @@ def test_motion_model_integrates_the_clamped_controls_by_euler_steps() -> None:
             pytest.approx(x), pytest.approx(y), pytest.approx(yaw))
     # reversing: the limits mirror (accelerate backwards at ax_max, brake at ax_min)
     back = rollout(np.zeros((1, 3)), np.array([[-0.4, 0.0]]),
-                   np.full((4, 1, 1), -2.0, np.float32), np.zeros((4, 1, 1), np.float32), p)
+                   np.full((5, 1, 1), -2.0, np.float32), np.zeros((5, 1, 1), np.float32), p)
     assert back.vx[:, 0, 0] == pytest.approx([-0.4, -0.5, -0.6, -0.7])
 
 
@@ -324,7 +325,7 @@ def test_furthest_reached_point_and_path_follow_critic() -> None:
     # robot 0: end points (1.5, 0.3) -> point 3 and (0.7, -0.5) -> 1; robot 1: (0, 1.5) -> 3
     assert list(furthest) == [3, 3]
     assert list(furthest) == [_nav2_furthest(r, path, n) for n in range(2)]
-    follow = critics.path_follow_term(r, path, furthest, 1)
+    follow = critics.path_follow_term(r.x[-1], r.y[-1], path, furthest, 1)
     # target min(3 + 1, count - 1): robot 0 point 3 (1.5, 0), robot 1 point 4 (0, 2)
     assert follow == pytest.approx(np.array([[0.3, math.hypot(0.8, 0.5)],
                                              [0.5, math.hypot(1.5, 2.0)]]))
@@ -335,12 +336,13 @@ def test_path_angle_critic_and_when_it_acts() -> None:
     furthest = np.array([1, 1])
     tx, ty = critics.path_angle_target(path, furthest, 2)           # points 3
     assert (list(tx), list(ty)) == ([1.5, 0.0], [0.0, 1.5])
-    forward = critics.path_angle_term(r, tx, ty, np.array([True, True]))
+    end = (r.x[-1], r.y[-1], r.yaw[-1])
+    forward = critics.path_angle_term(*end, tx, ty, np.array([True, True]))
     bearing = [[math.atan2(-0.3, 0.0), math.atan2(0.5, 0.8)], [0.0, math.atan2(1.5, 1.5)]]
     final = [[0.3, -1.2], [1.6, 3.0]]
     hand = np.abs(np.remainder(np.array(bearing) - final + math.pi, 2 * math.pi) - math.pi)
     assert forward == pytest.approx(hand)
-    either = critics.path_angle_term(r, tx, ty, np.array([False, False]))
+    either = critics.path_angle_term(*end, tx, ty, np.array([False, False]))
     assert either == pytest.approx(np.minimum(hand, math.pi - hand))
     pose = dict(vx_max=np.ones(2), vx_min=-np.ones(2), goal_x=np.zeros(2), goal_y=np.zeros(2),
                 goal_yaw=np.zeros(2), has_goal=np.zeros(2, bool))
@@ -416,7 +418,7 @@ def test_critics_act_where_nav2_gates_them() -> None:
     follow = replace(p, **{**only, 'goal_weight': 0.0, 'path_follow_weight': 5.0})
     furthest = critics.furthest_reached(r, path)
     assert critics.score(r, path, far, follow) == pytest.approx(
-        5.0 * critics.path_follow_term(r, path, furthest, 5))
+        5.0 * critics.path_follow_term(r.x[-1], r.y[-1], path, furthest, 5))
     assert np.all(critics.score(r, path, near, follow) == 0.0)               # within 2.8 m
     forward = replace(p, **{**only, 'goal_weight': 0.0, 'prefer_forward_weight': 5.0})
     assert critics.score(r, path, far, forward) == pytest.approx(
@@ -456,3 +458,12 @@ def test_path_window_prunes_and_pads_the_local_path() -> None:
     local = open_end.local(np.array([3.4]))
     assert local.count[0] == 35 and local.x[0, -1] == pytest.approx(22.9, abs=1e-5)
     assert not open_end.reaches_end(np.array([3.4]))[0]
+
+
+def test_path_align_has_no_cost_without_points_after_the_first() -> None:
+    """A point step at or beyond the horizon leaves no trajectory point to compare: Nav2 scores
+    0 (its ``num_samples > 0`` check), not the NaN of an empty mean."""
+    r, path = _tiny()
+    for step in (3, 4):
+        assert np.array_equal(critics.path_align_term(r, path, np.array([4, 4]), step),
+                              np.zeros((2, 2)))

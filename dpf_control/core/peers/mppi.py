@@ -39,6 +39,12 @@ configured for a reversing robot: ``vx_min = v_d``, ``vx_max = -mppi.vx_min``,
 PreferForwardCritic off, PathAngleCritic without directional preference (Nav2's mode 1) and the
 end heading reversed. Robots draw their noise from their own generators seeded by
 ``(seed, robot index)``: a batch gives each robot what it gets alone.
+
+Numbers are float32, as Nav2's (and numpy's float32 ``sin``/``cos`` are SIMD, several times
+faster here than float64's). Steps 2-3 and the control cost run either as whole-array numpy
+operations or as the numba kernels of :mod:`~dpf_control.core.peers.mppi_kernels` (numba
+installed and ``DPF_NUMBA`` not ``0``), with the same results bit for bit; sums over the
+steps (the control cost, the smoother) are taken in a fixed order for that.
 """
 
 from __future__ import annotations
@@ -51,7 +57,17 @@ import numpy as np
 from dpf_control.core.law.controller import ControllerConfig
 from dpf_control.core.paths.geometry import wrap_angle
 from dpf_control.core.paths.path import GeometricPath
-from dpf_control.core.peers.mppi_critics import LocalPath, Rollouts, Situation, score
+from dpf_control.core.peers.mppi_critics import (
+    LocalPath,
+    Needs,
+    Rollouts,
+    Situation,
+    Terms,
+    arc_lengths,
+    combine,
+    needs,
+    rollout_terms,
+)
 from dpf_control.core.peers.velocity import VelocityCommand, VelocityController
 from dpf_control.core.peers.velocity_params import MppiParams
 
@@ -111,38 +127,36 @@ def _accumulate(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def rollout(pose: np.ndarray, speed: np.ndarray, cvx: np.ndarray, cwz: np.ndarray,
-            p: MppiParams) -> Rollouts:
+def rollout(pose: np.ndarray, speed: np.ndarray, vx: np.ndarray, wz: np.ndarray,
+            p: MppiParams, heading: np.ndarray | None = None) -> Rollouts:
     """The differential-drive motion model (step 2 of the module docstring) on sampled controls
-    stored time first, ``(T, N, B)`` (each step contiguous); ``cvx``, ``cwz`` are clamped in
-    place. ``pose`` ``(N, 3)``, ``speed`` ``(N, 2)``."""
+    stored time first in buffers of ``T + 1`` rows, ``(T + 1, N, B)`` (each step contiguous):
+    ``vx[1:]``, ``wz[1:]`` hold the samples and are clamped in place (all but the last, which
+    no step uses), row 0 is set to the measured ``speed`` ``(N, 2)``; ``heading`` (a buffer of
+    the same shape, or a new one) gets the robot's heading (``pose`` ``(N, 3)``) in row 0 and
+    the yaw after each step below it. The rollouts' arrays are views of the buffers: their
+    velocities ``vx[:T]``, yaw ``heading[1:]``."""
     dt = p.model_dt
-    t = cvx.shape[0]
-    dtype = cvx.dtype
-    vx = np.empty_like(cvx)
-    wz = np.empty_like(cwz)
+    t = vx.shape[0] - 1
+    dtype = vx.dtype
+    heading = np.empty_like(vx) if heading is None else heading
     vx[0] = speed[:, 0, None]
     wz[0] = speed[:, 1, None]
+    heading[0] = pose[:, 2, None]
     dv_hi, dv_lo = np.full_like(vx[0], p.ax_max * dt), np.full_like(vx[0], p.ax_min * dt)
     dw = p.az_max * dt
-    last_v, last_w = vx[0], wz[0]
     for j in range(t - 1):          # v_{j+1} = clamp(u_j) around v_j
-        last_v = clamp_by_accel(last_v, cvx[j], dv_lo, dv_hi, out=cvx[j])
-        np.maximum(cwz[j], last_w - dw, out=cwz[j])
-        last_w = np.minimum(cwz[j], last_w + dw, out=cwz[j])
-    vx[1:] = cvx[:-1]
-    wz[1:] = cwz[:-1]
-    yaw = _accumulate(wz * dtype.type(dt))
-    yaw += pose[:, 2, None].astype(dtype)
-    heading = np.empty_like(yaw)
-    heading[0] = pose[:, 2, None]
-    heading[1:] = yaw[:-1]
-    step = vx * dtype.type(dt)
-    x = _accumulate(step * np.cos(heading))
+        clamp_by_accel(vx[j], vx[j + 1], dv_lo, dv_hi, out=vx[j + 1])
+        np.maximum(wz[j + 1], wz[j] - dw, out=wz[j + 1])
+        np.minimum(wz[j + 1], wz[j] + dw, out=wz[j + 1])
+    turned = _accumulate(wz[:t] * dtype.type(dt))
+    np.add(turned, heading[0], out=heading[1:])
+    step = vx[:t] * dtype.type(dt)
+    x = _accumulate(step * np.cos(heading[:t]))
     x += pose[:, 0, None].astype(dtype)
-    y = _accumulate(step * np.sin(heading))
+    y = _accumulate(step * np.sin(heading[:t]))
     y += pose[:, 1, None].astype(dtype)
-    return Rollouts(x, y, yaw, vx, wz, dt)
+    return Rollouts(x, y, heading[1:], vx[:t], wz[:t], dt)
 
 
 def softmax_weights(costs: np.ndarray, temperature: float) -> np.ndarray:
@@ -151,10 +165,19 @@ def softmax_weights(costs: np.ndarray, temperature: float) -> np.ndarray:
     return e / e.sum(axis=-1, keepdims=True)
 
 
+def control_sum(u: np.ndarray, samples: np.ndarray) -> np.ndarray:
+    """``sum_t u_t (u_b,t - u_t)`` ``(N, B)`` for the sequence ``u`` ``(N, T)`` and samples
+    ``(T, N, B)``, summed over the steps in order (as the compiled kernel does)."""
+    total = u[:, 0, None] * (samples[0] - u[:, 0, None])
+    for t in range(1, u.shape[1]):
+        total += u[:, t, None] * (samples[t] - u[:, t, None])
+    return total
+
+
 def control_cost(u: np.ndarray, samples: np.ndarray, gamma: float, std: float) -> np.ndarray:
     """Nav2's control cost ``gamma / std^2 sum_t u_t (u_b,t - u_t)``, ``(N, B)``, for the
-    sequence ``u`` ``(N, T)`` and samples ``(T, N, B)``."""
-    return gamma / (std * std) * np.einsum('tn,tnb->nb', u.T, samples - u.T[:, :, None])
+    sequence ``u`` ``(N, T)`` and samples ``(T, N, B)`` (:func:`control_sum`)."""
+    return gamma / (std * std) * control_sum(u, samples)
 
 
 def constrain_sequence(vx: np.ndarray, wz: np.ndarray, lim: Limits,
@@ -184,18 +207,21 @@ def constrain_sequence(vx: np.ndarray, wz: np.ndarray, lim: Limits,
 def savitzky_golay(seq: np.ndarray, history: np.ndarray) -> np.ndarray:
     """Nav2's ``savitskyGolayFilter`` of ``(N, T)`` sequences with ``(N, 4)`` past values.
 
-    ``out_i = sum_k c_k e_{i+k}``, ``k = 0..8``, for ``i < T - 1`` over the extended sequence
-    ``e = (h_0..h_3, u_0..u_{T-1}, u_{T-1} x 4)`` (the past before, the last value repeated
-    after), ``c`` = :data:`SAVITZKY_GOLAY`; the last value is kept. Sequences shorter than 21
-    are returned unchanged, as in Nav2.
+    ``out_i = sum_k c_k e_{i+k}``, ``k = 0..8`` (summed in that order), for ``i < T - 1`` over
+    the extended sequence ``e = (h_0..h_3, u_0..u_{T-1}, u_{T-1} x 4)`` (the past before, the
+    last value repeated after), ``c`` = :data:`SAVITZKY_GOLAY`; the last value is kept.
+    Sequences shorter than 21 are returned unchanged, as in Nav2.
     """
     t = seq.shape[1]
     if t - 1 < 20:
         return seq.copy()
     ext = np.concatenate([history, seq, np.repeat(seq[:, -1:], 4, axis=1)], axis=1)
-    windows = np.lib.stride_tricks.sliding_window_view(ext, 9, axis=1)[:, :t - 1]
+    coefficients = SAVITZKY_GOLAY.astype(seq.dtype)
     out = seq.copy()
-    out[:, :-1] = windows @ SAVITZKY_GOLAY.astype(seq.dtype)
+    smooth = out[:, :-1]
+    np.multiply(ext[:, :t - 1], coefficients[0], out=smooth)
+    for k in range(1, len(coefficients)):
+        smooth += coefficients[k] * ext[:, k:k + t - 1]
     return out
 
 
@@ -203,12 +229,17 @@ class Optimizer:
     """Nav2's MPPI optimizer for ``n`` robots at once (module docstring, steps 1-5).
 
     The sampled controls and rollouts are float32, as Nav2's; sequences ``vx``, ``wz`` are
-    ``(N, T)``.
+    ``(N, T)``. ``compiled``: the hot loops by the numba kernels of
+    :mod:`~dpf_control.core.peers.mppi_kernels` (the same results, bit for bit) or by numpy;
+    ``None`` takes :data:`~dpf_control.core.peers.mppi_kernels.ENABLED` (numba installed and
+    not disabled by ``DPF_NUMBA=0``). The rollouts an update returns live in buffers that the
+    next update overwrites.
     """
 
-    def __init__(self, params: MppiParams, n: int = 1) -> None:
+    def __init__(self, params: MppiParams, n: int = 1, compiled: bool | None = None) -> None:
         self.params = params
         self.n = n
+        self.compiled = _use_kernels(compiled)
         self.reset()
 
     def reset(self) -> None:
@@ -219,6 +250,13 @@ class Optimizer:
         self.history = np.zeros((n, 2, 4), dtype=DTYPE)
         self.rngs = [np.random.default_rng([p.seed, i]) for i in range(n)]
         self._noise = np.empty((n, 2, p.time_steps, p.batch_size), dtype=DTYPE)
+        rows = (p.time_steps + 1, n, p.batch_size)
+        self._vx, self._wz, self._heading = (np.empty(rows, dtype=DTYPE) for _ in range(3))
+        if self.compiled:
+            rows = (p.time_steps, n, p.batch_size)
+            self._x, self._y, self._cos, self._sin = (np.empty(rows, dtype=DTYPE)
+                                                      for _ in range(4))
+            self._turned = np.empty(p.batch_size, dtype=DTYPE)
         self._draw()
 
     def _draw(self) -> None:
@@ -235,21 +273,32 @@ class Optimizer:
              situation: Situation) -> tuple[np.ndarray, np.ndarray, Rollouts]:
         """One update: ``(vx, wz)`` commands ``(N,)`` each and the last batch of rollouts."""
         p = self.params
+        path, situation = _float32_path(path), _float32_situation(situation)
         lim = Limits(situation.vx_max, situation.vx_min, situation.prefer_forward)
+        need = needs(p, situation)
+        vx, wz = self._vx, self._wz
         for _ in range(p.iteration_count):
             if p.regenerate_noises:
                 self._draw()
-            noise_vx, noise_wz = self.noise()
-            cvx = self.vx.T[:, :, None] + noise_vx                    # (T, N, B)
-            cwz = self.wz.T[:, :, None] + noise_wz
-            r = rollout(pose, speed, cvx, cwz, p)
-            costs = score(r, path, situation, p)
-            costs += control_cost(self.vx, cvx, p.gamma, p.vx_std)
-            costs += control_cost(self.wz, cwz, p.gamma, p.wz_std)
+            if self.compiled:
+                r, terms, sum_vx, sum_wz = self._evaluate(pose, speed, path, situation, need)
+            else:
+                noise_vx, noise_wz = self.noise()
+                np.add(self.vx.T[:, :, None], noise_vx, out=vx[1:])       # (T, N, B)
+                np.add(self.wz.T[:, :, None], noise_wz, out=wz[1:])
+                r = rollout(pose, speed, vx, wz, p, self._heading)
+                terms = rollout_terms(r, path, situation, p, need)
+                sum_vx, sum_wz = control_sum(self.vx, vx[1:]), control_sum(self.wz, wz[1:])
+            costs = combine(terms, path, situation, p)
+            costs += p.gamma / (p.vx_std * p.vx_std) * sum_vx
+            costs += p.gamma / (p.wz_std * p.wz_std) * sum_wz
             w = softmax_weights(costs, p.temperature).astype(DTYPE)
-            self.vx = np.einsum('nb,tnb->nt', w, cvx)
-            self.wz = np.einsum('nb,tnb->nt', w, cwz)
-            constrain_sequence(self.vx, self.wz, lim, p)
+            self.vx = np.einsum('nb,tnb->nt', w, vx[1:])
+            self.wz = np.einsum('nb,tnb->nt', w, wz[1:])
+            if self.compiled:
+                self._constrain(lim)
+            else:
+                constrain_sequence(self.vx, self.wz, lim, p)
         self.vx = savitzky_golay(self.vx, self.history[:, 0])
         self.wz = savitzky_golay(self.wz, self.history[:, 1])
         k = 1 if p.shift_control_sequence else 0
@@ -261,6 +310,82 @@ class Optimizer:
             for seq in (self.vx, self.wz):
                 seq[:, :-1] = seq[:, 1:].copy()
         return cmd_v, cmd_w, r
+
+    def _evaluate(self, pose: np.ndarray, speed: np.ndarray, path: LocalPath, s: Situation,
+                  need: Needs) -> tuple[Rollouts, Terms, np.ndarray, np.ndarray]:
+        """Steps 2-3 and the control cost sums by the compiled kernels (what the numpy branch
+        of :meth:`step` computes, with the same bits)."""
+        from dpf_control.core.peers import mppi_kernels as kernels
+
+        p, f = self.params, DTYPE
+        dt = p.model_dt
+        vx, wz, heading, x, y = self._vx, self._wz, self._heading, self._x, self._y
+        t = p.time_steps
+        vx[0] = speed[:, 0, None]
+        wz[0] = speed[:, 1, None]
+        heading[0] = pose[:, 2, None]
+        u_vx, u_wz = np.ascontiguousarray(self.vx), np.ascontiguousarray(self.wz)
+        kernels.clamp_and_turn(u_vx, u_wz, self._noise, vx, wz, heading, self._turned,
+                               f(p.ax_min * dt), f(p.ax_max * dt), f(p.az_max * dt), f(dt))
+        np.cos(heading[:t], out=self._cos)
+        np.sin(heading[:t], out=self._sin)
+        n, b = self.n, p.batch_size
+        out = np.empty((7, n, b), dtype=DTYPE)
+        nearest = np.empty((n, b), dtype=np.int64)
+        kernels.positions_and_terms(
+            vx, wz, heading, self._cos, self._sin, x, y, pose[:, 0].astype(f),
+            pose[:, 1].astype(f), f(dt), u_vx, u_wz, s.vx_max, s.vx_min, s.goal_x, s.goal_y,
+            s.goal_yaw, path.x, path.y, need.goal, need.goal_angle, need.twirling, *out,
+            nearest)
+
+        def align(furthest: np.ndarray, step: int) -> np.ndarray:
+            term = np.empty((n, b), dtype=DTYPE)
+            kernels.path_align(x, y, step, arc_lengths(path), path.x, path.y,
+                               np.maximum(furthest, 1).astype(np.int64), term)
+            return term
+
+        terms = Terms(x[-1], y[-1], heading[t], out[0] if need.constraint else None,
+                      out[3] if need.goal else None, out[4] if need.goal_angle else None,
+                      out[1] if need.prefer_forward else None,
+                      out[2] if need.twirling else None,
+                      nearest if need.furthest else None, align)
+        return Rollouts(x, y, heading[1:], vx[:t], wz[:t], dt), terms, out[5], out[6]
+
+    def _constrain(self, lim: Limits) -> None:
+        """:func:`constrain_sequence` by its compiled kernel."""
+        from dpf_control.core.peers import mppi_kernels as kernels
+
+        p = self.params
+        dt = p.model_dt
+        self.vx, self.wz = np.ascontiguousarray(self.vx), np.ascontiguousarray(self.wz)
+        kernels.constrain(self.vx, self.wz, lim.vx_min, lim.vx_max, p.wz_max, p.ax_min * dt,
+                          p.ax_max * dt, p.az_max * dt)
+
+
+def _use_kernels(compiled: bool | None) -> bool:
+    """Whether an optimizer runs the compiled kernels (``None``: when they are enabled)."""
+    if compiled is False:
+        return False
+    from dpf_control.core.peers import mppi_kernels as kernels
+
+    if compiled and not kernels.ENABLED:
+        raise ValueError('the compiled MPPI kernels need numba (not installed, or '
+                         'DPF_NUMBA=0)')
+    return kernels.ENABLED
+
+
+def _float32_situation(s: Situation) -> Situation:
+    """``s`` with its numbers float32, as the rollouts (no copy when they are)."""
+    f = DTYPE
+    return Situation(*(np.ascontiguousarray(a, dtype=f) for a in (
+        s.x, s.y, s.yaw, s.vx_max, s.vx_min, s.goal_x, s.goal_y, s.goal_yaw)),
+        np.asarray(s.has_goal, dtype=bool), np.asarray(s.prefer_forward, dtype=bool))
+
+
+def _float32_path(path: LocalPath) -> LocalPath:
+    """``path`` with float32 points (no copy when they are)."""
+    return LocalPath(*(np.ascontiguousarray(a, dtype=DTYPE) for a in (path.x, path.y, path.yaw)),
+                     path.count)
 
 
 class PathWindow:

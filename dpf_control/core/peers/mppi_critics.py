@@ -26,6 +26,7 @@ goal critics never.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -143,6 +144,14 @@ def twirling_term(r: Rollouts) -> np.ndarray:
     return np.abs(r.wz).mean(axis=0)
 
 
+def nearest_point(end_x: np.ndarray, end_y: np.ndarray, path: LocalPath) -> np.ndarray:
+    """The index of the path point nearest each trajectory's end ``(N, B)`` (the first of
+    equals)."""
+    dx = path.x[:, None, :] - end_x[:, :, None]
+    dy = path.y[:, None, :] - end_y[:, :, None]
+    return np.argmin(dx * dx + dy * dy, axis=-1)
+
+
 def furthest_reached(r: Rollouts, path: LocalPath) -> np.ndarray:
     """Nav2's ``findPathFurthestReachedPoint``: per robot ``(N,)``, the largest over the
     trajectories of the index of the path point nearest to the trajectory's end.
@@ -153,24 +162,22 @@ def furthest_reached(r: Rollouts, path: LocalPath) -> np.ndarray:
     (a distance rising again after the running index could otherwise move it on). Ties go to the
     first point, as in Nav2.
     """
-    dx = path.x[:, None, :] - r.x[-1, :, :, None]
-    dy = path.y[:, None, :] - r.y[-1, :, :, None]
-    nearest = np.argmin(dx * dx + dy * dy, axis=-1)
-    return nearest.max(axis=-1)
+    return nearest_point(r.x[-1], r.y[-1], path).max(axis=-1)
 
 
 def _take(values: np.ndarray, index: np.ndarray) -> np.ndarray:
     """``values[n, index[n]]`` for every robot."""
-    return np.take_along_axis(values, index[:, None], axis=1)[:, 0]
+    return values[np.arange(len(index)), index]
 
 
-def path_follow_term(r: Rollouts, path: LocalPath, furthest: np.ndarray,
-                     offset: int) -> np.ndarray:
-    """PathFollowCritic: ``|p_T - q_k|``, the distance from the trajectory's end to the path
-    point ``k = min(furthest + offset, count - 1)``."""
+def path_follow_term(end_x: np.ndarray, end_y: np.ndarray, path: LocalPath,
+                     furthest: np.ndarray, offset: int) -> np.ndarray:
+    """PathFollowCritic: ``|p_T - q_k|``, the distance from the trajectory's end ``p_T``
+    (``end_x``, ``end_y`` ``(N, B)``) to the path point ``k = min(furthest + offset,
+    count - 1)``."""
     k = np.minimum(furthest + offset, path.count - 1)
     qx, qy = _take(path.x, k), _take(path.y, k)
-    return distance(r.x[-1] - qx[:, None], r.y[-1] - qy[:, None])
+    return distance(end_x - qx[:, None], end_y - qy[:, None])
 
 
 def path_angle_target(path: LocalPath, furthest: np.ndarray,
@@ -180,13 +187,14 @@ def path_angle_target(path: LocalPath, furthest: np.ndarray,
     return _take(path.x, k), _take(path.y, k)
 
 
-def path_angle_term(r: Rollouts, target_x: np.ndarray, target_y: np.ndarray,
+def path_angle_term(end_x: np.ndarray, end_y: np.ndarray, end_yaw: np.ndarray,
+                    target_x: np.ndarray, target_y: np.ndarray,
                     forward: np.ndarray) -> np.ndarray:
     """PathAngleCritic: the angle between the trajectory's final heading and the direction from
     its end to the target point; for a robot without forward preference (mode 1) the smaller of
-    that and its supplement (the heading reversed)."""
-    bearing = np.arctan2(target_y[:, None] - r.y[-1], target_x[:, None] - r.x[-1])
-    angle = angle_distance(r.yaw[-1], bearing)
+    that and its supplement (the heading reversed). The end pose ``(N, B)`` each."""
+    bearing = np.arctan2(target_y[:, None] - end_y, target_x[:, None] - end_x)
+    angle = angle_distance(end_yaw, bearing)
     return np.where(forward[:, None], angle, np.minimum(angle, math.pi - angle))
 
 
@@ -199,25 +207,35 @@ def path_angle_active(s: Situation, target_x: np.ndarray, target_y: np.ndarray,
     return angle >= max_angle
 
 
+def arc_lengths(path: LocalPath) -> np.ndarray:
+    """``s_j``, the distance along each local path to its point ``j`` ``(N, P)``."""
+    s_path = np.zeros(path.x.shape, dtype=path.x.dtype)
+    s_path[:, 1:] = np.cumsum(np.hypot(np.diff(path.x, axis=1), np.diff(path.y, axis=1)),
+                              axis=1)
+    return s_path
+
+
 def path_align_term(r: Rollouts, path: LocalPath, furthest: np.ndarray,
                     step: int) -> np.ndarray:
     """PathAlignCritic: the mean distance from every ``step``-th trajectory point (after the
     first) to the path point at the same distance along the path.
 
     The path used is its first ``furthest`` points (``f`` = ``furthest``), with arc lengths
-    ``s_j``; trajectory point ``m`` has travelled ``l_m`` (the sum of the distances between the
-    sampled points). Nav2's ``findClosestPathPt`` takes the point ``j`` whose ``s_j`` is nearest
-    to ``l_m`` (of the two around it, the lower on a tie; ``f - 1`` beyond the last), searching
-    from the point found for ``m - 1``; ``l_m`` only grows, so that is the nearest point.
+    ``s_j`` (:func:`arc_lengths`); trajectory point ``m`` has travelled ``l_m`` (the sum of the
+    distances between the sampled points). Nav2's ``findClosestPathPt`` takes the point ``j``
+    whose ``s_j`` is nearest to ``l_m`` (of the two around it, the lower on a tie; ``f - 1``
+    beyond the last), searching from the point found for ``m - 1``; ``l_m`` only grows, so that
+    is the nearest point. Without points after the first (``step >= T``) the term is 0, as
+    in Nav2.
     """
     xs, ys = r.x[::step], r.y[::step]                              # (M, N, B)
+    if len(xs) < 2:
+        return np.zeros(xs.shape[1:], dtype=xs.dtype)
     travelled = distance(np.diff(xs, axis=0), np.diff(ys, axis=0))
     for m in range(1, len(travelled)):
         travelled[m] += travelled[m - 1]                            # (M - 1, N, B)
     n, points = path.x.shape
-    s_path = np.zeros((n, points), dtype=path.x.dtype)
-    s_path[:, 1:] = np.cumsum(np.hypot(np.diff(path.x, axis=1), np.diff(path.y, axis=1)),
-                              axis=1)
+    s_path = arc_lengths(path)
     size = np.maximum(furthest, 1)[:, None]                         # points in use
     # one sorted array for all robots: robot i's arc lengths shifted by i * span
     span = float(s_path[:, -1].max() + travelled.max(initial=0.0) + 1.0)
@@ -237,48 +255,116 @@ def path_align_term(r: Rollouts, path: LocalPath, furthest: np.ndarray,
 
 # --- all of them -------------------------------------------------------------------------------
 
-def score(r: Rollouts, path: LocalPath, s: Situation, p: MppiParams) -> np.ndarray:
+@dataclass(frozen=True)
+class Needs:
+    """Which terms an update needs: the critics enabled and, for the goal critics and
+    PreferForward, acting for some robot (the gating of :func:`combine`)."""
+
+    constraint: bool
+    goal: bool
+    goal_angle: bool
+    prefer_forward: bool
+    twirling: bool
+    furthest: bool
+    """The furthest point reached (PathAlign, PathFollow, PathAngle)."""
+
+
+def needs(p: MppiParams, s: Situation) -> Needs:
+    """The terms :func:`combine` will use for this situation."""
+    d = s.goal_distance
+    return Needs(
+        constraint=p.constraint_weight > 0.0,
+        goal=p.goal_weight > 0.0 and bool((d < p.goal_threshold).any()),
+        goal_angle=p.goal_angle_weight > 0.0 and bool((d < p.goal_angle_threshold).any()),
+        prefer_forward=p.prefer_forward_weight > 0.0 and bool(
+            ((d >= p.prefer_forward_threshold) & s.prefer_forward).any()),
+        twirling=p.twirling_enabled and p.twirling_weight > 0.0 and bool(
+            (d >= p.goal_dist_tolerance).any()),
+        furthest=p.path_align_weight > 0.0 or p.path_follow_weight > 0.0 or (
+            p.path_angle_weight > 0.0))
+
+
+@dataclass(frozen=True)
+class Terms:
+    """The critics' terms of every trajectory, ``(N, B)`` each (``None``: not needed), and
+    what the end-point critics need: however they were computed (numpy here, the compiled
+    kernels of :mod:`~dpf_control.core.peers.mppi_kernels`), :func:`combine` weighs them."""
+
+    end_x: np.ndarray
+    end_y: np.ndarray
+    end_yaw: np.ndarray
+    constraint: np.ndarray | None
+    goal: np.ndarray | None
+    goal_angle: np.ndarray | None
+    prefer_forward: np.ndarray | None
+    twirling: np.ndarray | None
+    nearest: np.ndarray | None
+    """The path point nearest each trajectory's end (:func:`nearest_point`)."""
+    path_align: Callable[[np.ndarray, int], np.ndarray]
+    """``(furthest, point_step) ->`` PathAlignCritic's term (:func:`path_align_term`)."""
+
+
+def rollout_terms(r: Rollouts, path: LocalPath, s: Situation, p: MppiParams,
+                  need: Needs) -> Terms:
+    """The terms ``need`` asks for, from whole rollouts (the numpy path)."""
+    return Terms(
+        r.x[-1], r.y[-1], r.yaw[-1],
+        constraint_term(r, s.vx_max, s.vx_min) if need.constraint else None,
+        goal_term(r, s.goal_x, s.goal_y) if need.goal else None,
+        goal_angle_term(r, s.goal_yaw) if need.goal_angle else None,
+        prefer_forward_term(r) if need.prefer_forward else None,
+        twirling_term(r) if need.twirling else None,
+        nearest_point(r.x[-1], r.y[-1], path) if need.furthest else None,
+        lambda furthest, step: path_align_term(r, path, furthest, step))
+
+
+def combine(t: Terms, path: LocalPath, s: Situation, p: MppiParams) -> np.ndarray:
     """The total cost ``(N, B)`` of the enabled critics, each gated as in Nav2 (module
-    docstring); a weight of 0 skips a critic."""
-    n, b = r.x.shape[1:]
-    costs = np.zeros((n, b), dtype=r.x.dtype)
+    docstring) and added in a fixed order; a weight of 0 skips a critic."""
+    n, b = t.end_x.shape
+    costs = np.zeros((n, b), dtype=t.end_x.dtype)
     d = s.goal_distance
     has_path = path.count >= 2
 
-    def add(term: np.ndarray, weight: float, power: int, active: np.ndarray) -> None:
-        if active.any():
+    def add(term: np.ndarray | None, weight: float, power: int, active: np.ndarray) -> None:
+        if term is None or not active.any():
+            return
+        if active.all():
+            np.add(costs, weighted(term, weight, power), out=costs)
+        else:
             costs[active] += weighted(term, weight, power)[active]
 
     if p.constraint_weight > 0.0:
-        add(constraint_term(r, s.vx_max, s.vx_min), p.constraint_weight, p.constraint_power,
-            np.ones(n, dtype=bool))
-    if p.goal_weight > 0.0 and (d < p.goal_threshold).any():
-        add(goal_term(r, s.goal_x, s.goal_y), p.goal_weight, p.goal_power,
-            d < p.goal_threshold)
-    if p.goal_angle_weight > 0.0 and (d < p.goal_angle_threshold).any():
-        add(goal_angle_term(r, s.goal_yaw), p.goal_angle_weight, p.goal_angle_power,
-            d < p.goal_angle_threshold)
+        add(t.constraint, p.constraint_weight, p.constraint_power, np.ones(n, dtype=bool))
+    if p.goal_weight > 0.0:
+        add(t.goal, p.goal_weight, p.goal_power, d < p.goal_threshold)
+    if p.goal_angle_weight > 0.0:
+        add(t.goal_angle, p.goal_angle_weight, p.goal_angle_power, d < p.goal_angle_threshold)
     if p.prefer_forward_weight > 0.0:
-        add(prefer_forward_term(r), p.prefer_forward_weight, p.prefer_forward_power,
+        add(t.prefer_forward, p.prefer_forward_weight, p.prefer_forward_power,
             (d >= p.prefer_forward_threshold) & s.prefer_forward)
-    need_furthest = p.path_align_weight > 0.0 or p.path_follow_weight > 0.0 or (
-        p.path_angle_weight > 0.0)
-    furthest = furthest_reached(r, path) if need_furthest else np.zeros(n, dtype=int)
+    furthest = t.nearest.max(axis=-1) if t.nearest is not None else np.zeros(n, dtype=int)
     if p.path_align_weight > 0.0:
         active = (d >= p.path_align_threshold) & (furthest >= p.path_align_offset) & has_path
         if active.any():
-            add(path_align_term(r, path, furthest, p.path_align_point_step),
-                p.path_align_weight, p.path_align_power, active)
+            add(t.path_align(furthest, p.path_align_point_step), p.path_align_weight,
+                p.path_align_power, active)
     if p.path_follow_weight > 0.0:
-        add(path_follow_term(r, path, furthest, p.path_follow_offset), p.path_follow_weight,
-            p.path_follow_power, (d >= p.path_follow_threshold) & has_path)
+        add(path_follow_term(t.end_x, t.end_y, path, furthest, p.path_follow_offset),
+            p.path_follow_weight, p.path_follow_power, (d >= p.path_follow_threshold) & has_path)
     if p.path_angle_weight > 0.0:
         tx, ty = path_angle_target(path, furthest, p.path_angle_offset)
         active = (d >= p.path_angle_threshold) & path_angle_active(s, tx, ty,
                                                                    p.path_angle_max_angle)
         if active.any():
-            add(path_angle_term(r, tx, ty, s.prefer_forward), p.path_angle_weight,
-                p.path_angle_power, active)
+            add(path_angle_term(t.end_x, t.end_y, t.end_yaw, tx, ty, s.prefer_forward),
+                p.path_angle_weight, p.path_angle_power, active)
     if p.twirling_enabled and p.twirling_weight > 0.0:
-        add(twirling_term(r), p.twirling_weight, p.twirling_power, d >= p.goal_dist_tolerance)
+        add(t.twirling, p.twirling_weight, p.twirling_power, d >= p.goal_dist_tolerance)
     return costs
+
+
+def score(r: Rollouts, path: LocalPath, s: Situation, p: MppiParams) -> np.ndarray:
+    """The total cost ``(N, B)`` of the enabled critics on whole rollouts (:func:`combine` of
+    :func:`rollout_terms`)."""
+    return combine(rollout_terms(r, path, s, p, needs(p, s)), path, s, p)
