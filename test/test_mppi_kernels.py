@@ -1,7 +1,7 @@
 """MPPI's compiled kernels (:mod:`dpf_control.core.peers.mppi_kernels`) give the numpy path's
 results bit for bit: each kernel on random inputs, whole updates of a batch of robots in every
 gating of the critics, and closed-loop runs; the numpy path is used without numba or with
-``DPF_NUMBA=0``."""
+``DPF_NUMBA=0``; drawing the noise ahead on a thread changes no number."""
 
 from __future__ import annotations
 
@@ -112,10 +112,13 @@ def test_an_update_of_a_batch_of_robots_is_bit_for_bit_the_numpy_one(case: str) 
         _same(_rollouts(a[2]), _rollouts(b[2]))
         _same((plain.vx, plain.wz, plain.history), (compiled.vx, compiled.wz, compiled.history))
     # the terms themselves, for the next update
+    plain._finish_drawing()
+    compiled._finish_drawing()
     samples_vx, samples_wz = _samples(plain)
     r_np = mppi_module.rollout(poses, speeds, samples_vx, samples_wz, p)
     terms_np = critics.rollout_terms(r_np, local, situation, p, need)
     r_c, terms_c, sum_vx, sum_wz = compiled._evaluate(poses, speeds, local, situation, need)
+    compiled._finish_drawing()
     _same(_rollouts(r_np), _rollouts(r_c))
     for field in ('end_x', 'end_y', 'end_yaw', 'constraint', 'goal', 'goal_angle',
                   'prefer_forward', 'twirling', 'nearest'):
@@ -212,6 +215,63 @@ def test_closed_loop_runs_are_the_same_with_and_without_numba(
     if case == 'to the goal':
         assert 'goal' in set(plain.regime) and plain.finished[-1]
     assert np.ptp(plain.x) > 0.5                                # it drove
+
+
+# --- the noise drawn ahead ---------------------------------------------------------------------
+
+def test_drawing_the_noise_ahead_changes_no_number(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Updates with the next noise drawn on a thread (the default, regenerate_noises) and with
+    every draw made in place give the same commands: each generator draws the same numbers
+    in the same order; with two iterations per update too."""
+    for p in (replace(MppiParams(), batch_size=300),
+              replace(MppiParams(), batch_size=300, iteration_count=2)):
+        poses = np.array([[0.5, 0.2, 0.1], [2.0, -0.1, 0.0]])
+        speeds = np.array([[0.5, 0.0], [0.8, 0.1]])
+        situation = _situation(poses, np.array([1.0, 1.0]), np.tile([9.0, 0.0, 0.0], (2, 1)),
+                               p)
+        window = PathWindow(PATH, p, prolong=False, n=2)
+
+        def run(p: MppiParams = p, window: PathWindow = window, poses: np.ndarray = poses,
+                speeds: np.ndarray = speeds, situation: Situation = situation
+                ) -> list[np.ndarray]:
+            opt = Optimizer(p, 2, compiled=False)
+            out = []
+            for k in range(4):
+                window.start[:] = 0
+                window.locate(poses[:, 0] + 0.1 * k, poses[:, 1])
+                out.append(np.array(opt.step(poses, speeds, window.local(np.full(2, 3.4)),
+                                             situation)[:2]))
+            return out
+
+        ahead = run()
+        with monkeypatch.context() as m:
+            m.setattr(Optimizer, '_draw_ahead', lambda self: None)
+            in_place = run()
+        _same(ahead, in_place)
+
+
+def test_noise_of_each_update_is_the_generators_stream_in_order() -> None:
+    """The noise an update uses is the next draw of the robot's generator ``(seed, i)``: the
+    draw at reset, then one per update (drawn ahead or not)."""
+    p = replace(MppiParams(), batch_size=50, seed=3)
+    opt = Optimizer(p, 2, compiled=False)
+    streams = [np.random.default_rng([3, i]) for i in range(2)]
+
+    def expected() -> np.ndarray:
+        out = np.empty((2, 2, p.time_steps, p.batch_size), F32)
+        for rng, o in zip(streams, out, strict=True):
+            rng.standard_normal(dtype=F32, out=o)
+        out[:, 0] *= F32(p.vx_std)
+        out[:, 1] *= F32(p.wz_std)
+        return out
+
+    expected()                                                     # reset's draw
+    for _ in range(3):
+        noise = expected()
+        opt._finish_drawing()                                      # the one drawn ahead
+        _same(opt._noise, noise)
+        opt._draw_ahead()                                          # as an update does
+    opt._finish_drawing()
 
 
 # --- without numba ------------------------------------------------------------------------------

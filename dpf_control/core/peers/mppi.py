@@ -50,6 +50,9 @@ steps (the control cost, the smoother) are taken in a fixed order for that.
 from __future__ import annotations
 
 import math
+import os
+import threading
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -240,10 +243,13 @@ class Optimizer:
         self.params = params
         self.n = n
         self.compiled = _use_kernels(compiled)
+        self._drawing: threading.Thread | None = None
+        self._failure: BaseException | None = None
         self.reset()
 
     def reset(self) -> None:
         """Zero sequences and smoother history; noise generators re-seeded."""
+        self._finish_drawing()
         p, n = self.params, self.n
         self.vx = np.zeros((n, p.time_steps), dtype=DTYPE)
         self.wz = np.zeros((n, p.time_steps), dtype=DTYPE)
@@ -258,15 +264,53 @@ class Optimizer:
                                                       for _ in range(4))
             self._turned = np.empty(p.batch_size, dtype=DTYPE)
         self._draw()
+        self._draw_ahead()
 
-    def _draw(self) -> None:
-        for rng, out in zip(self.rngs, self._noise, strict=True):
+    def _fill(self, rngs: list[np.random.Generator]) -> None:
+        """The noise buffer from ``rngs``, one generator per robot."""
+        for rng, out in zip(rngs, self._noise, strict=True):
             rng.standard_normal(dtype=DTYPE, out=out)
         self._noise[:, 0] *= DTYPE(self.params.vx_std)
         self._noise[:, 1] *= DTYPE(self.params.wz_std)
 
+    def _draw(self) -> None:
+        """New noise now (after the one being drawn ahead, if any)."""
+        self._finish_drawing()
+        self._fill(self.rngs)
+
+    def _draw_ahead(self) -> None:
+        """With ``regenerate_noises``, draw the next update's noise on a thread of its own, as
+        Nav2's ``NoiseGenerator`` does, while this update goes on (numpy draws without the
+        GIL, the kernels run without it): called once the noise has been added to the
+        sequence. Each generator still draws the same numbers in the same order."""
+        if not self.params.regenerate_noises:
+            return
+
+        def fill(rngs: list[np.random.Generator]) -> None:
+            try:
+                self._fill(rngs)
+            except BaseException as err:   # handed to the thread that waits for the noise
+                self._failure = err
+
+        self._drawing = threading.Thread(target=fill, args=(list(self.rngs),),
+                                         name='mppi-noise', daemon=True)
+        _DRAWING.add(self)
+        self._drawing.start()
+
+    def _finish_drawing(self) -> None:
+        """Wait for the noise being drawn ahead, if any."""
+        if self._drawing is None:
+            return
+        self._drawing.join()
+        self._drawing = None
+        _DRAWING.discard(self)
+        failure, self._failure = self._failure, None
+        if failure is not None:
+            raise failure
+
     def noise(self) -> tuple[np.ndarray, np.ndarray]:
         """The noise of the next update, ``(T, N, B)`` for ``vx`` and ``wz``."""
+        self._finish_drawing()
         return (np.moveaxis(self._noise[:, 0], 0, 1), np.moveaxis(self._noise[:, 1], 0, 1))
 
     def step(self, pose: np.ndarray, speed: np.ndarray, path: LocalPath,
@@ -278,7 +322,9 @@ class Optimizer:
         need = needs(p, situation)
         vx, wz = self._vx, self._wz
         for _ in range(p.iteration_count):
-            if p.regenerate_noises:
+            if self._drawing is not None:
+                self._finish_drawing()
+            elif p.regenerate_noises:
                 self._draw()
             if self.compiled:
                 r, terms, sum_vx, sum_wz = self._evaluate(pose, speed, path, situation, need)
@@ -286,6 +332,7 @@ class Optimizer:
                 noise_vx, noise_wz = self.noise()
                 np.add(self.vx.T[:, :, None], noise_vx, out=vx[1:])       # (T, N, B)
                 np.add(self.wz.T[:, :, None], noise_wz, out=wz[1:])
+                self._draw_ahead()
                 r = rollout(pose, speed, vx, wz, p, self._heading)
                 terms = rollout_terms(r, path, situation, p, need)
                 sum_vx, sum_wz = control_sum(self.vx, vx[1:]), control_sum(self.wz, wz[1:])
@@ -327,6 +374,7 @@ class Optimizer:
         u_vx, u_wz = np.ascontiguousarray(self.vx), np.ascontiguousarray(self.wz)
         kernels.clamp_and_turn(u_vx, u_wz, self._noise, vx, wz, heading, self._turned,
                                f(p.ax_min * dt), f(p.ax_max * dt), f(p.az_max * dt), f(dt))
+        self._draw_ahead()
         np.cos(heading[:t], out=self._cos)
         np.sin(heading[:t], out=self._sin)
         n, b = self.n, p.batch_size
@@ -360,6 +408,19 @@ class Optimizer:
         self.vx, self.wz = np.ascontiguousarray(self.vx), np.ascontiguousarray(self.wz)
         kernels.constrain(self.vx, self.wz, lim.vx_min, lim.vx_max, p.wz_max, p.ax_min * dt,
                           p.ax_max * dt, p.az_max * dt)
+
+
+_DRAWING: weakref.WeakSet[Optimizer] = weakref.WeakSet()
+"""Optimizers drawing noise on a thread: a fork waits for them (a child would otherwise copy
+a half-drawn buffer and generator)."""
+
+
+def _finish_all_drawing() -> None:
+    for optimizer in list(_DRAWING):
+        optimizer._finish_drawing()
+
+
+os.register_at_fork(before=_finish_all_drawing)
 
 
 def _use_kernels(compiled: bool | None) -> bool:
