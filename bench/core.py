@@ -19,9 +19,14 @@
   <= 1). ``_small`` is for the RK4 stage angles (``|angle| <= 0.05``), against the short Taylor
   series.
 * ``core.mppi.update``: one update of Nav2's MPPI (:class:`dpf_control.core.peers.mppi.Mppi`,
-  one robot, Nav2's 2000 x 56 batch, noise drawn anew) replaying the states of a closed-loop
-  run on the line-and-arc path (median; target <= 50 ms, real time at Nav2's 20 Hz), against
-  one step of the default law in the same run.
+  one robot, Nav2's 2000 x 56 batch, noise drawn anew) with the numba kernels, replaying the
+  states of a closed-loop run on the line-and-arc path update after update (median; target
+  <= 5 ms), against the numpy path in the same run (the same commands, bit for bit);
+  ``.numpy`` that path against one step of the default law (target <= 50 ms, real time at
+  Nav2's 20 Hz); ``.cpu`` the process CPU time per update (the noise thread included);
+  ``core.mppi.noise`` drawing one update's noise alone; ``core.mppi.batch.n8`` per robot for 8
+  robots at once; ``core.mppi.first_update`` (``.cold``) a fresh process's import, path and
+  first update with the kernels cached (with an empty cache) against ``DPF_NUMBA=0``.
 * ``core.engine.mujoco.step``: one control period (0.01 s) of the MuJoCo engine
   (:class:`dpf_sim.mujoco_engine.MujocoEngine`, 1 ms steps, a robot driving and turning),
   against one period of the native engine with the simulator's default 2 RK4 substeps in the
@@ -35,6 +40,9 @@ from __future__ import annotations
 import math
 import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
 
@@ -50,7 +58,14 @@ from dpf_control.core.modes import make_controller
 from dpf_control.core.paths.geometry import Arc, Line
 from dpf_control.core.paths.path import GeometricPath
 from dpf_control.core.paths.pathspec import parse_spec_text
-from dpf_control.core.peers.mppi import Mppi
+from dpf_control.core.peers.mppi import (
+    Mppi,
+    Optimizer,
+    PathWindow,
+    local_length,
+    speed_limits,
+)
+from dpf_control.core.peers.mppi_critics import Situation
 from dpf_sim.integrate import BatchPlant, Plant
 from dpf_sim.model import reduced_inertia, state_from_pose
 from dpf_sim.params import PlantOptions, RobotParams
@@ -244,27 +259,140 @@ def controller_rows() -> list[Row]:
     return rows
 
 
-def mppi_rows() -> list[Row]:
+def _mppi_replay(compiled: bool, samples: list[tuple[float, ...]]
+                 ) -> tuple[list[float], float, list[tuple[float, float]]]:
+    """Wall times of ``Mppi._update`` replaying ``samples`` one after the other (the noise of
+    each update drawn ahead during the one before, as in a run), the process CPU time per update
+    (all threads) and the commands."""
     cfg = ControllerConfig(mode='mppi')
-    trace = closed_loop.run(MIXED, cfg, initial_pose=(-1.0, 0.5, 0.0), duration=6.0)
-    stride = round(1.0 / (cfg.velocity.mppi.controller_frequency * PERIOD))
-    samples = list(zip(trace.x.tolist(), trace.y.tolist(), trace.yaw.tolist(),
-                       trace.v.tolist(), trace.w.tolist(), strict=True))[::stride]
     ctl = make_controller(cfg)
     assert isinstance(ctl, Mppi)
     ctl.set_path(MIXED, -1.0, 0.5, 0.0)
-    times = []
+    ctl.optimizer = Optimizer(cfg.velocity.mppi, 1, compiled=compiled)
+    ctl._update(*samples[0], 1.0)             # first call: compiled code loaded
+    ctl.set_path(MIXED, -1.0, 0.5, 0.0)
+    ctl.optimizer = Optimizer(cfg.velocity.mppi, 1, compiled=compiled)
+    times, commands = [], []
+    cpu = time.process_time()
     for sample in samples:
         start = time.perf_counter()
-        ctl._update(*sample, 1.0)
+        commands.append(ctl._update(*sample, 1.0))
         times.append(time.perf_counter() - start)
-    law = statistics.median(_controller_step_times(ControllerConfig())) * 1e3
-    median, p99 = statistics.median(times) * 1e3, percentile(times, 99.0) * 1e3
+    return times, (time.process_time() - cpu) / len(samples), commands
+
+
+def _mppi_batch(compiled: bool, n: int, updates: int = 6) -> float:
+    """Seconds per robot of one update of ``n`` robots at once (Optimizer.step and the path
+    window), robots spread along the line-and-arc path."""
+    p = ControllerConfig(mode='mppi').velocity.mppi
+    rng = np.random.default_rng(4)
+    s = rng.uniform(0.0, MIXED.length - 4.0, n)
+    points = np.array([MIXED.point_at(v) for v in s])
+    heading = np.array([MIXED.heading_at(v) for v in s])
+    poses = np.column_stack([points + rng.normal(0.0, 0.2, (n, 2)), heading])
+    speeds = np.column_stack([rng.uniform(0.5, 1.0, n), np.zeros(n)])
+    lim = speed_limits(np.ones(n), p)
+    ex, ey = MIXED.end
+    f = np.float32
+    situation = Situation(*(np.asarray(a, f) for a in (
+        poses[:, 0], poses[:, 1], poses[:, 2], lim.vx_max, lim.vx_min, np.full(n, ex),
+        np.full(n, ey), np.full(n, MIXED.end_heading))), np.ones(n, bool), lim.prefer_forward)
+    opt = Optimizer(p, n, compiled=compiled)
+    window = PathWindow(MIXED, p, prolong=False, n=n)
+    length = local_length(p, lim.vx_max)
+    times = []
+    for _ in range(updates + 1):
+        start = time.perf_counter()
+        window.locate(poses[:, 0], poses[:, 1])
+        opt.step(poses, speeds, window.local(length), situation)
+        times.append(time.perf_counter() - start)
+    return statistics.median(times[1:]) / n
+
+
+_FIRST_UPDATE = """
+import time
+start = time.perf_counter()
+from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.modes import make_controller
+from dpf_control.core.paths.pathspec import parse_spec_text
+ctl = make_controller(ControllerConfig(mode='mppi'))
+ctl.set_path(parse_spec_text('start 0 0 0; line 5; arc 3 90'), -1.0, 0.5, 0.0)
+ctl._update(-1.0, 0.5, 0.0, 0.0, 0.0, 1.0)
+print(time.perf_counter() - start, ctl.optimizer.compiled)
+"""
+
+
+def _first_update(**env: str) -> float:
+    """Seconds from a fresh process's first import to the end of its first MPPI update."""
+    proc = subprocess.run([sys.executable, '-c', _FIRST_UPDATE], capture_output=True,
+                          text=True, timeout=600, env={**os.environ, **env},
+                          cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    if proc.returncode != 0:
+        raise RuntimeError(proc.stderr)
+    seconds, compiled = proc.stdout.split()
+    assert compiled == str(env.get('DPF_NUMBA') != '0')
+    return float(seconds)
+
+
+def mppi_rows() -> list[Row]:
+    from dpf_control.core.peers import mppi_kernels
+
+    cfg = ControllerConfig(mode='mppi')
     p = cfg.velocity.mppi
-    return [Row('core.mppi.update', median, 'ms', law, '<= 50', median <= 50.0,
-                f'one robot, {p.batch_size} x {p.time_steps} rollouts, {len(times)} updates '
-                f'replayed from a 6 s run (p99 {p99:.1f} ms); baseline: one step of the '
-                'default law')]
+    trace = closed_loop.run(MIXED, cfg, initial_pose=(-1.0, 0.5, 0.0), duration=6.0)
+    stride = round(1.0 / (p.controller_frequency * PERIOD))
+    samples = list(zip(trace.x.tolist(), trace.y.tolist(), trace.yaw.tolist(),
+                       trace.v.tolist(), trace.w.tolist(), strict=True))[::stride]
+    law = statistics.median(_controller_step_times(ControllerConfig())) * 1e3
+    batch = f'one robot, {p.batch_size} x {p.time_steps} rollouts'
+    if not mppi_kernels.ENABLED:
+        times, cpu, _ = _mppi_replay(False, samples)
+        median = statistics.median(times) * 1e3
+        return [Row('core.mppi.update', median, 'ms', law, '<= 5', median <= 5.0,
+                    f'numpy path only (numba not installed or DPF_NUMBA=0); {batch}; '
+                    'baseline: one step of the default law')]
+    walls: dict[bool, list[float]] = {False: [], True: []}
+    cpus: dict[bool, list[float]] = {False: [], True: []}
+    for _ in range(3):              # alternately, so that load on the machine hits both alike
+        outs = {}
+        for compiled in (True, False):
+            times, cpu, outs[compiled] = _mppi_replay(compiled, samples)
+            walls[compiled] += times
+            cpus[compiled].append(cpu)
+        assert outs[True] == outs[False]                 # the same commands, bit for bit
+    fast, slow = (statistics.median(walls[c]) * 1e3 for c in (True, False))
+    p99 = percentile(walls[True], 99.0) * 1e3
+    cpu_fast, cpu_slow = (statistics.median(cpus[c]) * 1e3 for c in (True, False))
+    opt = Optimizer(p, 1, compiled=False)
+    opt._finish_drawing()
+    noise = statistics.median(per_call(lambda: opt._fill(opt.rngs), 5, 5)) * 1e3
+    rows = [Row('core.mppi.update', fast, 'ms', slow, '<= 5', fast <= 5.0,
+                f'{batch}, numba kernels, {len(samples)} updates x 3 replayed from a 6 s run, '
+                f'one after the other (p99 {p99:.1f} ms); baseline: the numpy path, same '
+                'replay, the same commands bit for bit'),
+            Row('core.mppi.update.numpy', slow, 'ms', law, '<= 50', slow <= 50.0,
+                f'{batch}, numpy path; baseline: one step of the default law'),
+            Row('core.mppi.update.cpu', cpu_fast, 'ms', cpu_slow, '', None,
+                'process CPU time per update (the noise thread included), numba kernels; '
+                'baseline: the numpy path'),
+            Row('core.mppi.noise', noise, 'ms', fast, '', None,
+                f'drawing one update\'s noise alone (2 x {p.time_steps} x {p.batch_size} '
+                'float32 normals, the seeded stream); baseline: core.mppi.update')]
+    n = 8
+    per_robot = {c: _mppi_batch(c, n) * 1e3 for c in (True, False)}
+    rows.append(Row(f'core.mppi.batch.n{n}', per_robot[True], 'ms/robot', per_robot[False], '',
+                    None, f'one update of {n} robots at once (Optimizer.step), per robot, '
+                    'numba kernels; baseline: the numpy path'))
+    with tempfile.TemporaryDirectory() as cache:
+        cold = _first_update(NUMBA_CACHE_DIR=cache)
+        warm = _first_update(NUMBA_CACHE_DIR=cache)
+    plain = _first_update(DPF_NUMBA='0')
+    rows += [Row('core.mppi.first_update', warm, 's', plain, '', None,
+                 'fresh process: import, path, first update with the kernels cached on disk '
+                 '(import numba, load); baseline: the same with DPF_NUMBA=0'),
+             Row('core.mppi.first_update.cold', cold, 's', plain, '', None,
+                 'the same with an empty cache (compiling the kernels, once per install)')]
+    return rows
 
 
 def engine_rows() -> list[Row]:

@@ -321,3 +321,24 @@ def test_dpf_numba_0_turns_the_kernels_off_without_importing_numba() -> None:
         proc = _python(code, DPF_NUMBA=value)
         assert proc.returncode == 0, proc.stderr
         assert math.isfinite(float(proc.stdout.split()[-1]))
+
+
+@needs_numba
+def test_with_nowhere_to_write_the_cache_the_kernels_compile_uncached() -> None:
+    """A read-only install without a writable user cache: numba finds no cache locator (it
+    refuses ``cache=True`` then); the kernels are compiled without a cache, quietly."""
+    code = (
+        'import warnings\n'
+        'warnings.simplefilter("error")\n'
+        'import numba.core.caching as caching\n'
+        'def refuse(self):\n'
+        '    raise PermissionError("read-only")\n'
+        'caching._CacheLocator.ensure_cache_path = refuse\n'
+        'from dpf_control.core.peers import mppi_kernels as k\n'
+        'assert k.ENABLED\n'
+        'assert type(k.clamp_and_turn._cache).__name__ == "NullCache"\n'
+        'print(k._maximum(1.0, 2.0))\n'
+    )
+    proc = _python(code)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ['2.0']

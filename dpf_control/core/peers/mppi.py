@@ -550,6 +550,7 @@ class Mppi(VelocityController):
         self.updates = 0
         """MPPI updates since the path was set."""
         self.last_rollouts: Rollouts | None = None
+        """The rollouts of the last update (in the optimizer's buffers: the next overwrites)."""
 
     def set_path(self, path: GeometricPath, x_o: float, y_o: float, phi: float) -> None:
         """Take a new path; MPPI's local path starts at the sample nearest to the robot."""
