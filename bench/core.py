@@ -23,7 +23,9 @@
   states of a closed-loop run on the line-and-arc path update after update (median; target
   <= 5 ms), against the numpy path in the same run (the same commands, bit for bit);
   ``.numpy`` that path against one step of the default law (target <= 50 ms, real time at
-  Nav2's 20 Hz); ``.cpu`` the process CPU time per update (the noise thread included);
+  Nav2's 20 Hz); ``.cpu`` the process CPU time per update (the noise thread included),
+  ``.thread`` that of the thread running the updates (the wall time with a core free for the
+  noise: on a loaded machine the wall time is the CPU time stretched by the load);
   ``core.mppi.noise`` drawing one update's noise alone; ``core.mppi.batch.n8`` per robot for 8
   robots at once; ``core.mppi.first_update`` (``.cold``) a fresh process's import, path and
   first update with the kernels cached (with an empty cache) against ``DPF_NUMBA=0``.
@@ -260,10 +262,10 @@ def controller_rows() -> list[Row]:
 
 
 def _mppi_replay(compiled: bool, samples: list[tuple[float, ...]]
-                 ) -> tuple[list[float], float, list[tuple[float, float]]]:
+                 ) -> tuple[list[float], float, float, list[tuple[float, float]]]:
     """Wall times of ``Mppi._update`` replaying ``samples`` one after the other (the noise of
-    each update drawn ahead during the one before, as in a run), the process CPU time per update
-    (all threads) and the commands."""
+    each update drawn ahead during the one before, as in a run), the CPU time per update of the
+    process (all threads) and of the thread that runs the updates, and the commands."""
     cfg = ControllerConfig(mode='mppi')
     ctl = make_controller(cfg)
     assert isinstance(ctl, Mppi)
@@ -273,12 +275,14 @@ def _mppi_replay(compiled: bool, samples: list[tuple[float, ...]]
     ctl.set_path(MIXED, -1.0, 0.5, 0.0)
     ctl.optimizer = Optimizer(cfg.velocity.mppi, 1, compiled=compiled)
     times, commands = [], []
-    cpu = time.process_time()
+    cpu, own = time.process_time(), time.thread_time()
     for sample in samples:
         start = time.perf_counter()
         commands.append(ctl._update(*sample, 1.0))
         times.append(time.perf_counter() - start)
-    return times, (time.process_time() - cpu) / len(samples), commands
+    count = len(samples)
+    return (times, (time.process_time() - cpu) / count, (time.thread_time() - own) / count,
+            commands)
 
 
 def _mppi_batch(compiled: bool, n: int, updates: int = 6) -> float:
@@ -346,23 +350,26 @@ def mppi_rows() -> list[Row]:
     law = statistics.median(_controller_step_times(ControllerConfig())) * 1e3
     batch = f'one robot, {p.batch_size} x {p.time_steps} rollouts'
     if not mppi_kernels.ENABLED:
-        times, cpu, _ = _mppi_replay(False, samples)
+        times, _, _, _ = _mppi_replay(False, samples)
         median = statistics.median(times) * 1e3
         return [Row('core.mppi.update', median, 'ms', law, '<= 5', median <= 5.0,
                     f'numpy path only (numba not installed or DPF_NUMBA=0); {batch}; '
                     'baseline: one step of the default law')]
     walls: dict[bool, list[float]] = {False: [], True: []}
     cpus: dict[bool, list[float]] = {False: [], True: []}
+    owns: dict[bool, list[float]] = {False: [], True: []}
     for _ in range(3):              # alternately, so that load on the machine hits both alike
         outs = {}
         for compiled in (True, False):
-            times, cpu, outs[compiled] = _mppi_replay(compiled, samples)
+            times, cpu, own, outs[compiled] = _mppi_replay(compiled, samples)
             walls[compiled] += times
             cpus[compiled].append(cpu)
+            owns[compiled].append(own)
         assert outs[True] == outs[False]                 # the same commands, bit for bit
     fast, slow = (statistics.median(walls[c]) * 1e3 for c in (True, False))
     p99 = percentile(walls[True], 99.0) * 1e3
     cpu_fast, cpu_slow = (statistics.median(cpus[c]) * 1e3 for c in (True, False))
+    own_fast, own_slow = (statistics.median(owns[c]) * 1e3 for c in (True, False))
     opt = Optimizer(p, 1, compiled=False)
     opt._finish_drawing()
     noise = statistics.median(per_call(lambda: opt._fill(opt.rngs), 5, 5)) * 1e3
@@ -375,6 +382,10 @@ def mppi_rows() -> list[Row]:
             Row('core.mppi.update.cpu', cpu_fast, 'ms', cpu_slow, '', None,
                 'process CPU time per update (the noise thread included), numba kernels; '
                 'baseline: the numpy path'),
+            Row('core.mppi.update.thread', own_fast, 'ms', own_slow, '', None,
+                'CPU time per update of the thread that runs it (the noise drawn on another: '
+                'the wall time when a core is free for that), numba kernels; baseline: the '
+                'numpy path'),
             Row('core.mppi.noise', noise, 'ms', fast, '', None,
                 f'drawing one update\'s noise alone (2 x {p.time_steps} x {p.batch_size} '
                 'float32 normals, the seeded stream); baseline: core.mppi.update')]

@@ -170,11 +170,10 @@ def softmax_weights(costs: np.ndarray, temperature: float) -> np.ndarray:
 
 def control_sum(u: np.ndarray, samples: np.ndarray) -> np.ndarray:
     """``sum_t u_t (u_b,t - u_t)`` ``(N, B)`` for the sequence ``u`` ``(N, T)`` and samples
-    ``(T, N, B)``, summed over the steps in order (as the compiled kernel does)."""
-    total = u[:, 0, None] * (samples[0] - u[:, 0, None])
-    for t in range(1, u.shape[1]):
-        total += u[:, t, None] * (samples[t] - u[:, t, None])
-    return total
+    ``(T, N, B)``, summed over the steps in order (numpy's sum over the first axis, as the
+    critics' sums; the compiled kernel does the same)."""
+    ut = u.T[:, :, None]
+    return (ut * (samples - ut)).sum(axis=0)
 
 
 def control_cost(u: np.ndarray, samples: np.ndarray, gamma: float, std: float) -> np.ndarray:
