@@ -34,6 +34,8 @@
   <exec_depend>python3-lz4</exec_depend>
   <!-- from PyPI: the mujoco engine (mujoco-core, the bindings without the viewer) -->
   <exec_depend>python3-mujoco-pip</exec_depend>
+  <!-- MPPI's compiled kernels (the numpy path runs without it) -->
+  <exec_depend>python3-numba</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-mcap-ros2-support-pip</test_depend>
