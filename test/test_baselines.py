@@ -14,6 +14,7 @@ import pytest
 from dpf_control.analysis.metrics import compute_metrics
 from dpf_control.core.law.batch_controller import BatchController
 from dpf_control.core.law.controller import Controller, ControllerConfig
+from dpf_control.core.law.regime import Regime
 from dpf_control.core.loop import closed_loop
 from dpf_control.core.modes import make_controller, reconfigure, reference_lead
 from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
@@ -65,8 +66,8 @@ def test_follows_an_arc(mode: str, path) -> None:
 
 def test_pure_pursuit_rotates_in_place_when_facing_away() -> None:
     trace, m = run_case('regulated_pure_pursuit', LINE, (0.0, 0.0, math.pi))
-    assert trace.regime[1] == 'rotate'
-    turning = np.array([r == 'rotate' for r in trace.regime])
+    assert trace.regime[1] == Regime.ROTATE
+    turning = np.array([r == Regime.ROTATE for r in trace.regime])
     assert np.max(np.abs(trace.v[turning])) < 0.1          # turns on the spot
     assert trace.t[np.nonzero(turning)[0][-1]] < 3.0        # half a turn at about 1.8 rad/s
     assert m.end_reached
@@ -169,10 +170,10 @@ def test_modes_build_their_controllers_and_keep_the_interface() -> None:
     other = reconfigure(rpp, ControllerConfig(mode='stanley'))
     assert type(other) is Stanley and other.path is None
     out = other.step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
-    assert out.regime == 'idle' and (out.tau_r, out.tau_l) == (0.0, 0.0)
+    assert out.regime == Regime.IDLE and (out.tau_r, out.tau_l) == (0.0, 0.0)
     other.set_path(LINE, 0.0, 0.0, 0.0)
     bad = other.step(0.0, math.nan, 0.0, 0.0, 0.0, 0.0, 1.0)
-    assert bad.regime == 'invalid' and (bad.tau_r, bad.tau_l) == (0.0, 0.0)
+    assert bad.regime == Regime.INVALID and (bad.tau_r, bad.tau_l) == (0.0, 0.0)
 
 
 def test_batch_core_refuses_the_velocity_modes() -> None:

@@ -12,6 +12,7 @@ from test_controller_node import MIXED, P, Probe, path_msg, start_pair
 
 from dpf_control.bags import controller_state
 from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.law.regime import Regime
 from dpf_control.core.loop import closed_loop
 from dpf_control.core.paths.path import to_poses
 from dpf_control.ros.rosutil import spin_until
@@ -66,7 +67,7 @@ def test_mode_changes_at_run_time_keep_the_path(ros_context, executor) -> None:
     n = len(probe.torques)
     assert spin_until(executor, lambda: len(probe.torques) > n + 300, 30.0)
     assert type(ctl.controller).__name__ == 'Stanley'
-    assert ctl.controller.path is not None and ctl.last_output.regime == 'stanley'
+    assert ctl.controller.path is not None and ctl.last_output.regime == Regime.STANLEY
     result = ctl.set_parameters([Parameter('stanley.k', value=-1.0)])[0]
     assert not result.successful and 'stanley.k out of range' in result.reason   # rclpy's
     result = ctl.set_parameters([Parameter('stanley.k', value=0.0)])[0]   # in range: the node's

@@ -15,10 +15,10 @@ from dpf_control.core.law.batch_controller import (
     ALIGN,
     FOLLOW,
     INVALID,
-    REGIMES,
     BatchController,
 )
 from dpf_control.core.law.controller import Controller, ControllerConfig, Gains
+from dpf_control.core.law.regime import Regime
 from dpf_control.core.law.robust import LawConfig
 from dpf_control.core.loop import closed_loop
 from dpf_control.core.loop.batch import (
@@ -100,8 +100,8 @@ def test_circle_singular_and_backward_headings_match_the_scalar_loop() -> None:
                                  [pose_for_pl(30.0, 15.0, h) for h in headings],
                                  [5.0] * 5, [1.414] * 5, duration=20.0)
     regimes = [set(t.regime) for t in traces]
-    assert regimes[1] == {'follow', 'align'}         # the runs do switch regime
-    assert regimes[4] == {'follow'}
+    assert regimes[1] == {Regime.FOLLOW, Regime.ALIGN}         # the runs do switch regime
+    assert regimes[4] == {Regime.FOLLOW}
 
 
 def test_line_facing_backwards_with_per_robot_gains_l_and_masses() -> None:
@@ -115,7 +115,7 @@ def test_line_facing_backwards_with_per_robot_gains_l_and_masses() -> None:
         LINE, cfgs, [(2.0, 1.0, math.pi), (2.0, 1.0, math.pi), (0.0, 2.0, 0.3),
                      (0.0, 0.5, math.pi)],
         [1.0, 1.0, 0.0, 0.0], [1.0, 1.0, 1.5, -1.0], duration=20.0, plants=plants)
-    assert 'align' in traces[0].regime
+    assert Regime.ALIGN in traces[0].regime
     assert traces[3].v[-1] == pytest.approx(-1.0, abs=0.02)    # reverse, P_l behind
 
 
@@ -248,7 +248,7 @@ def test_metrics_agree_with_the_scalar_trace() -> None:
         assert res.peak_torque[i] == pytest.approx(peak, abs=1e-9)
         assert res.rms_cross_track[i] == pytest.approx(rms, rel=1e-9)
         assert res.final_h1[i] == pytest.approx(trace.h1[-1], abs=1e-9)
-        align = np.count_nonzero(np.array(trace.regime) == 'align') * 0.01
+        align = np.count_nonzero(np.array(trace.regime) == Regime.ALIGN) * 0.01
         assert res.align_time[i] == pytest.approx(align, abs=1e-9)
     assert not res.failed.any()
     assert res.converged.all()
@@ -321,11 +321,11 @@ def test_controller_step_matches_including_invalid_input(law: str, mode: str) ->
         for i, ctl in enumerate(singles):
             ref = ctl.step(0.01 * k, *meas[i], float(desired[i]))
             if k == 7 and i == 2:
-                assert out.regime[i] == INVALID and ref.regime == 'invalid'
+                assert out.regime[i] == INVALID and ref.regime == Regime.INVALID
                 assert out.tau_r[i] == 0.0 and out.tau_l[i] == 0.0 and out.failed[i]
                 continue
             regimes.add(ref.regime)
-            assert REGIMES[out.regime[i]] == ref.regime
+            assert out.regime[i] == ref.regime
             assert out.segment[i] == ref.segment
             for name in ('tau_r', 'tau_l', 'h1', 'det_phi', 'speed_error', 'x_ref', 'y_ref'):
                 got, want = float(getattr(out, name)[i]), getattr(ref, name)
@@ -333,7 +333,8 @@ def test_controller_step_matches_including_invalid_input(law: str, mode: str) ->
                     (k, i, name, got, want)
             assert bool(out.saturated[i]) == ref.saturated
             assert bool(out.finished[i]) == ref.finished
-    assert regimes == ({'tracking'} if mode == 'trajectory_tracking' else {'follow', 'align'})
+    assert regimes == ({Regime.TRACKING} if mode == 'trajectory_tracking'
+                       else {Regime.FOLLOW, Regime.ALIGN})
 
 
 @pytest.mark.parametrize('mode', ['path_following', 'trajectory_tracking'])
@@ -360,7 +361,7 @@ def test_a_robot_whose_first_measurement_is_invalid_starts_its_law_later(mode: s
         out = batch.step(0.01 * k, *meas.T, desired)
         for i, ctl in enumerate(singles):
             ref = ctl.step(0.01 * k, *meas[i], float(desired[i]))
-            assert REGIMES[out.regime[i]] == ref.regime
+            assert out.regime[i] == ref.regime
             assert _close(float(out.tau_r[i]), ref.tau_r), (k, i, out.tau_r[i], ref.tau_r)
             assert _close(float(out.tau_l[i]), ref.tau_l), (k, i, out.tau_l[i], ref.tau_l)
             assert not ref.saturated          # the estimates are updated every step

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from dpf_control.core.law.controller import Controller, ControllerConfig, Gains
+from dpf_control.core.law.regime import Regime
 from dpf_control.core.law.robust import LawConfig
 from dpf_control.core.loop import closed_loop
 from dpf_control.core.paths.geometry import Arc, Line
@@ -51,7 +52,7 @@ def test_line_distance_and_speed_follow_the_linear_responses() -> None:
     assert np.max(np.abs(trace.h1 - expected)) < 2e-3
     speed = 1.414 * (1 - np.exp(-g.k_v * trace.t))
     assert np.max(np.abs(trace.v - speed)) < 2e-3
-    assert set(trace.regime) == {'follow'}
+    assert set(trace.regime) == {Regime.FOLLOW}
 
 
 def test_circle_distance_follows_the_linear_response_from_its_initial_rate() -> None:
@@ -67,7 +68,7 @@ def test_circle_distance_follows_the_linear_response_from_its_initial_rate() -> 
     assert np.max(np.abs(trace.h1 - expected)) < 5e-3
     speed = 1.414 + (5.0 - 1.414) * np.exp(-g.k_v * trace.t)
     assert np.max(np.abs(trace.v - speed)) < 5e-3
-    assert set(trace.regime) == {'follow'}
+    assert set(trace.regime) == {Regime.FOLLOW}
 
 
 def largest_drop(v: np.ndarray) -> float:
@@ -141,7 +142,7 @@ def test_line_from_facing_backwards_turns_and_goes_the_right_way() -> None:
     path = GeometricPath([Line((0.0, 0.0), (50.0, 0.0))])
     trace = closed_loop.run(path, cfg, initial_pose=(2.0, 1.0, math.pi), initial_speed=1.0,
                             desired_speed=1.0, duration=25.0, period=0.01)
-    assert 'align' in trace.regime
+    assert Regime.ALIGN in trace.regime
     assert np.all(np.isfinite(trace.tau))
     s = progress(path, trace)
     assert s[-1] > s[0] + 10.0
@@ -219,16 +220,16 @@ def test_modelling_error_line_converges_circle_keeps_small_offset() -> None:
 def test_idle_without_path_and_no_nan_on_bad_measurement() -> None:
     ctl = Controller()
     out = ctl.step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
-    assert out.regime == 'idle' and out.tau_r == 0.0 and out.tau_l == 0.0
+    assert out.regime == Regime.IDLE and out.tau_r == 0.0 and out.tau_l == 0.0
     ctl.set_path(LINE_YX, 0.0, 0.0, 0.0)
     for bad in range(7):                 # NaN or inf in each of t, x, y, phi, v, w, v_d
         args = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
         args[bad] = math.nan if bad % 2 else -math.inf
         out = ctl.step(*args)
-        assert (out.tau_r, out.tau_l) == (0.0, 0.0) and out.regime == 'invalid', bad
+        assert (out.tau_r, out.tau_l) == (0.0, 0.0) and out.regime == Regime.INVALID, bad
         assert not out.saturated and not out.finished, bad
     out = ctl.step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)     # a good measurement: control again
-    assert out.regime != 'invalid' and (out.tau_r, out.tau_l) != (0.0, 0.0)
+    assert out.regime != Regime.INVALID and (out.tau_r, out.tau_l) != (0.0, 0.0)
 
 
 def test_nan_in_one_torque_gives_zero_torques(monkeypatch) -> None:
@@ -251,4 +252,4 @@ def test_a_singular_decoupling_matrix_gives_zero_torque_not_an_exception(monkeyp
     ctl = Controller()
     ctl.set_path(LINE_YX, 0.0, 0.0, 0.0)
     out = ctl.step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
-    assert (out.tau_r, out.tau_l) == (0.0, 0.0) and out.regime == 'singular'
+    assert (out.tau_r, out.tau_l) == (0.0, 0.0) and out.regime == Regime.SINGULAR

@@ -7,10 +7,11 @@ import math
 import pytest
 
 from dpf_control.bags import controller_state as cs
+from dpf_control.core.law.regime import Regime
 from dpf_control.core.nodes.diagnostics import (
+    DEFAULTS,
     ERROR,
     OK,
-    PARAMETERS,
     WARN,
     ProgressWatch,
     Thresholds,
@@ -22,7 +23,7 @@ from dpf_control.core.nodes.diagnostics import (
 TH = Thresholds()
 
 
-def window(steps: int = 100, *, saturated: int = 0, regime: str = 'follow',
+def window(steps: int = 100, *, saturated: int = 0, regime: Regime = Regime.FOLLOW,
            det: float = 4.5e-3) -> Window:
     w = Window()
     for i in range(steps):
@@ -32,7 +33,7 @@ def window(steps: int = 100, *, saturated: int = 0, regime: str = 'follow',
 
 def healthy(**changes: object) -> dict[str, object]:
     args: dict[str, object] = dict(has_path=True, finished=False, odom_age=0.01,
-                                   stalled_for=0.0, torque_publishers=1, regime='follow')
+                                   stalled_for=0.0, torque_publishers=1, regime=Regime.FOLLOW)
     args.update(changes)
     return args
 
@@ -70,9 +71,9 @@ def test_saturation_warns_above_the_fraction_only() -> None:
     assert status.values['saturated_fraction'] == '0.26'
 
 
-@pytest.mark.parametrize('regime, det', [('align', 0.015), ('singular', 0.0),
-                                         ('follow', 9e-4)])
-def test_near_singular_warns(regime: str, det: float) -> None:
+@pytest.mark.parametrize('regime, det', [(Regime.ALIGN, 0.015), (Regime.SINGULAR, 0.0),
+                                         (Regime.FOLLOW, 9e-4)])
+def test_near_singular_warns(regime: Regime, det: float) -> None:
     w = window(90)
     w.add(regime=regime, det_phi=det, saturated=False, det_warn=TH.det_warn)
     status = assess(w, TH, **healthy())   # type: ignore[arg-type]
@@ -80,8 +81,8 @@ def test_near_singular_warns(regime: str, det: float) -> None:
 
 
 def test_velocity_laws_without_a_determinant_are_not_singular() -> None:
-    status = assess(window(det=math.nan, regime='pursuit'), TH,
-                    **healthy(regime='pursuit'))   # type: ignore[arg-type]
+    status = assess(window(det=math.nan, regime=Regime.PURSUIT), TH,
+                    **healthy(regime=Regime.PURSUIT))   # type: ignore[arg-type]
     assert status.level == OK and status.values['min_abs_det_phi'] == 'inf'
 
 
@@ -110,9 +111,9 @@ def test_an_empty_window_waits() -> None:
 
 def test_window_clear_and_minimum() -> None:
     w = window(3, det=-2e-3)
-    w.add(regime='follow', det_phi=-1.5e-3, saturated=True, det_warn=TH.det_warn)
+    w.add(regime=Regime.FOLLOW, det_phi=-1.5e-3, saturated=True, det_warn=TH.det_warn)
     assert (w.steps, w.saturated, w.min_abs_det) == (4, 1, 1.5e-3)
-    w.add(regime='pursuit', det_phi=math.nan, saturated=False, det_warn=TH.det_warn)
+    w.add(regime=Regime.PURSUIT, det_phi=math.nan, saturated=False, det_warn=TH.det_warn)
     assert (w.steps, w.min_abs_det, w.near_singular) == (5, 1.5e-3, 0)
     w.clear()
     assert (w.steps, w.saturated, w.min_abs_det) == (0, 0, math.inf)
@@ -150,8 +151,8 @@ def test_period_and_parameters() -> None:
     assert check_period(0) == 0.0 and check_period(1.0) == 1.0
     with pytest.raises(ValueError, match='diagnostics_period'):
         check_period(-1.0)
-    assert PARAMETERS['diagnostics_period'][0] == 1.0
-    assert {k for k in PARAMETERS if k.startswith('diagnostics.')} == {
+    assert DEFAULTS['diagnostics_period'] == 1.0
+    assert {k for k in DEFAULTS if k.startswith('diagnostics.')} == {
         'diagnostics.' + k for k in ('det_warn', 'saturation_warn', 'odom_timeout',
                                      'stuck_time', 'stuck_distance', 'stuck_speed')}
 

@@ -23,6 +23,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from dpf_control.bags import cdr
+from dpf_control.core.law.regime import Regime
 from dpf_control.core.nodes.diagnostics import ERROR
 from dpf_control.core.paths.geometry import Arc, Line
 from dpf_control.core.paths.path import GeometricPath
@@ -221,7 +222,8 @@ def test_mode_switched_while_moving(ros_context, executor) -> None:
     """To trajectory tracking and back at 2 m/s: the reference starts where the robot is."""
     _, ctl, monitor = start(ros_context, executor, 'lockstep')
     monitor.advance(executor, 6.0)
-    for mode, regime in (('trajectory_tracking', 'tracking'), ('path_following', 'follow')):
+    for mode, regime in (('trajectory_tracking', Regime.TRACKING),
+                         ('path_following', Regime.FOLLOW)):
         monitor.watch_min_speed()
         assert ctl.set_parameters([Parameter('mode', value=mode)])[0].successful
         monitor.advance(executor, 4.0)

@@ -13,6 +13,7 @@ from scipy.signal import savgol_coeffs
 
 from dpf_control.analysis.metrics import compute_metrics
 from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.law.regime import Regime
 from dpf_control.core.loop import closed_loop
 from dpf_control.core.modes import make_controller, reference_lead
 from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
@@ -64,7 +65,7 @@ def test_converges_to_a_line_from_half_a_metre_at_1_m_s_and_stops_at_the_end() -
     assert np.max(np.abs(trace.h1[settled])) < 0.01          # within 1 cm once settled
     assert np.max(np.abs(trace.v[settled] - 1.0)) < 0.05     # at the desired speed meanwhile
     assert m.end_reached and m.end_distance < 0.05           # stops within 5 cm of the end
-    assert trace.finished[-1] and trace.regime[-1] == 'finished'
+    assert trace.finished[-1] and trace.regime[-1] == Regime.FINISHED
     assert np.all(np.isfinite(trace.tau)) and np.max(np.abs(trace.tau)) <= 200.0
 
 

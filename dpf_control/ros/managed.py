@@ -4,19 +4,26 @@
 default) or leaves it ``unconfigured`` for a lifecycle manager (parameter ``managed``), and
 keeps what ``configure`` creates (publishers, subscriptions, services, timers) so that
 ``cleanup`` destroys exactly that: :meth:`ManagedNode.configured` around the creation,
-:meth:`ManagedNode.release_configured` to destroy it.
+:meth:`ManagedNode.release_configured` to destroy it. The transitions out of ``active`` and
+``inactive`` are the same for both nodes: ``deactivate`` holds (:meth:`ManagedNode.hold`),
+``cleanup`` releases (:meth:`ManagedNode.release`), ``shutdown`` does both and an error
+releases everything without holding (a subclass supplies ``hold`` and ``release``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
+from rclpy.exceptions import ParameterException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.service import Service
 from rclpy.subscription import Subscription
 from rclpy.timer import Timer
+
+from dpf_control.core.param_spec import ParamSpec
+from dpf_control.ros.ros_params import declare
 
 
 class ManagedNode(LifecycleNode):
@@ -24,10 +31,22 @@ class ManagedNode(LifecycleNode):
 
     configure_error: str = ''
     """Why the last ``configure`` failed ('' if it did not); set by the subclass."""
+    active: bool = False
+    """In the lifecycle state ``active`` (set by the subclass's ``on_activate``)."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._configured: list[Any] = []
+
+    def declare_specs(self, specs: Iterable[ParamSpec]) -> None:
+        """Declare the node's parameters; an override of the wrong type or out of range
+        destroys the node and raises ``ValueError`` (after a fatal log)."""
+        try:
+            declare(self, specs)
+        except ParameterException as err:
+            self.get_logger().fatal(f'invalid parameters: {err}')
+            self.destroy_node()
+            raise ValueError(f'invalid parameters: {err}') from err
 
     def start(self) -> None:
         """Unmanaged (``managed`` false): configure and activate now; a failed configure
@@ -73,3 +92,33 @@ class ManagedNode(LifecycleNode):
         """``on_error``'s log line (rclpy swallows the exception of a transition)."""
         self.get_logger().error(f'a transition from {state.label} raised: everything '
                                 'released, back to unconfigured')
+
+    def hold(self) -> None:
+        """Leave ``active`` (``deactivate``, ``shutdown``): the subclass stops its work."""
+        self.active = False
+
+    def release(self) -> None:
+        """Destroy what ``configure`` created and forget it (``cleanup``, ``shutdown``)."""
+        self.release_configured()
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.hold()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """From any state: hold if active, then as ``cleanup``."""
+        if self.active:
+            self.hold()
+        self.release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """A transition raised: release everything and go back to unconfigured."""
+        self.log_transition_error(state)
+        self.active = False
+        self.release()
+        return TransitionCallbackReturn.SUCCESS

@@ -36,3 +36,12 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
 def declare(node: Node, specs: Iterable[ParamSpec]) -> None:
     """Declare every spec on ``node`` with its default and descriptor (overrides applied)."""
     node.declare_parameters('', [(s.name, s.default, descriptor(s)) for s in specs])
+
+
+def parameter_help(specs: Iterable[ParamSpec]) -> str:
+    """The parameters for ``--help``: one line each, with default, description, constraints."""
+    lines = ['parameters:']
+    for spec in specs:
+        extra = f'; {spec.constraints}' if spec.constraints else ''
+        lines.append(f'  {spec.name} (default {spec.default!r}): {spec.description}{extra}')
+    return '\n'.join(lines)

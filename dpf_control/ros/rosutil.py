@@ -19,7 +19,6 @@ import importlib
 import math
 import os
 import sys
-import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -102,69 +101,19 @@ def guarded(node: Any, callback: Callable[..., Any],
     return run
 
 
-class LatestWorker:
-    """Runs ``work(item)`` in a daemon thread, for the latest item submitted.
+def diagnostic_array(node: Any, what: str, level: int, message: str,
+                     values: dict[str, str]) -> Any:
+    """A ``DiagnosticArray`` with one status named ``<node's fully qualified name>: <what>``
+    (``hardware_id`` the node's name), stamped with the node's clock."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-    For work too slow for an executor callback (a large path): the callback calls
-    :meth:`submit` and returns at once; a timer callback calls :meth:`results` and gets
-    ``(item, result, error)`` for each finished item, on the executor's thread (publishing or
-    logging there, not from the worker). An item submitted while another waits replaces it
-    (the one being worked on is finished). Exceptions of ``work`` come back as ``error`` (the
-    worker goes on).
-    """
-
-    def __init__(self, work: Callable[[Any], Any], name: str = 'worker') -> None:
-        self._work = work
-        self._cond = threading.Condition()
-        self._next: Any = None
-        self._waiting = False
-        self._done: list[tuple[Any, Any, BaseException | None]] = []
-        self._stopped = False
-        self._busy = False
-        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
-        self._thread.start()
-
-    def submit(self, item: Any) -> None:
-        with self._cond:
-            self._next, self._waiting = item, True
-            self._cond.notify()
-
-    @property
-    def busy(self) -> bool:
-        """An item waits or is being worked on."""
-        with self._cond:
-            return self._busy or self._waiting
-
-    def results(self) -> list[tuple[Any, Any, BaseException | None]]:
-        """The finished items since the last call: ``(item, result, error)``."""
-        with self._cond:
-            done, self._done = self._done, []
-        return done
-
-    def stop(self, timeout: float = 1.0) -> None:
-        with self._cond:
-            self._stopped = True
-            self._next, self._waiting = None, False
-            self._cond.notify()
-        self._thread.join(timeout)
-
-    def _run(self) -> None:
-        while True:
-            with self._cond:
-                while not self._waiting and not self._stopped:
-                    self._cond.wait()
-                if self._stopped:
-                    return
-                item, self._next, self._waiting = self._next, None, False
-                self._busy = True
-            result, error = None, None
-            try:
-                result = self._work(item)
-            except Exception as err:  # handed back to the executor's thread
-                error = err
-            with self._cond:
-                self._busy = False
-                self._done.append((item, result, error))
+    name = node.get_fully_qualified_name()
+    status = DiagnosticStatus(name=f'{name}: {what}', hardware_id=name, level=bytes([level]),
+                              message=message)
+    status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+    arr = DiagnosticArray(status=[status])
+    arr.header.stamp = node.get_clock().now().to_msg()
+    return arr
 
 
 def refuse_parameters(params: list[Any]) -> Any:

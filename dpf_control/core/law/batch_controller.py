@@ -40,6 +40,7 @@ import numpy as np
 from dpf_control.core.law import control_step, robust
 from dpf_control.core.law.controller import VELOCITY_MODES, ControllerConfig, speed_plan_for
 from dpf_control.core.law.decoupling import SOLVE_TOL, reference_point
+from dpf_control.core.law.regime import Regime
 from dpf_control.core.law.robust import ARRAY_OPS, LawState
 from dpf_control.core.paths.geometry import Arc, Line, wrap_angle
 from dpf_control.core.paths.path import LOCATE_WINDOW, GeometricPath
@@ -49,7 +50,6 @@ __all__ = [
     'ALIGN',
     'FOLLOW',
     'INVALID',
-    'REGIMES',
     'TRACKING',
     'BatchController',
     'BatchOutput',
@@ -58,9 +58,10 @@ __all__ = [
 Array = np.ndarray
 Column = float | np.ndarray
 
-REGIMES = ('follow', 'align', 'tracking', 'invalid')
-"""Regime names by code (``BatchOutput.regime``): as :class:`ControlOutput.regime`."""
-FOLLOW, ALIGN, TRACKING, INVALID = range(4)
+FOLLOW, ALIGN, TRACKING, INVALID = (int(r) for r in (Regime.FOLLOW, Regime.ALIGN,
+                                                     Regime.TRACKING, Regime.INVALID))
+"""The regimes a batch step reports (``BatchOutput.regime``): their codes are those of
+:class:`~dpf_control.core.law.regime.Regime`, as the scalar controller's and ``~/state``'s."""
 
 
 class _Projection(NamedTuple):
@@ -259,7 +260,7 @@ class BatchOutput(NamedTuple):
     h1_dot: np.ndarray
     speed_error: np.ndarray
     det_phi: np.ndarray
-    regime: np.ndarray      # int codes into REGIMES
+    regime: np.ndarray      # int codes of Regime
     finished: np.ndarray
     saturated: np.ndarray
     x_ref: np.ndarray

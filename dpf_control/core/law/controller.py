@@ -35,11 +35,15 @@ feedforward of its rate ``d/dt v_ref`` added to the speed loop (and, when faster
 with ``v_d`` below it, the speed loop's ``v'`` at most that plan-tracking one); where ``v_lim`` is
 above both ``|v_d|`` and the speed the law is the paper's unchanged. In ``align`` the capped
 reference is scaled by ``cos psi`` as before.
+The plan is made when the path arrives or a setting it depends on changes (:func:`plan_key`);
+a caller that plans elsewhere (the node's path worker, :func:`prepare_plan`) hands it in with
+:meth:`Controller.set_path` or :meth:`Controller.use_plan`, and the plan in use is kept until
+then (``configure(..., replan=False)``).
 Re-acquisition: when the robot is moved under the controller (``P_o`` jumps by more than
 ``relocate_distance`` between two steps), when time goes backwards (a restarted simulator) and
-after a mode switch, the current segment is chosen afresh as the one nearest to ``P_l`` and
-trajectory tracking's reference restarts at ``P_l``'s arc length there
-(:meth:`Controller.relocate`).
+after a mode switch (:class:`~dpf_control.core.law.relocation.RelocationWatch`), the current
+segment is chosen afresh as the one nearest to ``P_l`` and trajectory tracking's reference
+restarts at ``P_l``'s arc length there (:meth:`Controller.relocate`).
 Trajectory tracking limits its forward acceleration so that ``|v|`` stays within ``max_speed``
 (path following's speed loop never asks for more than ``|v_d| <= max_speed``).
 Robust and adaptive laws (``config.law``, :mod:`dpf_control.core.law.robust`): with ``law =
@@ -77,6 +81,8 @@ from dpf_control.core.law.control_step import (
     track_accelerations,
 )
 from dpf_control.core.law.decoupling import SOLVE_TOL, SingularError, reference_point
+from dpf_control.core.law.regime import Regime
+from dpf_control.core.law.relocation import RelocationWatch
 from dpf_control.core.law.robust import FLOAT_OPS, LawConfig, LawState
 from dpf_control.core.law.speed_plan import SpeedPlan, TorqueModel, plan_speed
 from dpf_control.core.paths.path import GeometricPath
@@ -85,6 +91,9 @@ from dpf_sim.params import RobotParams
 
 ReferencePoint = tuple[Any, ...]
 """``P_l`` and its derivatives, :func:`~dpf_control.core.law.decoupling.reference_point`."""
+
+_FOLLOW, _ALIGN, _TRACKING = Regime.FOLLOW, Regime.ALIGN, Regime.TRACKING
+# (a module global is read far faster than an enumeration's member: the step uses these)
 
 MODES = ('path_following', 'trajectory_tracking')
 VELOCITY_MODES = ('regulated_pure_pursuit', 'stanley', 'mppi')
@@ -143,7 +152,7 @@ class ControllerConfig:
             if math.isnan(value) or (name != 'torque_limit' and not math.isfinite(value)):
                 raise ValueError(f'{name} must be a finite number, got {value}')
             object.__setattr__(self, name, value)
-        if abs(self.model.d + self.L) < 1e-3:
+        if abs(self.lead) < 1e-3:
             raise ValueError(
                 f'L = {self.L} puts P_l on P_o (L = -d = {-self.model.d}): the decoupling '
                 'matrix is singular there (paper section 2.3); choose L > -d (forward) '
@@ -167,24 +176,67 @@ class ControllerConfig:
             raise ValueError(f'relocate_distance must be positive, got {self.relocate_distance}')
 
     @property
+    def lead(self) -> float:
+        """``d + L``: how far ``P_l`` lies ahead of base_link ``P_o`` on its X axis (m; negative
+        behind it, for reverse motion)."""
+        return self.model.d + self.L
+
+    @property
     def direction(self) -> int:
         """+1 when ``P_l`` leads (``L > -d``, forward motion), -1 for reverse (``L < -d``)."""
-        return 1 if self.model.d + self.L > 0.0 else -1
+        return 1 if self.lead > 0.0 else -1
 
     def with_values(self, **values: Any) -> ControllerConfig:
         return replace(self, **values)
 
     def torque_model(self) -> TorqueModel:
         """What :func:`~dpf_control.core.law.speed_plan.plan_speed` needs of this configuration."""
-        return TorqueModel(self.model, self.model.d + self.L, self.torque_limit,
-                           self.speed_plan_margin, self.max_speed)
+        return TorqueModel(self.model, self.lead, self.torque_limit, self.speed_plan_margin,
+                           self.max_speed)
+
+
+class PlanKey(NamedTuple):
+    """What a speed plan was made for: the path and the settings it depends on."""
+
+    path: GeometricPath
+    model: RobotParams
+    L: float
+    torque_limit: float
+    margin: float
+    max_speed: float
+    resolution: float
+
+
+class PreparedPlan(NamedTuple):
+    """A speed plan and what it was made for (:func:`plan_key`)."""
+
+    key: PlanKey
+    plan: SpeedPlan
+
+
+def plan_key(path: GeometricPath, config: ControllerConfig) -> PlanKey | None:
+    """What the speed plan of ``config`` on ``path`` depends on; ``None`` when there is none
+    (the plan off, or a mode other than path following)."""
+    if not config.speed_plan or config.mode != 'path_following':
+        return None
+    return PlanKey(path, config.model, config.L, config.torque_limit, config.speed_plan_margin,
+                   config.max_speed, config.speed_plan_resolution)
+
+
+def prepare_plan(path: GeometricPath, config: ControllerConfig) -> PreparedPlan | None:
+    """The speed plan of ``config`` on ``path`` with its key (``None``: no plan); the slow
+    part of taking a path up (10^5 segments take seconds), which a node runs off the thread
+    that answers odometry."""
+    key = plan_key(path, config)
+    if key is None:
+        return None
+    return PreparedPlan(key, plan_speed(path, config.torque_model(), config.speed_plan_resolution))
 
 
 def speed_plan_for(path: GeometricPath, config: ControllerConfig) -> SpeedPlan | None:
     """The speed plan the controller uses on ``path`` (None: no plan, path following only)."""
-    if not config.speed_plan or config.mode != 'path_following':
-        return None
-    return plan_speed(path, config.torque_model(), config.speed_plan_resolution)
+    prepared = prepare_plan(path, config)
+    return None if prepared is None else prepared.plan
 
 
 class ControlOutput(NamedTuple):
@@ -197,7 +249,7 @@ class ControlOutput(NamedTuple):
     h1_dot: float
     speed_error: float    # speed reference (v_d, or the speed plan where lower) - actual
     det_phi: float        # determinant of the decoupling matrix in use
-    regime: str           # follow | align | tracking | idle | invalid | singular
+    regime: Regime        # what the step did (every regime of every mode: Regime)
     finished: bool        # at rest at the end of the path
     saturated: bool       # torques were scaled to the limit
     x_ref: float = math.nan   # Type I reference point (nan for path following)
@@ -206,29 +258,29 @@ class ControlOutput(NamedTuple):
 
 def output_without_control(segment: int | None, inputs: tuple[float, ...]) -> ControlOutput | None:
     """Zero torque where no control step is taken, else ``None``: no path yet (``segment``
-    ``None``: regime ``idle``) or a non-finite input (regime ``invalid``, NaN errors)."""
+    ``None``: regime ``IDLE``) or a non-finite input (regime ``INVALID``, NaN errors)."""
     if segment is None:
-        return ControlOutput(0.0, 0.0, -1, 0.0, 0.0, 0.0, 0.0, 'idle', False, False)
+        return ControlOutput(0.0, 0.0, -1, 0.0, 0.0, 0.0, 0.0, Regime.IDLE, False, False)
     if not all(map(math.isfinite, inputs)):
         return ControlOutput(0.0, 0.0, segment, math.nan, math.nan, math.nan, math.nan,
-                             'invalid', False, False)
+                             Regime.INVALID, False, False)
     return None
 
 
 class Controller:
-    """Path follower (Type IV with the fallback above) or trajectory tracker (Type I)."""
+    """Path follower (Type IV with the fallback above) or trajectory tracker (Type I); a
+    :class:`~dpf_control.core.modes.PathController`."""
 
     def __init__(self, config: ControllerConfig | None = None) -> None:
         self.config = config or ControllerConfig()
         self.path: GeometricPath | None = None
         self.segment = 0
-        self.regime = 'follow'
+        self.regime = _FOLLOW
         self._s_ref = 0.0        # Type I reference arc length
         self._t_last: float | None = None
         self._plan: SpeedPlan | None = None
-        self._plan_key: tuple[Any, ...] | None = None
-        self._last_position: tuple[float, float] | None = None   # P_o at the last step
-        self._relocate_reason: str | None = None
+        self._plan_key: PlanKey | None = None
+        self._watch = RelocationWatch()
         self.relocations = 0
         """Times the path was re-acquired where the robot is (see :meth:`relocate`)."""
         self.relocation_reason = ''
@@ -247,6 +299,15 @@ class Controller:
         self._k = robust.adapt_constants(lambda fn: fn(law, model))
         self._held = False          # last torques scaled to the limit
 
+    @staticmethod
+    def lead_for(config: ControllerConfig) -> float:
+        """Distance ahead of base_link of the point the law puts on the path: ``P_l``."""
+        return config.lead
+
+    @property
+    def lead(self) -> float:
+        return self.config.lead
+
     def law_estimates(self) -> dict[str, float]:
         """The law's estimates and their bounds (for ``~/state``): ``theta.<name>`` with
         ``.min``/``.max``, and the observers' disturbances ``dob.h1``/``dob.v`` (m/s^2)."""
@@ -262,18 +323,20 @@ class Controller:
         return out
 
     # --- configuration -------------------------------------------------------------------------
-    def configure(self, config: ControllerConfig) -> None:
+    def configure(self, config: ControllerConfig, *, replan: bool = True) -> None:
         """Replace the configuration (validated already by ``ControllerConfig``).
 
         A new ``mode`` takes over where the robot is: the next step re-acquires the path
         (:meth:`relocate`), so trajectory tracking's reference starts at the robot's progress.
         The law's state is kept (a law switch starts from the estimates so far, so the torque
         does not jump); a new model restarts the adaptive estimates at it.
-        :meth:`set_path` keeps it too.
+        :meth:`set_path` keeps it too. A setting the speed plan depends on plans anew, or with
+        ``replan`` false keeps the plan in use until :meth:`use_plan` hands in the new one
+        (:attr:`plan_stale` meanwhile; a plan switched off is dropped at once).
         """
         old = self.config
         if config.mode != old.mode and self.path is not None:
-            self._relocate_reason = f'mode {old.mode} -> {config.mode}'
+            self._watch.pending = f'mode {old.mode} -> {config.mode}'
         self.config = config
         self._loop = loop_constants(lambda fn: fn(config))
         if config.model != old.model:
@@ -287,39 +350,57 @@ class Controller:
             self._held = True
             self.law_state.primed = False
         if self.path is not None:
-            self._replan()
+            if replan:
+                self._replan()
+            elif plan_key(self.path, config) is None:
+                self._install(None)
 
     @property
     def speed_plan(self) -> SpeedPlan | None:
         """The current speed plan (None when off or without a path)."""
         return self._plan
 
+    @property
+    def plan_stale(self) -> bool:
+        """The plan in use was made for other settings (``configure(..., replan=False)``)."""
+        return self.path is not None and plan_key(self.path, self.config) != self._plan_key
+
+    def _install(self, prepared: PreparedPlan | None) -> None:
+        self._plan_key, self._plan = (None, None) if prepared is None else prepared
+
     def _replan(self) -> None:
         """Recompute the speed plan if the path or anything it depends on changed."""
-        cfg, path = self.config, self.path
-        assert path is not None
-        key = (path, cfg.mode, cfg.speed_plan, cfg.model, cfg.L, cfg.torque_limit,
-               cfg.speed_plan_margin, cfg.max_speed, cfg.speed_plan_resolution)
-        if key != self._plan_key:
-            self._plan = speed_plan_for(path, cfg)
-            self._plan_key = key
+        assert self.path is not None
+        if plan_key(self.path, self.config) != self._plan_key:
+            self._install(prepare_plan(self.path, self.config))
 
-    def set_path(self, path: GeometricPath, x_o: float, y_o: float, phi: float) -> None:
+    def use_plan(self, prepared: PreparedPlan) -> bool:
+        """Take a plan made elsewhere (:func:`prepare_plan`) if it is the one the path and
+        the settings in use need; returns whether it was taken."""
+        if self.path is None or prepared.key != plan_key(self.path, self.config):
+            return False
+        self._install(prepared)
+        return True
+
+    def set_path(self, path: GeometricPath, x_o: float, y_o: float, phi: float,
+                 plan: PreparedPlan | None = None) -> None:
         """Take a new path; the current segment is where ``P_l`` takes it up (``acquire``).
 
-        Trajectory tracking restarts its reference at the path's start (``t_0`` = now).
+        Trajectory tracking restarts its reference at the path's start (``t_0`` = now). The
+        speed plan is ``plan`` when it was made for this path and configuration, else made
+        here.
         """
-        e = self.config.model.d + self.config.L
+        e = self.config.lead
         index, _ = path.acquire(x_o + e * math.cos(phi), y_o + e * math.sin(phi), heading=phi,
                                 direction=self.config.direction)
         self.path = path
         self.segment = index
-        self.regime = 'follow'
+        self.regime = _FOLLOW
         self._s_ref = 0.0
         self._t_last = None
-        self._replan()
-        self._last_position = (x_o, y_o)
-        self._relocate_reason = None
+        if plan is None or not self.use_plan(plan):
+            self._replan()
+        self._watch.anchor(x_o, y_o)
 
     def relocate(self, x_o: float, y_o: float, phi: float, reason: str = '') -> None:
         """Re-acquire the path where the robot is: the segment where ``P_l`` takes it up
@@ -335,35 +416,20 @@ class Controller:
         path = self.path
         if path is None:
             return
-        e = self.config.model.d + self.config.L
+        e = self.config.lead
         index, proj = path.acquire(x_o + e * math.cos(phi), y_o + e * math.sin(phi),
                                    heading=phi, direction=self.config.direction)
         self.segment = index
-        self.regime = 'follow'
+        self.regime = _FOLLOW
         self._s_ref = min(path.length, max(0.0, path.global_s(index, proj)))
         self._t_last = None
-        self._last_position = (x_o, y_o)
-        self._relocate_reason = None
+        self._watch.anchor(x_o, y_o)
         self.relocations += 1
         self.relocation_reason = reason
         # the motion since the last step was not the plant's doing: the law's filters and
         # observers restart at this measurement (as after a law switch), the estimates stay
         self._held = True
         self.law_state.primed = False
-
-    def _relocation_due(self, t: float, x_o: float, y_o: float) -> str | None:
-        reason = self._relocate_reason
-        if self._t_last is not None and t < self._t_last:
-            reason = f'time went back from {self._t_last:.6f} s to {t:.6f} s'
-        if self._last_position is not None:
-            jump = math.hypot(x_o - self._last_position[0], y_o - self._last_position[1])
-            if jump > self.config.relocate_distance:
-                reason = (f'the robot moved {jump:.3f} m between two steps (more than '
-                          f'relocate_distance {self.config.relocate_distance} m)')
-        self._last_position = (x_o, y_o)
-        return reason
-        # the law's estimates describe the plant, not the path: kept (no torque jump); the
-        # observers restart at the next measurement (dt = 0)
 
     # --- the control step ----------------------------------------------------------------------
     def step(self, t: float, x_o: float, y_o: float, phi: float, v: float, w: float,
@@ -381,7 +447,7 @@ class Controller:
         if skip is not None:
             return skip
         v_d = desired_speed(self._loop, v_desired, FLOAT_OPS)
-        reason = self._relocation_due(t, x_o, y_o)
+        reason = self._watch.due(t, self._t_last, x_o, y_o, cfg.relocate_distance)
         if reason is not None:
             self.relocate(x_o, y_o, phi, reason)
         k = self._loop
@@ -398,7 +464,7 @@ class Controller:
         except SingularError:
             # unreachable by design (see the module docstring); zero torque, never NaN
             return ControlOutput(0.0, 0.0, self.segment, math.nan, math.nan, math.nan, 0.0,
-                                 'singular', False, True)
+                                 Regime.SINGULAR, False, True)
 
     def _finish(self, u0: float, u1: float, v: float, w: float, segment: int, h1: float,
                 h1_dot: float, speed_error: float, det: float, finished: bool,
@@ -422,8 +488,8 @@ class Controller:
         nx, ny = proj.normal
         h, kappa = proj.distance, proj.curvature
         align = k.direction * (tx * cs + ty * sn)  # cos(psi)
-        follow = follow_regime(k, self.regime == 'follow', align, kappa, h, FLOAT_OPS)
-        self.regime = 'follow' if follow else 'align'
+        follow = follow_regime(k, self.regime is _FOLLOW, align, kappa, h, FLOAT_OPS)
+        self.regime = _FOLLOW if follow else _ALIGN
         stopping = self.config.stop_at_end and self.segment == len(path.segments) - 1
         remaining = path.segments[-1].length - proj.s
         plan = self._plan
@@ -431,7 +497,7 @@ class Controller:
         law = None
         if self._robust:
             law = (self.law_state, self._law, dt, self._held,
-                   before != (self.segment, 'follow'), self._integral, self._dob)
+                   before != (self.segment, _FOLLOW), self._integral, self._dob)
         u0, u1, det, h_dot, v_ref = follow_accelerations(
             k, FLOAT_OPS, follow, follow, not follow, ju, a0, vx, vy, phi, v, w, align,
             (h, kappa, tx, ty, nx, ny), v_d, look, stopping, remaining, law, SOLVE_TOL)
@@ -454,7 +520,7 @@ class Controller:
         u0, u1, det, err = track_accelerations(self._loop, FLOAT_OPS, ju, a0, x_l, y_l, vx, vy,
                                                v, v_d, dt, (xd, yd, tx, ty), proj.curvature,
                                                moving, SOLVE_TOL)
-        self.regime = 'tracking'
+        self.regime = _TRACKING
         finished = s >= path.length and err < 0.01 and abs(v) < 0.01
         speed_err = (v_d if moving else 0.0) - v
         return self._finish(u0, u1, v, w, index, err, 0.0, speed_err, det, finished, xd, yd)

@@ -15,8 +15,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from dpf_control.core.law.batch_controller import ALIGN, REGIMES, BatchController, BatchOutput
+from dpf_control.core.law.batch_controller import ALIGN, BatchController, BatchOutput
 from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.law.regime import Regime
 from dpf_control.core.loop.closed_loop import Trace
 from dpf_control.core.paths.path import GeometricPath
 from dpf_sim.integrate import BatchPlant
@@ -66,7 +67,7 @@ class BatchResult:
     t_end: float
     final_state: np.ndarray       # (N, 7) true plant states at t_end; (N, 10) with slip
     segment: np.ndarray
-    regime: np.ndarray            # final regime codes (REGIMES)
+    regime: np.ndarray            # final regime codes (Regime)
     finished: np.ndarray
     final_h1: np.ndarray
     final_speed: np.ndarray       # forward speed of P_o
@@ -374,7 +375,7 @@ def run_batch(
             h1=hist['h1'][:, j].copy(), h1_dot=hist['h1_dot'][:, j].copy(),
             segment=hist['segment'][:, j].astype(int), det_phi=hist['det'][:, j].copy(),
             finished=hist['finished'][:, j].astype(bool),
-            regime=[REGIMES[int(c)] for c in hist['regime'][:, j]],
+            regime=[Regime(int(c)) for c in hist['regime'][:, j]],
             states=hist_states[:, j].copy(), x_ref=hist['x_ref'][:, j].copy(),
             y_ref=hist['y_ref'][:, j].copy())
     return BatchResult(

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.law.regime import Regime
 from dpf_control.core.modes import make_controller
 from dpf_control.core.paths.path import GeometricPath
 from dpf_sim.integrate import Plant
@@ -57,7 +58,7 @@ class Trace:
     h1: np.ndarray         # controller's h_1
     h1_dot: np.ndarray
     segment: np.ndarray
-    regime: list[str]
+    regime: list[Regime]
     det_phi: np.ndarray
     finished: np.ndarray
     states: np.ndarray     # (n, 7) true plant states; (n, 10) with slip (zero slips: rolling)

@@ -18,7 +18,7 @@ from dataclasses import fields
 from dpf_control.core import validate
 from dpf_control.core.law.controller import MODES, VELOCITY_MODES, ControllerConfig, Gains
 from dpf_control.core.law.robust import LAWS, LawConfig
-from dpf_control.core.nodes import diagnostics
+from dpf_control.core.nodes import diagnostics, speed_policy
 from dpf_control.core.param_spec import ParamSpec, defaults, table
 from dpf_control.core.peers.velocity_params import SPECS as VELOCITY_SPECS
 from dpf_control.core.peers.velocity_params import velocity_params_from_values
@@ -169,3 +169,18 @@ def config_from_values(values: dict[str, object]) -> ControllerConfig:
         relocate_distance=float(values['relocate_distance']),  # type: ignore[arg-type]
         velocity=velocity_params_from_values(values),
     )
+
+
+def changed_config(values: dict[str, object], changes: dict[str, object]
+                   ) -> tuple[dict[str, object], ControllerConfig]:
+    """The values with ``changes`` (names not in :data:`SPECS` left out) and their
+    configuration; ``ValueError`` (or ``TypeError``) if it is invalid, or if a new
+    ``desired_speed`` has the wrong sign for ``L`` (:func:`speed_policy.wrong_sign`)."""
+    new = dict(values)
+    new.update({k: v for k, v in changes.items() if k in values})
+    config = config_from_values(new)
+    if 'desired_speed' in changes:
+        reason = speed_policy.wrong_sign(float(new['desired_speed']), config)  # type: ignore
+        if reason:
+            raise ValueError(reason)
+    return new, config

@@ -32,15 +32,19 @@ The level is the worst of the rules that hold; the message lists every problem f
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any
 
-from dpf_control.core.param_spec import ParamSpec
+from dpf_control.core.law.controller import ControlOutput
+from dpf_control.core.law.regime import Regime
+from dpf_control.core.param_spec import ParamSpec, defaults
 
 OK, WARN, ERROR = 0, 1, 2
 """Levels, as ``diagnostic_msgs/DiagnosticStatus`` numbers them."""
 
-NEAR_SINGULAR_REGIMES = ('align', 'singular')
+NEAR_SINGULAR_REGIMES = frozenset((Regime.ALIGN, Regime.SINGULAR))
 """Regimes the controller enters when its decoupling matrix nears (or is) singular."""
 
 
@@ -104,9 +108,8 @@ SPECS: tuple[ParamSpec, ...] = (
 )
 """The node's diagnostics parameters (read-only: fixed when the node starts)."""
 
-PARAMETERS: dict[str, tuple[Any, str]] = {spec.name: (spec.default, spec.description)
-                                          for spec in SPECS}
-"""The node's diagnostics parameters: name -> (default, description)."""
+DEFAULTS = defaults(SPECS)
+"""``{name: default}`` of the diagnostics parameters."""
 
 
 def thresholds_from_values(values: dict[str, Any]) -> Thresholds:
@@ -135,7 +138,7 @@ class Window:
     is left out)."""
     refused_odometry: int = 0
 
-    def add(self, regime: str, det_phi: float, saturated: bool, det_warn: float) -> None:
+    def add(self, regime: Regime, det_phi: float, saturated: bool, det_warn: float) -> None:
         """Count one control step (kept lean: it runs in every control step)."""
         self.steps += 1
         if saturated:
@@ -200,7 +203,7 @@ def _g(value: float) -> str:
 
 def assess(window: Window, thresholds: Thresholds, *, has_path: bool, finished: bool,
            odom_age: float, stalled_for: float, torque_publishers: int,
-           regime: str = '', values: dict[str, float] | None = None) -> Status:
+           regime: Regime | None = None, values: dict[str, float] | None = None) -> Status:
     """The level, message and key-values of one report (rules in the module docstring).
 
     Args:
@@ -211,7 +214,7 @@ def assess(window: Window, thresholds: Thresholds, *, has_path: bool, finished: 
         odom_age: Wall seconds since the last odometry (inf: none yet).
         stalled_for: :attr:`ProgressWatch.stalled_for`.
         torque_publishers: Publishers on the controller's torque topic (itself included).
-        regime: The last step's regime.
+        regime: The last step's regime (``None``: no step yet).
         values: More numbers to report (the last step's ``h1``, ``speed_error`` ...).
     """
     errors: list[str] = []
@@ -242,7 +245,7 @@ def assess(window: Window, thresholds: Thresholds, *, has_path: bool, finished: 
     elif finished:
         level, message = OK, 'finished: at rest at the end of the path'
     elif window.steps:
-        level, message = OK, f'{regime or "running"}'
+        level, message = OK, 'running' if regime is None else regime.label
     else:
         level, message = OK, 'waiting'
     out = {
@@ -256,7 +259,47 @@ def assess(window: Window, thresholds: Thresholds, *, has_path: bool, finished: 
         'torque_publishers': str(torque_publishers),
         'has_path': str(has_path).lower(),
         'finished': str(finished).lower(),
-        'regime': regime,
+        'regime': '' if regime is None else regime.label,
         **{k: _g(v) for k, v in (values or {}).items()},
     }
     return Status(level, message, out)
+
+
+class Monitor:
+    """What a controller node keeps between two reports: the :class:`Window` of steps, the
+    :class:`ProgressWatch` (anew for each path) and the wall time of the last new state."""
+
+    def __init__(self, thresholds: Thresholds, clock: Callable[[], float] = time.monotonic
+                 ) -> None:
+        self.thresholds = thresholds
+        self.window = Window()
+        self.watch = ProgressWatch(thresholds.stuck_distance, thresholds.stuck_speed)
+        self._clock = clock
+        self._last_state = -math.inf
+        self._path: object = None
+
+    def new_state(self) -> None:
+        """Odometry with a new stamp arrived (re-sends of a waiting state do not count)."""
+        self._last_state = self._clock()
+
+    def step(self, out: ControlOutput, t: float, x: float, y: float, desired_speed: float,
+             path: object) -> None:
+        """Count a control step at odometry time ``t`` and base_link ``(x, y)`` on ``path``."""
+        if path is not self._path:    # a new path: progress anew
+            self._path = path
+            self.watch.reset()
+        self.window.add(out.regime, out.det_phi, out.saturated, self.thresholds.det_warn)
+        self.watch.update(t, x, y, desired_speed, out.finished)
+
+    def status(self, last: ControlOutput | None, *, has_path: bool, torque_publishers: int,
+               values: dict[str, float]) -> Status:
+        """The report on the window (:func:`assess`); ``last``: the last step, if any."""
+        numbers = {} if last is None else {
+            'segment': float(last.segment), 'h1': last.h1, 'speed_error': last.speed_error,
+            'det_phi': last.det_phi}
+        return assess(self.window, self.thresholds, has_path=has_path,
+                      finished=bool(last and last.finished),
+                      odom_age=self._clock() - self._last_state,
+                      stalled_for=self.watch.stalled_for, torque_publishers=torque_publishers,
+                      regime=None if last is None else last.regime,
+                      values={**numbers, **values})

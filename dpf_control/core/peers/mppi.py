@@ -48,7 +48,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.law.controller import ControllerConfig, PreparedPlan
+from dpf_control.core.law.regime import Regime
 from dpf_control.core.paths.geometry import wrap_angle
 from dpf_control.core.paths.path import GeometricPath
 from dpf_control.core.peers.mppi_critics import LocalPath, Rollouts, Situation, score
@@ -338,16 +339,16 @@ def local_length(p: MppiParams, vx_max: np.ndarray) -> np.ndarray:
 class Mppi(VelocityController):
     """Nav2's MPPI for one robot (module docstring), then the wheel PI."""
 
-    @property
-    def lead(self) -> float:
+    @staticmethod
+    def lead_for(config: ControllerConfig) -> float:
         """MPPI steers base_link itself."""
         return 0.0
 
-    def configure(self, config: ControllerConfig) -> None:
+    def configure(self, config: ControllerConfig, *, replan: bool = True) -> None:
         """Replace the configuration; a change of ``mppi.*`` or ``stop_at_end`` starts the
         optimizer and the path window anew (Nav2 resets on a parameter change too)."""
         old = (self.config.velocity.mppi, self.config.stop_at_end)
-        super().configure(config)
+        super().configure(config, replan=replan)
         if (config.velocity.mppi, config.stop_at_end) != old and self.path is not None:
             self.reset()
 
@@ -365,7 +366,8 @@ class Mppi(VelocityController):
         """MPPI updates since the path was set."""
         self.last_rollouts: Rollouts | None = None
 
-    def set_path(self, path: GeometricPath, x_o: float, y_o: float, phi: float) -> None:
+    def set_path(self, path: GeometricPath, x_o: float, y_o: float, phi: float,
+                 plan: PreparedPlan | None = None) -> None:
         """Take a new path; MPPI's local path starts at the sample nearest to the robot."""
         super().set_path(path, x_o, y_o, phi)
         self.window.start[:] = np.argmin((self.window.x - x_o) ** 2 + (self.window.y - y_o) ** 2)
@@ -393,9 +395,9 @@ class Mppi(VelocityController):
         h = proj.distance
         fx, fy = proj.foot
         if self._done:
-            return VelocityCommand(0.0, 0.0, h, 'finished', True, fx, fy)
+            return VelocityCommand(0.0, 0.0, h, Regime.FINISHED, True, fx, fy)
         if not self._due(dt):
-            regime = 'goal' if self._goal else 'mppi'
+            regime = Regime.GOAL if self._goal else Regime.MPPI
             return VelocityCommand(*self._held, h, regime, False, fx, fy)
         self.window.locate(np.array([x_o]), np.array([y_o]))
         in_view = cfg.stop_at_end and bool(self.window.reaches_end(self._length(v_d))[0])
@@ -408,10 +410,10 @@ class Mppi(VelocityController):
         if self._goal:
             self._held = (0.0, 0.0)
             self._done = abs(v) < _STOP_SPEED and abs(w) < _STOP_SPEED
-            return VelocityCommand(0.0, 0.0, h, 'goal', self._done, fx, fy)
+            return VelocityCommand(0.0, 0.0, h, Regime.GOAL, self._done, fx, fy)
         vx, wz = self._update(x_o, y_o, phi, v, w, v_d)
         self._held = (vx, wz)
-        return VelocityCommand(vx, wz, h, 'mppi', False, fx, fy)
+        return VelocityCommand(vx, wz, h, Regime.MPPI, False, fx, fy)
 
     def _update(self, x_o: float, y_o: float, phi: float, v: float, w: float,
                 v_d: float) -> tuple[float, float]:

@@ -32,6 +32,8 @@ from __future__ import annotations
 
 import math
 
+from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.law.regime import Regime
 from dpf_control.core.paths.geometry import wrap_angle
 from dpf_control.core.peers.velocity import VelocityCommand, VelocityController
 
@@ -44,8 +46,8 @@ _STOP_SPEED = 0.01
 class RegulatedPurePursuit(VelocityController):
     """Nav2's Regulated Pure Pursuit on the path (module docstring), then the wheel PI."""
 
-    @property
-    def lead(self) -> float:
+    @staticmethod
+    def lead_for(config: ControllerConfig) -> float:
         """Pure pursuit steers base_link itself."""
         return 0.0
 
@@ -124,7 +126,7 @@ class RegulatedPurePursuit(VelocityController):
         self.segment, proj = path.locate(x_o, y_o, self.segment)
         h = proj.distance
         if self._done:
-            return VelocityCommand(0.0, 0.0, h, 'finished', True)
+            return VelocityCommand(0.0, 0.0, h, Regime.FINISHED, True)
         s0 = path.global_s(self.segment, proj)
         cx, cy, is_end = self.carrot(x_o, y_o, s0, self.lookahead(v))
         cos_p, sin_p = math.cos(phi), math.sin(phi)
@@ -142,13 +144,14 @@ class RegulatedPurePursuit(VelocityController):
             if abs(err) < p.goal_yaw_tolerance or not p.use_rotate_to_heading:
                 at_rest = abs(v) < _STOP_SPEED and abs(w) < _STOP_SPEED
                 self._done = at_rest
-                return VelocityCommand(0.0, 0.0, h, 'goal', at_rest, cx, cy)
-            return VelocityCommand(0.0, self._rotate(err, w, dt), h, 'goal', False, cx, cy)
+                return VelocityCommand(0.0, 0.0, h, Regime.GOAL, at_rest, cx, cy)
+            return VelocityCommand(0.0, self._rotate(err, w, dt), h, Regime.GOAL, False, cx, cy)
         angle = math.atan2(yc, xc)
         if sign < 0.0:
             angle = wrap_angle(angle + math.pi)
         if p.use_rotate_to_heading and abs(angle) > p.rotate_to_heading_min_angle:
-            return VelocityCommand(0.0, self._rotate(angle, w, dt), h, 'rotate', False, cx, cy)
+            return VelocityCommand(0.0, self._rotate(angle, w, dt), h, Regime.ROTATE, False,
+                                   cx, cy)
 
         lin = speed
         if p.use_regulated_linear_velocity_scaling and kappa != 0.0:
@@ -162,4 +165,4 @@ class RegulatedPurePursuit(VelocityController):
             scale = math.hypot(ex - x_o, ey - y_o) / p.approach_velocity_scaling_dist
             lin = min(lin, max(lin * scale, p.min_approach_linear_velocity))
         lin = sign * min(abs(lin), speed)
-        return VelocityCommand(lin, lin * kappa, h, 'pursuit', False, cx, cy)
+        return VelocityCommand(lin, lin * kappa, h, Regime.PURSUIT, False, cx, cy)

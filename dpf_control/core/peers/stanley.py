@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 
+from dpf_control.core.law.regime import Regime
 from dpf_control.core.paths.geometry import wrap_angle
 from dpf_control.core.peers.velocity import VelocityCommand, VelocityController
 
@@ -40,7 +41,7 @@ class Stanley(VelocityController):
         self.segment, proj = path.locate(fx, fy, self.segment)
         h = proj.distance
         if self._done:
-            return VelocityCommand(0.0, 0.0, h, 'finished', True)
+            return VelocityCommand(0.0, 0.0, h, Regime.FINISHED, True)
         tx, ty = proj.tangent
         psi = wrap_angle(math.atan2(ty, tx) - phi)
         delta = psi - math.atan(p.k * h / (p.k_soft + abs(v)))
@@ -54,4 +55,4 @@ class Stanley(VelocityController):
             finished = self._done = abs(remaining) < 0.01 and abs(v) < 0.01
         rate = speed * math.tan(delta) / lead if lead > 0.0 else 0.0
         fx_ref, fy_ref = proj.foot
-        return VelocityCommand(speed, rate, h, 'stanley', finished, fx_ref, fy_ref)
+        return VelocityCommand(speed, rate, h, Regime.STANLEY, finished, fx_ref, fy_ref)

@@ -1,8 +1,9 @@
 """Velocity-level path followers: a path law giving ``(v, w)``, then the wheel PI loop.
 
-:class:`VelocityController` has the interface of
-:class:`~dpf_control.core.law.controller.Controller` (``configure``, ``set_path``, ``step(t, x_o,
-y_o, phi, v, w, v_desired) -> ControlOutput``): a subclass supplies
+:class:`VelocityController` is a :class:`~dpf_control.core.modes.PathController` as
+:class:`~dpf_control.core.law.controller.Controller` is (``configure``, ``set_path``,
+``relocate``, ``step(t, x_o, y_o, phi, v, w, v_desired) -> ControlOutput``; no speed plan): a
+subclass supplies
 :meth:`VelocityController.command`, the velocity command of its law
 (:mod:`dpf_control.core.peers.pure_pursuit`, :mod:`dpf_control.core.peers.stanley`), and the base
 turns it into torques with :class:`~dpf_control.core.peers.wheel_pi.WheelPI` (same
@@ -19,7 +20,15 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from dpf_control.core.law.controller import ControllerConfig, ControlOutput, output_without_control
+from dpf_control.core.law.controller import (
+    ControllerConfig,
+    ControlOutput,
+    PreparedPlan,
+    output_without_control,
+)
+from dpf_control.core.law.regime import Regime
+from dpf_control.core.law.relocation import RelocationWatch
+from dpf_control.core.law.speed_plan import SpeedPlan
 from dpf_control.core.paths.path import GeometricPath
 from dpf_control.core.peers.wheel_pi import WheelPI
 
@@ -30,7 +39,7 @@ class VelocityCommand(NamedTuple):
     v: float              # forward speed command of base_link (m/s)
     w: float              # yaw rate command (rad/s)
     h: float              # signed cross-track error of the steered point (m)
-    regime: str
+    regime: Regime
     finished: bool
     x_ref: float = math.nan
     y_ref: float = math.nan
@@ -47,53 +56,62 @@ class VelocityController:
         self.segment = 0
         self._t_last: float | None = None
         self._h_last: float | None = None
-        self._last_position: tuple[float, float] | None = None
+        self._watch = RelocationWatch()
         self.relocations = 0
         """Times the path was re-acquired where the robot is (as the dynamic laws do)."""
         self.relocation_reason = ''
 
+    @staticmethod
+    def lead_for(config: ControllerConfig) -> float:
+        """Distance ahead of base_link of the point this law puts on the path (m)."""
+        return config.lead
+
     @property
     def lead(self) -> float:
-        """Distance ahead of base_link of the point this law puts on the path (m)."""
-        return self.config.model.d + self.config.L
+        return self.lead_for(self.config)
+
+    @property
+    def speed_plan(self) -> SpeedPlan | None:
+        """The velocity laws plan no speed."""
+        return None
+
+    plan_stale = False
+    """No plan, so never one made for other settings."""
+
+    def use_plan(self, prepared: PreparedPlan) -> bool:
+        """No plan is used (:meth:`Controller.use_plan`)."""
+        return False
 
     def law_estimates(self) -> dict[str, float]:
         """No model is estimated here (the dynamic laws' estimates, for ``~/state``)."""
         return {}
 
-    def configure(self, config: ControllerConfig) -> None:
-        """Replace the configuration (integrators kept)."""
+    def configure(self, config: ControllerConfig, *, replan: bool = True) -> None:
+        """Replace the configuration (integrators kept; ``replan`` is moot: no plan)."""
         integral = self.pi.integral
         self.config = config
         self.pi = WheelPI(config.model, config.velocity.wheel_pi, config.torque_limit)
         self.pi.integral = integral
 
-    def set_path(self, path: GeometricPath, x_o: float, y_o: float, phi: float) -> None:
+    def set_path(self, path: GeometricPath, x_o: float, y_o: float, phi: float,
+                 plan: PreparedPlan | None = None) -> None:
         """Take a new path; the current segment is the one nearest to the steered point."""
         e = self.lead
         self.segment, _ = path.closest(x_o + e * math.cos(phi), y_o + e * math.sin(phi))
         self.path = path
         self._t_last = None
         self._h_last = None
+        self._watch.anchor(x_o, y_o)
         self.pi.reset()
         self.reset()
 
-    def _relocate_if_moved(self, t: float, x_o: float, y_o: float, phi: float) -> None:
-        """Re-acquire the path where the robot is after a jump of base_link by more than
-        ``relocate_distance`` or when time went back (a reset or a restarted simulator)."""
-        reason = ''
-        if self._t_last is not None and t < self._t_last:
-            reason = f'time went back from {self._t_last:.6f} s to {t:.6f} s'
-        if self._last_position is not None:
-            jump = math.hypot(x_o - self._last_position[0], y_o - self._last_position[1])
-            if jump > self.config.relocate_distance:
-                reason = f'the robot moved {jump:.3f} m between two steps'
-        self._last_position = (x_o, y_o)
-        if reason and self.path is not None:
-            self.set_path(self.path, x_o, y_o, phi)
-            self._last_position = (x_o, y_o)
-            self.relocations += 1
-            self.relocation_reason = reason
+    def relocate(self, x_o: float, y_o: float, phi: float, reason: str = '') -> None:
+        """Re-acquire the path where the robot is: taken up afresh (:meth:`set_path`)."""
+        if self.path is None:
+            return
+        self.set_path(self.path, x_o, y_o, phi)
+        self.relocations += 1
+        self.relocation_reason = reason
 
     def reset(self) -> None:
         """Hook for the law's own state on a new path."""
@@ -111,7 +129,9 @@ class VelocityController:
                                       (t, x_o, y_o, phi, v, w, v_desired))
         if skip is not None:
             return skip
-        self._relocate_if_moved(t, x_o, y_o, phi)
+        reason = self._watch.due(t, self._t_last, x_o, y_o, cfg.relocate_distance)
+        if reason is not None:
+            self.relocate(x_o, y_o, phi, reason)
         v_d = max(-cfg.max_speed, min(cfg.max_speed, v_desired))
         dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
         self._t_last = t
