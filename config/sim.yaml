@@ -71,6 +71,9 @@
     # lockstep: a step per torque command; realtime: a timer; one of lockstep, realtime;
     # read-only
     mode: 'lockstep'
+    # what is stepped: 'native', the package's plant (eq. 12, RK4), or 'mujoco', a MuJoCo
+    # contact simulation (README "The MuJoCo engine"); one of native, mujoco; read-only
+    engine: 'native'
     # realtime mode: simulated seconds per wall second, > 0; [0, 10000]
     real_time_factor: 1.0
     # realtime mode: zero torque once the last command is older (simulated s), > 0; [0, .inf]

@@ -33,7 +33,7 @@ from dpf_control.core.paths.geometry import wrap_angle
 from dpf_control.ros.rosutil import call_service, spin_until
 from dpf_control.ros.simulator_node import (
     MAX_CATCH_UP,
-    PARAMETERS,
+    SIM_DEFAULTS,
     SimulatorNode,
     build_config,
     main,
@@ -478,7 +478,7 @@ def test_a_new_resend_period_counts_from_now(ros_context, executor) -> None:
 def test_config_file_keys_are_declared_with_the_same_defaults(ros_context) -> None:
     values = _yaml_parameters(config_file('sim.yaml'))
     # every YAML key declared, every parameter in YAML (diagnostics_period: not a SimConfig's)
-    assert set(values) == set(PARAMETERS) | {'diagnostics_period'}
+    assert set(values) == set(SIM_DEFAULTS) | {'diagnostics_period'}
     sim = SimulatorNode(context=ros_context)
     try:
         for name, value in values.items():
@@ -558,7 +558,7 @@ def test_run_time_parameter_changes(ros_context, executor) -> None:
         result = sim.set_parameters([Parameter(name, value=value)])[0]
         assert not result.successful and name.split('.')[-1] in result.reason, name
         assert sim.get_parameter(name).value != value
-    assert sim.config == build_config({n: PARAMETERS[n][0] for n in PARAMETERS})
+    assert sim.config == build_config(dict(SIM_DEFAULTS))
 
     # Accepted changes are applied: noise shows in the next published covariance,
     # initial_pose is used by the next reset.

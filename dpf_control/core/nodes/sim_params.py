@@ -4,16 +4,16 @@
 plant effects' from :class:`~dpf_sim.params.RobotParams`, :class:`~dpf_sim.params.PlantOptions`
 and :class:`~dpf_sim.noise.NoiseOptions`), range, description and read-only flag.
 ``config/sim.yaml`` is written from it (``make params``, checked by a test);
-:func:`dpf_control.ros.simulator_node.build_config` validates a set of values.
+:func:`dpf_control.core.nodes.sim_config.build_config` validates a set of values.
 """
 
 from __future__ import annotations
 
 from dataclasses import fields
-from typing import Any
 
 from dpf_control.core.nodes.sim_diagnostics import DEFAULT_PERIOD
-from dpf_control.core.param_spec import ParamSpec, table
+from dpf_control.core.param_spec import ParamSpec, defaults, table
+from dpf_sim.engines import ENGINES
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import ROBOT_FIELDS, PlantOptions, RobotParams
 
@@ -81,6 +81,9 @@ SIM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('substeps', 2, 'RK4 steps per control period', 1, 10_000, read_only=True),
     ParamSpec('mode', 'lockstep', 'lockstep: a step per torque command; realtime: a timer',
               choices=MODES, read_only=True),
+    ParamSpec('engine', 'native', "what is stepped: 'native', the package's plant (eq. 12, "
+              "RK4), or 'mujoco', a MuJoCo contact simulation (README \"The MuJoCo engine\")",
+              choices=ENGINES, read_only=True),
     ParamSpec('real_time_factor', 1.0, 'realtime mode: simulated seconds per wall second, > 0',
               0.0, 1e4),
     ParamSpec('command_timeout', 0.5, 'realtime mode: zero torque once the last command is '
@@ -114,6 +117,5 @@ YAML_HEADER = (
 )
 
 SPEC_TABLE = table(SIM_SPECS)
-PARAMETERS: dict[str, tuple[Any, str, bool]] = {
-    s.name: (s.default, s.description, s.read_only) for s in SIM_SPECS}
-"""``{name: (default, description, read_only)}`` of :data:`SIM_SPECS`."""
+SIM_DEFAULTS = defaults(SIM_SPECS)
+"""``{name: default}`` of :data:`SIM_SPECS`."""
