@@ -442,12 +442,12 @@ def check_lockstep(g: Graph, sim: Any) -> bool:
     from rclpy.parameter import Parameter
 
     from dpf_control.core.loop import closed_loop
-    from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
+    from dpf_control.core.nodes.controller_params import DEFAULTS, config_from_values
     from dpf_control.core.paths.pathspec import parse_spec_text
     from dpf_sim import model
     sim.set_parameters([Parameter('stop_time', value=sim.sim_time + 2 * PERIOD)])
     g.wait(lambda: sim.stopped)
-    config = config_from_values({k: v for k, (v, _) in PARAMETERS.items()})
+    config = config_from_values(dict(DEFAULTS))
     trace = closed_loop.run(parse_spec_text(PATH_SPEC), config, duration=sim.sim_time,
                             period=PERIOD, substeps=sim.config.substeps)
     x, y, _ = model.base_pose(sim.state, sim.config.robot)

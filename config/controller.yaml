@@ -11,17 +11,17 @@
     # pure pursuit, Stanley, MPPI) behind a wheel PI loop; one of path_following,
     # trajectory_tracking, regulated_pure_pursuit, stanley, mppi
     mode: 'path_following'
-    # distance loop stiffness (1/s^2), > 0; [0, 10000]
+    # distance loop stiffness (1/s^2); (0, 10000]
     k_p: 1.0
-    # distance loop damping (1/s), > 0; [0, 10000]
+    # distance loop damping (1/s); (0, 10000]
     k_d: 2.5
-    # speed loop gain (1/s), > 0; [0, 10000]
+    # speed loop gain (1/s); (0, 10000]
     k_v: 1.0
-    # heading loop stiffness of the align regime (1/s^2), > 0; [0, 10000]
+    # heading loop stiffness of the align regime (1/s^2); (0, 10000]
     k_heading_p: 4.0
-    # heading loop damping of the align regime (1/s), > 0; [0, 10000]
+    # heading loop damping of the align regime (1/s); (0, 10000]
     k_heading_d: 4.0
-    # end-of-path stop stiffness (1/s^2), > 0; [0, 10000]
+    # end-of-path stop stiffness (1/s^2); (0, 10000]
     k_stop: 1.0
     # P_l ahead of P_c on the X axis (m); L = -d is singular; L > -d drives forwards, L < -d
     # backwards; [-10, 10]
@@ -44,47 +44,47 @@
     model.I_m: 0.0025
     # model: wheel radius (m); [0, 10]
     model.r: 0.15
-    # factor applied to the model m_c (modelling-error study), > 0; [0, 100]
+    # factor applied to the model m_c (modelling-error study); (0, 100]
     model.m_c_factor: 1.0
-    # factor applied to the model m_w, > 0; [0, 100]
+    # factor applied to the model m_w; (0, 100]
     model.m_w_factor: 1.0
     # --- control law (README "Robust and adaptive laws"); 'paper' reproduces the paper
     # the control law; 'paper' is the paper's exact law; one of paper, integral, dob,
     # adaptive, adaptive_dob
     law: 'adaptive_dob'
-    # disturbance observer poles beta (1/s), > 0; [0, 10000]
+    # disturbance observer poles beta (1/s); (0, 10000]
     law.dob_bandwidth: 12.0
-    # distance integral gain (1/s^3), law 'integral', > 0; [0, 10000]
+    # distance integral gain (1/s^3), law 'integral'; (0, 10000]
     law.k_i: 0.2
-    # speed integral gain (1/s^2), law 'integral', > 0; [0, 10000]
+    # speed integral gain (1/s^2), law 'integral'; (0, 10000]
     law.k_vi: 1.0
-    # clamp of each integral term (m/s^2), > 0; [0, 1000]
+    # clamp of each integral term (m/s^2); (0, 1000]
     law.integral_limit: 3.0
-    # integrate h_1 only while |h_1| is below this (m), > 0; [0, 100]
+    # integrate h_1 only while |h_1| is below this (m); (0, 100]
     law.integral_band: 0.05
-    # adaptation gain gamma (1/s) of the normalised gradient, > 0; [0, 10000]
+    # adaptation gain gamma (1/s) of the normalised gradient; (0, 10000]
     law.adapt_gain: 40.0
-    # regressor filter lambda (1/s), > 0; [0, 10000]
+    # regressor filter lambda (1/s); (0, 10000]
     law.adapt_filter: 5.0
-    # inertial estimates >= this x the model value, <= 1, > 0; [0, 1]
+    # inertial estimates >= this x the model value; (0, 1]
     law.bound_low: 0.25
-    # inertial estimates <= this x the model value, >= 1, > 0; [1, 1000]
+    # inertial estimates <= this x the model value; [1, 1000]
     law.bound_high: 4.0
-    # upper bound of the viscous friction estimate (N m s/rad), > 0; [0, 1000]
+    # upper bound of the viscous friction estimate (N m s/rad); (0, 1000]
     law.max_viscous: 2.0
-    # upper bound of the Coulomb friction estimate (N m), > 0; [0, 1000]
+    # upper bound of the Coulomb friction estimate (N m); (0, 1000]
     law.max_coulomb: 4.0
-    # wheel rate (rad/s) of the tanh smoothing of the Coulomb regressor, > 0; [0, 100]
+    # wheel rate (rad/s) of the tanh smoothing of the Coulomb regressor; (0, 100]
     law.coulomb_speed: 0.05
     # --- speed, limits, paths
     # speed used until /desired_speed arrives (m/s); its sign must match the direction set by
     # L; [-100, 100]
     desired_speed: 1.0
-    # |desired speed| is clamped to this (m/s), > 0; [0, 100]
+    # |desired speed| is clamped to this (m/s); (0, 100]
     max_speed: 6.0
-    # per-wheel torque limit (N m), > 0; both are scaled together; [0, 1000000]
+    # per-wheel torque limit (N m; .inf: none); both are scaled together; (0, .inf]
     torque_limit: 200.0
-    # max deviation when fitting a dense path into lines/arcs (m), > 0; [0, 10]
+    # max deviation when fitting a dense path into lines/arcs (m); (0, 10]
     fit_tolerance: 0.01
     # decelerate to rest at the last point of the path
     stop_at_end: true
@@ -95,16 +95,16 @@
     follow_exit_angle_deg: 80.0
     # largest approach angle to the path (deg); [0, 90]
     approach_angle_deg: 45.0
-    # distance scale of the approach angle (m), > 0; [0, 1000]
+    # distance scale of the approach angle (m); (0, 1000]
     approach_distance: 1.0
     # limit the speed along the path to what torque_limit can deliver
     speed_plan: true
-    # fraction of torque_limit the planned motion may use, in (0, 1]; [0, 1]
+    # fraction of torque_limit the planned motion may use; (0, 1]
     speed_plan_margin: 0.7
-    # grid spacing of the speed plan along the path (m), > 0; [0, 10]
+    # grid spacing of the speed plan along the path (m); (0, 10]
     speed_plan_resolution: 0.05
     # a jump of base_link by more than this between two odometry messages re-acquires the
-    # path where the robot is (m), > 0; [0, 1000000]
+    # path where the robot is (m); (0, 1000000]
     relocate_distance: 1.0
     # the frame paths must be given in
     frame_id: 'odom'
@@ -112,98 +112,98 @@
     state_decimation: 10
     # --- velocity-level peers (modes regulated_pure_pursuit, stanley); see README
     # "Baselines"
-    # fixed lookahead distance when not velocity scaled (m); [0, 1000]
+    # fixed lookahead distance when not velocity scaled (m); (0, 1000]
     rpp.lookahead_dist: 1.2
-    # smallest velocity-scaled lookahead distance (m); [0, 1000]
+    # smallest velocity-scaled lookahead distance (m); (0, 1000]
     rpp.min_lookahead_dist: 0.6
-    # largest velocity-scaled lookahead distance (m); [0, 1000]
+    # largest velocity-scaled lookahead distance (m); (0, 1000]
     rpp.max_lookahead_dist: 1.8
-    # lookahead distance = |v| * lookahead_time (s); [0, 1000]
+    # lookahead distance = |v| * lookahead_time (s); (0, 1000]
     rpp.lookahead_time: 1.5
     # scale the lookahead with the speed
     rpp.use_velocity_scaled_lookahead_dist: true
     # slow down on curvature below the min radius
     rpp.use_regulated_linear_velocity_scaling: true
-    # curvature regulation starts below this (m); [0, 1000]
+    # curvature regulation starts below this (m); (0, 1000]
     rpp.regulated_linear_scaling_min_radius: 1.8
-    # regulated speed is not reduced below this (m/s); [0, 1000]
+    # regulated speed is not reduced below this (m/s); (0, 1000]
     rpp.regulated_linear_scaling_min_speed: 0.5
-    # slow down over this distance to the end (m); [0, 1000]
+    # slow down over this distance to the end (m); (0, 1000]
     rpp.approach_velocity_scaling_dist: 1.2
-    # smallest speed on the approach to the end (m/s); [0, 1000]
+    # smallest speed on the approach to the end (m/s); (0, 1000]
     rpp.min_approach_linear_velocity: 0.1
     # rotate in place when the carrot is far off the heading
     rpp.use_rotate_to_heading: true
-    # rotate in place above this angle to the carrot (rad); [0, 3.14159]
+    # rotate in place above this angle to the carrot (rad); (0, 3.14159]
     rpp.rotate_to_heading_min_angle: 0.785
-    # yaw rate of the rotation in place (rad/s); [0, 1000]
+    # yaw rate of the rotation in place (rad/s); (0, 1000]
     rpp.rotate_to_heading_angular_vel: 1.8
-    # yaw acceleration of the rotation in place (rad/s^2); [0, 1000]
+    # yaw acceleration of the rotation in place (rad/s^2); (0, 1000]
     rpp.max_angular_accel: 3.2
     # drive backwards to a carrot behind (needs no rotate to heading)
     rpp.allow_reversing: false
-    # within this of the end: rotate to the end heading and stop (m); [0, 1000]
+    # within this of the end: rotate to the end heading and stop (m); (0, 1000]
     rpp.goal_dist_tolerance: 0.03
-    # end heading tolerance of the final rotation (rad); [0, 3.14159]
+    # end heading tolerance of the final rotation (rad); (0, 3.14159]
     rpp.goal_yaw_tolerance: 0.25
-    # cross-track gain of the Stanley law (1/s); [0, 1000]
+    # cross-track gain of the Stanley law (1/s); (0, 1000]
     stanley.k: 2.5
-    # softening speed of the Stanley law (m/s); [0, 1000]
+    # softening speed of the Stanley law (m/s); (0, 1000]
     stanley.k_soft: 1.0
-    # largest steering angle of the front point (rad); [0, 1.5708]
+    # largest steering angle of the front point (rad); (0, 1.5708]
     stanley.max_steer: 1.2
-    # deceleration of the stop at the end of the path (m/s^2); [0, 1000]
+    # deceleration of the stop at the end of the path (m/s^2); (0, 1000]
     stanley.stop_decel: 1.0
-    # speed / distance left in the last part of the stop (1/s); [0, 1000]
+    # speed / distance left in the last part of the stop (1/s); (0, 1000]
     stanley.stop_gain: 2.0
-    # natural frequency of the wheel-velocity PI loop (rad/s); [0, 1000]
+    # natural frequency of the wheel-velocity PI loop (rad/s); (0, 1000]
     wheel_pi.bandwidth: 10.0
-    # damping ratio of the wheel-velocity PI loop; [0, 1000]
+    # damping ratio of the wheel-velocity PI loop; (0, 1000]
     wheel_pi.damping: 1.0
     # --- MPPI (mode mppi): Nav2's nav2_mppi_controller, defaults scaled; see README
     # "Baselines"
     # sampled control sequences per update (Nav2 batch_size); [1, 100000]
     mppi.batch_size: 2000
-    # steps of each sampled sequence (Nav2 time_steps), >= 2; [2, 1000]
+    # steps of each sampled sequence (Nav2 time_steps); [2, 1000]
     mppi.time_steps: 56
-    # time step of the sampled sequences (s); [0, 1000]
+    # time step of the sampled sequences (s); (0, 1000]
     mppi.model_dt: 0.05
     # MPPI updates per second, the command held between them (Hz); 1 / frequency <= model_dt,
-    # equal: sequence shifted; [0, 1000]
+    # equal: sequence shifted; (0, 1000]
     mppi.controller_frequency: 20.0
     # optimisation iterations per update; [1, 100]
     mppi.iteration_count: 1
-    # softmax temperature of the trajectory weights (lower: greedier); [0, 1000]
+    # softmax temperature of the trajectory weights (lower: greedier); (0, 1000]
     mppi.temperature: 0.3
     # weight of the control cost gamma / std^2 sum_t u_t (u_b,t - u_t) (Nav2 gamma); [0,
     # 1000]
     mppi.gamma: 0.015
-    # standard deviation of the sampled forward speed (m/s); [0, 1000]
+    # standard deviation of the sampled forward speed (m/s); (0, 1000]
     mppi.vx_std: 0.4
-    # standard deviation of the sampled yaw rate (rad/s); [0, 1000]
+    # standard deviation of the sampled yaw rate (rad/s); (0, 1000]
     mppi.wz_std: 0.4
     # lowest forward speed (m/s, <= 0: reversing allowed); vx_max is the desired speed;
     # [-100, 0]
     mppi.vx_min: -0.7
-    # largest yaw rate (rad/s); [0, 1000]
+    # largest yaw rate (rad/s); (0, 1000]
     mppi.wz_max: 1.9
-    # largest acceleration of the forward speed (m/s^2); [0, 1000]
+    # largest acceleration of the forward speed (m/s^2); (0, 1000]
     mppi.ax_max: 6.0
     # largest deceleration of the forward speed (m/s^2, < 0); [-1000, 0]
     mppi.ax_min: -6.0
-    # largest yaw acceleration (rad/s^2); [0, 1000]
+    # largest yaw acceleration (rad/s^2); (0, 1000]
     mppi.az_max: 3.5
     # draw new noise every update (false: once per path, Nav2 option)
     mppi.regenerate_noises: true
     # seed of the noise generator (runs are reproducible); [0, 2.14748e+09]
     mppi.seed: 0
     # length of the local path ahead of the robot (m), at least 1.2 vx_max time_steps
-    # model_dt; [0, 1000]
+    # model_dt; (0, 1000]
     mppi.prune_distance: 3.4
-    # spacing of the path points the critics see (m); [0, 1000]
+    # spacing of the path points the critics see (m); (0, 1000]
     mppi.path_resolution: 0.1
     # the robot is located on the path within this of the last place (m; Nav2
-    # max_robot_pose_search_dist); [0, 1000]
+    # max_robot_pose_search_dist); (0, 1000]
     mppi.pose_search_distance: 3.0
     # goal checker: within this of the end, the end heading (m); [0, 1000]
     mppi.goal_dist_tolerance: 0.03
@@ -211,40 +211,40 @@
     mppi.goal_yaw_tolerance: 0.25
     # ConstraintCritic weight (speed outside [vx_min, vx_max]); [0, 1000]
     mppi.constraint_weight: 4.0
-    # ConstraintCritic power; [0, 1000]
+    # ConstraintCritic power; (0, 1000]
     mppi.constraint_power: 1
     # GoalCritic weight (mean distance to the end); [0, 1000]
     mppi.goal_weight: 5.0
-    # GoalCritic power; [0, 1000]
+    # GoalCritic power; (0, 1000]
     mppi.goal_power: 1
     # GoalCritic acts within this of the end (m); [0, 1000]
     mppi.goal_threshold: 2.8
     # GoalAngleCritic weight (mean angle to the end heading); [0, 1000]
     mppi.goal_angle_weight: 3.0
-    # GoalAngleCritic power; [0, 1000]
+    # GoalAngleCritic power; (0, 1000]
     mppi.goal_angle_power: 1
     # GoalAngleCritic acts within this of the end (m); [0, 1000]
     mppi.goal_angle_threshold: 1.0
     # PreferForwardCritic weight (backward distance); [0, 1000]
     mppi.prefer_forward_weight: 5.0
-    # PreferForwardCritic power; [0, 1000]
+    # PreferForwardCritic power; (0, 1000]
     mppi.prefer_forward_power: 1
     # PreferForwardCritic acts farther than this from the end (m); [0, 1000]
     mppi.prefer_forward_threshold: 1.0
     # PathAlignCritic weight (mean distance to the path); [0, 1000]
     mppi.path_align_weight: 14.0
-    # PathAlignCritic power; [0, 1000]
+    # PathAlignCritic power; (0, 1000]
     mppi.path_align_power: 1
     # PathAlignCritic acts farther than this from the end (m); [0, 1000]
     mppi.path_align_threshold: 1.0
     # PathAlignCritic acts once the furthest reached path point is at least this index (Nav2
     # offset_from_furthest); [0, 1000]
     mppi.path_align_offset: 20
-    # PathAlignCritic uses every this-many-th trajectory point; [0, 1000]
+    # PathAlignCritic uses every this-many-th trajectory point; (0, 1000]
     mppi.path_align_point_step: 4
     # PathFollowCritic weight (end distance to a path point ahead); [0, 1000]
     mppi.path_follow_weight: 5.0
-    # PathFollowCritic power; [0, 1000]
+    # PathFollowCritic power; (0, 1000]
     mppi.path_follow_power: 1
     # PathFollowCritic acts farther than this from the end (m); [0, 1000]
     mppi.path_follow_threshold: 2.8
@@ -252,7 +252,7 @@
     mppi.path_follow_offset: 5
     # PathAngleCritic weight (end heading to a path point ahead); [0, 1000]
     mppi.path_angle_weight: 2.0
-    # PathAngleCritic power; [0, 1000]
+    # PathAngleCritic power; (0, 1000]
     mppi.path_angle_power: 1
     # PathAngleCritic acts farther than this from the end (m); [0, 1000]
     mppi.path_angle_threshold: 1.0
@@ -265,7 +265,7 @@
     mppi.twirling_enabled: false
     # TwirlingCritic weight (mean |yaw rate|); [0, 1000]
     mppi.twirling_weight: 10.0
-    # TwirlingCritic power; [0, 1000]
+    # TwirlingCritic power; (0, 1000]
     mppi.twirling_power: 1
     # --- diagnostics
     # wall seconds between two /diagnostics reports; 0 disables; [0, 3600]; read-only

@@ -17,7 +17,7 @@ from dpf_control.core.law.controller import Controller, ControllerConfig
 from dpf_control.core.law.regime import Regime
 from dpf_control.core.loop import closed_loop
 from dpf_control.core.modes import make_controller, reconfigure, reference_lead
-from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
+from dpf_control.core.nodes.controller_params import DEFAULTS, config_from_values
 from dpf_control.core.paths.pathspec import parse_spec_text
 from dpf_control.core.peers.pure_pursuit import RegulatedPurePursuit
 from dpf_control.core.peers.stanley import Stanley
@@ -182,23 +182,24 @@ def test_batch_core_refuses_the_velocity_modes() -> None:
 
 
 def test_parameters_reach_the_laws_and_bad_values_are_refused() -> None:
-    values = {k: default for k, (default, _) in PARAMETERS.items()}
+    values = dict(DEFAULTS)
     values.update({'mode': 'stanley', 'stanley.k': 1.5, 'wheel_pi.bandwidth': 20.0})
     cfg = config_from_values(values)
     assert cfg.velocity.stanley.k == 1.5 and cfg.velocity.wheel_pi.bandwidth == 20.0
     assert config_from_values({**values, 'mode': 'path_following'}).velocity == cfg.velocity
-    for name, value, match in (('stanley.k', -1.0, 'positive'),
-                               ('rpp.lookahead_time', math.nan, 'finite'),
+    for name, value, match in (('stanley.k', -1.0, r'stanley: k must be in \(0, 1000\]'),
+                               ('rpp.lookahead_time', math.nan, 'lookahead_time must be in'),
                                ('rpp.allow_reversing', 'yes', 'true or false'),
                                ('rpp.allow_reversing', True, 'cannot both'),
-                               ('stanley.max_steer', 2.0, 'pi/2')):
+                               ('stanley.max_steer', 2.0, 'max_steer must be in'),
+                               ('stanley.max_steer', math.pi / 2, 'below pi/2')):
         with pytest.raises(ValueError, match=match):
             config_from_values({**values, name: value})
     assert VelocityParams().rpp.allow_reversing is False
 
 
 def test_pure_pursuit_reverses_where_nav2_allows_it() -> None:
-    values = {k: default for k, (default, _) in PARAMETERS.items()}
+    values = dict(DEFAULTS)
     values.update({'mode': 'regulated_pure_pursuit', 'rpp.allow_reversing': True,
                    'rpp.use_rotate_to_heading': False, 'L': -0.6})
     cfg = config_from_values(values)

@@ -71,5 +71,5 @@ def test_mode_changes_at_run_time_keep_the_path(ros_context, executor) -> None:
     result = ctl.set_parameters([Parameter('stanley.k', value=-1.0)])[0]
     assert not result.successful and 'stanley.k out of range' in result.reason   # rclpy's
     result = ctl.set_parameters([Parameter('stanley.k', value=0.0)])[0]   # in range: the node's
-    assert not result.successful and 'k must be positive' in result.reason
+    assert not result.successful and 'k must be in (0, 1000]' in result.reason
     assert all(np.isfinite(tau).all() for tau in probe.torques)

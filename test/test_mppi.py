@@ -16,7 +16,8 @@ from dpf_control.core.law.controller import ControllerConfig
 from dpf_control.core.law.regime import Regime
 from dpf_control.core.loop import closed_loop
 from dpf_control.core.modes import make_controller, reference_lead
-from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
+from dpf_control.core.nodes.controller_params import DEFAULTS as DEFAULT_VALUES
+from dpf_control.core.nodes.controller_params import config_from_values
 from dpf_control.core.paths.pathspec import parse_spec_text
 from dpf_control.core.peers import mppi_critics as critics
 from dpf_control.core.peers.mppi import (
@@ -138,15 +139,15 @@ def test_updates_at_the_controller_frequency_and_holds_the_command() -> None:
 
 
 def test_parameters_reach_the_law_and_bad_values_are_refused() -> None:
-    values = {k: default for k, (default, _) in PARAMETERS.items()}
+    values = dict(DEFAULT_VALUES)
     values.update({'mode': 'mppi', 'mppi.batch_size': 500, 'mppi.temperature': 0.5})
     cfg = config_from_values(values)
     assert cfg.velocity.mppi.batch_size == 500 and cfg.velocity.mppi.temperature == 0.5
-    for name, value, match in (('mppi.batch_size', 0, 'positive'),
+    for name, value, match in (('mppi.batch_size', 0, r'batch_size must be in \[1, 100000\]'),
                                ('mppi.batch_size', 2.5, 'whole number'),
-                               ('mppi.vx_min', 0.5, '<= 0'),
+                               ('mppi.vx_min', 0.5, r'vx_min must be in \[-100, 0\]'),
                                ('mppi.ax_min', 0.0, 'negative'),
-                               ('mppi.temperature', math.nan, 'finite'),
+                               ('mppi.temperature', math.nan, 'temperature must be in'),
                                ('mppi.controller_frequency', 10.0, 'model_dt'),
                                ('mppi.regenerate_noises', 1, 'true or false')):
         with pytest.raises(ValueError, match=match):

@@ -142,7 +142,7 @@ def test_rclpy_range_tolerance_is_backed_by_the_nodes_own_check(ros_context) -> 
         assert not result.successful and 'out of range' in result.reason
         # on the bound: accepted by rclpy, refused by the node where it is open ("> 0")
         result = ctl.set_parameters([Parameter('k_p', value=0.0)])[0]
-        assert not result.successful and 'gain k_p must be a positive' in result.reason
+        assert not result.successful and 'gain k_p must be in (0, 10000]' in result.reason
         assert ctl.set_parameters([Parameter('speed_plan_margin', value=1.0)])[0].successful
         assert ctl.controller.config.speed_plan_margin == 1.0        # applied (post-set)
         # an infinite upper bound: inf is its edge, accepted (command_timeout: none)

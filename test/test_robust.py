@@ -243,8 +243,8 @@ def test_fig7_circle_offset_with_the_papers_law_goes_with_the_robust_law() -> No
     from dpf_control.analysis.scenario import load_runs
 
     for run in load_runs(config_dir() / 'scenarios' / 'real_plant_mass_circle.yaml'):
-        from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
-        values = {k: d for k, (d, _) in PARAMETERS.items()}
+        from dpf_control.core.nodes.controller_params import DEFAULTS, config_from_values
+        values = dict(DEFAULTS)
         values.update(run.controller)
         trace = closed_loop.run(run.path, config_from_values(values), plant_params=run.robot,
                                 plant_options=run.plant, initial_pose=run.initial_pose,

@@ -14,7 +14,7 @@ import pytest
 from dpf_control.analysis.runlog import read_run
 from dpf_control.analysis.scenario import load_runs
 from dpf_control.core.loop import closed_loop
-from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
+from dpf_control.core.nodes.controller_params import DEFAULTS, config_from_values
 from dpf_control.ros.runner import recorded_stamps, run_scenario
 from dpf_control.tools import run as run_cli
 
@@ -28,7 +28,7 @@ SCENARIO = {
 
 
 def core_trace(run):
-    values = {k: v for k, (v, _) in PARAMETERS.items()}
+    values = dict(DEFAULTS)
     values.update(run.controller)
     return closed_loop.run(run.path, config_from_values(values), plant_params=run.robot,
                            initial_pose=run.initial_pose, desired_speed=run.speed_at,

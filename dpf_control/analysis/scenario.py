@@ -72,7 +72,7 @@ import yaml
 from dpf_control.core import validate
 from dpf_control.core.errors import PathError
 from dpf_control.core.law.controller import ControllerConfig
-from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
+from dpf_control.core.nodes.controller_params import DEFAULTS, config_from_values
 from dpf_control.core.nodes.sim_params import SIM_SPECS
 from dpf_control.core.param_spec import defaults
 from dpf_control.core.paths.path import GeometricPath
@@ -343,8 +343,8 @@ def resolve(data: Mapping[str, Any], name: str, scenario: str) -> Run:
         if isinstance(err, ScenarioError):
             raise
         raise ScenarioError(str(err)) from err
-    controller = _mapping(data.get('controller'), 'controller', set(PARAMETERS))
-    values = {k: default for k, (default, _) in PARAMETERS.items()}
+    controller = _mapping(data.get('controller'), 'controller', set(DEFAULTS))
+    values = dict(DEFAULTS)
     values.update(controller)
     try:
         config: ControllerConfig = config_from_values(values)

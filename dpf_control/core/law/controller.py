@@ -68,7 +68,7 @@ arrays. This class keeps the path lookups, re-acquisition and the state between 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
 from dpf_control.core.law import robust
@@ -85,6 +85,7 @@ from dpf_control.core.law.regime import Regime
 from dpf_control.core.law.relocation import RelocationWatch
 from dpf_control.core.law.robust import FLOAT_OPS, LawConfig, LawState
 from dpf_control.core.law.speed_plan import SpeedPlan, TorqueModel, plan_speed
+from dpf_control.core.param_spec import check_fields, spec_field
 from dpf_control.core.paths.path import GeometricPath
 from dpf_control.core.peers.velocity_params import VelocityParams
 from dpf_sim.params import RobotParams
@@ -101,79 +102,78 @@ VELOCITY_MODES = ('regulated_pure_pursuit', 'stanley', 'mppi')
 class."""
 
 
+GAIN_MAX = 1e4
+"""Upper bound of every gain (a node parameter's range)."""
+
+
 @dataclass(frozen=True)
 class Gains:
     """Outer-loop gains (defaults from PAPER_NOTES: poles -0.5 and -2, ``k_v = 1``)."""
 
-    k_p: float = 1.0
-    k_d: float = 2.5
-    k_v: float = 1.0
-    k_heading_p: float = 4.0
-    k_heading_d: float = 4.0
-    k_stop: float = 1.0
+    k_p: float = spec_field(1.0, 'distance loop stiffness (1/s^2)', 0.0, GAIN_MAX, open_low=True)
+    k_d: float = spec_field(2.5, 'distance loop damping (1/s)', 0.0, GAIN_MAX, open_low=True)
+    k_v: float = spec_field(1.0, 'speed loop gain (1/s)', 0.0, GAIN_MAX, open_low=True)
+    k_heading_p: float = spec_field(4.0, 'heading loop stiffness of the align regime (1/s^2)',
+                                    0.0, GAIN_MAX, open_low=True)
+    k_heading_d: float = spec_field(4.0, 'heading loop damping of the align regime (1/s)',
+                                    0.0, GAIN_MAX, open_low=True)
+    k_stop: float = spec_field(1.0, 'end-of-path stop stiffness (1/s^2)', 0.0, GAIN_MAX,
+                               open_low=True)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = float(getattr(self, f.name))
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f'gain {f.name} must be a positive finite number, got {value}')
-            object.__setattr__(self, f.name, value)
+        check_fields(self, 'gain ')
 
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Everything the controller needs; validated on construction (``ValueError``)."""
+    """Everything the controller needs; validated on construction (``ValueError``): the
+    ranges of the fields' specs (:func:`~dpf_control.core.param_spec.spec_field`), then what
+    they cannot say."""
 
     mode: str = 'path_following'
     gains: Gains = field(default_factory=Gains)
-    L: float = 0.0
+    L: float = spec_field(0.0, 'P_l ahead of P_c on the X axis (m); L = -d is singular; L > -d '
+                          'drives forwards, L < -d backwards', -10.0, 10.0)
     model: RobotParams = field(default_factory=RobotParams)
-    torque_limit: float = 200.0
-    max_speed: float = 6.0
-    stop_at_end: bool = True
+    torque_limit: float = spec_field(200.0, 'per-wheel torque limit (N m; .inf: none); both '
+                                     'are scaled together', 0.0, math.inf, open_low=True)
+    max_speed: float = spec_field(6.0, '|desired speed| is clamped to this (m/s)', 0.0, 100.0,
+                                  open_low=True)
+    stop_at_end: bool = spec_field(True, 'decelerate to rest at the last point of the path')
     follow_enter_angle: float = math.radians(70.0)
     follow_exit_angle: float = math.radians(80.0)
     approach_angle: float = math.radians(45.0)
-    approach_distance: float = 1.0
-    speed_plan: bool = True
-    speed_plan_margin: float = 0.7
-    speed_plan_resolution: float = 0.05
-    relocate_distance: float = 1.0
+    approach_distance: float = spec_field(1.0, 'distance scale of the approach angle (m)', 0.0,
+                                          1e3, open_low=True)
+    speed_plan: bool = spec_field(True, 'limit the speed along the path to what torque_limit '
+                                  'can deliver')
+    speed_plan_margin: float = spec_field(0.7, 'fraction of torque_limit the planned motion '
+                                          'may use', 0.0, 1.0, open_low=True)
+    speed_plan_resolution: float = spec_field(0.05, 'grid spacing of the speed plan along the '
+                                              'path (m)', 0.0, 10.0, open_low=True)
+    relocate_distance: float = spec_field(1.0, 'a jump of base_link by more than this between '
+                                          'two odometry messages re-acquires the path where '
+                                          'the robot is (m)', 0.0, 1e6, open_low=True)
     velocity: VelocityParams = field(default_factory=VelocityParams)
     law: LawConfig = field(default_factory=LawConfig)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES + VELOCITY_MODES:
             raise ValueError(f'mode must be one of {MODES + VELOCITY_MODES}, got {self.mode!r}')
-        for name in ('L', 'torque_limit', 'max_speed', 'follow_enter_angle',
-                     'follow_exit_angle', 'approach_angle', 'approach_distance',
-                     'speed_plan_margin', 'speed_plan_resolution', 'relocate_distance'):
-            value = float(getattr(self, name))
-            if math.isnan(value) or (name != 'torque_limit' and not math.isfinite(value)):
-                raise ValueError(f'{name} must be a finite number, got {value}')
-            object.__setattr__(self, name, value)
+        check_fields(self)
+        for name in ('follow_enter_angle', 'follow_exit_angle', 'approach_angle'):
+            object.__setattr__(self, name, float(getattr(self, name)))
         if abs(self.lead) < 1e-3:
             raise ValueError(
                 f'L = {self.L} puts P_l on P_o (L = -d = {-self.model.d}): the decoupling '
                 'matrix is singular there (paper section 2.3); choose L > -d (forward) '
                 'or L < -d (reverse)')
-        if self.torque_limit <= 0.0:
-            raise ValueError(f'torque_limit must be positive, got {self.torque_limit}')
-        if self.max_speed <= 0.0:
-            raise ValueError(f'max_speed must be positive, got {self.max_speed}')
         if not 0.0 < self.follow_enter_angle < self.follow_exit_angle < math.pi / 2:
             raise ValueError('need 0 < follow_enter_angle < follow_exit_angle < pi/2 (rad)')
         if not 0.0 < self.approach_angle < self.follow_enter_angle:
             raise ValueError('need 0 < approach_angle < follow_enter_angle (rad)')
-        if self.approach_distance <= 0.0:
-            raise ValueError('approach_distance must be positive')
-        if not 0.0 < self.speed_plan_margin <= 1.0:
-            raise ValueError(f'speed_plan_margin must be in (0, 1], got {self.speed_plan_margin}')
-        if self.speed_plan_resolution <= 0.0:
-            raise ValueError('speed_plan_resolution must be positive')
         object.__setattr__(self, 'speed_plan', bool(self.speed_plan))
-        if self.relocate_distance <= 0.0:
-            raise ValueError(f'relocate_distance must be positive, got {self.relocate_distance}')
+        object.__setattr__(self, 'stop_at_end', bool(self.stop_at_end))
 
     @property
     def lead(self) -> float:

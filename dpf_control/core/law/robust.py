@@ -53,13 +53,13 @@ arrays (``where``, ``clip``, ``tanh``); the rest is arithmetic, so
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any
 
 from dpf_control.core.law.ops import ARRAY_OPS, FLOAT_OPS
+from dpf_control.core.param_spec import check_fields, spec_field
 from dpf_sim.model import bias_torques
 from dpf_sim.params import RobotParams
 
@@ -72,36 +72,35 @@ __all__ = ['ARRAY_OPS', 'FLOAT_OPS', 'LAWS', 'PARAM_NAMES', 'LawConfig', 'LawSta
            'remember', 'scales_of', 'theta_bounds']
 
 
+def _gain(default: float, description: str, high: float, low: float = 0.0) -> Any:
+    """A law parameter > ``low`` (a closed bound when ``low`` is not 0), at most ``high``."""
+    return spec_field(default, description, low, high, open_low=low == 0.0)
+
+
 @dataclass(frozen=True)
 class LawConfig:
     """The law and its gains (``config/controller.yaml``, ``law.*``)."""
 
     law: str = 'adaptive_dob'
-    dob_bandwidth: float = 12.0       # beta (1/s): observer poles
-    k_i: float = 0.2                  # distance integral gain (1/s^3)
-    k_vi: float = 1.0                 # speed integral gain (1/s^2)
-    integral_limit: float = 3.0       # clamp of each integral term (m/s^2)
-    integral_band: float = 0.05       # integrate h_1 only while |h_1| < band (m)
-    adapt_gain: float = 40.0          # gamma (1/s)
-    adapt_filter: float = 5.0         # lambda (1/s) of the regressor filter
-    bound_low: float = 0.25           # inertial parameters >= bound_low x model
-    bound_high: float = 4.0           # inertial parameters <= bound_high x model
-    max_viscous: float = 2.0          # f_v bound (N m s/rad)
-    max_coulomb: float = 4.0          # f_c bound (N m)
-    coulomb_speed: float = 0.05       # eps of tanh(nu / eps) in the regressor (rad/s)
+    dob_bandwidth: float = _gain(12.0, 'disturbance observer poles beta (1/s)', 1e4)
+    k_i: float = _gain(0.2, "distance integral gain (1/s^3), law 'integral'", 1e4)
+    k_vi: float = _gain(1.0, "speed integral gain (1/s^2), law 'integral'", 1e4)
+    integral_limit: float = _gain(3.0, 'clamp of each integral term (m/s^2)', 1e3)
+    integral_band: float = _gain(0.05, 'integrate h_1 only while |h_1| is below this (m)', 100.0)
+    adapt_gain: float = _gain(40.0, 'adaptation gain gamma (1/s) of the normalised gradient', 1e4)
+    adapt_filter: float = _gain(5.0, 'regressor filter lambda (1/s)', 1e4)
+    bound_low: float = _gain(0.25, 'inertial estimates >= this x the model value', 1.0)
+    bound_high: float = _gain(4.0, 'inertial estimates <= this x the model value', 1e3, 1.0)
+    max_viscous: float = _gain(2.0, 'upper bound of the viscous friction estimate (N m s/rad)',
+                               1e3)
+    max_coulomb: float = _gain(4.0, 'upper bound of the Coulomb friction estimate (N m)', 1e3)
+    coulomb_speed: float = _gain(0.05, 'wheel rate (rad/s) of the tanh smoothing of the '
+                                 'Coulomb regressor', 100.0)
 
     def __post_init__(self) -> None:
         if self.law not in LAWS:
             raise ValueError(f'law must be one of {LAWS}, got {self.law!r}')
-        for f in fields(self):
-            if f.name == 'law':
-                continue
-            value = float(getattr(self, f.name))
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f'law.{f.name} must be a positive finite number, got {value}')
-            object.__setattr__(self, f.name, value)
-        if not self.bound_low <= 1.0 <= self.bound_high:
-            raise ValueError('need law.bound_low <= 1 <= law.bound_high')
+        check_fields(self, 'law.')
 
     @property
     def uses_dob(self) -> bool:

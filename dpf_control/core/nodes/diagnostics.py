@@ -39,7 +39,7 @@ from typing import Any
 
 from dpf_control.core.law.controller import ControlOutput
 from dpf_control.core.law.regime import Regime
-from dpf_control.core.param_spec import ParamSpec, defaults
+from dpf_control.core.param_spec import ParamSpec, check_fields, defaults, field_specs, spec_field
 
 OK, WARN, ERROR = 0, 1, 2
 """Levels, as ``diagnostic_msgs/DiagnosticStatus`` numbers them."""
@@ -50,61 +50,36 @@ NEAR_SINGULAR_REGIMES = frozenset((Regime.ALIGN, Regime.SINGULAR))
 
 @dataclass(frozen=True)
 class Thresholds:
-    """When a rule of the module docstring fires (defaults of the ``diagnostics.*`` params)."""
+    """When a rule of the module docstring fires (defaults of the ``diagnostics.*`` params).
 
-    det_warn: float = 1e-3
-    """``|det Phi|`` below this is near singular. For the LABMATE model the Type IV
-    determinant is ~4.5e-3 aligned with the path, ~1.6e-3 at the ``follow_enter_angle``
-    (70 deg) and ~7.8e-4 at the ``follow_exit_angle`` (80 deg)."""
-    saturation_warn: float = 0.25
-    """Fraction of saturated steps in a window above which it warns (0..1)."""
-    odom_timeout: float = 2.0
-    """Wall seconds without odometry after which it warns (> 0)."""
-    stuck_time: float = 5.0
-    """Seconds of odometry time without progress that make the robot stuck (> 0)."""
-    stuck_distance: float = 0.02
-    """Least motion (m) within ``stuck_time`` that counts as progress (> 0)."""
-    stuck_speed: float = 0.05
-    """Least ``|desired_speed|`` (m/s) that counts as a commanded motion (> 0)."""
+    ``det_warn``: ``|det Phi|`` below this is near singular; for the LABMATE model the Type IV
+    determinant is ~4.5e-3 aligned with the path, ~1.6e-3 at the ``follow_enter_angle`` (70
+    deg) and ~7.8e-4 at the ``follow_exit_angle`` (80 deg).
+    """
+
+    det_warn: float = spec_field(
+        1e-3, '|det Phi| below this warns: near singular (LABMATE: 4.5e-3 aligned, 1.6e-3 '
+              'at 70 deg, 7.8e-4 at 80 deg off the path)', 1e-12, 1.0)
+    saturation_warn: float = spec_field(
+        0.25, 'fraction of saturated steps in a report window above which it warns', 1e-6, 1.0)
+    odom_timeout: float = spec_field(
+        2.0, 'wall seconds without odometry after which it warns', 1e-3, 3600.0)
+    stuck_time: float = spec_field(
+        5.0, 'seconds (odometry time) without progress while a speed is commanded: error, '
+             'stuck', 1e-3, 3600.0)
+    stuck_distance: float = spec_field(
+        0.02, 'least motion (m) within stuck_time that counts as progress', 1e-6, 100.0)
+    stuck_speed: float = spec_field(
+        0.05, 'least |desired_speed| (m/s) that counts as a commanded motion', 1e-6, 100.0)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-                    math.isfinite(value) and value > 0.0):
-                raise ValueError(f'diagnostics.{f.name} must be a finite number > 0, '
-                                 f'got {value!r}')
-        if self.saturation_warn > 1.0:
-            raise ValueError(f'diagnostics.saturation_warn must be <= 1, got '
-                             f'{self.saturation_warn}')
+        check_fields(self, 'diagnostics.')
 
-
-THRESHOLD_DOCS = {
-    'det_warn': '|det Phi| below this warns: near singular (LABMATE: 4.5e-3 aligned, 1.6e-3 '
-                'at 70 deg, 7.8e-4 at 80 deg off the path)',
-    'saturation_warn': 'fraction of saturated steps in a report window above which it warns',
-    'odom_timeout': 'wall seconds without odometry after which it warns',
-    'stuck_time': 'seconds (odometry time) without progress while a speed is commanded: '
-                  'error, stuck',
-    'stuck_distance': 'least motion (m) within stuck_time that counts as progress',
-    'stuck_speed': 'least |desired_speed| (m/s) that counts as a commanded motion',
-}
-
-THRESHOLD_RANGES = {
-    'det_warn': (1e-12, 1.0),
-    'saturation_warn': (1e-6, 1.0),
-    'odom_timeout': (1e-3, 3600.0),
-    'stuck_time': (1e-3, 3600.0),
-    'stuck_distance': (1e-6, 100.0),
-    'stuck_speed': (1e-6, 100.0),
-}
-"""Ranges of the ``diagnostics.*`` parameters (all > 0, as :class:`Thresholds` requires)."""
 
 SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('diagnostics_period', 1.0, 'wall seconds between two /diagnostics reports; '
               '0 disables', 0.0, 3600.0, read_only=True, section='--- diagnostics'),
-    *(ParamSpec(f'diagnostics.{f.name}', f.default, THRESHOLD_DOCS[f.name],
-                *THRESHOLD_RANGES[f.name], read_only=True) for f in fields(Thresholds)),
+    *field_specs(Thresholds(), 'diagnostics.', read_only=True),
 )
 """The node's diagnostics parameters (read-only: fixed when the node starts)."""
 

@@ -1,9 +1,10 @@
 """Parameters of the velocity-level peers (Regulated Pure Pursuit, Stanley, MPPI, wheel PI loop).
 
-Plain data, no ROS. :data:`PARAMETERS` lists the ``dpf_controller`` parameters they add
-(``rpp.*``, ``stanley.*``, ``mppi.*``, ``wheel_pi.*``; names as in ``config/controller.yaml``) and
-:func:`velocity_params_from_values` builds the validated :class:`VelocityParams` from a flat
-``{name: value}`` mapping.
+Plain data, no ROS. Each field declares its description and range
+(:func:`~dpf_control.core.param_spec.spec_field`, checked at construction); :data:`SPECS`
+lists the ``dpf_controller`` parameters they make (``rpp.*``, ``stanley.*``, ``mppi.*``,
+``wheel_pi.*``; names as in ``config/controller.yaml``) and :func:`velocity_params_from_values`
+builds the validated :class:`VelocityParams` from a flat ``{name: value}`` mapping.
 
 Regulated Pure Pursuit defaults are Nav2's (``nav2_regulated_pure_pursuit_controller``,
 ``parameter_handler.cpp``) scaled to this robot: Nav2 tunes them for about 0.5 m/s
@@ -72,49 +73,66 @@ import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
-from dpf_control.core import validate
-from dpf_control.core.param_spec import ParamSpec
+from dpf_control.core.param_spec import ParamSpec, check_fields, defaults, field_specs, spec_field
 
 RPP_SCALE = 2.0
 """Factor applied to Nav2's default lengths and speeds (see the module docstring)."""
 MPPI_SCALE = RPP_SCALE
 """Factor applied to Nav2 MPPI's default lengths, linear speeds and accelerations."""
+HIGH = 1e3
+"""Upper bound of the numeric parameters unless a field says otherwise."""
 
 
-def _check(obj: object, *, allow_zero: tuple[str, ...] = ()) -> None:
-    for f in fields(obj):  # type: ignore[arg-type]
-        value = getattr(obj, f.name)
-        if isinstance(value, bool):
-            continue
-        zero_ok = f.name in allow_zero
-        object.__setattr__(obj, f.name, validate.number(
-            value, f.name, positive=not zero_ok, minimum=0.0 if zero_ok else None))
+def _positive(default: float, description: str, high: float = HIGH) -> Any:
+    """A parameter > 0 (at most ``high``)."""
+    return spec_field(default, description, 0.0, high, open_low=True)
+
+
+def _at_least(low: float, default: float, description: str, high: float = HIGH) -> Any:
+    """A parameter in ``[low, high]`` (0 allowed where ``low`` is 0)."""
+    return spec_field(default, description, low, high)
 
 
 @dataclass(frozen=True)
 class PurePursuitParams:
     """Regulated Pure Pursuit (Nav2's names; defaults scaled, see the module docstring)."""
 
-    lookahead_dist: float = 0.6 * RPP_SCALE
-    min_lookahead_dist: float = 0.3 * RPP_SCALE
-    max_lookahead_dist: float = 0.9 * RPP_SCALE
-    lookahead_time: float = 1.5
-    use_velocity_scaled_lookahead_dist: bool = True
-    use_regulated_linear_velocity_scaling: bool = True
-    regulated_linear_scaling_min_radius: float = 0.9 * RPP_SCALE
-    regulated_linear_scaling_min_speed: float = 0.25 * RPP_SCALE
-    approach_velocity_scaling_dist: float = 0.6 * RPP_SCALE
-    min_approach_linear_velocity: float = 0.05 * RPP_SCALE
-    use_rotate_to_heading: bool = True
-    rotate_to_heading_min_angle: float = 0.785
-    rotate_to_heading_angular_vel: float = 1.8
-    max_angular_accel: float = 3.2
-    allow_reversing: bool = False
-    goal_dist_tolerance: float = 0.03
-    goal_yaw_tolerance: float = 0.25
+    lookahead_dist: float = _positive(
+        0.6 * RPP_SCALE, 'fixed lookahead distance when not velocity scaled (m)')
+    min_lookahead_dist: float = _positive(
+        0.3 * RPP_SCALE, 'smallest velocity-scaled lookahead distance (m)')
+    max_lookahead_dist: float = _positive(
+        0.9 * RPP_SCALE, 'largest velocity-scaled lookahead distance (m)')
+    lookahead_time: float = _positive(1.5, 'lookahead distance = |v| * lookahead_time (s)')
+    use_velocity_scaled_lookahead_dist: bool = spec_field(
+        True, 'scale the lookahead with the speed')
+    use_regulated_linear_velocity_scaling: bool = spec_field(
+        True, 'slow down on curvature below the min radius')
+    regulated_linear_scaling_min_radius: float = _positive(
+        0.9 * RPP_SCALE, 'curvature regulation starts below this (m)')
+    regulated_linear_scaling_min_speed: float = _positive(
+        0.25 * RPP_SCALE, 'regulated speed is not reduced below this (m/s)')
+    approach_velocity_scaling_dist: float = _positive(
+        0.6 * RPP_SCALE, 'slow down over this distance to the end (m)')
+    min_approach_linear_velocity: float = _positive(
+        0.05 * RPP_SCALE, 'smallest speed on the approach to the end (m/s)')
+    use_rotate_to_heading: bool = spec_field(
+        True, 'rotate in place when the carrot is far off the heading')
+    rotate_to_heading_min_angle: float = _positive(
+        0.785, 'rotate in place above this angle to the carrot (rad)', math.pi)
+    rotate_to_heading_angular_vel: float = _positive(
+        1.8, 'yaw rate of the rotation in place (rad/s)')
+    max_angular_accel: float = _positive(3.2, 'yaw acceleration of the rotation in place '
+                                              '(rad/s^2)')
+    allow_reversing: bool = spec_field(
+        False, 'drive backwards to a carrot behind (needs no rotate to heading)')
+    goal_dist_tolerance: float = _positive(
+        0.03, 'within this of the end: rotate to the end heading and stop (m)')
+    goal_yaw_tolerance: float = _positive(
+        0.25, 'end heading tolerance of the final rotation (rad)', math.pi)
 
     def __post_init__(self) -> None:
-        _check(self)
+        check_fields(self)
         if self.min_lookahead_dist > self.max_lookahead_dist:
             raise ValueError('min_lookahead_dist must not exceed max_lookahead_dist')
         if self.allow_reversing and self.use_rotate_to_heading:
@@ -134,14 +152,17 @@ class StanleyParams:
     the wheel loop's lag cannot carry past the end.
     """
 
-    k: float = 2.5
-    k_soft: float = 1.0
-    max_steer: float = 1.2
-    stop_decel: float = 1.0
-    stop_gain: float = 2.0
+    k: float = _positive(2.5, 'cross-track gain of the Stanley law (1/s)')
+    k_soft: float = _positive(1.0, 'softening speed of the Stanley law (m/s)')
+    max_steer: float = _positive(1.2, 'largest steering angle of the front point (rad)',
+                                 math.pi / 2)
+    stop_decel: float = _positive(1.0, 'deceleration of the stop at the end of the path '
+                                       '(m/s^2)')
+    stop_gain: float = _positive(2.0, 'speed / distance left in the last part of the stop '
+                                      '(1/s)')
 
     def __post_init__(self) -> None:
-        _check(self)
+        check_fields(self)
         if not self.max_steer < math.pi / 2:
             raise ValueError('max_steer must be below pi/2 rad')
 
@@ -154,11 +175,12 @@ class WheelPIParams:
     (:func:`dpf_sim.model.reduced_inertia`): ``K_p = 2 zeta w_n J``, ``K_i = w_n^2 J``.
     """
 
-    bandwidth: float = 10.0
-    damping: float = 1.0
+    bandwidth: float = _positive(10.0, 'natural frequency of the wheel-velocity PI loop '
+                                       '(rad/s)')
+    damping: float = _positive(1.0, 'damping ratio of the wheel-velocity PI loop')
 
     def __post_init__(self) -> None:
-        _check(self)
+        check_fields(self)
 
 
 @dataclass(frozen=True)
@@ -169,76 +191,97 @@ class MppiParams:
     ``ax_min`` are <= 0; a critic weight of 0 removes that critic.
     """
 
-    batch_size: int = 2000
-    time_steps: int = 56
-    model_dt: float = 0.05
-    controller_frequency: float = 20.0
-    iteration_count: int = 1
-    temperature: float = 0.3
-    gamma: float = 0.015
-    vx_std: float = 0.2 * MPPI_SCALE
-    wz_std: float = 0.4
-    vx_min: float = -0.35 * MPPI_SCALE
-    wz_max: float = 1.9
-    ax_max: float = 3.0 * MPPI_SCALE
-    ax_min: float = -3.0 * MPPI_SCALE
-    az_max: float = 3.5
-    regenerate_noises: bool = True
-    seed: int = 0
-    prune_distance: float = 1.7 * MPPI_SCALE
-    path_resolution: float = 0.05 * MPPI_SCALE
-    pose_search_distance: float = 1.5 * MPPI_SCALE
-    goal_dist_tolerance: float = 0.03
-    goal_yaw_tolerance: float = 0.25
-    constraint_weight: float = 4.0
-    constraint_power: int = 1
-    goal_weight: float = 5.0
-    goal_power: int = 1
-    goal_threshold: float = 1.4 * MPPI_SCALE
-    goal_angle_weight: float = 3.0
-    goal_angle_power: int = 1
-    goal_angle_threshold: float = 0.5 * MPPI_SCALE
-    prefer_forward_weight: float = 5.0
-    prefer_forward_power: int = 1
-    prefer_forward_threshold: float = 0.5 * MPPI_SCALE
-    path_align_weight: float = 14.0
-    path_align_power: int = 1
-    path_align_threshold: float = 0.5 * MPPI_SCALE
-    path_align_offset: int = 20
-    path_align_point_step: int = 4
-    path_follow_weight: float = 5.0
-    path_follow_power: int = 1
-    path_follow_threshold: float = 1.4 * MPPI_SCALE
-    path_follow_offset: int = 5
-    path_angle_weight: float = 2.0
-    path_angle_power: int = 1
-    path_angle_threshold: float = 0.5 * MPPI_SCALE
-    path_angle_offset: int = 4
-    path_angle_max_angle: float = 1.0
-    twirling_enabled: bool = False
-    twirling_weight: float = 10.0
-    twirling_power: int = 1
+    batch_size: int = _at_least(1, 2000, 'sampled control sequences per update (Nav2 '
+                                         'batch_size)', 100_000)
+    time_steps: int = _at_least(2, 56, 'steps of each sampled sequence (Nav2 time_steps)', 1000)
+    model_dt: float = _positive(0.05, 'time step of the sampled sequences (s)')
+    controller_frequency: float = _positive(
+        20.0, 'MPPI updates per second, the command held between them (Hz); 1 / frequency <= '
+              'model_dt, equal: sequence shifted')
+    iteration_count: int = _at_least(1, 1, 'optimisation iterations per update', 100)
+    temperature: float = _positive(0.3, 'softmax temperature of the trajectory weights (lower: '
+                                        'greedier)')
+    gamma: float = _at_least(0.0, 0.015, 'weight of the control cost gamma / std^2 sum_t u_t '
+                                         '(u_b,t - u_t) (Nav2 gamma)')
+    vx_std: float = _positive(0.2 * MPPI_SCALE, 'standard deviation of the sampled forward '
+                                                'speed (m/s)')
+    wz_std: float = _positive(0.4, 'standard deviation of the sampled yaw rate (rad/s)')
+    vx_min: float = _at_least(-100.0, -0.35 * MPPI_SCALE, 'lowest forward speed (m/s, <= 0: '
+                              'reversing allowed); vx_max is the desired speed', 0.0)
+    wz_max: float = _positive(1.9, 'largest yaw rate (rad/s)')
+    ax_max: float = _positive(3.0 * MPPI_SCALE, 'largest acceleration of the forward speed '
+                                                '(m/s^2)')
+    ax_min: float = _at_least(-1e3, -3.0 * MPPI_SCALE, 'largest deceleration of the forward '
+                              'speed (m/s^2, < 0)', 0.0)
+    az_max: float = _positive(3.5, 'largest yaw acceleration (rad/s^2)')
+    regenerate_noises: bool = spec_field(True, 'draw new noise every update (false: once per '
+                                               'path, Nav2 option)')
+    seed: int = _at_least(0, 0, 'seed of the noise generator (runs are reproducible)',
+                          2**31 - 1)
+    prune_distance: float = _positive(1.7 * MPPI_SCALE, 'length of the local path ahead of the '
+                                      'robot (m), at least 1.2 vx_max time_steps model_dt')
+    path_resolution: float = _positive(0.05 * MPPI_SCALE, 'spacing of the path points the '
+                                                          'critics see (m)')
+    pose_search_distance: float = _positive(
+        1.5 * MPPI_SCALE, 'the robot is located on the path within this of the last place (m; '
+                          'Nav2 max_robot_pose_search_dist)')
+    goal_dist_tolerance: float = _at_least(0.0, 0.03, 'goal checker: within this of the end, '
+                                                      'the end heading (m)')
+    goal_yaw_tolerance: float = _at_least(0.0, 0.25, 'goal checker: then within this of the '
+                                                     'end heading, stop (rad)', math.pi)
+    constraint_weight: float = _at_least(0.0, 4.0, 'ConstraintCritic weight (speed outside '
+                                                   '[vx_min, vx_max])')
+    constraint_power: int = _positive(1, 'ConstraintCritic power')
+    goal_weight: float = _at_least(0.0, 5.0, 'GoalCritic weight (mean distance to the end)')
+    goal_power: int = _positive(1, 'GoalCritic power')
+    goal_threshold: float = _at_least(0.0, 1.4 * MPPI_SCALE, 'GoalCritic acts within this of '
+                                                             'the end (m)')
+    goal_angle_weight: float = _at_least(0.0, 3.0, 'GoalAngleCritic weight (mean angle to the '
+                                                   'end heading)')
+    goal_angle_power: int = _positive(1, 'GoalAngleCritic power')
+    goal_angle_threshold: float = _at_least(0.0, 0.5 * MPPI_SCALE, 'GoalAngleCritic acts '
+                                                                   'within this of the end (m)')
+    prefer_forward_weight: float = _at_least(0.0, 5.0, 'PreferForwardCritic weight (backward '
+                                                       'distance)')
+    prefer_forward_power: int = _positive(1, 'PreferForwardCritic power')
+    prefer_forward_threshold: float = _at_least(
+        0.0, 0.5 * MPPI_SCALE, 'PreferForwardCritic acts farther than this from the end (m)')
+    path_align_weight: float = _at_least(0.0, 14.0, 'PathAlignCritic weight (mean distance to '
+                                                    'the path)')
+    path_align_power: int = _positive(1, 'PathAlignCritic power')
+    path_align_threshold: float = _at_least(
+        0.0, 0.5 * MPPI_SCALE, 'PathAlignCritic acts farther than this from the end (m)')
+    path_align_offset: int = _at_least(0, 20, 'PathAlignCritic acts once the furthest reached '
+                                              'path point is at least this index (Nav2 '
+                                              'offset_from_furthest)')
+    path_align_point_step: int = _positive(4, 'PathAlignCritic uses every this-many-th '
+                                              'trajectory point')
+    path_follow_weight: float = _at_least(0.0, 5.0, 'PathFollowCritic weight (end distance to '
+                                                    'a path point ahead)')
+    path_follow_power: int = _positive(1, 'PathFollowCritic power')
+    path_follow_threshold: float = _at_least(
+        0.0, 1.4 * MPPI_SCALE, 'PathFollowCritic acts farther than this from the end (m)')
+    path_follow_offset: int = _at_least(0, 5, 'PathFollowCritic target: this many points past '
+                                              'the furthest reached')
+    path_angle_weight: float = _at_least(0.0, 2.0, 'PathAngleCritic weight (end heading to a '
+                                                   'path point ahead)')
+    path_angle_power: int = _positive(1, 'PathAngleCritic power')
+    path_angle_threshold: float = _at_least(
+        0.0, 0.5 * MPPI_SCALE, 'PathAngleCritic acts farther than this from the end (m)')
+    path_angle_offset: int = _at_least(0, 4, 'PathAngleCritic target: this many points past '
+                                             'the furthest reached')
+    path_angle_max_angle: float = _at_least(0.0, 1.0, 'PathAngleCritic acts when the target is '
+                                                      'more than this off the heading (rad)',
+                                            math.pi)
+    twirling_enabled: bool = spec_field(False, "TwirlingCritic on (commented out in Nav2's "
+                                               'shipped parameters)')
+    twirling_weight: float = _at_least(0.0, 10.0, 'TwirlingCritic weight (mean |yaw rate|)')
+    twirling_power: int = _positive(1, 'TwirlingCritic power')
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool):
-                continue
-            if f.name in _MPPI_NEGATIVE:
-                number = validate.number(value, f.name, maximum=0.0)
-            else:
-                number = validate.number(value, f.name, positive=f.name not in _MPPI_ZERO_OK,
-                                         minimum=0.0)
-            if f.type == 'int':
-                if not number.is_integer():
-                    raise ValueError(f'{f.name} must be a whole number, got {value!r}')
-                object.__setattr__(self, f.name, int(number))
-            else:
-                object.__setattr__(self, f.name, number)
+        check_fields(self)
         if self.ax_min >= 0.0:
             raise ValueError(f'ax_min must be negative, got {self.ax_min}')
-        if self.time_steps < 2:
-            raise ValueError(f'time_steps must be at least 2, got {self.time_steps}')
         if 1.0 / self.controller_frequency > self.model_dt + 1e-9:
             raise ValueError('1 / controller_frequency must not exceed model_dt (as in Nav2: '
                              f'{1.0 / self.controller_frequency:g} s > {self.model_dt:g} s)')
@@ -247,18 +290,6 @@ class MppiParams:
     def shift_control_sequence(self) -> bool:
         """Nav2 shifts the sequence between updates when the update period equals model_dt."""
         return abs(1.0 / self.controller_frequency - self.model_dt) < 1e-6
-
-
-_MPPI_NEGATIVE = ('vx_min', 'ax_min')
-"""MPPI fields that are <= 0."""
-_MPPI_ZERO_OK = ('gamma', 'seed', 'goal_dist_tolerance', 'goal_yaw_tolerance',
-                 'constraint_weight', 'goal_weight', 'goal_angle_weight', 'prefer_forward_weight',
-                 'path_align_weight', 'path_follow_weight', 'path_angle_weight',
-                 'twirling_weight', 'goal_threshold', 'goal_angle_threshold',
-                 'prefer_forward_threshold', 'path_align_threshold', 'path_follow_threshold',
-                 'path_angle_threshold', 'path_align_offset', 'path_follow_offset',
-                 'path_angle_offset', 'path_angle_max_angle')
-"""MPPI fields that may be 0."""
 
 
 @dataclass(frozen=True)
@@ -271,128 +302,23 @@ class VelocityParams:
     wheel_pi: WheelPIParams = field(default_factory=WheelPIParams)
 
 
-_DOCS = {
-    'rpp.lookahead_dist': 'fixed lookahead distance when not velocity scaled (m)',
-    'rpp.min_lookahead_dist': 'smallest velocity-scaled lookahead distance (m)',
-    'rpp.max_lookahead_dist': 'largest velocity-scaled lookahead distance (m)',
-    'rpp.lookahead_time': 'lookahead distance = |v| * lookahead_time (s)',
-    'rpp.use_velocity_scaled_lookahead_dist': 'scale the lookahead with the speed',
-    'rpp.use_regulated_linear_velocity_scaling': 'slow down on curvature below the min radius',
-    'rpp.regulated_linear_scaling_min_radius': 'curvature regulation starts below this (m)',
-    'rpp.regulated_linear_scaling_min_speed': 'regulated speed is not reduced below this (m/s)',
-    'rpp.approach_velocity_scaling_dist': 'slow down over this distance to the end (m)',
-    'rpp.min_approach_linear_velocity': 'smallest speed on the approach to the end (m/s)',
-    'rpp.use_rotate_to_heading': 'rotate in place when the carrot is far off the heading',
-    'rpp.rotate_to_heading_min_angle': 'rotate in place above this angle to the carrot (rad)',
-    'rpp.rotate_to_heading_angular_vel': 'yaw rate of the rotation in place (rad/s)',
-    'rpp.max_angular_accel': 'yaw acceleration of the rotation in place (rad/s^2)',
-    'rpp.allow_reversing': 'drive backwards to a carrot behind (needs no rotate to heading)',
-    'rpp.goal_dist_tolerance': 'within this of the end: rotate to the end heading and stop (m)',
-    'rpp.goal_yaw_tolerance': 'end heading tolerance of the final rotation (rad)',
-    'stanley.k': 'cross-track gain of the Stanley law (1/s)',
-    'stanley.k_soft': 'softening speed of the Stanley law (m/s)',
-    'stanley.max_steer': 'largest steering angle of the front point (rad)',
-    'stanley.stop_decel': 'deceleration of the stop at the end of the path (m/s^2)',
-    'stanley.stop_gain': 'speed / distance left in the last part of the stop (1/s)',
-    'wheel_pi.bandwidth': 'natural frequency of the wheel-velocity PI loop (rad/s)',
-    'wheel_pi.damping': 'damping ratio of the wheel-velocity PI loop',
-}
-
-_MPPI_DOCS = {
-    'mppi.batch_size': 'sampled control sequences per update (Nav2 batch_size)',
-    'mppi.time_steps': 'steps of each sampled sequence (Nav2 time_steps), >= 2',
-    'mppi.model_dt': 'time step of the sampled sequences (s)',
-    'mppi.controller_frequency': 'MPPI updates per second, the command held between them '
-                                 '(Hz); 1 / frequency <= model_dt, equal: sequence shifted',
-    'mppi.iteration_count': 'optimisation iterations per update',
-    'mppi.temperature': 'softmax temperature of the trajectory weights (lower: greedier)',
-    'mppi.gamma': 'weight of the control cost gamma / std^2 sum_t u_t (u_b,t - u_t) (Nav2 gamma)',
-    'mppi.vx_std': 'standard deviation of the sampled forward speed (m/s)',
-    'mppi.wz_std': 'standard deviation of the sampled yaw rate (rad/s)',
-    'mppi.vx_min': 'lowest forward speed (m/s, <= 0: reversing allowed); vx_max is the '
-                   'desired speed',
-    'mppi.wz_max': 'largest yaw rate (rad/s)',
-    'mppi.ax_max': 'largest acceleration of the forward speed (m/s^2)',
-    'mppi.ax_min': 'largest deceleration of the forward speed (m/s^2, < 0)',
-    'mppi.az_max': 'largest yaw acceleration (rad/s^2)',
-    'mppi.regenerate_noises': 'draw new noise every update (false: once per path, Nav2 option)',
-    'mppi.seed': 'seed of the noise generator (runs are reproducible)',
-    'mppi.prune_distance': 'length of the local path ahead of the robot (m), at least '
-                           '1.2 vx_max time_steps model_dt',
-    'mppi.path_resolution': 'spacing of the path points the critics see (m)',
-    'mppi.pose_search_distance': 'the robot is located on the path within this of the last '
-                                 'place (m; Nav2 max_robot_pose_search_dist)',
-    'mppi.goal_dist_tolerance': 'goal checker: within this of the end, the end heading (m)',
-    'mppi.goal_yaw_tolerance': 'goal checker: then within this of the end heading, stop (rad)',
-    'mppi.constraint_weight': 'ConstraintCritic weight (speed outside [vx_min, vx_max])',
-    'mppi.constraint_power': 'ConstraintCritic power',
-    'mppi.goal_weight': 'GoalCritic weight (mean distance to the end)',
-    'mppi.goal_power': 'GoalCritic power',
-    'mppi.goal_threshold': 'GoalCritic acts within this of the end (m)',
-    'mppi.goal_angle_weight': 'GoalAngleCritic weight (mean angle to the end heading)',
-    'mppi.goal_angle_power': 'GoalAngleCritic power',
-    'mppi.goal_angle_threshold': 'GoalAngleCritic acts within this of the end (m)',
-    'mppi.prefer_forward_weight': 'PreferForwardCritic weight (backward distance)',
-    'mppi.prefer_forward_power': 'PreferForwardCritic power',
-    'mppi.prefer_forward_threshold': 'PreferForwardCritic acts farther than this from the end '
-                                     '(m)',
-    'mppi.path_align_weight': 'PathAlignCritic weight (mean distance to the path)',
-    'mppi.path_align_power': 'PathAlignCritic power',
-    'mppi.path_align_threshold': 'PathAlignCritic acts farther than this from the end (m)',
-    'mppi.path_align_offset': 'PathAlignCritic acts once the furthest reached path point is '
-                              'at least this index (Nav2 offset_from_furthest)',
-    'mppi.path_align_point_step': 'PathAlignCritic uses every this-many-th trajectory point',
-    'mppi.path_follow_weight': 'PathFollowCritic weight (end distance to a path point ahead)',
-    'mppi.path_follow_power': 'PathFollowCritic power',
-    'mppi.path_follow_threshold': 'PathFollowCritic acts farther than this from the end (m)',
-    'mppi.path_follow_offset': 'PathFollowCritic target: this many points past the furthest '
-                               'reached',
-    'mppi.path_angle_weight': 'PathAngleCritic weight (end heading to a path point ahead)',
-    'mppi.path_angle_power': 'PathAngleCritic power',
-    'mppi.path_angle_threshold': 'PathAngleCritic acts farther than this from the end (m)',
-    'mppi.path_angle_offset': 'PathAngleCritic target: this many points past the furthest '
-                              'reached',
-    'mppi.path_angle_max_angle': 'PathAngleCritic acts when the target is more than this off '
-                                 'the heading (rad)',
-    'mppi.twirling_enabled': 'TwirlingCritic on (commented out in Nav2\'s shipped parameters)',
-    'mppi.twirling_weight': 'TwirlingCritic weight (mean |yaw rate|)',
-    'mppi.twirling_power': 'TwirlingCritic power',
-}
-
 _GROUPS: dict[str, Any] = {'rpp': PurePursuitParams, 'stanley': StanleyParams,
-                           'mppi': MppiParams, 'wheel_pi': WheelPIParams}
-_DEFAULTS = VelocityParams()
-_HIGH = {'rpp.rotate_to_heading_min_angle': math.pi, 'rpp.goal_yaw_tolerance': math.pi,
-         'stanley.max_steer': math.pi / 2, 'mppi.batch_size': 100_000, 'mppi.time_steps': 1000,
-         'mppi.iteration_count': 100, 'mppi.seed': 2**31 - 1, 'mppi.goal_yaw_tolerance': math.pi,
-         'mppi.path_angle_max_angle': math.pi, 'mppi.vx_min': 0.0, 'mppi.ax_min': 0.0}
-"""Upper bounds of node parameters that differ from :data:`HIGH`."""
-_LOW = {'mppi.vx_min': -100.0, 'mppi.ax_min': -1e3, 'mppi.batch_size': 1,
-        'mppi.time_steps': 2, 'mppi.iteration_count': 1}
-"""Lower bounds of node parameters that differ from 0."""
-HIGH = 1e3
-"""Upper bound of the numeric node parameters (all >= 0 but those of :data:`_LOW`)."""
-
-
-def _spec(name: str, doc: str) -> ParamSpec:
-    group, key = name.split('.')
-    default = getattr(getattr(_DEFAULTS, group), key)
-    if isinstance(default, bool):
-        return ParamSpec(name, default, doc)
-    return ParamSpec(name, default, doc, _LOW.get(name, 0.0), _HIGH.get(name, HIGH))
-
+                           'wheel_pi': WheelPIParams, 'mppi': MppiParams}
+"""The groups in the order of the parameter table (``mppi`` last, under its own heading)."""
+_SECTIONS = {
+    'rpp.lookahead_dist': '--- velocity-level peers (modes regulated_pure_pursuit, stanley); '
+                          'see README "Baselines"',
+    'mppi.batch_size': "--- MPPI (mode mppi): Nav2's nav2_mppi_controller, defaults scaled; "
+                       'see README "Baselines"',
+}
 
 SPECS: tuple[ParamSpec, ...] = tuple(
-    replace(_spec(name, doc), section='--- velocity-level peers (modes regulated_pure_pursuit, '
-                                      'stanley); see README "Baselines"') if i == 0
-    else _spec(name, doc) for i, (name, doc) in enumerate(_DOCS.items())) + tuple(
-    replace(_spec(name, doc), section="--- MPPI (mode mppi): Nav2's nav2_mppi_controller, "
-                                      'defaults scaled; see README "Baselines"') if i == 0
-    else _spec(name, doc) for i, (name, doc) in enumerate(_MPPI_DOCS.items()))
+    replace(spec, section=_SECTIONS.get(spec.name, ''))
+    for group, cls in _GROUPS.items() for spec in field_specs(cls(), f'{group}.'))
 """``dpf_controller`` parameters of the velocity-level peers (defaults from the dataclasses)."""
 
-PARAMETERS: dict[str, tuple[object, str]] = {s.name: (s.default, s.description) for s in SPECS}
-"""``{name: (default, description)}`` of :data:`SPECS`."""
+VELOCITY_DEFAULTS = defaults(SPECS)
+"""``{name: default}`` of :data:`SPECS`."""
 
 
 def velocity_params_from_values(values: dict[str, object]) -> VelocityParams:
@@ -402,7 +328,7 @@ def velocity_params_from_values(values: dict[str, object]) -> VelocityParams:
         kwargs = {}
         for f in fields(cls):
             name = f'{group}.{f.name}'
-            default, _ = PARAMETERS[name]
+            default = VELOCITY_DEFAULTS[name]
             value = values.get(name, default)
             if isinstance(default, bool):
                 if not isinstance(value, bool):
