@@ -132,6 +132,40 @@ def test_outer_loops_are_the_same_on_floats_and_arrays() -> None:
                 per_robot(lambda *a: control_step.bound_speed(K, *a, FLOAT_OPS), u0, u1, v, dt))
 
 
+def test_path_following_accelerations_are_the_same_on_floats_and_arrays() -> None:
+    """``follow_accelerations`` with its bundles: a robot in ``follow`` gets the same bits from
+    the batch as alone; in ``align`` (numpy's arctan2 and tanh against libm's) to an ulp or
+    two."""
+    phi, v, w = column(-4, 4), column(-1, 3), column(-2, 2)
+    cs, sn = np.cos(phi), np.sin(phi)
+    point = decoupling.reference_point(column(-9, 9), column(-9, 9), cs, sn, v, w, K.e,
+                                       K.half_r, K.ec)
+    t = column(-math.pi, math.pi)
+    frame = control_step.PathFrame(column(-0.5, 0.5), column(-0.5, 0.5), np.cos(t), np.sin(t),
+                                   -np.sin(t), np.cos(t))
+    motion = control_step.Motion(phi, v, w, frame.tx * cs + frame.ty * sn)
+    follow = mask(0.6)
+    for plan in (None, (column(0.3, 3), column(-2, 2))):
+        speed = control_step.SpeedTarget(column(0, 3), plan, mask(0.3), column(-1, 4))
+        batch = control_step.follow_accelerations(
+            K, ARRAY_OPS, regimes=control_step.Regimes(follow, True, True), point=point,
+            motion=motion, frame=frame, speed=speed)
+
+        def one(f, point, motion, frame, speed):
+            return control_step.follow_accelerations(
+                K, FLOAT_OPS, regimes=control_step.Regimes(f, f, not f), point=point,
+                motion=control_step.Motion(*motion), frame=control_step.PathFrame(*frame),
+                speed=control_step.SpeedTarget(*speed))
+
+        singles = per_robot(one, follow, point, tuple(motion), tuple(frame), tuple(speed))
+        assert_same(tuple(np.where(follow, part, 0.0) for part in batch),
+                    [tuple(x if f else 0.0 for x in s) for f, s in zip(follow, singles,
+                                                                       strict=True)])
+        for j, part in enumerate(batch[:3]):
+            want = np.array([s[j] for s in singles])
+            np.testing.assert_array_max_ulp(part[~follow], want[~follow], maxulp=8)
+
+
 def test_torques_are_the_same_on_floats_and_arrays_and_scaled_together() -> None:
     u0, u1, v, w = column(-90, 90), column(-90, 90), column(-3, 3), column(-2, 2)
     u0[:3] = (math.nan, math.inf, 1.0)

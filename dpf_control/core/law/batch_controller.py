@@ -433,7 +433,7 @@ class BatchController:
     def _follow(self, valid: Array, kin: tuple[Array, ...], phi: Array, cs: Array, sn: Array,
                 v: Array, w: Array, v_d: Array) -> tuple[Array, Array, dict]:
         k, segs = self._loop, self._segs
-        x_l, y_l, vx_l, vy_l, ju, a0 = kin
+        x_l, y_l = kin[0], kin[1]
         seg, proj = segs.locate(x_l, y_l, self.segment)
         self.segment = np.where(valid, seg, self.segment)
         tx, ty, h, kappa = proj.tx, proj.ty, proj.distance, proj.curvature
@@ -452,9 +452,11 @@ class BatchController:
             law = (self.law_state, self.law_gains, self._law_dt, self._held | ~valid, restart,
                    self.law_integral, self.law_dob)
         u0, u1, det, h_dot, v_ref = control_step.follow_accelerations(
-            k, ARRAY_OPS, follow, bool(follow.any()), not bool(follow.all()), ju, a0, vx_l, vy_l,
-            phi, v, w, align, (h, kappa, tx, ty, proj.nx, proj.ny), v_d, plan, stopping,
-            remaining, law, None)
+            k, ARRAY_OPS,
+            regimes=control_step.Regimes(follow, bool(follow.any()), not bool(follow.all())),
+            point=kin, motion=control_step.Motion(phi, v, w, align),
+            frame=control_step.PathFrame(h, kappa, tx, ty, proj.nx, proj.ny),
+            speed=control_step.SpeedTarget(v_d, plan, stopping, remaining), law=law)
         finished = stopping & (np.abs(remaining) < 0.01) & (np.abs(v) < 0.01)
         extra = {'segment': seg, 'h1': h, 'h1_dot': h_dot, 'speed_error': v_ref - v,
                  'det': det, 'regime': np.where(follow, FOLLOW, ALIGN),

@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, NamedTuple
 
 from dpf_control.core.law import robust
 from dpf_control.core.law.decoupling import computed_torque, signed_distance_rows, solve2_terms
@@ -64,14 +64,57 @@ def loop_constants(get: Callable[[Callable[[Any], float]], Value]) -> SimpleName
         approach_distance=get(lambda c: c.approach_distance))
 
 
+class Regimes(NamedTuple):
+    """Which robots run ``follow`` (Type IV) and which ``align`` in this step."""
+
+    follow: Mask
+    """Per robot: in ``follow`` (else ``align``)."""
+    any_follow: bool
+    """Some robot is in ``follow`` (only the regimes some robot is in are computed)."""
+    any_align: bool
+
+
+class Motion(NamedTuple):
+    """The robot's heading and twist, and its heading against the path."""
+
+    phi: Value
+    v: Value
+    w: Value
+    cos_psi: Value
+    """``cos psi``: the heading (``-X`` when reversing) against the path tangent."""
+
+
+class PathFrame(NamedTuple):
+    """The path at the projection of ``P_l``: signed distance (left positive), curvature,
+    unit tangent and left normal."""
+
+    h: Value
+    kappa: Value
+    tx: Value
+    ty: Value
+    nx: Value
+    ny: Value
+
+
+class SpeedTarget(NamedTuple):
+    """What the speed loop aims at: the desired speed, the speed plan here (``(v_lim, u)``,
+    or ``None``), and the end stop (``stopping``: on the last segment with ``stop_at_end``;
+    ``remaining``: the arc length left on it)."""
+
+    v_d: Value
+    plan: tuple[Value, Value] | None
+    stopping: Mask
+    remaining: Value
+
+
 LawInputs = tuple[robust.LawState, Any, Value, Mask, Mask, Mask, Mask]
 """What the robust laws' outer-loop corrections need (:mod:`dpf_control.core.law.robust`):
 ``(state, gains, dt, hold, restart, integral, dob)``. ``hold``: no observer or integral update
 (torques at the limit last step, invalid input); ``restart``: the distance observer restarts at
 the measurement (the segment changed, or ``follow`` was not the regime last step);
 ``integral``, ``dob``: the parts of the law in use (``False``, ``True`` or per-robot masks).
-A plain tuple, as the results below: the scalar step makes them on every call, and a
-NamedTuple costs far more to make than a tuple.
+A plain tuple (as the results below): its parts are the law's state and constants, which
+the bundles above do not name.
 """
 
 
@@ -153,26 +196,24 @@ def heading_command(k: Any, tx: Value, ty: Value, h: Value, phi: Value, w: Value
     return -k.k_heading_d * w - k.k_heading_p * wrap_angle(phi - phi_d)
 
 
-def follow_accelerations(
-        k: Any, ops: Any, follow: Mask, any_follow: bool, any_align: bool,
-        ju: tuple[Value, Value, Value, Value], a0: tuple[Value, Value], vx: Value, vy: Value,
-        phi: Value, v: Value, w: Value, align: Value,
-        proj: tuple[Value, Value, Value, Value, Value, Value], v_d: Value,
-        plan: tuple[Value, Value] | None, stopping: Mask, remaining: Value,
-        law: LawInputs | None, det_tol: float | None
-        ) -> tuple[Value, Value, Value, Value, Value]:
+def follow_accelerations(k: Any, ops: Any, *, regimes: Regimes, point: tuple[Any, ...],
+                         motion: Motion, frame: PathFrame, speed: SpeedTarget,
+                         law: LawInputs | None = None, det_tol: float | None = None
+                         ) -> tuple[Value, Value, Value, Value, Value]:
     """``(u_0, u_1, det, h_1', v_ref)``: the wheel accelerations of path following in the
     regime ``follow`` (per robot), the determinant of the decoupling matrix in use, and the
     speed reference (``v_d``, or the speed plan where lower).
 
-    ``proj = (h, k, t_x, t_y, n_x, n_y)``: signed distance, curvature, tangent and left normal
-    at the projection of ``P_l``; ``ju``, ``a0``, ``(vx, vy)``: ``Ju``, ``a0`` and ``P_l'`` of
-    :func:`~dpf_control.core.law.decoupling.reference_point`; ``plan``: ``(v_lim, u)`` of the
-    speed plan here, or None; ``law``: the robust law's inputs, or None for the paper's law.
-    ``any_follow``/``any_align``: whether any robot is in that regime (only those are computed).
-    ``det_tol``: as :func:`~dpf_control.core.law.decoupling.solve2_terms` (a float raises
+    ``point``: ``P_l`` and its derivatives, ``(x_l, y_l, vx, vy, Ju, a0)`` of
+    :func:`~dpf_control.core.law.decoupling.reference_point`; ``law``: the robust law's
+    inputs, or None for the paper's law; ``det_tol``: as
+    :func:`~dpf_control.core.law.decoupling.solve2_terms` (a float raises
     :class:`~dpf_control.core.law.decoupling.SingularError`)."""
-    h, kappa, tx, ty, nx, ny = proj
+    follow, any_follow, any_align = regimes
+    _, _, vx, vy, ju, a0 = point
+    phi, v, w, align = motion
+    v_d, plan, stopping, remaining = speed
+    h, kappa, tx, ty, nx, ny = frame
     sign, hr = k.direction, k.half_r
     h_dot = nx * vx + ny * vy
     v_ref: Value = v_d

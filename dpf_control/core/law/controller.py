@@ -73,6 +73,10 @@ from typing import Any, NamedTuple
 
 from dpf_control.core.law import robust
 from dpf_control.core.law.control_step import (
+    Motion,
+    PathFrame,
+    Regimes,
+    SpeedTarget,
     desired_speed,
     follow_accelerations,
     follow_regime,
@@ -95,6 +99,8 @@ ReferencePoint = tuple[Any, ...]
 
 _FOLLOW, _ALIGN, _TRACKING = Regime.FOLLOW, Regime.ALIGN, Regime.TRACKING
 # (a module global is read far faster than an enumeration's member: the step uses these)
+_FOLLOWING, _ALIGNING = Regimes(True, True, False), Regimes(False, False, True)
+_new = tuple.__new__
 
 MODES = ('path_following', 'trajectory_tracking')
 VELOCITY_MODES = ('regulated_pure_pursuit', 'stanley', 'mppi')
@@ -153,7 +159,8 @@ class ControllerConfig:
                                               'path (m)', 0.0, 10.0, open_low=True)
     relocate_distance: float = spec_field(1.0, 'a jump of base_link by more than this between '
                                           'two odometry messages re-acquires the path where '
-                                          'the robot is (m)', 0.0, 1e6, open_low=True)
+                                          'the robot is (m; .inf: never)', 0.0, math.inf,
+                                          open_low=True)
     velocity: VelocityParams = field(default_factory=VelocityParams)
     law: LawConfig = field(default_factory=LawConfig)
 
@@ -474,14 +481,14 @@ class Controller:
         if self._robust:
             self.law_state.tau = (tau_r, tau_l)
             self._held = saturated
-        return ControlOutput(tau_r, tau_l, segment, h1, h1_dot, speed_error, det, self.regime,
-                             finished, saturated, x_ref, y_ref)
+        return _new(ControlOutput, (tau_r, tau_l, segment, h1, h1_dot, speed_error, det,
+                                    self.regime, finished, saturated, x_ref, y_ref))
 
     def _follow(self, kin: ReferencePoint, phi: float, cs: float, sn: float, v: float, w: float,
                 v_d: float, dt: float) -> ControlOutput:
         k, path = self._loop, self.path
         assert path is not None
-        x_l, y_l, vx, vy, ju, a0 = kin
+        x_l, y_l = kin[0], kin[1]
         before = (self.segment, self.regime)
         self.segment, proj = path.locate(x_l, y_l, self.segment)
         tx, ty = proj.tangent
@@ -498,9 +505,13 @@ class Controller:
         if self._robust:
             law = (self.law_state, self._law, dt, self._held,
                    before != (self.segment, _FOLLOW), self._integral, self._dob)
+        # (tuple.__new__ makes a NamedTuple at a third of its own __new__'s cost)
         u0, u1, det, h_dot, v_ref = follow_accelerations(
-            k, FLOAT_OPS, follow, follow, not follow, ju, a0, vx, vy, phi, v, w, align,
-            (h, kappa, tx, ty, nx, ny), v_d, look, stopping, remaining, law, SOLVE_TOL)
+            k, FLOAT_OPS, regimes=_FOLLOWING if follow else _ALIGNING, point=kin,
+            motion=_new(Motion, (phi, v, w, align)),
+            frame=_new(PathFrame, (h, kappa, tx, ty, nx, ny)),
+            speed=_new(SpeedTarget, (v_d, look, stopping, remaining)), law=law,
+            det_tol=SOLVE_TOL)
         finished = stopping and abs(remaining) < 0.01 and abs(v) < 0.01
         return self._finish(u0, u1, v, w, self.segment, h, h_dot, v_ref - v, det, finished)
 

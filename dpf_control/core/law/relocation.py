@@ -15,11 +15,10 @@ import math
 class RelocationWatch:
     """The last position seen, and a reason waiting for the next step (a mode switch)."""
 
-    __slots__ = ('last_position', 'pending')
+    __slots__ = ('_x', '_y', 'pending')
 
     def __init__(self) -> None:
-        self.last_position: tuple[float, float] | None = None
-        """base_link ``(x, y)`` at the last step."""
+        self._x = self._y = math.nan    # base_link at the last step (NaN: none yet)
         self.pending: str | None = None
         """A reason to re-acquire at the next step whatever the motion (a mode switch)."""
 
@@ -31,16 +30,14 @@ class RelocationWatch:
         reason = self.pending
         if t_last is not None and t < t_last:
             reason = f'time went back from {t_last:.6f} s to {t:.6f} s'
-        last = self.last_position
-        if last is not None:
-            jump = math.hypot(x_o - last[0], y_o - last[1])
-            if jump > distance:
-                reason = (f'the robot moved {jump:.3f} m between two steps (more than '
-                          f'relocate_distance {distance} m)')
-        self.last_position = (x_o, y_o)
+        dx, dy = x_o - self._x, y_o - self._y      # NaN without a last position
+        if dx * dx + dy * dy > distance * distance:
+            reason = (f'the robot moved {math.hypot(dx, dy):.3f} m between two steps (more '
+                      f'than relocate_distance {distance} m)')
+        self._x, self._y = x_o, y_o
         return reason
 
     def anchor(self, x_o: float, y_o: float) -> None:
         """The path was taken up at ``(x_o, y_o)``: nothing pending, motion counted from here."""
-        self.last_position = (x_o, y_o)
+        self._x, self._y = x_o, y_o
         self.pending = None
