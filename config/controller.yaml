@@ -104,7 +104,7 @@
     # grid spacing of the speed plan along the path (m); (0, 10]
     speed_plan_resolution: 0.05
     # a jump of base_link by more than this between two odometry messages re-acquires the
-    # path where the robot is (m; .inf: never); (0, .inf]
+    # path where the robot is (m); (0, 1000000]
     relocate_distance: 1.0
     # the frame paths must be given in
     frame_id: 'odom'

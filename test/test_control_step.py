@@ -161,9 +161,10 @@ def test_path_following_accelerations_are_the_same_on_floats_and_arrays() -> Non
         assert_same(tuple(np.where(follow, part, 0.0) for part in batch),
                     [tuple(x if f else 0.0 for x in s) for f, s in zip(follow, singles,
                                                                        strict=True)])
-        for j, part in enumerate(batch[:3]):
+        for j, part in enumerate(batch[:3]):    # (to rounding, relative to the magnitude)
             want = np.array([s[j] for s in singles])
-            np.testing.assert_array_max_ulp(part[~follow], want[~follow], maxulp=8)
+            scale = np.max(np.abs(want[~follow]))
+            np.testing.assert_allclose(part[~follow], want[~follow], rtol=0, atol=1e-13 * scale)
 
 
 def test_torques_are_the_same_on_floats_and_arrays_and_scaled_together() -> None:

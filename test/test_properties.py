@@ -295,8 +295,9 @@ state_value = st.one_of(st.floats(-30.0, 30.0), any_float)
                                     (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)], 1.0, 0.0)
 def test_controller_step_gives_bounded_finite_torques(which, mode, states, limit, big_l):
     path = CONTROL_PATHS[which]
-    # the states jump about at random: no re-acquisition (which the batch core leaves out)
-    config = ControllerConfig(mode=mode, torque_limit=limit, L=big_l, relocate_distance=1e300)
+    # the states jump about at random: no re-acquisition (which the batch core leaves out) but
+    # for the largest jumps (the comparison below skips those)
+    config = ControllerConfig(mode=mode, torque_limit=limit, L=big_l, relocate_distance=1e6)
     ctl = Controller(config)
     x0, y0, phi0 = states[0][:3]
     assume(all(map(math.isfinite, (x0, y0, phi0))))

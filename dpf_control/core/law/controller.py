@@ -159,8 +159,7 @@ class ControllerConfig:
                                               'path (m)', 0.0, 10.0, open_low=True)
     relocate_distance: float = spec_field(1.0, 'a jump of base_link by more than this between '
                                           'two odometry messages re-acquires the path where '
-                                          'the robot is (m; .inf: never)', 0.0, math.inf,
-                                          open_low=True)
+                                          'the robot is (m)', 0.0, 1e6, open_low=True)
     velocity: VelocityParams = field(default_factory=VelocityParams)
     law: LawConfig = field(default_factory=LawConfig)
 
