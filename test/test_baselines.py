@@ -14,9 +14,10 @@ import pytest
 from dpf_control.analysis.metrics import compute_metrics
 from dpf_control.core.law.batch_controller import BatchController
 from dpf_control.core.law.controller import Controller, ControllerConfig
+from dpf_control.core.law.regime import Regime
 from dpf_control.core.loop import closed_loop
 from dpf_control.core.modes import make_controller, reconfigure, reference_lead
-from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
+from dpf_control.core.nodes.controller_params import DEFAULTS, config_from_values
 from dpf_control.core.paths.pathspec import parse_spec_text
 from dpf_control.core.peers.pure_pursuit import RegulatedPurePursuit
 from dpf_control.core.peers.stanley import Stanley
@@ -65,8 +66,8 @@ def test_follows_an_arc(mode: str, path) -> None:
 
 def test_pure_pursuit_rotates_in_place_when_facing_away() -> None:
     trace, m = run_case('regulated_pure_pursuit', LINE, (0.0, 0.0, math.pi))
-    assert trace.regime[1] == 'rotate'
-    turning = np.array([r == 'rotate' for r in trace.regime])
+    assert trace.regime[1] == Regime.ROTATE
+    turning = np.array([r == Regime.ROTATE for r in trace.regime])
     assert np.max(np.abs(trace.v[turning])) < 0.1          # turns on the spot
     assert trace.t[np.nonzero(turning)[0][-1]] < 3.0        # half a turn at about 1.8 rad/s
     assert m.end_reached
@@ -169,10 +170,10 @@ def test_modes_build_their_controllers_and_keep_the_interface() -> None:
     other = reconfigure(rpp, ControllerConfig(mode='stanley'))
     assert type(other) is Stanley and other.path is None
     out = other.step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
-    assert out.regime == 'idle' and (out.tau_r, out.tau_l) == (0.0, 0.0)
+    assert out.regime == Regime.IDLE and (out.tau_r, out.tau_l) == (0.0, 0.0)
     other.set_path(LINE, 0.0, 0.0, 0.0)
     bad = other.step(0.0, math.nan, 0.0, 0.0, 0.0, 0.0, 1.0)
-    assert bad.regime == 'invalid' and (bad.tau_r, bad.tau_l) == (0.0, 0.0)
+    assert bad.regime == Regime.INVALID and (bad.tau_r, bad.tau_l) == (0.0, 0.0)
 
 
 def test_batch_core_refuses_the_velocity_modes() -> None:
@@ -181,23 +182,24 @@ def test_batch_core_refuses_the_velocity_modes() -> None:
 
 
 def test_parameters_reach_the_laws_and_bad_values_are_refused() -> None:
-    values = {k: default for k, (default, _) in PARAMETERS.items()}
+    values = dict(DEFAULTS)
     values.update({'mode': 'stanley', 'stanley.k': 1.5, 'wheel_pi.bandwidth': 20.0})
     cfg = config_from_values(values)
     assert cfg.velocity.stanley.k == 1.5 and cfg.velocity.wheel_pi.bandwidth == 20.0
     assert config_from_values({**values, 'mode': 'path_following'}).velocity == cfg.velocity
-    for name, value, match in (('stanley.k', -1.0, 'positive'),
-                               ('rpp.lookahead_time', math.nan, 'finite'),
+    for name, value, match in (('stanley.k', -1.0, r'stanley: k must be in \(0, 1000\]'),
+                               ('rpp.lookahead_time', math.nan, 'lookahead_time must be in'),
                                ('rpp.allow_reversing', 'yes', 'true or false'),
                                ('rpp.allow_reversing', True, 'cannot both'),
-                               ('stanley.max_steer', 2.0, 'pi/2')):
+                               ('stanley.max_steer', 2.0, 'max_steer must be in'),
+                               ('stanley.max_steer', math.pi / 2, 'below pi/2')):
         with pytest.raises(ValueError, match=match):
             config_from_values({**values, name: value})
     assert VelocityParams().rpp.allow_reversing is False
 
 
 def test_pure_pursuit_reverses_where_nav2_allows_it() -> None:
-    values = {k: default for k, (default, _) in PARAMETERS.items()}
+    values = dict(DEFAULTS)
     values.update({'mode': 'regulated_pure_pursuit', 'rpp.allow_reversing': True,
                    'rpp.use_rotate_to_heading': False, 'L': -0.6})
     cfg = config_from_values(values)

@@ -40,6 +40,7 @@ import numpy as np
 from dpf_control.core.law import control_step, robust
 from dpf_control.core.law.controller import VELOCITY_MODES, ControllerConfig, speed_plan_for
 from dpf_control.core.law.decoupling import SOLVE_TOL, reference_point
+from dpf_control.core.law.regime import Regime
 from dpf_control.core.law.robust import ARRAY_OPS, LawState
 from dpf_control.core.paths.geometry import Arc, Line, wrap_angle
 from dpf_control.core.paths.path import LOCATE_WINDOW, GeometricPath
@@ -49,7 +50,6 @@ __all__ = [
     'ALIGN',
     'FOLLOW',
     'INVALID',
-    'REGIMES',
     'TRACKING',
     'BatchController',
     'BatchOutput',
@@ -58,9 +58,10 @@ __all__ = [
 Array = np.ndarray
 Column = float | np.ndarray
 
-REGIMES = ('follow', 'align', 'tracking', 'invalid')
-"""Regime names by code (``BatchOutput.regime``): as :class:`ControlOutput.regime`."""
-FOLLOW, ALIGN, TRACKING, INVALID = range(4)
+FOLLOW, ALIGN, TRACKING, INVALID = (int(r) for r in (Regime.FOLLOW, Regime.ALIGN,
+                                                     Regime.TRACKING, Regime.INVALID))
+"""The regimes a batch step reports (``BatchOutput.regime``): their codes are those of
+:class:`~dpf_control.core.law.regime.Regime`, as the scalar controller's and ``~/state``'s."""
 
 
 class _Projection(NamedTuple):
@@ -259,7 +260,7 @@ class BatchOutput(NamedTuple):
     h1_dot: np.ndarray
     speed_error: np.ndarray
     det_phi: np.ndarray
-    regime: np.ndarray      # int codes into REGIMES
+    regime: np.ndarray      # int codes of Regime
     finished: np.ndarray
     saturated: np.ndarray
     x_ref: np.ndarray
@@ -432,7 +433,7 @@ class BatchController:
     def _follow(self, valid: Array, kin: tuple[Array, ...], phi: Array, cs: Array, sn: Array,
                 v: Array, w: Array, v_d: Array) -> tuple[Array, Array, dict]:
         k, segs = self._loop, self._segs
-        x_l, y_l, vx_l, vy_l, ju, a0 = kin
+        x_l, y_l = kin[0], kin[1]
         seg, proj = segs.locate(x_l, y_l, self.segment)
         self.segment = np.where(valid, seg, self.segment)
         tx, ty, h, kappa = proj.tx, proj.ty, proj.distance, proj.curvature
@@ -451,9 +452,11 @@ class BatchController:
             law = (self.law_state, self.law_gains, self._law_dt, self._held | ~valid, restart,
                    self.law_integral, self.law_dob)
         u0, u1, det, h_dot, v_ref = control_step.follow_accelerations(
-            k, ARRAY_OPS, follow, bool(follow.any()), not bool(follow.all()), ju, a0, vx_l, vy_l,
-            phi, v, w, align, (h, kappa, tx, ty, proj.nx, proj.ny), v_d, plan, stopping,
-            remaining, law, None)
+            k, ARRAY_OPS,
+            regimes=control_step.Regimes(follow, bool(follow.any()), not bool(follow.all())),
+            point=kin, motion=control_step.Motion(phi, v, w, align),
+            frame=control_step.PathFrame(h, kappa, tx, ty, proj.nx, proj.ny),
+            speed=control_step.SpeedTarget(v_d, plan, stopping, remaining), law=law)
         finished = stopping & (np.abs(remaining) < 0.01) & (np.abs(v) < 0.01)
         extra = {'segment': seg, 'h1': h, 'h1_dot': h_dot, 'speed_error': v_ref - v,
                  'det': det, 'regime': np.where(follow, FOLLOW, ALIGN),

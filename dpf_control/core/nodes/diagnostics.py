@@ -32,81 +32,59 @@ The level is the worst of the rules that hold; the message lists every problem f
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any
 
-from dpf_control.core.param_spec import ParamSpec
+from dpf_control.core.law.controller import ControlOutput
+from dpf_control.core.law.regime import Regime
+from dpf_control.core.param_spec import ParamSpec, check_fields, defaults, field_specs, spec_field
 
 OK, WARN, ERROR = 0, 1, 2
 """Levels, as ``diagnostic_msgs/DiagnosticStatus`` numbers them."""
 
-NEAR_SINGULAR_REGIMES = ('align', 'singular')
+NEAR_SINGULAR_REGIMES = frozenset((Regime.ALIGN, Regime.SINGULAR))
 """Regimes the controller enters when its decoupling matrix nears (or is) singular."""
 
 
 @dataclass(frozen=True)
 class Thresholds:
-    """When a rule of the module docstring fires (defaults of the ``diagnostics.*`` params)."""
+    """When a rule of the module docstring fires (defaults of the ``diagnostics.*`` params).
 
-    det_warn: float = 1e-3
-    """``|det Phi|`` below this is near singular. For the LABMATE model the Type IV
-    determinant is ~4.5e-3 aligned with the path, ~1.6e-3 at the ``follow_enter_angle``
-    (70 deg) and ~7.8e-4 at the ``follow_exit_angle`` (80 deg)."""
-    saturation_warn: float = 0.25
-    """Fraction of saturated steps in a window above which it warns (0..1)."""
-    odom_timeout: float = 2.0
-    """Wall seconds without odometry after which it warns (> 0)."""
-    stuck_time: float = 5.0
-    """Seconds of odometry time without progress that make the robot stuck (> 0)."""
-    stuck_distance: float = 0.02
-    """Least motion (m) within ``stuck_time`` that counts as progress (> 0)."""
-    stuck_speed: float = 0.05
-    """Least ``|desired_speed|`` (m/s) that counts as a commanded motion (> 0)."""
+    ``det_warn``: ``|det Phi|`` below this is near singular; for the LABMATE model the Type IV
+    determinant is ~4.5e-3 aligned with the path, ~1.6e-3 at the ``follow_enter_angle`` (70
+    deg) and ~7.8e-4 at the ``follow_exit_angle`` (80 deg).
+    """
+
+    det_warn: float = spec_field(
+        1e-3, '|det Phi| below this warns: near singular (LABMATE: 4.5e-3 aligned, 1.6e-3 '
+              'at 70 deg, 7.8e-4 at 80 deg off the path)', 1e-12, 1.0)
+    saturation_warn: float = spec_field(
+        0.25, 'fraction of saturated steps in a report window above which it warns', 1e-6, 1.0)
+    odom_timeout: float = spec_field(
+        2.0, 'wall seconds without odometry after which it warns', 1e-3, 3600.0)
+    stuck_time: float = spec_field(
+        5.0, 'seconds (odometry time) without progress while a speed is commanded: error, '
+             'stuck', 1e-3, 3600.0)
+    stuck_distance: float = spec_field(
+        0.02, 'least motion (m) within stuck_time that counts as progress', 1e-6, 100.0)
+    stuck_speed: float = spec_field(
+        0.05, 'least |desired_speed| (m/s) that counts as a commanded motion', 1e-6, 100.0)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-                    math.isfinite(value) and value > 0.0):
-                raise ValueError(f'diagnostics.{f.name} must be a finite number > 0, '
-                                 f'got {value!r}')
-        if self.saturation_warn > 1.0:
-            raise ValueError(f'diagnostics.saturation_warn must be <= 1, got '
-                             f'{self.saturation_warn}')
+        check_fields(self, 'diagnostics.')
 
-
-THRESHOLD_DOCS = {
-    'det_warn': '|det Phi| below this warns: near singular (LABMATE: 4.5e-3 aligned, 1.6e-3 '
-                'at 70 deg, 7.8e-4 at 80 deg off the path)',
-    'saturation_warn': 'fraction of saturated steps in a report window above which it warns',
-    'odom_timeout': 'wall seconds without odometry after which it warns',
-    'stuck_time': 'seconds (odometry time) without progress while a speed is commanded: '
-                  'error, stuck',
-    'stuck_distance': 'least motion (m) within stuck_time that counts as progress',
-    'stuck_speed': 'least |desired_speed| (m/s) that counts as a commanded motion',
-}
-
-THRESHOLD_RANGES = {
-    'det_warn': (1e-12, 1.0),
-    'saturation_warn': (1e-6, 1.0),
-    'odom_timeout': (1e-3, 3600.0),
-    'stuck_time': (1e-3, 3600.0),
-    'stuck_distance': (1e-6, 100.0),
-    'stuck_speed': (1e-6, 100.0),
-}
-"""Ranges of the ``diagnostics.*`` parameters (all > 0, as :class:`Thresholds` requires)."""
 
 SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('diagnostics_period', 1.0, 'wall seconds between two /diagnostics reports; '
               '0 disables', 0.0, 3600.0, read_only=True, section='--- diagnostics'),
-    *(ParamSpec(f'diagnostics.{f.name}', f.default, THRESHOLD_DOCS[f.name],
-                *THRESHOLD_RANGES[f.name], read_only=True) for f in fields(Thresholds)),
+    *field_specs(Thresholds(), 'diagnostics.', read_only=True),
 )
 """The node's diagnostics parameters (read-only: fixed when the node starts)."""
 
-PARAMETERS: dict[str, tuple[Any, str]] = {spec.name: (spec.default, spec.description)
-                                          for spec in SPECS}
-"""The node's diagnostics parameters: name -> (default, description)."""
+DEFAULTS = defaults(SPECS)
+"""``{name: default}`` of the diagnostics parameters."""
 
 
 def thresholds_from_values(values: dict[str, Any]) -> Thresholds:
@@ -135,7 +113,7 @@ class Window:
     is left out)."""
     refused_odometry: int = 0
 
-    def add(self, regime: str, det_phi: float, saturated: bool, det_warn: float) -> None:
+    def add(self, regime: Regime, det_phi: float, saturated: bool, det_warn: float) -> None:
         """Count one control step (kept lean: it runs in every control step)."""
         self.steps += 1
         if saturated:
@@ -200,7 +178,7 @@ def _g(value: float) -> str:
 
 def assess(window: Window, thresholds: Thresholds, *, has_path: bool, finished: bool,
            odom_age: float, stalled_for: float, torque_publishers: int,
-           regime: str = '', values: dict[str, float] | None = None) -> Status:
+           regime: Regime | None = None, values: dict[str, float] | None = None) -> Status:
     """The level, message and key-values of one report (rules in the module docstring).
 
     Args:
@@ -211,7 +189,7 @@ def assess(window: Window, thresholds: Thresholds, *, has_path: bool, finished: 
         odom_age: Wall seconds since the last odometry (inf: none yet).
         stalled_for: :attr:`ProgressWatch.stalled_for`.
         torque_publishers: Publishers on the controller's torque topic (itself included).
-        regime: The last step's regime.
+        regime: The last step's regime (``None``: no step yet).
         values: More numbers to report (the last step's ``h1``, ``speed_error`` ...).
     """
     errors: list[str] = []
@@ -242,7 +220,7 @@ def assess(window: Window, thresholds: Thresholds, *, has_path: bool, finished: 
     elif finished:
         level, message = OK, 'finished: at rest at the end of the path'
     elif window.steps:
-        level, message = OK, f'{regime or "running"}'
+        level, message = OK, 'running' if regime is None else regime.label
     else:
         level, message = OK, 'waiting'
     out = {
@@ -256,7 +234,47 @@ def assess(window: Window, thresholds: Thresholds, *, has_path: bool, finished: 
         'torque_publishers': str(torque_publishers),
         'has_path': str(has_path).lower(),
         'finished': str(finished).lower(),
-        'regime': regime,
+        'regime': '' if regime is None else regime.label,
         **{k: _g(v) for k, v in (values or {}).items()},
     }
     return Status(level, message, out)
+
+
+class Monitor:
+    """What a controller node keeps between two reports: the :class:`Window` of steps, the
+    :class:`ProgressWatch` (anew for each path) and the wall time of the last new state."""
+
+    def __init__(self, thresholds: Thresholds, clock: Callable[[], float] = time.monotonic
+                 ) -> None:
+        self.thresholds = thresholds
+        self.window = Window()
+        self.watch = ProgressWatch(thresholds.stuck_distance, thresholds.stuck_speed)
+        self._clock = clock
+        self._last_state = -math.inf
+        self._path: object = None
+
+    def new_state(self) -> None:
+        """Odometry with a new stamp arrived (re-sends of a waiting state do not count)."""
+        self._last_state = self._clock()
+
+    def step(self, out: ControlOutput, t: float, x: float, y: float, desired_speed: float,
+             path: object) -> None:
+        """Count a control step at odometry time ``t`` and base_link ``(x, y)`` on ``path``."""
+        if path is not self._path:    # a new path: progress anew
+            self._path = path
+            self.watch.reset()
+        self.window.add(out.regime, out.det_phi, out.saturated, self.thresholds.det_warn)
+        self.watch.update(t, x, y, desired_speed, out.finished)
+
+    def status(self, last: ControlOutput | None, *, has_path: bool, torque_publishers: int,
+               values: dict[str, float]) -> Status:
+        """The report on the window (:func:`assess`); ``last``: the last step, if any."""
+        numbers = {} if last is None else {
+            'segment': float(last.segment), 'h1': last.h1, 'speed_error': last.speed_error,
+            'det_phi': last.det_phi}
+        return assess(self.window, self.thresholds, has_path=has_path,
+                      finished=bool(last and last.finished),
+                      odom_age=self._clock() - self._last_state,
+                      stalled_for=self.watch.stalled_for, torque_publishers=torque_publishers,
+                      regime=None if last is None else last.regime,
+                      values={**numbers, **values})
