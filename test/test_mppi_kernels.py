@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.law.regime import Regime
 from dpf_control.core.loop import closed_loop
 from dpf_control.core.paths.pathspec import parse_spec_text
 from dpf_control.core.peers import mppi as mppi_module
@@ -213,7 +214,7 @@ def test_closed_loop_runs_are_the_same_with_and_without_numba(
         _same(np.asarray(getattr(plain, name)), np.asarray(getattr(fast, name)))
     assert list(plain.regime) == list(fast.regime)
     if case == 'to the goal':
-        assert 'goal' in set(plain.regime) and plain.finished[-1]
+        assert Regime.GOAL in set(plain.regime) and plain.finished[-1]
     assert np.ptp(plain.x) > 0.5                                # it drove
 
 
