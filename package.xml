@@ -36,6 +36,11 @@
   <exec_depend>python3-mujoco-pip</exec_depend>
   <!-- MPPI's compiled kernels (the numpy path runs without it) -->
   <exec_depend>python3-numba</exec_depend>
+  <!-- studies in chunks: a Dask cluster, chunk files, progress bars -->
+  <exec_depend>python3-dask</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
+  <exec_depend>python3-pyarrow</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-mcap-ros2-support-pip</test_depend>

@@ -14,8 +14,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 OWN = {'dpf_control', 'dpf_sim', 'bench', 'test', *(f.stem for f in (ROOT / 'test').glob('*.py'))}
-OPTIONAL = {'pyarrow'}
-"""Imported only by an optional feature that says what to install (``dpf_sweep --parquet``)."""
+OPTIONAL: set[str] = set()
+"""Imported only by an optional feature that says what to install (none now)."""
 
 ROSDEP_KEYS = {
     'rclpy': 'rclpy',
@@ -43,6 +43,9 @@ ROSDEP_KEYS = {
     'mujoco': 'python3-mujoco-pip',
     'numba': 'python3-numba',
     'tqdm': 'python3-tqdm',
+    'dask': 'python3-dask',
+    'distributed': 'python3-distributed',
+    'pyarrow': 'python3-pyarrow',
     'pytest': 'python3-pytest',
     'hypothesis': 'python3-hypothesis',
 }

@@ -58,72 +58,85 @@ def test_interrupting_stops_the_pool_and_exits_130(running_sweep, how) -> None:
 
 def test_a_killed_worker_ends_the_sweep_with_an_error(running_sweep) -> None:
     """``multiprocessing.Pool`` would wait forever for the lost chunk."""
-    proc, workers, _ = running_sweep
+    proc, workers, out = running_sweep
     os.kill(workers[0], signal.SIGKILL)
     _, err = proc.communicate(timeout=DEADLINE)
     assert proc.returncode == 1, err
-    assert err.endswith('dpf_sweep: error: a worker process died (killed, or out of memory?); '
-                        'the sweep is incomplete\n'), err
+    assert err.splitlines()[-1] == (
+        'dpf_sweep: error: a worker process died (killed, or out of memory?); the sweep is '
+        f'incomplete: 0 of 200000 runs finished are kept in {out / "sweep.parts"}; --resume '
+        'continues the sweep'), err
     assert 'Traceback' not in err
     assert wait_for(lambda: not any(alive(pid) for pid in workers), DEADLINE)
 
 
-def test_workers_killed_while_one_is_idle_break_the_pool_without_a_hang() -> None:
-    """Both workers killed, one of them idle (``multiprocessing.Pool``'s idle worker holds its
-    task queue's lock: stopping that pool waited for the lock for ever): the results end with
-    :class:`WorkerDied` and the pool stops."""
-    import threading
-
-    from dpf_control.analysis import sweep
-    from dpf_control.core.paths.geometry import Line
-    from dpf_control.core.paths.path import GeometricPath
-
-    spec = sweep.SweepSpec(path=GeometricPath([Line((0.0, 0.0), (50.0, 0.0))]), duration=30.0)
-    table = sweep._complete(spec, {'k_p': [1.0] * 40})
-    bounds = [(i, i + 20) for i in range(0, 40, 20)]
-    pool, first = sweep._start_pool(2, spec, table, bounds[:1])    # one busy, one idle
-    outcome: list[BaseException | None] = []
-
-    def consume() -> None:
-        try:
-            list(sweep._pool_results(pool, first, iter(bounds[1:]), poll=0.05))
-            outcome.append(None)
-        except BaseException as err:
-            outcome.append(err)
-        finally:
-            sweep._stop_pool(pool, timeout=5.0)
-            outcome.append(None)
-
-    pids = [p.pid for p in pool._processes.values()]
-    assert len(pids) == 2
-    for pid in pids:
-        os.kill(pid, signal.SIGKILL)
-    thread = threading.Thread(target=consume, daemon=True)
-    thread.start()
-    thread.join(DEADLINE)
-    assert not thread.is_alive(), 'the pool did not stop'
-    assert isinstance(outcome[0], sweep.WorkerDied), outcome
-    assert not any(alive(pid) for pid in pids)
+def _sweep_command(out, *extra: str) -> list[str]:
+    return [sys.executable, '-m', 'dpf_control.tools.sweep', '--random', '100', '--range',
+            'heading_deg=-180:180', 'initial_speed=0:3', '--duration', '3', '--workers', '2',
+            '--chunk', '10', '--no-plot', '--out', str(out), *extra]
 
 
-def test_a_pool_broken_between_two_results_is_a_dead_worker() -> None:
-    """The workers killed after a task finished: the next submission finds the pool broken,
-    which is a :class:`WorkerDied` too (not the executor's own error)."""
-    from dpf_control.analysis import sweep
-    from dpf_control.core.paths.geometry import Line
-    from dpf_control.core.paths.path import GeometricPath
+def test_ctrl_c_keeps_the_finished_chunks_and_resume_runs_only_the_others(tmp_path) -> None:
+    """Stopped after a few chunks: what finished is on disk (one Parquet file per chunk);
+    ``--resume`` runs the other chunks only, and the table is the uninterrupted sweep's."""
+    import csv
 
-    spec = sweep.SweepSpec(path=GeometricPath([Line((0.0, 0.0), (5.0, 0.0))]), duration=0.1)
-    table = sweep._complete(spec, {'k_p': [1.0] * 2})
-    pool, first = sweep._start_pool(2, spec, table, [(0, 1)])
+    import pyarrow.parquet as pq
+
+    out = tmp_path / 'out'
+    parts = out / 'sweep.parts'
+    proc = subprocess.Popen(_sweep_command(out), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, process_group=0)
     try:
-        first[0].result(timeout=DEADLINE)
-        pids = [p.pid for p in pool._processes.values()]
-        for pid in pids:
-            os.kill(pid, signal.SIGKILL)
-        assert wait_for(lambda: pool._broken, DEADLINE)
-        results = sweep._pool_results(pool, first, iter([(1, 2)]), poll=0.05)
-        with pytest.raises(sweep.WorkerDied, match='a worker process died'):
-            list(results)
+        assert wait_for(lambda: len(list(parts.glob('*.parquet'))) >= 2, DEADLINE), \
+            proc.poll()
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=DEADLINE)
     finally:
-        sweep._stop_pool(pool, timeout=5.0)
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=DEADLINE)
+    assert proc.returncode == 130, err
+    assert 'Traceback' not in err, err
+    kept = {p.name: p.stat().st_mtime_ns for p in parts.glob('*.parquet')}
+    runs_kept = sum(pq.read_metadata(parts / name).num_rows for name in kept)
+    assert len(kept) >= 2 and runs_kept == 10 * len(kept) < 100
+    assert f'{runs_kept} of 100 runs finished are kept in {parts}' in err, err
+
+    with pytest.raises(subprocess.CalledProcessError):    # the interrupted sweep is not lost
+        subprocess.run(_sweep_command(out, '--quiet'), check=True, capture_output=True,
+                       timeout=DEADLINE)
+    assert {p.name: p.stat().st_mtime_ns for p in parts.glob('*.parquet')} == kept
+
+    done = subprocess.run(_sweep_command(out, '--resume'), capture_output=True, text=True,
+                          timeout=3 * DEADLINE)
+    assert done.returncode == 0, done.stderr
+    assert f'{runs_kept} of 100 runs taken from the interrupted sweep' in done.stderr
+    assert not parts.exists()
+
+    fresh = subprocess.run(_sweep_command(tmp_path / 'fresh', '--quiet'),
+                           capture_output=True, text=True, timeout=3 * DEADLINE)
+    assert fresh.returncode == 0, fresh.stderr
+
+    def rows(folder):
+        with open(folder / 'sweep.csv', newline='', encoding='utf-8') as f:
+            return list(csv.reader(f))
+
+    resumed = rows(out)
+    assert [int(r[0]) for r in resumed[1:]] == list(range(100))    # each run once, in order
+    assert resumed == rows(tmp_path / 'fresh')
+
+
+def test_resume_of_another_sweep_or_of_nothing_is_refused(tmp_path) -> None:
+    from dpf_control.tools.sweep import main
+
+    out = tmp_path / 'out'
+    argv = ['--random', '4', '--range', 'k_p=1:2', '--duration', '0.5', '--workers', '1',
+            '--chunk', '2', '--no-plot', '--quiet', '--out', str(out)]
+    with pytest.raises(SystemExit) as stop:
+        main([*argv, '--resume'])
+    assert stop.value.code == 2
+    assert main(argv) == 0
+    with pytest.raises(SystemExit) as stop:                 # finished: nothing to resume
+        main([*argv, '--resume'])
+    assert stop.value.code == 2

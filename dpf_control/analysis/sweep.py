@@ -42,9 +42,11 @@ runs (the table of a million runs is already about 200 MB in memory and on disk)
 :data:`STEPS_PER_SECOND` a worker manages). :func:`estimate_seconds` says how long a sweep
 will take.
 
-Interrupting :func:`run_sweep` (``KeyboardInterrupt``, also what ``dpf_sweep`` makes of SIGTERM)
-terminates its worker processes at once; the workers ignore Ctrl-C themselves (the parent stops
-them), and a worker that dies (killed, out of memory) is a :class:`WorkerDied`, not a hang.
+Where the chunks run is :mod:`dpf_control.analysis.executor`'s business (local processes or a
+Dask cluster); with a :class:`~dpf_control.analysis.chunk_store.ChunkStore` each finished chunk
+is on disk at once, so an interrupted sweep (Ctrl-C, SIGTERM, a dead worker) keeps what
+finished and resumes without redoing it. Interrupting :func:`run_sweep` stops the local workers
+at once; a local worker that dies (killed, out of memory) is a :class:`WorkerDied`, not a hang.
 
 No printing and no argv here: :mod:`dpf_control.tools.sweep` is the command line.
 """
@@ -55,13 +57,22 @@ import csv
 import itertools
 import math
 import os
-import signal
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dpf_control.analysis.chunk_store import digest
+from dpf_control.analysis.executor import (
+    Chunk,
+    Executor,
+    LocalExecutor,
+    Progress,
+    WorkerDied,
+    chunk_bounds,
+    run_chunks,
+)
 from dpf_control.analysis.scenario import CONTROL_PERIOD_RANGE, MAX_STEPS
 from dpf_control.core.law.controller import ControllerConfig
 from dpf_control.core.law.robust import LAWS
@@ -71,7 +82,7 @@ from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions
 
 if TYPE_CHECKING:
-    from concurrent.futures import Future
+    from dpf_control.analysis.chunk_store import ChunkStore
 
 __all__ = [
     'METRICS',
@@ -133,10 +144,6 @@ on the machine at hand."""
 
 class SweepError(ValueError):
     """A sweep that cannot be built or run: unknown parameter, bad value, bad range."""
-
-
-class WorkerDied(RuntimeError):
-    """A worker process of :func:`run_sweep` died; the sweep is incomplete."""
 
 
 @dataclass(frozen=True)
@@ -331,107 +338,6 @@ def _settings(spec: SweepSpec, builder: _Builder, row: Mapping[str, float], inde
             'noise': noise if noise.enabled else None}
 
 
-_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
-_WORK: tuple[SweepSpec, dict[str, np.ndarray]] | None = None
-"""A worker's sweep: the spec and the whole completed table (given once, at its start)."""
-
-
-def _init_worker(spec: SweepSpec, table: dict[str, np.ndarray]) -> None:
-    """Workers leave Ctrl-C to the parent (which terminates them) and die on SIGTERM.
-
-    They start with both signals blocked (see :func:`_start_pool`), so none arrives before
-    this. The table comes with the process (inherited when forked), so tasks are index pairs.
-    """
-    global _WORK
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    if hasattr(signal, 'pthread_sigmask'):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
-    _WORK = (spec, table)
-
-
-def _run_slice(bounds: tuple[int, int]) -> dict[str, np.ndarray]:
-    """A worker's task: the runs ``start .. stop`` of its table."""
-    assert _WORK is not None
-    spec, table = _WORK
-    start, stop = bounds
-    return _run_chunk((spec, {k: v[start:stop] for k, v in table.items()}, start))
-
-
-def _start_pool(workers: int, spec: SweepSpec, table: dict[str, np.ndarray],
-                first: Sequence[tuple[int, int]]) -> tuple[Any, list[Future[Any]]]:
-    """A ``ProcessPoolExecutor`` of ``workers`` forked processes and the futures of the
-    ``first`` tasks, submitted (which forks every worker) with SIGINT and SIGTERM held back.
-
-    A Ctrl-C while the pool starts would otherwise interrupt its start (leaving workers nobody
-    stops) or reach a worker before it ignores Ctrl-C. Held back, the signal is raised in the
-    caller once the pool exists (``KeyboardInterrupt``), and the workers never see it. The
-    executor, unlike ``multiprocessing.Pool``, notices a worker that dies (the pool is broken)
-    and holds no lock a dead worker could take with it, so stopping it cannot hang.
-    """
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    context = multiprocessing.get_context('fork' if os.name == 'posix' else 'spawn')
-    posix = hasattr(signal, 'pthread_sigmask')
-    held = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS) if posix else None
-    try:
-        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
-                                   initargs=(spec, table))
-        return pool, [pool.submit(_run_slice, task) for task in first]
-    finally:
-        if held is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, held)
-
-
-_DIED = 'a worker process died (killed, or out of memory?); the sweep is incomplete'
-
-
-def _pool_results(pool: Any, pending: Sequence[Future[Any]], todo: Iterator[tuple[int, int]],
-                  poll: float = 0.5) -> Iterator[dict[str, np.ndarray]]:
-    """The results of the ``pending`` tasks and then of ``todo``'s, in order, one new task
-    submitted per result (few tasks in flight keep stopping quick).
-
-    A worker that died (killed, out of memory) breaks the pool: :class:`WorkerDied`.
-    """
-    from collections import deque
-    from concurrent.futures import TimeoutError as FutureTimeout
-    from concurrent.futures.process import BrokenProcessPool
-
-    queue = deque(pending)
-    while queue:
-        future = queue.popleft()
-        while True:
-            try:
-                part = future.result(timeout=poll)   # a timeout lets Ctrl-C through
-                break
-            except FutureTimeout:
-                continue
-            except BrokenProcessPool:
-                raise WorkerDied(_DIED) from None
-        for task in itertools.islice(todo, 1):
-            try:     # a worker may have died since the last result: the pool is broken
-                queue.append(pool.submit(_run_slice, task))
-            except BrokenProcessPool:
-                raise WorkerDied(_DIED) from None
-        yield part
-
-
-def _stop_pool(pool: Any, timeout: float = 10.0) -> None:
-    """Stop the pool now: queued tasks cancelled, the workers terminated (SIGTERM, which
-    they die on; SIGKILL after ``timeout``), then joined."""
-    processes = list(getattr(pool, '_processes', {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        process.terminate()
-    for process in processes:
-        process.join(timeout)
-        if process.is_alive():
-            process.kill()
-            process.join(timeout)
-    pool.shutdown(wait=True)
-
-
 def _run_chunk(job: tuple[SweepSpec, dict[str, np.ndarray], int]) -> dict[str, np.ndarray]:
     """Simulate the runs ``start .. start + len`` of a completed table (a worker's task)."""
     spec, table, start = job
@@ -453,12 +359,19 @@ def _run_chunk(job: tuple[SweepSpec, dict[str, np.ndarray], int]) -> dict[str, n
 
 
 def run_sweep(spec: SweepSpec, runs: Mapping[str, Sequence[float] | np.ndarray], *,
-              workers: int = 1, chunk: int = 1000,
-              progress: Callable[[int, int], None] | None = None) -> dict[str, np.ndarray]:
+              workers: int = 1, chunk: int = 1000, executor: Executor | None = None,
+              store: ChunkStore | None = None, progress: Progress | None = None
+              ) -> dict[str, np.ndarray]:
     """Simulate every run; returns the table: ``run`` (index), the parameters, the metrics.
 
-    ``workers`` > 1 runs chunks of at most ``chunk`` runs in that many processes (forked).
-    ``progress(done, total)`` is called after each chunk.
+    The runs go in chunks of at most ``chunk`` to ``executor`` (default: a
+    :class:`~dpf_control.analysis.executor.LocalExecutor` of ``workers`` processes), fewer per
+    chunk when there are fewer than two chunks per worker. With ``store``
+    (:class:`~dpf_control.analysis.chunk_store.ChunkStore`) each finished chunk is written to
+    disk as it arrives; a store that holds this sweep already (interrupted) is resumed: its
+    chunks are cut again as they were, and those finished are read back, not run.
+    ``progress(runs_done, runs_total, chunks_done, chunks_total)`` is called before the first
+    chunk (with what the store holds) and after each.
     """
     if workers < 1 or chunk < 1:
         raise SweepError(f'workers and chunk must be >= 1, got {workers}, {chunk}')
@@ -466,35 +379,36 @@ def run_sweep(spec: SweepSpec, runs: Mapping[str, Sequence[float] | np.ndarray],
     n = len(table['x'])
     check_size(n, spec.steps)
     _Builder(spec).config({k: float(v[0]) for k, v in table.items()}, 0)  # fail early
-    if workers > 1:
-        chunk = min(chunk, -(-n // workers))       # keep every worker busy
-    bounds = [(i, min(i + chunk, n)) for i in range(0, n, chunk)]
-    parts: list[dict[str, np.ndarray]] = []
-    pool = None
+    own = executor is None
+    run_on = LocalExecutor(workers) if executor is None else executor
     try:
-        if workers == 1 or len(bounds) == 1:
-            results: Iterator[dict[str, np.ndarray]] = (
-                _run_chunk((spec, {k: v[a:b] for k, v in table.items()}, a)) for a, b in bounds)
+        if store is not None and store.exists():
+            info = store.resume(STORE_KIND, digest(spec, table))
+            bounds = [(int(a), int(b)) for a, b in info['bounds']]
         else:
-            count = min(workers, len(bounds))
-            todo = iter(bounds)
-            pool, first = _start_pool(count, spec, table, list(itertools.islice(todo, 2 * count)))
-            results = _pool_results(pool, first, todo)
-        for (_, stop), part in zip(bounds, results, strict=True):
-            parts.append(part)
-            if progress is not None:
-                progress(stop, n)
-    except BaseException:
-        if pool is not None:
-            _stop_pool(pool)
-        raise
-    if pool is not None:
-        pool.shutdown(wait=True)
+            bounds = chunk_bounds(n, chunk, run_on.slots)
+            if store is not None:
+                store.start(STORE_KIND, digest(spec, table), [_key(a, b) for a, b in bounds],
+                            {'bounds': bounds, 'runs': n})
+        chunks = [Chunk(_key(a, b), _run_chunk, ((spec, {k: v[a:b] for k, v in table.items()},
+                                                  a),), b - a) for a, b in bounds]
+        parts = run_chunks(run_on, chunks, store=store, progress=progress)
+    finally:
+        if own:
+            run_on.close()
     out: dict[str, np.ndarray] = {'run': np.arange(n)}
     out.update(table)
     for name in METRICS:
         out[name] = np.concatenate([p[name] for p in parts])
     return out
+
+
+STORE_KIND = 'dpf_sweep'
+"""What a sweep's :class:`~dpf_control.analysis.chunk_store.ChunkStore` says it holds."""
+
+
+def _key(start: int, stop: int) -> str:
+    return f'runs-{start}-{stop}'
 
 
 # --- writing ------------------------------------------------------------------------------------

@@ -22,6 +22,7 @@ import sys
 import threading
 import traceback
 from collections.abc import Callable, Iterator, Sequence
+from typing import Any, TextIO
 
 ROS_ARGS = '--ros-args'
 
@@ -112,3 +113,44 @@ def run_tool(prog: str, body: Callable[[], int], *, debug: bool = False) -> int:
         message = str(err) or type(err).__name__
         print(f'{prog}: error: {message}', file=sys.stderr)
         return 1
+
+
+class ChunkProgress:
+    """The ``progress(runs_done, runs_total, chunks_done, chunks_total)`` callback of
+    :func:`dpf_control.analysis.executor.run_chunks`: a tqdm bar on a terminal (runs, runs/s,
+    ETA; the chunks after it), nothing when ``stream`` is not a terminal or ``show`` is false.
+
+    It remembers the first counts (what a resumed study took from disk) and the last ones
+    (what is done, for the message of an interrupted study), shown or not.
+    """
+
+    def __init__(self, stream: TextIO | None = None, show: bool = True) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.show = show and self.stream.isatty()
+        self.first: tuple[int, int, int, int] | None = None
+        self.last = (0, 0, 0, 0)
+        self._bar: Any = None
+
+    def __call__(self, runs_done: int, runs_total: int, chunks_done: int,
+                 chunks_total: int) -> None:
+        counts = (runs_done, runs_total, chunks_done, chunks_total)
+        if self.first is None:
+            self.first = counts
+        self.last = counts
+        if not self.show:
+            return
+        if self._bar is None:
+            from tqdm import tqdm
+
+            tqdm.monitor_interval = 0      # no monitor thread: local workers are forked
+            self._bar = tqdm(total=runs_total, initial=runs_done, unit='run',
+                             file=self.stream, dynamic_ncols=True, mininterval=0.5)
+        else:
+            self._bar.update(runs_done - self._bar.n)
+        self._bar.set_postfix_str(f'chunks {chunks_done}/{chunks_total}')
+
+    def close(self) -> None:
+        """End the bar's line (call it when the study ends, however it ends)."""
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None

@@ -29,7 +29,6 @@ import math
 import os
 import sys
 import time
-from typing import TextIO
 
 from dpf_control.core import validate
 from dpf_control.core.errors import PathError
@@ -74,6 +73,17 @@ def bounded(kind: type, low: float | None, high: float | None, unit: str = '',
         return value
     convert.__name__ = kind.__name__
     return convert
+def scheduler_address(text: str) -> str:
+    """An argparse ``type``: ``tcp://HOST:PORT`` (:func:`dpf_control.analysis.executor.
+    check_address`)."""
+    from dpf_control.analysis.executor import check_address
+
+    try:
+        return check_address(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
 def _value(name: str, text: str, what: str) -> float:
     """A number; for ``law`` also a law's name (its index in ``robust.LAWS``)."""
     if name == 'law':
@@ -148,14 +158,15 @@ def build_parser() -> argparse.ArgumentParser:
                        f'20; arc 5 90" (default: the paper\'s circle "{DEFAULT_PATH}")')
     where.add_argument('--path-file', metavar='FILE', help='path file (YAML or spec text)')
     runs = parser.add_mutually_exclusive_group()
-    runs.add_argument('--grid', nargs='+', type=parse_axis, default=[], metavar='AXIS',
+    runs.add_argument('--grid', nargs='+', action='extend', type=parse_axis, default=[],
+                      metavar='AXIS',
                       help='grid axes NAME=START:STOP:STEP (stop included) or NAME=V1,V2,..')
     runs.add_argument('--random', type=bounded(int, 1, MAX_RUNS), metavar='N',
                       help='N runs sampled uniformly in the --range ranges')
-    parser.add_argument('--range', nargs='+', type=parse_range, default=[], dest='ranges',
-                        metavar='RANGE', help='NAME=LOW:HIGH for --random')
-    parser.add_argument('--set', nargs='+', type=parse_value, default=[], dest='fixed',
-                        metavar='NAME=VALUE', help='fixed parameter values')
+    parser.add_argument('--range', nargs='+', action='extend', type=parse_range, default=[],
+                        dest='ranges', metavar='RANGE', help='NAME=LOW:HIGH for --random')
+    parser.add_argument('--set', nargs='+', action='extend', type=parse_value, default=[],
+                        dest='fixed', metavar='NAME=VALUE', help='fixed parameter values')
     parser.add_argument('--place', choices=('base', 'reference'), default='base',
                         help='x, y place base_link (default) or the reference point P_l')
     parser.add_argument('--mode', choices=MODES, default='path_following')
@@ -172,43 +183,28 @@ def build_parser() -> argparse.ArgumentParser:
                         help='and has done so for at least this long at the end (s, 0)')
     parser.add_argument('--seed', type=bounded(int, 0, 2**32 - 1), default=0,
                         help='random sample and noise seed')
-    parser.add_argument('--workers', type=bounded(int, 1, MAX_WORKERS),
-                        default=min(2, os.cpu_count() or 1), help='processes (default: 2)')
+    where_runs = parser.add_mutually_exclusive_group()
+    where_runs.add_argument('--workers', type=bounded(int, 1, MAX_WORKERS),
+                            default=min(2, os.cpu_count() or 1),
+                            help='local processes (default: 2)')
+    where_runs.add_argument('--scheduler', type=scheduler_address, metavar='ADDRESS',
+                            help='run the chunks on the Dask cluster of this scheduler '
+                                 '(tcp://HOST:PORT; see the README, "Running on a cluster")')
     parser.add_argument('--chunk', type=bounded(int, 1, MAX_CHUNK), default=1000,
                         help='runs per batch (1000)')
-    parser.add_argument('--out', default='out/sweep', help='output folder (out/sweep)')
+    parser.add_argument('--out', default='out/sweep', help='output folder (out/sweep); '
+                        'finished chunks go to OUT/sweep.parts until the sweep is done')
+    parser.add_argument('--resume', action='store_true',
+                        help='continue the interrupted sweep in OUT (the same arguments; its '
+                             'finished chunks are not run again)')
     parser.add_argument('--parquet', action='store_true', help='also write sweep.parquet')
     plot = parser.add_mutually_exclusive_group()
     plot.add_argument('--plot', nargs=2, metavar=('X', 'Y'), help='heat map axes')
     plot.add_argument('--no-plot', action='store_true', help='write no figures')
     parser.add_argument('--quiet', action='store_true',
-                        help='no estimate and no progress on stderr')
+                        help='no estimate and no progress bar on stderr (the bar is shown on '
+                             'a terminal only)')
     return add_debug_flag(parser)
-
-
-class Progress:
-    """A one-line progress bar on a stream (``\\r`` updates on a terminal, else 10 % lines)."""
-
-    def __init__(self, stream: TextIO, width: int = 30) -> None:
-        self.stream, self.width = stream, width
-        self.start = time.perf_counter()
-        self.tty = stream.isatty()
-        self._shown = -1
-
-    def __call__(self, done: int, total: int) -> None:
-        tenth = 10 * done // max(total, 1)
-        if not self.tty and tenth == self._shown and done < total:
-            return
-        self._shown = tenth
-        filled = self.width * done // max(total, 1)
-        elapsed = time.perf_counter() - self.start
-        left = elapsed * (total - done) / done if 0 < done < total else 0.0
-        eta = f', {format_seconds(left)} left' if left > 0.0 else ''
-        line = (f'[{"#" * filled}{"." * (self.width - filled)}] {done}/{total} runs '
-                f'{elapsed:.1f} s{eta}')
-        end = '\n' if not self.tty or done >= total else ''
-        self.stream.write(('\r' if self.tty else '') + line + end)
-        self.stream.flush()
 
 
 def format_seconds(seconds: float) -> str:
@@ -242,7 +238,8 @@ def sweep_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int
         parser.error('--random needs at least one --range NAME=LOW:HIGH')
     swept = [name for name, _ in args.grid] + [name for name, _ in args.ranges]
     fixed = dict(args.fixed)
-    for names, what in ((swept, 'swept'), (list(fixed) + swept, 'given')):
+    given = [name for name, _ in args.fixed] + swept
+    for names, what in ((swept, 'swept'), (given, 'given')):
         repeated = sorted({n for n in names if names.count(n) > 1})
         if repeated:
             parser.error(f'parameter(s) {repeated} {what} more than once')
@@ -265,6 +262,14 @@ def sweep_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int
             import pyarrow  # noqa: F401
         except ImportError:
             parser.error('--parquet needs pyarrow, which is not installed')
+    from dpf_control.analysis.chunk_store import ChunkStore, StoreError
+
+    store = ChunkStore(os.path.join(args.out, 'sweep.parts'))
+    if store.exists() and not args.resume:
+        parser.error(f'{args.out} holds an interrupted sweep ({store.folder}): --resume '
+                     'continues it (with the same arguments); remove that folder to start again')
+    if args.resume and not store.exists():
+        parser.error(f'--resume: {args.out} holds no interrupted sweep ({store.folder})')
     try:
         path = (load_path_file(args.path_file) if args.path_file
                 else parse_spec_text(args.path or DEFAULT_PATH))
@@ -282,24 +287,17 @@ def sweep_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int
         for name, value in fixed.items():
             runs[name] = [value] * n
         os.makedirs(args.out, exist_ok=True)        # fail before the work, not after it
-        if not args.quiet:
-            estimate = sweep.estimate_seconds(n, steps, args.workers)
-            print(f'dpf_sweep: {n} runs x {steps} steps, about {format_seconds(estimate)} with '
-                  f'{args.workers} worker(s) on free cores (Ctrl-C stops)', file=sys.stderr)
-        progress = None if args.quiet else Progress(sys.stderr)
-        start = time.perf_counter()
-        table = sweep.run_sweep(spec, runs, workers=args.workers, chunk=args.chunk,
-                                progress=progress)
-        wall = time.perf_counter() - start
-    except (sweep.SweepError, PathError) as err:
+        table, wall, workers = run(args, spec, runs, store, n, steps)
+    except (sweep.SweepError, PathError, StoreError) as err:
         if isinstance(err, PathError) and isinstance(err.__cause__, OSError):
             raise                                   # an unreadable file: exit 1
-        parser.error(str(err))
+        parser.error(f'--resume: {err}' if isinstance(err, StoreError) else str(err))
     written = [os.path.join(args.out, 'sweep.csv')]
     sweep.write_csv(table, written[0])
     if args.parquet:
         written.append(os.path.join(args.out, 'sweep.parquet'))
         sweep.write_parquet(table, written[-1])
+    store.remove()                                  # the table holds every chunk now
     axes = args.plot or [name for name in swept if len(set(table[name].tolist())) > 1][:2]
     if axes and not args.no_plot:
         from dpf_control.analysis.sweep_plots import plot_sweep
@@ -309,10 +307,49 @@ def sweep_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int
     failed = int(table['failed'].sum())
     print(f'{n} runs of {args.duration:g} s at {args.period:g} s in {wall:.1f} s '
           f'({n / wall:.0f} runs/s, {n * (steps + 1) / wall / 1e6:.2f} M control steps/s, '
-          f'{args.workers} worker(s)); failed: {failed}')
+          f'{workers}); failed: {failed}')
     for name in written:
         print(name)
     return 0
+
+
+def run(args: argparse.Namespace, spec: object, runs: dict, store: object, n: int,
+        steps: int) -> tuple[dict, float, str]:
+    """Run the sweep on the executor the arguments name: the table, its wall time and where
+    it ran. An interruption or a dead worker says what is kept in the store."""
+    from dpf_control.analysis import sweep
+    from dpf_control.analysis.executor import WorkerDied, make_executor
+    from dpf_control.tools.cli import ChunkProgress, ToolError
+
+    executor = make_executor(args.scheduler, args.workers)   # ClusterError: exit 1
+    progress = ChunkProgress(sys.stderr, show=not args.quiet)
+    where = (f'{executor.slots} worker(s) of {args.scheduler}' if args.scheduler
+             else f'{args.workers} worker(s)')
+    try:
+        if not args.quiet:
+            estimate = sweep.estimate_seconds(n, steps, executor.slots)
+            print(f'dpf_sweep: {n} runs x {steps} steps, about {format_seconds(estimate)} with '
+                  f'{where}{"" if args.scheduler else " on free cores"} (Ctrl-C stops)',
+                  file=sys.stderr)
+        start = time.perf_counter()
+        table = sweep.run_sweep(spec, runs, chunk=args.chunk, executor=executor, store=store,
+                                progress=progress)
+        wall = time.perf_counter() - start
+    except (KeyboardInterrupt, WorkerDied) as err:
+        progress.close()
+        kept = (f'{progress.last[0]} of {n} runs finished are kept in {store.folder}; '
+                '--resume continues the sweep')
+        if isinstance(err, WorkerDied):
+            raise ToolError(f'{err}; the sweep is incomplete: {kept}') from err
+        print(f'dpf_sweep: stopped: {kept}', file=sys.stderr)
+        raise
+    finally:
+        progress.close()
+        executor.close()
+    if progress.first is not None and progress.first[0] > 0:
+        print(f'dpf_sweep: {progress.first[0]} of {n} runs taken from the interrupted sweep',
+              file=sys.stderr)
+    return table, wall, where
 
 
 if __name__ == '__main__':
