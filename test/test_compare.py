@@ -223,3 +223,53 @@ def test_cli_debug_shows_the_traceback_and_ros_args_are_accepted(tmp_path: FsPat
     assert 'Traceback' in err and err.rstrip().endswith(
         "dpf_compare: error: unknown famil(y/ies) ['nope']; known: " + str(
             sorted(f.stem for f in family_files())))
+
+
+def test_an_interrupted_comparison_keeps_its_chunks_and_resume_completes_it(
+        tmp_path: FsPath, capsys) -> None:
+    """Stopped after one chunk: that chunk is on disk; ``dpf_compare --resume`` (the same
+    arguments) takes it as it is (its rows, wall times included) and runs the others only."""
+    from dpf_control.analysis.chunk_store import ChunkStore
+    from dpf_control.analysis.executor import LocalExecutor
+
+    out = tmp_path / 'out'
+    argv = ['--families', 'tight_arcs', 'off_path', '--limit', '2', '--controllers', 'rpp',
+            'stanley', '--workers', '1', '--out', str(out), '--no-plots', '--quiet']
+    cases = load_cases(family_files(), ['tight_arcs', 'off_path'], 2)
+    controllers = load_controllers(None, ['rpp', 'stanley'])
+    store = ChunkStore(out / 'results.parts')
+
+    def stop_after_one(runs, total, done, count) -> None:
+        if done == 1:
+            raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+        run_all(cases, controllers, executor=LocalExecutor(1), store=store,
+                progress=stop_after_one, chunk=2)
+    (kept,) = store.finished()
+    kept_rows = store.read(kept)
+    assert len(kept_rows) == 2
+
+    with pytest.raises(SystemExit) as stop:             # not lost by a run without --resume
+        main(argv)
+    assert stop.value.code == 2
+    assert 'holds an interrupted comparison' in capsys.readouterr().err
+    assert main([*argv, '--resume']) == 0
+    assert '2 of 8 runs taken from the interrupted comparison' in capsys.readouterr().err
+    assert not store.folder.exists()
+    rows = read_csv(out / 'results.csv')
+    assert [(r['case'], r['controller']) for r in rows] == [
+        (c.name, ctl.name) for c in cases for ctl in controllers]
+    by_key = {(r['case'], r['controller']): r for r in rows}
+    for row in kept_rows:                                 # taken, not run again
+        assert by_key[(row['case'], row['controller'])]['wall_time'] == pytest.approx(
+            row['wall_time'], rel=1e-5)
+    fresh = run_all(cases, controllers, workers=1)
+    for got, want in zip(rows, fresh, strict=True):     # results.csv keeps 6 digits
+        for key, value in want.items():
+            if isinstance(value, float) and key != 'wall_time':
+                assert got[key] == pytest.approx(value, rel=1e-5, nan_ok=True), key
+            elif key != 'wall_time':
+                assert got[key] == value, key
+    with pytest.raises(SystemExit) as stop:
+        main([*argv, '--resume'])
+    assert stop.value.code == 2

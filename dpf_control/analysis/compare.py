@@ -9,7 +9,9 @@ Controllers are **named configuration overrides** of ``dpf_controller`` (``confi
 applied on top of each case's own ``controller`` section (so a new law is one line). Cases are the
 variants of the family files in ``config/benchmark`` (:mod:`dpf_control.analysis.benchmark`). Each
 (case, controller) pair is one :func:`~dpf_control.core.loop.closed_loop.run` (the scalar core; the
-velocity-level laws have no batch core), spread over worker processes.
+velocity-level laws have no batch core); the runs go in chunks to local worker processes or a Dask
+cluster (:mod:`dpf_control.analysis.executor`), finished chunks optionally to disk as they come
+(:mod:`dpf_control.analysis.chunk_store`: an interrupted comparison resumes).
 
 Metrics (:mod:`dpf_control.analysis.metrics`, tolerances 5 cm and 1 cm) are taken at the point each
 law puts on the path: ``P_l = P_o + (d + L) X`` for the dynamic laws and Stanley (its front point),
@@ -34,23 +36,35 @@ from __future__ import annotations
 
 import csv
 import math
-import multiprocessing as mp
 import os
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path as FsPath
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
 
+from dpf_control.analysis.chunk_store import digest
+from dpf_control.analysis.executor import (
+    Chunk,
+    Executor,
+    LocalExecutor,
+    PoolExecutor,
+    Progress,
+    chunk_bounds,
+    run_chunks,
+)
 from dpf_control.analysis.metrics import RunSeries, run_series, summarize
 from dpf_control.analysis.resources import config_file
 from dpf_control.analysis.scenario import Run, ScenarioError, load_runs
 from dpf_control.core.loop import closed_loop
 from dpf_control.core.modes import reference_lead
 from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
+
+if TYPE_CHECKING:
+    from dpf_control.analysis.chunk_store import ChunkStore
 
 STOP_ZONE = 2.0
 """Arc length before the path's end (m) from which the speed error is not counted."""
@@ -207,12 +221,29 @@ def run_one(task: tuple[Case, ControllerSpec]) -> dict[str, Any]:
     return row_of(case, controller, series, time.perf_counter() - t0)
 
 
+CHUNK = 4
+"""Runs per chunk (fewer when there are fewer than two chunks per worker)."""
+STORE_KIND = 'dpf_compare'
+"""What a comparison's :class:`~dpf_control.analysis.chunk_store.ChunkStore` says it holds."""
+
+
+def run_chunk(tasks: Sequence[tuple[Case, ControllerSpec]]) -> list[dict[str, Any]]:
+    """The rows of a few (case, controller) pairs (one chunk of :func:`run_all`)."""
+    return [run_one(task) for task in tasks]
+
+
 def run_all(cases: Sequence[Case], controllers: Sequence[ControllerSpec], *,
-            workers: int = 2, progress: Any = None, pool: Any = None) -> list[dict[str, Any]]:
+            workers: int = 2, progress: Progress | None = None, pool: Any = None,
+            executor: Executor | None = None, store: ChunkStore | None = None,
+            chunk: int = CHUNK) -> list[dict[str, Any]]:
     """Rows of every controller on every case, in (case, controller) order.
 
-    ``workers > 1`` uses that many processes (or the given ``pool``); ``progress(done,
-    total)`` is called per row.
+    The runs go in chunks of at most ``chunk`` to ``executor`` (default: a ``pool`` given, else
+    a :class:`~dpf_control.analysis.executor.LocalExecutor` of ``workers`` processes), longest
+    cases first. With ``store`` each finished chunk is written as it arrives, and a store that
+    holds this comparison (interrupted) is resumed: the finished chunks are read back, not run.
+    ``progress(runs_done, runs_total, chunks_done, chunks_total)`` as for
+    :func:`~dpf_control.analysis.executor.run_chunks`.
     """
     for case in cases:   # configuration errors before any simulation
         for controller in controllers:
@@ -220,21 +251,28 @@ def run_all(cases: Sequence[Case], controllers: Sequence[ControllerSpec], *,
     tasks = [(case, ctl) for case in cases for ctl in controllers]
     # longest first keeps the workers busy to the end
     order = sorted(range(len(tasks)), key=lambda i: -tasks[i][0].run.duration)
-    rows: list[dict[str, Any] | None] = [None] * len(tasks)
-    def collect(results: Any) -> None:
-        for done, (i, row) in enumerate(zip(order, results, strict=True), 1):
-            rows[i] = row
-            if progress:
-                progress(done, len(tasks))
-
     ordered = [tasks[i] for i in order]
-    if pool is not None:
-        collect(pool.imap(run_one, ordered, chunksize=2))
-    elif workers <= 1:
-        collect(map(run_one, ordered))
-    else:
-        with mp.get_context('spawn').Pool(workers) as own:
-            collect(own.imap(run_one, ordered, chunksize=2))
+    own = executor is None and pool is None
+    run_on: Executor = (executor if executor is not None else PoolExecutor(pool)
+                        if pool is not None else LocalExecutor(max(1, workers)))
+    try:
+        if store is not None and store.exists():
+            info = store.resume(STORE_KIND, digest(ordered))
+            bounds = [(int(a), int(b)) for a, b in info['bounds']]
+        else:
+            bounds = chunk_bounds(len(ordered), chunk, run_on.slots)
+            if store is not None:
+                store.start(STORE_KIND, digest(ordered), [f'runs-{a}-{b}' for a, b in bounds],
+                            {'bounds': bounds, 'runs': len(ordered)})
+        chunks = [Chunk(f'runs-{a}-{b}', run_chunk, (ordered[a:b],), b - a) for a, b in bounds]
+        results = run_chunks(run_on, chunks, store=store, progress=progress)
+    finally:
+        if own:
+            run_on.close()
+    rows: list[dict[str, Any] | None] = [None] * len(tasks)
+    for (start, _), part in zip(bounds, results, strict=True):
+        for j, row in enumerate(part):
+            rows[order[start + j]] = row
     return [r for r in rows if r is not None]
 
 
@@ -382,16 +420,28 @@ def run_benchmark(cases: Sequence[Case], controllers: Sequence[ControllerSpec], 
                   workers: int = 2, pool: Any = None, progress: Any = None, plots: bool = True,
                   trace_cases: Sequence[str] = (), prefix: str = '',
                   title: str = 'Path-following benchmark', level: int = 1,
+                  executor: Executor | None = None, store: ChunkStore | None = None,
                   ) -> tuple[list[dict[str, Any]], str]:
     """Run every controller on every case, write ``out/results.csv`` and the figures
     (``families.png``, one trace figure per ``trace_cases`` entry), and return the rows and
     the markdown report (figure links are ``prefix`` + file name). ``dpf_compare`` and the
-    demo's short benchmark both run this."""
+    demo's short benchmark both run this; ``executor``, ``pool``, ``store`` as for
+    :func:`run_all` (the store is removed once ``results.csv`` is written)."""
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
-    rows = run_all(cases, controllers, workers=workers, progress=progress, pool=pool)
+    own = executor is None and pool is None
+    run_on: Executor = (executor if executor is not None else PoolExecutor(pool)
+                        if pool is not None else LocalExecutor(max(1, workers)))
+    try:
+        rows = run_all(cases, controllers, progress=progress, executor=run_on, store=store)
+        used = run_on.slots
+    finally:
+        if own:
+            run_on.close()
     wall = time.monotonic() - t0
     write_csv(rows, out / 'results.csv')
+    if store is not None:
+        store.remove()
     figures: dict[str, str] = {}
     if plots:
         from dpf_control.analysis.compare_plots import plot_families
@@ -401,7 +451,6 @@ def run_benchmark(cases: Sequence[Case], controllers: Sequence[ControllerSpec], 
         plot_families(summarize_rows(rows), names, families, out / 'families.png')
         figures['Success and cross-track RMS per family'] = prefix + 'families.png'
         figures.update(trace_figures(cases, controllers, trace_cases, out, prefix))
-    used = getattr(pool, '_processes', None) or (workers if pool is None else 1)
     report = report_markdown(rows, controllers, wall=wall, workers=used, title=title,
                              figures=figures, level=level)
     return rows, report

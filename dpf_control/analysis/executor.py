@@ -61,8 +61,10 @@ MAX_LOCAL_WORKERS = 64
 """Most local worker processes (more than the machine's cores only adds start-up time)."""
 ADDRESS = re.compile(r'(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})')
 """A scheduler address, ``tcp://host:port`` (``tls://`` for a scheduler with TLS)."""
-CONNECT_TIMEOUT = 30.0
-"""Seconds to reach the scheduler and to wait for its first worker."""
+CONNECT_TIMEOUT = 10.0
+"""Seconds to reach the scheduler."""
+WORKERS_TIMEOUT = 60.0
+"""Seconds to wait for the scheduler's first worker."""
 
 OnResult = Callable[[int, Any], None]
 """``on_result(index, result)``: chunk ``index`` of the list given to ``run`` finished."""
@@ -286,7 +288,8 @@ class DaskExecutor:
     worker`` from the same environment).
     """
 
-    def __init__(self, address: str, *, timeout: float = CONNECT_TIMEOUT) -> None:
+    def __init__(self, address: str, *, timeout: float = CONNECT_TIMEOUT,
+                 workers_timeout: float = WORKERS_TIMEOUT) -> None:
         check_address(address)
         from distributed import Client
 
@@ -298,11 +301,11 @@ class DaskExecutor:
                                f'{str(err).splitlines()[0] if str(err) else type(err).__name__}'
                                ) from None
         try:
-            self.client.wait_for_workers(1, timeout=timeout)
+            self.client.wait_for_workers(1, timeout=workers_timeout)
         except (OSError, TimeoutError):
             self.client.close()
             raise ClusterError(f'the Dask scheduler at {address} has no workers (none joined '
-                               f'within {timeout:g} s; start them with: dask worker '
+                               f'within {workers_timeout:g} s; start them with: dask worker '
                                f'{address})') from None
 
     @property
@@ -321,7 +324,7 @@ class DaskExecutor:
         index = {future.key: i for i, future in enumerate(futures)}
         delivered: set[int] = set()
         try:
-            for future in as_completed(futures):
+            for future in as_completed(futures, loop=self.client.loop):
                 i = index[future.key]
                 try:
                     result = future.result()

@@ -11,7 +11,10 @@ overrides of ``dpf_controller``, e.g. ``rpp: {mode: regulated_pure_pursuit}``. C
 families ``config/benchmark/*.yaml`` (``--suite`` for another folder). Writes
 ``OUT/results.csv`` (one row per case and controller), ``OUT/report.md`` and the figures
 ``OUT/families.png`` and ``OUT/traces_<case>.png`` (``--trace-case``; ``--no-plots`` skips
-them). Exit codes: 0 done, 1 runtime error (one line), 2 usage error, 130 interrupted.
+them). The runs go in chunks to ``--workers`` local processes or to the Dask cluster of
+``--scheduler tcp://HOST:PORT``; each finished chunk is written to ``OUT/results.parts`` at once,
+so an interrupted comparison keeps what finished and ``--resume`` continues it. Exit codes: 0
+done, 1 runtime error (one line), 2 usage error, 130 interrupted.
 """
 
 from __future__ import annotations
@@ -20,12 +23,16 @@ import argparse
 import sys
 import time
 from pathlib import Path as FsPath
-from typing import TYPE_CHECKING
 
-from dpf_control.tools.cli import ToolError, add_debug_flag, run_tool, split_ros_args
-
-if TYPE_CHECKING:
-    pass
+from dpf_control.tools.cli import (
+    ChunkProgress,
+    ToolError,
+    add_debug_flag,
+    run_tool,
+    sigterm_interrupts,
+    split_ros_args,
+)
+from dpf_control.tools.sweep import MAX_WORKERS, bounded, scheduler_address
 
 PROG = 'dpf_compare'
 DEFAULT_TRACE_CASES = ('off_path/offset_1', 'tight_arcs/hairpins_r1.5')
@@ -46,19 +53,28 @@ def build_parser() -> argparse.ArgumentParser:
                         help='controller list (default: config/compare.yaml)')
     parser.add_argument('--controllers', nargs='+', default=[], metavar='NAME',
                         help='run only these controllers of the list')
-    parser.add_argument('--workers', type=int, default=2, help='processes (default: 2)')
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument('--workers', type=bounded(int, 1, MAX_WORKERS), default=None,
+                       help=f'local processes (default: 2; at most {MAX_WORKERS})')
+    where.add_argument('--scheduler', type=scheduler_address, metavar='ADDRESS',
+                       help='run on the Dask cluster of this scheduler (tcp://HOST:PORT)')
     parser.add_argument('--out', default='out/compare', help='output folder')
+    parser.add_argument('--resume', action='store_true',
+                        help='continue the interrupted comparison in OUT (same arguments)')
     parser.add_argument('--trace-case', nargs='+', default=None, metavar='FAMILY/CASE',
                         help='cases whose traces are plotted (default: '
                              + ' '.join(DEFAULT_TRACE_CASES) + ', those that run)')
     parser.add_argument('--no-plots', action='store_true', help='write no figures')
-    parser.add_argument('--quiet', action='store_true', help='no progress lines')
+    parser.add_argument('--quiet', action='store_true',
+                        help='no progress (a bar on a terminal only) and no summary lines')
     return add_debug_flag(parser)
 
 
-def compare(args: argparse.Namespace) -> int:
+def compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from dpf_control.analysis.benchmark import family_files
+    from dpf_control.analysis.chunk_store import ChunkStore, StoreError
     from dpf_control.analysis.compare import load_cases, load_controllers, run_benchmark
+    from dpf_control.analysis.executor import WorkerDied, make_executor
 
     suite = FsPath(args.suite) if args.suite else None
     if suite is not None and not suite.is_dir():
@@ -69,21 +85,44 @@ def compare(args: argparse.Namespace) -> int:
     controllers = load_controllers(args.controller_file, args.controllers)
     cases = load_cases(files, args.families, args.limit)
     out = FsPath(args.out)
+    store = ChunkStore(out / 'results.parts')
+    if store.exists() and not args.resume:
+        parser.error(f'{out} holds an interrupted comparison ({store.folder}): --resume '
+                     'continues it (with the same arguments); remove that folder to start again')
+    if args.resume and not store.exists():
+        parser.error(f'--resume: {out} holds no interrupted comparison ({store.folder})')
     out.mkdir(parents=True, exist_ok=True)
     total = len(cases) * len(controllers)
-    if not args.quiet:
-        print(f'{PROG}: {len(cases)} cases x {len(controllers)} controllers = {total} runs, '
-              f'{args.workers} worker(s)', flush=True)
-    step = max(1, total // 20)
-    t0 = time.monotonic()
-
-    def progress(done: int, count: int) -> None:
-        if not args.quiet and (done % step == 0 or done == count):
-            print(f'  {done}/{count} runs', flush=True)
-
-    wanted = args.trace_case if args.trace_case is not None else DEFAULT_TRACE_CASES
-    rows, report = run_benchmark(cases, controllers, out, workers=args.workers,
-                                 progress=progress, plots=not args.no_plots, trace_cases=wanted)
+    executor = make_executor(args.scheduler, args.workers)     # ClusterError: exit 1
+    where = (f'{executor.slots} worker(s) of {args.scheduler}' if args.scheduler
+             else f'{args.workers} worker(s)')
+    progress = ChunkProgress(sys.stderr, show=not args.quiet)
+    try:
+        if not args.quiet:
+            print(f'{PROG}: {len(cases)} cases x {len(controllers)} controllers = {total} '
+                  f'runs, {where}', flush=True)
+        t0 = time.monotonic()
+        wanted = args.trace_case if args.trace_case is not None else DEFAULT_TRACE_CASES
+        try:
+            rows, report = run_benchmark(cases, controllers, out, executor=executor,
+                                         store=store, progress=progress,
+                                         plots=not args.no_plots, trace_cases=wanted)
+        except StoreError as err:
+            parser.error(f'--resume: {err}')
+        except (KeyboardInterrupt, WorkerDied) as err:
+            progress.close()
+            kept = (f'{progress.last[0]} of {total} runs finished are kept in {store.folder}; '
+                    '--resume continues the comparison')
+            if isinstance(err, WorkerDied):
+                raise ToolError(f'{err}; the comparison is incomplete: {kept}') from err
+            print(f'{PROG}: stopped: {kept}', file=sys.stderr)
+            raise
+    finally:
+        progress.close()
+        executor.close()
+    if progress.first is not None and progress.first[0] > 0:
+        print(f'{PROG}: {progress.first[0]} of {total} runs taken from the interrupted '
+              'comparison', file=sys.stderr)
     (out / 'report.md').write_text(report + '\n', encoding='utf-8')
     if not args.quiet:
         print(f'{PROG}: {len(rows)} runs in {time.monotonic() - t0:.1f} s; '
@@ -95,15 +134,20 @@ def main(argv: list[str] | None = None) -> int:
     own, _ = split_ros_args(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(own)
-    if args.workers < 1:
-        parser.error('--workers: must be at least 1')
+    if args.workers is None:      # not argparse's default: --scheduler excludes a given one
+        args.workers = 2
     if args.limit is not None and args.limit < 1:
         parser.error('--limit: must be at least 1')
     if args.trace_case:
         bad = [c for c in args.trace_case if '/' not in c]
         if bad:
             parser.error(f'--trace-case: expected FAMILY/CASE, got {bad[0]!r}')
-    return run_tool(PROG, lambda: compare(args), debug=args.debug)
+
+    def body() -> int:
+        with sigterm_interrupts():
+            return compare(parser, args)
+
+    return run_tool(PROG, body, debug=args.debug)
 
 
 if __name__ == '__main__':

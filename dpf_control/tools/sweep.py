@@ -184,8 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--seed', type=bounded(int, 0, 2**32 - 1), default=0,
                         help='random sample and noise seed')
     where_runs = parser.add_mutually_exclusive_group()
-    where_runs.add_argument('--workers', type=bounded(int, 1, MAX_WORKERS),
-                            default=min(2, os.cpu_count() or 1),
+    where_runs.add_argument('--workers', type=bounded(int, 1, MAX_WORKERS), default=None,
                             help='local processes (default: 2)')
     where_runs.add_argument('--scheduler', type=scheduler_address, metavar='ADDRESS',
                             help='run the chunks on the Dask cluster of this scheduler '
@@ -220,6 +219,8 @@ def main(argv: list[str] | None = None) -> int:
     own, _ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)  # no node here
     parser = build_parser()
     args = parser.parse_args(own)
+    if args.workers is None:      # not argparse's default: --scheduler excludes a given one
+        args.workers = min(2, os.cpu_count() or 1)
 
     def body() -> int:
         with sigterm_interrupts():
