@@ -98,6 +98,19 @@ def test_bad_controller_lists_are_refused(data, match) -> None:
         load_controllers(data)
 
 
+def test_a_controller_named_twice_in_a_file_is_refused(tmp_path: FsPath, capsys) -> None:
+    """YAML keeps the last of two equal keys: the first controller vanished without a word."""
+    listed = tmp_path / 'controllers.yaml'
+    listed.write_text('controllers:\n  fast: {mode: stanley}\n  slow: {mode: stanley}\n'
+                      '  fast: {mode: regulated_pure_pursuit}\n', encoding='utf-8')
+    with pytest.raises(CompareError, match=f"{listed}: key 'fast' given twice \\(line 4\\)"):
+        load_controllers(listed)
+    assert main(['--controller-file', str(listed), '--out', str(tmp_path / 'out'),
+                 '--quiet']) == 1
+    err = capsys.readouterr().err
+    assert f"dpf_compare: error: {listed}: key 'fast' given twice (line 4)" in err
+
+
 def test_unknown_names_are_refused() -> None:
     with pytest.raises(CompareError, match='unknown controller'):
         load_controllers(None, ['nope'])
@@ -185,6 +198,7 @@ def test_cli_writes_csv_report_and_figures(tmp_path: FsPath, capsys) -> None:
 
 @pytest.mark.parametrize('argv, code, message', [
     (['--workers', '0'], 2, '--workers'),
+    (['--workers', '1000'], 2, 'argument --workers: must be in [1, 64], got 1000'),
     (['--limit', '0'], 2, '--limit'),
     (['--trace-case', 'nofamily'], 2, '--trace-case'),
     (['--families', 'nope'], 1, 'dpf_compare: error: unknown famil'),

@@ -178,6 +178,18 @@ def test_main_writes_csv_and_heat_maps(tmp_path: os.PathLike[str],
     assert 'dpf_sweep: 6 runs x 600 steps, about ' in captured.err
 
 
+def test_every_set_grid_and_range_option_counts(tmp_path: os.PathLike[str]) -> None:
+    """Options given more than once add up (argparse kept only the last one of each)."""
+    out = os.path.join(tmp_path, 'sets')
+    assert main(['--path', 'start 0 0 0; line 30', '--set', 'x=1', '--set', 'y=0.5',
+                 '--grid', 'k_p=1,2', '--grid', 'k_d=2.5,3', '--duration', '0.2', '--quiet',
+                 '--workers', '1', '--no-plot', '--out', out]) == 0
+    header, rows = read_csv(os.path.join(out, 'sweep.csv'))
+    col = {name: [float(row[j]) for row in rows] for j, name in enumerate(header)}
+    assert col['x'] == [1.0] * 4 and col['y'] == [0.5] * 4
+    assert col['k_p'] == [1.0, 1.0, 2.0, 2.0] and col['k_d'] == [2.5, 3.0, 2.5, 3.0]
+
+
 def test_main_random_sample_with_scatter(tmp_path: os.PathLike[str]) -> None:
     out = os.path.join(tmp_path, 'random')
     code = main(['--path', 'start 0 0 0; line 30', '--random', '5', '--range',
@@ -220,6 +232,10 @@ def exit_code(argv: list[str]) -> int:
     ['--random', '3', '--range', 'k_p=2:1'],
     ['--grid', 'k_p=1,2', '--random', '3'],                       # both
     ['--grid', 'k_p=1,2', '--set', 'k_p=3'],                      # given twice
+    ['--set', 'law=paper', '--set', 'law=dob'],                   # ... in two --set
+    ['--set', 'law=paper', 'law=dob'],                            # ... in one --set
+    ['--grid', 'k_p=1,2', '--grid', 'k_p=3,4'],
+    ['--random', '3', '--range', 'k_p=1:2', '--range', 'k_p=2:3'],
     ['--grid', 'k_p=1,2', 'k_d=2,3', '--plot', 'k_p', 'L'],       # not a swept axis
     ['--path', 'start 0 0 0; line -1'],                           # bad path
     ['--set', 'L=-0.3'],                                          # singular L = -d

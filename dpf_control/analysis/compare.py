@@ -44,7 +44,6 @@ from pathlib import Path as FsPath
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import yaml
 
 from dpf_control.analysis.chunk_store import digest
 from dpf_control.analysis.executor import (
@@ -59,6 +58,7 @@ from dpf_control.analysis.executor import (
 from dpf_control.analysis.metrics import RunSeries, run_series, summarize
 from dpf_control.analysis.resources import config_file
 from dpf_control.analysis.scenario import Run, ScenarioError, load_runs
+from dpf_control.core.inputs import InputFileError, load_yaml, read_text
 from dpf_control.core.loop import closed_loop
 from dpf_control.core.modes import reference_lead
 from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
@@ -66,6 +66,8 @@ from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_val
 if TYPE_CHECKING:
     from dpf_control.analysis.chunk_store import ChunkStore
 
+MAX_FILE_BYTES = 1 << 20
+"""Largest controller file read (as a scenario file)."""
 STOP_ZONE = 2.0
 """Arc length before the path's end (m) from which the speed error is not counted."""
 END_DISTANCE = 0.05
@@ -116,13 +118,14 @@ def load_controllers(source: str | os.PathLike[str] | Mapping[str, Any] | None =
     if isinstance(source, Mapping):
         data: Any = source
     else:
-        try:
-            with open(source, encoding='utf-8') as f:
-                data = yaml.safe_load(f)
+        name = os.fspath(source)
+        try:      # bounded; a controller named twice is refused (YAML keeps the last)
+            data = load_yaml(read_text(name, limit=MAX_FILE_BYTES, what='controller file'),
+                             name)
         except OSError as err:
-            raise CompareError(f'{os.fspath(source)}: cannot read: {err}') from err
-        except yaml.YAMLError as err:
-            raise CompareError(f'{os.fspath(source)}: not valid YAML: {err}') from err
+            raise CompareError(f'{name}: cannot read: {err.strerror or err}') from err
+        except InputFileError as err:
+            raise CompareError(str(err)) from err
     table = data.get('controllers') if isinstance(data, Mapping) else None
     if not isinstance(table, Mapping) or not table:
         raise CompareError("expected a non-empty mapping 'controllers: {name: {overrides}}'")

@@ -67,10 +67,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-import yaml
-
 from dpf_control.core import validate
 from dpf_control.core.errors import PathError
+from dpf_control.core.inputs import InputFileError, load_yaml, read_text
 from dpf_control.core.law.controller import ControllerConfig
 from dpf_control.core.nodes.controller_params import DEFAULTS, config_from_values
 from dpf_control.core.nodes.sim_params import SIM_SPECS
@@ -383,28 +382,20 @@ def resolve(data: Mapping[str, Any], name: str, scenario: str) -> Run:
 def read_scenario_file(path: str | os.PathLike[str]) -> Any:
     """The YAML data of a scenario file; one-line :class:`ScenarioError` when it is not one.
 
-    :class:`ScenarioFileError` when the file cannot be read at all.
+    :class:`ScenarioFileError` when the file cannot be read at all. A key given twice is
+    refused (YAML would keep the last).
     """
     origin = os.fspath(path)
     try:
-        with open(origin, 'rb') as f:
-            raw = f.read(MAX_FILE_BYTES + 1)
+        text = read_text(origin, limit=MAX_FILE_BYTES, what='scenario file')
     except OSError as err:
         raise ScenarioFileError(f'{origin}: cannot read: {err.strerror or err}') from err
-    if len(raw) > MAX_FILE_BYTES:
-        raise ScenarioError(f'{origin}: larger than 1 MiB: not a scenario file')
+    except InputFileError as err:
+        raise ScenarioError(str(err)) from err
     try:
-        text = raw.decode('utf-8')
-    except UnicodeDecodeError as err:
-        raise ScenarioError(f'{origin}: not a text file (not UTF-8 at byte {err.start}): not '
-                            'a scenario file') from err
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        problem = getattr(err, 'problem', None) or str(err).splitlines()[0]
-        mark = getattr(err, 'problem_mark', None)
-        where = f' (line {mark.line + 1}, column {mark.column + 1})' if mark else ''
-        raise ScenarioError(f'{origin}: not valid YAML: {problem}{where}') from err
+        return load_yaml(text, origin)
+    except InputFileError as err:
+        raise ScenarioError(str(err)) from err
 
 
 def load_runs(source: str | os.PathLike[str] | Mapping[str, Any]) -> list[Run]:

@@ -21,16 +21,17 @@ to the node (e.g. ``-r __ns:=/r1``).
 from __future__ import annotations
 
 import argparse
+import io
 import math
 import os
 import sys
-from pathlib import Path as FsPath
 
 import numpy as np
 
 from dpf_control.core.errors import PathError
+from dpf_control.core.inputs import InputFileError, read_text
 from dpf_control.core.paths.path import DENSE_MAX_MEDIAN_SPACING, GeometricPath, from_poses
-from dpf_control.core.paths.pathspec import load_path_file, parse_spec_text
+from dpf_control.core.paths.pathspec import MAX_FILE_BYTES, load_path_file, parse_spec_text
 from dpf_control.ros.path_message import to_message
 from dpf_control.tools.cli import (
     ToolError,
@@ -44,8 +45,6 @@ from dpf_control.tools.publish import frame_id, timeout_seconds, topic_name
 PROG = 'dpf_path'
 MAX_DENSE_POSES = 100_000
 """Most poses ``--dense`` sends (a 10 km path every 0.1 m; the message is 6 MB)."""
-MAX_FILE_BYTES = 50 << 20
-"""Largest ``--file`` or ``--csv`` read (a million CSV poses is about 30 MB)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -113,10 +112,16 @@ def load(args: argparse.Namespace) -> GeometricPath:
         return load_path_file(args.file)
     if args.csv:
         _readable(args.csv)
+        try:        # bounded: a device or a pipe has no size to check beforehand
+            text = read_text(args.csv, limit=MAX_FILE_BYTES, what='path file')
+        except OSError as err:
+            raise ToolError(f'cannot read {args.csv}: {err.strerror or err}') from None
+        except InputFileError as err:
+            raise PathError(str(err)) from err
         try:
-            poses = np.loadtxt(FsPath(args.csv), delimiter=',', ndmin=2,
-                               skiprows=_header_rows(args.csv))
-        except (OSError, ValueError) as err:
+            poses = np.loadtxt(io.StringIO(text), delimiter=',', ndmin=2,
+                               skiprows=_header_rows(text))
+        except ValueError as err:
             raise PathError(f'cannot read {args.csv}: {err}') from err
         if poses.shape[1] != 3:
             raise PathError(f'{args.csv}: expected 3 columns x,y,yaw, got {poses.shape[1]}')
@@ -124,9 +129,8 @@ def load(args: argparse.Namespace) -> GeometricPath:
     return parse_spec_text(args.spec)
 
 
-def _header_rows(csv_path: str) -> int:
-    with open(csv_path, encoding='utf-8') as f:
-        first = f.readline()
+def _header_rows(text: str) -> int:
+    first = text.split('\n', 1)[0]
     try:
         [float(v) for v in first.split(',')]
     except ValueError:

@@ -124,8 +124,21 @@ def regex(text: str) -> str:
     return text
 
 
+MAX_QOS_FILE_BYTES = 1 << 20
+"""Largest QoS overrides file read (as a scenario file)."""
+
+
 def qos_overrides(text: str) -> dict:
-    """An argparse type: a rosbag2 QoS overrides file, loaded."""
+    """An argparse type: a rosbag2 QoS overrides file (at most 1 MiB, no topic given twice),
+    loaded."""
+    from dpf_control.core.inputs import InputFileError, load_yaml, read_text
+
+    try:     # bounded first: an endless file (/dev/zero) would be read for ever
+        load_yaml(read_text(text, limit=MAX_QOS_FILE_BYTES, what='QoS overrides file'), text)
+    except InputFileError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    except OSError:
+        pass                                   # the loader says it cannot be read
     try:
         return ro.load_qos_overrides(text)
     except ValueError as err:

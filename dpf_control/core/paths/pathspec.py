@@ -59,9 +59,8 @@ import os
 from collections.abc import Mapping
 from typing import Any, NamedTuple
 
-import yaml
-
 from dpf_control.core.errors import PathError, PathSpecError
+from dpf_control.core.inputs import InputFileError, load_yaml, read_text
 from dpf_control.core.paths.geometry import (
     MAX_COORDINATE,
     MAX_RADIUS,
@@ -94,6 +93,8 @@ _USAGE = {
     'turn': 'turn ANGLE_DEG',
 }
 _ARITY = {name: len(usage.split()) - 1 for name, usage in _USAGE.items()}
+MAX_FILE_BYTES = 50 << 20
+"""Largest path file read (bytes; 100,000 poses of CSV or YAML take a few MiB)."""
 TURN_TOLERANCE = 1e-9
 """``path_to_spec`` writes a ``turn`` for heading breaks larger than this (rad)."""
 LAP_PIECE_DEG = 180.0
@@ -231,9 +232,9 @@ def parse_spec_yaml(text_or_mapping: str | Mapping[str, Any]) -> GeometricPath:
     data: Any = text_or_mapping
     if isinstance(text_or_mapping, str):
         try:
-            data = yaml.safe_load(text_or_mapping)
-        except yaml.YAMLError as err:
-            raise PathSpecError(f'invalid YAML: {err}') from err
+            data = load_yaml(text_or_mapping)
+        except InputFileError as err:
+            raise PathSpecError(str(err).replace('not valid YAML', 'invalid YAML', 1)) from err
     if isinstance(data, str):
         return parse_spec_text(data)
     if not isinstance(data, Mapping):
@@ -408,13 +409,15 @@ def path_to_spec(path: GeometricPath) -> str:
 
 
 def load_path_file(path: str | os.PathLike[str]) -> GeometricPath:
-    """Read a path file: YAML for ``.yaml``/``.yml``, the text form otherwise."""
+    """Read a path file (at most :data:`MAX_FILE_BYTES`, UTF-8): YAML for ``.yaml``/``.yml``,
+    the text form otherwise."""
     name = os.fspath(path)
     try:
-        with open(name, encoding='utf-8') as f:
-            text = f.read()
+        text = read_text(name, limit=MAX_FILE_BYTES, what='path file')
     except OSError as err:
         raise PathSpecError(f'cannot read path file {name}: {err.strerror or err}') from err
+    except InputFileError as err:
+        raise PathSpecError(str(err)) from err
     try:
         if name.lower().endswith(('.yaml', '.yml')):
             return parse_spec_yaml(text)
