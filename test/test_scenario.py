@@ -128,7 +128,8 @@ def test_values_out_of_range_are_refused_with_the_reason(change, needle) -> None
 
 def test_limits_allow_the_paper_settings() -> None:
     (run,) = load_runs({**BASE, 'control_period': 0.1, 'duration': 1000.0,
-                        'desired_speed': [[0, 6.0], [1.0, -6.0]], 'substeps': 100,
+                        'desired_speed': [[0, -6.0], [1.0, 0.0]], 'substeps': 100,
+                        'controller': {'L': -1.0},
                         'initial': {'speed': -6.0, 'yaw_deg': -360.0, 'x': 1e6},
                         'noise': {'seed': 2**32 - 1}})
     assert run.control_period == 0.1 and run.noise.seed == 2**32 - 1
@@ -151,3 +152,29 @@ def test_binary_and_huge_files_are_one_clear_error(tmp_path) -> None:
     assert '\n' not in str(err.value)
     with pytest.raises(ScenarioError, match='cannot read'):
         load_runs(tmp_path)
+
+
+@pytest.mark.parametrize('change, needle', [
+    ({'desired_speed': -1.0}, 'desired_speed: -1 m/s refused: with L = 0 > -d the robot drives '
+     'forwards (speed >= 0); backwards needs L < -d and a negative speed'),
+    ({'desired_speed': [[0, 1.0], [4, -0.5]]}, 'desired_speed[1] v: -0.5 m/s refused: with '
+     'L = 0 > -d'),
+    ({'desired_speed': 1.0, 'controller': {'L': -0.8}}, 'desired_speed: 1 m/s refused: with '
+     'L = -0.8 < -d the robot drives backwards (speed <= 0)'),
+    ({'desired_speed': 1.0, 'variants': [{'name': 'back', 'desired_speed': -1.0}]},
+     'variants[0] (back): desired_speed: -1 m/s refused'),
+])
+def test_a_speed_against_the_direction_of_travel_is_refused(change, needle) -> None:
+    """The controller refuses such a speed and the robot never moves: the run ended at its
+    duration with exit 0 and nothing done."""
+    with pytest.raises(ScenarioError) as err:
+        load_runs({**BASE, **change})
+    assert needle in str(err.value)
+
+
+def test_speeds_along_the_direction_of_travel_are_accepted() -> None:
+    (back,) = load_runs({**BASE, 'desired_speed': [[0, -1.0], [2, 0.0]],
+                         'controller': {'L': -0.8}})
+    assert back.speed_at(1.0) == -1.0
+    (stop,) = load_runs({**BASE, 'desired_speed': [[0, 1.0], [2, 0.0]]})
+    assert stop.speed_at(3.0) == 0.0

@@ -43,7 +43,9 @@ characters (no ``/``, no ``..``). Every value has a range, refused beyond with t
                             diverges on the paper's circle)
 ``duration``                > 0, at most 1,000,000 control periods (``duration / period``)
 ``substeps``                1 .. 100
-``desired_speed``           ``|v| <=`` the controller's ``max_speed`` (6 m/s by default); the
+``desired_speed``           ``|v| <=`` the controller's ``max_speed`` (6 m/s by default), of the
+                            sign of the direction of travel (``>= 0`` with ``L > -d``, ``<= 0``
+                            with ``L < -d``: the controller refuses the other sign); the
                             schedule's times ``>= 0``, increasing
 ``initial``                 ``|x|, |y| <= 1e6`` m, ``|yaw_deg| <= 360``, ``|speed| <= max_speed``
 ``plant``                   mass factors in ``(0, 100]``, ``torque_limit >= 1e-3`` N m (or
@@ -270,18 +272,36 @@ def _merge(base: dict[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _schedule(value: Any, max_speed: float) -> tuple[tuple[float, float], ...]:
+def _along_the_path(speed: float, key: str, config: ControllerConfig) -> float:
+    """``speed`` if its sign is that of the direction of travel ``L`` sets (``>= 0`` with
+    ``L > -d``, ``<= 0`` with ``L < -d``), else :class:`ScenarioError`: the controller would
+    refuse it and the robot would not move (the controller node's rule)."""
+    if speed * config.direction >= 0.0:
+        return speed
+    if config.direction > 0:
+        raise ScenarioError(f'{key}: {speed:g} m/s refused: with L = {config.L:g} > -d the '
+                            'robot drives forwards (speed >= 0); backwards needs L < -d and a '
+                            'negative speed')
+    raise ScenarioError(f'{key}: {speed:g} m/s refused: with L = {config.L:g} < -d the robot '
+                        'drives backwards (speed <= 0); forwards needs L > -d and a positive '
+                        'speed')
+
+
+def _schedule(value: Any, config: ControllerConfig) -> tuple[tuple[float, float], ...]:
     why = ' m/s (the controller\'s max_speed)'
+    max_speed = config.max_speed
     if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return ((0.0, _bounded(value, 'desired_speed', max_speed, why=why)),)
+        speed = _bounded(value, 'desired_speed', max_speed, why=why)
+        return ((0.0, _along_the_path(speed, 'desired_speed', config)),)
     if not isinstance(value, Sequence) or isinstance(value, str) or not value:
         raise ScenarioError('desired_speed: expected a number or a list of [t, v] pairs')
     rows = []
     for i, item in enumerate(value):
         if not isinstance(item, Sequence) or isinstance(item, str) or len(item) != 2:
             raise ScenarioError(f'desired_speed[{i}]: expected [t, v], got {item!r}')
+        speed = _bounded(item[1], f'desired_speed[{i}] v', max_speed, why=why)
         rows.append((_number(item[0], f'desired_speed[{i}] t', minimum=0.0),
-                     _bounded(item[1], f'desired_speed[{i}] v', max_speed, why=why)))
+                     _along_the_path(speed, f'desired_speed[{i}] v', config)))
     if any(b[0] <= a[0] for a, b in itertools.pairwise(rows)):
         raise ScenarioError('desired_speed: schedule times must increase')
     if rows[0][0] != 0.0:
@@ -374,7 +394,7 @@ def resolve(data: Mapping[str, Any], name: str, scenario: str) -> Run:
         description=_text(data.get('description'), 'description'),
         figure=_text(data.get('figure'), 'figure'), path=_path(data['path']),
         path_source=data['path'],
-        speed_schedule=_schedule(data['desired_speed'], max_speed),
+        speed_schedule=_schedule(data['desired_speed'], config),
         duration=duration, control_period=period, substeps=substeps, initial_pose=(x, y, yaw),
         initial_speed=speed, robot=robot, plant=plant_opts, noise=noise, controller=controller)
 
