@@ -287,3 +287,20 @@ def test_an_interrupted_comparison_keeps_its_chunks_and_resume_completes_it(
     with pytest.raises(SystemExit) as stop:
         main([*argv, '--resume'])
     assert stop.value.code == 2
+
+
+def test_the_readme_controller_examples_are_accepted() -> None:
+    """Every ``name: {mode: ...}`` controller line the README shows works as it is written
+    (its ``law: robust`` was refused: there is no law of that name)."""
+    import re
+
+    import yaml
+
+    readme = (FsPath(__file__).resolve().parents[1] / 'README.md').read_text(encoding='utf-8')
+    examples = re.findall(r'`([A-Za-z_]\w*): (\{mode:[^`}]*\})`', readme)
+    assert examples, 'the README shows no controller line'
+    case = Case('tiny', load_runs(TINY)[0])
+    for name, text in examples:
+        overrides = yaml.safe_load(' '.join(text.split()))
+        (spec,) = load_controllers({'controllers': {name: overrides}})
+        case_config(case, spec)
