@@ -199,3 +199,35 @@ def test_bad_scenario_is_a_usage_error(tmp_path) -> None:
     proc = run_cli_subprocess(str(bad))
     assert proc.returncode == 2
     assert 'desired_speed' in proc.stderr
+
+
+@pytest.mark.parametrize('how', [['--ros-args', '-r', '__ns:=/r2', '--'],
+                                 ['--namespace', '/r2', '--ros-args', '-r', '__ns:=/r2', '--']])
+def test_a_namespace_given_as_a_ros_remap_is_the_run_s_namespace(tmp_path, capsys, how) -> None:
+    """``-r __ns:=/r2`` puts every node of the run under /r2; the evaluation looked for the
+    robot in / and the run, complete, exited 1."""
+    from dpf_control.bags.bag_summary import describe_bag
+
+    scenario = tmp_path / 'short.yaml'
+    import yaml
+
+    scenario.write_text(yaml.safe_dump({**SCENARIO, 'duration': 2.0}))
+    code = run_cli.main([str(scenario), '--bag', str(tmp_path / 'bag'), '--json', *how])
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    (evaluation,) = json.loads(out.out)
+    assert evaluation['metrics']['duration'] == pytest.approx(2.0, abs=0.02)
+    topics = set(describe_bag(tmp_path / 'bag').topics)
+    assert {'/r2/odom', '/r2/wheel_torques'} <= topics and '/odom' not in topics
+
+
+def test_a_namespace_and_a_ros_remap_that_disagree_are_refused(tmp_path, capsys) -> None:
+    scenario = tmp_path / 'short.yaml'
+    import yaml
+
+    scenario.write_text(yaml.safe_dump(SCENARIO))
+    with pytest.raises(SystemExit) as stop:
+        run_cli.main([str(scenario), '--bag', str(tmp_path / 'bag'), '--namespace', '/r1',
+                      '--ros-args', '-r', '__ns:=/r2'])
+    assert stop.value.code == 2
+    assert '--namespace /r1 and --ros-args -r __ns:=/r2 disagree' in capsys.readouterr().err

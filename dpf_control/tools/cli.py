@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import itertools
 import signal
 import sys
 import threading
@@ -68,6 +69,40 @@ def check_ros_args(parser: argparse.ArgumentParser, ros_args: Sequence[str]) -> 
         parser.error(f'--ros-args: not valid ROS arguments: {str(err).splitlines()[0]}')
     finally:
         context.try_shutdown()
+
+
+def remapped_namespace(ros_args: Sequence[str]) -> str | None:
+    """The namespace a global ``-r __ns:=NS`` (``--remap``) of the ROS arguments gives every
+    node, or ``None`` (the last one counts, as in rcl; a node's own ``NODE:__ns:=`` is not
+    global)."""
+    found = None
+    for flag, rule in itertools.pairwise(ros_args):
+        if flag in ('-r', '--remap') and rule.startswith('__ns:='):
+            found = rule.removeprefix('__ns:=')
+    return found
+
+
+def run_namespace(parser: argparse.ArgumentParser, namespace: str | None,
+                  ros_args: Sequence[str]) -> str:
+    """The robot's namespace of a tool that starts a run's nodes (``dpf_run``, the demo):
+    ``--namespace`` (``namespace``, made absolute; ``None`` when not given) or, the same, a
+    global ``--ros-args -r __ns:=NS``, else ``/``; the two disagreeing is a usage error.
+
+    A remap alone moved every node of the run while the tool looked for the robot in ``/``.
+    """
+    from dpf_control.bags.topics import check_namespace
+
+    remapped = remapped_namespace(ros_args)
+    if remapped is None:
+        return namespace or '/'
+    try:
+        remapped = check_namespace(remapped)
+    except ValueError as err:
+        parser.error(f'--ros-args -r __ns:={remapped}: {err}')
+    if namespace is not None and namespace != remapped:
+        parser.error(f'--namespace {namespace} and --ros-args -r __ns:={remapped} disagree '
+                     '(give one of them)')
+    return remapped
 
 
 def add_debug_flag(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:

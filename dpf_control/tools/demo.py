@@ -40,6 +40,7 @@ from dpf_control.analysis.resources import config_dir
 from dpf_control.tools.cli import (
     add_debug_flag,
     check_ros_args,
+    run_namespace,
     run_tool,
     sigterm_interrupts,
     split_ros_args,
@@ -322,8 +323,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--benchmark', choices=('short', 'none'), default=None,
                         help='add the short benchmark of the peers (default: short, none '
                              'with --only)')
-    parser.add_argument('--namespace', type=namespace_arg, default='/', metavar='NS',
-                        help="the robot's namespace in every run (default: none, /)")
+    parser.add_argument('--namespace', type=namespace_arg, default=None, metavar='NS',
+                        help="the robot's namespace in every run (default: that of a "
+                             '--ros-args -r __ns:=NS, else none, /)')
     add_debug_flag(parser)
     args = parser.parse_args(own)
     check_ros_args(parser, ros_args)
@@ -342,8 +344,9 @@ def main(argv: list[str] | None = None) -> int:
         with sigterm_interrupts():
             return run_demo(out.resolve(), args.workers, files, ros_args,
                             BENCHMARK_FAMILIES if benchmark == 'short' else None,
-                            namespace=args.namespace)
+                            namespace=namespace)
 
+    namespace = run_namespace(parser, args.namespace, ros_args)
     return run_tool(PROG, body, debug=args.debug)
 
 

@@ -29,6 +29,7 @@ from dpf_control.tools.cli import (
     ToolError,
     add_debug_flag,
     check_ros_args,
+    run_namespace,
     run_tool,
     sigterm_interrupts,
     split_ros_args,
@@ -62,9 +63,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--json', action='store_true', help='print the metrics as JSON')
     parser.add_argument('--log-level', default='warn', choices=['debug', 'info', 'warn', 'error'],
                         help='log level of the nodes (default: warn)')
-    parser.add_argument('--namespace', type=namespace_arg, default='/', metavar='NS',
+    parser.add_argument('--namespace', type=namespace_arg, default=None, metavar='NS',
                         help="the robot's namespace: every node of the run in it, the bag's "
-                             'topics under it (/r1/odom, ...; default: none, /)')
+                             'topics under it (/r1/odom, ...; default: that of a --ros-args '
+                             '-r __ns:=NS, else none, /)')
     return add_debug_flag(parser)
 
 
@@ -139,6 +141,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run(parser: argparse.ArgumentParser, args: argparse.Namespace, ros_args: list[str]) -> int:
+    namespace = run_namespace(parser, args.namespace, ros_args)
     try:
         runs = load_runs(args.scenario)
     except ScenarioFileError as err:
@@ -172,7 +175,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace, ros_args: lis
         try:
             result = run_scenario(run_, bag, processes=args.processes,
                                   log_level=args.log_level, ros_args=ros_args,
-                                  catch_signals=True, namespace=args.namespace)
+                                  catch_signals=True, namespace=namespace)
         except RunError as err:
             raise ToolError(f'{run_.title}: {err}') from err
         results.append(result)
@@ -183,7 +186,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace, ros_args: lis
               f'states missing -> {bag}', file=sys.stderr)
     evaluations = evaluate([r.bag for r in results], names=[r.run.name for r in results],
                            L=runs[0].L, d=runs[0].robot.d, b=runs[0].robot.b,
-                           r=runs[0].robot.r, namespace=args.namespace)
+                           r=runs[0].robot.r, namespace=namespace)
     if args.json:
         print(json.dumps([e.to_dict() for e in evaluations], indent=2))
     else:
