@@ -38,6 +38,8 @@
   same run (target: at most 1 ms, a tenth of the period, so that realtime at 100 Hz has room).
 * ``core.sweep``: :func:`dpf_control.analysis.sweep.run_sweep` runs/s (20 s at 0.01 s, 2 workers)
   and the time that makes for 10,000 runs (target <= 60 s).
+* ``cluster.sweep.dask2``: the same sweep on a localhost Dask cluster of 2 workers against the
+  local default (2 processes) in the same run (target: within 1.3x).
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -475,8 +478,10 @@ def engine_rows() -> list[Row]:
                 f'5 x {number}; baseline: the native engine, 2 RK4 substeps')]
 
 
-def sweep_rows() -> list[Row]:
-    from dpf_control.analysis.sweep import SweepSpec, grid, run_sweep
+def _circle_sweep() -> tuple[Any, dict[str, Any], int]:
+    """The sweep of ``core.sweep`` and ``cluster.sweep``: 40 headings x 50 initial speeds,
+    20 s each at 0.01 s, from the paper's start on its circle."""
+    from dpf_control.analysis.sweep import SweepSpec, grid
     from dpf_control.core.paths.pathspec import parse_spec_text
 
     spec = SweepSpec(path=parse_spec_text('start 20 10 0; arc 10 360'),
@@ -486,6 +491,13 @@ def sweep_rows() -> list[Row]:
                  'initial_speed': np.linspace(0.0, 5.0, 50).tolist()})
     count = len(runs['heading_deg'])
     runs.update(x=[30.0] * count, y=[15.0] * count, desired_speed=[1.414] * count)
+    return spec, runs, count
+
+
+def sweep_rows() -> list[Row]:
+    from dpf_control.analysis.sweep import run_sweep
+
+    spec, runs, count = _circle_sweep()
     workers = min(2, os.cpu_count() or 1)
     start = time.perf_counter()
     table = run_sweep(spec, runs, workers=workers, chunk=500)
@@ -498,6 +510,42 @@ def sweep_rows() -> list[Row]:
     return [Row('core.sweep.runs_per_s', rate, 'runs/s', None, '', None, note),
             Row('core.sweep.10k_runs', projected, 's', None, '<= 60', projected <= 60.0,
                 'projected from core.sweep.runs_per_s')]
+
+
+def cluster_rows() -> list[Row]:
+    """``cluster.sweep.dask2``: the sweep of ``core.sweep`` on a Dask cluster of 2 worker
+    processes (one thread each) on this machine, reached at its ``tcp://127.0.0.1`` address as
+    ``dpf_sweep --scheduler`` does (connecting included), against the local default (2 forked
+    processes) in the same run; alternated twice, medians (target: ratio <= 1.3)."""
+    from distributed import LocalCluster
+
+    from dpf_control.analysis.executor import DaskExecutor, LocalExecutor
+    from dpf_control.analysis.sweep import run_sweep
+
+    spec, runs, count = _circle_sweep()
+    walls: dict[str, list[float]] = {'local': [], 'dask': []}
+    tables = {}
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host='127.0.0.1',
+                      dashboard_address=None) as cluster:
+        for _ in range(2):
+            for kind in ('local', 'dask'):
+                start = time.perf_counter()
+                executor = (DaskExecutor(cluster.scheduler_address) if kind == 'dask'
+                            else LocalExecutor(2))
+                try:
+                    tables[kind] = run_sweep(spec, runs, chunk=500, executor=executor)
+                finally:
+                    executor.close()
+                walls[kind].append(time.perf_counter() - start)
+    same = all(np.array_equal(tables['local'][k], tables['dask'][k], equal_nan=True)
+               for k in tables['local'])
+    local, dask = (statistics.median(walls[k]) for k in ('local', 'dask'))
+    ratio = dask / local
+    return [Row('cluster.sweep.dask2', dask, 's', local, 'ratio <= 1.3', ratio <= 1.3,
+                f'{count} runs in 4 chunks: 2 Dask workers (LocalCluster, 127.0.0.1) against '
+                f'2 local processes (baseline); walls local '
+                f'{", ".join(f"{w:.1f}" for w in walls["local"])}, dask '
+                f'{", ".join(f"{w:.1f}" for w in walls["dask"])} s; tables equal: {same}')]
 
 
 def speed_plan_rows() -> list[Row]:
@@ -528,4 +576,4 @@ def speed_plan_rows() -> list[Row]:
 
 
 BENCHMARKS = (plant_rows, sincos_rows, batch_plant_rows, slip_rows, controller_rows,
-              speed_plan_rows, mppi_rows, engine_rows, sweep_rows)
+              speed_plan_rows, mppi_rows, engine_rows, sweep_rows, cluster_rows)

@@ -332,8 +332,8 @@ class DaskExecutor:
                     raise WorkerDied(f'chunk {chunks[i].key} was lost with every worker that '
                                      f'ran it ({err})') from None
                 except (FutureCancelledError, OSError) as err:
-                    raise ClusterError(f'the Dask scheduler at {self.address} went away: '
-                                       f'{type(err).__name__}') from None
+                    raise ClusterError(f'the Dask scheduler at {self.address} went away '
+                                       f'({type(err).__name__})') from None
                 if i not in delivered:
                     delivered.add(i)
                     on_result(i, result)

@@ -201,9 +201,12 @@ class SweepSpec:
 
 
 def estimate_seconds(runs: int, steps: int, workers: int = 1,
-                     rate: float = STEPS_PER_SECOND) -> float:
-    """Rough wall time of ``runs`` runs of ``steps`` control steps on ``workers`` processes."""
-    return runs * (steps + 1) / (rate * max(1, min(workers, os.cpu_count() or 1)))
+                     rate: float = STEPS_PER_SECOND, local: bool = True) -> float:
+    """Rough wall time of ``runs`` runs of ``steps`` control steps on ``workers`` processes
+    (``local``: of this machine, so at most as many as its cores count)."""
+    if local:
+        workers = min(workers, os.cpu_count() or 1)
+    return runs * (steps + 1) / (rate * max(1, workers))
 
 
 def check_size(runs: int, steps: int) -> None:

@@ -105,6 +105,22 @@ def run_namespace(parser: argparse.ArgumentParser, namespace: str | None,
     return remapped
 
 
+def quiet_library_logs(*packages: str, debug: bool = False) -> None:
+    """Import ``packages`` and set their loggers to CRITICAL, unless ``debug``: their
+    warnings and tracebacks (Dask's, when a scheduler or a worker goes away) would break the
+    one-line rule, and the tool reports what failed itself."""
+    import importlib
+    import logging
+
+    for package in packages:
+        importlib.import_module(package)       # it sets its levels when imported
+    if debug:
+        return
+    for name in [*packages, *logging.root.manager.loggerDict]:
+        if any(name == p or name.startswith(f'{p}.') for p in packages):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
 def add_debug_flag(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add ``--debug`` (show tracebacks of runtime failures) to ``parser``."""
     parser.add_argument('--debug', action='store_true',

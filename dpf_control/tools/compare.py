@@ -28,6 +28,7 @@ from dpf_control.tools.cli import (
     ChunkProgress,
     ToolError,
     add_debug_flag,
+    quiet_library_logs,
     run_tool,
     sigterm_interrupts,
     split_ros_args,
@@ -74,7 +75,7 @@ def compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from dpf_control.analysis.benchmark import family_files
     from dpf_control.analysis.chunk_store import ChunkStore, StoreError
     from dpf_control.analysis.compare import load_cases, load_controllers, run_benchmark
-    from dpf_control.analysis.executor import WorkerDied, make_executor
+    from dpf_control.analysis.executor import ClusterError, WorkerDied, make_executor
 
     suite = FsPath(args.suite) if args.suite else None
     if suite is not None and not suite.is_dir():
@@ -93,6 +94,8 @@ def compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         parser.error(f'--resume: {out} holds no interrupted comparison ({store.folder})')
     out.mkdir(parents=True, exist_ok=True)
     total = len(cases) * len(controllers)
+    if args.scheduler:
+        quiet_library_logs('distributed', debug=args.debug)
     executor = make_executor(args.scheduler, args.workers)     # ClusterError: exit 1
     where = (f'{executor.slots} worker(s) of {args.scheduler}' if args.scheduler
              else f'{args.workers} worker(s)')
@@ -109,11 +112,11 @@ def compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                                          plots=not args.no_plots, trace_cases=wanted)
         except StoreError as err:
             parser.error(f'--resume: {err}')
-        except (KeyboardInterrupt, WorkerDied) as err:
+        except (KeyboardInterrupt, WorkerDied, ClusterError) as err:
             progress.close()
             kept = (f'{progress.last[0]} of {total} runs finished are kept in {store.folder}; '
                     '--resume continues the comparison')
-            if isinstance(err, WorkerDied):
+            if not isinstance(err, KeyboardInterrupt):
                 raise ToolError(f'{err}; the comparison is incomplete: {kept}') from err
             print(f'{PROG}: stopped: {kept}', file=sys.stderr)
             raise

@@ -288,7 +288,7 @@ def sweep_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int
         for name, value in fixed.items():
             runs[name] = [value] * n
         os.makedirs(args.out, exist_ok=True)        # fail before the work, not after it
-        table, wall, workers = run(args, spec, runs, store, n, steps)
+        table, wall, workers, taken = run(args, spec, runs, store, n, steps)
     except (sweep.SweepError, PathError, StoreError) as err:
         if isinstance(err, PathError) and isinstance(err.__cause__, OSError):
             raise                                   # an unreadable file: exit 1
@@ -306,8 +306,10 @@ def sweep_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int
         written += plot_sweep(table, axes[0], axes[1] if len(axes) > 1 else None, args.out,
                               scatter=args.random is not None)
     failed = int(table['failed'].sum())
-    print(f'{n} runs of {args.duration:g} s at {args.period:g} s in {wall:.1f} s '
-          f'({n / wall:.0f} runs/s, {n * (steps + 1) / wall / 1e6:.2f} M control steps/s, '
+    ran = n - taken
+    earlier = f' ({taken} taken from the interrupted sweep)' if taken else ''
+    print(f'{n} runs of {args.duration:g} s at {args.period:g} s{earlier}: {ran} in {wall:.1f} s '
+          f'({ran / wall:.0f} runs/s, {ran * (steps + 1) / wall / 1e6:.2f} M control steps/s, '
           f'{workers}); failed: {failed}')
     for name in written:
         print(name)
@@ -315,20 +317,24 @@ def sweep_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int
 
 
 def run(args: argparse.Namespace, spec: object, runs: dict, store: object, n: int,
-        steps: int) -> tuple[dict, float, str]:
-    """Run the sweep on the executor the arguments name: the table, its wall time and where
-    it ran. An interruption or a dead worker says what is kept in the store."""
+        steps: int) -> tuple[dict, float, str, int]:
+    """Run the sweep on the executor the arguments name: the table, its wall time, where it
+    ran and how many runs were taken from the store. An interruption, a dead worker or a lost
+    scheduler says what is kept in the store."""
     from dpf_control.analysis import sweep
-    from dpf_control.analysis.executor import WorkerDied, make_executor
-    from dpf_control.tools.cli import ChunkProgress, ToolError
+    from dpf_control.analysis.executor import ClusterError, WorkerDied, make_executor
+    from dpf_control.tools.cli import ChunkProgress, ToolError, quiet_library_logs
 
+    if args.scheduler:
+        quiet_library_logs('distributed', debug=args.debug)
     executor = make_executor(args.scheduler, args.workers)   # ClusterError: exit 1
     progress = ChunkProgress(sys.stderr, show=not args.quiet)
     where = (f'{executor.slots} worker(s) of {args.scheduler}' if args.scheduler
              else f'{args.workers} worker(s)')
     try:
         if not args.quiet:
-            estimate = sweep.estimate_seconds(n, steps, executor.slots)
+            estimate = sweep.estimate_seconds(n, steps, executor.slots,
+                                              local=not args.scheduler)
             print(f'dpf_sweep: {n} runs x {steps} steps, about {format_seconds(estimate)} with '
                   f'{where}{"" if args.scheduler else " on free cores"} (Ctrl-C stops)',
                   file=sys.stderr)
@@ -336,21 +342,22 @@ def run(args: argparse.Namespace, spec: object, runs: dict, store: object, n: in
         table = sweep.run_sweep(spec, runs, chunk=args.chunk, executor=executor, store=store,
                                 progress=progress)
         wall = time.perf_counter() - start
-    except (KeyboardInterrupt, WorkerDied) as err:
+    except (KeyboardInterrupt, WorkerDied, ClusterError) as err:
         progress.close()
         kept = (f'{progress.last[0]} of {n} runs finished are kept in {store.folder}; '
                 '--resume continues the sweep')
-        if isinstance(err, WorkerDied):
+        if not isinstance(err, KeyboardInterrupt):
             raise ToolError(f'{err}; the sweep is incomplete: {kept}') from err
         print(f'dpf_sweep: stopped: {kept}', file=sys.stderr)
         raise
     finally:
         progress.close()
         executor.close()
-    if progress.first is not None and progress.first[0] > 0:
-        print(f'dpf_sweep: {progress.first[0]} of {n} runs taken from the interrupted sweep',
+    taken = progress.first[0] if progress.first is not None else 0
+    if taken:
+        print(f'dpf_sweep: {taken} of {n} runs taken from the interrupted sweep',
               file=sys.stderr)
-    return table, wall, where
+    return table, wall, where, taken
 
 
 if __name__ == '__main__':
