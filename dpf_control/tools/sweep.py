@@ -9,7 +9,10 @@ Examples::
     dpf_sweep --path "start 0 0 45; line 60" --random 10000 \\
         --range heading_deg=-180:180 m_c_factor=0.5:2 --set x=0.8 y=0.2
 
-Writes ``OUT/sweep.csv`` (``--parquet``: also ``OUT/sweep.parquet``, needs pyarrow) and heat maps
+    # the same on the Dask cluster of a scheduler (README, "Running on a cluster")
+    dpf_sweep --scheduler tcp://HOST:8786 --random 100000 --range heading_deg=-180:180
+
+Writes ``OUT/sweep.csv`` (``--parquet``: also ``OUT/sweep.parquet``) and heat maps
 ``OUT/heatmap_{converge_time,peak_torque,failed}.png`` over two axes (``--plot X Y``; default
 the first two swept parameters). Parameters and result columns: :mod:`dpf_control.analysis.sweep`.
 
@@ -17,9 +20,15 @@ Before it starts it prints how long the sweep should take; it refuses sweeps bey
 :mod:`dpf_control.analysis.sweep` (a million runs, 1e10 control steps, periods 1e-4 .. 0.1 s) and
 options out of range, with the reason.
 
+The chunks run on ``--workers`` local processes or on the cluster of ``--scheduler``; each
+finished chunk is in ``OUT/sweep.parts`` at once (one Parquet file), so a stopped sweep keeps
+what finished and ``--resume`` (the same arguments) runs only the other chunks. A progress bar
+(runs, runs/s, time left, chunks) is shown on a terminal only.
+
 Exit codes: 0 done; 2 bad arguments (the message names the option); 1 a failure while running
-or writing (one line, ``--debug`` for the traceback); 130 stopped by Ctrl-C or SIGTERM (the
-worker processes are terminated, nothing is written).
+or writing (one line, ``--debug`` for the traceback; a dead worker or a lost scheduler says how
+many runs are kept); 130 stopped by Ctrl-C or SIGTERM (the local worker processes are
+terminated; the finished chunks are kept, no table is written).
 """
 
 from __future__ import annotations
