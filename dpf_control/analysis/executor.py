@@ -12,7 +12,8 @@ order, once per chunk:
   kept by :func:`run_chunks`' store).
 - :class:`DaskExecutor` (``tcp://host:port``): the workers of a Dask ``distributed`` scheduler,
   on this machine or others. A worker that dies loses nothing: the scheduler gives its chunks to
-  the others (a chunk lost with three workers in a row is a :class:`WorkerDied`).
+  the others (a chunk whose workers died more than ``distributed.scheduler.allowed-failures``
+  times, 3 by default, is a :class:`WorkerDied`; a lost scheduler a :class:`ClusterError`).
 - :class:`PoolExecutor`: a ``multiprocessing.Pool`` the caller already has (``make demo``'s).
 
 :func:`run_chunks` runs chunks on an executor, optionally with a :class:`ChunkStore` (one
@@ -191,8 +192,10 @@ class LocalExecutor:
                         except BrokenProcessPool:
                             raise WorkerDied(_DIED) from None
         except BaseException:
-            _hand_over_finished(in_flight, on_result)
-            self.stop()
+            try:
+                _hand_over_finished(in_flight, on_result)
+            finally:
+                self.stop()
             raise
         self.pool.shutdown(wait=True)
         self.pool = None
@@ -282,9 +285,9 @@ class DaskExecutor:
     """The workers of the Dask scheduler at ``address`` (``tcp://host:port``).
 
     Each chunk is one task (keyed ``<chunk key>-<run id>``); the scheduler balances them over
-    its workers and redoes the chunks of a worker that dies on another one (up to its
-    ``allowed-failures``, 3 by default, then :class:`WorkerDied`). A chunk that raises ends the
-    run with its exception. The workers must run the same version of this package (``dask
+    its workers and redoes the chunks of a worker that dies on another one (beyond its
+    ``allowed-failures``, 3 by default: :class:`WorkerDied`). A chunk that raises ends the run
+    with its exception. The workers must run the same version of this package (``dask
     worker`` from the same environment).
     """
 
@@ -339,15 +342,17 @@ class DaskExecutor:
                     on_result(i, result)
                 future.release()
         except BaseException:
-            for i, future in enumerate(futures):
-                if i not in delivered and future.status == 'finished':
-                    try:
-                        result = future.result(timeout=5.0)
-                    except Exception:    # stopping: a chunk that cannot be had is redone later
-                        continue
-                    delivered.add(i)
-                    on_result(i, result)
-            self.client.cancel([f for f in futures if not f.done()], force=True)
+            try:
+                for i, future in enumerate(futures):     # what finished is handed over
+                    if i not in delivered and future.status == 'finished':
+                        try:
+                            result = future.result(timeout=5.0)
+                        except Exception:    # a chunk that cannot be had is redone later
+                            continue
+                        delivered.add(i)
+                        on_result(i, result)
+            finally:
+                self.client.cancel([f for f in futures if not f.done()], force=True)
             raise
 
     def close(self) -> None:
