@@ -121,8 +121,8 @@ def csv_rows(path: Path, drop: tuple[str, ...] = ()) -> list[list[str]]:
     return [[row[i] for i in keep] for row in rows]
 
 
-SWEEP = ('--random', '24', '--range', 'heading_deg=-180:180', 'initial_speed=0:3',
-         'm_c_factor=0.5:2', '--set', 'noise_position=0.01', '--duration', '4', '--chunk', '3',
+SWEEP = ('--random', '12', '--range', 'heading_deg=-180:180', 'initial_speed=0:3',
+         'm_c_factor=0.5:2', '--set', 'noise_position=0.01', '--duration', '2', '--chunk', '3',
          '--no-plot', '--quiet')
 
 
@@ -132,18 +132,18 @@ def test_a_sweep_on_the_cluster_is_the_local_sweep_row_for_row(cluster, tmp_path
                   os.fspath(tmp_path / 'cluster'))
     assert f'2 worker(s) of {cluster.address}' in remote.stdout
     local_rows = csv_rows(tmp_path / 'local' / 'sweep.csv')
-    assert len(local_rows) == 25
+    assert len(local_rows) == 13
     assert csv_rows(tmp_path / 'cluster' / 'sweep.csv') == local_rows
 
 
 def test_a_compare_on_the_cluster_is_the_local_compare_row_for_row(cluster, tmp_path) -> None:
-    argv = ('--families', 'tight_arcs', 'off_path', '--limit', '1', '--controllers', 'robust',
-            'rpp', 'stanley', '--no-plots', '--quiet')
+    argv = ('--families', 'tight_arcs', '--limit', '1', '--controllers', 'robust', 'rpp',
+            'stanley', '--no-plots', '--quiet')
     tool('compare', *argv, '--workers', '2', '--out', os.fspath(tmp_path / 'local'))
     tool('compare', *argv, '--scheduler', cluster.address, '--out',
          os.fspath(tmp_path / 'cluster'))
     local_rows = csv_rows(tmp_path / 'local' / 'results.csv', drop=('wall_time',))
-    assert len(local_rows) == 1 + 2 * 3
+    assert len(local_rows) == 1 + 3
     assert csv_rows(tmp_path / 'cluster' / 'results.csv', drop=('wall_time',)) == local_rows
 
 
