@@ -98,6 +98,19 @@ def test_bad_controller_lists_are_refused(data, match) -> None:
         load_controllers(data)
 
 
+def test_a_controller_named_twice_in_a_file_is_refused(tmp_path: FsPath, capsys) -> None:
+    """YAML keeps the last of two equal keys: the first controller vanished without a word."""
+    listed = tmp_path / 'controllers.yaml'
+    listed.write_text('controllers:\n  fast: {mode: stanley}\n  slow: {mode: stanley}\n'
+                      '  fast: {mode: regulated_pure_pursuit}\n', encoding='utf-8')
+    with pytest.raises(CompareError, match=f"{listed}: key 'fast' given twice \\(line 4\\)"):
+        load_controllers(listed)
+    assert main(['--controller-file', str(listed), '--out', str(tmp_path / 'out'),
+                 '--quiet']) == 1
+    err = capsys.readouterr().err
+    assert f"dpf_compare: error: {listed}: key 'fast' given twice (line 4)" in err
+
+
 def test_unknown_names_are_refused() -> None:
     with pytest.raises(CompareError, match='unknown controller'):
         load_controllers(None, ['nope'])
@@ -185,6 +198,7 @@ def test_cli_writes_csv_report_and_figures(tmp_path: FsPath, capsys) -> None:
 
 @pytest.mark.parametrize('argv, code, message', [
     (['--workers', '0'], 2, '--workers'),
+    (['--workers', '1000'], 2, 'argument --workers: must be in [1, 64], got 1000'),
     (['--limit', '0'], 2, '--limit'),
     (['--trace-case', 'nofamily'], 2, '--trace-case'),
     (['--families', 'nope'], 1, 'dpf_compare: error: unknown famil'),
@@ -223,3 +237,70 @@ def test_cli_debug_shows_the_traceback_and_ros_args_are_accepted(tmp_path: FsPat
     assert 'Traceback' in err and err.rstrip().endswith(
         "dpf_compare: error: unknown famil(y/ies) ['nope']; known: " + str(
             sorted(f.stem for f in family_files())))
+
+
+def test_an_interrupted_comparison_keeps_its_chunks_and_resume_completes_it(
+        tmp_path: FsPath, capsys) -> None:
+    """Stopped after one chunk: that chunk is on disk; ``dpf_compare --resume`` (the same
+    arguments) takes it as it is (its rows, wall times included) and runs the others only."""
+    from dpf_control.analysis.chunk_store import ChunkStore
+    from dpf_control.analysis.executor import LocalExecutor
+
+    out = tmp_path / 'out'
+    argv = ['--families', 'tight_arcs', 'off_path', '--limit', '2', '--controllers', 'rpp',
+            'stanley', '--workers', '1', '--out', str(out), '--no-plots', '--quiet']
+    cases = load_cases(family_files(), ['tight_arcs', 'off_path'], 2)
+    controllers = load_controllers(None, ['rpp', 'stanley'])
+    store = ChunkStore(out / 'results.parts')
+
+    def stop_after_one(runs, total, done, count) -> None:
+        if done == 1:
+            raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+        run_all(cases, controllers, executor=LocalExecutor(1), store=store,
+                progress=stop_after_one, chunk=2)
+    (kept,) = store.finished()
+    kept_rows = store.read(kept)
+    assert len(kept_rows) == 2
+
+    with pytest.raises(SystemExit) as stop:             # not lost by a run without --resume
+        main(argv)
+    assert stop.value.code == 2
+    assert 'holds an interrupted comparison' in capsys.readouterr().err
+    assert main([*argv, '--resume']) == 0
+    assert '2 of 8 runs taken from the interrupted comparison' in capsys.readouterr().err
+    assert not store.folder.exists()
+    rows = read_csv(out / 'results.csv')
+    assert [(r['case'], r['controller']) for r in rows] == [
+        (c.name, ctl.name) for c in cases for ctl in controllers]
+    by_key = {(r['case'], r['controller']): r for r in rows}
+    for row in kept_rows:                                 # taken, not run again
+        assert by_key[(row['case'], row['controller'])]['wall_time'] == pytest.approx(
+            row['wall_time'], rel=1e-5)
+    fresh = run_all(cases, controllers, workers=1)
+    for got, want in zip(rows, fresh, strict=True):     # results.csv keeps 6 digits
+        for key, value in want.items():
+            if isinstance(value, float) and key != 'wall_time':
+                assert got[key] == pytest.approx(value, rel=1e-5, nan_ok=True), key
+            elif key != 'wall_time':
+                assert got[key] == value, key
+    with pytest.raises(SystemExit) as stop:
+        main([*argv, '--resume'])
+    assert stop.value.code == 2
+
+
+def test_the_readme_controller_examples_are_accepted() -> None:
+    """Every ``name: {mode: ...}`` controller line the README shows works as it is written
+    (its ``law: robust`` was refused: there is no law of that name)."""
+    import re
+
+    import yaml
+
+    readme = (FsPath(__file__).resolve().parents[1] / 'README.md').read_text(encoding='utf-8')
+    examples = re.findall(r'`([A-Za-z_]\w*): (\{mode:[^`}]*\})`', readme)
+    assert examples, 'the README shows no controller line'
+    case = Case('tiny', load_runs(TINY)[0])
+    for name, text in examples:
+        overrides = yaml.safe_load(' '.join(text.split()))
+        (spec,) = load_controllers({'controllers': {name: overrides}})
+        case_config(case, spec)

@@ -17,11 +17,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import itertools
 import signal
 import sys
 import threading
 import traceback
 from collections.abc import Callable, Iterator, Sequence
+from typing import Any, TextIO
 
 ROS_ARGS = '--ros-args'
 
@@ -69,6 +71,56 @@ def check_ros_args(parser: argparse.ArgumentParser, ros_args: Sequence[str]) -> 
         context.try_shutdown()
 
 
+def remapped_namespace(ros_args: Sequence[str]) -> str | None:
+    """The namespace a global ``-r __ns:=NS`` (``--remap``) of the ROS arguments gives every
+    node, or ``None`` (the last one counts, as in rcl; a node's own ``NODE:__ns:=`` is not
+    global)."""
+    found = None
+    for flag, rule in itertools.pairwise(ros_args):
+        if flag in ('-r', '--remap') and rule.startswith('__ns:='):
+            found = rule.removeprefix('__ns:=')
+    return found
+
+
+def run_namespace(parser: argparse.ArgumentParser, namespace: str | None,
+                  ros_args: Sequence[str]) -> str:
+    """The robot's namespace of a tool that starts a run's nodes (``dpf_run``, the demo):
+    ``--namespace`` (``namespace``, made absolute; ``None`` when not given) or, the same, a
+    global ``--ros-args -r __ns:=NS``, else ``/``; the two disagreeing is a usage error.
+
+    A remap alone moved every node of the run while the tool looked for the robot in ``/``.
+    """
+    from dpf_control.bags.topics import check_namespace
+
+    remapped = remapped_namespace(ros_args)
+    if remapped is None:
+        return namespace or '/'
+    try:
+        remapped = check_namespace(remapped)
+    except ValueError as err:
+        parser.error(f'--ros-args -r __ns:={remapped}: {err}')
+    if namespace is not None and namespace != remapped:
+        parser.error(f'--namespace {namespace} and --ros-args -r __ns:={remapped} disagree '
+                     '(give one of them)')
+    return remapped
+
+
+def quiet_library_logs(*packages: str, debug: bool = False) -> None:
+    """Import ``packages`` and set their loggers to CRITICAL, unless ``debug``: their
+    warnings and tracebacks (Dask's, when a scheduler or a worker goes away) would break the
+    one-line rule, and the tool reports what failed itself."""
+    import importlib
+    import logging
+
+    for package in packages:
+        importlib.import_module(package)       # it sets its levels when imported
+    if debug:
+        return
+    for name in [*packages, *logging.root.manager.loggerDict]:
+        if any(name == p or name.startswith(f'{p}.') for p in packages):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
 def add_debug_flag(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add ``--debug`` (show tracebacks of runtime failures) to ``parser``."""
     parser.add_argument('--debug', action='store_true',
@@ -112,3 +164,44 @@ def run_tool(prog: str, body: Callable[[], int], *, debug: bool = False) -> int:
         message = str(err) or type(err).__name__
         print(f'{prog}: error: {message}', file=sys.stderr)
         return 1
+
+
+class ChunkProgress:
+    """The ``progress(runs_done, runs_total, chunks_done, chunks_total)`` callback of
+    :func:`dpf_control.analysis.executor.run_chunks`: a tqdm bar on a terminal (runs, runs/s,
+    ETA; the chunks after it), nothing when ``stream`` is not a terminal or ``show`` is false.
+
+    It remembers the first counts (what a resumed study took from disk) and the last ones
+    (what is done, for the message of an interrupted study), shown or not.
+    """
+
+    def __init__(self, stream: TextIO | None = None, show: bool = True) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.show = show and self.stream.isatty()
+        self.first: tuple[int, int, int, int] | None = None
+        self.last = (0, 0, 0, 0)
+        self._bar: Any = None
+
+    def __call__(self, runs_done: int, runs_total: int, chunks_done: int,
+                 chunks_total: int) -> None:
+        counts = (runs_done, runs_total, chunks_done, chunks_total)
+        if self.first is None:
+            self.first = counts
+        self.last = counts
+        if not self.show:
+            return
+        if self._bar is None:
+            from tqdm import tqdm
+
+            tqdm.monitor_interval = 0      # no monitor thread: local workers are forked
+            self._bar = tqdm(total=runs_total, initial=runs_done, unit='run',
+                             file=self.stream, dynamic_ncols=True, mininterval=0.5)
+        else:
+            self._bar.update(runs_done - self._bar.n)
+        self._bar.set_postfix_str(f'chunks {chunks_done}/{chunks_total}')
+
+    def close(self) -> None:
+        """End the bar's line (call it when the study ends, however it ends)."""
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
