@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -112,7 +112,10 @@ def _payload(options: PlantOptions | None) -> str:
     return f'{options.payload_mass:g} kg at ({options.payload_x:g}, {options.payload_y:g}) m'
 
 
-Value = float | np.ndarray
+Value = Any
+"""A float, or an array of them (one per robot). ``Any`` to the type checker: the arithmetic is
+written once for both, and a ``float | ndarray`` union does not survive it (numpy's operators
+on a float give ``float | ndarray``)."""
 
 
 @dataclass(frozen=True)
@@ -205,7 +208,7 @@ def slip_constants(params: RobotParams, options: PlantOptions,
 
 def stack_constants(each: list[SlipConstants]) -> SlipConstants:
     """One :class:`SlipConstants` for a batch: a float where all robots agree, else an array."""
-    out = {}
+    out: dict[str, Any] = {}
     for f in fields(SlipConstants):
         values = [getattr(k, f.name) for k in each]
         if f.name == 'has_coulomb':

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 
@@ -112,7 +112,7 @@ class Plant:
         return (dx, dy, dphi, x[5], x[6], acc_r, acc_l)
 
     def step(self, x: Sequence[float], tau: Sequence[float], period: float, substeps: int = 1
-             ) -> State:
+             ) -> tuple[float, ...]:
         """Advance ``period`` s with ``tau = (tau_r, tau_l)`` held, in ``substeps`` RK4 steps.
 
         Classical RK4, ``y + h/6 (k1 + 2 k2 + 2 k3 + k4)``. The derivative depends on
@@ -193,7 +193,7 @@ class Plant:
                 a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
                 for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)
             )
-        return y  # type: ignore[return-value]
+        return y  # type: ignore[return-value]  # seven entries, as x
 
 
 _WORK_ROWS = 28
@@ -285,7 +285,7 @@ class BatchPlant:
                                  f'got {len(olist)}')
         self._slip = self._slip_constants(plist, olist)
         if isinstance(options, PlantOptions):
-            self.options = options
+            self.options: PlantOptions | None = options
         else:
             self.options = olist[0] if all(o == olist[0] for o in olist) else None
         self.option_list = olist
@@ -357,8 +357,8 @@ class BatchPlant:
         cs, sn = np.cos(phi), np.sin(phi)
         dw = self._d * w
         coul, k = self._coul, self._coul_k
-        visc = np.asarray([o.wheel_friction for o in self.option_list])
-        visc = float(visc[0]) if self.size is None else visc
+        frictions = np.asarray([o.wheel_friction for o in self.option_list])
+        visc = float(frictions[0]) if self.size is None else frictions
         f_r = tau[:, 0] - visc * nu_r - coul * np.tanh(k * nu_r)
         f_l = tau[:, 1] - visc * nu_l - coul * np.tanh(k * nu_l)
         out = np.empty_like(x)
@@ -420,7 +420,7 @@ class BatchPlant:
                      trig_out=(buffer[1], buffer[2]))
         np.copyto(buffer[0], rows[2])
         out = rows.T
-        self._carry = (out, buffer, 0 if trig is None else carry[2] + 1)  # type: ignore[index]
+        self._carry = (out, buffer, 0 if trig is None else carry[2] + 1)  # type: ignore[index]  # carry set with trig
         return out
 
     def _carry_buffers(self, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -433,7 +433,8 @@ class BatchPlant:
     def _scratch(self, n: int) -> _Work:
         if self._work is None or self._work.first.shape[1] != n:
             rows = np.empty((_WORK_ROWS, n))
-            self._work = _Work(rows[0:6], rows[6:12], rows[12:18], *rows[18:26], rows[26:28])
+            self._work = _Work(rows[0:6], rows[6:12], rows[12:18],  # type: ignore[call-arg]  # 3 + 8 + 1
+                               *rows[18:26], rows[26:28])          # 3 blocks, 8 rows, 1 block
         return self._work
 
     def advance(self, rows: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray, period: float,
@@ -471,7 +472,7 @@ class BatchPlant:
         assert k is not None
         for _ in range(substeps):
             rolling = ((rows[7] == 0.0) & (rows[8] == 0.0) & (rows[9] == 0.0)
-                       & rolling_holds(k, rows, tau_r, tau_l, ARRAY))
+                       & rolling_holds(k, cast(Sequence[Any], rows), tau_r, tau_l, ARRAY))
             if rolling.all():
                 self._advance_rolling(rows[0:7], tau_r, tau_l, h, 1, None, None)
                 continue

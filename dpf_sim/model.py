@@ -24,14 +24,17 @@ A payload (:class:`~dpf_sim.params.PlantOptions`) is one more rigid body on the 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from dpf_sim.params import PlantOptions, RobotParams
 
-Value = float | np.ndarray
-"""A float, or an array of them (one per robot)."""
+Value = Any
+"""A float, or an array of them (one per robot). ``Any`` to the type checker: the arithmetic is
+written once for both, and a ``float | ndarray`` union does not survive it (numpy's operators
+on a float give ``float | ndarray``)."""
 
 STATE_SIZE = 7
 STATE_NAMES = ('x_c', 'y_c', 'phi', 'theta_r', 'theta_l', 'theta_r_dot', 'theta_l_dot')
@@ -160,7 +163,7 @@ def state_from_pose(
     return (x_o + p.d * math.cos(yaw), y_o + p.d * math.sin(yaw), yaw, 0.0, 0.0, nu_r, nu_l)
 
 
-def slip_state(x: tuple[float, ...] | np.ndarray) -> tuple[float, ...]:
+def slip_state(x: Sequence[float] | np.ndarray) -> tuple[float, ...]:
     """A state in the layout of :data:`SLIP_STATE_NAMES`: a seven-entry one rolls (zero
     slips), a ten-entry one is returned as floats."""
     if len(x) == STATE_SIZE:

@@ -162,7 +162,7 @@ class PlantOptions:
             raise ValueError(f'coulomb_speed must be positive, got {speed}')
         object.__setattr__(self, 'coulomb_speed', speed)
         delay = self.command_delay
-        if isinstance(delay, float) and delay.is_integer():
+        if isinstance(delay, float) and float(delay).is_integer():
             delay = int(delay)
         if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
             raise ValueError(f'command_delay must be an integer >= 0, got {self.command_delay!r}')

@@ -46,7 +46,7 @@ sines may differ in the last bit).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from types import SimpleNamespace
 from typing import Any, NamedTuple
 
@@ -136,10 +136,11 @@ class Mode(NamedTuple):
     inv: tuple[Value, ...]
 
 
-def _inverse(k: SlipConstants, s_r: Value, s_l: Value, s_t: Value, ops: Any
-             ) -> tuple[Value, ...]:
-    """Inverse of ``A``: rows of ``W`` where stuck, of the unit matrix elsewhere (adjugate)."""
+def _inverse(k: SlipConstants, stick: Sequence[Value], ops: Any) -> tuple[Value, ...]:
+    """Inverse of ``A``: rows of ``W`` where stuck (``stick``: right, left, transverse), of
+    the unit matrix elsewhere (adjugate)."""
     wh = ops.where
+    s_r, s_l, s_t = stick
     a00, a01, a02 = wh(s_r, k.w_rr, 1.0), wh(s_r, k.w_rl, 0.0), wh(s_r, k.w_rt, 0.0)
     a10, a11, a12 = wh(s_l, k.w_rl, 0.0), wh(s_l, k.w_ll, 1.0), wh(s_l, k.w_lt, 0.0)
     a20, a21, a22 = wh(s_t, k.w_rt, 0.0), wh(s_t, k.w_lt, 0.0), wh(s_t, k.w_tt, 1.0)
@@ -171,10 +172,13 @@ def _slip_rates(k: SlipConstants, a: Free, f: tuple[Value, Value, Value]
             a.a_t + k.w_rt * f_r + k.w_lt * f_l + k.w_tt * f_t)
 
 
-def _first(c_r: Value, c_l: Value, c_t: Value, e_r: Value, e_l: Value, e_t: Value, ops: Any
+def _first(candidates: Sequence[Value], extents: Iterable[Value], ops: Any
            ) -> tuple[Value, Value, Value]:
-    """One-hot choice among the candidates ``c_*``: the one with the largest ``e_*``."""
+    """One-hot choice among the three ``candidates`` (right, left, transverse): the one with
+    the largest of the ``extents``."""
     not_ = ops.not_
+    c_r, c_l, c_t = candidates
+    e_r, e_l, e_t = extents
     p_r = c_r & (e_r >= e_l) & (e_r >= e_t)
     p_l = c_l & not_(p_r) & (e_l >= e_t)
     return p_r, p_l, c_t & not_(p_r) & not_(p_l)
@@ -195,7 +199,7 @@ def solve_mode(k: SlipConstants, state: Sequence[Value], tau_r: Value, tau_l: Va
     bound = [0.0 * sl for sl in slips]
     for it in range(MODE_ITERATIONS):
         fixed = [wh(h, bd, kin) for h, bd, kin in zip(held, bound, kinetic, strict=True)]
-        mode = Mode(*stick, *fixed, _inverse(k, *stick, ops))
+        mode = Mode(*stick, *fixed, _inverse(k, stick, ops))  # type: ignore[call-arg]  # 3 + 3 + 1
         f = _forces(mode, a, ops)
         if it == MODE_ITERATIONS - 1:
             break
@@ -208,12 +212,12 @@ def solve_mode(k: SlipConstants, state: Sequence[Value], tau_r: Value, tau_l: Va
                  for h, gk, bd in zip(held, g, bound, strict=True)]
         if not ops.any(any_over | wrong[0] | wrong[1] | wrong[2]):
             break
-        pick = _first(*over, *excess, ops)
+        pick = _first(over, excess, ops)
         for j in range(3):
             bound[j] = wh(pick[j], wh(f[j] > 0.0, caps[j], -caps[j]), bound[j])
             held[j] = held[j] | pick[j]
             stick[j] = stick[j] & not_(pick[j])
-        back = _first(*wrong, *(abs(gk) for gk in g), ops)
+        back = _first(wrong, (abs(gk) for gk in g), ops)
         for j in range(3):
             held[j] = held[j] & not_(back[j])
             stick[j] = stick[j] | back[j]
@@ -278,7 +282,7 @@ def _event_step(k: SlipConstants, st: list[Value], tau_r: Value, tau_l: Value, l
     used = wh(crossed, ops.minimum(ops.minimum(theta[0], theta[1]), theta[2]) * left, left)
     redo = rk4(k, mode, st, tau_r, tau_l, used, ops)
     new = [wh(crossed, a, b) for a, b in zip(redo, new, strict=True)]
-    first = _first(*cross, *(-t for t in theta), ops)
+    first = _first(cross, (-t for t in theta), ops)
     inv_r = 1.0 / k.r
     new[5] = wh(first[0], new[5] + new[7] * inv_r, new[5])   # the residual into the wheel
     new[6] = wh(first[1], new[6] + new[8] * inv_r, new[6])
@@ -302,18 +306,18 @@ def slide(k: SlipConstants, state: Sequence[Value], tau_r: Value, tau_l: Value, 
             left = left - used
         return st
     index = np.arange(len(st[0]))
-    left = np.full(len(index), h)
+    rest = np.full(len(index), h)
     for event in range(MAX_EVENTS):
         if event:
-            keep = left > 0.0
-            index, left = index[keep], left[keep]
+            keep = rest > 0.0
+            index, rest = index[keep], rest[keep]
             if not len(index):
                 break
         part = [a[index] for a in st]
         k_part = k.take(index) if event else k
         tau_part = (tau_r[index], tau_l[index]) if event else (tau_r, tau_l)
-        new, used = _event_step(k_part, part, *tau_part, left, event < MAX_EVENTS - 1, ops)
+        new, used = _event_step(k_part, part, *tau_part, rest, event < MAX_EVENTS - 1, ops)
         for a, b in zip(st, new, strict=True):
             a[index] = b
-        left = left - used
+        rest = rest - used
     return st

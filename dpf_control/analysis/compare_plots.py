@@ -12,13 +12,14 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path as FsPath
+from typing import Any
 
 import numpy as np
 
 from dpf_control.analysis.metrics import RunSeries
 
 
-def _figure(rows: int, width: float = 9.0, height: float = 3.2):  # type: ignore[no-untyped-def]
+def _figure(rows: int, width: float = 9.0, height: float = 3.2) -> tuple[Any, Any]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

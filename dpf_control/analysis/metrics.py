@@ -203,7 +203,7 @@ class RunMetrics:
 
 # --- series ----------------------------------------------------------------------------------
 
-def _column(values: np.ndarray | Sequence[float], n: int, name: str) -> np.ndarray:
+def _column(values: np.ndarray | Sequence[float] | float, n: int, name: str) -> np.ndarray:
     arr = np.asarray(values, dtype=float)
     if arr.ndim == 0:
         return np.full(n, float(arr))

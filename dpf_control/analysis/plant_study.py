@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from typing import Protocol
 
 import numpy as np
 
@@ -37,6 +38,24 @@ SENSOR_NOISE = NoiseOptions(position=0.005, yaw=0.002, linear=0.01, angular=0.00
 """The ``low`` variant of ``config/scenarios/sensor_noise.yaml``."""
 SETTLE = 3.0
 CONVERGED = 0.005
+
+
+class TimeSeries(Protocol):
+    """What the metrics read of a run: a closed-loop :class:`Trace` or a bag's ``RunSeries``
+    (samples ``t``, pose ``x, y, yaw``, speed ``v``, torques ``tau`` of shape ``(n, 2)``)."""
+
+    @property
+    def t(self) -> np.ndarray: ...
+    @property
+    def x(self) -> np.ndarray: ...
+    @property
+    def y(self) -> np.ndarray: ...
+    @property
+    def yaw(self) -> np.ndarray: ...
+    @property
+    def v(self) -> np.ndarray: ...
+    @property
+    def tau(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)
@@ -83,7 +102,8 @@ def run_case(law: str, case: PlantCase, *, duration: float = 30.0,
     return path, trace
 
 
-def true_cross_track(path: GeometricPath, trace: Trace, e: float) -> tuple[np.ndarray, np.ndarray]:
+def true_cross_track(path: GeometricPath, trace: TimeSeries, e: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """``h`` of the true ``P_l`` (``e = d + L`` ahead of base_link) and its segment, located
     the way the controller does (never going back)."""
     h = np.empty(len(trace.t))
@@ -96,7 +116,7 @@ def true_cross_track(path: GeometricPath, trace: Trace, e: float) -> tuple[np.nd
     return h, seg
 
 
-def path_metrics(path: GeometricPath, trace: Trace, v_d: float, e: float = 0.3,
+def path_metrics(path: GeometricPath, trace: TimeSeries, v_d: float, e: float = 0.3,
                  end_margin: float = 0.5, speed_change: float = 12.0,
                  stops: bool = False) -> dict[str, float]:
     """The metrics of the module docstring; ``v_d`` the final desired speed, set at

@@ -59,6 +59,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
+from typing import Any
 
 import numpy as np
 
@@ -182,9 +183,9 @@ class RunLog:
 
 # --- reading ---------------------------------------------------------------------------------
 
-def _yaw(q: object) -> float:
+def _yaw(q: Any) -> float:
     """Yaw of a geometry_msgs Quaternion; NaN for a zero or non-finite one (no orientation)."""
-    return _yaw_of(q.x, q.y, q.z, q.w)  # type: ignore[attr-defined]
+    return _yaw_of(q.x, q.y, q.z, q.w)
 
 
 def _yaw_of(qx: float, qy: float, qz: float, qw: float) -> float:
@@ -194,13 +195,13 @@ def _yaw_of(qx: float, qy: float, qz: float, qw: float) -> float:
         return math.nan
 
 
-def _stamp_ns(header: object) -> int:
-    stamp = header.stamp  # type: ignore[attr-defined]
+def _stamp_ns(header: Any) -> int:
+    stamp = header.stamp
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def _path_poses(msg: object) -> np.ndarray:
-    poses = msg.poses  # type: ignore[attr-defined]
+def _path_poses(msg: Any) -> np.ndarray:
+    poses = msg.poses
     return np.array([(p.pose.position.x, p.pose.position.y, _yaw(p.pose.orientation))
                      for p in poses], dtype=float).reshape(-1, 3)
 
@@ -325,9 +326,9 @@ def _fast_odom(data: bytes) -> tuple[int, tuple[float, ...]]:
     return f.sec * 1_000_000_000 + f.nanosec, (f.x, f.y, yaw, f.vx, f.wz)
 
 
-def _typed_odom(msg: object) -> tuple[int, tuple[float, ...]]:
-    pose, twist = msg.pose.pose, msg.twist.twist  # type: ignore[attr-defined]
-    return _stamp_ns(msg.header), (  # type: ignore[attr-defined]
+def _typed_odom(msg: Any) -> tuple[int, tuple[float, ...]]:
+    pose, twist = msg.pose.pose, msg.twist.twist
+    return _stamp_ns(msg.header), (
         float(pose.position.x), float(pose.position.y), _yaw(pose.orientation),
         float(twist.linear.x), float(twist.angular.z))
 
@@ -356,26 +357,26 @@ def _read_raw(bag: FsPath, need_path: bool, skip_path: bool, *, fast: bool = Tru
             for pos, item in enumerate(reader.messages(set(spec_of))):
                 topic, log, data = spec_of[item.topic], item.timestamp, item.data
                 if topic == ODOM.name:
-                    stamp, values = (_fast_odom(data) if fast_odom
-                                     else _typed_odom(deserialize(data, item.msgtype)))
-                    raw.odom.append((pos, log, stamp, values))
+                    stamp, pose_twist = (_fast_odom(data) if fast_odom
+                                         else _typed_odom(deserialize(data, item.msgtype)))
+                    raw.odom.append((pos, log, stamp, pose_twist))
                     continue
                 if topic == WHEEL_TORQUES.name:
-                    values = (decode_float64_array(data) if fast_torque else
-                              [float(v) for v in deserialize(data, item.msgtype).data])  # type: ignore[attr-defined]
-                    if len(values) == 2:
-                        raw.torques.append((pos, (values[0], values[1])))
+                    torque = (decode_float64_array(data) if fast_torque else
+                              [float(v) for v in deserialize(data, item.msgtype).data])
+                    if len(torque) == 2:
+                        raw.torques.append((pos, (torque[0], torque[1])))
                     continue
                 if topic == JOINT_STATES.name:
                     if fast_joints:
                         js = decode_joint_state(data)
-                        joint_names, vel, eff = js.name, js.velocity, js.effort
+                        joint_names, vel, eff = list(js.name), list(js.velocity), list(js.effort)
                         stamp = js.sec * 1_000_000_000 + js.nanosec
                     else:
                         msg = deserialize(data, item.msgtype)
-                        joint_names = list(msg.name)  # type: ignore[attr-defined]
-                        vel, eff = list(msg.velocity), list(msg.effort)  # type: ignore[attr-defined]
-                        stamp = _stamp_ns(msg.header)  # type: ignore[attr-defined]
+                        joint_names = list(msg.name)
+                        vel, eff = list(msg.velocity), list(msg.effort)
+                        stamp = _stamp_ns(msg.header)
                     i, j = _wheel_order(list(joint_names))
                     raw.joints.append((
                         log, stamp,
@@ -386,17 +387,17 @@ def _read_raw(bag: FsPath, need_path: bool, skip_path: bool, *, fast: bool = Tru
                 if topic == PATH.name:
                     raw.paths.append((pos, _path_poses(msg)))
                 elif topic == DESIRED_SPEED.name:
-                    raw.speeds.append((pos, float(msg.data)))  # type: ignore[attr-defined]
+                    raw.speeds.append((pos, float(msg.data)))
                 elif topic == CONTROLLER_STATE.name and item.msgtype == CONTROLLER_STATE.msgtype:
-                    dims = msg.layout.dim  # type: ignore[attr-defined]
+                    dims = msg.layout.dim
                     with contextlib.suppress(ValueError):   # not a state message: ignored
                         raw.numeric_states.append(controller_state.decode(
-                            dims[0].label if dims else '', msg.data))  # type: ignore[attr-defined]
+                            dims[0].label if dims else '', msg.data))
                 elif topic == CONTROLLER_STATE.name:
-                    for status in msg.status:  # type: ignore[attr-defined]
-                        values = {kv.key: kv.value for kv in status.values}
-                        if 'det_phi' in values or 'regime' in values:
-                            raw.states.append((_stamp_ns(msg.header), values))  # type: ignore[attr-defined]
+                    for status in msg.status:
+                        status_values = {kv.key: kv.value for kv in status.values}
+                        if 'det_phi' in status_values or 'regime' in status_values:
+                            raw.states.append((_stamp_ns(msg.header), status_values))
                             break
     except BagError as err:
         raise RunLogError(str(err)) from err

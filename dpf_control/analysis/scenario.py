@@ -178,6 +178,12 @@ def _number(value: Any, key: str, **limits: Any) -> float:
     return validate.number(value, f'{key}:', error=ScenarioError, **limits)
 
 
+def _effects(plant: dict[str, Any]) -> dict[str, Any]:
+    """The plant's optional effects given in the scenario (:data:`PLANT_EFFECT_RANGES`)."""
+    return {k: _number(plant[k], f'plant.{k}', minimum=low, maximum=high)
+            for k, (low, high) in PLANT_EFFECT_RANGES.items() if k in plant}
+
+
 def _bounded(value: Any, key: str, bound: float, unit: str = '', why: str = '') -> float:
     """A finite number in ``[-bound, bound]``."""
     number = _number(value, key)
@@ -349,15 +355,15 @@ def resolve(data: Mapping[str, Any], name: str, scenario: str) -> Run:
                                  unit=' N m'),
             wheel_friction=_number(plant.get('wheel_friction', 0.0), 'plant.wheel_friction',
                                    minimum=0.0, maximum=MAX_WHEEL_FRICTION),
-            **{k: _number(plant[k], f'plant.{k}', minimum=low, maximum=high)
-               for k, (low, high) in PLANT_EFFECT_RANGES.items() if k in plant},
+            **_effects(plant),
             command_delay=_integer(plant.get('command_delay', 0), 'plant.command_delay', 0,
                                    MAX_COMMAND_DELAY))
         noise_map = _mapping(data.get('noise'), 'noise', NOISE_KEYS)
-        noise = NoiseOptions(**{
+        noise_values: dict[str, Any] = {
             k: (_integer(v, 'noise.seed', 0, MAX_SEED) if k == 'seed'
                 else _number(v, f'noise.{k}', minimum=0.0, maximum=MAX_NOISE[k]))
-            for k, v in noise_map.items()})
+            for k, v in noise_map.items()}
+        noise = NoiseOptions(**noise_values)
     except (TypeError, ValueError) as err:
         if isinstance(err, ScenarioError):
             raise

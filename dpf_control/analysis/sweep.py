@@ -329,8 +329,8 @@ def _settings(spec: SweepSpec, builder: _Builder, row: Mapping[str, float], inde
         delay = row['command_delay']
         if delay != int(delay):
             raise ValueError(f'command_delay must be an integer, got {delay}')
-        options = replace(spec.plant_options or PlantOptions(),
-                          **{k: row[k] for k in PLANT_AXES if k != 'command_delay'},
+        axes: dict[str, Any] = {k: row[k] for k in PLANT_AXES if k != 'command_delay'}
+        options = replace(spec.plant_options or PlantOptions(), **axes,
                           command_delay=int(delay))
     except ValueError as err:
         raise SweepError(f'run {index}: {err}') from err

@@ -8,6 +8,8 @@ module needs no ROS installation; the rclpy profiles of the package's topics are
 
 from __future__ import annotations
 
+from typing import Any
+
 import yaml
 from rosbags.interfaces import (
     Qos,
@@ -79,7 +81,7 @@ def qos_from_dicts(items: object) -> tuple[Qos, ...]:
     for item in items:
         if not isinstance(item, dict):
             raise BagError(f'bad QoS profile: {item!r}')
-        values: dict[str, object] = {}
+        values: dict[str, Any] = {}         # the enum members of each key
         for key, enum in enums.items():
             value = item.get(key, 'unknown')
             try:
@@ -92,11 +94,11 @@ def qos_from_dicts(items: object) -> tuple[Qos, ...]:
             return QosTime(int(value.get('sec', 0)), int(value.get('nsec', 0)))
 
         out.append(Qos(
-            history=values['history'], depth=int(item.get('depth', 0)),  # type: ignore[arg-type]
-            reliability=values['reliability'],  # type: ignore[arg-type]
-            durability=values['durability'],  # type: ignore[arg-type]
+            history=values['history'], depth=int(item.get('depth', 0)),
+            reliability=values['reliability'],
+            durability=values['durability'],
             deadline=dur('deadline'), lifespan=dur('lifespan'),
-            liveliness=values['liveliness'],  # type: ignore[arg-type]
+            liveliness=values['liveliness'],
             liveliness_lease_duration=dur('liveliness_lease_duration'),
             avoid_ros_namespace_conventions=bool(item.get('avoid_ros_namespace_conventions')),
         ))

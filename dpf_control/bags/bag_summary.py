@@ -375,11 +375,12 @@ def _describe_with_rosbags(path: Path, meta: dict[str, Any], custom: dict[str, s
 # --- text ------------------------------------------------------------------------------------
 
 def _size(n: int) -> str:
+    size = float(n)
     for unit in ('B', 'KiB', 'MiB', 'GiB'):
-        if n < 1024 or unit == 'GiB':
-            return f'{n:.0f} {unit}' if unit == 'B' else f'{n:.1f} {unit}'
-        n /= 1024  # type: ignore[assignment]
-    return str(n)
+        if size < 1024 or unit == 'GiB':
+            return f'{size:.0f} {unit}' if unit == 'B' else f'{size:.1f} {unit}'
+        size /= 1024
+    return str(size)
 
 
 def _wall(ns: int) -> str:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 from collections.abc import Collection, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, NamedTuple, cast
+from typing import TYPE_CHECKING, Any, NamedTuple, cast
 
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import ConnectionExtRosbag2, Qos, QosDurability
@@ -213,14 +213,15 @@ class BagReader:
             raise damaged(self.path, err) from err
         _check_complete(self.path, connections, read)
 
-    def deserialize(self, data: bytes | memoryview, msgtype: str) -> object:
-        """A rosbags message object from the bag's own definition of ``msgtype``.
+    def deserialize(self, data: bytes | memoryview, msgtype: str) -> Any:
+        """A rosbags message object from the bag's own definition of ``msgtype`` (a class
+        rosbags generates from the bag's definitions at run time: ``Any`` to the type checker).
 
         Raises:
             BagError: The bytes do not deserialise (a damaged message).
         """
         try:
-            return self._reader.deserialize(data, msgtype)
+            return self._reader.deserialize(cast(bytes, data), msgtype)  # a view reads too
         except Exception as err:  # a damaged message fails in many ways
             raise damaged(self.path, err) from err
 

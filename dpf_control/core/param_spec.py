@@ -93,10 +93,13 @@ def interval(low: float, high: float, open_low: bool = False) -> str:
     return f'{"(" if open_low else "["}{_bound(low)}, {_bound(high)}]'
 
 
-def check_number(value: Any, name: str, low: float, high: float, open_low: bool = False
-                 ) -> float:
-    """``float(value)`` if it is a number within the range, else ``ValueError``
-    (``<name> must be in <range>, got <value>``; a ``bool`` is no number)."""
+def check_number(value: Any, name: str, low: float | None, high: float | None,
+                 open_low: bool = False) -> float:
+    """``float(value)`` if it is a number within the range (a bound ``None``: none on that
+    side), else ``ValueError`` (``<name> must be in <range>, got <value>``; a ``bool`` is no
+    number)."""
+    low = -math.inf if low is None else low
+    high = math.inf if high is None else high
     if isinstance(value, bool):
         raise ValueError(f'{name} must be a number, got {value!r}')
     try:

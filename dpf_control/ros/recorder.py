@@ -83,7 +83,7 @@ from __future__ import annotations
 import re
 import struct
 import time
-from typing import Literal, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -226,13 +226,13 @@ class RecorderNode(Node):
     """
 
     def __init__(self, options: RecordOptions, *, node_name: str = 'dpf_recorder',
-                 **node_kwargs: object) -> None:
+                 **node_kwargs: Any) -> None:
         for name in options.topics or ():
             check_topic_name(name)
         self.options = options
         self._regex = re.compile(options.regex) if options.regex else None
         self._exclude = re.compile(options.exclude) if options.exclude else None
-        super().__init__(node_name, **node_kwargs)  # type: ignore[arg-type]
+        super().__init__(node_name, **node_kwargs)
         # The subscriptions live on a node no executor spins: the recorder takes their
         # messages itself, with their message info (see the module docstring).
         self._intake = Node(f'{self.get_name()}_intake', context=self.context,
@@ -305,7 +305,7 @@ class RecorderNode(Node):
                                 subscribe=name not in self.in_process)
         if self._mode == 'sim' and self.clock_topic not in self._received:
             # Sim time without recording /clock: subscribe for the time only.
-            self._clock_only = self._intake.create_subscription(
+            self._clock_only: Subscription | None = self._intake.create_subscription(
                 message_class(tp.CLOCK.msgtype),
                 self.clock_topic,
                 _never,

@@ -24,8 +24,10 @@ from collections.abc import Callable
 from typing import Any
 
 import rclpy
+from rclpy.client import Client
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.serialization import serialize_message
 
@@ -175,7 +177,7 @@ def spin_for(executor: Executor, duration: float, step: float = SPIN_STEP) -> No
     spin_until(executor, lambda: False, duration, step)
 
 
-def run_node(node_factory: Callable[..., object], args: list[str] | None = None) -> int:
+def run_node(node_factory: Callable[..., Node], args: list[str] | None = None) -> int:
     """Standard ``main``: init, create the node, spin with timeouts, clean shutdown.
 
     Ctrl-C and an external shutdown end it quietly with exit code 0.
@@ -187,19 +189,19 @@ def run_node(node_factory: Callable[..., object], args: list[str] | None = None)
     try:
         node = node_factory()
         executor = make_executor()
-        executor.add_node(node)  # type: ignore[arg-type]
+        executor.add_node(node)
         while rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_STEP)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
-            node.destroy_node()  # type: ignore[attr-defined]
+            node.destroy_node()
         rclpy.try_shutdown()
     return 0
 
 
-def call_service(executor: Executor, client: object, request: object, timeout: float = 5.0,
+def call_service(executor: Executor, client: Client, request: object, timeout: float = 5.0,
                  attempt: float = 1.0) -> object | None:
     """Call a service and wait for the response; ``None`` after ``timeout`` wall seconds.
 
@@ -209,11 +211,11 @@ def call_service(executor: Executor, client: object, request: object, timeout: f
     """
     deadline = time.monotonic() + timeout
     while True:
-        future = client.call_async(request)  # type: ignore[attr-defined]
+        future = client.call_async(request)
         wait = min(attempt, max(0.0, deadline - time.monotonic()))
         if spin_until(executor, future.done, wait):
             return future.result()
-        client.remove_pending_request(future)  # type: ignore[attr-defined]
+        client.remove_pending_request(future)
         if time.monotonic() >= deadline:
             return None
 
@@ -231,6 +233,6 @@ def message_class(msgtype: str) -> type:
     package, kind, name = parts
     module = importlib.import_module(f'{package}.{kind}')
     try:
-        return getattr(module, name)  # type: ignore[no-any-return]
+        return getattr(module, name)
     except AttributeError as err:
         raise ImportError(f'{package}.{kind} has no message {name!r}') from err

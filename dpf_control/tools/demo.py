@@ -113,7 +113,7 @@ class DemoRun(NamedTuple):
 _STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
 
-def _init_worker(counter, base: int) -> None:  # type: ignore[no-untyped-def]
+def _init_worker(counter: Any, base: int) -> None:
     """A worker's ROS domain; Ctrl-C is left to the parent, which terminates the workers.
 
     Workers start with SIGINT and SIGTERM blocked (:func:`_pool`), so none arrives before this.

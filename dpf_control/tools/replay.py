@@ -163,7 +163,7 @@ def replay_command(
         spin_for(executor, LINGER)
     finally:
         for signum, handler in previous.items():
-            signal.signal(signum, handler)  # type: ignore[arg-type]
+            signal.signal(signum, handler)  # type: ignore[arg-type]  # None: set outside Python
         executor.shutdown(timeout_sec=1.0)
         if player is not None:
             player.destroy_node()

@@ -38,11 +38,17 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 from dpf_control.core import validate
 from dpf_control.core.errors import PathError
 from dpf_control.core.law.controller import MODES, ControllerConfig
 from dpf_control.tools.cli import add_debug_flag, run_tool, sigterm_interrupts, split_ros_args
+
+if TYPE_CHECKING:
+    from dpf_control.analysis.chunk_store import ChunkStore
+    from dpf_control.analysis.sweep import SweepSpec
 
 DEFAULT_PATH = 'start 20 10 0; arc 10 360'
 """The paper's circle: centre (20, 20), radius 10, counter-clockwise (section 3.3.1), starting
@@ -60,7 +66,7 @@ def _number(text: str, what: str) -> float:
 
 
 def bounded(kind: type, low: float | None, high: float | None, unit: str = '',
-            low_open: bool = False):  # type: ignore[no-untyped-def]
+            low_open: bool = False) -> Callable[[str], float | int]:
     """An argparse ``type``: a finite ``kind`` in ``[low, high]`` (``(low, high]``)."""
     def convert(text: str) -> float | int:
         try:
@@ -287,12 +293,11 @@ def sweep_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int
         spec = sweep.SweepSpec(path=path, config=config, duration=args.duration,
                                period=args.period, substeps=args.substeps, place=args.place,
                                tolerance=args.tolerance, hold=args.hold, seed=args.seed)
+        runs: dict[str, Any] = {}
         if args.grid:
-            runs = sweep.grid(dict(args.grid))
+            runs.update(sweep.grid(dict(args.grid)))
         elif args.random is not None:
-            runs = sweep.random_sample(dict(args.ranges), args.random, args.seed)
-        else:
-            runs = {}
+            runs.update(sweep.random_sample(dict(args.ranges), args.random, args.seed))
         n = len(next(iter(runs.values()))) if runs else 1
         for name, value in fixed.items():
             runs[name] = [value] * n
@@ -325,7 +330,7 @@ def sweep_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int
     return 0
 
 
-def run(args: argparse.Namespace, spec: object, runs: dict, store: object, n: int,
+def run(args: argparse.Namespace, spec: SweepSpec, runs: dict, store: ChunkStore, n: int,
         steps: int) -> tuple[dict, float, str, int]:
     """Run the sweep on the executor the arguments name: the table, its wall time, where it
     ran and how many runs were taken from the store. An interruption, a dead worker or a lost

@@ -33,7 +33,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import fields
 from types import SimpleNamespace
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -336,11 +336,12 @@ class BatchController:
         self.law_any = mask(lambda c: c.law.law != 'paper') is not False
         names = [f.name for f in fields(robust.LawConfig) if f.name != 'law']
         self.law_gains = SimpleNamespace(**{
-            k: col(lambda c, j, k=k: getattr(c.law, k)) for k in names})
+            k: col(lambda c, j, k=k: getattr(c.law, k)) for k in names})  # type: ignore[misc]  # k bound by default
         self.law_constants = robust.adapt_constants(
             lambda fn: col(lambda c, j: fn(c.law, c.model)))
         noms = [robust.nominal_theta(c.model) for c in distinct]
-        self._law_nominal = tuple(col(lambda c, j, i=i: noms[j][i]) for i in range(6))
+        self._law_nominal = tuple(col(lambda c, j, i=i: noms[j][i])  # type: ignore[misc]  # i bound by default
+                                  for i in range(6))
 
     def _reset_law(self) -> None:
         zero = np.zeros(self.size)
@@ -430,7 +431,7 @@ class BatchController:
             u0, u1, extra = self._follow(valid, kin, phi, cs, sn, v, w, v_d)
         return self._finish(valid, u0, u1, v, w, extra)
 
-    def _follow(self, valid: Array, kin: tuple[Array, ...], phi: Array, cs: Array, sn: Array,
+    def _follow(self, valid: Array, kin: tuple[Any, ...], phi: Array, cs: Array, sn: Array,
                 v: Array, w: Array, v_d: Array) -> tuple[Array, Array, dict]:
         k, segs = self._loop, self._segs
         x_l, y_l = kin[0], kin[1]
@@ -463,7 +464,7 @@ class BatchController:
                  'finished': finished, 'x_ref': math.nan, 'y_ref': math.nan, 'cos_psi': align}
         return u0, u1, extra
 
-    def _track(self, valid: Array, kin: tuple[Array, ...], v: Array, v_d: Array, dt: Array
+    def _track(self, valid: Array, kin: tuple[Any, ...], v: Array, v_d: Array, dt: Array
                ) -> tuple[Array, Array, dict]:
         segs = self._segs
         x_l, y_l, vx_l, vy_l, ju, a0 = kin

@@ -318,10 +318,12 @@ def torques(k: Any, ops: Any, u0: Value, u1: Value, v: Value, w: Value, adaptive
     down together (direction kept) to ``torque_limit``. Non-finite torques, and those where not
     ``usable`` (a singular decoupling matrix), are zero, not ``ok`` and count as saturated."""
     if adaptive is True:
+        assert law_state is not None, 'an adaptive law needs its state'
         tau_r, tau_l = robust.adaptive_torque(law_state, law_constants, ops, u0, u1, v, w)
     else:
         tau_r, tau_l = computed_torque(k.h11, k.h12, k.mcd, k.half_r, k.c, u0, u1, v, w)
         if adaptive is not False:
+            assert law_state is not None, 'an adaptive law needs its state'
             ta_r, ta_l = robust.adaptive_torque(law_state, law_constants, ops, u0, u1, v, w)
             tau_r, tau_l = ops.where(adaptive, ta_r, tau_r), ops.where(adaptive, ta_l, tau_l)
     limit = k.torque_limit

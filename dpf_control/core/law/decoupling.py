@@ -35,17 +35,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import NamedTuple
-
-import numpy as np
+from typing import Any, NamedTuple
 
 from dpf_sim.model import bias_torques, reduced_inertia
 from dpf_sim.params import RobotParams
 
 Matrix2 = tuple[tuple[float, float], tuple[float, float]]
 Vector2 = tuple[float, float]
-Value = float | np.ndarray
-"""A float, or an array of them (one per robot)."""
+Value = Any
+"""A float, or an array of them (one per robot). ``Any`` to the type checker: the arithmetic is
+written once for both, and a ``float | ndarray`` union does not survive it (numpy's operators
+on a float give ``float | ndarray``)."""
 
 
 SOLVE_TOL = 1e-12

@@ -229,10 +229,16 @@ def adapt_constants(get: Callable[[Callable[[LawConfig, RobotParams], float]], A
         bb2=get(lambda c, p: 2.0 * p.b * p.b), im2=get(lambda c, p: 2.0 * p.I_m),
         inv_r=get(lambda c, p: 1.0 / p.r), inv_eps=get(lambda c, p: 1.0 / c.coulomb_speed),
         lam=get(lambda c, p: c.adapt_filter), gamma=get(lambda c, p: c.adapt_gain))
-    k.s2 = tuple(get(lambda c, p, i=i: scales_of(c, p)[i] ** 2) for i in range(6))
-    k.low = tuple(get(lambda c, p, i=i: theta_bounds(c, p)[0][i]) for i in range(6))
-    k.high = tuple(get(lambda c, p, i=i: theta_bounds(c, p)[1][i]) for i in range(6))
+    k.s2 = tuple(get(_entry(lambda c, p: scales_of(c, p), i, 2)) for i in range(6))
+    k.low = tuple(get(_entry(lambda c, p: theta_bounds(c, p)[0], i)) for i in range(6))
+    k.high = tuple(get(_entry(lambda c, p: theta_bounds(c, p)[1], i)) for i in range(6))
     return k
+
+
+def _entry(fn: Callable[[LawConfig, RobotParams], tuple[float, ...]], i: int, power: int = 1
+           ) -> Callable[[LawConfig, RobotParams], float]:
+    """``(c, p) -> fn(c, p)[i] ** power``."""
+    return lambda c, p: fn(c, p)[i] ** power
 
 
 def adaptive_torque(st: LawState, k: Any, ops: Any, u0: Any, u1: Any, v: Any, w: Any

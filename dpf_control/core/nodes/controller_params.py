@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import fields
+from typing import Any
 
 from dpf_control.core.law.controller import MODES, VELOCITY_MODES, ControllerConfig, Gains
 from dpf_control.core.law.robust import LAWS, LawConfig
@@ -111,28 +112,28 @@ PARAMETERS: dict[str, tuple[object, str]] = {s.name: (s.default, s.description) 
 :data:`SPEC_TABLE`); to be removed once it does too."""
 
 
-def config_from_values(values: dict[str, object]) -> ControllerConfig:
+def config_from_values(values: dict[str, Any]) -> ControllerConfig:
     """Build (and so validate) a ``ControllerConfig`` from flat parameter values."""
-    robot = RobotParams(**{k: float(values[f'model.{k}']) for k in ROBOT_KEYS})  # type: ignore
-    model = robot.with_mass_factors(float(values['model.m_c_factor']),  # type: ignore[arg-type]
-                                    float(values['model.m_w_factor']))  # type: ignore[arg-type]
-    gains = Gains(**{k: values[k] for k in GAIN_KEYS})  # type: ignore[arg-type]
+    robot = RobotParams(**{k: float(values[f'model.{k}']) for k in ROBOT_KEYS})
+    model = robot.with_mass_factors(float(values['model.m_c_factor']),
+                                    float(values['model.m_w_factor']))
+    gains = Gains(**{k: values[k] for k in GAIN_KEYS})
     for name in ('fit_tolerance', 'state_decimation', 'desired_speed'):
         spec = SPEC_TABLE[name]
-        check_number(values[name], name, spec.low, spec.high, spec.open_low)  # type: ignore
+        check_number(values[name], name, spec.low, spec.high, spec.open_low)
     law = LawConfig(law=str(values['law']),
-                    **{k: values[f'law.{k}'] for k in LAW_KEYS})  # type: ignore[arg-type]
+                    **{k: values[f'law.{k}'] for k in LAW_KEYS})
     return ControllerConfig(
         mode=str(values['mode']), gains=gains, model=model, law=law,
-        follow_enter_angle=math.radians(float(values['follow_enter_angle_deg'])),  # type: ignore
-        follow_exit_angle=math.radians(float(values['follow_exit_angle_deg'])),  # type: ignore
-        approach_angle=math.radians(float(values['approach_angle_deg'])),  # type: ignore
+        follow_enter_angle=math.radians(float(values['follow_enter_angle_deg'])),
+        follow_exit_angle=math.radians(float(values['follow_exit_angle_deg'])),
+        approach_angle=math.radians(float(values['approach_angle_deg'])),
         velocity=velocity_params_from_values(values),
-        **{name: values[name] for name in _FIELDS})  # type: ignore[arg-type]
+        **{name: values[name] for name in _FIELDS})
 
 
-def changed_config(values: dict[str, object], changes: dict[str, object]
-                   ) -> tuple[dict[str, object], ControllerConfig]:
+def changed_config(values: dict[str, Any], changes: dict[str, Any]
+                   ) -> tuple[dict[str, Any], ControllerConfig]:
     """The values with ``changes`` (names not in :data:`SPECS` left out) and their
     configuration; ``ValueError`` (or ``TypeError``) if it is invalid, or if a new
     ``desired_speed`` has the wrong sign for ``L`` (:func:`speed_policy.wrong_sign`)."""
@@ -140,7 +141,7 @@ def changed_config(values: dict[str, object], changes: dict[str, object]
     new.update({k: v for k, v in changes.items() if k in values})
     config = config_from_values(new)
     if 'desired_speed' in changes:
-        reason = speed_policy.wrong_sign(float(new['desired_speed']), config)  # type: ignore
+        reason = speed_policy.wrong_sign(float(new['desired_speed']), config)
         if reason:
             raise ValueError(reason)
     return new, config

@@ -101,7 +101,7 @@ def build_config(values: Mapping[str, Any]) -> SimConfig:
     pose = list(values['initial_pose'])
     if len(pose) != 3:
         raise ValueError(f'parameter initial_pose must be [x, y, yaw], got {pose!r}')
-    initial_pose = tuple(_finite('initial_pose', v) for v in pose)
+    x, y, yaw = (_finite('initial_pose', v) for v in pose)
     substeps = values['substeps']
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
         raise ValueError(f'parameter substeps must be an integer >= 1, got {substeps!r}')
@@ -128,7 +128,7 @@ def build_config(values: Mapping[str, Any]) -> SimConfig:
         robot=robot,
         plant=plant,
         noise=noise,
-        initial_pose=initial_pose,  # type: ignore[arg-type]
+        initial_pose=(x, y, yaw),
         initial_speed=_finite('initial_speed', values['initial_speed']),
         control_period=period,
         substeps=substeps,

@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import overload
 
 import numpy as np
 
@@ -58,6 +59,10 @@ SWEEP_SLACK = 1e-12
 """Relative slack on ``|sweep| <= 2 pi``; sweeps within it are clamped to a full circle."""
 
 
+@overload
+def wrap_angle(angle: float, low: bool = False) -> float: ...
+@overload
+def wrap_angle(angle: np.ndarray, low: bool = False) -> np.ndarray: ...
 def wrap_angle(angle: Angle, low: bool = False) -> Angle:
     """``angle`` wrapped to ``(-pi, pi]`` (``low``: to ``[-pi, pi)``), exactly; a float or an
     array of them.
@@ -74,17 +79,17 @@ def wrap_angle(angle: Angle, low: bool = False) -> Angle:
         if low:
             return -math.pi if r == math.pi else r
         return math.pi if r == -math.pi else r
-    r = np.fmod(angle, TAU)
+    a = np.fmod(angle, TAU)
     if low:
-        r = np.where(r >= math.pi, r - TAU, r)
-        return np.where(r < -math.pi, r + TAU, r)
-    r = np.where(r > math.pi, r - TAU, r)
-    return np.where(r <= -math.pi, r + TAU, r)
+        a = np.where(a >= math.pi, a - TAU, a)
+        return np.where(a < -math.pi, a + TAU, a)
+    a = np.where(a > math.pi, a - TAU, a)
+    return np.where(a <= -math.pi, a + TAU, a)
 
 
 def _point(value: object, name: str) -> Point:
     try:
-        items = tuple(value)  # type: ignore[call-overload]
+        items: tuple[object, ...] = tuple(value)  # type: ignore[arg-type]  # TypeError below
     except TypeError as err:
         raise PathError(f'{name} must be an (x, y) pair, got {value!r}') from err
     if isinstance(value, str) or len(items) != 2:
@@ -121,9 +126,9 @@ def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
     scale = max(map(abs, values))
     if not (all(map(math.isfinite, values)) and scale > 0.0):
         raise ValueError(f'quaternion {values} is zero or not finite: no orientation')
-    values = tuple(v / scale for v in values)         # no overflow in the squares
-    norm = math.hypot(*values)
-    x, y, z, w = (v / norm for v in values)
+    scaled = tuple(v / scale for v in values)         # no overflow in the squares
+    norm = math.hypot(*scaled)
+    x, y, z, w = (v / norm for v in scaled)
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 

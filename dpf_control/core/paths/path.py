@@ -129,7 +129,7 @@ class GeometricPath:
                 raise PathError(f'gap of {gap:.6g} m between the end of segment {i} {segs[i].end}'
                                 f' and the start of segment {i + 1} {segs[i + 1].start} '
                                 f'(tolerance {tol:g} m)')
-            if isinstance(segs[i], Arc) and segs[i].is_full_circle:
+            if isinstance(seg := segs[i], Arc) and seg.is_full_circle:
                 raise PathError(f'segment {i} is a full circle but not the last segment: '
                                 'split it into two arcs')
         self._segments = segs
@@ -365,7 +365,8 @@ def circle(center: Sequence[float], radius: float, start_angle: float = 0.0,
     (section 3.3.1) is ``circle((20, 20), 10)``.
     """
     sweep = TAU if ccw else -TAU
-    return GeometricPath([Arc(tuple(center), radius, start_angle, sweep)])  # type: ignore[arg-type]
+    arc = Arc(tuple(center), radius, start_angle, sweep)  # type: ignore[arg-type]  # Arc checks
+    return GeometricPath([arc])
 
 
 # --- poses ------------------------------------------------------------------------------------

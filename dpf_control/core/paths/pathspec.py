@@ -104,19 +104,19 @@ LAP_PIECE_DEG = 180.0
 class _Command(NamedTuple):
     kind: str
     values: tuple[float, ...]
-    index: int
+    statement: int
     label: str
 
 
 def _fail(cmd: _Command, message: str, token: str | None = None) -> PathSpecError:
-    return PathSpecError(f'{cmd.label}: {message}', statement=cmd.index, token=token)
+    return PathSpecError(f'{cmd.label}: {message}', statement=cmd.statement, token=token)
 
 
 # --- text ---------------------------------------------------------------------------------------
 
 def _statements(text: str) -> list[tuple[int, int, str]]:
     """``(statement number, line number, statement)`` for each non-empty statement."""
-    out = []
+    out: list[tuple[int, int, str]] = []
     for line_no, line in enumerate(text.splitlines(), start=1):
         for part in line.split('#', 1)[0].split(';'):
             statement = ' '.join(part.split())
@@ -192,7 +192,7 @@ def _yaml_segment(item: Any, index: int) -> _Command:
         if cmd.kind == 'start':
             raise PathSpecError(f"{label}: 'start' belongs in the 'start' key",
                                 statement=index, token='start')
-        return cmd._replace(index=index, label=label)
+        return cmd._replace(statement=index, label=label)
     if not isinstance(item, Mapping) or len(item) != 1:
         raise PathSpecError(f"{label}: expected a mapping with one key, 'line', 'arc' or "
                             "'turn' (e.g. {line: 5}, {arc: {radius: 3, angle: 90}})",

@@ -437,16 +437,18 @@ def _use_kernels(compiled: bool | None) -> bool:
 
 def _float32_situation(s: Situation) -> Situation:
     """``s`` with its numbers float32, as the rollouts (no copy when they are)."""
-    f = DTYPE
-    return Situation(*(np.ascontiguousarray(a, dtype=f) for a in (
-        s.x, s.y, s.yaw, s.vx_max, s.vx_min, s.goal_x, s.goal_y, s.goal_yaw)),
-        np.asarray(s.has_goal, dtype=bool), np.asarray(s.prefer_forward, dtype=bool))
+    def f(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a, dtype=DTYPE)
+    return Situation(f(s.x), f(s.y), f(s.yaw), f(s.vx_max), f(s.vx_min), f(s.goal_x),
+                     f(s.goal_y), f(s.goal_yaw), np.asarray(s.has_goal, dtype=bool),
+                     np.asarray(s.prefer_forward, dtype=bool))
 
 
 def _float32_path(path: LocalPath) -> LocalPath:
     """``path`` with float32 points (no copy when they are)."""
-    return LocalPath(*(np.ascontiguousarray(a, dtype=DTYPE) for a in (path.x, path.y, path.yaw)),
-                     path.count)
+    def f(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a, dtype=DTYPE)
+    return LocalPath(f(path.x), f(path.y), f(path.yaw), path.count)
 
 
 class PathWindow:
@@ -611,9 +613,11 @@ class Mppi(VelocityController):
         local = self.window.local(length)
         stop = self.config.stop_at_end and bool(self.window.reaches_end(length)[0])
         ex, ey = path.end
-        situation = Situation(*(np.array([value], dtype=DTYPE) for value in (
-            x_o, y_o, phi, lim.vx_max[0], lim.vx_min[0], ex, ey, goal_yaw(path, v_d))),
-            np.array([stop]), lim.prefer_forward)
+        def one(value: float) -> np.ndarray:
+            return np.array([value], dtype=DTYPE)
+        situation = Situation(one(x_o), one(y_o), one(phi), one(lim.vx_max[0]),
+                              one(lim.vx_min[0]), one(ex), one(ey), one(goal_yaw(path, v_d)),
+                              np.array([stop]), lim.prefer_forward)
         vx, wz, r = self.optimizer.step(np.array([[x_o, y_o, phi]]), np.array([[v, w]]),
                                         local, situation)
         self.updates += 1

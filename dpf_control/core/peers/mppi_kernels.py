@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 
 _OFF = ('0', 'false', 'no', 'off')
+numba: Any                               # the module, or None without it
 if os.environ.get('DPF_NUMBA', '1').strip().lower() in _OFF:
     numba = None                         # disabled: not even imported (it takes seconds)
 else:
