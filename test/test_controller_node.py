@@ -153,7 +153,7 @@ def test_bad_paths_and_speeds_are_refused(ros_context, executor) -> None:
         probe.path_pub.publish(msg)
         assert spin_until(executor, lambda n=count: ctl.refused_paths == n, 10.0), name
         assert ctl.controller.path is kept, name
-        assert ctl._pending_path is None, name
+        assert ctl.pending_path is None, name
     probe.speed_pub.publish(Float64(data=math.nan))
     probe.speed_pub.publish(Float64(data=1e6))
     assert spin_until(executor, lambda: ctl.desired_speed != 1.0, 5.0)
@@ -282,7 +282,7 @@ def test_every_odometry_message_gets_one_stamped_answer(ros_context, executor, c
     node.create_subscription(Float64MultiArray, '/wheel_torques',
                              lambda m: got.append(cdr.decode_wheel_command(m)), 100, raw=True)
     path_pub.publish(path_msg(to_poses(MIXED)))
-    assert spin_until(executor, lambda: ctl._pending_path is not None, 5.0)
+    assert spin_until(executor, lambda: ctl.pending_path is not None, 5.0)
     assert spin_until(executor, lambda: odom_pub.get_subscription_count() > 0 and
                       ctl.count_subscribers('/wheel_torques') > 0, 5.0)
     odom = Odometry()

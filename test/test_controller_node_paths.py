@@ -23,6 +23,12 @@ from dpf_control.ros.rosutil import spin_until
 pytestmark = pytest.mark.ros
 
 
+def same_path(a: GeometricPath | None, b: GeometricPath) -> bool:
+    """``a`` is ``b`` as the node read it: as many segments, the same length (to 1e-9)."""
+    return a is not None and len(a) == len(b) and math.isclose(a.length, b.length,
+                                                               rel_tol=1e-9)
+
+
 class Feeder:
     """A controller alone, fed path and odometry by a test node that records the torques."""
 
@@ -50,15 +56,15 @@ class Feeder:
 
     def wait_path(self, path: GeometricPath | None = None) -> None:
         if path is None:
-            ok = spin_until(self.executor, lambda: self.ctl._pending_path is not None, 30.0)
+            ok = spin_until(self.executor, lambda: self.ctl.pending_path is not None, 30.0)
         else:
             ok = spin_until(self.executor, lambda: self._has(path), 30.0)
         assert ok
 
     def _has(self, path: GeometricPath) -> bool:
-        new = self.ctl._pending_path or self.ctl.controller.path
-        return new is not None and len(new) == len(path) and math.isclose(
-            new.length, path.length, rel_tol=1e-9)
+        """``path`` prepared (waiting for the next odometry) or in use."""
+        return (same_path(self.ctl.pending_path, path)
+                or same_path(self.ctl.controller.path, path))
 
     def odom(self, x=0.0, y=0.0, q=(0.0, 0.0, 0.0, 1.0), v=0.5) -> bool:
         """Send the next state; True when it was answered by one torque."""
@@ -122,20 +128,20 @@ def test_odometry_is_answered_while_a_path_is_prepared(ros_context, executor) ->
     f.wait_path()
     assert f.odom()
     release = threading.Event()
-    prepare = f.ctl._path_worker._work
+    prepare = f.ctl.path_worker.work
 
     def slow(msg):
         release.wait(30.0)
         return prepare(msg)
 
-    f.ctl._path_worker._work = slow
+    f.ctl.path_worker.work = slow
     big = parse_spec_text('start 0 0 0; line 2000; arc 50 180; line 2000')
     f.send_path(path_msg(to_poses(big, 0.05)))          # ~82,000 poses
-    assert spin_until(executor, lambda: f.ctl._path_worker.busy, 10.0)
+    assert spin_until(executor, lambda: f.ctl.path_worker.busy, 10.0)
     answered = [f.odom() for _ in range(50)]
-    assert f.ctl._path_worker.busy                   # all of them while it was being prepared
+    assert f.ctl.path_worker.busy                   # all of them while it was being prepared
     assert all(answered)
-    assert f.ctl.controller.path == MIXED or len(f.ctl.controller.path) == len(MIXED)
+    assert f.ctl.pending_path is None and same_path(f.ctl.controller.path, MIXED)  # still used
     release.set()
     f.wait_path(big)
     assert f.odom()
@@ -151,7 +157,7 @@ def test_large_path_markers_are_decimated(ros_context, executor) -> None:
     assert spin_until(executor, lambda: f.markers, 60.0)
     points = sum(len(m.points) for m in f.markers[-1].markers)
     assert 2 <= points <= MARKER_MAX_POINTS
-    assert len(f.ctl._pending_path or f.ctl.controller.path) == n - 1
+    assert len(f.ctl.pending_path or f.ctl.controller.path) == n - 1
 
 
 def test_scaled_quaternions_in_a_path_are_normalised(ros_context, executor) -> None:
@@ -164,7 +170,7 @@ def test_scaled_quaternions_in_a_path_are_normalised(ros_context, executor) -> N
     msg.poses[0].pose.orientation.z = 0.0      # (0, 0, 0, 0.5): yaw 0: the line 4
     f.send_path(msg)
     f.wait_path()
-    assert f.ctl._pending_path == parse_spec_text('line 4')
+    assert f.ctl.pending_path == parse_spec_text('line 4')
 
 
 def test_zero_quaternions_are_refused(ros_context, executor) -> None:
@@ -263,15 +269,15 @@ def test_the_same_path_again_keeps_the_progress(ros_context, executor) -> None:
         assert f.odom(5 * math.cos(a), 5 * math.sin(a), (0, 0, math.sin(yaw / 2),
                                                          math.cos(yaw / 2)))
     assert f.ctl.controller.segment == 3
-    worker = f.ctl._path_worker
+    worker = f.ctl.path_worker
     prepared = []                                  # the paths the worker has prepared since
-    work = worker._work
-    worker._work = lambda msg: (prepared.append(msg), work(msg))[1]
+    work = worker.work
+    worker.work = lambda msg: (prepared.append(msg), work(msg))[1]
     f.send_path(path_msg(to_poses(laps)))          # the same again
     # prepared (at once: the poses in use again) and its outcome taken by the node
-    assert spin_until(executor, lambda: prepared and not worker.busy and not worker._done,
+    assert spin_until(executor, lambda: prepared and not worker.busy and not worker.unclaimed,
                       30.0)
-    assert f.ctl._pending_path is None
+    assert f.ctl.pending_path is None
     a = math.radians(560) - math.pi / 2       # one more 10 deg step (0.87 m: no re-acquisition)
     assert f.odom(5 * math.cos(a), 5 * math.sin(a), (0, 0, math.sin(a / 2 + math.pi / 4),
                                                      math.cos(a / 2 + math.pi / 4)))

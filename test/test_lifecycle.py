@@ -122,7 +122,7 @@ def test_controller_lifecycle_through_the_services(ros_context, executor, capfd)
     assert manager.transition('configure') is True
     assert manager.state() == 'inactive'
     assert spin_until(executor, lambda: ctl.controller.path is not None
-                      or ctl._pending_path is not None, WAIT)   # the latched path arrived
+                      or ctl.pending_path is not None, WAIT)   # the latched path arrived
     bench.wait_odometry(3)
     assert bench.sent == []                                 # inactive: no torques
 

@@ -46,7 +46,7 @@ def test_replayed_odometry_gives_the_recorded_torques(ros_context, executor, tmp
     executor.add_node(setup)
     assert setup.wait_for_subscribers(executor, timeout=5.0)
     setup.play(executor)
-    assert spin_until(executor, lambda: ctl._pending_path is not None, 5.0)
+    assert spin_until(executor, lambda: ctl.pending_path is not None, 5.0)
     player = Player(tmp_path / 'bag', rate=5.0, topics=['/odom'], context=ros_context)
     executor.add_node(player)
     assert player.wait_for_subscribers(executor, timeout=5.0)

@@ -116,11 +116,12 @@ class ControllerNode(ManagedNode):
     invalid_odometry = property(attrgetter('_counts.invalid_odometry'))
 
     @property
-    def _path_worker(self) -> LatestWorker | None:
+    def path_worker(self) -> LatestWorker | None:
+        """The worker that prepares paths (fitting, speed plan) off the executor."""
         return None if self._prep is None else self._prep.paths
 
     @property
-    def _pending_path(self) -> GeometricPath | None:
+    def pending_path(self) -> GeometricPath | None:
         """A path prepared, waiting to be swapped in at the next odometry."""
         pending = None if self._answerer is None else self._answerer.pending
         return None if pending is None else pending.path

@@ -36,11 +36,11 @@ class LatestWorker:
     ``(item, result, error)`` for each finished item, on the executor's thread (publishing or
     logging there, not from the worker). An item submitted while another waits replaces it
     (the one being worked on is finished). Exceptions of ``work`` come back as ``error`` (the
-    worker goes on).
+    worker goes on). :attr:`work` may be replaced (to observe or slow the work in a test).
     """
 
     def __init__(self, work: Callable[[Any], Any], name: str = 'worker') -> None:
-        self._work = work
+        self.work = work
         self._cond = threading.Condition()
         self._next: Any = None
         self._waiting = False
@@ -54,6 +54,12 @@ class LatestWorker:
         with self._cond:
             self._next, self._waiting = item, True
             self._cond.notify()
+
+    @property
+    def unclaimed(self) -> bool:
+        """Results wait to be taken by :meth:`results`."""
+        with self._cond:
+            return bool(self._done)
 
     @property
     def busy(self) -> bool:
@@ -85,7 +91,7 @@ class LatestWorker:
                 self._busy = True
             result, error = None, None
             try:
-                result = self._work(item)
+                result = self.work(item)
             except Exception as err:  # handed back to the executor's thread
                 error = err
             with self._cond:
