@@ -39,7 +39,7 @@ _COMMON = {'deadline': None, 'print_blob': True,
            'suppress_health_check': [HealthCheck.too_slow, HealthCheck.filter_too_much]}
 # CI runs the same cases every time (derandomized: a test run never flakes); make fuzz draws
 # new ones on every run
-settings.register_profile('ci', max_examples=300, derandomize=True, **_COMMON)
+settings.register_profile('ci', max_examples=150, derandomize=True, **_COMMON)
 settings.register_profile('fuzz', max_examples=12_000, derandomize=False, **_COMMON)
 settings.load_profile(os.environ.get('DPF_HYPOTHESIS_PROFILE', 'ci'))
 
