@@ -1,10 +1,11 @@
 """The controller for ``N`` robots at once in numpy: :class:`BatchController`.
 
 :class:`BatchController` is :class:`~dpf_control.core.law.controller.Controller` vectorised over
-robots that share one :class:`~dpf_control.core.paths.path.GeometricPath`: robot ``i`` behaves as
-``Controller(configs[i])`` (same formulas, evaluated in the same order, same regime switching with
-hysteresis, same segment switching, end stop and torque scaling), each with its own current
-segment, regime, desired speed, gains, ``L``, model (mass errors) and limits.
+robots, each on its own :class:`~dpf_control.core.paths.path.GeometricPath` or all on one:
+robot ``i`` behaves as ``Controller(configs[i])`` (same formulas, evaluated in the same order,
+same regime switching with hysteresis, same segment switching, end stop and torque scaling), each
+with its own path, current segment, regime, desired speed, gains, ``L``, model (mass errors) and
+limits.
 :func:`~dpf_control.core.loop.batch.run_batch` drives it with
 :class:`~dpf_sim.integrate.BatchPlant` exactly as :func:`~dpf_control.core.loop.closed_loop.run`
 drives one robot. Both agree with the scalar code to rounding (a few ``1e-15`` relative in one
@@ -13,8 +14,9 @@ step, where libm and numpy differ by an ulp; about ``1e-12`` over a 20 s run).
 The control law (sections 2.2-2.5) is not written here: the step calls the scalar controller's
 functions (:mod:`dpf_control.core.law.control_step`, :mod:`dpf_control.core.law.decoupling`,
 :mod:`dpf_control.core.law.robust`) on arrays of one value per robot, with
-:data:`~dpf_control.core.law.ops.ARRAY_OPS`; what is left here is the path as tables (projection,
-segment switching, the speed plans), the per-robot state and invalid input. The robust and adaptive
+:data:`~dpf_control.core.law.ops.ARRAY_OPS`; what is left here is the paths as tables
+(:class:`~dpf_control.core.paths.tables.PathTables`: projection, segment switching; the speed
+plans), the per-robot state and invalid input. The robust and adaptive
 laws are per robot too: robots without a part of a law keep its state at rest (zero disturbance and
 integrals, the model's parameters) and use the paper's computed torque.
 
@@ -42,152 +44,35 @@ from dpf_control.core.law.controller import VELOCITY_MODES, ControllerConfig, sp
 from dpf_control.core.law.decoupling import SOLVE_TOL, reference_point
 from dpf_control.core.law.regime import Regime
 from dpf_control.core.law.robust import ARRAY_OPS, LawState
-from dpf_control.core.paths.geometry import Arc, Line, wrap_angle
-from dpf_control.core.paths.path import LOCATE_WINDOW, GeometricPath
+from dpf_control.core.paths.path import GeometricPath
+from dpf_control.core.paths.tables import PathTables
 from dpf_sim.params import RobotParams
 
 __all__ = [
     'ALIGN',
+    'FINISHED',
     'FOLLOW',
+    'GOAL',
     'INVALID',
+    'PURSUIT',
+    'ROTATE',
+    'STANLEY',
     'TRACKING',
     'BatchController',
     'BatchOutput',
+    'distinct_configs',
 ]
 
 Array = np.ndarray
 Column = float | np.ndarray
 
-FOLLOW, ALIGN, TRACKING, INVALID = (int(r) for r in (Regime.FOLLOW, Regime.ALIGN,
-                                                     Regime.TRACKING, Regime.INVALID))
+_CODES = (Regime.FOLLOW, Regime.ALIGN, Regime.TRACKING, Regime.INVALID, Regime.FINISHED,
+          Regime.GOAL, Regime.ROTATE, Regime.PURSUIT, Regime.STANLEY)
+FOLLOW, ALIGN, TRACKING, INVALID, FINISHED, GOAL, ROTATE, PURSUIT, STANLEY = (int(r)
+                                                                             for r in _CODES)
 """The regimes a batch step reports (``BatchOutput.regime``): their codes are those of
-:class:`~dpf_control.core.law.regime.Regime`, as the scalar controller's and ``~/state``'s."""
-
-
-class _Projection(NamedTuple):
-    """:class:`~dpf_control.core.paths.geometry.Projection` for many points (arrays or floats)."""
-
-    distance: Column
-    s: Column
-    tx: Column
-    ty: Column
-    nx: Column
-    ny: Column
-    curvature: Column
-
-
-class _Segments:
-    """The path's segments as parameter tables, projected onto in numpy.
-
-    The formulas are :meth:`Line.project` and :meth:`Arc.project` term by term.
-    """
-
-    def __init__(self, path: GeometricPath) -> None:
-        segs = path.segments
-        self.count = len(segs)
-        self.path = path
-        self.is_arc = np.array([isinstance(s, Arc) for s in segs])
-        self.any_line = not bool(self.is_arc.all())
-        self.any_arc = bool(self.is_arc.any())
-        zero = [0.0] * self.count
-
-        def table(values: list[float]) -> np.ndarray:
-            return np.asarray(values, dtype=float)
-
-        lines = [s if isinstance(s, Line) else None for s in segs]
-        arcs = [s if isinstance(s, Arc) else None for s in segs]
-        self.sx = table([s.start[0] if s else 0.0 for s in lines])
-        self.sy = table([s.start[1] if s else 0.0 for s in lines])
-        self.tx = table([s.tangent_at(0.0)[0] if s else 0.0 for s in lines])
-        self.ty = table([s.tangent_at(0.0)[1] if s else 0.0 for s in lines])
-        self.cx = table([a.center[0] if a else 0.0 for a in arcs])
-        self.cy = table([a.center[1] if a else 0.0 for a in arcs])
-        self.radius = table([a.radius if a else 1.0 for a in arcs])
-        self.sigma = table([(1.0 if a.ccw else -1.0) if a else 1.0 for a in arcs])
-        self.mid = table([a.mid_angle if a else 0.0 for a in arcs])
-        self.half = table([0.5 * abs(a.sweep) if a else 0.0 for a in arcs])
-        self.start_angle = table([a.start_angle if a else 0.0 for a in arcs])
-        self.cos_mid = table([math.cos(a.mid_angle) if a else 1.0 for a in arcs])
-        self.sin_mid = table([math.sin(a.mid_angle) if a else 0.0 for a in arcs])
-        self.kappa = table([a.curvature if a else 0.0 for a in arcs] if arcs else zero)
-        self.length = table([s.length for s in segs])
-        self.offsets = table(list(path.offsets))
-        self.total = path.length
-
-    def _param(self, values: np.ndarray, seg: np.ndarray | None) -> Column:
-        return float(values[0]) if seg is None else values.take(seg)
-
-    def project(self, x: Array, y: Array, seg: np.ndarray | None) -> _Projection:
-        """Projection of the points ``(x, y)`` onto segments ``seg`` (None: the only one)."""
-        p = self._param
-        line = arc = None
-        if self.any_line:
-            tx, ty = p(self.tx, seg), p(self.ty, seg)
-            rx, ry = x - p(self.sx, seg), y - p(self.sy, seg)
-            line = _Projection(tx * ry - ty * rx, rx * tx + ry * ty, tx, ty, -ty, tx, 0.0)
-        if self.any_arc:
-            sigma, radius, mid = p(self.sigma, seg), p(self.radius, seg), p(self.mid, seg)
-            dx, dy = x - p(self.cx, seg), y - p(self.cy, seg)
-            rho = np.hypot(dx, dy)
-            inside = rho > 0.0
-            theta = np.where(inside, np.arctan2(dy, dx), mid)
-            u = wrap_angle(sigma * (theta - mid), low=True)
-            s = radius * (u + p(self.half, seg))
-            c = np.where(inside, dx / rho, p(self.cos_mid, seg))
-            sn = np.where(inside, dy / rho, p(self.sin_mid, seg))
-            tx, ty = -sigma * sn, sigma * c
-            arc = _Projection(sigma * (radius - rho), s, tx, ty, -ty, tx, sigma / radius)
-        if line is None:
-            assert arc is not None
-            return arc
-        if arc is None:
-            return line
-        pick = self.is_arc[0] if seg is None else self.is_arc.take(seg)
-        return _Projection(*(np.where(pick, a, b) for a, b in zip(arc, line, strict=True)))
-
-    def locate(self, x: Array, y: Array, seg: np.ndarray) -> tuple[np.ndarray, _Projection]:
-        """:meth:`GeometricPath.locate` for every robot: advance while ``s >= length`` and the next
-        segment starts within ``LOCATE_WINDOW`` of the progress (never back)."""
-        if self.count == 1:
-            return seg, self.project(x, y, None)
-        proj = self.project(x, y, seg)
-        last = self.count - 1
-        reach = (self.offsets.take(seg) + np.clip(proj.s, 0.0, self.length.take(seg))
-                 + LOCATE_WINDOW)
-        while True:
-            following = self.offsets.take(np.minimum(seg + 1, last))
-            move = np.flatnonzero((seg < last) & (proj.s >= self.length.take(seg))
-                                  & (following <= reach))
-            if move.size == 0:
-                return seg, proj
-            seg = seg.copy()
-            seg[move] += 1
-            sub = self.project(np.asarray(x)[move], np.asarray(y)[move], seg[move])
-            fields = []
-            for whole, part in zip(proj, sub, strict=True):
-                arr = np.array(np.broadcast_to(whole, seg.shape), dtype=float)
-                arr[move] = part
-                fields.append(arr)
-            proj = _Projection(*fields)
-
-    def point_and_tangent(self, s_global: Array) -> tuple[Array, Array, Array, Array]:
-        """``GeometricPath.point_at`` and ``tangent_at`` (clamped to ``[0, length]``)."""
-        s = np.minimum(np.maximum(s_global, 0.0), self.total)
-        i = np.maximum(np.searchsorted(self.offsets, s, side='right') - 1, 0)
-        local = np.minimum(s - self.offsets.take(i), self.length.take(i))
-        px = self.sx.take(i) + local * self.tx.take(i)
-        py = self.sy.take(i) + local * self.ty.take(i)
-        tx, ty = self.tx.take(i), self.ty.take(i)
-        if self.any_arc:
-            sigma, radius = self.sigma.take(i), self.radius.take(i)
-            angle = self.start_angle.take(i) + sigma * local / radius
-            ca, sa = np.cos(angle), np.sin(angle)
-            pick = self.is_arc.take(i)
-            px = np.where(pick, self.cx.take(i) + radius * ca, px)
-            py = np.where(pick, self.cy.take(i) + radius * sa, py)
-            tx = np.where(pick, -sigma * sa, tx)
-            ty = np.where(pick, sigma * ca, ty)
-        return px, py, tx, ty
+:class:`~dpf_control.core.law.regime.Regime`, as the scalar controllers' and ``~/state``'s (the
+last five are the velocity-level peers')."""
 
 
 class _PlanTables:
@@ -198,24 +83,34 @@ class _PlanTables:
     :meth:`SpeedPlan.lookup` term by term.
     """
 
-    def __init__(self, nseg: int, start: np.ndarray, cells: np.ndarray, ds: np.ndarray,
+    def __init__(self, start: np.ndarray, cells: np.ndarray, ds: np.ndarray,
                  inv_ds: np.ndarray, node_s: np.ndarray, x: np.ndarray, u: np.ndarray,
                  row: np.ndarray | int) -> None:
-        self.nseg, self.start, self.cells, self.ds, self.inv_ds = nseg, start, cells, ds, inv_ds
+        self.start, self.cells, self.ds, self.inv_ds = start, cells, ds, inv_ds
         self.node_s, self.x, self.u, self.row = node_s, x, u, row
 
     @classmethod
-    def build(cls, path: GeometricPath, distinct: Sequence[ControllerConfig],
+    def build(cls, tables: PathTables, distinct: Sequence[ControllerConfig],
               index: np.ndarray | None) -> _PlanTables | None:
-        plans = [speed_plan_for(path, cfg) for cfg in distinct]
-        if not any(p is not None and p.binds for p in plans):
+        """The plans of every (path, configuration) pair of the robots; ``index``: each robot's
+        configuration in ``distinct`` (None: one for all)."""
+        n = tables.size
+        path_of = np.zeros(n, dtype=np.intp) if tables.index is None else tables.index
+        config_of = np.zeros(n, dtype=np.intp) if index is None else np.asarray(index)
+        pairs = sorted(set(zip(path_of.tolist(), config_of.tolist(), strict=True)))
+        plans = {(p, c): speed_plan_for(tables.paths[p], distinct[c]) for p, c in pairs}
+        if not any(plan is not None and plan.binds for plan in plans.values()):
             return None
-        nseg = len(path.segments)
         start, cells, ds, inv_ds = [], [], [], []
         node_s: list[float] = []
         x: list[float] = []
         u: list[float] = []
-        for plan in plans:
+        block = {}
+        bases = np.cumsum([0] + [len(path.segments) for path in tables.paths])
+        for (p, c), plan in plans.items():
+            path = tables.paths[p]
+            nseg = len(path.segments)
+            block[p, c] = len(start) - int(bases[p])     # + a robot's row: its entry
             base = len(x)
             if plan is None or not plan.binds:
                 start += [base + i for i in range(nseg)]
@@ -233,13 +128,18 @@ class _PlanTables:
             node_s += list(plan.node_s)
             x += list(plan.x)
             u += list(plan.u)
-        row: np.ndarray | int = 0 if index is None else np.asarray(index, dtype=np.intp) * nseg
-        return cls(nseg, np.asarray(start, dtype=np.intp), np.asarray(cells, dtype=np.intp),
+        row: np.ndarray | int
+        if len(pairs) == 1:
+            row = block[pairs[0]]
+        else:
+            row = np.array([block[p, c] for p, c in zip(path_of.tolist(), config_of.tolist(),
+                                                        strict=True)], dtype=np.intp)
+        return cls(np.asarray(start, dtype=np.intp), np.asarray(cells, dtype=np.intp),
                    np.asarray(ds), np.asarray(inv_ds), np.asarray(node_s), np.asarray(x),
                    np.asarray(u), row)
 
     def lookup(self, seg: np.ndarray, s: Column) -> tuple[np.ndarray, np.ndarray]:
-        """``(v_lim, u)`` for each robot at arc length ``s`` on its segment ``seg``."""
+        """``(v_lim, u)`` for each robot at arc length ``s`` on its segment (row) ``seg``."""
         k = self.row + seg
         n = self.cells.take(k)
         s = np.minimum(np.where(s >= 0.0, s, 0.0), n * self.ds.take(k))   # NaN (invalid): 0
@@ -269,8 +169,8 @@ class BatchOutput(NamedTuple):
     cos_psi: np.ndarray     # path following: cos of the heading error (nan for tracking)
 
 
-def _columns(configs: Sequence[ControllerConfig], n: int) -> tuple[list[ControllerConfig],
-                                                                   np.ndarray | None]:
+def distinct_configs(configs: Sequence[ControllerConfig], n: int
+                     ) -> tuple[list[ControllerConfig], np.ndarray | None]:
     """The distinct configs and, if more than one, each robot's index into them."""
     if len(configs) != n:
         raise ValueError(f'expected {n} controller configs, got {len(configs)}')
@@ -281,28 +181,33 @@ def _columns(configs: Sequence[ControllerConfig], n: int) -> tuple[list[Controll
 
 
 class BatchController:
-    """:class:`~dpf_control.core.law.controller.Controller` for ``size`` robots on one path.
+    """:class:`~dpf_control.core.law.controller.Controller` for ``size`` robots.
 
-    ``configs``: one :class:`ControllerConfig` for all robots or one per robot (all with the
-    same ``mode``). Robot ``i`` reproduces ``Controller(configs[i])`` after
-    ``set_path(path, *pose_i)``.
+    ``path``: one :class:`GeometricPath` for all robots or one per robot. ``configs``: one
+    :class:`ControllerConfig` for all robots or one per robot (all with the same ``mode``, a
+    dynamic one: the velocity-level peers are
+    :class:`~dpf_control.core.peers.batch.BatchVelocityController`). Robot ``i`` reproduces
+    ``Controller(configs[i])`` after ``set_path(path_i, *pose_i)``.
     """
 
-    def __init__(self, path: GeometricPath, configs: ControllerConfig | Sequence[ControllerConfig],
-                 size: int) -> None:
+    def __init__(self, path: GeometricPath | Sequence[GeometricPath],
+                 configs: ControllerConfig | Sequence[ControllerConfig], size: int) -> None:
         if size < 1:
             raise ValueError(f'size must be >= 1, got {size}')
         clist = [configs] * size if isinstance(configs, ControllerConfig) else list(configs)
-        distinct, index = _columns(clist, size)
+        distinct, index = distinct_configs(clist, size)
         modes = {cfg.mode for cfg in distinct}
         if len(modes) != 1:
             raise ValueError(f'all robots must use one mode, got {sorted(modes)}')
         self.mode = modes.pop()
         if self.mode in VELOCITY_MODES:
-            raise ValueError(f'mode {self.mode!r} has no batch core; use closed_loop.run')
+            raise ValueError(f'mode {self.mode!r} is a velocity-level peer: its batch core is '
+                             'BatchVelocityController (dpf_control.core.peers.batch)')
         self.size = size
-        self.path = path
-        self._segs = _Segments(path)
+        self._segs = PathTables(path, size)
+        self.paths = self._segs.paths
+        self.path = self.paths[0] if len(self.paths) == 1 else None
+        """The robots' path when they share one (else None: :attr:`paths`)."""
 
         def col(fn: Callable[[ControllerConfig, int], float]) -> Column:
             values = [float(fn(cfg, j)) for j, cfg in enumerate(distinct)]
@@ -313,12 +218,12 @@ class BatchController:
         self.direction = self._loop.direction
         self.cos_exit = self._loop.cos_exit
         self.stop_at_end = np.asarray(col(lambda c, j: 1.0 if c.stop_at_end else 0.0)) != 0.0
-        self.segment = np.zeros(size, dtype=np.intp)
+        self._row = np.zeros(size, dtype=np.intp) + self._segs.base
         self.follow = np.ones(size, dtype=bool)
         self.s_ref = np.zeros(size)
         self.t_last = np.full(size, math.nan)
-        self._plan = _PlanTables.build(path, distinct, index) if self.mode == 'path_following' \
-            else None
+        self._plan = (_PlanTables.build(self._segs, distinct, index)
+                      if self.mode == 'path_following' else None)
         self._law_columns(distinct, col)
         self._reset_law()
 
@@ -348,36 +253,39 @@ class BatchController:
         self.law_state.theta = tuple(zero + t for t in self._law_nominal)
         self._held = np.zeros(self.size, dtype=bool)
         self._law_t = np.full(self.size, math.nan)
-        self._prev_segment = self.segment.copy()
+        self._prev_segment = self._row.copy()
         self._prev_follow = self.follow.copy()
+
+    @property
+    def segment(self) -> np.ndarray:
+        """Each robot's current segment (an index into its path's segments)."""
+        return self._row - self._segs.base
 
     def reset(self, x_o: Array, y_o: Array, phi: Array) -> None:
         """``Controller.set_path`` for every robot: the segment where ``P_l`` takes it up."""
         n = self.size
         x_o, y_o, phi = (np.broadcast_to(np.asarray(a, dtype=float), (n,)) for a in (x_o, y_o,
                                                                                     phi))
-        if self._segs.count > 1:
-            e = np.broadcast_to(self.e, (n,))
-            sign = np.broadcast_to(self.direction, (n,))
-            self.segment = np.array([
-                self.path.acquire(float(x) + float(ei) * math.cos(float(p)),
-                                  float(y) + float(ei) * math.sin(float(p)), heading=float(p),
-                                  direction=int(si))[0]
-                for x, y, p, ei, si in zip(x_o, y_o, phi, e, sign, strict=True)], dtype=np.intp)
-        else:
-            self.segment = np.zeros(n, dtype=np.intp)
+        e = np.broadcast_to(self.e, (n,))
+        sign = np.broadcast_to(self.direction, (n,))
+        # P_l with math's cos and sin, as Controller.set_path computes it
+        x_l = [float(x) + float(ei) * math.cos(float(p)) for x, p, ei in zip(x_o, phi, e,
+                                                                              strict=True)]
+        y_l = [float(y) + float(ei) * math.sin(float(p)) for y, p, ei in zip(y_o, phi, e,
+                                                                              strict=True)]
+        self._row = self._segs.acquire(x_l, y_l, heading=phi, direction=sign)
         self.follow = np.ones(n, dtype=bool)
         self.s_ref = np.zeros(n)
         self.t_last = np.full(n, math.nan)
         # as Controller.set_path: the law's estimates are kept, the observers restart
         self._law_t = np.full(n, math.nan)
-        self._prev_segment = self.segment.copy()
+        self._prev_segment = self._row.copy()
         self._prev_follow = self.follow.copy()
 
     def distance_to_path(self, x_l: Array, y_l: Array) -> np.ndarray:
         """Signed distance of the points ``(x_l, y_l)`` (one per robot) to each robot's current
         segment (the whole path when it has one segment): the true ``h_1`` of a measured step."""
-        seg = None if self._segs.count == 1 else self.segment
+        seg = None if self._segs.single else self._row
         return np.asarray(self._segs.project(x_l, y_l, seg).distance)
 
     # --- the control step ---------------------------------------------------------------------
@@ -434,15 +342,15 @@ class BatchController:
                 v: Array, w: Array, v_d: Array) -> tuple[Array, Array, dict]:
         k, segs = self._loop, self._segs
         x_l, y_l = kin[0], kin[1]
-        seg, proj = segs.locate(x_l, y_l, self.segment)
-        self.segment = np.where(valid, seg, self.segment)
+        seg, proj = segs.locate(x_l, y_l, self._row)
+        self._row = np.where(valid, seg, self._row)
         tx, ty, h, kappa = proj.tx, proj.ty, proj.distance, proj.curvature
         align = k.direction * (tx * cs + ty * sn)
         follow = control_step.follow_regime(k, self.follow, align, kappa, h, ARRAY_OPS)
         follow = np.where(valid, follow, self.follow)
         self.follow = follow
-        stopping = self.stop_at_end & (seg == segs.count - 1)
-        remaining = segs.length[-1] - proj.s
+        stopping = self.stop_at_end & (seg == segs.last)
+        remaining = segs.last_length - proj.s
         plan = None if self._plan is None else self._plan.lookup(seg, proj.s)
         law = None
         if self.law_any:
@@ -458,7 +366,7 @@ class BatchController:
             frame=control_step.PathFrame(h, kappa, tx, ty, proj.nx, proj.ny),
             speed=control_step.SpeedTarget(v_d, plan, stopping, remaining), law=law)
         finished = stopping & (np.abs(remaining) < 0.01) & (np.abs(v) < 0.01)
-        extra = {'segment': seg, 'h1': h, 'h1_dot': h_dot, 'speed_error': v_ref - v,
+        extra = {'h1': h, 'h1_dot': h_dot, 'speed_error': v_ref - v,
                  'det': det, 'regime': np.where(follow, FOLLOW, ALIGN),
                  'finished': finished, 'x_ref': math.nan, 'y_ref': math.nan, 'cos_psi': align}
         return u0, u1, extra
@@ -472,13 +380,13 @@ class BatchController:
         s = s_ref
         ref = segs.point_and_tangent(s)
         moving = (s > 0.0) & (s < segs.total)
-        seg, proj = segs.locate(ref[0], ref[1], self.segment)
-        self.segment = np.where(valid, seg, self.segment)
+        seg, proj = segs.locate(ref[0], ref[1], self._row)
+        self._row = np.where(valid, seg, self._row)
         u0, u1, det, err = control_step.track_accelerations(
             self._loop, ARRAY_OPS, ju, a0, x_l, y_l, vx_l, vy_l, v, v_d, dt, ref,
             proj.curvature, moving, None)
         finished = (s >= segs.total) & (err < 0.01) & (np.abs(v) < 0.01)
-        extra = {'segment': seg, 'h1': err, 'h1_dot': np.zeros_like(err),
+        extra = {'h1': err, 'h1_dot': np.zeros_like(err),
                  'speed_error': np.where(moving, v_d, 0.0) - v, 'det': det,
                  'regime': np.full(err.shape, TRACKING), 'finished': finished,
                  'x_ref': ref[0], 'y_ref': ref[1], 'cos_psi': math.nan}
@@ -520,7 +428,7 @@ class BatchController:
                     elif isinstance(new, np.ndarray):
                         setattr(st, name, np.where(valid, new, old))
         return BatchOutput(
-            tau_r=tau_r, tau_l=tau_l, segment=self.segment.copy(),
+            tau_r=tau_r, tau_l=tau_l, segment=self.segment,
             h1=out('h1', math.nan), h1_dot=out('h1_dot', math.nan),
             speed_error=out('speed_error', math.nan), det_phi=out('det', math.nan),
             regime=np.where(invalid, INVALID, extra['regime']),
