@@ -15,15 +15,48 @@ and, the kinematics being exact, there is no steady offset on arcs. Speed: ``v =
 the end (``s_rem`` the arc length left; constant deceleration, then exponential); once within
 1 cm and at rest the command is zero (a goal checker's end of the motion, as for pure
 pursuit). Forward motion only: a negative desired speed (or ``L < -d``) stops the robot.
+
+The arithmetic of a step is :func:`stanley_command`, written once for one robot (floats and
+:data:`~dpf_control.core.law.ops.FLOAT_OPS`: :class:`Stanley`) and for a batch (arrays and
+:data:`~dpf_control.core.law.ops.ARRAY_OPS`:
+:class:`~dpf_control.core.peers.batch.BatchVelocityController`).
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
+from dpf_control.core.law.ops import FLOAT_OPS
 from dpf_control.core.law.regime import Regime
 from dpf_control.core.paths.geometry import wrap_angle
 from dpf_control.core.peers.velocity import VelocityCommand, VelocityController
+
+Value = Any
+"""A float (one robot) or a numpy array (one value per robot)."""
+
+
+def stanley_command(p: Any, ops: Any, lead: Value, phi: Value, v: Value, v_d: Value, h: Value,
+                    tx: Value, ty: Value, stopping: Any, remaining: Value
+                    ) -> tuple[Value, Value, Any]:
+    """``(v, w, finished)``: the Stanley law (module docstring) for the front point ``lead``
+    ahead of base_link at signed distance ``h`` from the path, ``(t_x, t_y)`` the tangent at its
+    foot; ``stopping`` (on the last segment, to stop at the end) with ``remaining`` arc length
+    left. ``finished``: within 1 cm of the end and at rest."""
+    psi = wrap_angle(ops.arctan2(ty, tx) - phi)
+    delta = psi - ops.arctan(p.k * h / (p.k_soft + abs(v)))
+    delta = ops.maximum(-p.max_steer, ops.minimum(p.max_steer, delta))
+    forward = lead > 0.0
+    speed = ops.where((v_d > 0.0) & forward, v_d, 0.0)
+    finished: Any = False
+    if stopping is not False:
+        left = ops.maximum(remaining, 0.0)
+        slow = ops.minimum(ops.minimum(speed, ops.sqrt(2.0 * p.stop_decel * left)),
+                           p.stop_gain * left)
+        speed = ops.where(stopping, slow, speed)
+        finished = stopping & (abs(remaining) < 0.01) & (abs(v) < 0.01)
+    rate = ops.where(forward, speed * ops.tan(delta) / ops.where(forward, lead, 1.0), 0.0)
+    return speed, rate, finished
 
 
 class Stanley(VelocityController):
@@ -43,16 +76,10 @@ class Stanley(VelocityController):
         if self._done:
             return VelocityCommand(0.0, 0.0, h, Regime.FINISHED, True)
         tx, ty = proj.tangent
-        psi = wrap_angle(math.atan2(ty, tx) - phi)
-        delta = psi - math.atan(p.k * h / (p.k_soft + abs(v)))
-        delta = max(-p.max_steer, min(p.max_steer, delta))
-        speed = v_d if (v_d > 0.0 and lead > 0.0) else 0.0
-        finished = False
-        if cfg.stop_at_end and self.segment == len(path.segments) - 1:
-            remaining = path.segments[-1].length - proj.s
-            left = max(remaining, 0.0)
-            speed = min(speed, math.sqrt(2.0 * p.stop_decel * left), p.stop_gain * left)
-            finished = self._done = abs(remaining) < 0.01 and abs(v) < 0.01
-        rate = speed * math.tan(delta) / lead if lead > 0.0 else 0.0
+        stopping = cfg.stop_at_end and self.segment == len(path.segments) - 1
+        remaining = path.segments[-1].length - proj.s
+        speed, rate, finished = stanley_command(p, FLOAT_OPS, lead, phi, v, v_d, h, tx, ty,
+                                                stopping, remaining)
+        self._done = finished
         fx_ref, fy_ref = proj.foot
         return VelocityCommand(speed, rate, h, Regime.STANLEY, finished, fx_ref, fy_ref)

@@ -25,15 +25,24 @@ the controller's model (so a model mass error detunes them, as it would a hand-t
 Saturation: both torques are scaled together to ``torque_limit`` (as the dynamic controller
 does), and the integrators hold while the output is saturated (conditional integration, the
 usual anti-windup).
+
+The arithmetic of a step is :func:`pi_step`, written once for one robot (floats,
+:data:`~dpf_control.core.law.ops.FLOAT_OPS`: :class:`WheelPI`) and for a batch (arrays of one
+value per robot, :data:`~dpf_control.core.law.ops.ARRAY_OPS`:
+:class:`~dpf_control.core.peers.batch.BatchVelocityController`).
 """
 
 from __future__ import annotations
 
-import math
+from typing import Any
 
+from dpf_control.core.law.ops import FLOAT_OPS
 from dpf_control.core.peers.velocity_params import WheelPIParams
 from dpf_sim.model import reduced_inertia
 from dpf_sim.params import RobotParams
+
+Value = Any
+"""A float (one robot) or a numpy array (one value per robot)."""
 
 
 def pi_gains(model: RobotParams, params: WheelPIParams) -> tuple[float, float]:
@@ -41,6 +50,36 @@ def pi_gains(model: RobotParams, params: WheelPIParams) -> tuple[float, float]:
     inertia, _ = reduced_inertia(model)
     w_n, zeta = params.bandwidth, params.damping
     return 2.0 * zeta * w_n * inertia, w_n * w_n * inertia
+
+
+def pi_step(k: Any, ops: Any, integral: tuple[Value, Value], v_cmd: Value, w_cmd: Value,
+            v: Value, w: Value, dt: Value) -> tuple[Value, Value, Any, tuple[Value, Value]]:
+    """``(tau_r, tau_l, saturated, integral)``: one step of both wheel loops.
+
+    ``nu* = (v* +- b w*) / r`` and ``nu = (v +- b w) / r``, ``e = nu* - nu``, the trial integral
+    ``I + e dt`` and ``tau = K_p e + K_i (I + e dt)``; beyond ``torque_limit`` both torques are
+    scaled together and the integrals hold (conditional integration), and non-finite torques
+    are zero (saturated, integrals held). ``k``: ``b``, ``r``, ``k_p``, ``k_i`` and
+    ``torque_limit`` (floats, or one per robot).
+    """
+    b, r = k.b, k.r
+    e_r = (v_cmd + b * w_cmd) / r - (v + b * w) / r
+    e_l = (v_cmd - b * w_cmd) / r - (v - b * w) / r
+    trial_r, trial_l = integral[0] + e_r * dt, integral[1] + e_l * dt
+    tau_r = k.k_p * e_r + k.k_i * trial_r
+    tau_l = k.k_p * e_l + k.k_i * trial_l
+    limit = k.torque_limit
+    peak = ops.maximum(abs(tau_r), abs(tau_l))
+    ok = ops.isfinite(tau_r) & ops.isfinite(tau_l)
+    over = peak > limit
+    if ok is True and over is False:
+        return tau_r, tau_l, False, (trial_r, trial_l)
+    scale = limit / ops.maximum(peak, limit)      # limit / peak where over
+    keep = ok & (over ^ True)
+    tau_r = ops.where(ok, ops.where(over, tau_r * scale, tau_r), 0.0)
+    tau_l = ops.where(ok, ops.where(over, tau_l * scale, tau_l), 0.0)
+    held = (ops.where(keep, trial_r, integral[0]), ops.where(keep, trial_l, integral[1]))
+    return tau_r, tau_l, ops.not_(ok) | over, held
 
 
 class WheelPI:
@@ -66,19 +105,7 @@ class WheelPI:
 
         ``dt`` is the time since the previous call (0 on the first).
         """
-        ref = self.wheel_rates(v_cmd, w_cmd)
-        meas = self.wheel_rates(v, w)
-        err = (ref[0] - meas[0], ref[1] - meas[1])
-        trial = (self.integral[0] + err[0] * dt, self.integral[1] + err[1] * dt)
-        tau = [self.k_p * e + self.k_i * i for e, i in zip(err, trial, strict=True)]
-        peak = max(abs(tau[0]), abs(tau[1]))
-        saturated = False
-        if not math.isfinite(peak):
-            return 0.0, 0.0, True
-        if peak > self.torque_limit:
-            scale = self.torque_limit / peak
-            tau = [t * scale for t in tau]
-            saturated = True
-        else:
-            self.integral = list(trial)
-        return tau[0], tau[1], saturated
+        tau_r, tau_l, saturated, integral = pi_step(self, FLOAT_OPS, tuple(self.integral),
+                                                    v_cmd, w_cmd, v, w, dt)
+        self.integral = list(integral)
+        return tau_r, tau_l, saturated
