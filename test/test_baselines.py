@@ -176,8 +176,8 @@ def test_modes_build_their_controllers_and_keep_the_interface() -> None:
     assert bad.regime == Regime.INVALID and (bad.tau_r, bad.tau_l) == (0.0, 0.0)
 
 
-def test_batch_core_refuses_the_velocity_modes() -> None:
-    with pytest.raises(ValueError, match='no batch core'):
+def test_dynamic_batch_core_refuses_the_velocity_modes() -> None:
+    with pytest.raises(ValueError, match='BatchVelocityController'):
         BatchController(LINE, ControllerConfig(mode='stanley'), 2)
 
 

@@ -4,7 +4,10 @@ A sweep is a table of runs, one column per swept parameter (:data:`PARAMETERS`),
 path; :func:`run_sweep` simulates them with :func:`~dpf_control.core.loop.batch.run_batch` in
 chunks (optionally in worker processes) and returns the table with the metrics of
 :class:`~dpf_control.core.loop.batch.BatchResult` appended (:data:`METRICS`). Run ``i`` is the
-scalar ``closed_loop.run`` with :func:`run_settings` ``(spec, i)``.
+scalar ``closed_loop.run`` with :func:`run_settings` ``(spec, i)``. Every mode of
+``dpf_controller`` runs on the batch core: the dynamic laws and the velocity-level peers
+(``regulated_pure_pursuit``, ``stanley``: the gains and the law do not apply to them, ``L`` places
+Stanley's front point).
 
 Parameters (defaults in brackets):
 

@@ -41,7 +41,8 @@ import time
 
 from dpf_control.core import validate
 from dpf_control.core.errors import PathError
-from dpf_control.core.law.controller import MODES, ControllerConfig
+from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.loop.batch import BATCH_MODES
 from dpf_control.tools.cli import add_debug_flag, run_tool, sigterm_interrupts, split_ros_args
 
 DEFAULT_PATH = 'start 20 10 0; arc 10 360'
@@ -178,7 +179,9 @@ def build_parser() -> argparse.ArgumentParser:
                         dest='fixed', metavar='NAME=VALUE', help='fixed parameter values')
     parser.add_argument('--place', choices=('base', 'reference'), default='base',
                         help='x, y place base_link (default) or the reference point P_l')
-    parser.add_argument('--mode', choices=MODES, default='path_following')
+    parser.add_argument('--mode', choices=BATCH_MODES, default='path_following',
+                        help='the controller (default: path_following; every mode with a '
+                        'batch core)')
     parser.add_argument('--no-stop', action='store_true', help='do not stop at the path end')
     parser.add_argument('--duration', type=bounded(float, 0.0, 3600.0, ' s', low_open=True),
                         default=20.0, help='simulated s (20; at most 3600)')

@@ -1,8 +1,11 @@
 """The closed loop for ``N`` robots at once in numpy: :func:`run_batch`.
 
-:func:`run_batch` drives :class:`~dpf_control.core.law.batch_controller.BatchController` with
-:class:`~dpf_sim.integrate.BatchPlant` exactly as :func:`~dpf_control.core.loop.closed_loop.run`
-drives one robot, and accumulates per-robot metrics on the fly (:class:`BatchResult`).
+:func:`run_batch` drives the batch controller of the robots' mode
+(:class:`~dpf_control.core.law.batch_controller.BatchController` for the dynamic laws,
+:class:`~dpf_control.core.peers.batch.BatchVelocityController` for the velocity-level peers:
+:func:`make_batch_controller`) with :class:`~dpf_sim.integrate.BatchPlant` exactly as
+:func:`~dpf_control.core.loop.closed_loop.run` drives one robot, and accumulates per-robot metrics
+on the fly (:class:`BatchResult`). The robots may follow different paths.
 
 No ROS here (the package's pure core).
 """
@@ -16,26 +19,32 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from dpf_control.core.law.batch_controller import ALIGN, BatchController, BatchOutput
-from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.law.controller import VELOCITY_MODES, ControllerConfig
 from dpf_control.core.law.regime import Regime
 from dpf_control.core.loop.closed_loop import Trace
 from dpf_control.core.paths.path import GeometricPath
+from dpf_control.core.peers.batch import BATCH_VELOCITY_MODES, BatchVelocityController
 from dpf_sim.integrate import BatchPlant
 from dpf_sim.model import SLIP_STATE_SIZE, STATE_SIZE
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions, RobotParams
 
 __all__ = [
+    'BATCH_MODES',
     'FAIL_NONFINITE',
     'FAIL_NOT_CONVERGED',
     'FAIL_WRONG_WAY',
     'BatchResult',
+    'make_batch_controller',
     'run_batch',
 ]
 
 Array = np.ndarray
 Column = float | np.ndarray
 SpeedInput = float | Sequence[float] | np.ndarray | Callable[[float], 'float | np.ndarray']
+
+BATCH_MODES = ('path_following', 'trajectory_tracking', *BATCH_VELOCITY_MODES)
+"""The modes :func:`run_batch` runs."""
 
 FAIL_NONFINITE = 1
 """Failure bit: a non-finite state or torque, or a singular decoupling matrix."""
@@ -149,8 +158,22 @@ def _as_noise(noise: NoiseOptions | Sequence[NoiseOptions] | None, n: int) -> li
     return options
 
 
+def make_batch_controller(path: GeometricPath | Sequence[GeometricPath],
+                          configs: ControllerConfig | Sequence[ControllerConfig], size: int
+                          ) -> BatchController | BatchVelocityController:
+    """The batch core of the robots' mode (one mode for all): ``BatchController`` for the
+    dynamic laws, ``BatchVelocityController`` for Regulated Pure Pursuit and Stanley
+    (:data:`BATCH_MODES`; ``ValueError`` for a mode without a batch core)."""
+    first = configs if isinstance(configs, ControllerConfig) else next(iter(configs), None)
+    if first is not None and first.mode in BATCH_VELOCITY_MODES:
+        return BatchVelocityController(path, configs, size)
+    if first is not None and first.mode in VELOCITY_MODES:
+        raise ValueError(f'mode {first.mode!r} has no batch core (yet); use closed_loop.run')
+    return BatchController(path, configs, size)
+
+
 def run_batch(
-    path: GeometricPath,
+    path: GeometricPath | Sequence[GeometricPath],
     configs: ControllerConfig | Sequence[ControllerConfig] | None = None,
     *,
     initial_poses: np.ndarray | Sequence[Sequence[float]],
@@ -168,13 +191,14 @@ def run_batch(
     plant_changes: Sequence[tuple[float, PlantOptions | Sequence[PlantOptions]]] = (),
 ) -> BatchResult:
     """Simulate ``N`` closed loops for ``duration`` s; robot ``i`` is
-    ``closed_loop.run(path, configs[i], plant_params=plant_params[i],
+    ``closed_loop.run(path[i], configs[i], plant_params=plant_params[i],
     initial_pose=initial_poses[i], initial_speed=initial_speeds[i],
     desired_speed=desired_speeds[i], noise=noise[i], ...)``.
 
-    ``initial_poses``: ``(N, 3)`` base_link poses ``(x, y, yaw)``. ``configs``,
-    ``plant_params``: one for all or one per robot; ``plant_params=None`` uses each robot's
-    controller model (no modelling error), as ``closed_loop.run`` does. ``desired_speeds``: a
+    ``initial_poses``: ``(N, 3)`` base_link poses ``(x, y, yaw)``. ``path``, ``configs``,
+    ``plant_params``: one for all or one per robot (``configs`` all of one mode);
+    ``plant_params=None`` uses each robot's controller model (no modelling error), as
+    ``closed_loop.run`` does. ``desired_speeds``: a
     number, ``(N,)`` numbers, or a function of ``t`` returning either. ``noise``: one
     :class:`NoiseOptions` (robot ``i`` gets ``seed + i``) or one per robot. ``record``: indices
     of robots whose full :class:`~dpf_control.core.loop.closed_loop.Trace` is kept. ``hold``: a
@@ -201,7 +225,7 @@ def run_batch(
         raise ValueError(f'substeps must be >= 1, got {substeps}')
     configs = ControllerConfig() if configs is None else configs
     clist = [configs] * n if isinstance(configs, ControllerConfig) else list(configs)
-    ctl = BatchController(path, clist, n)
+    ctl = make_batch_controller(path, clist, n)
     if plant_params is None:
         plist = [cfg.model for cfg in clist]
     elif isinstance(plant_params, RobotParams):
