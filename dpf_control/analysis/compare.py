@@ -8,9 +8,19 @@ Controllers are **named configuration overrides** of ``dpf_controller`` (``confi
 
 applied on top of each case's own ``controller`` section (so a new law is one line). Cases are the
 variants of the family files in ``config/benchmark`` (:mod:`dpf_control.analysis.benchmark`). Each
-(case, controller) pair is one :func:`~dpf_control.core.loop.closed_loop.run` (the scalar core; the
-velocity-level laws have no batch core); the runs go in chunks to local worker processes or a Dask
-cluster (:mod:`dpf_control.analysis.executor`), finished chunks optionally to disk as they come
+(case, controller) pair is one closed-loop run. The runs of one controller (one mode, control
+period and number of substeps) are simulated together on the batch core
+(:func:`~dpf_control.core.loop.batch.run_batch`: every case with its own path, start, speed
+schedule, plant, noise and duration) in chunks of similar durations (:func:`plan_chunks`: at
+most :data:`BATCH_CHUNK` runs and :data:`CHUNK_SAMPLES` samples, cut where
+:data:`STEP_OVERHEAD` says fewer, shorter runs pay; :func:`run_chunk`); the rows are those of
+:func:`~dpf_control.core.loop.closed_loop.run` on each pair (the same metrics to rounding, a test
+checks). A mode without a batch core (``mppi``) and a case whose measured pose could jump by more
+than the controller's ``relocate_distance`` between two steps (position noise above
+:data:`BATCH_NOISE_FRACTION` of it: the scalar controllers then re-acquire the path, the batch
+core never does) run on the scalar core, :data:`CHUNK` runs a chunk (:func:`batchable`); no
+shipped case is noisy enough. The chunks go to local worker processes or a Dask cluster
+(:mod:`dpf_control.analysis.executor`), finished chunks optionally to disk as they come
 (:mod:`dpf_control.analysis.chunk_store`: an interrupted comparison resumes).
 
 Metrics (:mod:`dpf_control.analysis.metrics`, tolerances 5 cm and 1 cm) are taken at the point each
@@ -35,6 +45,7 @@ its failure shows in the success rate).
 from __future__ import annotations
 
 import csv
+import itertools
 import math
 import os
 import time
@@ -55,11 +66,12 @@ from dpf_control.analysis.executor import (
     chunk_bounds,
     run_chunks,
 )
-from dpf_control.analysis.metrics import RunSeries, run_series, summarize
+from dpf_control.analysis.metrics import RunSeries, run_series, run_series_batch, summarize
 from dpf_control.analysis.resources import config_file
 from dpf_control.analysis.scenario import Run, ScenarioError, load_runs
 from dpf_control.core.inputs import InputFileError, load_yaml, read_text
 from dpf_control.core.loop import closed_loop
+from dpf_control.core.loop.batch import BATCH_MODES, run_batch
 from dpf_control.core.modes import reference_lead
 from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
 
@@ -217,7 +229,7 @@ def row_of(case: Case, controller: ControllerSpec, series: RunSeries,
 
 
 def run_one(task: tuple[Case, ControllerSpec]) -> dict[str, Any]:
-    """Simulate and evaluate one (case, controller) pair (a worker's job)."""
+    """Simulate and evaluate one (case, controller) pair on the scalar core."""
     case, controller = task
     t0 = time.perf_counter()
     series = simulate(case, controller)
@@ -225,45 +237,181 @@ def run_one(task: tuple[Case, ControllerSpec]) -> dict[str, Any]:
 
 
 CHUNK = 4
-"""Runs per chunk (fewer when there are fewer than two chunks per worker)."""
+"""Runs per chunk on the scalar core (fewer when there are fewer than two chunks per worker)."""
+BATCH_CHUNK = 400
+"""Most runs simulated together in one chunk on the batch core."""
+CHUNK_SAMPLES = 1_000_000
+"""Most samples (runs x control steps) in one batch chunk: its histories take about 160 bytes
+a sample until the metrics are taken."""
+STEP_OVERHEAD = 150.0
+"""The fixed cost of a batch step (numpy's per-call overhead) in runs' worth of per-run cost:
+chunks are cut where that model says the steps of fewer, shorter runs pay."""
+BATCH_NOISE_FRACTION = 0.05
+"""A case with a position noise std above this fraction of ``relocate_distance`` runs on the
+scalar core (:func:`batchable`)."""
 STORE_KIND = 'dpf_compare'
 """What a comparison's :class:`~dpf_control.analysis.chunk_store.ChunkStore` says it holds."""
 
+Task = tuple[Case, ControllerSpec]
 
-def run_chunk(tasks: Sequence[tuple[Case, ControllerSpec]]) -> list[dict[str, Any]]:
-    """The rows of a few (case, controller) pairs (one chunk of :func:`run_all`)."""
-    return [run_one(task) for task in tasks]
+
+def batchable(case: Case, controller: ControllerSpec) -> bool:
+    """Whether the pair runs on the batch core (module docstring): its mode has one, and the
+    position noise cannot make the measured pose jump by ``relocate_distance`` between two
+    steps (the scalar controllers then re-acquire the path, the batch core never does)."""
+    config = case_config(case, controller)
+    return (config.mode in BATCH_MODES
+            and case.run.noise.position <= BATCH_NOISE_FRACTION * config.relocate_distance)
+
+
+def batch_key(case: Case, controller: ControllerSpec) -> tuple[Any, ...]:
+    """What the runs of one batch share: the controller, its mode, the control period and the
+    substeps."""
+    config = case_config(case, controller)
+    return (controller.name, config.mode, case.run.control_period, case.run.substeps)
+
+
+def _steps(task: Task) -> int:
+    run = task[0].run
+    return round(run.duration / run.control_period) + 1
+
+
+def _cuts(steps: Sequence[int], size: int, samples: int) -> list[int]:
+    """Where to cut runs sorted by decreasing steps into chunks: the least modelled work
+    ``sum steps_first * (STEP_OVERHEAD + runs)`` (a batch runs as long as its longest run),
+    at most ``size`` runs and ``samples`` samples a chunk (dynamic programming)."""
+    m = len(steps)
+    best = [0.0] + [math.inf] * m
+    start = [0] * (m + 1)
+    for j in range(1, m + 1):
+        for i in range(j - 1, -1, -1):
+            count = j - i
+            if count > size or (count > 1 and count * steps[i] > samples):
+                break
+            cost = best[i] + steps[i] * (STEP_OVERHEAD + count)
+            if cost < best[j]:
+                best[j], start[j] = cost, i
+    cuts, j = [], m
+    while j > 0:
+        cuts.append(start[j])
+        j = start[j]
+    return sorted(cuts)
+
+
+def plan_chunks(tasks: Sequence[Task], size: int = BATCH_CHUNK, samples: int = CHUNK_SAMPLES,
+                scalar: int = CHUNK, slots: int = 1) -> list[list[int]]:
+    """The tasks (indices) in chunks, the most work first: the batchable ones by
+    :func:`batch_key`, each group in order of duration and cut (:func:`_cuts`) into chunks of
+    at most ``size`` runs and ``samples`` samples; the others, longest first, ``scalar`` a chunk
+    (fewer when there are fewer than two chunks per slot)."""
+    groups: dict[tuple[Any, ...], list[int]] = {}
+    alone = []
+    for i, (case, controller) in enumerate(tasks):
+        if batchable(case, controller):
+            groups.setdefault(batch_key(case, controller), []).append(i)
+        else:
+            alone.append(i)
+    chunks = []
+    for members in groups.values():
+        members.sort(key=lambda i: -_steps(tasks[i]))
+        cuts = _cuts([_steps(tasks[i]) for i in members], size, samples)
+        chunks += [members[a:b] for a, b in zip(cuts, [*cuts[1:], len(members)], strict=True)]
+    alone.sort(key=lambda i: -_steps(tasks[i]))
+    chunks += [alone[a:b] for a, b in chunk_bounds(len(alone), scalar, slots)]
+    batched = {i for members in groups.values() for i in members}
+
+    def work(c: list[int]) -> float:   # a scalar step costs about what 5 runs add to a batch's
+        longest = max(_steps(tasks[i]) for i in c)
+        return longest * (STEP_OVERHEAD + len(c) if c[0] in batched else 5.0 * len(c))
+
+    return sorted(chunks, key=lambda c: -work(c))
+
+
+def _speed_table(runs: Sequence[Run], t: np.ndarray) -> np.ndarray:
+    """``(steps, N)``: each run's ``speed_at`` at the times ``t`` (its schedule's steps)."""
+    out = np.empty((len(t), len(runs)))
+    for i, run in enumerate(runs):
+        column = np.full(len(t), run.speed_schedule[0][1])
+        for t_i, v_i in run.speed_schedule:
+            column[t >= t_i] = v_i
+        out[:, i] = column
+    return out
+
+
+def run_chunk(tasks: Sequence[Task]) -> list[dict[str, Any]]:
+    """The rows of the (case, controller) pairs of one chunk (a worker's job): one batch of
+    them on the batch core (one :func:`batch_key`), or each on the scalar core."""
+    if not batchable(*tasks[0]):
+        return [run_one(task) for task in tasks]
+    t0 = time.perf_counter()
+    keys = {batch_key(*task) for task in tasks}
+    if len(keys) != 1 or not all(batchable(*task) for task in tasks):
+        raise ValueError(f'a batch chunk holds one batch key, got {sorted(map(str, keys))}')
+    runs = [case.run for case, _ in tasks]
+    configs = [case_config(case, controller) for case, controller in tasks]
+    first = runs[0]
+    period = first.control_period
+    samples = [round(run.duration / period) + 1 for run in runs]
+    steps = max(samples)
+    t = np.arange(steps) * period
+    speeds = _speed_table(runs, t)
+    constant = all(len(run.speed_schedule) == 1 for run in runs)
+
+    def speed_at(time_s: float) -> np.ndarray:     # run_batch asks at t = k period
+        return speeds[min(round(time_s / period), steps - 1)]
+
+    result = run_batch(
+        [run.path for run in runs], configs,
+        initial_poses=[run.initial_pose for run in runs],
+        initial_speeds=[run.initial_speed for run in runs],
+        desired_speeds=speeds[0] if constant else speed_at,
+        plant_params=[run.robot for run in runs], plant_options=[run.plant for run in runs],
+        duration=(steps - 1) * period, period=period, substeps=first.substeps,
+        noise=[run.noise for run in runs],
+        record_fields=('x', 'y', 'yaw', 'v', 'w', 'tau_r', 'tau_l'))
+    rec = result.records
+    leads = [reference_lead(cfg) for cfg in configs]
+    series = run_series_batch(
+        t, rec['x'], rec['y'], rec['yaw'], rec['v'], rec['w'], rec['tau_r'], rec['tau_l'],
+        speeds, [run.path for run in runs], samples, b=[run.robot.b for run in runs],
+        r=[run.robot.r for run in runs], d=[run.robot.d for run in runs],
+        L=[lead - run.robot.d for lead, run in zip(leads, runs, strict=True)])
+    wall = (time.perf_counter() - t0) / len(tasks)
+    return [row_of(case, controller, one, wall)
+            for (case, controller), one in zip(tasks, series, strict=True)]
 
 
 def run_all(cases: Sequence[Case], controllers: Sequence[ControllerSpec], *,
             workers: int = 2, progress: Progress | None = None, pool: Any = None,
             executor: Executor | None = None, store: ChunkStore | None = None,
-            chunk: int = CHUNK) -> list[dict[str, Any]]:
+            chunk: int = CHUNK, batch_chunk: int = BATCH_CHUNK) -> list[dict[str, Any]]:
     """Rows of every controller on every case, in (case, controller) order.
 
-    The runs go in chunks of at most ``chunk`` to ``executor`` (default: a ``pool`` given, else
-    a :class:`~dpf_control.analysis.executor.LocalExecutor` of ``workers`` processes), longest
-    cases first. With ``store`` each finished chunk is written as it arrives, and a store that
-    holds this comparison (interrupted) is resumed: the finished chunks are read back, not run.
-    ``progress(runs_done, runs_total, chunks_done, chunks_total)`` as for
+    The runs go in chunks (:func:`plan_chunks`: batches of at most ``batch_chunk`` runs on the
+    batch core, ``chunk`` runs on the scalar core) to ``executor`` (default: a ``pool`` given,
+    else a :class:`~dpf_control.analysis.executor.LocalExecutor` of ``workers`` processes), the
+    most work first. With ``store`` each finished chunk is written as it arrives, and a store
+    that holds this comparison (interrupted) is resumed: the finished chunks are read back, not
+    run. ``progress(runs_done, runs_total, chunks_done, chunks_total)`` as for
     :func:`~dpf_control.analysis.executor.run_chunks`.
     """
     for case in cases:   # configuration errors before any simulation
         for controller in controllers:
             case_config(case, controller)
     tasks = [(case, ctl) for case in cases for ctl in controllers]
-    # longest first keeps the workers busy to the end
-    order = sorted(range(len(tasks)), key=lambda i: -tasks[i][0].run.duration)
-    ordered = [tasks[i] for i in order]
     own = executor is None and pool is None
     run_on: Executor = (executor if executor is not None else PoolExecutor(pool)
                         if pool is not None else LocalExecutor(max(1, workers)))
     try:
+        planned = plan_chunks(tasks, batch_chunk, scalar=chunk, slots=run_on.slots)
+        order = [i for members in planned for i in members]     # the chunks, one after another
+        ordered = [tasks[i] for i in order]
         if store is not None and store.exists():
             info = store.resume(STORE_KIND, digest(ordered))
             bounds = [(int(a), int(b)) for a, b in info['bounds']]
         else:
-            bounds = chunk_bounds(len(ordered), chunk, run_on.slots)
+            edges = np.cumsum([0] + [len(members) for members in planned]).tolist()
+            bounds = list(itertools.pairwise(edges))
             if store is not None:
                 store.start(STORE_KIND, digest(ordered), [f'runs-{a}-{b}' for a, b in bounds],
                             {'bounds': bounds, 'runs': len(ordered)})

@@ -41,6 +41,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from dpf_control.core.paths.path import GeometricPath
+from dpf_control.core.paths.tables import PathTables
 from dpf_sim.params import RobotParams
 
 __all__ = [
@@ -50,6 +51,7 @@ __all__ = [
     'compute_metrics',
     'format_table',
     'run_series',
+    'run_series_batch',
     'summarize',
 ]
 
@@ -282,6 +284,68 @@ def run_series(
                      w=cols['w'], tau=torque, v_d=v_d, wheel_rates=rates, x_l=x_l, y_l=y_l,
                      h=h, s=s, segment=seg, cos_psi=cos_psi, path=path, b=float(b),
                      r=float(r), d=float(d), L=float(L))
+
+
+def run_series_batch(
+    t: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    yaw: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray,
+    tau_r: np.ndarray,
+    tau_l: np.ndarray,
+    desired_speed: np.ndarray,
+    paths: Sequence[GeometricPath],
+    samples: Sequence[int],
+    *,
+    b: Sequence[float],
+    r: Sequence[float],
+    d: Sequence[float],
+    L: Sequence[float],
+) -> list[RunSeries]:
+    """:func:`run_series` of ``N`` runs at once (the batch core's histories).
+
+    ``t``: ``(steps,)`` sample times common to the runs; ``x`` ... ``desired_speed``:
+    ``(steps, N)``, run ``i`` in column ``i``, of which its first ``samples[i]`` rows count;
+    ``paths``, ``samples``, ``b``, ``r``, ``d``, ``L``: one per run. The segment switching of
+    all runs goes step by step in numpy (:class:`~dpf_control.core.paths.tables.PathTables`),
+    with the formulas of :func:`run_series` (the same numbers up to an ulp of numpy's
+    ``hypot`` and ``arctan2``). Inputs are not checked (they come from a simulation).
+    """
+    steps, n = x.shape
+    lead = np.asarray(d, dtype=float) + np.asarray(L, dtype=float)
+    cos_phi, sin_phi = np.cos(yaw), np.sin(yaw)
+    x_l = x + lead * cos_phi
+    y_l = y + lead * sin_phi
+    tables = PathTables(list(paths), n)
+    h = np.empty((steps, n))
+    s = np.empty((steps, n))
+    seg = np.empty((steps, n), dtype=int)
+    cos_psi = np.empty((steps, n))
+    row = tables.acquire([float(a) for a in x_l[0]], [float(a) for a in y_l[0]])
+    with np.errstate(all='ignore'):    # a point at an arc's centre: its middle, as the scalar
+        proj = tables.project(x_l[0], y_l[0], None if tables.single else row)
+        for k in range(steps):
+            if k:
+                row, proj = tables.locate(x_l[k], y_l[k], row)
+            h[k] = proj.distance
+            s[k] = tables.offsets.take(row) + proj.s
+            seg[k] = row - tables.base
+            cos_psi[k] = proj.tx * cos_phi[k] + proj.ty * sin_phi[k]
+    out = []
+    for i in range(n):
+        m = int(samples[i])
+        bi, ri = float(b[i]), float(r[i])
+        vi, wi = v[:m, i], w[:m, i]
+        out.append(RunSeries(
+            t=t[:m], x=x[:m, i], y=y[:m, i], yaw=yaw[:m, i], v=vi, w=wi,
+            tau=np.column_stack([tau_r[:m, i], tau_l[:m, i]]), v_d=desired_speed[:m, i],
+            wheel_rates=np.column_stack([(vi + bi * wi) / ri, (vi - bi * wi) / ri]),
+            x_l=x_l[:m, i], y_l=y_l[:m, i], h=h[:m, i], s=s[:m, i], segment=seg[:m, i],
+            cos_psi=cos_psi[:m, i], path=paths[i], b=bi, r=ri, d=float(d[i]),
+            L=float(L[i])))
+    return out
 
 
 # --- scalar metrics --------------------------------------------------------------------------
