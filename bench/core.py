@@ -40,6 +40,9 @@
   and the time that makes for 10,000 runs (target <= 60 s).
 * ``cluster.sweep.dask2``: the same sweep on a localhost Dask cluster of 2 workers against the
   local default (2 processes) in the same run (target: within 1.3x).
+* ``core.batch_modes.<controller>.n200``: every controller of ``config/compare.yaml`` on the batch
+  core (:func:`~dpf_control.core.loop.batch.run_batch`, 200 robots on two paths) per robot-step,
+  against the scalar loop per step in the same run.
 """
 
 from __future__ import annotations
@@ -575,5 +578,46 @@ def speed_plan_rows() -> list[Row]:
                 f'plan_speed for that {path.length:.1f} m path, 0.05 m grid (per path change)')]
 
 
+BATCH_MODES = {'dynamic': {'mode': 'path_following', 'law': 'paper', 'speed_plan': False},
+               'robust': {'mode': 'path_following'},
+               'tracking': {'mode': 'trajectory_tracking', 'law': 'paper'},
+               'rpp': {'mode': 'regulated_pure_pursuit'}, 'stanley': {'mode': 'stanley'}}
+"""The controllers of config/compare.yaml, by their names there."""
+
+
+def batch_mode_rows() -> list[Row]:
+    """Every mode on the batch core (``run_batch``, 200 robots on two line-and-arc paths,
+    starts up to 1 m off) per robot-step, against the scalar loop (``closed_loop.run``) per
+    step in the same run."""
+    from dpf_control.core.loop.batch import run_batch
+    from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
+
+    paths = [MIXED, parse_spec_text('start 0 0 0; line 3; arc 1.5 180; line 3; arc -1.5 180')]
+    n, duration = 200, 3.0
+    steps = round(duration / PERIOD) + 1
+    rng = np.random.default_rng(5)
+    poses = np.column_stack([rng.uniform(-1, 1, n), rng.uniform(-1, 1, n),
+                             rng.uniform(-0.5, 0.5, n)])
+    rows = []
+    for name, overrides in BATCH_MODES.items():
+        values = {k: default for k, (default, _) in PARAMETERS.items()}
+        values.update(overrides)
+        cfg = config_from_values(values)
+        scalar, batch = [], []
+        for _ in range(3):  # alternately, so that load affects both alike
+            start = time.perf_counter()
+            closed_loop.run(MIXED, cfg, initial_pose=(0.0, 0.5, 0.0), duration=duration)
+            scalar.append((time.perf_counter() - start) / steps)
+            start = time.perf_counter()
+            run_batch([paths[i % 2] for i in range(n)], cfg, initial_poses=poses,
+                      duration=duration)
+            batch.append((time.perf_counter() - start) / steps / n)
+        value, baseline = statistics.median(batch) * 1e6, statistics.median(scalar) * 1e6
+        rows.append(Row(f'core.batch_modes.{name}.n{n}', value, 'us/robot-step', baseline, '',
+                        None, f'{cfg.mode} on the batch core, {n} robots, {duration:g} s; '
+                        'baseline: the scalar loop per step; median of 3'))
+    return rows
+
+
 BENCHMARKS = (plant_rows, sincos_rows, batch_plant_rows, slip_rows, controller_rows,
-              speed_plan_rows, mppi_rows, engine_rows, sweep_rows, cluster_rows)
+              speed_plan_rows, mppi_rows, engine_rows, sweep_rows, cluster_rows, batch_mode_rows)

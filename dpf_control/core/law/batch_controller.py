@@ -402,10 +402,13 @@ class BatchController:
             self.law_constants, usable)
         nonfinite = ~ok
         invalid = ~valid
+        all_valid = bool(valid.all())
 
         def out(name: str, fill: float) -> np.ndarray:
-            value = np.broadcast_to(np.asarray(extra[name], dtype=float), (n,))
-            return np.where(invalid, fill, value)
+            value = extra[name]
+            if all_valid and isinstance(value, np.ndarray) and value.shape == (n,):
+                return value              # a fresh array of this step
+            return np.where(invalid, fill, np.broadcast_to(np.asarray(value, dtype=float), (n,)))
 
         tau_r = np.where(invalid, 0.0, tau_r)
         tau_l = np.where(invalid, 0.0, tau_l)

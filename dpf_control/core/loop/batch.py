@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -34,6 +34,7 @@ __all__ = [
     'FAIL_NONFINITE',
     'FAIL_NOT_CONVERGED',
     'FAIL_WRONG_WAY',
+    'RECORD_FIELDS',
     'BatchResult',
     'make_batch_controller',
     'run_batch',
@@ -45,6 +46,10 @@ SpeedInput = float | Sequence[float] | np.ndarray | Callable[[float], 'float | n
 
 BATCH_MODES = ('path_following', 'trajectory_tracking', *BATCH_VELOCITY_MODES)
 """The modes :func:`run_batch` runs."""
+
+RECORD_FIELDS = ('x', 'y', 'yaw', 'v', 'w', 'tau_r', 'tau_l', 'h1', 'h1_dot', 'regime')
+"""What ``record_fields`` may name: base_link's true pose and twist, the torques commanded and
+the controller's ``h_1``, its rate and regime code."""
 
 FAIL_NONFINITE = 1
 """Failure bit: a non-finite state or torque, or a singular decoupling matrix."""
@@ -86,6 +91,8 @@ class BatchResult:
     align_time: np.ndarray
     failure: np.ndarray           # int bit flags
     histories: dict[int, Trace]   # recorded robots, by index
+    records: dict[str, np.ndarray] = field(default_factory=dict)
+    """``record_fields`` of every robot at every step, ``(steps, N)`` each."""
 
     @property
     def failed(self) -> np.ndarray:
@@ -189,6 +196,7 @@ def run_batch(
     converge_tolerance: float = 0.05,
     hold: float = 0.0,
     plant_changes: Sequence[tuple[float, PlantOptions | Sequence[PlantOptions]]] = (),
+    record_fields: Sequence[str] = (),
 ) -> BatchResult:
     """Simulate ``N`` closed loops for ``duration`` s; robot ``i`` is
     ``closed_loop.run(path[i], configs[i], plant_params=plant_params[i],
@@ -207,7 +215,9 @@ def run_batch(
     ``command_delay`` periods late. ``plant_changes``: ``(t, options)`` as in
     ``closed_loop.run`` (the delays stay those of ``plant_options``). With slip for any robot
     (``PlantOptions.slip``) the states have ten entries and the controllers measure the
-    chassis twist, as in ``closed_loop.run``.
+    chassis twist, as in ``closed_loop.run``. ``record_fields``: names of
+    :data:`RECORD_FIELDS` kept for every robot at every step (``BatchResult.records``; less
+    memory than a :class:`Trace` per robot).
     """
     poses = np.asarray(initial_poses, dtype=float)
     if poses.ndim == 1:
@@ -293,6 +303,10 @@ def run_batch(
         'finished', 'x_ref', 'y_ref', 'regime')}
     hist_states = np.empty((steps, len(rec), size))
     inv_2b = _robot_column([1.0 / (2.0 * p.b) for p in used])
+    unknown = sorted(set(record_fields) - set(RECORD_FIELDS))
+    if unknown:
+        raise ValueError(f'unknown record field(s) {unknown}; known: {RECORD_FIELDS}')
+    records = {name: np.empty((steps, n)) for name in record_fields}
 
     last_bad = np.full(n, -1)
     sum_sq = np.zeros(n)
@@ -355,6 +369,12 @@ def run_batch(
             np.maximum(peak, np.maximum(np.abs(out.tau_r), np.abs(out.tau_l)), out=peak)
             align_steps += out.regime == ALIGN
             nonfinite |= out.failed
+            if records:
+                for name, value in (('x', x_o), ('y', y_o), ('yaw', phi), ('v', v), ('w', w),
+                                    ('tau_r', out.tau_r), ('tau_l', out.tau_l), ('h1', out.h1),
+                                    ('h1_dot', out.h1_dot), ('regime', out.regime)):
+                    if name in records:
+                        records[name][k] = value
             if rec:
                 for name, value in (('t', t), ('x', x_o), ('y', y_o), ('yaw', phi), ('v', v),
                                     ('w', w), ('tau_r', out.tau_r), ('tau_l', out.tau_l),
@@ -408,4 +428,4 @@ def run_batch(
         final_speed=np.broadcast_to(v, (n,)).copy(), converge_time=converge_time,
         peak_torque=peak, rms_cross_track=np.where(late, math.nan, rms),
         align_time=align_steps * period, failure=failure.astype(np.int64),
-        histories=histories)
+        histories=histories, records=records)

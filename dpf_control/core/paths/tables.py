@@ -125,6 +125,12 @@ class PathTables:
         self.single = self.rows == 1
         """One segment in all: :meth:`project` needs no segment index."""
         self._max_rows = max(len(p.segments) for p in distinct)
+        # what a projection needs, one column per row (one take for all)
+        self._project_table = np.vstack([
+            self.sx, self.sy, self.tx, self.ty, self.cx, self.cy, self.radius, self.sigma,
+            self.mid, self.half, self.cos_mid, self.sin_mid, self.kappa,
+            self.is_arc.astype(float)])
+        self._project_single = tuple(float(v) for v in self._project_table[:, 0])
         # what a point at an arc length needs, one column per row (one take for all)
         self._point_table = np.vstack([
             self.offsets, self.length, self.sx, self.sy, self.tx, self.ty, self.start_angle,
@@ -152,31 +158,30 @@ class PathTables:
     def project(self, x: Array, y: Array, seg: np.ndarray | None) -> Projection:
         """Projection of the points ``(x, y)`` onto the segments (rows) ``seg`` (None: the only
         one)."""
-        p = self._param
-        line = arc = None
+        (sx, sy, tx, ty, cx, cy, radius, sigma, mid, half, cos_mid, sin_mid, kappa,
+         pick) = self._project_single if seg is None else self._project_table.take(seg, axis=1)
         if self.any_line:
-            tx, ty = p(self.tx, seg), p(self.ty, seg)
-            rx, ry = x - p(self.sx, seg), y - p(self.sy, seg)
-            line = Projection(tx * ry - ty * rx, rx * tx + ry * ty, tx, ty, -ty, tx, 0.0)
-        if self.any_arc:
-            sigma, radius, mid = p(self.sigma, seg), p(self.radius, seg), p(self.mid, seg)
-            dx, dy = x - p(self.cx, seg), y - p(self.cy, seg)
-            rho = np.hypot(dx, dy)
-            inside = rho > 0.0
-            theta = np.where(inside, np.arctan2(dy, dx), mid)
-            u = wrap_angle(sigma * (theta - mid), low=True)
-            s = radius * (u + p(self.half, seg))
-            c = np.where(inside, dx / rho, p(self.cos_mid, seg))
-            sn = np.where(inside, dy / rho, p(self.sin_mid, seg))
-            tx, ty = -sigma * sn, sigma * c
-            arc = Projection(sigma * (radius - rho), s, tx, ty, -ty, tx, sigma / radius)
-        if line is None:
-            assert arc is not None
-            return arc
-        if arc is None:
-            return line
-        pick = self.is_arc[0] if seg is None else self.is_arc.take(seg)
-        return Projection(*(np.where(pick, a, b) for a, b in zip(arc, line, strict=True)))
+            rx, ry = x - sx, y - sy
+            distance, s = tx * ry - ty * rx, rx * tx + ry * ty
+            if not self.any_arc:
+                return Projection(distance, s, tx, ty, -ty, tx, 0.0)
+        dx, dy = x - cx, y - cy
+        rho = np.hypot(dx, dy)
+        inside = rho > 0.0
+        theta = np.where(inside, np.arctan2(dy, dx), mid)
+        u = wrap_angle(sigma * (theta - mid), low=True)
+        arc_s = radius * (u + half)
+        c = np.where(inside, dx / rho, cos_mid)
+        sn = np.where(inside, dy / rho, sin_mid)
+        arc_tx, arc_ty = -sigma * sn, sigma * c
+        arc_distance = sigma * (radius - rho)
+        if self.any_line:
+            arc = pick != 0.0
+            distance, s = np.where(arc, arc_distance, distance), np.where(arc, arc_s, s)
+            tx, ty = np.where(arc, arc_tx, tx), np.where(arc, arc_ty, ty)
+        else:
+            distance, s, tx, ty = arc_distance, arc_s, arc_tx, arc_ty
+        return Projection(distance, s, tx, ty, -ty, tx, kappa)
 
     def locate(self, x: Array, y: Array, seg: np.ndarray) -> tuple[np.ndarray, Projection]:
         """:meth:`GeometricPath.locate` for every robot: advance while ``s >= length`` and the

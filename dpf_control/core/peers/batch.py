@@ -206,8 +206,11 @@ class BatchVelocityController:
                           np.where(valid, integral[1], self._integral[1]))
         invalid = ~valid
         nonfinite = ~(np.isfinite(v_cmd) & np.isfinite(w_cmd))
+        all_valid = bool(valid.all())
 
         def out(value: Any) -> np.ndarray:
+            if all_valid and isinstance(value, np.ndarray) and value.shape == (n,):
+                return value              # a fresh array of this step
             return np.where(invalid, math.nan, np.broadcast_to(value, (n,)))
 
         return BatchOutput(
