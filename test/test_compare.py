@@ -241,8 +241,9 @@ def test_cli_debug_shows_the_traceback_and_ros_args_are_accepted(tmp_path: FsPat
 
 def test_an_interrupted_comparison_keeps_its_chunks_and_resume_completes_it(
         tmp_path: FsPath, capsys) -> None:
-    """Stopped after one chunk: that chunk is on disk; ``dpf_compare --resume`` (the same
-    arguments) takes it as it is (its rows, wall times included) and runs the others only."""
+    """Stopped after one chunk (the runs of one controller batched together): that chunk is
+    on disk; ``dpf_compare --resume`` (the same arguments) takes it as it is (its rows, wall
+    times included) and runs the others only."""
     from dpf_control.analysis.chunk_store import ChunkStore
     from dpf_control.analysis.executor import LocalExecutor
 
@@ -258,17 +259,17 @@ def test_an_interrupted_comparison_keeps_its_chunks_and_resume_completes_it(
             raise KeyboardInterrupt
     with pytest.raises(KeyboardInterrupt):
         run_all(cases, controllers, executor=LocalExecutor(1), store=store,
-                progress=stop_after_one, chunk=2)
+                progress=stop_after_one)
     (kept,) = store.finished()
     kept_rows = store.read(kept)
-    assert len(kept_rows) == 2
+    assert len(kept_rows) == 4                         # one controller's four runs
 
     with pytest.raises(SystemExit) as stop:             # not lost by a run without --resume
         main(argv)
     assert stop.value.code == 2
     assert 'holds an interrupted comparison' in capsys.readouterr().err
     assert main([*argv, '--resume']) == 0
-    assert '2 of 8 runs taken from the interrupted comparison' in capsys.readouterr().err
+    assert '4 of 8 runs taken from the interrupted comparison' in capsys.readouterr().err
     assert not store.folder.exists()
     rows = read_csv(out / 'results.csv')
     assert [(r['case'], r['controller']) for r in rows] == [
