@@ -2,22 +2,25 @@
 
 ``run_batch`` robot by robot equals ``closed_loop.run`` (states and torques over a run to
 :data:`RTOL` of their scale) for the velocity-level peers (Regulated Pure Pursuit with its goal,
-rotate and reversing regimes, Stanley with its end stop, the wheel PI saturating) and the
-dynamic laws; the batch controllers step by step equal the scalar ones, invalid input included;
-the path tables equal the path's own lookups; and ``dpf_compare``'s batched chunks give the rows
-of the scalar runs.
+rotate and reversing regimes, Stanley with its end stop, the wheel PI saturating) and every
+law of both dynamic modes; the wheel PI's step on arrays equals its step on floats; the batch
+controllers step by step equal the scalar ones, invalid input included; the path tables equal
+the path's own lookups; ``dpf_compare``'s batched chunks give the rows of the scalar runs; and
+MPPI, which has no batch core, runs on the scalar core in ``dpf_compare``.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from dpf_control.analysis.benchmark import family_files
 from dpf_control.analysis.compare import (
+    CHUNK,
     METRICS,
     Case,
     ControllerSpec,
@@ -31,11 +34,13 @@ from dpf_control.analysis.compare import (
 )
 from dpf_control.analysis.scenario import load_runs
 from dpf_control.analysis.sweep import SweepSpec, run_settings, run_sweep
+from dpf_control.core.law import robust
 from dpf_control.core.law.batch_controller import BatchController
 from dpf_control.core.law.controller import ControllerConfig
+from dpf_control.core.law.ops import ARRAY_OPS, FLOAT_OPS
 from dpf_control.core.law.regime import Regime
 from dpf_control.core.loop import closed_loop
-from dpf_control.core.loop.batch import make_batch_controller, run_batch
+from dpf_control.core.loop.batch import BATCH_MODES, make_batch_controller, run_batch
 from dpf_control.core.modes import make_controller, reference_lead
 from dpf_control.core.nodes.controller_params import PARAMETERS, config_from_values
 from dpf_control.core.paths.geometry import Arc, Line
@@ -43,6 +48,7 @@ from dpf_control.core.paths.path import GeometricPath
 from dpf_control.core.paths.pathspec import parse_spec_text
 from dpf_control.core.paths.tables import PathTables
 from dpf_control.core.peers.batch import BatchVelocityController
+from dpf_control.core.peers.wheel_pi import pi_step
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions, RobotParams
 
@@ -178,6 +184,105 @@ def test_dynamic_laws_on_several_paths_with_their_speed_plans() -> None:
     assert_same_runs([SHORT, TIGHT, BENDS], [tracking] * 3,
                      [(-0.5, 0.4, 0.2), (0.0, -0.3, 0.0), (0.0, 0.3, 0.0)], [1.0, 1.5, 1.0],
                      12.0)
+
+
+@pytest.mark.parametrize('mode', ['path_following', 'trajectory_tracking'])
+def test_every_law_whole_runs_each_robot_on_its_own_path(mode: str) -> None:
+    """Each law of ``robust.LAWS`` (one robot each, and the default law with its speed plan
+    binding under a torque limit), each robot on its own path with its own plant effects
+    (friction, delay, mass error, a payload off the axis, noise): states, torques, ``h_1``, the
+    reference point, regimes and segments robot by robot as ``closed_loop.run``, to
+    :data:`RTOL` of their scale."""
+    laws = list(robust.LAWS)
+    configs = [cfg(mode=mode, law=law, stop_at_end=False) for law in laws]
+    configs.append(cfg(mode=mode, torque_limit=15.0))
+    n = len(configs)
+    paths = [BENDS, SHORT, TIGHT, LINE, BENDS, TIGHT][:n]
+    poses = [(0.0, 0.3, 0.1), (-0.5, 0.4, 0.2), (0.0, -0.3, 0.0), (0.0, 0.5, -0.3),
+             (0.2, -0.2, 0.4), (1.0, 0.5, 2.5)][:n]
+    speeds = [1.0, 1.2, 1.5, 2.0, 0.8, 1.0][:n]
+    plants = [P.with_mass_factors(1.5, 1.5), P, P.with_mass_factors(0.7, 0.7), P,
+              P.with_mass_factors(2.0, 2.0), P][:n]
+    options = [PlantOptions(wheel_friction=0.3), PlantOptions(command_delay=1),
+               PlantOptions(coulomb_friction=0.5, payload_mass=10.0, payload_y=0.2),
+               PlantOptions(wheel_friction=0.5, command_delay=2), PlantOptions(),
+               PlantOptions(torque_limit=15.0)][:n]
+    noise = [NoiseOptions()] * (n - 2) + [NoiseOptions(position=0.005, yaw=0.002, linear=0.01,
+                                                       angular=0.005, seed=3),
+                                          NoiseOptions()]
+    assert len(paths) == n
+    traces = assert_same_runs(paths, configs, poses, speeds, 12.0, plant_params=plants,
+                              plant_options=options, noise=noise)
+    taus = [t.tau[-1] for t in traces[:len(laws)]]        # the laws really differ
+    assert min(float(np.max(np.abs(a - b))) for i, a in enumerate(taus)
+               for b in taus[i + 1:]) > 1e-4
+
+
+def test_wheel_pi_step_on_arrays_is_its_step_on_floats() -> None:
+    """``pi_step`` with ``ARRAY_OPS`` on robots with their own gains, wheels and limits (in the
+    linear range, at the limit, non-finite) equals ``pi_step`` with ``FLOAT_OPS`` robot by
+    robot, to :data:`RTOL`, integrals included, over a run of steps that saturate."""
+    rng = np.random.default_rng(11)
+    n = 40
+    k = SimpleNamespace(b=rng.uniform(0.2, 0.4, n), r=rng.uniform(0.1, 0.2, n),
+                        k_p=rng.uniform(2.0, 10.0, n), k_i=rng.uniform(10.0, 60.0, n),
+                        torque_limit=rng.uniform(5.0, 40.0, n))
+    integral = (np.zeros(n), np.zeros(n))
+    singles = [(0.0, 0.0) for _ in range(n)]
+    kinds = set()
+    for step in range(50):
+        v_cmd, w_cmd = rng.normal(0.0, 1.5, n), rng.normal(0.0, 2.0, n)
+        v, w = rng.normal(0.0, 1.0, n), rng.normal(0.0, 1.0, n)
+        dt = np.where(rng.random(n) < 0.1, 0.0, 0.01)
+        if step == 7:
+            v_cmd[3], w[5] = math.nan, math.inf
+        with np.errstate(invalid='ignore'):             # nan * scale where not finite
+            tau_r, tau_l, saturated, integral = pi_step(k, ARRAY_OPS, integral, v_cmd, w_cmd,
+                                                        v, w, dt)
+        for i in range(n):
+            ki = SimpleNamespace(**{name: float(getattr(k, name)[i]) for name in vars(k)})
+            r, lf, sat, singles[i] = pi_step(ki, FLOAT_OPS, singles[i], float(v_cmd[i]),
+                                             float(w_cmd[i]), float(v[i]), float(w[i]),
+                                             float(dt[i]))
+            for got, want in ((tau_r[i], r), (tau_l[i], lf), (integral[0][i], singles[i][0]),
+                              (integral[1][i], singles[i][1])):
+                assert abs(got - want) <= RTOL * max(1.0, abs(want)), (step, i, got, want)
+            assert bool(saturated[i]) == bool(sat), (step, i)
+            kinds.add('nonfinite' if not math.isfinite(float(v_cmd[i]) + float(w[i]))
+                      else 'saturated' if sat else 'linear')
+    assert kinds == {'linear', 'saturated', 'nonfinite'}
+
+
+def test_mppi_has_no_batch_core_and_compare_runs_it_on_the_scalar_core() -> None:
+    """MPPI is not batched: the batch core refuses it, and ``dpf_compare`` plans its runs as
+    scalar chunks (``CHUNK`` runs at most, never with another controller's) whose rows are
+    ``run_one``'s, while the other controllers of the same comparison are batched."""
+    assert 'mppi' not in BATCH_MODES
+    with pytest.raises(ValueError, match='no batch core'):
+        make_batch_controller(LINE, cfg(mode='mppi'), 2)
+    with pytest.raises(ValueError, match='no batch core'):
+        run_batch(LINE, cfg(mode='mppi'), initial_poses=[(0.0, 0.2, 0.0)], duration=0.1)
+    cases = [Case('tiny', replace(run, duration=2.0)) for run in load_runs(TINY)]
+    controllers = [ControllerSpec('mppi', {'mode': 'mppi'}),
+                   ControllerSpec('rpp', {'mode': 'regulated_pure_pursuit'})]
+    tasks = [(c, k) for c in cases for k in controllers]
+    chunks = plan_chunks(tasks, scalar=CHUNK)
+    mppi = [i for i, (_, k) in enumerate(tasks) if k.name == 'mppi']
+    for chunk in chunks:
+        names = {tasks[i][1].name for i in chunk}
+        assert len(names) == 1
+        if names == {'mppi'}:
+            assert len(chunk) <= CHUNK and not any(batchable(*tasks[i]) for i in chunk)
+        else:
+            assert all(batchable(*tasks[i]) for i in chunk)
+    assert sorted(i for c in chunks for i in c if tasks[i][1].name == 'mppi') == mppi
+    rows = run_all(cases, controllers, workers=1)
+    for row, task in zip(rows, tasks, strict=True):
+        ref = run_one(task)
+        assert (row['case'], row['controller']) == (ref['case'], ref['controller'])
+        for key, value in ref.items():
+            if key != 'wall_time':
+                assert row[key] == value or _close(row[key], value), (row['controller'], key)
 
 
 # --- step by step, invalid input included ------------------------------------------------------
