@@ -43,6 +43,14 @@
 * ``core.batch_modes.<controller>.n200``: every controller of ``config/compare.yaml`` on the batch
   core (:func:`~dpf_control.core.loop.batch.run_batch`, 200 robots on two paths) per robot-step,
   against the scalar loop per step in the same run.
+* ``core.sweep.100k_runs``: 100,000 runs of 20 s projected from ``core.sweep.runs_per_s``
+  (target <= 60 s), against the scalar loop projected likewise.
+* ``core.batch_loop.nN``: the batch closed loop with the default controller in robot-steps/s
+  at ``N = 1000, 10000``, against the batch plant alone (targets for a compiled step: 5e7 at
+  10,000, 3x the numpy path at 1000).
+* ``compare.suite``, ``.mppi``, ``.all``: ``dpf_compare``'s whole suite on 2 workers, the
+  controllers with a batch core, MPPI on the scalar core (projected) and both, against the
+  scalar core (projected from a sample) in the same run (target < 15 s). Takes minutes.
 """
 
 from __future__ import annotations
@@ -510,9 +518,22 @@ def sweep_rows() -> list[Row]:
     failed = int(table['failed'].sum())
     note = (f'{count} runs of 20 s at {PERIOD} s on the paper circle, {workers} workers, '
             f'{wall:.2f} s; {failed} failed')
+    from dpf_control.analysis.sweep import run_settings
+
+    scalar = []
+    for i in (0, count // 2):      # the scalar loop on two of the runs, for the baseline
+        start = time.perf_counter()
+        closed_loop.run(spec.path, **run_settings(spec, runs, i))
+        scalar.append(time.perf_counter() - start)
+    scalar_100k = 100_000 * statistics.mean(scalar) / workers
+    projected_100k = 100_000 / rate
     return [Row('core.sweep.runs_per_s', rate, 'runs/s', None, '', None, note),
             Row('core.sweep.10k_runs', projected, 's', None, '<= 60', projected <= 60.0,
-                'projected from core.sweep.runs_per_s')]
+                'projected from core.sweep.runs_per_s'),
+            Row('core.sweep.100k_runs', projected_100k, 's', scalar_100k, '<= 60',
+                projected_100k <= 60.0,
+                f'projected from core.sweep.runs_per_s ({count} runs measured); baseline: the '
+                f'scalar loop (closed_loop.run, 2 of the runs) x 100,000 / {workers} workers')]
 
 
 def cluster_rows() -> list[Row]:
@@ -619,5 +640,104 @@ def batch_mode_rows() -> list[Row]:
     return rows
 
 
+def _loop_rate(n: int, steps: tuple[int, int]) -> float:
+    """Robot-steps/s of ``run_batch`` with the default controller for ``n`` robots on the
+    line-and-arc path (starts up to 0.5 m off, 1.5 m/s): the difference of two durations, so
+    that the set-up (tables, speed plan) is not counted."""
+    from dpf_control.core.loop.batch import run_batch
+
+    rng = np.random.default_rng(2)
+    poses = np.column_stack([rng.uniform(-0.5, 0.5, n), rng.uniform(-0.5, 0.5, n),
+                             rng.uniform(-0.3, 0.3, n)])
+    walls = []
+    for count in steps:
+        start = time.perf_counter()
+        run_batch(MIXED, ControllerConfig(), initial_poses=poses, desired_speeds=1.5,
+                  duration=count * PERIOD)
+        walls.append(time.perf_counter() - start)
+    return n * (steps[1] - steps[0]) / max(walls[1] - walls[0], 1e-9)
+
+
+def batch_loop_rows() -> list[Row]:
+    """``core.batch_loop.nN``: the batch closed loop (``run_batch``: the batch plant, 2 RK4
+    substeps, and the default controller, ``adaptive_dob`` with the speed plan) in
+    robot-steps/s for ``N = 1000, 10000``, against the batch plant alone (1 substep) in the same
+    run (targets: >= 5e7 at N = 10000 and >= 3x the numpy path at N = 1000, both for a compiled
+    step: this is the numpy path)."""
+    rows = []
+    for n, steps in ((1000, (40, 120)), (10_000, (10, 30))):
+        rates = [_loop_rate(n, steps) for _ in range(3)]
+        plant, _ = _batch_plant_rate(n, repeats=3)
+        rate = statistics.median(rates)
+        target = '>= 5e7' if n == 10_000 else '>= 3x numpy'
+        rows.append(Row(f'core.batch_loop.n{n}', rate, 'robot-steps/s', plant, target,
+                        rate >= 5e7 if n == 10_000 else False,
+                        f'numpy path (nothing compiled), median of 3, {steps[1] - steps[0]} '
+                        'steps; baseline: core.batch_plant alone (1 substep)'))
+    return rows
+
+
+def _suite_tasks(with_mppi: bool) -> tuple[list[Any], list[Any]]:
+    from dpf_control.analysis.benchmark import family_files
+    from dpf_control.analysis.compare import load_cases, load_controllers
+
+    cases = load_cases(family_files())
+    controllers = [c for c in load_controllers() if (c.name == 'mppi') == with_mppi]
+    return cases, controllers
+
+
+def suite_rows() -> list[Row]:
+    """``compare.suite``: ``dpf_compare``'s whole suite (``config/benchmark``, 282 cases) x the
+    controllers of ``config/compare.yaml`` with a batch core, 2 worker processes, wall time
+    (target < 15 s), against the scalar core for the same runs in the same run (projected:
+    every 47th run on the scalar core in this process, per simulated step, x the suite's steps
+    / 2 workers). ``compare.suite.mppi``: MPPI (scalar core) on the suite, projected from 3 of
+    its cases cut to 8 s; ``compare.suite.all``: both (the whole ``config/compare.yaml``).
+    Takes minutes."""
+    from dataclasses import replace
+
+    from dpf_control.analysis.compare import Case, run_all, run_one
+
+    cases, controllers = _suite_tasks(False)
+    workers = 2
+    tasks = [(c, k) for c in cases for k in controllers]
+
+    def steps(task: Any) -> int:
+        return round(task[0].run.duration / task[0].run.control_period) + 1
+
+    total = sum(steps(t) for t in tasks)
+    sample = tasks[::47]
+    start = time.perf_counter()
+    for task in sample:
+        run_one(task)
+    per_step = (time.perf_counter() - start) / sum(steps(t) for t in sample)
+    scalar = per_step * total / workers
+    before = os.times()
+    start = time.perf_counter()
+    rows = run_all(cases, controllers, workers=workers)
+    wall = time.perf_counter() - start
+    after = os.times()
+    cpu = (after.children_user + after.children_system
+           - before.children_user - before.children_system)
+    mppi_cases, (mppi,) = _suite_tasks(True)
+    picked = [Case(c.family, replace(c.run, duration=8.0)) for c in mppi_cases[::100]]
+    start = time.perf_counter()
+    for case in picked:
+        run_one((case, mppi))
+    mppi_step = (time.perf_counter() - start) / sum(steps((c, mppi)) for c in picked)
+    mppi_wall = mppi_step * sum(steps((c, mppi)) for c in mppi_cases) / workers
+    names = ', '.join(c.name for c in controllers)
+    return [Row('compare.suite', wall, 's', scalar, '< 15', wall < 15.0,
+                f'{len(rows)} runs ({names}) on the batch core, {workers} workers, CPU '
+                f'{cpu:.0f} s; baseline: the scalar core projected from {len(sample)} runs'),
+            Row('compare.suite.mppi', mppi_wall, 's', None, '', None,
+                f'MPPI on the scalar core, {len(mppi_cases)} runs, projected from '
+                f'{len(picked)} cases cut to 8 s, {workers} workers'),
+            Row('compare.suite.all', wall + mppi_wall, 's', scalar + mppi_wall, '< 15',
+                wall + mppi_wall < 15.0, 'compare.suite + compare.suite.mppi (baseline: the '
+                'scalar projection + compare.suite.mppi)')]
+
+
 BENCHMARKS = (plant_rows, sincos_rows, batch_plant_rows, slip_rows, controller_rows,
-              speed_plan_rows, mppi_rows, engine_rows, sweep_rows, cluster_rows, batch_mode_rows)
+              speed_plan_rows, mppi_rows, engine_rows, sweep_rows, cluster_rows, batch_mode_rows,
+              batch_loop_rows, suite_rows)
