@@ -8,6 +8,11 @@ keeps what ``configure`` creates (publishers, subscriptions, services, timers) s
 ``inactive`` are the same for both nodes: ``deactivate`` holds (:meth:`ManagedNode.hold`),
 ``cleanup`` releases (:meth:`ManagedNode.release`), ``shutdown`` does both and an error
 releases everything without holding (a subclass supplies ``hold`` and ``release``).
+
+No service call ends the node: the callbacks of its services (rclpy's lifecycle and parameter
+services, and those ``configure`` creates) are wrapped by
+:func:`~dpf_control.ros.service_guard.guard_services` (a transition not valid in the current
+state is refused, an exception is logged and answered with a failure).
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from rclpy.timer import Timer
 
 from dpf_control.core.param_spec import ParamSpec
 from dpf_control.ros.ros_params import declare
+from dpf_control.ros.service_guard import guard_service, guard_services
 
 
 class ManagedNode(LifecycleNode):
@@ -37,6 +43,7 @@ class ManagedNode(LifecycleNode):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._configured: list[Any] = []
+        guard_services(self)
 
     def declare_specs(self, specs: Iterable[ParamSpec]) -> None:
         """Declare the node's parameters; an override of the wrong type or out of range
@@ -73,7 +80,11 @@ class ManagedNode(LifecycleNode):
         try:
             yield
         finally:
-            self._configured += [e for e in self._interfaces() if e not in before]
+            created = [e for e in self._interfaces() if e not in before]
+            self._configured += created
+            for entity in created:
+                if isinstance(entity, Service):
+                    guard_service(self, entity)
 
     def release_configured(self) -> None:
         """Destroy what was created inside :meth:`configured`."""
