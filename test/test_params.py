@@ -108,7 +108,8 @@ def test_descriptors_carry_the_specs(ros_context) -> None:
     ('speed_plan_margin', 1.001, 'out of range'),
     ('state_decimation', 0, 'out of range'),
     ('follow_exit_angle_deg', 91.0, 'out of range'),
-    ('k_p', 1, 'type'),           # an integer for a double
+    ('k_p', 'one', 'type'),       # a string for a double (an integer is taken: 1 -> 1.0)
+    ('state_decimation', 2.0, 'type'),   # a double for an integer
     ('managed', True, 'read-only'),
 ])
 def test_controller_refuses_bad_values_and_keeps_the_old(ros_context, name, value,

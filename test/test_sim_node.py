@@ -537,7 +537,8 @@ def test_params_file_overrides(ros_context, executor, tmp_path: Path) -> None:
     ('noise.seed', -3, 'seed'),
     ('odom_frame', '', 'odom_frame'),
     ('control_period', 'fast', 'control_period'),  # wrong type
-    ('initial_pose', [0, 0, 0], 'initial_pose'),  # integers for a double array
+    ('initial_pose', ['0', '0', '0'], 'initial_pose'),  # strings for a double array
+    ('substeps', 2.0, 'substeps'),  # a double for an integer (integers for doubles are taken)
 ])
 def test_invalid_parameters_refuse_to_start(ros_context, name: str, value: Any, match: str
                                             ) -> None:

@@ -11,6 +11,7 @@ logged (throttled) and, for odometry, answered with zero torque.
 
 from __future__ import annotations
 
+import argparse
 import math
 import secrets
 import sys
@@ -61,6 +62,7 @@ from dpf_control.ros.rosutil import (
     Tap,
     diagnostic_array,
     guarded,
+    parse_own_arguments,
     refuse_parameters,
     run_node,
     tapped,
@@ -135,10 +137,7 @@ class ControllerNode(ManagedNode):
         try:
             config = config_from_values(values)
         except (TypeError, ValueError) as err:
-            self.configure_error = f'invalid parameters: {err}'
-            self.get_logger().error(f'configure failed, still unconfigured: '
-                                    f'{self.configure_error}')
-            return TransitionCallbackReturn.FAILURE
+            return self.configure_failed(f'invalid parameters: {err}')
         self.configure_error = ''
         self._values, self._config = values, config
         self._answerer = OdometryAnswerer(make_controller(config), self._counts)
@@ -385,14 +384,28 @@ class ControllerNode(ManagedNode):
                                                 report.values))
 
 
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=NODE_NAME, formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=__doc__,
+        epilog='ROS arguments follow --ros-args, e.g. --ros-args --params-file '
+               'config/controller.yaml -p desired_speed:=0.5 (-p managed:=true: wait '
+               'unconfigured for a lifecycle manager)\n\n' + parameter_help(NODE_SPECS))
+    parser.add_argument('--debug', action='store_true',
+                        help='show the traceback of a start-up failure')
+    return parser
+
+
 def main(args: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if args is None else args
-    if '-h' in argv or '--help' in argv:
-        print(__doc__)
-        print('usage: dpf_controller [--ros-args --params-file config/controller.yaml ...]')
-        print(parameter_help(NODE_SPECS))
-        return 0
-    return run_node(ControllerNode, args)
+    """Entry point; ``args`` like ``sys.argv`` (program name first), as for ``rclpy.init``.
+
+    ``--help`` prints the usage and the parameters and exits 0 without initialising ROS;
+    errors are one line and an exit code (:func:`dpf_control.ros.rosutil.run_node`).
+    """
+    argv = list(sys.argv if args is None else args)
+    parser = build_parser()
+    own = parse_own_arguments(parser, argv)
+    return run_node(ControllerNode, argv, prog=NODE_NAME, parser=parser, debug=own.debug)
 
 
 if __name__ == '__main__':

@@ -28,7 +28,7 @@ from rclpy.subscription import Subscription
 from rclpy.timer import Timer
 
 from dpf_control.core.param_spec import ParamSpec
-from dpf_control.ros.ros_params import declare
+from dpf_control.ros.ros_params import declare, unknown_overrides
 from dpf_control.ros.service_guard import guard_service, guard_services
 
 
@@ -39,6 +39,8 @@ class ManagedNode(LifecycleNode):
     """Why the last ``configure`` failed ('' if it did not); set by the subclass."""
     active: bool = False
     """In the lifecycle state ``active`` (set by the subclass's ``on_activate``)."""
+    _starting: bool = False
+    """Configuring itself at start (unmanaged): a failure is raised, not logged."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
@@ -46,14 +48,24 @@ class ManagedNode(LifecycleNode):
         guard_services(self)
 
     def declare_specs(self, specs: Iterable[ParamSpec]) -> None:
-        """Declare the node's parameters; an override of the wrong type or out of range
-        destroys the node and raises ``ValueError`` (after a fatal log)."""
+        """Declare the node's parameters (integer literals taken for doubles); an override of
+        the wrong type or out of range destroys the node and raises ``ValueError`` with the
+        reason; an override that names no parameter is warned about, naming the closest."""
         try:
             declare(self, specs)
         except ParameterException as err:
-            self.get_logger().fatal(f'invalid parameters: {err}')
             self.destroy_node()
             raise ValueError(f'invalid parameters: {err}') from err
+        for warning in unknown_overrides(self):
+            self.get_logger().warning(warning)
+
+    def configure_failed(self, error: str) -> TransitionCallbackReturn:
+        """A failed ``configure``: ``error`` kept (:attr:`configure_error`) and logged (unless
+        the node configures itself at start: :meth:`start` raises it)."""
+        self.configure_error = error
+        if not self._starting:
+            self.get_logger().error(f'configure failed, still unconfigured: {error}')
+        return TransitionCallbackReturn.FAILURE
 
     def start(self) -> None:
         """Unmanaged (``managed`` false): configure and activate now; a failed configure
@@ -63,8 +75,13 @@ class ManagedNode(LifecycleNode):
             self.get_logger().info('managed: unconfigured, waiting for a lifecycle manager '
                                    '(~/change_state: configure, activate)')
             return
-        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-            error = self.configure_error
+        self._starting = True
+        try:
+            configured = self.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        finally:
+            self._starting = False
+        if not configured:
+            error = self.configure_error or 'configure raised (see the log)'
             self.destroy_node()
             raise ValueError(error)
         self.trigger_activate()

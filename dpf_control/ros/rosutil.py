@@ -15,12 +15,19 @@ publishers with :func:`tapped`.
 
 from __future__ import annotations
 
+import argparse
+import contextlib
 import importlib
 import math
 import os
+import re
+import signal
 import sys
+import tempfile
+import threading
 import time
-from collections.abc import Callable
+import traceback
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import rclpy
@@ -175,28 +182,156 @@ def spin_for(executor: Executor, duration: float, step: float = SPIN_STEP) -> No
     spin_until(executor, lambda: False, duration, step)
 
 
-def run_node(node_factory: Callable[..., object], args: list[str] | None = None) -> int:
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
+"""A node's exit codes, those of the tools (:mod:`dpf_control.tools.cli`): done (also after
+Ctrl-C or SIGTERM), a start-up failure (invalid parameters), a usage error (arguments that
+rcl or the node's parser refuse)."""
+
+
+def ros_error_message(err: BaseException) -> str:
+    """rcl's reason for refusing ROS arguments, without its source locations."""
+    if type(err).__name__ == 'UnknownROSArgsError':   # its argument: the list's repr
+        names = re.findall(r"'([^']*)'", str(err)) or [str(err)]
+        return f'unknown ROS argument(s): {" ".join(names)}'
+    text = re.sub(r', at /\S+:\d+', '', str(err))
+    return text.removeprefix('failed to initialize rcl: ')
+
+
+@contextlib.contextmanager
+def _stderr_held() -> Iterator[list[bytes]]:
+    """File descriptor 2 goes to a buffer inside the block (C code writes there too); the
+    buffer is yielded, to be written back or dropped by the caller."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    held: list[bytes] = []
+    with tempfile.TemporaryFile() as buffer:
+        os.dup2(buffer.fileno(), 2)
+        try:
+            yield held
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            buffer.seek(0)
+            held.append(buffer.read())
+
+
+def init_ros(args: list[str] | None, **kwargs: Any) -> None:
+    """``rclpy.init(args=args, **kwargs)``; when rcl refuses the arguments, the log line it
+    writes to stderr (``Failed to parse global arguments``) is dropped, as the exception says
+    why (:func:`ros_error_message`); anything else it wrote is kept."""
+    failed = False
+    with _stderr_held() as held:
+        try:
+            rclpy.init(args=args, **kwargs)
+        except Exception:
+            failed = True
+            raise
+    text = b''.join(held)
+    if failed:
+        text = b''.join(line for line in text.splitlines(keepends=True)
+                        if b'Failed to parse global arguments' not in line)
+    if text:
+        sys.stderr.buffer.write(text)
+        sys.stderr.flush()
+
+
+class StopSignals:
+    """Within the block the first SIGINT or SIGTERM only asks to stop (:attr:`requested`):
+    the spin loop ends after the callback in progress, and the node is destroyed before the
+    context is shut down, so that no callback runs on a context already shut down (rclpy's own
+    handler shuts it down at once, and its ``KeyboardInterrupt`` can land inside a callback).
+    A second signal raises :class:`KeyboardInterrupt`. Outside the main thread it does
+    nothing."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous: dict[int, Any] = {}
+
+    def _handle(self, signum: int, frame: object) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __enter__(self) -> StopSignals:
+        if threading.current_thread() is threading.main_thread():
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                self._previous[signum] = signal.signal(signum, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        self._previous = {}
+
+
+def parse_own_arguments(parser: argparse.ArgumentParser,
+                        argv: list[str]) -> argparse.Namespace:
+    """The node's own arguments of ``argv`` (program first): those before ``--ros-args``,
+    parsed before ROS starts (``--help`` needs no ROS; an unknown one is a usage error)."""
+    rest = argv[1:]
+    own = rest[:rest.index('--ros-args')] if '--ros-args' in rest else rest
+    return parser.parse_args(own)
+
+
+def run_node(node_factory: Callable[..., object], args: list[str] | None = None, *,
+             prog: str | None = None, parser: argparse.ArgumentParser | None = None,
+             debug: bool = False) -> int:
     """Standard ``main``: init, create the node, spin with timeouts, clean shutdown.
 
-    Ctrl-C and an external shutdown end it quietly with exit code 0.
+    ``args`` as ``sys.argv`` (the program first). Every failure is one line on stderr,
+    ``PROG: error: MESSAGE``, and an exit code of :data:`EXIT_USAGE` (ROS arguments that rcl
+    refuses, an invalid node name or namespace; with ``parser``, its usage first, as argparse
+    does) or :data:`EXIT_FAILURE` (the node refused its parameters, or anything else failed;
+    ``debug``: with the traceback). Ctrl-C, SIGTERM and an external shutdown end it quietly
+    with exit code 0 (:class:`StopSignals`).
     """
+    from rclpy.exceptions import InvalidNamespaceException, InvalidNodeNameException
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args)
-    node = None
+    argv = list(sys.argv if args is None else args)
+    name = prog or os.path.basename(argv[0] if argv else 'node')
+
+    def usage_error(message: str) -> int:
+        if parser is not None:
+            parser.error(message)   # exits with EXIT_USAGE
+        print(f'{name}: error: {message}', file=sys.stderr)
+        return EXIT_USAGE
+
+    def failure(err: BaseException, code: int = EXIT_FAILURE) -> int:
+        if debug:
+            traceback.print_exception(err)
+        print(f'{name}: error: {str(err) or type(err).__name__}', file=sys.stderr)
+        return code
+
     try:
-        node = node_factory()
-        executor = make_executor()
-        executor.add_node(node)  # type: ignore[arg-type]
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=SPIN_STEP)
+        init_ros(argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as err:  # rclpy's RCLError / UnknownROSArgsError
+        return usage_error(f'--ros-args: not valid ROS arguments: {ros_error_message(err)}')
+    node = None
+    executor = None
+    code = EXIT_OK
+    try:
+        with StopSignals() as stop:
+            node = node_factory()
+            executor = make_executor()
+            executor.add_node(node)  # type: ignore[arg-type]
+            while not stop.requested and rclpy.ok():
+                executor.spin_once(timeout_sec=SPIN_STEP)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (InvalidNamespaceException, InvalidNodeNameException) as err:
+        code = failure(err, EXIT_USAGE)
+    except Exception as err:  # invalid parameters (ValueError), or anything else: one line
+        code = failure(err)
     finally:
-        if node is not None:
-            node.destroy_node()  # type: ignore[attr-defined]
+        with contextlib.suppress(Exception):
+            if executor is not None:
+                executor.shutdown(timeout_sec=1.0)
+            if node is not None:
+                node.destroy_node()  # type: ignore[attr-defined]
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 def call_service(executor: Executor, client: object, request: object, timeout: float = 5.0,

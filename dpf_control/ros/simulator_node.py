@@ -46,6 +46,7 @@ from dpf_control.ros.rosutil import (
     Tap,
     diagnostic_array,
     guarded,
+    parse_own_arguments,
     refuse_parameters,
     run_node,
     tapped,
@@ -92,9 +93,7 @@ class SimulatorNode(ManagedNode):
         try:
             cfg = build_config(self._parameter_values())
         except ValueError as err:
-            self.configure_error = str(err)
-            self.get_logger().fatal(f'invalid parameters: {err}')
-            return TransitionCallbackReturn.FAILURE
+            return self.configure_failed(f'invalid parameters: {err}')
         self.configure_error = ''
         self._sim = sim = Simulation(cfg)
         self._obs = sim.engine.observe()
@@ -373,7 +372,7 @@ class SimulatorNode(ManagedNode):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    return argparse.ArgumentParser(
+    parser = argparse.ArgumentParser(
         prog=NODE_NAME,
         description='LABMATE dynamics simulator node (Yun and Sarkar, section 2.2): '
                     'subscribes wheel_torques [tau_right, tau_left] (Float64MultiArray) and '
@@ -383,17 +382,21 @@ def build_parser() -> argparse.ArgumentParser:
                '--ros-args --params-file config/sim.yaml -p mode:=realtime '
                '(-p managed:=true: wait unconfigured for a lifecycle manager)',
     )
+    parser.add_argument('--debug', action='store_true',
+                        help='show the traceback of a start-up failure')
+    return parser
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point; ``args`` like ``sys.argv`` (program name first), as for ``rclpy.init``.
 
-    ``--help`` prints the usage and exits 0 without initialising ROS.
+    ``--help`` prints the usage and exits 0 without initialising ROS; errors are one line and
+    an exit code (:func:`dpf_control.ros.rosutil.run_node`).
     """
-    argv = list(sys.argv if args is None else args)[1:]
-    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
-    build_parser().parse_args(own)
-    return run_node(SimulatorNode, args)
+    argv = list(sys.argv if args is None else args)
+    parser = build_parser()
+    own = parse_own_arguments(parser, argv)
+    return run_node(SimulatorNode, argv, prog=NODE_NAME, parser=parser, debug=own.debug)
 
 
 if __name__ == '__main__':
