@@ -281,7 +281,11 @@
     # seconds (odometry time) without progress while a speed is commanded: error, stuck;
     # [0.001, 3600]; read-only
     diagnostics.stuck_time: 5.0
-    # least motion (m) within stuck_time that counts as progress; [1e-06, 100]; read-only
+    # least motion (m) within stuck_time that counts as progress (travel is counted in steps
+    # of at least this); [1e-06, 100]; read-only
     diagnostics.stuck_distance: 0.02
     # least |desired_speed| (m/s) that counts as a commanded motion; [1e-06, 100]; read-only
     diagnostics.stuck_speed: 0.05
+    # fraction of the commanded distance (the speed reference over stuck_time) below which
+    # the robot is stuck (cleared at twice that); [1e-06, 0.5]; read-only
+    diagnostics.stuck_fraction: 0.1

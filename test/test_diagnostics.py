@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -119,25 +120,164 @@ def test_window_clear_and_minimum() -> None:
     assert (w.steps, w.saturated, w.min_abs_det) == (0, 0, math.inf)
 
 
-def test_progress_watch() -> None:
-    watch = ProgressWatch(distance=0.02, speed=0.05)
-    assert watch.stalled_for == 0.0
-    for k in range(11):                     # 1 mm per 0.1 s: below 2 cm in 1 s
-        watch.update(0.1 * k, 0.001 * k, 0.0, 1.0, False)
-    assert watch.stalled_for == pytest.approx(1.0)
-    watch.update(1.1, 0.03, 0.0, 1.0, False)   # 3 cm from the anchor: progress
-    assert watch.stalled_for == 0.0
-    watch.update(3.0, 0.03, 0.0, 1.0, False)
-    assert watch.stalled_for == pytest.approx(1.9)
-    watch.update(4.0, 0.03, 0.0, 0.0, False)   # no speed commanded: not stuck
-    assert watch.stalled_for == 0.0
-    watch.update(9.0, 0.03, 0.0, 1.0, True)    # finished: not stuck
-    assert watch.stalled_for == 0.0
-    watch.update(10.0, 0.03, 0.0, 1.0, False)
-    watch.update(2.0, 0.03, 0.0, 1.0, False)   # time went back (a restarted simulator)
-    assert watch.stalled_for == 0.0
+def crawl(watch: ProgressWatch, t0: float, t1: float, speed: float, reference: float = 1.0,
+          x0: float = 0.0, desired: float = 1.0, period: float = 0.01) -> list[bool]:
+    """Feed ``watch`` a robot moving at ``speed`` from ``x0`` over ``[t0, t1)`` at 100 Hz; the
+    stuck flag after each sample."""
+    out = []
+    for k in range(round((t1 - t0) / period)):
+        t = t0 + k * period
+        watch.update(t, x0 + speed * (t - t0), 0.0, desired, False, reference)
+        out.append(watch.stuck)
+    return out
+
+
+def changes(flags: list[bool]) -> int:
+    return sum(a != b for a, b in itertools.pairwise(flags))
+
+
+def test_a_crawl_far_below_the_commanded_speed_is_stuck_and_stays_so() -> None:
+    """6 mm/s where 1 m/s is commanded: 3 cm in 5 s passes the 2 cm floor but is 0.6 % of the
+    5 m commanded (the crawl of a robot whose motors cannot beat its friction)."""
+    watch = ProgressWatch(distance=0.02, speed=0.05, time=5.0, fraction=0.1)
+    flags = crawl(watch, 0.0, 20.0, 0.006)
+    assert not any(flags[:499]) and all(flags[500:]) and changes(flags) == 1
+    assert watch.stalled_for == pytest.approx(5.0 + 15.0 - 0.01, abs=0.02)
+    travel, commanded = watch.window()
+    assert commanded == pytest.approx(5.0, abs=0.02) and 0.02 <= travel <= 0.04
+
+
+def test_travel_as_commanded_is_not_stuck_and_the_reference_is_what_counts() -> None:
+    watch = ProgressWatch(distance=0.02, speed=0.05, time=5.0, fraction=0.1)
+    assert not any(crawl(watch, 0.0, 20.0, 0.9))            # 0.9 m/s of 1 m/s
+    # the speed plan holds the reference at 0.2 m/s on a tight arc while v_d is 3 m/s: the
+    # robot at 0.18 m/s makes the progress it is commanded to (6 % of v_d's)
+    watch = ProgressWatch(distance=0.02, speed=0.05, time=5.0, fraction=0.1)
+    assert not any(crawl(watch, 0.0, 20.0, 0.18, reference=0.2, desired=3.0))
+    # the reference unknown (NaN): v_d is what is commanded
+    watch = ProgressWatch(distance=0.02, speed=0.05, time=5.0, fraction=0.1)
+    assert all(crawl(watch, 0.0, 20.0, 0.18, reference=math.nan, desired=3.0)[500:])
+
+
+def test_stuck_clears_only_at_twice_the_travel_that_set_it() -> None:
+    watch = ProgressWatch(distance=0.02, speed=0.05, time=5.0, fraction=0.1)
+    assert crawl(watch, 0.0, 10.0, 0.01)[-1]                   # 1 % of commanded: stuck
+    held = crawl(watch, 10.0, 30.0, 0.15, x0=0.1)             # 15 %: between 10 % and 20 %
+    assert all(held) and watch.stalled_for > 20.0
+    freed = crawl(watch, 30.0, 40.0, 0.3, x0=3.1)             # 30 %: clears within a window
+    assert changes(freed) == 1 and not freed[-1] and watch.stalled_for == 0.0
+    # the same 15 % from a fresh start is never stuck
+    watch = ProgressWatch(distance=0.02, speed=0.05, time=5.0, fraction=0.1)
+    assert not any(crawl(watch, 0.0, 20.0, 0.15))
+
+
+def test_odometry_noise_below_the_hop_distance_adds_no_travel() -> None:
+    watch = ProgressWatch(distance=0.02, speed=0.05, time=5.0, fraction=0.1)
+    for k in range(600):                                      # +-5 mm around one point
+        watch.update(0.01 * k, 0.005 * (-1) ** k, 0.004 * (-1) ** (k // 3), 1.0, False, 1.0)
+    assert watch.stuck and watch.window()[0] == 0.0
+
+
+def test_the_window_restarts_when_nothing_is_commanded_or_time_goes_back() -> None:
+    watch = ProgressWatch(distance=0.02, speed=0.05, time=5.0, fraction=0.1)
+    assert crawl(watch, 0.0, 6.0, 0.0)[-1]
+    watch.update(6.0, 0.0, 0.0, 0.0, False)        # no speed commanded: not stuck
+    assert not watch.stuck and watch.stalled_for == 0.0
+    assert not any(crawl(watch, 6.0, 10.0, 0.0))   # the window fills again first
+    assert crawl(watch, 10.0, 12.0, 0.0)[-1]
+    watch.update(12.0, 0.0, 0.0, 1.0, True)        # finished
+    assert not watch.stuck
+    assert crawl(watch, 12.0, 18.0, 0.0)[-1]
+    watch.update(2.0, 0.0, 0.0, 1.0, False)        # time went back (a restarted simulator)
+    assert not watch.stuck
+    assert crawl(watch, 2.0, 8.0, 0.0)[-1]
     watch.reset()
-    assert watch.stalled_for == 0.0
+    assert not watch.stuck and watch.window() == (0.0, 0.0)
+
+
+def test_what_is_left_of_the_path_bounds_what_is_commanded() -> None:
+    """Stopping at the last point the law slows below its reference (v_d): a robot that
+    creeps the last centimetres to the end is not stuck; one held a metre before it is."""
+    watch = ProgressWatch(distance=0.02, speed=0.05, time=5.0, fraction=0.1)
+    x, flags = 0.0, []
+    for k in range(2000):                     # approaching x = 2 m, halving the gap per second
+        t = 0.01 * k
+        x = 2.0 * (1.0 - 0.5 ** t)
+        watch.update(t, x, 0.0, 3.0, False, 3.0, left=2.0 - x)
+        flags.append(watch.stuck)
+    assert not any(flags)
+    watch = ProgressWatch(distance=0.02, speed=0.05, time=5.0, fraction=0.1)
+    for k in range(600):
+        watch.update(0.01 * k, 1.0, 0.0, 3.0, False, 3.0, left=1.0)
+    assert watch.stuck and watch.window()[1] == 1.0
+
+
+def _closed_loop_stuck(spec: str, speed: float, pose=(0.0, 0.0, 0.0), duration: float = 40.0,
+                       torque_limit: float = 200.0, noise=None, **config) -> list[float]:
+    """The times (s) a pure closed loop (controller and plant, 100 Hz) is found stuck by the
+    node's :class:`Monitor`."""
+    import dataclasses
+
+    from dpf_control.core.law.controller import ControllerConfig
+    from dpf_control.core.modes import make_controller
+    from dpf_control.core.nodes.diagnostics import Monitor
+    from dpf_control.core.paths.pathspec import parse_spec_text
+    from dpf_sim.integrate import Plant
+    from dpf_sim.model import base_pose, forward_speed, state_from_pose, yaw_rate
+    from dpf_sim.noise import Measurement, MeasurementNoise, NoiseOptions
+    from dpf_sim.params import PlantOptions
+
+    cfg = dataclasses.replace(ControllerConfig(), torque_limit=torque_limit, **config)
+    plant = Plant(cfg.model, PlantOptions(torque_limit=torque_limit))
+    ctl = make_controller(cfg)
+    ctl.set_path(parse_spec_text(spec), *pose)
+    monitor = Monitor(TH, clock=lambda: 0.0)
+    measure = MeasurementNoise(noise or NoiseOptions())
+    x = state_from_pose(*pose, cfg.model)
+    stuck = []
+    for k in range(round(duration / 0.01)):
+        t = 0.01 * k
+        xo, yo, yaw = base_pose(x, cfg.model)
+        v, w = forward_speed(x[5], x[6], cfg.model), yaw_rate(x[5], x[6], cfg.model)
+        m = measure.apply(Measurement(xo, yo, yaw, v, w, (x[3], x[4]), (x[5], x[6])))
+        out = ctl.step(t, m.x, m.y, m.yaw, m.linear, m.angular, speed)
+        monitor.step(out, t, m.x, m.y, speed, ctl.path, m.linear)
+        if monitor.watch.stuck:
+            stuck.append(t)
+        x = plant.step(x, (out.tau_r, out.tau_l), 0.01, 2)
+    assert out.finished or duration < 40.0
+    return stuck
+
+
+MIXED_SPEC = 'start 0 0 0; line 5; arc 3 90; line 4; arc -2 90'
+ARCS_SPEC = 'start 0 0 0; line 6; arc 0.5 180; line 6; arc 0.6 180; line 6'
+
+
+@pytest.mark.parametrize('case', [
+    dict(spec=MIXED_SPEC, speed=1.0),
+    dict(spec='start 0 0 0; line 10', speed=1.0, pose=(0.0, 0.5, math.pi)),   # facing away
+    dict(spec='start 0 0 0; line 10', speed=0.5, pose=(-1.0, 2.0, -1.5)),
+    dict(spec=ARCS_SPEC, speed=3.0, torque_limit=15.0),    # the speed plan binds on the arcs
+    dict(spec=MIXED_SPEC, speed=1.0, mode='trajectory_tracking', pose=(-1.0, 1.0, 0.0)),
+], ids=['mixed', 'facing-away', 'far-off', 'planned-arcs', 'tracking'])
+def test_normal_runs_are_never_stuck(case) -> None:
+    assert _closed_loop_stuck(**case) == []
+
+
+def test_a_noisy_run_is_never_stuck() -> None:
+    from dpf_sim.noise import NoiseOptions
+
+    noise = NoiseOptions(position=0.01, yaw=0.01, linear=0.05, angular=0.05, seed=1)
+    assert _closed_loop_stuck('start 0 0 0; line 30', 0.5, duration=20.0, noise=noise) == []
+
+
+def test_the_stuck_message_says_how_far_against_how_far_commanded() -> None:
+    status = assess(window(), TH, **healthy(stalled_for=6.0,  # type: ignore[arg-type]
+                                            progress=(0.03, 5.0)))
+    assert status.level == ERROR
+    assert status.message == ('stuck: 3.0 cm travelled where 5.00 m were commanded (0.6 %), '
+                              'short for 6.0 s')
+    assert status.values['travelled'] == '0.03' and status.values['commanded_distance'] == '5'
 
 
 @pytest.mark.parametrize('name, value', [('det_warn', 0.0), ('stuck_time', math.inf),
@@ -154,7 +294,8 @@ def test_period_and_parameters() -> None:
     assert DEFAULTS['diagnostics_period'] == 1.0
     assert {k for k in DEFAULTS if k.startswith('diagnostics.')} == {
         'diagnostics.' + k for k in ('det_warn', 'saturation_warn', 'odom_timeout',
-                                     'stuck_time', 'stuck_distance', 'stuck_speed')}
+                                     'stuck_time', 'stuck_distance', 'stuck_speed',
+                                     'stuck_fraction')}
 
 
 def test_state_fields_round_trip() -> None:
@@ -247,3 +388,53 @@ def test_node_reports_warn_without_a_path_and_ok_while_following(ros_context,
                                             for r in reports), 10.0)
     sim = next(r for r in reports if r.name == '/dpf_simulator: simulation')
     assert sim.level == bytes([OK]) and sim.message.startswith('lockstep, t = ')
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('coulomb', [1.5, 3.0], ids=['crawling', 'held-firmly'])
+def test_node_reports_a_robot_held_by_its_motors_as_stuck_without_flapping(ros_context,
+                                                                           executor,
+                                                                           coulomb) -> None:
+    """The plant's motors give 1 N m against 1.5 N m (3 N m) of Coulomb friction per wheel:
+    the robot crawls at ~6 mm/s (~2.6 mm/s) where 1 m/s is commanded. ERROR *stuck* from about
+    5 s of odometry time on, and it stays ERROR (the report is sampled at every spin for 25 s
+    of simulated time; before, the crawl was only WARN *saturated* and the slower one flapped
+    between ERROR and WARN)."""
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64
+    from test_controller_node import Probe, path_msg
+
+    from dpf_control.core.paths.geometry import Line
+    from dpf_control.core.paths.path import GeometricPath, to_poses
+    from dpf_control.ros.controller_node import ControllerNode
+    from dpf_control.ros.rosutil import spin_until
+    from dpf_control.ros.simulator_node import SimulatorNode
+
+    sim = SimulatorNode(context=ros_context, parameter_overrides=[
+        Parameter('plant.torque_limit', value=1.0),
+        Parameter('plant.coulomb_friction', value=coulomb)])
+    ctl = ControllerNode(context=ros_context)
+    executor.add_node(sim)
+    executor.add_node(ctl)
+    x_start = sim.state[0]     # the centre of mass
+    probe = Probe(ros_context, executor)
+    probe.speed_pub.publish(Float64(data=1.0))
+    probe.path_pub.publish(path_msg(to_poses(GeometricPath([Line((0.0, 0.0), (50.0, 0.0))]))))
+    samples: list[tuple[float, int, str]] = []
+
+    def sample() -> bool:
+        if ctl.steps:
+            report = ctl.diagnostic_status()
+            samples.append((sim.sim_time, report.level, report.message))
+        return sim.sim_time >= 25.0
+
+    assert spin_until(executor, sample, 120.0), sim.sim_time
+    x_travelled = sim.state[0] - x_start
+    assert 0.03 < x_travelled < 0.3, x_travelled            # a crawl, 1-12 mm/s
+    errors = [i for i, (_, level, _) in enumerate(samples) if level == ERROR]
+    assert errors, samples[-1]
+    first = errors[0]
+    assert 4.5 <= samples[first][0] <= 7.0, samples[first]
+    assert all(level == ERROR and message.startswith('stuck: ')
+               for _, level, message in samples[first:]), samples[first:]
+    assert 'were commanded' in samples[-1][2]

@@ -328,7 +328,7 @@ class ControllerNode(ManagedNode):
         if out is not None:
             self.last_output = out
             self._monitor.step(out, odom.sec + 1e-9 * odom.nanosec, odom.x, odom.y,
-                               self.desired_speed, answerer.controller.path)
+                               self.desired_speed, answerer.controller.path, odom.vx)
             if self._counts.steps % int(self._values['state_decimation']) == 0:
                 self._publish_state(out, odom.sec, odom.nanosec)
 

@@ -9,8 +9,10 @@ Rules (thresholds in :class:`Thresholds`, node parameters ``diagnostics.*``):
 
 ERROR
   - *stuck*: a speed is commanded (``|desired_speed| >= stuck_speed``), the path is not
-    finished, and the robot has moved less than ``stuck_distance`` for ``stuck_time`` seconds
-    of odometry time;
+    finished, and over the last ``stuck_time`` seconds of odometry time the robot has
+    travelled less than ``max(stuck_distance, stuck_fraction * commanded)``, where
+    ``commanded`` is the distance the speed reference asked for (its integral over those
+    seconds); it clears when the travel reaches twice that (:class:`ProgressWatch`);
   - *refused odometry*: a message with NaN/inf was answered with zero torque in the window;
   - *a second controller*: more than one publisher on the controller's ``wheel_torques``.
 WARN
@@ -33,6 +35,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any
@@ -68,9 +71,13 @@ class Thresholds:
         5.0, 'seconds (odometry time) without progress while a speed is commanded: error, '
              'stuck', 1e-3, 3600.0)
     stuck_distance: float = spec_field(
-        0.02, 'least motion (m) within stuck_time that counts as progress', 1e-6, 100.0)
+        0.02, 'least motion (m) within stuck_time that counts as progress (travel is counted '
+              'in steps of at least this)', 1e-6, 100.0)
     stuck_speed: float = spec_field(
         0.05, 'least |desired_speed| (m/s) that counts as a commanded motion', 1e-6, 100.0)
+    stuck_fraction: float = spec_field(
+        0.1, 'fraction of the commanded distance (the speed reference over stuck_time) below '
+             'which the robot is stuck (cleared at twice that)', 1e-6, 0.5)
 
     def __post_init__(self) -> None:
         check_fields(self, 'diagnostics.')
@@ -129,38 +136,103 @@ class Window:
         self.min_abs_det = math.inf
 
 
-class ProgressWatch:
-    """How long (odometry time) the robot has made no progress while a speed is commanded.
+STUCK_CLEAR = 2.0
+"""Hysteresis of the *stuck* rule: it clears at this many times the travel that set it."""
 
-    Progress is a motion of at least ``distance`` from where the watch last anchored; the
-    watch re-anchors at every progress, whenever no motion is commanded (``|v_d| < speed``)
-    or the path is finished, and when time goes backwards.
+
+class ProgressWatch:
+    """Whether the robot travels as far as it is commanded to (odometry time).
+
+    *Travel* counts base_link's motion in hops of at least ``distance`` (the watch anchors
+    where the robot is and adds the distance to the anchor once it reaches ``distance``; so
+    odometry noise well below it adds nothing). *Commanded* is the integral of the speed
+    reference (``|v_ref|``, the law's: ``v_d`` or the speed plan where lower; ``|v_d|`` when
+    not known), at most the distance that was left to the end of the path at the window's
+    start (stopping at the last point, the law slows down below its reference; within
+    ``distance`` of the end the robot is arriving, not judged). Over the last
+    ``time`` seconds (a window that must be full of commanded motion) the robot is *stuck*
+    when it travelled less than ``max(distance, fraction * commanded)``, and stays stuck until
+    it travels
+    :data:`STUCK_CLEAR` times that in a window: a robot held at the edge does not flap
+    between the two levels. The window restarts whenever no motion is commanded
+    (``|v_d| < speed``), the path is finished, time goes backwards or :meth:`reset`.
     """
 
-    def __init__(self, distance: float, speed: float) -> None:
+    def __init__(self, distance: float, speed: float, time: float = 5.0,
+                 fraction: float = 0.1) -> None:
         self.distance = distance
         self.speed = speed
-        self._anchor: tuple[float, float, float] | None = None   # t, x, y
+        self.time = time
+        self.fraction = fraction
+        self.stuck = False
+        # t, travel, commanded (totals since the window restarted), distance left to the end
+        self._samples: deque[tuple[float, float, float, float]] = deque()
+        self._anchor: tuple[float, float] | None = None
+        self._travel = self._commanded = 0.0
         self._last_t = -math.inf
+        self._since = 0.0          # odometry time the robot became stuck
 
-    def update(self, t: float, x: float, y: float, desired_speed: float,
-               finished: bool) -> None:
-        """Add one odometry sample (finite values)."""
+    def update(self, t: float, x: float, y: float, desired_speed: float, finished: bool,
+               reference: float = math.nan, left: float = math.inf) -> None:
+        """Add one odometry sample at ``(x, y)`` (finite values); ``reference``: the step's
+        speed reference (NaN: ``desired_speed``); ``left``: the distance to the end of the
+        path (m), if the robot is on its last segment."""
+        if t < self._last_t or finished or abs(desired_speed) < self.speed:
+            self._restart(t, x, y, left)
+            return
         anchor = self._anchor
-        if (anchor is None or t < self._last_t or finished or abs(desired_speed) < self.speed
-                or (x - anchor[1]) ** 2 + (y - anchor[2]) ** 2 >= self.distance ** 2):
-            self._anchor = (t, x, y)
+        if anchor is None:
+            self._restart(t, x, y, left)
+            anchor = self._anchor
+            assert anchor is not None
+        hop = math.hypot(x - anchor[0], y - anchor[1])
+        if hop >= self.distance:
+            self._travel += hop
+            self._anchor = (x, y)
+        commanded = abs(reference) if math.isfinite(reference) else abs(desired_speed)
+        self._commanded += commanded * (t - self._last_t)
         self._last_t = t
+        samples = self._samples
+        samples.append((t, self._travel, self._commanded, left))
+        while len(samples) > 1 and samples[1][0] <= t - self.time:
+            samples.popleft()
+        if samples[0][0] > t - self.time or samples[0][3] <= self.distance:
+            return            # less than a full window of commanded motion yet, or arriving
+        travel, commanded = self.window()
+        need = max(self.distance, self.fraction * commanded)
+        if not self.stuck and travel < need:
+            self.stuck, self._since = True, t
+        elif self.stuck and travel >= STUCK_CLEAR * need:
+            self.stuck = False
+
+    def _restart(self, t: float, x: float, y: float, left: float) -> None:
+        self._samples.clear()
+        self._samples.append((t, 0.0, 0.0, left))
+        self._anchor = (x, y)
+        self._travel = self._commanded = 0.0
+        self._last_t = t
+        self.stuck = False
+
+    def window(self) -> tuple[float, float]:
+        """Travel and commanded distance (m) over the window so far."""
+        if not self._samples:
+            return 0.0, 0.0
+        _, travel0, commanded0, left = self._samples[0]
+        return self._travel - travel0, min(self._commanded - commanded0, left)
 
     def reset(self) -> None:
-        """Forget the anchor (a new path, a relocated robot)."""
+        """Forget everything (a new path, a relocated robot)."""
+        self._samples.clear()
         self._anchor = None
+        self._travel = self._commanded = 0.0
         self._last_t = -math.inf
+        self.stuck = False
 
     @property
     def stalled_for(self) -> float:
-        """Seconds since the last progress (0 without samples)."""
-        return 0.0 if self._anchor is None else max(0.0, self._last_t - self._anchor[0])
+        """Seconds of odometry time the progress has been short (``time`` at the moment the
+        robot is found stuck, growing while it stays so; 0 when not stuck)."""
+        return self.time + max(0.0, self._last_t - self._since) if self.stuck else 0.0
 
 
 @dataclass(frozen=True)
@@ -176,9 +248,20 @@ def _g(value: float) -> str:
     return f'{value:.6g}'
 
 
+def stuck_message(stalled_for: float, progress: tuple[float, float] | None) -> str:
+    """The *stuck* error: how far the robot went and how far it was commanded to."""
+    if progress is None:
+        return f'stuck: no progress for {stalled_for:.1f} s with a speed commanded'
+    travel, commanded = progress
+    share = f' ({100.0 * travel / commanded:.1f} %)' if commanded > 0.0 else ''
+    return (f'stuck: {100.0 * travel:.1f} cm travelled where {commanded:.2f} m were commanded'
+            f'{share}, short for {stalled_for:.1f} s')
+
+
 def assess(window: Window, thresholds: Thresholds, *, has_path: bool, finished: bool,
            odom_age: float, stalled_for: float, torque_publishers: int,
-           regime: Regime | None = None, values: dict[str, float] | None = None) -> Status:
+           regime: Regime | None = None, values: dict[str, float] | None = None,
+           progress: tuple[float, float] | None = None) -> Status:
     """The level, message and key-values of one report (rules in the module docstring).
 
     Args:
@@ -191,11 +274,12 @@ def assess(window: Window, thresholds: Thresholds, *, has_path: bool, finished: 
         torque_publishers: Publishers on the controller's torque topic (itself included).
         regime: The last step's regime (``None``: no step yet).
         values: More numbers to report (the last step's ``h1``, ``speed_error`` ...).
+        progress: The travel and the commanded distance of :meth:`ProgressWatch.window`.
     """
     errors: list[str] = []
     warnings: list[str] = []
     if stalled_for >= thresholds.stuck_time:
-        errors.append(f'stuck: no progress for {stalled_for:.1f} s with a speed commanded')
+        errors.append(stuck_message(stalled_for, progress))
     if window.refused_odometry:
         errors.append(f'{window.refused_odometry} odometry messages with NaN/inf refused '
                       '(zero torque sent)')
@@ -231,6 +315,8 @@ def assess(window: Window, thresholds: Thresholds, *, has_path: bool, finished: 
         'refused_odometry': str(window.refused_odometry),
         'odometry_age': _g(odom_age),
         'stalled_for': _g(stalled_for),
+        **({} if progress is None else {'travelled': _g(progress[0]),
+                                        'commanded_distance': _g(progress[1])}),
         'torque_publishers': str(torque_publishers),
         'has_path': str(has_path).lower(),
         'finished': str(finished).lower(),
@@ -248,23 +334,33 @@ class Monitor:
                  ) -> None:
         self.thresholds = thresholds
         self.window = Window()
-        self.watch = ProgressWatch(thresholds.stuck_distance, thresholds.stuck_speed)
+        self.watch = ProgressWatch(thresholds.stuck_distance, thresholds.stuck_speed,
+                                   thresholds.stuck_time, thresholds.stuck_fraction)
         self._clock = clock
         self._last_state = -math.inf
         self._path: object = None
+        self._last_segment = -1                   # of the path, with its end point
+        self._end = (math.nan, math.nan)
 
     def new_state(self) -> None:
         """Odometry with a new stamp arrived (re-sends of a waiting state do not count)."""
         self._last_state = self._clock()
 
     def step(self, out: ControlOutput, t: float, x: float, y: float, desired_speed: float,
-             path: object) -> None:
-        """Count a control step at odometry time ``t`` and base_link ``(x, y)`` on ``path``."""
+             path: object, speed: float = math.nan) -> None:
+        """Count a control step at odometry time ``t`` and base_link ``(x, y)`` on ``path``;
+        ``speed``: the measured forward speed (the step's speed reference is
+        ``out.speed_error + speed``)."""
         if path is not self._path:    # a new path: progress anew
             self._path = path
             self.watch.reset()
+            segments = getattr(path, 'segments', ())
+            self._last_segment = len(segments) - 1
+            self._end = tuple(segments[-1].end) if segments else (math.nan, math.nan)
         self.window.add(out.regime, out.det_phi, out.saturated, self.thresholds.det_warn)
-        self.watch.update(t, x, y, desired_speed, out.finished)
+        left = (math.hypot(x - self._end[0], y - self._end[1])
+                if out.segment == self._last_segment else math.inf)
+        self.watch.update(t, x, y, desired_speed, out.finished, out.speed_error + speed, left)
 
     def status(self, last: ControlOutput | None, *, has_path: bool, torque_publishers: int,
                values: dict[str, float]) -> Status:
@@ -277,4 +373,4 @@ class Monitor:
                       odom_age=self._clock() - self._last_state,
                       stalled_for=self.watch.stalled_for, torque_publishers=torque_publishers,
                       regime=None if last is None else last.regime,
-                      values={**numbers, **values})
+                      values={**numbers, **values}, progress=self.watch.window())
