@@ -438,3 +438,86 @@ def test_node_reports_a_robot_held_by_its_motors_as_stuck_without_flapping(ros_c
     assert all(level == ERROR and message.startswith('stuck: ')
                for _, level, message in samples[first:]), samples[first:]
     assert 'were commanded' in samples[-1][2]
+
+
+def test_the_sender_tally_counts_only_commands_that_arrive() -> None:
+    from dpf_control.core.nodes.torque_senders import SenderTally
+
+    tally = SenderTally('/dpf_controller#1')
+    tally.seen('/dpf_controller#1')
+    assert tally.count == 1 and tally.names() == []
+    tally.sent_unnamed()                    # its own zero torque on deactivate
+    tally.seen(None)
+    assert tally.count == 1
+    tally.seen('/other#2')
+    tally.seen('/other#2')
+    tally.seen(None)                        # a plain [tau_r, tau_l] publisher
+    assert tally.count == 3 and tally.names() == ['/other#2', '(unnamed)']
+    tally.clear()
+    assert tally.count == 1
+
+
+@pytest.mark.ros
+def test_node_counts_only_publishers_whose_commands_arrive(ros_context, executor) -> None:
+    """A node that only advertises ``wheel_torques`` (an idle ``dpf_bag play``, a tool) is
+    not a second controller; once it sends commands it is, stamped or not."""
+    import rclpy.node
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import Float64, Float64MultiArray
+    from test_controller_node import MIXED, Probe, path_msg, start_pair
+
+    from dpf_control.bags import cdr
+    from dpf_control.core.paths.path import to_poses
+    from dpf_control.ros.rosutil import spin_until
+
+    _, ctl = start_pair(ros_context, executor, (0.0, 0.0, 0.0), diagnostics_period=0.1)
+    probe = Probe(ros_context, executor)
+    probe.speed_pub.publish(Float64(data=0.5))
+    probe.path_pub.publish(path_msg(to_poses(MIXED)))
+    reports: list[dict[str, object]] = []
+
+    def keep(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.endswith(': control'):
+                reports.append({'level': status.level[0], 'message': status.message,
+                                **{kv.key: kv.value for kv in status.values}})
+
+    listener = rclpy.node.Node('diagnostics_listener', context=ros_context)
+    executor.add_node(listener)
+    listener.create_subscription(DiagnosticArray, '/diagnostics', keep, 100)
+    assert spin_until(executor, lambda: ctl.steps > 100, 20.0)
+    idle = rclpy.node.Node('idle_torque_publisher', context=ros_context)
+    executor.add_node(idle)
+    pub = idle.create_publisher(Float64MultiArray, '/wheel_torques', 10)
+    assert spin_until(executor, lambda: ctl.count_publishers('/wheel_torques') == 2, 10.0)
+    del reports[:]
+
+    def shared() -> list[dict[str, object]]:   # (a report in flight may predate the match)
+        return [r for r in reports if r['torque_topic_publishers'] == '2']
+
+    assert spin_until(executor, lambda: len(shared()) >= 5, 20.0), reports
+    assert all(r['torque_publishers'] == '1' and r['level'] != ERROR for r in shared()), \
+        reports
+
+    for command in (cdr.encode_wheel_command(0.0, 0.0, 0, 0, '/other_controller#7'),
+                    cdr.encode_float64_array((0.0, 0.0))):
+        del reports[:]
+        calls = [0]
+
+        def second_controller(calls: list[int] = calls, command: bytes = command) -> bool:
+            calls[0] += 1
+            if calls[0] % 20 == 1:      # now and then: not a flood the executor cannot drain
+                pub.publish(command)
+            return any(r['level'] == ERROR for r in reports)
+
+        assert spin_until(executor, second_controller, 20.0), reports
+        error = next(r for r in reports if r['level'] == ERROR)
+        assert error['torque_publishers'] == '2'
+        assert str(error['message']).startswith('2 publishers on wheel_torques whose commands')
+        del reports[:]      # it stops sending: one sender again from the next report on
+        assert spin_until(executor, lambda: bool(reports)
+                          and reports[-1]['torque_publishers'] == '1', 20.0), reports
+    idle.destroy_publisher(pub)
+    assert spin_until(executor, lambda: ctl.count_publishers('/wheel_torques') == 1, 10.0)
+    assert spin_until(executor, lambda: ctl._torque_watch is None and len(reports) > 2
+                      and reports[-1]['torque_publishers'] == '1', 10.0)

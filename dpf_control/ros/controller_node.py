@@ -51,12 +51,13 @@ from dpf_control.core.nodes.controller_params import (
 from dpf_control.core.nodes.path_intake import PathIntake, PreparedPath
 from dpf_control.core.nodes.preparation import Preparation
 from dpf_control.core.nodes.throttle import Throttle
+from dpf_control.core.nodes.torque_senders import SenderTally
 from dpf_control.core.nodes.worker import LatestWorker
 from dpf_control.core.paths.geometry import yaw_from_quaternion
 from dpf_control.core.paths.path import GeometricPath
 from dpf_control.ros.managed import ManagedNode
 from dpf_control.ros.path_message import markers_message
-from dpf_control.ros.qos import LATCHED
+from dpf_control.ros.qos import LATCHED, profile
 from dpf_control.ros.ros_params import parameter_help
 from dpf_control.ros.rosutil import (
     Tap,
@@ -99,6 +100,8 @@ class ControllerNode(ManagedNode):
         self.refused_paths = 0
         """``path`` messages refused (the previous path, if any, kept)."""
         self._sender = f'{self.get_fully_qualified_name()}#{secrets.token_hex(4)}'
+        self._senders = SenderTally(self._sender)
+        self._torque_watch: Any = None   # a subscription to wheel_torques while shared
         self._intake = PathIntake()
         self._throttle = Throttle(LOG_THROTTLE)
         self.add_on_set_parameters_callback(
@@ -181,7 +184,7 @@ class ControllerNode(ManagedNode):
         super().hold()
         if self._answerer is not None:
             self._answerer.resume = True
-        self._torque_pub.publish(cdr.encode_float64_array((0.0, 0.0)))
+        self._publish_unstamped_zero()
         self.get_logger().info('dpf_controller inactive: zero torque sent once, odometry no '
                                'longer answered')
 
@@ -192,6 +195,7 @@ class ControllerNode(ManagedNode):
             self._prep = None
         super().release()
         self._answerer = None
+        self._torque_watch = None     # (destroyed with what configure created)
         self._intake.forget()
 
     def destroy_node(self) -> None:
@@ -291,7 +295,7 @@ class ControllerNode(ManagedNode):
         try:
             odom = cdr.decode_odometry(msg)
         except Exception:  # bytes that cannot be read at all: the fallback must not fail
-            self._torque_pub.publish(cdr.encode_float64_array((0.0, 0.0)))
+            self._publish_unstamped_zero()
             return
         self._publish_torque(0.0, 0.0, odom.sec, odom.nanosec)
 
@@ -338,6 +342,12 @@ class ControllerNode(ManagedNode):
         self._torque_pub.publish(
             cdr.encode_wheel_command(tau_r, tau_l, sec, nanosec, self._sender))
 
+    def _publish_unstamped_zero(self) -> None:
+        """Zero torque without a stamp (a lockstep simulator applies it to its state)."""
+        if self._torque_watch is not None:
+            self._senders.sent_unnamed()
+        self._torque_pub.publish(cdr.encode_float64_array((0.0, 0.0)))
+
     def _publish_state(self, out: ControlOutput, sec: int, nanosec: int) -> None:
         """``~/state``: the step's numbers, named by the layout (:mod:`controller_state`)."""
         controller = self.controller
@@ -369,16 +379,51 @@ class ControllerNode(ManagedNode):
 
     def diagnostic_status(self) -> diagnostics.Status:
         """The report on the steps since the last one (:func:`diagnostics.assess`)."""
+        publishers = self.count_publishers(self._torque_pub.topic_name)
         return self._monitor.status(
             self.last_output, has_path=self._answerer is not None and self._answerer.has_path,
-            torque_publishers=self.count_publishers(self._torque_pub.topic_name),
+            torque_publishers=self._torque_senders(publishers),
             values={'desired_speed': self.desired_speed, 'steps_total': self.steps,
                     'refused_speeds': self.refused_speeds,
-                    'repeated_stamps': self.repeated_stamps})
+                    'repeated_stamps': self.repeated_stamps,
+                    'torque_topic_publishers': publishers})
+
+    def _torque_senders(self, publishers: int) -> int:
+        """Publishers on ``wheel_torques`` whose commands arrived since the last report, this
+        node included (:class:`SenderTally`): while the graph shows others, the topic is
+        listened to (from the next report on); an idle publisher is not a second controller."""
+        if publishers <= 1:
+            if self._torque_watch is not None:
+                self._configured.remove(self._torque_watch)
+                self.destroy_subscription(self._torque_watch)
+                self._torque_watch = None
+            return publishers
+        if self._torque_watch is None:
+            self._senders.clear()
+            with self.configured():   # destroyed by cleanup, if not before
+                self._torque_watch = self.create_subscription(
+                    Float64MultiArray, self._torque_pub.topic_name,
+                    guarded(self, self._on_torque_seen), profile(100, reliable=False),
+                    raw=True)
+        return self._senders.count
+
+    def _on_torque_seen(self, msg: bytes) -> None:
+        """A command on ``wheel_torques`` (the node's own too): who sent it."""
+        try:
+            sender = cdr.decode_wheel_command(msg).sender
+        except cdr.CdrError:
+            sender = None      # not ours (ours are readable): someone else publishes
+        known = len(self._senders.others) + self._senders.unnamed
+        self._senders.seen(sender)
+        if len(self._senders.others) + self._senders.unnamed > known:
+            self._error(f'commands from another sender on {self._torque_pub.topic_name} '
+                        f'({", ".join(self._senders.names())}): another controller drives '
+                        'this robot', 'second sender')
 
     def _publish_diagnostics(self) -> None:
         report = self.diagnostic_status()
         self._monitor.window.clear()
+        self._senders.clear()
         assert self._diag_pub is not None
         self._diag_pub.publish(diagnostic_array(self, 'control', report.level, report.message,
                                                 report.values))

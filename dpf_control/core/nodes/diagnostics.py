@@ -14,7 +14,8 @@ ERROR
     ``commanded`` is the distance the speed reference asked for (its integral over those
     seconds); it clears when the travel reaches twice that (:class:`ProgressWatch`);
   - *refused odometry*: a message with NaN/inf was answered with zero torque in the window;
-  - *a second controller*: more than one publisher on the controller's ``wheel_torques``.
+  - *a second controller*: commands from more than one sender arrived on the controller's
+    ``wheel_torques`` (an idle publisher is not counted: :mod:`.torque_senders`).
 WARN
   - *no path yet*;
   - *stale odometry*: no new state (an odometry message with a new stamp; a lockstep
@@ -271,7 +272,8 @@ def assess(window: Window, thresholds: Thresholds, *, has_path: bool, finished: 
         finished: The last step was at rest at the end of the path.
         odom_age: Wall seconds since the last odometry (inf: none yet).
         stalled_for: :attr:`ProgressWatch.stalled_for`.
-        torque_publishers: Publishers on the controller's torque topic (itself included).
+        torque_publishers: Publishers on the controller's torque topic whose commands
+            arrived (itself included; :class:`~.torque_senders.SenderTally`).
         regime: The last step's regime (``None``: no step yet).
         values: More numbers to report (the last step's ``h1``, ``speed_error`` ...).
         progress: The travel and the commanded distance of :meth:`ProgressWatch.window`.
@@ -284,8 +286,8 @@ def assess(window: Window, thresholds: Thresholds, *, has_path: bool, finished: 
         errors.append(f'{window.refused_odometry} odometry messages with NaN/inf refused '
                       '(zero torque sent)')
     if torque_publishers > 1:
-        errors.append(f'{torque_publishers} publishers on wheel_torques: another controller '
-                      'drives this robot')
+        errors.append(f'{torque_publishers} publishers on wheel_torques whose commands '
+                      'arrive: another controller drives this robot')
     if not has_path:
         warnings.append('no path yet')
     if odom_age >= thresholds.odom_timeout:
