@@ -25,6 +25,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from visualization_msgs.msg import MarkerArray
 
@@ -34,7 +35,7 @@ from dpf_control.bags.topics import STREAM_DEPTH
 from dpf_control.core.errors import PathError
 from dpf_control.core.law.controller import ControllerConfig, ControlOutput
 from dpf_control.core.modes import PathController, make_controller
-from dpf_control.core.nodes import diagnostics, speed_policy
+from dpf_control.core.nodes import diagnostics, input_health, speed_policy
 from dpf_control.core.nodes.answerer import (
     Counts,
     Kind,
@@ -55,6 +56,7 @@ from dpf_control.core.nodes.torque_senders import SenderTally
 from dpf_control.core.nodes.worker import LatestWorker
 from dpf_control.core.paths.geometry import yaw_from_quaternion
 from dpf_control.core.paths.path import GeometricPath
+from dpf_control.ros.input_watch import InputWatch
 from dpf_control.ros.managed import ManagedNode
 from dpf_control.ros.path_message import markers_message
 from dpf_control.ros.qos import LATCHED, profile
@@ -103,6 +105,8 @@ class ControllerNode(ManagedNode):
         self._senders = SenderTally(self._sender)
         self._torque_watch: Any = None   # a subscription to wheel_torques while shared
         self._intake = PathIntake()
+        self._inputs: InputWatch | None = None            # while configured
+        self._input_problems = input_health.InputProblems()
         self._throttle = Throttle(LOG_THROTTLE)
         self.add_on_set_parameters_callback(
             guarded(self, self._on_set_parameters, refuse_parameters))
@@ -156,11 +160,12 @@ class ControllerNode(ManagedNode):
             self._prep = Preparation(self._prepare_path, self._pose_count)
             self.create_subscription(PathMsg, tp.PATH.name, guarded(self, self._on_path), LATCHED,
                                      raw=True)
-            self.create_subscription(Float64, tp.DESIRED_SPEED.name,
-                                     guarded(self, self._on_speed), 10)
-            self.create_subscription(Odometry, tp.ODOM.name,
-                                     guarded(self, self._on_odom, self._zero), STREAM_DEPTH,
-                                     raw=True)
+            # watched: a 0-byte message cannot silence a publisher (ros.input_watch)
+            self._inputs = InputWatch(self, self._input_stalled)
+            self._inputs.subscribe(Float64, tp.DESIRED_SPEED.name,
+                                   guarded(self, self._on_speed), 10)
+            self._inputs.subscribe(Odometry, tp.ODOM.name,
+                                   guarded(self, self._on_odom, self._zero), STREAM_DEPTH)
             self.create_timer(PREPARED_POLL, guarded(self, self._take_prepared),
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
             self._setup_diagnostics(tap)
@@ -194,6 +199,9 @@ class ControllerNode(ManagedNode):
             self._prep.stop()
             self._prep = None
         super().release()
+        if self._inputs is not None:
+            self._inputs.destroy()
+            self._inputs = None
         self._answerer = None
         self._torque_watch = None     # (destroyed with what configure created)
         self._intake.forget()
@@ -201,6 +209,9 @@ class ControllerNode(ManagedNode):
     def destroy_node(self) -> None:
         if self._prep is not None:
             self._prep.stop()
+        if getattr(self, '_inputs', None) is not None:   # (None before configure)
+            self._inputs.destroy()
+            self._inputs = None
         super().destroy_node()
 
     # --- parameters ----------------------------------------------------------------------------
@@ -247,9 +258,24 @@ class ControllerNode(ManagedNode):
         self._error(update.error, 'speed refused')
         self._warn(update.warning, 'speed clamped')
 
-    def _on_speed(self, msg: Float64) -> None:
+    def _input_stalled(self, topic: str) -> None:
+        self._input_problems.stall(topic)
+        self.get_logger().warning(f'{topic}: no message from a publisher that is still heard '
+                                  'on the wire (a 0-byte message stalls a reliable reader): '
+                                  'subscription recreated, its latest message taken')
+
+    def _refused_input(self, topic: str, err: Exception) -> None:
+        self._input_problems.refused(topic)
+        self._warn(f'undecodable message on {topic} refused: {err}', f'undecodable {topic}')
+
+    def _on_speed(self, msg: bytes) -> None:
         assert self._config is not None
-        self._use_speed(speed_policy.from_topic(msg.data, self.desired_speed, self._config))
+        try:
+            speed = deserialize_message(msg, Float64).data
+        except Exception as err:  # rclpy raises its RMWError for bytes it cannot read
+            self._refused_input(self.resolve_topic_name(tp.DESIRED_SPEED.name), err)
+            return
+        self._use_speed(speed_policy.from_topic(speed, self.desired_speed, self._config))
 
     def _on_path(self, msg: bytes) -> None:
         assert self._prep is not None
@@ -308,6 +334,7 @@ class ControllerNode(ManagedNode):
             odom = cdr.decode_odometry(msg)
         except cdr.CdrError as err:
             self._error(f'undecodable odometry ignored: {err}', 'odometry undecodable')
+            self._input_problems.refused(self.resolve_topic_name(tp.ODOM.name))
             return
         try:
             yaw = yaw_from_quaternion(odom.qx, odom.qy, odom.qz, odom.qw)
@@ -380,13 +407,15 @@ class ControllerNode(ManagedNode):
     def diagnostic_status(self) -> diagnostics.Status:
         """The report on the steps since the last one (:func:`diagnostics.assess`)."""
         publishers = self.count_publishers(self._torque_pub.topic_name)
-        return self._monitor.status(
+        report = self._monitor.status(
             self.last_output, has_path=self._answerer is not None and self._answerer.has_path,
             torque_publishers=self._torque_senders(publishers),
             values={'desired_speed': self.desired_speed, 'steps_total': self.steps,
                     'refused_speeds': self.refused_speeds,
                     'repeated_stamps': self.repeated_stamps,
                     'torque_topic_publishers': publishers})
+        return diagnostics.Status(*input_health.merge(report.level, report.message,
+                                                      report.values, self._input_problems))
 
     def _torque_senders(self, publishers: int) -> int:
         """Publishers on ``wheel_torques`` whose commands arrived since the last report, this
@@ -424,6 +453,7 @@ class ControllerNode(ManagedNode):
         report = self.diagnostic_status()
         self._monitor.window.clear()
         self._senders.clear()
+        self._input_problems.clear()
         assert self._diag_pub is not None
         self._diag_pub.publish(diagnostic_array(self, 'control', report.level, report.message,
                                                 report.values))

@@ -103,6 +103,11 @@ class ManagedNode(LifecycleNode):
                 if isinstance(entity, Service):
                     guard_service(self, entity)
 
+    def replace_configured(self, old: Any, new: Any) -> None:
+        """``new`` (created outside :meth:`configured`) takes the place of ``old``, which the
+        caller destroys: ``cleanup`` destroys ``new``."""
+        self._configured = [new if e is old else e for e in self._configured]
+
     def release_configured(self) -> None:
         """Destroy what was created inside :meth:`configured`."""
         for entity in self._configured:

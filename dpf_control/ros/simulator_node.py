@@ -27,6 +27,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -34,6 +35,7 @@ from std_srvs.srv import Trigger
 
 from dpf_control.bags import cdr
 from dpf_control.bags.topics import CLOCK, DIAGNOSTICS, STREAM_DEPTH
+from dpf_control.core.nodes import input_health
 from dpf_control.core.nodes import sim_diagnostics as diagnostics
 from dpf_control.core.nodes.pacing import MAX_CATCH_UP
 from dpf_control.core.nodes.sim_config import SimConfig, build_config, odometry_covariance
@@ -41,6 +43,7 @@ from dpf_control.core.nodes.sim_params import NODE_NAME, SIM_DEFAULTS, SIM_SPECS
 from dpf_control.core.nodes.simulation import Notes, Simulation
 from dpf_control.core.nodes.throttle import Throttle
 from dpf_control.core.paths.geometry import yaw_from_quaternion
+from dpf_control.ros.input_watch import InputWatch
 from dpf_control.ros.managed import ManagedNode
 from dpf_control.ros.rosutil import (
     Tap,
@@ -79,6 +82,8 @@ class SimulatorNode(ManagedNode):
         super().__init__(node_name, **kwargs)
         self._tap = tap
         self._sim: Simulation | None = None
+        self._inputs: InputWatch | None = None            # while configured
+        self._input_problems = input_health.InputProblems()
         self.declare_specs(SIM_SPECS)
         self.add_on_set_parameters_callback(
             guarded(self, self._validate_parameters, refuse_parameters))
@@ -119,8 +124,10 @@ class SimulatorNode(ManagedNode):
             # every callback guarded: an exception is logged (throttled), never ends the node
             self.create_subscription(Float64MultiArray, 'wheel_torques',
                                      guarded(self, self._on_torque), STREAM_DEPTH, raw=True)
-            self.create_subscription(PoseWithCovarianceStamped, 'initialpose',
-                                     guarded(self, self._on_initialpose), 10)
+            # watched: a 0-byte message cannot silence a publisher (ros.input_watch)
+            self._inputs = InputWatch(self, self._input_stalled)
+            self._inputs.subscribe(PoseWithCovarianceStamped, 'initialpose',
+                                   guarded(self, self._on_initialpose), 10)
             self.create_service(Trigger, '~/reset', guarded(self, self._on_reset, _failed_reset))
             if cfg.mode == 'lockstep':
                 self._timer = self.create_timer(cfg.resend_period, guarded(self, self._on_resend),
@@ -156,7 +163,16 @@ class SimulatorNode(ManagedNode):
     def release(self) -> None:
         """Destroy topics, ``~/reset`` and the timer; forget the engine and its state."""
         super().release()
+        if self._inputs is not None:
+            self._inputs.destroy()
+            self._inputs = None
         self._sim = None
+
+    def destroy_node(self) -> None:
+        if getattr(self, '_inputs', None) is not None:   # (None before configure)
+            self._inputs.destroy()
+            self._inputs = None
+        super().destroy_node()
 
     # --- exposed for tests and tools -------------------------------------------------------
     # step_count: control periods since start (integrated, or taken by a state reset);
@@ -210,13 +226,15 @@ class SimulatorNode(ManagedNode):
     def diagnostic_status(self) -> diagnostics.SimStatus:
         """The report on the commands since the last one (:mod:`.sim_diagnostics`)."""
         assert self._sim is not None
-        return diagnostics.simulator_status(
+        report = diagnostics.simulator_status(
             self._counters(), self._diag_counters, mode=self._sim.config.mode,
             sim_time=self.sim_time, steps=self.step_count, stopped=self.stopped)
+        return diagnostics.SimStatus(*input_health.merge(*report, self._input_problems))
 
     def _publish_diagnostics(self) -> None:
         report = self.diagnostic_status()
         self._diag_counters = self._counters()
+        self._input_problems.clear()
         self._diag_pub.publish(diagnostic_array(self, 'simulation', report.level,
                                                 report.message, report.values))
 
@@ -304,7 +322,22 @@ class SimulatorNode(ManagedNode):
             self._log(sim.held_step())
             self._publish(fresh=True)
 
-    def _on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
+    def _input_stalled(self, topic: str) -> None:
+        self._input_problems.stall(topic)
+        self.get_logger().warning(f'{topic}: no message from a publisher that is still heard '
+                                  'on the wire (a 0-byte message stalls a reliable reader): '
+                                  'subscription recreated, its latest message taken')
+
+    def _on_initialpose(self, data: bytes) -> None:
+        """A serialized ``PoseWithCovarianceStamped``: the robot put there, at rest."""
+        try:
+            msg = deserialize_message(data, PoseWithCovarianceStamped)
+        except Exception as err:  # rclpy raises its RMWError for bytes it cannot read
+            topic = self.resolve_topic_name('initialpose')
+            self._input_problems.refused(topic)
+            self._log(Notes(warnings=((f'undecodable {topic}',
+                                       f'undecodable message on {topic} refused: {err}'),)))
+            return
         pos, q = msg.pose.pose.position, msg.pose.pose.orientation
         values = (pos.x, pos.y, q.x, q.y, q.z, q.w)
         if not all(map(math.isfinite, values)) or \
