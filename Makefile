@@ -39,10 +39,14 @@ bench: venv
 soak: venv
 	$(PY) -m bench.soak $(SOAK_ARGS)
 
-# property-based tests with the large profile (over 100,000 cases; not part of `make test`)
+# property-based tests with the large profile (over 100,000 cases; not part of `make test`),
+# then the wire fuzz of both nodes for WIRE_FUZZ_SECONDS (a new seed, printed; repeat a run with
+# DPF_WIRE_FUZZ_SEED=...)
+WIRE_FUZZ_SECONDS ?= 180
 fuzz: venv
 	DPF_HYPOTHESIS_PROFILE=fuzz $(PY) -m pytest -q test/test_properties.py \
 		--hypothesis-show-statistics
+	DPF_WIRE_FUZZ_SECONDS=$(WIRE_FUZZ_SECONDS) $(PY) -m pytest -q -n 0 test/test_wire_fuzz.py
 
 # rewrite config/controller.yaml and config/sim.yaml from the parameter tables (a test checks them)
 params: venv
