@@ -70,6 +70,8 @@ class Findings:
     calls: int = 0
     probes: int = 0
     rounds: int = 0
+    absent: int = 0
+    """Calls of a service the node does not offer in its state (unanswered, rightly)."""
     unsent: int = 0
     """Random byte strings the publishing side refused to send."""
     failures: list[str] = field(default_factory=list)
@@ -81,7 +83,8 @@ class Findings:
     def summary(self) -> str:
         return (f'wire fuzz seed {self.seed}: {self.rounds} rounds, {self.inputs} inputs '
                 f'({self.messages} messages, {self.calls} service calls), {self.probes} '
-                f'probes ({self.unsent} byte strings refused by the sending rmw), '
+                f'probes ({self.unsent} byte strings refused by the sending rmw, '
+                f'{self.absent} calls of a service not offered in the state), '
                 f'{len(self.failures)} failures')
 
 
@@ -244,14 +247,17 @@ class Fuzzer:
         if client is None:
             client = self._clients[key] = self.node.create_client(srv_type,
                                                                    f'{node}/{service}')
-            if not self.spin(client.service_is_ready, WAIT):
-                self.fail(f'{node}/{service} not available')
-                return None
+        if not self.spin(client.service_is_ready, 2.0):   # (~/reset: only while configured)
+            self.findings.absent += 1
+            return None
         self.findings.calls += 1
         future = client.call_async(request)
         if not self.spin(future.done, WAIT):
-            self.fail(f'{node}/{service} unanswered ({request})')
             client.remove_pending_request(future)
+            if not client.service_is_ready():   # not offered in this state (~/reset while
+                self.findings.absent += 1       # unconfigured): nobody to answer
+                return None
+            self.fail(f'{node}/{service} unanswered ({request})')
             return None
         return future.result()
 
