@@ -15,6 +15,7 @@ import argparse
 import math
 import secrets
 import sys
+import time
 from operator import attrgetter
 from typing import Any
 
@@ -49,6 +50,7 @@ from dpf_control.core.nodes.controller_params import (
     changed_config,
     config_from_values,
 )
+from dpf_control.core.nodes.odometry_sources import SourceWatch
 from dpf_control.core.nodes.path_intake import PathIntake, PreparedPath
 from dpf_control.core.nodes.preparation import Preparation
 from dpf_control.core.nodes.throttle import Throttle
@@ -107,6 +109,9 @@ class ControllerNode(ManagedNode):
         self._intake = PathIntake()
         self._inputs: InputWatch | None = None            # while configured
         self._input_problems = input_health.InputProblems()
+        self._sources = SourceWatch()                     # two sources of odometry?
+        self.two_source_answers = 0
+        """States answered with zero torque because odometry had two sources."""
         self._throttle = Throttle(LOG_THROTTLE)
         self.add_on_set_parameters_callback(
             guarded(self, self._on_set_parameters, refuse_parameters))
@@ -164,8 +169,10 @@ class ControllerNode(ManagedNode):
             self._inputs = InputWatch(self, self._input_stalled)
             self._inputs.subscribe(Float64, tp.DESIRED_SPEED.name,
                                    guarded(self, self._on_speed), 10)
+            self._sources = SourceWatch()
             self._inputs.subscribe(Odometry, tp.ODOM.name,
-                                   guarded(self, self._on_odom, self._zero), STREAM_DEPTH)
+                                   guarded(self, self._on_odom, self._zero), STREAM_DEPTH,
+                                   on_taken=self._odom_sequence, watch_depth=STREAM_DEPTH)
             self.create_timer(PREPARED_POLL, guarded(self, self._take_prepared),
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
             self._setup_diagnostics(tap)
@@ -325,8 +332,21 @@ class ControllerNode(ManagedNode):
             return
         self._publish_torque(0.0, 0.0, odom.sec, odom.nanosec)
 
+    def _odom_sequence(self, number: int, now: float) -> None:
+        """The input watcher took an odometry message numbered ``number`` by its writer."""
+        self._two_sources(self._sources.sequence(number, now))
+
+    def _two_sources(self, conflict: bool) -> bool:
+        """Log (and report at once) when two sources of odometry begin; ``conflict``."""
+        if conflict and self._sources.announce():
+            self.get_logger().error(self._sources.message())
+            if self._diag_pub is not None:
+                self._publish_diagnostics()
+        return conflict
+
     def _on_odom(self, msg: bytes) -> None:
-        """A serialized Odometry, answered as :meth:`OdometryAnswerer.answer` decides."""
+        """A serialized Odometry, answered as :meth:`OdometryAnswerer.answer` decides (zero
+        torque while odometry has two sources, :mod:`.odometry_sources`)."""
         answerer = self._answerer
         if not self.active or answerer is None:
             return
@@ -335,6 +355,12 @@ class ControllerNode(ManagedNode):
         except cdr.CdrError as err:
             self._error(f'undecodable odometry ignored: {err}', 'odometry undecodable')
             self._input_problems.refused(self.resolve_topic_name(tp.ODOM.name))
+            return
+        if self._two_sources(self._sources.stamp(odom.sec * 1_000_000_000 + odom.nanosec,
+                                                 time.monotonic())):
+            if answerer.has_path:
+                self.two_source_answers += 1
+                self._publish_torque(0.0, 0.0, odom.sec, odom.nanosec)
             return
         try:
             yaw = yaw_from_quaternion(odom.qx, odom.qy, odom.qz, odom.qw)
@@ -407,6 +433,8 @@ class ControllerNode(ManagedNode):
     def diagnostic_status(self) -> diagnostics.Status:
         """The report on the steps since the last one (:func:`diagnostics.assess`)."""
         publishers = self.count_publishers(self._torque_pub.topic_name)
+        sources = self._sources.update(time.monotonic())
+        self._input_problems.errors[:] = [self._sources.message()] if sources else []
         report = self._monitor.status(
             self.last_output, has_path=self._answerer is not None and self._answerer.has_path,
             torque_publishers=self._torque_senders(publishers),

@@ -28,7 +28,7 @@ from dpf_control.ros.rosutil import guarded
 
 
 class _Input:
-    __slots__ = ('callback', 'msg_type', 'qos', 'subscription', 'watch', 'watcher')
+    __slots__ = ('callback', 'msg_type', 'on_taken', 'qos', 'subscription', 'watch', 'watcher')
 
     def __init__(self, msg_type: Any, callback: Callable[[bytes], None], qos: QoSProfile,
                  grace: float) -> None:
@@ -38,6 +38,7 @@ class _Input:
         self.watch = StallWatch(grace)
         self.subscription: Any = None
         self.watcher: Any = None
+        self.on_taken: Callable[[int, float], None] | None = None
 
 
 class InputWatch:
@@ -56,14 +57,19 @@ class InputWatch:
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def subscribe(self, msg_type: Any, topic: str, callback: Callable[[bytes], None],
-                  qos: QoSProfile | int) -> Any:
-        """A reliable raw subscription of ``topic`` (``callback(bytes)``), watched."""
+                  qos: QoSProfile | int,
+                  on_taken: Callable[[int, float], None] | None = None,
+                  watch_depth: int = 1) -> Any:
+        """A reliable raw subscription of ``topic`` (``callback(bytes)``), watched; the
+        watcher keeps its last ``watch_depth`` messages and hands the publication sequence
+        number of each it takes, with the wall time, to ``on_taken`` (if given)."""
         profile = qos if isinstance(qos, QoSProfile) else QoSProfile(depth=qos)
         entry = _Input(msg_type, callback, profile, self._grace)
+        entry.on_taken = on_taken
         entry.subscription = self._subscribe(entry, topic)
         name = entry.subscription.topic_name   # resolved with the node's remappings
         self._inputs[name] = entry
-        watcher_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+        watcher_qos = QoSProfile(depth=watch_depth, reliability=ReliabilityPolicy.BEST_EFFORT,
                                  durability=profile.durability)
         entry.watcher = self._watcher.create_subscription(msg_type, name, _never, watcher_qos,
                                                           raw=True)
@@ -86,6 +92,9 @@ class InputWatch:
             with sub.handle:
                 while (item := sub.handle.take_message(sub.msg_type, True)) is not None:
                     entry.watch.watched(item[0], now)
+                    number = item[1].get('publication_sequence_number')
+                    if entry.on_taken is not None and number and number < 2**63:
+                        entry.on_taken(number, now)   # (RMW's UINT64_MAX: not supported)
             latest = entry.watch.stalled(now)
             if latest is None:
                 continue

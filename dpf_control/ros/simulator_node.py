@@ -35,7 +35,7 @@ from std_srvs.srv import Trigger
 
 from dpf_control.bags import cdr
 from dpf_control.bags.topics import CLOCK, DIAGNOSTICS, STREAM_DEPTH
-from dpf_control.core.nodes import input_health
+from dpf_control.core.nodes import input_health, plausibility
 from dpf_control.core.nodes import sim_diagnostics as diagnostics
 from dpf_control.core.nodes.pacing import MAX_CATCH_UP
 from dpf_control.core.nodes.sim_config import SimConfig, build_config, odometry_covariance
@@ -339,12 +339,12 @@ class SimulatorNode(ManagedNode):
                                        f'undecodable message on {topic} refused: {err}'),)))
             return
         pos, q = msg.pose.pose.position, msg.pose.pose.orientation
-        values = (pos.x, pos.y, q.x, q.y, q.z, q.w)
-        if not all(map(math.isfinite, values)) or \
-                q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w < 1e-12:
+        problem = plausibility.pose_problem(pos.x, pos.y, q.x, q.y, q.z, q.w)
+        if problem:   # refused, nothing changes
             self.rejected_poses += 1
-            self._log(Notes(errors=(('initialpose', f'rejected initialpose {values}: not '
-                                     'finite or zero quaternion'),)))
+            self._input_problems.refusals[f'initialpose refused: {problem}'] += 1
+            self._log(Notes(warnings=(('initialpose', f'initialpose refused: {problem}; the '
+                                       'robot stays where it is'),)))
             return
         yaw = yaw_from_quaternion(q.x, q.y, q.z, q.w)
         self._set_state(pos.x, pos.y, yaw)

@@ -7,6 +7,8 @@ answer protocol (:mod:`.answerer`), the desired speed (:mod:`.speed_policy`), a 
 its markers and speed plan (:mod:`.path_intake`, :mod:`.markers`), made in worker threads
 (:mod:`.preparation`, :mod:`.worker`). The simulator: its configuration and engine
 (:mod:`.sim_config`, :mod:`.engines`), the stepping and the ruling on commands
-(:mod:`.simulation`, :mod:`.lockstep`, :mod:`.pacing`). The ROS nodes only convert messages
-and keep time.
+(:mod:`.simulation`, :mod:`.lockstep`, :mod:`.pacing`), the combinations it refuses
+(:mod:`.plausibility`). Inputs: silenced readers and undecodable messages
+(:mod:`.input_health`), two sources of odometry (:mod:`.odometry_sources`). The ROS nodes only
+convert messages and keep time.
 """

@@ -12,8 +12,10 @@ seconds mean the reader is stalled; the node then recreates it and takes the wat
 message.
 
 *What the nodes report* (:class:`InputProblems`, merged into their ``/diagnostics`` status by
-:func:`merge`): WARN for a stalled reader and for undecodable messages refused on a topic;
-ERROR for the problems a node declares so (two sources of odometry, :mod:`.odometry_sources`).
+:func:`merge`): WARN for a stalled reader, for undecodable messages refused on a topic and for
+messages refused for what they say (an ``initialpose`` beyond the path limits,
+:mod:`.plausibility`); ERROR for the problems a node declares so (two sources of odometry,
+:mod:`.odometry_sources`).
 """
 
 from __future__ import annotations
@@ -92,6 +94,8 @@ class InputProblems:
     """Stalled reliable readers recreated, by topic."""
     errors: list[str] = field(default_factory=list)
     """ERROR conditions the node found (each a message)."""
+    refusals: Counter[str] = field(default_factory=Counter)
+    """Messages decoded but refused (WARN), by what was wrong."""
     stalls_total: int = 0
     undecodable_total: int = 0
 
@@ -110,6 +114,7 @@ class InputProblems:
         self.undecodable.clear()
         self.stalled.clear()
         self.errors.clear()
+        self.refusals.clear()
 
     def warnings(self) -> list[str]:
         """The WARN messages of the window, one per topic and kind."""
@@ -118,6 +123,8 @@ class InputProblems:
         out += [f'{topic}: a publisher was silenced by the middleware (its messages stopped '
                 'arriving after a bad one); subscription recreated, its latest message taken'
                 for topic in sorted(self.stalled)]
+        out += [reason if n == 1 else f'{reason} ({n} times)'
+                for reason, n in self.refusals.items()]
         return out
 
     def values(self) -> dict[str, str]:

@@ -16,6 +16,7 @@ from dataclasses import dataclass, fields
 from typing import Any, NamedTuple
 
 from dpf_control.core import validate
+from dpf_control.core.nodes import plausibility
 from dpf_control.core.nodes.sim_params import MODES, SIM_DEFAULTS
 from dpf_sim import engines
 from dpf_sim.engine import Engine
@@ -89,6 +90,9 @@ def build_config(values: Mapping[str, Any]) -> SimConfig:
     except (TypeError, ValueError) as err:
         raise ValueError(f'parameter plant.*: {err} (plant.torque_limit: 0 or .inf for none)'
                          ) from err
+    problem = plausibility.payload_problem(robot, plant)
+    if problem:   # each value in range, together absurd
+        raise ValueError(f'parameters plant.payload_*: {problem}')
     noise_values = {key: values[f'noise.{key}'] for key in (
         'position', 'yaw', 'linear', 'angular', 'wheel_position', 'wheel_velocity')}
     seed = values['noise.seed']
@@ -102,6 +106,9 @@ def build_config(values: Mapping[str, Any]) -> SimConfig:
     if len(pose) != 3:
         raise ValueError(f'parameter initial_pose must be [x, y, yaw], got {pose!r}')
     initial_pose = tuple(_finite('initial_pose', v) for v in pose)
+    problem = plausibility.pose_problem(initial_pose[0], initial_pose[1])
+    if problem:
+        raise ValueError(f'parameter initial_pose: {problem}')
     substeps = values['substeps']
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
         raise ValueError(f'parameter substeps must be an integer >= 1, got {substeps!r}')
