@@ -21,6 +21,10 @@ def test_one_source_with_resends_and_a_restart_is_one_source() -> None:
         assert not watch.sequence(k + 1, t)
     assert not watch.stamp(0, t + 0.01)                      # a new simulator: one jump back
     assert not watch.sequence(1, t + 0.01)
+    for k in range(1, 200):                                  # ... which then goes on
+        t += 0.01
+        assert not watch.stamp(10 * MS * k, t)
+        assert not watch.sequence(k + 1, t)
     assert watch.total == 2 and not watch.conflict
 
 

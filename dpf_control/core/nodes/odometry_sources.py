@@ -3,8 +3,8 @@
 One simulator (or one robot's odometry) publishes states whose stamps never go back (a reset or
 an ``initialpose`` takes the next stamp) from one writer, whose publication sequence numbers
 rise. Two sources on one topic (a second simulator, a bag played into a running loop, a bridge
-that merges two robots) show as states that jump back and forth: stamps older than the newest
-seen, or sequence numbers that fall (two writers' counters interleave; the controller's input
+that merges two robots) show as states that jump back and forth: stamps older than the one
+before, or sequence numbers that fall (two writers' counters interleave; the controller's input
 watcher sees them, :mod:`dpf_control.ros.input_watch`). One such event can be a restart (a new
 simulator, a bag played from its start: its stamps and its counter start again, one event of
 each kind); :class:`SourceWatch` declares two sources at ``events`` events of one kind within
@@ -34,7 +34,7 @@ class SourceWatch:
         if events < 1 or not window > 0.0 or not clear_after > 0.0:
             raise ValueError('events must be >= 1, window and clear_after > 0')
         self.events, self.window, self.clear_after = events, window, clear_after
-        self._newest_stamp = -1
+        self._last_stamp = -1
         self._last_sequence = -1
         self._times: dict[str, deque[float]] = {'stamp': deque(), 'sequence': deque()}
         self._last_event = -math.inf
@@ -49,12 +49,12 @@ class SourceWatch:
 
     def stamp(self, stamp_ns: int, now: float) -> bool:
         """A state stamped ``stamp_ns`` arrived at wall time ``now``; returns :attr:`conflict`.
-        An equal stamp is a re-send (lockstep), not an event."""
-        if stamp_ns < self._newest_stamp:
-            self._event('stamp', now, f'a state stamped {stamp_ns * 1e-9:.9g} s after one stamped '
-                             f'{self._newest_stamp * 1e-9:.9g} s')
-        else:
-            self._newest_stamp = stamp_ns
+        An equal stamp is a re-send (lockstep), not an event; after a jump back the stamps
+        count from the new one (a restarted source is one event)."""
+        if stamp_ns < self._last_stamp:
+            self._event('stamp', now, f'a state stamped {stamp_ns * 1e-9:.9g} s after one '
+                                      f'stamped {self._last_stamp * 1e-9:.9g} s')
+        self._last_stamp = stamp_ns
         return self.update(now)
 
     def sequence(self, number: int, now: float) -> bool:
@@ -84,7 +84,6 @@ class SourceWatch:
             self._announced = False
             for times in self._times.values():
                 times.clear()
-            self._newest_stamp = -1   # the remaining source's stamps, from now on
         return self.conflict
 
     def announce(self) -> bool:
