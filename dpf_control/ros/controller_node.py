@@ -11,9 +11,11 @@ logged (throttled) and, for odometry, answered with zero torque.
 
 from __future__ import annotations
 
+import argparse
 import math
 import secrets
 import sys
+import time
 from operator import attrgetter
 from typing import Any
 
@@ -24,6 +26,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from visualization_msgs.msg import MarkerArray
 
@@ -33,7 +36,7 @@ from dpf_control.bags.topics import STREAM_DEPTH
 from dpf_control.core.errors import PathError
 from dpf_control.core.law.controller import ControllerConfig, ControlOutput
 from dpf_control.core.modes import PathController, make_controller
-from dpf_control.core.nodes import diagnostics, speed_policy
+from dpf_control.core.nodes import diagnostics, input_health, speed_policy
 from dpf_control.core.nodes.answerer import (
     Counts,
     Kind,
@@ -47,20 +50,24 @@ from dpf_control.core.nodes.controller_params import (
     changed_config,
     config_from_values,
 )
+from dpf_control.core.nodes.odometry_sources import SourceWatch
 from dpf_control.core.nodes.path_intake import PathIntake, PreparedPath
 from dpf_control.core.nodes.preparation import Preparation
 from dpf_control.core.nodes.throttle import Throttle
+from dpf_control.core.nodes.torque_senders import SenderTally
 from dpf_control.core.nodes.worker import LatestWorker
 from dpf_control.core.paths.geometry import yaw_from_quaternion
 from dpf_control.core.paths.path import GeometricPath
+from dpf_control.ros.input_watch import InputWatch
 from dpf_control.ros.managed import ManagedNode
 from dpf_control.ros.path_message import markers_message
-from dpf_control.ros.qos import LATCHED
+from dpf_control.ros.qos import LATCHED, profile
 from dpf_control.ros.ros_params import parameter_help
 from dpf_control.ros.rosutil import (
     Tap,
     diagnostic_array,
     guarded,
+    parse_own_arguments,
     refuse_parameters,
     run_node,
     tapped,
@@ -97,7 +104,14 @@ class ControllerNode(ManagedNode):
         self.refused_paths = 0
         """``path`` messages refused (the previous path, if any, kept)."""
         self._sender = f'{self.get_fully_qualified_name()}#{secrets.token_hex(4)}'
+        self._senders = SenderTally(self._sender)
+        self._torque_watch: Any = None   # a subscription to wheel_torques while shared
         self._intake = PathIntake()
+        self._inputs: InputWatch | None = None            # while configured
+        self._input_problems = input_health.InputProblems()
+        self._sources = SourceWatch()                     # two sources of odometry?
+        self.two_source_answers = 0
+        """States answered with zero torque because odometry had two sources."""
         self._throttle = Throttle(LOG_THROTTLE)
         self.add_on_set_parameters_callback(
             guarded(self, self._on_set_parameters, refuse_parameters))
@@ -136,10 +150,7 @@ class ControllerNode(ManagedNode):
         try:
             config = config_from_values(values)
         except (TypeError, ValueError) as err:
-            self.configure_error = f'invalid parameters: {err}'
-            self.get_logger().error(f'configure failed, still unconfigured: '
-                                    f'{self.configure_error}')
-            return TransitionCallbackReturn.FAILURE
+            return self.configure_failed(f'invalid parameters: {err}')
         self.configure_error = ''
         self._values, self._config = values, config
         self._answerer = OdometryAnswerer(make_controller(config), self._counts)
@@ -155,11 +166,14 @@ class ControllerNode(ManagedNode):
             self._prep = Preparation(self._prepare_path, self._pose_count)
             self.create_subscription(PathMsg, tp.PATH.name, guarded(self, self._on_path), LATCHED,
                                      raw=True)
-            self.create_subscription(Float64, tp.DESIRED_SPEED.name,
-                                     guarded(self, self._on_speed), 10)
-            self.create_subscription(Odometry, tp.ODOM.name,
-                                     guarded(self, self._on_odom, self._zero), STREAM_DEPTH,
-                                     raw=True)
+            # watched: a 0-byte message cannot silence a publisher (ros.input_watch)
+            self._inputs = InputWatch(self, self._input_stalled)
+            self._inputs.subscribe(Float64, tp.DESIRED_SPEED.name,
+                                   guarded(self, self._on_speed), 10)
+            self._sources = SourceWatch()
+            self._inputs.subscribe(Odometry, tp.ODOM.name,
+                                   guarded(self, self._on_odom, self._zero), STREAM_DEPTH,
+                                   on_taken=self._odom_sequence, watch_depth=STREAM_DEPTH)
             self.create_timer(PREPARED_POLL, guarded(self, self._take_prepared),
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
             self._setup_diagnostics(tap)
@@ -183,7 +197,7 @@ class ControllerNode(ManagedNode):
         super().hold()
         if self._answerer is not None:
             self._answerer.resume = True
-        self._torque_pub.publish(cdr.encode_float64_array((0.0, 0.0)))
+        self._publish_unstamped_zero()
         self.get_logger().info('dpf_controller inactive: zero torque sent once, odometry no '
                                'longer answered')
 
@@ -193,12 +207,20 @@ class ControllerNode(ManagedNode):
             self._prep.stop()
             self._prep = None
         super().release()
+        if self._inputs is not None:
+            self._inputs.destroy()
+            self._inputs = None
         self._answerer = None
+        self._torque_watch = None     # (destroyed with what configure created)
         self._intake.forget()
 
     def destroy_node(self) -> None:
         if self._prep is not None:
             self._prep.stop()
+        inputs = getattr(self, '_inputs', None)          # (None before configure)
+        if inputs is not None:
+            inputs.destroy()
+            self._inputs = None
         super().destroy_node()
 
     # --- parameters ----------------------------------------------------------------------------
@@ -245,9 +267,24 @@ class ControllerNode(ManagedNode):
         self._error(update.error, 'speed refused')
         self._warn(update.warning, 'speed clamped')
 
-    def _on_speed(self, msg: Float64) -> None:
+    def _input_stalled(self, topic: str) -> None:
+        self._input_problems.stall(topic)
+        self.get_logger().warning(f'{topic}: no message from a publisher that is still heard '
+                                  'on the wire (a 0-byte message stalls a reliable reader): '
+                                  'subscription recreated, its latest message taken')
+
+    def _refused_input(self, topic: str, err: Exception) -> None:
+        self._input_problems.refused(topic)
+        self._warn(f'undecodable message on {topic} refused: {err}', f'undecodable {topic}')
+
+    def _on_speed(self, msg: bytes) -> None:
         assert self._config is not None
-        self._use_speed(speed_policy.from_topic(msg.data, self.desired_speed, self._config))
+        try:
+            speed = deserialize_message(msg, Float64).data
+        except Exception as err:  # rclpy raises its RMWError for bytes it cannot read
+            self._refused_input(self.resolve_topic_name(tp.DESIRED_SPEED.name), err)
+            return
+        self._use_speed(speed_policy.from_topic(speed, self.desired_speed, self._config))
 
     def _on_path(self, msg: bytes) -> None:
         assert self._prep is not None
@@ -293,12 +330,25 @@ class ControllerNode(ManagedNode):
         try:
             odom = cdr.decode_odometry(msg)
         except Exception:  # bytes that cannot be read at all: the fallback must not fail
-            self._torque_pub.publish(cdr.encode_float64_array((0.0, 0.0)))
+            self._publish_unstamped_zero()
             return
         self._publish_torque(0.0, 0.0, odom.sec, odom.nanosec)
 
+    def _odom_sequence(self, number: int, now: float) -> None:
+        """The input watcher took an odometry message numbered ``number`` by its writer."""
+        self._two_sources(self._sources.sequence(number, now))
+
+    def _two_sources(self, conflict: bool) -> bool:
+        """Log (and report at once) when two sources of odometry begin; ``conflict``."""
+        if conflict and self._sources.announce():
+            self.get_logger().error(self._sources.message())
+            if self._diag_pub is not None:
+                self._publish_diagnostics()
+        return conflict
+
     def _on_odom(self, msg: bytes) -> None:
-        """A serialized Odometry, answered as :meth:`OdometryAnswerer.answer` decides."""
+        """A serialized Odometry, answered as :meth:`OdometryAnswerer.answer` decides (zero
+        torque while odometry has two sources, :mod:`.odometry_sources`)."""
         answerer = self._answerer
         if not self.active or answerer is None:
             return
@@ -306,6 +356,13 @@ class ControllerNode(ManagedNode):
             odom = cdr.decode_odometry(msg)
         except cdr.CdrError as err:
             self._error(f'undecodable odometry ignored: {err}', 'odometry undecodable')
+            self._input_problems.refused(self.resolve_topic_name(tp.ODOM.name))
+            return
+        if self._two_sources(self._sources.stamp(odom.sec * 1_000_000_000 + odom.nanosec,
+                                                 time.monotonic())):
+            if answerer.has_path:
+                self.two_source_answers += 1
+                self._publish_torque(0.0, 0.0, odom.sec, odom.nanosec)
             return
         try:
             yaw = yaw_from_quaternion(odom.qx, odom.qy, odom.qz, odom.qw)
@@ -330,7 +387,7 @@ class ControllerNode(ManagedNode):
         if out is not None:
             self.last_output = out
             self._monitor.step(out, odom.sec + 1e-9 * odom.nanosec, odom.x, odom.y,
-                               self.desired_speed, answerer.controller.path)
+                               self.desired_speed, answerer.controller.path, odom.vx)
             if self._counts.steps % int(self._values['state_decimation']) == 0:
                 self._publish_state(out, odom.sec, odom.nanosec)
 
@@ -339,6 +396,12 @@ class ControllerNode(ManagedNode):
         """``[tau_r, tau_l]`` stamped with the state ``(sec, nanosec)`` it answers."""
         self._torque_pub.publish(
             cdr.encode_wheel_command(tau_r, tau_l, sec, nanosec, self._sender))
+
+    def _publish_unstamped_zero(self) -> None:
+        """Zero torque without a stamp (a lockstep simulator applies it to its state)."""
+        if self._torque_watch is not None:
+            self._senders.sent_unnamed()
+        self._torque_pub.publish(cdr.encode_float64_array((0.0, 0.0)))
 
     def _publish_state(self, out: ControlOutput, sec: int, nanosec: int) -> None:
         """``~/state``: the step's numbers, named by the layout (:mod:`controller_state`)."""
@@ -371,29 +434,83 @@ class ControllerNode(ManagedNode):
 
     def diagnostic_status(self) -> diagnostics.Status:
         """The report on the steps since the last one (:func:`diagnostics.assess`)."""
-        return self._monitor.status(
+        publishers = self.count_publishers(self._torque_pub.topic_name)
+        sources = self._sources.update(time.monotonic())
+        self._input_problems.errors[:] = [self._sources.message()] if sources else []
+        report = self._monitor.status(
             self.last_output, has_path=self._answerer is not None and self._answerer.has_path,
-            torque_publishers=self.count_publishers(self._torque_pub.topic_name),
+            torque_publishers=self._torque_senders(publishers),
             values={'desired_speed': self.desired_speed, 'steps_total': self.steps,
                     'refused_speeds': self.refused_speeds,
-                    'repeated_stamps': self.repeated_stamps})
+                    'repeated_stamps': self.repeated_stamps,
+                    'torque_topic_publishers': publishers})
+        return diagnostics.Status(*input_health.merge(report.level, report.message,
+                                                      report.values, self._input_problems))
+
+    def _torque_senders(self, publishers: int) -> int:
+        """Publishers on ``wheel_torques`` whose commands arrived since the last report, this
+        node included (:class:`SenderTally`): while the graph shows others, the topic is
+        listened to (from the next report on); an idle publisher is not a second controller."""
+        if publishers <= 1:
+            if self._torque_watch is not None:
+                self._configured.remove(self._torque_watch)
+                self.destroy_subscription(self._torque_watch)
+                self._torque_watch = None
+            return publishers
+        if self._torque_watch is None:
+            self._senders.clear()
+            with self.configured():   # destroyed by cleanup, if not before
+                self._torque_watch = self.create_subscription(
+                    Float64MultiArray, self._torque_pub.topic_name,
+                    guarded(self, self._on_torque_seen), profile(100, reliable=False),
+                    raw=True)
+        return self._senders.count
+
+    def _on_torque_seen(self, msg: bytes) -> None:
+        """A command on ``wheel_torques`` (the node's own too): who sent it."""
+        try:
+            sender = cdr.decode_wheel_command(msg).sender
+        except cdr.CdrError:
+            sender = None      # not ours (ours are readable): someone else publishes
+        known = len(self._senders.others) + self._senders.unnamed
+        self._senders.seen(sender)
+        if len(self._senders.others) + self._senders.unnamed > known:
+            self._error(f'commands from another sender on {self._torque_pub.topic_name} '
+                        f'({", ".join(self._senders.names())}): another controller drives '
+                        'this robot', 'second sender')
 
     def _publish_diagnostics(self) -> None:
         report = self.diagnostic_status()
         self._monitor.window.clear()
+        self._senders.clear()
+        self._input_problems.clear()
         assert self._diag_pub is not None
         self._diag_pub.publish(diagnostic_array(self, 'control', report.level, report.message,
                                                 report.values))
 
 
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=NODE_NAME, formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=__doc__,
+        epilog='ROS arguments follow --ros-args, e.g. --ros-args --params-file '
+               'config/controller.yaml -p desired_speed:=0.5 (-p managed:=true: wait '
+               'unconfigured for a lifecycle manager)\n\n' + parameter_help(NODE_SPECS))
+    parser.add_argument('--debug', action='store_true',
+                        help='show the traceback of a start-up failure')
+    return parser
+
+
 def main(args: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if args is None else args
-    if '-h' in argv or '--help' in argv:
-        print(__doc__)
-        print('usage: dpf_controller [--ros-args --params-file config/controller.yaml ...]')
-        print(parameter_help(NODE_SPECS))
-        return 0
-    return run_node(ControllerNode, args)
+    """Entry point; ``args`` like ``sys.argv`` (program name first), as for ``rclpy.init``.
+
+    ``--help`` prints the usage and the parameters and exits 0 without initialising ROS;
+    errors are one line and an exit code (:func:`dpf_control.ros.rosutil.run_node`).
+    """
+    argv = list(sys.argv if args is None else args)
+    parser = build_parser()
+    own = parse_own_arguments(parser, argv)
+    return run_node(ControllerNode, argv, prog=NODE_NAME, parser=parser, debug=own.debug)
 
 
 if __name__ == '__main__':

@@ -27,6 +27,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -34,6 +35,7 @@ from std_srvs.srv import Trigger
 
 from dpf_control.bags import cdr
 from dpf_control.bags.topics import CLOCK, DIAGNOSTICS, STREAM_DEPTH
+from dpf_control.core.nodes import input_health, plausibility
 from dpf_control.core.nodes import sim_diagnostics as diagnostics
 from dpf_control.core.nodes.pacing import MAX_CATCH_UP
 from dpf_control.core.nodes.sim_config import SimConfig, build_config, odometry_covariance
@@ -41,11 +43,13 @@ from dpf_control.core.nodes.sim_params import NODE_NAME, SIM_DEFAULTS, SIM_SPECS
 from dpf_control.core.nodes.simulation import Notes, Simulation
 from dpf_control.core.nodes.throttle import Throttle
 from dpf_control.core.paths.geometry import yaw_from_quaternion
+from dpf_control.ros.input_watch import InputWatch
 from dpf_control.ros.managed import ManagedNode
 from dpf_control.ros.rosutil import (
     Tap,
     diagnostic_array,
     guarded,
+    parse_own_arguments,
     refuse_parameters,
     run_node,
     tapped,
@@ -78,6 +82,8 @@ class SimulatorNode(ManagedNode):
         super().__init__(node_name, **kwargs)
         self._tap = tap
         self._sim: Simulation | None = None
+        self._inputs: InputWatch | None = None            # while configured
+        self._input_problems = input_health.InputProblems()
         self.declare_specs(SIM_SPECS)
         self.add_on_set_parameters_callback(
             guarded(self, self._validate_parameters, refuse_parameters))
@@ -92,9 +98,7 @@ class SimulatorNode(ManagedNode):
         try:
             cfg = build_config(self._parameter_values())
         except ValueError as err:
-            self.configure_error = str(err)
-            self.get_logger().fatal(f'invalid parameters: {err}')
-            return TransitionCallbackReturn.FAILURE
+            return self.configure_failed(f'invalid parameters: {err}')
         self.configure_error = ''
         self._sim = sim = Simulation(cfg)
         self._obs = sim.engine.observe()
@@ -120,8 +124,10 @@ class SimulatorNode(ManagedNode):
             # every callback guarded: an exception is logged (throttled), never ends the node
             self.create_subscription(Float64MultiArray, 'wheel_torques',
                                      guarded(self, self._on_torque), STREAM_DEPTH, raw=True)
-            self.create_subscription(PoseWithCovarianceStamped, 'initialpose',
-                                     guarded(self, self._on_initialpose), 10)
+            # watched: a 0-byte message cannot silence a publisher (ros.input_watch)
+            self._inputs = InputWatch(self, self._input_stalled)
+            self._inputs.subscribe(PoseWithCovarianceStamped, 'initialpose',
+                                   guarded(self, self._on_initialpose), 10)
             self.create_service(Trigger, '~/reset', guarded(self, self._on_reset, _failed_reset))
             if cfg.mode == 'lockstep':
                 self._timer = self.create_timer(cfg.resend_period, guarded(self, self._on_resend),
@@ -157,7 +163,17 @@ class SimulatorNode(ManagedNode):
     def release(self) -> None:
         """Destroy topics, ``~/reset`` and the timer; forget the engine and its state."""
         super().release()
+        if self._inputs is not None:
+            self._inputs.destroy()
+            self._inputs = None
         self._sim = None
+
+    def destroy_node(self) -> None:
+        inputs = getattr(self, '_inputs', None)          # (None before configure)
+        if inputs is not None:
+            inputs.destroy()
+            self._inputs = None
+        super().destroy_node()
 
     # --- exposed for tests and tools -------------------------------------------------------
     # step_count: control periods since start (integrated, or taken by a state reset);
@@ -211,13 +227,15 @@ class SimulatorNode(ManagedNode):
     def diagnostic_status(self) -> diagnostics.SimStatus:
         """The report on the commands since the last one (:mod:`.sim_diagnostics`)."""
         assert self._sim is not None
-        return diagnostics.simulator_status(
+        report = diagnostics.simulator_status(
             self._counters(), self._diag_counters, mode=self._sim.config.mode,
             sim_time=self.sim_time, steps=self.step_count, stopped=self.stopped)
+        return diagnostics.SimStatus(*input_health.merge(*report, self._input_problems))
 
     def _publish_diagnostics(self) -> None:
         report = self.diagnostic_status()
         self._diag_counters = self._counters()
+        self._input_problems.clear()
         self._diag_pub.publish(diagnostic_array(self, 'simulation', report.level,
                                                 report.message, report.values))
 
@@ -305,14 +323,29 @@ class SimulatorNode(ManagedNode):
             self._log(sim.held_step())
             self._publish(fresh=True)
 
-    def _on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
+    def _input_stalled(self, topic: str) -> None:
+        self._input_problems.stall(topic)
+        self.get_logger().warning(f'{topic}: no message from a publisher that is still heard '
+                                  'on the wire (a 0-byte message stalls a reliable reader): '
+                                  'subscription recreated, its latest message taken')
+
+    def _on_initialpose(self, data: bytes) -> None:
+        """A serialized ``PoseWithCovarianceStamped``: the robot put there, at rest."""
+        try:
+            msg = deserialize_message(data, PoseWithCovarianceStamped)
+        except Exception as err:  # rclpy raises its RMWError for bytes it cannot read
+            topic = self.resolve_topic_name('initialpose')
+            self._input_problems.refused(topic)
+            self._log(Notes(warnings=((f'undecodable {topic}',
+                                       f'undecodable message on {topic} refused: {err}'),)))
+            return
         pos, q = msg.pose.pose.position, msg.pose.pose.orientation
-        values = (pos.x, pos.y, q.x, q.y, q.z, q.w)
-        if not all(map(math.isfinite, values)) or \
-                q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w < 1e-12:
+        problem = plausibility.pose_problem(pos.x, pos.y, q.x, q.y, q.z, q.w)
+        if problem:   # refused, nothing changes
             self.rejected_poses += 1
-            self._log(Notes(errors=(('initialpose', f'rejected initialpose {values}: not '
-                                     'finite or zero quaternion'),)))
+            self._input_problems.refusals[f'initialpose refused: {problem}'] += 1
+            self._log(Notes(warnings=(('initialpose', f'initialpose refused: {problem}; the '
+                                       'robot stays where it is'),)))
             return
         yaw = yaw_from_quaternion(q.x, q.y, q.z, q.w)
         self._set_state(pos.x, pos.y, yaw)
@@ -373,7 +406,7 @@ class SimulatorNode(ManagedNode):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    return argparse.ArgumentParser(
+    parser = argparse.ArgumentParser(
         prog=NODE_NAME,
         description='LABMATE dynamics simulator node (Yun and Sarkar, section 2.2): '
                     'subscribes wheel_torques [tau_right, tau_left] (Float64MultiArray) and '
@@ -383,17 +416,21 @@ def build_parser() -> argparse.ArgumentParser:
                '--ros-args --params-file config/sim.yaml -p mode:=realtime '
                '(-p managed:=true: wait unconfigured for a lifecycle manager)',
     )
+    parser.add_argument('--debug', action='store_true',
+                        help='show the traceback of a start-up failure')
+    return parser
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point; ``args`` like ``sys.argv`` (program name first), as for ``rclpy.init``.
 
-    ``--help`` prints the usage and exits 0 without initialising ROS.
+    ``--help`` prints the usage and exits 0 without initialising ROS; errors are one line and
+    an exit code (:func:`dpf_control.ros.rosutil.run_node`).
     """
-    argv = list(sys.argv if args is None else args)[1:]
-    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
-    build_parser().parse_args(own)
-    return run_node(SimulatorNode, args)
+    argv = list(sys.argv if args is None else args)
+    parser = build_parser()
+    own = parse_own_arguments(parser, argv)
+    return run_node(SimulatorNode, argv, prog=NODE_NAME, parser=parser, debug=own.debug)
 
 
 if __name__ == '__main__':

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -28,8 +28,11 @@ from dpf_control.core.paths.path import LOCATE_WINDOW, GeometricPath
 
 __all__ = ['PathTables', 'Projection', 'distinct_paths']
 
-Array = np.ndarray
-Column = float | np.ndarray
+Array = Any
+"""An array of one value per robot (or a sequence the method converts); ``Any`` to the type
+checker, as the arithmetic written once for floats and arrays (a union does not survive numpy's
+operators)."""
+Column = Any
 """One value for every robot (a float) or one per robot (an array)."""
 
 
@@ -108,7 +111,7 @@ class PathTables:
         self.offsets = table([o for p in distinct for o in p.offsets])
         """Arc length at the start of each segment on its own path."""
 
-        def per_robot(values: Sequence[float], dtype: type = float) -> Column:
+        def per_robot(values: Sequence[float] | np.ndarray, dtype: type = float) -> Column:
             if index is None:
                 return dtype(values[0])
             return np.asarray(values, dtype=dtype).take(index)
@@ -224,11 +227,11 @@ class PathTables:
 
     def point_and_tangent(self, s_global: Array) -> tuple[Array, Array, Array, Array]:
         """``GeometricPath.point_at`` and ``tangent_at`` (clamped to ``[0, length]``)."""
-        return self._evaluate(s_global, True)   # type: ignore[return-value]
+        return self._evaluate(s_global, True)
 
     def point_at(self, s_global: Array) -> tuple[Array, Array]:
         """``GeometricPath.point_at`` (clamped to ``[0, length]``)."""
-        return self._evaluate(s_global, False)  # type: ignore[return-value]
+        return self._evaluate(s_global, False)
 
     def _evaluate(self, s_global: Array, tangent: bool) -> tuple[Array, ...]:
         s = np.minimum(np.maximum(s_global, 0.0), self.total)

@@ -105,7 +105,7 @@ class WheelPI:
 
         ``dt`` is the time since the previous call (0 on the first).
         """
-        tau_r, tau_l, saturated, integral = pi_step(self, FLOAT_OPS, tuple(self.integral),
-                                                    v_cmd, w_cmd, v, w, dt)
+        held = (self.integral[0], self.integral[1])
+        tau_r, tau_l, saturated, integral = pi_step(self, FLOAT_OPS, held, v_cmd, w_cmd, v, w, dt)
         self.integral = list(integral)
         return tau_r, tau_l, saturated
