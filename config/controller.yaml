@@ -76,6 +76,18 @@
     law.max_coulomb: 4.0
     # wheel rate (rad/s) of the tanh smoothing of the Coulomb regressor; (0, 100]
     law.coulomb_speed: 0.05
+    # with joint states: time constant (s) of the leak of the estimates, observers and
+    # integrals back to the model while they are held; (0, 1000000]
+    law.leak_time: 2.0
+    # with joint states: the observers and estimates hold while an applied torque differs
+    # from the one commanded by more than this (N m) plus law.effort_fraction of it; [0,
+    # 10000]
+    law.effort_tolerance: 0.5
+    # relative part of the applied-torque tolerance; [0, 10]
+    law.effort_fraction: 0.1
+    # with joint states: a step more than this after the last (s) restarts the law from the
+    # model; (0, 1000000]
+    law.max_gap: 0.25
     # --- speed, limits, paths
     # speed used until /desired_speed arrives (m/s); its sign must match the direction set by
     # L; [-100, 100]
@@ -106,6 +118,30 @@
     # a jump of base_link by more than this between two odometry messages re-acquires the
     # path where the robot is (m); (0, 1000000]
     relocate_distance: 1.0
+    # with joint states: traction control, slip detection, anti-windup on the applied torque,
+    # the motion envelope and the odometry checks (false: the law as without joint states)
+    protect: true
+    # friction coefficient of the floor the robot is expected on: each wheel's torque at most
+    # mu N_i r as well as torque_limit, the axle's lateral force at most mu N_axle (speed
+    # plan and step); (0, 10]
+    traction.mu: 1.0
+    # a wheel slips while a contact slides faster than this (m/s): |v +- b w - r nu_i| or
+    # |v_lat|; it grips again below half of it; [0.0001, 10]
+    traction.slip_speed: 0.05
+    # time constant of the learned mu back up to traction.mu while the wheels grip (s);
+    # [0.001, 1000000]
+    traction.recovery_time: 20.0
+    # while a wheel slips the torques are at most this fraction of what the learned mu
+    # carries; (0, 1]
+    traction.backoff: 0.5
+    # the learned mu never goes below this; [0.001, 10]
+    traction.min_mu: 0.05
+    # a wheel torque's magnitude rises at most this fast (N m/s), so that a wheel that loses
+    # its grip does so by little; (0, .inf]
+    traction.torque_rate: 50.0
+    # with joint states: off a path it had converged to by more than this and moving away
+    # (m), the robot brakes to rest and re-acquires the path; (0, 1000000]
+    runaway_distance: 1.0
     # the frame paths must be given in
     frame_id: 'odom'
     # publish ~/state every N control steps; [1, 1000000]

@@ -18,8 +18,10 @@ from dpf_control.core.law.controller import (
     ControllerConfig,
     ControlOutput,
     PreparedPlan,
+    Protection,
 )
 from dpf_control.core.law.speed_plan import SpeedPlan
+from dpf_control.core.law.traction import Wheels
 from dpf_control.core.paths.path import GeometricPath
 from dpf_control.core.peers.mppi import Mppi
 from dpf_control.core.peers.pure_pursuit import RegulatedPurePursuit
@@ -87,8 +89,14 @@ class PathController(Protocol):
         ...
 
     def step(self, t: float, x_o: float, y_o: float, phi: float, v: float, w: float,
-             v_desired: float) -> ControlOutput:
-        """Torques for the base_link pose ``(x_o, y_o, phi)``, speed ``v``, yaw rate ``w``."""
+             v_desired: float, wheels: Wheels | None = None) -> ControlOutput:
+        """Torques for the base_link pose ``(x_o, y_o, phi)``, speed ``v``, yaw rate ``w``;
+        ``wheels``: the joint states of the step, if there are any (the protections of README
+        "Traction, wind-up and the envelope" need them)."""
+        ...
+
+    def protection(self) -> Protection:
+        """What the protections did in the last step (for ``~/state`` and ``/diagnostics``)."""
         ...
 
     def law_estimates(self) -> dict[str, float]:

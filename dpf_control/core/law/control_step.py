@@ -32,6 +32,7 @@ from typing import Any, NamedTuple
 
 from dpf_control.core.law import robust
 from dpf_control.core.law.decoupling import computed_torque, signed_distance_rows, solve2_terms
+from dpf_control.core.law.envelope import speed_envelope
 from dpf_control.core.paths.geometry import wrap_angle
 from dpf_sim.model import reduced_inertia
 
@@ -56,6 +57,8 @@ def loop_constants(get: Callable[[Callable[[Any], float]], Value]) -> SimpleName
         mcd=get(lambda c: c.model.m_c * c.model.d),
         h11=get(lambda c: reduced_inertia(c.model)[0]),
         h12=get(lambda c: reduced_inertia(c.model)[1]),
+        r=get(lambda c: c.model.r),
+        sum_per_accel=get(lambda c: 2.0 * sum(reduced_inertia(c.model)) / c.model.r),
         torque_limit=get(lambda c: c.torque_limit), max_speed=get(lambda c: c.max_speed),
         cos_enter=get(lambda c: math.cos(c.follow_enter_angle)),
         cos_exit=get(lambda c: math.cos(c.follow_exit_angle)),
@@ -105,6 +108,10 @@ class SpeedTarget(NamedTuple):
     plan: tuple[Value, Value] | None
     stopping: Mask
     remaining: Value
+    overspeed: Value | None = None
+    """Faster than the reference, brake at least at ``v' = -overspeed (|v| - |v_ref|)``
+    (1/s; ``None``: the speed loop alone), e.g. after the floor turned out worse than planned
+    for."""
 
 
 LawInputs = tuple[robust.LawState, Any, Value, Mask, Mask, Mask, Mask]
@@ -212,7 +219,7 @@ def follow_accelerations(k: Any, ops: Any, *, regimes: Regimes, point: tuple[Any
     follow, any_follow, any_align = regimes
     _, _, vx, vy, ju, a0 = point
     phi, v, w, align = motion
-    v_d, plan, stopping, remaining = speed
+    v_d, plan, stopping, remaining, overspeed = speed
     h, kappa, tx, ty, nx, ny = frame
     sign, hr = k.direction, k.half_r
     h_dot = nx * vx + ny * vy
@@ -242,6 +249,10 @@ def follow_accelerations(k: Any, ops: Any, *, regimes: Regimes, point: tuple[Any
             feedforward, capped, ceiling = plan_feedforward(k, v_lim, u_plan, bind, tx, ty, vx,
                                                             vy, kappa, h, v, ops)
         w2 = speed_command(k, v_ref, v, remaining, stopping, ops, feedforward, capped, ceiling)
+        if overspeed is not None:
+            brake = overspeed * (v_ref - v)          # (v_ref carries the direction's sign)
+            w2 = ops.where(sign * (v - v_ref) > 0.0, sign * ops.minimum(sign * w2, sign * brake),
+                           w2)
         if law is not None:
             w1, w2 = w1 + c1, w2 + c2
         u0, u1, det = solve2_terms(row0, row1, hr, hr, w1 - b1, w2, det_tol)
@@ -311,12 +322,20 @@ def track_accelerations(k: Any, ops: Any, ju: tuple[Value, Value, Value, Value],
 # --- the inner loop ----------------------------------------------------------------------------
 
 def torques(k: Any, ops: Any, u0: Value, u1: Value, v: Value, w: Value, adaptive: Mask,
-            law_state: robust.LawState | None, law_constants: Any, usable: Mask = True
-            ) -> tuple[Value, Value, Mask, Mask]:
+            law_state: robust.LawState | None, law_constants: Any, usable: Mask = True,
+            limit: Value | None = None, envelope: Value | None = None,
+            brake_first: bool = False) -> tuple[Value, Value, Mask, Mask]:
     """``(tau_r, tau_l, saturated, ok)``: the computed torque ``tau = H u + C(nu)`` of the
     model (section 2.2), or where ``adaptive`` the adaptive law's ``Y(u, nu) theta^``, scaled
-    down together (direction kept) to ``torque_limit``. Non-finite torques, and those where not
-    ``usable`` (a singular decoupling matrix), are zero, not ``ok`` and count as saturated."""
+    down together (direction kept) to ``torque_limit`` (or ``limit``: the step's traction
+    limit, :func:`~dpf_control.core.law.traction.wheel_limit`). ``envelope``: the period over
+    which the speed must stay within ``max_speed``
+    (:func:`~dpf_control.core.law.envelope.speed_envelope`, before the scaling; ``None``:
+    none). ``brake_first``: torques over the limit that brake (``(tau_r + tau_l) v < 0``) keep
+    their common part (at most the limit) and the difference is scaled into what is left
+    (braking is what a robot too fast for the floor needs first). Non-finite torques, and
+    those where not ``usable`` (a singular decoupling matrix), are zero, not ``ok`` and count
+    as saturated."""
     if adaptive is True:
         tau_r, tau_l = robust.adaptive_torque(law_state, law_constants, ops, u0, u1, v, w)
     else:
@@ -324,13 +343,25 @@ def torques(k: Any, ops: Any, u0: Value, u1: Value, v: Value, w: Value, adaptive
         if adaptive is not False:
             ta_r, ta_l = robust.adaptive_torque(law_state, law_constants, ops, u0, u1, v, w)
             tau_r, tau_l = ops.where(adaptive, ta_r, tau_r), ops.where(adaptive, ta_l, tau_l)
-    limit = k.torque_limit
+    if envelope is not None:
+        tau_r, tau_l = speed_envelope(k, ops, tau_r, tau_l, v, w, envelope)
+    if limit is None:
+        limit = k.torque_limit
     peak = ops.maximum(abs(tau_r), abs(tau_l))
     ok = ops.isfinite(tau_r) & ops.isfinite(tau_l) & usable
     over = peak > limit
     if ok is True and over is False:
         return tau_r, tau_l, False, True
     scale = limit / ops.maximum(peak, limit)     # 1 unless over (never a division by zero)
-    tau_r = ops.where(ok, ops.where(over, tau_r * scale, tau_r), 0.0)
-    tau_l = ops.where(ok, ops.where(over, tau_l * scale, tau_l), 0.0)
+    scaled_r, scaled_l = tau_r * scale, tau_l * scale
+    if brake_first:
+        common, half = 0.5 * (tau_r + tau_l), 0.5 * (tau_r - tau_l)
+        braking = common * v < 0.0
+        common = ops.maximum(-limit, ops.minimum(limit, common))
+        room = limit - abs(common)
+        half = ops.maximum(-room, ops.minimum(room, half))
+        scaled_r = ops.where(braking, common + half, scaled_r)
+        scaled_l = ops.where(braking, common - half, scaled_l)
+    tau_r = ops.where(ok, ops.where(over, scaled_r, tau_r), 0.0)
+    tau_l = ops.where(ok, ops.where(over, scaled_l, tau_l), 0.0)
     return tau_r, tau_l, ops.not_(ok) | over, ok

@@ -72,6 +72,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
 from dpf_control.core.law import robust
+from dpf_control.core.law import traction as tr
 from dpf_control.core.law.control_step import (
     Motion,
     PathFrame,
@@ -84,12 +85,20 @@ from dpf_control.core.law.control_step import (
     torques,
     track_accelerations,
 )
-from dpf_control.core.law.decoupling import SOLVE_TOL, SingularError, reference_point
+from dpf_control.core.law.decoupling import (
+    SOLVE_TOL,
+    SingularError,
+    reference_point,
+    solve2_terms,
+)
+from dpf_control.core.law.envelope import BRAKE_GAIN, REST_SPEED, RunawayWatch
 from dpf_control.core.law.regime import Regime
-from dpf_control.core.law.relocation import RelocationWatch
+from dpf_control.core.law.relocation import RelocationWatch, SourceWatch
 from dpf_control.core.law.robust import FLOAT_OPS, LawConfig, LawState
 from dpf_control.core.law.speed_plan import SpeedPlan, TorqueModel, plan_speed
+from dpf_control.core.law.traction import TractionConfig
 from dpf_control.core.param_spec import check_fields, spec_field
+from dpf_control.core.paths.geometry import MAX_COORDINATE
 from dpf_control.core.paths.path import GeometricPath
 from dpf_control.core.peers.velocity_params import VelocityParams
 from dpf_sim.params import RobotParams
@@ -107,6 +116,14 @@ VELOCITY_MODES = ('regulated_pure_pursuit', 'stanley', 'mppi')
 """Velocity-level peers (:mod:`dpf_control.core.peers.velocity`): same interface, not run by this
 class."""
 
+
+SENT_KEPT = 4
+"""With joint states: the applied torque is compared with the last this many commands (a
+plant that applies its commands up to three periods late is not short of them)."""
+OVERSPEED_GAIN = 4.0
+"""With joint states: faster than the (traction) plan allows, the speed loop brakes at least
+at ``v' = -OVERSPEED_GAIN (|v| - v_lim)`` (1/s; the torque limit bounds it), braking before
+steering where the torques saturate (a robot too fast for the floor slows first)."""
 
 GAIN_MAX = 1e4
 """Upper bound of every gain (a node parameter's range)."""
@@ -162,6 +179,14 @@ class ControllerConfig:
                                           'the robot is (m)', 0.0, 1e6, open_low=True)
     velocity: VelocityParams = field(default_factory=VelocityParams)
     law: LawConfig = field(default_factory=LawConfig)
+    traction: TractionConfig = field(default_factory=TractionConfig)
+    protect: bool = spec_field(True, 'with joint states: traction control, slip detection, '
+                               'anti-windup on the applied torque, the motion envelope and '
+                               'the odometry checks (false: the law as without joint states)')
+    runaway_distance: float = spec_field(1.0, 'with joint states: off a path it had converged '
+                                         'to by more than this and moving away (m), the robot '
+                                         'brakes to rest and re-acquires the path', 0.0, 1e6,
+                                         open_low=True)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES + VELOCITY_MODES:
@@ -180,6 +205,7 @@ class ControllerConfig:
             raise ValueError('need 0 < approach_angle < follow_enter_angle (rad)')
         object.__setattr__(self, 'speed_plan', bool(self.speed_plan))
         object.__setattr__(self, 'stop_at_end', bool(self.stop_at_end))
+        object.__setattr__(self, 'protect', bool(self.protect))
 
     @property
     def lead(self) -> float:
@@ -195,10 +221,12 @@ class ControllerConfig:
     def with_values(self, **values: Any) -> ControllerConfig:
         return replace(self, **values)
 
-    def torque_model(self) -> TorqueModel:
-        """What :func:`~dpf_control.core.law.speed_plan.plan_speed` needs of this configuration."""
+    def torque_model(self, traction: bool = False) -> TorqueModel:
+        """What :func:`~dpf_control.core.law.speed_plan.plan_speed` needs of this
+        configuration; ``traction``: with the floor's ``traction.mu`` (the plan of a step
+        given joint states), else the motors' limit alone."""
         return TorqueModel(self.model, self.lead, self.torque_limit, self.speed_plan_margin,
-                           self.max_speed)
+                           self.max_speed, mu=self.traction.mu if traction else math.inf)
 
 
 class PlanKey(NamedTuple):
@@ -211,13 +239,16 @@ class PlanKey(NamedTuple):
     margin: float
     max_speed: float
     resolution: float
+    mu: float
 
 
 class PreparedPlan(NamedTuple):
-    """A speed plan and what it was made for (:func:`plan_key`)."""
+    """A speed plan and what it was made for (:func:`plan_key`); ``traction``: the plan with
+    the floor's ``traction.mu`` as well (``protect``: the steps given joint states use it)."""
 
     key: PlanKey
     plan: SpeedPlan
+    traction: SpeedPlan | None = None
 
 
 def plan_key(path: GeometricPath, config: ControllerConfig) -> PlanKey | None:
@@ -226,7 +257,8 @@ def plan_key(path: GeometricPath, config: ControllerConfig) -> PlanKey | None:
     if not config.speed_plan or config.mode != 'path_following':
         return None
     return PlanKey(path, config.model, config.L, config.torque_limit, config.speed_plan_margin,
-                   config.max_speed, config.speed_plan_resolution)
+                   config.max_speed, config.speed_plan_resolution,
+                   config.traction.mu if config.protect else math.inf)
 
 
 def prepare_plan(path: GeometricPath, config: ControllerConfig) -> PreparedPlan | None:
@@ -236,13 +268,21 @@ def prepare_plan(path: GeometricPath, config: ControllerConfig) -> PreparedPlan 
     key = plan_key(path, config)
     if key is None:
         return None
-    return PreparedPlan(key, plan_speed(path, config.torque_model(), config.speed_plan_resolution))
+    resolution = config.speed_plan_resolution
+    traction = None
+    if config.protect:
+        traction = plan_speed(path, config.torque_model(traction=True), resolution)
+    return PreparedPlan(key, plan_speed(path, config.torque_model(), resolution), traction)
 
 
-def speed_plan_for(path: GeometricPath, config: ControllerConfig) -> SpeedPlan | None:
-    """The speed plan the controller uses on ``path`` (None: no plan, path following only)."""
+def speed_plan_for(path: GeometricPath, config: ControllerConfig, traction: bool = False
+                   ) -> SpeedPlan | None:
+    """The speed plan the controller uses on ``path`` (None: no plan, path following only);
+    ``traction``: the one of the steps given joint states (with ``traction.mu``)."""
     prepared = prepare_plan(path, config)
-    return None if prepared is None else prepared.plan
+    if prepared is None:
+        return None
+    return prepared.traction if traction else prepared.plan
 
 
 class ControlOutput(NamedTuple):
@@ -260,6 +300,45 @@ class ControlOutput(NamedTuple):
     saturated: bool       # torques were scaled to the limit
     x_ref: float = math.nan   # Type I reference point (nan for path following)
     y_ref: float = math.nan
+
+
+class Protection(NamedTuple):
+    """What the protections of a controller given joint states did (README "Traction,
+    wind-up and the envelope"): for ``~/state`` and ``/diagnostics``."""
+
+    guarded: bool = False
+    """The last step had joint states (the protections ran)."""
+    slipping: bool = False
+    slip_for: float = 0.0
+    """How long the current slip lasts (s)."""
+    slip_time: float = 0.0
+    """Total time a wheel slipped (s)."""
+    slip_speed: float = 0.0
+    """The largest slip speed of the last step (m/s)."""
+    mu: float = math.nan
+    """The learned friction coefficient of the floor."""
+    held: bool = False
+    """The observers and estimates were held in the last step."""
+    held_for: float = 0.0
+    """For how long (s)."""
+    at_bounds: tuple[str, ...] = ()
+    """The estimates at a bound of their box."""
+    braking: bool = False
+    """Braking to rest after a runaway."""
+    runaways: int = 0
+    conflict: bool = False
+    """Two sources of odometry: zero torque."""
+
+    def values(self) -> dict[str, float]:
+        """The numbers for ``~/state`` (``traction.*``, ``law.*``, ``envelope.*``)."""
+        if not self.guarded:
+            return {}
+        return {'traction.slipping': float(self.slipping), 'traction.slip_for': self.slip_for,
+                'traction.slip_time': self.slip_time, 'traction.slip_speed': self.slip_speed,
+                'traction.mu': self.mu, 'law.held': float(self.held),
+                'law.held_for': self.held_for, 'law.at_bounds': float(len(self.at_bounds)),
+                'envelope.braking': float(self.braking), 'envelope.runaways': float(self.runaways),
+                'odometry.conflict': float(self.conflict)}
 
 
 def output_without_control(segment: int | None, inputs: tuple[float, ...]) -> ControlOutput | None:
@@ -285,6 +364,7 @@ class Controller:
         self._s_ref = 0.0        # Type I reference arc length
         self._t_last: float | None = None
         self._plan: SpeedPlan | None = None
+        self._traction_plan: SpeedPlan | None = None
         self._plan_key: PlanKey | None = None
         self._watch = RelocationWatch()
         self.relocations = 0
@@ -293,10 +373,26 @@ class Controller:
         """Why the last re-acquisition happened (for the node's log)."""
         self.law_state = LawState(self.config.model)
         self._loop = loop_constants(lambda fn: fn(self.config))
+        # the protections of a step given joint states (README "Traction, wind-up and the
+        # envelope"); the step without them is the law as it always was
+        self._traction = tr.TractionState(self.config.traction.mu)
+        self._sources = SourceWatch()
+        self._runaway = RunawayWatch(self.config.runaway_distance)
+        self._guarded = False       # the last step had joint states
+        self._restart: str | None = None   # restart the law from the model at the next step
+        self._braking = False
+        self._held_for = 0.0
+        self._hold = False          # the last guarded step held the law
+        self._limit: float | None = None     # this step's traction limit (guarded steps)
+        self._envelope: float | None = None  # this step's period for the speed envelope
+        self._plan_scale = 1.0      # the learned mu over traction.mu (guarded steps)
+        self._last_tau = (0.0, 0.0)  # the torques of the last guarded step
+        self._sent: tuple[tuple[float, float], ...] = ((0.0, 0.0),)   # newest first
         self._law_setup()
 
     def _law_setup(self) -> None:
-        law, model = self.config.law, self.config.model
+        cfg = self.config
+        law, model = cfg.law, cfg.model
         self._law = law
         # the law's parts, looked up once (the step is on the hot path)
         self._robust = law.law != 'paper'
@@ -304,6 +400,11 @@ class Controller:
         self._bounds = robust.theta_bounds(law, model)
         self._k = robust.adapt_constants(lambda fn: fn(law, model))
         self._held = False          # last torques scaled to the limit
+        self._tk = tr.traction_constants(lambda fn: fn(cfg))
+        self._nominal = robust.nominal_theta(model)
+        wheel = min(cfg.torque_limit, tr.traction_torque(model, cfg.traction.mu))
+        self._d_max = robust.observer_bounds(model, cfg.lead, wheel)
+        self._runaway.distance = cfg.runaway_distance
 
     @staticmethod
     def lead_for(config: ControllerConfig) -> float:
@@ -347,6 +448,9 @@ class Controller:
         self._loop = loop_constants(lambda fn: fn(config))
         if config.model != old.model:
             self.law_state.theta = robust.nominal_theta(config.model)
+        if config.traction.mu != old.traction.mu:
+            self._traction.mu = min(self._traction.mu, config.traction.mu) \
+                if self._traction.slip_time else config.traction.mu
         held = self._held
         self._law_setup()
         self._held = held
@@ -372,7 +476,10 @@ class Controller:
         return self.path is not None and plan_key(self.path, self.config) != self._plan_key
 
     def _install(self, prepared: PreparedPlan | None) -> None:
-        self._plan_key, self._plan = (None, None) if prepared is None else prepared
+        if prepared is None:
+            self._plan_key = self._plan = self._traction_plan = None
+        else:
+            self._plan_key, self._plan, self._traction_plan = prepared
 
     def _replan(self) -> None:
         """Recompute the speed plan if the path or anything it depends on changed."""
@@ -434,19 +541,36 @@ class Controller:
         self.relocation_reason = reason
         # the motion since the last step was not the plant's doing: the law's filters and
         # observers restart at this measurement (as after a law switch), the estimates stay
+        # (given joint states: they restart from the model too)
         self._held = True
         self.law_state.primed = False
+        if self._guarded:
+            self._restart_law()
+        self._runaway.reset()
+
+    def _restart_law(self) -> None:
+        """The law from the model: estimates, observers and integrals; filters at the next
+        measurement (a relocation, a non-finite input, a time jump, a runaway)."""
+        self.law_state.reset(self.config.model)
+        self._held = True
+        self._traction.restart()
+        self._restart = None
 
     # --- the control step ----------------------------------------------------------------------
     def step(self, t: float, x_o: float, y_o: float, phi: float, v: float, w: float,
-             v_desired: float) -> ControlOutput:
+             v_desired: float, wheels: tr.Wheels | None = None) -> ControlOutput:
         """Torques for the base_link pose ``(x_o, y_o, phi)``, speed ``v``, yaw rate ``w``.
 
         ``v_desired`` is clamped to ``+-max_speed``; its sign must match the direction set by
         ``L`` (a mismatch is treated as 0: the platform stops on the path). A jump of the
         pose or a time ``t`` before the previous one first re-acquires the path
-        (:meth:`relocate`).
+        (:meth:`relocate`). ``wheels``: the joint states of the step (the wheels' own rates
+        and applied torques, the odometry's lateral speed); with them, and ``protect``, the
+        step runs the protections (:meth:`_guarded_step`), without them it is the law alone.
         """
+        if wheels is not None and self.config.protect:
+            return self._guarded_step(t, x_o, y_o, phi, v, w, v_desired, wheels)
+        self._guarded = False
         cfg = self.config
         skip = output_without_control(None if self.path is None else self.segment,
                                       (t, x_o, y_o, phi, v, w, v_desired))
@@ -472,11 +596,167 @@ class Controller:
             return ControlOutput(0.0, 0.0, self.segment, math.nan, math.nan, math.nan, 0.0,
                                  Regime.SINGULAR, False, True)
 
+    # --- the step given joint states: the protections ------------------------------------------
+    def _guarded_step(self, t: float, x_o: float, y_o: float, phi: float, v: float, w: float,
+                      v_desired: float, wheels: tr.Wheels) -> ControlOutput:
+        """:meth:`step` with the protections (README "Traction, wind-up and the envelope"):
+
+        - a state beyond the path limits counts as non-finite (zero torque); the law then
+          restarts from the model, as after a relocation or a step more than ``law.max_gap``
+          after the last;
+        - two sources of odometry (:class:`SourceWatch`): zero torque while they last;
+        - slip from the wheels (:func:`traction.observe`): the learned ``mu`` bounds the
+          torques (:func:`traction.wheel_limit`) and scales the speed plan;
+        - the observers and estimates hold while a wheel slips, while the applied torque is
+          short of the command (:func:`traction.effort_short`) or the torques were scaled to
+          the limit, and meanwhile leak back to the model (``law.leak_time``); the
+          disturbance estimates stay within what the torque budget could produce;
+        - the speed envelope on the torques; a runaway brakes to rest and re-acquires.
+        """
+        self._guarded = True
+        if self.path is None:
+            return output_without_control(None, ())   # type: ignore[return-value]
+        cfg, law = self.config, self._law
+        skip = output_without_control(self.segment, (t, x_o, y_o, phi, v, w, v_desired))
+        if skip is None and not (abs(x_o) <= MAX_COORDINATE and abs(y_o) <= MAX_COORDINATE):
+            skip = output_without_control(self.segment, (math.nan,))
+        if skip is not None:
+            self._restart = 'a non-finite input'
+            return skip
+        if not all(map(math.isfinite, wheels)):
+            wheels = None   # type: ignore[assignment]   (the odometry alone this step)
+        reason = self._watch.due(t, self._t_last, x_o, y_o, cfg.relocate_distance)
+        if self._sources.update(self._watch.jumped):
+            self._t_last = t
+            self._restart = 'two sources of odometry'
+            self._braking = False
+            return ControlOutput(0.0, 0.0, self.segment, math.nan, math.nan, math.nan,
+                                 math.nan, Regime.CONFLICT, False, False)
+        if reason is None and self._restart == 'two sources of odometry':
+            reason = 'one source of odometry again'
+        if reason is not None:
+            self.relocate(x_o, y_o, phi, reason)
+        v_d = desired_speed(self._loop, v_desired, FLOAT_OPS)
+        dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
+        if dt > law.max_gap:
+            self._restart = f'{dt:.3f} s since the last step'
+        if self._restart is not None:
+            self._restart_law()
+        trs = self._traction
+        slipping = False
+        if wheels is not None:
+            slipping = tr.observe(trs, self._tk, FLOAT_OPS, dt, v, w, wheels)
+        else:
+            trs.restart()
+        hold = self._held or slipping or self.law_state.primed is False
+        if self._robust and wheels is not None and not hold:
+            hold = tr.effort_short(FLOAT_OPS, wheels, self._sent, law.effort_tolerance,
+                                   law.effort_fraction)
+        self._held_for = self._held_for + dt if hold else 0.0
+        self._hold = hold
+        if hold and self._robust and dt > 0.0:
+            robust.leak(self.law_state, self._nominal, FLOAT_OPS, min(1.0, dt / law.leak_time),
+                        True)
+        self._limit = tr.wheel_limit(trs, self._tk, FLOAT_OPS)
+        self._envelope = dt
+        self._plan_scale = min(1.0, tr.plan_factor(trs, self._tk))
+        self._held = hold
+        try:
+            if self._braking:
+                self._t_last = t
+                return self._ramp(self._brake(x_o, y_o, phi, v, w), dt)
+            k = self._loop
+            cs, sn = math.cos(phi), math.sin(phi)
+            kin = reference_point(x_o, y_o, cs, sn, v, w, k.e, k.half_r, k.ec)
+            self._t_last = t
+            if self._adaptive:
+                robust.adapt(self.law_state, self._k, FLOAT_OPS, dt, v, w, hold)
+            try:
+                if cfg.mode == 'trajectory_tracking':
+                    out = self._track(kin, v, w, v_d, dt)
+                else:
+                    out = self._follow(kin, phi, cs, sn, v, w, v_d, dt)
+            except SingularError:
+                return ControlOutput(0.0, 0.0, self.segment, math.nan, math.nan, math.nan, 0.0,
+                                     Regime.SINGULAR, False, True)
+            if self._dob:
+                robust.project(self.law_state, FLOAT_OPS, *self._d_max)
+            out = self._ramp(out, dt)
+            if out.regime is _FOLLOW and self._runaway.update(out.h1, out.h1_dot, dt):
+                self._braking = True
+                self._restart_law()
+            return out
+        finally:
+            self._limit = self._envelope = None
+
+    def _ramp(self, out: ControlOutput, dt: float) -> ControlOutput:
+        """The torques of ``out`` rising at most ``traction.torque_rate`` (:func:`tr.ramp`);
+        cut, they count as saturated (the law holds next step)."""
+        last_r, last_l = self._last_tau
+        tau_r, tau_l = tr.ramp(self._tk, FLOAT_OPS, out.tau_r, out.tau_l, last_r, last_l, dt)
+        self._last_tau = (tau_r, tau_l)
+        self._sent = ((tau_r, tau_l), *self._sent[:SENT_KEPT - 1])
+        if tau_r == out.tau_r and tau_l == out.tau_l:
+            return out
+        if self._robust:
+            self.law_state.tau = (tau_r, tau_l)
+        self._held = True
+        return out._replace(tau_r=tau_r, tau_l=tau_l, saturated=True)
+
+    def _traction_lookup(self, s: float) -> tuple[float, float] | None:
+        """``(v_lim, u)`` of the traction plan at ``s`` on the current segment, scaled to the
+        learned ``mu`` (``v_lim^2`` and ``u`` by :attr:`_plan_scale`; without a binding plan,
+        ``max_speed`` so scaled), or ``None`` where nothing binds."""
+        plan, f = self._traction_plan, self._plan_scale
+        if plan is not None and plan.binds:
+            v_lim, u = plan.lookup(self.segment, s)
+        elif f < 1.0:
+            v_lim, u = self.config.max_speed, 0.0
+        else:
+            return None
+        if f < 1.0:
+            return math.sqrt(f) * v_lim, f * u
+        return v_lim, u
+
+    def _brake(self, x_o: float, y_o: float, phi: float, v: float, w: float) -> ControlOutput:
+        """A runaway: brake to rest (``v' = -BRAKE_GAIN v``, ``w' = -BRAKE_GAIN w``, the
+        model's computed torque within the limit); at rest the path is re-acquired where the
+        robot is and the law starts from the model."""
+        k, path = self._loop, self.path
+        assert path is not None
+        e = k.e
+        segment, proj = path.locate(x_o + e * math.cos(phi), y_o + e * math.sin(phi),
+                                    self.segment)
+        if abs(v) < REST_SPEED and abs(w) < REST_SPEED:
+            self._braking = False
+            self.relocate(x_o, y_o, phi, 'at rest after a runaway from the path (the law '
+                          'restarted from the model)')
+            segment = self.segment
+        u0, u1, det = solve2_terms(k.half_r, k.half_r, k.c, -k.c, -BRAKE_GAIN * v,
+                                   -BRAKE_GAIN * w, SOLVE_TOL)
+        tau_r, tau_l, saturated, _ = torques(k, FLOAT_OPS, u0, u1, v, w, False, None, None,
+                                             limit=self._limit)
+        self.law_state.tau = (tau_r, tau_l)
+        return ControlOutput(tau_r, tau_l, segment, proj.distance, math.nan, -v, det,
+                             Regime.BRAKE, False, saturated)
+
+    def protection(self) -> Protection:
+        """What the protections did in the last step (:class:`Protection`)."""
+        if not self._guarded:
+            return Protection()
+        trs = self._traction
+        at = robust.at_bounds(self.law_state.theta, *self._bounds) if self._adaptive else ()
+        return Protection(True, bool(trs.slipping), trs.slip_for, trs.slip_time, trs.speed,
+                          trs.mu, self._hold, self._held_for, at, self._braking,
+                          self._runaway.runaways, self._sources.conflict)
+
     def _finish(self, u0: float, u1: float, v: float, w: float, segment: int, h1: float,
                 h1_dot: float, speed_error: float, det: float, finished: bool,
                 x_ref: float = math.nan, y_ref: float = math.nan) -> ControlOutput:
         tau_r, tau_l, saturated, _ = torques(self._loop, FLOAT_OPS, u0, u1, v, w,
-                                             self._adaptive, self.law_state, self._k)
+                                             self._adaptive, self.law_state, self._k,
+                                             limit=self._limit, envelope=self._envelope,
+                                             brake_first=self._guarded)
         if self._robust:
             self.law_state.tau = (tau_r, tau_l)
             self._held = saturated
@@ -498,8 +778,11 @@ class Controller:
         self.regime = _FOLLOW if follow else _ALIGN
         stopping = self.config.stop_at_end and self.segment == len(path.segments) - 1
         remaining = path.segments[-1].length - proj.s
-        plan = self._plan
-        look = plan.lookup(self.segment, proj.s) if plan is not None and plan.binds else None
+        if self._guarded:
+            look = self._traction_lookup(proj.s)
+        else:
+            plan = self._plan
+            look = plan.lookup(self.segment, proj.s) if plan is not None and plan.binds else None
         law = None
         if self._robust:
             law = (self.law_state, self._law, dt, self._held,
@@ -509,7 +792,8 @@ class Controller:
             k, FLOAT_OPS, regimes=_FOLLOWING if follow else _ALIGNING, point=kin,
             motion=_new(Motion, (phi, v, w, align)),
             frame=_new(PathFrame, (h, kappa, tx, ty, nx, ny)),
-            speed=_new(SpeedTarget, (v_d, look, stopping, remaining)), law=law,
+            speed=_new(SpeedTarget, (v_d, look, stopping, remaining,
+                                     OVERSPEED_GAIN if self._guarded else None)), law=law,
             det_tol=SOLVE_TOL)
         finished = stopping and abs(remaining) < 0.01 and abs(v) < 0.01
         return self._finish(u0, u1, v, w, self.segment, h, h_dot, v_ref - v, det, finished)

@@ -68,8 +68,9 @@ LAWS = ('paper', 'integral', 'dob', 'adaptive', 'adaptive_dob')
 PARAM_NAMES = ('m_c', 'm_w', 'I_c', 'I_w', 'f_v', 'f_c')
 """Order of the adaptive parameters ``theta``."""
 __all__ = ['ARRAY_OPS', 'FLOAT_OPS', 'LAWS', 'PARAM_NAMES', 'LawConfig', 'LawState', 'adapt',
-           'adapt_constants', 'adaptive_torque', 'nominal_theta', 'observe', 'outer',
-           'remember', 'scales_of', 'theta_bounds']
+           'adapt_constants', 'adaptive_torque', 'at_bounds', 'leak', 'nominal_theta',
+           'observe', 'observer_bounds', 'outer', 'project', 'remember', 'scales_of',
+           'theta_bounds']
 
 
 def _gain(default: float, description: str, high: float, low: float = 0.0) -> Any:
@@ -96,6 +97,17 @@ class LawConfig:
     max_coulomb: float = _gain(4.0, 'upper bound of the Coulomb friction estimate (N m)', 1e3)
     coulomb_speed: float = _gain(0.05, 'wheel rate (rad/s) of the tanh smoothing of the '
                                  'Coulomb regressor', 100.0)
+    leak_time: float = _gain(2.0, 'with joint states: time constant (s) of the leak of the '
+                             'estimates, observers and integrals back to the model while they '
+                             'are held', 1e6)
+    effort_tolerance: float = spec_field(0.5, 'with joint states: the observers and estimates '
+                                         'hold while an applied torque differs from the one '
+                                         'commanded by more than this (N m) plus '
+                                         'law.effort_fraction of it', 0.0, 1e4)
+    effort_fraction: float = spec_field(0.1, 'relative part of the applied-torque tolerance',
+                                        0.0, 10.0)
+    max_gap: float = _gain(0.25, 'with joint states: a step more than this after the last (s) '
+                           'restarts the law from the model', 1e6)
 
     def __post_init__(self) -> None:
         if self.law not in LAWS:
@@ -327,6 +339,55 @@ def adapt(st: LawState, k: Any, ops: Any, dt: Any, v: Any, w: Any, hold: Any) ->
         st.theta = new
     elif hold is not True:
         st.theta = tuple(ops.where(hold, old, n) for old, n in zip(st.theta, new, strict=True))
+
+
+# --- anti-windup: the leak, the projection of the observers, the bounds ------------------------
+
+def leak(st: LawState, nominal: tuple[Any, ...], ops: Any, factor: Any, hold: Any) -> None:
+    """Where ``hold``: the estimates a fraction ``factor = min(1, T / leak_time)`` of the way
+    back to the model's ``nominal`` values, the disturbance estimates and integrals the same
+    fraction towards zero (a first-order leak with the time constant ``leak_time``)."""
+    if hold is False:
+        return
+    keep = 1.0 - factor
+    theta = tuple(t + factor * (n - t) for t, n in zip(st.theta, nominal, strict=True))
+    d1, d2, i1, i2 = keep * st.d1, keep * st.d2, keep * st.i1, keep * st.i2
+    if hold is True:
+        st.theta, st.d1, st.d2, st.i1, st.i2 = theta, d1, d2, i1, i2
+        return
+    st.theta = tuple(ops.where(hold, n, t) for n, t in zip(theta, st.theta, strict=True))
+    st.d1, st.d2 = ops.where(hold, d1, st.d1), ops.where(hold, d2, st.d2)
+    st.i1, st.i2 = ops.where(hold, i1, st.i1), ops.where(hold, i2, st.i2)
+
+
+def observer_bounds(model: RobotParams, lead: float, wheel_torque: float
+                    ) -> tuple[float, float]:
+    """``(d1_max, d2_max)``: the largest disturbances (m/s^2) the torque budget could ever
+    produce on the linearised outputs, and so the projection of the observers' estimates. Both
+    wheels at ``wheel_torque`` give the forward acceleration ``2 T / (r m)``; opposite, the
+    yaw acceleration ``2 T b / (r I_o)``, which moves ``P_l`` across the path at ``|d + L|``
+    times it: ``d2_max = 2 T / (r m)``, ``d1_max = d2_max + |d + L| 2 T b / (r I_o)`` (the
+    model's mass and inertia)."""
+    forward = 2.0 * wheel_torque / (model.r * model.m)
+    yaw = 2.0 * wheel_torque * model.b / (model.r * model.I_o)
+    return forward + abs(lead) * yaw, forward
+
+
+def project(st: LawState, ops: Any, d1_max: Any, d2_max: Any) -> None:
+    """The disturbance estimates clipped to ``+-d_max`` (:func:`observer_bounds`)."""
+    st.d1 = ops.clip(st.d1, -d1_max, d1_max)
+    st.d2 = ops.clip(st.d2, -d2_max, d2_max)
+
+
+def at_bounds(theta: tuple[float, ...], low: tuple[float, ...], high: tuple[float, ...]
+              ) -> tuple[str, ...]:
+    """The names of the estimates at a bound of their box (one robot; the friction
+    coefficients only at their upper bound: zero friction is the model)."""
+    out = []
+    for i, (name, value, lo, hi) in enumerate(zip(PARAM_NAMES, theta, low, high, strict=True)):
+        if value >= hi * (1.0 - 1e-9) or (i < 4 and value <= lo * (1.0 + 1e-9)):
+            out.append(name)
+    return tuple(out)
 
 
 def scales_of(cfg: LawConfig, model: RobotParams) -> tuple[float, ...]:

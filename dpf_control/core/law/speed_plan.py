@@ -60,6 +60,23 @@ All of ``alpha, beta, gamma, delta`` depend on the geometry and ``psi(s)`` only.
   arc, not in it) and a forward pass ``x_{j+1} <= x_j + 2 u_max ds`` (speed back up after it,
   as fast as the torque allows). ``x`` is linear in ``s`` in each cell (constant ``u``).
 
+Traction (``mu``)
+-----------------
+On a floor of friction coefficient ``mu`` a wheel transmits at most ``mu N_i`` along its
+rolling direction and the axle at most ``mu (N_r + N_l)`` across it (the casters carry no
+horizontal force; the normal loads ``N_i`` of the model's mass distribution,
+:func:`dpf_sim.contact.contact_loads`, a square friction pyramid as the native plant's).
+Each wheel's torque is then bounded by ``min(torque_limit, mu N_i r)`` (the budget
+``T = margin min(torque_limit, mu N_i r)``), and the lateral force the nominal motion needs,
+
+    L = m v w + s_x w' = (sigma m Omega + s_x Lambda) x + (s_x Omega / cos(psi)) u
+
+(``s_x = m_c d``; on an arc ``L ~ m v^2 k``) by ``margin mu N_axle``: a third row of the
+same form as the torques', scaled to the common budget. It bounds the speed on arcs
+(``m v^2 k <= margin mu N_axle``), through jumps and, where the yaw acceleration costs
+lateral force, braking and acceleration. ``mu = inf`` (the default of
+:class:`TorqueModel`) leaves the torque limit alone.
+
 Use in the controller
 ---------------------
 The plan depends on the path, the model, ``L``, ``torque_limit``, ``margin`` and
@@ -86,6 +103,7 @@ import numpy as np
 
 from dpf_control.core.paths.geometry import wrap_angle
 from dpf_control.core.paths.path import GeometricPath
+from dpf_sim.contact import contact_loads
 from dpf_sim.model import bias_torques, reduced_inertia
 from dpf_sim.params import RobotParams
 
@@ -118,6 +136,7 @@ class TorqueModel:
     max_speed: float = 6.0
     viscous_friction: float = 0.0   # N m s / rad per wheel
     coulomb_friction: float = 0.0   # N m per wheel
+    mu: float = math.inf            # the floor's friction coefficient (inf: no traction bound)
 
     def __post_init__(self) -> None:
         if not abs(self.e) >= 1e-3:
@@ -132,6 +151,8 @@ class TorqueModel:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f'{name} must be >= 0, got {value}')
+        if not self.mu > 0.0:
+            raise ValueError(f'mu must be positive (inf: no traction bound), got {self.mu}')
 
     @property
     def sigma(self) -> float:
@@ -142,9 +163,25 @@ class TorqueModel:
         return abs(self.e)
 
     @property
+    def traction_limit(self) -> float:
+        """What a driving wheel's contact carries, ``mu N r`` (N m; inf without a traction
+        bound): the smaller of the two wheels' (they are equal without a payload)."""
+        if math.isinf(self.mu):
+            return math.inf
+        loads = contact_loads(self.model)
+        return self.mu * min(loads.right, loads.left) * self.model.r
+
+    @property
     def budget(self) -> float:
-        """``T = margin * torque_limit`` (N m)."""
-        return self.margin * self.torque_limit
+        """``T = margin * min(torque_limit, mu N r)`` (N m)."""
+        return self.margin * min(self.torque_limit, self.traction_limit)
+
+    @property
+    def lateral_budget(self) -> float:
+        """``margin mu N_axle`` (N; inf without a traction bound)."""
+        if math.isinf(self.mu):
+            return math.inf
+        return self.margin * self.mu * contact_loads(self.model).axle
 
     def coefficients(self, psi: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, ...]:
         """``(alpha, beta, gamma, delta)``, each ``(2, n)`` (rows right, left wheel)."""
@@ -166,6 +203,30 @@ class TorqueModel:
         gamma = self.viscous_friction * np.stack([plus, minus]) / r
         delta = self.coulomb_friction * np.sign(np.stack([plus, minus]))
         return alpha, beta, gamma, delta
+
+    def lateral(self, psi: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(alpha_L, beta_L)`` of the axle's lateral force ``L = alpha_L x + beta_L u``
+        (module docstring), each ``(n,)``."""
+        p, sigma, e = self.model, self.sigma, self.e_t
+        psi = np.asarray(psi, dtype=float)
+        k = np.asarray(k, dtype=float)
+        cos = np.cos(psi)
+        omega = -np.tan(psi) / e
+        lam = (np.sin(psi) + e * k) / (e * e * cos**3)
+        s_x = p.m_c * p.d
+        return sigma * p.m * omega + s_x * lam, s_x * omega / cos
+
+    def rows(self, psi: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:meth:`coefficients` with, under a traction bound, the lateral force as a third
+        row scaled to the common :attr:`budget` (``L budget / lateral_budget``)."""
+        alpha, beta, gamma, delta = self.coefficients(psi, k)
+        if math.isinf(self.mu):
+            return alpha, beta, gamma, delta
+        a_l, b_l = self.lateral(psi, k)
+        scale = self.budget / self.lateral_budget
+        zero = np.zeros((1, alpha.shape[1]))
+        return (np.vstack([alpha, scale * a_l[None, :]]), np.vstack([beta, scale * b_l[None, :]]),
+                np.vstack([gamma, zero]), np.vstack([delta, zero]))
 
     def torques(self, psi: np.ndarray, k: np.ndarray, speed: np.ndarray,
                 u: np.ndarray) -> np.ndarray:
@@ -243,13 +304,14 @@ def _u_bounds(bias: np.ndarray, beta: np.ndarray, budget: float
     return lo.max(axis=0), hi.min(axis=0)
 
 
-def _u_bounds_at(coef: tuple[list[float], ...], j: int, x: float, budget: float
+def _u_bounds_at(coef: tuple[tuple[list[float], ...], ...], j: int, x: float, budget: float
                  ) -> tuple[float, float]:
-    """:func:`_u_bounds` for one node, in floats (the passes)."""
-    ar, al, br, bl, gr, gl, dr, dl = coef
+    """:func:`_u_bounds` for one node, in floats (the passes); ``coef``: per row, the lists
+    ``(alpha, beta, gamma, delta)``."""
     v = math.sqrt(x)
     lo, hi = -math.inf, math.inf
-    for alpha, beta, gamma, delta in ((ar[j], br[j], gr[j], dr[j]), (al[j], bl[j], gl[j], dl[j])):
+    for ra, rb, rg, rd in coef:
+        alpha, beta, gamma, delta = ra[j], rb[j], rg[j], rd[j]
         if abs(beta) <= _EPS:
             continue
         bias = alpha * x + gamma * v + delta
@@ -343,7 +405,7 @@ def plan_speed(path: GeometricPath, tm: TorqueModel, resolution: float = 0.05) -
         raise ValueError(f'resolution must be positive, got {resolution}')
     e, budget = tm.e_t, tm.budget
     start, cells, ds, node_s, psi, curv = _grid(path, e, resolution)
-    alpha, beta, gamma, delta = tm.coefficients(psi, curv)
+    alpha, beta, gamma, delta = tm.rows(psi, curv)
     cap = tm.max_speed**2
     n = len(node_s)
     full = np.full(n, cap)
@@ -364,8 +426,8 @@ def plan_speed(path: GeometricPath, tm: TorqueModel, resolution: float = 0.05) -
         good = _feasible(alpha, beta, gamma, delta, mid * mid, budget)
         lo, hi = np.where(good, mid, lo), np.where(good, hi, mid)
     mvc = np.where(ok, cap, lo * lo).tolist()
-    coef = tuple(row.tolist() for row in (alpha[0], alpha[1], beta[0], beta[1],
-                                          gamma[0], gamma[1], delta[0], delta[1]))
+    coef = tuple((alpha[i].tolist(), beta[i].tolist(), gamma[i].tolist(), delta[i].tolist())
+                 for i in range(alpha.shape[0]))
     floor = MIN_SPEED**2
     step = [0.0] * n   # distance from node j to node j + 1 (0 at a joint)
     for i, first in enumerate(start):
@@ -412,8 +474,9 @@ def plan_speed(path: GeometricPath, tm: TorqueModel, resolution: float = 0.05) -
 
 def steady_speed_limit(k: float, tm: TorqueModel) -> float:
     """Largest travel speed on an arc of curvature ``k`` in steady turning (no friction):
-    ``sqrt(T / max_i |alpha_i|)`` at ``sin(psi) = -e_t k``, capped at ``max_speed``."""
-    alpha = tm.coefficients(_steady_psi(tm.e_t, np.array([k])), np.array([k]))[0]
+    ``sqrt(T / max_i |alpha_i|)`` at ``sin(psi) = -e_t k`` (the rows of :meth:`TorqueModel.rows`:
+    the wheels and, with a traction bound, the lateral force), capped at ``max_speed``."""
+    alpha = tm.rows(_steady_psi(tm.e_t, np.array([k])), np.array([k]))[0]
     worst = float(np.abs(alpha).max())
     return tm.max_speed if worst <= _EPS else min(tm.max_speed, math.sqrt(tm.budget / worst))
 
@@ -423,7 +486,7 @@ def jump_speed_limit(k1: float, k2: float, tm: TorqueModel, samples: int = 400) 
     ``sqrt(T / max |alpha_i|)`` over the transient of ``psi`` after the jump."""
     e = tm.e_t
     values = _relax(float(_steady_psi(e, k1)), k2, e, np.linspace(0.0, 8.0 * e, samples + 1))
-    alpha = tm.coefficients(values, np.full(len(values), k2))[0]
+    alpha = tm.rows(values, np.full(len(values), k2))[0]
     worst = float(np.abs(alpha).max())
     return tm.max_speed if worst <= _EPS else min(tm.max_speed, math.sqrt(tm.budget / worst))
 

@@ -3,10 +3,17 @@
 Used by tests, sweeps and benchmarks; it reproduces what the two nodes do in lockstep: at each
 control period the controller sees the (optionally noisy) base_link pose and twist and returns
 torques that the plant holds over the period.
+
+Without ``engine`` the plant is :class:`~dpf_sim.integrate.Plant` and the controller sees the
+odometry alone (the law without its protections). With ``engine='native'`` or ``'mujoco'``
+(:func:`dpf_sim.engines.make_engine`) the loop steps that engine, as the simulator node does,
+and the controller gets the joint states too (the wheels' own rates and applied torques,
+:class:`~dpf_control.core.law.traction.Wheels`), as the controller node does.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -14,8 +21,11 @@ import numpy as np
 
 from dpf_control.core.law.controller import ControllerConfig
 from dpf_control.core.law.regime import Regime
+from dpf_control.core.law.traction import Wheels
 from dpf_control.core.modes import make_controller
 from dpf_control.core.paths.path import GeometricPath
+from dpf_sim.engine import Engine
+from dpf_sim.engines import make_engine
 from dpf_sim.integrate import Plant
 from dpf_sim.model import (
     SLIP_STATE_SIZE,
@@ -64,6 +74,18 @@ class Trace:
     states: np.ndarray     # (n, 7) true plant states; (n, 10) with slip (zero slips: rolling)
     x_ref: np.ndarray
     y_ref: np.ndarray
+    effort: np.ndarray | None = None
+    """``(n, 2)`` torques the plant applied over the period before each step (engine runs)."""
+    protection: list | None = None
+    """Each step's :class:`~dpf_control.core.law.controller.Protection` (engine runs of the
+    dynamic laws)."""
+
+    def slip_speed(self) -> np.ndarray:
+        """Largest slip speed of the wheels' contacts at each step (m/s): ``max(|sigma_r|,
+        |sigma_l|, |v_lat|)`` of a ten-entry state, zero for a rolling one."""
+        if self.states.shape[1] < 10:
+            return np.zeros(len(self.t))
+        return np.abs(self.states[:, 7:10]).max(axis=1)
 
 
 def run(
@@ -80,6 +102,8 @@ def run(
     substeps: int = 1,
     noise: NoiseOptions | None = None,
     plant_changes: Sequence[tuple[float, PlantOptions]] = (),
+    engine: str | None = None,
+    engine_options: dict | None = None,
 ) -> Trace:
     """Simulate ``duration`` seconds of the closed loop; returns the :class:`Trace`.
 
@@ -88,7 +112,16 @@ def run(
     after ``t`` on (a payload put on while moving); their delays are ignored. With slip
     (``PlantOptions.slip``), the controller measures the chassis (its twist, as the odometry
     of a simulator) and the wheels' own rates and angles (as its joint states).
+
+    ``engine``: step that engine (:func:`dpf_sim.engines.make_engine`, ``engine_options`` its
+    keyword options) and give the controller the joint states as well (:func:`run_engine`).
     """
+    if engine is not None:
+        return run_engine(path, config, engine, plant_params=plant_params,
+                          plant_options=plant_options, initial_pose=initial_pose,
+                          initial_speed=initial_speed, desired_speed=desired_speed,
+                          duration=duration, period=period, substeps=substeps, noise=noise,
+                          plant_changes=plant_changes, engine_options=engine_options)
     config = config or ControllerConfig()
     params = plant_params or config.model
     plant = Plant(params, plant_options)
@@ -127,3 +160,83 @@ def run(
                  tau=np.column_stack([arr[6], arr[7]]), h1=arr[8], h1_dot=arr[9],
                  segment=arr[10].astype(int), det_phi=arr[11], finished=arr[12].astype(bool),
                  x_ref=arr[13], y_ref=arr[14], regime=list(cols[15]), states=states)
+
+
+def observed_state(engine: Engine, params: RobotParams) -> tuple[float, ...]:
+    """The ten-entry state of :data:`dpf_sim.model.SLIP_STATE_NAMES` of what ``engine``
+    shows (:class:`~dpf_sim.engine.Observation`): ``P_c`` from base_link, the wheels' angles
+    and rates, the contacts' slip speeds ``sigma_r,l = v +- b w - r nu_r,l`` and ``v_lat``
+    (for the native engine with slip: its state)."""
+    o = engine.observe()
+    p = params
+    (nu_r, nu_l), (th_r, th_l) = o.wheel_velocity, o.wheel_position
+    return (o.x + p.d * math.cos(o.yaw), o.y + p.d * math.sin(o.yaw), o.yaw, th_r, th_l,
+            nu_r, nu_l, o.v + p.b * o.w - p.r * nu_r, o.v - p.b * o.w - p.r * nu_l, o.v_lat)
+
+
+def run_engine(
+    path: GeometricPath,
+    config: ControllerConfig | None,
+    engine: str,
+    *,
+    plant_params: RobotParams | None = None,
+    plant_options: PlantOptions | None = None,
+    initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    initial_speed: float = 0.0,
+    desired_speed: SpeedProfile = 1.0,
+    duration: float = 10.0,
+    period: float = 0.01,
+    substeps: int = 1,
+    noise: NoiseOptions | None = None,
+    plant_changes: Sequence[tuple[float, PlantOptions]] = (),
+    engine_options: dict | None = None,
+) -> Trace:
+    """:func:`run` on the engine ``engine`` (``native``, ``mujoco``): the loop of the two
+    nodes in lockstep. Each step the controller gets the odometry (pose, the chassis twist)
+    and the joint states (:class:`~dpf_control.core.law.traction.Wheels`: the wheels' own
+    rates, the torques applied over the period before, the lateral speed), with the noise of
+    ``noise`` on what the simulator node adds it to; the engine holds the torques over the
+    period (its command delay and motor limit). ``states`` are ten entries of what the engine
+    shows (:func:`observed_state`: the slip speeds, zero while the wheels roll)."""
+    config = config or ControllerConfig()
+    params = plant_params or config.model
+    options = plant_options or PlantOptions()
+    sim = make_engine(engine, params, options, substeps, **(engine_options or {}))
+    sim.reset(*initial_pose, speed=initial_speed)
+    changes = sorted(plant_changes, key=lambda item: item[0])
+    ctl = make_controller(config)
+    noise = noise or NoiseOptions()
+    meas_noise = MeasurementNoise(noise)
+    slip_noise = math.hypot(noise.linear, params.b * noise.angular)   # the twist's covariance
+    ctl.set_path(path, *initial_pose)
+    speed = desired_speed if callable(desired_speed) else (lambda _t, s=desired_speed: s)
+    n = round(duration / period) + 1
+    rows = []
+    states = np.zeros((n, SLIP_STATE_SIZE))
+    effort = np.zeros((n, 2))
+    guard = []
+    protection = getattr(ctl, 'protection', None)
+    for k in range(n):
+        t = k * period
+        while changes and changes[0][0] <= t + 1e-9:
+            sim.set_options(changes.pop(0)[1])
+        o = sim.observe()
+        m = meas_noise.apply(Measurement(o.x, o.y, o.yaw, o.v, o.w, o.wheel_position,
+                                         o.wheel_velocity))
+        wheels = Wheels(m.wheel_velocity[0], m.wheel_velocity[1], o.effort[0], o.effort[1],
+                        o.v_lat, slip_noise)
+        out = ctl.step(t, m.x, m.y, m.yaw, m.linear, m.angular, speed(t), wheels=wheels)
+        rows.append((t, o.x, o.y, o.yaw, o.v, o.w, out.tau_r, out.tau_l, out.h1, out.h1_dot,
+                     out.segment, out.det_phi, out.finished, out.x_ref, out.y_ref, out.regime))
+        states[k] = observed_state(sim, params)
+        effort[k] = o.effort
+        if protection is not None:
+            guard.append(protection())
+        sim.step(out.tau_r, out.tau_l, period)
+    cols = list(zip(*rows, strict=True))
+    arr = [np.asarray(c, dtype=float) for c in cols[:15]]
+    return Trace(t=arr[0], x=arr[1], y=arr[2], yaw=arr[3], v=arr[4], w=arr[5],
+                 tau=np.column_stack([arr[6], arr[7]]), h1=arr[8], h1_dot=arr[9],
+                 segment=arr[10].astype(int), det_phi=arr[11], finished=arr[12].astype(bool),
+                 x_ref=arr[13], y_ref=arr[14], regime=list(cols[15]), states=states,
+                 effort=effort, protection=guard or None)

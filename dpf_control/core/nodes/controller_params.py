@@ -20,6 +20,7 @@ from dataclasses import fields
 
 from dpf_control.core.law.controller import MODES, VELOCITY_MODES, ControllerConfig, Gains
 from dpf_control.core.law.robust import LAWS, LawConfig
+from dpf_control.core.law.traction import TractionConfig
 from dpf_control.core.nodes import diagnostics, speed_policy
 from dpf_control.core.param_spec import ParamSpec, check_number, defaults, field_specs, table
 from dpf_control.core.peers.velocity_params import SPECS as VELOCITY_SPECS
@@ -31,6 +32,7 @@ _DEFAULT_ROBOT = RobotParams()
 _CONFIG = ControllerConfig()
 LAW_KEYS = tuple(f.name for f in fields(LawConfig) if f.name != 'law')
 GAIN_KEYS = tuple(f.name for f in fields(Gains))
+TRACTION_KEYS = tuple(f.name for f in fields(TractionConfig))
 ROBOT_KEYS = ('b', 'd', 'a', 'm_c', 'm_w', 'I_c', 'I_w', 'I_m', 'r')
 _FIELDS = {spec.name: spec for spec in field_specs(_CONFIG)}
 """The parameters that are fields of :class:`ControllerConfig` (ranges and descriptions there)."""
@@ -79,6 +81,9 @@ SPECS: tuple[ParamSpec, ...] = (
     _FIELDS['speed_plan_margin'],
     _FIELDS['speed_plan_resolution'],
     _FIELDS['relocate_distance'],
+    _FIELDS['protect'],
+    *field_specs(_CONFIG.traction, 'traction.'),
+    _FIELDS['runaway_distance'],
     ParamSpec('frame_id', 'odom', 'the frame paths must be given in'),
     ParamSpec('state_decimation', 10, 'publish ~/state every N control steps', 1, 1_000_000),
     *VELOCITY_SPECS,
@@ -122,8 +127,10 @@ def config_from_values(values: dict[str, object]) -> ControllerConfig:
         check_number(values[name], name, spec.low, spec.high, spec.open_low)  # type: ignore
     law = LawConfig(law=str(values['law']),
                     **{k: values[f'law.{k}'] for k in LAW_KEYS})  # type: ignore[arg-type]
+    traction = TractionConfig(**{k: values[f'traction.{k}']  # type: ignore[arg-type]
+                                 for k in TRACTION_KEYS})
     return ControllerConfig(
-        mode=str(values['mode']), gains=gains, model=model, law=law,
+        mode=str(values['mode']), gains=gains, model=model, law=law, traction=traction,
         follow_enter_angle=math.radians(float(values['follow_enter_angle_deg'])),  # type: ignore
         follow_exit_angle=math.radians(float(values['follow_exit_angle_deg'])),  # type: ignore
         approach_angle=math.radians(float(values['approach_angle_deg'])),  # type: ignore

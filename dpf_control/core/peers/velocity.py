@@ -29,6 +29,7 @@ from dpf_control.core.law.controller import (
 from dpf_control.core.law.regime import Regime
 from dpf_control.core.law.relocation import RelocationWatch
 from dpf_control.core.law.speed_plan import SpeedPlan
+from dpf_control.core.law.traction import Wheels
 from dpf_control.core.paths.path import GeometricPath
 from dpf_control.core.peers.wheel_pi import WheelPI
 
@@ -122,7 +123,7 @@ class VelocityController:
         raise NotImplementedError
 
     def step(self, t: float, x_o: float, y_o: float, phi: float, v: float, w: float,
-             v_desired: float) -> ControlOutput:
+             v_desired: float, wheels: Wheels | None = None) -> ControlOutput:
         """Torques for the base_link pose ``(x_o, y_o, phi)``, speed ``v``, yaw rate ``w``."""
         cfg = self.config
         skip = output_without_control(None if self.path is None else self.segment,
