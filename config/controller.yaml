@@ -136,9 +136,9 @@
     traction.backoff: 0.5
     # the learned mu never goes below this; [0.001, 10]
     traction.min_mu: 0.05
-    # a wheel torque's magnitude rises at most this fast (N m/s), so that a wheel that loses
-    # its grip does so by little; (0, .inf]
-    traction.torque_rate: 50.0
+    # a wheel torque's magnitude rises at most this fast (N m/s; .inf: no limit, the law as
+    # on a gripping floor), so that a wheel that loses its grip does so by little; (0, .inf]
+    traction.torque_rate: .inf
     # with joint states: off a path it had converged to by more than this and moving away
     # (m), the robot brakes to rest and re-acquires the path; (0, 1000000]
     runaway_distance: 1.0

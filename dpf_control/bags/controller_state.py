@@ -55,7 +55,7 @@ MODES: tuple[str, ...] = _TYPE_MODES + VELOCITY_MODES
 
 REGIMES: tuple[str, ...] = (
     'follow', 'align', 'tracking', 'idle', 'singular', 'invalid', 'finished', 'goal', 'rotate',
-    'pursuit', 'stanley', 'mppi', 'brake', 'conflict',
+    'pursuit', 'stanley', 'mppi', 'brake',
 )
 """``regime`` codes: the index of the regime in this tuple (-1 for another)."""
 

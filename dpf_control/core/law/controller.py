@@ -93,7 +93,7 @@ from dpf_control.core.law.decoupling import (
 )
 from dpf_control.core.law.envelope import BRAKE_GAIN, REST_SPEED, RunawayWatch
 from dpf_control.core.law.regime import Regime
-from dpf_control.core.law.relocation import RelocationWatch, SourceWatch
+from dpf_control.core.law.relocation import RelocationWatch
 from dpf_control.core.law.robust import FLOAT_OPS, LawConfig, LawState
 from dpf_control.core.law.speed_plan import SpeedPlan, TorqueModel, plan_speed
 from dpf_control.core.law.traction import TractionConfig
@@ -326,8 +326,6 @@ class Protection(NamedTuple):
     braking: bool = False
     """Braking to rest after a runaway."""
     runaways: int = 0
-    conflict: bool = False
-    """Two sources of odometry: zero torque."""
 
     def values(self) -> dict[str, float]:
         """The numbers for ``~/state`` (``traction.*``, ``law.*``, ``envelope.*``)."""
@@ -337,8 +335,7 @@ class Protection(NamedTuple):
                 'traction.slip_time': self.slip_time, 'traction.slip_speed': self.slip_speed,
                 'traction.mu': self.mu, 'law.held': float(self.held),
                 'law.held_for': self.held_for, 'law.at_bounds': float(len(self.at_bounds)),
-                'envelope.braking': float(self.braking), 'envelope.runaways': float(self.runaways),
-                'odometry.conflict': float(self.conflict)}
+                'envelope.braking': float(self.braking), 'envelope.runaways': float(self.runaways)}
 
 
 def output_without_control(segment: int | None, inputs: tuple[float, ...]) -> ControlOutput | None:
@@ -376,7 +373,6 @@ class Controller:
         # the protections of a step given joint states (README "Traction, wind-up and the
         # envelope"); the step without them is the law as it always was
         self._traction = tr.TractionState(self.config.traction.mu)
-        self._sources = SourceWatch()
         self._runaway = RunawayWatch(self.config.runaway_distance)
         self._guarded = False       # the last step had joint states
         self._restart: str | None = None   # restart the law from the model at the next step
@@ -604,7 +600,6 @@ class Controller:
         - a state beyond the path limits counts as non-finite (zero torque); the law then
           restarts from the model, as after a relocation or a step more than ``law.max_gap``
           after the last;
-        - two sources of odometry (:class:`SourceWatch`): zero torque while they last;
         - slip from the wheels (:func:`traction.observe`): the learned ``mu`` bounds the
           torques (:func:`traction.wheel_limit`) and scales the speed plan;
         - the observers and estimates hold while a wheel slips, while the applied torque is
@@ -626,14 +621,6 @@ class Controller:
         if not all(map(math.isfinite, wheels)):
             wheels = None   # type: ignore[assignment]   (the odometry alone this step)
         reason = self._watch.due(t, self._t_last, x_o, y_o, cfg.relocate_distance)
-        if self._sources.update(self._watch.jumped):
-            self._t_last = t
-            self._restart = 'two sources of odometry'
-            self._braking = False
-            return ControlOutput(0.0, 0.0, self.segment, math.nan, math.nan, math.nan,
-                                 math.nan, Regime.CONFLICT, False, False)
-        if reason is None and self._restart == 'two sources of odometry':
-            reason = 'one source of odometry again'
         if reason is not None:
             self.relocate(x_o, y_o, phi, reason)
         v_d = desired_speed(self._loop, v_desired, FLOAT_OPS)
@@ -748,7 +735,7 @@ class Controller:
         at = robust.at_bounds(self.law_state.theta, *self._bounds) if self._adaptive else ()
         return Protection(True, bool(trs.slipping), trs.slip_for, trs.slip_time, trs.speed,
                           trs.mu, self._hold, self._held_for, at, self._braking,
-                          self._runaway.runaways, self._sources.conflict)
+                          self._runaway.runaways)
 
     def _finish(self, u0: float, u1: float, v: float, w: float, segment: int, h1: float,
                 h1_dot: float, speed_error: float, det: float, finished: bool,

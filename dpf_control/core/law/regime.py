@@ -43,9 +43,6 @@ class Regime(IntEnum):
     BRAKE = 12
     """A runaway from the path it had converged to: braking to rest, the law restarted from
     the model, the path re-acquired at rest (the motion envelope)."""
-    CONFLICT = 13
-    """Two sources of odometry (states jumping back and forth, or two publishers): zero
-    torque until one remains."""
 
     @property
     def label(self) -> str:

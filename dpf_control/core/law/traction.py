@@ -46,7 +46,8 @@ time constant ``recovery_time`` while the wheels grip. The normal loads are the 
 where the real loads move (braking, turning), the learned ``mu`` is the floor as seen through
 them.
 
-**Torque rise** (``torque_rate``). On a floor worse than the one configured nothing says where
+**Torque rise** (``torque_rate``, off by default: the laws' torques follow the state smoothly,
+and a limit delays every start). On a floor worse than the one configured nothing says where
 the grip ends until a wheel slides, and a wheel whose torque exceeds its grip by ``e`` spins up
 at ``e / I_w`` (the LABMATE's ``I_w`` = 0.005 kg m^2: 2 N m over grip spin its rim 0.6 m/s
 faster in one 10 ms period). So a torque's magnitude rises at most ``torque_rate T`` a step
@@ -99,8 +100,9 @@ class TractionConfig:
                                 'fraction of what the learned mu carries', 0.0, 1.0,
                                 open_low=True)
     min_mu: float = spec_field(0.05, 'the learned mu never goes below this', 1e-3, 10.0)
-    torque_rate: float = spec_field(50.0, "a wheel torque's magnitude rises at most this fast "
-                                    '(N m/s), so that a wheel that loses its grip does so by '
+    torque_rate: float = spec_field(math.inf, "a wheel torque's magnitude rises at most this "
+                                    'fast (N m/s; .inf: no limit, the law as on a gripping '
+                                    'floor), so that a wheel that loses its grip does so by '
                                     'little', 0.0, math.inf, open_low=True)
 
     def __post_init__(self) -> None:
@@ -278,7 +280,11 @@ def ramp(k: Any, ops: Any, tau_r: Any, tau_l: Any, last_r: Any, last_l: Any, dt:
          ) -> tuple[Any, Any]:
     """``(tau_r, tau_l)`` scaled together so that neither magnitude rises by more than
     ``torque_rate dt`` over the last step's (``last_r``, ``last_l``)."""
-    step = k.rate * dt
+    if not ops.array and k.rate == math.inf:
+        return tau_r, tau_l
+    step = k.rate * ops.maximum(dt, 0.0)
+    if ops.array:
+        step = ops.where(k.rate == math.inf, math.inf, step)   # (inf 0 is no limit either)
     cap_r, cap_l = abs(last_r) + step, abs(last_l) + step
     m_r, m_l = abs(tau_r), abs(tau_l)
     if not ops.array:

@@ -104,6 +104,7 @@ def run(
     plant_changes: Sequence[tuple[float, PlantOptions]] = (),
     engine: str | None = None,
     engine_options: dict | None = None,
+    resets: Sequence[tuple[float, tuple[float, float, float]]] = (),
 ) -> Trace:
     """Simulate ``duration`` seconds of the closed loop; returns the :class:`Trace`.
 
@@ -114,14 +115,18 @@ def run(
     of a simulator) and the wheels' own rates and angles (as its joint states).
 
     ``engine``: step that engine (:func:`dpf_sim.engines.make_engine`, ``engine_options`` its
-    keyword options) and give the controller the joint states as well (:func:`run_engine`).
+    keyword options) and give the controller the joint states as well (:func:`run_engine`;
+    ``resets``: its ``(t, pose)`` pairs, where the robot is put at rest, as ``/initialpose``).
     """
     if engine is not None:
         return run_engine(path, config, engine, plant_params=plant_params,
                           plant_options=plant_options, initial_pose=initial_pose,
                           initial_speed=initial_speed, desired_speed=desired_speed,
                           duration=duration, period=period, substeps=substeps, noise=noise,
-                          plant_changes=plant_changes, engine_options=engine_options)
+                          plant_changes=plant_changes, engine_options=engine_options,
+                          resets=resets)
+    if resets:
+        raise ValueError('resets need an engine (engine=native or mujoco)')
     config = config or ControllerConfig()
     params = plant_params or config.model
     plant = Plant(params, plant_options)
@@ -190,6 +195,7 @@ def run_engine(
     noise: NoiseOptions | None = None,
     plant_changes: Sequence[tuple[float, PlantOptions]] = (),
     engine_options: dict | None = None,
+    resets: Sequence[tuple[float, tuple[float, float, float]]] = (),
 ) -> Trace:
     """:func:`run` on the engine ``engine`` (``native``, ``mujoco``): the loop of the two
     nodes in lockstep. Each step the controller gets the odometry (pose, the chassis twist)
@@ -197,13 +203,16 @@ def run_engine(
     rates, the torques applied over the period before, the lateral speed), with the noise of
     ``noise`` on what the simulator node adds it to; the engine holds the torques over the
     period (its command delay and motor limit). ``states`` are ten entries of what the engine
-    shows (:func:`observed_state`: the slip speeds, zero while the wheels roll)."""
+    shows (:func:`observed_state`: the slip speeds, zero while the wheels roll). ``resets``:
+    ``(t, (x, y, yaw))`` pairs, the robot put at rest at that base_link pose at the first
+    step at or after ``t`` (as the simulator node does on ``/initialpose``)."""
     config = config or ControllerConfig()
     params = plant_params or config.model
     options = plant_options or PlantOptions()
     sim = make_engine(engine, params, options, substeps, **(engine_options or {}))
     sim.reset(*initial_pose, speed=initial_speed)
     changes = sorted(plant_changes, key=lambda item: item[0])
+    moves = sorted(resets, key=lambda item: item[0])
     ctl = make_controller(config)
     noise = noise or NoiseOptions()
     meas_noise = MeasurementNoise(noise)
@@ -220,6 +229,8 @@ def run_engine(
         t = k * period
         while changes and changes[0][0] <= t + 1e-9:
             sim.set_options(changes.pop(0)[1])
+        while moves and moves[0][0] <= t + 1e-9:
+            sim.reset(*moves.pop(0)[1])
         o = sim.observe()
         m = meas_noise.apply(Measurement(o.x, o.y, o.yaw, o.v, o.w, o.wheel_position,
                                          o.wheel_velocity))
