@@ -196,6 +196,9 @@
     wheel_pi.bandwidth: 10.0
     # damping ratio of the wheel-velocity PI loop; (0, 1000]
     wheel_pi.damping: 1.0
+    # with joint states: a wheel torque's magnitude rises at most this fast (N m/s; .inf: no
+    # limit); (0, .inf]
+    wheel_pi.torque_rate: 25.0
     # --- MPPI (mode mppi): Nav2's nav2_mppi_controller, defaults scaled; see README
     # "Baselines"
     # sampled control sequences per update (Nav2 batch_size); [1, 100000]

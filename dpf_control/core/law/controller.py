@@ -680,7 +680,8 @@ class Controller:
         """The torques of ``out`` rising at most ``traction.torque_rate`` (:func:`tr.ramp`);
         cut, they count as saturated (the law holds next step)."""
         last_r, last_l = self._last_tau
-        tau_r, tau_l = tr.ramp(self._tk, FLOAT_OPS, out.tau_r, out.tau_l, last_r, last_l, dt)
+        tau_r, tau_l = tr.ramp(self._tk, FLOAT_OPS, out.tau_r, out.tau_l, last_r, last_l, dt,
+                               self._traction.carried)
         self._last_tau = (tau_r, tau_l)
         self._sent = ((tau_r, tau_l), *self._sent[:SENT_KEPT - 1])
         if tau_r == out.tau_r and tau_l == out.tau_l:

@@ -74,8 +74,19 @@ from dpf_control.core.param_spec import check_fields, spec_field
 from dpf_sim.contact import contact_loads
 from dpf_sim.params import RobotParams
 
-__all__ = ['LEARN', 'TractionConfig', 'TractionState', 'Wheels', 'effort_short', 'observe',
-           'plan_factor', 'ramp', 'traction_constants', 'wheel_limit']
+__all__ = [
+    'LEARN',
+    'TractionConfig',
+    'TractionState',
+    'Wheels',
+    'effort_short',
+    'lateral_speed',
+    'observe',
+    'plan_factor',
+    'ramp',
+    'traction_constants',
+    'wheel_limit',
+]
 
 NOISE_SIGMAS = 4.0
 """A slip speed counts beyond ``max(slip_speed, NOISE_SIGMAS noise)``."""
@@ -181,6 +192,9 @@ class TractionState:
         self.first = self.mu      # the estimate of its first step
         self.sum = zero + 0.0     # the sum and count of the current slip's readings
         self.count = zero + 0.0
+        self.carried = zero + 0.0
+        """The largest torque a wheel applied while every contact gripped (N m; since the
+        last slip): :func:`ramp` lets the torques jump up to it."""
         # what each contact carried in its last step of grip (as a friction coefficient)
         self.use_r = self.use_l = self.use_t = zero + 0.0
 
@@ -208,6 +222,7 @@ def observe(st: TractionState, k: Any, ops: Any, dt: Any, v: Any, w: Any, wheels
     if last is None or (not ops.array and dt <= 0.0):
         use_r, use_l, use_t = st.use_r, st.use_l, st.use_t
         reading: Any = inf
+        bound: Any = 0.0
     else:
         # what each contact carries, as a friction coefficient: the wheel's balance
         # tau - I_w nu' = r F, the axle's m (w v + v_lat') = L
@@ -223,29 +238,37 @@ def observe(st: TractionState, k: Any, ops: Any, dt: Any, v: Any, w: Any, wheels
             ops.where(s_r & (a_r >= abs(last.sigma_r)), use_r, inf),
             ops.where(s_l & (a_l >= abs(last.sigma_l)), use_l, inf)),
             ops.where(s_t & (a_t >= abs(last.v_lat)), use_t, inf))
+        # any sliding contact carries at most mu N (slowing or not): a lower bound of mu
+        bound = ops.maximum(ops.maximum(ops.where(s_r, use_r, 0.0), ops.where(s_l, use_l, 0.0)),
+                            ops.where(s_t, use_t, 0.0))
         if ops.array:
             ok = dt > 0.0
             reading = ops.where(ok, reading, inf)
+            bound = ops.where(ok, bound, 0.0)
             use_r, use_l, use_t = (ops.where(ok, a, b) for a, b in ((use_r, st.use_r),
                                                                     (use_l, st.use_l),
                                                                     (use_t, st.use_t)))
     # the first step of a slip: what the contacts that now slide carried in the step before
-    # (the torque rises by little a step, so the grip ended just above it)
-    first = ops.minimum(ops.minimum(ops.where(s_r, st.use_r, inf), ops.where(s_l, st.use_l, inf)),
-                        ops.where(s_t, st.use_t, inf))
+    # (in grip, so at most mu N too) and in this one; the episode's largest such lower bound
+    first = ops.maximum(ops.maximum(ops.where(s_r, st.use_r, 0.0), ops.where(s_l, st.use_l, 0.0)),
+                        ops.where(s_t, st.use_t, 0.0))
     sliding = slipping & (onset ^ True) & (reading < inf)
     st.mu0 = ops.where(onset, st.mu, st.mu0)
-    st.first = ops.where(onset, first, st.first)
+    st.first = ops.where(onset, ops.maximum(first, bound),
+                         ops.where(slipping, ops.maximum(st.first, bound), st.first))
     st.sum = ops.where(onset, 0.0, st.sum) + ops.where(sliding, reading, 0.0)
     st.count = ops.where(onset, 0.0, st.count) + ops.where(sliding, 1.0, 0.0)
-    estimate = ops.where(st.count > 0.0, st.sum / ops.maximum(st.count, 1.0), st.first)
+    mean = st.sum / ops.maximum(st.count, 1.0)
+    estimate = ops.where(st.count > 0.0, ops.maximum(mean, st.first), st.first)
     slid = ops.maximum(k.min_mu, ops.minimum(st.mu0, LEARN * estimate))
     grip = st.mu + (k.mu - st.mu) * ops.minimum(1.0, dt / k.recovery)
-    st.mu = ops.where(slipping, ops.minimum(st.mu, slid), grip)
+    st.mu = ops.where(slipping, slid, grip)
     # the usage of gripping contacts, for the next onset
     st.use_r = ops.where(s_r, st.use_r, use_r)
     st.use_l = ops.where(s_l, st.use_l, use_l)
     st.use_t = ops.where(s_t, st.use_t, use_t)
+    grip_torque = ops.maximum(abs(wheels.effort_r), abs(wheels.effort_l))
+    st.carried = ops.where(slipping, 0.0, ops.maximum(st.carried, grip_torque))
     st.slip_time = st.slip_time + ops.where(slipping, dt, 0.0)
     st.slip_for = ops.where(slipping, st.slip_for + dt, 0.0)
     st.speed = speed
@@ -276,16 +299,18 @@ def wheel_limit(st: TractionState, k: Any, ops: Any) -> Any:
     return ops.minimum(k.torque_limit, carried)
 
 
-def ramp(k: Any, ops: Any, tau_r: Any, tau_l: Any, last_r: Any, last_l: Any, dt: Any
-         ) -> tuple[Any, Any]:
+def ramp(k: Any, ops: Any, tau_r: Any, tau_l: Any, last_r: Any, last_l: Any, dt: Any,
+         free: Any = 0.0) -> tuple[Any, Any]:
     """``(tau_r, tau_l)`` scaled together so that neither magnitude rises by more than
-    ``torque_rate dt`` over the last step's (``last_r``, ``last_l``)."""
+    ``torque_rate dt`` over the last step's (``last_r``, ``last_l``), nor beyond ``free``
+    (:attr:`TractionState.carried`: what the floor has carried) faster."""
     if not ops.array and k.rate == math.inf:
         return tau_r, tau_l
     step = k.rate * ops.maximum(dt, 0.0)
     if ops.array:
         step = ops.where(k.rate == math.inf, math.inf, step)   # (inf 0 is no limit either)
-    cap_r, cap_l = abs(last_r) + step, abs(last_l) + step
+    cap_r = ops.maximum(abs(last_r) + step, free)
+    cap_l = ops.maximum(abs(last_l) + step, free)
     m_r, m_l = abs(tau_r), abs(tau_l)
     if not ops.array:
         if m_r <= cap_r and m_l <= cap_l:
@@ -295,6 +320,16 @@ def ramp(k: Any, ops: Any, tau_r: Any, tau_l: Any, last_r: Any, last_l: Any, dt:
     scale = ops.minimum(ops.where(m_r > cap_r, cap_r / ops.maximum(m_r, 1e-300), 1.0),
                         ops.where(m_l > cap_l, cap_l / ops.maximum(m_l, 1e-300), 1.0))
     return tau_r * scale, tau_l * scale
+
+
+def lateral_speed(st: TractionState, k: Any, v: float, w: float, margin: float) -> float:
+    """The speed command ``v`` of a velocity law cut so that its turn at ``w`` needs no more
+    lateral force than ``margin`` of what the learned floor carries: ``|v w| <= margin mu
+    N_axle / m`` (the speed plan's lateral row on an arc; the velocity laws have no plan)."""
+    a_max = margin * st.mu * k.n_axle / k.m
+    if abs(v * w) <= a_max:
+        return v
+    return math.copysign(a_max / abs(w), v)
 
 
 def plan_factor(st: TractionState, k: Any) -> Any:

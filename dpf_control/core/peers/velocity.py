@@ -20,14 +20,17 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from dpf_control.core.law import traction as tr
 from dpf_control.core.law.controller import (
     ControllerConfig,
     ControlOutput,
     PreparedPlan,
+    Protection,
     output_without_control,
 )
 from dpf_control.core.law.regime import Regime
 from dpf_control.core.law.relocation import RelocationWatch
+from dpf_control.core.law.robust import FLOAT_OPS
 from dpf_control.core.law.speed_plan import SpeedPlan
 from dpf_control.core.law.traction import Wheels
 from dpf_control.core.paths.path import GeometricPath
@@ -61,6 +64,9 @@ class VelocityController:
         self.relocations = 0
         """Times the path was re-acquired where the robot is (as the dynamic laws do)."""
         self.relocation_reason = ''
+        self._traction = tr.TractionState(self.config.traction.mu)
+        self._tk = tr.traction_constants(lambda fn: fn(self.config))
+        self._guarded = False     # the last step had joint states (traction control ran)
 
     @staticmethod
     def lead_for(config: ControllerConfig) -> float:
@@ -87,12 +93,25 @@ class VelocityController:
         """No model is estimated here (the dynamic laws' estimates, for ``~/state``)."""
         return {}
 
+    def protection(self) -> Protection:
+        """The traction control of the last step (:class:`Protection`; no estimates to hold,
+        no envelope)."""
+        if not self._guarded:
+            return Protection()
+        trs = self._traction
+        return Protection(True, bool(trs.slipping), trs.slip_for, trs.slip_time, trs.speed,
+                          trs.mu)
+
     def configure(self, config: ControllerConfig, *, replan: bool = True) -> None:
         """Replace the configuration (integrators kept; ``replan`` is moot: no plan)."""
         integral = self.pi.integral
+        last = self.pi.last
+        if config.traction.mu != self.config.traction.mu:
+            self._traction.mu = config.traction.mu
         self.config = config
         self.pi = WheelPI(config.model, config.velocity.wheel_pi, config.torque_limit)
-        self.pi.integral = integral
+        self.pi.integral, self.pi.last = integral, last
+        self._tk = tr.traction_constants(lambda fn: fn(config))
 
     def set_path(self, path: GeometricPath, x_o: float, y_o: float, phi: float,
                  plan: PreparedPlan | None = None) -> None:
@@ -139,6 +158,19 @@ class VelocityController:
         cmd = self.command(x_o, y_o, phi, v, w, v_d, dt)
         h_dot = 0.0 if self._h_last is None or dt <= 0.0 else (cmd.h - self._h_last) / dt
         self._h_last = cmd.h
-        tau_r, tau_l, saturated = self.pi.torques(cmd.v, cmd.w, v, w, dt)
+        self._guarded = guarded = (wheels is not None and cfg.protect
+                                   and all(map(math.isfinite, wheels)))
+        if guarded:   # traction control: the learned floor's limit, hold while slipping
+            assert wheels is not None
+            slipping = tr.observe(self._traction, self._tk, FLOAT_OPS, dt, v, w, wheels)
+            limit = tr.wheel_limit(self._traction, self._tk, FLOAT_OPS)
+            rise = cfg.velocity.wheel_pi.torque_rate * dt
+            v_cmd = tr.lateral_speed(self._traction, self._tk, cmd.v, cmd.w,
+                                     cfg.speed_plan_margin)
+            tau_r, tau_l, saturated = self.pi.torques(v_cmd, cmd.w, v, w, dt, limit, slipping,
+                                                      rise)
+        else:
+            self._traction.restart()
+            tau_r, tau_l, saturated = self.pi.torques(cmd.v, cmd.w, v, w, dt)
         return ControlOutput(tau_r, tau_l, self.segment, cmd.h, h_dot, v_d - v, math.nan,
                              cmd.regime, cmd.finished, saturated, cmd.x_ref, cmd.y_ref)

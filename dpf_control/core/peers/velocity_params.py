@@ -178,6 +178,9 @@ class WheelPIParams:
     bandwidth: float = _positive(10.0, 'natural frequency of the wheel-velocity PI loop '
                                        '(rad/s)')
     damping: float = _positive(1.0, 'damping ratio of the wheel-velocity PI loop')
+    torque_rate: float = spec_field(25.0, "with joint states: a wheel torque's magnitude "
+                                    'rises at most this fast (N m/s; .inf: no limit)', 0.0,
+                                    math.inf, open_low=True)
 
     def __post_init__(self) -> None:
         check_fields(self)

@@ -24,7 +24,11 @@ the controller's model (so a model mass error detunes them, as it would a hand-t
 
 Saturation: both torques are scaled together to ``torque_limit`` (as the dynamic controller
 does), and the integrators hold while the output is saturated (conditional integration, the
-usual anti-windup).
+usual anti-windup). Given joint states, the controller adds traction control
+(:mod:`dpf_control.core.law.traction`): the limit of each step is also what the learned floor
+carries (backed off while a wheel slips), the integrators hold while a wheel slips, and a
+torque's magnitude rises at most ``wheel_pi.torque_rate`` (a PI answers a speed step with a
+torque step, which a poor floor does not carry).
 """
 
 from __future__ import annotations
@@ -51,6 +55,8 @@ class WheelPI:
         self.k_p, self.k_i = pi_gains(model, params)
         self.torque_limit = torque_limit
         self.integral = [0.0, 0.0]
+        self.last = (0.0, 0.0)
+        """The last output (the base of ``rise``)."""
 
     def reset(self) -> None:
         """Forget the integrators (a new path)."""
@@ -60,12 +66,18 @@ class WheelPI:
         """``(nu_r, nu_l) = ((v + b w) / r, (v - b w) / r)``."""
         return (v + self.b * w) / self.r, (v - self.b * w) / self.r
 
-    def torques(self, v_cmd: float, w_cmd: float, v: float, w: float,
-                dt: float) -> tuple[float, float, bool]:
+    def torques(self, v_cmd: float, w_cmd: float, v: float, w: float, dt: float,
+                limit: float | None = None, hold: bool = False,
+                rise: float = math.inf) -> tuple[float, float, bool]:
         """``(tau_r, tau_l, saturated)`` for the command ``(v_cmd, w_cmd)`` and measured ``v, w``.
 
-        ``dt`` is the time since the previous call (0 on the first).
+        ``dt`` is the time since the previous call (0 on the first). ``limit``: this step's
+        torque limit (the traction limit, :func:`~dpf_control.core.law.traction.wheel_limit`;
+        ``None``: ``torque_limit``); ``hold``: no integration this step (a wheel slips);
+        ``rise``: most a torque's magnitude may grow over the last output (N m; both scaled
+        together, as saturated where it binds).
         """
+        limit = self.torque_limit if limit is None else limit
         ref = self.wheel_rates(v_cmd, w_cmd)
         meas = self.wheel_rates(v, w)
         err = (ref[0] - meas[0], ref[1] - meas[1])
@@ -74,11 +86,19 @@ class WheelPI:
         peak = max(abs(tau[0]), abs(tau[1]))
         saturated = False
         if not math.isfinite(peak):
+            self.last = (0.0, 0.0)
             return 0.0, 0.0, True
-        if peak > self.torque_limit:
-            scale = self.torque_limit / peak
+        if peak > limit:
+            scale = limit / peak
             tau = [t * scale for t in tau]
             saturated = True
-        else:
+        if rise < math.inf:
+            caps = [abs(old) + rise for old in self.last]
+            scale = min([1.0, *(c / abs(t) for c, t in zip(caps, tau, strict=True) if abs(t) > c)])
+            if scale < 1.0:
+                tau = [t * scale for t in tau]
+                saturated = True
+        if not (saturated or hold):
             self.integral = list(trial)
+        self.last = (tau[0], tau[1])
         return tau[0], tau[1], saturated
