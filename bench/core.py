@@ -15,6 +15,9 @@
 * ``core.controller.step.speed_plan``: the same with a binding speed plan (15 N m motors, arcs
   of R = 0.5 and 0.6 m at 3 m/s; target median <= 20 us), baseline the same run with the plan
   off; ``core.speed_plan.plan``: planning that path once (on a path or configuration change).
+* ``core.controller.step.protected``: the step given joint states (slip detection, the traction
+  limit, anti-windup, the speed envelope) on a slippery-floor run (mu 0.3, 20 N m, R 0.6 m
+  arcs at 2 m/s; target median <= 20 us), against the same replay on odometry alone.
 * ``core.sincos.nN``, ``core.sincos_small.nN``: numpy's ``sin`` and ``cos`` (used by the batch
   plant and the batch controller) per call on ``N = 1, 1000, 10000`` angles (one robot, the
   sweep's default chunk, a large batch), against the hand-written fdlibm kernels of
@@ -58,6 +61,7 @@ from dpf_control.core.law.batch_controller import BatchController
 from dpf_control.core.law.controller import Controller, ControllerConfig
 from dpf_control.core.law.robust import LawConfig
 from dpf_control.core.law.speed_plan import plan_speed
+from dpf_control.core.law.traction import Wheels
 from dpf_control.core.loop import closed_loop
 from dpf_control.core.modes import make_controller
 from dpf_control.core.paths.geometry import Arc, Line
@@ -527,5 +531,40 @@ def speed_plan_rows() -> list[Row]:
                 f'plan_speed for that {path.length:.1f} m path, 0.05 m grid (per path change)')]
 
 
+def protection_rows() -> list[Row]:
+    """``core.controller.step.protected``: the step given joint states (slip detection,
+    traction limit, anti-windup, the envelope) against the step on odometry alone, the same
+    replay in the same run."""
+    path = parse_spec_text('start 0 0 0; line 6; arc 0.6 90; line 3; arc -0.6 90; line 6')
+    cfg = ControllerConfig(torque_limit=20.0, stop_at_end=True)
+    trace = closed_loop.run(path, cfg, plant_options=PlantOptions(slip=True, mu=0.3,
+                                                                  torque_limit=20.0),
+                            desired_speed=2.0, duration=20.0, initial_pose=(0.0, 0.3, 0.0),
+                            engine='native')
+    st, effort = trace.states, trace.effort
+    assert effort is not None
+    samples = list(zip(trace.t.tolist(), trace.x.tolist(), trace.y.tolist(),
+                       trace.yaw.tolist(), trace.v.tolist(), trace.w.tolist(), strict=True))
+    wheels = [Wheels(st[k, 5], st[k, 6], effort[k, 0], effort[k, 1], st[k, 9])
+              for k in range(len(samples))]
+    times: dict[bool, list[float]] = {True: [], False: []}
+    for _ in range(3):
+        for guarded in (True, False):   # alternately, so that load affects both alike
+            ctl = Controller(cfg)
+            ctl.set_path(path, 0.0, 0.3, 0.0)
+            clock = time.perf_counter
+            for sample, wheel in zip(samples, wheels, strict=True):
+                given = wheel if guarded else None
+                start = clock()
+                ctl.step(*sample, 2.0, wheels=given)
+                times[guarded].append(clock() - start)
+    on, off = (statistics.median(times[g]) * 1e6 for g in (True, False))
+    slipping = int((trace.slip_speed() > 0.05).sum())
+    return [Row('core.controller.step.protected', on, 'us', off, 'median <= 20', on <= 20.0,
+                f'given joint states: slip detection, traction limit, anti-windup, envelope '
+                f'(mu 0.3, 20 N m, R 0.6 m arcs at 2 m/s, {slipping} of {len(samples)} steps '
+                'slipping); baseline: the same replay on odometry alone')]
+
+
 BENCHMARKS = (plant_rows, sincos_rows, batch_plant_rows, slip_rows, controller_rows,
-              speed_plan_rows, mppi_rows, engine_rows, sweep_rows)
+              speed_plan_rows, protection_rows, mppi_rows, engine_rows, sweep_rows)

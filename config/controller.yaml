@@ -144,6 +144,9 @@
     runaway_distance: 1.0
     # the frame paths must be given in
     frame_id: 'odom'
+    # JointState names [right, left] of the wheels (joint_states: slip detection and the
+    # applied torque, with protect); read-only
+    wheel_joints: ['right_wheel_joint', 'left_wheel_joint']
     # publish ~/state every N control steps; [1, 1000000]
     state_decimation: 10
     # --- velocity-level peers (modes regulated_pure_pursuit, stanley); see README

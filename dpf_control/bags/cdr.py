@@ -54,6 +54,7 @@ _U32 = {e: struct.Struct(e + 'I') for e in '<>'}
 _STAMP = {e: struct.Struct(e + 'iI') for e in '<>'}
 _POSE = {e: struct.Struct(e + '7d') for e in '<>'}
 _TWIST = {e: struct.Struct(e + '6d') for e in '<>'}
+_F64 = {e: struct.Struct(e + 'd') for e in '<>'}
 _COVARIANCE = struct.Struct('<36d')
 _CLOCK = struct.Struct('<4siI')
 _ODOM_DOUBLES = 7 + 36 + 6 + 36
@@ -134,6 +135,27 @@ def decode_odometry(data: bytes) -> OdometryFields:
     except struct.error as err:
         raise CdrError(f'truncated Odometry ({len(data)} bytes): {err}') from err
     return OdometryFields(sec, nanosec, *pose, *twist)
+
+
+def decode_twist_variances(data: bytes) -> tuple[float, float]:
+    """``(var v_x, var w_z)``: the forward-speed and yaw-rate variances of a serialized
+    ``nav_msgs/Odometry``'s twist covariance (entries 0 and 35).
+
+    Raises:
+        CdrError: The bytes are too short or not plain CDR.
+    """
+    order = _order(data)
+    try:
+        offset = _skip_string(data, 12, order)
+        offset = _align(_skip_string(data, offset, order), 8)
+        if offset + 8 * _ODOM_DOUBLES > len(data):
+            raise CdrError(f'truncated Odometry ({len(data)} bytes)')
+        base = offset + 8 * (7 + 36 + 6)
+        (var_v,) = _F64[order].unpack_from(data, base)
+        (var_w,) = _F64[order].unpack_from(data, base + 8 * 35)
+    except struct.error as err:
+        raise CdrError(f'truncated Odometry ({len(data)} bytes): {err}') from err
+    return var_v, var_w
 
 
 class OdometryEncoder:

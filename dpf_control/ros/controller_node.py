@@ -24,6 +24,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from visualization_msgs.msg import MarkerArray
 
@@ -32,6 +33,7 @@ from dpf_control.bags import topics as tp
 from dpf_control.bags.topics import STREAM_DEPTH
 from dpf_control.core.errors import PathError
 from dpf_control.core.law.controller import ControllerConfig, ControlOutput
+from dpf_control.core.law.traction import Wheels
 from dpf_control.core.modes import PathController, make_controller
 from dpf_control.core.nodes import diagnostics, speed_policy
 from dpf_control.core.nodes.answerer import (
@@ -46,9 +48,12 @@ from dpf_control.core.nodes.controller_params import (
     NODE_SPECS,
     changed_config,
     config_from_values,
+    wheel_joint_names,
 )
+from dpf_control.core.nodes.joint_states import JointStates
 from dpf_control.core.nodes.path_intake import PathIntake, PreparedPath
 from dpf_control.core.nodes.preparation import Preparation
+from dpf_control.core.nodes.protection_report import ProtectionWatch
 from dpf_control.core.nodes.throttle import Throttle
 from dpf_control.core.nodes.worker import LatestWorker
 from dpf_control.core.paths.geometry import yaw_from_quaternion
@@ -134,6 +139,7 @@ class ControllerNode(ManagedNode):
         values = self._parameter_values()
         try:
             config = config_from_values(values)
+            joints = wheel_joint_names(values['wheel_joints'])
         except (TypeError, ValueError) as err:
             self.configure_error = f'invalid parameters: {err}'
             self.get_logger().error(f'configure failed, still unconfigured: '
@@ -142,6 +148,8 @@ class ControllerNode(ManagedNode):
         self.configure_error = ''
         self._values, self._config = values, config
         self._answerer = OdometryAnswerer(make_controller(config), self._counts)
+        self._joints = JointStates(joints)
+        self._protection = ProtectionWatch()
         self._use_speed(speed_policy.clamp(float(values['desired_speed']), config))
         self._warn(speed_policy.stops_robot(self.desired_speed, config), 'sign')
         tap = self._tap
@@ -156,6 +164,8 @@ class ControllerNode(ManagedNode):
                                      raw=True)
             self.create_subscription(Float64, tp.DESIRED_SPEED.name,
                                      guarded(self, self._on_speed), 10)
+            self.create_subscription(JointState, tp.JOINT_STATES.name,
+                                     guarded(self, self._on_joints), STREAM_DEPTH, raw=True)
             self.create_subscription(Odometry, tp.ODOM.name,
                                      guarded(self, self._on_odom, self._zero), STREAM_DEPTH,
                                      raw=True)
@@ -296,6 +306,25 @@ class ControllerNode(ManagedNode):
             return
         self._publish_torque(0.0, 0.0, odom.sec, odom.nanosec)
 
+    def _on_joints(self, msg: bytes) -> None:
+        """A serialized JointState: the wheels of the state whose odometry follows."""
+        try:
+            js = cdr.decode_joint_state(msg)
+        except cdr.CdrError as err:
+            self._error(f'undecodable joint_states ignored: {err}', 'joints undecodable')
+            return
+        self._error(self._joints.take(js.sec, js.nanosec, js.name, js.velocity, js.effort),
+                    'joints refused')
+
+    def _wheels(self, odom: cdr.OdometryFields, msg: bytes) -> Wheels | None:
+        """The joint states of the state ``odom`` describes (None: none of its stamp)."""
+        controller = self.controller
+        if controller is None or not controller.config.protect:
+            return None
+        var_v, var_w = cdr.decode_twist_variances(msg)
+        return self._joints.wheels(odom.sec, odom.nanosec, odom.vy, var_v, var_w,
+                                   controller.config.model.b)
+
     def _on_odom(self, msg: bytes) -> None:
         """A serialized Odometry, answered as :meth:`OdometryAnswerer.answer` decides."""
         answerer = self._answerer
@@ -311,7 +340,7 @@ class ControllerNode(ManagedNode):
         except ValueError:
             yaw = math.nan   # a zero or non-finite quaternion: refused, zero torque
         ans = answerer.answer(odom.sec, odom.nanosec, odom.x, odom.y, yaw, odom.vx, odom.wz,
-                              self.desired_speed, odom)
+                              self.desired_speed, odom, self._wheels(odom, msg))
         if ans.new_state:
             self._monitor.new_state()
         if ans.repeated_stamp:
@@ -328,8 +357,10 @@ class ControllerNode(ManagedNode):
         out = ans.output
         if out is not None:
             self.last_output = out
-            self._monitor.step(out, odom.sec + 1e-9 * odom.nanosec, odom.x, odom.y,
-                               self.desired_speed, answerer.controller.path)
+            t = odom.sec + 1e-9 * odom.nanosec
+            self._monitor.step(out, t, odom.x, odom.y, self.desired_speed,
+                               answerer.controller.path)
+            self._protection.step(answerer.controller.protection(), t)
             if self._counts.steps % int(self._values['state_decimation']) == 0:
                 self._publish_state(out, odom.sec, odom.nanosec)
 
@@ -349,7 +380,8 @@ class ControllerNode(ManagedNode):
             segment=out.segment, h1=out.h1, h1_dot=out.h1_dot, speed_error=out.speed_error,
             det_phi=out.det_phi, saturated=out.saturated, finished=out.finished,
             law=config.law.law, tau_r=out.tau_r, tau_l=out.tau_l,
-            desired_speed=self.desired_speed, estimates=controller.law_estimates())
+            desired_speed=self.desired_speed,
+            estimates={**controller.law_estimates(), **controller.protection().values()})
         msg = Float64MultiArray(data=values)
         msg.layout.dim = [MultiArrayDimension(label=controller_state.label(names),
                                               size=len(values), stride=len(values))]
@@ -370,16 +402,17 @@ class ControllerNode(ManagedNode):
 
     def diagnostic_status(self) -> diagnostics.Status:
         """The report on the steps since the last one (:func:`diagnostics.assess`)."""
-        return self._monitor.status(
+        return self._protection.report(self._monitor.status(
             self.last_output, has_path=self._answerer is not None and self._answerer.has_path,
             torque_publishers=self.count_publishers(self._torque_pub.topic_name),
             values={'desired_speed': self.desired_speed, 'steps_total': self.steps,
                     'refused_speeds': self.refused_speeds,
-                    'repeated_stamps': self.repeated_stamps})
+                    'repeated_stamps': self.repeated_stamps}))
 
     def _publish_diagnostics(self) -> None:
         report = self.diagnostic_status()
         self._monitor.window.clear()
+        self._protection.clear()
         assert self._diag_pub is not None
         self._diag_pub.publish(diagnostic_array(self, 'control', report.level, report.message,
                                                 report.values))

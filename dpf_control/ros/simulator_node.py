@@ -235,15 +235,16 @@ class SimulatorNode(ManagedNode):
             self.get_logger().info(message)
 
     def _publish(self, fresh: bool) -> None:
-        """Publish odom, joint states and clock; ``fresh=False`` re-sends the last messages."""
+        """Publish clock, joint states and odom (the controller answers odom, so the joint
+        states of its state are there first); ``fresh=False`` re-sends the last messages."""
         if fresh:
             self._fill_messages()
         if not self.active:   # held: the state goes out at activate
             return
         clock, odom, joints = self._messages
         self._clock_pub.publish(clock)
-        self._odom_pub.publish(odom)
         self._joint_pub.publish(joints)
+        self._odom_pub.publish(odom)
         self._last_publish_wall = time.monotonic()
 
     def _fill_messages(self) -> None:

@@ -644,9 +644,12 @@ class Controller:
         if hold and self._robust and dt > 0.0:
             robust.leak(self.law_state, self._nominal, FLOAT_OPS, min(1.0, dt / law.leak_time),
                         True)
-        self._limit = tr.wheel_limit(trs, self._tk, FLOAT_OPS)
+        tk = self._tk
+        carried = (tk.backoff if trs.slipping else 1.0) * trs.mu * tk.r * tk.n_min
+        self._limit = tk.torque_limit if carried > tk.torque_limit else carried   # wheel_limit
         self._envelope = dt
-        self._plan_scale = min(1.0, tr.plan_factor(trs, self._tk))
+        scale = trs.mu / tk.mu                                                  # plan_factor
+        self._plan_scale = 1.0 if scale > 1.0 else scale
         self._held = hold
         try:
             if self._braking:
@@ -679,9 +682,11 @@ class Controller:
     def _ramp(self, out: ControlOutput, dt: float) -> ControlOutput:
         """The torques of ``out`` rising at most ``traction.torque_rate`` (:func:`tr.ramp`);
         cut, they count as saturated (the law holds next step)."""
-        last_r, last_l = self._last_tau
-        tau_r, tau_l = tr.ramp(self._tk, FLOAT_OPS, out.tau_r, out.tau_l, last_r, last_l, dt,
-                               self._traction.carried)
+        tau_r, tau_l = out.tau_r, out.tau_l
+        if self._tk.rate != math.inf:
+            last_r, last_l = self._last_tau
+            tau_r, tau_l = tr.ramp(self._tk, FLOAT_OPS, tau_r, tau_l, last_r, last_l, dt,
+                                   self._traction.carried)
         self._last_tau = (tau_r, tau_l)
         self._sent = ((tau_r, tau_l), *self._sent[:SENT_KEPT - 1])
         if tau_r == out.tau_r and tau_l == out.tau_l:

@@ -217,8 +217,10 @@ def observe(st: TractionState, k: Any, ops: Any, dt: Any, v: Any, w: Any, wheels
     slipping = speed > ops.where(was, 0.5 * threshold, threshold)
     onset = slipping & (was ^ True)
     inf = math.inf
-    s_r, s_l, s_t = a_r > threshold, a_l > threshold, a_t > threshold
     last = st.last
+    if not ops.array and not slipping and not was:
+        return _grip_step(st, k, dt, v, w, wheels, (sig_r, sig_l, speed))
+    s_r, s_l, s_t = a_r > threshold, a_l > threshold, a_t > threshold
     if last is None or (not ops.array and dt <= 0.0):
         use_r, use_l, use_t = st.use_r, st.use_l, st.use_t
         reading: Any = inf
@@ -278,12 +280,43 @@ def observe(st: TractionState, k: Any, ops: Any, dt: Any, v: Any, w: Any, wheels
     return slipping
 
 
+def _grip_step(st: TractionState, k: Any, dt: float, v: float, w: float, wheels: Wheels,
+               slips: tuple[float, float, float]) -> bool:
+    """:func:`observe` for one robot whose wheels grip now and gripped in the last step (the
+    common step, in plain floats): what the contacts carry, the learned ``mu`` relaxing back
+    up, nothing of a slip episode."""
+    last = st.last
+    if last is not None and dt > 0.0:
+        inv_dt = 1.0 / max(dt, 1e-9)
+        st.use_r = abs(wheels.effort_r - k.i_w * (wheels.rate_r - last.rate_r) * inv_dt) \
+            / (k.r * k.n_r)
+        st.use_l = abs(wheels.effort_l - k.i_w * (wheels.rate_l - last.rate_l) * inv_dt) \
+            / (k.r * k.n_l)
+        st.use_t = k.m * abs(w * v + (wheels.v_lat - last.v_lat) * inv_dt) / k.n_axle
+    st.mu = st.mu + (k.mu - st.mu) * min(1.0, dt / k.recovery)
+    st.carried = max(st.carried, abs(wheels.effort_r), abs(wheels.effort_l))
+    st.slip_for = 0.0
+    sig_r, sig_l, speed = slips
+    st.speed = speed
+    if speed > st.peak:
+        st.peak = speed
+    st.slipping = False
+    st.last = _Last(wheels.rate_r, wheels.rate_l, wheels.v_lat, sig_r, sig_l)
+    return False
+
+
 def effort_short(ops: Any, wheels: Wheels, sent: tuple[tuple[Any, Any], ...], tolerance: Any,
                  fraction: Any) -> Any:
     """The torque applied (joint states) is none of the recent commands ``sent`` (newest
     first: the one of the last step, then those before it, a plant's command delay) within
     ``tolerance + fraction |tau|`` at a wheel: a motor short of its command (its own limit, a
     current limit) or a command not applied."""
+    if not ops.array:   # one robot: the first command it matches ends the search
+        for tau_r, tau_l in sent:
+            if abs(wheels.effort_r - tau_r) <= tolerance + fraction * abs(tau_r) and \
+                    abs(wheels.effort_l - tau_l) <= tolerance + fraction * abs(tau_l):
+                return False
+        return True
     short: Any = True
     for tau_r, tau_l in sent:
         off_r = abs(wheels.effort_r - tau_r) > tolerance + fraction * abs(tau_r)

@@ -36,6 +36,7 @@ from dpf_control.core.law.controller import (
     PreparedPlan,
     plan_key,
 )
+from dpf_control.core.law.traction import Wheels
 from dpf_control.core.modes import PathController, controller_class, reconfigure
 from dpf_control.core.paths.path import GeometricPath
 
@@ -191,10 +192,12 @@ class OdometryAnswerer:
 
     # --- the answer ----------------------------------------------------------------------------
     def answer(self, sec: int, nanosec: int, x: float, y: float, yaw: float, v: float,
-               w: float, desired_speed: float, state: Any) -> Answer:
+               w: float, desired_speed: float, state: Any, wheels: Wheels | None = None
+               ) -> Answer:
         """The answer to the state stamped ``(sec, nanosec)`` with base_link pose
         ``(x, y, yaw)``, speed ``v`` and yaw rate ``w``; ``state`` is everything the message
-        says of it (a copy of the state answered last is recognised by it)."""
+        says of it (a copy of the state answered last is recognised by it); ``wheels``: the
+        joint states of that state, if any (the controller's protections)."""
         ctl = self.controller
         stamp = (sec, nanosec)
         same_stamp = stamp == self._stamp
@@ -226,7 +229,7 @@ class OdometryAnswerer:
             ctl.relocate(x, y, yaw, RESUME_REASON)
             notes = (f'path re-acquired where the robot is: {RESUME_REASON}',)
         relocations = ctl.relocations
-        out = ctl.step(sec + 1e-9 * nanosec, x, y, yaw, v, w, desired_speed)
+        out = ctl.step(sec + 1e-9 * nanosec, x, y, yaw, v, w, desired_speed, wheels=wheels)
         if ctl.relocations != relocations:
             notes += (f'path re-acquired at segment {out.segment} where the robot is: '
                       f'{ctl.relocation_reason}',)

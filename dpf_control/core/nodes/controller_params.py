@@ -85,6 +85,9 @@ SPECS: tuple[ParamSpec, ...] = (
     *field_specs(_CONFIG.traction, 'traction.'),
     _FIELDS['runaway_distance'],
     ParamSpec('frame_id', 'odom', 'the frame paths must be given in'),
+    ParamSpec('wheel_joints', ['right_wheel_joint', 'left_wheel_joint'],
+              'JointState names [right, left] of the wheels (joint_states: slip detection and '
+              'the applied torque, with protect)', read_only=True),
     ParamSpec('state_decimation', 10, 'publish ~/state every N control steps', 1, 1_000_000),
     *VELOCITY_SPECS,
 )
@@ -136,6 +139,16 @@ def config_from_values(values: dict[str, object]) -> ControllerConfig:
         approach_angle=math.radians(float(values['approach_angle_deg'])),  # type: ignore
         velocity=velocity_params_from_values(values),
         **{name: values[name] for name in _FIELDS})  # type: ignore[arg-type]
+
+
+def wheel_joint_names(value: object) -> tuple[str, str]:
+    """``wheel_joints`` checked: two distinct non-empty names ``[right, left]``."""
+    joints = list(value) if isinstance(value, (list, tuple)) else []
+    if len(joints) != 2 or not all(isinstance(j, str) and j for j in joints) or \
+            joints[0] == joints[1]:
+        raise ValueError('parameter wheel_joints must be two distinct non-empty names '
+                         f'[right, left], got {value!r}')
+    return joints[0], joints[1]
 
 
 def changed_config(values: dict[str, object], changes: dict[str, object]
