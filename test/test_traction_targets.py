@@ -107,3 +107,20 @@ def test_from_rest_the_peers_spin_their_wheels_without_traction_control(name: st
     trace = closed_loop.run(LINE, _config(name, protect=False), plant_options=SLIPPERY,
                             desired_speed=2.0, duration=3.0, engine='mujoco')
     assert trace.slip_speed().max() > 5.0
+
+
+@pytest.mark.parametrize('engine', ['native', 'mujoco'])
+@pytest.mark.parametrize('mu', [0.3, 0.5])
+def test_the_floor_is_learned_from_the_first_slip(engine: str, mu: float) -> None:
+    """The wheel PI from rest (told mu 1) finds the grip's end: the learned ``mu`` lies
+    between :data:`~dpf_control.core.law.traction.LEARN` (0.9) of the floor's and the floor's
+    (measured: 0.90 native, 0.96 and 0.99 on MuJoCo, whose loads and sliding force differ a
+    little from the model's static ones)."""
+    from dpf_control.core.law.traction import LEARN
+
+    trace = closed_loop.run(LINE, _config('regulated_pure_pursuit'), desired_speed=2.0,
+                            plant_options=PlantOptions(slip=True, mu=mu, torque_limit=20.0),
+                            duration=3.0, engine=engine)
+    assert trace.protection is not None and any(p.slipping for p in trace.protection)
+    learned = min(p.mu for p in trace.protection)
+    assert 0.97 * LEARN * mu <= learned <= mu

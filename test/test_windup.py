@@ -102,3 +102,37 @@ def test_on_a_gripping_floor_the_protections_change_nothing(law: str, case: int)
     assert guarded.protection is not None and all(g.guarded for g in guarded.protection)
     assert np.hypot(alone.x - guarded.x, alone.y - guarded.y).max() <= 1e-3
     assert np.array_equal(alone.tau, guarded.tau)
+
+
+def test_speed_envelope_stops_the_model_exactly_at_max_speed() -> None:
+    """Going straight at 5.9 m/s with 50 N m on both wheels asked: the common torque is cut
+    so that one period of the model ends at ``max_speed`` (6 m/s) exactly; a steering
+    difference is kept; well below ``max_speed`` the torques pass unchanged."""
+    from dpf_control.core.law.control_step import loop_constants
+    from dpf_control.core.law.envelope import speed_envelope
+    from dpf_control.core.law.ops import FLOAT_OPS
+    from dpf_sim import model
+    from dpf_sim.integrate import Plant
+
+    cfg = ControllerConfig()
+    k = loop_constants(lambda fn: fn(cfg))
+    tau_r, tau_l = speed_envelope(k, FLOAT_OPS, 50.0, 50.0, 5.9, 0.0, 0.01)
+    assert tau_r == tau_l < 50.0
+    x = model.state_from_pose(0.0, 0.0, 0.0, cfg.model, speed=5.9)
+    x = Plant(cfg.model).step(x, (tau_r, tau_l), 0.01)
+    assert model.forward_speed(x[5], x[6], cfg.model) == pytest.approx(6.0, abs=1e-9)
+    steer = speed_envelope(k, FLOAT_OPS, 52.0, 48.0, 5.9, 0.0, 0.01)
+    assert steer[0] - steer[1] == pytest.approx(4.0)
+    assert speed_envelope(k, FLOAT_OPS, 5.0, 3.0, 1.0, 0.5, 0.01) == (5.0, 3.0)
+
+
+def test_runaway_only_after_converging_and_moving_away() -> None:
+    from dpf_control.core.law.envelope import RunawayWatch
+
+    watch = RunawayWatch(1.0)
+    assert not watch.update(2.0, 1.0, 0.01)          # far but never converged
+    for _ in range(101):
+        assert not watch.update(0.01, 0.0, 0.01)     # 1 s within 5 cm: converged
+    assert not watch.update(1.5, -0.5, 0.01)         # off, coming back
+    assert watch.update(1.5, 0.5, 0.01) and watch.runaways == 1
+    assert not watch.update(1.6, 0.5, 0.01)          # counted once; converge anew first
