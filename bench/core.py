@@ -541,11 +541,11 @@ def protection_rows() -> list[Row]:
                                                                   torque_limit=20.0),
                             desired_speed=2.0, duration=20.0, initial_pose=(0.0, 0.3, 0.0),
                             engine='native')
-    st, effort = trace.states, trace.effort
-    assert effort is not None
+    assert trace.effort is not None
+    st, effort = trace.states.tolist(), trace.effort.tolist()   # floats, as a node has them
     samples = list(zip(trace.t.tolist(), trace.x.tolist(), trace.y.tolist(),
                        trace.yaw.tolist(), trace.v.tolist(), trace.w.tolist(), strict=True))
-    wheels = [Wheels(st[k, 5], st[k, 6], effort[k, 0], effort[k, 1], st[k, 9])
+    wheels = [Wheels(st[k][5], st[k][6], effort[k][0], effort[k][1], st[k][9])
               for k in range(len(samples))]
     times: dict[bool, list[float]] = {True: [], False: []}
     for _ in range(3):
