@@ -27,6 +27,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from visualization_msgs.msg import MarkerArray
 
@@ -35,6 +36,7 @@ from dpf_control.bags import topics as tp
 from dpf_control.bags.topics import STREAM_DEPTH
 from dpf_control.core.errors import PathError
 from dpf_control.core.law.controller import ControllerConfig, ControlOutput
+from dpf_control.core.law.traction import Wheels
 from dpf_control.core.modes import PathController, make_controller
 from dpf_control.core.nodes import diagnostics, input_health, speed_policy
 from dpf_control.core.nodes.answerer import (
@@ -49,10 +51,13 @@ from dpf_control.core.nodes.controller_params import (
     NODE_SPECS,
     changed_config,
     config_from_values,
+    wheel_joint_names,
 )
+from dpf_control.core.nodes.joint_states import JointStates
 from dpf_control.core.nodes.odometry_sources import SourceWatch
 from dpf_control.core.nodes.path_intake import PathIntake, PreparedPath
 from dpf_control.core.nodes.preparation import Preparation
+from dpf_control.core.nodes.protection_report import ProtectionWatch
 from dpf_control.core.nodes.throttle import Throttle
 from dpf_control.core.nodes.torque_senders import SenderTally
 from dpf_control.core.nodes.worker import LatestWorker
@@ -149,11 +154,14 @@ class ControllerNode(ManagedNode):
         values = self._parameter_values()
         try:
             config = config_from_values(values)
+            joints = wheel_joint_names(values['wheel_joints'])
         except (TypeError, ValueError) as err:
             return self.configure_failed(f'invalid parameters: {err}')
         self.configure_error = ''
         self._values, self._config = values, config
         self._answerer = OdometryAnswerer(make_controller(config), self._counts)
+        self._joints = JointStates(joints)
+        self._protection = ProtectionWatch()
         self._use_speed(speed_policy.clamp(float(values['desired_speed']), config))
         self._warn(speed_policy.stops_robot(self.desired_speed, config), 'sign')
         tap = self._tap
@@ -174,6 +182,8 @@ class ControllerNode(ManagedNode):
             self._inputs.subscribe(Odometry, tp.ODOM.name,
                                    guarded(self, self._on_odom, self._zero), STREAM_DEPTH,
                                    on_taken=self._odom_sequence, watch_depth=STREAM_DEPTH)
+            self.create_subscription(JointState, tp.JOINT_STATES.name,
+                                     guarded(self, self._on_joints), STREAM_DEPTH, raw=True)
             self.create_timer(PREPARED_POLL, guarded(self, self._take_prepared),
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
             self._setup_diagnostics(tap)
@@ -346,6 +356,25 @@ class ControllerNode(ManagedNode):
                 self._publish_diagnostics()
         return conflict
 
+    def _on_joints(self, msg: bytes) -> None:
+        """A serialized JointState: the wheels of the state whose odometry follows."""
+        try:
+            js = cdr.decode_joint_state(msg)
+        except cdr.CdrError as err:
+            self._error(f'undecodable joint_states ignored: {err}', 'joints undecodable')
+            return
+        self._error(self._joints.take(js.sec, js.nanosec, js.name, js.velocity, js.effort),
+                    'joints refused')
+
+    def _wheels(self, odom: cdr.OdometryFields, msg: bytes) -> Wheels | None:
+        """The joint states of the state ``odom`` describes (None: none of its stamp)."""
+        controller = self.controller
+        if controller is None or not controller.config.protect:
+            return None
+        var_v, var_w = cdr.decode_twist_variances(msg)
+        return self._joints.wheels(odom.sec, odom.nanosec, odom.vy, var_v, var_w,
+                                   controller.config.model.b)
+
     def _on_odom(self, msg: bytes) -> None:
         """A serialized Odometry, answered as :meth:`OdometryAnswerer.answer` decides (zero
         torque while odometry has two sources, :mod:`.odometry_sources`)."""
@@ -369,7 +398,7 @@ class ControllerNode(ManagedNode):
         except ValueError:
             yaw = math.nan   # a zero or non-finite quaternion: refused, zero torque
         ans = answerer.answer(odom.sec, odom.nanosec, odom.x, odom.y, yaw, odom.vx, odom.wz,
-                              self.desired_speed, odom)
+                              self.desired_speed, odom, self._wheels(odom, msg))
         if ans.new_state:
             self._monitor.new_state()
         if ans.repeated_stamp:
@@ -386,8 +415,10 @@ class ControllerNode(ManagedNode):
         out = ans.output
         if out is not None:
             self.last_output = out
-            self._monitor.step(out, odom.sec + 1e-9 * odom.nanosec, odom.x, odom.y,
-                               self.desired_speed, answerer.controller.path, odom.vx)
+            t = odom.sec + 1e-9 * odom.nanosec
+            self._monitor.step(out, t, odom.x, odom.y, self.desired_speed,
+                               answerer.controller.path, odom.vx)
+            self._protection.step(answerer.controller.protection(), t)
             if self._counts.steps % int(self._values['state_decimation']) == 0:
                 self._publish_state(out, odom.sec, odom.nanosec)
 
@@ -413,7 +444,8 @@ class ControllerNode(ManagedNode):
             segment=out.segment, h1=out.h1, h1_dot=out.h1_dot, speed_error=out.speed_error,
             det_phi=out.det_phi, saturated=out.saturated, finished=out.finished,
             law=config.law.law, tau_r=out.tau_r, tau_l=out.tau_l,
-            desired_speed=self.desired_speed, estimates=controller.law_estimates())
+            desired_speed=self.desired_speed,
+            estimates={**controller.law_estimates(), **controller.protection().values()})
         msg = Float64MultiArray(data=values)
         msg.layout.dim = [MultiArrayDimension(label=controller_state.label(names),
                                               size=len(values), stride=len(values))]
@@ -437,13 +469,13 @@ class ControllerNode(ManagedNode):
         publishers = self.count_publishers(self._torque_pub.topic_name)
         sources = self._sources.update(time.monotonic())
         self._input_problems.errors[:] = [self._sources.message()] if sources else []
-        report = self._monitor.status(
+        report = self._protection.report(self._monitor.status(
             self.last_output, has_path=self._answerer is not None and self._answerer.has_path,
             torque_publishers=self._torque_senders(publishers),
             values={'desired_speed': self.desired_speed, 'steps_total': self.steps,
                     'refused_speeds': self.refused_speeds,
                     'repeated_stamps': self.repeated_stamps,
-                    'torque_topic_publishers': publishers})
+                    'torque_topic_publishers': publishers}))
         return diagnostics.Status(*input_health.merge(report.level, report.message,
                                                       report.values, self._input_problems))
 
@@ -484,6 +516,7 @@ class ControllerNode(ManagedNode):
         self._monitor.window.clear()
         self._senders.clear()
         self._input_problems.clear()
+        self._protection.clear()
         assert self._diag_pub is not None
         self._diag_pub.publish(diagnostic_array(self, 'control', report.level, report.message,
                                                 report.values))

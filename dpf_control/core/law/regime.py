@@ -40,6 +40,9 @@ class Regime(IntEnum):
     """The Stanley law steering its front point."""
     MPPI = 11
     """MPPI driving its optimised command."""
+    BRAKE = 12
+    """A runaway from the path it had converged to: braking to rest, the law restarted from
+    the model, the path re-acquired at rest (the motion envelope)."""
 
     @property
     def label(self) -> str:

@@ -21,6 +21,7 @@ from typing import Any
 
 from dpf_control.core.law.controller import MODES, VELOCITY_MODES, ControllerConfig, Gains
 from dpf_control.core.law.robust import LAWS, LawConfig
+from dpf_control.core.law.traction import TractionConfig
 from dpf_control.core.nodes import diagnostics, speed_policy
 from dpf_control.core.param_spec import ParamSpec, check_number, defaults, field_specs, table
 from dpf_control.core.peers.velocity_params import SPECS as VELOCITY_SPECS
@@ -32,6 +33,7 @@ _DEFAULT_ROBOT = RobotParams()
 _CONFIG = ControllerConfig()
 LAW_KEYS = tuple(f.name for f in fields(LawConfig) if f.name != 'law')
 GAIN_KEYS = tuple(f.name for f in fields(Gains))
+TRACTION_KEYS = tuple(f.name for f in fields(TractionConfig))
 ROBOT_KEYS = ('b', 'd', 'a', 'm_c', 'm_w', 'I_c', 'I_w', 'I_m', 'r')
 _FIELDS = {spec.name: spec for spec in field_specs(_CONFIG)}
 """The parameters that are fields of :class:`ControllerConfig` (ranges and descriptions there)."""
@@ -80,7 +82,13 @@ SPECS: tuple[ParamSpec, ...] = (
     _FIELDS['speed_plan_margin'],
     _FIELDS['speed_plan_resolution'],
     _FIELDS['relocate_distance'],
+    _FIELDS['protect'],
+    *field_specs(_CONFIG.traction, 'traction.'),
+    _FIELDS['runaway_distance'],
     ParamSpec('frame_id', 'odom', 'the frame paths must be given in'),
+    ParamSpec('wheel_joints', ['right_wheel_joint', 'left_wheel_joint'],
+              'JointState names [right, left] of the wheels (joint_states: slip detection and '
+              'the applied torque, with protect)', read_only=True),
     ParamSpec('state_decimation', 10, 'publish ~/state every N control steps', 1, 1_000_000),
     *VELOCITY_SPECS,
 )
@@ -123,13 +131,24 @@ def config_from_values(values: dict[str, Any]) -> ControllerConfig:
         check_number(values[name], name, spec.low, spec.high, spec.open_low)
     law = LawConfig(law=str(values['law']),
                     **{k: values[f'law.{k}'] for k in LAW_KEYS})
+    traction = TractionConfig(**{k: values[f'traction.{k}'] for k in TRACTION_KEYS})
     return ControllerConfig(
-        mode=str(values['mode']), gains=gains, model=model, law=law,
+        mode=str(values['mode']), gains=gains, model=model, law=law, traction=traction,
         follow_enter_angle=math.radians(float(values['follow_enter_angle_deg'])),
         follow_exit_angle=math.radians(float(values['follow_exit_angle_deg'])),
         approach_angle=math.radians(float(values['approach_angle_deg'])),
         velocity=velocity_params_from_values(values),
         **{name: values[name] for name in _FIELDS})
+
+
+def wheel_joint_names(value: object) -> tuple[str, str]:
+    """``wheel_joints`` checked: two distinct non-empty names ``[right, left]``."""
+    joints = list(value) if isinstance(value, (list, tuple)) else []
+    if len(joints) != 2 or not all(isinstance(j, str) and j for j in joints) or \
+            joints[0] == joints[1]:
+        raise ValueError('parameter wheel_joints must be two distinct non-empty names '
+                         f'[right, left], got {value!r}')
+    return joints[0], joints[1]
 
 
 def changed_config(values: dict[str, Any], changes: dict[str, Any]

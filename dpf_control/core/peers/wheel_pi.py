@@ -24,16 +24,22 @@ the controller's model (so a model mass error detunes them, as it would a hand-t
 
 Saturation: both torques are scaled together to ``torque_limit`` (as the dynamic controller
 does), and the integrators hold while the output is saturated (conditional integration, the
-usual anti-windup).
+usual anti-windup). Given joint states, the controller adds traction control
+(:mod:`dpf_control.core.law.traction`): the limit of each step is also what the learned floor
+carries (backed off while a wheel slips), the integrators hold while a wheel slips, and a
+torque's magnitude rises at most ``wheel_pi.torque_rate`` (a PI answers a speed step with a
+torque step, which a poor floor does not carry).
 
 The arithmetic of a step is :func:`pi_step`, written once for one robot (floats,
 :data:`~dpf_control.core.law.ops.FLOAT_OPS`: :class:`WheelPI`) and for a batch (arrays of one
 value per robot, :data:`~dpf_control.core.law.ops.ARRAY_OPS`:
-:class:`~dpf_control.core.peers.batch.BatchVelocityController`).
+:class:`~dpf_control.core.peers.batch.BatchVelocityController`); traction control is the one
+robot's (joint states reach the nodes and the engines' loops, not the batch core).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from dpf_control.core.law.ops import FLOAT_OPS
@@ -53,14 +59,16 @@ def pi_gains(model: RobotParams, params: WheelPIParams) -> tuple[float, float]:
 
 
 def pi_step(k: Any, ops: Any, integral: tuple[Value, Value], v_cmd: Value, w_cmd: Value,
-            v: Value, w: Value, dt: Value) -> tuple[Value, Value, Any, tuple[Value, Value]]:
+            v: Value, w: Value, dt: Value, limit: Value | None = None
+            ) -> tuple[Value, Value, Any, tuple[Value, Value]]:
     """``(tau_r, tau_l, saturated, integral)``: one step of both wheel loops.
 
     ``nu* = (v* +- b w*) / r`` and ``nu = (v +- b w) / r``, ``e = nu* - nu``, the trial integral
     ``I + e dt`` and ``tau = K_p e + K_i (I + e dt)``; beyond ``torque_limit`` both torques are
     scaled together and the integrals hold (conditional integration), and non-finite torques
     are zero (saturated, integrals held). ``k``: ``b``, ``r``, ``k_p``, ``k_i`` and
-    ``torque_limit`` (floats, or one per robot).
+    ``torque_limit`` (floats, or one per robot); ``limit``: this step's limit instead of
+    ``torque_limit`` (the traction limit).
     """
     b, r = k.b, k.r
     e_r = (v_cmd + b * w_cmd) / r - (v + b * w) / r
@@ -68,7 +76,7 @@ def pi_step(k: Any, ops: Any, integral: tuple[Value, Value], v_cmd: Value, w_cmd
     trial_r, trial_l = integral[0] + e_r * dt, integral[1] + e_l * dt
     tau_r = k.k_p * e_r + k.k_i * trial_r
     tau_l = k.k_p * e_l + k.k_i * trial_l
-    limit = k.torque_limit
+    limit = k.torque_limit if limit is None else limit
     peak = ops.maximum(abs(tau_r), abs(tau_l))
     ok = ops.isfinite(tau_r) & ops.isfinite(tau_l)
     over = peak > limit
@@ -90,6 +98,8 @@ class WheelPI:
         self.k_p, self.k_i = pi_gains(model, params)
         self.torque_limit = torque_limit
         self.integral = [0.0, 0.0]
+        self.last = (0.0, 0.0)
+        """The last output (the base of ``rise``)."""
 
     def reset(self) -> None:
         """Forget the integrators (a new path)."""
@@ -99,13 +109,27 @@ class WheelPI:
         """``(nu_r, nu_l) = ((v + b w) / r, (v - b w) / r)``."""
         return (v + self.b * w) / self.r, (v - self.b * w) / self.r
 
-    def torques(self, v_cmd: float, w_cmd: float, v: float, w: float,
-                dt: float) -> tuple[float, float, bool]:
+    def torques(self, v_cmd: float, w_cmd: float, v: float, w: float, dt: float,
+                limit: float | None = None, hold: bool = False,
+                rise: float = math.inf) -> tuple[float, float, bool]:
         """``(tau_r, tau_l, saturated)`` for the command ``(v_cmd, w_cmd)`` and measured ``v, w``.
 
-        ``dt`` is the time since the previous call (0 on the first).
+        ``dt`` is the time since the previous call (0 on the first). ``limit``: this step's
+        torque limit (the traction limit, :func:`~dpf_control.core.law.traction.wheel_limit`;
+        ``None``: ``torque_limit``); ``hold``: no integration this step (a wheel slips);
+        ``rise``: most a torque's magnitude may grow over the last output (N m; both scaled
+        together, as saturated where it binds).
         """
         held = (self.integral[0], self.integral[1])
-        tau_r, tau_l, saturated, integral = pi_step(self, FLOAT_OPS, held, v_cmd, w_cmd, v, w, dt)
-        self.integral = list(integral)
+        tau_r, tau_l, saturated, integral = pi_step(self, FLOAT_OPS, held, v_cmd, w_cmd, v, w, dt,
+                                                    limit)
+        if rise < math.inf:
+            caps = [abs(old) + rise for old in self.last]
+            tau = (tau_r, tau_l)
+            scale = min([1.0, *(c / abs(t) for c, t in zip(caps, tau, strict=True) if abs(t) > c)])
+            if scale < 1.0:
+                tau_r, tau_l, saturated = tau_r * scale, tau_l * scale, True
+        if not (saturated or hold):
+            self.integral = list(integral)
+        self.last = (tau_r, tau_l)
         return tau_r, tau_l, saturated
