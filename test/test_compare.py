@@ -305,3 +305,21 @@ def test_the_readme_controller_examples_are_accepted() -> None:
         overrides = yaml.safe_load(' '.join(text.split()))
         (spec,) = load_controllers({'controllers': {name: overrides}})
         case_config(case, spec)
+
+
+def test_the_traction_family_runs_both_engines_off_the_batch_core() -> None:
+    """Slipping wheels and MuJoCo run on the scalar core, given joint states; the engine is a
+    column and the summaries keep the engines apart (``traction@mujoco``)."""
+    from dpf_control.analysis.compare import batchable, family_label
+
+    cases = load_cases(family_files(), ['traction'])
+    assert {c.run.engine for c in cases} == {'native', 'mujoco'}
+    assert all(c.run.plant.slip and c.run.plant.torque_limit == 20.0 for c in cases)
+    (robust,) = load_controllers(only=['robust'])
+    assert not any(batchable(c, robust) for c in cases)
+    picked = [c for c in cases if c.name in ('tight_mu0.4_native', 'tight_mu0.4_mujoco')]
+    rows = run_all(picked, [robust], workers=1)
+    assert {r['engine'] for r in rows} == {'native', 'mujoco'}
+    assert all(r['success'] and r['torque_peak'] <= 20.0 + 1e-9 for r in rows), rows
+    assert {family_label(r) for r in rows} == {'traction', 'traction@mujoco'}
+    assert {k[1] for k in summarize_rows(rows)} == {'all', 'traction', 'traction@mujoco'}

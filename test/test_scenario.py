@@ -64,6 +64,9 @@ def test_mass_factors_scale_the_plant() -> None:
     ({'substeps': 0}, 'substeps'),
     ({'variants': [{'name': 'a'}, {'name': 'a'}]}, 'duplicate name'),
     ({'variants': [{'name': 'a', 'duration': 0}]}, 'variants[0] (a): duration'),
+    ({'engine': 'gazebo'}, 'engine: expected one of native, mujoco'),
+    ({'plant': {'slip': 'yes'}}, 'plant.slip: expected true or false'),
+    ({'plant': {'slip': True, 'mu': 0}}, 'plant.mu: must be >= 0.001'),
 ])
 def test_bad_values_name_the_key(change, needle) -> None:
     with pytest.raises(ScenarioError) as err:
@@ -178,3 +181,15 @@ def test_speeds_along_the_direction_of_travel_are_accepted() -> None:
     assert back.speed_at(1.0) == -1.0
     (stop,) = load_runs({**BASE, 'desired_speed': [[0, 1.0], [2, 0.0]]})
     assert stop.speed_at(3.0) == 0.0
+
+
+def test_slip_floor_and_engine_reach_the_run_and_the_simulator() -> None:
+    from dpf_control.ros.runner import simulator_parameters
+
+    (run,) = load_runs({**BASE, 'engine': 'mujoco', 'plant': {'slip': True, 'mu': 0.3}})
+    assert run.engine == 'mujoco' and run.plant.slip and run.plant.mu == 0.3
+    params = simulator_parameters(run)
+    assert params['engine'] == 'mujoco' and params['plant.slip'] is True
+    assert params['plant.mu'] == 0.3
+    (plain,) = load_runs(BASE)
+    assert plain.engine == 'native' and not plain.plant.slip

@@ -94,8 +94,8 @@ UNITS = {'time_to_5cm': 's', 'time_to_1cm': 's', 'cte_rms_conv': 'cm', 'cte_max_
          'torque_rms': 'N m', 'energy': 'J', 'travel_time': 's'}
 _SCALE = {'cte_rms_conv': 100.0, 'cte_max_conv': 100.0, 'overshoot': 100.0}
 
-COLUMNS = ('family', 'case', 'controller', 'success', 'converged', 'end_reached', *METRICS,
-           'cte_final', 'path_length', 'duration', 'wall_time')
+COLUMNS = ('family', 'case', 'engine', 'controller', 'success', 'converged', 'end_reached',
+           *METRICS, 'cte_final', 'path_length', 'duration', 'wall_time')
 
 
 class CompareError(ValueError):
@@ -194,11 +194,12 @@ def simulate(case: Case, controller: ControllerSpec) -> RunSeries:
     """The closed-loop run of ``controller`` on ``case``, as metric series at its point."""
     run = case.run
     config = case_config(case, controller)
+    engine = run.engine if run.engine != 'native' or run.plant.slip else None
     trace = closed_loop.run(
         run.path, config, plant_params=run.robot, plant_options=run.plant,
         initial_pose=run.initial_pose, initial_speed=run.initial_speed,
         desired_speed=run.speed_at, duration=run.duration, period=run.control_period,
-        substeps=run.substeps, noise=run.noise)
+        substeps=run.substeps, noise=run.noise, engine=engine)
     v_d = np.array([run.speed_at(float(t)) for t in trace.t])
     p = run.robot
     return run_series(trace.t, trace.x, trace.y, trace.yaw, trace.v, trace.w, trace.tau, v_d,
@@ -217,7 +218,8 @@ def row_of(case: Case, controller: ControllerSpec, series: RunSeries,
     travel = float(series.t[np.argmax(at_end)] - series.t[0]) if at_end.any() else math.nan
     converged = math.isfinite(m.time_to_5cm)
     return {
-        'family': case.family, 'case': case.name, 'controller': controller.name,
+        'family': case.family, 'case': case.name, 'engine': case.run.engine,
+        'controller': controller.name,
         'success': bool(converged and m.end_reached), 'converged': converged,
         'end_reached': m.end_reached, 'time_to_5cm': m.time_to_5cm,
         'time_to_1cm': m.time_to_1cm, 'cte_rms_conv': m.cte_rms_converged,
@@ -260,7 +262,8 @@ def batchable(case: Case, controller: ControllerSpec) -> bool:
     position noise cannot make the measured pose jump by ``relocate_distance`` between two
     steps (the scalar controllers then re-acquire the path, the batch core never does)."""
     config = case_config(case, controller)
-    return (config.mode in BATCH_MODES
+    return (config.mode in BATCH_MODES and case.run.engine == 'native'
+            and not case.run.plant.slip
             and case.run.noise.position <= BATCH_NOISE_FRACTION * config.relocate_distance)
 
 
@@ -427,6 +430,15 @@ def run_all(cases: Sequence[Case], controllers: Sequence[ControllerSpec], *,
     return [r for r in rows if r is not None]
 
 
+def family_label(row: Mapping[str, Any]) -> str:
+    """A row's family in the summaries: ``family`` on the package's plant, ``family@engine``
+    on another engine."""
+    engine = row.get('engine')
+    if not isinstance(engine, str) or engine in ('', 'native'):   # rows of older results too
+        return row['family']
+    return f"{row['family']}@{engine}"
+
+
 def summarize_rows(rows: Sequence[Mapping[str, Any]], by_family: bool = True
                    ) -> dict[tuple[str, str], dict[str, float]]:
     """``{(controller, family or 'all'): {'cases', 'success', metric medians...}}``."""
@@ -434,7 +446,7 @@ def summarize_rows(rows: Sequence[Mapping[str, Any]], by_family: bool = True
     for row in rows:
         groups.setdefault((row['controller'], 'all'), []).append(row)
         if by_family:
-            groups.setdefault((row['controller'], row['family']), []).append(row)
+            groups.setdefault((row['controller'], family_label(row)), []).append(row)
     out = {}
     for key, group in groups.items():
         stats: dict[str, float] = {'cases': float(len(group)),
@@ -465,7 +477,7 @@ def read_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     for row in rows:
         typed: dict[str, Any] = {}
         for k, v in row.items():
-            if k in ('family', 'case', 'controller'):
+            if k in ('family', 'case', 'engine', 'controller'):
                 typed[k] = v
             elif v in ('True', 'False'):
                 typed[k] = v == 'True'
@@ -524,7 +536,7 @@ def report_markdown(rows: Sequence[Mapping[str, Any]], controllers: Sequence[Con
                     figures: Mapping[str, str] | None = None, level: int = 1) -> str:
     """The markdown report: overview, best per family, one table per family, figures."""
     names = [c.name for c in controllers]
-    families = list(dict.fromkeys(r['family'] for r in rows))
+    families = list(dict.fromkeys(family_label(r) for r in rows))
     cases = len({(r['family'], r['case']) for r in rows})
     summary = summarize_rows(rows)
     h = '#' * level
@@ -541,7 +553,7 @@ def report_markdown(rows: Sequence[Mapping[str, Any]], controllers: Sequence[Con
              f'{h}# All cases', '', summary_table(summary, names, 'all'), '',
              f'{h}# Best per family', '', best_table(summary, names, families), '']
     for family in families:
-        count = len({r['case'] for r in rows if r['family'] == family})
+        count = len({r['case'] for r in rows if family_label(r) == family})
         lines += [f'{h}# {family} ({count} cases)', '', summary_table(summary, names, family), '']
     for caption, rel in (figures or {}).items():
         lines += [f'{h}# {caption}', '', f'![{caption}]({rel})', '']
@@ -598,7 +610,7 @@ def run_benchmark(cases: Sequence[Case], controllers: Sequence[ControllerSpec], 
         from dpf_control.analysis.compare_plots import plot_families
 
         names = [c.name for c in controllers]
-        families = list(dict.fromkeys(r['family'] for r in rows))
+        families = list(dict.fromkeys(family_label(r) for r in rows))
         plot_families(summarize_rows(rows), names, families, out / 'families.png')
         figures['Success and cross-track RMS per family'] = prefix + 'families.png'
         figures.update(trace_figures(cases, controllers, trace_cases, out, prefix))

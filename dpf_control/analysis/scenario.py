@@ -78,6 +78,7 @@ from dpf_control.core.nodes.sim_params import SIM_SPECS
 from dpf_control.core.param_spec import defaults
 from dpf_control.core.paths.path import GeometricPath
 from dpf_control.core.paths.pathspec import parse_spec_text, parse_spec_yaml
+from dpf_sim.engines import ENGINES
 from dpf_sim.noise import NoiseOptions
 from dpf_sim.params import PlantOptions, RobotParams
 
@@ -86,11 +87,11 @@ SIM_DEFAULTS = defaults(SIM_SPECS)
 
 TOP_KEYS = {'name', 'description', 'figure', 'path', 'desired_speed', 'duration',
             'control_period', 'substeps', 'initial', 'robot', 'plant', 'noise', 'controller',
-            'variants'}
+            'engine', 'variants'}
 INITIAL_KEYS = {'point', 'x', 'y', 'yaw_deg', 'speed'}
 PLANT_KEYS = {'m_c_factor', 'm_w_factor', 'torque_limit', 'wheel_friction', 'coulomb_friction',
               'coulomb_speed', 'command_delay', 'payload_mass', 'payload_x', 'payload_y',
-              'payload_inertia'}
+              'payload_inertia', 'slip', 'mu'}
 NOISE_KEYS = {'position', 'yaw', 'linear', 'angular', 'wheel_position', 'wheel_velocity',
               'seed'}
 
@@ -116,6 +117,7 @@ PLANT_EFFECT_RANGES = {
     'payload_x': (-100.0, 100.0),           # m, from base_link
     'payload_y': (-100.0, 100.0),           # m
     'payload_inertia': (0.0, 1e5),          # kg m^2 about the payload's centre
+    'mu': (1e-3, 100.0),                    # floor friction coefficient (with slip)
 }
 """Ranges of the plant effects (``plant.*``)."""
 MAX_COMMAND_DELAY = 100
@@ -156,6 +158,7 @@ class Run:
     plant: PlantOptions
     noise: NoiseOptions
     controller: dict[str, Any] = field(default_factory=dict)   # dpf_controller overrides
+    engine: str = 'native'                            # the simulator's engine (dpf_sim.engines)
 
     @property
     def title(self) -> str:
@@ -199,6 +202,18 @@ def _integer(value: Any, key: str, low: int, high: int) -> int:
     if not low <= value <= high:
         raise ScenarioError(f'{key}: must be in [{low}, {high}], got {value!r}')
     return value
+
+
+def _flag(value: Any, key: str) -> bool:
+    if not isinstance(value, bool):
+        raise ScenarioError(f'{key}: expected true or false, got {value!r}')
+    return value
+
+
+def _engine(value: Any) -> str:
+    if value not in ENGINES:
+        raise ScenarioError(f'engine: expected one of {", ".join(ENGINES)}, got {value!r}')
+    return str(value)
 
 
 def _text(value: Any, key: str) -> str:
@@ -355,7 +370,7 @@ def resolve(data: Mapping[str, Any], name: str, scenario: str) -> Run:
                                  unit=' N m'),
             wheel_friction=_number(plant.get('wheel_friction', 0.0), 'plant.wheel_friction',
                                    minimum=0.0, maximum=MAX_WHEEL_FRICTION),
-            **_effects(plant),
+            **_effects(plant), slip=_flag(plant.get('slip', False), 'plant.slip'),
             command_delay=_integer(plant.get('command_delay', 0), 'plant.command_delay', 0,
                                    MAX_COMMAND_DELAY))
         noise_map = _mapping(data.get('noise'), 'noise', NOISE_KEYS)
@@ -402,7 +417,8 @@ def resolve(data: Mapping[str, Any], name: str, scenario: str) -> Run:
         path_source=data['path'],
         speed_schedule=_schedule(data['desired_speed'], config),
         duration=duration, control_period=period, substeps=substeps, initial_pose=(x, y, yaw),
-        initial_speed=speed, robot=robot, plant=plant_opts, noise=noise, controller=controller)
+        initial_speed=speed, robot=robot, plant=plant_opts, noise=noise, controller=controller,
+        engine=_engine(data.get('engine', 'native')))
 
 
 def read_scenario_file(path: str | os.PathLike[str]) -> Any:
