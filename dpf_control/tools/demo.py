@@ -5,7 +5,9 @@ Runs every scenario in ``config/scenarios`` (or those named with ``--only``) on 
 its own ROS domain), evaluates each bag with :mod:`dpf_control.tools.evaluate` in the worker
 that ran it, regenerates the paper's figures (1, 4, 5, 6, 7; the paper's scenarios run the
 paper's law) plus the sensor-noise and mixed-path runs and a "real plant" section (the paper's
-law against the robust law on plants with friction, delay, mass error and torque limits), and
+law against the robust law on plants with friction, delay, mass error and torque limits), a
+"slippery floor" section (:mod:`dpf_control.analysis.slippery`: tight arcs on a floor of mu 0.3
+on the package's plant with slip and on MuJoCo; ``--slippery off`` leaves it out), and
 writes ``report.md`` to the output folder, whose path it prints. The report ends with a short
 benchmark (:func:`benchmark_section`: ``dpf_compare`` on the paper's cases and a few families,
 pure core; ``--benchmark none`` leaves it out, as ``--only`` does).
@@ -215,8 +217,11 @@ def real_plant_table(results: Sequence[DemoRun]) -> list[str]:
 
 def write_report(out: FsPath, results: Sequence[DemoRun], wall: float, pool: Any,
                  files: Sequence[FsPath],
-                 benchmark: dict[str, int | None] | None = None) -> FsPath:
-    """``out/report.md``: a metrics table per scenario and the figures (drawn in ``pool``)."""
+                 benchmark: dict[str, int | None] | None = None, slippery: bool = False
+                 ) -> FsPath:
+    """``out/report.md``: a metrics table per scenario and the figures (drawn in ``pool``),
+    with ``slippery`` the "slippery floor" section (:mod:`dpf_control.analysis.slippery`, run
+    in ``pool``)."""
     from dpf_control.analysis.metrics import format_table
     from dpf_control.analysis.scenario import load_runs
 
@@ -250,6 +255,11 @@ def write_report(out: FsPath, results: Sequence[DemoRun], wall: float, pool: Any
     for (fig_id, caption, kind, _), pngs in zip(figures, drawn, strict=True):
         rel = pngs[kind].relative_to(out)
         lines += [f'### {caption}', '', f'![{fig_id}]({rel.as_posix()})', '']
+    if slippery:
+        from dpf_control.analysis import slippery as floor
+
+        runs = floor.run_all(pool.map)
+        lines += floor.section(runs, fig_dir / 'slippery_floor.png', 'figures/slippery_floor.png')
     lines += benchmark_section(out, pool, benchmark)
     report = out / 'report.md'
     report.write_text('\n'.join(lines) + '\n', encoding='utf-8')
@@ -322,12 +332,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--benchmark', choices=('short', 'none'), default=None,
                         help='add the short benchmark of the peers (default: short, none '
                              'with --only)')
+    parser.add_argument('--slippery', choices=('on', 'off'), default=None,
+                        help='add the slippery-floor section (tight arcs on mu 0.3, the '
+                             'package\'s plant with slip and MuJoCo; default: on, off with '
+                             '--only)')
     parser.add_argument('--namespace', type=namespace_arg, default='/', metavar='NS',
                         help="the robot's namespace in every run (default: none, /)")
     add_debug_flag(parser)
     args = parser.parse_args(own)
     check_ros_args(parser, ros_args)
     benchmark = args.benchmark or ('none' if args.only else 'short')
+    slippery = (args.slippery or ('off' if args.only else 'on')) == 'on'
     try:
         files = scenario_files(args.only)
     except ValueError as err:
@@ -342,16 +357,17 @@ def main(argv: list[str] | None = None) -> int:
         with sigterm_interrupts():
             return run_demo(out.resolve(), args.workers, files, ros_args,
                             BENCHMARK_FAMILIES if benchmark == 'short' else None,
-                            namespace=args.namespace)
+                            namespace=args.namespace, slippery=slippery)
 
     return run_tool(PROG, body, debug=args.debug)
 
 
 def run_demo(out: FsPath, workers: int, files: Sequence[FsPath], ros_args: Sequence[str],
-             benchmark: dict[str, int | None] | None = None, *, namespace: str = '/'
-             ) -> int:
-    """Replace ``out`` by the runs of ``files``, their report and figures, and the short
-    benchmark of ``benchmark``'s families (none when ``None``)."""
+             benchmark: dict[str, int | None] | None = None, *, namespace: str = '/',
+             slippery: bool = False) -> int:
+    """Replace ``out`` by the runs of ``files``, their report and figures, the slippery-floor
+    section with ``slippery``, and the short benchmark of ``benchmark``'s families (none when
+    ``None``)."""
     if out.exists():
         import shutil
 
@@ -370,7 +386,7 @@ def run_demo(out: FsPath, workers: int, files: Sequence[FsPath], ros_args: Seque
     with pool:
         results = run_all(out, pool, files, ros_args, namespace)
         runs_wall = time.monotonic() - t0
-        report = write_report(out, results, runs_wall, pool, files, benchmark)
+        report = write_report(out, results, runs_wall, pool, files, benchmark, slippery)
     print(f'runs and their evaluation: {runs_wall:.1f} s; report and figures: '
           f'{time.monotonic() - t0 - runs_wall:.1f} s')
     print(f'report: {report}')
