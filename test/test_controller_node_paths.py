@@ -290,6 +290,7 @@ def test_a_robot_that_does_not_move_is_reported_stuck(ros_context, executor) -> 
     assert f.ctl.diagnostic_status().level < ERROR      # (saturated: a WARN)
     assert f.odom()                              # 5 s without progress
     report = f.ctl.diagnostic_status()
-    assert report.level == ERROR and report.message.startswith('stuck: no progress for 5.0 s')
-    assert f.odom(x=0.1)                         # it moved: no longer stuck
+    assert report.level == ERROR and report.message.startswith('stuck: 0.0 cm travelled where')
+    assert 'short for 5.0 s' in report.message
+    assert f.odom(x=1.5)                 # it moved (twice the 0.5 m asked): no longer stuck
     assert f.ctl.diagnostic_status().level < ERROR
