@@ -128,3 +128,25 @@ def test_an_empty_initialpose_does_not_silence_its_publisher(ros_context, execut
             [s.message for s in listener.statuses]
     finally:
         stop(proc)
+
+
+def test_the_middleware_limit_itself(ros_context, executor) -> None:
+    """The reproduction without the package: a reliable reader gets nothing after a 0-byte
+    message from a writer in another process, a best-effort one gets what follows. (Should a
+    newer Fast DDS deliver both, this test says the watch is no longer needed.)"""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    node = rclpy.create_node('limit_probe', context=ros_context)
+    executor.add_node(node)
+    reliable: list[float] = []
+    best_effort: list[float] = []
+    node.create_subscription(Float64, '/limit_probe', lambda m: reliable.append(m.data), 10)
+    node.create_subscription(Float64, '/limit_probe', lambda m: best_effort.append(m.data),
+                             QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+    proc = start_publisher('/limit_probe', 'std_msgs/msg/Float64', b'',
+                           serialize_message(Float64(data=2.0)))
+    try:
+        assert spin_until(executor, lambda: len(best_effort) >= 2, WAIT), best_effort
+        assert reliable == []    # delivered with the same messages, had it not been held
+    finally:
+        stop(proc)
