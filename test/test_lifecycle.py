@@ -224,7 +224,7 @@ def test_simulator_lifecycle_holds_while_inactive(ros_context, executor) -> None
     assert sim.step_count == 0 and bench.published == []
 
     assert manager.transition('activate') is True    # publishes the state, then steps
-    assert bench.published[:3] == ['/clock', '/odom', '/joint_states']
+    assert bench.published[:3] == ['/clock', '/joint_states', '/odom']
     bench.send_and_wait_handled([1.0, 1.0])
     assert sim.step_count == 1
 
@@ -235,7 +235,7 @@ def test_simulator_lifecycle_holds_while_inactive(ros_context, executor) -> None
     assert sim.step_count == 1 and len(bench.published) == sent
 
     assert manager.transition('activate') is True    # the held state again, then on
-    assert bench.published[sent:sent + 3] == ['/clock', '/odom', '/joint_states']
+    assert bench.published[sent:sent + 3] == ['/clock', '/joint_states', '/odom']
     assert sim.state == held
     bench.send_and_wait_handled([1.0, 1.0])
     assert sim.step_count == 2

@@ -250,7 +250,10 @@ def test_parquet_needs_pyarrow(tmp_path: os.PathLike[str]) -> None:
 
 @pytest.mark.ros
 def test_sweep_agrees_with_single_runs_of_the_ros_loop(tmp_path) -> None:
-    """The batch sweep and the simulator + controller nodes (recorded) give the same runs."""
+    """The batch sweep and the simulator + controller nodes (recorded) give the same runs
+    (the controller node on odometry alone, ``protect: false``, as the batch law runs: with
+    joint states the traction limit of ``traction.mu`` 1, 16.9 N m a wheel, cuts the 150 N m
+    the first case asks)."""
     import math
 
     from conftest import DOMAIN_ID
@@ -270,7 +273,8 @@ def test_sweep_agrees_with_single_runs_of_the_ros_loop(tmp_path) -> None:
     for i, (heading, speed) in enumerate(zip(headings, speeds, strict=True)):
         (run,) = load_runs({
             'name': f'h{i}', 'path': circle, 'desired_speed': 1.414, 'duration': 8.0,
-            'substeps': 2, 'controller': {'stop_at_end': spec.config.stop_at_end},
+            'substeps': 2, 'controller': {'stop_at_end': spec.config.stop_at_end,
+                                          'protect': False},
             'initial': {'point': 'reference', 'x': 30.0, 'y': 15.0, 'yaw_deg': heading,
                         'speed': speed}})
         bag = tmp_path / f'h{i}'
