@@ -670,7 +670,9 @@ class Controller:
                 return ControlOutput(0.0, 0.0, self.segment, math.nan, math.nan, math.nan, 0.0,
                                      Regime.SINGULAR, False, True)
             if self._dob:
-                robust.project(self.law_state, FLOAT_OPS, *self._d_max)
+                ls, (d1_max, d2_max) = self.law_state, self._d_max
+                if not (-d1_max <= ls.d1 <= d1_max and -d2_max <= ls.d2 <= d2_max):
+                    robust.project(ls, FLOAT_OPS, d1_max, d2_max)
             out = self._ramp(out, dt)
             if out.regime is _FOLLOW and self._runaway.update(out.h1, out.h1_dot, dt):
                 self._braking = True

@@ -43,8 +43,17 @@ def speed_envelope(k: Any, ops: Any, tau_r: Any, tau_l: Any, v: Any, w: Any, dt:
     """``(tau_r, tau_l)`` with the common part clipped so that the model's forward
     acceleration keeps ``|v| <= max_speed`` over ``dt`` (module docstring; ``k``: the loop
     constants, ``dt <= 0``: unchanged)."""
-    if not ops.array and dt <= 0.0:
-        return tau_r, tau_l
+    if not ops.array:
+        if dt <= 0.0:
+            return tau_r, tau_l
+        bias = -k.r * k.mcd * w * w
+        total = tau_r + tau_l
+        high = k.sum_per_accel * (k.max_speed - v) / dt + bias
+        low = k.sum_per_accel * (-k.max_speed - v) / dt + bias
+        if low <= total <= high:
+            return tau_r, tau_l
+        bounded, diff = (high if total > high else low), tau_r - tau_l
+        return 0.5 * (bounded + diff), 0.5 * (bounded - diff)
     inv_dt = 1.0 / ops.maximum(dt, 1e-9)
     bias = -k.r * k.mcd * w * w
     high = k.sum_per_accel * (k.max_speed - v) * inv_dt + bias
