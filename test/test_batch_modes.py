@@ -432,7 +432,9 @@ def test_compare_chunks_give_the_scalar_rows_on_every_family() -> None:
     short cases that reach the end (a speed schedule among them), every shipped controller with
     a batch core: the batched chunks give the scalar runs' success and metrics to 1e-9."""
     cases = [Case(c.family, replace(c.run, duration=min(c.run.duration, 6.0)))
-             for c in load_cases(family_files(), limit=1)]
+             for c in load_cases(family_files(), limit=1)
+             if c.run.engine == 'native' and not c.run.plant.slip]   # traction: scalar core
+    assert len(cases) == len(family_files()) - 1
     cases += [Case('tiny', run) for run in load_runs(TINY)]
     controllers = [c for c in load_controllers() if batchable(cases[0], c)]
     assert len(controllers) == 5 and all(batchable(c, k) for c in cases for k in controllers)
