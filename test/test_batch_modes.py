@@ -283,6 +283,13 @@ def test_mppi_has_no_batch_core_and_compare_runs_it_on_the_scalar_core() -> None
         for key, value in ref.items():
             if key != 'wall_time':
                 assert row[key] == value or _close(row[key], value), (row['controller'], key)
+    # ``only``: MPPI on one case (as the demo's short benchmark does), the others on all
+    some = run_all(cases, controllers, workers=1, only={'mppi': ['tiny/b']})
+    assert [(r['case'], r['controller']) for r in some] == [
+        (r['case'], r['controller']) for r in rows
+        if r['controller'] != 'mppi' or r['case'] == 'b']
+    assert [r['energy'] for r in some] == [
+        r['energy'] for r in rows if r['controller'] != 'mppi' or r['case'] == 'b']
 
 
 # --- step by step, invalid input included ------------------------------------------------------

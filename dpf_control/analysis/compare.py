@@ -8,8 +8,8 @@ Controllers are **named configuration overrides** of ``dpf_controller`` (``confi
 
 applied on top of each case's own ``controller`` section (so a new law is one line). Cases are the
 variants of the family files in ``config/benchmark`` (:mod:`dpf_control.analysis.benchmark`). Each
-(case, controller) pair is one closed-loop run. The runs of one controller (one mode, control
-period and number of substeps) are simulated together on the batch core
+(case, controller) pair is one closed-loop run. The runs of one mode, control period and number
+of substeps (the controllers of one mode together) are simulated together on the batch core
 (:func:`~dpf_control.core.loop.batch.run_batch`: every case with its own path, start, speed
 schedule, plant, noise and duration) in chunks of similar durations (:func:`plan_chunks`: at
 most :data:`BATCH_CHUNK` runs and :data:`CHUNK_SAMPLES` samples, cut where
@@ -49,7 +49,7 @@ import itertools
 import math
 import os
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path as FsPath
 from typing import TYPE_CHECKING, Any
@@ -265,10 +265,11 @@ def batchable(case: Case, controller: ControllerSpec) -> bool:
 
 
 def batch_key(case: Case, controller: ControllerSpec) -> tuple[Any, ...]:
-    """What the runs of one batch share: the controller, its mode, the control period and the
-    substeps."""
+    """What the runs of one batch share: the mode, the control period and the substeps (the
+    controllers of one mode, e.g. two laws, share a batch: each robot has its own
+    configuration, and a batch step's fixed cost is paid once for them)."""
     config = case_config(case, controller)
-    return (controller.name, config.mode, case.run.control_period, case.run.substeps)
+    return (config.mode, case.run.control_period, case.run.substeps)
 
 
 def _steps(task: Task) -> int:
@@ -384,8 +385,11 @@ def run_chunk(tasks: Sequence[Task]) -> list[dict[str, Any]]:
 def run_all(cases: Sequence[Case], controllers: Sequence[ControllerSpec], *,
             workers: int = 2, progress: Progress | None = None, pool: Any = None,
             executor: Executor | None = None, store: ChunkStore | None = None,
-            chunk: int = CHUNK, batch_chunk: int = BATCH_CHUNK) -> list[dict[str, Any]]:
-    """Rows of every controller on every case, in (case, controller) order.
+            chunk: int = CHUNK, batch_chunk: int = BATCH_CHUNK,
+            only: Mapping[str, Collection[str]] | None = None) -> list[dict[str, Any]]:
+    """Rows of every controller on every case, in (case, controller) order; ``only``: the
+    controllers (by name) that run on some cases only, each with those cases' ``FAMILY/CASE``
+    keys (their other pairs are left out).
 
     The runs go in chunks (:func:`plan_chunks`: batches of at most ``batch_chunk`` runs on the
     batch core, ``chunk`` runs on the scalar core) to ``executor`` (default: a ``pool`` given,
@@ -398,7 +402,9 @@ def run_all(cases: Sequence[Case], controllers: Sequence[ControllerSpec], *,
     for case in cases:   # configuration errors before any simulation
         for controller in controllers:
             case_config(case, controller)
-    tasks = [(case, ctl) for case in cases for ctl in controllers]
+    only = only or {}
+    tasks = [(case, ctl) for case in cases for ctl in controllers
+             if ctl.name not in only or f'{case.family}/{case.name}' in only[ctl.name]]
     own = executor is None and pool is None
     run_on: Executor = (executor if executor is not None else PoolExecutor(pool)
                         if pool is not None else LocalExecutor(max(1, workers)))
@@ -549,9 +555,12 @@ def report_markdown(rows: Sequence[Mapping[str, Any]], controllers: Sequence[Con
 
 
 def trace_figures(cases: Sequence[Case], controllers: Sequence[ControllerSpec],
-                  wanted: Sequence[str], out: FsPath, prefix: str = '') -> dict[str, str]:
+                  wanted: Sequence[str], out: FsPath, prefix: str = '',
+                  only: Mapping[str, Collection[str]] | None = None) -> dict[str, str]:
     """Traces of every controller on each wanted case (``FAMILY/CASE``; missing ones are
-    skipped), as PNGs in ``out``: ``{caption: prefix + file name}``."""
+    skipped; a controller of ``only`` on its own cases only), as PNGs in ``out``:
+    ``{caption: prefix + file name}``."""
+    only = only or {}
     from dpf_control.analysis.compare_plots import plot_traces
 
     figures = {}
@@ -560,7 +569,8 @@ def trace_figures(cases: Sequence[Case], controllers: Sequence[ControllerSpec],
         case = by_key.get(key)
         if case is None:
             continue
-        runs = [(ctl.name, simulate(case, ctl)) for ctl in controllers]
+        runs = [(ctl.name, simulate(case, ctl)) for ctl in controllers
+                if ctl.name not in only or key in only[ctl.name]]
         name = f'traces_{case.family}_{case.name}.png'
         plot_traces(runs, f'{key}: cross-track error and speed', out / name)
         figures[f'Traces on {key}'] = prefix + name
@@ -572,19 +582,22 @@ def run_benchmark(cases: Sequence[Case], controllers: Sequence[ControllerSpec], 
                   trace_cases: Sequence[str] = (), prefix: str = '',
                   title: str = 'Path-following benchmark', level: int = 1,
                   executor: Executor | None = None, store: ChunkStore | None = None,
+                  only: Mapping[str, Collection[str]] | None = None,
                   ) -> tuple[list[dict[str, Any]], str]:
     """Run every controller on every case, write ``out/results.csv`` and the figures
     (``families.png``, one trace figure per ``trace_cases`` entry), and return the rows and
     the markdown report (figure links are ``prefix`` + file name). ``dpf_compare`` and the
-    demo's short benchmark both run this; ``executor``, ``pool``, ``store`` as for
-    :func:`run_all` (the store is removed once ``results.csv`` is written)."""
+    demo's short benchmark both run this; ``executor``, ``pool``, ``store``, ``only`` as for
+    :func:`run_all` (the store is removed once ``results.csv`` is written; a controller of
+    ``only`` is drawn on the trace cases among its own)."""
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     own = executor is None and pool is None
     run_on: Executor = (executor if executor is not None else PoolExecutor(pool)
                         if pool is not None else LocalExecutor(max(1, workers)))
     try:
-        rows = run_all(cases, controllers, progress=progress, executor=run_on, store=store)
+        rows = run_all(cases, controllers, progress=progress, executor=run_on, store=store,
+                       only=only)
         used = run_on.slots
     finally:
         if own:
@@ -601,7 +614,7 @@ def run_benchmark(cases: Sequence[Case], controllers: Sequence[ControllerSpec], 
         families = list(dict.fromkeys(r['family'] for r in rows))
         plot_families(summarize_rows(rows), names, families, out / 'families.png')
         figures['Success and cross-track RMS per family'] = prefix + 'families.png'
-        figures.update(trace_figures(cases, controllers, trace_cases, out, prefix))
+        figures.update(trace_figures(cases, controllers, trace_cases, out, prefix, only))
     report = report_markdown(rows, controllers, wall=wall, workers=used, title=title,
                              figures=figures, level=level)
     return rows, report

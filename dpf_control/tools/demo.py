@@ -259,6 +259,20 @@ def write_report(out: FsPath, results: Sequence[DemoRun], wall: float, pool: Any
 
 BENCHMARK_FAMILIES = {'paper': None, 'mixed_turns': 3, 'off_path': 4, 'tight_arcs': 3}
 """The short benchmark of the demo: family -> cases (``None``: all)."""
+SCALAR_CASES = 2
+"""A controller without a batch core (MPPI: the scalar core, about 0.16 s of CPU per simulated
+second) runs on this many of the short benchmark's cases only: the shortest, of different
+families (the others run every case on the batch core)."""
+
+
+def scalar_cases(cases: Sequence[Any], count: int = SCALAR_CASES) -> list[str]:
+    """``FAMILY/CASE`` keys of the ``count`` shortest ``cases``, one a family at most."""
+    keys, families = [], set()
+    for case in sorted(cases, key=lambda c: c.run.duration):
+        if case.family not in families and len(keys) < count:
+            families.add(case.family)
+            keys.append(f'{case.family}/{case.name}')
+    return keys
 
 
 def benchmark_section(out: FsPath, pool: Any, families: dict[str, int | None] | None,
@@ -268,18 +282,30 @@ def benchmark_section(out: FsPath, pool: Any, families: dict[str, int | None] | 
     if not families:
         return []
     from dpf_control.analysis.benchmark import family_files
-    from dpf_control.analysis.compare import load_cases, load_controllers, run_benchmark
+    from dpf_control.analysis.compare import (
+        batchable,
+        load_cases,
+        load_controllers,
+        run_benchmark,
+    )
 
     files = family_files()
     cases = [case for family, limit in families.items()
              for case in load_cases(files, [family], limit)]
+    controllers = load_controllers()
     trace_case = next((c for c in cases if c.family == 'off_path'), cases[0])
-    _, text = run_benchmark(cases, load_controllers(), out / 'benchmark', workers=1, pool=pool,
+    short = scalar_cases(cases)
+    only = {c.name: short for c in controllers if not batchable(cases[0], c)}
+    _, text = run_benchmark(cases, controllers, out / 'benchmark', workers=1, pool=pool,
                             trace_cases=[f'{trace_case.family}/{trace_case.name}'],
-                            prefix='benchmark/', level=2,
+                            prefix='benchmark/', level=2, only=only,
                             title='Benchmark (short): the dynamic laws and their velocity-level '
                             'peers')
-    return [text, '', 'The full suite: `dpf_compare` (README, "Baselines and benchmark").', '']
+    lines = [text, '']
+    if only:
+        lines += [f'{", ".join(sorted(only))} (no batch core: the scalar core) on '
+                  f'{", ".join(short)} only.', '']
+    return [*lines, 'The full suite: `dpf_compare` (README, "Baselines and benchmark").', '']
 def replaceable(out: FsPath) -> str | None:
     """Why the existing folder ``out`` must not be replaced, or ``None`` when it may be."""
     target = out.resolve()
