@@ -305,3 +305,25 @@ def test_the_readme_controller_examples_are_accepted() -> None:
         overrides = yaml.safe_load(' '.join(text.split()))
         (spec,) = load_controllers({'controllers': {name: overrides}})
         case_config(case, spec)
+
+
+def test_a_controller_on_fewer_cases_says_so_and_is_not_best_of_its_families() -> None:
+    """A controller run on some of the cases only (``run_all(only=...)``, the demo's MPPI):
+    its line says on how many, and the best-per-family table leaves it out of those families
+    where it did not run every case."""
+    from dpf_control.analysis.compare import (
+        METRICS,
+        best_table,
+        summarize_rows,
+        summary_table,
+    )
+
+    metrics = dict.fromkeys(METRICS, 1.0)
+    rows = [dict(metrics, controller='full', family='f', case=c, success=True) for c in 'ab']
+    rows.append(dict(metrics, controller='part', family='f', case='a', success=True,
+                     energy=0.1))
+    summary = summarize_rows(rows)
+    table = summary_table(summary, ['full', 'part'], 'f')
+    assert '| full | 100 % |' in table and '| part (1 of 2 cases) | 100 % |' in table
+    assert best_table(summary, ['full', 'part'], ['f']).splitlines()[-1] == (
+        '| f | full | full | full | full | full | full | full |')

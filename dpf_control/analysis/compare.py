@@ -490,14 +490,19 @@ def _cell(metric: str, value: float) -> str:
 
 def summary_table(summary: Mapping[tuple[str, str], Mapping[str, float]],
                   controllers: Sequence[str], family: str) -> str:
-    """Markdown table: one line per controller, success and the metric medians."""
+    """Markdown table: one line per controller, success and the metric medians (a controller
+    run on fewer of the cases than the others says on how many)."""
     head = ['controller', 'success'] + [f'{m} ({UNITS[m]})' for m in METRICS]
     lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+    most = max((summary[(c, family)]['cases'] for c in controllers if (c, family) in summary),
+               default=0.0)
     for name in controllers:
         stats = summary.get((name, family))
         if stats is None:
             continue
-        cells = [name, f'{100.0 * stats["success"]:.0f} %']
+        label = (name if stats['cases'] == most
+                 else f'{name} ({stats["cases"]:.0f} of {most:.0f} cases)')
+        cells = [label, f'{100.0 * stats["success"]:.0f} %']
         cells += [_cell(m, stats[m]) for m in METRICS]
         lines.append('| ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
@@ -506,15 +511,20 @@ def summary_table(summary: Mapping[tuple[str, str], Mapping[str, float]],
 def best_table(summary: Mapping[tuple[str, str], Mapping[str, float]],
                controllers: Sequence[str], families: Sequence[str]) -> str:
     """Markdown: per family, the controller with the highest success rate and the best
-    (smallest) median of the headline metrics (ties: all named)."""
+    (smallest) median of the headline metrics (ties: all named), among the controllers run on
+    all of the family's cases."""
     metrics = ('success', 'cte_rms_conv', 'speed_error_rms', 'time_to_5cm', 'travel_time',
                'torque_peak', 'energy')
     lines = ['| family | ' + ' | '.join(metrics) + ' |', '|' + '---|' * (len(metrics) + 1)]
     for family in families:
         cells = [family]
+        most = max((summary[(c, family)]['cases'] for c in controllers
+                    if (c, family) in summary), default=0.0)
+        every = [c for c in controllers
+                 if (c, family) in summary and summary[(c, family)]['cases'] == most]
         for metric in metrics:
-            vals = {c: summary[(c, family)][metric] for c in controllers
-                    if (c, family) in summary and math.isfinite(summary[(c, family)][metric])}
+            vals = {c: summary[(c, family)][metric] for c in every
+                    if math.isfinite(summary[(c, family)][metric])}
             if not vals:
                 cells.append('-')
                 continue
