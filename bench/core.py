@@ -665,7 +665,7 @@ def batch_loop_rows() -> list[Row]:
     run (targets: >= 5e7 at N = 10000 and >= 3x the numpy path at N = 1000, both for a compiled
     step: this is the numpy path)."""
     rows = []
-    for n, steps in ((1000, (40, 120)), (10_000, (10, 30))):
+    for n, steps in ((1000, (20, 220)), (10_000, (5, 65))):   # the set-up: 0.3 ms a robot
         rates = [_loop_rate(n, steps) for _ in range(3)]
         plant, _ = _batch_plant_rate(n, repeats=3)
         rate = statistics.median(rates)
