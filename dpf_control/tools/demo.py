@@ -267,7 +267,8 @@ families (the others run every case on the batch core)."""
 
 def scalar_cases(cases: Sequence[Any], count: int = SCALAR_CASES) -> list[str]:
     """``FAMILY/CASE`` keys of the ``count`` shortest ``cases``, one a family at most."""
-    keys, families = [], set()
+    keys: list[str] = []
+    families: set[str] = set()
     for case in sorted(cases, key=lambda c: c.run.duration):
         if case.family not in families and len(keys) < count:
             families.add(case.family)

@@ -101,7 +101,8 @@ class _PlanTables:
         plans = {(p, c): speed_plan_for(tables.paths[p], distinct[c]) for p, c in pairs}
         if not any(plan is not None and plan.binds for plan in plans.values()):
             return None
-        start, cells, ds, inv_ds = [], [], [], []
+        start: list[int] = []
+        cells, ds, inv_ds = [], [], []
         node_s: list[float] = []
         x: list[float] = []
         u: list[float] = []

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -108,7 +108,7 @@ class PathTables:
         self.offsets = table([o for p in distinct for o in p.offsets])
         """Arc length at the start of each segment on its own path."""
 
-        def per_robot(values: Sequence[float], dtype: type = float) -> Column:
+        def per_robot(values: Sequence[float] | np.ndarray, dtype: type = float) -> Any:
             if index is None:
                 return dtype(values[0])
             return np.asarray(values, dtype=dtype).take(index)
@@ -247,7 +247,7 @@ class PathTables:
             return px, py
         return px, py, np.where(arc, -sigma * sa, tx), np.where(arc, sigma * ca, ty)
 
-    def foot(self, seg: np.ndarray | None, proj: Projection) -> tuple[Array, Array]:
+    def foot(self, seg: np.ndarray | None, proj: Projection) -> tuple[Any, Any]:
         """The foot point of a projection on the segments (rows) ``seg``:
         ``Projection.foot`` of :meth:`Line.project` (``start + s t``) and :meth:`Arc.project`
         (``center + R (c, s)``, the radial direction read back from the tangent)."""
@@ -267,7 +267,7 @@ class PathTables:
         assert fx is not None and fy is not None
         return fx, fy
 
-    def acquire(self, x: Array, y: Array, heading: Array | None = None,
+    def acquire(self, x: Any, y: Any, heading: Array | None = None,
                 direction: Column = 1) -> np.ndarray:
         """:meth:`GeometricPath.acquire` for every robot (rows); ``heading`` None: without one."""
         n = self.size
@@ -284,7 +284,7 @@ class PathTables:
                                               direction=int(dirs[i]))[0])
         return out
 
-    def closest(self, x: Array, y: Array) -> np.ndarray:
+    def closest(self, x: Any, y: Any) -> np.ndarray:
         """:meth:`GeometricPath.closest` for every robot (rows)."""
         n = self.size
         xs, ys = (np.broadcast_to(np.asarray(a, dtype=float), (n,)) for a in (x, y))

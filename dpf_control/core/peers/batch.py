@@ -71,6 +71,7 @@ def _columns(objects: Sequence[Any], index: np.ndarray | None) -> SimpleNamespac
         if all(v == values[0] for v in values):
             out[f.name] = values[0]
         else:
+            assert index is not None              # one configuration: all values the same
             out[f.name] = np.asarray(values).take(index)
     return SimpleNamespace(**out)
 
@@ -117,7 +118,8 @@ class BatchVelocityController:
         self.max_speed = col([c.max_speed for c in distinct])
         stop = [c.stop_at_end for c in distinct]
         self.stop_at_end: bool | np.ndarray = (
-            stop[0] if all(s == stop[0] for s in stop) else np.asarray(stop).take(index))
+            stop[0] if all(s == stop[0] for s in stop) or index is None
+            else np.asarray(stop).take(index))
         self.lead = col([0.0 if rpp else c.model.d + c.L for c in distinct])
         """Distance ahead of base_link of the point the law puts on the path (m)."""
         self.e = self.lead

@@ -105,7 +105,8 @@ class WheelPI:
 
         ``dt`` is the time since the previous call (0 on the first).
         """
-        tau_r, tau_l, saturated, integral = pi_step(self, FLOAT_OPS, tuple(self.integral),
+        tau_r, tau_l, saturated, integral = pi_step(self, FLOAT_OPS,
+                                                    (self.integral[0], self.integral[1]),
                                                     v_cmd, w_cmd, v, w, dt)
         self.integral = list(integral)
         return tau_r, tau_l, saturated
