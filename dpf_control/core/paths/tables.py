@@ -250,7 +250,7 @@ class PathTables:
             return px, py
         return px, py, np.where(arc, -sigma * sa, tx), np.where(arc, sigma * ca, ty)
 
-    def foot(self, seg: np.ndarray | None, proj: Projection) -> tuple[Array, Array]:
+    def foot(self, seg: np.ndarray | None, proj: Projection) -> tuple[Any, Any]:
         """The foot point of a projection on the segments (rows) ``seg``:
         ``Projection.foot`` of :meth:`Line.project` (``start + s t``) and :meth:`Arc.project`
         (``center + R (c, s)``, the radial direction read back from the tangent)."""
@@ -270,7 +270,7 @@ class PathTables:
         assert fx is not None and fy is not None
         return fx, fy
 
-    def acquire(self, x: Array, y: Array, heading: Array | None = None,
+    def acquire(self, x: Any, y: Any, heading: Array | None = None,
                 direction: Column = 1) -> np.ndarray:
         """:meth:`GeometricPath.acquire` for every robot (rows); ``heading`` None: without one."""
         n = self.size
@@ -287,7 +287,7 @@ class PathTables:
                                               direction=int(dirs[i]))[0])
         return out
 
-    def closest(self, x: Array, y: Array) -> np.ndarray:
+    def closest(self, x: Any, y: Any) -> np.ndarray:
         """:meth:`GeometricPath.closest` for every robot (rows)."""
         n = self.size
         xs, ys = (np.broadcast_to(np.asarray(a, dtype=float), (n,)) for a in (x, y))

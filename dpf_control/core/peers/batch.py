@@ -61,7 +61,6 @@ BATCH_VELOCITY_MODES = ('regulated_pure_pursuit', 'stanley')
 Array = np.ndarray
 
 
-
 def _columns(objects: Sequence[Any], index: np.ndarray | None) -> SimpleNamespace:
     """The fields of parameter dataclasses (one per distinct configuration) as columns: a plain
     value where all robots have the same, else one per robot."""
