@@ -23,6 +23,9 @@
     k_heading_d: 4.0
     # end-of-path stop stiffness (1/s^2); (0, 10000]
     k_stop: 1.0
+    # largest acceleration the speed loop asks for, k_v (v_ref - v) bounded (m/s^2; .inf:
+    # none, the paper's); (0, .inf]
+    speed_accel_max: .inf
     # P_l ahead of P_c on the X axis (m); L = -d is singular; L > -d drives forwards, L < -d
     # backwards; [-10, 10]
     L: 0.0

@@ -49,6 +49,7 @@ def loop_constants(get: Callable[[Callable[[Any], float]], Value]) -> SimpleName
         k_p=get(lambda c: c.gains.k_p), k_d=get(lambda c: c.gains.k_d),
         k_v=get(lambda c: c.gains.k_v), k_heading_p=get(lambda c: c.gains.k_heading_p),
         k_heading_d=get(lambda c: c.gains.k_heading_d), k_stop=get(lambda c: c.gains.k_stop),
+        speed_accel_max=get(lambda c: c.gains.speed_accel_max),
         sqrt_k_stop=get(lambda c: math.sqrt(c.gains.k_stop)),
         direction=get(lambda c: c.direction), e=get(lambda c: c.lead),
         half_r=get(lambda c: 0.5 * c.model.r), c=get(lambda c: c.model.c),
@@ -153,12 +154,14 @@ def distance_command(k: Any, h: Value, h_dot: Value, v_ref: Value, ops: Any) -> 
 def speed_command(k: Any, v_ref: Value, v: Value, remaining: Value, stopping: Mask, ops: Any,
                   feedforward: Value = 0.0, capped: Mask = False, ceiling: Value = 0.0
                   ) -> Value:
-    """``v'`` demanded: the first-order speed loop ``k_v (v_ref - v)`` (eq. 33) plus the plan's
+    """``v'`` demanded: the first-order speed loop ``k_v (v_ref - v)`` (eq. 33), bounded to
+    ``+-speed_accel_max`` (:mod:`dpf_control.core.law.gains`), plus the plan's
     ``feedforward``, at most ``ceiling`` (in the direction of travel) where ``capped``, and
     where ``stopping`` (last segment, ``stop_at_end``) at most the critically damped end stop
     ``k_stop s_rem - 2 sqrt(k_stop) v``."""
     sign = k.direction
-    accel = k.k_v * (v_ref - v) + feedforward
+    bound = k.speed_accel_max      # inf (the paper's) leaves the loop as it is, bit for bit
+    accel = ops.maximum(-bound, ops.minimum(bound, k.k_v * (v_ref - v))) + feedforward
     if capped is not False:
         accel = ops.where(capped, sign * ops.minimum(sign * accel, sign * ceiling), accel)
     if stopping is not False:

@@ -114,7 +114,9 @@ GAIN_MAX = 1e4
 
 @dataclass(frozen=True)
 class Gains:
-    """Outer-loop gains (defaults from PAPER_NOTES: poles -0.5 and -2, ``k_v = 1``)."""
+    """Outer-loop gains (defaults from PAPER_NOTES: poles -0.5 and -2, ``k_v = 1``, no bound on
+    the speed loop's demand); ``gains: auto`` derives them from the robot
+    (:mod:`dpf_control.core.law.gains`)."""
 
     k_p: float = spec_field(1.0, 'distance loop stiffness (1/s^2)', 0.0, GAIN_MAX, open_low=True)
     k_d: float = spec_field(2.5, 'distance loop damping (1/s)', 0.0, GAIN_MAX, open_low=True)
@@ -125,6 +127,9 @@ class Gains:
                                     0.0, GAIN_MAX, open_low=True)
     k_stop: float = spec_field(1.0, 'end-of-path stop stiffness (1/s^2)', 0.0, GAIN_MAX,
                                open_low=True)
+    speed_accel_max: float = spec_field(math.inf, 'largest acceleration the speed loop asks '
+                                        'for, k_v (v_ref - v) bounded (m/s^2; .inf: none, the '
+                                        "paper's)", 0.0, math.inf, open_low=True)
 
     def __post_init__(self) -> None:
         check_fields(self, 'gain ')
