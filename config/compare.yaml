@@ -2,9 +2,9 @@
 # (config/controller.yaml), applied on top of each benchmark case's controller section.
 # Adding a law is one line.
 controllers:
-  dynamic: {mode: path_following, law: paper, speed_plan: false}   # the paper's Type IV law
-  robust: {mode: path_following}            # the default: adaptive + observer law, speed plan
-  tracking: {mode: trajectory_tracking, law: paper}   # the paper's Type I trajectory tracking
+  dynamic: {mode: path_following, law: paper, gains: paper, speed_plan: false}  # the paper's Type IV
+  robust: {mode: path_following}   # the default: adaptive + observer law, speed plan, gains: auto
+  tracking: {mode: trajectory_tracking, law: paper, gains: paper}   # the paper's Type I tracking
   rpp: {mode: regulated_pure_pursuit}       # Nav2 Regulated Pure Pursuit + wheel PI
   stanley: {mode: stanley}                  # Stanley steering law + wheel PI
   mppi: {mode: mppi}                        # Nav2 MPPI (2000 x 56 rollouts at 20 Hz) + wheel PI

@@ -26,6 +26,9 @@
     # largest acceleration the speed loop asks for, k_v (v_ref - v) bounded (m/s^2; .inf:
     # none, the paper's); (0, .inf]
     speed_accel_max: .inf
+    # largest k_p |h_1| of the distance loop: beyond it k_p and k_d are scheduled down (the
+    # damping ratio kept) (m/s^2; .inf: none, the paper's); (0, .inf]
+    distance_accel_max: .inf
     # P_l ahead of P_c on the X axis (m); L = -d is singular; L > -d drives forwards, L < -d
     # backwards; [-10, 10]
     L: 0.0
@@ -270,6 +273,30 @@
     mppi.twirling_weight: 10.0
     # TwirlingCritic power; (0, 1000]
     mppi.twirling_power: 1
+    # --- gains from the robot (README "Gains from the robot")
+    # outer-loop gains: 'auto' derives k_p, k_d, k_v, speed_accel_max and distance_accel_max
+    # from the model, torque_limit, the traction limit, max_speed, gains.period and
+    # gains.noise_* (a value set unlike its default wins); 'paper' uses them as given
+    # (defaults: the paper's); one of auto, paper
+    gains: 'auto'
+    # control period the derived gains assume (s): the rate odometry arrives at; (0, 10]
+    gains.period: 0.01
+    # fraction of the wheel torque budget min(torque_limit, mu N r) the nominal responses may
+    # use (the aggressiveness knob); (0, 1]
+    gains.torque_fraction: 0.6
+    # distance offset (m) the distance loop takes within its share of the budget; (0, 100]
+    gains.offset: 0.05
+    # friction coefficient of the floor (the traction limit mu N r of a driving wheel); (0,
+    # 100]
+    gains.traction_mu: 1.0
+    # std dev of the measured x, y (m); [0, 100]
+    gains.noise_position: 0.0
+    # std dev of the measured yaw (rad); [0, 100]
+    gains.noise_yaw: 0.0
+    # std dev of the measured forward speed (m/s); [0, 100]
+    gains.noise_linear: 0.0
+    # std dev of the measured yaw rate (rad/s); [0, 100]
+    gains.noise_angular: 0.0
     # --- diagnostics
     # wall seconds between two /diagnostics reports; 0 disables; [0, 3600]; read-only
     diagnostics_period: 1.0

@@ -231,9 +231,9 @@ def test_new_path_replaces_the_old_one_while_moving(ros_context, executor) -> No
     tau = np.array(probe.torques)
     jump = np.max(np.abs(np.diff(tau[n - 5:m + 200], axis=0)))
     # what the new 0.5 m error requires, from the core law at the cruise state on the old line
-    from dpf_control.core.law.controller import Controller, ControllerConfig
+    from dpf_control.core.law.controller import Controller
 
-    core = Controller(ControllerConfig(stop_at_end=False))
+    core = Controller(ctl.controller.config)      # the node's (gains: auto)
     core.set_path(GeometricPath([Line((0.0, 0.0), (50.0, 0.0))]), 8.0, 0.0, 0.0)
     old = core.step(0.0, 8.0, 0.0, 0.0, 1.0, 0.0, 1.0)
     core.set_path(GeometricPath([Line((0.0, 0.5), (50.0, 0.5))]), 8.0, 0.0, 0.0)
@@ -297,7 +297,7 @@ def test_every_odometry_message_gets_one_stamped_answer(ros_context, executor, c
     assert ctl.steps == 1
     # a source whose stamp never changes (a stuck clock), at 50 Hz, the robot moving sideways
     for i in range(20):
-        odom.pose.pose.position.y = 0.01 * (i + 1)
+        odom.pose.pose.position.y = 0.002 * (i + 1)   # within the linear range of the gains
         odom_pub.publish(odom)
         spin_until(executor, lambda n=i: len(got) >= 4 + n, 0.02)
     assert spin_until(executor, lambda: len(got) >= 23, 5.0)

@@ -176,3 +176,92 @@ def test_bad_input_is_refused(bad: dict) -> None:
         design(**bad)
     with pytest.raises(ValueError):
         SensorNoise(position=-1.0)
+
+
+# --- the controller's parameters --------------------------------------------------------------
+
+def _config(**changes: object) -> ControllerConfig:
+    from dpf_control.core.nodes.controller_params import DEFAULTS, config_from_values
+    values = dict(DEFAULTS)
+    values.update(changes)
+    return config_from_values(values)
+
+
+def test_parameters_default_to_auto_and_paper_keeps_the_papers_gains() -> None:
+    auto = _config()
+    g = design()
+    assert (auto.gains.k_p, auto.gains.k_d, auto.gains.k_v, auto.gains.speed_accel_max) == (
+        g.k_p, g.k_d, g.k_v, g.speed_accel_max)
+    assert auto.gains.k_heading_p == Gains().k_heading_p
+    assert _config(gains='paper').gains == Gains()
+    with pytest.raises(ValueError, match='gains must be one of'):
+        _config(gains='fast')
+
+
+def test_explicit_parameters_win_and_changes_recompute() -> None:
+    from dpf_control.core.nodes.controller_params import DEFAULTS, changed_config
+    mine = _config(k_p=9.0, speed_accel_max=1.0)
+    assert (mine.gains.k_p, mine.gains.speed_accel_max) == (9.0, 1.0)
+    assert mine.gains.k_d == design().k_d
+    # the parameter change path: a lower torque limit gives slower poles
+    values = dict(DEFAULTS)
+    _, before = changed_config(values, {})
+    _, after = changed_config(values, {'torque_limit': 5.0})
+    assert after.gains.k_p < before.gains.k_p
+    assert after.gains.k_p == pytest.approx(design(torque_limit=5.0).k_p)
+    _, slow = changed_config(values, {'gains.period': 0.05})
+    assert slow.gains.k_d == pytest.approx(2.0 * PERIOD_MARGIN / 0.05)
+    _, told = changed_config(values, {'gains.noise_position': 0.05})
+    assert told.gains.k_p < before.gains.k_p
+
+
+def test_a_scenario_tells_auto_its_period_and_noise() -> None:
+    from dpf_control.analysis.compare import Case, ControllerSpec, case_config
+    from dpf_control.analysis.scenario import load_runs
+    base = {'name': 's', 'path': 'line 5', 'desired_speed': 1.0, 'duration': 2.0}
+    (run,) = load_runs({**base, 'control_period': 0.04, 'noise': {'position': 0.05}})
+    assert run.controller == {'gains.period': 0.04, 'gains.noise_position': 0.05}
+    config = case_config(Case('s', run), ControllerSpec('default', {}))
+    assert config.gains.k_d == pytest.approx(
+        design(period=0.04, noise=SensorNoise(position=0.05)).k_d)
+    # its own setting wins; the defaults add nothing
+    (own,) = load_runs({**base, 'control_period': 0.04, 'controller': {'gains.period': 0.02}})
+    assert own.controller == {'gains.period': 0.02}
+    (plain,) = load_runs(base)
+    assert plain.controller == {}
+
+
+def test_schedule_bounds_the_distance_demand_and_keeps_the_damping_ratio() -> None:
+    """Beyond the offset where ``k_p |h_1|`` reaches ``distance_accel_max`` the stiffness is
+    ``distance_accel_max / |h_1|`` and ``k_d`` follows with ``zeta`` kept; within it, and
+    with the paper's ``.inf``, the law is eq. (32) unchanged."""
+    from dpf_control.core.law import control_step
+    from dpf_control.core.law.ops import FLOAT_OPS
+    g = design()
+    gains = Gains(k_p=g.k_p, k_d=g.k_d, k_v=g.k_v, speed_accel_max=g.speed_accel_max,
+                  distance_accel_max=g.distance_accel_max)
+    k = control_step.loop_constants(lambda fn: fn(ControllerConfig(gains=gains)))
+    paper = control_step.loop_constants(lambda fn: fn(ControllerConfig()))
+    for h in (0.5, -2.0, 8.0):
+        w1 = control_step.distance_command(k, h, 0.0, 6.0, FLOAT_OPS)
+        assert w1 == pytest.approx(-math.copysign(g.distance_accel_max, h))
+        k_p = g.distance_accel_max / abs(h)
+        damping = control_step.distance_command(k, h, 0.1, 6.0, FLOAT_OPS) - w1
+        assert damping / -0.1 == pytest.approx(2.0 * math.sqrt(k_p))     # zeta = 1 kept
+    small = 0.02      # within the design offset of 5 cm
+    assert control_step.distance_command(k, small, 0.1, 1.0, FLOAT_OPS) == (
+        -g.k_d * 0.1 - g.k_p * small)
+    assert control_step.distance_command(paper, 3.0, 0.1, 1.0, FLOAT_OPS) == (
+        -2.5 * 0.1 - 1.0 * min(3.0, 2.5 * 1.0 * math.sin(math.radians(45.0))))
+
+
+def test_a_robot_meeting_the_path_near_its_end_reaches_the_end() -> None:
+    """3 m off a line, 1 m before its end, facing it (gains: auto): the schedule keeps the
+    approach within the torque share and the robot reaches the last point and stops there."""
+    config = _config()
+    path = GeometricPath([Line((0.0, 0.0), (10.0, 0.0))])
+    trace = closed_loop.run(path, config, initial_pose=(9.0, -3.0, math.pi / 2),
+                            desired_speed=1.0, duration=30.0)
+    assert trace.finished[-1]
+    assert abs(trace.h1[-1]) < 0.01
+    assert np.max(np.abs(trace.tau)) < config.torque_limit     # never at the limit

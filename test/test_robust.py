@@ -228,9 +228,12 @@ def test_paper_scenarios_run_the_papers_law_and_real_plant_ones_compare_both() -
     for file in sorted((config_dir() / 'scenarios').glob('paper_*.yaml')):
         for run in load_runs(file):
             assert run.controller.get('law') == 'paper', (file.name, run.name)
+            assert run.controller.get('gains') == 'paper', (file.name, run.name)
     for name in REAL_PLANT:
         runs = {r.name: r for r in load_runs(config_dir() / 'scenarios' / f'{name}.yaml')}
         assert runs['paper'].controller['law'] == 'paper'
+        assert runs['paper'].controller['gains'] == 'paper'
+        assert 'gains' not in runs['robust'].controller      # the defaults: auto
         assert runs['robust'].controller['law'] == DEFAULT
         assert runs['paper'].plant == runs['robust'].plant
         assert runs['paper'].robot == runs['robust'].robot

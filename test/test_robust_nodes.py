@@ -168,8 +168,10 @@ def test_law_switch_at_run_time_gives_no_torque_jump(ros_context, executor) -> N
 
     Probe.__init__ = keep  # type: ignore[method-assign]
     try:
-        probe, _, ctl = run_nodes(ros_context, executor, 14.0, REAL_PLANT, {'law': 'paper'},
-                                  events=((10.0, switch),))
+        # the paper's gains: with gains: auto (a speed loop of 10 1/s near the observers'
+        # 12 1/s) the compensation comes in within a few steps
+        probe, _, ctl = run_nodes(ros_context, executor, 14.0, REAL_PLANT,
+                                  {'law': 'paper', 'gains': 'paper'}, events=((10.0, switch),))
     finally:
         Probe.__init__ = orig_probe  # type: ignore[method-assign]
     assert ctl.controller.config.law.law == 'adaptive_dob'

@@ -286,7 +286,8 @@ def test_sweep_agrees_with_single_runs_of_the_ros_loop(tmp_path) -> None:
     for i, (heading, speed) in enumerate(zip(headings, speeds, strict=True)):
         (run,) = load_runs({
             'name': f'h{i}', 'path': circle, 'desired_speed': 1.414, 'duration': 8.0,
-            'substeps': 2, 'controller': {'stop_at_end': spec.config.stop_at_end},
+            'substeps': 2, 'controller': {'stop_at_end': spec.config.stop_at_end,
+                                          'gains': 'paper'},     # the sweep's ControllerConfig
             'initial': {'point': 'reference', 'x': 30.0, 'y': 15.0, 'yaw_deg': heading,
                         'speed': speed}})
         bag = tmp_path / f'h{i}'

@@ -9,7 +9,7 @@ path: "start 0 0 45; line 40"
 desired_speed: 1.414
 duration: 12.0
 initial: {point: reference, x: 0.8, y: 0.2, yaw_deg: 0.0, speed: 0.0}
-controller: {mode: path_following, stop_at_end: false, law: paper}
+controller: {mode: path_following, stop_at_end: false, law: paper, gains: paper}
 variants:
   - {name: pf_a, desired_speed: 0.5}
   - {name: pf_b, desired_speed: 1.0}

@@ -8,7 +8,7 @@ path: "start 20 10 0; arc 10 360"
 desired_speed: 1.414
 duration: 30.0
 initial: {point: reference, x: 30.0, y: 15.0, yaw_deg: 0.0, speed: 5.0}
-controller: {mode: path_following, stop_at_end: false, law: paper}
+controller: {mode: path_following, stop_at_end: false, law: paper, gains: paper}
 variants:
   - {name: h-90, initial: {yaw_deg: -90.0}}
   - {name: h-26.6, initial: {yaw_deg: -26.6}}

@@ -9,7 +9,7 @@ desired_speed: 1.414
 duration: 20.0
 initial: {point: reference, x: 0.8, y: 0.2, yaw_deg: 0.0, speed: 0.0}
 plant: {m_c_factor: 2.0, m_w_factor: 2.0}
-controller: {mode: path_following, stop_at_end: false, law: paper}
+controller: {mode: path_following, stop_at_end: false, law: paper, gains: paper}
 variants:
   - {name: line_x2}
   - {name: line_x0.5, plant: {m_c_factor: 0.5, m_w_factor: 0.5}}

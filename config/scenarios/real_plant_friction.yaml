@@ -13,5 +13,5 @@ initial: {point: base_link, x: -1.0, y: 0.5, yaw_deg: 10.0, speed: 0.0}
 plant: {wheel_friction: 0.3, coulomb_friction: 1.0, command_delay: 1}
 controller: {mode: path_following, stop_at_end: true}
 variants:
-  - {name: paper, controller: {law: paper}}
+  - {name: paper, controller: {law: paper, gains: paper}}
   - {name: robust, controller: {law: adaptive_dob}}

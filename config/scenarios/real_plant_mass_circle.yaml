@@ -9,5 +9,5 @@ initial: {point: reference, x: 30.0, y: 15.0, yaw_deg: 0.0, speed: 5.0}
 plant: {m_c_factor: 2.0, m_w_factor: 2.0}
 controller: {mode: path_following, stop_at_end: false}
 variants:
-  - {name: paper, controller: {law: paper}}
+  - {name: paper, controller: {law: paper, gains: paper}}
   - {name: robust, controller: {law: adaptive_dob}}

@@ -11,5 +11,5 @@ initial: {point: base_link, x: 0.0, y: 0.3, yaw_deg: 0.0, speed: 0.0}
 plant: {m_c_factor: 1.5, m_w_factor: 1.5, torque_limit: 20.0}
 controller: {mode: path_following, stop_at_end: true, torque_limit: 20.0}
 variants:
-  - {name: paper, controller: {law: paper}}
+  - {name: paper, controller: {law: paper, gains: paper}}
   - {name: robust, controller: {law: adaptive_dob}}

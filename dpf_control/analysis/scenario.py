@@ -233,6 +233,17 @@ def fastest_pole(config: ControllerConfig) -> float:
                g.k_v, math.sqrt(g.k_stop))
 
 
+def told_gains(period: float, noise: NoiseOptions, controller: dict[str, Any]
+               ) -> dict[str, Any]:
+    """What a scenario tells ``gains: auto`` (:mod:`dpf_control.core.law.gains`) of its setup:
+    its control period and its measurement noise, where they differ from the parameters'
+    defaults and its ``controller`` section does not set them."""
+    told = {'gains.period': period, 'gains.noise_position': noise.position,
+            'gains.noise_yaw': noise.yaw, 'gains.noise_linear': noise.linear,
+            'gains.noise_angular': noise.angular}
+    return {k: v for k, v in told.items() if k not in controller and v != DEFAULTS[k]}
+
+
 def _control_period(value: Any, config: ControllerConfig) -> float:
     low, high = CONTROL_PERIOD_RANGE
     period = _number(value, 'control_period', positive=True, minimum=low, maximum=high,
@@ -369,6 +380,10 @@ def resolve(data: Mapping[str, Any], name: str, scenario: str) -> Run:
             raise
         raise ScenarioError(str(err)) from err
     controller = _mapping(data.get('controller'), 'controller', set(DEFAULTS))
+    low, high = CONTROL_PERIOD_RANGE
+    period = _number(data.get('control_period', SIM_DEFAULTS['control_period']),
+                     'control_period', positive=True, minimum=low, maximum=high, unit=' s')
+    controller = {**told_gains(period, noise, controller), **controller}
     values = dict(DEFAULTS)
     values.update(controller)
     try:
@@ -388,7 +403,7 @@ def resolve(data: Mapping[str, Any], name: str, scenario: str) -> Run:
         x, y = x - e * math.cos(yaw), y - e * math.sin(yaw)
     speed = _bounded(initial.get('speed', 0.0), 'initial.speed', max_speed,
                      why=' m/s (the controller\'s max_speed)')
-    period = _control_period(data.get('control_period', SIM_DEFAULTS['control_period']), config)
+    period = _control_period(period, config)
     duration = _duration(data['duration'], period)
     substeps = data.get('substeps', SIM_DEFAULTS['substeps'])
     if not isinstance(substeps, int) or isinstance(substeps, bool) or substeps < 1:

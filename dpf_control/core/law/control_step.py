@@ -50,6 +50,7 @@ def loop_constants(get: Callable[[Callable[[Any], float]], Value]) -> SimpleName
         k_v=get(lambda c: c.gains.k_v), k_heading_p=get(lambda c: c.gains.k_heading_p),
         k_heading_d=get(lambda c: c.gains.k_heading_d), k_stop=get(lambda c: c.gains.k_stop),
         speed_accel_max=get(lambda c: c.gains.speed_accel_max),
+        distance_accel_max=get(lambda c: c.gains.distance_accel_max),
         sqrt_k_stop=get(lambda c: math.sqrt(c.gains.k_stop)),
         direction=get(lambda c: c.direction), e=get(lambda c: c.lead),
         half_r=get(lambda c: 0.5 * c.model.r), c=get(lambda c: c.model.c),
@@ -146,9 +147,14 @@ def follow_regime(k: Any, following: Mask, align: Value, kappa: Value, h: Value,
 
 def distance_command(k: Any, h: Value, h_dot: Value, v_ref: Value, ops: Any) -> Value:
     """``w_1 = -k_d h_1' - k_p sat(h_1, h_max)`` (eq. 32) with the approach limit
-    ``h_max = k_d max(|v_ref|, 0.2) sin(approach_angle) / k_p``."""
-    h_max = k.k_d * ops.maximum(abs(v_ref), 0.2) * k.sin_approach / k.k_p
-    return -k.k_d * h_dot - k.k_p * ops.maximum(-h_max, ops.minimum(h_max, h))
+    ``h_max = k_d max(|v_ref|, 0.2) sin(approach_angle) / k_p``; beyond the offset where
+    ``k_p |h_1|`` reaches ``distance_accel_max`` the gains are scheduled down to
+    ``k_p = distance_accel_max / |h_1|``, the damping ratio kept
+    (:mod:`dpf_control.core.law.gains`; none with the paper's ``.inf``)."""
+    k_p = ops.minimum(k.k_p, k.distance_accel_max / ops.maximum(abs(h), 1e-9))
+    k_d = k.k_d * (k_p / k.k_p) ** 0.5
+    h_max = k_d * ops.maximum(abs(v_ref), 0.2) * k.sin_approach / k_p
+    return -k_d * h_dot - k_p * ops.maximum(-h_max, ops.minimum(h_max, h))
 
 
 def speed_command(k: Any, v_ref: Value, v: Value, remaining: Value, stopping: Mask, ops: Any,

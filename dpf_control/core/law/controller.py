@@ -130,6 +130,10 @@ class Gains:
     speed_accel_max: float = spec_field(math.inf, 'largest acceleration the speed loop asks '
                                         'for, k_v (v_ref - v) bounded (m/s^2; .inf: none, the '
                                         "paper's)", 0.0, math.inf, open_low=True)
+    distance_accel_max: float = spec_field(math.inf, 'largest k_p |h_1| of the distance loop: '
+                                           'beyond it k_p and k_d are scheduled down (the '
+                                           'damping ratio kept) (m/s^2; .inf: none, the '
+                                           "paper's)", 0.0, math.inf, open_low=True)
 
     def __post_init__(self) -> None:
         check_fields(self, 'gain ')

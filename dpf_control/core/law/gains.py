@@ -9,7 +9,8 @@ The outer loops of the dynamic law (eqs. 32-33, PAPER_NOTES) are, after the deco
 The paper places the poles at -0.5 and -2 and ``k_v = 1`` to illustrate the law; here they are
 the fastest that the robot can carry out. :func:`design_gains` picks
 
-    k_p = omega^2,   k_d = 2 omega,   k_v,   a_max (``speed_accel_max``)
+    k_p = omega^2,   k_d = 2 omega,   k_v,   a_max (``speed_accel_max``),
+    omega_t^2 h_0 (``distance_accel_max``, the schedule for large offsets)
 
 as follows.
 
@@ -40,6 +41,13 @@ acceleration (the speed loop), so both at once stay within ``torque_fraction * t
   ``(H_11 - H_12) omega^2 h_0 / (2 c e) <= torque_fraction / 2 * tau_b``; with them it is
   found on a time grid (:func:`offset_response_peak`) and ``omega`` by bisection (the peak
   grows with ``omega``).
+* **Large offsets** (the schedule, ``distance_accel_max``). An offset beyond ``h_0`` would ask
+  for ``k_p |h_1|``, more than the share; the loop therefore bounds that demand at
+  ``omega_t^2 h_0`` (``omega_t`` the torque bound on ``omega``): beyond
+  ``|h_1| = omega_t^2 h_0 / k_p`` the stiffness is ``omega_t^2 h_0 / |h_1|`` and ``k_d`` keeps
+  the damping ratio, ``k_d = 2 sqrt(k_p)``: the double pole of the offset at hand
+  (:func:`~dpf_control.core.law.control_step.distance_command`). The approach limit and the
+  ``align`` regime stay as they are.
 * **Speed loop.** A forward acceleration costs ``(H_11 + H_12) v' / r`` per wheel, so
   ``a_max = torque_fraction / 2 * tau_b r / (H_11 + H_12)``: an acceleration from rest (or a
   braking) runs at ``a_max``, set by the torque, and ``k_v`` only sets how the last
@@ -77,6 +85,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from dpf_control.core.param_spec import check_fields, spec_field
 from dpf_sim.contact import contact_loads
 from dpf_sim.model import reduced_inertia
 from dpf_sim.params import RobotParams
@@ -85,7 +94,7 @@ PERIOD_MARGIN = 0.1
 """Largest ``omega T`` (and ``k_v T``): the phase lost to the sampling and one period of delay."""
 NOISE_SHARE = 0.2
 """Fraction of a loop's torque share its noise-driven torque (one standard deviation) may use."""
-AUTO_GAIN_KEYS = ('k_p', 'k_d', 'k_v', 'speed_accel_max')
+AUTO_GAIN_KEYS = ('k_p', 'k_d', 'k_v', 'speed_accel_max', 'distance_accel_max')
 """The fields of :class:`~dpf_control.core.law.controller.Gains` that ``gains: auto`` sets."""
 _GRID = 1200
 _HORIZON = 12.0      # the response is followed for 12 / omega (h_1 is below 1e-4 h_0 by then)
@@ -108,6 +117,43 @@ class SensorNoise:
             object.__setattr__(self, f.name, value)
 
 
+@dataclass(frozen=True)
+class GainSettings:
+    """What ``gains: auto`` designs for, besides the model and the limits the controller has
+    (the node's ``gains.*`` parameters)."""
+
+    period: float = spec_field(0.01, 'control period the derived gains assume (s): the rate '
+                               'odometry arrives at', 0.0, 10.0, open_low=True)
+    torque_fraction: float = spec_field(0.6, 'fraction of the wheel torque budget '
+                                        'min(torque_limit, mu N r) the nominal responses may '
+                                        'use (the aggressiveness knob)', 0.0, 1.0,
+                                        open_low=True)
+    offset: float = spec_field(0.05, 'distance offset (m) the distance loop takes within its '
+                               'share of the budget', 0.0, 100.0, open_low=True)
+    traction_mu: float = spec_field(1.0, 'friction coefficient of the floor (the traction '
+                                    'limit mu N r of a driving wheel)', 0.0, 100.0,
+                                    open_low=True)
+    noise_position: float = spec_field(0.0, 'std dev of the measured x, y (m)', 0.0, 100.0)
+    noise_yaw: float = spec_field(0.0, 'std dev of the measured yaw (rad)', 0.0, 100.0)
+    noise_linear: float = spec_field(0.0, 'std dev of the measured forward speed (m/s)', 0.0,
+                                     100.0)
+    noise_angular: float = spec_field(0.0, 'std dev of the measured yaw rate (rad/s)', 0.0,
+                                      100.0)
+
+    def __post_init__(self) -> None:
+        check_fields(self, 'gains.')
+
+    @property
+    def noise(self) -> SensorNoise:
+        return SensorNoise(self.noise_position, self.noise_yaw, self.noise_linear,
+                           self.noise_angular)
+
+
+GAIN_MODES = ('auto', 'paper')
+"""``gains``: ``auto`` derives ``k_p, k_d, k_v, speed_accel_max`` (:func:`auto_gains`);
+``paper`` uses the gain parameters as given (their defaults are the paper's)."""
+
+
 class DesignedGains(NamedTuple):
     """The gains :func:`design_gains` chose and why."""
 
@@ -116,6 +162,8 @@ class DesignedGains(NamedTuple):
     k_v: float
     speed_accel_max: float
     """``a_max`` (m/s^2)."""
+    distance_accel_max: float
+    """``omega_t^2 h_0`` (m/s^2), ``omega_t`` the torque bound on ``omega``: the schedule."""
     omega: float
     """The distance loop's double pole is ``-omega`` (rad/s)."""
     budget: float
@@ -238,8 +286,8 @@ def design_gains(model: RobotParams, *, lead: float, torque_limit: float, max_sp
     k_v_noise = math.inf if noise.linear == 0.0 else NOISE_SHARE * a_max / noise.linear
     k_v_period = PERIOD_MARGIN / period
     k_v, k_v_limit = (k_v_period, 'period') if k_v_period <= k_v_noise else (k_v_noise, 'noise')
-    return DesignedGains(omega * omega, 2.0 * omega, k_v, a_max, omega, budget, omega_limit,
-                         k_v_limit)
+    return DesignedGains(omega * omega, 2.0 * omega, k_v, a_max, low * low * offset, omega,
+                         budget, omega_limit, k_v_limit)
 
 
 def resolve(given: object, default: object, designed: DesignedGains) -> object:
@@ -249,3 +297,15 @@ def resolve(given: object, default: object, designed: DesignedGains) -> object:
     auto = {k: getattr(designed, k) for k in AUTO_GAIN_KEYS
             if getattr(given, k) == getattr(default, k)}
     return replace(given, **auto)  # type: ignore[type-var]
+
+
+def auto_gains(given: object, default: object, model: RobotParams, lead: float,
+               torque_limit: float, max_speed: float, settings: GainSettings) -> object:
+    """``gains: auto``: the gains ``given`` (a
+    :class:`~dpf_control.core.law.controller.Gains`) with :func:`design_gains`'s in place of
+    those that keep their ``default`` (:func:`resolve`)."""
+    designed = design_gains(model, lead=lead, torque_limit=torque_limit, max_speed=max_speed,
+                            period=settings.period, traction_mu=settings.traction_mu,
+                            offset=settings.offset, torque_fraction=settings.torque_fraction,
+                            noise=settings.noise)
+    return resolve(given, default, designed)

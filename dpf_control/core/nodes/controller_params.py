@@ -20,6 +20,7 @@ from dataclasses import fields
 from typing import Any
 
 from dpf_control.core.law.controller import MODES, VELOCITY_MODES, ControllerConfig, Gains
+from dpf_control.core.law.gains import GAIN_MODES, GainSettings, auto_gains
 from dpf_control.core.law.robust import LAWS, LawConfig
 from dpf_control.core.nodes import diagnostics, speed_policy
 from dpf_control.core.param_spec import ParamSpec, check_number, defaults, field_specs, table
@@ -32,6 +33,7 @@ _DEFAULT_ROBOT = RobotParams()
 _CONFIG = ControllerConfig()
 LAW_KEYS = tuple(f.name for f in fields(LawConfig) if f.name != 'law')
 GAIN_KEYS = tuple(f.name for f in fields(Gains))
+GAIN_SETTING_KEYS = tuple(f.name for f in fields(GainSettings))
 ROBOT_KEYS = ('b', 'd', 'a', 'm_c', 'm_w', 'I_c', 'I_w', 'I_m', 'r')
 _FIELDS = {spec.name: spec for spec in field_specs(_CONFIG)}
 """The parameters that are fields of :class:`ControllerConfig` (ranges and descriptions there)."""
@@ -83,6 +85,13 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('frame_id', 'odom', 'the frame paths must be given in'),
     ParamSpec('state_decimation', 10, 'publish ~/state every N control steps', 1, 1_000_000),
     *VELOCITY_SPECS,
+    ParamSpec('gains', 'auto', "outer-loop gains: 'auto' derives k_p, k_d, k_v, "
+              'speed_accel_max and distance_accel_max from the model, torque_limit, the '
+              'traction limit, max_speed, '
+              "gains.period and gains.noise_* (a value set unlike its default wins); 'paper' "
+              'uses them as given (defaults: the paper\'s)', choices=GAIN_MODES,
+              section='--- gains from the robot (README "Gains from the robot")'),
+    *field_specs(GainSettings(), 'gains.'),
 )
 """Every controller parameter (also a scenario's ``controller`` keys)."""
 
@@ -123,13 +132,22 @@ def config_from_values(values: dict[str, Any]) -> ControllerConfig:
         check_number(values[name], name, spec.low, spec.high, spec.open_low)
     law = LawConfig(law=str(values['law']),
                     **{k: values[f'law.{k}'] for k in LAW_KEYS})
-    return ControllerConfig(
+    config = ControllerConfig(
         mode=str(values['mode']), gains=gains, model=model, law=law,
         follow_enter_angle=math.radians(float(values['follow_enter_angle_deg'])),
         follow_exit_angle=math.radians(float(values['follow_exit_angle_deg'])),
         approach_angle=math.radians(float(values['approach_angle_deg'])),
         velocity=velocity_params_from_values(values),
         **{name: values[name] for name in _FIELDS})
+    settings = GainSettings(**{k: values[f'gains.{k}'] for k in GAIN_SETTING_KEYS})
+    if values['gains'] not in GAIN_MODES:
+        raise ValueError(f"gains must be one of {GAIN_MODES}, got {values['gains']!r}")
+    if values['gains'] == 'auto':
+        # recomputed whenever the values change (a node's parameter change builds anew)
+        auto = auto_gains(gains, _CONFIG.gains, model, config.lead, config.torque_limit,
+                          config.max_speed, settings)
+        config = config.with_values(gains=auto)
+    return config
 
 
 def changed_config(values: dict[str, Any], changes: dict[str, Any]
