@@ -59,6 +59,11 @@ def build_parser() -> argparse.ArgumentParser:
                        help=f'local processes (default: 2; at most {MAX_WORKERS})')
     where.add_argument('--scheduler', type=scheduler_address, metavar='ADDRESS',
                        help='run on the Dask cluster of this scheduler (tcp://HOST:PORT)')
+    parser.add_argument('--tune', type=bounded(int, 1, 1000), default=None, metavar='N',
+                        help='tune each controller with N candidate parameter sets on half of '
+                             'the cases, score on the other half; writes OUT/tuned.yaml')
+    parser.add_argument('--seed', type=bounded(int, 0, 2**32 - 1), default=0,
+                        help='seed of --tune (the split and the candidates)')
     parser.add_argument('--out', default='out/compare', help='output folder')
     parser.add_argument('--resume', action='store_true',
                         help='continue the interrupted comparison in OUT (same arguments)')
@@ -99,6 +104,8 @@ def compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     executor = make_executor(args.scheduler, args.workers)     # ClusterError: exit 1
     where = (f'{executor.slots} worker(s) of {args.scheduler}' if args.scheduler
              else f'{args.workers} worker(s)')
+    if args.tune is not None:
+        return _tune(args, cases, controllers, out, executor)
     progress = ChunkProgress(sys.stderr, show=not args.quiet)
     try:
         if not args.quiet:
@@ -130,6 +137,25 @@ def compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f'{PROG}: {len(rows)} runs in {time.monotonic() - t0:.1f} s; '
               f'report: {out / "report.md"}')
+    return 0
+
+
+def _tune(args: argparse.Namespace, cases: list, controllers: list, out: FsPath,
+          executor: object) -> int:
+    from dpf_control.analysis.compare import run_all
+    from dpf_control.analysis.tune import tune, tuned_yaml
+
+    try:
+        results = tune(cases, controllers, args.tune, args.seed,
+                       lambda c, k: run_all(c, k, executor=executor))  # type: ignore[arg-type]
+    finally:
+        executor.close()  # type: ignore[attr-defined]
+    (out / 'tuned.yaml').write_text(tuned_yaml(results, args.seed, args.tune), encoding='utf-8')
+    if not args.quiet:
+        for t in results:
+            print(f'{PROG}: {t.name}: train {t.train_default:.3g} -> {t.train_best:.3g}, '
+                  f'test {t.test_default:.3g} -> {t.test_best:.3g}: {t.overrides}')
+        print(f'{PROG}: tuned sets: {out / "tuned.yaml"}')
     return 0
 
 
