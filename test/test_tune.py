@@ -97,3 +97,11 @@ def test_tune_runs_on_the_core(tmp_path) -> None:
                  '--quiet']) == 0
     tuned = yaml.safe_load((out / 'tuned.yaml').read_text())['controllers']
     assert set(tuned) == {'stanley'} and tuned['stanley']['mode'] == 'stanley'
+
+
+def test_shipped_tuned_sets_load() -> None:
+    from dpf_control.analysis.compare import case_config, load_controllers
+    specs = load_controllers(config_dir() / 'compare_tuned.yaml')
+    assert {s.name for s in specs} == {'robust', 'rpp', 'stanley'}
+    for spec in specs:
+        case_config(CASES[0], spec)          # every set is a valid configuration
