@@ -197,7 +197,8 @@ def test_one_robot_constants_are_the_batch_columns() -> None:
     for j, cfg in enumerate(configs):
         single = control_step.loop_constants(lambda fn, cfg=cfg: fn(cfg))
         for name, value in vars(single).items():
-            assert float(getattr(batch, name)[j]) == value, name
+            got = getattr(batch, name)     # a flag no robot has is False (the step skips it)
+            assert float(got if got is False else got[j]) == value, name
     assert SimpleNamespace is type(batch)
     with pytest.raises(decoupling.SingularError):
         decoupling.solve2_terms(1.0, 2.0, 2.0, 4.0, 1.0, 1.0)

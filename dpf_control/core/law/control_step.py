@@ -30,6 +30,8 @@ from collections.abc import Callable
 from types import SimpleNamespace
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from dpf_control.core.law import robust
 from dpf_control.core.law.decoupling import computed_torque, signed_distance_rows, solve2_terms
 from dpf_control.core.paths.geometry import wrap_angle
@@ -39,6 +41,13 @@ Value = Any
 """A float (one robot) or a numpy array (one value per robot)."""
 Mask = Any
 """A bool (one robot, or the same for all) or a numpy bool array."""
+
+
+def _flag(value: Mask) -> Mask:
+    """A per-robot flag as ``False`` when no robot has it (the step then skips that part)."""
+    if isinstance(value, np.ndarray):
+        return value if bool(value.any()) else False
+    return bool(value)
 
 
 def loop_constants(get: Callable[[Callable[[Any], float]], Value]) -> SimpleNamespace:
@@ -51,6 +60,8 @@ def loop_constants(get: Callable[[Callable[[Any], float]], Value]) -> SimpleName
         k_heading_d=get(lambda c: c.gains.k_heading_d), k_stop=get(lambda c: c.gains.k_stop),
         speed_accel_max=get(lambda c: c.gains.speed_accel_max),
         distance_accel_max=get(lambda c: c.gains.distance_accel_max),
+        scheduled=_flag(get(lambda c: math.isfinite(c.gains.distance_accel_max))),
+        speed_bounded=_flag(get(lambda c: math.isfinite(c.gains.speed_accel_max))),
         sqrt_k_stop=get(lambda c: math.sqrt(c.gains.k_stop)),
         direction=get(lambda c: c.direction), e=get(lambda c: c.lead),
         half_r=get(lambda c: 0.5 * c.model.r), c=get(lambda c: c.model.c),
@@ -151,8 +162,10 @@ def distance_command(k: Any, h: Value, h_dot: Value, v_ref: Value, ops: Any) -> 
     ``k_p |h_1|`` reaches ``distance_accel_max`` the gains are scheduled down to
     ``k_p = distance_accel_max / |h_1|``, the damping ratio kept
     (:mod:`dpf_control.core.law.gains`; none with the paper's ``.inf``)."""
-    k_p = ops.minimum(k.k_p, k.distance_accel_max / ops.maximum(abs(h), 1e-9))
-    k_d = k.k_d * (k_p / k.k_p) ** 0.5
+    k_p, k_d = k.k_p, k.k_d
+    if k.scheduled is not False:      # (False: the paper's, whose step pays nothing for it)
+        k_p = ops.minimum(k_p, k.distance_accel_max / ops.maximum(abs(h), 1e-9))
+        k_d = k_d * (k_p / k.k_p) ** 0.5
     h_max = k_d * ops.maximum(abs(v_ref), 0.2) * k.sin_approach / k_p
     return -k_d * h_dot - k_p * ops.maximum(-h_max, ops.minimum(h_max, h))
 
@@ -166,8 +179,10 @@ def speed_command(k: Any, v_ref: Value, v: Value, remaining: Value, stopping: Ma
     where ``stopping`` (last segment, ``stop_at_end``) at most the critically damped end stop
     ``k_stop s_rem - 2 sqrt(k_stop) v``."""
     sign = k.direction
-    bound = k.speed_accel_max      # inf (the paper's) leaves the loop as it is, bit for bit
-    accel = ops.maximum(-bound, ops.minimum(bound, k.k_v * (v_ref - v))) + feedforward
+    accel = k.k_v * (v_ref - v)
+    if k.speed_bounded is not False:  # (an infinite bound, the paper's, leaves it as it is)
+        accel = ops.maximum(-k.speed_accel_max, ops.minimum(k.speed_accel_max, accel))
+    accel = accel + feedforward
     if capped is not False:
         accel = ops.where(capped, sign * ops.minimum(sign * accel, sign * ceiling), accel)
     if stopping is not False:
