@@ -30,6 +30,8 @@ from collections.abc import Callable
 from types import SimpleNamespace
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from dpf_control.core.law import robust
 from dpf_control.core.law.decoupling import computed_torque, signed_distance_rows, solve2_terms
 from dpf_control.core.law.envelope import speed_envelope
@@ -42,6 +44,13 @@ Mask = Any
 """A bool (one robot, or the same for all) or a numpy bool array."""
 
 
+def _flag(value: Mask) -> Mask:
+    """A per-robot flag as ``False`` when no robot has it (the step then skips that part)."""
+    if isinstance(value, np.ndarray):
+        return value if bool(value.any()) else False
+    return bool(value)
+
+
 def loop_constants(get: Callable[[Callable[[Any], float]], Value]) -> SimpleNamespace:
     """The gains and model values of :class:`~dpf_control.core.law.controller.ControllerConfig` the
     step uses, computed once: ``get(fn)`` evaluates ``fn(config)`` (a float for one robot, a
@@ -50,6 +59,10 @@ def loop_constants(get: Callable[[Callable[[Any], float]], Value]) -> SimpleName
         k_p=get(lambda c: c.gains.k_p), k_d=get(lambda c: c.gains.k_d),
         k_v=get(lambda c: c.gains.k_v), k_heading_p=get(lambda c: c.gains.k_heading_p),
         k_heading_d=get(lambda c: c.gains.k_heading_d), k_stop=get(lambda c: c.gains.k_stop),
+        speed_accel_max=get(lambda c: c.gains.speed_accel_max),
+        distance_accel_max=get(lambda c: c.gains.distance_accel_max),
+        scheduled=_flag(get(lambda c: math.isfinite(c.gains.distance_accel_max))),
+        speed_bounded=_flag(get(lambda c: math.isfinite(c.gains.speed_accel_max))),
         sqrt_k_stop=get(lambda c: math.sqrt(c.gains.k_stop)),
         direction=get(lambda c: c.direction), e=get(lambda c: c.lead),
         half_r=get(lambda c: 0.5 * c.model.r), c=get(lambda c: c.model.c),
@@ -152,20 +165,31 @@ def follow_regime(k: Any, following: Mask, align: Value, kappa: Value, h: Value,
 
 def distance_command(k: Any, h: Value, h_dot: Value, v_ref: Value, ops: Any) -> Value:
     """``w_1 = -k_d h_1' - k_p sat(h_1, h_max)`` (eq. 32) with the approach limit
-    ``h_max = k_d max(|v_ref|, 0.2) sin(approach_angle) / k_p``."""
-    h_max = k.k_d * ops.maximum(abs(v_ref), 0.2) * k.sin_approach / k.k_p
-    return -k.k_d * h_dot - k.k_p * ops.maximum(-h_max, ops.minimum(h_max, h))
+    ``h_max = k_d max(|v_ref|, 0.2) sin(approach_angle) / k_p``; beyond the offset where
+    ``k_p |h_1|`` reaches ``distance_accel_max`` the gains are scheduled down to
+    ``k_p = distance_accel_max / |h_1|``, the damping ratio kept
+    (:mod:`dpf_control.core.law.gains`; none with the paper's ``.inf``)."""
+    k_p, k_d = k.k_p, k.k_d
+    if k.scheduled is not False:      # (False: the paper's, whose step pays nothing for it)
+        k_p = ops.minimum(k_p, k.distance_accel_max / ops.maximum(abs(h), 1e-9))
+        k_d = k_d * (k_p / k.k_p) ** 0.5
+    h_max = k_d * ops.maximum(abs(v_ref), 0.2) * k.sin_approach / k_p
+    return -k_d * h_dot - k_p * ops.maximum(-h_max, ops.minimum(h_max, h))
 
 
 def speed_command(k: Any, v_ref: Value, v: Value, remaining: Value, stopping: Mask, ops: Any,
                   feedforward: Value = 0.0, capped: Mask = False, ceiling: Value = 0.0
                   ) -> Value:
-    """``v'`` demanded: the first-order speed loop ``k_v (v_ref - v)`` (eq. 33) plus the plan's
+    """``v'`` demanded: the first-order speed loop ``k_v (v_ref - v)`` (eq. 33), bounded to
+    ``+-speed_accel_max`` (:mod:`dpf_control.core.law.gains`), plus the plan's
     ``feedforward``, at most ``ceiling`` (in the direction of travel) where ``capped``, and
     where ``stopping`` (last segment, ``stop_at_end``) at most the critically damped end stop
     ``k_stop s_rem - 2 sqrt(k_stop) v``."""
     sign = k.direction
-    accel = k.k_v * (v_ref - v) + feedforward
+    accel = k.k_v * (v_ref - v)
+    if k.speed_bounded is not False:  # (an infinite bound, the paper's, leaves it as it is)
+        accel = ops.maximum(-k.speed_accel_max, ops.minimum(k.speed_accel_max, accel))
+    accel = accel + feedforward
     if capped is not False:
         accel = ops.where(capped, sign * ops.minimum(sign * accel, sign * ceiling), accel)
     if stopping is not False:
