@@ -23,6 +23,7 @@ import argparse
 import sys
 import time
 from pathlib import Path as FsPath
+from typing import Any
 
 from dpf_control.tools.cli import (
     ChunkProgress,
@@ -140,16 +141,16 @@ def compare(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     return 0
 
 
-def _tune(args: argparse.Namespace, cases: list, controllers: list, out: FsPath,
-          executor: object) -> int:
+def _tune(args: argparse.Namespace, cases: list[Any], controllers: list[Any], out: FsPath,
+          executor: Any) -> int:
     from dpf_control.analysis.compare import run_all
     from dpf_control.analysis.tune import tune, tuned_yaml
 
     try:
         results = tune(cases, controllers, args.tune, args.seed,
-                       lambda c, k: run_all(c, k, executor=executor))  # type: ignore[arg-type]
+                       lambda c, k: run_all(c, k, executor=executor))
     finally:
-        executor.close()  # type: ignore[attr-defined]
+        executor.close()
     (out / 'tuned.yaml').write_text(tuned_yaml(results, args.seed, args.tune), encoding='utf-8')
     if not args.quiet:
         for t in results:

@@ -81,7 +81,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -290,17 +290,17 @@ def design_gains(model: RobotParams, *, lead: float, torque_limit: float, max_sp
                          budget, omega_limit, k_v_limit)
 
 
-def resolve(given: object, default: object, designed: DesignedGains) -> object:
+def resolve(given: Any, default: Any, designed: DesignedGains) -> Any:
     """``given`` (a :class:`~dpf_control.core.law.controller.Gains`) with the designed gains in
     place of each of :data:`AUTO_GAIN_KEYS` that still has its ``default`` value: an explicit
     value (one that differs from the table's default) wins over the design."""
     auto = {k: getattr(designed, k) for k in AUTO_GAIN_KEYS
             if getattr(given, k) == getattr(default, k)}
-    return replace(given, **auto)  # type: ignore[type-var]
+    return replace(given, **auto)
 
 
-def auto_gains(given: object, default: object, model: RobotParams, lead: float,
-               torque_limit: float, max_speed: float, settings: GainSettings) -> object:
+def auto_gains(given: Any, default: Any, model: RobotParams, lead: float,
+               torque_limit: float, max_speed: float, settings: GainSettings) -> Any:
     """``gains: auto``: the gains ``given`` (a
     :class:`~dpf_control.core.law.controller.Gains`) with :func:`design_gains`'s in place of
     those that keep their ``default`` (:func:`resolve`)."""
