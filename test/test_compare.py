@@ -345,3 +345,13 @@ def test_a_controller_on_fewer_cases_says_so_and_is_not_best_of_its_families() -
     assert '| full | 100 % |' in table and '| part (1 of 2 cases) | 100 % |' in table
     assert best_table(summary, ['full', 'part'], ['f']).splitlines()[-1] == (
         '| f | full | full | full | full | full | full | full |')
+
+
+def test_the_paper_circle_cases_start_where_the_paper_does() -> None:
+    """Every circle case of the ``paper`` family starts at (30, 15) (a variant's ``initial``
+    replaces its base's whole: one giving only a heading started at the line's (0.8, 0.2))."""
+    circles = [c for c in load_cases(family_files(), ['paper']) if c.name.startswith('circle')]
+    assert len(circles) == 8
+    for case in circles:
+        x, y, _ = case.run.initial_pose
+        assert math.hypot(x - 30.0, y - 15.0) < 1.0, (case.name, x, y)
