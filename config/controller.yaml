@@ -328,9 +328,6 @@
     gains.torque_fraction: 0.6
     # distance offset (m) the distance loop takes within its share of the budget; (0, 100]
     gains.offset: 0.05
-    # friction coefficient of the floor (the traction limit mu N r of a driving wheel); (0,
-    # 100]
-    gains.traction_mu: 1.0
     # std dev of the measured x, y (m); [0, 100]
     gains.noise_position: 0.0
     # std dev of the measured yaw (rad); [0, 100]

@@ -130,9 +130,6 @@ class GainSettings:
                                         open_low=True)
     offset: float = spec_field(0.05, 'distance offset (m) the distance loop takes within its '
                                'share of the budget', 0.0, 100.0, open_low=True)
-    traction_mu: float = spec_field(1.0, 'friction coefficient of the floor (the traction '
-                                    'limit mu N r of a driving wheel)', 0.0, 100.0,
-                                    open_low=True)
     noise_position: float = spec_field(0.0, 'std dev of the measured x, y (m)', 0.0, 100.0)
     noise_yaw: float = spec_field(0.0, 'std dev of the measured yaw (rad)', 0.0, 100.0)
     noise_linear: float = spec_field(0.0, 'std dev of the measured forward speed (m/s)', 0.0,
@@ -300,12 +297,14 @@ def resolve(given: Any, default: Any, designed: DesignedGains) -> Any:
 
 
 def auto_gains(given: Any, default: Any, model: RobotParams, lead: float,
-               torque_limit: float, max_speed: float, settings: GainSettings) -> Any:
+               torque_limit: float, max_speed: float, settings: GainSettings,
+               traction_mu: float = 1.0) -> Any:
     """``gains: auto``: the gains ``given`` (a
     :class:`~dpf_control.core.law.controller.Gains`) with :func:`design_gains`'s in place of
-    those that keep their ``default`` (:func:`resolve`)."""
+    those that keep their ``default`` (:func:`resolve`); ``traction_mu`` the floor the robot
+    is expected on (the controller's ``traction.mu``)."""
     designed = design_gains(model, lead=lead, torque_limit=torque_limit, max_speed=max_speed,
-                            period=settings.period, traction_mu=settings.traction_mu,
+                            period=settings.period, traction_mu=traction_mu,
                             offset=settings.offset, torque_fraction=settings.torque_fraction,
                             noise=settings.noise)
     return resolve(given, default, designed)

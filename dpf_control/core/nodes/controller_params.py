@@ -154,7 +154,7 @@ def config_from_values(values: dict[str, Any]) -> ControllerConfig:
     if values['gains'] == 'auto':
         # recomputed whenever the values change (a node's parameter change builds anew)
         auto = auto_gains(gains, _CONFIG.gains, model, config.lead, config.torque_limit,
-                          config.max_speed, settings)
+                          config.max_speed, settings, traction_mu=config.traction.mu)
         config = config.with_values(gains=auto)
     return config
 
