@@ -260,7 +260,7 @@ class PathTables:
             sigma, radius = p(self.sigma, seg), p(self.radius, seg)
             ax = p(self.cx, seg) + radius * (sigma * proj.ty)
             ay = p(self.cy, seg) + radius * (-sigma * proj.tx)
-            if fx is None:
+            if fx is None or fy is None:          # set together
                 return ax, ay
             pick = self.is_arc[0] if seg is None else self.is_arc.take(seg)
             fx, fy = np.where(pick, ax, fx), np.where(pick, ay, fy)
