@@ -213,9 +213,9 @@ def test_every_law_whole_runs_each_robot_on_its_own_path(mode: str) -> None:
     assert len(paths) == n
     traces = assert_same_runs(paths, configs, poses, speeds, 12.0, plant_params=plants,
                               plant_options=options, noise=noise)
-    taus = [t.tau[-1] for t in traces[:len(laws)]]        # the laws really differ
-    assert min(float(np.max(np.abs(a - b))) for i, a in enumerate(taus)
-               for b in taus[i + 1:]) > 1e-4
+    taus = [t.tau for t in traces[:len(laws)]]   # the laws really differ (over the run: with
+    assert min(float(np.max(np.abs(a - b))) for i, a in enumerate(taus)   # fast gains two of
+               for b in taus[i + 1:]) > 1e-4                               # them end alike)
 
 
 def test_wheel_pi_step_on_arrays_is_its_step_on_floats() -> None:
