@@ -163,3 +163,22 @@ def test_ros_args_reach_the_node(ros_context, executor) -> None:
     assert proc.returncode == 0, err
     assert got == [0.75]      # the relative topic is /r1/desired_speed for the node in /r1
 
+
+
+@pytest.mark.ros
+def test_sigterm_at_any_moment_of_dpf_speed_exits_0_quietly() -> None:
+    """SIGTERM while dpf_speed starts ROS, creates its node, waits or sends: exit 0, nothing on
+    stderr (rclpy's own handler shut the context down under the executor: 'Failed to create
+    publisher: rcl node's context is invalid', exit 1, about one run in five)."""
+    import signal
+    import time
+
+    for delay in (0.0, 0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8):
+        proc = run_tool('dpf_control.tools.speed', '0.5', '--timeout', '0',
+                        '--topic', '/sigterm_probe')
+        assert proc.stdout is not None
+        proc.stdout.readline()                 # its first line: rclpy starts next
+        time.sleep(delay)
+        proc.send_signal(signal.SIGTERM)
+        err = finish(proc)
+        assert proc.returncode == 0 and err == '', (delay, proc.returncode, err)

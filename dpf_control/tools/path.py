@@ -168,8 +168,7 @@ def publish(parser: argparse.ArgumentParser, args: argparse.Namespace,
           f'{len(msg.poses)} poses ({form}), frame {args.frame}')
     for i, seg in enumerate(path.segments):
         print(f'  {i}: {seg}')
-    # Ctrl-C and SIGTERM: rclpy's own handlers (installed by rclpy.init) shut the node down;
-    # a KeyboardInterrupt raised from a Python handler could land inside an executor callback
+    # Ctrl-C and SIGTERM end the spinning between callbacks, then exit 0 (publish_once)
     return publish_once('dpf_path', PathMsg, args.topic, msg, qos_profile(PATH),
                         once=args.once, timeout=args.timeout, args=ros_args, what='the path')
 

@@ -11,7 +11,7 @@ import math
 import time
 from typing import Any
 
-from dpf_control.ros.rosutil import SPIN_STEP, make_executor, spin_until
+from dpf_control.ros.rosutil import SPIN_STEP, StopSignals, make_executor, spin_until
 from dpf_control.tools.cli import ToolError
 
 MAX_TIMEOUT = 3600.0
@@ -69,37 +69,46 @@ def publish_once(
     returns 0 after a subscriber matched and had ``0.5 s`` to receive the message, and raises
     :class:`ToolError` after the timeout without one (a latched message is then lost with us).
     Without ``once`` it stays up until Ctrl-C (or SIGTERM) so a latched (transient-local)
-    message stays available to late subscribers, and returns 0.
+    message stays available to late subscribers, and returns 0. Ctrl-C or SIGTERM end the
+    spinning after the callback in progress (:class:`~dpf_control.ros.rosutil.StopSignals`:
+    rclpy's own handler would shut the context down under the executor) and return 0.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=list(args or []))
     node = None
-    try:
-        node = rclpy.create_node(node_name)
-        executor = make_executor()
-        executor.add_node(node)
-        pub = node.create_publisher(msg_type, topic, qos)
-        matched = spin_until(executor, lambda: pub.get_subscription_count() > 0, timeout)
-        pub.publish(msg)
-        deadline = time.monotonic() + 0.5
-        while time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=SPIN_STEP)
-        if once:
+    with StopSignals() as stop:      # from before rclpy.init: a signal there is a stop too
+        rclpy.init(args=list(args or []), signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            if stop.requested:
+                return 0
+            node = rclpy.create_node(node_name)
+            executor = make_executor()
+            executor.add_node(node)
+            pub = node.create_publisher(msg_type, topic, qos)
+            matched = spin_until(executor, lambda: stop.requested
+                                 or pub.get_subscription_count() > 0, timeout)
+            if stop.requested:
+                return 0
+            pub.publish(msg)
+            deadline = time.monotonic() + 0.5
+            while time.monotonic() < deadline and not stop.requested:
+                executor.spin_once(timeout_sec=SPIN_STEP)
+            if once:
+                if not matched:
+                    raise ToolError(f'no subscriber on {pub.topic_name} within {timeout:g} s; '
+                                    f'{what} was sent but nobody received it')
+                return 0
             if not matched:
-                raise ToolError(f'no subscriber on {pub.topic_name} within {timeout:g} s; '
-                                f'{what} was sent but nobody received it')
+                print(f'no subscriber on {pub.topic_name} within {timeout:g} s; sent anyway')
+            print('staying up to keep it available (Ctrl-C to stop)', flush=True)
+            while not stop.requested and rclpy.ok():
+                executor.spin_once(timeout_sec=SPIN_STEP)
             return 0
-        if not matched:
-            print(f'no subscriber on {pub.topic_name} within {timeout:g} s; sent anyway')
-        print('staying up to keep it available (Ctrl-C to stop)')
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=SPIN_STEP)
-        return 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            return 0
+        finally:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
