@@ -164,13 +164,13 @@ def publish(parser: argparse.ArgumentParser, args: argparse.Namespace,
 
     msg = to_message(path, args.frame, args.dense)
     form = f'dense, every {args.dense:g} m' if args.dense else 'sparse'
-    print(f'{args.topic}: {len(path.segments)} segments, {path.length:.3f} m, '
-          f'{len(msg.poses)} poses ({form}), frame {args.frame}')
-    for i, seg in enumerate(path.segments):
-        print(f'  {i}: {seg}')
+    banner = '\n'.join([f'{args.topic}: {len(path.segments)} segments, {path.length:.3f} m, '
+                        f'{len(msg.poses)} poses ({form}), frame {args.frame}',
+                        *(f'  {i}: {seg}' for i, seg in enumerate(path.segments))])
     # Ctrl-C and SIGTERM end the spinning between callbacks, then exit 0 (publish_once)
     return publish_once('dpf_path', PathMsg, args.topic, msg, qos_profile(PATH),
-                        once=args.once, timeout=args.timeout, args=ros_args, what='the path')
+                        once=args.once, timeout=args.timeout, args=ros_args, what='the path',
+                        banner=banner)
 
 
 if __name__ == '__main__':

@@ -62,6 +62,7 @@ def publish_once(
     timeout: float,
     args: list[str] | None = None,
     what: str = 'the message',
+    banner: str = '',
 ) -> int:
     """Publish ``msg`` on ``topic`` and wait up to ``timeout`` s for a subscriber.
 
@@ -71,14 +72,17 @@ def publish_once(
     Without ``once`` it stays up until Ctrl-C (or SIGTERM) so a latched (transient-local)
     message stays available to late subscribers, and returns 0. Ctrl-C or SIGTERM end the
     spinning after the callback in progress (:class:`~dpf_control.ros.rosutil.StopSignals`:
-    rclpy's own handler would shut the context down under the executor) and return 0.
+    rclpy's own handler would shut the context down under the executor) and return 0, from
+    the moment ``banner`` (what is published) is printed.
     """
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.signals import SignalHandlerOptions
-
     node = None
     with StopSignals() as stop:      # from before rclpy.init: a signal there is a stop too
+        if banner:
+            print(banner, flush=True)
+        import rclpy
+        from rclpy.executors import ExternalShutdownException
+        from rclpy.signals import SignalHandlerOptions
+
         rclpy.init(args=list(args or []), signal_handler_options=SignalHandlerOptions.NO)
         try:
             if stop.requested:

@@ -51,11 +51,11 @@ def main(argv: list[str] | None = None) -> int:
         from dpf_control.ros.qos import qos_profile
         from dpf_control.tools.publish import publish_once
 
-        print(f'{args.topic}: {args.speed:g} m/s')
         # Ctrl-C and SIGTERM end it with exit 0 (publish_once)
         return publish_once('dpf_speed', Float64, args.topic, Float64(data=args.speed),
                             qos_profile(DESIRED_SPEED), once=args.once,
-                            timeout=args.timeout, args=ros_args, what='the speed')
+                            timeout=args.timeout, args=ros_args, what='the speed',
+                            banner=f'{args.topic}: {args.speed:g} m/s')
 
     return run_tool(PROG, body, debug=args.debug)
 
