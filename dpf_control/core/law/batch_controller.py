@@ -183,6 +183,19 @@ def distinct_configs(configs: Sequence[ControllerConfig], n: int
     return distinct, (None if len(distinct) == 1 else np.asarray(index))
 
 
+def step_inputs(n: int, t: float, x_o: np.ndarray, y_o: np.ndarray, phi: np.ndarray,
+                v: np.ndarray, w: np.ndarray, v_desired: np.ndarray | float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """``(v_desired, valid)`` of a batch step: the desired speeds as one per robot, and which
+    robots have finite inputs (none when ``t`` is not finite)."""
+    vdes = np.broadcast_to(np.asarray(v_desired, dtype=float), (n,))
+    valid = (np.isfinite(x_o) & np.isfinite(y_o) & np.isfinite(phi) & np.isfinite(v)
+             & np.isfinite(w) & np.isfinite(vdes))
+    if not math.isfinite(t):
+        valid[:] = False
+    return vdes, valid
+
+
 class BatchController:
     """:class:`~dpf_control.core.law.controller.Controller` for ``size`` robots.
 
@@ -306,11 +319,7 @@ class BatchController:
     def _step(self, t: float, x_o: Array, y_o: Array, phi: Array, v: Array, w: Array,
               v_desired: Array | float, trig: tuple[Array, Array] | None) -> BatchOutput:
         n = self.size
-        vdes = np.broadcast_to(np.asarray(v_desired, dtype=float), (n,))
-        valid = (np.isfinite(x_o) & np.isfinite(y_o) & np.isfinite(phi) & np.isfinite(v)
-                 & np.isfinite(w) & np.isfinite(vdes))
-        if not math.isfinite(t):
-            valid[:] = False
+        vdes, valid = step_inputs(n, t, x_o, y_o, phi, v, w, v_desired)
         if self.law_any:
             # time since each robot's last valid measurement (as Controller._t_last)
             self._law_dt = np.where(np.isnan(self._law_t), 0.0,

@@ -44,6 +44,7 @@ from dpf_control.core.law.batch_controller import (
     STANLEY,
     BatchOutput,
     distinct_configs,
+    step_inputs,
 )
 from dpf_control.core.law.controller import VELOCITY_MODES, ControllerConfig
 from dpf_control.core.law.ops import ARRAY_OPS
@@ -172,11 +173,7 @@ class BatchVelocityController:
     def _step(self, t: float, x_o: Array, y_o: Array, phi: Array, v: Array, w: Array,
               v_desired: Array | float, trig: tuple[Array, Array] | None) -> BatchOutput:
         n = self.size
-        vdes = np.broadcast_to(np.asarray(v_desired, dtype=float), (n,))
-        valid = (np.isfinite(x_o) & np.isfinite(y_o) & np.isfinite(phi) & np.isfinite(v)
-                 & np.isfinite(w) & np.isfinite(vdes))
-        if not math.isfinite(t):
-            valid[:] = False
+        vdes, valid = step_inputs(n, t, x_o, y_o, phi, v, w, v_desired)
         v_d = np.maximum(-self.max_speed, np.minimum(self.max_speed, vdes))
         dt = np.where(np.isnan(self._t_last), 0.0, np.maximum(0.0, t - self._t_last))
         self._t_last = np.where(valid, t, self._t_last)
